@@ -1,0 +1,180 @@
+"""Stability, controllability, observability and time-response metrics.
+
+No plotting here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import control
+import numpy as np
+
+#: real parts within this of zero count as on the imaginary axis
+AXIS_TOL = 1e-9
+
+
+def stability(poles, *, tol: float = AXIS_TOL) -> str:
+    """``"stable"`` (all Re < 0), ``"marginally stable"`` (simple poles on the
+    imaginary axis, none to the right) or ``"unstable"``."""
+    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if poles.size == 0:
+        return "stable"
+    scale = max(1.0, float(np.max(np.abs(poles))))
+    re = poles.real
+    if np.any(re > tol * scale):
+        return "unstable"
+    on_axis = poles[np.abs(re) <= tol * scale]
+    if on_axis.size == 0:
+        return "stable"
+    for i, p in enumerate(on_axis):
+        others = np.delete(on_axis, i)
+        if np.any(np.abs(others - p) <= 1e-6 * scale):
+            return "unstable"  # repeated pole on the axis: t^k growth
+    return "marginally stable"
+
+
+def is_hurwitz(poles, *, tol: float = AXIS_TOL) -> bool:
+    return stability(poles, tol=tol) == "stable"
+
+
+@dataclasses.dataclass(frozen=True)
+class Structure:
+    """Open-loop structure of a state-space model."""
+
+    poles: np.ndarray
+    stability: str
+    controllability_rank: int
+    observability_rank: int
+    n_states: int
+
+    @property
+    def controllable(self) -> bool:
+        return self.controllability_rank == self.n_states
+
+    @property
+    def observable(self) -> bool:
+        return self.observability_rank == self.n_states
+
+
+def structure(sys: control.StateSpace) -> Structure:
+    """Poles, stability verdict and the ranks of the controllability and
+    observability matrices."""
+    A, B, C = (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C))
+    poles = np.sort_complex(np.linalg.eigvals(A))
+    return Structure(
+        poles=poles,
+        stability=stability(poles),
+        controllability_rank=int(np.linalg.matrix_rank(control.ctrb(A, B))),
+        observability_rank=int(np.linalg.matrix_rank(control.obsv(A, C))),
+        n_states=A.shape[0],
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """One eigenvalue of a realization and whether the inputs reach it and
+    the outputs see it (PBH rank tests)."""
+
+    pole: complex
+    controllable: bool
+    observable: bool
+    vector: np.ndarray
+
+
+def modes(sys: control.StateSpace, *, tol: float = 1e-8) -> list[Mode]:
+    """Every eigenvalue of ``sys.A`` with its PBH controllability and
+    observability (rank of [A - lambda I, B] and [A - lambda I; C])."""
+    A, B, C = (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C))
+    n = A.shape[0]
+    w, V = np.linalg.eig(A)
+    out = []
+    for lam, v in zip(w, V.T):
+        shifted = A - lam * np.eye(n)
+        ctrb = np.linalg.matrix_rank(np.hstack([shifted, B]), tol=tol * max(1.0, abs(lam))) == n
+        obsv = np.linalg.matrix_rank(np.vstack([shifted, C]), tol=tol * max(1.0, abs(lam))) == n
+        out.append(Mode(complex(lam), bool(ctrb), bool(obsv), v))
+    return sorted(out, key=lambda m: (m.pole.real, m.pole.imag))
+
+
+@dataclasses.dataclass(frozen=True)
+class Metrics:
+    """Metrics of one response signal.  ``None`` where a metric is undefined
+    (``note`` says why)."""
+
+    rise_time: float | None
+    settling_time: float | None
+    overshoot: float | None
+    peak: float
+    peak_time: float
+    steady_state: float | None
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _settling_time(t: np.ndarray, y: np.ndarray, final: float, band: float) -> float | None:
+    outside = np.flatnonzero(np.abs(y - final) > band)
+    if outside.size == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return None  # not settled within the window
+    return float(t[outside[-1] + 1])
+
+
+def response_metrics(t, y, *, kind: str, steady_state: float | None, threshold: float = 0.02) -> Metrics:
+    """Metrics of a step or impulse response.
+
+    Parameters
+    ----------
+    t, y : array_like
+        Time [s] and the signal.
+    kind : {"step", "impulse"}
+    steady_state : float or None
+        The true final value (e.g. the DC gain for a stable step response, 0
+        for the impulse response of a stable strictly proper system), or None
+        if the response does not settle (unstable or marginally stable system).
+    threshold : float
+        Settling band, as a fraction (2 %).
+
+    Notes
+    -----
+    Where the final value is non-zero, rise time (10-90 %), settling time,
+    overshoot (%), peak and peak time are python-control's ``step_info``
+    definitions, computed by ``step_info`` itself.  Where the final value is 0
+    (an impulse response, or an output that returns to zero) rise time and
+    overshoot are undefined; settling time is then when |y| stays within
+    ``threshold`` of its peak |y|.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    ipeak = int(np.argmax(np.abs(y)))
+    peak, peak_time = float(np.abs(y[ipeak])), float(t[ipeak])
+    if steady_state is None:
+        return Metrics(None, None, None, peak, peak_time, None, "does not settle (not asymptotically stable)")
+    final = float(steady_state)
+    if kind == "step" and abs(final) > 1e-9 * max(1.0, peak):
+        info = control.step_info(y, timepts=t, final_output=final, SettlingTimeThreshold=threshold)
+        settling = info["SettlingTime"]
+        settled = _settling_time(t, y, final, threshold * abs(final)) is not None
+        return Metrics(
+            rise_time=_finite(info["RiseTime"]),
+            settling_time=_finite(settling) if settled else None,
+            overshoot=_finite(info["Overshoot"]),
+            peak=float(info["Peak"]),
+            peak_time=float(info["PeakTime"]),
+            steady_state=final,
+            note="" if settled else f"not within {threshold:.0%} of the final value by t = {t[-1]:g} s",
+        )
+    settling = _settling_time(t, y, final, threshold * peak) if peak > 0 else float(t[0])
+    note = "final value 0: rise time and overshoot undefined; settling band is " + f"{threshold:.0%} of the peak"
+    if settling is None:
+        note += f"; not settled by t = {t[-1]:g} s"
+    return Metrics(None, settling, None, peak, peak_time, final, note)
+
+
+def _finite(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None

@@ -1,0 +1,252 @@
+"""invpend's command line: parse, build objects, call the library, write files.
+
+User errors print one line on stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import InvpendError
+
+COMMAND_PRESETS = {"pid": "problem4-pid"}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, status 2
+        self.exit(2, f"invpend: error: {message}\n")
+
+
+def _model_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("model options")
+    g.add_argument("--preset", default=None, help="problem4 (default) or problem4-pid (I = 0.014)")
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter: M m b l I g (repeatable), e.g. --set b=0",
+    )
+    g.add_argument("--pendulum", default="inertia", choices=["inertia", "point-mass", "uniform-rod"])
+    g.add_argument("--convention", default="problem4", choices=["problem4", "seed000"])
+    g.add_argument("--input", default="force", choices=["force", "acceleration"])
+    g.add_argument(
+        "--matrices",
+        default=None,
+        metavar="problem4|FILE",
+        help="use Problem 4's printed A, B, C, D, or read them from a TOML/JSON file",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def parser() -> argparse.ArgumentParser:
+    top = _Parser(prog="invpend", description="Model and control the cart-pole inverted pendulum.")
+    sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("model", help="linear model, poles, controllability, transfer functions")
+    _model_options(p)
+
+    p = sub.add_parser("lqr", help="LQR design: K, S, closed-loop poles")
+    _model_options(p)
+    w = p.add_mutually_exclusive_group()
+    w.add_argument("--q-diag", default=None, metavar="a,b,c,d", help="diagonal of Q")
+    w.add_argument("--q", default=None, metavar="FILE", help="Q from a TOML/JSON file (key Q)")
+    p.add_argument("--r", type=float, default=1.0, metavar="R", help="input weight R > 0 (default 1)")
+
+    p = sub.add_parser("pid", help="seed 001's angle PID: T1, T2, poles, stability")
+    _model_options(p)
+    p.add_argument("--kp", type=float, default=100.0)
+    p.add_argument("--ki", type=float, default=1.0)
+    p.add_argument("--kd", type=float, default=30.0)
+    p.add_argument("--tau", type=float, default=0.0, help="derivative filter time constant [s] (0 = ideal)")
+
+    p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
+    return top
+
+
+def _options(ns):
+    from .models.build import ModelOptions
+    from .params import parse_assignments
+
+    return ModelOptions(
+        preset=ns.preset or COMMAND_PRESETS.get(ns.command, "problem4"),
+        overrides=parse_assignments(ns.set),
+        pendulum=ns.pendulum,
+        convention=ns.convention,
+        input=ns.input,
+        matrices=ns.matrices,
+    )
+
+
+def _model_dict(model) -> dict:
+    from . import analysis, serialize
+
+    out = {"source": model.source}
+    if model.params is not None:
+        out["parameters"] = model.params.as_dict()
+    out |= serialize.model_dict(model.sys, analysis.structure(model.sys))
+    return out
+
+
+def _emit(ns, data: dict, text: str) -> None:
+    if ns.json:
+        json.dump(data, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(text.rstrip() + "\n")
+
+
+def _header(model) -> str:
+    lines = [f"model: {model.source}"]
+    if model.params is not None:
+        lines.append(f"parameters: {model.params.describe()}")
+    return "\n".join(lines)
+
+
+def cmd_model(ns) -> None:
+    from . import analysis, serialize
+    from .models.build import build
+
+    model = build(_options(ns))
+    text = _header(model) + "\n" + serialize.format_model(model.sys, analysis.structure(model.sys))
+    _emit(ns, _model_dict(model), text)
+
+
+def _q_matrix(ns, n: int):
+    import numpy as np
+
+    from . import io
+    from .errors import DesignError
+
+    if ns.q_diag is not None:
+        try:
+            diag = [float(v) for v in ns.q_diag.split(",")]
+        except ValueError:
+            raise DesignError(f"--q-diag must be comma-separated numbers, got {ns.q_diag!r}") from None
+        if len(diag) != n:
+            raise DesignError(f"--q-diag needs {n} values (one per state), got {len(diag)}")
+        return np.diag(diag)
+    if ns.q is not None:
+        return io.load_weight(ns.q, "Q")
+    return None
+
+
+def cmd_lqr(ns) -> None:
+    from . import serialize
+    from .design.lqr import lqr
+    from .models.build import build
+
+    model = build(_options(ns))
+    design = lqr(model.sys, Q=_q_matrix(ns, model.sys.nstates), R=[[ns.r]])
+    data = _model_dict(model) | {
+        "Q": serialize.matrix(design.Q),
+        "R": serialize.matrix(design.R),
+        "K": serialize.matrix(design.K),
+        "S": serialize.matrix(design.S),
+        "closed_loop_poles": serialize.complex_list(design.closed_loop_poles),
+        "control_law": "u = -K x",
+    }
+    text = "\n".join(
+        [
+            _header(model),
+            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x",
+            "Q =",
+            serialize.format_matrix(design.Q),
+            f"R = {ns.r:g}",
+            "K =",
+            serialize.format_matrix(design.K, digits=8),
+            "S =",
+            serialize.format_matrix(design.S, digits=6),
+            f"closed-loop poles: {serialize.format_complex(design.closed_loop_poles)}",
+        ]
+    )
+    _emit(ns, data, text)
+
+
+def cmd_pid(ns) -> None:
+    from . import serialize
+    from .design.pid import PID, angle_pid, impulse_final_value
+    from .models import transfer
+    from .models.build import build
+
+    model = build(_options(ns))
+    result = angle_pid(model.sys, PID(ns.kp, ns.ki, ns.kd, ns.tau))
+    coeff = transfer.coefficients
+    offset = impulse_final_value(result.T2_min)
+    data = _model_dict(model) | {
+        "gains": {"kp": ns.kp, "ki": ns.ki, "kd": ns.kd, "tau": ns.tau},
+        "angle_convention": result.note,
+        "P_pend": coeff(result.P_pend),
+        "P_cart": coeff(result.P_cart),
+        "T1": coeff(result.T1),
+        "T2": coeff(result.T2),
+        "T1_minimal": coeff(result.T1_min),
+        "T2_minimal": coeff(result.T2_min),
+        "T1_poles": serialize.complex_list(result.T1_poles),
+        "T2_poles": serialize.complex_list(result.T2_poles),
+        "T1_stable": result.T1_stability == "stable",
+        "T2_stable": result.T2_stability == "stable",
+        "verdicts": result.verdicts(),
+        "T2_impulse_final_offset_m": offset,
+    }
+    f = transfer.format_tf
+    lines = [
+        _header(model),
+        f"PID {result.pid.describe()}",
+        f"angle: {result.note}",
+        f"P_pend = phi/F = {f(result.P_pend)}",
+        f"P_cart = x/F   = {f(result.P_cart)}",
+        f"T1 = feedback(P_pend, C)            = {f(result.T1)}",
+        f"   minimal {f(result.T1_min)}",
+        f"   poles {serialize.format_complex(result.T1_poles)}: {result.verdicts()['T1']}",
+        f"T2 = feedback(1, P_pend C) P_cart   = {f(result.T2)}",
+        f"   minimal {f(result.T2_min)}",
+        f"   poles {serialize.format_complex(result.T2_poles)}: {result.verdicts()['T2']}",
+    ]
+    if offset is not None and offset != 0.0:
+        lines.append(f"   after a unit impulse (1 N s) the cart finally comes to rest at x = {offset:.4g} m")
+    _emit(ns, data, "\n".join(lines))
+
+
+def cmd_reproduce(ns) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import outputs, plotting, problem4
+
+    study = problem4.reproduce()
+    data = study.to_dict()
+    r = study.responses
+    figures = {
+        "lqr_step.png": lambda: plotting.lqr_step_figure(r["lqr_step"]),
+        "open_loop_step.png": lambda: plotting.open_loop_figure(r["open_loop_step"]),
+        "pid_impulse.png": lambda: plotting.pid_impulse_figure(r["T1_impulse"], r["T2_impulse"], study.pid.verdicts()),
+        "double_pid.png": lambda: plotting.double_pid_figure(r["double_pid_impulse"], r["double_pid_step"]),
+    }
+    writers = {"summary.json": outputs.json_writer(data)}
+    writers |= {name: outputs.figure_writer(make) for name, make in figures.items()}
+    written = outputs.write_all(Path(ns.out), writers)
+    text = problem4.format_study(study) + "\nwritten:\n" + "\n".join(f"  {p}" for p in written)
+    _emit(ns, data, text)
+
+
+COMMANDS = {"model": cmd_model, "lqr": cmd_lqr, "pid": cmd_pid, "reproduce": cmd_reproduce}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ns = parser().parse_args(argv)
+    try:
+        COMMANDS[ns.command](ns)
+    except InvpendError as exc:
+        sys.stderr.write(f"invpend: error: {exc}\n")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

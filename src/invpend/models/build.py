@@ -1,0 +1,93 @@
+"""One place that turns model options into a model."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+
+from .. import conventions as conv
+from .. import io
+from ..errors import ModelError
+from ..params import Params, build_params
+from . import linear
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelOptions:
+    """The model options every CLI command shares."""
+
+    preset: str = "problem4"
+    overrides: dict[str, float] = dataclasses.field(default_factory=dict)
+    pendulum: str = "inertia"
+    convention: str = "problem4"
+    input: str = "force"
+    matrices: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """A linear model and where it came from (``params`` is None for explicit matrices)."""
+
+    sys: control.StateSpace
+    params: Params | None
+    options: ModelOptions
+    source: str
+
+
+def convert(sys: control.StateSpace, dst: str) -> control.StateSpace:
+    """Re-express a model whose states are a known convention's in ``dst``."""
+    states = tuple(sys.state_labels)
+    src = next((c for c in conv.CONVENTIONS.values() if c.states == states), None)
+    if src is None:
+        raise ModelError(f"states {', '.join(states)} are not a known convention's; cannot convert")
+    target = conv.get(dst)
+    T = target.from_canonical @ src.to_canonical
+    C = target.output_matrix
+    return control.ss(
+        T @ np.asarray(sys.A) @ T.T,
+        T @ np.asarray(sys.B),
+        C,
+        np.zeros((C.shape[0], sys.ninputs)),
+        states=list(target.states),
+        inputs=list(sys.input_labels),
+        outputs=list(target.outputs),
+        name=f"{sys.name}_{target.name}",
+    )
+
+
+def build(options: ModelOptions) -> Model:
+    """Model from options: explicit matrices, or linearised parameters."""
+    if options.matrices is not None:
+        if options.overrides or options.pendulum != "inertia" or options.input != "force":
+            raise ModelError(
+                "--matrices gives the model itself; it cannot be combined with --set, --pendulum or --input"
+            )
+        if options.matrices == "problem4":
+            sys = linear.problem4_model()
+            if options.convention != "problem4":
+                sys = convert(sys, options.convention)
+            return Model(sys, None, options, "Problem 4's A, B, C, D as printed in seed 001")
+        data = io.load_matrices(options.matrices)
+        sys = linear.from_matrices(
+            data["A"],
+            data["B"],
+            data["C"],
+            data.get("D"),
+            states=data.get("states"),
+            inputs=data.get("inputs"),
+            outputs=data.get("outputs"),
+        )
+        if options.convention != "problem4":
+            sys = convert(sys, options.convention)
+        return Model(sys, None, options, f"matrices from {options.matrices}")
+    params = build_params(options.preset, options.overrides, options.pendulum)
+    sys = linear.linearize(params, convention=options.convention, input=options.input)
+    return Model(
+        sys,
+        params,
+        options,
+        f"linearised about upright: preset {options.preset}, pendulum {options.pendulum}, "
+        f"{options.input} input, convention {options.convention}",
+    )

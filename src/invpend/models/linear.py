@@ -1,0 +1,175 @@
+"""Linear models about the upright equilibrium, as python-control ``StateSpace``.
+
+The matrices come from the closed forms of seed 000 eq. 9/10 (with friction b,
+any inertia I), written in the ``problem4`` convention and converted to the
+requested one.  They are the Jacobian of
+:func:`invpend.models.nonlinear.state_derivative` at upright, which the tests
+check by finite differences; where seed 001 prints something else (its damped
+"general form"), the physics here wins: see docs/seed-errata.md.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from .. import conventions as conv
+from ..errors import ModelError
+from ..params import Params
+from .nonlinear import INPUTS
+
+#: Problem 4's matrices exactly as printed in seed 001 (state [theta, theta_dot, x, x_dot]).
+PROBLEM4_A = np.array(
+    [
+        [0.0, 1.0, 0.0, 0.0],
+        [41.63, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [-0.6099, 0.0, 0.0, 0.0],
+    ]
+)
+PROBLEM4_B = np.array([[0.0], [-2.7584], [0.0], [0.6898]])
+PROBLEM4_C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+PROBLEM4_D = np.zeros((2, 1))
+
+INPUT_NAMES = {"force": "F", "acceleration": "a"}
+
+
+def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndarray]:
+    """A, B in the problem4 state [theta, theta_dot, x, x_dot]."""
+    M, m, b, l, g = params.M, params.m, params.b, params.l, params.g
+    J = params.pivot_inertia
+    ml = m * l
+    if input == "force":
+        # seed 000 eq. 9 with phi = -theta; Delta = I(M+m) + M m l^2
+        d = params.delta
+        A = np.array(
+            [
+                [0.0, 1.0, 0.0, 0.0],
+                [(M + m) * m * g * l / d, 0.0, 0.0, ml * b / d],
+                [0.0, 0.0, 0.0, 1.0],
+                [-(ml**2) * g / d, 0.0, 0.0, -J * b / d],
+            ]
+        )
+        B = np.array([[0.0], [-ml / d], [0.0], [J / d]])
+    elif input == "acceleration":
+        # seed 000 eq. 7/13 for any I: (I + m l^2) phi'' = m l x'' + m g l phi
+        A = np.array(
+            [
+                [0.0, 1.0, 0.0, 0.0],
+                [ml * g / J, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+                [0.0, 0.0, 0.0, 0.0],
+            ]
+        )
+        B = np.array([[0.0], [-ml / J], [0.0], [1.0]])
+    else:
+        raise ModelError(f"unknown input {input!r}; known: {', '.join(INPUTS)}")
+    return A, B
+
+
+def linearize(params: Params, *, convention: str = "problem4", input: str = "force") -> control.StateSpace:
+    """The linear model about upright.
+
+    Parameters
+    ----------
+    params : Params
+    convention : {"problem4", "seed000"}
+        State order and angle sign (:mod:`invpend.conventions`).
+    input : {"force", "acceleration"}
+        Force on the cart [N] (seed 000 eq. 10) or cart acceleration [m/s^2]
+        (seed 000 eq. 13, derived here for any I).
+
+    Returns
+    -------
+    control.StateSpace
+        With named states, input (``F`` or ``a``) and outputs.
+    """
+    c = conv.get(convention)
+    A0, B0 = _canonical_matrices(params, input)
+    T = c.from_canonical
+    A = T @ A0 @ T.T
+    B = T @ B0
+    C = c.output_matrix
+    D = np.zeros((C.shape[0], 1))
+    return control.ss(
+        A,
+        B,
+        C,
+        D,
+        states=list(c.states),
+        inputs=[INPUT_NAMES[input]],
+        outputs=list(c.outputs),
+        name=f"cartpole_{c.name}_{input}",
+    )
+
+
+def problem4_model() -> control.StateSpace:
+    """Problem 4's A, B, C, D exactly as printed in seed 001."""
+    return from_matrices(
+        PROBLEM4_A,
+        PROBLEM4_B,
+        PROBLEM4_C,
+        PROBLEM4_D,
+        states=list(conv.PROBLEM4.states),
+        inputs=["F"],
+        outputs=list(conv.PROBLEM4.outputs),
+        name="problem4_printed",
+    )
+
+
+def _matrix(name: str, value, shape: tuple[int | None, int | None]) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"matrix {name} must be a list of rows of numbers") from None
+    if arr.ndim == 1 and name in ("B", "C", "D") and arr.size:
+        arr = arr.reshape((-1, 1) if name in ("B", "D") else (1, -1))
+    if arr.ndim != 2:
+        raise ModelError(f"matrix {name} must be 2-D (a list of rows), got {arr.ndim}-D")
+    for axis, want in enumerate(shape):
+        if want is not None and arr.shape[axis] != want:
+            raise ModelError(
+                f"matrix {name} has shape {arr.shape[0]}x{arr.shape[1]}, "
+                f"expected {'rows' if axis == 0 else 'columns'} = {want}"
+            )
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"matrix {name} contains a non-finite entry")
+    return arr
+
+
+def from_matrices(A, B, C, D=None, *, states=None, inputs=None, outputs=None, name="explicit") -> control.StateSpace:
+    """A validated ``StateSpace`` from explicit matrices, with names."""
+    A = _matrix("A", A, (None, None))
+    n = A.shape[0]
+    if A.shape[1] != n:
+        raise ModelError(f"matrix A must be square, got {A.shape[0]}x{A.shape[1]}")
+    B = _matrix("B", B, (n, None))
+    C = _matrix("C", C, (None, n))
+    D = np.zeros((C.shape[0], B.shape[1])) if D is None else _matrix("D", D, (C.shape[0], B.shape[1]))
+    states = _names("states", states, n, "x")
+    inputs = _names("inputs", inputs, B.shape[1], "u")
+    if outputs is None:
+        outputs = [_selected_state(row, states) or f"y{i + 1}" for i, row in enumerate(C)]
+        if len(set(outputs)) != len(outputs):
+            outputs = None
+    outputs = _names("outputs", outputs, C.shape[0], "y")
+    return control.ss(A, B, C, D, states=states, inputs=inputs, outputs=outputs, name=name)
+
+
+def _names(kind: str, names, count: int, prefix: str) -> list[str]:
+    if names is None:
+        return [f"{prefix}{i + 1}" for i in range(count)]
+    names = list(names)
+    if len(names) != count or not all(isinstance(n, str) and n for n in names):
+        raise ModelError(f"{kind} must be {count} non-empty names, got {names!r}")
+    if len(set(names)) != len(names):
+        raise ModelError(f"{kind} names must be distinct, got {names!r}")
+    return names
+
+
+def _selected_state(row: np.ndarray, states: list[str]) -> str | None:
+    """The state a one-hot output row measures, else None."""
+    nonzero = np.flatnonzero(row)
+    if len(nonzero) == 1 and row[nonzero[0]] == 1.0:
+        return states[nonzero[0]]
+    return None

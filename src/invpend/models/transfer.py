@@ -1,0 +1,135 @@
+"""Transfer functions of linear models: the unreduced form and the minimal one.
+
+python-control (without slycot) converts through scipy, which leaves
+round-off of order 1e-16 in coefficients that are exactly zero; those are
+removed relative to each polynomial's largest coefficient, and the common
+factor s^k (seed 000 eq. 8's s in numerator and denominator) is cancelled
+exactly before any other cancellation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+
+#: coefficients smaller than this times the polynomial's largest one are round-off
+COEFF_RTOL = 1e-10
+
+
+def _trim(poly: np.ndarray, rtol: float = COEFF_RTOL) -> np.ndarray:
+    poly = np.atleast_1d(np.asarray(poly, dtype=float)).copy()
+    scale = np.max(np.abs(poly)) if poly.size else 0.0
+    poly[np.abs(poly) <= rtol * scale] = 0.0
+    nz = np.flatnonzero(poly)
+    return poly[nz[0] :] if nz.size else np.zeros(1)
+
+
+def polys(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) of a SISO transfer function, highest power first."""
+    return np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float)
+
+
+def _make(num, den, like: control.TransferFunction | None = None, name=None) -> control.TransferFunction:
+    kwargs = {}
+    if like is not None:
+        kwargs = dict(inputs=like.input_labels, outputs=like.output_labels)
+    return control.tf(num, den, name=name, **kwargs)
+
+
+def clean(tf: control.TransferFunction, *, monic: bool = True) -> control.TransferFunction:
+    """Remove round-off coefficients; optionally scale to a monic denominator."""
+    num, den = polys(tf)
+    num, den = _trim(num), _trim(den)
+    if monic:
+        num, den = num / den[0], den / den[0]
+    return _make(num, den, tf)
+
+
+def minimal(tf: control.TransferFunction, *, tol: float = 1e-7) -> control.TransferFunction:
+    """The minimal (coprime) form: common s^k cancelled exactly, then other
+    common pole-zero pairs within ``tol`` (python-control ``minreal``)."""
+    num, den = polys(clean(tf, monic=False))
+    while num.size > 1 and den.size > 1 and num[-1] == 0.0 and den[-1] == 0.0:
+        num, den = num[:-1], den[:-1]
+    reduced = control.minreal(_make(num, den, tf), tol=tol, verbose=False)
+    return clean(_make(*polys(reduced), tf))
+
+
+def siso(sys: control.StateSpace, output: str | int, input: str | int = 0) -> control.TransferFunction:
+    """The unreduced transfer function output/input of a state-space model.
+
+    Its denominator is det(sI - A), the form MATLAB's ``tf(ss)`` prints.
+    """
+    sub = sys[output, input] if isinstance(output, str) else sys[output, input]
+    return clean(control.ss2tf(sub))
+
+
+@dataclasses.dataclass(frozen=True)
+class Channel:
+    """One input-output channel: unreduced and minimal forms with poles and zeros."""
+
+    output: str
+    input: str
+    unreduced: control.TransferFunction
+    minimal: control.TransferFunction
+
+    @property
+    def key(self) -> str:
+        return f"{self.output}/{self.input}"
+
+    @property
+    def poles(self) -> np.ndarray:
+        return np.sort_complex(self.minimal.poles())
+
+    @property
+    def zeros(self) -> np.ndarray:
+        return np.sort_complex(self.minimal.zeros())
+
+
+def channels(sys: control.StateSpace) -> list[Channel]:
+    """Every output/input channel of ``sys``."""
+    out = []
+    for j, inp in enumerate(sys.input_labels):
+        for i, outp in enumerate(sys.output_labels):
+            full = siso(sys, i, j)
+            out.append(Channel(outp, inp, full, minimal(full)))
+    return out
+
+
+def coefficients(tf: control.TransferFunction) -> dict[str, list[float]]:
+    """{"num": [...], "den": [...]}, highest power first (for JSON)."""
+    num, den = polys(tf)
+    return {"num": [float(v) for v in num], "den": [float(v) for v in den]}
+
+
+def format_tf(tf: control.TransferFunction, var: str = "s", digits: int = 4) -> str:
+    """One-line ``(num) / (den)`` with ``digits`` significant figures."""
+    num, den = polys(tf)
+    return f"({format_poly(num, var, digits)}) / ({format_poly(den, var, digits)})"
+
+
+def format_poly(poly, var: str = "s", digits: int = 4) -> str:
+    poly = np.asarray(poly, dtype=float)
+    n = len(poly) - 1
+    terms = []
+    for k, c in enumerate(poly):
+        if c == 0.0:
+            continue
+        power = n - k
+        mag = f"{abs(c):.{digits}g}"
+        if power > 0 and mag == "1":
+            mag = ""
+        elif power > 0:
+            mag += " "
+        body = mag + (f"{var}^{power}" if power > 1 else var if power == 1 else "")
+        sign = "-" if c < 0 else "+"
+        terms.append((sign, body))
+    if not terms:
+        return "0"
+    first_sign, first = terms[0]
+    text = ("-" if first_sign == "-" else "") + first
+    for sign, body in terms[1:]:
+        text += f" {sign} {body}"
+    return text

@@ -1,0 +1,86 @@
+"""Figures of linear time responses, in the seed's layouts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from matplotlib.figure import Figure
+
+from ..conventions import SYMBOLS, UNITS
+from ..responses import Response
+
+_STYLES = ["b-", "r--", "g-", "m--", "c-", "k--"]
+
+
+def _label(name: str) -> str:
+    unit = UNITS.get(name)
+    sym = SYMBOLS.get(name, name)
+    return f"{sym} [{unit}]" if unit else sym
+
+
+def _panel(ax, response: Response, names, styles, title: str) -> None:
+    for name, style in zip(names, styles):
+        ax.plot(response.t, response.signals[name], style, linewidth=2, label=_label(name))
+    ax.grid(True)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(", ".join(_label(n) for n in names))
+    ax.set_title(title)
+    ax.legend(loc="best")
+
+
+def lqr_step_figure(response: Response) -> Figure:
+    """Seed 001's LQR figure: theta and theta_dot above, x and x_dot below."""
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    top, bottom = fig.subplots(2, 1)
+    _panel(top, response, ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity")
+    _panel(bottom, response, ["x", "x_dot"], ["g-", "m--"], "Cart position and velocity")
+    fig.suptitle(response.title)
+    return fig
+
+
+def open_loop_figure(response: Response) -> Figure:
+    """Open-loop step response of [P_cart; P_pend] (it diverges)."""
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(2, 1)
+    for ax, name, style in zip(axes, ["x", "phi"], ["b-", "r-"]):
+        _panel(ax, response, [name], [style], f"{_label(name)}: unstable, grows without bound")
+    fig.suptitle(response.title + " (unit step force)")
+    return fig
+
+
+def pid_impulse_figure(t1: Response, t2: Response, verdicts: dict[str, str] | None = None) -> Figure:
+    """Seed 001's PID figure: impulse response of T1 above, T2 below."""
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    top, bottom = fig.subplots(2, 1)
+    v1 = v2 = ""
+    if verdicts:
+        v1 = ": " + verdicts["T1"].split(":")[0]
+        v2 = ": " + verdicts["T2"].split(" - ")[0].split(" (")[0] + ", the cart drifts"
+    _panel(top, t1, ["phi"], ["b-"], "Closed-loop impulse response T1 (angle)" + v1)
+    _panel(bottom, t2, ["x"], ["g-"], "Closed-loop impulse response T2 (cart position)" + v2)
+    fig.suptitle("Angle PID, unit impulse force")
+    return fig
+
+
+def double_pid_figure(impulse: Response, step: Response) -> Figure:
+    """Double PID: response to an impulse force (left) and a cart reference step (right)."""
+    fig = Figure(figsize=(11, 8), layout="constrained")
+    axes = fig.subplots(3, 2, sharex="col")
+    for col, (resp, title) in enumerate(((impulse, "unit impulse force d"), (step, "unit step in cart reference r"))):
+        for row, (name, style) in enumerate(zip(["phi", "x", "u"], ["b-", "g-", "m-"])):
+            ax = axes[row, col]
+            ax.plot(resp.t, resp.signals[name], style, linewidth=2)
+            ax.grid(True)
+            ax.set_ylabel(_label(name) if name != "u" else "controller force u [N]")
+            if row == 0:
+                ax.set_title(title)
+            if row == 2:
+                ax.set_xlabel("time [s]")
+    fig.suptitle("Double PID (angle loop + cart-position loop), linear model")
+    return fig
+
+
+def save(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    return path
