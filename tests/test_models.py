@@ -80,6 +80,22 @@ def test_nonlinear_equals_seed001_explicit_form(p, theta, thd, u):
     assert got_thdd == pytest.approx(thdd, rel=1e-10, abs=1e-10)
 
 
+def test_pivot_friction_dissipates_energy():
+    from scipy.integrate import solve_ivp
+
+    p = PRESETS["problem4"].replace(b=0.0, c=0.01)
+    sol = solve_ivp(
+        lambda t, z: state_derivative(p, z, 0.0),
+        (0, 5),
+        [2.5, 0, 0, 0],
+        rtol=1e-10,
+        atol=1e-10,
+        t_eval=np.linspace(0, 5, 51),
+    )
+    e = pendulum_energy(p, sol.y.T)
+    assert np.all(np.diff(e) < 0)
+
+
 def test_frictionless_free_swing_conserves_energy():
     from scipy.integrate import solve_ivp
 
@@ -197,6 +213,7 @@ def assert_tf(tf, num, den, rtol):
 def test_transfer_functions_are_seed000_eq8(p):
     # seed 000 eq. 8 (phi = -theta): phi/F = m l s^2 / den4, X/F = ((I+ml^2) s^2 - mgl) / den4,
     # den4 = [(I+ml^2)(M+m) - m^2 l^2] s^4 + b(I+ml^2) s^3 - (M+m) m g l s^2 - b m g l s
+    p = p.replace(c=0.0)  # the seeds have no pivot friction
     M, m, b, l, I, g = p.M, p.m, p.b, p.l, p.I, p.g
     J = I + m * l**2
     den4 = [J * (M + m) - m**2 * l**2, b * J, -(M + m) * m * g * l, -b * m * g * l, 0.0]

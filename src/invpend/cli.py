@@ -28,7 +28,7 @@ def _model_options(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a parameter: M m b l I g (repeatable), e.g. --set b=0",
+        help="override a parameter: M m b l I g c (repeatable), e.g. --set b=0",
     )
     g.add_argument("--pendulum", default="inertia", choices=["inertia", "point-mass", "uniform-rod"])
     g.add_argument("--convention", default="problem4", choices=["problem4", "seed000"])
@@ -43,7 +43,10 @@ def _model_options(p: argparse.ArgumentParser) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     top = _Parser(prog="invpend", description="Model and control the cart-pole inverted pendulum.")
+    top.add_argument("--version", action="version", version=f"invpend {__version__}")
     sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("model", help="linear model, poles, controllability, transfer functions")

@@ -22,6 +22,7 @@ _BOUNDS: dict[str, tuple[str, bool]] = {
     "l": ("> 0", False),
     "I": (">= 0", True),
     "g": ("> 0", False),
+    "c": (">= 0", True),
 }
 
 _DESCRIPTIONS = {
@@ -31,6 +32,7 @@ _DESCRIPTIONS = {
     "l": "pivot to pendulum centre of mass [m]",
     "I": "pendulum inertia about its centre of mass [kg m^2]",
     "g": "gravitational acceleration [m/s^2]",
+    "c": "pivot viscous friction [N m s/rad]",
 }
 
 
@@ -52,6 +54,9 @@ class Params:
         Pendulum moment of inertia about its centre of mass [kg m^2], >= 0.
     g : float
         Gravitational acceleration [m/s^2], > 0.
+    c : float
+        Viscous friction torque coefficient at the pivot [N m s/rad], >= 0
+        (not in the seeds; 0 by default).
     """
 
     M: float
@@ -60,6 +65,7 @@ class Params:
     l: float  # noqa: E741 - the seeds' name
     I: float  # noqa: E741 - the seeds' name
     g: float = 9.8
+    c: float = 0.0
 
     def __post_init__(self) -> None:
         for name, (rule, inclusive) in _BOUNDS.items():
@@ -104,7 +110,7 @@ class Params:
         """One line with units, for summaries."""
         return (
             f"M={self.M:g} kg, m={self.m:g} kg, b={self.b:g} N s/m, l={self.l:g} m, "
-            f"I={self.I:g} kg m^2, g={self.g:g} m/s^2"
+            f"I={self.I:g} kg m^2, g={self.g:g} m/s^2" + (f", c={self.c:g} N m s/rad" if self.c else "")
         )
 
     def as_dict(self) -> dict[str, float]:

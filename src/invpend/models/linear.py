@@ -36,18 +36,19 @@ INPUT_NAMES = {"force": "F", "acceleration": "a"}
 
 def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndarray]:
     """A, B in the problem4 state [theta, theta_dot, x, x_dot]."""
-    M, m, b, l, g = params.M, params.m, params.b, params.l, params.g
+    M, m, b, l, g, c = params.M, params.m, params.b, params.l, params.g, params.c
     J = params.pivot_inertia
     ml = m * l
     if input == "force":
-        # seed 000 eq. 9 with phi = -theta; Delta = I(M+m) + M m l^2
+        # seed 000 eq. 9 with phi = -theta; Delta = I(M+m) + M m l^2; c adds -c theta'
+        # to the pendulum's equation
         d = params.delta
         A = np.array(
             [
                 [0.0, 1.0, 0.0, 0.0],
-                [(M + m) * m * g * l / d, 0.0, 0.0, ml * b / d],
+                [(M + m) * m * g * l / d, -(M + m) * c / d, 0.0, ml * b / d],
                 [0.0, 0.0, 0.0, 1.0],
-                [-(ml**2) * g / d, 0.0, 0.0, -J * b / d],
+                [-(ml**2) * g / d, ml * c / d, 0.0, -J * b / d],
             ]
         )
         B = np.array([[0.0], [-ml / d], [0.0], [J / d]])
@@ -56,7 +57,7 @@ def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndar
         A = np.array(
             [
                 [0.0, 1.0, 0.0, 0.0],
-                [ml * g / J, 0.0, 0.0, 0.0],
+                [ml * g / J, -c / J, 0.0, 0.0],
                 [0.0, 0.0, 0.0, 1.0],
                 [0.0, 0.0, 0.0, 0.0],
             ]

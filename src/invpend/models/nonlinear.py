@@ -10,9 +10,10 @@ Newton-Euler on cart and pendulum (seed 000 eqs. 1-4, seed 001's four-equation
 system) eliminates the reaction forces H, V and gives
 
     (M + m) x'' + m l cos(theta) theta'' - m l sin(theta) theta'^2 = F - b x'
-    m l cos(theta) x'' + (I + m l^2) theta'' - m g l sin(theta)     = 0
+    m l cos(theta) x'' + (I + m l^2) theta'' - m g l sin(theta)     = -c theta'
 
-With b = 0 this is seed 001's explicit x'', theta'' (its "另外一种传递函数").
+(c: optional viscous friction at the pivot, not in the seeds).  With b = c = 0
+this is seed 001's explicit x'', theta'' (its "另外一种传递函数").
 """
 
 from __future__ import annotations
@@ -50,19 +51,19 @@ def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "f
     M, m, b, l, g = params.M, params.m, params.b, params.l, params.g
     J = params.pivot_inertia
     ml = m * l
-    s = np.sin(theta)
-    c = np.cos(theta)
-    gravity = ml * g * s
+    sin = np.sin(theta)
+    cos = np.cos(theta)
+    torque = ml * g * sin - params.c * theta_dot  # gravity and pivot friction about the pivot
     if input == "force":
-        # solve [[M+m, ml c], [ml c, J]] [x'', theta''] = [f_cart, gravity]
-        f_cart = u - b * x_dot + ml * s * theta_dot**2
-        det = (M + m) * J - (ml * c) ** 2
-        x_ddot = (J * f_cart - ml * c * gravity) / det
-        theta_ddot = ((M + m) * gravity - ml * c * f_cart) / det
+        # solve [[M+m, ml cos], [ml cos, J]] [x'', theta''] = [f_cart, torque]
+        f_cart = u - b * x_dot + ml * sin * theta_dot**2
+        det = (M + m) * J - (ml * cos) ** 2
+        x_ddot = (J * f_cart - ml * cos * torque) / det
+        theta_ddot = ((M + m) * torque - ml * cos * f_cart) / det
         return theta_ddot, x_ddot
     if input == "acceleration":
         x_ddot = np.asarray(u, dtype=float) + 0.0 * np.asarray(theta)
-        theta_ddot = (gravity - ml * c * u) / J
+        theta_ddot = (torque - ml * cos * u) / J
         return theta_ddot, x_ddot
     raise ModelError(f"unknown input {input!r}; known: {', '.join(INPUTS)}")
 
@@ -81,7 +82,7 @@ def state_derivative(params: Params, z, u, *, input: str = "force") -> np.ndarra
 def pendulum_energy(params: Params, z) -> np.ndarray:
     """Total mechanical energy [J] of cart and pendulum, zero potential at the pivot.
 
-    Conserved when b = 0 and u = 0 (force input); a check for integrators.
+    Conserved when b = c = 0 and u = 0 (force input); a check for integrators.
     """
     z = np.asarray(z, dtype=float)
     theta, theta_dot, x_dot = z[..., 0], z[..., 1], z[..., 3]
