@@ -53,8 +53,10 @@ def test_model_options(capsys):
 
 
 def test_model_text(capsys):
-    code, out, _ = run(capsys, "model", "--matrices", "problem4")
-    assert code == 0 and "41.63" in out and "controllable: True" in out
+    code, out, _ = run(capsys, "model", "--set", "b=0")
+    assert code == 0 and "controllable: True" in out
+    # the printed A entry is computed, not echoed: 41.63 from the parameters, open-loop poles +-sqrt(41.63)
+    assert "41.63" in out and f"{np.sqrt(41.62996):.5g}" in out
 
 
 def test_lqr_json(capsys, seed001):
@@ -108,21 +110,17 @@ ERRORS = [
 
 @pytest.mark.parametrize("args,match", ERRORS)
 def test_user_errors_are_one_line_with_status_2(capsys, args, match):
-    with pytest.raises(SystemExit) if "--bogus" in args else _nullcontext():
+    if "--bogus" in args:  # argparse errors exit through SystemExit
+        with pytest.raises(SystemExit) as exc:
+            main(args)
+        code = exc.value.code
+    else:
         code = main(args)
-        assert code == 2
+    assert code == 2
     out, err = capsys.readouterr()
     assert match in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert out == ""
-
-
-class _nullcontext:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 @pytest.mark.parametrize(
@@ -133,6 +131,12 @@ class _nullcontext:
         ('{"A": [[0, 1], [2, 0]], "B": [[0], [1]]}', ".json", "missing key 'C'"),
         ('{"A": [[0, 1, 2], [2, 0, 1]], "B": [[0], [1]], "C": [[1, 0]]}', ".json", "A must be square"),
         ('{"A": [[0, 1], [2, 0]], "B": [[0], [1], [2]], "C": [[1, 0]]}', ".json", "matrix B has shape"),
+        ('{"A": [[0, 1], [2, 0]], "B": [[0], [1]], "C": [[1, 0]], "states": 5}', ".json", "states must be a list"),
+        ('{"A": [[0, 1], [2, 0]], "B": [[0], [1]], "C": [[1, 0]], "states": "ab"}', ".json", "states must be a list"),
+        ('{"A": [[true, 1], [2, 0]], "B": [[0], [1]], "C": [[1, 0]]}', ".json", "list of rows of numbers"),
+        ('{"A": [["1", 1], [2, 0]], "B": [[0], [1]], "C": [[1, 0]]}', ".json", "list of rows of numbers"),
+        ("", ".json", "malformed"),
+        ("[1, 2]", ".json", "table/object at the top level"),
     ],
 )
 def test_malformed_matrix_files(capsys, tmp_path, content, suffix, match):
@@ -140,6 +144,51 @@ def test_malformed_matrix_files(capsys, tmp_path, content, suffix, match):
     f.write_text(content)
     code, out, err = run(capsys, "model", "--matrices", str(f))
     assert code == 2 and match in err and len(err.strip().splitlines()) == 1
+
+
+def test_non_utf8_file(capsys, tmp_path):
+    f = tmp_path / "m.json"
+    f.write_bytes(b"\xff\xfe{}")
+    code, _, err = run(capsys, "model", "--matrices", str(f))
+    assert code == 2 and "not UTF-8" in err
+
+
+@pytest.mark.parametrize(
+    "content,match",
+    [('{"Q": null}', "must be a matrix"), ('{"Q": [[1, 0]]}', "Q must be 4x4"), ('{"R": 1}', "unknown key 'R'")],
+)
+def test_bad_q_files(capsys, tmp_path, content, match):
+    f = tmp_path / "q.json"
+    f.write_text(content)
+    code, _, err = run(capsys, "lqr", "--q", str(f))
+    assert code == 2 and match in err
+
+
+def test_convention_conversion_keeps_user_measurements(capsys, tmp_path):
+    # a file in the problem4 state that measures theta_dot and has a feedthrough
+    f = tmp_path / "m.json"
+    A = [[0, 1, 0, 0], [41.63, 0, 0, 0], [0, 0, 0, 1], [-0.6099, 0, 0, 0]]
+    f.write_text(
+        json.dumps(
+            {
+                "A": A,
+                "B": [[0], [-2.7584], [0], [0.6898]],
+                "C": [[0, 1, 0, 0]],
+                "D": [[0.5]],
+                "states": ["theta", "theta_dot", "x", "x_dot"],
+                "outputs": ["rate"],
+            }
+        )
+    )
+    d = run_json(capsys, "model", "--matrices", str(f), "--convention", "seed000")
+    assert d["states"] == ["x", "x_dot", "phi", "phi_dot"] and d["outputs"] == ["rate"]
+    assert d["C"] == [[0, 0, 0, -1]]  # theta_dot = -phi_dot
+    assert d["D"] == [[0.5]]
+
+
+def test_pid_labels_follow_the_input(capsys):
+    code, out, _ = run(capsys, "pid", "--input", "acceleration")
+    assert code == 0 and "phi/a" in out and "phi/F" not in out
 
 
 def test_non_symmetric_q_file(capsys, tmp_path):

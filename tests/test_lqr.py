@@ -98,6 +98,12 @@ def test_bad_weights(Q, R, match):
         lqr(linear.problem4_model(), Q=Q, R=R)
 
 
+def test_undetectable_weights_are_a_design_error():
+    # Q = 0 leaves the unstable pendulum mode unweighted: the Riccati solution does not stabilise
+    with pytest.raises(DesignError, match="no stabilising"):
+        lqr(linear.problem4_model(), Q=np.zeros((4, 4)))
+
+
 def test_unstabilisable_plant_is_a_design_error():
     sys = linear.from_matrices([[1.0, 0.0], [0.0, 2.0]], [[1.0], [0.0]], [[1.0, 1.0]])
     with pytest.raises(DesignError, match="no stabilising solution"):

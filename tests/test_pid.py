@@ -112,6 +112,22 @@ def test_t2_impulse_response_creeps_towards_the_offset(seed_pid):
     assert r.outputs[-1] == pytest.approx(impulse_final_value(seed_pid.T2_min), rel=1e-4)
 
 
+def test_a_pole_next_to_a_zero_is_not_cancelled():
+    # T1's constant term is n Ki - b m g l / q: Ki just below b g leaves a real pole at about +1e-8
+    p = PRESETS["problem4-pid"]
+    r = angle_pid(linear.linearize(p), PID(100, p.b * p.g - 1e-6, 30))
+    assert r.T1_stability == "unstable"
+    # small root of s^3 + a2 s^2 + a1 s + a0 is about -a0/a1, a0 = -n 1e-6, a1 = n Kp - (M+m) m g l / q
+    n = p.m * p.l / p.delta
+    a1 = n * 100 - (p.M + p.m) * p.m * p.g * p.l / p.delta
+    assert np.max(r.T1_poles.real) == pytest.approx(n * 1e-6 / a1, rel=1e-3)
+    assert "drifts" not in r.verdicts()["T2"]  # unstable, not the marginal explanation
+
+
+def test_hidden_integrator_pole_is_explained(seed_pid):
+    assert "hidden pole at s = 0" in seed_pid.verdicts()["T1"]
+
+
 def test_bad_gains():
     with pytest.raises(DesignError, match="kp"):
         PID(float("nan"), 1, 1)
@@ -139,9 +155,10 @@ def test_default_double_pid_stabilises_angle_and_position(preset):
     assert not d.hidden_mode_in_plant()
 
 
-def test_hidden_mode_is_the_pendulum_conservation_law():
-    # left null vector of A_cl: m l x' + J theta' - m g l int(theta) = const  (phi = -theta)
-    p = PRESETS["problem4-pid"]
+@pytest.mark.parametrize("c", [0.0, 0.05])
+def test_hidden_mode_is_the_pendulum_conservation_law(c):
+    # left null vector of A_cl: m l x' + J theta' + c theta - m g l int(theta) = const  (phi = -theta)
+    p = PRESETS["problem4-pid"].replace(c=c)
     d = double_pid(linear.linearize(p))
     A = np.asarray(d.closed_loop.A)
     names = d.closed_loop.state_labels
@@ -149,6 +166,7 @@ def test_hidden_mode_is_the_pendulum_conservation_law():
     w[names.index("x_dot")] = p.m * p.l
     w[names.index("theta_dot")] = p.pivot_inertia
     w[names.index("int_phi")] = p.m * p.g * p.l  # int(phi) = -int(theta)
+    w[names.index("theta")] = p.c
     assert np.max(np.abs(w @ A)) < 1e-10 * np.max(np.abs(w)) * np.max(np.abs(A))
 
 

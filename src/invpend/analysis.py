@@ -12,7 +12,7 @@ import control
 import numpy as np
 
 #: real parts within this of zero count as on the imaginary axis
-AXIS_TOL = 1e-9
+AXIS_TOL = 1e-12
 
 
 def stability(poles, *, tol: float = AXIS_TOL) -> str:

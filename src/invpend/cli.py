@@ -20,7 +20,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"invpend: error: {message}\n")
 
 
-def _model_options(p: argparse.ArgumentParser) -> None:
+def _model_options(p: argparse.ArgumentParser, *, json_flag: bool = True) -> None:
     g = p.add_argument_group("model options")
     g.add_argument("--preset", default=None, help="problem4 (default) or problem4-pid (I = 0.014)")
     g.add_argument(
@@ -39,7 +39,8 @@ def _model_options(p: argparse.ArgumentParser) -> None:
         metavar="problem4|FILE",
         help="use Problem 4's printed A, B, C, D, or read them from a TOML/JSON file",
     )
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    if json_flag:
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -65,6 +66,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ki", type=float, default=1.0)
     p.add_argument("--kd", type=float, default=30.0)
     p.add_argument("--tau", type=float, default=0.0, help="derivative filter time constant [s] (0 = ideal)")
+
+    p = sub.add_parser("derive", help="symbolic derivation (Newton-Euler and Lagrange) as a document")
+    _model_options(p, json_flag=False)
+    p.add_argument("--format", default="markdown", choices=["markdown", "latex", "text"])
+    p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
 
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
@@ -181,6 +187,7 @@ def cmd_pid(ns) -> None:
     result = angle_pid(model.sys, PID(ns.kp, ns.ki, ns.kd, ns.tau))
     coeff = transfer.coefficients
     offset = impulse_final_value(result.T2_min)
+    inp = model.sys.input_labels[0]
     data = _model_dict(model) | {
         "gains": {"kp": ns.kp, "ki": ns.ki, "kd": ns.kd, "tau": ns.tau},
         "angle_convention": result.note,
@@ -202,8 +209,8 @@ def cmd_pid(ns) -> None:
         _header(model),
         f"PID {result.pid.describe()}",
         f"angle: {result.note}",
-        f"P_pend = phi/F = {f(result.P_pend)}",
-        f"P_cart = x/F   = {f(result.P_cart)}",
+        f"P_pend = phi/{inp} = {f(result.P_pend)}",
+        f"P_cart = x/{inp}   = {f(result.P_cart)}",
         f"T1 = feedback(P_pend, C)            = {f(result.T1)}",
         f"   minimal {f(result.T1_min)}",
         f"   poles {serialize.format_complex(result.T1_poles)}: {result.verdicts()['T1']}",
@@ -212,7 +219,8 @@ def cmd_pid(ns) -> None:
         f"   poles {serialize.format_complex(result.T2_poles)}: {result.verdicts()['T2']}",
     ]
     if offset is not None and offset != 0.0:
-        lines.append(f"   after a unit impulse (1 N s) the cart finally comes to rest at x = {offset:.4g} m")
+        unit = "1 N s of force" if inp == "F" else "1 m/s of cart velocity"
+        lines.append(f"   after a unit impulse ({unit}) the cart finally comes to rest at x = {offset:.4g} m")
     _emit(ns, data, "\n".join(lines))
 
 
@@ -238,7 +246,25 @@ def cmd_reproduce(ns) -> None:
     _emit(ns, data, text)
 
 
-COMMANDS = {"model": cmd_model, "lqr": cmd_lqr, "pid": cmd_pid, "reproduce": cmd_reproduce}
+def cmd_derive(ns) -> None:
+    from . import derivation_doc, outputs, symbolic
+    from .errors import ModelError
+    from .params import build_params
+
+    opts = _options(ns)
+    if opts.matrices is not None:
+        raise ModelError("derive works from the physical parameters; --matrices cannot be used with it")
+    params = build_params(opts.preset, opts.overrides, opts.pendulum)
+    derivation = symbolic.derive(opts.convention, opts.input, opts.pendulum)
+    text, _ = derivation_doc.render(derivation, params, ns.format)
+    if ns.out is None:
+        sys.stdout.write(text)
+        return
+    path = outputs.write_file(Path(ns.out), text)
+    sys.stderr.write(f"written: {path}\n")
+
+
+COMMANDS = {"derive": cmd_derive, "model": cmd_model, "lqr": cmd_lqr, "pid": cmd_pid, "reproduce": cmd_reproduce}
 
 
 def main(argv: list[str] | None = None) -> int:

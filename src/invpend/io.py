@@ -16,6 +16,8 @@ def load_mapping(path: str | Path, what: str) -> dict:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputFileError(f"cannot read {what} file {str(path)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InputFileError(f"{what} file {str(path)!r} is not UTF-8 text") from None
     try:
         data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
@@ -48,4 +50,6 @@ def load_weight(path: str | Path, name: str = "Q"):
     """A weight matrix: key ``Q`` (or ``name``) in a TOML/JSON file."""
     data = load_mapping(path, f"{name} weight")
     check_keys(data, {name}, {name}, f"{name} weight file {str(path)!r}")
+    if not isinstance(data[name], list):
+        raise InputFileError(f"{name} in {str(path)!r} must be a matrix (a list of rows)")
     return data[name]

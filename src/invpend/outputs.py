@@ -56,3 +56,24 @@ def write_all(out: Path, writers: Mapping[str, Writer]) -> list[Path]:
         raise InvpendError(f"cannot write to {str(out)!r}: {exc.strerror or exc}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_file(path: Path, text: str) -> Path:
+    """Write one text file atomically (temporary file, then rename)."""
+    path = Path(path)
+    if path.is_dir():
+        raise InvpendError(f"--out {str(path)!r} is a folder, expected a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise InvpendError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    try:
+        with open(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        Path(tmp).replace(path)
+    except OSError as exc:
+        raise InvpendError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return path

@@ -7,6 +7,7 @@ import dataclasses
 import control
 import numpy as np
 
+from ..analysis import is_hurwitz
 from ..errors import DesignError
 
 #: relative tolerance for the symmetry and semidefiniteness checks
@@ -112,4 +113,9 @@ def lqr(plant: control.StateSpace, *, Q=None, R=None) -> LQRDesign:
         ) from None
     K = np.asarray(K, dtype=float)
     poles = np.sort_complex(np.linalg.eigvals(A - B @ K))
+    if not is_hurwitz(poles):
+        raise DesignError(
+            "LQR gives no stabilising gain for these weights (closed-loop pole with Re >= 0); "
+            "(Q, A) must be detectable: weight every unstable or marginal mode"
+        )
     return LQRDesign(plant, Q, R, K, np.asarray(S, dtype=float), poles)

@@ -125,8 +125,13 @@ class AnglePID:
     def verdicts(self) -> dict[str, str]:
         """Plain-language stability verdicts for T1 and T2."""
         out = {"T1": _verdict("the pendulum angle", self.T1_min, self.T1_stability)}
+        if self.T1_stability == "stable" and self.pid.ki != 0:
+            out["T1"] += (
+                "; P_pend's zero at s = 0 cancels the PID's integrator, so the loop also has a hidden pole "
+                "at s = 0: the integral of the angle settles to a constant offset instead of returning to 0"
+            )
         text = _verdict("the cart position", self.T2_min, self.T2_stability)
-        if self.T2_stability != "stable":
+        if self.T2_stability == "marginally stable":
             text += (
                 "; the PID sees only the angle, so nothing brings the cart back: "
                 "after an impulse it stops away from where it started (see the offset), "
@@ -161,6 +166,8 @@ def _verdict(what: str, tf: control.TransferFunction, verdict: str) -> str:
 def angle_pid(plant: control.StateSpace, pid: PID | None = None) -> AnglePID:
     """Build seed 001's T1 and T2 for ``plant`` and the PID (default seed gains)."""
     pid = pid or PID()
+    if plant.ninputs != 1:
+        raise DesignError(f"the angle PID needs a single-input plant, this one has {plant.ninputs} inputs")
     iphi, sign = angle_signal(plant)
     ix = cart_signal(plant)
     phi = transfer.minimal(transfer.siso(plant, iphi, 0))
@@ -228,10 +235,12 @@ class DoublePID:
     @property
     def hidden_modes(self) -> list[Mode]:
         """Modes r and d cannot excite.  With an integral on the angle there is
-        always one at s = 0: the pendulum's equation m l x'' + J theta'' =
-        m g l theta holds whatever the force, so m l x' + J theta' - m g l
-        int(theta) never changes and the angle integrator adds no new
-        dynamics, only an offset shared by the two integrator states."""
+        always one at s = 0: the pendulum's equation m l x'' + J theta'' +
+        c theta' = m g l theta holds whatever the force, so
+        m l x' + J theta' + c theta - m g l int(theta) never changes and the
+        angle integrator adds no new dynamics, only an offset shared by the
+        two integrator states.  (Equivalently: P_pend = phi/F has a zero at
+        s = 0 that cancels the integrator.)"""
         return [m for m in modes(self.closed_loop) if not m.controllable]
 
     @property

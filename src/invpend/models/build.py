@@ -44,15 +44,20 @@ def convert(sys: control.StateSpace, dst: str) -> control.StateSpace:
         raise ModelError(f"states {', '.join(states)} are not a known convention's; cannot convert")
     target = conv.get(dst)
     T = target.from_canonical @ src.to_canonical
-    C = target.output_matrix
+    C, D = np.asarray(sys.C), np.asarray(sys.D)
+    standard = C.shape == src.output_matrix.shape and np.array_equal(C, src.output_matrix) and not D.any()
+    if standard:  # the convention's own measurements [angle, x]: name them in the new convention
+        C, outputs = target.output_matrix, list(target.outputs)
+    else:  # the user's measurements, unchanged, in the new state coordinates
+        C, outputs = C @ T.T, list(sys.output_labels)
     return control.ss(
         T @ np.asarray(sys.A) @ T.T,
         T @ np.asarray(sys.B),
         C,
-        np.zeros((C.shape[0], sys.ninputs)),
+        D,
         states=list(target.states),
         inputs=list(sys.input_labels),
-        outputs=list(target.outputs),
+        outputs=outputs,
         name=f"{sys.name}_{target.name}",
     )
 

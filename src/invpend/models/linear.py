@@ -118,7 +118,19 @@ def problem4_model() -> control.StateSpace:
     )
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
 def _matrix(name: str, value, shape: tuple[int | None, int | None]) -> np.ndarray:
+    rows = value if isinstance(value, list | tuple) else None
+    flat = [] if rows is None else [v for r in rows for v in (r if isinstance(r, list | tuple) else [r])]
+    if isinstance(value, np.ndarray):
+        flat = list(value.ravel())
+        if value.dtype.kind not in "fiu":
+            flat = [None]
+    elif rows is None or not all(_is_number(v) or isinstance(v, np.number) for v in flat):
+        raise ModelError(f"matrix {name} must be a list of rows of numbers")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -160,6 +172,8 @@ def from_matrices(A, B, C, D=None, *, states=None, inputs=None, outputs=None, na
 def _names(kind: str, names, count: int, prefix: str) -> list[str]:
     if names is None:
         return [f"{prefix}{i + 1}" for i in range(count)]
+    if not isinstance(names, list | tuple):
+        raise ModelError(f"{kind} must be a list of {count} names, got {names!r}")
     names = list(names)
     if len(names) != count or not all(isinstance(n, str) and n for n in names):
         raise ModelError(f"{kind} must be {count} non-empty names, got {names!r}")

@@ -1,8 +1,8 @@
 """Transfer functions of linear models: the unreduced form and the minimal one.
 
 python-control (without slycot) converts through scipy, which leaves
-round-off of order 1e-16 in coefficients that are exactly zero; those are
-removed relative to each polynomial's largest coefficient, and the common
+round-off of order 1e-16 in coefficients that are exactly zero; coefficients
+below 1e-12 of the largest one are removed as round-off, and the common
 factor s^k (seed 000 eq. 8's s in numerator and denominator) is cancelled
 exactly before any other cancellation.
 """
@@ -15,12 +15,11 @@ import control
 import numpy as np
 
 #: coefficients smaller than this times the polynomial's largest one are round-off
-COEFF_RTOL = 1e-10
+COEFF_RTOL = 1e-12
 
 
-def _trim(poly: np.ndarray, rtol: float = COEFF_RTOL) -> np.ndarray:
+def _trim(poly: np.ndarray, scale: float, rtol: float = COEFF_RTOL) -> np.ndarray:
     poly = np.atleast_1d(np.asarray(poly, dtype=float)).copy()
-    scale = np.max(np.abs(poly)) if poly.size else 0.0
     poly[np.abs(poly) <= rtol * scale] = 0.0
     nz = np.flatnonzero(poly)
     return poly[nz[0] :] if nz.size else np.zeros(1)
@@ -41,15 +40,24 @@ def _make(num, den, like: control.TransferFunction | None = None, name=None) -> 
 def clean(tf: control.TransferFunction, *, monic: bool = True) -> control.TransferFunction:
     """Remove round-off coefficients; optionally scale to a monic denominator."""
     num, den = polys(tf)
-    num, den = _trim(num), _trim(den)
+    # scipy forms the numerator as a difference of characteristic polynomials, so
+    # its round-off is relative to the larger of the two polynomials
+    big_den = float(np.max(np.abs(den)))
+    num = _trim(num, max(big_den, float(np.max(np.abs(num)))))
+    den = _trim(den, big_den)
     if monic:
         num, den = num / den[0], den / den[0]
     return _make(num, den, tf)
 
 
-def minimal(tf: control.TransferFunction, *, tol: float = 1e-7) -> control.TransferFunction:
+def minimal(tf: control.TransferFunction, *, tol: float = 1e-9) -> control.TransferFunction:
     """The minimal (coprime) form: common s^k cancelled exactly, then other
-    common pole-zero pairs within ``tol`` (python-control ``minreal``)."""
+    common pole-zero pairs closer than ``tol`` (python-control ``minreal``).
+
+    ``tol`` is small so that a pole near, but not at, a zero is kept: with
+    PID gain Ki = 0.979999 (just below b g) T1 has a real pole at +1.2e-8
+    next to P_pend's zero at 0, and it must not be cancelled away.
+    """
     num, den = polys(clean(tf, monic=False))
     while num.size > 1 and den.size > 1 and num[-1] == 0.0 and den[-1] == 0.0:
         num, den = num[:-1], den[:-1]
