@@ -256,3 +256,22 @@ def test_installed_entry_point_runs():
         check=False,
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "parameter m" in r.stderr
+
+
+def test_derive_formats_and_out_file(capsys, tmp_path):
+    code, out, _ = run(capsys, "derive", "--format", "markdown")
+    assert code == 0 and out.startswith("# Derivation") and "$$" in out and "41.63" in out
+    target = tmp_path / "deriv.tex"
+    code, out, err = run(capsys, "derive", "--format", "latex", "--convention", "seed000", "--pendulum",
+                         "uniform-rod", "--input", "acceleration", "--out", str(target))
+    assert code == 0 and out == "" and "written" in err
+    tex = target.read_text(encoding="utf-8")
+    assert tex.startswith(r"\documentclass") and r"\frac{3 g}{4 l}" in tex  # seed 000 eq. 13
+    assert [p.name for p in tmp_path.iterdir()] == ["deriv.tex"]
+
+
+def test_derive_errors(capsys, tmp_path):
+    code, _, err = run(capsys, "derive", "--matrices", "problem4")
+    assert code == 2 and "--matrices" in err
+    code, _, err = run(capsys, "derive", "--out", str(tmp_path))
+    assert code == 2 and "is a folder" in err
