@@ -262,8 +262,20 @@ def test_derive_formats_and_out_file(capsys, tmp_path):
     code, out, _ = run(capsys, "derive", "--format", "markdown")
     assert code == 0 and out.startswith("# Derivation") and "$$" in out and "41.63" in out
     target = tmp_path / "deriv.tex"
-    code, out, err = run(capsys, "derive", "--format", "latex", "--convention", "seed000", "--pendulum",
-                         "uniform-rod", "--input", "acceleration", "--out", str(target))
+    code, out, err = run(
+        capsys,
+        "derive",
+        "--format",
+        "latex",
+        "--convention",
+        "seed000",
+        "--pendulum",
+        "uniform-rod",
+        "--input",
+        "acceleration",
+        "--out",
+        str(target),
+    )
     assert code == 0 and out == "" and "written" in err
     tex = target.read_text(encoding="utf-8")
     assert tex.startswith(r"\documentclass") and r"\frac{3 g}{4 l}" in tex  # seed 000 eq. 13

@@ -99,18 +99,22 @@ def test_E001_6():
 
 def test_E001_7():
     p = I * (M + m) + M * m * l**2
-    printed = sp.Matrix([
-        [0, 1, 0, 0],
-        [m * g * l * (M + m) / p, -(I + m * l**2) * b / p, 0, 0],
-        [0, 0, 0, 1],
-        [-(m**2) * g * l**2 / p, -m * l * b / p, 0, 0],
-    ])  # fmt: skip
-    corrected = sp.Matrix([
-        [0, 1, 0, 0],
-        [m * g * l * (M + m) / p, 0, 0, m * l * b / p],
-        [0, 0, 0, 1],
-        [-(m**2) * g * l**2 / p, 0, 0, -(I + m * l**2) * b / p],
-    ])  # fmt: skip
+    printed = sp.Matrix(
+        [
+            [0, 1, 0, 0],
+            [m * g * l * (M + m) / p, -(I + m * l**2) * b / p, 0, 0],
+            [0, 0, 0, 1],
+            [-(m**2) * g * l**2 / p, -m * l * b / p, 0, 0],
+        ]
+    )
+    corrected = sp.Matrix(
+        [
+            [0, 1, 0, 0],
+            [m * g * l * (M + m) / p, 0, 0, m * l * b / p],
+            [0, 0, 0, 1],
+            [-(m**2) * g * l**2 / p, 0, 0, -(I + m * l**2) * b / p],
+        ]
+    )
     A = S.derive("problem4", "force", "inertia").A.subs(S.c, 0)
     assert (A - corrected).applyfunc(sp.simplify) == sp.zeros(4, 4)
     assert (A - printed).applyfunc(sp.simplify) != sp.zeros(4, 4)

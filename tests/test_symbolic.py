@@ -21,8 +21,12 @@ from .strategies import params as valid_params
 COMBOS = list(
     itertools.product(["problem4", "seed000"], ["force", "acceleration"], ["inertia", "point-mass", "uniform-rod"])
 )
-SUBSET = [("problem4", "force", "inertia"), ("seed000", "force", "uniform-rod"),
-          ("problem4", "acceleration", "point-mass"), ("seed000", "acceleration", "inertia")]  # fmt: skip
+SUBSET = [
+    ("problem4", "force", "inertia"),
+    ("seed000", "force", "uniform-rod"),
+    ("problem4", "acceleration", "point-mass"),
+    ("seed000", "acceleration", "inertia"),
+]
 
 
 def values(p):
@@ -50,10 +54,13 @@ def lambdified():
             A=sp.lambdify(params, d.A, "numpy"),
             B=sp.lambdify(params, d.B, "numpy"),
             acc=sp.lambdify(params + zs + [d.input_symbol], [d.accelerations[k] for k in acc_keys], "numpy"),
-            tf={k: [sp.lambdify(params, co, "numpy") for co in S.tf_coefficients(*v)[0]] + [None]
+            tf={
+                k: [sp.lambdify(params, co, "numpy") for co in S.tf_coefficients(*v)[0]]
+                + [None]
                 + [sp.lambdify(params, co, "numpy") for co in S.tf_coefficients(*v)[1]]
-                for k, v in d.transfer_functions.items()},
-        )  # fmt: skip
+                for k, v in d.transfer_functions.items()
+            },
+        )
     return out
 
 
@@ -106,12 +113,14 @@ def test_symbolic_equals_numeric(lambdified, p, combo, z, u):
 def test_symbolic_A_B_are_seed000_eq10():
     d = S.derive("seed000", "force", "inertia")
     D = S.I * (S.M + S.m) + S.M * S.m * S.l**2
-    A = sp.Matrix([
-        [0, 1, 0, 0],
-        [0, -(S.b * S.I + S.b * S.m * S.l**2) / D, S.m**2 * S.g * S.l**2 / D, 0],
-        [0, 0, 0, 1],
-        [0, -S.m * S.l * S.b / D, S.m * S.g * (S.M + S.m) * S.l / D, 0],
-    ])  # fmt: skip
+    A = sp.Matrix(
+        [
+            [0, 1, 0, 0],
+            [0, -(S.b * S.I + S.b * S.m * S.l**2) / D, S.m**2 * S.g * S.l**2 / D, 0],
+            [0, 0, 0, 1],
+            [0, -S.m * S.l * S.b / D, S.m * S.g * (S.M + S.m) * S.l / D, 0],
+        ]
+    )
     B = sp.Matrix([0, (S.I + S.m * S.l**2) / D, 0, S.m * S.l / D])
     c0 = {S.c: 0}
     assert sp.simplify(d.A.subs(c0) - A) == sp.zeros(4, 4)

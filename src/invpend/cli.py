@@ -72,6 +72,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="markdown", choices=["markdown", "latex", "text"])
     p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
 
+    p = sub.add_parser("simulate", help="closed-loop simulation of a scenario on the nonlinear plant")
+    p.add_argument("scenario", nargs="?", help="a scenario TOML file, or the name of a shipped one")
+    p.add_argument("--list", action="store_true", help="list the shipped scenarios")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    p = sub.add_parser("diagram", help="block diagram of a scenario's closed loop (PNG or SVG)")
+    p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
+    p.add_argument("--out", required=True, metavar="FILE", help="FILE.png or FILE.svg")
+
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
@@ -264,7 +274,69 @@ def cmd_derive(ns) -> None:
     sys.stderr.write(f"written: {path}\n")
 
 
-COMMANDS = {"derive": cmd_derive, "model": cmd_model, "lqr": cmd_lqr, "pid": cmd_pid, "reproduce": cmd_reproduce}
+def cmd_simulate(ns) -> None:
+    from . import scenarios
+
+    if ns.list:
+        for name, path in scenarios.shipped().items():
+            sc = scenarios.load(path)
+            sys.stdout.write(f"{name:<18} {sc.description}\n")
+        return
+    if ns.scenario is None:
+        from .errors import InputFileError
+
+        raise InputFileError("simulate needs a scenario file or name (see invpend simulate --list)")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import outputs, runner
+    from .plotting.diagram import diagram_figure
+    from .plotting.simulation import comparison_figure, trajectory_figure
+
+    sc = scenarios.load(ns.scenario)
+    result = runner.run(sc)
+    summary = result.summary()
+    writers = {
+        "trajectory.csv": outputs.text_writer(result.csv()),
+        "summary.json": outputs.json_writer(summary),
+        "response.png": outputs.figure_writer(lambda: trajectory_figure(result.trajectory, sc.name)),
+        "diagram.png": outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True),
+        "diagram.svg": outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True),
+    }
+    if result.linear is not None:
+        writers["compare.png"] = outputs.figure_writer(
+            lambda: comparison_figure(result.trajectory, result.linear, sc.name)
+        )
+    written = outputs.write_all(Path(ns.out), writers)
+    _emit(ns, summary, runner.format_summary(result) + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
+
+
+def cmd_diagram(ns) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import outputs, scenarios
+    from .errors import InputFileError
+    from .plotting.diagram import diagram_figure
+
+    out = Path(ns.out)
+    if out.suffix.lower() not in (".png", ".svg"):
+        raise InputFileError(f"--out must end in .png or .svg, got {ns.out!r}")
+    sc = scenarios.load(ns.scenario)
+    writer = outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True)
+    path = outputs.write_all(out.parent if str(out.parent) else Path("."), {out.name: writer})[0]
+    sys.stderr.write(f"written: {path}\n")
+
+
+COMMANDS = {
+    "derive": cmd_derive,
+    "simulate": cmd_simulate,
+    "diagram": cmd_diagram,
+    "model": cmd_model,
+    "lqr": cmd_lqr,
+    "pid": cmd_pid,
+    "reproduce": cmd_reproduce,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

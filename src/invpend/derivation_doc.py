@@ -18,15 +18,30 @@ from .params import Params
 FORMATS = ("markdown", "latex", "text")
 
 LATEX_NAMES = {
-    S.theta: r"\theta", S.theta_dot: r"\dot{\theta}", S.theta_ddot: r"\ddot{\theta}",
-    S.phi: r"\varphi", S.phi_dot: r"\dot{\varphi}", S.phi_ddot: r"\ddot{\varphi}",
-    S.x: "x", S.x_dot: r"\dot{x}", S.x_ddot: r"\ddot{x}", S.Delta: r"\Delta",
-}  # fmt: skip
+    S.theta: r"\theta",
+    S.theta_dot: r"\dot{\theta}",
+    S.theta_ddot: r"\ddot{\theta}",
+    S.phi: r"\varphi",
+    S.phi_dot: r"\dot{\varphi}",
+    S.phi_ddot: r"\ddot{\varphi}",
+    S.x: "x",
+    S.x_dot: r"\dot{x}",
+    S.x_ddot: r"\ddot{x}",
+    S.Delta: r"\Delta",
+}
 
 TEXT_NAMES = {
-    S.theta: "θ", S.theta_dot: "θ'", S.theta_ddot: "θ''", S.phi: "φ", S.phi_dot: "φ'", S.phi_ddot: "φ''",
-    S.x: "x", S.x_dot: "x'", S.x_ddot: "x''", S.Delta: "Δ",
-}  # fmt: skip
+    S.theta: "θ",
+    S.theta_dot: "θ'",
+    S.theta_ddot: "θ''",
+    S.phi: "φ",
+    S.phi_dot: "φ'",
+    S.phi_ddot: "φ''",
+    S.x: "x",
+    S.x_dot: "x'",
+    S.x_ddot: "x''",
+    S.Delta: "Δ",
+}
 
 
 @dataclasses.dataclass
@@ -204,19 +219,27 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
     u = d.input_symbol
     doc.heading("Derivation of the cart-pole model", 1)
     doc.heading("Assumptions")
-    doc.bullets([
-        "A cart of mass M on a horizontal track with viscous friction b; a rigid pendulum of mass m on a "
-        "frictionless-or-viscous pivot (friction torque -c times the angular velocity; c = 0 in the seeds).",
-        "The pendulum's centre of mass lies at distance l from the pivot; I is its inertia about the centre of mass"
-        + {"inertia": " (as given).", "point-mass": "; here a point mass, I = 0 (seed 001's 'rod' formulas).",
-           "uniform-rod": "; here a uniform rod of length 2l, I = m(2l)^2/12 (seed 000 eq. 11)."}[d.pendulum],
-        "Gravity g acts downwards; the input is "
-        + ("a horizontal force F on the cart." if d.input == "force"
-           else "the cart's acceleration a itself (the cart is driven kinematically; seed 000 eq. 13)."),
-        f"Convention {cv.name}: {cv.description}. The derivation is written with theta (from upright, "
-        "positive towards +x, centre of mass at (x + l sin theta, l cos theta), y up)"
-        + ("; the seed000 results then substitute theta = -phi." if cv.angle == "phi" else "."),
-    ])  # fmt: skip
+    doc.bullets(
+        [
+            "A cart of mass M on a horizontal track with viscous friction b; a rigid pendulum of mass m on a "
+            "frictionless-or-viscous pivot (friction torque -c times the angular velocity; c = 0 in the seeds).",
+            "The pendulum's centre of mass lies at distance l from the pivot; I is its inertia about the centre of mass"
+            + {
+                "inertia": " (as given).",
+                "point-mass": "; here a point mass, I = 0 (seed 001's 'rod' formulas).",
+                "uniform-rod": "; here a uniform rod of length 2l, I = m(2l)^2/12 (seed 000 eq. 11).",
+            }[d.pendulum],
+            "Gravity g acts downwards; the input is "
+            + (
+                "a horizontal force F on the cart."
+                if d.input == "force"
+                else "the cart's acceleration a itself (the cart is driven kinematically; seed 000 eq. 13)."
+            ),
+            f"Convention {cv.name}: {cv.description}. The derivation is written with theta (from upright, "
+            "positive towards +x, centre of mass at (x + l sin theta, l cos theta), y up)"
+            + ("; the seed000 results then substitute theta = -phi." if cv.angle == "phi" else "."),
+        ]
+    )
     doc.heading("Free-body equations (Newton-Euler)")
     doc.para(
         "H and V are the horizontal and vertical forces of the cart on the pendulum at the pivot: "

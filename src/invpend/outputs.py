@@ -24,9 +24,18 @@ def json_writer(data) -> Writer:
     return write
 
 
-def figure_writer(make_figure: Callable[[], object], dpi: int = 110) -> Writer:
+def text_writer(text: str) -> Writer:
     def write(path: Path) -> None:
-        make_figure().savefig(path, dpi=dpi)
+        path.write_text(text, encoding="utf-8")
+
+    return write
+
+
+def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool = False) -> Writer:
+    """Writes the figure (``tight`` crops to the drawn content: one more draw)."""
+
+    def write(path: Path) -> None:
+        make_figure().savefig(path, dpi=dpi, bbox_inches="tight" if tight else None)
 
     return write
 

@@ -44,9 +44,13 @@ x, x_dot, x_ddot = sp.symbols("x x_dot x_ddot")
 phi, phi_dot, phi_ddot = sp.symbols("phi phi_dot phi_ddot")
 
 STATE_SYMBOLS = {
-    "theta": theta, "theta_dot": theta_dot, "x": x, "x_dot": x_dot,
-    "phi": phi, "phi_dot": phi_dot,
-}  # fmt: skip
+    "theta": theta,
+    "theta_dot": theta_dot,
+    "x": x,
+    "x_dot": x_dot,
+    "phi": phi,
+    "phi_dot": phi_dot,
+}
 
 
 def _plain(expr):
@@ -213,10 +217,23 @@ def derive(convention: str = "problem4", input: str = "force", pendulum: str = "
         n_, d_ = sp.collect(sp.expand(n_), s), sp.collect(sp.expand(d_), s)
         tfs[f"{out}/{'F' if input == 'force' else 'a'}"] = (n_, d_)
     return Derivation(
-        convention=convention, input=input, pendulum=pendulum, newton_euler=ne, reactions=reactions,
-        lagrange_agrees=agrees, accelerations=accelerations, linear_equations=linear_eqs, states=names,
-        input_symbol=u, A=A, B=B, C=C, D=D, transfer_functions=tfs, substitutions=sub,
-    )  # fmt: skip
+        convention=convention,
+        input=input,
+        pendulum=pendulum,
+        newton_euler=ne,
+        reactions=reactions,
+        lagrange_agrees=agrees,
+        accelerations=accelerations,
+        linear_equations=linear_eqs,
+        states=names,
+        input_symbol=u,
+        A=A,
+        B=B,
+        C=C,
+        D=D,
+        transfer_functions=tfs,
+        substitutions=sub,
+    )
 
 
 def tf_coefficients(num: sp.Expr, den: sp.Expr) -> tuple[list[sp.Expr], list[sp.Expr]]:

@@ -256,91 +256,19 @@ class DoublePID:
         return any(np.max(np.abs(m.vector[:n])) > 1e-9 for m in self.hidden_modes)
 
 
-def _derivative_rows(plant, row: np.ndarray, pid: PID, label: str):
-    """How a loop's derivative term reads the state.
-
-    Returns (state row for d/dt y, extra filter state needed?).  The ideal
-    derivative uses d/dt (C z) = C A z, exact when C B = 0 (a position-level
-    measurement); otherwise a filter is needed."""
-    if pid.tau == 0.0:
-        if abs(float(row @ np.asarray(plant.B)[:, 0])) > 1e-12:
-            raise DesignError(f"the {label} output feeds through the input; give its PID a derivative filter (tau > 0)")
-        return row @ np.asarray(plant.A)
-    return None
-
-
 def double_pid(plant: control.StateSpace, gains: DoublePIDGains | None = None) -> DoublePID:
     """Close the double PID around a linear plant (force or acceleration input)."""
+    from . import controllers
+
     gains = gains or DoublePIDGains()
     if plant.ninputs != 1:
         raise DesignError("the double PID needs a single-input plant")
-    iphi, sign = angle_signal(plant)
-    ix = cart_signal(plant)
-    A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
-    n = A.shape[0]
-    c_phi = sign * C[iphi]
-    c_x = C[ix]
-    ga, gc = gains.angle, gains.cart
-    d_phi = _derivative_rows(plant, c_phi, ga, "angle")
-    d_x = _derivative_rows(plant, c_x, gc, "cart")
-    # augmented state: [z, int phi, int (r - x), filter_phi?, filter_x?]
-    names = list(plant.state_labels) + ["int_phi", "int_e_x"]
-    filt_phi = d_phi is None
-    filt_x = d_x is None
-    if filt_phi:
-        names.append("filt_phi")
-    if filt_x:
-        names.append("filt_x")
-    N = len(names)
-    # u = Kz xi + Kr r + d
-    Kz = np.zeros(N)
-    Kr = gc.kp
-    Kz[:n] = -ga.kp * c_phi - gc.kp * c_x
-    Kz[n] = -ga.ki
-    Kz[n + 1] = gc.ki
-    Af = np.zeros((N, N))
-    k = n + 2
-    if filt_phi:
-        # D_phi = kd (phi - w)/tau with tau w' = phi - w
-        Kz[:n] += -ga.kd / ga.tau * c_phi
-        Kz[k] += ga.kd / ga.tau
-        Af[k, :n] = c_phi / ga.tau
-        Af[k, k] = -1.0 / ga.tau
-        k += 1
-    else:
-        Kz[:n] += -ga.kd * d_phi
-    if filt_x:
-        Kz[:n] += -gc.kd / gc.tau * c_x
-        Kz[k] += gc.kd / gc.tau
-        Af[k, :n] = c_x / gc.tau
-        Af[k, k] = -1.0 / gc.tau
-    else:
-        Kz[:n] += -gc.kd * d_x
-    Acl = Af.copy()
-    Acl[:n, :n] = A
-    Acl[:n, :] += np.outer(B[:, 0], Kz)
-    Acl[n, :n] = c_phi
-    Acl[n + 1, :n] = -c_x
-    Bcl = np.zeros((N, 2))
-    Bcl[:n, 0] = B[:, 0] * Kr
-    Bcl[:n, 1] = B[:, 0]
-    Bcl[n + 1, 0] = 1.0
-    Ccl = np.zeros((3, N))
-    Ccl[0, :n] = c_phi
-    Ccl[1, :n] = c_x
-    Ccl[2] = Kz
-    Dcl = np.array([[0.0, 0.0], [0.0, 0.0], [Kr, 0.0]])
-    sys = control.ss(
-        Acl,
-        Bcl,
-        Ccl,
-        Dcl,
-        states=names,
-        inputs=["r", "d"],
-        outputs=["phi", "x", "u"],
-        name="double_pid_closed_loop",
-    )
-    return DoublePID(gains, sys)
+    states = tuple(plant.state_labels)
+    ctrl = controllers.double_pid(gains, states)
+    x_row = np.zeros(len(states))
+    x_row[states.index("x")] = 1.0
+    loop = controllers.close_loop(plant, ctrl, outputs={"phi": controllers.phi_row(states), "x": x_row})
+    return DoublePID(gains, loop)
 
 
 def slowest_reachable_pole(plant: control.StateSpace, gains: DoublePIDGains) -> float:

@@ -26,6 +26,30 @@ from ..params import Params
 INPUTS = ("force", "acceleration")
 
 
+def accelerations_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, u, force_input):
+    """The equations of motion themselves: (theta'', x'').
+
+    Plain arithmetic on floats or numpy arrays, so that the same function is
+    used as it is by numpy code and compiled by numba for the simulation
+    engine (:mod:`invpend.engine`).  ``force_input`` selects the input: the
+    force on the cart [N] (True) or the cart acceleration [m/s^2] (False).
+    """
+    J = I + m * l * l
+    ml = m * l
+    sin = np.sin(theta)
+    cos = np.cos(theta)
+    torque = ml * g * sin - c * theta_dot  # gravity and pivot friction about the pivot
+    if force_input:
+        # solve [[M+m, ml cos], [ml cos, J]] [x'', theta''] = [f_cart, torque]
+        f_cart = u - b * x_dot + ml * sin * theta_dot * theta_dot
+        det = (M + m) * J - (ml * cos) * (ml * cos)
+        x_ddot = (J * f_cart - ml * cos * torque) / det
+        theta_ddot = ((M + m) * torque - ml * cos * f_cart) / det
+        return theta_ddot, x_ddot
+    theta_ddot = (torque - ml * cos * u) / J
+    return theta_ddot, u + 0.0 * theta
+
+
 def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "force"):
     """Angular and cart accelerations (theta'', x'').
 
@@ -48,24 +72,13 @@ def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "f
     theta_ddot, x_ddot : ndarray
         [rad/s^2], [m/s^2]; arrays broadcast like the inputs.
     """
-    M, m, b, l, g = params.M, params.m, params.b, params.l, params.g
-    J = params.pivot_inertia
-    ml = m * l
-    sin = np.sin(theta)
-    cos = np.cos(theta)
-    torque = ml * g * sin - params.c * theta_dot  # gravity and pivot friction about the pivot
-    if input == "force":
-        # solve [[M+m, ml cos], [ml cos, J]] [x'', theta''] = [f_cart, torque]
-        f_cart = u - b * x_dot + ml * sin * theta_dot**2
-        det = (M + m) * J - (ml * cos) ** 2
-        x_ddot = (J * f_cart - ml * cos * torque) / det
-        theta_ddot = ((M + m) * torque - ml * cos * f_cart) / det
-        return theta_ddot, x_ddot
-    if input == "acceleration":
-        x_ddot = np.asarray(u, dtype=float) + 0.0 * np.asarray(theta)
-        theta_ddot = (torque - ml * cos * u) / J
-        return theta_ddot, x_ddot
-    raise ModelError(f"unknown input {input!r}; known: {', '.join(INPUTS)}")
+    if input not in INPUTS:
+        raise ModelError(f"unknown input {input!r}; known: {', '.join(INPUTS)}")
+    p = params
+    theta, theta_dot, x_dot, u = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (theta, theta_dot, x_dot, u))
+    )
+    return accelerations_core(p.M, p.m, p.b, p.l, p.I, p.g, p.c, theta, theta_dot, x_dot, u, input == "force")
 
 
 def state_derivative(params: Params, z, u, *, input: str = "force") -> np.ndarray:

@@ -1,0 +1,257 @@
+"""Controllers as linear time-invariant blocks acting on w = [z, r].
+
+z is the plant state (named, in any convention whose state names are known:
+theta/phi, their rates, x, x_dot) and r the cart-position reference.  A
+controller is
+
+    xc' = Ac xc + Bc w,    u = Cc xc + Dc w,
+
+which is all the simulation engine, the python-control interconnection, the
+linear closed-loop analysis and the block diagrams need.  The PIDs act on
+phi = -theta (see :mod:`invpend.design.pid`); their derivative terms read the
+rate states directly (the ideal derivative of a position-level measurement),
+or go through a first-order filter when tau > 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+
+from ..errors import DesignError
+
+
+@dataclasses.dataclass(frozen=True)
+class Controller:
+    """An LTI controller u = C(s) [z; r] with its description.
+
+    Attributes
+    ----------
+    kind : str
+        "state-feedback", "pid", "double-pid" or "none".
+    states : tuple of str
+        The plant states it reads (order of w's first entries).
+    Ac, Bc, Cc, Dc : ndarray
+        Shapes (nc, nc), (nc, n + 1), (nc,), (n + 1,).
+    state_names : tuple of str
+        Names of the controller's own states.
+    gains : dict
+        What a diagram or summary shows (K, PID gains).
+    """
+
+    kind: str
+    states: tuple[str, ...]
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    state_names: tuple[str, ...]
+    gains: dict
+
+    @property
+    def n_states(self) -> int:
+        return self.Ac.shape[0]
+
+    def as_statespace(self) -> control.StateSpace:
+        """The controller as a python-control system, inputs [*states, r], output u."""
+        n = len(self.states)
+        return control.ss(
+            self.Ac,
+            self.Bc,
+            self.Cc.reshape(1, -1),
+            self.Dc.reshape(1, n + 1),
+            inputs=[*self.states, "r"],
+            outputs=["u"],
+            states=list(self.state_names) or None,
+            name=f"{self.kind}_controller",
+        )
+
+    def discretize(self, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Zero-order-hold discretisation of the controller's own dynamics
+        (exact for the integrators given held samples of w)."""
+        if self.n_states == 0:
+            n = len(self.states)
+            return np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), self.Dc.copy()
+        d = control.c2d(self.as_statespace(), Ts, method="zoh")
+        return np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)[0], np.asarray(d.D)[0]
+
+
+def _index(states, names: tuple[str, ...], what: str) -> tuple[int, str]:
+    for name in names:
+        if name in states:
+            return states.index(name), name
+    raise DesignError(f"the controller needs a state named {' or '.join(names)} ({what}); states: {', '.join(states)}")
+
+
+def phi_row(states) -> np.ndarray:
+    """phi as a row over the plant state."""
+    return _phi_rows(tuple(states))[0][:-1]
+
+
+def _phi_rows(states) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of w giving phi and phi_dot (phi = -theta)."""
+    n = len(states)
+    i, name = _index(states, ("phi", "theta"), "the pendulum angle")
+    j, _ = _index(states, (f"{name}_dot",), "the angular rate")
+    sign = 1.0 if name == "phi" else -1.0
+    phi = np.zeros(n + 1)
+    phi_dot = np.zeros(n + 1)
+    phi[i] = sign
+    phi_dot[j] = sign
+    return phi, phi_dot
+
+
+def _x_rows(states) -> tuple[np.ndarray, np.ndarray]:
+    n = len(states)
+    i, _ = _index(states, ("x",), "the cart position")
+    j, _ = _index(states, ("x_dot",), "the cart velocity")
+    x = np.zeros(n + 1)
+    x_dot = np.zeros(n + 1)
+    x[i] = 1.0
+    x_dot[j] = 1.0
+    return x, x_dot
+
+
+def state_feedback(K, states, *, kind_label: str = "LQR") -> Controller:
+    """u = -K (z - z_ref) with z_ref the upright state at x = r."""
+    states = tuple(states)
+    K = np.asarray(K, dtype=float).reshape(-1)
+    if K.size != len(states):
+        raise DesignError(f"K must have {len(states)} entries (one per state), got {K.size}")
+    if not np.all(np.isfinite(K)):
+        raise DesignError("K contains a non-finite entry")
+    x_row, _ = _x_rows(states) if "x" in states else (np.zeros(len(states) + 1), None)
+    Dc = np.concatenate([-K, [0.0]])
+    Dc[-1] = float(K @ x_row[:-1])  # -K (z - r e_x) = -K z + (K e_x) r
+    n = len(states)
+    return Controller(
+        "state-feedback",
+        states,
+        np.zeros((0, 0)),
+        np.zeros((0, n + 1)),
+        np.zeros(0),
+        Dc,
+        (),
+        {"K": K.tolist(), "label": kind_label},
+    )
+
+
+def none(states) -> Controller:
+    n = len(tuple(states))
+    return Controller(
+        "none", tuple(states), np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), np.zeros(n + 1), (), {}
+    )
+
+
+class _Builder:
+    """Accumulates integrator and filter states of PID loops."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.A: list[list[float]] = []
+        self.B: list[np.ndarray] = []
+        self.C: list[float] = []
+        self.D = np.zeros(n + 1)
+        self.names: list[str] = []
+
+    def add_state(self, name: str, b_row: np.ndarray, self_coeff: float, c_coeff: float) -> None:
+        for row in self.A:
+            row.append(0.0)
+        self.A.append([0.0] * (len(self.names)) + [self_coeff])
+        self.B.append(b_row)
+        self.C.append(c_coeff)
+        self.names.append(name)
+
+    def pid(self, pid, signal: np.ndarray, rate: np.ndarray, sign: float, suffix: str, int_row: np.ndarray) -> None:
+        """u += sign * (kp e + ki int + kd de/dt) for e = signal (integral input int_row)."""
+        self.D += sign * pid.kp * signal
+        if pid.ki != 0.0:
+            self.add_state(f"int_{suffix}", int_row, 0.0, sign * pid.ki)
+        if pid.tau == 0.0:
+            self.D += sign * pid.kd * rate
+        else:
+            # kd (e - w)/tau with tau w' = e - w
+            self.D += sign * pid.kd / pid.tau * signal
+            self.add_state(f"filt_{suffix}", signal / pid.tau, -1.0 / pid.tau, -sign * pid.kd / pid.tau)
+
+    def build(self, kind: str, states, gains) -> Controller:
+        nc = len(self.names)
+        A = np.array(self.A, dtype=float).reshape(nc, nc)
+        B = np.array(self.B, dtype=float).reshape(nc, self.n + 1)
+        return Controller(kind, tuple(states), A, B, np.array(self.C, dtype=float), self.D, tuple(self.names), gains)
+
+
+def angle_pid(pid, states) -> Controller:
+    """u = -C(s) phi (seed 001's angle PID)."""
+    states = tuple(states)
+    phi, phi_dot = _phi_rows(states)
+    b = _Builder(len(states))
+    b.pid(pid, phi, phi_dot, -1.0, "phi", phi)
+    return b.build("pid", states, {"angle": dataclasses.asdict(pid)})
+
+
+def double_pid(gains, states) -> Controller:
+    """u = -C_phi(s) phi + C_x(s) (r - x), derivative of the cart loop on the measurement."""
+    states = tuple(states)
+    phi, phi_dot = _phi_rows(states)
+    x, x_dot = _x_rows(states)
+    r = np.zeros(len(states) + 1)
+    r[-1] = 1.0
+    b = _Builder(len(states))
+    b.pid(gains.angle, phi, phi_dot, -1.0, "phi", phi)
+    # cart loop: kp (r - x) + ki int(r - x) - kd x_dot (or filtered -x)
+    cart = gains.cart
+    b.D += cart.kp * (r - x)
+    if cart.ki != 0.0:
+        b.add_state("int_e_x", r - x, 0.0, cart.ki)
+    if cart.tau == 0.0:
+        b.D += -cart.kd * x_dot
+    else:
+        b.D += -cart.kd / cart.tau * x
+        b.add_state("filt_x", x / cart.tau, -1.0 / cart.tau, cart.kd / cart.tau)
+    return b.build("double-pid", states, {"angle": dataclasses.asdict(gains.angle), "cart": dataclasses.asdict(cart)})
+
+
+def close_loop(plant: control.StateSpace, ctrl: Controller, outputs: dict | None = None) -> control.StateSpace:
+    """The linear closed loop, inputs r (reference) and d (force disturbance at
+    the plant input), outputs the plant's outputs (or ``outputs``: name -> row
+    over the plant state) and u (controller force)."""
+    A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
+    out_names = list(plant.output_labels)
+    if outputs is not None:
+        out_names = list(outputs)
+        C = np.array([outputs[k] for k in out_names], dtype=float).reshape(len(out_names), -1)
+    if plant.ninputs != 1:
+        raise DesignError("closing the loop needs a single-input plant")
+    if tuple(plant.state_labels) != ctrl.states:
+        raise DesignError("the controller was built for other states than the plant's")
+    n, nc = A.shape[0], ctrl.n_states
+    b = B[:, 0]
+    Dz, Dr = ctrl.Dc[:n], ctrl.Dc[n]
+    Acl = np.zeros((n + nc, n + nc))
+    Acl[:n, :n] = A + np.outer(b, Dz)
+    Acl[:n, n:] = np.outer(b, ctrl.Cc)
+    Acl[n:, :n] = ctrl.Bc[:, :n]
+    Acl[n:, n:] = ctrl.Ac
+    Bcl = np.zeros((n + nc, 2))
+    Bcl[:n, 0] = b * Dr
+    Bcl[n:, 0] = ctrl.Bc[:, n]
+    Bcl[:n, 1] = b
+    Ccl = np.zeros((C.shape[0] + 1, n + nc))
+    Ccl[: C.shape[0], :n] = C
+    Ccl[-1, :n] = Dz
+    Ccl[-1, n:] = ctrl.Cc
+    Dcl = np.zeros((C.shape[0] + 1, 2))
+    Dcl[-1, 0] = Dr
+    return control.ss(
+        Acl,
+        Bcl,
+        Ccl,
+        Dcl,
+        states=[*plant.state_labels, *ctrl.state_names],
+        inputs=["r", "d"],
+        outputs=[*out_names, "u"],
+        name=f"{ctrl.kind}_closed_loop",
+    )

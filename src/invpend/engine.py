@@ -1,0 +1,383 @@
+"""The compiled simulation engine: an adaptive Dormand-Prince 5(4) integrator
+for the closed loop, integrating piecewise between breakpoints.
+
+Why hand-written: python-control's ``input_output_response`` (and scipy's
+``solve_ivp`` with a Python right-hand side) spend tens of microseconds of
+interpreter time per right-hand-side call; ``benchmarks/bench_simulate.py``
+measures it.  Here the whole loop (plant, controller, saturation, sampling,
+events, dense output) runs in numba-compiled code.  The Runge-Kutta
+coefficients are scipy's own (``scipy.integrate._ivp.rk.RK45``), step-size
+control follows scipy's, and ``tests/test_engine.py`` compares trajectories
+with ``solve_ivp``.
+
+The plant's equations are :func:`invpend.models.nonlinear.accelerations_core`,
+the same function numpy code calls, compiled here: the dynamics exist once.
+
+The closed loop, with w = [z, r] (plant state in the problem4 convention and
+cart reference):
+
+    continuous controller:  xc' = Ac xc + Bc w,  u_c = Cc xc + Dc w
+    sampled controller:     at t_k = k Ts, w_k = [z(t_k) + noise_k, r(t_k)],
+                            u_k = Cd xc_k + Dd w_k,  xc_{k+1} = Ad xc_k + Bd w_k,
+                            u held (zero-order hold) until t_{k+1}, optionally one
+                            sample late (computation delay)
+    plant input:            F = clip(u_c, -u_max, u_max) + d(t)
+
+Breakpoints (where d or r jump, and every sample instant) end an integration
+segment exactly, so a 1 ms pulse is never stepped over.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.integrate._ivp.rk import RK45
+
+from .models.nonlinear import accelerations_core
+
+_accel = njit(cache=True)(accelerations_core)
+
+# Dormand-Prince 5(4) tableau and dense-output matrix, from scipy
+RK_C = np.ascontiguousarray(RK45.C, dtype=float)
+RK_A = np.ascontiguousarray(RK45.A, dtype=float)
+RK_B = np.ascontiguousarray(RK45.B, dtype=float)
+RK_E = np.ascontiguousarray(RK45.E, dtype=float)
+RK_P = np.ascontiguousarray(RK45.P, dtype=float)
+
+EVENT_NONE, EVENT_FELL, EVENT_TRACK, EVENT_DIVERGED = 0, 1, 2, 3
+EVENT_NAMES = {EVENT_FELL: "fell", EVENT_TRACK: "left the track", EVENT_DIVERGED: "diverged"}
+
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+
+
+@njit(cache=True)
+def _control_output(xc, z, r, Cc, Dc):
+    u = 0.0
+    for i in range(xc.shape[0]):
+        u += Cc[i] * xc[i]
+    for i in range(4):
+        u += Dc[i] * z[i]
+    return u + Dc[4] * r
+
+
+@njit(cache=True)
+def _rhs(y, out, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max):
+    """dy/dt of the closed loop; returns the plant force F."""
+    nc = y.shape[0] - 4
+    z = y[:4]
+    if continuous:
+        xc = y[4:]
+        u = _control_output(xc, z, r, Cc, Dc)
+    else:
+        u = u_hold
+    if u > u_max:
+        u = u_max
+    elif u < -u_max:
+        u = -u_max
+    F = u + d
+    if linear:
+        for i in range(4):
+            acc = B_lin[i] * F
+            for j in range(4):
+                acc += A_lin[i, j] * z[j]
+            out[i] = acc
+    else:
+        thdd, xdd = _accel(par[0], par[1], par[2], par[3], par[4], par[5], par[6], z[0], z[1], z[3], F, force_input)
+        out[0] = z[1]
+        out[1] = thdd
+        out[2] = z[3]
+        out[3] = xdd
+    if continuous:
+        for i in range(nc):
+            acc = Bc[i, 4] * r
+            for j in range(4):
+                acc += Bc[i, j] * z[j]
+            for j in range(nc):
+                acc += Ac[i, j] * y[4 + j]
+            out[4 + i] = acc
+    return F
+
+
+@njit(cache=True)
+def _rms(v, y_a, y_b, rtol, atol):
+    acc = 0.0
+    for i in range(v.shape[0]):
+        sc = atol + rtol * max(abs(y_a[i]), abs(y_b[i]))
+        acc += (v[i] / sc) ** 2
+    return np.sqrt(acc / v.shape[0])
+
+
+@njit(cache=True)
+def _dense(y_old, K, h, theta, P, out):
+    n = y_old.shape[0]
+    t1 = theta
+    t2 = t1 * theta
+    t3 = t2 * theta
+    t4 = t3 * theta
+    for i in range(n):
+        acc = 0.0
+        for s in range(K.shape[0]):
+            acc += K[s, i] * (P[s, 0] * t1 + P[s, 1] * t2 + P[s, 2] * t3 + P[s, 3] * t4)
+        out[i] = y_old[i] + h * acc
+
+
+@njit(cache=True)
+def _violation(y, theta_limit, x_limit):
+    for i in range(y.shape[0]):
+        if not np.isfinite(y[i]):
+            return EVENT_DIVERGED
+    if abs(y[0]) > theta_limit:
+        return EVENT_FELL
+    if abs(y[2]) > x_limit:
+        return EVENT_TRACK
+    return EVENT_NONE
+
+
+@njit(cache=True)
+def simulate_core(
+    par,
+    force_input,
+    linear,
+    A_lin,
+    B_lin,
+    Ac,
+    Bc,
+    Cc,
+    Dc,
+    continuous,
+    Ad,
+    Bd,
+    Cd,
+    Dd,
+    Ts,
+    delay,
+    u_max,
+    y0,
+    t_end,
+    bp_t,
+    bp_d,
+    bp_r,
+    noise,
+    t_out,
+    rtol,
+    atol,
+    h_max,
+    theta_limit,
+    x_limit,
+    RA,
+    RB,
+    RC,
+    RE,
+    RP,
+):
+    """Integrate the closed loop.  See the module docstring for the loop.
+
+    Returns (Y, U, D, n_written, event, event_time, n_steps, n_rhs): Y holds
+    the state (plant, then continuous controller states) at ``t_out``, U the
+    controller's force after saturation, D the disturbance force.
+    """
+    n = y0.shape[0]
+    n_out = t_out.shape[0]
+    Y = np.full((n_out, n), np.nan)
+    U = np.full(n_out, np.nan)
+    Dist = np.full(n_out, np.nan)
+    K = np.zeros((RB.shape[0] + 1, n))
+    y = y0.copy()
+    y_new = np.empty(n)
+    y_tmp = np.empty(n)
+    err = np.empty(n)
+    f = np.empty(n)
+    nc_d = Ad.shape[0]
+    xd = np.zeros(nc_d)  # sampled controller state
+    xd_new = np.zeros(nc_d)
+    u_hold = 0.0
+    u_next = 0.0  # the delayed sample's output
+    n_steps = 0
+    n_rhs = 0
+    i_out = 0
+    t = 0.0
+    i_bp = 0
+    k_sample = 0
+    event = EVENT_NONE
+    event_time = np.nan
+    h = 0.0
+    n_bp = bp_t.shape[0]
+    order = 4.0  # error estimator order
+    while t < t_end and event == EVENT_NONE:
+        # schedules in force on this segment
+        while i_bp + 1 < n_bp and bp_t[i_bp + 1] <= t:
+            i_bp += 1
+        d = bp_d[i_bp]
+        r = bp_r[i_bp]
+        seg_end = t_end
+        if i_bp + 1 < n_bp and bp_t[i_bp + 1] < seg_end:
+            seg_end = bp_t[i_bp + 1]
+        if not continuous:
+            t_k = k_sample * Ts
+            if t >= t_k - 1e-12 * max(1.0, t_k):
+                # sample: measure, compute, update the controller state
+                zm = np.empty(4)
+                for i in range(4):
+                    zm[i] = y[i] + noise[min(k_sample, noise.shape[0] - 1), i]
+                u_k = _control_output(xd, zm, r, Cd, Dd)
+                for i in range(nc_d):
+                    acc = Bd[i, 4] * r
+                    for j in range(4):
+                        acc += Bd[i, j] * zm[j]
+                    for j in range(nc_d):
+                        acc += Ad[i, j] * xd[j]
+                    xd_new[i] = acc
+                xd[:] = xd_new
+                if delay:
+                    u_hold = u_next
+                    u_next = u_k
+                else:
+                    u_hold = u_k
+                k_sample += 1
+            t_next_sample = k_sample * Ts
+            if t_next_sample < seg_end:
+                seg_end = t_next_sample
+        # outputs at the segment start (exactly on a breakpoint)
+        if i_out < n_out and abs(t_out[i_out] - t) <= 1e-13 * max(1.0, t):
+            Fv = _rhs(y, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max)
+            n_rhs += 1
+            Y[i_out, :] = y
+            U[i_out] = Fv - d
+            Dist[i_out] = d
+            i_out += 1
+        # first stage of the segment
+        _rhs(y, K[0], par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max)
+        n_rhs += 1
+        if h == 0.0:
+            # initial step (Hairer, Norsett and Wanner II.4), as scipy
+            d0 = 0.0
+            d1 = 0.0
+            for i in range(n):
+                sc = atol + abs(y[i]) * rtol
+                d0 += (y[i] / sc) ** 2
+                d1 += (K[0, i] / sc) ** 2
+            d0 = np.sqrt(d0 / n)
+            d1 = np.sqrt(d1 / n)
+            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+            for i in range(n):
+                y_tmp[i] = y[i] + h0 * K[0, i]
+            _rhs(y_tmp, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max)
+            n_rhs += 1
+            d2 = 0.0
+            for i in range(n):
+                sc = atol + abs(y[i]) * rtol
+                d2 += ((f[i] - K[0, i]) / sc) ** 2
+            d2 = np.sqrt(d2 / n) / h0
+            if d1 <= 1e-15 and d2 <= 1e-15:
+                h1 = max(1e-6, h0 * 1e-3)
+            else:
+                h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1.0))
+            h = min(100 * h0, h1, h_max)
+        rejected = False
+        while t < seg_end and event == EVENT_NONE:
+            h_step = min(h, seg_end - t, h_max)
+            last = h_step >= seg_end - t
+            if last:
+                h_step = seg_end - t
+            # stages
+            for s in range(1, RB.shape[0]):
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += RA[s, j] * K[j, i]
+                    y_tmp[i] = y[i] + h_step * acc
+                _rhs(
+                    y_tmp, K[s], par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max
+                )
+            for i in range(n):
+                acc = 0.0
+                for j in range(RB.shape[0]):
+                    acc += RB[j] * K[j, i]
+                y_new[i] = y[i] + h_step * acc
+            _rhs(
+                y_new,
+                K[RB.shape[0]],
+                par,
+                force_input,
+                linear,
+                A_lin,
+                B_lin,
+                Ac,
+                Bc,
+                Cc,
+                Dc,
+                continuous,
+                u_hold,
+                d,
+                r,
+                u_max,
+            )
+            n_rhs += RB.shape[0]
+            for i in range(n):
+                acc = 0.0
+                for j in range(RE.shape[0]):
+                    acc += RE[j] * K[j, i]
+                err[i] = h_step * acc
+            en = _rms(err, y, y_new, rtol, atol)
+            if not np.isfinite(en):
+                en = 1e10
+            if en > 1.0 and h_step > 1e-14 * max(1.0, t):
+                h = h_step * max(MIN_FACTOR, SAFETY * en ** (-1.0 / (order + 1.0)))
+                rejected = True
+                continue
+            # accepted
+            n_steps += 1
+            t_new = seg_end if last else t + h_step
+            ev = _violation(y_new, theta_limit, x_limit)
+            t_stop = t_new
+            if ev != EVENT_NONE:
+                # locate the crossing on the dense output by bisection
+                lo = 0.0
+                hi = 1.0
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    _dense(y, K, h_step, mid, RP, y_tmp)
+                    if _violation(y_tmp, theta_limit, x_limit) != EVENT_NONE:
+                        hi = mid
+                    else:
+                        lo = mid
+                t_stop = t + hi * h_step
+                event = ev
+                event_time = t_stop
+            # outputs inside (t, t_stop]; a point exactly on an inner breakpoint is left to the
+            # next segment, so that it shows the values that start there (right-continuous)
+            t_tol = 1e-13 * max(1.0, t_stop)
+            inner = last and event == EVENT_NONE and t_stop < t_end - t_tol
+            while i_out < n_out and (t_out[i_out] < t_stop - t_tol if inner else t_out[i_out] <= t_stop + t_tol):
+                th = (t_out[i_out] - t) / h_step
+                if th >= 1.0:
+                    y_tmp[:] = y_new
+                else:
+                    _dense(y, K, h_step, th, RP, y_tmp)
+                Fv = _rhs(
+                    y_tmp, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max
+                )
+                n_rhs += 1
+                Y[i_out, :] = y_tmp
+                U[i_out] = Fv - d
+                Dist[i_out] = d
+                i_out += 1
+            if event != EVENT_NONE:
+                t = t_stop
+                break
+            # next step size
+            if en == 0.0:
+                factor = MAX_FACTOR
+            else:
+                factor = min(MAX_FACTOR, SAFETY * en ** (-1.0 / (order + 1.0)))
+            if rejected:
+                factor = min(1.0, factor)
+            rejected = False
+            if not last:
+                h = h_step * factor
+            else:
+                h = max(h, h_step * factor)
+            y[:] = y_new
+            K[0, :] = K[RB.shape[0], :]
+            t = t_new
+    return Y, U, Dist, i_out, event, event_time, n_steps, n_rhs

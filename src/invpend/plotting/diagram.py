@@ -1,0 +1,189 @@
+"""Block diagrams drawn from the loop that is simulated (not by hand).
+
+Every block shown comes from the :class:`invpend.simulate.Loop`: the
+controller and its gains, the saturation if there is one, the zero-order hold
+and sampler if the controller is sampled, the disturbance and noise inputs if
+they act.  Seed 001's figures 2 and 4 (LQR) and 3 and 5 (double PID) are the
+models.
+"""
+
+from __future__ import annotations
+
+import math
+
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, FancyBboxPatch
+
+from ..simulate import Loop
+
+BOX_H = 0.9
+
+
+class _Canvas:
+    def __init__(self, width: float, height: float):
+        self.fig = Figure(figsize=(width * 0.8, height * 0.8), layout="constrained")
+        self.ax = self.fig.add_subplot()
+        self.ax.set_xlim(-0.5, width)
+        self.ax.set_ylim(-0.5, height)
+        self.ax.set_aspect("equal")
+        self.ax.axis("off")
+        self.blocks: list[str] = []
+
+    def box(self, x, y, w, text, *, color="#e8f0fe", h=BOX_H, fontsize=8.5):
+        self.ax.add_patch(
+            FancyBboxPatch(
+                (x - w / 2, y - h / 2),
+                w,
+                h,
+                boxstyle="round,pad=0.02",
+                facecolor=color,
+                edgecolor="#1a3d7c",
+                linewidth=1.3,
+            )
+        )
+        self.ax.text(x, y, text, ha="center", va="center", fontsize=fontsize)
+        self.blocks.append(text.split("\n")[0])
+        return (x - w / 2, x + w / 2, y)
+
+    def summer(self, x, y, signs: str = ""):
+        self.ax.add_patch(Circle((x, y), 0.22, facecolor="white", edgecolor="#1a3d7c", linewidth=1.3))
+        self.ax.text(x, y, "Σ", ha="center", va="center", fontsize=9)
+        for sign, (dx, dy) in zip(signs, ((-0.38, 0.18), (0.18, -0.38), (0.18, 0.36))):
+            self.ax.text(x + dx, y + dy, sign, ha="center", va="center", fontsize=9)
+        self.blocks.append("sum")
+        return (x - 0.22, x + 0.22, y)
+
+    def arrow(self, points, label: str | None = None, where: int = 0, offset=(0, 0.15)):
+        xs, ys = zip(*points)
+        self.ax.plot(xs[:-1] + (xs[-1],), ys, color="k", linewidth=1.1)
+        self.ax.annotate(
+            "", xy=points[-1], xytext=points[-2], arrowprops=dict(arrowstyle="-|>", color="k", linewidth=1.1)
+        )
+        if label:
+            (x0, y0), (x1, y1) = points[where], points[where + 1]
+            self.ax.text(
+                (x0 + x1) / 2 + offset[0],
+                (y0 + y1) / 2 + offset[1],
+                label,
+                ha="center",
+                va="bottom",
+                fontsize=8.5,
+                style="italic",
+            )
+
+
+def _fmt_gain(values) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+
+
+def _plant_text(loop: Loop) -> str:
+    p = loop.params
+    kind = "nonlinear" if loop.plant == "nonlinear" else "linearised"
+    law = "z' = f(z, F)" if loop.plant == "nonlinear" else "z' = A z + B F"
+    return f"cart-pole ({kind})\n{law}\nM={p.M:g} m={p.m:g} b={p.b:g}\nl={p.l:g} I={p.I:g}"
+
+
+def diagram_figure(loop: Loop, title: str = "") -> Figure:
+    """The closed loop as a block diagram (returns the figure)."""
+    ctrl = loop.controller
+    kind = ctrl.kind
+    width, height = 17.0, 6.2
+    cv = _Canvas(width, height)
+    y = 4.2  # forward path
+    yfb = 1.0  # feedback path
+    x = 0.4
+    fb_extra = None
+    # --- controller part -------------------------------------------------
+    if kind == "state-feedback":
+        cv.ax.text(x, y + 0.15, "r", fontsize=10, style="italic")
+        ref = cv.box(x + 1.5, y, 1.9, "reference state\nz_ref = [0, 0, r, 0]")
+        cv.arrow([(x, y), (ref[0], y)])
+        s1 = cv.summer(ref[1] + 0.7, y, "+−")
+        cv.arrow([(ref[1], y), (s1[0], y)])
+        k = cv.box(
+            s1[1] + 2.8, y, 3.2, f"{ctrl.gains.get('label', 'K')} gain:  u = K e\nK = {_fmt_gain(ctrl.gains['K'])}"
+        )
+        cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − z")
+        last, fb_target = k[1], (s1[0] + 0.22, s1[2] - 0.22)
+    elif kind in ("pid", "double-pid"):
+        a = ctrl.gains["angle"]
+        if kind == "double-pid":
+            c = ctrl.gains["cart"]
+            cv.ax.text(x, y + 1.05, "r", fontsize=10, style="italic")
+            s_x = cv.summer(x + 0.8, y + 0.9, "+−")
+            cv.arrow([(x, y + 0.9), (s_x[0], y + 0.9)])
+            cpid = cv.box(
+                s_x[1] + 2.1, y + 0.9, 2.8, f"cart PID (on r − x)\nKp={c['kp']:g} Ki={c['ki']:g} Kd={c['kd']:g}"
+            )
+            cv.arrow([(s_x[1], y + 0.9), (cpid[0], y + 0.9)], "r − x")
+            fb_extra = (s_x[0] + 0.22, s_x[2] - 0.22)
+        s_a = cv.summer(x + 1.6, y - 0.6, "+−")
+        cv.ax.text(x, y - 0.45, "0", fontsize=10)
+        cv.arrow([(x, y - 0.6), (s_a[0], y - 0.6)])
+        apid = cv.box(
+            s_a[1] + 1.7, y - 0.6, 2.8, f"angle PID (on φ = −θ)\nKp={a['kp']:g} Ki={a['ki']:g} Kd={a['kd']:g}"
+        )
+        cv.arrow([(s_a[1], y - 0.6), (apid[0], y - 0.6)], "−φ")
+        s_u = cv.summer(apid[1] + 0.7, y, "")
+        cv.arrow([(apid[1], y - 0.6), (s_u[0] + 0.22, y - 0.6), (s_u[0] + 0.22, y - 0.22)])
+        if kind == "double-pid":
+            cv.arrow([(cpid[1], y + 0.9), (s_u[0] + 0.22, y + 0.9), (s_u[0] + 0.22, y + 0.22)])
+        last = s_u[1]
+        fb_target = (s_a[0] + 0.22, s_a[2] - 0.22)
+    else:
+        cv.ax.text(x + 0.2, y + 0.5, "no controller (open loop)", fontsize=9)
+        last, fb_target = x + 0.6, None
+        cv.arrow([(x, y), (last, y)])
+    # --- actuator, hold, disturbance, plant ------------------------------
+    xpos = last + 0.6
+    if math.isfinite(loop.u_max):
+        sat = cv.box(xpos + 0.8, y, 1.6, f"saturation\n±{loop.u_max:g} N", color="#fdebd0")
+        cv.arrow([(last, y), (sat[0], y)], "u")
+        last, xpos = sat[1], sat[1] + 0.6
+    if loop.sample_time is not None:
+        zoh = cv.box(
+            xpos + 0.8,
+            y,
+            1.6,
+            f"zero-order hold\nTs = {loop.sample_time * 1000:g} ms" + ("\n+1 sample delay" if loop.delay else ""),
+            color="#e8f8f5",
+        )
+        cv.arrow([(last, y), (zoh[0], y)], "u_k")
+        last, xpos = zoh[1], zoh[1] + 0.6
+    sd = cv.summer(xpos + 0.3, y, "++")
+    cv.arrow([(last, y), (sd[0], y)], "u" if not math.isfinite(loop.u_max) and loop.sample_time is None else None)
+    dist = ", ".join(d.kind for d in loop.disturbances) or "none"
+    cv.ax.text(sd[0] + 0.22, y + 1.45, f"disturbance d\n({dist})", ha="center", fontsize=8.5)
+    cv.arrow([(sd[0] + 0.22, y + 1.15), (sd[0] + 0.22, y + 0.22)])
+    plant = cv.box(sd[1] + 2.0, y, 2.6, _plant_text(loop), color="#fef9e7", h=1.5)
+    cv.arrow([(sd[1], y), (plant[0], y)], "F")
+    out_x = plant[1] + 2.2
+    cv.arrow([(plant[1], y), (out_x, y)], "z = [θ, θ', x, x']", offset=(0.1, 0.15))
+    # --- feedback path ------------------------------------------------------
+    if fb_target is not None:
+        fx = out_x - 0.4
+        pts = [(fx, y), (fx, yfb)]
+        if loop.sample_time is not None or any(loop.noise_std):
+            label = "sampler" if loop.sample_time is not None else "measurement"
+            if any(loop.noise_std):
+                label += f"\n+ noise (seed {loop.noise_seed})"
+            smp = cv.box((fx + fb_target[0]) / 2, yfb, 2.2, label, color="#e8f8f5")
+            cv.arrow([(fx, y), (fx, yfb), (smp[1], yfb)])
+            pts = [(smp[0], yfb)]
+        else:
+            pts = [(fx, y), (fx, yfb)]
+        sig = {"state-feedback": "z", "pid": "φ", "double-pid": "φ"}[kind]
+        cv.arrow(pts + [(fb_target[0], yfb), fb_target], sig, where=len(pts) - 1, offset=(0, 0.1))
+        if fb_extra is not None:
+            cv.arrow([(pts[-1][0], yfb - 0.45), (fb_extra[0], yfb - 0.45), fb_extra], "x", offset=(0, 0.05))
+            cv.ax.plot([pts[-1][0], pts[-1][0]], [yfb, yfb - 0.45], color="k", linewidth=1.1)
+    cv.ax.set_xlim(-0.3, out_x + 0.4)
+    names = {
+        "state-feedback": "state feedback (LQR)" if ctrl.gains.get("label") == "LQR" else "state feedback",
+        "pid": "angle PID",
+        "double-pid": "double PID",
+        "none": "no controller",
+    }
+    head = f"Closed loop: {names[kind]}, {loop.plant} plant"
+    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11)
+    return cv.fig

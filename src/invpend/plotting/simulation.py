@@ -1,0 +1,74 @@
+"""Figures of simulated trajectories."""
+
+from __future__ import annotations
+
+from matplotlib.figure import Figure
+
+from ..simulate import Trajectory
+from .responses import _label
+
+
+def _event(ax, traj: Trajectory) -> None:
+    if traj.event is not None:
+        ax.axvline(traj.event_time, color="k", linestyle=":", linewidth=1)
+        ax.annotate(
+            f"{traj.event} at t = {traj.event_time:.3f} s",
+            xy=(traj.event_time, 0.5),
+            xycoords=("data", "axes fraction"),
+            rotation=90,
+            ha="right",
+            va="center",
+            fontsize=8,
+        )
+
+
+def trajectory_figure(traj: Trajectory, title: str) -> Figure:
+    """The seed's layout (theta, theta_dot above; x, x_dot below) plus the force."""
+    fig = Figure(figsize=(8, 8), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    for ax, names, styles, head in (
+        (axes[0], ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity"),
+        (axes[1], ["x", "x_dot"], ["g-", "m--"], "Cart position and velocity"),
+    ):
+        for name, style in zip(names, styles):
+            ax.plot(traj.t, traj.column(name), style, linewidth=2, label=_label(name))
+        ax.set_title(head)
+        ax.set_ylabel(", ".join(_label(n) for n in names))
+        ax.grid(True)
+        ax.legend(loc="best")
+        _event(ax, traj)
+    ax = axes[2]
+    ax.plot(traj.t, traj.u, "k-", linewidth=1.5, label="controller force u [N]")
+    if traj.d.size and abs(traj.d).max() > 0:
+        ax.plot(traj.t, traj.d, "c-", linewidth=1, label="disturbance d [N]")
+    if traj.loop.u_max != float("inf"):
+        for s in (1, -1):
+            ax.axhline(s * traj.loop.u_max, color="tab:red", linestyle="--", linewidth=1)
+        ax.plot([], [], "--", color="tab:red", label=f"saturation ±{traj.loop.u_max:g} N")
+    ax.set_title("Force on the cart")
+    ax.set_ylabel("force [N]")
+    ax.set_xlabel("time [s]")
+    ax.grid(True)
+    ax.legend(loc="best")
+    _event(ax, traj)
+    fig.suptitle(title)
+    return fig
+
+
+def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> Figure:
+    """Nonlinear plant versus its linearisation under the same controller."""
+    fig = Figure(figsize=(8, 8), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    for ax, name in zip(axes, ["theta", "x", "u"]):
+        ax.plot(nonlinear.t, nonlinear.column(name), "b-", linewidth=2, label="nonlinear plant")
+        ax.plot(linear.t, linear.column(name), "r--", linewidth=1.5, label="linearised plant")
+        ax.set_ylabel(_label(name) if name != "u" else "controller force u [N]")
+        ax.grid(True)
+        ax.legend(loc="best")
+        _event(ax, nonlinear)
+    n = min(len(nonlinear.t), len(linear.t))
+    gap = abs(nonlinear.column("theta")[:n] - linear.column("theta")[:n]).max() if n else float("nan")
+    axes[0].set_title(f"Linear versus nonlinear: largest angle difference {gap:.3g} rad")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    return fig

@@ -1,0 +1,365 @@
+"""Closed-loop simulation of the nonlinear (or linearised) cart-pole.
+
+A :class:`Loop` is the block diagram: plant, controller, actuator saturation,
+disturbance forces, measurement noise, cart reference and an optional
+sample-and-hold.  :func:`simulate` runs it with the compiled engine
+(:mod:`invpend.engine`) and returns a :class:`Trajectory`.
+:func:`to_control` hands the same loop to python-control as an
+interconnected system.
+
+States are in the ``problem4`` convention internally (theta from upright,
+positive towards +x); a trajectory also carries phi = -theta.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from . import engine
+from .conventions import PROBLEM4
+from .design.controllers import Controller
+from .errors import ModelError
+from .params import Params
+
+STATES = PROBLEM4.states
+
+#: default integration tolerances: trajectories within 1e-6 of an rtol = 1e-12 reference
+RTOL, ATOL = 1e-10, 1e-12
+
+
+@dataclasses.dataclass(frozen=True)
+class Disturbance:
+    """A horizontal force on the cart [N].
+
+    kind "step": ``magnitude`` from ``start`` on; "pulse": ``magnitude`` on
+    [start, start + width); "impulse": a pulse of ``area`` [N s] and ``width``
+    (default 1 ms); "series": ``values[i]`` on [times[i], times[i+1]) (zero-order
+    hold, the last value held to the end).
+    """
+
+    kind: str
+    start: float = 0.0
+    magnitude: float = 0.0
+    width: float = 1e-3
+    area: float = 0.0
+    times: tuple[float, ...] = ()
+    values: tuple[float, ...] = ()
+
+    def pieces(self) -> list[tuple[float, float, float]]:
+        """(t_from, t_to, force) pieces."""
+        if self.kind == "step":
+            return [(self.start, math.inf, self.magnitude)]
+        if self.kind == "pulse":
+            return [(self.start, self.start + self.width, self.magnitude)]
+        if self.kind == "impulse":
+            return [(self.start, self.start + self.width, self.area / self.width)]
+        if self.kind == "series":
+            ends = list(self.times[1:]) + [math.inf]
+            return list(zip(self.times, ends, self.values))
+        raise ModelError(f"unknown disturbance kind {self.kind!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Loop:
+    """The closed loop (see the module docstring)."""
+
+    params: Params
+    controller: Controller
+    input: str = "force"
+    plant: str = "nonlinear"
+    u_max: float = math.inf
+    sample_time: float | None = None
+    delay: bool = False
+    disturbances: tuple[Disturbance, ...] = ()
+    reference: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    noise_seed: int = 0
+    theta_limit: float = math.pi / 2
+    x_limit: float = math.inf
+
+    def replace(self, **changes) -> Loop:
+        return dataclasses.replace(self, **changes)
+
+    def schedule(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Breakpoints and the (disturbance, reference) values in force after each."""
+        pieces = [p for d in self.disturbances for p in d.pieces()]
+        times = {0.0}
+        for a, b, _ in pieces:
+            times.update(t for t in (a, b) if 0.0 <= t < duration)
+        times.update(t for t, _ in self.reference if 0.0 <= t < duration)
+        bp = np.array(sorted(times))
+        dist = np.array([sum(f for a, b, f in pieces if a <= t < b) for t in bp])
+        ref = np.array([_ref_at(self.reference, t) for t in bp])
+        return bp, dist, ref
+
+
+def _ref_at(reference, t: float) -> float:
+    value = 0.0
+    for t0, r in sorted(reference):
+        if t0 <= t:
+            value = r
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """A simulated run.
+
+    Attributes
+    ----------
+    t : ndarray
+        Output times [s] (up to the event, if one stopped the run).
+    z : ndarray, shape (len(t), 4)
+        Plant state [theta, theta_dot, x, x_dot] (problem4 convention).
+    xc : ndarray
+        Controller states (continuous controllers only).
+    u : ndarray
+        Controller force after saturation [N].
+    d : ndarray
+        Disturbance force [N].
+    event : str or None
+        "fell", "left the track" or "diverged"; None if the run completed.
+    event_time : float or None
+    """
+
+    loop: Loop
+    t: np.ndarray
+    z: np.ndarray
+    xc: np.ndarray
+    u: np.ndarray
+    d: np.ndarray
+    event: str | None
+    event_time: float | None
+    n_steps: int
+    n_rhs: int
+
+    def column(self, name: str) -> np.ndarray:
+        if name in STATES:
+            return self.z[:, STATES.index(name)]
+        if name == "phi":
+            return -self.z[:, 0]
+        if name == "phi_dot":
+            return -self.z[:, 1]
+        if name in ("u", "d"):
+            return getattr(self, name)
+        if name == "F":
+            return self.u + self.d
+        raise ModelError(f"unknown trajectory column {name!r}")
+
+    @property
+    def final_state(self) -> dict[str, float]:
+        return {name: float(self.z[-1, i]) for i, name in enumerate(STATES)}
+
+    @property
+    def max_abs_u(self) -> float:
+        return float(np.max(np.abs(self.u))) if self.u.size else 0.0
+
+
+def _initial(z0) -> np.ndarray:
+    if isinstance(z0, dict):
+        out = np.zeros(4)
+        for k, v in z0.items():
+            if k == "phi":
+                out[0] = -v
+            elif k == "phi_dot":
+                out[1] = -v
+            elif k in STATES:
+                out[STATES.index(k)] = v
+            else:
+                raise ModelError(f"unknown initial state {k!r}; known: {', '.join(STATES)}, phi, phi_dot")
+        return out
+    z0 = np.asarray(z0, dtype=float).reshape(-1)
+    if z0.size != 4:
+        raise ModelError(f"the initial state needs 4 values [theta, theta_dot, x, x_dot], got {z0.size}")
+    return z0
+
+
+def simulate(
+    loop: Loop,
+    z0,
+    *,
+    duration: float,
+    output_dt: float = 1e-3,
+    rtol: float = RTOL,
+    atol: float = ATOL,
+    h_max: float = math.inf,
+) -> Trajectory:
+    """Run the closed loop from plant state ``z0`` (array or {state: value}).
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time [s].
+    output_dt : float
+        Output sample interval [s].
+    rtol, atol : float
+        Integration tolerances.
+    h_max : float
+        Largest integration step [s].
+    """
+    z0 = _initial(z0)
+    if loop.controller.states != STATES:
+        raise ModelError("the simulated controller must read the problem4 state [theta, theta_dot, x, x_dot]")
+    p = loop.params
+    par = np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
+    from .models.linear import linearize
+
+    lin = linearize(p, input=loop.input)
+    A_lin, B_lin = np.ascontiguousarray(lin.A), np.ascontiguousarray(lin.B[:, 0])
+    ctrl = loop.controller
+    n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
+    t_out = np.arange(n_out) * output_dt
+    bp_t, bp_d, bp_r = loop.schedule(duration)
+    continuous = loop.sample_time is None
+    if continuous:
+        y0 = np.concatenate([z0, np.zeros(ctrl.n_states)])
+        Ad, Bd, Cd, Dd = np.zeros((0, 0)), np.zeros((0, 5)), np.zeros(0), np.zeros(5)
+        noise = np.zeros((1, 4))
+        Ts = 0.0
+    else:
+        Ts = float(loop.sample_time)
+        y0 = z0.copy()
+        Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
+        n_samples = int(math.ceil(duration / Ts)) + 2
+        rng = np.random.default_rng(loop.noise_seed)
+        noise = rng.standard_normal((n_samples, 4)) * np.asarray(loop.noise_std)
+    Y, U, D, n_written, event, event_time, n_steps, n_rhs = engine.simulate_core(
+        par,
+        loop.input == "force",
+        loop.plant == "linear",
+        A_lin,
+        B_lin,
+        np.ascontiguousarray(ctrl.Ac, dtype=float),
+        np.ascontiguousarray(ctrl.Bc, dtype=float),
+        np.ascontiguousarray(ctrl.Cc, dtype=float),
+        np.ascontiguousarray(ctrl.Dc, dtype=float),
+        continuous,
+        np.ascontiguousarray(Ad),
+        np.ascontiguousarray(Bd),
+        np.ascontiguousarray(Cd),
+        np.ascontiguousarray(Dd),
+        Ts,
+        bool(loop.delay),
+        float(loop.u_max),
+        y0,
+        float(duration),
+        bp_t,
+        bp_d,
+        bp_r,
+        np.ascontiguousarray(noise),
+        t_out,
+        float(rtol),
+        float(atol),
+        float(h_max),
+        float(loop.theta_limit),
+        float(loop.x_limit),
+        engine.RK_A,
+        engine.RK_B,
+        engine.RK_C,
+        engine.RK_E,
+        engine.RK_P,
+    )
+    k = int(n_written)
+    t = t_out[:k]
+    ev = engine.EVENT_NAMES.get(int(event))
+    return Trajectory(
+        loop=loop,
+        t=t,
+        z=Y[:k, :4].copy(),
+        xc=Y[:k, 4:].copy(),
+        u=U[:k].copy(),
+        d=D[:k].copy(),
+        event=ev,
+        event_time=None if ev is None else float(event_time),
+        n_steps=int(n_steps),
+        n_rhs=int(n_rhs),
+    )
+
+
+def to_control(loop: Loop):
+    """The same closed loop as a python-control interconnected system.
+
+    Inputs ``r`` and ``d``, outputs the four states and ``u``.  Continuous
+    controllers only: python-control cannot interconnect a continuous plant
+    with a discrete-time controller.
+    """
+    import control
+
+    from .models.nonlinear import state_derivative
+
+    if loop.sample_time is not None:
+        raise ModelError("python-control cannot interconnect a continuous plant with a sampled controller")
+    p, inp = loop.params, loop.input
+    if loop.plant == "linear":
+        from .models.linear import linearize
+
+        lin = linearize(p, input=inp)
+        plant = control.ss(
+            lin.A,
+            lin.B,
+            np.eye(4),
+            np.zeros((4, 1)),
+            inputs=["F"],
+            outputs=list(STATES),
+            states=list(STATES),
+            name="plant",
+        )
+    else:
+        plant = control.nlsys(
+            lambda t, z, u, params: state_derivative(p, z, u[0], input=inp),
+            lambda t, z, u, params: z,
+            inputs=["F"],
+            outputs=list(STATES),
+            states=list(STATES),
+            name="plant",
+        )
+    umax = loop.u_max
+    sat = control.nlsys(
+        None,
+        lambda t, x, u, params: [float(np.clip(u[0], -umax, umax)) + u[1]],
+        inputs=["u", "d"],
+        outputs=["F"],
+        name="actuator",
+    )
+    ctrl = loop.controller.as_statespace()
+    return control.interconnect(
+        [plant, ctrl, sat],
+        inplist=["r", "d"],
+        outlist=[*STATES, "actuator.F"],
+        outputs=[*STATES, "F"],
+        name="closed_loop",
+    )
+
+
+def caught(traj: Trajectory, tol: float = 1e-2) -> bool:
+    """True if the run completed with the pendulum upright and at rest (within ``tol``)."""
+    z = traj.z[-1]
+    return traj.event is None and abs(z[0]) < tol and abs(z[1]) < tol
+
+
+def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi / 2, tol: float = 1e-4, **kw) -> float:
+    """Largest initial angle theta0 (from rest) the loop still catches, by bisection.
+
+    Assumes the caught set is an interval [0, theta_max) in theta0 (true for
+    the saturated LQR loops shipped; the result is checked at both ends).
+    """
+    lo, hi = 0.0, upper
+    if not caught(simulate(loop, [1e-6, 0, 0, 0], duration=duration, output_dt=duration / 10, **kw)):
+        return 0.0
+    if caught(simulate(loop, [hi, 0, 0, 0], duration=duration, output_dt=duration / 10, **kw)):
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if caught(simulate(loop, [mid, 0, 0, 0], duration=duration, output_dt=duration / 10, **kw)):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def linearized(loop: Loop) -> Loop:
+    """The same loop around the linearised plant."""
+    return loop.replace(plant="linear")

@@ -1,0 +1,187 @@
+"""Scenario files: validation, every shipped scenario, the simulate and diagram commands."""
+
+import json
+
+import control
+import numpy as np
+import pytest
+from PIL import Image
+
+from invpend import runner, scenarios
+from invpend.cli import main
+from invpend.design.pid import PID, angle_pid
+from invpend.models import linear
+from invpend.params import PRESETS
+from invpend.scenarios import ScenarioError, parse
+
+SHIPPED = ["lqr", "lqr-saturated", "pid-impulse", "double-pid-step", "open-loop", "digital-lqr"]
+
+
+def test_the_shipped_scenarios_are_the_documented_ones():
+    assert sorted(scenarios.shipped()) == sorted(SHIPPED)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    # full length: the longest shipped scenario simulates 15 s in milliseconds
+    return {name: runner.run(scenarios.load(name)) for name in SHIPPED}
+
+
+def test_lqr_catches_from_0_2(runs):
+    r = runs["lqr"]
+    assert r.trajectory.event is None
+    assert abs(r.trajectory.z[-1, 0]) < 1e-3
+    assert r.trajectory.loop.controller.gains["K"][0] == pytest.approx(-36.976, abs=1e-3)  # LQR on the b = 0.1 model
+
+
+def test_saturated_lqr_reports_the_largest_caught_angle(runs):
+    r = runs["lqr-saturated"]
+    angle = r.max_caught_angle
+    assert 0.2 < angle < 0.6
+    loop = r.scenario.loop
+    from invpend.simulate import caught, simulate
+
+    assert caught(simulate(loop, [angle - 2e-3, 0, 0, 0], duration=10.0))
+    assert not caught(simulate(loop, [angle + 2e-3, 0, 0, 0], duration=10.0))
+    assert r.trajectory.max_abs_u == pytest.approx(5.0)
+
+
+def test_pid_impulse_matches_the_linear_t1_t2(runs):
+    # the nonlinear plant with a 1 ms, 1 N s pulse against python-control's impulse response of T1, T2
+    r = runs["pid-impulse"]
+    tr = r.trajectory
+    pid = angle_pid(linear.linearize(PRESETS["problem4-pid"]), PID(100, 1, 30))
+    t = tr.t[tr.t <= 5.0]
+    phi = control.impulse_response(control.ss(pid.T1_min), timepts=t).outputs
+    x = control.impulse_response(control.ss(pid.T2_min), timepts=t).outputs
+    n = t.size
+    # a 1 ms pulse acts like an impulse at its middle: compare with the impulse response 0.5 ms later
+    shifted = np.interp(t - 0.5e-3, t, np.squeeze(phi), left=0.0)
+    after = t > 0.01
+    assert np.max(np.abs(tr.column("phi")[:n][after] - shifted[after])) < 2e-3 * np.max(np.abs(phi))
+    assert tr.z[n - 1, 2] == pytest.approx(float(np.squeeze(x)[-1]), rel=5e-3)  # the cart drifts as T2 says
+
+
+def test_double_pid_reaches_the_reference(runs):
+    tr = runs["double-pid-step"].trajectory
+    assert tr.event is None
+    assert tr.z[-1, 2] == pytest.approx(0.2, abs=2e-3)
+    assert np.min(tr.z[tr.t > 1.0, 2]) < 0  # non-minimum phase: first the wrong way
+
+
+def test_open_loop_falls_and_says_when(runs):
+    r = runs["open-loop"]
+    s = r.summary()
+    assert s["events"][0]["event"] == "fell" and 0.5 < s["events"][0]["time"] < 0.8
+    assert not s["completed"]
+
+
+def test_digital_lqr_is_close_to_the_continuous_one(runs):
+    a, b = runs["lqr"].trajectory, runs["digital-lqr"].trajectory
+    assert b.event is None
+    assert np.max(np.abs(a.z[:, 0] - b.z[:, 0])) < 0.02
+
+
+def test_summary_contents(runs):
+    s = runs["lqr"].summary()
+    for key in ("scenario", "events", "metrics", "max_abs_u", "final_state", "linear_comparison"):
+        assert key in s
+    assert s["scenario"]["controller"]["type"] == "lqr"
+    assert s["metrics"]["theta"]["peak"] == pytest.approx(0.2)
+    csv = runs["lqr"].csv().splitlines()
+    assert csv[0] == "t,theta,theta_dot,x,x_dot,u,d"
+    assert len(csv) == 10001 + 1
+
+
+BAD = [
+    ({"bogus": 1}, "unknown key 'bogus'"),
+    ({"controller": {"type": "lqr", "kp": 1, "zeta": 2}}, "unknown key 'controller.zeta'"),
+    ({"controller": {"type": "mpc"}}, "controller.type must be one of"),
+    ({"plant": {"set": {"M": -1}}}, "parameter M"),
+    ({"plant": {"set": {"q": 1}}}, "unknown key 'plant.set.q'"),
+    ({"initial": {"theta": "big"}}, "initial.theta must be a finite number"),
+    ({"simulation": {"duration": -1}}, "simulation.duration must be > 0"),
+    ({"actuator": {"max_force": 0}}, "actuator.max_force must be > 0"),
+    ({"controller": {"type": "lqr", "q_diag": [1, 1, 1]}}, "controller.q_diag must have 4 entries"),
+    (
+        {"controller": {"type": "lqr", "q": [[1, 2, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}},
+        "Q must be symmetric",
+    ),
+    ({"controller": {"type": "lqr", "r": 0}}, "controller.r must be > 0"),
+    ({"controller": {"type": "gain"}}, "controller.K"),
+    ({"noise": {"theta": 0.01}}, "noise needs a sampled controller"),
+    ({"disturbance": [{"kind": "pulse", "width": 0}]}, "disturbance[0].width must be > 0"),
+    ({"disturbance": [{"start": 1}]}, "disturbance[0].kind"),
+    ({"sampling": {"time": 0.01, "delay": "yes"}}, "sampling.delay must be true or false"),
+    ({"reference": {"steps": [[0, 1, 2]]}}, "reference.steps"),
+]
+
+
+@pytest.mark.parametrize("data,match", BAD)
+def test_bad_scenarios_name_the_key(data, match):
+    with pytest.raises(ScenarioError, match=match.replace("[", r"\[").replace("]", r"\]")):
+        parse(data)
+
+
+def test_malformed_toml_through_the_cli(capsys, tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("[controller\ntype = 'lqr'\n")
+    out = tmp_path / "out"
+    assert main(["simulate", str(f), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "not valid TOML" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    f.write_text("[controller]\ntype = 'lqr'\nfoo = 1\n")
+    assert main(["simulate", str(f), "--out", str(out)]) == 2
+    assert "unknown key 'controller.foo'" in capsys.readouterr().err and not out.exists()
+    assert main(["simulate", "no-such-scenario", "--out", str(out)]) == 2
+    assert "shipped scenarios" in capsys.readouterr().err
+
+
+def test_simulate_cli_writes_everything(capsys, tmp_path):
+    out = tmp_path / "out"
+    assert main(["simulate", "double-pid-step", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["completed"] and summary["scenario"]["name"] == "double-pid-step"
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["compare.png", "diagram.png", "diagram.svg", "response.png", "summary.json", "trajectory.csv"]
+    for png in ("compare.png", "diagram.png", "response.png"):
+        with Image.open(out / png) as im:
+            assert im.format == "PNG" and im.size[0] > 500
+            assert len(im.convert("RGB").getcolors(maxcolors=100_000) or []) > 20
+    assert (out / "diagram.svg").read_text().lstrip().startswith("<?xml")
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header == "t,theta,theta_dot,x,x_dot,int_phi,int_e_x,u,d"
+
+
+def test_simulate_list(capsys):
+    assert main(["simulate", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in SHIPPED:
+        assert name in out
+
+
+def _texts(fig):
+    return " ".join(t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text")))
+
+
+def test_diagram_shows_the_loop_that_runs():
+    from invpend.plotting.diagram import diagram_figure
+
+    plain = _texts(diagram_figure(scenarios.load("lqr").loop))
+    assert "LQR gain" in plain and "saturation" not in plain and "zero-order hold" not in plain
+    assert "-36.98" in plain  # the gain that is simulated
+    sat = _texts(diagram_figure(scenarios.load("lqr-saturated").loop))
+    assert "saturation" in sat and "±5 N" in sat
+    dig = _texts(diagram_figure(scenarios.load("digital-lqr").loop))
+    assert "zero-order hold" in dig and "Ts = 10 ms" in dig and "sampler" in dig
+    dbl = _texts(diagram_figure(scenarios.load("double-pid-step").loop))
+    assert "cart PID" in dbl and "angle PID" in dbl and "Kp=-10.5" in dbl
+
+
+def test_diagram_cli(capsys, tmp_path):
+    for ext in ("png", "svg"):
+        f = tmp_path / f"loop.{ext}"
+        assert main(["diagram", "lqr", "--out", str(f)]) == 0
+        assert f.stat().st_size > 5000
+    assert main(["diagram", "lqr", "--out", str(tmp_path / "loop.jpg")]) == 2
