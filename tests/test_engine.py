@@ -220,3 +220,142 @@ def test_initial_state_by_name():
     a = simulate(lqr_loop(), {"phi": -0.1}, duration=0.5)
     b = simulate(lqr_loop(), [0.1, 0, 0, 0], duration=0.5)
     np.testing.assert_array_equal(a.z, b.z)
+
+
+def test_series_disturbance_is_zero_order_hold():
+    # a series of force samples, held: the same run as the sum of three pulses
+    times, values = (0.5, 0.6, 0.7), (2.0, -1.0, 0.5)
+    series = lqr_loop(disturbances=(Disturbance("series", times=times, values=values),))
+    pulses = lqr_loop(
+        disturbances=(
+            Disturbance("pulse", start=0.5, magnitude=2.0, width=0.1),
+            Disturbance("pulse", start=0.6, magnitude=-1.0, width=0.1),
+            Disturbance("step", start=0.7, magnitude=0.5),
+        )
+    )
+    a = simulate(series, [0, 0, 0, 0], duration=2)
+    b = simulate(pulses, [0, 0, 0, 0], duration=2)
+    np.testing.assert_allclose(a.z, b.z, atol=1e-12)
+    assert a.d[600] == -1.0 and a.d[599] == 2.0 and a.d[-1] == 0.5
+
+
+def test_divergence_is_an_event():
+    # the linearised plant with positive feedback grows without bound and no angle limit
+    loop = Loop(
+        params=P4,
+        plant="linear",
+        controller=controllers.state_feedback(-np.array([0, 0, 1e3, 1e3]), STATES),
+        theta_limit=math.inf,
+    )
+    tr = simulate(loop, [0.1, 0, 0, 0], duration=1e3, output_dt=1.0)
+    assert tr.event == "diverged" and tr.event_time < 1e3
+
+
+def test_step_size_underflow_stops_instead_of_hanging():
+    loop = lqr_loop(disturbances=(Disturbance("step", start=0.0, magnitude=1e300),), theta_limit=math.inf)
+    tr = simulate(loop, [0, 0, 0, 0], duration=1.0)
+    assert tr.event in ("diverged", "step size underflow")
+
+
+@pytest.mark.parametrize("Ts,dt,T", [(0.007, 0.003, 1.0), (0.01, 0.0015, 0.5)])
+def test_grids_that_do_not_divide_the_duration(Ts, dt, T):
+    tr = simulate(lqr_loop(sample_time=Ts), [0.1, 0, 0, 0], duration=T, output_dt=dt)
+    assert tr.t[-1] <= T and T - tr.t[-1] < dt
+    z = np.array([0.1, 0, 0, 0])
+    k = 0
+    while (k + 1) * Ts <= tr.t[-1] + 1e-12:
+        u = float(-K[0] @ z)
+        z = solve_ivp(
+            lambda t, y, u=u: state_derivative(P4, y, u),
+            (k * Ts, (k + 1) * Ts),
+            z,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-14,
+        ).y[:, -1]
+        k += 1
+    i = int(np.argmin(np.abs(tr.t - k * Ts)))
+    if abs(tr.t[i] - k * Ts) < 1e-12:
+        np.testing.assert_allclose(tr.z[i], z, atol=1e-8)
+
+
+def test_api_validation():
+    from invpend import ModelError
+
+    with pytest.raises(ModelError, match="output_dt"):
+        simulate(lqr_loop(), [0, 0, 0, 0], duration=1, output_dt=0)
+    with pytest.raises(ModelError, match="duration"):
+        simulate(lqr_loop(), [0, 0, 0, 0], duration=-1)
+    with pytest.raises(ModelError, match="sample time"):
+        simulate(lqr_loop(sample_time=0.0), [0, 0, 0, 0], duration=1)
+    with pytest.raises(ModelError, match="noise needs a sampled"):
+        simulate(lqr_loop(noise_std=(1e-3, 0, 0, 0)), [0, 0, 0, 0], duration=1)
+    with pytest.raises(ModelError, match="too many"):
+        simulate(lqr_loop(), [0, 0, 0, 0], duration=1e3, output_dt=1e-6)
+
+
+def test_interconnect_with_controller_states_saturation_and_reference():
+    from invpend.design.pid import DoublePIDGains
+    from invpend.simulate import loop_inputs
+
+    p = PRESETS["problem4-pid"]
+    loop = Loop(
+        params=p, controller=controllers.double_pid(DoublePIDGains(), STATES), u_max=1.5, reference=((0.0, 0.1),)
+    )
+    T = np.linspace(0, 4, 401)
+    tr = simulate(loop, [0.05, 0, 0, 0], duration=4, output_dt=0.01)
+    r = control.input_output_response(
+        to_control(loop),
+        T,
+        loop_inputs(loop, T),
+        X0=[0.05, 0, 0, 0, 0, 0],
+        solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13, method="DOP853"),
+    )
+    assert np.max(np.abs(r.outputs[:4].T - tr.z)) < 1e-6
+    assert np.max(np.abs(tr.u)) == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize("name", ["pid-impulse", "double-pid-step", "digital-lqr"])
+def test_shipped_scenarios_are_accurate(name):
+    """Default tolerances against solve_ivp at rtol 1e-12, integrated piecewise on the same breakpoints."""
+    from invpend import scenarios
+
+    sc = scenarios.load(name)
+    loop = sc.loop
+    T = min(sc.duration, 5.0)
+    tr = simulate(loop, sc.z0, duration=T, output_dt=0.01)
+    ctrl = loop.controller
+    bp, dist, ref = loop.schedule(T)
+    if loop.sample_time is None:
+        n = ctrl.n_states
+
+        def f(t, y, a):
+            i = np.searchsorted(bp, a, side="right") - 1
+            w = np.concatenate([y[:4], [ref[i]]])
+            u = ctrl.Cc @ y[4:] + ctrl.Dc @ w
+            return np.concatenate([state_derivative(loop.params, y[:4], u + dist[i]), ctrl.Ac @ y[4:] + ctrl.Bc @ w])
+
+        got = np.column_stack([tr.z, tr.xc])
+        ref_traj = reference(f, np.concatenate([sc.z0, np.zeros(n)]), tr.t, breaks=bp)
+    else:
+        # sample by sample: measure, compute, hold, integrate to the next sample
+        Ts = loop.sample_time
+        Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
+        xd, z = np.zeros(Ad.shape[0]), sc.z0.copy()
+        rows = [z]
+        for k in range(int(round(T / Ts))):
+            w = np.concatenate([z, [0.0]])
+            u = float(Cd @ xd + Dd @ w)
+            xd = Ad @ xd + Bd @ w
+            z = solve_ivp(
+                lambda t, y, u=u: state_derivative(loop.params, y, u),
+                (k * Ts, (k + 1) * Ts),
+                z,
+                method="DOP853",
+                rtol=1e-12,
+                atol=1e-14,
+            ).y[:, -1]
+            rows.append(z)
+        step = int(round(Ts / 0.01))
+        got, ref_traj = tr.z[::step], np.array(rows)[: len(tr.z[::step])]
+    assert np.max(np.abs(got - ref_traj)) < 1e-6

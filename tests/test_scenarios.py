@@ -14,7 +14,7 @@ from invpend.models import linear
 from invpend.params import PRESETS
 from invpend.scenarios import ScenarioError, parse
 
-SHIPPED = ["lqr", "lqr-saturated", "pid-impulse", "double-pid-step", "open-loop", "digital-lqr"]
+SHIPPED = ["lqr", "lqr-saturated", "pid-impulse", "double-pid-step", "open-loop", "digital-lqr", "swing-up"]
 
 
 def test_the_shipped_scenarios_are_the_documented_ones():
@@ -31,7 +31,12 @@ def test_lqr_catches_from_0_2(runs):
     r = runs["lqr"]
     assert r.trajectory.event is None
     assert abs(r.trajectory.z[-1, 0]) < 1e-3
-    assert r.trajectory.loop.controller.gains["K"][0] == pytest.approx(-36.976, abs=1e-3)  # LQR on the b = 0.1 model
+    # the gain simulated is the LQR of the b = 0.1 model: check it against scipy's Riccati solver directly
+    from scipy.linalg import solve_continuous_are
+
+    sys = linear.linearize(PRESETS["problem4"])
+    S = solve_continuous_are(sys.A, sys.B, np.eye(4), np.eye(1))
+    np.testing.assert_allclose(r.trajectory.loop.controller.gains["K"], (sys.B.T @ S)[0], rtol=1e-8)
 
 
 def test_saturated_lqr_reports_the_largest_caught_angle(runs):
@@ -87,7 +92,7 @@ def test_summary_contents(runs):
     for key in ("scenario", "events", "metrics", "max_abs_u", "final_state", "linear_comparison"):
         assert key in s
     assert s["scenario"]["controller"]["type"] == "lqr"
-    assert s["metrics"]["theta"]["peak"] == pytest.approx(0.2)
+    assert s["metrics"]["theta"]["settling_time"] < 8.0  # caught and settled within the 10 s run
     csv = runs["lqr"].csv().splitlines()
     assert csv[0] == "t,theta,theta_dot,x,x_dot,u,d"
     assert len(csv) == 10001 + 1
@@ -114,6 +119,23 @@ BAD = [
     ({"disturbance": [{"start": 1}]}, "disturbance[0].kind"),
     ({"sampling": {"time": 0.01, "delay": "yes"}}, "sampling.delay must be true or false"),
     ({"reference": {"steps": [[0, 1, 2]]}}, "reference.steps"),
+    ({"reference": {"steps": [[1, 0.2], [1, 0.5]]}}, "strictly increasing"),
+    ({"reference": {"steps": [[2, 0.2], [1, 0.5]]}}, "strictly increasing"),
+    ({"disturbance": [{"kind": "impulse", "magnitude": 1}]}, "unknown key 'disturbance[0].magnitude'"),
+    ({"disturbance": [{"kind": "pulse", "area": 1}]}, "unknown key 'disturbance[0].area'"),
+    ({"disturbance": [{"kind": "step", "magnitude": 1e300}]}, "magnitude must be <="),
+    ({"disturbance": [{"kind": "pulse", "start": 5, "width": 1e-16}]}, "too short to represent"),
+    ({"disturbance": [{"kind": "series", "times": [0, 1], "values": [1]}]}, "same length"),
+    ({"controller": {"type": "lqr", "kp": 1}}, "does not apply to controller type 'lqr'"),
+    ({"controller": {"type": "lqr", "angle": {"kp": 1}}}, "does not apply"),
+    ({"initial": {"theta_dot": 1, "phi_dot": 1}}, "theta_dot or phi_dot"),
+    ({"noise": {"seed": -1}}, "noise.seed must be >= 0"),
+    ({"controller": {"type": "lqr", "q": [[1, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}}, "rows of different"),
+    ({"simulation": {"duration": 1e300}}, "simulation.duration must be <="),
+    ({"controller": {"type": "lqr", "discrete": True}}, "needs sampling.time"),
+    ({"controller": {"type": "swing-up"}, "sampling": {"time": 0.01}}, "continuous controller"),
+    ({"controller": {"type": "place", "poles": [-1, -2, -3]}}, "4 poles"),
+    ({"controller": {"type": "lqr", "tracking": "integral", "observer": {"type": "kalman"}}}, "integral tracking"),
 ]
 
 
@@ -152,6 +174,39 @@ def test_simulate_cli_writes_everything(capsys, tmp_path):
     assert (out / "diagram.svg").read_text().lstrip().startswith("<?xml")
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     assert header == "t,theta,theta_dot,x,x_dot,int_phi,int_e_x,u,d"
+
+
+def test_final_reference_is_the_last_in_time(runs):
+    sc = parse({"reference": {"steps": [[0, 0], [1, 0.1], [2, 0.3]]}, "simulation": {"duration": 12}})
+    r = runner.run(sc)
+    assert r.summary()["metrics"]["x"]["steady_state"] == pytest.approx(0.3)
+
+
+def test_a_folder_named_like_a_shipped_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "lqr").mkdir()
+    assert scenarios.load("lqr").name == "lqr"
+
+
+def test_swing_up_from_hanging_down(runs):
+    r = runs["swing-up"]
+    s = r.summary()["swing_up"]
+    tr = r.trajectory
+    assert tr.event is None
+    assert s["handover"] is not None and s["swing_up_time"] is not None
+    assert s["handover"]["time"] < s["swing_up_time"] < 12.0
+    assert abs(tr.column("theta_wrapped")[-1]) < 1e-3 and abs(tr.z[-1, 1]) < 1e-2  # upright and staying
+    assert np.all(np.abs(tr.column("theta_wrapped")[tr.t >= s["swing_up_time"]]) < 0.05)
+    assert s["peak_force"] <= 10.0 + 1e-12  # the force limit holds
+    assert s["peak_cart_excursion"] < 0.8 and s["stayed_on_track"]
+    # the hand-over happens inside the catching region, latched: the force is the LQR's afterwards
+    ho = s["handover"]
+    assert abs(ho["theta"]) <= 0.35 + 1e-6 and abs(ho["theta_dot"]) <= 3.0 + 1e-6
+    after = tr.t > ho["time"] + 1e-3
+    K = np.array(tr.loop.controller.gains["K"])
+    zw = tr.z[after].copy()
+    zw[:, 0] = np.arctan2(np.sin(zw[:, 0]), np.cos(zw[:, 0]))
+    np.testing.assert_allclose(tr.u[after], np.clip(-zw @ K, -10, 10), atol=1e-9)
 
 
 def test_simulate_list(capsys):

@@ -303,6 +303,12 @@ def cmd_simulate(ns) -> None:
         "diagram.png": outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True),
         "diagram.svg": outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True),
     }
+    if result.caught_pair is not None:
+        from .plotting.simulation import caught_angle_figure
+
+        writers["caught_angle.png"] = outputs.figure_writer(
+            lambda: caught_angle_figure(*result.caught_pair, result.max_caught_angle, sc.name)
+        )
     if result.linear is not None:
         writers["compare.png"] = outputs.figure_writer(
             lambda: comparison_figure(result.trajectory, result.linear, sc.name)

@@ -44,8 +44,15 @@ RK_B = np.ascontiguousarray(RK45.B, dtype=float)
 RK_E = np.ascontiguousarray(RK45.E, dtype=float)
 RK_P = np.ascontiguousarray(RK45.P, dtype=float)
 
-EVENT_NONE, EVENT_FELL, EVENT_TRACK, EVENT_DIVERGED = 0, 1, 2, 3
-EVENT_NAMES = {EVENT_FELL: "fell", EVENT_TRACK: "left the track", EVENT_DIVERGED: "diverged"}
+EVENT_NONE, EVENT_FELL, EVENT_TRACK, EVENT_DIVERGED, EVENT_STEP = 0, 1, 2, 3, 4
+EVENT_NAMES = {
+    EVENT_FELL: "fell",
+    EVENT_TRACK: "left the track",
+    EVENT_DIVERGED: "diverged",
+    EVENT_STEP: "step size underflow",
+}
+#: the integration stops (event "step size underflow") rather than take more steps than this
+MAX_STEPS = 50_000_000
 
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 
@@ -61,13 +68,25 @@ def _control_output(xc, z, r, Cc, Dc):
 
 
 @njit(cache=True)
-def _rhs(y, out, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max):
-    """dy/dt of the closed loop; returns the plant force F."""
+def _rhs(y, out, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw):
+    """dy/dt of the closed loop; returns the plant force F.
+
+    ``sw`` holds the swing-up controller: [active, enabled, k, a_max, kx, kv,
+    theta_switch, rate_switch]; while active it drives the cart, afterwards
+    (latched) the LTI controller does, on the angle wrapped to (-pi, pi].
+    """
     nc = y.shape[0] - 4
     z = y[:4]
-    if continuous:
+    if sw[0] > 0.5:
+        u = _swing_up_force(z, par, sw, force_input)
+    elif continuous:
         xc = y[4:]
-        u = _control_output(xc, z, r, Cc, Dc)
+        if sw[1] > 0.5:
+            zw = z.copy()
+            zw[0] = np.arctan2(np.sin(z[0]), np.cos(z[0]))
+            u = _control_output(xc, zw, r, Cc, Dc)
+        else:
+            u = _control_output(xc, z, r, Cc, Dc)
     else:
         u = u_hold
     if u > u_max:
@@ -99,6 +118,44 @@ def _rhs(y, out, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continu
 
 
 @njit(cache=True)
+def _swing_up_force(z, par, sw, force_input):
+    """Energy control (Astrom and Furuta 2000) of the cart acceleration, plus a
+    weak spring keeping the cart near x = 0, turned into a force through the
+    model's own cart equation.
+
+    E = 1/2 J theta'^2 + m g l (cos theta - 1) is 0 upright at rest; with
+    J theta'' = m g l sin theta - m l cos theta x'' - c theta' the energy
+    changes as dE/dt = -m l cos(theta) theta' x'' - c theta'^2, so
+    x'' = k E sign(theta' cos theta) drives E to 0 from either side.
+    """
+    M, m, b, l, I, g, c = par[0], par[1], par[2], par[3], par[4], par[5], par[6]
+    J = I + m * l * l
+    th, thd, x, xd = z[0], z[1], z[2], z[3]
+    cos = np.cos(th)
+    sin = np.sin(th)
+    E = 0.5 * J * thd * thd + m * g * l * (cos - 1.0)
+    sgn = 1.0 if thd * cos >= 0.0 else -1.0
+    a = sw[2] * E * sgn
+    if a > sw[3]:
+        a = sw[3]
+    elif a < -sw[3]:
+        a = -sw[3]
+    a = a - sw[4] * x - sw[5] * xd
+    if not force_input:
+        return a
+    ml = m * l
+    return (
+        (M + m - ml * ml * cos * cos / J) * a + ml * cos * (ml * g * sin - c * thd) / J - ml * sin * thd * thd + b * xd
+    )
+
+
+@njit(cache=True)
+def _switch_now(y, sw):
+    th = np.arctan2(np.sin(y[0]), np.cos(y[0]))
+    return abs(th) < sw[6] and abs(y[1]) < sw[7]
+
+
+@njit(cache=True)
 def _rms(v, y_a, y_b, rtol, atol):
     acc = 0.0
     for i in range(v.shape[0]):
@@ -121,10 +178,14 @@ def _dense(y_old, K, h, theta, P, out):
         out[i] = y_old[i] + h * acc
 
 
+#: a state entry beyond this is divergence (before it overflows)
+DIVERGED = 1e12
+
+
 @njit(cache=True)
 def _violation(y, theta_limit, x_limit):
     for i in range(y.shape[0]):
-        if not np.isfinite(y[i]):
+        if not np.isfinite(y[i]) or abs(y[i]) > DIVERGED:
             return EVENT_DIVERGED
     if abs(y[0]) > theta_limit:
         return EVENT_FELL
@@ -169,12 +230,14 @@ def simulate_core(
     RC,
     RE,
     RP,
+    sw,
 ):
     """Integrate the closed loop.  See the module docstring for the loop.
 
-    Returns (Y, U, D, n_written, event, event_time, n_steps, n_rhs): Y holds
-    the state (plant, then continuous controller states) at ``t_out``, U the
-    controller's force after saturation, D the disturbance force.
+    Returns (Y, U, D, XD, n_written, event, event_time, n_steps, n_rhs): Y
+    holds the state (plant, then continuous controller states) at ``t_out``,
+    U the controller's force after saturation, D the disturbance force, XD the
+    sampled controller's state that the held force was computed from.
     """
     n = y0.shape[0]
     n_out = t_out.shape[0]
@@ -190,6 +253,8 @@ def simulate_core(
     nc_d = Ad.shape[0]
     xd = np.zeros(nc_d)  # sampled controller state
     xd_new = np.zeros(nc_d)
+    xd_used = np.zeros(nc_d)  # the state the held output was computed from
+    XD = np.full((n_out, nc_d), np.nan)
     u_hold = 0.0
     u_next = 0.0  # the delayed sample's output
     n_steps = 0
@@ -200,6 +265,7 @@ def simulate_core(
     k_sample = 0
     event = EVENT_NONE
     event_time = np.nan
+    switch_time = np.nan
     h = 0.0
     n_bp = bp_t.shape[0]
     order = 4.0  # error estimator order
@@ -220,6 +286,7 @@ def simulate_core(
                 for i in range(4):
                     zm[i] = y[i] + noise[min(k_sample, noise.shape[0] - 1), i]
                 u_k = _control_output(xd, zm, r, Cd, Dd)
+                xd_used[:] = xd
                 for i in range(nc_d):
                     acc = Bd[i, 4] * r
                     for j in range(4):
@@ -239,14 +306,15 @@ def simulate_core(
                 seg_end = t_next_sample
         # outputs at the segment start (exactly on a breakpoint)
         if i_out < n_out and abs(t_out[i_out] - t) <= 1e-13 * max(1.0, t):
-            Fv = _rhs(y, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max)
+            Fv = _rhs(y, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw)
             n_rhs += 1
             Y[i_out, :] = y
             U[i_out] = Fv - d
             Dist[i_out] = d
+            XD[i_out, :] = xd_used
             i_out += 1
         # first stage of the segment
-        _rhs(y, K[0], par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max)
+        _rhs(y, K[0], par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw)
         n_rhs += 1
         if h == 0.0:
             # initial step (Hairer, Norsett and Wanner II.4), as scipy
@@ -261,7 +329,7 @@ def simulate_core(
             h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
             for i in range(n):
                 y_tmp[i] = y[i] + h0 * K[0, i]
-            _rhs(y_tmp, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max)
+            _rhs(y_tmp, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw)
             n_rhs += 1
             d2 = 0.0
             for i in range(n):
@@ -287,7 +355,23 @@ def simulate_core(
                         acc += RA[s, j] * K[j, i]
                     y_tmp[i] = y[i] + h_step * acc
                 _rhs(
-                    y_tmp, K[s], par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max
+                    y_tmp,
+                    K[s],
+                    par,
+                    force_input,
+                    linear,
+                    A_lin,
+                    B_lin,
+                    Ac,
+                    Bc,
+                    Cc,
+                    Dc,
+                    continuous,
+                    u_hold,
+                    d,
+                    r,
+                    u_max,
+                    sw,
                 )
             for i in range(n):
                 acc = 0.0
@@ -311,6 +395,7 @@ def simulate_core(
                 d,
                 r,
                 u_max,
+                sw,
             )
             n_rhs += RB.shape[0]
             for i in range(n):
@@ -321,7 +406,12 @@ def simulate_core(
             en = _rms(err, y, y_new, rtol, atol)
             if not np.isfinite(en):
                 en = 1e10
-            if en > 1.0 and h_step > 1e-14 * max(1.0, t):
+            if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
+                # the step cannot shrink further (or there are too many): stop, do not loop
+                event = EVENT_STEP
+                event_time = t
+                break
+            if en > 1.0:
                 h = h_step * max(MIN_FACTOR, SAFETY * en ** (-1.0 / (order + 1.0)))
                 rejected = True
                 continue
@@ -330,6 +420,20 @@ def simulate_core(
             t_new = seg_end if last else t + h_step
             ev = _violation(y_new, theta_limit, x_limit)
             t_stop = t_new
+            switching = False
+            if sw[0] > 0.5 and ev == EVENT_NONE and _switch_now(y_new, sw):
+                # hand over to the LTI controller where the region is entered
+                lo = 0.0
+                hi = 1.0
+                for _ in range(60):
+                    mid = 0.5 * (lo + hi)
+                    _dense(y, K, h_step, mid, RP, y_tmp)
+                    if _switch_now(y_tmp, sw):
+                        hi = mid
+                    else:
+                        lo = mid
+                t_stop = t + hi * h_step
+                switching = True
             if ev != EVENT_NONE:
                 # locate the crossing on the dense output by bisection
                 lo = 0.0
@@ -347,7 +451,7 @@ def simulate_core(
             # outputs inside (t, t_stop]; a point exactly on an inner breakpoint is left to the
             # next segment, so that it shows the values that start there (right-continuous)
             t_tol = 1e-13 * max(1.0, t_stop)
-            inner = last and event == EVENT_NONE and t_stop < t_end - t_tol
+            inner = (last or switching) and event == EVENT_NONE and t_stop < t_end - t_tol
             while i_out < n_out and (t_out[i_out] < t_stop - t_tol if inner else t_out[i_out] <= t_stop + t_tol):
                 th = (t_out[i_out] - t) / h_step
                 if th >= 1.0:
@@ -355,15 +459,40 @@ def simulate_core(
                 else:
                     _dense(y, K, h_step, th, RP, y_tmp)
                 Fv = _rhs(
-                    y_tmp, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max
+                    y_tmp,
+                    f,
+                    par,
+                    force_input,
+                    linear,
+                    A_lin,
+                    B_lin,
+                    Ac,
+                    Bc,
+                    Cc,
+                    Dc,
+                    continuous,
+                    u_hold,
+                    d,
+                    r,
+                    u_max,
+                    sw,
                 )
                 n_rhs += 1
                 Y[i_out, :] = y_tmp
                 U[i_out] = Fv - d
                 Dist[i_out] = d
+                XD[i_out, :] = xd_used
                 i_out += 1
             if event != EVENT_NONE:
                 t = t_stop
+                break
+            if switching:
+                _dense(y, K, h_step, (t_stop - t) / h_step, RP, y_tmp)
+                y[:] = y_tmp
+                t = t_stop
+                sw[0] = 0.0
+                switch_time = t_stop
+                h = h_step
                 break
             # next step size
             if en == 0.0:
@@ -380,4 +509,4 @@ def simulate_core(
             y[:] = y_new
             K[0, :] = K[RB.shape[0], :]
             t = t_new
-    return Y, U, Dist, i_out, event, event_time, n_steps, n_rhs
+    return Y, U, Dist, XD, i_out, event, event_time, n_steps, n_rhs, switch_time

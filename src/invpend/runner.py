@@ -20,16 +20,19 @@ class Run:
     trajectory: Trajectory
     linear: Trajectory | None
     max_caught_angle: float | None
+    #: runs just inside and just outside the largest caught angle
+    caught_pair: tuple[Trajectory, Trajectory] | None = None
 
     def metrics(self) -> dict:
         tr = self.trajectory
-        r_final = tr.loop.reference[-1][1] if tr.loop.reference else 0.0
+        r_final = tr.loop.final_reference()
         out = {}
         for name in STATES:
             target = r_final if name == "x" else 0.0
             settled = None if tr.event is not None else target
+            col = "theta_wrapped" if name == "theta" and tr.loop.swing_up is not None else name
             m = response_metrics(
-                tr.t, tr.column(name), kind="step" if target != 0.0 else "impulse", steady_state=settled
+                tr.t, tr.column(col), kind="step" if target != 0.0 else "impulse", steady_state=settled
             )
             out[name] = m.as_dict()
         return out
@@ -57,6 +60,8 @@ class Run:
             }
         if self.max_caught_angle is not None:
             out["max_caught_angle"] = self.max_caught_angle
+        if tr.loop.swing_up is not None:
+            out["swing_up"] = swing_up_report(tr)
         return out
 
     def csv(self) -> str:
@@ -69,18 +74,57 @@ class Run:
         return "\n".join(lines) + "\n"
 
 
+UPRIGHT_BAND = 0.05  # rad
+
+
+def swing_up_report(tr: Trajectory) -> dict:
+    """Swing-up time (from then on within 0.05 rad of upright), hand-over time
+    and state, peak force and peak cart excursion."""
+    th = tr.column("theta_wrapped")
+    outside = np.flatnonzero(np.abs(th) >= UPRIGHT_BAND)
+    upright = None
+    if tr.event is None and outside.size and outside[-1] < len(th) - 1:
+        upright = float(tr.t[outside[-1] + 1])
+    elif tr.event is None and not outside.size:
+        upright = 0.0
+    handover = None
+    if tr.switch_time is not None:
+        k = int(np.searchsorted(tr.t, tr.switch_time))
+        k = min(k, len(tr.t) - 1)
+        z = tr.z[k]
+        handover = {
+            "time": tr.switch_time,
+            "theta": float(np.arctan2(np.sin(z[0]), np.cos(z[0]))),
+            "theta_dot": float(z[1]),
+            "x": float(z[2]),
+            "x_dot": float(z[3]),
+        }
+    return {
+        "swing_up_time": upright,
+        "upright_band_rad": UPRIGHT_BAND,
+        "handover": handover,
+        "peak_force": tr.max_abs_u,
+        "force_limit": None if not np.isfinite(tr.loop.u_max) else tr.loop.u_max,
+        "peak_cart_excursion": float(np.max(np.abs(tr.z[:, 2]))),
+        "track_limit": None if not np.isfinite(tr.loop.x_limit) else tr.loop.x_limit,
+        "stayed_on_track": tr.event != "left the track",
+    }
+
+
 def run(scenario: Scenario, *, duration: float | None = None) -> Run:
     """Simulate a scenario (optionally shortened to ``duration``)."""
     T = scenario.duration if duration is None else min(duration, scenario.duration)
     kw = dict(duration=T, output_dt=scenario.output_dt, rtol=scenario.rtol, atol=scenario.atol)
     tr = simulate(scenario.loop, scenario.z0, **kw)
     lin = None
-    if scenario.analysis["compare_linear"] and scenario.loop.plant == "nonlinear":
+    if scenario.analysis["compare_linear"] and scenario.loop.plant == "nonlinear" and scenario.loop.swing_up is None:
         lin = simulate(linearized(scenario.loop), scenario.z0, **kw)
-    angle = None
+    angle = pair = None
     if scenario.analysis["max_caught_angle"]:
         angle = largest_caught_angle(scenario.loop, duration=T, rtol=1e-8, atol=1e-10)
-    return Run(scenario, tr, lin, angle)
+        eps = 5e-3
+        pair = tuple(simulate(scenario.loop, [a, 0, 0, 0], **kw) for a in (max(angle - eps, 0.0), angle + eps))
+    return Run(scenario, tr, lin, angle, pair)
 
 
 def format_summary(result: Run) -> str:
@@ -118,5 +162,21 @@ def format_summary(result: Run) -> str:
             f"largest initial angle still caught (from rest): {s['max_caught_angle']:.4f} rad "
             f"({s['max_caught_angle'] * 57.29578:.2f} deg)"
         )
+    if "swing_up" in s:
+        su = s["swing_up"]
+        ho = su["handover"]
+        up = "never" if su["swing_up_time"] is None else f"{su['swing_up_time']:.3f} s"
+        lines.append(
+            f"swing-up: upright (within {su['upright_band_rad']} rad for good) at {up}; peak force "
+            f"{su['peak_force']:.3g} N (limit {su['force_limit']}), peak cart excursion "
+            f"{su['peak_cart_excursion']:.3g} m (track ±{su['track_limit']})"
+        )
+        if ho:
+            lines.append(
+                f"hand-over to LQR at t = {ho['time']:.4f} s: theta={ho['theta']:.4f}, "
+                f"theta_dot={ho['theta_dot']:.4f}, x={ho['x']:.4f}, x_dot={ho['x_dot']:.4f}"
+            )
+        else:
+            lines.append("no hand-over: the pendulum never reached the catching region")
     lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")
     return "\n".join(lines)

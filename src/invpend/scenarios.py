@@ -21,9 +21,27 @@ import numpy as np
 from .errors import InputFileError, InvpendError
 from .params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
 
-CONTROLLERS = ("lqr", "gain", "pid", "double-pid", "none")
+CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "none")
 DISTURBANCES = ("step", "pulse", "impulse", "series")
 STATE_KEYS = ("theta", "theta_dot", "x", "x_dot", "phi", "phi_dot")
+#: bounds that keep a run finite: times [s] and forces [N]
+MAX_TIME, MAX_FORCE = 1e6, 1e6
+DISTURBANCE_KEYS = {
+    "step": {"kind", "start", "magnitude"},
+    "pulse": {"kind", "start", "magnitude", "width"},
+    "impulse": {"kind", "start", "area", "width"},
+    "series": {"kind", "times", "values"},
+}
+#: the keys each controller type reads
+CONTROLLER_TYPE_KEYS = {
+    "lqr": {"q_diag", "q", "r", "tracking", "qi", "discrete", "observer"},
+    "place": {"poles", "tracking", "discrete", "observer"},
+    "gain": {"K", "tracking", "discrete", "observer"},
+    "pid": {"kp", "ki", "kd", "tau"},
+    "double-pid": {"angle", "cart"},
+    "swing-up": {"q_diag", "q", "r", "k", "a_max", "kx", "kv", "theta_switch", "rate_switch"},
+    "none": set(),
+}
 
 
 def _number_like(v) -> bool:
@@ -111,6 +129,8 @@ class _Table:
         )
         if not ok:
             raise ScenarioError(f"{self._key(key)} must be a list of rows of numbers")
+        if len({len(r) for r in v}) > 1:
+            raise ScenarioError(f"{self._key(key)} has rows of different lengths")
         arr = np.array(v, dtype=float)
         if arr.shape != shape:
             raise ScenarioError(f"{self._key(key)} must be {shape[0]}x{shape[1]}, got {len(v)} rows")
@@ -168,63 +188,195 @@ def _pid(t: _Table, defaults: tuple[float, float, float]):
     )
 
 
-def _controller(t: _Table, plant_params: Params, input: str):
+def _poles_list(t: _Table, key: str, n: int) -> list[complex] | None:
+    """Poles as numbers or [re, im] pairs."""
+    if not t.has(key):
+        return None
+    v = t.data[key]
+    out = []
+    if isinstance(v, list):
+        for e in v:
+            if _number_like(e):
+                out.append(complex(e))
+            elif isinstance(e, list) and len(e) == 2 and all(_number_like(x) for x in e):
+                out.append(complex(e[0], e[1]))
+            else:
+                out = None
+                break
+    if not out or len(out) != n:
+        raise ScenarioError(f"{t._key(key)} must be {n} poles, each a number or [re, im]")
+    return out
+
+
+def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict):
+    """State feedback (lqr, place, gain), its tracking, an optional observer,
+    continuous or designed in discrete time."""
+    from .design import controllers, digital, estimation, tracking
+    from .design.lqr import lqr
+
+    track = t.string("tracking", "reference-state", ("reference-state", "nbar", "none", "integral"))
+    discrete = t.boolean("discrete", False)
+    if discrete and Ts is None:
+        raise ScenarioError(f"{t.where}.discrete needs sampling.time")
+    obs_t = t.table("observer", {"type", "qn_diag", "rn_diag", "poles"}) if t.has("observer") else None
+    Q = R = None
+    if kind == "lqr":
+        q_diag = t.numbers("q_diag", 4)
+        Qm = t.matrix("q", (4, 4))
+        if q_diag is not None and Qm is not None:
+            raise ScenarioError(f"{t.where}: give q_diag or q, not both")
+        Q = np.diag(q_diag) if q_diag is not None else (Qm if Qm is not None else np.eye(4))
+        R = t.number("r", 1.0, lo=0.0, lo_open=True)
+        info |= {"Q": Q.tolist(), "R": R}
+    if track == "integral":
+        if discrete or obs_t is not None:
+            raise ScenarioError(f"{t.where}: integral tracking is available for continuous full-state feedback only")
+        if kind != "lqr":
+            raise ScenarioError(f"{t.where}: integral tracking needs type = 'lqr' (an augmented LQR design)")
+        il = tracking.integral_lqr(design, Q=Q, R=[[R]], qi=t.number("qi", 1.0, lo=0.0, lo_open=True))
+        info |= {
+            "K": il.K.tolist(),
+            "ki": il.ki,
+            "tracking": "integral",
+            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in il.closed_loop_poles],
+        }
+        return controllers.integral_state_feedback(il.K, il.ki, states)
+    # the state-feedback gain
+    plant_d = digital.discretize(design, Ts) if discrete else None
+    if kind == "lqr":
+        K = digital.dlqr(design, Ts, Q=Q, R=[[R]]).K if discrete else lqr(design, Q=Q, R=[[R]]).K
+    elif kind == "place":
+        poles = _poles_list(t, "poles", 4)
+        if poles is None:
+            raise ScenarioError(f"missing key '{t.where}.poles' (4 closed-loop poles, s-plane)")
+        if discrete:
+            K = estimation.place_state_feedback(plant_d, np.exp(np.asarray(poles) * Ts))
+        else:
+            K = estimation.place_state_feedback(design, poles)
+        info["poles"] = [[p.real, p.imag] for p in poles]
+    else:
+        K = t.numbers("K", 4)
+        if K is None:
+            raise ScenarioError(f"missing key '{t.where}.K' (the state-feedback gain, u = -K (z - z_ref))")
+    K = np.asarray(K, dtype=float).reshape(1, 4)
+    info |= {"K": K[0].tolist(), "tracking": track, "discrete": discrete}
+    if obs_t is None:
+        if discrete:
+            if track != "reference-state":
+                raise ScenarioError(f"{t.where}: a discrete design uses tracking = 'reference-state'")
+            A_cl = np.asarray(plant_d.A) - np.asarray(plant_d.B) @ K
+            info["closed_loop_poles_z"] = [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(A_cl)]
+            return controllers.discrete_state_feedback(K, states, Ts)
+        A_cl = np.asarray(design.A) - np.asarray(design.B) @ K
+        info["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in np.sort_complex(np.linalg.eigvals(A_cl))]
+        nb = tracking.nbar(design, K) if track == "nbar" else None
+        if nb is not None:
+            info["nbar"] = nb
+        label = {"lqr": "LQR", "place": "placed", "gain": "K"}[kind]
+        return controllers.state_feedback(K, states, kind_label=label, tracking=track, nbar=nb)
+    # output feedback through an observer on y = [theta, x]
+    if track != "reference-state":
+        raise ScenarioError(f"{t.where}: with an observer, tracking is 'reference-state'")
+    otype = obs_t.string("type", "kalman", ("kalman", "place"))
+    if otype == "kalman":
+        qn = obs_t.numbers("qn_diag", 4) or [1.0, 1.0, 1.0, 1.0]
+        rn = obs_t.numbers("rn_diag", 2) or [1e-4, 1e-4]
+        info["observer"] = {"type": "kalman", "qn_diag": qn, "rn_diag": rn}
+        if discrete:
+            L, opoles = digital.discrete_kalman(plant_d, np.diag(qn), np.diag(rn))
+        else:
+            ob = estimation.kalman(design, np.diag(qn), np.diag(rn))
+            L, opoles = ob.L, ob.poles
+    else:
+        poles = _poles_list(obs_t, "poles", 4)
+        if poles is None:
+            raise ScenarioError(f"missing key '{obs_t.where}.poles' (4 observer poles, s-plane)")
+        info["observer"] = {"type": "place", "poles": [[p.real, p.imag] for p in poles]}
+        if discrete:
+            L, opoles = digital.place_discrete_observer(plant_d, np.exp(np.asarray(poles) * Ts))
+        else:
+            ob = estimation.place_observer(design, poles)
+            L, opoles = ob.L, ob.poles
+    info["L"] = np.asarray(L).tolist()
+    info["observer_poles" + ("_z" if discrete else "")] = [[float(p.real), float(p.imag)] for p in opoles]
+    if discrete:
+        return controllers.discrete_observer_feedback(K, L, plant_d, Ts)
+    return controllers.observer_feedback(K, L, design)
+
+
+def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None):
     """(Controller, design parameters, understood dict)."""
     from .conventions import PROBLEM4
     from .design import controllers
-    from .design.lqr import lqr
     from .design.pid import DoublePIDGains
     from .models.linear import linearize
 
     kind = t.string("type", "lqr", CONTROLLERS)
+    extra = sorted(set(t.data) - {"type", "design"} - CONTROLLER_TYPE_KEYS[kind])
+    if extra:
+        raise ScenarioError(
+            f"key {t._key(extra[0])!r} does not apply to controller type {kind!r} "
+            f"(its keys: {', '.join(sorted(CONTROLLER_TYPE_KEYS[kind])) or 'none'})"
+        )
     states = PROBLEM4.states
     design_params, design_info = plant_params, "the plant"
     if t.has("design"):
         design_params, design_info = _params(t.table("design", {"preset", "set", "pendulum"}))
     out: dict = {"type": kind, "design_model": design_info}
-    if kind == "lqr":
-        q_diag = t.numbers("q_diag", 4)
-        Q = t.matrix("q", (4, 4))
-        if q_diag is not None and Q is not None:
-            raise ScenarioError(f"{t.where}: give q_diag or q, not both")
-        Q = np.diag(q_diag) if q_diag is not None else (Q if Q is not None else np.eye(4))
-        R = t.number("r", 1.0, lo=0.0, lo_open=True)
-        try:
-            design = lqr(linearize(design_params, input=input), Q=Q, R=[[R]])
-        except InvpendError as exc:
-            raise ScenarioError(f"{t.where}: {exc}") from None
-        ctrl = controllers.state_feedback(design.K, states)
-        out |= {
-            "Q": Q.tolist(),
-            "R": R,
-            "K": design.K[0].tolist(),
-            "closed_loop_poles": [[float(p.real), float(p.imag)] for p in design.closed_loop_poles],
-        }
-    elif kind == "gain":
-        K = t.numbers("K", 4)
-        if K is None:
-            raise ScenarioError(f"missing key '{t.where}.K' (the state-feedback gain, u = -K (z - z_ref))")
-        ctrl = controllers.state_feedback(K, states, kind_label="K")
-        out |= {"K": K}
-    elif kind == "pid":
-        pid = _pid(t, (100.0, 1.0, 30.0))
-        ctrl = controllers.angle_pid(pid, states)
-        out |= {"kp": pid.kp, "ki": pid.ki, "kd": pid.kd, "tau": pid.tau, "acts_on": "phi = -theta"}
-    elif kind == "double-pid":
-        defaults = DoublePIDGains()
-        keys = {"kp", "ki", "kd", "tau"}
-        a = defaults.angle
-        c = defaults.cart
-        angle = _pid(t.table("angle", keys), (a.kp, a.ki, a.kd))
-        cart = _pid(t.table("cart", keys), (c.kp, c.ki, c.kd))
-        ctrl = controllers.double_pid(DoublePIDGains(angle, cart), states)
-        out |= {"angle": dataclasses.asdict(angle), "cart": dataclasses.asdict(cart)}
-    else:
-        ctrl = controllers.none(states)
+    try:
+        if kind in ("lqr", "place", "gain"):
+            ctrl = _state_feedback(t, kind, linearize(design_params, input=input), states, Ts, out)
+        elif kind == "swing-up":
+            if Ts is not None:
+                raise ScenarioError("swing-up runs with a continuous controller: drop sampling.time")
+            # the catching controller is an LQR designed like type = "lqr"
+            ctrl = _state_feedback(t, "lqr", linearize(design_params, input=input), states, None, out)
+        elif kind == "pid":
+            pid = _pid(t, (100.0, 1.0, 30.0))
+            ctrl = controllers.angle_pid(pid, states)
+            out |= {"kp": pid.kp, "ki": pid.ki, "kd": pid.kd, "tau": pid.tau, "acts_on": "phi = -theta"}
+        elif kind == "double-pid":
+            defaults = DoublePIDGains()
+            keys = {"kp", "ki", "kd", "tau"}
+            a, c = defaults.angle, defaults.cart
+            angle = _pid(t.table("angle", keys), (a.kp, a.ki, a.kd))
+            cart = _pid(t.table("cart", keys), (c.kp, c.ki, c.kd))
+            ctrl = controllers.double_pid(DoublePIDGains(angle, cart), states)
+            out |= {"angle": dataclasses.asdict(angle), "cart": dataclasses.asdict(cart)}
+        else:
+            ctrl = controllers.none(states)
+    except ScenarioError:
+        raise
+    except InvpendError as exc:
+        raise ScenarioError(f"{t.where}: {exc}") from None
     return ctrl, design_params, out
 
 
-CONTROLLER_KEYS = {"type", "design", "q_diag", "q", "r", "K", "kp", "ki", "kd", "tau", "angle", "cart"}
+CONTROLLER_KEYS = {
+    "type",
+    "design",
+    "q_diag",
+    "q",
+    "r",
+    "K",
+    "kp",
+    "ki",
+    "kd",
+    "tau",
+    "angle",
+    "cart",
+    "poles",
+    "tracking",
+    "qi",
+    "discrete",
+    "observer",
+    "k",
+    "a_max",
+    "kx",
+    "kv",
+    "theta_switch",
+    "rate_switch",
+}
 TOP_KEYS = {
     "name",
     "description",
@@ -255,14 +407,21 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     model = plant_t.string("model", "nonlinear", ("nonlinear", "linear"))
     plant_info |= {"input": input, "model": model, "parameters": params.as_dict()}
 
-    ctrl, design_params, ctrl_info = _controller(top.table("controller", CONTROLLER_KEYS), params, input)
+    samp = top.table("sampling", {"time", "delay"})
+    Ts = samp.number("time", None, lo=0.0, lo_open=True)
+    delay = samp.boolean("delay", False)
+    if delay and Ts is None:
+        raise ScenarioError("sampling.delay needs sampling.time")
+    ctrl, design_params, ctrl_info = _controller(top.table("controller", CONTROLLER_KEYS), params, input, Ts)
 
     init = top.table("initial", set(STATE_KEYS))
     if init.has("theta") and init.has("phi"):
         raise ScenarioError("initial: give theta or phi, not both")
+    if init.has("theta_dot") and init.has("phi_dot"):
+        raise ScenarioError("initial: give theta_dot or phi_dot, not both")
     z0 = np.zeros(4)
     for key in STATE_KEYS:
-        v = init.number(key)
+        v = init.number(key, lo=-1e3, hi=1e3)
         if v is None:
             continue
         idx = {"theta": 0, "phi": 0, "theta_dot": 1, "phi_dot": 1, "x": 2, "x_dot": 3}[key]
@@ -282,6 +441,9 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         if not ok:
             raise ScenarioError("reference.steps must be a list of [time, x] pairs")
         reference = tuple((float(a), float(b)) for a, b in steps)
+        times = [a for a, _ in reference]
+        if any(t < 0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
+            raise ScenarioError("reference.steps times must be >= 0 and strictly increasing")
 
     dist_data = data.get("disturbance", [])
     if isinstance(dist_data, dict):
@@ -290,22 +452,34 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         raise ScenarioError("disturbance must be a table or an array of tables ([[disturbance]])")
     disturbances = []
     for i, d in enumerate(dist_data):
-        dt = _Table(d, f"disturbance[{i}]", {"kind", "start", "magnitude", "width", "area", "times", "values"})
-        kind = dt.string("kind", None, DISTURBANCES)
+        if not isinstance(d, dict):
+            raise ScenarioError(f"disturbance[{i}] must be a table")
+        kind = _Table(d, f"disturbance[{i}]", set(d)).string("kind", None, DISTURBANCES)
         if kind is None:
             raise ScenarioError(f"missing key 'disturbance[{i}].kind' ({', '.join(DISTURBANCES)})")
+        dt = _Table(d, f"disturbance[{i}]", DISTURBANCE_KEYS[kind])
         if input != "force":
             raise ScenarioError("disturbance forces need the force input (plant.input = 'force')")
         width_default = 1e-3
         dist = Disturbance(
             kind=kind,
-            start=dt.number("start", 0.0, lo=0.0),
-            magnitude=dt.number("magnitude", 0.0),
-            width=dt.number("width", width_default, lo=0.0, lo_open=True),
-            area=dt.number("area", 0.0),
+            start=dt.number("start", 0.0, lo=0.0, hi=MAX_TIME),
+            magnitude=dt.number("magnitude", 0.0, lo=-MAX_FORCE, hi=MAX_FORCE),
+            width=dt.number("width", width_default, lo=0.0, lo_open=True, hi=MAX_TIME),
+            area=dt.number("area", 0.0, lo=-MAX_FORCE, hi=MAX_FORCE),
             times=tuple(dt.numbers("times") or ()),
             values=tuple(dt.numbers("values") or ()),
         )
+        if kind in ("pulse", "impulse") and not dist.start + dist.width > dist.start:
+            raise ScenarioError(f"disturbance[{i}].width is too short to represent at start = {dist.start:g} s")
+        if kind == "impulse" and abs(dist.area / dist.width) > MAX_FORCE:
+            raise ScenarioError(f"disturbance[{i}]: area / width exceeds {MAX_FORCE:g} N; widen the pulse")
+        if kind == "series" and (
+            any(abs(v) > MAX_FORCE for v in dist.values) or any(not 0 <= t <= MAX_TIME for t in dist.times)
+        ):
+            raise ScenarioError(
+                f"disturbance[{i}]: series times must be in [0, {MAX_TIME:g}] s, |values| <= {MAX_FORCE:g} N"
+            )
         if kind == "series":
             if not dist.times or len(dist.times) != len(dist.values):
                 raise ScenarioError(f"disturbance[{i}]: a series needs times and values of the same length")
@@ -315,18 +489,15 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
 
     act = top.table("actuator", {"max_force"})
     u_max = act.number("max_force", math.inf, lo=0.0, lo_open=True)
-    samp = top.table("sampling", {"time", "delay"})
-    Ts = samp.number("time", None, lo=0.0, lo_open=True)
-    delay = samp.boolean("delay", False)
-    if delay and Ts is None:
-        raise ScenarioError("sampling.delay needs sampling.time")
     noise_t = top.table("noise", {"seed", "theta", "theta_dot", "x", "x_dot"})
     noise_std = tuple(noise_t.number(k, 0.0, lo=0.0) for k in ("theta", "theta_dot", "x", "x_dot"))
     seed = noise_t.integer("seed", 0)
+    if seed < 0:
+        raise ScenarioError(f"noise.seed must be >= 0, got {seed}")
     if any(noise_std) and Ts is None:
         raise ScenarioError("noise needs a sampled controller (sampling.time): it is added at the sample instants")
     sim = top.table("simulation", {"duration", "output_dt", "rtol", "atol"})
-    duration = sim.number("duration", 10.0, lo=0.0, lo_open=True)
+    duration = sim.number("duration", 10.0, lo=0.0, lo_open=True, hi=MAX_TIME)
     output_dt = sim.number("output_dt", 1e-3, lo=0.0, lo_open=True)
     if output_dt > duration:
         raise ScenarioError("simulation.output_dt must not exceed simulation.duration")
@@ -335,6 +506,23 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     lim = top.table("limits", {"theta", "x"})
     theta_limit = lim.number("theta", math.pi / 2, lo=0.0, lo_open=True)
     x_limit = lim.number("x", math.inf, lo=0.0, lo_open=True)
+    swing = None
+    if ctrl_info["type"] == "swing-up":
+        from .simulate import SwingUp
+
+        ct = top.table("controller", CONTROLLER_KEYS)
+        d0 = SwingUp()
+        swing = SwingUp(
+            k=ct.number("k", d0.k, lo=0.0, lo_open=True),
+            a_max=ct.number("a_max", d0.a_max, lo=0.0, lo_open=True),
+            kx=ct.number("kx", d0.kx, lo=0.0),
+            kv=ct.number("kv", d0.kv, lo=0.0),
+            theta_switch=ct.number("theta_switch", d0.theta_switch, lo=0.0, lo_open=True, hi=math.pi),
+            rate_switch=ct.number("rate_switch", d0.rate_switch, lo=0.0, lo_open=True),
+        )
+        ctrl_info["swing_up"] = dataclasses.asdict(swing)
+        if not lim.has("theta"):
+            theta_limit = math.inf  # the pendulum starts hanging down
     analysis_t = top.table("analysis", {"max_caught_angle", "compare_linear"})
     analysis = {
         "max_caught_angle": analysis_t.boolean("max_caught_angle", False),
@@ -354,6 +542,7 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         noise_seed=seed,
         theta_limit=theta_limit,
         x_limit=x_limit,
+        swing_up=swing,
     )
     understood = {
         "name": name,
@@ -386,7 +575,7 @@ def shipped() -> dict[str, Path]:
 def load(path_or_name: str | Path) -> Scenario:
     """Load a scenario file, or a shipped scenario by name."""
     path = Path(path_or_name)
-    if not path.exists() and str(path_or_name) in shipped():
+    if not path.is_file() and str(path_or_name) in shipped():
         path = shipped()[str(path_or_name)]
     try:
         text = path.read_text(encoding="utf-8")

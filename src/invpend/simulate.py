@@ -28,6 +28,8 @@ STATES = PROBLEM4.states
 
 #: default integration tolerances: trajectories within 1e-6 of an rtol = 1e-12 reference
 RTOL, ATOL = 1e-10, 1e-12
+#: the most output points or controller samples one run may ask for
+MAX_POINTS = 10_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +65,31 @@ class Disturbance:
 
 
 @dataclasses.dataclass(frozen=True)
+class SwingUp:
+    """Energy-based swing-up (Astrom and Furuta 2000), latched hand-over to the
+    loop's controller.
+
+    The cart acceleration is k E sign(theta' cos theta), limited to ``a_max``
+    [m/s^2], minus ``kx`` x + ``kv`` x' to keep the cart on the track; E is
+    the pendulum's energy relative to upright at rest.  When the wrapped angle
+    is within ``theta_switch`` [rad] of upright and |theta'| < ``rate_switch``
+    [rad/s] the loop's controller takes over for good.
+    """
+
+    k: float = 8.0
+    a_max: float = 8.0
+    kx: float = 2.0
+    kv: float = 2.0
+    theta_switch: float = 0.35
+    rate_switch: float = 3.0
+
+    def array(self, active: bool = True) -> np.ndarray:
+        return np.array(
+            [1.0 if active else 0.0, 1.0, self.k, self.a_max, self.kx, self.kv, self.theta_switch, self.rate_switch]
+        )
+
+
+@dataclasses.dataclass(frozen=True)
 class Loop:
     """The closed loop (see the module docstring)."""
 
@@ -79,21 +106,36 @@ class Loop:
     noise_seed: int = 0
     theta_limit: float = math.pi / 2
     x_limit: float = math.inf
+    swing_up: SwingUp | None = None
 
     def replace(self, **changes) -> Loop:
         return dataclasses.replace(self, **changes)
 
     def schedule(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Breakpoints and the (disturbance, reference) values in force after each."""
-        pieces = [p for d in self.disturbances for p in d.pieces()]
-        times = {0.0}
-        for a, b, _ in pieces:
-            times.update(t for t in (a, b) if 0.0 <= t < duration)
-        times.update(t for t, _ in self.reference if 0.0 <= t < duration)
-        bp = np.array(sorted(times))
-        dist = np.array([sum(f for a, b, f in pieces if a <= t < b) for t in bp])
-        ref = np.array([_ref_at(self.reference, t) for t in bp])
-        return bp, dist, ref
+        """Breakpoints and the (disturbance, reference) values in force after each.
+
+        One sorted sweep: each piece adds its force at its start and removes it
+        at its end (O(n log n) in the number of pieces)."""
+        pieces = np.array([p for d in self.disturbances for p in d.pieces()], dtype=float).reshape(-1, 3)
+        ref = np.array(sorted(self.reference), dtype=float).reshape(-1, 2)
+        cand = np.concatenate([[0.0], pieces[:, 0], pieces[:, 1], ref[:, 0]])
+        bp = np.unique(cand[(cand >= 0.0) & (cand < duration)])
+        # disturbance: sum of forces of the pieces with start <= t < end
+        starts, ends, forces = pieces[:, 0], pieces[:, 1], pieces[:, 2]
+        order_s, order_e = np.argsort(starts), np.argsort(ends)
+        cum_s = np.concatenate([[0.0], np.cumsum(forces[order_s])])
+        cum_e = np.concatenate([[0.0], np.cumsum(forces[order_e])])
+        on = cum_s[np.searchsorted(starts[order_s], bp, side="right")]
+        off = cum_e[np.searchsorted(ends[order_e], bp, side="right")]
+        dist = on - off
+        # reference: the last step at or before t (0 before the first)
+        idx = np.searchsorted(ref[:, 0], bp, side="right") - 1
+        refv = np.where(idx >= 0, ref[np.clip(idx, 0, None), 1], 0.0) if ref.size else np.zeros_like(bp)
+        return bp, dist, refv
+
+    def final_reference(self) -> float:
+        """The cart reference in force at the end (the last step in time)."""
+        return _ref_at(self.reference, math.inf)
 
 
 def _ref_at(reference, t: float) -> float:
@@ -115,7 +157,8 @@ class Trajectory:
     z : ndarray, shape (len(t), 4)
         Plant state [theta, theta_dot, x, x_dot] (problem4 convention).
     xc : ndarray
-        Controller states (continuous controllers only).
+        Controller states (for a sampled controller: the state its held output
+        was computed from), e.g. an observer's estimate.
     u : ndarray
         Controller force after saturation [N].
     d : ndarray
@@ -135,10 +178,13 @@ class Trajectory:
     event_time: float | None
     n_steps: int
     n_rhs: int
+    switch_time: float | None = None
 
     def column(self, name: str) -> np.ndarray:
         if name in STATES:
             return self.z[:, STATES.index(name)]
+        if name == "theta_wrapped":
+            return np.arctan2(np.sin(self.z[:, 0]), np.cos(self.z[:, 0]))
         if name == "phi":
             return -self.z[:, 0]
         if name == "phi_dot":
@@ -201,6 +247,15 @@ def simulate(
         Largest integration step [s].
     """
     z0 = _initial(z0)
+    for name, v, lo in (("duration", duration, 0.0), ("output_dt", output_dt, 0.0)):
+        if not (math.isfinite(v) and v > lo):
+            raise ModelError(f"{name} must be a finite number > 0, got {v!r}")
+    if loop.sample_time is not None and not (math.isfinite(loop.sample_time) and loop.sample_time > 0):
+        raise ModelError(f"the sample time must be > 0, got {loop.sample_time!r}")
+    if any(loop.noise_std) and loop.sample_time is None:
+        raise ModelError("measurement noise needs a sampled controller (sample_time): it is added at the samples")
+    if duration / output_dt > MAX_POINTS or (loop.sample_time and duration / loop.sample_time > MAX_POINTS):
+        raise ModelError(f"too many output points or samples (more than {MAX_POINTS:.0e}); use a larger step")
     if loop.controller.states != STATES:
         raise ModelError("the simulated controller must read the problem4 state [theta, theta_dot, x, x_dot]")
     p = loop.params
@@ -210,6 +265,8 @@ def simulate(
     lin = linearize(p, input=loop.input)
     A_lin, B_lin = np.ascontiguousarray(lin.A), np.ascontiguousarray(lin.B[:, 0])
     ctrl = loop.controller
+    if ctrl.discrete is not None and loop.sample_time is None:
+        raise ModelError("the controller was designed in discrete time: the loop needs its sample time")
     n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
     t_out = np.arange(n_out) * output_dt
     bp_t, bp_d, bp_r = loop.schedule(duration)
@@ -226,7 +283,10 @@ def simulate(
         n_samples = int(math.ceil(duration / Ts)) + 2
         rng = np.random.default_rng(loop.noise_seed)
         noise = rng.standard_normal((n_samples, 4)) * np.asarray(loop.noise_std)
-    Y, U, D, n_written, event, event_time, n_steps, n_rhs = engine.simulate_core(
+    if loop.swing_up is not None and not continuous:
+        raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
+    sw = loop.swing_up.array() if loop.swing_up is not None else np.zeros(8)
+    Y, U, D, XD, n_written, event, event_time, n_steps, n_rhs, switch_time = engine.simulate_core(
         par,
         loop.input == "force",
         loop.plant == "linear",
@@ -261,6 +321,7 @@ def simulate(
         engine.RK_C,
         engine.RK_E,
         engine.RK_P,
+        sw,
     )
     k = int(n_written)
     t = t_out[:k]
@@ -269,22 +330,38 @@ def simulate(
         loop=loop,
         t=t,
         z=Y[:k, :4].copy(),
-        xc=Y[:k, 4:].copy(),
+        xc=Y[:k, 4:].copy() if continuous else XD[:k].copy(),
         u=U[:k].copy(),
         d=D[:k].copy(),
         event=ev,
         event_time=None if ev is None else float(event_time),
         n_steps=int(n_steps),
         n_rhs=int(n_rhs),
+        switch_time=None if not np.isfinite(switch_time) else float(switch_time),
     )
+
+
+def loop_inputs(loop: Loop, T) -> np.ndarray:
+    """The loop's reference and disturbance sampled on ``T``, shape (2, len(T)),
+    to drive :func:`to_control`'s system.
+
+    python-control interpolates inputs linearly between the points of T, so a
+    step or pulse is only as sharp as T is fine: a 1 ms pulse needs T finer
+    than 1 ms around it, where :func:`simulate` needs nothing.
+    """
+    T = np.asarray(T, dtype=float)
+    bp, dist, ref = loop.schedule(float(T[-1]) + 1.0)
+    idx = np.searchsorted(bp, T, side="right") - 1
+    return np.vstack([ref[idx], dist[idx]])
 
 
 def to_control(loop: Loop):
     """The same closed loop as a python-control interconnected system.
 
-    Inputs ``r`` and ``d``, outputs the four states and ``u``.  Continuous
-    controllers only: python-control cannot interconnect a continuous plant
-    with a discrete-time controller.
+    Inputs ``r`` and ``d`` (see :func:`loop_inputs`), outputs the four states
+    and the force F = u + d.  Continuous controllers only: python-control
+    cannot interconnect a continuous plant with a discrete-time controller,
+    and the swing-up switch is not an LTI block.
     """
     import control
 
@@ -292,6 +369,8 @@ def to_control(loop: Loop):
 
     if loop.sample_time is not None:
         raise ModelError("python-control cannot interconnect a continuous plant with a sampled controller")
+    if loop.swing_up is not None:
+        raise ModelError("the swing-up switch is not an LTI block; to_control covers the LTI controllers")
     p, inp = loop.params, loop.input
     if loop.plant == "linear":
         from .models.linear import linearize
@@ -363,3 +442,15 @@ def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi 
 def linearized(loop: Loop) -> Loop:
     """The same loop around the linearised plant."""
     return loop.replace(plant="linear")
+
+
+def warm() -> None:
+    """Compile the engine (or load numba's cache) with one short run."""
+    from .design.controllers import none
+
+    simulate(
+        Loop(params=Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0), controller=none(STATES)),
+        [0.1, 0, 0, 0],
+        duration=0.01,
+        output_dt=0.005,
+    )

@@ -49,6 +49,8 @@ class Controller:
     Dc: np.ndarray
     state_names: tuple[str, ...]
     gains: dict
+    #: a controller designed in discrete time: (Ts, Ad, Bd, Cd, Dd) used as they are
+    discrete: tuple | None = None
 
     @property
     def n_states(self) -> int:
@@ -69,8 +71,15 @@ class Controller:
         )
 
     def discretize(self, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Zero-order-hold discretisation of the controller's own dynamics
-        (exact for the integrators given held samples of w)."""
+        """The controller at sample time Ts: its own discrete matrices if it was
+        designed in discrete time, else the zero-order-hold discretisation of
+        its dynamics (exact for the integrators given held samples of w)."""
+        if self.discrete is not None:
+            if not np.isclose(self.discrete[0], Ts, rtol=1e-12, atol=0.0):
+                raise DesignError(
+                    f"the controller was designed for Ts = {self.discrete[0]:g} s, the loop samples at {Ts:g} s"
+                )
+            return tuple(np.asarray(m, dtype=float) for m in self.discrete[1:])
         if self.n_states == 0:
             n = len(self.states)
             return np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), self.Dc.copy()
@@ -114,28 +123,117 @@ def _x_rows(states) -> tuple[np.ndarray, np.ndarray]:
     return x, x_dot
 
 
-def state_feedback(K, states, *, kind_label: str = "LQR") -> Controller:
-    """u = -K (z - z_ref) with z_ref the upright state at x = r."""
-    states = tuple(states)
+TRACKING = ("reference-state", "nbar", "none")
+
+
+def _gain_vector(K, n: int) -> np.ndarray:
     K = np.asarray(K, dtype=float).reshape(-1)
-    if K.size != len(states):
-        raise DesignError(f"K must have {len(states)} entries (one per state), got {K.size}")
+    if K.size != n:
+        raise DesignError(f"K must have {n} entries (one per state), got {K.size}")
     if not np.all(np.isfinite(K)):
         raise DesignError("K contains a non-finite entry")
-    x_row, _ = _x_rows(states) if "x" in states else (np.zeros(len(states) + 1), None)
-    Dc = np.concatenate([-K, [0.0]])
-    Dc[-1] = float(K @ x_row[:-1])  # -K (z - r e_x) = -K z + (K e_x) r
+    return K
+
+
+def state_feedback(K, states, *, kind_label: str = "LQR", tracking: str = "reference-state", nbar=None) -> Controller:
+    """Full-state feedback with a cart-position reference r.
+
+    tracking "reference-state": u = -K (z - z_ref), z_ref the upright state at
+    x = r; "nbar": u = -K z + Nbar r (``nbar`` from
+    :func:`invpend.design.tracking.nbar`); "none": u = -K z + r, the input
+    seed 001's step response applies (its cart ends at the wrong place).
+    """
+    states = tuple(states)
     n = len(states)
-    return Controller(
-        "state-feedback",
-        states,
-        np.zeros((0, 0)),
-        np.zeros((0, n + 1)),
-        np.zeros(0),
-        Dc,
-        (),
-        {"K": K.tolist(), "label": kind_label},
-    )
+    K = _gain_vector(K, n)
+    Dc = np.concatenate([-K, [0.0]])
+    if tracking == "reference-state":
+        x_row = _x_rows(states)[0] if "x" in states else np.zeros(n + 1)
+        Dc[-1] = float(K @ x_row[:-1])  # -K (z - r e_x) = -K z + (K e_x) r
+    elif tracking == "nbar":
+        if nbar is None:
+            raise DesignError("tracking 'nbar' needs the precompensator gain")
+        Dc[-1] = float(nbar)
+    elif tracking == "none":
+        Dc[-1] = 1.0
+    else:
+        raise DesignError(f"unknown tracking {tracking!r}; known: {', '.join(TRACKING)}, integral")
+    gains = {"K": K.tolist(), "label": kind_label, "tracking": tracking, "r_gain": float(Dc[-1])}
+    return Controller("state-feedback", states, np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), Dc, (), gains)
+
+
+def integral_state_feedback(K, ki: float, states, *, kind_label: str = "LQR + integral") -> Controller:
+    """u = -K (z - z_ref) - ki q with q' = x - r (integral action on the cart position)."""
+    states = tuple(states)
+    n = len(states)
+    K = _gain_vector(K, n)
+    x_row = _x_rows(states)[0]
+    r = np.zeros(n + 1)
+    r[-1] = 1.0
+    Dc = np.concatenate([-K, [float(K @ x_row[:-1])]])
+    gains = {"K": K.tolist(), "ki": float(ki), "label": kind_label, "tracking": "integral"}
+    Bc = (x_row - r).reshape(1, -1)
+    return Controller("state-feedback", states, np.zeros((1, 1)), Bc, np.array([-float(ki)]), Dc, ("int_e_x",), gains)
+
+
+def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG") -> Controller:
+    """Output feedback through a full-order observer (continuous time):
+
+        xhat' = A xhat + B u + L (y - C xhat),  u = -K (xhat - z_ref),
+
+    with y = C z the plant's measured outputs.  (The observer assumes the
+    commanded u is applied; under saturation it is not.)
+    """
+    states = tuple(plant.state_labels)
+    n = len(states)
+    A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
+    K = _gain_vector(K, n).reshape(1, n)
+    L = np.asarray(L, dtype=float).reshape(n, C.shape[0])
+    kx = float(K[0] @ _x_rows(states)[0][:-1])
+    Ac = A - B @ K - L @ C
+    Bc = np.hstack([L @ C, B * kx])
+    Dc = np.zeros(n + 1)
+    Dc[-1] = kx
+    names = tuple(f"{s}_hat" for s in states)
+    gains = {"K": K[0].tolist(), "L": L.tolist(), "label": kind_label, "measured": list(plant.output_labels)}
+    return Controller("observer-feedback", states, Ac, Bc, -K[0], Dc, names, gains)
+
+
+def discrete_observer_feedback(Kd, Ld, plant_d: control.StateSpace, Ts: float, *, kind_label: str = "digital LQG"):
+    """Output feedback designed in discrete time (predictive estimator):
+
+        xhat[k+1] = Phi xhat[k] + Gamma u[k] + L (y[k] - C xhat[k]),  u[k] = -K (xhat[k] - z_ref),
+
+    with Phi, Gamma the zero-order-hold discretisation at Ts.
+    """
+    states = tuple(plant_d.state_labels)
+    n = len(states)
+    Phi, Gam, C = np.asarray(plant_d.A), np.asarray(plant_d.B), np.asarray(plant_d.C)
+    K = _gain_vector(Kd, n).reshape(1, n)
+    L = np.asarray(Ld, dtype=float).reshape(n, C.shape[0])
+    kx = float(K[0] @ _x_rows(states)[0][:-1])
+    Ad = Phi - Gam @ K - L @ C
+    Bd = np.hstack([L @ C, Gam * kx])
+    Dd = np.zeros(n + 1)
+    Dd[-1] = kx
+    names = tuple(f"{s}_hat" for s in states)
+    gains = {
+        "K": K[0].tolist(),
+        "L": L.tolist(),
+        "label": kind_label,
+        "Ts": Ts,
+        "measured": list(plant_d.output_labels),
+    }
+    empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
+    return Controller("observer-feedback", states, *empty, Dd, names, gains, discrete=(Ts, Ad, Bd, -K[0], Dd))
+
+
+def discrete_state_feedback(Kd, states, Ts: float, *, kind_label: str = "digital LQR") -> Controller:
+    """u[k] = -K (z[k] - z_ref), K designed in discrete time at Ts."""
+    c = state_feedback(Kd, states, kind_label=kind_label)
+    n = len(c.states)
+    empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
+    return dataclasses.replace(c, gains=c.gains | {"Ts": Ts}, discrete=(Ts, *empty, c.Dc))
 
 
 def none(states) -> Controller:

@@ -45,11 +45,13 @@ class _Canvas:
         self.blocks.append(text.split("\n")[0])
         return (x - w / 2, x + w / 2, y)
 
-    def summer(self, x, y, signs: str = ""):
+    def summer(self, x, y, left: str = "", bottom: str = "", top: str = ""):
+        """A summing junction with the sign of each input it has (left, bottom, top)."""
         self.ax.add_patch(Circle((x, y), 0.22, facecolor="white", edgecolor="#1a3d7c", linewidth=1.3))
         self.ax.text(x, y, "Σ", ha="center", va="center", fontsize=9)
-        for sign, (dx, dy) in zip(signs, ((-0.38, 0.18), (0.18, -0.38), (0.18, 0.36))):
-            self.ax.text(x + dx, y + dy, sign, ha="center", va="center", fontsize=9)
+        for sign, (dx, dy) in ((left, (-0.38, 0.18)), (bottom, (0.18, -0.38)), (top, (0.18, 0.36))):
+            if sign:
+                self.ax.text(x + dx, y + dy, sign, ha="center", va="center", fontsize=9)
         self.blocks.append("sum")
         return (x - 0.22, x + 0.22, y)
 
@@ -94,44 +96,68 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
     x = 0.4
     fb_extra = None
     # --- controller part -------------------------------------------------
-    if kind == "state-feedback":
+    if kind in ("state-feedback", "observer-feedback"):
         cv.ax.text(x, y + 0.15, "r", fontsize=10, style="italic")
         ref = cv.box(x + 1.5, y, 1.9, "reference state\nz_ref = [0, 0, r, 0]")
         cv.arrow([(x, y), (ref[0], y)])
-        s1 = cv.summer(ref[1] + 0.7, y, "+−")
+        s1 = cv.summer(ref[1] + 0.7, y, left="+", bottom="−")
         cv.arrow([(ref[1], y), (s1[0], y)])
         k = cv.box(
             s1[1] + 2.8, y, 3.2, f"{ctrl.gains.get('label', 'K')} gain:  u = K e\nK = {_fmt_gain(ctrl.gains['K'])}"
         )
-        cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − z")
+        cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − ẑ" if kind == "observer-feedback" else "e = z_ref − z")
         last, fb_target = k[1], (s1[0] + 0.22, s1[2] - 0.22)
+        if ctrl.gains.get("tracking") == "integral":
+            cv.ax.text(k[0] + 1.6, y - 0.75, f"− ki ∫(x − r) dt,  ki = {ctrl.gains['ki']:.4g}", ha="center", fontsize=8)
+        if loop.swing_up is not None:
+            su = loop.swing_up
+            sw_box = cv.box(
+                k[0] + 1.6,
+                y + 1.5,
+                3.2,
+                f"energy swing-up (Åström-Furuta)\nk={su.k:g} a_max={su.a_max:g} kx={su.kx:g} kv={su.kv:g}",
+                color="#f5eef8",
+            )
+            sw = cv.box(
+                last + 1.3,
+                y,
+                1.9,
+                f"latched switch\n|θ| < {su.theta_switch:g}, |θ'| < {su.rate_switch:g}",
+                color="#f5eef8",
+            )
+            cv.arrow([(last, y), (sw[0], y)])
+            cv.arrow([(sw_box[1], y + 1.5), (sw[0] + 0.95, y + 1.5), (sw[0] + 0.95, y + BOX_H / 2)])
+            last = sw[1]
     elif kind in ("pid", "double-pid"):
         a = ctrl.gains["angle"]
         if kind == "double-pid":
             c = ctrl.gains["cart"]
             cv.ax.text(x, y + 1.05, "r", fontsize=10, style="italic")
-            s_x = cv.summer(x + 0.8, y + 0.9, "+−")
+            s_x = cv.summer(x + 0.8, y + 0.9, left="+", bottom="−")
             cv.arrow([(x, y + 0.9), (s_x[0], y + 0.9)])
             cpid = cv.box(
-                s_x[1] + 2.1, y + 0.9, 2.8, f"cart PID (on r − x)\nKp={c['kp']:g} Ki={c['ki']:g} Kd={c['kd']:g}"
+                s_x[1] + 2.1,
+                y + 0.9,
+                2.8,
+                f"cart PID: P, I on r − x, D on −x'\nKp={c['kp']:g} Ki={c['ki']:g} Kd={c['kd']:g}",
             )
             cv.arrow([(s_x[1], y + 0.9), (cpid[0], y + 0.9)], "r − x")
             fb_extra = (s_x[0] + 0.22, s_x[2] - 0.22)
-        s_a = cv.summer(x + 1.6, y - 0.6, "+−")
-        cv.ax.text(x, y - 0.45, "0", fontsize=10)
-        cv.arrow([(x, y - 0.6), (s_a[0], y - 0.6)])
+        s_a = cv.summer(x + 1.6, y - 0.6, left="+", bottom="−")
+        cv.ax.text(x + 1.0, y - 0.45, "0", fontsize=10)
+        cv.arrow([(x + 1.0, y - 0.6), (s_a[0], y - 0.6)])
         apid = cv.box(
             s_a[1] + 1.7, y - 0.6, 2.8, f"angle PID (on φ = −θ)\nKp={a['kp']:g} Ki={a['ki']:g} Kd={a['kd']:g}"
         )
         cv.arrow([(s_a[1], y - 0.6), (apid[0], y - 0.6)], "−φ")
-        s_u = cv.summer(apid[1] + 0.7, y, "")
+        s_u = cv.summer(apid[1] + 0.7, y, bottom="+", top="+" if kind == "double-pid" else "")
         cv.arrow([(apid[1], y - 0.6), (s_u[0] + 0.22, y - 0.6), (s_u[0] + 0.22, y - 0.22)])
         if kind == "double-pid":
             cv.arrow([(cpid[1], y + 0.9), (s_u[0] + 0.22, y + 0.9), (s_u[0] + 0.22, y + 0.22)])
         last = s_u[1]
         fb_target = (s_a[0] + 0.22, s_a[2] - 0.22)
     else:
-        cv.ax.text(x + 0.2, y + 0.5, "no controller (open loop)", fontsize=9)
+        cv.ax.text(x + 0.2, y - 0.6, "no controller (open loop)", fontsize=9)
         last, fb_target = x + 0.6, None
         cv.arrow([(x, y), (last, y)])
     # --- actuator, hold, disturbance, plant ------------------------------
@@ -150,7 +176,7 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
         )
         cv.arrow([(last, y), (zoh[0], y)], "u_k")
         last, xpos = zoh[1], zoh[1] + 0.6
-    sd = cv.summer(xpos + 0.3, y, "++")
+    sd = cv.summer(xpos + 0.3, y, left="+", top="+")
     cv.arrow([(last, y), (sd[0], y)], "u" if not math.isfinite(loop.u_max) and loop.sample_time is None else None)
     dist = ", ".join(d.kind for d in loop.disturbances) or "none"
     cv.ax.text(sd[0] + 0.22, y + 1.45, f"disturbance d\n({dist})", ha="center", fontsize=8.5)
@@ -172,18 +198,31 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
             pts = [(smp[0], yfb)]
         else:
             pts = [(fx, y), (fx, yfb)]
-        sig = {"state-feedback": "z", "pid": "φ", "double-pid": "φ"}[kind]
+        if kind == "observer-feedback":
+            obs = ctrl.gains
+            ob = cv.box(
+                fb_target[0] + 2.0,
+                yfb,
+                2.9,
+                f"observer: x̂' = A x̂ + B u + L (y − C x̂)\nmeasures y = [{', '.join(obs.get('measured', []))}]",
+                color="#eaf2f8",
+            )
+            cv.arrow(pts + [(ob[1], yfb)], "y", where=len(pts) - 1, offset=(0, 0.1))
+            pts = [(ob[0], yfb)]
+        sig = {"state-feedback": "z", "observer-feedback": "ẑ", "pid": "φ", "double-pid": "φ"}[kind]
         cv.arrow(pts + [(fb_target[0], yfb), fb_target], sig, where=len(pts) - 1, offset=(0, 0.1))
         if fb_extra is not None:
             cv.arrow([(pts[-1][0], yfb - 0.45), (fb_extra[0], yfb - 0.45), fb_extra], "x", offset=(0, 0.05))
             cv.ax.plot([pts[-1][0], pts[-1][0]], [yfb, yfb - 0.45], color="k", linewidth=1.1)
     cv.ax.set_xlim(-0.3, out_x + 0.4)
+    cv.ax.set_ylim((yfb - 0.9) if fb_target is not None else (y - 1.4), height - 0.3)
     names = {
         "state-feedback": "state feedback (LQR)" if ctrl.gains.get("label") == "LQR" else "state feedback",
+        "observer-feedback": "output feedback (observer + state feedback)",
         "pid": "angle PID",
         "double-pid": "double PID",
         "none": "no controller",
     }
-    head = f"Closed loop: {names[kind]}, {loop.plant} plant"
-    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11)
+    head = f"Closed loop: {names[kind]}" + (" with swing-up" if loop.swing_up else "") + f", {loop.plant} plant"
+    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11, pad=14)
     return cv.fig

@@ -9,6 +9,18 @@ from .responses import _label
 
 
 def _event(ax, traj: Trajectory) -> None:
+    if traj.switch_time is not None:
+        ax.axvline(traj.switch_time, color="tab:purple", linestyle="--", linewidth=1)
+        ax.annotate(
+            f"hand-over to LQR at {traj.switch_time:.2f} s",
+            xy=(traj.switch_time, 0.95),
+            xycoords=("data", "axes fraction"),
+            rotation=90,
+            ha="right",
+            va="top",
+            fontsize=8,
+            color="tab:purple",
+        )
     if traj.event is not None:
         ax.axvline(traj.event_time, color="k", linestyle=":", linewidth=1)
         ax.annotate(
@@ -70,5 +82,26 @@ def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> 
     gap = abs(nonlinear.column("theta")[:n] - linear.column("theta")[:n]).max() if n else float("nan")
     axes[0].set_title(f"Linear versus nonlinear: largest angle difference {gap:.3g} rad")
     axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    return fig
+
+
+def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, title: str) -> Figure:
+    """The largest initial angle the loop catches: a run just inside, one just outside."""
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for tr, style, label in ((caught, "b-", "caught"), (lost, "r--", "lost")):
+        th0 = tr.z[0, 0]
+        top.plot(tr.t, tr.column("theta"), style, linewidth=2, label=f"theta0 = {th0:.4f} rad: {label}")
+        bottom.plot(tr.t, tr.u, style, linewidth=1.5, label=f"theta0 = {th0:.4f} rad")
+    top.set_ylabel(_label("theta"))
+    top.set_title(f"Largest initial angle caught from rest: {angle:.4f} rad ({angle * 57.29578:.2f} deg)")
+    top.grid(True)
+    top.legend(loc="best")
+    bottom.set_ylabel("controller force u [N]")
+    bottom.set_xlabel("time [s]")
+    bottom.grid(True)
+    bottom.legend(loc="best")
+    _event(top, lost)
     fig.suptitle(title)
     return fig
