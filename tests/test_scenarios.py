@@ -14,7 +14,17 @@ from invpend.models import linear
 from invpend.params import PRESETS
 from invpend.scenarios import ScenarioError, parse
 
-SHIPPED = ["lqr", "lqr-saturated", "pid-impulse", "double-pid-step", "open-loop", "digital-lqr", "swing-up"]
+SHIPPED = [
+    "lqr",
+    "lqr-saturated",
+    "pid-impulse",
+    "double-pid-step",
+    "open-loop",
+    "digital-lqr",
+    "swing-up",
+    "tracking",
+    "lqg-digital",
+]
 
 
 def test_the_shipped_scenarios_are_the_documented_ones():

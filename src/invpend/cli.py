@@ -82,6 +82,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--out", required=True, metavar="FILE", help="FILE.png or FILE.svg")
 
+    p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
+    p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
+    p.add_argument("--format", default="json", choices=["c", "json"])
+    p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
+
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
@@ -309,6 +314,14 @@ def cmd_simulate(ns) -> None:
         writers["caught_angle.png"] = outputs.figure_writer(
             lambda: caught_angle_figure(*result.caught_pair, result.max_caught_angle, sc.name)
         )
+    from .plotting import simulation as psim
+
+    if result.trajectory.loop.controller.kind == "observer-feedback":
+        writers["estimate.png"] = outputs.figure_writer(lambda: psim.estimate_figure(result.trajectory, sc.name))
+    if result.tracking is not None:
+        writers["tracking.png"] = outputs.figure_writer(lambda: psim.tracking_figure(result.tracking, sc.name))
+    if result.sample_time is not None:
+        writers["sample_time.png"] = outputs.figure_writer(lambda: psim.sample_time_figure(result.sample_time, sc.name))
     if result.linear is not None:
         writers["compare.png"] = outputs.figure_writer(
             lambda: comparison_figure(result.trajectory, result.linear, sc.name)
@@ -334,7 +347,19 @@ def cmd_diagram(ns) -> None:
     sys.stderr.write(f"written: {path}\n")
 
 
+def cmd_export_gains(ns) -> None:
+    from . import export, outputs, scenarios
+
+    data = export.gains(scenarios.load(ns.scenario))
+    text = export.c_header(data) if ns.format == "c" else json.dumps(data, indent=2) + "\n"
+    if ns.out is None:
+        sys.stdout.write(text)
+    else:
+        sys.stderr.write(f"written: {outputs.write_file(Path(ns.out), text)}\n")
+
+
 COMMANDS = {
+    "export-gains": cmd_export_gains,
     "derive": cmd_derive,
     "simulate": cmd_simulate,
     "diagram": cmd_diagram,

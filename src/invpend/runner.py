@@ -15,6 +15,27 @@ from .simulate import STATES, Trajectory, largest_caught_angle, linearized, simu
 
 
 @dataclasses.dataclass(frozen=True)
+class TrackingStudy:
+    """The same LQR tracking a cart-position step by each method."""
+
+    runs: dict  # method -> Trajectory
+    reference: float
+    table: dict  # method -> {"first_move": ..., "final_x": ..., "steady_state_error": ...}
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleTimeStudy:
+    """How the emulated LQR degrades as the sample time grows."""
+
+    max_sample_time: float
+    delay: bool
+    sample_times: np.ndarray
+    radius: np.ndarray
+    settling: np.ndarray
+    cost: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
 class Run:
     scenario: Scenario
     trajectory: Trajectory
@@ -22,6 +43,8 @@ class Run:
     max_caught_angle: float | None
     #: runs just inside and just outside the largest caught angle
     caught_pair: tuple[Trajectory, Trajectory] | None = None
+    tracking: TrackingStudy | None = None
+    sample_time: SampleTimeStudy | None = None
 
     def metrics(self) -> dict:
         tr = self.trajectory
@@ -62,6 +85,24 @@ class Run:
             out["max_caught_angle"] = self.max_caught_angle
         if tr.loop.swing_up is not None:
             out["swing_up"] = swing_up_report(tr)
+        if self.tracking is not None:
+            out["tracking_comparison"] = {"reference": self.tracking.reference, "methods": self.tracking.table}
+        if self.sample_time is not None:
+            st = self.sample_time
+            out["max_sample_time"] = {
+                "seconds": st.max_sample_time,
+                "one_sample_delay": st.delay,
+                "definition": "smallest Ts at which the sampled-data loop with the emulated continuous K is unstable",
+                "performance": [
+                    {
+                        "Ts": float(t),
+                        "spectral_radius": float(r),
+                        "theta_settling_time": None if not np.isfinite(s) else float(s),
+                        "cost": None if not np.isfinite(c) else float(c),
+                    }
+                    for t, r, s, c in zip(st.sample_times, st.radius, st.settling, st.cost)
+                ],
+            }
         return out
 
     def csv(self) -> str:
@@ -124,7 +165,90 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
         angle = largest_caught_angle(scenario.loop, duration=T, rtol=1e-8, atol=1e-10)
         eps = 5e-3
         pair = tuple(simulate(scenario.loop, [a, 0, 0, 0], **kw) for a in (max(angle - eps, 0.0), angle + eps))
-    return Run(scenario, tr, lin, angle, pair)
+    track = tracking_study(scenario, T) if scenario.analysis["tracking_comparison"] else None
+    ts = sample_time_study(scenario, T) if scenario.analysis["max_sample_time"] else None
+    return Run(scenario, tr, lin, angle, pair, track, ts)
+
+
+def _lqr_design(scenario: Scenario):
+    """The design model, Q, R and the plain (not augmented) continuous LQR gain."""
+    from .design.lqr import lqr
+    from .models.linear import linearize
+
+    c = scenario.understood["controller"]
+    design = linearize(scenario.design_params, input=scenario.loop.input)
+    Q, R = np.asarray(c["Q"]), float(c["R"])
+    return design, Q, R, lqr(design, Q=Q, R=[[R]]).K
+
+
+def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, tol: float = 1e-4) -> str:
+    """Which way the cart goes first after the reference step: "towards" or "away"."""
+    after = np.flatnonzero((t >= t_step) & (np.abs(x - x[np.searchsorted(t, t_step)]) > tol))
+    if after.size == 0:
+        return "does not move"
+    dx = x[after[0]] - x[np.searchsorted(t, t_step)]
+    return "towards the target" if dx * direction > 0 else "away from the target"
+
+
+def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
+    """Run the scenario's LQR with no tracking (the seed's u = -K x + r), Nbar and integral action."""
+    from .design import controllers, tracking
+    from .simulate import STATES
+
+    design, Q, R, K = _lqr_design(scenario)
+    r_final = scenario.loop.final_reference()
+    steps = [t for t, v in scenario.loop.reference if v != 0.0]
+    t_step = min(steps) if steps else 0.0
+    il = tracking.integral_lqr(design, Q=Q, R=[[R]], qi=float(scenario.understood["controller"].get("qi", 1.0)))
+    ctrls = {
+        "none (u = -K z + r, as seed 001)": controllers.state_feedback(K, STATES, tracking="none"),
+        "precompensator Nbar": controllers.state_feedback(K, STATES, tracking="nbar", nbar=tracking.nbar(design, K)),
+        "integral action (augmented LQR)": controllers.integral_state_feedback(il.K, il.ki, STATES),
+    }
+    runs, table = {}, {}
+    for name, ctrl in ctrls.items():
+        tr = simulate(
+            scenario.loop.replace(controller=ctrl),
+            scenario.z0,
+            duration=T,
+            output_dt=scenario.output_dt,
+            rtol=scenario.rtol,
+            atol=scenario.atol,
+        )
+        runs[name] = tr
+        x = tr.column("x")
+        table[name] = {
+            "first_move": first_move(tr.t, x, t_step, np.sign(r_final) or 1.0),
+            "final_x": float(x[-1]),
+            "steady_state_error": float(r_final - x[-1]),
+            "upright": bool(tr.event is None and abs(tr.z[-1, 0]) < 1e-2),
+        }
+    return TrackingStudy(runs, r_final, table)
+
+
+def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeStudy:
+    """Largest stabilising Ts for the emulated K, and performance on the nonlinear plant as Ts grows."""
+    from .design import digital
+
+    design, Q, R, K = _lqr_design(scenario)
+    delay = scenario.loop.delay
+    ts_max = digital.max_sample_time(design, K, delay=delay)
+    grid = np.linspace(0.002, 0.98 * ts_max, n)
+    radius, settling, cost = [], [], []
+    for Ts in grid:
+        radius.append(digital.sampled_radius(design, K, Ts, delay=delay))
+        tr = simulate(
+            scenario.loop.replace(sample_time=float(Ts)), scenario.z0, duration=T, output_dt=scenario.output_dt
+        )
+        if tr.event is not None:
+            settling.append(np.nan)
+            cost.append(np.nan)
+            continue
+        m = response_metrics(tr.t, tr.column("theta"), kind="impulse", steady_state=0.0)
+        settling.append(np.nan if m.settling_time is None else m.settling_time)
+        integrand = np.einsum("ij,jk,ik->i", tr.z, Q, tr.z) + R * tr.u**2
+        cost.append(float(np.trapezoid(integrand, tr.t)))
+    return SampleTimeStudy(ts_max, delay, grid, np.array(radius), np.array(settling), np.array(cost))
 
 
 def format_summary(result: Run) -> str:
@@ -178,5 +302,19 @@ def format_summary(result: Run) -> str:
             )
         else:
             lines.append("no hand-over: the pendulum never reached the catching region")
+    if "tracking_comparison" in s:
+        tc = s["tracking_comparison"]
+        lines.append(f"tracking a cart step to {tc['reference']:g} m:")
+        for name, row in tc["methods"].items():
+            lines.append(
+                f"  {name:<36} cart moves {row['first_move']}, final x = {row['final_x']:.4g} m, "
+                f"steady-state error {row['steady_state_error']:.3g} m"
+            )
+    if "max_sample_time" in s:
+        ms = s["max_sample_time"]
+        lines.append(
+            f"largest stabilising sample time for the emulated K: {ms['seconds'] * 1000:.2f} ms"
+            + (" (with one sample of delay)" if ms["one_sample_delay"] else "")
+        )
     lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")
     return "\n".join(lines)

@@ -523,11 +523,17 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         ctrl_info["swing_up"] = dataclasses.asdict(swing)
         if not lim.has("theta"):
             theta_limit = math.inf  # the pendulum starts hanging down
-    analysis_t = top.table("analysis", {"max_caught_angle", "compare_linear"})
+    analysis_t = top.table("analysis", {"max_caught_angle", "compare_linear", "tracking_comparison", "max_sample_time"})
     analysis = {
         "max_caught_angle": analysis_t.boolean("max_caught_angle", False),
         "compare_linear": analysis_t.boolean("compare_linear", True),
+        "tracking_comparison": analysis_t.boolean("tracking_comparison", False),
+        "max_sample_time": analysis_t.boolean("max_sample_time", False),
     }
+    if (analysis["tracking_comparison"] or analysis["max_sample_time"]) and ctrl_info["type"] != "lqr":
+        raise ScenarioError("analysis.tracking_comparison and analysis.max_sample_time need controller.type = 'lqr'")
+    if analysis["max_sample_time"] and (ctrl_info.get("discrete") or "observer" in ctrl_info):
+        raise ScenarioError("analysis.max_sample_time studies a continuous full-state LQR run at growing Ts")
     loop = Loop(
         params=params,
         controller=ctrl,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from ..simulate import Trajectory
@@ -103,5 +104,77 @@ def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, titl
     bottom.grid(True)
     bottom.legend(loc="best")
     _event(top, lost)
+    fig.suptitle(title)
+    return fig
+
+
+def estimate_figure(traj: Trajectory, title: str) -> Figure:
+    """True states against the observer's estimates (the controller states *_hat)."""
+    names = list(traj.loop.controller.state_names)
+    fig = Figure(figsize=(9, 7), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True).ravel()
+    for ax, name in zip(axes, ["theta", "theta_dot", "x", "x_dot"]):
+        ax.plot(traj.t, traj.column(name), "b-", linewidth=2, label="true (nonlinear plant)")
+        j = names.index(f"{name}_hat")
+        ax.plot(traj.t, traj.xc[:, j], "r--", linewidth=1.2, label="estimate")
+        ax.set_ylabel(_label(name))
+        ax.grid(True)
+        ax.legend(loc="best", fontsize=8)
+    for ax in axes[2:]:
+        ax.set_xlabel("time [s]")
+    err = np.max(np.abs(traj.xc[-max(1, len(traj.t) // 10) :, :4] - traj.z[-max(1, len(traj.t) // 10) :]))
+    fig.suptitle(f"{title}: true versus estimated state (measured y = [θ, x]); last-10 % error {err:.2g}")
+    return fig
+
+
+def tracking_figure(study, title: str) -> Figure:
+    """Cart position and angle under each tracking method."""
+    fig = Figure(figsize=(9, 7), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for (name, tr), style in zip(study.runs.items(), ["r-", "b-", "g-"]):
+        top.plot(tr.t, tr.column("x"), style, linewidth=2, label=name)
+        bottom.plot(tr.t, tr.column("theta"), style, linewidth=1.5, label=name)
+    tr0 = next(iter(study.runs.values()))
+    ref = np.array([_ref(tr0.loop.reference, t) for t in tr0.t])
+    top.plot(tr0.t, ref, "k:", linewidth=1.5, label="reference r")
+    top.set_ylabel(_label("x"))
+    top.set_title("Cart position: plain state feedback ends at the wrong place")
+    bottom.set_ylabel(_label("theta"))
+    bottom.set_xlabel("time [s]")
+    for ax in (top, bottom):
+        ax.grid(True)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    return fig
+
+
+def _ref(reference, t):
+    value = 0.0
+    for t0, r in sorted(reference):
+        if t0 <= t:
+            value = r
+    return value
+
+
+def sample_time_figure(study, title: str) -> Figure:
+    """Spectral radius, settling time and cost of the emulated LQR against Ts."""
+    fig = Figure(figsize=(8, 8), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    ts = study.sample_times * 1000
+    axes[0].plot(ts, np.log(study.radius) / study.sample_times, "ko-")
+    axes[0].axhline(0.0, color="tab:red", linestyle="--", linewidth=1)
+    axes[0].set_ylabel("slowest decay rate\nln(ρ)/Ts [1/s]")
+    axes[1].plot(ts, study.settling, "bo-")
+    axes[1].set_ylabel("θ settling time (2 %) [s]")
+    axes[2].plot(ts, study.cost, "go-")
+    axes[2].set_ylabel("cost ∫ z'Qz + u'Ru dt")
+    axes[2].set_xlabel("sample time Ts [ms]")
+    for ax in axes:
+        ax.axvline(study.max_sample_time * 1000, color="tab:red", linestyle=":", linewidth=1.5)
+        ax.grid(True)
+    axes[0].set_title(
+        f"Emulated LQR: unstable from Ts = {study.max_sample_time * 1000:.1f} ms"
+        + (" (one sample of delay)" if study.delay else "")
+    )
     fig.suptitle(title)
     return fig

@@ -1,0 +1,126 @@
+"""Controller gains for firmware: JSON or a C header.
+
+What a microcontroller needs to run a scenario's controller: the gains in the
+state order and sign convention stated, the sample time, and for an observer
+the matrices of its update.  Continuous designs are exported as they are and
+say so; set ``controller.discrete = true`` (and ``sampling.time``) to export
+a design made for the sample time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .conventions import PROBLEM4, UNITS
+from .scenarios import Scenario
+
+
+def gains(scenario: Scenario) -> dict:
+    """The controller of ``scenario`` as plain data."""
+    loop = scenario.loop
+    c = loop.controller
+    info = scenario.understood["controller"]
+    out: dict = {
+        "scenario": scenario.name,
+        "controller": info["type"],
+        "state_order": list(PROBLEM4.states),
+        "state_units": [UNITS[s] for s in PROBLEM4.states],
+        "convention": PROBLEM4.description,
+        "input": "F [N], force on the cart" if loop.input == "force" else "a [m/s^2], cart acceleration",
+        "sample_time": loop.sample_time,
+        "time": "discrete" if c.discrete is not None else "continuous",
+        "force_limit": None if math.isinf(loop.u_max) else loop.u_max,
+    }
+    if "K" in c.gains:
+        out["K"] = list(map(float, c.gains["K"]))
+        out["control_law"] = {
+            "state-feedback": "u = -K z + r_gain r",
+            "observer-feedback": "u = -K xhat + r_gain r",
+        }[c.kind]
+        out["r_gain"] = float(c.Dc[-1])
+        out["tracking"] = c.gains.get("tracking", "reference-state")
+    if c.gains.get("tracking") == "integral":
+        out["ki"] = c.gains["ki"]
+        out["control_law"] = "u = -K z + r_gain r - ki q,  q' = x - r"
+    if c.kind == "observer-feedback":
+        out["L"] = np.asarray(c.gains["L"]).tolist()
+        out["measured"] = c.gains["measured"]
+        if c.discrete is not None:
+            Ts, Ad, Bd, Cd, Dd = c.discrete
+            out["Ad"] = np.asarray(Ad).tolist()
+            out["Bd"] = np.asarray(Bd).tolist()
+            out["observer_update"] = "xhat[k+1] = Ad xhat[k] + Bd [theta, theta_dot, x, x_dot, r] (only theta, x used)"
+        else:
+            out["observer_update"] = "xhat' = Ac xhat + Bc [theta, theta_dot, x, x_dot, r] (only theta, x used)"
+            out["Ac"] = np.asarray(c.Ac).tolist()
+            out["Bc"] = np.asarray(c.Bc).tolist()
+    if c.kind in ("pid", "double-pid"):
+        out |= {k: v for k, v in c.gains.items() if k in ("angle", "cart")}
+        out["control_law"] = (
+            "u = -C_phi(s) phi" if c.kind == "pid" else "u = -C_phi(s) phi + C_x(s) (r - x), D on -x_dot"
+        ) + ", phi = -theta"
+    if loop.swing_up is not None:
+        out["swing_up"] = scenario.understood["controller"]["swing_up"]
+    return out
+
+
+def _cfloat(v: float) -> str:
+    """A C float literal (0 -> 0.0f, 1e-05 -> 1e-05f)."""
+    text = f"{float(v):.9g}"
+    if not any(ch in text for ch in ".en"):
+        text += ".0"
+    return text + "f"
+
+
+def _c_array(name: str, values, comment: str = "") -> str:
+    a = np.atleast_1d(np.asarray(values, dtype=float))
+    dims = "".join(f"[{n}]" for n in a.shape)
+
+    def fmt(x) -> str:
+        if x.ndim == 1:
+            return "{" + ", ".join(_cfloat(v) for v in x) + "}"
+        return "{" + ", ".join(fmt(r) for r in x) + "}"
+
+    tail = f"  /* {comment} */" if comment else ""
+    return f"static const float {name}{dims} = {fmt(a)};{tail}"
+
+
+def c_header(data: dict) -> str:
+    """The gains as a C header (float constants)."""
+    guard = "INVPEND_GAINS_H"
+    lines = [
+        f"/* Controller gains exported by invpend export-gains, scenario '{data['scenario']}'. */",
+        f"/* state order: {', '.join(f'{s} [{u}]' for s, u in zip(data['state_order'], data['state_units']))} */",
+        f"/* {data['convention']}; input {data['input']} */",
+        f"/* {data['time']} design"
+        + (f", sample time {data['sample_time']:g} s" if data["sample_time"] else "")
+        + " */",
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "#define INVPEND_N_STATES 4",
+    ]
+    if data["sample_time"]:
+        lines.append(f"#define INVPEND_TS {_cfloat(data['sample_time'])}  /* [s] */")
+    if data.get("force_limit") is not None:
+        lines.append(f"#define INVPEND_FORCE_LIMIT {_cfloat(data['force_limit'])}  /* [N] */")
+    if "K" in data:
+        lines.append(_c_array("INVPEND_K", data["K"], data["control_law"]))
+        lines.append(
+            f"static const float INVPEND_R_GAIN = {_cfloat(data['r_gain'])};  /* tracking: {data['tracking']} */"
+        )
+    if "ki" in data:
+        lines.append(f"static const float INVPEND_KI = {_cfloat(data['ki'])};")
+    if "L" in data:
+        lines.append(_c_array("INVPEND_L", data["L"], f"observer gain, measured {', '.join(data['measured'])}"))
+        for key in ("Ad", "Bd", "Ac", "Bc"):
+            if key in data:
+                lines.append(_c_array(f"INVPEND_{key.upper()}", data[key], data["observer_update"]))
+    for loop_name in ("angle", "cart"):
+        if loop_name in data:
+            g = data[loop_name]
+            for k in ("kp", "ki", "kd", "tau"):
+                lines.append(f"static const float INVPEND_{loop_name.upper()}_{k.upper()} = {_cfloat(g[k])};")
+    lines.append(f"#endif /* {guard} */")
+    return "\n".join(lines) + "\n"
