@@ -176,6 +176,19 @@ def integral_state_feedback(K, ki: float, states, *, kind_label: str = "LQR + in
     return Controller("state-feedback", states, np.zeros((1, 1)), Bc, np.array([-float(ki)]), Dc, ("int_e_x",), gains)
 
 
+def _estimator(F, G, C, K, L, states):
+    """The observer-based controller's matrices, continuous (F, G = A, B) or
+    discrete (F, G = Phi, Gamma): state matrix F - G K - L C, input matrix
+    [L C, G K e_x] acting on [z, r], output u = -K xhat + (K e_x) r."""
+    n = len(states)
+    K = _gain_vector(K, n).reshape(1, n)
+    L = np.asarray(L, dtype=float).reshape(n, C.shape[0])
+    kx = float(K[0] @ _x_rows(states)[0][:-1])
+    Dc = np.zeros(n + 1)
+    Dc[-1] = kx
+    return F - G @ K - L @ C, np.hstack([L @ C, G * kx]), -K[0], Dc, K, L
+
+
 def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG") -> Controller:
     """Output feedback through a full-order observer (continuous time):
 
@@ -185,18 +198,11 @@ def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG
     commanded u is applied; under saturation it is not.)
     """
     states = tuple(plant.state_labels)
-    n = len(states)
     A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
-    K = _gain_vector(K, n).reshape(1, n)
-    L = np.asarray(L, dtype=float).reshape(n, C.shape[0])
-    kx = float(K[0] @ _x_rows(states)[0][:-1])
-    Ac = A - B @ K - L @ C
-    Bc = np.hstack([L @ C, B * kx])
-    Dc = np.zeros(n + 1)
-    Dc[-1] = kx
+    Ac, Bc, Cc, Dc, K, L = _estimator(A, B, C, K, L, states)
     names = tuple(f"{s}_hat" for s in states)
     gains = {"K": K[0].tolist(), "L": L.tolist(), "label": kind_label, "measured": list(plant.output_labels)}
-    return Controller("observer-feedback", states, Ac, Bc, -K[0], Dc, names, gains)
+    return Controller("observer-feedback", states, Ac, Bc, Cc, Dc, names, gains)
 
 
 def discrete_observer_feedback(Kd, Ld, plant_d: control.StateSpace, Ts: float, *, kind_label: str = "digital LQG"):
@@ -209,13 +215,7 @@ def discrete_observer_feedback(Kd, Ld, plant_d: control.StateSpace, Ts: float, *
     states = tuple(plant_d.state_labels)
     n = len(states)
     Phi, Gam, C = np.asarray(plant_d.A), np.asarray(plant_d.B), np.asarray(plant_d.C)
-    K = _gain_vector(Kd, n).reshape(1, n)
-    L = np.asarray(Ld, dtype=float).reshape(n, C.shape[0])
-    kx = float(K[0] @ _x_rows(states)[0][:-1])
-    Ad = Phi - Gam @ K - L @ C
-    Bd = np.hstack([L @ C, Gam * kx])
-    Dd = np.zeros(n + 1)
-    Dd[-1] = kx
+    Ad, Bd, Cd, Dd, K, L = _estimator(Phi, Gam, C, Kd, Ld, states)
     names = tuple(f"{s}_hat" for s in states)
     gains = {
         "K": K[0].tolist(),
@@ -225,7 +225,7 @@ def discrete_observer_feedback(Kd, Ld, plant_d: control.StateSpace, Ts: float, *
         "measured": list(plant_d.output_labels),
     }
     empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
-    return Controller("observer-feedback", states, *empty, Dd, names, gains, discrete=(Ts, Ad, Bd, -K[0], Dd))
+    return Controller("observer-feedback", states, *empty, Dd, names, gains, discrete=(Ts, Ad, Bd, Cd, Dd))
 
 
 def discrete_state_feedback(Kd, states, Ts: float, *, kind_label: str = "digital LQR") -> Controller:

@@ -9,29 +9,34 @@ from ..simulate import Trajectory
 from .responses import _label
 
 
+def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
+    ax.axvline(t, color=color, linestyle=linestyle, linewidth=1)
+    ax.annotate(
+        text, xy=(t, y), xycoords=("data", "axes fraction"), rotation=90, ha="right", va=va, fontsize=8, color=color
+    )
+
+
 def _event(ax, traj: Trajectory) -> None:
+    """Mark the hand-over (swing-up) and the event that stopped the run."""
     if traj.switch_time is not None:
-        ax.axvline(traj.switch_time, color="tab:purple", linestyle="--", linewidth=1)
-        ax.annotate(
+        _mark(
+            ax,
+            traj.switch_time,
             f"hand-over to LQR at {traj.switch_time:.2f} s",
-            xy=(traj.switch_time, 0.95),
-            xycoords=("data", "axes fraction"),
-            rotation=90,
-            ha="right",
-            va="top",
-            fontsize=8,
             color="tab:purple",
+            y=0.95,
+            va="top",
+            linestyle="--",
         )
     if traj.event is not None:
-        ax.axvline(traj.event_time, color="k", linestyle=":", linewidth=1)
-        ax.annotate(
+        _mark(
+            ax,
+            traj.event_time,
             f"{traj.event} at t = {traj.event_time:.3f} s",
-            xy=(traj.event_time, 0.5),
-            xycoords=("data", "axes fraction"),
-            rotation=90,
-            ha="right",
+            color="k",
+            y=0.5,
             va="center",
-            fontsize=8,
+            linestyle=":",
         )
 
 
