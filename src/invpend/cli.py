@@ -82,6 +82,16 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--out", required=True, metavar="FILE", help="FILE.png or FILE.svg")
 
+    p = sub.add_parser("animate", help="animate a scenario's run (GIF, or MP4 with ffmpeg)")
+    p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
+    p.add_argument("--out", required=True, metavar="FILE", help="FILE.gif or FILE.mp4")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second of video (default 25)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default 1)")
+    p.add_argument("--duration", type=float, default=None, help="animate only the first DURATION seconds")
+    p.add_argument("--no-plots", action="store_true", help="the cart-pole only, without the theta(t), x(t) plots")
+    p.add_argument("--dpi", type=int, default=80)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
     p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--format", default="json", choices=["c", "json"])
@@ -347,6 +357,28 @@ def cmd_diagram(ns) -> None:
     sys.stderr.write(f"written: {path}\n")
 
 
+def cmd_animate(ns) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import outputs, scenarios
+    from .errors import InputFileError
+    from .plotting.animation import animate
+    from .simulate import simulate
+
+    out = Path(ns.out)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        raise InputFileError(f"--out must end in .gif or .mp4, got {ns.out!r}")
+    if ns.duration is not None and not ns.duration > 0:
+        raise InputFileError(f"--duration must be > 0, got {ns.duration!r}")
+    sc = scenarios.load(ns.scenario)
+    T = sc.duration if ns.duration is None else min(ns.duration, sc.duration)
+    traj = simulate(sc.loop, sc.z0, duration=T, output_dt=min(sc.output_dt, ns.speed / ns.fps if ns.fps > 0 else 1))
+    kw = dict(fps=ns.fps, speed=ns.speed, plots=not ns.no_plots, title=sc.name, dpi=ns.dpi, quiet=ns.quiet)
+    path = outputs.write_all(out.parent if str(out.parent) else Path("."), {out.name: lambda p: animate(traj, p, **kw)})
+    sys.stderr.write(f"written: {path[0]}\n")
+
+
 def cmd_export_gains(ns) -> None:
     from . import export, outputs, scenarios
 
@@ -359,6 +391,7 @@ def cmd_export_gains(ns) -> None:
 
 
 COMMANDS = {
+    "animate": cmd_animate,
     "export-gains": cmd_export_gains,
     "derive": cmd_derive,
     "simulate": cmd_simulate,
