@@ -92,6 +92,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--dpi", type=int, default=80)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    p = sub.add_parser("report", help="one self-contained HTML report of the whole study, and a Markdown twin")
+    p.add_argument(
+        "--scenario",
+        action="append",
+        default=None,
+        metavar="FILE",
+        help="a scenario to include (repeatable; default: lqr, pid-impulse, double-pid-step, lqr-saturated, swing-up)",
+    )
+    p.add_argument("--out", default="out/report", metavar="DIR", help="output folder (default ./out/report)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
     p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--format", default="json", choices=["c", "json"])
@@ -379,6 +390,15 @@ def cmd_animate(ns) -> None:
     sys.stderr.write(f"written: {path[0]}\n")
 
 
+def cmd_report(ns) -> None:
+    from . import report, scenarios
+
+    for name in ns.scenario or ():
+        scenarios.load(name)  # fail early, before any work, on a bad scenario
+    written = report.write(Path(ns.out), ns.scenario, quiet=ns.quiet)
+    sys.stdout.write("written:\n" + "\n".join(f"  {p}" for p in written) + "\n")
+
+
 def cmd_export_gains(ns) -> None:
     from . import export, outputs, scenarios
 
@@ -391,6 +411,7 @@ def cmd_export_gains(ns) -> None:
 
 
 COMMANDS = {
+    "report": cmd_report,
     "animate": cmd_animate,
     "export-gains": cmd_export_gains,
     "derive": cmd_derive,

@@ -58,6 +58,8 @@ def write_all(out: Path, writers: Mapping[str, Writer]) -> list[Path]:
         written = []
         for name in writers:
             target = out / name
+            if target.is_dir():
+                shutil.rmtree(target)
             (tmp / name).replace(target)
             written.append(target)
         return written

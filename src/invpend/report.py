@@ -1,0 +1,382 @@
+"""The report of the whole study: one self-contained HTML file and a Markdown twin.
+
+The HTML embeds every image (figures and formulas, rendered with matplotlib's
+mathtext because MathJax is not available offline) as data URIs and asks
+nothing of the network; the Markdown twin references the same images as
+files in ``report_files/``.  By default it covers Problem 4 end to end plus a
+few shipped scenarios on the nonlinear plant.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import html
+import io
+import re
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_SCENARIOS = ("lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "swing-up")
+ERRATA = Path(__file__).resolve().parents[2] / "docs" / "seed-errata.md"
+
+
+@dataclasses.dataclass
+class Block:
+    kind: str  # "h", "p", "table", "img", "formula"
+    text: str = ""
+    level: int = 2
+    header: list[str] = dataclasses.field(default_factory=list)
+    rows: list[list[str]] = dataclasses.field(default_factory=list)
+    png: bytes = b""
+    name: str = ""
+
+
+class Report:
+    def __init__(self):
+        self.blocks: list[Block] = []
+        self._n = 0
+
+    def h(self, text: str, level: int = 2) -> None:
+        self.blocks.append(Block("h", text, level))
+
+    def p(self, text: str) -> None:
+        self.blocks.append(Block("p", text))
+
+    def table(self, header, rows) -> None:
+        self.blocks.append(Block("table", header=[str(h) for h in header], rows=[[str(c) for c in r] for r in rows]))
+
+    def figure(self, fig, caption: str) -> None:
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=90)
+        self._n += 1
+        self.blocks.append(Block("img", caption, png=buf.getvalue(), name=f"figure-{self._n:02d}.png"))
+
+    def formula(self, tex: str) -> None:
+        """A display formula rendered to PNG with mathtext."""
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(0.01, 0.01))
+        fig.text(0, 0, f"${tex}$", fontsize=13)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", pad_inches=0.04, transparent=False)
+        self._n += 1
+        self.blocks.append(Block("formula", tex, png=buf.getvalue(), name=f"formula-{self._n:02d}.png"))
+
+    # ---- renderers ---------------------------------------------------------
+
+    def html(self, title: str) -> str:
+        out = [
+            "<!DOCTYPE html>",
+            '<html lang="en"><head><meta charset="utf-8">',
+            f"<title>{html.escape(title)}</title>",
+            "<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}"
+            "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:.25em .6em;"
+            "text-align:right}th{background:#eef}td:first-child,th:first-child{text-align:left}"
+            "figure{margin:1em 0}figcaption{font-size:.9em;color:#555}img{max-width:100%}"
+            ".formula{margin:.4em 0 .4em 1.5em}code{background:#f4f4f4}</style></head><body>",
+        ]
+        for b in self.blocks:
+            if b.kind == "h":
+                out.append(f"<h{b.level}>{html.escape(b.text)}</h{b.level}>")
+            elif b.kind == "p":
+                out.append(f"<p>{_inline_html(b.text)}</p>")
+            elif b.kind == "table":
+                head = "".join(f"<th>{_inline_html(h)}</th>" for h in b.header)
+                body = "".join("<tr>" + "".join(f"<td>{_inline_html(c)}</td>" for c in r) + "</tr>" for r in b.rows)
+                out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+            elif b.kind == "img":
+                data = base64.b64encode(b.png).decode()
+                out.append(
+                    f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(b.text)}">'
+                    f"<figcaption>{html.escape(b.text)}</figcaption></figure>"
+                )
+            elif b.kind == "formula":
+                data = base64.b64encode(b.png).decode()
+                out.append(
+                    f'<div class="formula"><img src="data:image/png;base64,{data}" alt="{html.escape(b.text)}"></div>'
+                )
+        out.append("</body></html>")
+        return "\n".join(out) + "\n"
+
+    def markdown(self, files: str = "report_files") -> tuple[str, dict[str, bytes]]:
+        out, images = [], {}
+        for b in self.blocks:
+            if b.kind == "h":
+                out.append("#" * b.level + " " + b.text)
+            elif b.kind == "p":
+                out.append(b.text)
+            elif b.kind == "table":
+                out.append("| " + " | ".join(b.header) + " |")
+                out.append("|" + "---|" * len(b.header))
+                out.extend("| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in b.rows)
+            elif b.kind == "img":
+                images[b.name] = b.png
+                out.append(f"![{b.text}]({files}/{b.name})\n\n*{b.text}*")
+            elif b.kind == "formula":
+                out.append(f"$$\n{b.text}\n$$")
+            out.append("")
+        return "\n".join(out), images
+
+
+def _inline_html(text: str) -> str:
+    """Escape, then `code` spans."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text))
+
+
+def _fmt(v, digits: int = 5) -> str:
+    if isinstance(v, complex) or np.iscomplexobj(v):
+        v = complex(v)
+        if abs(v.imag) < 1e-12 * max(1.0, abs(v)):
+            return f"{v.real:.{digits}g}"
+        return f"{v.real:.{digits}g} {'+' if v.imag >= 0 else '-'} {abs(v.imag):.{digits}g}j"
+    if v is None:
+        return "-"
+    if isinstance(v, float | int | np.floating):
+        return f"{float(v):.{digits}g}"
+    return str(v)
+
+
+def _matrix_rows(M, names) -> list[list[str]]:
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    return [[names[i] if names else str(i + 1)] + [_fmt(v) for v in row] for i, row in enumerate(M)]
+
+
+def _metrics_table(rep: Report, response) -> None:
+    rows = []
+    for name, m in response.metrics().items():
+        rows.append(
+            [
+                name,
+                _fmt(m.rise_time),
+                _fmt(m.settling_time),
+                _fmt(m.overshoot),
+                _fmt(m.peak),
+                _fmt(m.peak_time),
+                _fmt(m.steady_state),
+            ]
+        )
+    rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "peak", "peak time [s]", "final"], rows)
+
+
+def _errata(rep: Report) -> None:
+    rep.h("What the seeds get wrong")
+    if not ERRATA.is_file():
+        rep.p("The errata document (docs/seed-errata.md) is not next to this installation; see the repository.")
+        return
+    text = ERRATA.read_text(encoding="utf-8")
+    rep.p(
+        "From docs/seed-errata.md: each entry names the place, what is printed and the correction; "
+        "tests/test_errata.py proves every computable one."
+    )
+    for section in re.split(r"^## ", text, flags=re.M)[1:]:
+        title, _, body = section.partition("\n")
+        rows = [line for line in body.splitlines() if line.startswith("| E")]
+        if not rows:
+            continue
+        rep.h(title.strip(), 3)
+        rep.table(
+            ["id", "place", "printed", "correct", "proof"],
+            [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows],
+        )
+
+
+def build(scenario_names=None, *, progress=None) -> Report:
+    """The report as blocks (figures rendered)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from . import analysis, derivation_doc, plotting, problem4, runner, scenarios, symbolic
+    from .models import transfer
+    from .plotting.simulation import comparison_figure, trajectory_figure
+
+    tick = progress.update if progress is not None else (lambda n=1: None)
+    rep = Report()
+    study = problem4.reproduce()
+    p, pp = study.params, study.pid_params
+    rep.h("invpend report: the cart-pole inverted pendulum, Problem 4", 1)
+    rep.p(
+        "Problem 4 of seed 001 asks for PID and LQR controllers of a cart-pole; seed 000 derives its model. "
+        "This report redoes both with invpend: the derivation, the models, the designs, their responses, the "
+        "nonlinear closed loops, and what the seeds get wrong. Every number below is computed."
+    )
+    rep.h("Parameters and conventions")
+    rep.table(
+        ["parameter", "meaning", "problem4", "problem4-pid"],
+        [
+            [k, m, _fmt(getattr(p, k)), _fmt(getattr(pp, k))]
+            for k, m in (
+                ("M", "cart mass [kg]"),
+                ("m", "pendulum mass [kg]"),
+                ("b", "cart friction [N s/m]"),
+                ("l", "pivot to centre of mass [m]"),
+                ("I", "inertia about the centre of mass [kg m^2]"),
+                ("g", "gravity [m/s^2]"),
+            )
+        ],
+    )
+    rep.p(
+        "State [θ, θ', x, x'] with θ from upright, positive towards +x; output y = [θ, x]. The PID acts on "
+        "φ = −θ (seed 000's sign). problem4-pid uses I = 0.014, the value of seed 001's PID code."
+    )
+    tick()
+    # derivation
+    rep.h("Derivation")
+    rep.p(
+        "Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give the same "
+        "equations of motion (checked symbolically). The pendulum has its centre of mass at l from the pivot "
+        "and inertia I about it; the cart has viscous friction b."
+    )
+    md, _ = derivation_doc.render(symbolic.derive(), p, "markdown")
+    skip = {"Assumptions", "State-space model"}  # prose above; the matrices are the tables below
+    heading = None
+    for part in re.split(r"(^## [^\n]*$|\$\$\n.*?\n\$\$)", md, flags=re.M | re.S):
+        if part.startswith("## "):
+            heading = part[3:].strip()
+            if heading not in skip:
+                rep.h(heading, 3)
+        elif part.startswith("$$") and heading not in skip:
+            tex = part.strip("$\n ")
+            if r"\begin{bmatrix}" not in tex and len(tex) <= 420:  # mathtext has no matrices; long ones overflow
+                rep.formula(tex)
+    tick()
+    # models
+    rep.h("Linear models")
+    names = list(study.printed.state_labels)
+    for title, sys in (
+        ("As printed in Problem 4", study.printed),
+        ("From the parameters, friction dropped (b = 0)", study.parametric_b0),
+        (f"From the parameters with friction b = {p.b:g}", study.parametric),
+    ):
+        rep.h(title, 3)
+        rep.table(["A", *names], _matrix_rows(sys.A, names))
+        rep.table(["B", "F"], _matrix_rows(sys.B, names))
+    st = analysis.structure(study.printed)
+    rep.p(
+        f"Controllability rank {st.controllability_rank} of 4, observability rank {st.observability_rank} of 4 "
+        f"(from y = [θ, x]); open-loop poles {', '.join(_fmt(v) for v in st.poles)}. "
+        f"Largest difference between the printed and the parametric b = 0 matrices: {study.printed_vs_b0:.2g}."
+    )
+    rep.table(
+        ["channel", "minimal transfer function", "poles", "zeros"],
+        [
+            [
+                ch.key,
+                transfer.format_tf(ch.minimal),
+                ", ".join(_fmt(v) for v in ch.poles),
+                ", ".join(_fmt(v) for v in ch.zeros) or "-",
+            ]
+            for ch in transfer.channels(study.parametric)
+        ],
+    )
+    tick()
+    # LQR
+    rep.h("LQR")
+    rows = [
+        [name, *(_fmt(v, 6) for v in dd.K[0]), ", ".join(_fmt(v) for v in dd.closed_loop_poles)]
+        for name, dd in (
+            ("printed matrices", study.lqr_printed),
+            ("parametric, b = 0", study.lqr_b0),
+            (f"parametric, b = {p.b:g}", study.lqr_friction),
+        )
+    ]
+    rows.append(["seed 001 prints", *(_fmt(v, 6) for v in problem4.SEED_K), "-"])
+    rep.table(["model", "K θ", "K θ'", "K x", "K x'", "closed-loop poles"], rows)
+    r = study.responses
+    rep.figure(plotting.lqr_step_figure(r["lqr_step"]), "LQR closed-loop step response (seed layout)")
+    _metrics_table(rep, r["lqr_step"])
+    tick()
+    # PID
+    rep.h("PID on the angle")
+    pid = study.pid
+    v = pid.verdicts()
+    rep.table(
+        ["transfer function", "unreduced (as the seed's MATLAB)", "minimal", "verdict"],
+        [
+            ["P_pend", transfer.format_tf(pid.P_pend), "", ""],
+            ["P_cart", transfer.format_tf(pid.P_cart), "", ""],
+            ["T1 = feedback(P_pend, C)", transfer.format_tf(pid.T1), transfer.format_tf(pid.T1_min), v["T1"]],
+            ["T2 = feedback(1, P_pend C) P_cart", transfer.format_tf(pid.T2), transfer.format_tf(pid.T2_min), v["T2"]],
+        ],
+    )
+    rep.figure(plotting.open_loop_figure(r["open_loop_step"]), "Open-loop step response of [P_cart; P_pend]")
+    rep.figure(plotting.pid_impulse_figure(r["T1_impulse"], r["T2_impulse"], v), "T1 and T2 impulse responses")
+    _metrics_table(rep, r["T1_impulse"])
+    tick()
+    rep.h("Double PID")
+    g = study.double.gains
+    rep.p(
+        f"u = −C_φ(s) φ + C_x(s) (r − x): angle PID ({g.angle.kp:g}, {g.angle.ki:g}, {g.angle.kd:g}), cart PID "
+        f"({g.cart.kp:g}, {g.cart.ki:g}, {g.cart.kd:g}); closed-loop poles "
+        f"{', '.join(_fmt(x) for x in study.double.reachable_poles)}: {study.double.stability}."
+    )
+    rep.figure(plotting.double_pid_figure(r["double_pid_impulse"], r["double_pid_step"]), "Double PID responses")
+    _metrics_table(rep, r["double_pid_step"])
+    tick()
+    # nonlinear simulations
+    rep.h("Nonlinear closed loops")
+    for name in scenario_names or DEFAULT_SCENARIOS:
+        sc = scenarios.load(name)
+        run = runner.run(sc)
+        s = run.summary()
+        rep.h(f"Scenario {sc.name}", 3)
+        rep.p(sc.description)
+        ev = "; ".join(f"{e['event']} at {e['time']:.3f} s" for e in s["events"]) or "completed"
+        rows = [
+            ["outcome", ev],
+            ["max |u| [N]", _fmt(s["max_abs_u"])],
+            ["max |θ| [rad]", _fmt(s["max_abs_theta"])],
+            ["max |x| [m]", _fmt(s["max_abs_x"])],
+        ]
+        rows += [[f"final {k}", _fmt(val)] for k, val in s["final_state"].items()]
+        if "max_caught_angle" in s:
+            rows.append(["largest caught initial angle [rad]", _fmt(s["max_caught_angle"])])
+        if "swing_up" in s and s["swing_up"]["handover"]:
+            rows.append(["hand-over to LQR [s]", _fmt(s["swing_up"]["handover"]["time"])])
+            rows.append(["upright for good from [s]", _fmt(s["swing_up"]["swing_up_time"])])
+        if "linear_comparison" in s:
+            rows.append(
+                ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
+            )
+        rep.table(["quantity", "value"], rows)
+        rep.figure(trajectory_figure(run.trajectory, sc.name), f"{sc.name}: the nonlinear closed loop")
+        if run.linear is not None:
+            rep.figure(
+                comparison_figure(run.trajectory, run.linear, sc.name), f"{sc.name}: linear versus nonlinear plant"
+            )
+        tick()
+    _errata(rep)
+    tick()
+    return rep
+
+
+def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
+    """Write report.html, report.md and report_files/ into ``out`` (all or nothing)."""
+    import sys
+
+    from tqdm import tqdm
+
+    from . import outputs
+
+    names = list(scenario_names or DEFAULT_SCENARIOS)
+    with tqdm(
+        total=8 + len(names), unit="section", desc="report", file=sys.stderr, disable=quiet or not sys.stderr.isatty()
+    ) as bar:
+        rep = build(names, progress=bar)
+    title = "invpend report: Problem 4"
+    md, images = rep.markdown()
+
+    def write_files(folder: Path) -> None:
+        folder.mkdir()
+        for name, data in images.items():
+            (folder / name).write_bytes(data)
+
+    return outputs.write_all(
+        Path(out),
+        {
+            "report.html": outputs.text_writer(rep.html(title)),
+            "report.md": outputs.text_writer(md),
+            "report_files": write_files,
+        },
+    )

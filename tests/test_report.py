@@ -1,0 +1,111 @@
+"""The report: self-contained HTML (checked in headless Chromium when it is installed) and a Markdown twin."""
+
+import json
+import re
+import shutil
+import subprocess
+
+import pytest
+from PIL import Image
+
+from invpend import report
+from invpend.cli import main
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report") / "out"
+    report.write(out, ["lqr"], quiet=True)
+    return out
+
+
+def test_files_and_contents(written):
+    html = (written / "report.html").read_text(encoding="utf-8")
+    md = (written / "report.md").read_text(encoding="utf-8")
+    for text in (
+        "Parameters and conventions",
+        "Derivation",
+        "Linear models",
+        "LQR",
+        "PID on the angle",
+        "Double PID",
+        "Nonlinear closed loops",
+        "What the seeds get wrong",
+        "E001-7",
+        "-36.969",
+    ):
+        assert text in html and text in md
+    assert "<table>" in html and html.count("<img") == html.count("data:image/png;base64,")
+    # nothing refers to anything outside the file
+    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", html)
+    assert "<script" not in html and "<link" not in html
+    for name in re.findall(r"\]\(report_files/([^)]+)\)", md):
+        with Image.open(written / "report_files" / name) as im:
+            assert im.format == "PNG"
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+CHECK = """<script>
+window.addEventListener('load', function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var broken = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); }).length;
+  var net = performance.getEntriesByType('resource').map(function (e) { return e.name; })
+    .filter(function (n) { return n.indexOf('data:') !== 0; });
+  document.body.setAttribute('data-check', JSON.stringify({images: imgs.length, broken: broken, network: net}));
+});
+</script>"""
+
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+]
+
+
+def test_html_in_headless_chromium(written, tmp_path):
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("no Chromium on this machine (Debian's chromium package): the browser check is skipped")
+    html = (written / "report.html").read_text(encoding="utf-8")
+    probe = tmp_path / "probe.html"
+    probe.write_text(html.replace("</body>", CHECK + "</body>"), encoding="utf-8")
+    flags = [*FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
+    dom = subprocess.run(
+        [exe, *flags, "--virtual-time-budget=15000", "--dump-dom", probe.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
+    m = re.search(r"data-check=\"([^\"]*)\"", dom)
+    assert m, "the page did not finish loading"
+    check = json.loads(m.group(1).replace("&quot;", '"'))
+    assert check["images"] == html.count("<img") and check["images"] > 20
+    assert check["broken"] == 0
+    assert check["network"] == []
+    shot = tmp_path / "report.png"
+    subprocess.run(
+        [exe, *flags, "--window-size=1100,3000", f"--screenshot={shot}", (written / "report.html").as_uri()],
+        capture_output=True,
+        timeout=120,
+    )
+    with Image.open(shot) as im:
+        assert im.size == (1100, 3000)
+        assert len(im.convert("RGB").getcolors(maxcolors=1_000_000) or []) > 100
+
+
+def test_report_cli(capsys, tmp_path):
+    assert main(["report", "--scenario", "nope", "--out", str(tmp_path / "r")]) == 2
+    assert "shipped scenarios" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
