@@ -222,3 +222,89 @@ def test_export_gains_json_and_c(capsys, tmp_path):
     values = [float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()]
     np.testing.assert_allclose(values[:4], data["K"], rtol=1e-6)
     assert values[4] == pytest.approx(data["Ad"][1][0], rel=1e-6)
+
+
+def test_swing_up_with_a_weaker_motor_saturates_and_still_gets_up():
+    import math
+
+    d = {
+        "controller": {"type": "swing-up", "q_diag": [10, 1, 10, 1], "r": 0.1},
+        "actuator": {"max_force": 5.0},
+        "initial": {"theta": math.pi},
+        "limits": {"x": 0.8},
+        "simulation": {"duration": 12},
+    }
+    r = runner.run(scenarios.parse(d))
+    s = r.summary()["swing_up"]
+    assert s["peak_force"] == pytest.approx(5.0)  # the limit is reached, and held
+    assert np.sum(np.isclose(np.abs(r.trajectory.u), 5.0)) > 10
+    assert s["swing_up_time"] is not None and s["stayed_on_track"]
+
+
+def test_exported_observer_matrix_is_phi_minus_gamma_k_minus_l_c():
+    # independently of invpend's controller code: ZOH by the matrix exponential, K and L from scipy's DARE
+    from scipy.linalg import solve_discrete_are
+
+    data = __import__("invpend.export", fromlist=["gains"]).gains(scenarios.load("lqg-digital"))
+    Ts = data["sample_time"]
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4:] = SYS.A, SYS.B
+    E = expm(M * Ts)
+    Phi, Gam, C = E[:4, :4], E[:4, 4:], np.asarray(SYS.C)
+    S = solve_discrete_are(Phi, Gam, np.eye(4), np.eye(1))
+    Kd = np.linalg.solve(Gam.T @ S @ Gam + 1, Gam.T @ S @ Phi)
+    Qn, Rn = np.diag([1e-4, 1e-2, 1e-4, 1e-2]), np.diag([1e-6, 1e-6])
+    P = solve_discrete_are(Phi.T, C.T, Qn, Rn)
+    L = Phi @ P @ C.T @ np.linalg.inv(C @ P @ C.T + Rn)
+    np.testing.assert_allclose(data["K"], Kd[0], rtol=1e-6)
+    np.testing.assert_allclose(data["L"], L, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(data["Ad"], Phi - Gam @ Kd - L @ C, rtol=1e-6, atol=1e-9)
+    assert data["Nbar"] == pytest.approx(Kd[0, 2], rel=1e-6) and data["assumes_no_computation_delay"]
+
+
+def test_discrete_observer_poles_are_where_placed():
+    d = digital.discretize(SYS, 0.01)
+    z = np.exp(np.array([-10, -11, -12, -13]) * 0.01)
+    L, poles = digital.place_discrete_observer(d, z)
+    np.testing.assert_allclose(
+        np.sort(np.linalg.eigvals(np.asarray(d.A) - L @ np.asarray(d.C)).real), np.sort(z), atol=1e-8
+    )
+    with pytest.raises(DesignError, match="conjugate"):
+        digital.place_discrete_observer(d, [0.5 + 0.1j, 0.5, 0.4, 0.3])
+
+
+@pytest.mark.parametrize(
+    "data,match",
+    [
+        (
+            {
+                "controller": {"type": "lqr", "discrete": True, "observer": {"type": "kalman"}},
+                "sampling": {"time": 0.01, "delay": True},
+            },
+            "delay with an observer is not supported",
+        ),
+        ({"controller": {"type": "lqr", "qi": 2.0}}, "needs tracking = 'integral'"),
+        ({"controller": {"type": "lqr", "observer": {"type": "place", "qn_diag": [1, 1, 1, 1]}}}, "does not apply"),
+        (
+            {"controller": {"type": "lqr", "tracking": "integral"}, "analysis": {"max_sample_time": True}},
+            "reference-state",
+        ),
+        ({"controller": {"type": "swing-up", "theta_switch": 3.0}}, "theta_switch must be <="),
+        ({"controller": {"type": "swing-up", "k": 1e308}}, "controller.k must be <="),
+        ({"controller": {"type": "swing-up"}, "plant": {"model": "linear"}}, "nonlinear plant"),
+        ({"controller": {"type": "swing-up"}, "initial": {"theta": 3.14}, "limits": {"theta": 1.0}}, "limits.theta"),
+    ],
+)
+def test_bad_estimation_and_swing_up_scenarios(data, match):
+    from invpend.scenarios import ScenarioError, parse
+
+    with pytest.raises(ScenarioError, match=match):
+        parse(data)
+
+
+def test_discrete_controllers_have_no_continuous_realisation():
+    c = scenarios.load("lqg-digital").loop.controller
+    with pytest.raises(DesignError, match="discrete time"):
+        c.as_statespace()
+    with pytest.raises(DesignError, match="discrete time"):
+        controllers.close_loop(SYS, c)

@@ -266,6 +266,7 @@ def simulate_core(
     event = EVENT_NONE
     event_time = np.nan
     switch_time = np.nan
+    switch_state = np.full(n, np.nan)
     h = 0.0
     n_bp = bp_t.shape[0]
     order = 4.0  # error estimator order
@@ -492,6 +493,7 @@ def simulate_core(
                 t = t_stop
                 sw[0] = 0.0
                 switch_time = t_stop
+                switch_state[:] = y
                 h = h_step
                 break
             # next step size
@@ -509,4 +511,4 @@ def simulate_core(
             y[:] = y_new
             K[0, :] = K[RB.shape[0], :]
             t = t_new
-    return Y, U, Dist, XD, i_out, event, event_time, n_steps, n_rhs, switch_time
+    return Y, U, Dist, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state

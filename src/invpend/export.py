@@ -29,6 +29,7 @@ def gains(scenario: Scenario) -> dict:
         "state_units": [UNITS[s] for s in PROBLEM4.states],
         "convention": PROBLEM4.description,
         "input": "F [N], force on the cart" if loop.input == "force" else "a [m/s^2], cart acceleration",
+        "input_unit": "N" if loop.input == "force" else "m/s^2",
         "sample_time": loop.sample_time,
         "time": "discrete" if c.discrete is not None else "continuous",
         "force_limit": None if math.isinf(loop.u_max) else loop.u_max,
@@ -36,14 +37,16 @@ def gains(scenario: Scenario) -> dict:
     if "K" in c.gains:
         out["K"] = list(map(float, c.gains["K"]))
         out["control_law"] = {
-            "state-feedback": "u = -K z + r_gain r",
-            "observer-feedback": "u = -K xhat + r_gain r",
+            "state-feedback": "u = -K z + Nbar r",
+            "observer-feedback": "u = -K xhat + Nbar r",
         }[c.kind]
         out["r_gain"] = float(c.Dc[-1])
+        out["Nbar"] = out["r_gain"]  # the reference gain, whatever the tracking method that set it
         out["tracking"] = c.gains.get("tracking", "reference-state")
+        out["assumes_no_computation_delay"] = not loop.delay
     if c.gains.get("tracking") == "integral":
         out["ki"] = c.gains["ki"]
-        out["control_law"] = "u = -K z + r_gain r - ki q,  q' = x - r"
+        out["control_law"] = "u = -K z + Nbar r - ki q,  q' = x - r"
     if c.kind == "observer-feedback":
         out["L"] = np.asarray(c.gains["L"]).tolist()
         out["measured"] = c.gains["measured"]
@@ -62,7 +65,11 @@ def gains(scenario: Scenario) -> dict:
             "u = -C_phi(s) phi" if c.kind == "pid" else "u = -C_phi(s) phi + C_x(s) (r - x), D on -x_dot"
         ) + ", phi = -theta"
     if loop.swing_up is not None:
-        out["swing_up"] = scenario.understood["controller"]["swing_up"]
+        p = loop.params
+        out["swing_up"] = scenario.understood["controller"]["swing_up"] | {
+            "energy": "E = 1/2 J theta_dot^2 + m g l (cos theta - 1), J = I + m l^2",
+            "model": {"M": p.M, "m": p.m, "b": p.b, "l": p.l, "I": p.I, "g": p.g, "c": p.c, "J": p.pivot_inertia},
+        }
     return out
 
 
@@ -100,6 +107,7 @@ def c_header(data: dict) -> str:
         f"#ifndef {guard}",
         f"#define {guard}",
         "#define INVPEND_N_STATES 4",
+        "static const char *const INVPEND_STATE_ORDER[4] = {" + ", ".join(f'"{s}"' for s in data["state_order"]) + "};",
     ]
     if data["sample_time"]:
         lines.append(f"#define INVPEND_TS {_cfloat(data['sample_time'])}  /* [s] */")
@@ -108,7 +116,8 @@ def c_header(data: dict) -> str:
     if "K" in data:
         lines.append(_c_array("INVPEND_K", data["K"], data["control_law"]))
         lines.append(
-            f"static const float INVPEND_R_GAIN = {_cfloat(data['r_gain'])};  /* tracking: {data['tracking']} */"
+            f"static const float INVPEND_NBAR = {_cfloat(data['Nbar'])};  /* reference gain, tracking: "
+            f"{data['tracking']} */"
         )
     if "ki" in data:
         lines.append(f"static const float INVPEND_KI = {_cfloat(data['ki'])};")

@@ -62,6 +62,7 @@ class Run:
 
     def summary(self) -> dict:
         tr = self.trajectory
+        th_col = "theta_wrapped" if tr.loop.swing_up is not None else "theta"
         out = {
             "scenario": self.scenario.understood,
             "events": [] if tr.event is None else [{"event": tr.event, "time": tr.event_time}],
@@ -69,7 +70,7 @@ class Run:
             "final_time": float(tr.t[-1]) if tr.t.size else 0.0,
             "final_state": tr.final_state,
             "max_abs_u": tr.max_abs_u,
-            "max_abs_theta": float(np.max(np.abs(tr.column("theta")))) if tr.t.size else 0.0,
+            "max_abs_theta": float(np.max(np.abs(tr.column(th_col)))) if tr.t.size else 0.0,
             "max_abs_x": float(np.max(np.abs(tr.column("x")))) if tr.t.size else 0.0,
             "metrics": self.metrics(),
             "integration": {"steps": tr.n_steps, "rhs_evaluations": tr.n_rhs},
@@ -130,9 +131,7 @@ def swing_up_report(tr: Trajectory) -> dict:
         upright = 0.0
     handover = None
     if tr.switch_time is not None:
-        k = int(np.searchsorted(tr.t, tr.switch_time))
-        k = min(k, len(tr.t) - 1)
-        z = tr.z[k]
+        z = tr.switch_state
         handover = {
             "time": tr.switch_time,
             "theta": float(np.arctan2(np.sin(z[0]), np.cos(z[0]))),

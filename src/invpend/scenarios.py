@@ -219,6 +219,13 @@ def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict):
     if discrete and Ts is None:
         raise ScenarioError(f"{t.where}.discrete needs sampling.time")
     obs_t = t.table("observer", {"type", "qn_diag", "rn_diag", "poles"}) if t.has("observer") else None
+    if obs_t is not None:
+        otype = obs_t.string("type", "kalman", ("kalman", "place"))
+        wrong = sorted(set(obs_t.data) & ({"poles"} if otype == "kalman" else {"qn_diag", "rn_diag"}))
+        if wrong:
+            raise ScenarioError(f"key {obs_t._key(wrong[0])!r} does not apply to observer type {otype!r}")
+    if t.has("qi") and track != "integral":
+        raise ScenarioError(f"{t.where}.qi is the integral weight: it needs tracking = 'integral'")
     Q = R = None
     if kind == "lqr":
         q_diag = t.numbers("q_diag", 4)
@@ -513,16 +520,20 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         ct = top.table("controller", CONTROLLER_KEYS)
         d0 = SwingUp()
         swing = SwingUp(
-            k=ct.number("k", d0.k, lo=0.0, lo_open=True),
-            a_max=ct.number("a_max", d0.a_max, lo=0.0, lo_open=True),
-            kx=ct.number("kx", d0.kx, lo=0.0),
-            kv=ct.number("kv", d0.kv, lo=0.0),
-            theta_switch=ct.number("theta_switch", d0.theta_switch, lo=0.0, lo_open=True, hi=math.pi),
-            rate_switch=ct.number("rate_switch", d0.rate_switch, lo=0.0, lo_open=True),
+            k=ct.number("k", d0.k, lo=0.0, lo_open=True, hi=1e4),
+            a_max=ct.number("a_max", d0.a_max, lo=0.0, lo_open=True, hi=1e3),
+            kx=ct.number("kx", d0.kx, lo=0.0, hi=1e4),
+            kv=ct.number("kv", d0.kv, lo=0.0, hi=1e4),
+            theta_switch=ct.number("theta_switch", d0.theta_switch, lo=0.0, lo_open=True, hi=math.pi / 2),
+            rate_switch=ct.number("rate_switch", d0.rate_switch, lo=0.0, lo_open=True, hi=1e3),
         )
         ctrl_info["swing_up"] = dataclasses.asdict(swing)
+        if model != "nonlinear":
+            raise ScenarioError("swing-up needs the nonlinear plant (plant.model = 'nonlinear')")
         if not lim.has("theta"):
             theta_limit = math.inf  # the pendulum starts hanging down
+        elif theta_limit < math.pi + abs(z0[0]):
+            raise ScenarioError("limits.theta must let the pendulum swing: at least pi plus the initial angle")
     analysis_t = top.table("analysis", {"max_caught_angle", "compare_linear", "tracking_comparison", "max_sample_time"})
     analysis = {
         "max_caught_angle": analysis_t.boolean("max_caught_angle", False),
@@ -532,8 +543,18 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     }
     if (analysis["tracking_comparison"] or analysis["max_sample_time"]) and ctrl_info["type"] != "lqr":
         raise ScenarioError("analysis.tracking_comparison and analysis.max_sample_time need controller.type = 'lqr'")
-    if analysis["max_sample_time"] and (ctrl_info.get("discrete") or "observer" in ctrl_info):
-        raise ScenarioError("analysis.max_sample_time studies a continuous full-state LQR run at growing Ts")
+    if analysis["max_sample_time"] and (
+        ctrl_info.get("discrete") or "observer" in ctrl_info or ctrl_info.get("tracking") != "reference-state"
+    ):
+        raise ScenarioError(
+            "analysis.max_sample_time studies a continuous full-state LQR "
+            "(tracking 'reference-state') run at growing Ts"
+        )
+    if delay and "observer" in ctrl_info:
+        raise ScenarioError(
+            "sampling.delay with an observer is not supported: the estimator would predict with u[k] while the "
+            "plant gets u[k-1]; drop the delay or use full-state feedback"
+        )
     loop = Loop(
         params=params,
         controller=ctrl,

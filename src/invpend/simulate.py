@@ -179,6 +179,8 @@ class Trajectory:
     n_steps: int
     n_rhs: int
     switch_time: float | None = None
+    #: plant state at the hand-over (swing-up)
+    switch_state: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
         if name in STATES:
@@ -197,7 +199,11 @@ class Trajectory:
 
     @property
     def final_state(self) -> dict[str, float]:
-        return {name: float(self.z[-1, i]) for i, name in enumerate(STATES)}
+        """The last state; with swing-up the angle is wrapped to (-pi, pi] (2 pi is upright too)."""
+        out = {name: float(self.z[-1, i]) for i, name in enumerate(STATES)}
+        if self.loop.swing_up is not None:
+            out["theta"] = float(np.arctan2(np.sin(out["theta"]), np.cos(out["theta"])))
+        return out
 
     @property
     def max_abs_u(self) -> float:
@@ -286,7 +292,7 @@ def simulate(
     if loop.swing_up is not None and not continuous:
         raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
     sw = loop.swing_up.array() if loop.swing_up is not None else np.zeros(8)
-    Y, U, D, XD, n_written, event, event_time, n_steps, n_rhs, switch_time = engine.simulate_core(
+    Y, U, D, XD, n_written, event, event_time, n_steps, n_rhs, switch_time, switch_state = engine.simulate_core(
         par,
         loop.input == "force",
         loop.plant == "linear",
@@ -338,6 +344,7 @@ def simulate(
         n_steps=int(n_steps),
         n_rhs=int(n_rhs),
         switch_time=None if not np.isfinite(switch_time) else float(switch_time),
+        switch_state=None if not np.isfinite(switch_time) else switch_state[:4].copy(),
     )
 
 

@@ -57,7 +57,10 @@ class Controller:
         return self.Ac.shape[0]
 
     def as_statespace(self) -> control.StateSpace:
-        """The controller as a python-control system, inputs [*states, r], output u."""
+        """The controller as a python-control system, inputs [*states, r], output u
+        (continuous controllers; a discrete design is run by the engine at its Ts)."""
+        if self.discrete is not None:
+            raise DesignError("this controller was designed in discrete time; it has no continuous realisation")
         n = len(self.states)
         return control.ss(
             self.Ac,
@@ -325,6 +328,8 @@ def close_loop(plant: control.StateSpace, ctrl: Controller, outputs: dict | None
         raise DesignError("closing the loop needs a single-input plant")
     if tuple(plant.state_labels) != ctrl.states:
         raise DesignError("the controller was built for other states than the plant's")
+    if ctrl.discrete is not None:
+        raise DesignError("close_loop is for continuous controllers; this one was designed in discrete time")
     n, nc = A.shape[0], ctrl.n_states
     b = B[:, 0]
     Dz, Dr = ctrl.Dc[:n], ctrl.Dc[n]

@@ -50,7 +50,7 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     ):
         for name, style in zip(names, styles):
             ax.plot(traj.t, traj.column(name), style, linewidth=2, label=_label(name))
-        ax.set_title(head)
+        ax.set_title(head + (" (θ unwrapped: 2π is upright too)" if traj.loop.swing_up and "theta" in names else ""))
         ax.set_ylabel(", ".join(_label(n) for n in names))
         ax.grid(True)
         ax.legend(loc="best")
@@ -163,17 +163,15 @@ def _ref(reference, t):
 
 def sample_time_figure(study, title: str) -> Figure:
     """Spectral radius, settling time and cost of the emulated LQR against Ts."""
-    fig = Figure(figsize=(8, 8), layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True)
+    fig = Figure(figsize=(8, 6), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
     ts = study.sample_times * 1000
     axes[0].plot(ts, np.log(study.radius) / study.sample_times, "ko-")
     axes[0].axhline(0.0, color="tab:red", linestyle="--", linewidth=1)
     axes[0].set_ylabel("slowest decay rate\nln(ρ)/Ts [1/s]")
-    axes[1].plot(ts, study.settling, "bo-")
-    axes[1].set_ylabel("θ settling time (2 %) [s]")
-    axes[2].plot(ts, study.cost, "go-")
-    axes[2].set_ylabel("cost ∫ z'Qz + u'Ru dt")
-    axes[2].set_xlabel("sample time Ts [ms]")
+    axes[1].plot(ts, study.cost, "go-")
+    axes[1].set_ylabel("cost ∫ z'Qz + u'Ru dt\n(nonlinear plant)")
+    axes[1].set_xlabel("sample time Ts [ms]")
     for ax in axes:
         ax.axvline(study.max_sample_time * 1000, color="tab:red", linestyle=":", linewidth=1.5)
         ax.grid(True)
