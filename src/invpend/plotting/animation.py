@@ -76,8 +76,10 @@ class _Scene:
         self.dist_arrow = None
         self.time_text = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10)
         self.force_text = ax.text(0.98, 0.97, "", transform=ax.transAxes, va="top", ha="right", fontsize=9)
-        F = traj.u + traj.d
-        self.f_scale = max(1e-9, float(np.max(np.abs(F)))) / (0.35 * half)  # [N per m of arrow]
+        # arrows: the controller's force and the disturbance each scaled to their own largest value
+        self.u_scale = max(1e-9, float(np.max(np.abs(traj.u)))) / (0.35 * half)  # [N per m of arrow]
+        self.d_scale = max(1e-9, float(np.max(np.abs(traj.d)))) / (0.35 * half)
+        self.t_prev = -np.inf
         ax.set_title(title or traj.loop.controller.kind)
         if plots:
             t = traj.t
@@ -103,7 +105,14 @@ class _Scene:
         th = float(np.interp(t, tr.t, tr.z[:, 0]))
         x = float(np.interp(t, tr.t, tr.z[:, 2]))
         i = min(int(np.searchsorted(tr.t, t, side="right")) - 1, len(tr.t) - 1)
-        u, d = float(tr.u[max(i, 0)]), float(tr.d[max(i, 0)])
+        u = float(tr.u[max(i, 0)])
+        # the disturbance acting since the previous frame (a 1 ms pulse falls between frames)
+        window = (tr.t > self.t_prev) & (tr.t <= t)
+        d = float(tr.d[max(i, 0)])
+        if np.any(window):
+            dw = tr.d[window]
+            d = float(dw[np.argmax(np.abs(dw))])
+        self.t_prev = t
         self.cart.set_xy((x - CART_W / 2, -CART_H / 2))
         tip = (x + self.pend_len * math.sin(th), self.pend_len * math.cos(th))
         self.rod.set_data([x, tip[0]], [0.0, tip[1]])
@@ -111,8 +120,8 @@ class _Scene:
         for arrow in (self.force_arrow, self.dist_arrow):
             if arrow is not None:
                 arrow.remove()
-        self.force_arrow = self._arrow(x, u, -CART_H / 2 - 0.03, "#1e8449")
-        self.dist_arrow = self._arrow(x, d, CART_H / 2 + 0.03, "#ca6f1e") if abs(d) > 0 else None
+        self.force_arrow = self._arrow(x, u / self.u_scale, -CART_H / 2 - 0.03, "#1e8449")
+        self.dist_arrow = self._arrow(x, d / self.d_scale, CART_H / 2 + 0.03, "#ca6f1e") if abs(d) > 0 else None
         self.time_text.set_text(f"t = {t:6.2f} s")
         self.force_text.set_text(f"u = {u:6.2f} N" + (f"\nd = {d:6.2f} N" if abs(d) > 0 else ""))
         if self.ax_th is not None:
@@ -120,8 +129,7 @@ class _Scene:
             self.line_th.set_data(tr.t[:k], tr.z[:k, 0])
             self.line_x.set_data(tr.t[:k], tr.z[:k, 2])
 
-    def _arrow(self, x: float, force: float, y: float, color: str):
-        length = force / self.f_scale
+    def _arrow(self, x: float, length: float, y: float, color: str):
         if abs(length) < 1e-4:
             return None
         start = x - CART_W / 2 if length > 0 else x + CART_W / 2
