@@ -103,6 +103,15 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/report", metavar="DIR", help="output folder (default ./out/report)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    p = sub.add_parser("sweep", help="many runs: region of attraction, robustness, gain grids")
+    p.add_argument("spec", nargs="?", help="a sweep TOML file, or the name of a shipped one (roa, robustness, gains)")
+    p.add_argument("--list", action="store_true", help="list the shipped sweep specs")
+    p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default ./out/sweep)")
+    p.add_argument("--workers", type=int, default=None, help="run on a local Dask cluster of N worker processes")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
     p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--format", default="json", choices=["c", "json"])
@@ -399,6 +408,64 @@ def cmd_report(ns) -> None:
     sys.stdout.write("written:\n" + "\n".join(f"  {p}" for p in written) + "\n")
 
 
+def cmd_sweep(ns) -> None:
+    from . import sweeps
+
+    if ns.list:
+        for name, path in sweeps.shipped().items():
+            data, _ = sweeps.load_spec(path)
+            sys.stdout.write(f"{name:<12} {data.get('description', '')}\n")
+        return
+    if ns.spec is None:
+        from .errors import InputFileError
+
+        raise InputFileError("sweep needs a spec file or name (see invpend sweep --list)")
+    sweeps.check_client_args(ns.workers, ns.scheduler)
+    data, name = sweeps.load_spec(ns.spec)
+    job = sweeps.plan(data, name)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from tqdm import tqdm
+
+    from . import outputs
+    from .plotting import sweeps as psw
+
+    client = cluster = None
+    if ns.workers is not None or ns.scheduler is not None:
+        from dask.distributed import Client, LocalCluster
+
+        if ns.scheduler is not None:
+            client = Client(ns.scheduler)
+        else:
+            cluster = LocalCluster(n_workers=ns.workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+    try:
+        with tqdm(
+            total=len(job.ctrls),
+            unit="run",
+            desc=job.spec_name,
+            file=sys.stderr,
+            disable=ns.quiet or not sys.stderr.isatty(),
+        ) as bar:
+            result = sweeps.run(job, progress=bar, client=client)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    summary = sweeps.summarize(result)
+    figure = {"roa": psw.roa_figure, "robustness": psw.robustness_figure, "gains": psw.gains_figure}[job.kind]
+    writers = {"results.csv": outputs.text_writer(sweeps.csv(result)), "summary.json": outputs.json_writer(summary)}
+    if result.finished:
+        writers[f"{job.kind}.png"] = outputs.figure_writer(lambda: figure(result, summary))
+    written = outputs.write_all(Path(ns.out), writers)
+    if result.interrupted:
+        sys.stderr.write(f"interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
+    text = json.dumps({k: v for k, v in summary.items()}, indent=2)
+    _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
+
+
 def cmd_export_gains(ns) -> None:
     from . import export, outputs, scenarios
 
@@ -411,6 +478,7 @@ def cmd_export_gains(ns) -> None:
 
 
 COMMANDS = {
+    "sweep": cmd_sweep,
     "report": cmd_report,
     "animate": cmd_animate,
     "export-gains": cmd_export_gains,

@@ -30,7 +30,7 @@ segment exactly, so a 1 ms pulse is never stepped over.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from scipy.integrate._ivp.rk import RK45
 
 from .models.nonlinear import accelerations_core
@@ -512,3 +512,48 @@ def simulate_core(
             K[0, :] = K[RB.shape[0], :]
             t = t_new
     return Y, U, Dist, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
+
+
+@njit(cache=True, parallel=True)
+def batch_core(
+    pars, force_input, Ac, Bc, Cc, Dc, u_max, Z0, r, t_end, t_out, rtol, atol, theta_limit, x_limit,
+    RA, RB, RC, RE, RP,
+):  # fmt: skip
+    """Many closed loops at once, one adaptive run per row, in parallel threads.
+
+    Row i has its own parameters ``pars[i]``, controller (``Ac[i]``, ``Bc[i]``,
+    ``Cc[i]``, ``Dc[i]``, continuous) and initial state ``Z0[i]`` (plant
+    then controller states); saturation ``u_max`` and the reference ``r`` are
+    shared.  Each run is :func:`simulate_core`, the single-run engine, with
+    outputs only at ``t_out`` (a decimated grid): memory is R x len(t_out).
+
+    Returns (Y, U, event, event_time, n_steps) with Y (R, len(t_out), n).
+    """
+    R = Z0.shape[0]
+    n = Z0.shape[1]
+    k = t_out.shape[0]
+    Y = np.full((R, k, n), np.nan)
+    U = np.full((R, k), np.nan)
+    ev = np.zeros(R, dtype=np.int64)
+    ev_t = np.full(R, np.nan)
+    steps = np.zeros(R, dtype=np.int64)
+    A0 = np.zeros((4, 4))
+    B0 = np.zeros(4)
+    bp_t = np.zeros(1)
+    bp_d = np.zeros(1)
+    bp_r = np.full(1, r)
+    noise = np.zeros((1, 4))
+    e0 = np.zeros((0, 0))
+    sw = np.zeros(8)
+    for i in prange(R):
+        y, u, _, _, nw, e, et, ns, _, _, _ = simulate_core(
+            pars[i], force_input, False, A0, B0, Ac[i], Bc[i], Cc[i], Dc[i], True, e0, np.zeros((0, 5)),
+            np.zeros(0), np.zeros(5), 0.0, False, u_max, Z0[i], t_end, bp_t, bp_d, bp_r, noise, t_out,
+            rtol, atol, np.inf, theta_limit, x_limit, RA, RB, RC, RE, RP, sw.copy(),
+        )  # fmt: skip
+        Y[i, :nw, :] = y[:nw, :]
+        U[i, :nw] = u[:nw]
+        ev[i] = e
+        ev_t[i] = et
+        steps[i] = ns
+    return Y, U, ev, ev_t, steps

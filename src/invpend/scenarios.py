@@ -66,7 +66,7 @@ class _Table:
             )
 
     def _key(self, key: str) -> str:
-        return key if self.where == "the scenario" else f"{self.where}.{key}"
+        return key if self.where in ("the scenario", "the sweep") else f"{self.where}.{key}"
 
     def has(self, key: str) -> bool:
         return key in self.data

@@ -1,0 +1,141 @@
+"""Many closed-loop runs at once: initial states and/or parameter sets as arrays.
+
+The physics is the one function of :mod:`invpend.models.nonlinear` (through
+the compiled engine); each run is integrated adaptively exactly as
+:func:`invpend.simulate.simulate` would, in parallel threads (numba
+``prange``).  Only what the analyses need is kept: the final state, the
+event and its time, the step count, and a decimated trajectory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from . import engine
+from .design.controllers import Controller
+from .errors import ModelError
+from .params import Params
+from .simulate import ATOL, RTOL, STATES
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchResult:
+    """Results of R runs.
+
+    Attributes
+    ----------
+    t : ndarray (k,)
+        The decimated output times [s].
+    z : ndarray (R, k, 4)
+        Plant states at ``t`` (NaN after a run stopped).
+    u : ndarray (R, k)
+        Controller force at ``t`` [N].
+    event : ndarray of str (R,)
+        "", "fell", "left the track", "diverged" or "step size underflow".
+    event_time : ndarray (R,)
+    steps : ndarray (R,)
+        Integration steps taken.
+    """
+
+    t: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    event: np.ndarray
+    event_time: np.ndarray
+    steps: np.ndarray
+
+    @property
+    def final(self) -> np.ndarray:
+        """The last state of each run (the state at the last output before an event)."""
+        out = np.full((self.z.shape[0], 4), np.nan)
+        for i in range(self.z.shape[0]):
+            ok = np.flatnonzero(np.isfinite(self.z[i, :, 0]))
+            if ok.size:
+                out[i] = self.z[i, ok[-1]]
+        return out
+
+    def caught(self, tol: float = 1e-2) -> np.ndarray:
+        """Runs that completed upright and at rest (|theta|, |theta'| < tol)."""
+        f = self.z[:, -1, :]
+        return (self.event == "") & (np.abs(f[:, 0]) < tol) & (np.abs(f[:, 1]) < tol)
+
+    def settling_time(self, band: float = 0.02) -> np.ndarray:
+        """When |theta| stays within ``band`` of its peak (NaN if it does not, or the run stopped)."""
+        th = np.abs(self.z[:, :, 0])
+        peak = np.nanmax(th, axis=1)
+        out = np.full(th.shape[0], np.nan)
+        for i in range(th.shape[0]):
+            if self.event[i] != "":
+                continue
+            outside = np.flatnonzero(th[i] > band * peak[i])
+            if outside.size == 0:
+                out[i] = self.t[0]
+            elif outside[-1] < len(self.t) - 1:
+                out[i] = self.t[outside[-1] + 1]
+        return out
+
+    @property
+    def peak_force(self) -> np.ndarray:
+        return np.nanmax(np.abs(self.u), axis=1)
+
+
+def _stack(controllers: list[Controller]) -> tuple[np.ndarray, ...]:
+    nc = controllers[0].n_states
+    if any(c.n_states != nc or c.states != STATES for c in controllers):
+        raise ModelError("batch controllers must read the problem4 state and have the same number of states")
+    Ac = np.stack([c.Ac.reshape(nc, nc) for c in controllers]).astype(float)
+    Bc = np.stack([c.Bc.reshape(nc, 5) for c in controllers]).astype(float)
+    Cc = np.stack([c.Cc.reshape(nc) for c in controllers]).astype(float)
+    Dc = np.stack([c.Dc.reshape(5) for c in controllers]).astype(float)
+    return Ac, Bc, Cc, Dc
+
+
+def simulate_many(
+    controller: Controller | list[Controller],
+    z0,
+    *,
+    params: Params | list[Params],
+    duration: float,
+    n_out: int = 101,
+    u_max: float = math.inf,
+    reference: float = 0.0,
+    theta_limit: float = math.pi / 2,
+    x_limit: float = math.inf,
+    input: str = "force",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+) -> BatchResult:
+    """Simulate R closed loops (continuous controllers).
+
+    ``z0`` is (R, 4) or (4,); ``params`` and ``controller`` are one for all
+    runs or a list of R.  Returns a :class:`BatchResult` with ``n_out``
+    decimated samples per run.
+    """
+    z0 = np.atleast_2d(np.asarray(z0, dtype=float))
+    R = max(z0.shape[0], len(params) if isinstance(params, list) else 1,
+            len(controller) if isinstance(controller, list) else 1)  # fmt: skip
+    if z0.shape[1] != 4:
+        raise ModelError("initial states must be rows of [theta, theta_dot, x, x_dot]")
+    if z0.shape[0] == 1:
+        z0 = np.repeat(z0, R, axis=0)
+    plist = params if isinstance(params, list) else [params] * R
+    clist = controller if isinstance(controller, list) else [controller] * R
+    if not (len(plist) == len(clist) == z0.shape[0] == R):
+        raise ModelError("initial states, parameters and controllers must come one per run (or one for all)")
+    if any(c.discrete is not None for c in clist):
+        raise ModelError("the batch engine runs continuous controllers")
+    pars = np.array([[p.M, p.m, p.b, p.l, p.I, p.g, p.c] for p in plist])
+    Ac, Bc, Cc, Dc = _stack(clist)
+    nc = Ac.shape[1]
+    Z0 = np.hstack([z0, np.zeros((R, nc))])
+    t_out = np.linspace(0.0, duration, n_out)
+    Y, U, ev, ev_t, steps = engine.batch_core(
+        pars, input == "force", Ac, Bc, Cc, Dc, float(u_max), Z0, float(reference), float(duration), t_out,
+        float(rtol), float(atol), float(theta_limit), float(x_limit),
+        engine.RK_A, engine.RK_B, engine.RK_C, engine.RK_E, engine.RK_P,
+    )  # fmt: skip
+    names = np.array([""] + [engine.EVENT_NAMES[k] for k in sorted(engine.EVENT_NAMES)], dtype=object)
+    return BatchResult(t_out, Y[:, :, :4], U, names[ev], ev_t, steps)

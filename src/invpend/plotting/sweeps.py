@@ -1,0 +1,100 @@
+"""Figures of sweeps: region of attraction, robustness, gain grids."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+
+
+def roa_figure(result, summary: dict) -> Figure:
+    job, r = result.job, result.rows
+    th, thd = job.extra["theta"], job.extra["theta_dot"]
+    names, forces = job.extra["controllers"], job.extra["forces"]
+    fig = Figure(figsize=(4.2 * len(forces), 3.6 * len(names)), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(len(names), len(forces), squeeze=False))
+    k = 0
+    cmap = ListedColormap(["#f5b7b1", "#abebc6"])
+    for i, cname in enumerate(names):
+        for j, fmax in enumerate(forces):
+            ax = axes[i, j]
+            block = r["caught"][k : k + th.size * thd.size]
+            k += th.size * thd.size
+            if block.size < th.size * thd.size:
+                ax.set_title(f"{cname}: not finished")
+                continue
+            grid = block.reshape(th.size, thd.size).astype(float)
+            ax.pcolormesh(thd, th, grid, cmap=cmap, vmin=0, vmax=1, shading="nearest")
+            if 0 < grid.mean() < 1:
+                ax.contour(thd, th, grid, levels=[0.5], colors="k", linewidths=1.5)
+            force = "no force limit" if math.isinf(fmax) else f"|F| <= {fmax:g} N"
+            key = f"{cname}, max force {'none' if math.isinf(fmax) else f'{fmax:g} N'}"
+            info = summary["region_of_attraction"].get(key, {})
+            best = info.get("largest_caught_abs_theta0_at_theta_dot_0")
+            edge = " (grid edge)" if info.get("at_the_grid_edge") else ""
+            ax.set_title(
+                f"{cname}, {force}\nlargest caught |θ0| (θ'0 = 0): {best:.3f} rad{edge}"
+                if best is not None
+                else f"{cname}, {force}",
+                fontsize=9,
+            )
+            ax.set_xlabel("θ'0 [rad/s]")
+            ax.set_ylabel("θ0 [rad]")
+    fig.suptitle(f"Region of attraction ({job.spec_name}): green caught, red lost")
+    return fig
+
+
+def robustness_figure(result, summary: dict) -> Figure:
+    r, n = result.rows, result.finished
+    ok = r["caught"][:n]
+    fig = Figure(figsize=(11, 3.8), layout="constrained")
+    a, b, c = fig.subplots(1, 3)
+    s = r["settling"][:n][ok]
+    a.hist(s[np.isfinite(s)], bins=30, color="#5dade2")
+    a.set_xlabel("θ settling time (2 % of peak) [s]")
+    a.set_ylabel("runs")
+    a.set_title(f"stable: {summary['stable_fraction']:.1%} of {n}")
+    b.hist(r["peak_force"][:n][ok], bins=30, color="#58d68d")
+    b.set_xlabel("peak force [N]")
+    sens = summary["sensitivity"]["spearman_rho_with_settling_time"]
+    keys = list(sens)
+    c.bar(keys, [abs(sens[k] or 0.0) for k in keys], color="#f5b041")
+    c.set_ylabel("|Spearman ρ| with settling time")
+    c.set_title(f"matters most: {summary['sensitivity']['matters_most']}")
+    fig.suptitle(
+        f"Robustness ({result.job.spec_name}): {summary['sensitivity'] and result.job.extra['distribution']} "
+        "parameter errors, nominal controller"
+    )
+    return fig
+
+
+def gains_figure(result, summary: dict) -> Figure:
+    job, r, n = result.job, result.rows, result.finished
+    names = list(job.extra["axes"])
+    ax0, ax1 = (job.extra["axes"][k] for k in names)
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    a, b = fig.subplots(1, 2)
+    full = ax0.size * ax1.size
+    settle = np.full(full, np.nan)
+    force = np.full(full, np.nan)
+    ok = np.zeros(full, dtype=bool)
+    settle[:n] = r["settling"][:n]
+    force[:n] = r["peak_force"][:n]
+    ok[:n] = r["caught"][:n]
+    settle[~ok] = np.nan
+    for ax, data, label in ((a, settle, "θ settling time [s]"), (b, force, "peak force [N]")):
+        m = ax.pcolormesh(ax1, ax0, data.reshape(ax0.size, ax1.size), shading="nearest", cmap="viridis")
+        fig.colorbar(m, ax=ax, label=label)
+        bad = ~ok.reshape(ax0.size, ax1.size)
+        if bad.any():
+            yy, xx = np.meshgrid(ax0, ax1, indexing="ij")
+            ax.plot(xx[bad], yy[bad], "rx", markersize=5, label="not stabilised")
+            ax.legend(loc="upper right", fontsize=8)
+        ax.set_xlabel(names[1])
+        ax.set_ylabel(names[0])
+    best = summary.get("best")
+    a.set_title("best: " + ", ".join(f"{k}={v:.3g}" for k, v in best.items()) if best else "no stable point")
+    fig.suptitle(f"Gain sweep ({job.spec_name}, {job.extra['design']}) from θ0 = {job.extra['theta0']:g} rad")
+    return fig

@@ -1,0 +1,163 @@
+"""Issue 6: the batch engine, the sweeps, interruption and Dask."""
+
+
+import control
+import numpy as np
+import pytest
+
+from invpend import batch, sweeps
+from invpend.cli import main
+from invpend.design import controllers
+from invpend.design.lqr import lqr
+from invpend.models import linear
+from invpend.params import PRESETS
+from invpend.simulate import STATES, Loop, largest_caught_angle, simulate, to_control
+
+P4 = PRESETS["problem4"]
+K = lqr(linear.linearize(P4)).K
+LQR = controllers.state_feedback(K, STATES)
+
+
+def test_batch_runs_are_the_single_run_engine():
+    rng = np.random.default_rng(3)
+    z0 = np.column_stack([rng.uniform(-0.4, 0.4, 6), rng.uniform(-1, 1, 6), np.zeros(6), np.zeros(6)])
+    plist = [P4.replace(m=0.12 * (1 + 0.2 * k)) for k in range(6)]
+    clist = [LQR, LQR, LQR, controllers.state_feedback(1.2 * K, STATES), LQR, LQR]
+    res = batch.simulate_many(clist, z0, params=plist, duration=5.0, n_out=51, u_max=8.0)
+    for i in range(6):
+        one = simulate(Loop(params=plist[i], controller=clist[i], u_max=8.0), z0[i], duration=5.0, output_dt=0.1)
+        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-12)
+    assert res.z.shape == (6, 51, 4) and res.u.shape == (6, 51)
+
+
+def test_batch_final_states_agree_with_python_control():
+    z0 = np.array([[0.3, 0, 0, 0], [-0.45, 0.5, 0, 0]])
+    res = batch.simulate_many(LQR, z0, params=P4, duration=10.0)
+    sys = to_control(Loop(params=P4, controller=LQR))
+    T = np.linspace(0, 10, 101)
+    for i in range(2):
+        r = control.input_output_response(
+            sys, T, np.zeros((2, T.size)), X0=z0[i], solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13, method="DOP853")
+        )
+        assert np.max(np.abs(r.outputs[:4, -1] - res.z[i, -1])) < 1e-6
+
+
+def test_falls_are_per_run():
+    res = batch.simulate_many(LQR, [[0.2, 0, 0, 0], [1.4, 0, 0, 0]], params=P4, duration=5.0, u_max=5.0)
+    assert list(res.event) == ["", "fell"]
+    assert res.caught().tolist() == [True, False] and np.isfinite(res.event_time[1])
+
+
+def small(kind, table, scenario=None):
+    return {
+        "kind": kind,
+        "scenario": scenario or {"controller": {"type": "lqr"}, "simulation": {"duration": 8.0}},
+        kind: table,
+    }
+
+
+def test_roa_matches_the_bisection_of_the_single_run_engine():
+    job = sweeps.plan(small("roa", {"theta": [-0.6, 0.6, 25], "theta_dot": [0, 0, 1], "max_force": 5.0}))
+    res = sweeps.run(job)
+    s = sweeps.summarize(res)["region_of_attraction"]
+    grid_best = s["scenario, max force 5 N"]["largest_caught_abs_theta0_at_theta_dot_0"]
+    exact = largest_caught_angle(Loop(params=P4, controller=LQR, u_max=5.0), duration=8.0)
+    assert grid_best <= exact < grid_best + 0.05 + 1e-9  # the grid step is 0.05 rad
+    assert s["scenario, max force none"]["at_the_grid_edge"]
+
+
+def test_robustness_reports_fractions_distributions_and_sensitivity():
+    job = sweeps.plan(small("robustness", {"samples": 60, "seed": 2, "spread": {"I": 0.9, "m": 0.1}}))
+    res = sweeps.run(job)
+    s = sweeps.summarize(res)
+    assert s["stable_fraction"] == 1.0 and s["finished"] == 60
+    assert set(s["sensitivity"]["spearman_rho_with_settling_time"]) == {"I", "m"}
+    assert s["linear_view"]["slowest_closed_loop_pole_real_part"]["max"] < 0
+    assert s["linear_view"]["phase_margin_deg_min"] > 30
+    # same seed, same draws
+    again = sweeps.plan(small("robustness", {"samples": 60, "seed": 2, "spread": {"I": 0.9, "m": 0.1}}))
+    assert [p.I for p in again.params] == [p.I for p in job.params]
+
+
+def test_a_heavier_pendulum_than_designed_is_still_caught():
+    # the seeds' two inertias: the LQR designed for I = 0.0014 on the I = 0.014 plant
+    res = batch.simulate_many(LQR, [0.2, 0, 0, 0], params=PRESETS["problem4-pid"], duration=10.0)
+    assert res.caught().all()
+
+
+def test_gain_sweep_finds_a_stable_best():
+    job = sweeps.plan(small("gains", {"design": "lqr", "q_theta": [1, 50, 3], "r": [0.1, 1, 3]}))
+    s = sweeps.summarize(sweeps.run(job))
+    assert s["stable_fraction"] == 1.0 and s["best"]["settling_time"] > 0
+    pid = sweeps.plan(small("gains", {"design": "pid", "kp": [0, 100, 3], "kd": [0, 30, 3]}))
+    sp = sweeps.summarize(sweeps.run(pid))
+    assert 0 < sp["stable_fraction"] < 1  # kp = 0 cannot hold the pendulum
+
+
+class _Interrupt:
+    """A progress bar that presses Ctrl-C after the first chunk."""
+
+    def __init__(self):
+        self.n = 0
+
+    def update(self, k):
+        self.n += k
+        raise KeyboardInterrupt
+
+
+def test_interrupted_sweeps_keep_what_finished(monkeypatch):
+    monkeypatch.setattr(sweeps, "CHUNK", 10)
+    job = sweeps.plan(small("robustness", {"samples": 35, "seed": 1}))
+    res = sweeps.run(job, progress=_Interrupt())
+    assert res.interrupted and res.finished == 10
+    assert len(sweeps.table(res)) == 10 and sweeps.summarize(res)["interrupted"]
+
+
+def test_dask_local_cluster_gives_the_same_results(monkeypatch):
+    distributed = pytest.importorskip("dask.distributed")
+    monkeypatch.setattr(sweeps, "CHUNK", 20)
+    job = sweeps.plan(small("robustness", {"samples": 60, "seed": 5}))
+    local = sweeps.run(job)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        with distributed.Client(cl) as client:
+            remote = sweeps.run(job, client=client)
+    for k in ("caught", "settling", "peak_force", "steps"):
+        np.testing.assert_array_equal(local.rows[k], remote.rows[k])
+    np.testing.assert_array_equal(local.rows["final"], remote.rows["final"])
+
+
+BAD = [
+    ({"kind": "tornado"}, "kind must be one of"),
+    ({"scenario": {}}, "missing key 'kind'"),
+    (small("roa", {"theta": [1, 0, 5]}), "roa.theta must be"),
+    (small("roa", {"controllers": ["mpc"]}), "unknown controller"),
+    (small("robustness", {"spread": {"g": 0.1}}), "unknown key 'robustness.spread.g'"),
+    (small("robustness", {"samples": 0}), "robustness.samples"),
+    ({"kind": "roa", "scenario": {"sampling": {"time": 0.01}}}, "continuous LTI"),
+]
+
+
+@pytest.mark.parametrize("data,match", BAD)
+def test_bad_specs(data, match):
+    from invpend.scenarios import ScenarioError
+
+    with pytest.raises(ScenarioError, match=match):
+        sweeps.plan(data)
+
+
+def test_sweep_cli(capsys, tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        'kind = "gains"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 5.0 }\n'
+        "[gains]\nq_theta = [1, 10, 2]\nr = [0.5, 1, 2]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--json"]) == 0
+    import json
+
+    assert json.loads(capsys.readouterr().out)["finished"] == 4
+    assert sorted(p.name for p in out.iterdir()) == ["gains.png", "results.csv", "summary.json"]
+    assert (out / "results.csv").read_text().splitlines()[0].startswith("q_theta,r,caught")
+    assert main(["sweep", "--list"]) == 0 and "robustness" in capsys.readouterr().out
+    assert main(["sweep", "gains", "--workers", "0", "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
