@@ -51,9 +51,12 @@ def main() -> None:
     timings = {}
     for threads in (1, numba.config.NUMBA_NUM_THREADS):
         numba.set_num_threads(threads)
-        t0 = time.perf_counter()
-        res = batch.simulate_many(ctrl, z0, params=p, duration=10.0)
-        timings[threads] = time.perf_counter() - t0
+        best = []
+        for _ in range(3):  # best of three: the machine is shared
+            t0 = time.perf_counter()
+            res = batch.simulate_many(ctrl, z0, params=p, duration=10.0)
+            best.append(time.perf_counter() - t0)
+        timings[threads] = min(best)
     wall = timings[max(timings)]
 
     sys = to_control(Loop(params=p, controller=ctrl))
@@ -88,9 +91,13 @@ def main() -> None:
         f"-> speed-up {timings[1] / wall:.2f}x on {max(timings)} threads",
     )
     gflops = FLOPS_PER_STEP * steps / wall / 1e9
+    cores = numba.config.NUMBA_NUM_THREADS
+    peak = cores * 2.6 * 32  # GFLOP/s: 2.6 GHz, AVX-512 with two FMA units = 32 double flops per cycle per core
     print(
-        f"floating-point work: ~{FLOPS_PER_STEP} flops per step -> {gflops:.2f} GFLOP/s achieved "
-        "(scalar, latency-bound code; see the note for the machine's peak)"
+        f"floating-point work: ~{FLOPS_PER_STEP} flops per step -> {gflops:.2f} GFLOP/s achieved, "
+        f"{100 * gflops / peak:.1f} % of this machine's {peak:.0f} GFLOP/s double-precision peak "
+        f"({cores} cores x 2.6 GHz x 32); the runs are scalar and their steps sequential (latency-bound: "
+        "sin, cos and divisions), so a SIMD lockstep across runs is the way to more"
     )
 
 

@@ -1,6 +1,5 @@
 """Issue 6: the batch engine, the sweeps, interruption and Dask."""
 
-
 import control
 import numpy as np
 import pytest
@@ -43,7 +42,7 @@ def test_batch_final_states_agree_with_python_control():
 
 
 def test_falls_are_per_run():
-    res = batch.simulate_many(LQR, [[0.2, 0, 0, 0], [1.4, 0, 0, 0]], params=P4, duration=5.0, u_max=5.0)
+    res = batch.simulate_many(LQR, [[0.2, 0, 0, 0], [1.4, 0, 0, 0]], params=P4, duration=12.0, u_max=5.0)
     assert list(res.event) == ["", "fell"]
     assert res.caught().tolist() == [True, False] and np.isfinite(res.event_time[1])
 
@@ -91,7 +90,8 @@ def test_gain_sweep_finds_a_stable_best():
     assert s["stable_fraction"] == 1.0 and s["best"]["settling_time"] > 0
     pid = sweeps.plan(small("gains", {"design": "pid", "kp": [0, 100, 3], "kd": [0, 30, 3]}))
     sp = sweeps.summarize(sweeps.run(pid))
-    assert 0 < sp["stable_fraction"] < 1  # kp = 0 cannot hold the pendulum
+    # an angle-only PID never brings the cart to rest (T2's pole at 0): no grid point counts as caught
+    assert sp["stable_fraction"] == 0.0
 
 
 class _Interrupt:

@@ -32,9 +32,18 @@ def test_files_and_contents(written):
         "Nonlinear closed loops",
         "What the seeds get wrong",
         "E001-7",
-        "-36.969",
     ):
         assert text in html and text in md
+    # the LQR gain of the friction model, computed independently with scipy's Riccati solver
+    import numpy as np
+    from scipy.linalg import solve_continuous_are
+
+    from invpend.models import linear
+    from invpend.params import PRESETS
+
+    sys = linear.linearize(PRESETS["problem4"])
+    K = (sys.B.T @ solve_continuous_are(sys.A, sys.B, np.eye(4), np.eye(1)))[0]
+    assert f"{K[0]:.6g}" in html and f"{K[3]:.6g}" in html
     assert "<table>" in html and html.count("<img") == html.count("data:image/png;base64,")
     # nothing refers to anything outside the file
     assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", html)

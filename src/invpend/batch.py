@@ -57,20 +57,22 @@ class BatchResult:
                 out[i] = self.z[i, ok[-1]]
         return out
 
-    def caught(self, tol: float = 1e-2) -> np.ndarray:
-        """Runs that completed upright and at rest (|theta|, |theta'| < tol)."""
+    def caught(self, tol: float = 1e-2, cart_tol: float = 0.05) -> np.ndarray:
+        """Runs that completed upright and at rest: |theta|, |theta'| < tol and the cart
+        stopped, |x'| < cart_tol (an angle-only PID holds the pendulum while the cart runs off)."""
         f = self.z[:, -1, :]
-        return (self.event == "") & (np.abs(f[:, 0]) < tol) & (np.abs(f[:, 1]) < tol)
+        return (self.event == "") & (np.abs(f[:, 0]) < tol) & (np.abs(f[:, 1]) < tol) & (np.abs(f[:, 3]) < cart_tol)
 
-    def settling_time(self, band: float = 0.02) -> np.ndarray:
-        """When |theta| stays within ``band`` of its peak (NaN if it does not, or the run stopped)."""
+    def settling_time(self, theta_band: float = 0.01, rate_band: float = 0.02) -> np.ndarray:
+        """When |theta| stays below ``theta_band`` [rad] and |x'| below ``rate_band`` [m/s]
+        for good (absolute bands; NaN if not within the run, or the run stopped)."""
         th = np.abs(self.z[:, :, 0])
-        peak = np.nanmax(th, axis=1)
+        xd = np.abs(self.z[:, :, 3])
         out = np.full(th.shape[0], np.nan)
         for i in range(th.shape[0]):
             if self.event[i] != "":
                 continue
-            outside = np.flatnonzero(th[i] > band * peak[i])
+            outside = np.flatnonzero((th[i] > theta_band) | (xd[i] > rate_band))
             if outside.size == 0:
                 out[i] = self.t[0]
             elif outside[-1] < len(self.t) - 1:

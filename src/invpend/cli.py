@@ -391,6 +391,9 @@ def cmd_animate(ns) -> None:
         raise InputFileError(f"--out must end in .gif or .mp4, got {ns.out!r}")
     if ns.duration is not None and not ns.duration > 0:
         raise InputFileError(f"--duration must be > 0, got {ns.duration!r}")
+    for name, value in (("--fps", ns.fps), ("--speed", ns.speed), ("--dpi", ns.dpi)):
+        if not value > 0:
+            raise InputFileError(f"{name} must be > 0, got {value!r}")
     sc = scenarios.load(ns.scenario)
     T = sc.duration if ns.duration is None else min(ns.duration, sc.duration)
     traj = simulate(sc.loop, sc.z0, duration=T, output_dt=min(sc.output_dt, ns.speed / ns.fps if ns.fps > 0 else 1))
@@ -433,13 +436,22 @@ def cmd_sweep(ns) -> None:
 
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
-        from dask.distributed import Client, LocalCluster
+        from .errors import InvpendError
 
-        if ns.scheduler is not None:
-            client = Client(ns.scheduler)
-        else:
-            cluster = LocalCluster(n_workers=ns.workers, threads_per_worker=1, processes=True, dashboard_address=None)
-            client = Client(cluster)
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise InvpendError("--workers and --scheduler need Dask: pip install 'invpend[dask]'") from None
+        try:
+            if ns.scheduler is not None:
+                client = Client(ns.scheduler, timeout=10)
+            else:
+                cluster = LocalCluster(
+                    n_workers=ns.workers, threads_per_worker=1, processes=True, dashboard_address=None
+                )
+                client = Client(cluster)
+        except (OSError, ValueError, TimeoutError) as exc:
+            raise InvpendError(f"cannot reach the Dask scheduler {ns.scheduler!r}: {exc}") from None
     try:
         with tqdm(
             total=len(job.ctrls),

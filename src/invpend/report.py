@@ -224,9 +224,11 @@ def build(scenario_names=None, *, progress=None) -> Report:
     # derivation
     rep.h("Derivation")
     rep.p(
-        "Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give the same "
-        "equations of motion (checked symbolically). The pendulum has its centre of mass at l from the pivot "
-        "and inertia I about it; the cart has viscous friction b."
+        "Assumptions: a rigid pendulum with its centre of mass at l from the pivot and inertia I about it, a cart "
+        "on a horizontal track with viscous friction b, a horizontal force F on the cart, gravity g, no other "
+        "friction. Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give "
+        "the same equations of motion (checked symbolically). The reaction forces H, V are too wide to show "
+        "here (`invpend derive` prints them); the matrices are the tables of the next section."
     )
     md, _ = derivation_doc.render(symbolic.derive(), p, "markdown")
     skip = {"Assumptions", "State-space model"}  # prose above; the matrices are the tables below
@@ -252,6 +254,8 @@ def build(scenario_names=None, *, progress=None) -> Report:
         rep.h(title, 3)
         rep.table(["A", *names], _matrix_rows(sys.A, names))
         rep.table(["B", "F"], _matrix_rows(sys.B, names))
+        rep.table(["C", *names], _matrix_rows(sys.C, list(sys.output_labels)))
+        rep.table(["D", "F"], _matrix_rows(sys.D, list(sys.output_labels)))
     st = analysis.structure(study.printed)
     rep.p(
         f"Controllability rank {st.controllability_rank} of 4, observability rank {st.observability_rank} of 4 "
@@ -361,7 +365,7 @@ def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
 
     names = list(scenario_names or DEFAULT_SCENARIOS)
     with tqdm(
-        total=8 + len(names), unit="section", desc="report", file=sys.stderr, disable=quiet or not sys.stderr.isatty()
+        total=7 + len(names), unit="section", desc="report", file=sys.stderr, disable=quiet or not sys.stderr.isatty()
     ) as bar:
         rep = build(names, progress=bar)
     title = "invpend report: Problem 4"

@@ -420,10 +420,11 @@ def to_control(loop: Loop):
     )
 
 
-def caught(traj: Trajectory, tol: float = 1e-2) -> bool:
-    """True if the run completed with the pendulum upright and at rest (within ``tol``)."""
+def caught(traj: Trajectory, tol: float = 1e-2, cart_tol: float = 0.05) -> bool:
+    """True if the run completed with the pendulum upright and at rest (|theta|, |theta'| < ``tol``)
+    and the cart stopped (|x'| < ``cart_tol``), as :meth:`invpend.batch.BatchResult.caught`."""
     z = traj.z[-1]
-    return traj.event is None and abs(z[0]) < tol and abs(z[1]) < tol
+    return traj.event is None and abs(z[0]) < tol and abs(z[1]) < tol and abs(z[3]) < cart_tol
 
 
 def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi / 2, tol: float = 1e-4, **kw) -> float:

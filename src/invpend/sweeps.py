@@ -50,8 +50,8 @@ class Job:
 def _grid(t: _Table, key: str, default) -> np.ndarray:
     v = t.numbers(key, 3) or default
     lo, hi, n = v
-    if not (n >= 1 and n == int(n) and n <= 2000 and hi >= lo):
-        raise ScenarioError(f"{t._key(key)} must be [min, max, count] with 1 <= count <= 2000 and max >= min")
+    if not (n >= 1 and n == int(n) and n <= 500 and hi >= lo):
+        raise ScenarioError(f"{t._key(key)} must be [min, max, count] with 1 <= count <= 500 and max >= min")
     return np.linspace(lo, hi, int(n))
 
 
@@ -146,25 +146,42 @@ def plan(data: dict, name: str = "sweep") -> Job:
         )
     if kind == "robustness":
         t = top.table("robustness", {"samples", "seed", "distribution", "spread", "theta0"})
-        n = int(t.number("samples", 1000, lo=1, hi=1e6))
+        n_raw = t.number("samples", 1000, lo=1, hi=2e5)
+        if n_raw != int(n_raw):
+            raise ScenarioError(f"robustness.samples must be a whole number, got {n_raw:g}")
+        n = int(n_raw)
         seed = t.integer("seed", 0)
         if seed < 0:
             raise ScenarioError("robustness.seed must be >= 0")
         dist = t.string("distribution", "uniform", ("uniform", "normal"))
         sp = t.table("spread", set(PARAMETER_NAMES) - {"g", "c"})
         spread = {k: sp.number(k, lo=0.0, hi=20.0) for k in sp.data}
+        limit = 1.0 if dist == "uniform" else 1.0 / 3.0
+        for k in ("M", "m", "l"):
+            if spread.get(k, 0.0) >= limit:
+                raise ScenarioError(
+                    f"robustness.spread.{k} must be below {limit:.3g} for a {dist} spread (the {k} must stay > 0)"
+                )
         if not spread:
             spread = {"M": 0.2, "m": 0.2, "b": 0.5, "l": 0.1, "I": 0.5}
-        theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
         rng = np.random.default_rng(seed)
+        if isinstance(t.data.get("theta0"), list):
+            lo, hi = t.numbers("theta0", 2)
+            if not -math.pi <= lo <= hi <= math.pi:
+                raise ScenarioError("robustness.theta0 = [min, max] must lie in [-pi, pi] with min <= max")
+            theta0 = [lo, hi]
+            th0 = rng.uniform(lo, hi, n)
+        else:
+            theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
+            th0 = np.full(n, theta0)
         nominal = loop.params
         draws = {}
         for k, s in spread.items():
             e = rng.uniform(-s, s, n) if dist == "uniform" else rng.normal(0.0, s, n)
             draws[k] = np.maximum(getattr(nominal, k) * (1.0 + e), 1e-9 if k in ("M", "m", "l") else 0.0)
         P = [nominal.replace(**{k: float(v[i]) for k, v in draws.items()}) for i in range(n)]
-        z0 = np.tile([theta0, 0.0, 0.0, 0.0], (n, 1))
-        L = [{k: float(v[i]) for k, v in draws.items()} for i in range(n)]
+        z0 = np.column_stack([th0, np.zeros((n, 3))])
+        L = [{"theta0": float(th0[i])} | {k: float(v[i]) for k, v in draws.items()} for i in range(n)]
         return Job(
             name,
             kind,
@@ -230,16 +247,15 @@ def _chunks(job: Job) -> list[tuple[int, int]]:
     return out
 
 
-def run_chunk(job: Job, a: int, b: int) -> dict:
+def _piece(job: Job, a: int, b: int) -> tuple:
+    """What one chunk needs (sent to a Dask worker instead of the whole job)."""
+    return (job.ctrls[a:b], job.z0[a:b], job.params[a:b], job.u_max[a], job.duration, job.theta_limit, job.x_limit)
+
+
+def run_piece(piece: tuple) -> dict:
+    ctrls, z0, params, u_max, duration, theta_limit, x_limit = piece
     res = batch.simulate_many(
-        job.ctrls[a:b],
-        job.z0[a:b],
-        params=job.params[a:b],
-        duration=job.duration,
-        u_max=job.u_max[a],
-        theta_limit=job.theta_limit,
-        x_limit=job.x_limit,
-        n_out=201,
+        ctrls, z0, params=params, duration=duration, u_max=u_max, theta_limit=theta_limit, x_limit=x_limit, n_out=201
     )
     return {
         "caught": res.caught(),
@@ -252,6 +268,10 @@ def run_chunk(job: Job, a: int, b: int) -> dict:
     }
 
 
+def run_chunk(job: Job, a: int, b: int) -> dict:
+    return run_piece(_piece(job, a, b))
+
+
 @dataclasses.dataclass
 class SweepResult:
     job: Job
@@ -262,24 +282,38 @@ class SweepResult:
 
 def run(job: Job, *, progress=None, client=None) -> SweepResult:
     """Run every chunk (locally, or on a Dask ``client``); Ctrl-C keeps what finished."""
+    import signal
+    import threading
+
     chunks = _chunks(job)
     parts: list[dict] = []
-    interrupted = False
+    stop = {"asked": False}
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C while a compiled chunk runs would surface as an error from inside numba:
+        # note it instead and stop between chunks, keeping what finished
+        def ask_to_stop(signum, frame):
+            stop["asked"] = True
+
+        previous = signal.signal(signal.SIGINT, ask_to_stop)
+    futures = None
     try:
-        if client is None:
-            for a, b in chunks:
-                parts.append(run_chunk(job, a, b))
-                if progress is not None:
-                    progress.update(b - a)
-        else:
-            scattered = client.scatter(job, broadcast=True)
-            futures = [client.submit(run_chunk, scattered, a, b, pure=False) for a, b in chunks]
-            for (a, b), fut in zip(chunks, futures):
-                parts.append(fut.result())
-                if progress is not None:
-                    progress.update(b - a)
+        if client is not None:
+            futures = [client.submit(run_piece, _piece(job, a, b), pure=False) for a, b in chunks]
+        for k, (a, b) in enumerate(chunks):
+            if stop["asked"]:
+                break
+            parts.append(run_chunk(job, a, b) if futures is None else futures[k].result())
+            if progress is not None:
+                progress.update(b - a)
     except KeyboardInterrupt:
-        interrupted = True
+        stop["asked"] = True
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+        if futures is not None and stop["asked"]:
+            client.cancel(futures)
+    interrupted = stop["asked"] and len(parts) < len(chunks)
     finished = sum(len(p["caught"]) for p in parts)
     rows = {k: np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in
             ("caught", "settling", "peak_force", "event", "event_time", "steps")}  # fmt: skip
@@ -322,16 +356,18 @@ def summarize(result: SweepResult) -> dict:
                 if block.stop > n:
                     continue
                 grid = r["caught"][block].reshape(len(th), len(thd))
-                j0 = int(np.argmin(np.abs(thd)))
+                j0 = int(np.argmin(np.abs(thd)))  # the theta_dot0 closest to 0
                 caught_th = np.abs(th[grid[:, j0]])
                 key = f"{cname}, max force {'none' if math.isinf(fmax) else f'{fmax:g} N'}"
                 largest = float(caught_th.max()) if caught_th.size else 0.0
                 best[key] = {
                     "largest_caught_abs_theta0_at_theta_dot_0": largest,
+                    "theta_dot0_used": float(thd[j0]),
                     "at_the_grid_edge": bool(caught_th.size and largest >= float(np.max(np.abs(th))) - 1e-12),
                     "caught_fraction_of_grid": float(grid.mean()),
                 }
         out["region_of_attraction"] = best
+        out["caught_means"] = "completed with |theta|, |theta'| < 0.01 and the cart stopped (|x'| < 0.05 m/s)"
     elif job.kind == "robustness":
         ok = r["caught"][:n]
         out["stable_fraction"] = float(ok.mean()) if n else None
@@ -351,10 +387,15 @@ def summarize(result: SweepResult) -> dict:
         names = list(axes)
         settle = np.array([_num(v) if v is not None else np.nan for v in r["settling"][:n]], dtype=float)
         ok = r["caught"][:n]
-        if ok.any():
-            score = np.where(ok, settle, np.inf)
+        score = np.where(ok & np.isfinite(settle), settle, np.inf)
+        if np.isfinite(score).any():
             i = int(np.argmin(score))
-            out["best"] = job.labels[i] | {"settling_time": float(settle[i]), "peak_force": float(r["peak_force"][i])}
+            edge = any(job.labels[i][k] in (float(v[0]), float(v[-1])) for k, v in axes.items())
+            out["best"] = job.labels[i] | {
+                "settling_time": float(settle[i]),
+                "peak_force": float(r["peak_force"][i]),
+                "at_the_grid_edge": bool(edge),
+            }
         out["stable_fraction"] = float(ok.mean()) if n else None
         out["axes"] = {k: v.tolist() for k, v in axes.items()}
         out["grid"] = names
@@ -362,18 +403,22 @@ def summarize(result: SweepResult) -> dict:
 
 
 def _sensitivity(job: Job, r: dict, n: int) -> dict:
-    """Spearman rank correlation of each parameter's relative error with the settling time
-    (a failed run counts as the slowest); the parameter that matters most has the largest |rho|."""
+    """Spearman rank correlation of each parameter's relative error (and of |theta0| when it varies)
+    with the settling time (a failed run counts as the slowest); the one that matters most has the
+    largest |rho|."""
     from scipy.stats import spearmanr
 
     nominal = job.extra["nominal"]
     badness = np.where(r["caught"][:n], np.nan_to_num(r["settling"][:n], nan=job.duration), 2 * job.duration)
     out = {}
-    for k in job.extra["spread"]:
-        rel = np.array([lab[k] for lab in job.labels[:n]]) / max(getattr(nominal, k), 1e-12) - 1.0
+    keys = list(job.extra["spread"]) + (["theta0"] if isinstance(job.extra["theta0"], list) else [])
+    for k in keys:
+        values = np.array([lab[k] for lab in job.labels[:n]])
+        rel = np.abs(values) if k == "theta0" else values / max(getattr(nominal, k), 1e-12) - 1.0
         rho = spearmanr(rel, badness).statistic if n > 2 and np.ptp(rel) > 0 else float("nan")
         out[k] = None if not np.isfinite(rho) else float(rho)
-    ranked = [k for k, v in sorted(out.items(), key=lambda kv: -abs(kv[1] or 0.0))]
+    # the parameter that matters most (the initial angle, when it varies, is reported but not ranked)
+    ranked = [k for k, v in sorted(out.items(), key=lambda kv: -abs(kv[1] or 0.0)) if v is not None and k != "theta0"]
     return {"spearman_rho_with_settling_time": out, "matters_most": ranked[0] if ranked else None}
 
 
@@ -390,17 +435,19 @@ def _linear_view(job: Job, n: int, limit: int = 300) -> dict:
         sys = linearize(p)
         A, B = np.asarray(sys.A), np.asarray(sys.B)
         slowest.append(float(np.max(np.linalg.eigvals(A - B @ K).real)))
-        loop = control.ss(A, B, K, 0.0)
-        g, ph, _, _ = control.margin(loop)
+        if slowest[-1] >= 0:
+            continue  # margins only mean something for a loop that is stable
+        g, ph, _, _ = control.margin(control.ss(A, B, K, 0.0))
         gm.append(float(g))
         pm.append(float(ph))
     gm_a, pm_a = np.array(gm), np.array(pm)
     return {
         "samples": len(slowest),
+        "linearly_stable_fraction": float(np.mean(np.array(slowest) < 0)) if slowest else None,
         "slowest_closed_loop_pole_real_part": {"max": max(slowest), "median": float(np.median(slowest))},
         "loop_broken_at_plant_input": "L(s) = K (sI - A)^-1 B",
-        "gain_margin_note": "the open loop is unstable: the loop stays stable for gain factors between the lower "
-        "gain margin (below 1) and infinity; gain_margin is that lower factor",
+        "gain_margin_note": "over the linearly stable samples; the open loop is unstable, so the loop stays stable "
+        "for gain factors above the lower gain margin (below 1): gain_margin is that lower factor",
         "gain_margin_median": float(np.median(gm_a[np.isfinite(gm_a)])) if np.isfinite(gm_a).any() else None,
         "phase_margin_deg_median": float(np.median(pm_a[np.isfinite(pm_a)])) if np.isfinite(pm_a).any() else None,
         "phase_margin_deg_min": float(np.min(pm_a[np.isfinite(pm_a)])) if np.isfinite(pm_a).any() else None,

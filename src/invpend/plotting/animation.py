@@ -1,8 +1,11 @@
 """Animation of a simulated run: the cart on its track, the pendulum, the force.
 
-Frames are drawn one at a time and go straight to the file (MP4: piped to
-ffmpeg; GIF: each frame written to a temporary PNG, then assembled by Pillow
-from a generator), so a long run never holds all its frames in memory.
+Frames are drawn one at a time.  MP4 pipes them to ffmpeg, so a long run
+never holds its frames in memory; GIF frames go to temporary PNGs and Pillow
+assembles them, holding the quantized (64-colour) frames while it writes:
+use MP4 for long runs.  GIF delays are whole hundredths of a second, so a
+GIF's frame rate is rounded to one that keeps real time (25 fps exactly, 30
+becomes 33.3).
 Real time by default: ``fps`` frames per second of video, ``speed`` seconds of
 simulation per second of video.
 """
@@ -155,11 +158,22 @@ def _progress(total: int, quiet: bool):
     return tqdm(total=total, unit="frame", desc="rendering", disable=quiet or not sys.stderr.isatty(), file=sys.stderr)
 
 
+MAX_FRAMES = 20_000
+
+
+def gif_delay_ms(fps: float) -> int:
+    """GIF stores frame delays in hundredths of a second (and players treat < 20 ms as slow):
+    the delay actually written for ``fps``."""
+    return max(20, 10 * int(round(100.0 / fps)))
+
+
 def frame_times(traj: Trajectory, fps: float, speed: float) -> np.ndarray:
     """Simulation times of the frames: real time times ``speed``."""
     if not (fps > 0 and speed > 0):
         raise InvpendError(f"--fps and --speed must be > 0, got {fps!r} and {speed!r}")
     t_end = float(traj.t[-1]) if traj.t.size else 0.0
+    if t_end * fps / speed > MAX_FRAMES:
+        raise InvpendError(f"that is more than {MAX_FRAMES} frames: lower --fps, raise --speed or shorten --duration")
     return np.arange(0.0, t_end + 1e-12, speed / fps)
 
 
@@ -184,6 +198,8 @@ def animate(
         ffmpeg = ffmpeg_path()
         if ffmpeg is None:
             raise InvpendError("MP4 needs ffmpeg: pip install imageio-ffmpeg (or install ffmpeg), or write a .gif")
+    if kind == ".gif":
+        fps = 1000.0 / gif_delay_ms(fps)  # real time with the delay GIF can store
     times = frame_times(traj, fps, speed)
     scene = _Scene(traj, plots=plots, title=title, dpi=dpi)
     bar = _progress(len(times), quiet)
@@ -226,4 +242,4 @@ def _write_gif(scene: _Scene, times, path: Path, fps: float, bar) -> None:
             bar.update()
         first = Image.open(files[0])
         rest = (Image.open(f) for f in files[1:])
-        first.save(path, save_all=True, append_images=rest, duration=int(round(1000 / fps)), loop=0, optimize=False)
+        first.save(path, save_all=True, append_images=rest, duration=gif_delay_ms(fps), loop=0, optimize=False)

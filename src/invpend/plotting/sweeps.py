@@ -53,7 +53,7 @@ def robustness_figure(result, summary: dict) -> Figure:
     a, b, c = fig.subplots(1, 3)
     s = r["settling"][:n][ok]
     a.hist(s[np.isfinite(s)], bins=30, color="#5dade2")
-    a.set_xlabel("θ settling time (2 % of peak) [s]")
+    a.set_xlabel("settling time [s]: |θ| < 0.01 rad, |x'| < 0.02 m/s for good")
     a.set_ylabel("runs")
     a.set_title(f"stable: {summary['stable_fraction']:.1%} of {n}")
     b.hist(r["peak_force"][:n][ok], bins=30, color="#58d68d")
@@ -84,7 +84,7 @@ def gains_figure(result, summary: dict) -> Figure:
     force[:n] = r["peak_force"][:n]
     ok[:n] = r["caught"][:n]
     settle[~ok] = np.nan
-    for ax, data, label in ((a, settle, "θ settling time [s]"), (b, force, "peak force [N]")):
+    for ax, data, label in ((a, settle, "settling time [s]"), (b, force, "peak force [N]")):
         m = ax.pcolormesh(ax1, ax0, data.reshape(ax0.size, ax1.size), shading="nearest", cmap="viridis")
         fig.colorbar(m, ax=ax, label=label)
         bad = ~ok.reshape(ax0.size, ax1.size)
@@ -95,6 +95,11 @@ def gains_figure(result, summary: dict) -> Figure:
         ax.set_xlabel(names[1])
         ax.set_ylabel(names[0])
     best = summary.get("best")
-    a.set_title("best: " + ", ".join(f"{k}={v:.3g}" for k, v in best.items()) if best else "no stable point")
+    if best:
+        pts = ", ".join(f"{k}={best[k]:.3g}" for k in names)
+        edge = " (at the grid edge)" if best.get("at_the_grid_edge") else ""
+        a.set_title(f"best: {pts}{edge}\nsettling {best['settling_time']:.2f} s", fontsize=9)
+    else:
+        a.set_title("no point caught and settled", fontsize=9)
     fig.suptitle(f"Gain sweep ({job.spec_name}, {job.extra['design']}) from θ0 = {job.extra['theta0']:g} rad")
     return fig
