@@ -95,14 +95,18 @@ def test_gain_sweep_finds_a_stable_best():
 
 
 class _Interrupt:
-    """A progress bar that presses Ctrl-C after the first chunk."""
+    """A progress bar that presses Ctrl-C (a real SIGINT to this process) after the first chunk."""
 
     def __init__(self):
         self.n = 0
 
     def update(self, k):
+        import os
+        import signal
+
         self.n += k
-        raise KeyboardInterrupt
+        if self.n == k:
+            os.kill(os.getpid(), signal.SIGINT)
 
 
 def test_interrupted_sweeps_keep_what_finished(monkeypatch):

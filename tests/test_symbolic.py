@@ -106,8 +106,8 @@ def test_symbolic_equals_numeric(lambdified, p, combo, z, u):
                 np.polyval(got_num, s0) / np.polyval(got_den, s0), rel=1e-9
             )
             continue
-        rel_close(den / den[0], got_den / got_den[0], 1e-10)
-        rel_close(num / den[0], got_num / got_den[0], 1e-10)
+        rel_close(den / den[0], got_den / got_den[0], 1e-12)
+        rel_close(num / den[0], got_num / got_den[0], 1e-12)
 
 
 def test_symbolic_A_B_are_seed000_eq10():
