@@ -69,16 +69,12 @@ def discrete_kalman(plant_d: control.StateSpace, Qn, Rn) -> tuple[np.ndarray, np
 
 
 def place_discrete_observer(plant_d: control.StateSpace, poles_z) -> tuple[np.ndarray, np.ndarray]:
-    """L with eig(Phi - L C) = ``poles_z`` (z-plane)."""
-    from .estimation import _poles
+    """L with eig(Phi - L C) = ``poles_z`` (z-plane): the same duality as the
+    continuous observer, on the discrete model's Phi."""
+    from .estimation import place_observer
 
-    Phi, C = np.asarray(plant_d.A), np.asarray(plant_d.C)
-    p = _poles(poles_z, Phi.shape[0], "the discrete observer")
-    try:
-        L = np.asarray(control.place(Phi.T, C.T, p)).T
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise DesignError(f"discrete observer pole placement failed: {exc}") from None
-    return L, np.sort_complex(np.linalg.eigvals(Phi - L @ C))
+    ob = place_observer(plant_d, poles_z)
+    return ob.L, ob.poles
 
 
 def sampled_radius(plant: control.StateSpace, K, Ts: float, *, delay: bool = False) -> float:
