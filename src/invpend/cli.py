@@ -331,12 +331,19 @@ def cmd_simulate(ns) -> None:
     sc = scenarios.load(ns.scenario)
     result = runner.run(sc)
     summary = result.summary()
+    fig_diagram = []
+
+    def diagram():  # one figure for both the PNG and the SVG
+        if not fig_diagram:
+            fig_diagram.append(diagram_figure(sc.loop, sc.name))
+        return fig_diagram[0]
+
     writers = {
         "trajectory.csv": outputs.text_writer(result.csv()),
         "summary.json": outputs.json_writer(summary),
         "response.png": outputs.figure_writer(lambda: trajectory_figure(result.trajectory, sc.name)),
-        "diagram.png": outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True),
-        "diagram.svg": outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True),
+        "diagram.png": outputs.figure_writer(diagram, tight=True),
+        "diagram.svg": outputs.figure_writer(diagram, tight=True),
     }
     if result.caught_pair is not None:
         from .plotting.simulation import caught_angle_figure
@@ -357,7 +364,8 @@ def cmd_simulate(ns) -> None:
             lambda: comparison_figure(result.trajectory, result.linear, sc.name)
         )
     written = outputs.write_all(Path(ns.out), writers)
-    _emit(ns, summary, runner.format_summary(result) + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
+    text = runner.format_summary(result, summary)
+    _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 
 
 def cmd_diagram(ns) -> None:

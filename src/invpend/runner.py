@@ -250,10 +250,10 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
     return SampleTimeStudy(ts_max, delay, grid, np.array(radius), np.array(settling), np.array(cost))
 
 
-def format_summary(result: Run) -> str:
-    """The readable summary ``invpend simulate`` prints."""
+def format_summary(result: Run, summary: dict | None = None) -> str:
+    """The readable summary ``invpend simulate`` prints (of ``summary`` if already computed)."""
     sc, tr = result.scenario, result.trajectory
-    s = result.summary()
+    s = summary if summary is not None else result.summary()
     lines = [f"== scenario {sc.name} ==", sc.description, f"plant: {sc.loop.params.describe()} ({sc.loop.plant})"]
     c = s["scenario"]["controller"]
     lines.append("controller: " + ", ".join(f"{k}={v}" for k, v in c.items() if k not in ("closed_loop_poles",)))
