@@ -278,10 +278,10 @@ def test_discrete_observer_poles_are_where_placed():
     [
         (
             {
-                "controller": {"type": "lqr", "discrete": True, "observer": {"type": "kalman"}},
+                "controller": {"type": "lqr", "observer": {"type": "kalman"}},
                 "sampling": {"time": 0.01, "delay": True},
             },
-            "delay with an observer is not supported",
+            "delay with a continuous observer is not supported",
         ),
         ({"controller": {"type": "lqr", "qi": 2.0}}, "needs tracking = 'integral'"),
         ({"controller": {"type": "lqr", "observer": {"type": "place", "qn_diag": [1, 1, 1, 1]}}}, "does not apply"),
@@ -308,3 +308,40 @@ def test_discrete_controllers_have_no_continuous_realisation():
         c.as_statespace()
     with pytest.raises(DesignError, match="discrete time"):
         controllers.close_loop(SYS, c)
+
+
+def test_delay_compensating_digital_lqg():
+    """With one sample of delay, the estimator predicts with the force really applied (u[k-1])."""
+    Ts = 0.05
+    d = digital.discretize(SYS, Ts)
+    Phi, Gam, C = np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)
+    Kd = digital.dlqr(SYS, Ts).K
+    L, _ = digital.discrete_kalman(d, np.diag([1e-4, 1e-2, 1e-4, 1e-2]), np.diag([1e-6, 1e-6]))
+    c = controllers.discrete_observer_feedback(Kd, L, d, Ts, delay=True)
+    _, Ad, Bd, Cd, Dd = c.discrete
+    # closed loop at the samples: plant z, the force being applied a = u[k-1], controller xi
+    n, nc = 4, Ad.shape[0]
+    M = np.zeros((n + 1 + nc, n + 1 + nc))
+    M[:n, :n], M[:n, n] = Phi, Gam[:, 0]
+    M[n, :n], M[n, n + 1 :] = Dd[:n], Cd
+    M[n + 1 :, :n], M[n + 1 :, n + 1 :] = Bd[:, :n], Ad
+    eig = np.linalg.eigvals(M)
+    want = np.concatenate([np.linalg.eigvals(Phi - Gam @ Kd), np.linalg.eigvals(Phi - L @ C)])
+    for w in want:
+        assert np.min(np.abs(eig - w)) < 1e-7
+    rest = sorted(eig, key=lambda e: min(abs(e - w) for w in want))[len(want) :]
+    assert np.allclose(rest, 0, atol=1e-6)
+    # on the nonlinear plant, where the uncompensated design falls at this Ts
+    sc = __import__("invpend.scenarios", fromlist=["parse"]).parse(
+        {
+            "controller": {"type": "lqr", "discrete": True, "observer": {"type": "kalman"}},
+            "sampling": {"time": Ts, "delay": True},
+            "initial": {"theta": 0.05},
+            "simulation": {"duration": 15.0},
+        }
+    )
+    tr = simulate(sc.loop, sc.z0, duration=15.0, output_dt=0.01)
+    assert tr.event is None and abs(tr.z[-1, 0]) < 1e-3 and sc.loop.controller.gains["delay_compensated"]
+    naive = controllers.discrete_observer_feedback(Kd, L, d, Ts)
+    fell = simulate(sc.loop.replace(controller=naive), sc.z0, duration=15.0, output_dt=0.01)
+    assert fell.event is not None or abs(fell.z[-1, 0]) > 0.05

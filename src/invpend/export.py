@@ -44,6 +44,7 @@ def gains(scenario: Scenario) -> dict:
         out["Nbar"] = out["r_gain"]  # the reference gain, whatever the tracking method that set it
         out["tracking"] = c.gains.get("tracking", "reference-state")
         out["assumes_no_computation_delay"] = not loop.delay
+        out["delay_compensated"] = bool(c.gains.get("delay_compensated", False))
     if c.gains.get("tracking") == "integral":
         out["ki"] = c.gains["ki"]
         out["control_law"] = "u = -K z + Nbar r - ki q,  q' = x - r"
@@ -54,7 +55,12 @@ def gains(scenario: Scenario) -> dict:
             Ts, Ad, Bd, Cd, Dd = c.discrete
             out["Ad"] = np.asarray(Ad).tolist()
             out["Bd"] = np.asarray(Bd).tolist()
-            out["observer_update"] = "xhat[k+1] = Ad xhat[k] + Bd [theta, theta_dot, x, x_dot, r] (only theta, x used)"
+            out["observer_update"] = (
+                "xi[k+1] = Ad xi[k] + Bd [theta, theta_dot, x, x_dot, r] (only theta, x used), u[k] = Cd xi[k] + Dd w; "
+                + ("xi = [xhat, u_prev], u[k] applied from k+1" if c.gains.get("delay_compensated") else "xi = xhat")
+            )
+            out["Cd"] = np.asarray(Cd).tolist()
+            out["Dd"] = np.asarray(Dd).tolist()
         else:
             out["observer_update"] = "xhat' = Ac xhat + Bc [theta, theta_dot, x, x_dot, r] (only theta, x used)"
             out["Ac"] = np.asarray(c.Ac).tolist()
@@ -123,7 +129,7 @@ def c_header(data: dict) -> str:
         lines.append(f"static const float INVPEND_KI = {_cfloat(data['ki'])};")
     if "L" in data:
         lines.append(_c_array("INVPEND_L", data["L"], f"observer gain, measured {', '.join(data['measured'])}"))
-        for key in ("Ad", "Bd", "Ac", "Bc"):
+        for key in ("Ad", "Bd", "Cd", "Dd", "Ac", "Bc"):
             if key in data:
                 lines.append(_c_array(f"INVPEND_{key.upper()}", data[key], data["observer_update"]))
     for loop_name in ("angle", "cart"):

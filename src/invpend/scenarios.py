@@ -208,7 +208,7 @@ def _poles_list(t: _Table, key: str, n: int) -> list[complex] | None:
     return out
 
 
-def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict):
+def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay: bool = False):
     """State feedback (lqr, place, gain), its tracking, an optional observer,
     continuous or designed in discrete time."""
     from .design import controllers, digital, estimation, tracking
@@ -307,11 +307,11 @@ def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict):
     info["L"] = np.asarray(L).tolist()
     info["observer_poles" + ("_z" if discrete else "")] = [[float(p.real), float(p.imag)] for p in opoles]
     if discrete:
-        return controllers.discrete_observer_feedback(K, L, plant_d, Ts)
+        return controllers.discrete_observer_feedback(K, L, plant_d, Ts, delay=delay)
     return controllers.observer_feedback(K, L, design)
 
 
-def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None):
+def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, delay: bool = False):
     """(Controller, design parameters, understood dict)."""
     from .conventions import PROBLEM4
     from .design import controllers
@@ -332,7 +332,7 @@ def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None):
     out: dict = {"type": kind, "design_model": design_info}
     try:
         if kind in ("lqr", "place", "gain"):
-            ctrl = _state_feedback(t, kind, linearize(design_params, input=input), states, Ts, out)
+            ctrl = _state_feedback(t, kind, linearize(design_params, input=input), states, Ts, out, delay)
         elif kind == "swing-up":
             if Ts is not None:
                 raise ScenarioError("swing-up runs with a continuous controller: drop sampling.time")
@@ -419,7 +419,7 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     delay = samp.boolean("delay", False)
     if delay and Ts is None:
         raise ScenarioError("sampling.delay needs sampling.time")
-    ctrl, design_params, ctrl_info = _controller(top.table("controller", CONTROLLER_KEYS), params, input, Ts)
+    ctrl, design_params, ctrl_info = _controller(top.table("controller", CONTROLLER_KEYS), params, input, Ts, delay)
 
     init = top.table("initial", set(STATE_KEYS))
     if init.has("theta") and init.has("phi"):
@@ -550,10 +550,10 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
             "analysis.max_sample_time studies a continuous full-state LQR "
             "(tracking 'reference-state') run at growing Ts"
         )
-    if delay and "observer" in ctrl_info:
+    if delay and "observer" in ctrl_info and not ctrl_info.get("discrete"):
         raise ScenarioError(
-            "sampling.delay with an observer is not supported: the estimator would predict with u[k] while the "
-            "plant gets u[k-1]; drop the delay or use full-state feedback"
+            "sampling.delay with a continuous observer is not supported (its estimator would use u[k] while the "
+            "plant gets u[k-1]): set controller.discrete = true for a delay-compensating digital design"
         )
     loop = Loop(
         params=params,

@@ -208,24 +208,45 @@ def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG
     return Controller("observer-feedback", states, Ac, Bc, Cc, Dc, names, gains)
 
 
-def discrete_observer_feedback(Kd, Ld, plant_d: control.StateSpace, Ts: float, *, kind_label: str = "digital LQG"):
+def discrete_observer_feedback(
+    Kd, Ld, plant_d: control.StateSpace, Ts: float, *, delay: bool = False, kind_label: str = "digital LQG"
+):
     """Output feedback designed in discrete time (predictive estimator):
 
         xhat[k+1] = Phi xhat[k] + Gamma u[k] + L (y[k] - C xhat[k]),  u[k] = -K (xhat[k] - z_ref),
 
     with Phi, Gamma the zero-order-hold discretisation at Ts.
+
+    With ``delay`` (the force computed at sample k is applied from k+1 on) the
+    estimator predicts with the force the plant really gets, u[k-1], kept as a
+    controller state, and the command uses the prediction of the state when it
+    will act:
+
+        xhat[k+1] = Phi xhat[k] + Gamma u[k-1] + L (y[k] - C xhat[k]),  u[k] = -K (xhat[k+1] - z_ref).
+
+    For the design model the closed-loop eigenvalues are then those of
+    Phi - Gamma K, of Phi - L C, and zeros.
     """
     states = tuple(plant_d.state_labels)
     n = len(states)
     Phi, Gam, C = np.asarray(plant_d.A), np.asarray(plant_d.B), np.asarray(plant_d.C)
     Ad, Bd, Cd, Dd, K, L = _estimator(Phi, Gam, C, Kd, Ld, states)
     names = tuple(f"{s}_hat" for s in states)
+    if delay:
+        F = Phi - L @ C
+        kx = Dd[-1]
+        Cd = -K[0] @ np.hstack([F, Gam])  # u[k] = -K (F xhat + Gamma u_prev + L C z) + kx r
+        Dd = np.concatenate([-(K @ L @ C)[0], [kx]])
+        Ad = np.vstack([np.hstack([F, Gam]), Cd])
+        Bd = np.vstack([np.hstack([L @ C, np.zeros((n, 1))]), Dd])
+        names = (*names, "u_prev")
     gains = {
         "K": K[0].tolist(),
         "L": L.tolist(),
         "label": kind_label,
         "Ts": Ts,
         "measured": list(plant_d.output_labels),
+        "delay_compensated": bool(delay),
     }
     empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
     return Controller("observer-feedback", states, *empty, Dd, names, gains, discrete=(Ts, Ad, Bd, Cd, Dd))
