@@ -589,31 +589,42 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     return Scenario(name, description, loop, z0, duration, output_dt, rtol, atol, design_params, analysis, understood)
 
 
-def shipped() -> dict[str, Path]:
-    """The example scenarios shipped with invpend, by name."""
-    folder = resources.files("invpend") / "data" / "scenarios"
+def package_files(folder: str) -> dict[str, Path]:
+    """The TOML files shipped in ``invpend/data/<folder>``, by name."""
+    root = resources.files("invpend") / "data" / folder
     return {
         Path(p.name).stem: Path(str(p))
-        for p in sorted(folder.iterdir(), key=lambda p: p.name)
+        for p in sorted(root.iterdir(), key=lambda p: p.name)
         if p.name.endswith(".toml")
     }
 
 
-def load(path_or_name: str | Path) -> Scenario:
-    """Load a scenario file, or a shipped scenario by name."""
+def read_toml(path_or_name, shipped_files: dict[str, Path], noun: str, listing: str) -> tuple[dict, Path]:
+    """A TOML file, or a shipped one by name, as (data, path); one-line errors."""
     path = Path(path_or_name)
-    if not path.is_file() and str(path_or_name) in shipped():
-        path = shipped()[str(path_or_name)]
+    if not path.is_file() and str(path_or_name) in shipped_files:
+        path = shipped_files[str(path_or_name)]
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ScenarioError(f"no scenario file {str(path)!r} (shipped scenarios: {', '.join(shipped())})") from None
+        missing = "scenario file" if noun == "scenario" else noun
+        raise ScenarioError(f"no {missing} {str(path)!r} ({listing}: {', '.join(shipped_files)})") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read scenario {str(path)!r}: {exc}") from None
+        raise ScenarioError(f"cannot read {noun} {str(path)!r}: {exc}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), path
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario {str(path)!r} is not valid TOML: {exc}") from None
+        raise ScenarioError(f"{noun} {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def shipped() -> dict[str, Path]:
+    """The example scenarios shipped with invpend, by name."""
+    return package_files("scenarios")
+
+
+def load(path_or_name: str | Path) -> Scenario:
+    """Load a scenario file, or a shipped scenario by name."""
+    data, path = read_toml(path_or_name, shipped(), "scenario", "shipped scenarios")
     try:
         return parse(data, name=path.stem)
     except ScenarioError as exc:

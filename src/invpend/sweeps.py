@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -76,23 +74,14 @@ def _named_controllers(names, base) -> dict:
 
 
 def load_spec(path_or_name) -> tuple[dict, str]:
-    path = Path(path_or_name)
-    if not path.is_file() and str(path_or_name) in shipped():
-        path = shipped()[str(path_or_name)]
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8")), path.stem
-    except FileNotFoundError:
-        raise ScenarioError(f"no sweep spec {str(path)!r} (shipped: {', '.join(shipped())})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"cannot read sweep spec {str(path)!r}: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"sweep spec {str(path)!r} is not valid TOML: {exc}") from None
+    """A sweep spec file, or a shipped one by name, as (data, name)."""
+    data, path = scenarios.read_toml(path_or_name, shipped(), "sweep spec", "shipped")
+    return data, path.stem
 
 
 def shipped() -> dict[str, Path]:
-    folder = resources.files("invpend") / "data" / "sweeps"
-    return {Path(p.name).stem: Path(str(p)) for p in sorted(folder.iterdir(), key=lambda p: p.name)
-            if p.name.endswith(".toml")}  # fmt: skip
+    """The example sweep specs shipped with invpend, by name."""
+    return scenarios.package_files("sweeps")
 
 
 def plan(data: dict, name: str = "sweep") -> Job:
