@@ -313,9 +313,10 @@ def cmd_simulate(ns) -> None:
     from . import scenarios
 
     if ns.list:
-        for name, path in scenarios.shipped().items():
-            sc = scenarios.load(path)
-            sys.stdout.write(f"{name:<18} {sc.description}\n")
+        shipped = scenarios.shipped()
+        for name in shipped:  # the descriptions only: no need to design every controller
+            data, _ = scenarios.read_toml(name, shipped, "scenario", "shipped scenarios")
+            sys.stdout.write(f"{name:<18} {data.get('description', '')}\n")
         return
     if ns.scenario is None:
         from .errors import InputFileError
