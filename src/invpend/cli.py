@@ -520,6 +520,11 @@ def main(argv: list[str] | None = None) -> int:
     except InvpendError as exc:
         sys.stderr.write(f"invpend: error: {exc}\n")
         return 2
+    except BrokenPipeError:  # the reader went away (invpend ... | head): not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     return 0
 
 
