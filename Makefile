@@ -13,12 +13,12 @@ $(BIN)/python:
 # reinstall when the project definition changes
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
-	$(BIN)/python -c "import invpend.simulate as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/python -c "import invpend.simulate as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed

@@ -20,12 +20,12 @@ import control
 import numba
 import numpy as np
 
-from invpend import batch
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.simulate import STATES, Loop, to_control
+from invpend.sim import batch
+from invpend.sim.loop import STATES, Loop, to_control
 
 # floating-point operations per Dormand-Prince step of this loop, counted from the code:
 # 6 new right-hand sides (accelerations_core ~35 flops with sin and cos counted as ~15 each,

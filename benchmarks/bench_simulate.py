@@ -23,7 +23,7 @@ from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
-from invpend.simulate import STATES, Loop, simulate, to_control
+from invpend.sim.loop import STATES, Loop, simulate, to_control
 
 
 def best_of(fn, repeat):

@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from invpend.scenarios import shipped
+from invpend.specs.scenarios import shipped
 
 
 def main() -> None:

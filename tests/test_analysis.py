@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 from invpend.analysis import modes, response_metrics, stability
+from invpend.analysis.responses import impulse, step
 from invpend.design.lqr import lqr
+from invpend.documents.problem4 import T_LQR
 from invpend.models import linear
-from invpend.problem4 import T_LQR
-from invpend.responses import impulse, step
 
 
 def test_stability_verdicts():

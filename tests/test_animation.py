@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from invpend import InvpendError, scenarios
+from invpend import InvpendError
 from invpend.cli import main
 from invpend.plotting import animation
-from invpend.simulate import simulate
+from invpend.sim.loop import simulate
+from invpend.specs import scenarios
 
 
 @pytest.fixture(scope="module")

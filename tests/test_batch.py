@@ -4,13 +4,13 @@ import control
 import numpy as np
 import pytest
 
-from invpend import batch, sweeps
 from invpend.cli import main
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.simulate import STATES, Loop, largest_caught_angle, simulate, to_control
+from invpend.sim import batch, sweeps
+from invpend.sim.loop import STATES, Loop, largest_caught_angle, simulate, to_control
 
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K
@@ -143,7 +143,7 @@ BAD = [
 
 @pytest.mark.parametrize("data,match", BAD)
 def test_bad_specs(data, match):
-    from invpend.scenarios import ScenarioError
+    from invpend.specs.scenarios import ScenarioError
 
     with pytest.raises(ScenarioError, match=match):
         sweeps.plan(data)

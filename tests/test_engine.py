@@ -13,7 +13,7 @@ from invpend.design.pid import PID
 from invpend.models import linear
 from invpend.models.nonlinear import pendulum_energy, state_derivative
 from invpend.params import PRESETS
-from invpend.simulate import STATES, Disturbance, Loop, simulate, to_control
+from invpend.sim.loop import STATES, Disturbance, Loop, simulate, to_control
 
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K
@@ -296,7 +296,7 @@ def test_api_validation():
 
 def test_interconnect_with_controller_states_saturation_and_reference():
     from invpend.design.pid import DoublePIDGains
-    from invpend.simulate import loop_inputs
+    from invpend.sim.loop import loop_inputs
 
     p = PRESETS["problem4-pid"]
     loop = Loop(
@@ -318,7 +318,7 @@ def test_interconnect_with_controller_states_saturation_and_reference():
 @pytest.mark.parametrize("name", ["pid-impulse", "double-pid-step", "digital-lqr"])
 def test_shipped_scenarios_are_accurate(name):
     """Default tolerances against solve_ivp at rtol 1e-12, integrated piecewise on the same breakpoints."""
-    from invpend import scenarios
+    from invpend.specs import scenarios
 
     sc = scenarios.load(name)
     loop = sc.loop

@@ -1,4 +1,4 @@
-"""One test per erratum of docs/seed-errata.md: the printed form is wrong, the correction is right.
+"""One test per erratum of src/invpend/data/seed-errata.md: the printed form is wrong, the correction is right.
 
 "Right" means equal to invpend's symbolic derivation (Newton-Euler and Lagrange,
 tests/test_symbolic.py) or to a closed form; printed numbers come from
@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from invpend import symbolic as S
 from invpend.design.lqr import lqr
 from invpend.design.pid import angle_pid
 from invpend.models import linear, transfer
+from invpend.models import symbolic as S
 from invpend.params import PRESETS
 
 M, m, b, l, I, g, s = S.M, S.m, S.b, S.l, S.I, S.g, S.s
 phi, phid, x, xd, th, thd = S.phi, S.phi_dot, S.x, S.x_dot, S.theta, S.theta_dot
 NOFRICTION = {S.b: 0, S.c: 0}
 P4 = {M: 1.42, m: 0.12, l: 0.188, I: 0.0014, g: 9.8, b: 0.1, S.c: 0}
-ERRATA = Path(__file__).parents[1] / "docs" / "seed-errata.md"
+ERRATA = Path(__file__).parents[1] / "src" / "invpend" / "data" / "seed-errata.md"
 
 
 def zero(expr) -> bool:

@@ -8,8 +8,8 @@ import subprocess
 import pytest
 from PIL import Image
 
-from invpend import report
 from invpend.cli import main
+from invpend.documents import report
 
 
 @pytest.fixture(scope="module")

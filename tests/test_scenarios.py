@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from invpend import runner, scenarios
 from invpend.cli import main
 from invpend.design.pid import PID, angle_pid
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.scenarios import ScenarioError, parse
+from invpend.sim import runner
+from invpend.specs import scenarios
+from invpend.specs.scenarios import ScenarioError, parse
 
 SHIPPED = [
     "lqr",
@@ -54,7 +55,7 @@ def test_saturated_lqr_reports_the_largest_caught_angle(runs):
     angle = r.max_caught_angle
     assert 0.2 < angle < 0.6
     loop = r.scenario.loop
-    from invpend.simulate import caught, simulate
+    from invpend.sim.loop import caught, simulate
 
     assert caught(simulate(loop, [angle - 2e-3, 0, 0, 0], duration=10.0))
     assert not caught(simulate(loop, [angle + 2e-3, 0, 0, 0], duration=10.0))

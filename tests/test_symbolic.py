@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from invpend import conventions as conv
-from invpend import derivation_doc
-from invpend import symbolic as S
+from invpend.documents import derivation as derivation_doc
 from invpend.models import linear, transfer
+from invpend.models import symbolic as S
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS, with_pendulum
 

@@ -138,7 +138,8 @@ def _options(ns):
 
 
 def _model_dict(model) -> dict:
-    from . import analysis, serialize
+    from . import analysis
+    from .files import serialize
 
     out = {"source": model.source}
     if model.params is not None:
@@ -163,7 +164,8 @@ def _header(model) -> str:
 
 
 def cmd_model(ns) -> None:
-    from . import analysis, serialize
+    from . import analysis
+    from .files import serialize
     from .models.build import build
 
     model = build(_options(ns))
@@ -174,8 +176,8 @@ def cmd_model(ns) -> None:
 def _q_matrix(ns, n: int):
     import numpy as np
 
-    from . import io
     from .errors import DesignError
+    from .files import readers
 
     if ns.q_diag is not None:
         try:
@@ -186,13 +188,13 @@ def _q_matrix(ns, n: int):
             raise DesignError(f"--q-diag needs {n} values (one per state), got {len(diag)}")
         return np.diag(diag)
     if ns.q is not None:
-        return io.load_weight(ns.q, "Q")
+        return readers.load_weight(ns.q, "Q")
     return None
 
 
 def cmd_lqr(ns) -> None:
-    from . import serialize
     from .design.lqr import lqr
+    from .files import serialize
     from .models.build import build
 
     model = build(_options(ns))
@@ -223,8 +225,8 @@ def cmd_lqr(ns) -> None:
 
 
 def cmd_pid(ns) -> None:
-    from . import serialize
     from .design.pid import PID, angle_pid, impulse_final_value
+    from .files import serialize
     from .models import transfer
     from .models.build import build
 
@@ -273,7 +275,9 @@ def cmd_reproduce(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import outputs, plotting, problem4
+    from . import plotting
+    from .documents import problem4
+    from .files import outputs
 
     study = problem4.reproduce()
     data = study.to_dict()
@@ -292,8 +296,10 @@ def cmd_reproduce(ns) -> None:
 
 
 def cmd_derive(ns) -> None:
-    from . import derivation_doc, outputs, symbolic
+    from .documents import derivation as derivation_doc
     from .errors import ModelError
+    from .files import outputs
+    from .models import symbolic
     from .params import build_params
 
     opts = _options(ns)
@@ -310,7 +316,7 @@ def cmd_derive(ns) -> None:
 
 
 def cmd_simulate(ns) -> None:
-    from . import scenarios
+    from .specs import scenarios
 
     if ns.list:
         shipped = scenarios.shipped()
@@ -325,9 +331,10 @@ def cmd_simulate(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import outputs, runner
+    from .files import outputs
     from .plotting.diagram import diagram_figure
     from .plotting.simulation import comparison_figure, trajectory_figure
+    from .sim import runner
 
     sc = scenarios.load(ns.scenario)
     result = runner.run(sc)
@@ -373,9 +380,10 @@ def cmd_diagram(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import outputs, scenarios
     from .errors import InputFileError
+    from .files import outputs
     from .plotting.diagram import diagram_figure
+    from .specs import scenarios
 
     out = Path(ns.out)
     if out.suffix.lower() not in (".png", ".svg"):
@@ -390,10 +398,11 @@ def cmd_animate(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import outputs, scenarios
     from .errors import InputFileError
+    from .files import outputs
     from .plotting.animation import animate
-    from .simulate import simulate
+    from .sim.loop import simulate
+    from .specs import scenarios
 
     out = Path(ns.out)
     if out.suffix.lower() not in (".gif", ".mp4"):
@@ -412,7 +421,8 @@ def cmd_animate(ns) -> None:
 
 
 def cmd_report(ns) -> None:
-    from . import report, scenarios
+    from .documents import report
+    from .specs import scenarios
 
     for name in ns.scenario or ():
         scenarios.load(name)  # fail early, before any work, on a bad scenario
@@ -421,7 +431,7 @@ def cmd_report(ns) -> None:
 
 
 def cmd_sweep(ns) -> None:
-    from . import sweeps
+    from .sim import sweeps
 
     if ns.list:
         for name, path in sweeps.shipped().items():
@@ -440,7 +450,7 @@ def cmd_sweep(ns) -> None:
     matplotlib.use("Agg")
     from tqdm import tqdm
 
-    from . import outputs
+    from .files import outputs
     from .plotting import sweeps as psw
 
     client = cluster = None
@@ -488,7 +498,8 @@ def cmd_sweep(ns) -> None:
 
 
 def cmd_export_gains(ns) -> None:
-    from . import export, outputs, scenarios
+    from .files import export, outputs
+    from .specs import scenarios
 
     data = export.gains(scenarios.load(ns.scenario))
     text = export.c_header(data) if ns.format == "c" else json.dumps(data, indent=2) + "\n"

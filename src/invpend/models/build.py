@@ -8,8 +8,8 @@ import control
 import numpy as np
 
 from .. import conventions as conv
-from .. import io
 from ..errors import ModelError
+from ..files import readers
 from ..params import Params, build_params
 from . import linear
 
@@ -74,7 +74,7 @@ def build(options: ModelOptions) -> Model:
             if options.convention != "problem4":
                 sys = convert(sys, options.convention)
             return Model(sys, None, options, "Problem 4's A, B, C, D as printed in seed 001")
-        data = io.load_matrices(options.matrices)
+        data = readers.load_matrices(options.matrices)
         sys = linear.from_matrices(
             data["A"],
             data["B"],

@@ -5,7 +5,7 @@ any inertia I), written in the ``problem4`` convention and converted to the
 requested one.  They are the Jacobian of
 :func:`invpend.models.nonlinear.state_derivative` at upright, which the tests
 check by finite differences; where seed 001 prints something else (its damped
-"general form"), the physics here wins: see docs/seed-errata.md.
+"general form"), the physics here wins: see invpend/data/seed-errata.md.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrow, Rectangle
 
 from ..errors import InvpendError
-from ..simulate import Trajectory
+from ..sim.loop import Trajectory
 
 CART_W, CART_H = 0.16, 0.08  # [m]
 

@@ -1,6 +1,6 @@
 """Block diagrams drawn from the loop that is simulated (not by hand).
 
-Every block shown comes from the :class:`invpend.simulate.Loop`: the
+Every block shown comes from the :class:`invpend.sim.loop.Loop`: the
 controller and its gains, the saturation if there is one, the zero-order hold
 and sampler if the controller is sampled, the disturbance and noise inputs if
 they act.  Seed 001's figures 2 and 4 (LQR) and 3 and 5 (double PID) are the
@@ -14,7 +14,7 @@ import math
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyBboxPatch
 
-from ..simulate import Loop
+from ..sim.loop import Loop
 
 BOX_H = 0.9
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from ..analysis.responses import Response
 from ..conventions import SYMBOLS, UNITS
-from ..responses import Response
 
 _STYLES = ["b-", "r--", "g-", "m--", "c-", "k--"]
 

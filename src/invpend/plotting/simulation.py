@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..simulate import Trajectory
+from ..sim.loop import Trajectory
 from .responses import _label
 
 

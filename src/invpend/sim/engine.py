@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit, prange
 from scipy.integrate._ivp.rk import RK45
 
-from .models.nonlinear import accelerations_core
+from ..models.nonlinear import accelerations_core
 
 _accel = njit(cache=True)(accelerations_core)
 

@@ -2,7 +2,7 @@
 
 The physics is the one function of :mod:`invpend.models.nonlinear` (through
 the compiled engine); each run is integrated adaptively exactly as
-:func:`invpend.simulate.simulate` would, in parallel threads (numba
+:func:`invpend.sim.loop.simulate` would, in parallel threads (numba
 ``prange``).  Only what the analyses need is kept: the final state, the
 event and its time, the step count, and a decimated trajectory.
 """
@@ -14,11 +14,11 @@ import math
 
 import numpy as np
 
+from ..design.controllers import Controller
+from ..errors import ModelError
+from ..params import Params
 from . import engine
-from .design.controllers import Controller
-from .errors import ModelError
-from .params import Params
-from .simulate import ATOL, RTOL, STATES
+from .loop import ATOL, RTOL, STATES
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,11 +18,11 @@ import math
 
 import numpy as np
 
+from ..conventions import PROBLEM4
+from ..design.controllers import Controller
+from ..errors import ModelError
+from ..params import Params
 from . import engine
-from .conventions import PROBLEM4
-from .design.controllers import Controller
-from .errors import ModelError
-from .params import Params
 
 STATES = PROBLEM4.states
 
@@ -266,7 +266,7 @@ def simulate(
         raise ModelError("the simulated controller must read the problem4 state [theta, theta_dot, x, x_dot]")
     p = loop.params
     par = np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
-    from .models.linear import linearize
+    from ..models.linear import linearize
 
     lin = linearize(p, input=loop.input)
     A_lin, B_lin = np.ascontiguousarray(lin.A), np.ascontiguousarray(lin.B[:, 0])
@@ -372,7 +372,7 @@ def to_control(loop: Loop):
     """
     import control
 
-    from .models.nonlinear import state_derivative
+    from ..models.nonlinear import state_derivative
 
     if loop.sample_time is not None:
         raise ModelError("python-control cannot interconnect a continuous plant with a sampled controller")
@@ -380,7 +380,7 @@ def to_control(loop: Loop):
         raise ModelError("the swing-up switch is not an LTI block; to_control covers the LTI controllers")
     p, inp = loop.params, loop.input
     if loop.plant == "linear":
-        from .models.linear import linearize
+        from ..models.linear import linearize
 
         lin = linearize(p, input=inp)
         plant = control.ss(
@@ -454,7 +454,7 @@ def linearized(loop: Loop) -> Loop:
 
 def warm() -> None:
     """Compile the engine (or load numba's cache) with one short run."""
-    from .design.controllers import none
+    from ..design.controllers import none
 
     simulate(
         Loop(params=Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0), controller=none(STATES)),

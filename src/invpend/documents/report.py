@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_SCENARIOS = ("lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "swing-up")
-ERRATA = Path(__file__).resolve().parents[2] / "docs" / "seed-errata.md"
 
 
 @dataclasses.dataclass
@@ -160,14 +159,18 @@ def _metrics_table(rep: Report, response) -> None:
     rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "peak", "peak time [s]", "final"], rows)
 
 
+def errata_text() -> str:
+    """The errata document, shipped as package data (``invpend/data/seed-errata.md``)."""
+    from importlib import resources
+
+    return resources.files("invpend").joinpath("data", "seed-errata.md").read_text(encoding="utf-8")
+
+
 def _errata(rep: Report) -> None:
     rep.h("What the seeds get wrong")
-    if not ERRATA.is_file():
-        rep.p("The errata document (docs/seed-errata.md) is not next to this installation; see the repository.")
-        return
-    text = ERRATA.read_text(encoding="utf-8")
+    text = errata_text()
     rep.p(
-        "From docs/seed-errata.md: each entry names the place, what is printed and the correction; "
+        "From the package's seed-errata.md: each entry names the place, what is printed and the correction; "
         "tests/test_errata.py proves every computable one."
     )
     for section in re.split(r"^## ", text, flags=re.M)[1:]:
@@ -187,9 +190,13 @@ def build(scenario_names=None, *, progress=None) -> Report:
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import analysis, derivation_doc, plotting, problem4, runner, scenarios, symbolic
-    from .models import transfer
-    from .plotting.simulation import comparison_figure, trajectory_figure
+    from .. import analysis, plotting
+    from ..models import symbolic, transfer
+    from ..plotting.simulation import comparison_figure, trajectory_figure
+    from ..sim import runner
+    from ..specs import scenarios
+    from . import derivation as derivation_doc
+    from . import problem4
 
     tick = progress.update if progress is not None else (lambda n=1: None)
     rep = Report()
@@ -361,7 +368,7 @@ def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
 
     from tqdm import tqdm
 
-    from . import outputs
+    from ..files import outputs
 
     names = list(scenario_names or DEFAULT_SCENARIOS)
     with tqdm(

@@ -10,10 +10,10 @@ import dataclasses
 
 import sympy as sp
 
-from . import conventions as conv
-from . import symbolic as S
-from .errors import ModelError
-from .params import Params
+from .. import conventions as conv
+from ..errors import ModelError
+from ..models import symbolic as S
+from ..params import Params
 
 FORMATS = ("markdown", "latex", "text")
 

@@ -18,10 +18,10 @@ import functools
 
 import sympy as sp
 
-from . import conventions as conv
-from .errors import ModelError
-from .models.nonlinear import INPUTS
-from .params import PENDULUMS
+from .. import conventions as conv
+from ..errors import ModelError
+from ..params import PENDULUMS
+from .nonlinear import INPUTS
 
 # parameters
 M, m, l, g = sp.symbols("M m l g", positive=True)

@@ -12,7 +12,7 @@ import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from .errors import InvpendError
+from ..errors import InvpendError
 
 Writer = Callable[[Path], object]
 

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError, InvpendError
-from .params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
+from ..errors import InputFileError, InvpendError
+from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
 
 CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "none")
 DISTURBANCES = ("step", "pulse", "impulse", "series")
@@ -144,7 +144,7 @@ class _Table:
 class Scenario:
     """A validated scenario.
 
-    ``loop`` is the :class:`invpend.simulate.Loop` to run from ``z0`` for
+    ``loop`` is the :class:`invpend.sim.loop.Loop` to run from ``z0`` for
     ``duration`` seconds; ``understood`` is the scenario with every default
     filled in (written to summary.json).
     """
@@ -178,7 +178,7 @@ def _params(t: _Table) -> tuple[Params, dict]:
 
 
 def _pid(t: _Table, defaults: tuple[float, float, float]):
-    from .design.pid import PID
+    from ..design.pid import PID
 
     return PID(
         kp=t.number("kp", defaults[0]),
@@ -211,8 +211,8 @@ def _poles_list(t: _Table, key: str, n: int) -> list[complex] | None:
 def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay: bool = False):
     """State feedback (lqr, place, gain), its tracking, an optional observer,
     continuous or designed in discrete time."""
-    from .design import controllers, digital, estimation, tracking
-    from .design.lqr import lqr
+    from ..design import controllers, digital, estimation, tracking
+    from ..design.lqr import lqr
 
     track = t.string("tracking", "reference-state", ("reference-state", "nbar", "none", "integral"))
     discrete = t.boolean("discrete", False)
@@ -313,10 +313,10 @@ def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay:
 
 def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, delay: bool = False):
     """(Controller, design parameters, understood dict)."""
-    from .conventions import PROBLEM4
-    from .design import controllers
-    from .design.pid import DoublePIDGains
-    from .models.linear import linearize
+    from ..conventions import PROBLEM4
+    from ..design import controllers
+    from ..design.pid import DoublePIDGains
+    from ..models.linear import linearize
 
     kind = t.string("type", "lqr", CONTROLLERS)
     extra = sorted(set(t.data) - {"type", "design"} - CONTROLLER_TYPE_KEYS[kind])
@@ -403,7 +403,7 @@ TOP_KEYS = {
 
 def parse(data: dict, *, name: str = "scenario") -> Scenario:
     """Validate a scenario given as a dict (the parsed TOML)."""
-    from .simulate import Disturbance, Loop
+    from ..sim.loop import Disturbance, Loop
 
     top = _Table(data, "the scenario", TOP_KEYS)
     name = top.string("name", name)
@@ -515,7 +515,7 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     x_limit = lim.number("x", math.inf, lo=0.0, lo_open=True)
     swing = None
     if ctrl_info["type"] == "swing-up":
-        from .simulate import SwingUp
+        from ..sim.loop import SwingUp
 
         ct = top.table("controller", CONTROLLER_KEYS)
         d0 = SwingUp()

@@ -15,14 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import batch, scenarios
-from .design import controllers
-from .design.pid import PID, DoublePIDGains
-from .errors import InvpendError
-from .models.linear import linearize
-from .params import PARAMETER_NAMES
-from .scenarios import ScenarioError, _Table
-from .simulate import STATES
+from ..design import controllers
+from ..design.pid import PID, DoublePIDGains
+from ..errors import InvpendError
+from ..models.linear import linearize
+from ..params import PARAMETER_NAMES
+from ..specs import scenarios
+from ..specs.scenarios import ScenarioError, _Table
+from . import batch
+from .loop import STATES
 
 KINDS = ("roa", "robustness", "gains")
 CHUNK = 500
@@ -55,7 +56,7 @@ def _grid(t: _Table, key: str, default) -> np.ndarray:
 
 def _named_controllers(names, base) -> dict:
     """The controllers to compare: 'scenario' (the spec's own), 'lqr', 'pid', 'double-pid'."""
-    from .design.lqr import lqr
+    from ..design.lqr import lqr
 
     p = base.design_params
     out = {}
@@ -188,7 +189,7 @@ def plan(data: dict, name: str = "sweep") -> Job:
     theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
     C, L = [], []
     if design == "lqr":
-        from .design.lqr import lqr
+        from ..design.lqr import lqr
 
         qs = _grid(t, "q_theta", [1.0, 100.0, 12])
         rs = _grid(t, "r", [0.05, 2.0, 12])

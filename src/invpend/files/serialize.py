@@ -5,8 +5,8 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from .analysis import Structure
-from .models import transfer
+from ..analysis import Structure
+from ..models import transfer
 
 
 def matrix(a) -> list[list[float]]:

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from .conventions import PROBLEM4, UNITS
-from .scenarios import Scenario
+from ..conventions import PROBLEM4, UNITS
+from ..specs.scenarios import Scenario
 
 
 def gains(scenario: Scenario) -> dict:

@@ -11,9 +11,9 @@ import dataclasses
 import control
 import numpy as np
 
-from .analysis import Metrics, response_metrics, stability
-from .conventions import UNITS
-from .models import transfer
+from ..conventions import UNITS
+from ..models import transfer
+from . import Metrics, response_metrics, stability
 
 
 @dataclasses.dataclass(frozen=True)

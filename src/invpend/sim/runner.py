@@ -9,9 +9,9 @@ import dataclasses
 
 import numpy as np
 
-from .analysis import response_metrics
-from .scenarios import Scenario
-from .simulate import STATES, Trajectory, largest_caught_angle, linearized, simulate
+from ..analysis import response_metrics
+from ..specs.scenarios import Scenario
+from .loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,8 +171,8 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
 
 def _lqr_design(scenario: Scenario):
     """The design model, Q, R and the plain (not augmented) continuous LQR gain."""
-    from .design.lqr import lqr
-    from .models.linear import linearize
+    from ..design.lqr import lqr
+    from ..models.linear import linearize
 
     c = scenario.understood["controller"]
     design = linearize(scenario.design_params, input=scenario.loop.input)
@@ -191,8 +191,8 @@ def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, to
 
 def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
     """Run the scenario's LQR with no tracking (the seed's u = -K x + r), Nbar and integral action."""
-    from .design import controllers, tracking
-    from .simulate import STATES
+    from ..design import controllers, tracking
+    from .loop import STATES
 
     design, Q, R, K = _lqr_design(scenario)
     r_final = scenario.loop.final_reference()
@@ -227,7 +227,7 @@ def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
 
 def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeStudy:
     """Largest stabilising Ts for the emulated K, and performance on the nonlinear plant as Ts grows."""
-    from .design import digital
+    from ..design import digital
 
     design, Q, R, K = _lqr_design(scenario)
     delay = scenario.loop.delay

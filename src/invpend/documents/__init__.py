@@ -1,0 +1,2 @@
+"""Documents: the Problem 4 study (``problem4``), the derivation document
+(``derivation``) and the report (``report``)."""

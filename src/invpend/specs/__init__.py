@@ -1,0 +1,1 @@
+"""Scenario and sweep specifications: files parsed and validated once."""
