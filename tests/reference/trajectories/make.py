@@ -1,0 +1,38 @@
+"""Make the stored reference trajectories of every shipped scenario.
+
+Run once, before a change that must not alter behaviour (issue "One shape for
+a scenario"): ``python tests/reference/trajectories/make.py``.  Each scenario's
+trajectory (every 10th output row: t, plant states, controller states, u, d)
+goes to ``NAME.npz`` and its summary, less the scenario echo, to
+``NAME.summary.json``.  Source: the engine as of the commit that added them
+(see git log); tests/test_reference_trajectories.py compares against them.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from invpend.sim import runner
+from invpend.specs import scenarios
+
+HERE = Path(__file__).parent
+EVERY = 10
+
+
+def main() -> None:
+    for name in sorted(scenarios.shipped()):
+        run = runner.run(scenarios.load(name))
+        tr = run.trajectory
+        np.savez_compressed(
+            HERE / f"{name}.npz",
+            t=tr.t[::EVERY], z=tr.z[::EVERY], xc=tr.xc[::EVERY], u=tr.u[::EVERY], d=tr.d[::EVERY],
+        )  # fmt: skip
+        summary = run.summary()
+        summary.pop("scenario")
+        (HERE / f"{name}.summary.json").write_text(json.dumps(summary, indent=1, allow_nan=True) + "\n")
+        print(name, tr.t.size, tr.event)
+
+
+if __name__ == "__main__":
+    main()
