@@ -289,3 +289,13 @@ def test_build_from_options_and_files(tmp_path):
     s000 = build(ModelOptions(matrices="problem4", convention="seed000")).sys
     assert s000.state_labels == ["x", "x_dot", "phi", "phi_dot"]
     assert s000.B[3, 0] == pytest.approx(2.7584)
+
+
+@settings(max_examples=50, deadline=None)
+@given(p=valid_params(), th=st.floats(-3, 3), thd=st.floats(-5, 5), xd=st.floats(-2, 2), a=st.floats(-10, 10))
+def test_force_for_cart_acceleration_inverts_the_dynamics(p, th, thd, xd, a):
+    from invpend.models.nonlinear import accelerations, force_for_cart_acceleration_core
+
+    F = force_for_cart_acceleration_core(p.M, p.m, p.b, p.l, p.I, p.g, p.c, th, thd, xd, a)
+    _, xdd = accelerations(p, th, thd, xd, F)
+    assert abs(float(xdd) - a) <= 1e-9 * max(1.0, abs(a))

@@ -50,6 +50,22 @@ def accelerations_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, u, force_in
     return theta_ddot, u + 0.0 * theta
 
 
+def force_for_cart_acceleration_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, a):
+    """The force [N] that gives the cart the acceleration ``a`` [m/s^2]: the
+    cart equation above solved for F, with theta'' from the pendulum equation.
+
+    The inverse of :func:`accelerations_core` in its x'' output; plain
+    arithmetic (numpy or numba), like it.
+    """
+    J = I + m * l * l
+    ml = m * l
+    sin = np.sin(theta)
+    cos = np.cos(theta)
+    torque = ml * g * sin - c * theta_dot
+    theta_ddot = (torque - ml * cos * a) / J
+    return (M + m) * a + ml * cos * theta_ddot - ml * sin * theta_dot * theta_dot + b * x_dot
+
+
 def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "force"):
     """Angular and cart accelerations (theta'', x'').
 

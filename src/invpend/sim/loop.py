@@ -462,3 +462,6 @@ def warm() -> None:
         duration=0.01,
         output_dt=0.005,
     )
+    from .stepper import step
+
+    step([0.1, 0.0, 0.0, 0.0], 0.0, 0.01)

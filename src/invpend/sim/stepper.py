@@ -1,0 +1,208 @@
+"""The plant stepper: advance the nonlinear cart-pole by ``dt`` under a force
+held constant (zero-order hold), integrated exactly (to the engine's
+tolerances) by the engine's Dormand-Prince 5(4) pair.
+
+For code that owns its own loop (Gymnasium environments, the studio, MPC):
+
+    z1 = step(z0, u, dt)                      # one plant, problem4 convention
+    Z1 = step_many(Z0, U, dt, params=P)       # N plants at once, compiled, threads
+
+States are in the ``problem4`` convention (:mod:`invpend.conventions`):
+z = [theta, theta_dot, x, x_dot] with theta [rad] from upright, positive
+towards +x; u is the force on the cart [N] (or the cart acceleration [m/s^2]
+with ``input="acceleration"``).  The dynamics are
+:func:`invpend.models.nonlinear.accelerations_core`, the one copy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..errors import ModelError
+from ..params import PROBLEM4, Params
+from .engine import RK_A, RK_B, RK_E, _accel, _rms
+from .loop import ATOL, RTOL
+
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+_N_STAGES = RK_B.shape[0]
+
+
+@njit(cache=True)
+def _f(par, z, F, force_input, out):
+    thdd, xdd = _accel(par[0], par[1], par[2], par[3], par[4], par[5], par[6], z[0], z[1], z[3], F, force_input)
+    out[0] = z[1]
+    out[1] = thdd
+    out[2] = z[3]
+    out[3] = xdd
+
+
+@njit(cache=True)
+def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
+    """Integrate z' = f(z, F) over [0, dt] into ``out``; returns the step count
+    (negative when the step size underflowed and ``out`` is NaN).
+
+    ``K`` (stages + 1, 4) and ``y_tmp`` (4,) are work arrays.  The first step
+    size is chosen as scipy's ``solve_ivp`` does (Hairer, Norsett and Wanner
+    II.4), so the result depends only on (z, F, dt), never on earlier calls.
+    """
+    n = 4
+    y = out
+    for i in range(n):
+        y[i] = z[i]
+    _f(par, y, F, force_input, K[0])
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(n):
+        sc = atol + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (K[0, i] / sc) ** 2
+    d0 = np.sqrt(d0 / n)
+    d1 = np.sqrt(d1 / n)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, dt)
+    for i in range(n):
+        y_tmp[i] = y[i] + h0 * K[0, i]
+    _f(par, y_tmp, F, force_input, K[_N_STAGES])
+    d2 = 0.0
+    for i in range(n):
+        sc = atol + abs(y[i]) * rtol
+        d2 += ((K[_N_STAGES, i] - K[0, i]) / sc) ** 2
+    d2 = np.sqrt(d2 / n) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** 0.2
+    h = min(100 * h0, h1, dt)
+    t = 0.0
+    steps = 0
+    rejected = False
+    y_new = np.empty(n)
+    err = np.empty(n)
+    while t < dt:
+        h_step = min(h, dt - t)
+        if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, dt)):
+            for i in range(n):
+                y[i] = np.nan
+            return -steps - 1
+        for s in range(1, _N_STAGES):
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += RK_A[s, j] * K[j, i]
+                y_tmp[i] = y[i] + h_step * acc
+            _f(par, y_tmp, F, force_input, K[s])
+        for i in range(n):
+            acc = 0.0
+            for j in range(_N_STAGES):
+                acc += RK_B[j] * K[j, i]
+            y_new[i] = y[i] + h_step * acc
+        _f(par, y_new, F, force_input, K[_N_STAGES])
+        for i in range(n):
+            acc = 0.0
+            for j in range(_N_STAGES + 1):
+                acc += RK_E[j] * K[j, i]
+            err[i] = h_step * acc
+        en = _rms(err, y, y_new, rtol, atol)
+        if not np.isfinite(en):
+            en = 1e10
+        if en > 1.0:
+            h = h_step * max(MIN_FACTOR, SAFETY * en**-0.2)
+            rejected = True
+            continue
+        steps += 1
+        factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**-0.2)
+        if rejected:
+            factor = min(1.0, factor)
+        rejected = False
+        h = h_step * factor
+        for i in range(n):
+            y[i] = y_new[i]
+            K[0, i] = K[_N_STAGES, i]
+        t = dt if h_step >= dt - t else t + h_step
+    return steps
+
+
+@njit(cache=True, parallel=True)
+def _step_many(P, Z, U, dt, force_input, rtol, atol, out):
+    N = Z.shape[0]
+    shared = P.shape[0] == 1
+    for r in prange(N):
+        K = np.empty((_N_STAGES + 1, 4))
+        y_tmp = np.empty(4)
+        advance(P[0] if shared else P[r], Z[r], U[r], dt, force_input, rtol, atol, K, y_tmp, out[r])
+
+
+def param_rows(params: Params | np.ndarray | None, n: int | None = None) -> np.ndarray:
+    """Parameters as rows [M, m, b, l, I, g, c] (SI): one row for a
+    :class:`~invpend.params.Params`, or an (n, 7) array as given."""
+    if params is None:
+        params = PROBLEM4
+    if isinstance(params, Params):
+        return np.array([[params.M, params.m, params.b, params.l, params.I, params.g, params.c]])
+    P = np.ascontiguousarray(params, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 7 or (n is not None and P.shape[0] not in (1, n)):
+        raise ModelError(
+            f"params must be Params or an array of shape ({n or 'N'}, 7) [M, m, b, l, I, g, c], got {P.shape}"
+        )
+    return P
+
+
+def _force_input(input: str) -> bool:
+    if input not in ("force", "acceleration"):
+        raise ModelError(f"input must be 'force' or 'acceleration', got {input!r}")
+    return input == "force"
+
+
+def step(
+    z,
+    u: float,
+    dt: float,
+    params: Params | None = None,
+    *,
+    input: str = "force",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+) -> np.ndarray:
+    """The state after ``dt`` [s] with the input ``u`` held (force [N] or cart
+    acceleration [m/s^2]), from ``z`` = [theta, theta_dot, x, x_dot]
+    (problem4 convention).  NaN where the integration broke down."""
+    if not dt > 0:
+        raise ModelError(f"dt must be > 0 s, got {dt}")
+    z = np.ascontiguousarray(z, dtype=float)
+    if z.shape != (4,):
+        raise ModelError(f"z must have 4 entries [theta, theta_dot, x, x_dot], got shape {z.shape}")
+    out = np.empty((1, 4))
+    _step_many(param_rows(params), z[None, :], np.array([float(u)]), float(dt), _force_input(input), rtol, atol, out)
+    return out[0]
+
+
+def step_many(
+    Z,
+    U,
+    dt: float,
+    params: Params | np.ndarray | None = None,
+    *,
+    input: str = "force",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`step` for N plants at once, in one compiled call on threads.
+
+    ``Z`` (N, 4) states, ``U`` (N,) held inputs, ``params`` one
+    :class:`~invpend.params.Params` for all or an (N, 7) array of rows
+    [M, m, b, l, I, g, c] (per-plant parameters).  Writes into ``out`` (N, 4)
+    when given (it may be ``Z`` itself).
+    """
+    if not dt > 0:
+        raise ModelError(f"dt must be > 0 s, got {dt}")
+    Z = np.ascontiguousarray(Z, dtype=float)
+    if Z.ndim != 2 or Z.shape[1] != 4:
+        raise ModelError(f"Z must have shape (N, 4), got {Z.shape}")
+    U = np.ascontiguousarray(np.broadcast_to(np.asarray(U, dtype=float), (Z.shape[0],)))
+    P = param_rows(params, Z.shape[0])
+    if out is None:
+        out = np.empty_like(Z)
+    _step_many(P, Z, U, float(dt), _force_input(input), rtol, atol, out)
+    return out
