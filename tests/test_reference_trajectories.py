@@ -44,6 +44,8 @@ def test_trajectory_and_summary_unchanged(name):
         np.testing.assert_allclose(new, ref[key], rtol=1e-12, atol=1e-12, err_msg=f"{name}: {key}")
     summary = run.summary()
     summary.pop("scenario")
+    # the design record (K, S, Q, R, poles, L, ...) was part of the scenario echo the references leave out
+    summary.pop("design")
     expected = json.loads((REF / f"{name}.summary.json").read_text())
     got = dict(_leaves(json.loads(json.dumps(summary, allow_nan=True))))
     want = dict(_leaves(expected))

@@ -139,3 +139,52 @@ def convert_state(z: np.ndarray, src: Convention, dst: Convention) -> np.ndarray
     """Convert state vector(s) ``z`` (last axis = state) from ``src`` to ``dst``."""
     T = dst.from_canonical @ src.to_canonical
     return np.asarray(z, dtype=float) @ T.T
+
+
+def _selectors() -> dict[str, tuple[int, float]]:
+    """Every state name of every convention as (index, sign) into the problem4 state."""
+    out = {}
+    for c in CONVENTIONS.values():
+        for row, name in zip(c.from_canonical, c.states):
+            i = int(np.argmax(np.abs(row)))
+            out[name] = (i, float(row[i]))
+    return out
+
+
+def selector(name: str) -> tuple[int, float]:
+    """``(i, s)`` with state ``name`` (of any convention) = s * z[i] of the problem4 state z;
+    e.g. ``selector("phi") == (0, -1.0)``: phi = -theta."""
+    try:
+        return _SELECTORS[name]
+    except KeyError:
+        raise ModelError(f"unknown state {name!r}; known: {', '.join(_SELECTORS)}") from None
+
+
+def relation(name: str) -> str:
+    """The state ``name`` in problem4 terms, as text: ``relation("phi") == "phi = -theta"``."""
+    i, s = selector(name)
+    return f"{name} = {'-' if s < 0 else ''}{PROBLEM4.states[i]}"
+
+
+def state_column(z: np.ndarray, name: str) -> np.ndarray:
+    """State ``name`` (of any convention) from problem4 states ``z`` (last axis = state), exactly."""
+    i, s = selector(name)
+    col = np.asarray(z)[..., i]
+    return -col if s < 0 else col
+
+
+def state_from_names(values: dict[str, float]) -> np.ndarray:
+    """The problem4 state [theta, theta_dot, x, x_dot] from states given by name, in either
+    convention (theta or phi, ...); states not named are 0."""
+    z = np.zeros(4)
+    seen: dict[int, str] = {}
+    for name, v in values.items():
+        i, s = selector(name)
+        if i in seen:
+            raise ModelError(f"give {seen[i]} or {name}, not both")
+        seen[i] = name
+        z[i] = -v if s < 0 else v
+    return z
+
+
+_SELECTORS = _selectors()

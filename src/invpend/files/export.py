@@ -9,22 +9,22 @@ a design made for the sample time.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
-from ..conventions import PROBLEM4, UNITS
+from ..conventions import PROBLEM4, UNITS, relation
 from ..specs.scenarios import Scenario
 
 
 def gains(scenario: Scenario) -> dict:
-    """The controller of ``scenario`` as plain data."""
-    loop = scenario.loop
+    """The controller of ``scenario`` as plain data, read from its design record."""
+    loop, d = scenario.loop, scenario.design
     c = loop.controller
-    info = scenario.understood["controller"]
     out: dict = {
         "scenario": scenario.name,
-        "controller": info["type"],
+        "controller": d.type,
         "state_order": list(PROBLEM4.states),
         "state_units": [UNITS[s] for s in PROBLEM4.states],
         "convention": PROBLEM4.description,
@@ -34,30 +34,31 @@ def gains(scenario: Scenario) -> dict:
         "time": "discrete" if c.discrete is not None else "continuous",
         "force_limit": None if math.isinf(loop.u_max) else loop.u_max,
     }
-    if "K" in c.gains:
-        out["K"] = list(map(float, c.gains["K"]))
+    delay_compensated = d.observer is not None and d.discrete and d.delay
+    if d.K is not None:
+        out["K"] = list(map(float, d.K))
         out["control_law"] = {
             "state-feedback": "u = -K z + Nbar r",
             "observer-feedback": "u = -K xhat + Nbar r",
         }[c.kind]
         out["r_gain"] = float(c.Dc[-1])
         out["Nbar"] = out["r_gain"]  # the reference gain, whatever the tracking method that set it
-        out["tracking"] = c.gains.get("tracking", "reference-state")
+        out["tracking"] = d.tracking
         out["assumes_no_computation_delay"] = not loop.delay
-        out["delay_compensated"] = bool(c.gains.get("delay_compensated", False))
-    if c.gains.get("tracking") == "integral":
-        out["ki"] = c.gains["ki"]
+        out["delay_compensated"] = bool(delay_compensated)
+    if d.tracking == "integral":
+        out["ki"] = d.ki
         out["control_law"] = "u = -K z + Nbar r - ki q,  q' = x - r"
-    if c.kind == "observer-feedback":
-        out["L"] = np.asarray(c.gains["L"]).tolist()
-        out["measured"] = c.gains["measured"]
+    if d.observer is not None:
+        out["L"] = np.asarray(d.L).tolist()
+        out["measured"] = list(d.measured)
         if c.discrete is not None:
             Ts, Ad, Bd, Cd, Dd = c.discrete
             out["Ad"] = np.asarray(Ad).tolist()
             out["Bd"] = np.asarray(Bd).tolist()
             out["observer_update"] = (
                 "xi[k+1] = Ad xi[k] + Bd [theta, theta_dot, x, x_dot, r] (only theta, x used), u[k] = Cd xi[k] + Dd w; "
-                + ("xi = [xhat, u_prev], u[k] applied from k+1" if c.gains.get("delay_compensated") else "xi = xhat")
+                + ("xi = [xhat, u_prev], u[k] applied from k+1" if delay_compensated else "xi = xhat")
             )
             out["Cd"] = np.asarray(Cd).tolist()
             out["Dd"] = np.asarray(Dd).tolist()
@@ -65,14 +66,16 @@ def gains(scenario: Scenario) -> dict:
             out["observer_update"] = "xhat' = Ac xhat + Bc [theta, theta_dot, x, x_dot, r] (only theta, x used)"
             out["Ac"] = np.asarray(c.Ac).tolist()
             out["Bc"] = np.asarray(c.Bc).tolist()
-    if c.kind in ("pid", "double-pid"):
-        out |= {k: v for k, v in c.gains.items() if k in ("angle", "cart")}
+    if d.angle_pid is not None:
+        out["angle"] = dataclasses.asdict(d.angle_pid)
+        if d.cart_pid is not None:
+            out["cart"] = dataclasses.asdict(d.cart_pid)
         out["control_law"] = (
-            "u = -C_phi(s) phi" if c.kind == "pid" else "u = -C_phi(s) phi + C_x(s) (r - x), D on -x_dot"
-        ) + ", phi = -theta"
-    if loop.swing_up is not None:
+            "u = -C_phi(s) phi" if d.cart_pid is None else "u = -C_phi(s) phi + C_x(s) (r - x), D on -x_dot"
+        ) + f", {relation('phi')}"
+    if d.swing_up is not None:
         p = loop.params
-        out["swing_up"] = scenario.understood["controller"]["swing_up"] | {
+        out["swing_up"] = d.swing_up | {
             "energy": "E = 1/2 J theta_dot^2 + m g l (cos theta - 1), J = I + m l^2",
             "model": {"M": p.M, "m": p.m, "b": p.b, "l": p.l, "I": p.I, "g": p.g, "c": p.c, "J": p.pivot_inertia},
         }

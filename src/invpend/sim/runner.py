@@ -64,7 +64,8 @@ class Run:
         tr = self.trajectory
         th_col = "theta_wrapped" if tr.loop.swing_up is not None else "theta"
         out = {
-            "scenario": self.scenario.understood,
+            "scenario": self.scenario.spec.model_dump(mode="json"),
+            "design": self.scenario.design.as_dict(),
             "events": [] if tr.event is None else [{"event": tr.event, "time": tr.event_time}],
             "completed": tr.event is None,
             "final_time": float(tr.t[-1]) if tr.t.size else 0.0,
@@ -157,27 +158,16 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
     kw = dict(duration=T, output_dt=scenario.output_dt, rtol=scenario.rtol, atol=scenario.atol)
     tr = simulate(scenario.loop, scenario.z0, **kw)
     lin = None
-    if scenario.analysis["compare_linear"] and scenario.loop.plant == "nonlinear" and scenario.loop.swing_up is None:
+    if scenario.analysis.compare_linear and scenario.loop.plant == "nonlinear" and scenario.loop.swing_up is None:
         lin = simulate(linearized(scenario.loop), scenario.z0, **kw)
     angle = pair = None
-    if scenario.analysis["max_caught_angle"]:
+    if scenario.analysis.max_caught_angle:
         angle = largest_caught_angle(scenario.loop, duration=T, rtol=1e-8, atol=1e-10)
         eps = 5e-3
         pair = tuple(simulate(scenario.loop, [a, 0, 0, 0], **kw) for a in (max(angle - eps, 0.0), angle + eps))
-    track = tracking_study(scenario, T) if scenario.analysis["tracking_comparison"] else None
-    ts = sample_time_study(scenario, T) if scenario.analysis["max_sample_time"] else None
+    track = tracking_study(scenario, T) if scenario.analysis.tracking_comparison else None
+    ts = sample_time_study(scenario, T) if scenario.analysis.max_sample_time else None
     return Run(scenario, tr, lin, angle, pair, track, ts)
-
-
-def _lqr_design(scenario: Scenario):
-    """The design model, Q, R and the plain (not augmented) continuous LQR gain."""
-    from ..design.lqr import lqr
-    from ..models.linear import linearize
-
-    c = scenario.understood["controller"]
-    design = linearize(scenario.design_params, input=scenario.loop.input)
-    Q, R = np.asarray(c["Q"]), float(c["R"])
-    return design, Q, R, lqr(design, Q=Q, R=[[R]]).K
 
 
 def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, tol: float = 1e-4) -> str:
@@ -190,19 +180,26 @@ def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, to
 
 
 def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
-    """Run the scenario's LQR with no tracking (the seed's u = -K x + r), Nbar and integral action."""
-    from ..design import controllers, tracking
-    from .loop import STATES
+    """Run the scenario's LQR, as a continuous full-state design, with no tracking (the seed's
+    u = -K x + r), Nbar and integral action: three designs of the same spec with another tracking."""
+    from ..design.build import build
 
-    design, Q, R, K = _lqr_design(scenario)
     r_final = scenario.loop.final_reference()
     steps = [t for t, v in scenario.loop.reference if v != 0.0]
     t_step = min(steps) if steps else 0.0
-    il = tracking.integral_lqr(design, Q=Q, R=[[R]], qi=float(scenario.understood["controller"].get("qi", 1.0)))
+    methods = {
+        "none (u = -K z + r, as seed 001)": "none",
+        "precompensator Nbar": "nbar",
+        "integral action (augmented LQR)": "integral",
+    }
+    spec, c = scenario.spec, scenario.spec.controller
     ctrls = {
-        "none (u = -K z + r, as seed 001)": controllers.state_feedback(K, STATES, tracking="none"),
-        "precompensator Nbar": controllers.state_feedback(K, STATES, tracking="nbar", nbar=tracking.nbar(design, K)),
-        "integral action (augmented LQR)": controllers.integral_state_feedback(il.K, il.ki, STATES),
+        name: build(
+            spec.model_copy(
+                update={"controller": c.model_copy(update=dict(tracking=how, discrete=False, observer=None))}
+            )
+        )[0]
+        for name, how in methods.items()
     }
     runs, table = {}, {}
     for name, ctrl in ctrls.items():
@@ -229,7 +226,8 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
     """Largest stabilising Ts for the emulated K, and performance on the nonlinear plant as Ts grows."""
     from ..design import digital
 
-    design, Q, R, K = _lqr_design(scenario)
+    d = scenario.design  # a continuous full-state LQR (the spec checks it)
+    design, Q, R, K = d.plant, d.Q, d.R, d.K.reshape(1, -1)
     delay = scenario.loop.delay
     ts_max = digital.max_sample_time(design, K, delay=delay)
     grid = np.linspace(0.002, 0.98 * ts_max, n)
@@ -250,13 +248,20 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
     return SampleTimeStudy(ts_max, delay, grid, np.array(radius), np.array(settling), np.array(cost))
 
 
+def describe_controller(summary: dict) -> str:
+    """The controller as the spec gives it, with the gains the design found."""
+    c, d = summary["scenario"]["controller"], summary["design"]
+    parts = [f"{k}={v}" for k, v in c.items() if v is not None and k != "design"]
+    parts += [f"{k}={d[k]}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
+    return ", ".join(parts)
+
+
 def format_summary(result: Run, summary: dict | None = None) -> str:
     """The readable summary ``invpend simulate`` prints (of ``summary`` if already computed)."""
     sc, tr = result.scenario, result.trajectory
     s = summary if summary is not None else result.summary()
     lines = [f"== scenario {sc.name} ==", sc.description, f"plant: {sc.loop.params.describe()} ({sc.loop.plant})"]
-    c = s["scenario"]["controller"]
-    lines.append("controller: " + ", ".join(f"{k}={v}" for k, v in c.items() if k not in ("closed_loop_poles",)))
+    lines.append("controller: " + describe_controller(s))
     if tr.event is None:
         lines.append(f"completed {tr.t[-1]:g} s")
     else:

@@ -16,16 +16,18 @@ from pathlib import Path
 import numpy as np
 
 from ..design import controllers
-from ..design.pid import PID, DoublePIDGains
+from ..design.pid import PID
 from ..errors import InvpendError
 from ..models.linear import linearize
-from ..params import PARAMETER_NAMES
 from ..specs import scenarios
-from ..specs.scenarios import ScenarioError, _Table
+from ..specs.base import validate
+from ..specs.files import package_files, read_toml
+from ..specs.scenario_spec import ScenarioSpec
+from ..specs.sweep_spec import KINDS, SweepSpec
 from . import batch
 from .loop import STATES
 
-KINDS = ("roa", "robustness", "gains")
+__all__ = ["KINDS", "Job", "SweepResult", "csv", "load_spec", "plan", "run", "shipped", "spec", "summarize", "table"]
 CHUNK = 500
 
 
@@ -46,73 +48,62 @@ class Job:
     extra: dict
 
 
-def _grid(t: _Table, key: str, default) -> np.ndarray:
-    v = t.numbers(key, 3) or default
-    lo, hi, n = v
-    if not (n >= 1 and n == int(n) and n <= 500 and hi >= lo):
-        raise ScenarioError(f"{t._key(key)} must be [min, max, count] with 1 <= count <= 500 and max >= min")
-    return np.linspace(lo, hi, int(n))
-
-
 def _named_controllers(names, base) -> dict:
-    """The controllers to compare: 'scenario' (the spec's own), 'lqr', 'pid', 'double-pid'."""
-    from ..design.lqr import lqr
+    """The controllers to compare: 'scenario' (the spec's own), and 'lqr', 'pid', 'double-pid' with
+    their spec defaults, designed on the scenario's design model."""
+    from ..design.build import build
 
-    p = base.design_params
     out = {}
     for name in names:
         if name == "scenario":
             out[name] = base.loop.controller
-        elif name == "lqr":
-            out[name] = controllers.state_feedback(lqr(linearize(p)).K, STATES)
-        elif name == "pid":
-            out[name] = controllers.angle_pid(PID(100.0, 1.0, 30.0), STATES)
-        elif name == "double-pid":
-            out[name] = controllers.double_pid(DoublePIDGains(), STATES)
-        else:
-            raise ScenarioError(f"roa.controllers: unknown controller {name!r} (scenario, lqr, pid, double-pid)")
+            continue
+        controller = {"type": name, "design": base.spec.design_model().model_dump()}
+        out[name] = build(
+            ScenarioSpec.model_validate({"plant": base.spec.plant.model_dump(), "controller": controller})
+        )[0]
     return out
 
 
 def load_spec(path_or_name) -> tuple[dict, str]:
     """A sweep spec file, or a shipped one by name, as (data, name)."""
-    data, path = scenarios.read_toml(path_or_name, shipped(), "sweep spec", "shipped")
+    data, path = read_toml(path_or_name, shipped(), "sweep spec", "shipped")
     return data, path.stem
 
 
 def shipped() -> dict[str, Path]:
     """The example sweep specs shipped with invpend, by name."""
-    return scenarios.package_files("sweeps")
+    return package_files("sweeps")
+
+
+def spec(data: dict, name: str = "sweep") -> SweepSpec:
+    """The validated sweep spec of ``data`` (the parsed TOML); ``name`` if the file names none."""
+    if isinstance(data, dict) and "name" not in data:
+        data = {"name": name, **data}
+    return validate(SweepSpec, data, top="the sweep")
+
+
+def _axis(grid) -> np.ndarray:
+    lo, hi, n = grid
+    return np.linspace(lo, hi, int(n))
 
 
 def plan(data: dict, name: str = "sweep") -> Job:
     """Validate a sweep spec and lay out its runs."""
-    top = _Table(data, "the sweep", {"name", "description", "kind", "scenario", *KINDS})
-    name = top.string("name", name)
-    kind = top.string("kind", None, KINDS)
-    if kind is None:
-        raise ScenarioError(f"missing key 'kind' ({', '.join(KINDS)})")
-    base = scenarios.parse(data.get("scenario", {}), name=name)
-    if base.loop.sample_time is not None or base.loop.swing_up is not None:
-        raise ScenarioError("sweeps run continuous LTI controllers (no sampling.time, no swing-up)")
-    if any(base.loop.disturbances) or base.loop.plant != "nonlinear":
-        raise ScenarioError("sweeps run the nonlinear plant without disturbances")
+    s = spec(data, name)
+    name, kind = s.name, s.kind
+    base = scenarios.from_spec(s.scenario)
     loop = base.loop
     common = dict(duration=base.duration, theta_limit=loop.theta_limit, x_limit=loop.x_limit)
     if kind == "roa":
-        t = top.table("roa", {"theta", "theta_dot", "x", "controllers", "max_force"})
-        th = _grid(t, "theta", [-0.8, 0.8, 33])
-        thd = _grid(t, "theta_dot", [-3.0, 3.0, 25])
-        x0 = t.number("x", 0.0)
-        names = t.data.get("controllers", ["scenario"])
-        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-            raise ScenarioError("roa.controllers must be a list of names")
+        t = s.roa
+        th, thd, x0 = _axis(t.theta), _axis(t.theta_dot), t.x
         forces = [math.inf]
-        if t.has("max_force"):
-            forces.append(t.number("max_force", lo=0.0, lo_open=True))
+        if t.max_force is not None:
+            forces.append(t.max_force)
         elif math.isfinite(loop.u_max):
             forces = [loop.u_max, math.inf]
-        ctrls = _named_controllers(names, base)
+        ctrls = _named_controllers(t.controllers, base)
         rows, P, C, L, U = [], [], [], [], []
         for cname, ctrl in ctrls.items():
             for fmax in forces:
@@ -135,39 +126,19 @@ def plan(data: dict, name: str = "sweep") -> Job:
             **common,
         )
     if kind == "robustness":
-        t = top.table("robustness", {"samples", "seed", "distribution", "spread", "theta0"})
-        n_raw = t.number("samples", 1000, lo=1, hi=2e5)
-        if n_raw != int(n_raw):
-            raise ScenarioError(f"robustness.samples must be a whole number, got {n_raw:g}")
-        n = int(n_raw)
-        seed = t.integer("seed", 0)
-        if seed < 0:
-            raise ScenarioError("robustness.seed must be >= 0")
-        dist = t.string("distribution", "uniform", ("uniform", "normal"))
-        sp = t.table("spread", set(PARAMETER_NAMES) - {"g", "c"})
-        spread = {k: sp.number(k, lo=0.0, hi=20.0) for k in sp.data}
-        limit = 1.0 if dist == "uniform" else 1.0 / 3.0
-        for k in ("M", "m", "l"):
-            if spread.get(k, 0.0) >= limit:
-                raise ScenarioError(
-                    f"robustness.spread.{k} must be below {limit:.3g} for a {dist} spread (the {k} must stay > 0)"
-                )
-        if not spread:
-            spread = {"M": 0.2, "m": 0.2, "b": 0.5, "l": 0.1, "I": 0.5}
-        rng = np.random.default_rng(seed)
-        if isinstance(t.data.get("theta0"), list):
-            lo, hi = t.numbers("theta0", 2)
-            if not -math.pi <= lo <= hi <= math.pi:
-                raise ScenarioError("robustness.theta0 = [min, max] must lie in [-pi, pi] with min <= max")
-            theta0 = [lo, hi]
-            th0 = rng.uniform(lo, hi, n)
+        t = s.robustness
+        n, dist, spread = int(t.samples), t.distribution, dict(t.spread)
+        rng = np.random.default_rng(t.seed)
+        if isinstance(t.theta0, tuple):
+            theta0 = list(t.theta0)
+            th0 = rng.uniform(*theta0, n)
         else:
-            theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
+            theta0 = t.theta0
             th0 = np.full(n, theta0)
         nominal = loop.params
         draws = {}
-        for k, s in spread.items():
-            e = rng.uniform(-s, s, n) if dist == "uniform" else rng.normal(0.0, s, n)
+        for k, sd in spread.items():
+            e = rng.uniform(-sd, sd, n) if dist == "uniform" else rng.normal(0.0, sd, n)
             draws[k] = np.maximum(getattr(nominal, k) * (1.0 + e), 1e-9 if k in ("M", "m", "l") else 0.0)
         P = [nominal.replace(**{k: float(v[i]) for k, v in draws.items()}) for i in range(n)]
         z0 = np.column_stack([th0, np.zeros((n, 3))])
@@ -184,15 +155,13 @@ def plan(data: dict, name: str = "sweep") -> Job:
             **common,
         )
     # gains: an LQR weight grid or a PID gain grid
-    t = top.table("gains", {"design", "q_theta", "r", "kp", "kd", "ki", "theta0"})
-    design = t.string("design", "lqr", ("lqr", "pid"))
-    theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
+    t = s.gains
+    theta0 = t.theta0
     C, L = [], []
-    if design == "lqr":
+    if t.design == "lqr":
         from ..design.lqr import lqr
 
-        qs = _grid(t, "q_theta", [1.0, 100.0, 12])
-        rs = _grid(t, "r", [0.05, 2.0, 12])
+        qs, rs = _axis(t.q_theta), _axis(t.r)
         plant = linearize(base.design_params)
         for q in qs:
             for r in rs:
@@ -201,9 +170,7 @@ def plan(data: dict, name: str = "sweep") -> Job:
                 L.append({"q_theta": float(q), "r": float(r)})
         axes = {"q_theta": qs, "r": rs}
     else:
-        kps = _grid(t, "kp", [20.0, 200.0, 12])
-        kds = _grid(t, "kd", [2.0, 40.0, 12])
-        ki = t.number("ki", 1.0)
+        kps, kds, ki = _axis(t.kp), _axis(t.kd), t.ki
         for kp in kps:
             for kd in kds:
                 C.append(controllers.angle_pid(PID(float(kp), ki, float(kd)), STATES))
@@ -218,7 +185,7 @@ def plan(data: dict, name: str = "sweep") -> Job:
         C,
         L,
         [loop.u_max] * n,
-        extra={"design": design, "axes": axes, "theta0": theta0},
+        extra={"design": t.design, "axes": axes, "theta0": theta0},
         **common,
     )
 

@@ -1,0 +1,37 @@
+"""Reading spec files: a TOML file, or one shipped as package data, by name."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from .base import ScenarioError
+
+
+def package_files(folder: str) -> dict[str, Path]:
+    """The TOML files shipped in ``invpend/data/<folder>``, by name."""
+    root = resources.files("invpend") / "data" / folder
+    return {
+        Path(p.name).stem: Path(str(p))
+        for p in sorted(root.iterdir(), key=lambda p: p.name)
+        if p.name.endswith(".toml")
+    }
+
+
+def read_toml(path_or_name, shipped_files: dict[str, Path], noun: str, listing: str) -> tuple[dict, Path]:
+    """A TOML file, or a shipped one by name, as (data, path); one-line errors."""
+    path = Path(path_or_name)
+    if not path.is_file() and str(path_or_name) in shipped_files:
+        path = shipped_files[str(path_or_name)]
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        missing = "scenario file" if noun == "scenario" else noun
+        raise ScenarioError(f"no {missing} {str(path)!r} ({listing}: {', '.join(shipped_files)})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"cannot read {noun} {str(path)!r}: {exc}") from None
+    try:
+        return tomllib.loads(text), path
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{noun} {str(path)!r} is not valid TOML: {exc}") from None

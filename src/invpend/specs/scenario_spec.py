@@ -1,0 +1,569 @@
+"""The scenario file as a typed spec: every table, key, default and bound, once.
+
+:class:`ScenarioSpec` is what a scenario TOML file means: plant, controller
+(a union tagged by ``type``), observer, tracking, disturbances, sampling,
+noise, limits, simulation and analysis.  It is frozen and validated once;
+:func:`invpend.design.build.build` turns it into a controller and a design
+record, :func:`invpend.specs.scenarios.parse` into the loop that runs.
+``invpend simulate --schema`` prints :func:`json_schema`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from ..errors import InvpendError
+from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
+from .base import (
+    HERE,
+    MAX_FORCE,
+    MAX_TIME,
+    Bool,
+    Int,
+    Num,
+    Spec,
+    Str,
+    Vec2,
+    Vec4,
+    check_tagged_keys,
+    fail,
+    variant_keys,
+)
+
+Pole = Num | Vec2
+Poles = Annotated[tuple[Pole, ...], Field(min_length=4, max_length=4)]
+Matrix4 = Annotated[tuple[Vec4, ...], Field(min_length=4, max_length=4)]
+TIME = dict(ge=0.0, le=MAX_TIME)
+FORCE = dict(ge=-MAX_FORCE, le=MAX_FORCE)
+
+
+# ---- plant ---------------------------------------------------------------------
+
+
+class ParameterSet(Spec):
+    """Parameter overrides [SI units]; each given one replaces the preset's value."""
+
+    M: Num | None = Field(None, description="cart mass [kg]")
+    m: Num | None = Field(None, description="pendulum mass [kg]")
+    b: Num | None = Field(None, description="cart friction [N s/m]")
+    l: Num | None = Field(None, description="pivot to centre of mass [m]")
+    I: Num | None = Field(None, description="pendulum inertia about its centre of mass [kg m^2]")
+    g: Num | None = Field(None, description="gravity [m/s^2]")
+    c: Num | None = Field(None, description="pivot friction [N m s/rad]")
+
+    def overrides(self) -> dict[str, float]:
+        return {k: v for k, v in self if v is not None}
+
+
+assert tuple(ParameterSet.model_fields) == PARAMETER_NAMES  # the table names every parameter
+
+
+class ModelSpec(Spec):
+    """A physical model: a preset, overrides, the pendulum's shape."""
+
+    preset: Literal[tuple(PRESETS)] = Field("problem4", description="parameter preset")
+    set: ParameterSet = Field(ParameterSet(), description="parameter overrides, e.g. {b = 0.2}")
+    pendulum: Literal[PENDULUMS] = Field("inertia", description="how I is taken: as given, point mass, uniform rod")
+
+    @model_validator(mode="after")
+    def _valid_parameters(self):
+        try:
+            self.params()
+        except InvpendError as exc:
+            raise fail(f"{HERE}: {exc}") from None
+        return self
+
+    def params(self) -> Params:
+        """The parameters this model stands for."""
+        return build_params(self.preset, self.set.overrides(), self.pendulum)
+
+
+class PlantSpec(ModelSpec):
+    """The simulated plant."""
+
+    input: Literal["force", "acceleration"] = Field("force", description="what the controller commands")
+    model: Literal["nonlinear", "linear"] = Field("nonlinear", description="simulate the nonlinear or linearised plant")
+
+
+# ---- controllers ---------------------------------------------------------------
+
+
+class KalmanObserver(Spec):
+    """Steady-state Kalman filter on y = [theta, x]."""
+
+    type: Literal["kalman"] = "kalman"
+    qn_diag: Vec4 = Field((1.0, 1.0, 1.0, 1.0), description="process noise intensities (diagonal)")
+    rn_diag: Vec2 = Field((1e-4, 1e-4), description="measurement noise intensities (diagonal)")
+
+
+class PlacedObserver(Spec):
+    """Observer by pole placement on y = [theta, x]."""
+
+    type: Literal["place"]
+    poles: Poles = Field(description="4 observer poles, s-plane, each a number or [re, im]")
+
+
+Observer = Annotated[KalmanObserver | PlacedObserver, Field(discriminator="type")]
+OBSERVER_KEYS = variant_keys(KalmanObserver, PlacedObserver, tag="type")
+
+Tracking = Literal["reference-state", "nbar", "none", "integral"]
+
+
+class _StateFeedback(Spec):
+    """What every state-feedback design takes besides its gain."""
+
+    design: ModelSpec | None = Field(None, description="design on another model than the plant")
+    tracking: Tracking = Field(
+        "reference-state",
+        description="reference-state: u = -K (z - z_ref); nbar: u = -K z + Nbar r; "
+        "none: u = -K z + r (the seed's); integral: augmented LQR with qi",
+    )
+    discrete: Bool = Field(False, description="designed at sampling.time (dlqr, discrete observer)")
+    observer: Observer | None = Field(None, description="output feedback from y = [theta, x] only")
+
+    @field_validator("observer", mode="before")
+    @classmethod
+    def _observer_keys(cls, v):
+        return check_tagged_keys(v, "type", "kalman", OBSERVER_KEYS, "observer")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.tracking == "integral" and (self.discrete or self.observer is not None):
+            raise fail(f"{HERE}: integral tracking is available for continuous full-state feedback only")
+        if self.tracking == "integral" and self.type != "lqr":
+            raise fail(f"{HERE}: integral tracking needs type = 'lqr' (an augmented LQR design)")
+        if self.discrete and self.observer is None and self.tracking != "reference-state":
+            raise fail(f"{HERE}: a discrete design uses tracking = 'reference-state'")
+        if self.observer is not None and self.tracking != "reference-state":
+            raise fail(f"{HERE}: with an observer, tracking is 'reference-state'")
+        return self
+
+
+class _Weights(Spec):
+    """LQR weights: J = integral of z' Q z + R u^2."""
+
+    q_diag: Vec4 | None = Field(None, description="diagonal of Q (default: Q = I)")
+    q: Matrix4 | None = Field(None, description="the full 4x4 Q")
+    r: Num = Field(1.0, gt=0.0, description="input weight R")
+
+    @field_validator("q", mode="before")
+    @classmethod
+    def _rows(cls, v):
+        if isinstance(v, list) and all(isinstance(r, list) for r in v) and len({len(r) for r in v}) > 1:
+            raise fail(f"{HERE} has rows of different lengths")
+        return v
+
+    @model_validator(mode="after")
+    def _one_q(self):
+        if self.q_diag is not None and self.q is not None:
+            raise fail(f"{HERE}: give q_diag or q, not both")
+        return self
+
+    def Q(self) -> np.ndarray:
+        if self.q_diag is not None:
+            return np.diag(self.q_diag)
+        return np.array(self.q, dtype=float) if self.q is not None else np.eye(4)
+
+
+class LQR(_StateFeedback, _Weights):
+    """LQR state feedback."""
+
+    type: Literal["lqr"] = "lqr"
+    qi: Num = Field(1.0, gt=0.0, description="weight on the integral of x - r (tracking = 'integral')")
+
+    @model_validator(mode="after")
+    def _qi_needs_integral(self):
+        if "qi" in self.model_fields_set and self.tracking != "integral":
+            raise fail(f"{HERE}.qi is the integral weight: it needs tracking = 'integral'")
+        return self
+
+
+def _poles(v):
+    ok = isinstance(v, list) and len(v) == 4
+    ok = ok and all(
+        (isinstance(e, int | float) and not isinstance(e, bool))
+        or (
+            isinstance(e, list)
+            and len(e) == 2
+            and all(isinstance(x, int | float) and not isinstance(x, bool) for x in e)
+        )
+        for e in v
+    )
+    if not ok:
+        raise fail(f"{HERE} must be 4 poles, each a number or [re, im]")
+    return v
+
+
+def complex_poles(poles) -> np.ndarray:
+    return np.array([complex(*p) if isinstance(p, tuple) else complex(p) for p in poles])
+
+
+class Placed(_StateFeedback):
+    """State feedback by pole placement."""
+
+    type: Literal["place"]
+    poles: Poles = Field(description="4 closed-loop poles, s-plane, each a number or [re, im]")
+
+    @field_validator("poles", mode="before")
+    @classmethod
+    def _check_poles(cls, v):
+        return _poles(v)
+
+
+class Gain(_StateFeedback):
+    """A given state-feedback gain."""
+
+    type: Literal["gain"]
+    K: Vec4 = Field(description="the state-feedback gain, u = -K (z - z_ref)")
+
+
+class PIDGains(Spec):
+    """C(s) = kp + ki/s + kd s (or kd s / (tau s + 1)) on phi = -theta: seed 001's angle PID."""
+
+    kp: Num = Field(100.0, description="proportional gain [N/rad]")
+    ki: Num = Field(1.0, description="integral gain [N/(rad s)]")
+    kd: Num = Field(30.0, description="derivative gain [N s/rad]")
+    tau: Num = Field(0.0, ge=0.0, description="derivative filter time constant [s] (0: ideal)")
+
+
+class CartPIDGains(Spec):
+    """The cart loop of the double PID: P, I on r - x, D on -x' (gains tuned for problem4, see the README)."""
+
+    kp: Num = Field(-10.5, description="proportional gain [N/m]")
+    ki: Num = Field(-3.5, description="integral gain [N/(m s)]")
+    kd: Num = Field(-13.5, description="derivative gain [N s/m]")
+    tau: Num = Field(0.0, ge=0.0, description="derivative filter time constant [s] (0: ideal)")
+
+
+class PIDController(PIDGains):
+    """Seed 001's angle PID, u = -C(s) phi."""
+
+    type: Literal["pid"]
+    design: ModelSpec | None = Field(None, description="accepted for symmetry; a PID needs no model")
+
+
+class DoublePID(Spec):
+    """Angle PID plus cart PID, u = -C_phi(s) phi + C_x(s) (r - x)."""
+
+    type: Literal["double-pid"]
+    design: ModelSpec | None = Field(None, description="accepted for symmetry; a PID needs no model")
+    angle: PIDGains = Field(PIDGains(), description="the angle loop {kp, ki, kd, tau}")
+    cart: CartPIDGains = Field(CartPIDGains(), description="the cart loop {kp, ki, kd, tau}")
+
+
+class SwingUpController(_Weights):
+    """Energy-based swing-up (Astrom and Furuta), latched hand-over to an LQR designed with q_diag/q, r."""
+
+    type: Literal["swing-up"]
+    design: ModelSpec | None = Field(None, description="design the catching LQR on another model than the plant")
+    k: Num = Field(8.0, gt=0.0, le=1e4, description="energy gain: cart acceleration k E sign(theta' cos theta)")
+    a_max: Num = Field(8.0, gt=0.0, le=1e3, description="largest swing-up cart acceleration [m/s^2]")
+    kx: Num = Field(2.0, ge=0.0, le=1e4, description="cart position feedback keeping it on the track [1/s^2]")
+    kv: Num = Field(2.0, ge=0.0, le=1e4, description="cart velocity feedback [1/s]")
+    theta_switch: Num = Field(0.35, gt=0.0, le=math.pi / 2, description="hand over when |theta| is below [rad]")
+    rate_switch: Num = Field(3.0, gt=0.0, le=1e3, description="and |theta'| below [rad/s]")
+
+    def settings(self) -> dict[str, float]:
+        """The swing-up law's settings (what :class:`invpend.sim.loop.SwingUp` takes)."""
+        return {k: getattr(self, k) for k in ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")}
+
+
+class NoController(Spec):
+    """No controller: the open loop."""
+
+    type: Literal["none"]
+    design: ModelSpec | None = Field(None, description="accepted for symmetry; nothing is designed")
+
+
+Controller = Annotated[
+    LQR | Placed | Gain | PIDController | DoublePID | SwingUpController | NoController, Field(discriminator="type")
+]
+CONTROLLER_KEYS = variant_keys(LQR, Placed, Gain, PIDController, DoublePID, SwingUpController, NoController, tag="type")
+CONTROLLERS = tuple(CONTROLLER_KEYS)
+
+
+# ---- the rest of the loop ------------------------------------------------------
+
+
+class InitialState(Spec):
+    """The initial state by name, either convention's angle (theta, or phi = -theta); unnamed states are 0."""
+
+    theta: Num | None = Field(None, ge=-1e3, le=1e3, description="angle from upright, towards +x [rad]")
+    theta_dot: Num | None = Field(None, ge=-1e3, le=1e3, description="[rad/s]")
+    x: Num | None = Field(None, ge=-1e3, le=1e3, description="cart position [m]")
+    x_dot: Num | None = Field(None, ge=-1e3, le=1e3, description="cart velocity [m/s]")
+    phi: Num | None = Field(None, ge=-1e3, le=1e3, description="seed 000's angle [rad]")
+    phi_dot: Num | None = Field(None, ge=-1e3, le=1e3, description="[rad/s]")
+
+    @model_validator(mode="after")
+    def _one_angle(self):
+        for a, b in (("theta", "phi"), ("theta_dot", "phi_dot")):
+            if getattr(self, a) is not None and getattr(self, b) is not None:
+                raise fail(f"{HERE}: give {a} or {b}, not both")
+        return self
+
+    def z0(self) -> np.ndarray:
+        """[theta, theta_dot, x, x_dot] (problem4 convention)."""
+        from ..conventions import state_from_names
+
+        return state_from_names({k: v for k, v in self if v is not None})
+
+
+class Reference(Spec):
+    """The cart-position reference: a constant x, or steps."""
+
+    x: Num = Field(0.0, description="constant reference [m]")
+    steps: Annotated[tuple[Vec2, ...], Field(min_length=1)] | None = Field(
+        None, description="[[time, x], ...]: the reference from each time on"
+    )
+
+    @field_validator("steps", mode="before")
+    @classmethod
+    def _pairs(cls, v):
+        ok = isinstance(v, list) and v and all(isinstance(s, list) and len(s) == 2 for s in v)
+        if not ok:
+            raise fail(f"{HERE} must be a list of [time, x] pairs")
+        return v
+
+    @model_validator(mode="after")
+    def _steps(self):
+        if "x" in self.model_fields_set and self.steps is not None:
+            raise fail(f"{HERE}: give x or steps, not both")
+        if self.steps is not None:
+            times = [t for t, _ in self.steps]
+            if any(t < 0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
+                raise fail(f"{HERE}.steps times must be >= 0 and strictly increasing")
+        return self
+
+    def schedule(self) -> tuple[tuple[float, float], ...]:
+        return tuple(self.steps) if self.steps is not None else ((0.0, self.x),)
+
+
+class _Pulse(Spec):
+    @model_validator(mode="after")
+    def _representable(self):
+        if not self.start + self.width > self.start:
+            raise fail(f"{HERE}.width is too short to represent at start = {self.start:g} s")
+        return self
+
+
+class Step(Spec):
+    """A constant force from start on."""
+
+    kind: Literal["step"]
+    start: Num = Field(0.0, **TIME, description="[s]")
+    magnitude: Num = Field(0.0, **FORCE, description="[N]")
+
+
+class Pulse(_Pulse):
+    """A force on [start, start + width)."""
+
+    kind: Literal["pulse"]
+    start: Num = Field(0.0, **TIME, description="[s]")
+    magnitude: Num = Field(0.0, **FORCE, description="[N]")
+    width: Num = Field(1e-3, gt=0.0, le=MAX_TIME, description="[s]")
+
+
+class Impulse(_Pulse):
+    """A short pulse of a given area."""
+
+    kind: Literal["impulse"]
+    start: Num = Field(0.0, **TIME, description="[s]")
+    area: Num = Field(0.0, **FORCE, description="[N s]")
+    width: Num = Field(1e-3, gt=0.0, le=MAX_TIME, description="[s]")
+
+    @model_validator(mode="after")
+    def _force(self):
+        if abs(self.area / self.width) > MAX_FORCE:
+            raise fail(f"{HERE}: area / width exceeds {MAX_FORCE:g} N; widen the pulse")
+        return self
+
+
+class Series(Spec):
+    """values[i] on [times[i], times[i+1]), zero-order hold, the last held to the end."""
+
+    kind: Literal["series"]
+    times: tuple[Num, ...] = Field((), description="increasing times [s]")
+    values: tuple[Num, ...] = Field((), description="forces [N]")
+
+    @model_validator(mode="after")
+    def _series(self):
+        if any(abs(v) > MAX_FORCE for v in self.values) or any(not 0 <= t <= MAX_TIME for t in self.times):
+            raise fail(f"{HERE}: series times must be in [0, {MAX_TIME:g}] s, |values| <= {MAX_FORCE:g} N")
+        if not self.times or len(self.times) != len(self.values):
+            raise fail(f"{HERE}: a series needs times and values of the same length")
+        if any(b <= a for a, b in zip(self.times, self.times[1:])):
+            raise fail(f"{HERE}.times must increase")
+        return self
+
+
+Disturbance = Annotated[Step | Pulse | Impulse | Series, Field(discriminator="kind")]
+
+
+class Actuator(Spec):
+    max_force: Num | None = Field(None, gt=0.0, description="saturation +-F_max [N] (default: none)")
+
+
+class Sampling(Spec):
+    time: Num | None = Field(None, gt=0.0, description="digital controller: sample, compute, zero-order hold [s]")
+    delay: Bool = Field(False, description="one sample of computation delay")
+
+    @model_validator(mode="after")
+    def _delay(self):
+        if self.delay and self.time is None:
+            raise fail("sampling.delay needs sampling.time")
+        return self
+
+
+class Noise(Spec):
+    """Seeded Gaussian noise on what the sampled controller measures (standard deviations)."""
+
+    seed: Int = Field(0, ge=0, description="random seed")
+    theta: Num = Field(0.0, ge=0.0, description="[rad]")
+    theta_dot: Num = Field(0.0, ge=0.0, description="[rad/s]")
+    x: Num = Field(0.0, ge=0.0, description="[m]")
+    x_dot: Num = Field(0.0, ge=0.0, description="[m/s]")
+
+    def std(self) -> tuple[float, float, float, float]:
+        return (self.theta, self.theta_dot, self.x, self.x_dot)
+
+
+class Limits(Spec):
+    theta: Num | None = Field(
+        None,
+        gt=0.0,
+        description="the run stops ('fell') when |theta| exceeds this [rad] (default pi/2; swing-up: none)",
+    )
+    x: Num | None = Field(None, gt=0.0, description="the run stops ('left the track') when |x| exceeds this [m]")
+
+
+class Simulation(Spec):
+    duration: Num = Field(10.0, gt=0.0, le=MAX_TIME, description="simulated time [s]")
+    output_dt: Num = Field(1e-3, gt=0.0, description="output interval [s]")
+    rtol: Num = Field(1e-10, ge=1e-14, le=1e-2, description="relative integration tolerance")
+    atol: Num = Field(1e-12, ge=1e-16, le=1.0, description="absolute integration tolerance")
+
+    @model_validator(mode="after")
+    def _output(self):
+        if self.output_dt > self.duration:
+            raise fail("simulation.output_dt must not exceed simulation.duration")
+        return self
+
+
+class Analysis(Spec):
+    max_caught_angle: Bool = Field(False, description="bisection for the largest initial angle caught from rest")
+    compare_linear: Bool = Field(True, description="the same loop around the linearised plant")
+    tracking_comparison: Bool = Field(False, description="the LQR with no tracking, Nbar and integral action")
+    max_sample_time: Bool = Field(False, description="largest stabilising Ts of the emulated LQR, performance vs Ts")
+
+
+class ScenarioSpec(Spec):
+    """A scenario file: one closed-loop simulation and what to study about it."""
+
+    name: Str = Field("scenario", description="the scenario's name (default: the file's)")
+    description: Str = Field("", description="one line on what it shows")
+    plant: PlantSpec = Field(PlantSpec(), description="the simulated plant")
+    controller: Controller = Field(LQR(), description="the controller; type selects its keys")
+    initial: InitialState = Field(InitialState(), description="the initial state")
+    reference: Reference = Field(Reference(), description="the cart-position reference")
+    disturbance: tuple[Disturbance, ...] = Field((), description="forces on the cart ([[disturbance]] tables)")
+    noise: Noise = Field(Noise(), description="measurement noise")
+    actuator: Actuator = Field(Actuator(), description="the motor")
+    sampling: Sampling = Field(Sampling(), description="a sampled (digital) controller")
+    simulation: Simulation = Field(Simulation(), description="duration, output and tolerances")
+    limits: Limits = Field(Limits(), description="when a run stops")
+    analysis: Analysis = Field(Analysis(), description="studies run with the scenario")
+
+    @field_validator("controller", mode="before")
+    @classmethod
+    def _controller_keys(cls, v):
+        return check_tagged_keys(v, "type", "lqr", CONTROLLER_KEYS, "controller")
+
+    @field_validator("disturbance", mode="before")
+    @classmethod
+    def _disturbances(cls, v):
+        v = [v] if isinstance(v, dict) else v
+        if not isinstance(v, list):
+            raise fail("disturbance must be a table or an array of tables ([[disturbance]])")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        c, Ts, kind = self.controller, self.sampling.time, self.controller.type
+        if getattr(c, "discrete", False) and Ts is None:
+            raise fail("controller.discrete needs sampling.time")
+        if kind == "swing-up":
+            if Ts is not None:
+                raise fail("swing-up runs with a continuous controller: drop sampling.time")
+            if self.plant.model != "nonlinear":
+                raise fail("swing-up needs the nonlinear plant (plant.model = 'nonlinear')")
+            theta = self.limits.theta
+            if theta is not None and theta < math.pi + abs(self.initial.z0()[0]):
+                raise fail("limits.theta must let the pendulum swing: at least pi plus the initial angle")
+        if self.disturbance and self.plant.input != "force":
+            raise fail("disturbance forces need the force input (plant.input = 'force')")
+        if any(self.noise.std()) and Ts is None:
+            raise fail("noise needs a sampled controller (sampling.time): it is added at the sample instants")
+        a = self.analysis
+        if (a.tracking_comparison or a.max_sample_time) and kind != "lqr":
+            raise fail("analysis.tracking_comparison and analysis.max_sample_time need controller.type = 'lqr'")
+        if (
+            a.max_sample_time
+            and kind == "lqr"
+            and (c.discrete or c.observer is not None or c.tracking != "reference-state")
+        ):
+            raise fail(
+                "analysis.max_sample_time studies a continuous full-state LQR "
+                "(tracking 'reference-state') run at growing Ts"
+            )
+        if self.sampling.delay and getattr(c, "observer", None) is not None and not c.discrete:
+            raise fail(
+                "sampling.delay with a continuous observer is not supported (its estimator would use u[k] while the "
+                "plant gets u[k-1]): set controller.discrete = true for a delay-compensating digital design"
+            )
+        return self
+
+    # ---- what the loop takes, resolved ----
+
+    def design_model(self) -> ModelSpec:
+        """The model the controller is designed on: controller.design, or the plant."""
+        return getattr(self.controller, "design", None) or self.plant
+
+    def theta_limit(self) -> float:
+        if self.limits.theta is not None:
+            return self.limits.theta
+        return math.inf if self.controller.type == "swing-up" else math.pi / 2
+
+    def u_max(self) -> float:
+        return math.inf if self.actuator.max_force is None else self.actuator.max_force
+
+    def x_limit(self) -> float:
+        return math.inf if self.limits.x is None else self.limits.x
+
+
+def json_schema() -> dict:
+    """The JSON Schema of a scenario file (draft 2020-12), for editors and ``invpend simulate --schema``.
+
+    pydantic writes a tagged union as ``oneOf``; a table without ``type`` is an
+    LQR (and could match several variants), so the schema says ``anyOf``."""
+    schema = ScenarioSpec.model_json_schema()
+
+    def relax(node):
+        if isinstance(node, dict):
+            if "oneOf" in node and "discriminator" in node:
+                node["anyOf"] = node.pop("oneOf")
+                node.pop("discriminator")
+            for v in node.values():
+                relax(v)
+        elif isinstance(node, list):
+            for v in node:
+                relax(v)
+
+    relax(schema)
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "invpend scenario file"
+    return schema
