@@ -166,6 +166,14 @@ def relation(name: str) -> str:
     return f"{name} = {'-' if s < 0 else ''}{PROBLEM4.states[i]}"
 
 
+def sign_between(a: str, b: str) -> float:
+    """``s`` with a = s * b, for two names of the same physical state (``sign_between("phi", "theta") == -1``)."""
+    (i, sa), (j, sb) = selector(a), selector(b)
+    if i != j:
+        raise ModelError(f"{a} and {b} are not the same state")
+    return sa * sb
+
+
 def state_column(z: np.ndarray, name: str) -> np.ndarray:
     """State ``name`` (of any convention) from problem4 states ``z`` (last axis = state), exactly."""
     i, s = selector(name)
@@ -179,6 +187,8 @@ def state_from_names(values: dict[str, float]) -> np.ndarray:
     z = np.zeros(4)
     seen: dict[int, str] = {}
     for name, v in values.items():
+        if name not in _SELECTORS:
+            raise ModelError(f"unknown initial state {name!r}; known: {', '.join(_SELECTORS)}")
         i, s = selector(name)
         if i in seen:
             raise ModelError(f"give {seen[i]} or {name}, not both")

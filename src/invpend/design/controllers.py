@@ -20,6 +20,7 @@ import dataclasses
 import control
 import numpy as np
 
+from ..conventions import sign_between
 from ..errors import DesignError
 
 
@@ -107,7 +108,7 @@ def _phi_rows(states) -> tuple[np.ndarray, np.ndarray]:
     n = len(states)
     i, name = _index(states, ("phi", "theta"), "the pendulum angle")
     j, _ = _index(states, (f"{name}_dot",), "the angular rate")
-    sign = 1.0 if name == "phi" else -1.0
+    sign = sign_between("phi", name)
     phi = np.zeros(n + 1)
     phi_dot = np.zeros(n + 1)
     phi[i] = sign

@@ -17,6 +17,7 @@ import control
 import numpy as np
 
 from ..analysis import Mode, modes, stability
+from ..conventions import sign_between
 from ..errors import DesignError
 from ..models import transfer
 
@@ -80,7 +81,7 @@ def _output_index(plant: control.StateSpace, names: tuple[str, ...], what: str) 
 def angle_signal(plant: control.StateSpace) -> tuple[int, float]:
     """(output index, sign) such that phi = sign * y[index]."""
     i = _output_index(plant, ("phi", "theta"), "the pendulum angle")
-    return i, (1.0 if plant.output_labels[i] == "phi" else -1.0)
+    return i, sign_between("phi", plant.output_labels[i])
 
 
 def cart_signal(plant: control.StateSpace) -> int:

@@ -191,8 +191,9 @@ def derive(convention: str = "problem4", input: str = "force", pendulum: str = "
     D = sp.zeros(C.rows, 1)
 
     if cv.angle == "phi":
-        flip = {theta: -phi, theta_dot: -phi_dot}
-        accelerations = {"phi_ddot": _tidy(-thdd.subs(flip)), "x_ddot": _tidy(xdd.subs(flip))}
+        sg = int(conv.sign_between("theta", "phi"))  # theta = -phi
+        flip = {theta: sg * phi, theta_dot: sg * phi_dot}
+        accelerations = {"phi_ddot": _tidy(sg * thdd.subs(flip)), "x_ddot": _tidy(xdd.subs(flip))}
     else:
         accelerations = {"theta_ddot": thdd, "x_ddot": xdd}
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ..conventions import PROBLEM4
+from ..conventions import PROBLEM4, state_column, state_from_names
 from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Params
@@ -108,6 +108,10 @@ class Loop:
     x_limit: float = math.inf
     swing_up: SwingUp | None = None
 
+    def __post_init__(self) -> None:
+        """Check every field: a misspelt option is an error, not a silent default."""
+        _check_loop(self)
+
     def replace(self, **changes) -> Loop:
         return dataclasses.replace(self, **changes)
 
@@ -136,6 +140,47 @@ class Loop:
     def final_reference(self) -> float:
         """The cart reference in force at the end (the last step in time)."""
         return _ref_at(self.reference, math.inf)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool)
+
+
+def _check_loop(loop: Loop) -> None:
+    def bad(field: str, what: str, value) -> ModelError:
+        return ModelError(f"Loop.{field} must be {what}, got {value!r}")
+
+    if not isinstance(loop.params, Params):
+        raise bad("params", "an invpend Params", type(loop.params).__name__)
+    if not isinstance(loop.controller, Controller):
+        raise bad("controller", "an invpend.design.controllers.Controller", type(loop.controller).__name__)
+    for field, choices in (("input", ("force", "acceleration")), ("plant", ("nonlinear", "linear"))):
+        if getattr(loop, field) not in choices:
+            raise bad(field, f"one of {', '.join(choices)}", getattr(loop, field))
+    for field in ("u_max", "theta_limit", "x_limit"):
+        v = getattr(loop, field)
+        if not _is_number(v) or math.isnan(v) or not v > 0:
+            raise bad(field, "a number > 0 (inf: no limit)", v)
+    ts = loop.sample_time
+    if ts is not None and not (_is_number(ts) and math.isfinite(ts) and ts > 0):
+        raise ModelError(f"Loop.sample_time: the sample time must be a finite number > 0 or None, got {ts!r}")
+    if not isinstance(loop.delay, bool | np.bool_):
+        raise bad("delay", "true or false", loop.delay)
+    if not all(isinstance(d, Disturbance) for d in loop.disturbances):
+        raise bad("disturbances", "a tuple of Disturbance", loop.disturbances)
+    for d in loop.disturbances:
+        if d.kind not in ("step", "pulse", "impulse", "series"):
+            raise bad("disturbances", "of kind step, pulse, impulse or series", d.kind)
+    ref = loop.reference
+    if not all(len(r) == 2 and all(_is_number(v) and math.isfinite(v) for v in r) for r in ref):
+        raise bad("reference", "a tuple of finite (time, x) pairs", ref)
+    std = loop.noise_std
+    if len(std) != 4 or not all(_is_number(v) and math.isfinite(v) and v >= 0 for v in std):
+        raise bad("noise_std", "4 finite standard deviations >= 0 (theta, theta_dot, x, x_dot)", std)
+    if not isinstance(loop.noise_seed, int | np.integer) or isinstance(loop.noise_seed, bool) or loop.noise_seed < 0:
+        raise bad("noise_seed", "an integer >= 0", loop.noise_seed)
+    if loop.swing_up is not None and not isinstance(loop.swing_up, SwingUp):
+        raise bad("swing_up", "a SwingUp or None", loop.swing_up)
 
 
 def _ref_at(reference, t: float) -> float:
@@ -187,10 +232,8 @@ class Trajectory:
             return self.z[:, STATES.index(name)]
         if name == "theta_wrapped":
             return np.arctan2(np.sin(self.z[:, 0]), np.cos(self.z[:, 0]))
-        if name == "phi":
-            return -self.z[:, 0]
-        if name == "phi_dot":
-            return -self.z[:, 1]
+        if name in ("phi", "phi_dot"):
+            return state_column(self.z, name)
         if name in ("u", "d"):
             return getattr(self, name)
         if name == "F":
@@ -212,17 +255,7 @@ class Trajectory:
 
 def _initial(z0) -> np.ndarray:
     if isinstance(z0, dict):
-        out = np.zeros(4)
-        for k, v in z0.items():
-            if k == "phi":
-                out[0] = -v
-            elif k == "phi_dot":
-                out[1] = -v
-            elif k in STATES:
-                out[STATES.index(k)] = v
-            else:
-                raise ModelError(f"unknown initial state {k!r}; known: {', '.join(STATES)}, phi, phi_dot")
-        return out
+        return state_from_names(z0)
     z0 = np.asarray(z0, dtype=float).reshape(-1)
     if z0.size != 4:
         raise ModelError(f"the initial state needs 4 values [theta, theta_dot, x, x_dot], got {z0.size}")
