@@ -75,6 +75,7 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="closed-loop simulation of a scenario on the nonlinear plant")
     p.add_argument("scenario", nargs="?", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios")
+    p.add_argument("--schema", action="store_true", help="print the JSON Schema of a scenario file")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
@@ -318,6 +319,12 @@ def cmd_derive(ns) -> None:
 def cmd_simulate(ns) -> None:
     from .specs import scenarios
 
+    if ns.schema:
+        from .specs.scenario_spec import json_schema
+
+        json.dump(json_schema(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return
     if ns.list:
         shipped = scenarios.shipped()
         for name in shipped:  # the descriptions only: no need to design every controller
@@ -331,47 +338,12 @@ def cmd_simulate(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from .files import outputs
-    from .plotting.diagram import diagram_figure
-    from .plotting.simulation import comparison_figure, trajectory_figure
+    from .files import outputs, run_outputs
     from .sim import runner
 
-    sc = scenarios.load(ns.scenario)
-    result = runner.run(sc)
+    result = runner.run(scenarios.load(ns.scenario))
     summary = result.summary()
-    fig_diagram = []
-
-    def diagram():  # one figure for both the PNG and the SVG
-        if not fig_diagram:
-            fig_diagram.append(diagram_figure(sc.loop, sc.name))
-        return fig_diagram[0]
-
-    writers = {
-        "trajectory.csv": outputs.text_writer(result.csv()),
-        "summary.json": outputs.json_writer(summary),
-        "response.png": outputs.figure_writer(lambda: trajectory_figure(result.trajectory, sc.name)),
-        "diagram.png": outputs.figure_writer(diagram, tight=True),
-        "diagram.svg": outputs.figure_writer(diagram, tight=True),
-    }
-    if result.caught_pair is not None:
-        from .plotting.simulation import caught_angle_figure
-
-        writers["caught_angle.png"] = outputs.figure_writer(
-            lambda: caught_angle_figure(*result.caught_pair, result.max_caught_angle, sc.name)
-        )
-    from .plotting import simulation as psim
-
-    if result.trajectory.loop.controller.kind == "observer-feedback":
-        writers["estimate.png"] = outputs.figure_writer(lambda: psim.estimate_figure(result.trajectory, sc.name))
-    if result.tracking is not None:
-        writers["tracking.png"] = outputs.figure_writer(lambda: psim.tracking_figure(result.tracking, sc.name))
-    if result.sample_time is not None:
-        writers["sample_time.png"] = outputs.figure_writer(lambda: psim.sample_time_figure(result.sample_time, sc.name))
-    if result.linear is not None:
-        writers["compare.png"] = outputs.figure_writer(
-            lambda: comparison_figure(result.trajectory, result.linear, sc.name)
-        )
-    written = outputs.write_all(Path(ns.out), writers)
+    written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary)))
     text = runner.format_summary(result, summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 
@@ -389,7 +361,7 @@ def cmd_diagram(ns) -> None:
     if out.suffix.lower() not in (".png", ".svg"):
         raise InputFileError(f"--out must end in .png or .svg, got {ns.out!r}")
     sc = scenarios.load(ns.scenario)
-    writer = outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name), tight=True)
+    writer = outputs.figure_writer(lambda: diagram_figure(sc.loop, sc.name, design=sc.design), tight=True)
     path = outputs.write_all(out.parent if str(out.parent) else Path("."), {out.name: writer})[0]
     sys.stderr.write(f"written: {path}\n")
 

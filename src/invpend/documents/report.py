@@ -191,8 +191,8 @@ def build(scenario_names=None, *, progress=None) -> Report:
 
     matplotlib.use("Agg")
     from .. import analysis, plotting
+    from ..files import run_outputs
     from ..models import symbolic, transfer
-    from ..plotting.simulation import comparison_figure, trajectory_figure
     from ..sim import runner
     from ..specs import scenarios
     from . import derivation as derivation_doc
@@ -351,11 +351,9 @@ def build(scenario_names=None, *, progress=None) -> Report:
                 ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
             )
         rep.table(["quantity", "value"], rows)
-        rep.figure(trajectory_figure(run.trajectory, sc.name), f"{sc.name}: the nonlinear closed loop")
-        if run.linear is not None:
-            rep.figure(
-                comparison_figure(run.trajectory, run.linear, sc.name), f"{sc.name}: linear versus nonlinear plant"
-            )
+        for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
+            if out.in_report:
+                rep.figure(out.make(), out.caption)
         tick()
     _errata(rep)
     tick()

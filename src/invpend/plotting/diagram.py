@@ -85,9 +85,27 @@ def _plant_text(loop: Loop) -> str:
     return f"cart-pole ({kind})\n{law}\nM={p.M:g} m={p.m:g} b={p.b:g}\nl={p.l:g} I={p.I:g}"
 
 
-def diagram_figure(loop: Loop, title: str = "") -> Figure:
-    """The closed loop as a block diagram (returns the figure)."""
+def _gains(loop: Loop, design) -> dict:
+    """What the boxes show: read from the design record when there is one (a scenario's), else
+    from the controller's own description (a loop built by hand)."""
+    if design is None:
+        return loop.controller.gains
+    g = {k: getattr(design, k) for k in ("label", "tracking", "ki") if getattr(design, k) is not None}
+    if design.K is not None:
+        g["K"] = list(design.K)
+    if design.measured is not None:
+        g["measured"] = list(design.measured)
+    for key, pid in (("angle", design.angle_pid), ("cart", design.cart_pid)):
+        if pid is not None:
+            g[key] = {"kp": pid.kp, "ki": pid.ki, "kd": pid.kd, "tau": pid.tau}
+    return g
+
+
+def diagram_figure(loop: Loop, title: str = "", *, design=None) -> Figure:
+    """The closed loop as a block diagram (returns the figure); ``design``: the
+    :class:`invpend.design.build.DesignRecord` of a scenario's controller."""
     ctrl = loop.controller
+    gains = _gains(loop, design)
     kind = ctrl.kind
     width, height = 17.0, 6.2
     cv = _Canvas(width, height)
@@ -102,13 +120,11 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
         cv.arrow([(x, y), (ref[0], y)])
         s1 = cv.summer(ref[1] + 0.7, y, left="+", bottom="−")
         cv.arrow([(ref[1], y), (s1[0], y)])
-        k = cv.box(
-            s1[1] + 2.8, y, 3.2, f"{ctrl.gains.get('label', 'K')} gain:  u = K e\nK = {_fmt_gain(ctrl.gains['K'])}"
-        )
+        k = cv.box(s1[1] + 2.8, y, 3.2, f"{gains.get('label', 'K')} gain:  u = K e\nK = {_fmt_gain(gains['K'])}")
         cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − ẑ" if kind == "observer-feedback" else "e = z_ref − z")
         last, fb_target = k[1], (s1[0] + 0.22, s1[2] - 0.22)
-        if ctrl.gains.get("tracking") == "integral":
-            cv.ax.text(k[0] + 1.6, y - 0.75, f"− ki ∫(x − r) dt,  ki = {ctrl.gains['ki']:.4g}", ha="center", fontsize=8)
+        if gains.get("tracking") == "integral":
+            cv.ax.text(k[0] + 1.6, y - 0.75, f"− ki ∫(x − r) dt,  ki = {gains['ki']:.4g}", ha="center", fontsize=8)
         if loop.swing_up is not None:
             su = loop.swing_up
             sw_box = cv.box(
@@ -129,9 +145,9 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
             cv.arrow([(sw_box[1], y + 1.5), (sw[0] + 0.95, y + 1.5), (sw[0] + 0.95, y + BOX_H / 2)])
             last = sw[1]
     elif kind in ("pid", "double-pid"):
-        a = ctrl.gains["angle"]
+        a = gains["angle"]
         if kind == "double-pid":
-            c = ctrl.gains["cart"]
+            c = gains["cart"]
             cv.ax.text(x, y + 1.05, "r", fontsize=10, style="italic")
             s_x = cv.summer(x + 0.8, y + 0.9, left="+", bottom="−")
             cv.arrow([(x, y + 0.9), (s_x[0], y + 0.9)])
@@ -199,7 +215,7 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
         else:
             pts = [(fx, y), (fx, yfb)]
         if kind == "observer-feedback":
-            obs = ctrl.gains
+            obs = gains
             ob = cv.box(
                 fb_target[0] + 2.0,
                 yfb,
@@ -217,7 +233,7 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
     cv.ax.set_xlim(-0.3, out_x + 0.4)
     cv.ax.set_ylim((yfb - 0.9) if fb_target is not None else (y - 1.4), height - 0.3)
     names = {
-        "state-feedback": "state feedback (LQR)" if ctrl.gains.get("label") == "LQR" else "state feedback",
+        "state-feedback": "state feedback (LQR)" if gains.get("label") == "LQR" else "state feedback",
         "observer-feedback": "output feedback (observer + state feedback)",
         "pid": "angle PID",
         "double-pid": "double PID",

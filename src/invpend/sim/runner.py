@@ -60,11 +60,17 @@ class Run:
             out[name] = m.as_dict()
         return out
 
+    def scenario_echo(self) -> dict:
+        """The scenario as understood: the spec with every default filled in, and the plant's parameters."""
+        out = self.scenario.spec.model_dump(mode="json")
+        out["plant"]["parameters"] = self.scenario.loop.params.as_dict()
+        return out
+
     def summary(self) -> dict:
         tr = self.trajectory
         th_col = "theta_wrapped" if tr.loop.swing_up is not None else "theta"
         out = {
-            "scenario": self.scenario.spec.model_dump(mode="json"),
+            "scenario": self.scenario_echo(),
             "design": self.scenario.design.as_dict(),
             "events": [] if tr.event is None else [{"event": tr.event, "time": tr.event_time}],
             "completed": tr.event is None,
@@ -251,7 +257,7 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
 def describe_controller(summary: dict) -> str:
     """The controller as the spec gives it, with the gains the design found."""
     c, d = summary["scenario"]["controller"], summary["design"]
-    parts = [f"{k}={v}" for k, v in c.items() if v is not None and k != "design"]
+    parts = [f"type={c['type']}"] + [f"{k}={v}" for k, v in c.items() if v is not None and k not in ("type", "design")]
     parts += [f"{k}={d[k]}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
     return ", ".join(parts)
 
