@@ -62,10 +62,10 @@ def parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("pid", help="seed 001's angle PID: T1, T2, poles, stability")
     _model_options(p)
-    p.add_argument("--kp", type=float, default=100.0)
-    p.add_argument("--ki", type=float, default=1.0)
-    p.add_argument("--kd", type=float, default=30.0)
-    p.add_argument("--tau", type=float, default=0.0, help="derivative filter time constant [s] (0 = ideal)")
+    p.add_argument("--kp", type=float, default=None, help="proportional gain (default: seed 001's angle PID)")
+    p.add_argument("--ki", type=float, default=None, help="integral gain (default: seed 001's)")
+    p.add_argument("--kd", type=float, default=None, help="derivative gain (default: seed 001's)")
+    p.add_argument("--tau", type=float, default=None, help="derivative filter time constant [s] (default: ideal)")
 
     p = sub.add_parser("derive", help="symbolic derivation (Newton-Euler and Lagrange) as a document")
     _model_options(p, json_flag=False)
@@ -232,12 +232,14 @@ def cmd_pid(ns) -> None:
     from .models.build import build
 
     model = build(_options(ns))
-    result = angle_pid(model.sys, PID(ns.kp, ns.ki, ns.kd, ns.tau))
+    given = {k: getattr(ns, k) for k in ("kp", "ki", "kd", "tau") if getattr(ns, k) is not None}
+    pid = PID(**given)  # the rest from the defaults (the scenario spec's)
+    result = angle_pid(model.sys, pid)
     coeff = transfer.coefficients
     offset = impulse_final_value(result.T2_min)
     inp = model.sys.input_labels[0]
     data = _model_dict(model) | {
-        "gains": {"kp": ns.kp, "ki": ns.ki, "kd": ns.kd, "tau": ns.tau},
+        "gains": {"kp": pid.kp, "ki": pid.ki, "kd": pid.kd, "tau": pid.tau},
         "angle_convention": result.note,
         "P_pend": coeff(result.P_pend),
         "P_cart": coeff(result.P_cart),

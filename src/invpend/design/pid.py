@@ -20,6 +20,10 @@ from ..analysis import Mode, modes, stability
 from ..conventions import sign_between
 from ..errors import DesignError
 from ..models import transfer
+from ..specs.scenario_spec import CartPIDGains, PIDGains
+
+# the defaults are the scenario file's (typed once, in its spec)
+_ANGLE, _CART = PIDGains(), CartPIDGains()
 
 ANGLE_NOTE = (
     "the PID acts on phi = -theta (seed 000's sign, positive leaning towards -x), "
@@ -40,10 +44,10 @@ class PID:
         (improper C(s), as MATLAB's ``pid(Kp, Ki, Kd)``).
     """
 
-    kp: float = 100.0
-    ki: float = 1.0
-    kd: float = 30.0
-    tau: float = 0.0
+    kp: float = _ANGLE.kp
+    ki: float = _ANGLE.ki
+    kd: float = _ANGLE.kd
+    tau: float = _ANGLE.tau
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "tau"):
@@ -206,8 +210,8 @@ class DoublePIDGains:
 
     # the seed's angle gains; the cart gains come from tune_cart_gains() on the
     # problem4 and problem4-pid presets, rounded to 0.5: see the README
-    angle: PID = dataclasses.field(default_factory=lambda: PID(100.0, 1.0, 30.0))
-    cart: PID = dataclasses.field(default_factory=lambda: PID(-10.5, -3.5, -13.5))
+    angle: PID = dataclasses.field(default_factory=PID)
+    cart: PID = dataclasses.field(default_factory=lambda: PID(**_CART.model_dump()))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -22,9 +22,11 @@ from ..conventions import PROBLEM4, state_column, state_from_names
 from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Params
+from ..specs.scenario_spec import SwingUpController
 from . import engine
 
 STATES = PROBLEM4.states
+_SWING_UP = SwingUpController(type="swing-up")
 
 #: default integration tolerances: trajectories within 1e-6 of an rtol = 1e-12 reference
 RTOL, ATOL = 1e-10, 1e-12
@@ -76,12 +78,13 @@ class SwingUp:
     [rad/s] the loop's controller takes over for good.
     """
 
-    k: float = 8.0
-    a_max: float = 8.0
-    kx: float = 2.0
-    kv: float = 2.0
-    theta_switch: float = 0.35
-    rate_switch: float = 3.0
+    # the defaults are the scenario file's (typed once, in its spec)
+    k: float = _SWING_UP.k
+    a_max: float = _SWING_UP.a_max
+    kx: float = _SWING_UP.kx
+    kv: float = _SWING_UP.kv
+    theta_switch: float = _SWING_UP.theta_switch
+    rate_switch: float = _SWING_UP.rate_switch
 
     def array(self, active: bool = True) -> np.ndarray:
         return np.array(
