@@ -177,7 +177,9 @@ class LQR(_StateFeedback, _Weights):
 
     @model_validator(mode="after")
     def _qi_needs_integral(self):
-        if "qi" in self.model_fields_set and self.tracking != "integral":
+        # a qi other than the default with another tracking is a misunderstanding; the default
+        # itself is what the summary's echo shows, and the echo parses back
+        if self.tracking != "integral" and self.qi != type(self).model_fields["qi"].default:
             raise fail(f"{HERE}.qi is the integral weight: it needs tracking = 'integral'")
         return self
 
@@ -316,7 +318,7 @@ class InitialState(Spec):
 class Reference(Spec):
     """The cart-position reference: a constant x, or steps."""
 
-    x: Num = Field(0.0, description="constant reference [m]")
+    x: Num | None = Field(None, description="constant reference [m] (none given: 0)")
     steps: Annotated[tuple[Vec2, ...], Field(min_length=1)] | None = Field(
         None, description="[[time, x], ...]: the reference from each time on"
     )
@@ -324,14 +326,16 @@ class Reference(Spec):
     @field_validator("steps", mode="before")
     @classmethod
     def _pairs(cls, v):
-        ok = isinstance(v, list) and v and all(isinstance(s, list) and len(s) == 2 for s in v)
+        if v is None:
+            return v
+        ok = isinstance(v, list | tuple) and v and all(isinstance(s, list | tuple) and len(s) == 2 for s in v)
         if not ok:
             raise fail(f"{HERE} must be a list of [time, x] pairs")
         return v
 
     @model_validator(mode="after")
     def _steps(self):
-        if "x" in self.model_fields_set and self.steps is not None:
+        if self.x is not None and self.steps is not None:
             raise fail(f"{HERE}: give x or steps, not both")
         if self.steps is not None:
             times = [t for t, _ in self.steps]
@@ -340,7 +344,7 @@ class Reference(Spec):
         return self
 
     def schedule(self) -> tuple[tuple[float, float], ...]:
-        return tuple(self.steps) if self.steps is not None else ((0.0, self.x),)
+        return tuple(self.steps) if self.steps is not None else ((0.0, self.x if self.x is not None else 0.0),)
 
 
 class _Pulse(Spec):
@@ -487,7 +491,7 @@ class ScenarioSpec(Spec):
     @classmethod
     def _disturbances(cls, v):
         v = [v] if isinstance(v, dict) else v
-        if not isinstance(v, list):
+        if not isinstance(v, list | tuple):
             raise fail("disturbance must be a table or an array of tables ([[disturbance]])")
         return v
 
