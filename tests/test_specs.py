@@ -80,9 +80,9 @@ def test_specs_are_frozen_and_round_trip():
     with pytest.raises(Exception, match="frozen"):
         s.controller.k = 1.0
     assert ScenarioSpec.model_validate(s.model_dump()) == s
-    for name in scenarios.shipped():  # the summary's echo of every shipped scenario parses back to its spec
-        sc = scenarios.load(name)
-        assert scenarios.spec(json.loads(json.dumps(sc.spec.model_dump(mode="json")))) == sc.spec, name
+    for name, path in scenarios.shipped().items():  # the summary's echo of every shipped scenario parses back
+        s = scenarios.spec(tomllib.loads(path.read_text()), name=name)
+        assert scenarios.spec(json.loads(json.dumps(s.model_dump(mode="json")))) == s, name
 
 
 def test_defaults_are_typed_once():
@@ -190,3 +190,17 @@ def test_sweep_specs_parse_into_typed_specs():
     assert list(s.robustness.spread) == ["I", "m"]  # the file's order: the order of the random draws
     with pytest.raises(ScenarioError, match="unknown key 'robustness.spread.g'"):
         sweeps.spec({"kind": "robustness", "robustness": {"spread": {"g": 0.1}}})
+
+
+def test_the_diagram_from_the_record_shows_what_the_loop_runs():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from invpend.plotting.diagram import diagram_figure
+
+    def texts(fig):
+        return [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+
+    for name in ("lqg-digital", "double-pid-step", "tracking", "swing-up"):  # each kind of box
+        sc = scenarios.load(name)
+        assert texts(diagram_figure(sc.loop, name, design=sc.design)) == texts(diagram_figure(sc.loop, name)), name
