@@ -91,7 +91,7 @@ class DesignRecord:
                 continue
             if f.name in ("angle_pid", "cart_pid"):
                 v = dataclasses.asdict(v)
-            elif isinstance(v, np.ndarray) and np.iscomplexobj(v) or f.name.endswith("poles"):
+            elif f.name.endswith("poles"):
                 v = [[float(p.real), float(p.imag)] for p in np.asarray(v, dtype=complex)]
             elif isinstance(v, np.ndarray):
                 v = v.tolist()

@@ -151,7 +151,11 @@ def message(error: dict, root: type[BaseModel], top: str) -> str:
         return f"{path}.{tag} must be one of {_choices(ctx['expected_tags'])}, got {ctx['tag']!r}"
     if kind == "union_tag_not_found":
         tag = ctx["discriminator"].strip("'")
-        return f"missing key '{path}.{tag}'"
+        members = _unwrap(field.annotation) if field is not None else []
+        if members and typing.get_origin(members[0]) in (list, tuple):
+            members = [t for a in typing.get_args(members[0]) if a is not Ellipsis for t in _unwrap(a)]
+        tags = [v for m in members if isinstance(m, type) for v in _tag_values(m, tag)]
+        return f"missing key '{path}.{tag}'" + (f" ({', '.join(tags)})" if tags else "")
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
         bound = next(iter(ctx.values()))

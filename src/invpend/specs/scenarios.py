@@ -15,12 +15,17 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .base import MAX_FORCE, MAX_TIME, ScenarioError, validate
 from .files import package_files, read_toml
 from .scenario_spec import CONTROLLERS, ScenarioSpec
+
+if TYPE_CHECKING:  # not imported at run time: they need python-control and numba, listing scenarios does not
+    from ..design.build import DesignRecord
+    from ..sim.loop import Loop
 
 __all__ = [
     "CONTROLLERS",
@@ -47,8 +52,8 @@ class Scenario:
     """
 
     spec: ScenarioSpec
-    design: object  # invpend.design.build.DesignRecord (not imported here: it needs python-control)
-    loop: object  # invpend.sim.loop.Loop (likewise)
+    design: DesignRecord
+    loop: Loop
 
     @property
     def name(self) -> str:
