@@ -166,23 +166,42 @@ def errata_text() -> str:
     return resources.files("invpend").joinpath("data", "seed-errata.md").read_text(encoding="utf-8")
 
 
-def _errata(rep: Report) -> None:
-    rep.h("What the seeds get wrong")
-    text = errata_text()
-    rep.p(
-        "From the package's seed-errata.md: each entry names the place, what is printed and the correction; "
-        "tests/test_errata.py proves every computable one."
-    )
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def errata_sections(text: str | None = None) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The errata document's sections with entries, as (title without its number, table header, rows)."""
+    text = errata_text() if text is None else text
+    out = []
     for section in re.split(r"^## ", text, flags=re.M)[1:]:
         title, _, body = section.partition("\n")
-        rows = [line for line in body.splitlines() if line.startswith("| E")]
-        if not rows:
-            continue
-        rep.h(title.strip(), 3)
-        rep.table(
-            ["id", "place", "printed", "correct", "proof"],
-            [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows],
-        )
+        lines = [line for line in body.splitlines() if line.startswith("|")]
+        rows = [_cells(line) for line in lines if line.startswith("| E")]
+        if rows:
+            out.append((re.sub(r"^\d+\.\s*", "", title.strip()), _cells(lines[0]), rows))
+    return out
+
+
+def errata_counts() -> dict[str, int]:
+    """How many entries each section of the errata document has, counted in the document."""
+    return {title: len(rows) for title, _, rows in errata_sections()}
+
+
+def errata_summary() -> str:
+    """The counts as one sentence (the README carries it between errata-counts markers; a test compares)."""
+    return "; ".join(f"{n} {title[0].lower()}{title[1:]}" for title, n in errata_counts().items()) + "."
+
+
+def _errata(rep: Report) -> None:
+    rep.h("What the seeds get wrong")
+    rep.p(
+        f"From the package's seed-errata.md: {errata_summary()} Each entry names the place, what is printed and "
+        "the correction (for a remark, why it is not an error); tests/test_errata.py proves every computable one."
+    )
+    for title, header, rows in errata_sections():
+        rep.h(title, 3)
+        rep.table(header, rows)
 
 
 def build(scenario_names=None, *, progress=None) -> Report:
