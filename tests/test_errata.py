@@ -66,6 +66,7 @@ def zero(expr) -> bool:
 def nonzero(expr) -> bool:
     """Not identically zero: its value at a generic point (30 digits) is not 0 (a proof, not a tolerance)."""
     free = sorted(expr.free_symbols, key=str)
+    assert len(free) <= 12
     point = {v: sp.Rational(p, 7) for v, p in zip(free, (11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53), strict=False)}
     return abs(sp.N(expr.subs(point), 30)) > 1e-20
 
@@ -307,7 +308,7 @@ def test_E001_5(seed001):
     assert printed_rod == pytest.approx(56.5328, abs=1e-4) and num(rod) == pytest.approx(41.5224, abs=1e-4)
     assert abs(printed_rod - num(rod)) > 10
     # and that I is Problem 4's 0.0014, whose A is the printed one (the ball model keeps I: the swap)
-    assert round(num(m * (2 * l) ** 2 / 12), 4) == 0.0014
+    assert num(m * (2 * l) ** 2 / 12) == pytest.approx(0.00141376, abs=1e-12) and round(0.00141376, 4) == 0.0014
     assert abs(num(A[1, 0]) - seed001["problem4_A"]["value"][1][0]) < half_unit(2)
 
 
@@ -372,6 +373,7 @@ def test_E001_9():
     K_to_go = {togo: (B.T @ sol.sol(togo).reshape(4, 4)).ravel() for togo in (0.0, 1.0, 5.0, tau)}
     assert np.max(np.abs(K_to_go[0.0])) == 0  # at the horizon
     assert np.max(np.abs(K_to_go[1.0] - K_inf)) > 1.0  # one second before it: far from the printed K
+    np.testing.assert_allclose(K_to_go[1.0], [-31.75, -5.03, -0.14, -0.52], atol=5e-3)  # the document's numbers
     assert np.max(np.abs(K_to_go[5.0] - K_inf)) > half_unit(4)  # five seconds before: still not it
     np.testing.assert_allclose(K_to_go[tau], K_inf, atol=1e-8)  # the printed K is the T -> infinity limit
 
@@ -391,6 +393,9 @@ def test_E001_34(seed001):
     K_high, _ = _lqr(A, B, R=0.01)
     assert cost(K_high, 0.0) < 0.9 * cost(K, 0.0)  # printed cost: the printed K is beaten
     assert cost(K, 1.0) < cost(K_high, 1.0)  # cost on the applied input: the printed K wins
+    assert [cost(K_high, 0.0), cost(K, 0.0), cost(K, 1.0), cost(K_high, 1.0)] == pytest.approx(
+        [9.99, 20.20, 117.8, 184.2], abs=0.05
+    )  # the document's numbers
     rng = np.random.default_rng(0)
     for _ in range(20):
         other = K + 0.05 * rng.standard_normal(4) * np.abs(K)
@@ -406,6 +411,7 @@ def test_E001_10(seed001):
     tol = half_unit(seed001["lqr_K"]["printed_decimals"])
     assert np.max(np.abs(from_rounded - printed)) < tol
     assert np.max(np.abs(from_formulas - printed)) > 8 * tol
+    assert abs(from_formulas[0] - printed[0]) == pytest.approx(4.1e-4, abs=0.05e-4)
     np.testing.assert_allclose(from_formulas, [-36.9686, -5.8462, -1.0000, -2.3377], atol=tol)
 
 
@@ -441,7 +447,7 @@ def test_E001_14():
     printed = m * l * s / (q * s**3 + b * J * s**2 - (M + m) * m * g * l * s - b * m * g)
     assert zero(-theta_u - correct) and nonzero(-theta_u - printed)  # P_pend is in phi = -theta (E001-32)
     # for Problem 4 the last coefficient is b m g l = 0.02211, printed b m g = 0.1176
-    assert num(b * m * g) - num(b * m * g * l) > 0.09
+    assert (num(b * m * g * l), num(b * m * g)) == pytest.approx((0.0221, 0.1176), abs=5e-5)
 
 
 def test_E001_15():
@@ -464,8 +470,10 @@ def test_E001_16():
     for seed, ours in ((seed_xdd, ACC[xdd]), (seed_thdd, ACC[thdd])):
         assert zero(ours.subs(b, 0) - seed)  # right without friction ...
         assert zero(ours - seed.subs(u, u - b * xd))  # ... the section's b x' is what is missing
-        state = {th: 0.1, thd: 0.5, xd: 1.0, u: 0.5}
-        assert abs(num(ours - seed, P4 | state)) > 0.01  # Problem 4, moving at 1 m/s
+    # Problem 4 moving at 1 m/s: the printed x'' is 0.07 m/s^2 off, theta'' 0.27 rad/s^2
+    state = P4 | {th: 0.1, thd: 0.5, xd: 1.0, u: 0.5}
+    off = [abs(num(ours - seed, state)) for seed, ours in ((seed_xdd, ACC[xdd]), (seed_thdd, ACC[thdd]))]
+    assert off == pytest.approx([0.07, 0.27], abs=0.005)
 
 
 def test_E001_17():
@@ -479,6 +487,8 @@ def test_E001_17():
     assert correct == pytest.approx({"xdd_u": 0.6898, "thdd_u": -2.7584, "thdd_th": 41.6300}, abs=tol)
     for key in printed:
         assert abs(printed[key] - correct[key]) > 20 * tol, key
+    off = [abs(printed[k] - correct[k]) for k in ("thdd_u", "thdd_th")]
+    assert off == pytest.approx([0.0023, 0.106], abs=5e-4)  # the document's numbers
     # where the 0.0022 comes from: I (M+m), not the u coefficient I + m l^2
     assert round(v[I] * (v[M] + v[m]), 4) == 0.0022 and round(num(J), 4) == 0.0056
     # the printed theta coefficient of x'' (0.6098) is the correct one rounded: m^2 l^2 g / Delta = 0.60985
@@ -607,6 +617,7 @@ def test_E001_24(seed001):
     code = seed_pid_code(0.014)
     q = code["q"]
     assert sig_close([seed001["P_cart"]["den"][0]], [q**3]) and sig_close([seed001["T2"]["den"][0]], [q**6])
+    assert q**3 == pytest.approx(2.0985e-05, abs=0.5e-9)
     _, x_u = transfer_functions()
     n, d = coeffs(x_u.subs(P4 | {I: sp.Rational("0.014")}))
     ref = seed001["P_cart"]
