@@ -353,7 +353,11 @@ def build(scenario_names=None, *, progress=None) -> Report:
         rep.h(f"Scenario {sc.name}", 3)
         rep.p(sc.description)
         ev = "; ".join(f"{e['event']} at {e['time']:.3f} s" for e in s["events"]) or "completed"
-        rows = [
+        d = sc.design  # the design record: what the design computed, once
+        rows = [["controller", d.label]]
+        if d.K is not None:
+            rows.append(["K (u = −K (z − z_ref))", ", ".join(_fmt(k) for k in d.K)])
+        rows += [
             ["outcome", ev],
             ["max |u| [N]", _fmt(s["max_abs_u"])],
             ["max |θ| [rad]", _fmt(s["max_abs_theta"])],
