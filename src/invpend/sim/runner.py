@@ -176,6 +176,12 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
     return Run(scenario, tr, lin, angle, pair, track, ts)
 
 
+def with_controller(spec, **changes):
+    """The same scenario spec with some controller keys changed (not validated again: for
+    variants of a design that was)."""
+    return spec.model_copy(update={"controller": spec.controller.model_copy(update=changes)})
+
+
 def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, tol: float = 1e-4) -> str:
     """Which way the cart goes first after the reference step: "towards" or "away"."""
     after = np.flatnonzero((t >= t_step) & (np.abs(x - x[np.searchsorted(t, t_step)]) > tol))
@@ -198,15 +204,8 @@ def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
         "precompensator Nbar": "nbar",
         "integral action (augmented LQR)": "integral",
     }
-    spec, c = scenario.spec, scenario.spec.controller
-    ctrls = {
-        name: build(
-            spec.model_copy(
-                update={"controller": c.model_copy(update=dict(tracking=how, discrete=False, observer=None))}
-            )
-        )[0]
-        for name, how in methods.items()
-    }
+    ctrls = {name: build(with_controller(scenario.spec, tracking=how, discrete=False, observer=None))[0]
+             for name, how in methods.items()}  # fmt: skip
     runs, table = {}, {}
     for name, ctrl in ctrls.items():
         tr = simulate(
