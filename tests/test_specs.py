@@ -204,3 +204,15 @@ def test_the_diagram_from_the_record_shows_what_the_loop_runs():
     for name in ("lqg-digital", "double-pid-step", "tracking", "swing-up"):  # each kind of box
         sc = scenarios.load(name)
         assert texts(diagram_figure(sc.loop, name, design=sc.design)) == texts(diagram_figure(sc.loop, name)), name
+
+
+def test_the_sweep_schema_validates_every_shipped_sweep(capsys):
+    from invpend.sim import sweeps
+    from invpend.specs.sweep_spec import json_schema as sweep_schema
+
+    v = jsonschema.Draft202012Validator(sweep_schema())
+    for name, path in sweeps.shipped().items():
+        assert not list(v.iter_errors(tomllib.loads(path.read_text()))), name
+    assert list(v.iter_errors({"kind": "tornado"})) and list(v.iter_errors({"scenario": {}}))
+    assert main(["sweep", "--schema"]) == 0
+    assert json.loads(capsys.readouterr().out) == sweep_schema()

@@ -107,6 +107,7 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="many runs: region of attraction, robustness, gain grids")
     p.add_argument("spec", nargs="?", help="a sweep TOML file, or the name of a shipped one (roa, robustness, gains)")
     p.add_argument("--list", action="store_true", help="list the shipped sweep specs")
+    p.add_argument("--schema", action="store_true", help="print the JSON Schema of a sweep file")
     p.add_argument("--out", default="out/sweep", metavar="DIR", help="output folder (default ./out/sweep)")
     p.add_argument("--workers", type=int, default=None, help="run on a local Dask cluster of N worker processes")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS")
@@ -405,6 +406,12 @@ def cmd_report(ns) -> None:
 
 
 def cmd_sweep(ns) -> None:
+    if ns.schema:
+        from .specs.sweep_spec import json_schema
+
+        json.dump(json_schema(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return
     from .sim import sweeps
 
     if ns.list:

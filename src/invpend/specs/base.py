@@ -194,3 +194,26 @@ def validate(model: type[Spec], data: Any, *, top: str, error: type[ScenarioErro
     except ValidationError as exc:
         first = min(exc.errors(include_url=False), key=_rank)
         raise error(message(first, model, top)) from None
+
+
+def schema_of(model: type[Spec], title: str) -> dict:
+    """The JSON Schema (draft 2020-12) of a spec file.
+
+    pydantic writes a tagged union as ``oneOf``; a controller table without
+    ``type`` is an LQR (and can match several variants), so the schema says ``anyOf``."""
+    schema = model.model_json_schema()
+
+    def relax(node):
+        if isinstance(node, dict):
+            if "oneOf" in node and "discriminator" in node:
+                node["anyOf"] = node.pop("oneOf")
+                node.pop("discriminator")
+            for v in node.values():
+                relax(v)
+        elif isinstance(node, list):
+            for v in node:
+                relax(v)
+
+    relax(schema)
+    schema.pop("title", None)
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, **schema}

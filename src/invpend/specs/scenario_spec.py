@@ -31,6 +31,7 @@ from .base import (
     Vec4,
     check_tagged_keys,
     fail,
+    schema_of,
     variant_keys,
 )
 
@@ -550,24 +551,5 @@ class ScenarioSpec(Spec):
 
 
 def json_schema() -> dict:
-    """The JSON Schema of a scenario file (draft 2020-12), for editors and ``invpend simulate --schema``.
-
-    pydantic writes a tagged union as ``oneOf``; a table without ``type`` is an
-    LQR (and could match several variants), so the schema says ``anyOf``."""
-    schema = ScenarioSpec.model_json_schema()
-
-    def relax(node):
-        if isinstance(node, dict):
-            if "oneOf" in node and "discriminator" in node:
-                node["anyOf"] = node.pop("oneOf")
-                node.pop("discriminator")
-            for v in node.values():
-                relax(v)
-        elif isinstance(node, list):
-            for v in node:
-                relax(v)
-
-    relax(schema)
-    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    schema["title"] = "invpend scenario file"
-    return schema
+    """The JSON Schema of a scenario file (draft 2020-12), for editors and ``invpend simulate --schema``."""
+    return schema_of(ScenarioSpec, "invpend scenario file")

@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from .base import HERE, Int, Num, Spec, Str, Vec2, fail
+from .base import HERE, Int, Num, Spec, Str, Vec2, fail, schema_of
 from .scenario_spec import PIDGains, ScenarioSpec
 
 KINDS = ("roa", "robustness", "gains")
@@ -129,3 +129,8 @@ class SweepSpec(Spec):
         if s.disturbance or s.plant.model != "nonlinear":
             raise fail("sweeps run the nonlinear plant without disturbances")
         return self
+
+
+def json_schema() -> dict:
+    """The JSON Schema of a sweep file (draft 2020-12), for editors and ``invpend sweep --schema``."""
+    return schema_of(SweepSpec, "invpend sweep file")
