@@ -22,14 +22,14 @@ from ..conventions import PROBLEM4, state_column, state_from_names
 from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Params
-from ..specs.scenario_spec import SwingUpController
+from ..specs.scenario_spec import PULSE_WIDTH, Simulation, SwingUpController
 from . import engine
 
 STATES = PROBLEM4.states
 _SWING_UP = SwingUpController(type="swing-up")
 
 #: default integration tolerances: trajectories within 1e-6 of an rtol = 1e-12 reference
-RTOL, ATOL = 1e-10, 1e-12
+RTOL, ATOL = Simulation().rtol, Simulation().atol  # the scenario file's defaults
 #: the most output points or controller samples one run may ask for
 MAX_POINTS = 10_000_000
 
@@ -47,7 +47,7 @@ class Disturbance:
     kind: str
     start: float = 0.0
     magnitude: float = 0.0
-    width: float = 1e-3
+    width: float = PULSE_WIDTH
     area: float = 0.0
     times: tuple[float, ...] = ()
     values: tuple[float, ...] = ()

@@ -40,6 +40,8 @@ Poles = Annotated[tuple[Pole, ...], Field(min_length=4, max_length=4)]
 Matrix4 = Annotated[tuple[Vec4, ...], Field(min_length=4, max_length=4)]
 TIME = dict(ge=0.0, le=MAX_TIME)
 FORCE = dict(ge=-MAX_FORCE, le=MAX_FORCE)
+#: the default width of a pulse or impulse [s]
+PULSE_WIDTH = 1e-3
 
 
 # ---- plant ---------------------------------------------------------------------
@@ -370,7 +372,7 @@ class Pulse(_Pulse):
     kind: Literal["pulse"]
     start: Num = Field(0.0, **TIME, description="[s]")
     magnitude: Num = Field(0.0, **FORCE, description="[N]")
-    width: Num = Field(1e-3, gt=0.0, le=MAX_TIME, description="[s]")
+    width: Num = Field(PULSE_WIDTH, gt=0.0, le=MAX_TIME, description="[s]")
 
 
 class Impulse(_Pulse):
@@ -379,7 +381,7 @@ class Impulse(_Pulse):
     kind: Literal["impulse"]
     start: Num = Field(0.0, **TIME, description="[s]")
     area: Num = Field(0.0, **FORCE, description="[N s]")
-    width: Num = Field(1e-3, gt=0.0, le=MAX_TIME, description="[s]")
+    width: Num = Field(PULSE_WIDTH, gt=0.0, le=MAX_TIME, description="[s]")
 
     @model_validator(mode="after")
     def _force(self):
