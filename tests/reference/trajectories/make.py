@@ -3,7 +3,7 @@
 Run once, before a change that must not alter behaviour (issue "One shape for
 a scenario"): ``python tests/reference/trajectories/make.py``.  Each scenario's
 trajectory (every 10th output row: t, plant states, controller states, u, d)
-goes to ``NAME.npz`` and its summary, less the scenario echo, to
+goes to ``NAME.npz`` and its summary, less the scenario echo and the design record, to
 ``NAME.summary.json``.  Source: the engine as of the commit that added them
 (see git log); tests/test_reference_trajectories.py compares against them.
 """
@@ -30,6 +30,7 @@ def main() -> None:
         )  # fmt: skip
         summary = run.summary()
         summary.pop("scenario")
+        summary.pop("design")  # the design record: was part of the scenario echo when these were made
         (HERE / f"{name}.summary.json").write_text(json.dumps(summary, indent=1, allow_nan=True) + "\n")
         print(name, tr.t.size, tr.event)
 
