@@ -9,6 +9,12 @@ rate.  The file parses into a frozen :class:`~invpend.specs.scenario_spec.Scenar
 designs its controller once, and the :class:`~invpend.sim.loop.Loop` is
 assembled from both.  Examples ship with the package (``invpend simulate
 --list``); see ``data/scenarios/*.toml``.
+
+In code, without a file::
+
+    from invpend.specs.scenario_spec import LQR, InitialState, ScenarioSpec
+    sc = from_spec(ScenarioSpec(controller=LQR(q_diag=(10, 1, 10, 1), r=0.1), initial=InitialState(theta=0.2)))
+    sc.design.K, sc.loop  # the gain designed once; the loop to simulate from sc.z0
 """
 
 from __future__ import annotations
