@@ -25,6 +25,9 @@ _BOUNDS: dict[str, tuple[str, bool]] = {
     "c": (">= 0", True),
 }
 
+#: magnitude bounds of every parameter (SI units): far outside any cart-pole, well inside float range
+MAX_VALUE, MIN_POSITIVE = 1e6, 1e-6
+
 _DESCRIPTIONS = {
     "M": "cart mass [kg]",
     "m": "pendulum mass [kg]",
@@ -77,6 +80,13 @@ class Params:
             if not ok:
                 raise ParameterError(
                     f"parameter {name} ({_DESCRIPTIONS[name]}) must be finite and {rule}, got {value!r}"
+                )
+            # beyond these the products in the model over- or underflow (M = 1e308 gives inf in A):
+            # validate here rather than let scipy warn about it later
+            if value > MAX_VALUE or (not inclusive and value < MIN_POSITIVE):
+                raise ParameterError(
+                    f"parameter {name} ({_DESCRIPTIONS[name]}) must lie in "
+                    f"[{0 if inclusive else MIN_POSITIVE:g}, {MAX_VALUE:g}], got {value!r}"
                 )
             object.__setattr__(self, name, value)
 

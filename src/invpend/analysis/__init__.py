@@ -156,6 +156,18 @@ def response_metrics(t, y, *, kind: str, steady_state: float | None, threshold: 
         return Metrics(None, None, None, peak, peak_time, None, "does not settle (not asymptotically stable)")
     final = float(steady_state)
     if kind == "step" and abs(final) > 1e-9 * max(1.0, peak):
+        levels = [f"{frac:.0%}" for frac in (0.1, 0.9) if not np.any(np.sign(final) * (y - frac * final) >= 0)]
+        if levels:  # step_info needs both rise-time levels crossed (it fails with an IndexError otherwise)
+            return Metrics(
+                rise_time=None,
+                settling_time=None,
+                overshoot=None,
+                peak=peak,
+                peak_time=peak_time,
+                steady_state=final,
+                note=f"not reached: the response does not reach {levels[-1]} of the final value {final:g} "
+                f"by t = {t[-1]:g} s (rise time, settling time and overshoot undefined)",
+            )
         info = control.step_info(y, timepts=t, final_output=final, SettlingTimeThreshold=threshold)
         settling = info["SettlingTime"]
         settled = _settling_time(t, y, final, threshold * abs(final)) is not None

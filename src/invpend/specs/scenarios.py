@@ -26,6 +26,8 @@ DISTURBANCES = ("step", "pulse", "impulse", "series")
 STATE_KEYS = ("theta", "theta_dot", "x", "x_dot", "phi", "phi_dot")
 #: bounds that keep a run finite: times [s] and forces [N]
 MAX_TIME, MAX_FORCE = 1e6, 1e6
+#: output samples of one run (trajectory.csv rows)
+MAX_SAMPLES = 2e6
 DISTURBANCE_KEYS = {
     "step": {"kind", "start", "magnitude"},
     "pulse": {"kind", "start", "magnitude", "width"},
@@ -448,6 +450,9 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         if not ok:
             raise ScenarioError("reference.steps must be a list of [time, x] pairs")
         reference = tuple((float(a), float(b)) for a, b in steps)
+        if not all(0 <= a <= MAX_TIME and math.isfinite(b) for a, b in reference):
+            # a step at infinity never acts: there is no run in which it means something
+            raise ScenarioError(f"reference.steps: times must be in [0, {MAX_TIME:g}] s and positions finite")
         times = [a for a, _ in reference]
         if any(t < 0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
             raise ScenarioError("reference.steps times must be >= 0 and strictly increasing")
@@ -508,6 +513,11 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     output_dt = sim.number("output_dt", 1e-3, lo=0.0, lo_open=True)
     if output_dt > duration:
         raise ScenarioError("simulation.output_dt must not exceed simulation.duration")
+    if duration / output_dt > MAX_SAMPLES:  # 1e6 s at 1 ms would be 1e9 rows of trajectory.csv
+        raise ScenarioError(
+            f"simulation.duration / simulation.output_dt = {duration / output_dt:.3g} output samples; "
+            f"at most {MAX_SAMPLES:g}: raise output_dt"
+        )
     rtol = sim.number("rtol", 1e-10, lo=1e-14, hi=1e-2)
     atol = sim.number("atol", 1e-12, lo=1e-16, hi=1.0)
     lim = top.table("limits", {"theta", "x"})
@@ -609,7 +619,11 @@ def read_toml(path_or_name, shipped_files: dict[str, Path], noun: str, listing: 
     except FileNotFoundError:
         missing = "scenario file" if noun == "scenario" else noun
         raise ScenarioError(f"no {missing} {str(path)!r} ({listing}: {', '.join(shipped_files)})") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise ScenarioError(f"{str(path)!r} is a folder: give a {noun} TOML file or a shipped name") from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read {noun} {str(path)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
         raise ScenarioError(f"cannot read {noun} {str(path)!r}: {exc}") from None
     try:
         return tomllib.loads(text), path
@@ -625,6 +639,12 @@ def shipped() -> dict[str, Path]:
 def load(path_or_name: str | Path) -> Scenario:
     """Load a scenario file, or a shipped scenario by name."""
     data, path = read_toml(path_or_name, shipped(), "scenario", "shipped scenarios")
+    if not isinstance(data.get("controller"), dict) or "type" not in data["controller"]:
+        # an empty file (or one with only a name) would otherwise run a default LQR from rest
+        raise ScenarioError(
+            f"{path.name}: a scenario must say at least its controller: [controller] type = "
+            f"one of {', '.join(CONTROLLERS)}"
+        )
     try:
         return parse(data, name=path.stem)
     except ScenarioError as exc:
