@@ -6,7 +6,6 @@ User errors print one line on stderr and exit with status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -150,8 +149,9 @@ def _model_dict(model) -> dict:
 
 def _emit(ns, data: dict, text: str) -> None:
     if ns.json:
-        json.dump(data, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        from .files.outputs import dumps
+
+        sys.stdout.write(dumps(data))
     else:
         sys.stdout.write(text.rstrip() + "\n")
 
@@ -279,6 +279,7 @@ def cmd_reproduce(ns) -> None:
     from .documents import problem4
     from .files import outputs
 
+    outputs.check_folder(Path(ns.out))
     study = problem4.reproduce()
     data = study.to_dict()
     r = study.responses
@@ -336,6 +337,7 @@ def cmd_simulate(ns) -> None:
     from .plotting.simulation import comparison_figure, trajectory_figure
     from .sim import runner
 
+    outputs.check_folder(Path(ns.out))
     sc = scenarios.load(ns.scenario)
     result = runner.run(sc)
     summary = result.summary()
@@ -412,6 +414,7 @@ def cmd_animate(ns) -> None:
     for name, value in (("--fps", ns.fps), ("--speed", ns.speed), ("--dpi", ns.dpi)):
         if not value > 0:
             raise InputFileError(f"{name} must be > 0, got {value!r}")
+    outputs.check_folder(out.parent if str(out.parent) else Path("."))
     sc = scenarios.load(ns.scenario)
     T = sc.duration if ns.duration is None else min(ns.duration, sc.duration)
     traj = simulate(sc.loop, sc.z0, duration=T, output_dt=min(sc.output_dt, ns.speed / ns.fps if ns.fps > 0 else 1))
@@ -422,8 +425,10 @@ def cmd_animate(ns) -> None:
 
 def cmd_report(ns) -> None:
     from .documents import report
+    from .files.outputs import check_folder
     from .specs import scenarios
 
+    check_folder(Path(ns.out))
     for name in ns.scenario or ():
         scenarios.load(name)  # fail early, before any work, on a bad scenario
     written = report.write(Path(ns.out), ns.scenario, quiet=ns.quiet)
@@ -443,6 +448,9 @@ def cmd_sweep(ns) -> None:
 
         raise InputFileError("sweep needs a spec file or name (see invpend sweep --list)")
     sweeps.check_client_args(ns.workers, ns.scheduler)
+    from .files.outputs import check_folder
+
+    check_folder(Path(ns.out))
     data, name = sweeps.load_spec(ns.spec)
     job = sweeps.plan(data, name)
     import matplotlib
@@ -480,6 +488,8 @@ def cmd_sweep(ns) -> None:
             disable=ns.quiet or not sys.stderr.isatty(),
         ) as bar:
             result = sweeps.run(job, progress=bar, client=client)
+        if result.interrupted and not result.finished:
+            raise KeyboardInterrupt  # nothing finished: nothing to keep
     finally:
         if client is not None:
             client.close()
@@ -491,10 +501,11 @@ def cmd_sweep(ns) -> None:
     if result.finished:
         writers[f"{job.kind}.png"] = outputs.figure_writer(lambda: figure(result, summary))
     written = outputs.write_all(Path(ns.out), writers)
-    if result.interrupted:
-        sys.stderr.write(f"interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
-    text = json.dumps({k: v for k, v in summary.items()}, indent=2)
+    text = sweeps.format_summary(summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
+    if result.interrupted:  # what finished is kept; the exit status still says Ctrl-C
+        sys.stderr.write(f"invpend: interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
+        return INTERRUPTED
 
 
 def cmd_export_gains(ns) -> None:
@@ -502,7 +513,7 @@ def cmd_export_gains(ns) -> None:
     from .specs import scenarios
 
     data = export.gains(scenarios.load(ns.scenario))
-    text = export.c_header(data) if ns.format == "c" else json.dumps(data, indent=2) + "\n"
+    text = export.c_header(data) if ns.format == "c" else outputs.dumps(data)
     if ns.out is None:
         sys.stdout.write(text)
     else:
@@ -524,19 +535,40 @@ COMMANDS = {
 }
 
 
+#: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+INTERRUPTED = 130
+
+
 def main(argv: list[str] | None = None) -> int:
-    ns = parser().parse_args(argv)
+    """Run one command: 0 done, 2 a user error (one line), 130 interrupted (one line)."""
+    import warnings
+
     try:
-        COMMANDS[ns.command](ns)
+        with warnings.catch_warnings(record=True) as caught:
+            # numerical warnings (overflow in scipy, a failed QZ iteration) are not shown: a user
+            # error gets its one line, a finished command a one-line note that they happened
+            warnings.simplefilter("always")
+            ns = parser().parse_args(argv)
+            status = COMMANDS[ns.command](ns) or 0
     except InvpendError as exc:
         sys.stderr.write(f"invpend: error: {exc}\n")
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: the writers have removed their temporary files
+        sys.stderr.write("invpend: interrupted\n")
+        return INTERRUPTED
     except BrokenPipeError:  # the reader went away (invpend ... | head): not an error of ours
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    return 0
+    numeric = [w for w in caught if issubclass(w.category, RuntimeWarning | UserWarning)]
+    if numeric and status == 0:
+        first = numeric[0]
+        sys.stderr.write(
+            f"invpend: note: {len(numeric)} numerical warning(s) while computing; first: "
+            f"{first.category.__name__}: {str(first.message).splitlines()[0]}\n"
+        )
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

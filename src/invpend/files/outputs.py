@@ -7,6 +7,8 @@ only when every one of them has been written.
 from __future__ import annotations
 
 import json
+import math
+import os
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping
@@ -17,9 +19,56 @@ from ..errors import InvpendError
 Writer = Callable[[Path], object]
 
 
+def _reason(v: float) -> str:
+    kind = "NaN" if math.isnan(v) else ("+infinity" if v > 0 else "-infinity")
+    return f"not a finite number ({kind}; JSON has none): the computation overflowed or is undefined"
+
+
+def strict(data):
+    """``data`` with every non-finite number replaced by null and the reason beside it.
+
+    A non-finite value under key ``k`` becomes ``k: null`` plus ``k_note``; a list holding
+    non-finite entries gets the note under its own key (``k_note``).  numpy scalars and
+    arrays become plain numbers and lists.
+    """
+    value, _ = _strict(data)
+    return value
+
+
+def _strict(v):
+    """(JSON-safe value, reason or None)."""
+    if hasattr(v, "tolist") and not isinstance(v, str):  # numpy scalars and arrays
+        v = v.tolist()
+    if isinstance(v, bool) or v is None or isinstance(v, str | int):
+        return v, None
+    if isinstance(v, float):
+        return (v, None) if math.isfinite(v) else (None, _reason(v))
+    if isinstance(v, dict):
+        out = {}
+        for k, item in v.items():
+            clean, why = _strict(item)
+            out[k] = clean
+            if why is not None and f"{k}_note" not in v:
+                out[f"{k}_note"] = why
+        return out, None
+    if isinstance(v, list | tuple):
+        pairs = [_strict(item) for item in v]
+        reasons = [why for _, why in pairs if why is not None]
+        why = None
+        if reasons:
+            why = "null entries: " + reasons[0] if len(set(reasons)) == 1 else "null entries are not finite numbers"
+        return [clean for clean, _ in pairs], why
+    return v, None
+
+
+def dumps(data) -> str:
+    """Strict JSON (what any parser accepts: no NaN or Infinity), indented, with a final newline."""
+    return json.dumps(strict(data), indent=2, allow_nan=False) + "\n"
+
+
 def json_writer(data) -> Writer:
     def write(path: Path) -> None:
-        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+        path.write_text(dumps(data), encoding="utf-8")
 
     return write
 
@@ -40,11 +89,18 @@ def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool
     return write
 
 
-def write_all(out: Path, writers: Mapping[str, Writer]) -> list[Path]:
-    """Write ``writers`` (file name -> writer) into ``out`` atomically per folder."""
+def check_folder(out: Path) -> None:
+    """Fail now, before any computing, if ``out`` cannot become a result folder."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InvpendError(f"--out {str(out)!r} exists and is not a folder")
+    _check_parents(out)
+
+
+def write_all(out: Path, writers: Mapping[str, Writer]) -> list[Path]:
+    """Write ``writers`` (file name -> writer) into ``out`` atomically per folder."""
+    out = Path(out)
+    check_folder(out)
     parent = out.parent if str(out.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -74,12 +130,14 @@ def write_file(path: Path, text: str) -> Path:
     path = Path(path)
     if path.is_dir():
         raise InvpendError(f"--out {str(path)!r} is a folder, expected a file name")
+    _check_parents(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     except OSError as exc:
         raise InvpendError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from None
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600: give the file the mode open() would
         with open(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
         Path(tmp).replace(path)
@@ -88,3 +146,18 @@ def write_file(path: Path, text: str) -> Path:
     finally:
         Path(tmp).unlink(missing_ok=True)
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _check_parents(path: Path) -> None:
+    """A folder on the way to ``path`` that is a file is named as such (not "File exists")."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InvpendError(f"cannot write {str(path)!r}: {str(parent)!r} is a file, not a folder")
+            return

@@ -26,6 +26,8 @@ from ..errors import InvpendError
 from ..sim.loop import Trajectory
 
 CART_W, CART_H = 0.16, 0.08  # [m]
+#: the cart-pole drawing keeps below this fraction of the axes height; the labels sit above it
+LABEL_BAND = 0.84
 
 
 def ffmpeg_path() -> str | None:
@@ -62,14 +64,15 @@ class _Scene:
         self.ax = ax
         reach = self.pend_len + 0.1
         ax.set_xlim(-half - 0.05, half + 0.05)
-        ax.set_ylim(-reach, reach + 0.05)
+        # room above the pendulum's reach for the labels (the top 1 - LABEL_BAND of the axes)
+        ax.set_ylim(-reach, reach + 0.05 + (2 * reach + 0.05) * (1 - LABEL_BAND) / LABEL_BAND)
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_yticks([])
         ax.axhline(0.0, color="0.4", linewidth=2, zorder=0)
         if math.isfinite(loop.x_limit):
-            for s in (-1, 1):
-                ax.axvline(s * loop.x_limit, color="tab:red", linewidth=2, linestyle="--")
+            for s in (-1, 1):  # stopping below the band of the t = and u = labels
+                ax.axvline(s * loop.x_limit, ymax=LABEL_BAND, color="tab:red", linewidth=2, linestyle="--")
             ax.text(loop.x_limit, -reach + 0.02, " track end", color="tab:red", fontsize=8, va="bottom")
         self.cart = Rectangle((0, 0), CART_W, CART_H, facecolor="#4a6fa5", edgecolor="k", zorder=3)
         ax.add_patch(self.cart)
@@ -77,8 +80,8 @@ class _Scene:
         (self.bob,) = ax.plot([], [], "o", color="#b03a2e", markersize=6, zorder=5)
         self.force_arrow = None
         self.dist_arrow = None
-        self.time_text = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10)
-        self.force_text = ax.text(0.98, 0.97, "", transform=ax.transAxes, va="top", ha="right", fontsize=9)
+        self.time_text = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10, zorder=7)
+        self.force_text = ax.text(0.98, 0.97, "", transform=ax.transAxes, va="top", ha="right", fontsize=9, zorder=7)
         # arrows: the controller's force and the disturbance each scaled to their own largest value
         self.u_scale = max(1e-9, float(np.max(np.abs(traj.u)))) / (0.35 * half)  # [N per m of arrow]
         self.d_scale = max(1e-9, float(np.max(np.abs(traj.d)))) / (0.35 * half)
@@ -214,16 +217,41 @@ def animate(
 
 
 def _write_mp4(scene: _Scene, times, path: Path, fps: float, ffmpeg: str, bar) -> None:
+    import logging
+    import subprocess
+
     import matplotlib
     from matplotlib.animation import FFMpegWriter
 
     matplotlib.rcParams["animation.ffmpeg_path"] = ffmpeg
     writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
-    with writer.saving(scene.fig, str(path), dpi=scene.fig.dpi):
-        for t in times:
-            scene.draw(float(t))
-            writer.grab_frame()
-            bar.update()
+    log = logging.getLogger("matplotlib.animation")
+    level = log.level
+    log.setLevel(logging.ERROR)  # matplotlib logs ffmpeg's own output as a warning when ffmpeg stops
+    try:
+        with writer.saving(scene.fig, str(path), dpi=scene.fig.dpi):
+            for t in times:
+                scene.draw(float(t))
+                writer.grab_frame()
+                bar.update()
+    except (subprocess.CalledProcessError, BrokenPipeError) as exc:
+        # Ctrl-C reaches ffmpeg too (same process group): it stops, and the pipe or its exit status
+        # says so after (or before) our own KeyboardInterrupt
+        code = getattr(exc, "returncode", None) or getattr(writer._proc, "returncode", None)
+        if _interrupted(exc) or code in (255, -2, 130):
+            raise KeyboardInterrupt from None
+        raise InvpendError(f"ffmpeg could not write {path.name} (exit status {code})") from None
+    finally:
+        log.setLevel(level)
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in ``exc``'s chain (the error happened while handling Ctrl-C)."""
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__context__
+    return False
 
 
 def _write_gif(scene: _Scene, times, path: Path, fps: float, bar) -> None:
