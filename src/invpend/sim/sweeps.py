@@ -242,13 +242,48 @@ def _piece(job: Job, a: int, b: int) -> tuple:
     return (job.ctrls[a:b], job.z0[a:b], job.params[a:b], job.u_max[a], job.duration, job.theta_limit, job.x_limit)
 
 
+def slowest_motion_rate(ctrl, params) -> float:
+    """The largest real part [1/s] among the modes of the linearised closed loop (about upright, cart at
+    rest) that the motion (theta, theta', x') shows.
+
+    The cart position is left out: a loop that does not feed it back may stop the cart anywhere.  The angle-only
+    PID's loop has its slowest such mode at -0.00024 1/s (T2's poles): its cart is still accelerating after
+    a 10 s run, and passes through rest only by chance.
+    """
+    plant = linearize(params)
+    A, B = np.asarray(plant.A), np.asarray(plant.B)
+    nc = ctrl.n_states
+    Acl = A + B @ ctrl.Dc.reshape(1, 5)[:, :4]  # u = Dc [z; r] + Cc xc, xc' = Ac xc + Bc [z; r]
+    if nc:
+        Ac, Bc, Cc = ctrl.Ac.reshape(nc, nc), ctrl.Bc.reshape(nc, 5)[:, :4], ctrl.Cc.reshape(1, nc)
+        Acl = np.block([[Acl, B @ Cc], [Bc, Ac]])
+    w, V = np.linalg.eig(Acl)
+    # a mode is seen in the motion when its eigenvector has a theta, theta' or x' component
+    seen = w.real[np.linalg.norm(V[[0, 1, 3]], axis=0) > 1e-8 * np.linalg.norm(V, axis=0)]
+    return float(seen.max()) if seen.size else -math.inf
+
+
+def _rest_reachable(ctrls, params, duration: float) -> np.ndarray:
+    """Per run: the slowest mode the motion shows decays within the run (time constant <= duration)."""
+    cache: dict = {}
+    out = np.zeros(len(ctrls), dtype=bool)
+    for i, (c, p) in enumerate(zip(ctrls, params)):
+        key = (id(c), p)
+        if key not in cache:
+            cache[key] = slowest_motion_rate(c, p) < -1.0 / duration
+        out[i] = cache[key]
+    return out
+
+
 def run_piece(piece: tuple) -> dict:
     ctrls, z0, params, u_max, duration, theta_limit, x_limit = piece
     res = batch.simulate_many(
         ctrls, z0, params=params, duration=duration, u_max=u_max, theta_limit=theta_limit, x_limit=x_limit, n_out=201
     )
     return {
-        "caught": res.caught(),
+        # at rest at the end, in a loop whose slowest visible mode has had time to decay: a run that is
+        # merely passing through rest (the angle-only PID's cart) is not caught
+        "caught": res.caught() & _rest_reachable(ctrls, params, duration),
         "settling": res.settling_time(),
         "peak_force": res.peak_force,
         "event": res.event,
@@ -311,6 +346,26 @@ def run(job: Job, *, progress=None, client=None) -> SweepResult:
     return SweepResult(job, rows, finished, interrupted)
 
 
+CAUGHT_MEANS = (
+    "completed with |theta|, |theta'| < 0.01 and the cart stopped (|x'| < 0.05 m/s) at the end, in a loop whose "
+    "slowest mode seen in theta, theta', x' (linearised) has a time constant no longer than the run"
+)
+
+
+def _time_constant(rate: float) -> float | None:
+    """1/|rate| [s] of a decaying mode; None (not a number) if it does not decay."""
+    return -1.0 / rate if rate < 0 else None
+
+
+def _unique(items: list) -> list:
+    seen, out = set(), []
+    for x in items:
+        if id(x) not in seen:
+            seen.add(id(x))
+            out.append(x)
+    return out
+
+
 def table(result: SweepResult) -> list[dict]:
     """One row per finished run: its labels and results."""
     out = []
@@ -357,11 +412,18 @@ def summarize(result: SweepResult) -> dict:
                     "caught_fraction_of_grid": float(grid.mean()),
                 }
         out["region_of_attraction"] = best
-        out["caught_means"] = "completed with |theta|, |theta'| < 0.01 and the cart stopped (|x'| < 0.05 m/s)"
+        out["caught_means"] = CAUGHT_MEANS
+        out["slowest_motion_mode_time_constant_s"] = {
+            cname: _time_constant(slowest_motion_rate(ctrl, job.params[job.ctrls.index(ctrl)]))
+            for cname, ctrl in zip(job.extra["controllers"], _unique(job.ctrls))
+        }
     elif job.kind == "robustness":
         ok = r["caught"][:n]
         out["stable_fraction"] = float(ok.mean()) if n else None
         s = r["settling"][:n][ok]
+        # a caught run can still be outside the settling bands at its end: percentiles over those that settled
+        out["settled_fraction_of_caught"] = float(np.isfinite(s).mean()) if s.size else None
+        s = s[np.isfinite(s)]
         f = r["peak_force"][:n][ok]
         q = [5, 50, 95]
         out["settling_time_percentiles"] = (
@@ -390,6 +452,62 @@ def summarize(result: SweepResult) -> dict:
         out["axes"] = {k: v.tolist() for k, v in axes.items()}
         out["grid"] = names
     return out
+
+
+def format_summary(summary: dict) -> str:
+    """The readable summary ``invpend sweep`` prints (``--json`` prints ``summary`` itself)."""
+
+    def num(v, fmt=".3g", unit=""):
+        return "-" if v is None else f"{v:{fmt}}{unit}"
+
+    s = summary
+    lines = [f"== sweep {s['name']} ({s['kind']}) ==", f"runs: {s['finished']} of {s['runs']} finished"]
+    if s["interrupted"]:
+        lines[-1] += " (interrupted)"
+    if s["kind"] == "roa":
+        lines.append(f"caught means: {s['caught_means']}")
+        for key, v in s["region_of_attraction"].items():
+            edge = " (at the grid edge: the region is larger)" if v["at_the_grid_edge"] else ""
+            lines.append(
+                f"  {key:<30} caught {v['caught_fraction_of_grid']:6.1%} of the grid; largest caught |theta0| "
+                f"at theta_dot0 = {v['theta_dot0_used']:g}: {v['largest_caught_abs_theta0_at_theta_dot_0']:.3g} rad"
+                + edge
+            )
+    elif s["kind"] == "robustness":
+        lines.append(f"caught (upright, cart stopped): {num(s['stable_fraction'], '.1%')}")
+        for key, label, unit in (("settling_time_percentiles", "settling time", " s"),
+                                 ("peak_force_percentiles", "peak force", " N")):  # fmt: skip
+            q = s.get(key)
+            if q:
+                lines.append(
+                    f"  {label:<14} p5 {q['p5']:.3g}{unit}, median {q['p50']:.3g}{unit}, p95 {q['p95']:.3g}{unit}"
+                )
+        sens = s["sensitivity"]
+        rho = ", ".join(f"{k} {num(v, '+.2f')}" for k, v in sens["spearman_rho_with_settling_time"].items())
+        lines.append(f"  rank correlation with settling time: {rho}; matters most: {sens['matters_most'] or '-'}")
+        lv = s["linear_view"]
+        if "samples" in lv:
+            lines.append(
+                f"  linear view ({lv['samples']} samples): stable {num(lv['linearly_stable_fraction'], '.1%')}, "
+                f"gain margin median {num(lv['gain_margin_median'])}, phase margin median "
+                f"{num(lv['phase_margin_deg_median'], '.3g', ' deg')} "
+                f"(min {num(lv['phase_margin_deg_min'], '.3g', ' deg')})"
+            )
+        else:
+            lines.append(f"  linear view: {lv['note']}")
+    else:
+        lines.append(f"grid: {' x '.join(f'{k} ({len(v)})' for k, v in s['axes'].items())}; "
+                     f"caught {num(s['stable_fraction'], '.1%')}")  # fmt: skip
+        best = s.get("best")
+        if best is None:
+            lines.append("  best: none (no caught run settled within the bands)")
+        else:
+            at = ", ".join(f"{k} = {best[k]:g}" for k in s["grid"])
+            lines.append(
+                f"  best: {at}: settling {best['settling_time']:.3g} s, peak force {best['peak_force']:.3g} N"
+                + (" (at the grid edge)" if best["at_the_grid_edge"] else "")
+            )
+    return "\n".join(lines)
 
 
 def _sensitivity(job: Job, r: dict, n: int) -> dict:
