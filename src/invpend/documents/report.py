@@ -35,7 +35,8 @@ class Block:
 class Report:
     def __init__(self):
         self.blocks: list[Block] = []
-        self._n = 0
+        self._figures = 0  # figures and formulas are numbered separately: figure-01 is the first figure
+        self._formulas = 0
 
     def h(self, text: str, level: int = 2) -> None:
         self.blocks.append(Block("h", text, level))
@@ -49,8 +50,8 @@ class Report:
     def figure(self, fig, caption: str) -> None:
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=90)
-        self._n += 1
-        self.blocks.append(Block("img", caption, png=buf.getvalue(), name=f"figure-{self._n:02d}.png"))
+        self._figures += 1
+        self.blocks.append(Block("img", caption, png=buf.getvalue(), name=f"figure-{self._figures:02d}.png"))
 
     def formula(self, tex: str) -> None:
         """A display formula rendered to PNG with mathtext."""
@@ -60,8 +61,8 @@ class Report:
         fig.text(0, 0, f"${tex}$", fontsize=13)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", pad_inches=0.04, transparent=False)
-        self._n += 1
-        self.blocks.append(Block("formula", tex, png=buf.getvalue(), name=f"formula-{self._n:02d}.png"))
+        self._formulas += 1
+        self.blocks.append(Block("formula", tex, png=buf.getvalue(), name=f"formula-{self._formulas:02d}.png"))
 
     # ---- renderers ---------------------------------------------------------
 
@@ -72,7 +73,7 @@ class Report:
             f"<title>{html.escape(title)}</title>",
             "<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}"
             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:.25em .6em;"
-            "text-align:right}th{background:#eef}td:first-child,th:first-child{text-align:left}"
+            "text-align:left}th{background:#eef}td.num{text-align:right}"
             "figure{margin:1em 0}figcaption{font-size:.9em;color:#555}img{max-width:100%}"
             ".formula{margin:.4em 0 .4em 1.5em}code{background:#f4f4f4}</style></head><body>",
         ]
@@ -83,7 +84,7 @@ class Report:
                 out.append(f"<p>{_inline_html(b.text)}</p>")
             elif b.kind == "table":
                 head = "".join(f"<th>{_inline_html(h)}</th>" for h in b.header)
-                body = "".join("<tr>" + "".join(f"<td>{_inline_html(c)}</td>" for c in r) + "</tr>" for r in b.rows)
+                body = "".join("<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in b.rows)
                 out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
             elif b.kind == "img":
                 data = base64.b64encode(b.png).decode()
@@ -120,8 +121,19 @@ class Report:
 
 
 def _inline_html(text: str) -> str:
-    """Escape, then `code` spans."""
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text))
+    """Escape, then the Markdown the report's text uses: `code`, **strong** and *emphasis*."""
+    out = re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text))
+    out = re.sub(r"\*\*(\S(?:[^*]*\S)?)\*\*", r"<strong>\1</strong>", out)
+    return re.sub(r"(?<![\w*])\*(\S(?:[^*]*\S)?)\*(?![\w*])", r"<em>\1</em>", out)
+
+
+#: a table cell that is one number (right-aligned); text stays left-aligned
+_NUMBER = re.compile(r"[-+−]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?( ?[-+] ?\d+(\.\d*)?([eE][-+]?\d+)?j)?")
+
+
+def _cell(text: str) -> str:
+    css = ' class="num"' if _NUMBER.fullmatch(text.strip()) else ""
+    return f"<td{css}>{_inline_html(text)}</td>"
 
 
 def _fmt(v, digits: int = 5) -> str:

@@ -85,6 +85,20 @@ def _plant_text(loop: Loop) -> str:
     return f"cart-pole ({kind})\n{law}\nM={p.M:g} m={p.m:g} b={p.b:g}\nl={p.l:g} I={p.I:g}"
 
 
+def _observer_text(ctrl) -> tuple[str, float]:
+    """The estimator's update law as designed (continuous, or discrete with or without the one-sample
+    delay), and a box width that leaves a margin around it."""
+    measured = ", ".join({"theta": "θ", "x": "x"}.get(m, m) for m in ctrl.gains.get("measured", []))
+    if ctrl.discrete is None:
+        law = "x̂' = A x̂ + B u + L (y − C x̂)"
+    else:
+        u = "u[k−1]" if ctrl.gains.get("delay_compensated") else "u[k]"
+        law = f"x̂[k+1] = Φ x̂[k] + Γ {u} + L (y[k] − C x̂[k])"
+    kind = "discrete observer" if ctrl.discrete is not None else "observer"
+    text = f"{kind}: {law}\nmeasures y = [{measured}]"
+    return text, 0.078 * max(len(line) for line in text.split("\n")) + 0.6
+
+
 def diagram_figure(loop: Loop, title: str = "") -> Figure:
     """The closed loop as a block diagram (returns the figure)."""
     ctrl = loop.controller
@@ -107,6 +121,7 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
         )
         cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − ẑ" if kind == "observer-feedback" else "e = z_ref − z")
         last, fb_target = k[1], (s1[0] + 0.22, s1[2] - 0.22)
+        u_tap = k[1] + 0.3
         if ctrl.gains.get("tracking") == "integral":
             cv.ax.text(k[0] + 1.6, y - 0.75, f"− ki ∫(x − r) dt,  ki = {ctrl.gains['ki']:.4g}", ha="center", fontsize=8)
         if loop.swing_up is not None:
@@ -193,21 +208,22 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
             label = "sampler" if loop.sample_time is not None else "measurement"
             if any(loop.noise_std):
                 label += f"\n+ noise (seed {loop.noise_seed})"
-            smp = cv.box((fx + fb_target[0]) / 2, yfb, 2.2, label, color="#e8f8f5")
+            centre = (fx + fb_target[0]) / 2
+            if kind == "observer-feedback":  # right of the observer box
+                centre = max(centre, fb_target[0] + 0.4 + _observer_text(ctrl)[1] + 0.8 + 1.1)
+            smp = cv.box(centre, yfb, 2.2, label, color="#e8f8f5")
             cv.arrow([(fx, y), (fx, yfb), (smp[1], yfb)])
             pts = [(smp[0], yfb)]
         else:
             pts = [(fx, y), (fx, yfb)]
         if kind == "observer-feedback":
-            obs = ctrl.gains
-            ob = cv.box(
-                fb_target[0] + 2.0,
-                yfb,
-                2.9,
-                f"observer: x̂' = A x̂ + B u + L (y − C x̂)\nmeasures y = [{', '.join(obs.get('measured', []))}]",
-                color="#eaf2f8",
-            )
+            text, width = _observer_text(ctrl)
+            ob = cv.box(fb_target[0] + 0.4 + width / 2, yfb, width, text, color="#eaf2f8")
             cv.arrow(pts + [(ob[1], yfb)], "y", where=len(pts) - 1, offset=(0, 0.1))
+            # the observer predicts with the force it commands: u from the forward path
+            tap, top = u_tap, yfb + BOX_H / 2
+            cv.ax.plot([tap], [y], "o", color="k", markersize=3)
+            cv.arrow([(tap, y), (tap, top + 0.7), (ob[1] - 0.5, top + 0.7), (ob[1] - 0.5, top)], "u", where=1)
             pts = [(ob[0], yfb)]
         sig = {"state-feedback": "z", "observer-feedback": "ẑ", "pid": "φ", "double-pid": "φ"}[kind]
         cv.arrow(pts + [(fb_target[0], yfb), fb_target], sig, where=len(pts) - 1, offset=(0, 0.1))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..conventions import UNITS
 from ..sim.loop import Trajectory
 from .responses import _label
 
@@ -57,7 +58,16 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
         _event(ax, traj)
     ax = axes[2]
     ax.plot(traj.t, traj.u, "k-", linewidth=1.5, label="controller force u [N]")
-    if traj.d.size and abs(traj.d).max() > 0:
+    d_peak = float(abs(traj.d).max()) if traj.d.size else 0.0
+    u_peak = float(abs(traj.u).max()) if traj.u.size else 0.0
+    if d_peak > 3 * max(u_peak, 1e-12):
+        # a short hard push (1000 N for 1 ms) would flatten the controller's force: its own axis
+        right = ax.twinx()
+        right.plot(traj.t, traj.d, "c-", linewidth=1)
+        right.set_ylabel("disturbance d [N]", color="c")
+        right.tick_params(axis="y", colors="c")
+        ax.plot([], [], "c-", linewidth=1, label=f"disturbance d [N] (right axis, peak {d_peak:.4g} N)")
+    elif d_peak > 0:
         ax.plot(traj.t, traj.d, "c-", linewidth=1, label="disturbance d [N]")
     if traj.loop.u_max != float("inf"):
         for s in (1, -1):
@@ -127,8 +137,15 @@ def estimate_figure(traj: Trajectory, title: str) -> Figure:
         ax.legend(loc="best", fontsize=8)
     for ax in axes[2:]:
         ax.set_xlabel("time [s]")
-    err = np.max(np.abs(traj.xc[-max(1, len(traj.t) // 10) :, :4] - traj.z[-max(1, len(traj.t) // 10) :]))
-    fig.suptitle(f"{title}: true versus estimated state (measured y = [θ, x]); last-10 % error {err:.2g}")
+    tail = slice(-max(1, len(traj.t) // 10), None)
+    t0 = traj.t[tail][0] if traj.t.size else 0.0
+    for ax, name in zip(axes, ["theta", "theta_dot", "x", "x_dot"]):
+        j = names.index(f"{name}_hat")
+        err = float(np.max(np.abs(traj.xc[tail, j] - traj.column(name)[tail]))) if traj.t.size else 0.0
+        ax.set_title(
+            f"largest |estimate − true| over the last 10 % (t ≥ {t0:.3g} s): {err:.2g} {UNITS[name]}", fontsize=9
+        )
+    fig.suptitle(f"{title}: true versus estimated state (measured y = [θ, x])")
     return fig
 
 
