@@ -1,0 +1,148 @@
+"""Ctrl-C on every long command: a real SIGINT to the process group of a subprocess (as a terminal
+sends it, so ffmpeg gets it too), once the command is in its long part.
+
+Each command ends with one line, "invpend: interrupted", exit status 130 and nothing written; a sweep
+keeps the chunks that finished and still exits 130.  The commands run in parallel (they are mostly
+waiting for their imports), so the whole test takes about as long as the slowest.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+#: runs invpend's main() in the subprocess with one function wrapped so that a marker file appears
+#: when the command reaches its long part ("before" the call, or "after" it returned)
+LAUNCHER = """
+import importlib, os, pathlib, sys
+marker = pathlib.Path(os.environ["INVPEND_TEST_MARKER"])
+module, attr, when = os.environ["INVPEND_TEST_HOOK"].split(":")
+owner = importlib.import_module(module)
+*path, name = attr.split(".")
+for part in path:
+    owner = getattr(owner, part)
+original = getattr(owner, name)
+def hooked(*args, **kwargs):
+    if when == "before":
+        marker.touch()
+    out = original(*args, **kwargs)
+    marker.touch()
+    return out
+setattr(owner, name, hooked)
+from invpend.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+SPEC_PLAN = (
+    'kind = "gains"\n[scenario]\ncontroller = { type = "lqr" }\n[gains]\nq_theta = [1, 100, 500]\nr = [0.1, 2, 500]\n'
+)
+SPEC_RUN = (
+    'kind = "roa"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 10.0 }\n'
+    '[roa]\ntheta = [-1, 1, 500]\ntheta_dot = [-3, 3, 100]\ncontrollers = ["lqr"]\n'
+)
+LONG_SCENARIO = (
+    'controller = { type = "lqr" }\ninitial = { theta = 0.2 }\nsimulation = { duration = 200.0, output_dt = 0.01 }\n'
+    "analysis = { max_caught_angle = true }\n"
+)
+
+# name: (argv after "invpend" with OUT for the output, the hook, seconds to wait after the marker)
+COMMANDS = {
+    "simulate": (["simulate", "{dir}/long.toml", "--out", "OUT"], "invpend.sim.runner:simulate:before", 0.5),
+    "animate-gif": (
+        ["animate", "swing-up", "--out", "OUT.gif", "--quiet"],
+        "invpend.plotting.animation:_Scene.draw:before",
+        1.0,
+    ),
+    "animate-mp4": (
+        ["animate", "swing-up", "--out", "OUT.mp4", "--quiet"],
+        "invpend.plotting.animation:_Scene.draw:before",
+        1.0,
+    ),
+    "report": (["report", "--out", "OUT", "--quiet"], "invpend.documents.problem4:reproduce:before", 0.5),
+    "derive": (
+        ["derive", "--pendulum", "uniform-rod", "--out", "OUT.md"],
+        "invpend.models.symbolic:derive:before",
+        0.3,
+    ),
+    "sweep-planning": (["sweep", "{dir}/plan.toml", "--out", "OUT"], "invpend.sim.sweeps:plan:before", 0.5),
+    "sweep-running": (["sweep", "{dir}/run.toml", "--out", "OUT", "--json"], "invpend.sim.sweeps:run_chunk:after", 0.0),
+}
+
+
+def _start(name, tmp_path):
+    args, hook, _ = COMMANDS[name]
+    work = tmp_path / name
+    work.mkdir()
+    (work / "long.toml").write_text(LONG_SCENARIO)
+    (work / "plan.toml").write_text(SPEC_PLAN)
+    (work / "run.toml").write_text(SPEC_RUN)
+    argv = [a.replace("{dir}", str(work)).replace("OUT", str(work / "out")) for a in args]
+    env = os.environ | {"INVPEND_TEST_MARKER": str(work / "marker"), "INVPEND_TEST_HOOK": hook}
+    if name == "animate-mp4":
+        pytest.importorskip("imageio_ffmpeg")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", LAUNCHER, *argv],
+        cwd=work,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, like a terminal's foreground job
+    )
+    return proc, work
+
+
+def _interrupt_all(started: dict, timeout: float = 240.0) -> None:
+    """SIGINT each command ``wait`` seconds after its marker appears (all watched at once)."""
+    seen: dict[str, float] = {}
+    pending = set(started)
+    start = time.monotonic()
+    while pending:
+        assert time.monotonic() - start < timeout, f"never reached their long part: {sorted(pending)}"
+        for name in sorted(pending):
+            proc, work = started[name]
+            assert proc.poll() is None, (name, "ended before Ctrl-C", proc.communicate())
+            if name not in seen and (work / "marker").exists():
+                seen[name] = time.monotonic()
+            if name in seen and time.monotonic() - seen[name] >= COMMANDS[name][2]:
+                os.killpg(proc.pid, signal.SIGINT)
+                pending.discard(name)
+        time.sleep(0.02)
+
+
+def test_ctrl_c_on_every_long_command(tmp_path):
+    started = {name: _start(name, tmp_path) for name in COMMANDS}
+    try:
+        _interrupt_all(started)
+        results = {name: (*proc.communicate(timeout=240), proc.returncode) for name, (proc, _) in started.items()}
+    finally:
+        for proc, _ in started.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+    problems = [f"{name}: {why}" for name, r in results.items() if (why := _check(name, *r, started[name][1]))]
+    assert not problems, "\n".join(problems)
+
+
+def _check(name: str, out: str, err: str, code: int, work: Path) -> str:
+    """What is wrong with one interrupted command's ending ("" if nothing)."""
+    if name == "sweep-running":
+        lines = err.splitlines()
+        if code != 130 or len(lines) != 1 or "kept the " not in lines[0]:
+            return f"exit {code}, stderr {err[-300:]!r}"
+        kept = int(lines[0].split("kept the ")[1].split(" of ")[0])
+        if lines[0] != f"invpend: interrupted: kept the {kept} of 50000 runs that finished" or not 0 < kept < 50000:
+            return f"stderr {err!r}"
+        summary = json.loads(out)
+        written = (work / "out" / "results.csv").read_text().splitlines()
+        if not (summary["interrupted"] and summary["finished"] == kept and len(written) == kept + 1):
+            return f"kept {kept} runs but wrote {len(written) - 1}: {summary}"
+        return ""
+    if (code, err, out) != (130, "invpend: interrupted\n", ""):
+        return f"exit {code}, stdout {out[-200:]!r}, stderr {err[-300:]!r}"
+    left = sorted(p.name for p in work.iterdir())  # nothing written: no output, no temporary file beside it
+    return "" if left == ["long.toml", "marker", "plan.toml", "run.toml"] else f"left {left}"
