@@ -14,8 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 #: runs invpend's main() in the subprocess with one function wrapped so that a marker file appears
 #: when the command reaches its long part ("before" the call, or "after" it returned)
 LAUNCHER = """
@@ -83,8 +81,6 @@ def _start(name, tmp_path):
     (work / "run.toml").write_text(SPEC_RUN)
     argv = [a.replace("{dir}", str(work)).replace("OUT", str(work / "out")) for a in args]
     env = os.environ | {"INVPEND_TEST_MARKER": str(work / "marker"), "INVPEND_TEST_HOOK": hook}
-    if name == "animate-mp4":
-        pytest.importorskip("imageio_ffmpeg")
     proc = subprocess.Popen(
         [sys.executable, "-c", LAUNCHER, *argv],
         cwd=work,
@@ -116,7 +112,10 @@ def _interrupt_all(started: dict, timeout: float = 240.0) -> None:
 
 
 def test_ctrl_c_on_every_long_command(tmp_path):
-    started = {name: _start(name, tmp_path) for name in COMMANDS}
+    from invpend.plotting.animation import ffmpeg_path
+
+    names = [n for n in COMMANDS if n != "animate-mp4" or ffmpeg_path() is not None]  # the test extra has ffmpeg
+    started = {name: _start(name, tmp_path) for name in names}
     try:
         _interrupt_all(started)
         results = {name: (*proc.communicate(timeout=240), proc.returncode) for name, (proc, _) in started.items()}
