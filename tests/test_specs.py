@@ -216,3 +216,13 @@ def test_the_sweep_schema_validates_every_shipped_sweep(capsys):
     assert list(v.iter_errors({"kind": "tornado"})) and list(v.iter_errors({"scenario": {}}))
     assert main(["sweep", "--schema"]) == 0
     assert json.loads(capsys.readouterr().out) == sweep_schema()
+
+
+def test_a_sweep_designs_its_named_controllers_from_the_spec_defaults():
+    from invpend.sim import sweeps
+
+    job = sweeps.plan({"kind": "roa", "roa": {"controllers": ["lqr", "pid", "double-pid"], "theta": [0, 0.1, 2],
+                                              "theta_dot": [0, 0, 1]}})  # fmt: skip
+    lqr, pid, dpid = (job.ctrls[i] for i in (0, 2, 4))  # 2 angles each, no force limit
+    np.testing.assert_array_equal(lqr.Dc, scenarios.parse({}).loop.controller.Dc)
+    assert pid.gains["angle"] == {"kp": 100.0, "ki": 1.0, "kd": 30.0, "tau": 0.0} and dpid.kind == "double-pid"

@@ -29,7 +29,11 @@ def read_toml(path_or_name, shipped_files: dict[str, Path], noun: str, listing: 
     except FileNotFoundError:
         missing = "scenario file" if noun == "scenario" else noun
         raise ScenarioError(f"no {missing} {str(path)!r} ({listing}: {', '.join(shipped_files)})") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise ScenarioError(f"{str(path)!r} is a folder: give a {noun} TOML file or a shipped name") from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read {noun} {str(path)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
         raise ScenarioError(f"cannot read {noun} {str(path)!r}: {exc}") from None
     try:
         return tomllib.loads(text), path

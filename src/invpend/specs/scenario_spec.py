@@ -40,6 +40,8 @@ Poles = Annotated[tuple[Pole, ...], Field(min_length=4, max_length=4)]
 Matrix4 = Annotated[tuple[Vec4, ...], Field(min_length=4, max_length=4)]
 TIME = dict(ge=0.0, le=MAX_TIME)
 FORCE = dict(ge=-MAX_FORCE, le=MAX_FORCE)
+#: output samples of one run (trajectory.csv rows)
+MAX_SAMPLES = 2e6
 #: the default width of a pulse or impulse [s]
 PULSE_WIDTH = 1e-3
 
@@ -341,6 +343,9 @@ class Reference(Spec):
         if self.x is not None and self.steps is not None:
             raise fail(f"{HERE}: give x or steps, not both")
         if self.steps is not None:
+            if not all(0 <= a <= MAX_TIME for a, _ in self.steps):
+                # a step at infinity never acts: there is no run in which it means something
+                raise fail(f"{HERE}.steps: times must be in [0, {MAX_TIME:g}] s and positions finite")
             times = [t for t, _ in self.steps]
             if any(t < 0 for t in times) or any(b <= a for a, b in zip(times, times[1:])):
                 raise fail(f"{HERE}.steps times must be >= 0 and strictly increasing")
@@ -458,6 +463,11 @@ class Simulation(Spec):
     def _output(self):
         if self.output_dt > self.duration:
             raise fail("simulation.output_dt must not exceed simulation.duration")
+        if self.duration / self.output_dt > MAX_SAMPLES:  # 1e6 s at 1 ms would be 1e9 rows of trajectory.csv
+            raise fail(
+                f"simulation.duration / simulation.output_dt = {self.duration / self.output_dt:.3g} output samples; "
+                f"at most {MAX_SAMPLES:g}: raise output_dt"
+            )
         return self
 
 

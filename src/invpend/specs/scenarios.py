@@ -146,6 +146,12 @@ def shipped() -> dict[str, Path]:
 def load(path_or_name: str | Path) -> Scenario:
     """Load a scenario file, or a shipped scenario by name."""
     data, path = read_toml(path_or_name, shipped(), "scenario", "shipped scenarios")
+    if not isinstance(data.get("controller"), dict) or "type" not in data["controller"]:
+        # an empty file (or one with only a name) would otherwise run a default LQR from rest
+        raise ScenarioError(
+            f"{path.name}: a scenario must say at least its controller: [controller] type = "
+            f"one of {', '.join(CONTROLLERS)}"
+        )
     try:
         return parse(data, name=path.stem)
     except ScenarioError as exc:
