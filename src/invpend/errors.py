@@ -24,3 +24,11 @@ class DesignError(InvpendError):
 
 class InputFileError(InvpendError):
     """A user file (matrices, weights, scenario) cannot be read or is malformed."""
+
+
+class DataError(InvpendError):
+    """A measured experiment file is missing, malformed or implausible."""
+
+
+class IdentifiabilityError(InvpendError):
+    """The data cannot determine the parameters asked for."""

@@ -117,6 +117,97 @@ class Params:
         return dataclasses.asdict(self)
 
 
+_MOTOR_DESCRIPTIONS = {
+    "R": "armature resistance [ohm]",
+    "Kt": "motor torque constant [N m/A]",
+    "Ke": "motor back-EMF constant [V s/rad]",
+    "N": "gear ratio, motor turns per pinion turn [-]",
+    "r": "pinion (pulley) radius [m]",
+}
+MOTOR_NAMES = tuple(_MOTOR_DESCRIPTIONS)
+
+
+@dataclasses.dataclass(frozen=True)
+class Motor:
+    """A DC motor driving the cart through a gearbox and a pinion or belt pulley.
+
+    With voltage input the cart feels
+
+        F = (N Kt / (R r)) V - (N^2 Kt Ke / (R r^2)) x'
+
+    i.e. a voltage gain :attr:`force_gain` [N/V] and extra cart damping
+    :attr:`damping` [N s/m].  Derivation: the armature circuit
+    V = R i + L di/dt + Ke w_m with the inductance L neglected (its time constant
+    L/R, ~1 ms, is far below the pendulum's) gives i = (V - Ke w_m)/R; the motor
+    torque is Kt i; an ideal (lossless, backlash-free) gearbox gives the pinion
+    N Kt i and w_m = N w_p; a rigid belt or rack without slip gives x' = r w_p,
+    so w_m = N x'/r and F = N Kt i / r.  Rotor and gear inertia are not modelled
+    separately: they add N^2 J_rotor / r^2 to the cart mass M, which is how an
+    identified M contains them.
+
+    Parameters
+    ----------
+    R : float
+        Armature resistance [ohm], > 0.
+    Kt : float
+        Torque constant [N m/A], > 0.
+    Ke : float
+        Back-EMF constant [V s/rad], >= 0 (equal to Kt in SI for an ideal motor).
+    N : float
+        Gear ratio (motor turns per pinion turn) [-], > 0.
+    r : float
+        Pinion or pulley radius [m], > 0.
+    """
+
+    R: float
+    Kt: float
+    Ke: float
+    N: float
+    r: float
+
+    def __post_init__(self) -> None:
+        for name, desc in _MOTOR_DESCRIPTIONS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(f"motor parameter {name} ({desc}) must be a number, got {value!r}")
+            value = float(value)
+            ok = math.isfinite(value) and (value >= 0 if name == "Ke" else value > 0)
+            if not ok:
+                rule = ">= 0" if name == "Ke" else "> 0"
+                raise ParameterError(f"motor parameter {name} ({desc}) must be finite and {rule}, got {value!r}")
+            object.__setattr__(self, name, value)
+
+    @property
+    def force_gain(self) -> float:
+        """N Kt / (R r): force per volt at standstill [N/V]."""
+        return self.N * self.Kt / (self.R * self.r)
+
+    @property
+    def damping(self) -> float:
+        """N^2 Kt Ke / (R r^2): the back-EMF's cart damping [N s/m]."""
+        return self.N**2 * self.Kt * self.Ke / (self.R * self.r**2)
+
+    def effective(self, params: Params) -> Params:
+        """The force-input plant that the voltage-driven one is, up to the
+        input gain: b + :attr:`damping`."""
+        return params.replace(b=params.b + self.damping)
+
+    def replace(self, **changes: float) -> Motor:
+        unknown = sorted(set(changes) - set(_MOTOR_DESCRIPTIONS))
+        if unknown:
+            raise ParameterError(f"unknown motor parameter {unknown[0]!r}; known: {', '.join(MOTOR_NAMES)}")
+        return dataclasses.replace(self, **changes)
+
+    def describe(self) -> str:
+        return (
+            f"R={self.R:g} ohm, Kt={self.Kt:g} N m/A, Ke={self.Ke:g} V s/rad, N={self.N:g}, r={self.r:g} m "
+            f"(force gain {self.force_gain:.4g} N/V, back-EMF damping {self.damping:.4g} N s/m)"
+        )
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
 #: Problem 4 of seed 001: M=1.42, m=0.12, b=0.1, l=0.188, I=0.0014, g=9.8.
 PROBLEM4 = Params(M=1.42, m=0.12, b=0.1, l=0.188, I=0.0014, g=9.8)
 

@@ -1,0 +1,66 @@
+"""Synthetic experiments: what the engine says a rig would measure.
+
+Used to make the shipped example data (``data/experiments/make.py``), by the
+tests and by the benchmark.  Everything is stated: the plant, the input, the
+initial state, the noise (white, Gaussian) and the seed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..params import Motor, Params
+from .data import Experiment
+
+
+def chirp(t: np.ndarray, amplitude: float, f0: float, f1: float) -> np.ndarray:
+    """Linear chirp amplitude sin(2 pi (f0 t + (f1 - f0) t^2 / (2 T))), T = t[-1]."""
+    T = t[-1] - t[0]
+    tt = t - t[0]
+    return amplitude * np.sin(2 * math.pi * (f0 * tt + (f1 - f0) * tt**2 / (2 * T)))
+
+
+def time_stamps(duration: float, rate: float, *, jitter: float = 0.0, rng=None) -> np.ndarray:
+    """Stamps k/rate, each moved by a uniform jitter in [-jitter, jitter] [s] (< half a period)."""
+    n = int(round(duration * rate)) + 1
+    t = np.arange(n) / rate
+    if jitter:
+        t = t + (rng or np.random.default_rng(0)).uniform(-jitter, jitter, n)
+        t[0] = 0.0
+    return t
+
+
+def experiment(
+    name: str,
+    t: np.ndarray,
+    u: np.ndarray,
+    z0,
+    params: Params,
+    *,
+    motor: Motor | None = None,
+    noise_theta: float = 0.0,
+    noise_x: float = 0.0,
+    seed: int = 0,
+) -> Experiment:
+    """Simulate the plant through ``u`` (held between stamps; force [N], or
+    voltage [V] with ``motor``) from ``z0`` and add white Gaussian noise of
+    standard deviations ``noise_theta`` [rad], ``noise_x`` [m] to the outputs."""
+    from ..sim.series import simulate_series
+
+    plant = motor.effective(params) if motor is not None else params
+    gain = motor.force_gain if motor is not None else 1.0
+    Z = simulate_series(t, u, np.asarray(z0, dtype=float), plant, gain=gain)
+    rng = np.random.default_rng(seed)
+    theta = Z[:, 0] + noise_theta * rng.standard_normal(t.shape[0])
+    x = Z[:, 2] + noise_x * rng.standard_normal(t.shape[0])
+    return Experiment(
+        name=name,
+        t=np.asarray(t, dtype=float) - t[0],
+        t_offset=float(t[0]),
+        u=np.asarray(u, dtype=float),
+        input="voltage" if motor is not None else "force",
+        theta=theta,
+        x=x,
+    )

@@ -1,0 +1,168 @@
+"""Simulate the plant through a measured input series: the input held between
+its samples (zero-order hold) at the series' own, possibly uneven, time stamps.
+
+    Z = simulate_series(t, u, z0, params)          # (n, 4), Z[0] = z0
+
+Each interval [t[k], t[k+1]) is one call of the stepper's compiled
+:func:`invpend.sim.stepper.advance` (the engine's Dormand-Prince pair, exact
+integration of the held input), so the result is what the real plant does with
+a digital drive that holds its output.  :func:`simulate_jobs` runs many such
+simulations (different parameters, initial states, experiments) in one
+compiled call on threads: the finite-difference Jacobian of an identification
+is one call.
+
+States are in the problem4 convention: z = [theta, theta_dot, x, x_dot].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..errors import ModelError
+from ..params import Params
+from .loop import ATOL, RTOL
+from .stepper import _N_STAGES, advance, param_rows
+
+
+@njit(cache=True)
+def _series(par, gain, z0, t, u, force_input, rtol, atol, K, y_tmp, out):
+    """out[0] = z0, out[k+1] = the state after holding gain*u[k] over [t[k], t[k+1]).
+    Returns False when the integration broke down (the rest is NaN)."""
+    n = t.shape[0]
+    for i in range(4):
+        out[0, i] = z0[i]
+    for k in range(n - 1):
+        steps = advance(par, out[k], gain * u[k], t[k + 1] - t[k], force_input, rtol, atol, K, y_tmp, out[k + 1])
+        if steps < 0 or not np.isfinite(out[k + 1, 0]):
+            for j in range(k + 1, n):
+                for i in range(4):
+                    out[j, i] = np.nan
+            return False
+    return True
+
+
+@njit(cache=True, parallel=True)
+def _jobs(P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, out_starts, out):
+    for j in prange(P.shape[0]):
+        e = job_series[j]
+        s0 = starts[e]
+        s1 = starts[e + 1]
+        o = out_starts[j]
+        K = np.empty((_N_STAGES + 1, 4))
+        y_tmp = np.empty(4)
+        _series(P[j], G[j], Z0[j], T[s0:s1], U[s0:s1], force_input, rtol, atol, K, y_tmp, out[o : o + s1 - s0])
+
+
+def _force_input(input: str) -> bool:
+    if input not in ("force", "acceleration"):
+        raise ModelError(f"input must be 'force' or 'acceleration', got {input!r}")
+    return input == "force"
+
+
+def _check_series(t, u) -> tuple[np.ndarray, np.ndarray]:
+    t = np.ascontiguousarray(t, dtype=float)
+    u = np.ascontiguousarray(u, dtype=float)
+    if t.ndim != 1 or t.shape != u.shape or t.shape[0] < 2:
+        raise ModelError(f"t and u must be 1-d of one length >= 2, got shapes {t.shape} and {u.shape}")
+    if not np.all(np.diff(t) > 0):
+        raise ModelError("t must be strictly increasing")
+    return t, u
+
+
+def simulate_series(
+    t,
+    u,
+    z0,
+    params: Params | np.ndarray | None = None,
+    *,
+    gain: float = 1.0,
+    input: str = "force",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+) -> np.ndarray:
+    """States at the time stamps ``t`` [s] with ``gain * u[k]`` held on [t[k], t[k+1]).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Strictly increasing time stamps [s], any spacing.
+    u : array_like, shape (n,)
+        Input samples; ``gain * u`` is the force [N] (or cart acceleration
+        [m/s^2] with ``input="acceleration"``).  ``u[-1]`` is not used.
+    z0 : array_like, shape (4,)
+        State at ``t[0]``: [theta, theta_dot, x, x_dot] (problem4 convention).
+    params : Params or array of shape (1, 7)
+        The plant; rows [M, m, b, l, I, g, c] as in :mod:`invpend.sim.stepper`.
+    gain : float
+        Input gain, e.g. a motor's N Kt/(R r) [N/V] for a voltage series.
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        NaN from where the integration broke down.
+    """
+    t, u = _check_series(t, u)
+    z0 = np.ascontiguousarray(z0, dtype=float)
+    if z0.shape != (4,):
+        raise ModelError(f"z0 must have 4 entries [theta, theta_dot, x, x_dot], got shape {z0.shape}")
+    out = np.empty((t.shape[0], 4))
+    _jobs(
+        param_rows(params, 1),
+        np.array([float(gain)]),
+        z0[None, :],
+        np.zeros(1, dtype=np.int64),
+        t,
+        u,
+        np.array([0, t.shape[0]], dtype=np.int64),
+        _force_input(input),
+        rtol,
+        atol,
+        np.zeros(1, dtype=np.int64),
+        out,
+    )
+    return out
+
+
+class SeriesSet:
+    """Several input series (experiments) laid end to end for :func:`simulate_jobs`."""
+
+    def __init__(self, series: list[tuple[np.ndarray, np.ndarray]]):
+        checked = [_check_series(t, u) for t, u in series]
+        self.lengths = np.array([t.shape[0] for t, _ in checked], dtype=np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(self.lengths)]).astype(np.int64)
+        self.T = np.concatenate([t for t, _ in checked])
+        self.U = np.concatenate([u for _, u in checked])
+
+    def __len__(self) -> int:
+        return self.lengths.shape[0]
+
+
+def simulate_jobs(
+    series: SeriesSet,
+    P: np.ndarray,
+    G: np.ndarray,
+    Z0: np.ndarray,
+    job_series: np.ndarray,
+    *,
+    input: str = "force",
+    rtol: float = RTOL,
+    atol: float = ATOL,
+) -> list[np.ndarray]:
+    """Job j simulates series ``job_series[j]`` with parameter row ``P[j]``
+    (shape (J, 7)), gain ``G[j]`` and initial state ``Z0[j]``; all jobs in one
+    compiled call, in parallel.  Returns the J state arrays (n_e, 4)."""
+    P = np.ascontiguousarray(P, dtype=float)
+    J = P.shape[0]
+    if P.shape != (J, 7):
+        raise ModelError(f"P must have shape (J, 7), got {P.shape}")
+    G = np.ascontiguousarray(np.broadcast_to(np.asarray(G, dtype=float), (J,)))
+    Z0 = np.ascontiguousarray(np.broadcast_to(np.asarray(Z0, dtype=float), (J, 4)))
+    job_series = np.ascontiguousarray(job_series, dtype=np.int64)
+    if job_series.shape != (J,) or job_series.min(initial=0) < 0 or job_series.max(initial=0) >= len(series):
+        raise ModelError(f"job_series must hold J={J} indices of the {len(series)} series")
+    n = series.lengths[job_series]
+    out_starts = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    out = np.empty((int(out_starts[-1]), 4))
+    _jobs(P, G, Z0, job_series, series.T, series.U, series.starts, _force_input(input), rtol, atol, out_starts, out)
+    return [out[out_starts[j] : out_starts[j + 1]] for j in range(J)]
