@@ -392,17 +392,11 @@ def _solve(prob, N, optimize, stats) -> Identification:
         Zs = simulate_series(exp.t, exp.u, Z[e], row[None, :], gain=gain, rtol=rtol, atol=atol)
         simulated.append(Zs)
         n = n_fit[e]
-        y = exp.outputs()
-        rms.append(
-            {s: float(np.sqrt(np.mean((Zs[:n, c] - y[:n, i]) ** 2))) for i, (s, c) in enumerate(zip(SIGNALS, (0, 2)))}
-        )
-        fit_train.append({s: nrmse_fit(y[:n, i], Zs[:n, c]) for i, (s, c) in enumerate(zip(SIGNALS, (0, 2)))})
-        fit_hold.append(
-            {
-                s: nrmse_fit(y[n:, i], Zs[n:, c]) if exp.n - n >= 2 else math.nan
-                for i, (s, c) in enumerate(zip(SIGNALS, (0, 2)))
-            }
-        )
+        y, y_sim = exp.outputs(), Zs[:, (0, 2)]
+        rms.append({s: float(np.sqrt(np.mean((y_sim[:n, i] - y[:n, i]) ** 2))) for i, s in enumerate(SIGNALS)})
+        fit_train.append({s: nrmse_fit(y[:n, i], y_sim[:n, i]) for i, s in enumerate(SIGNALS)})
+        held = exp.n - n >= 2
+        fit_hold.append({s: nrmse_fit(y[n:, i], y_sim[n:, i]) if held else math.nan for i, s in enumerate(SIGNALS)})
     return Identification(
         fitted=fit,
         estimates=est,
