@@ -28,11 +28,19 @@ def _model_options(p: argparse.ArgumentParser, *, json_flag: bool = True) -> Non
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a parameter: M m b l I g c (repeatable), e.g. --set b=0",
+        help="override a parameter: M m b l I g c, or motor R Kt Ke N r (repeatable), e.g. --set b=0",
+    )
+    g.add_argument(
+        "--preset-file",
+        default=None,
+        metavar="FILE",
+        help="parameters (and a [motor]) from a preset TOML, e.g. the one invpend identify writes",
     )
     g.add_argument("--pendulum", default="inertia", choices=["inertia", "point-mass", "uniform-rod"])
     g.add_argument("--convention", default="problem4", choices=["problem4", "seed000"])
-    g.add_argument("--input", default="force", choices=["force", "acceleration"])
+    g.add_argument(
+        "--input", default="force", choices=["force", "acceleration", "voltage"], help="voltage: the motor's, [V]"
+    )
     g.add_argument(
         "--matrices",
         default=None,
@@ -117,6 +125,24 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="json", choices=["c", "json"])
     p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
 
+    p = sub.add_parser("identify", help="fit M, m, b, l, I, c (and motor constants) to measured experiments")
+    p.add_argument("experiments", nargs="+", metavar="EXPERIMENT", help="CSV or Parquet files, one experiment each")
+    p.add_argument("--fit", required=True, metavar="NAMES", help="parameters to fit, comma-separated, e.g. M,b,l,I")
+    p.add_argument(
+        "--fix", action="append", default=[], metavar="KEY=VALUE", help="a known (measured) value, repeatable"
+    )
+    p.add_argument(
+        "--initial",
+        default="fit",
+        choices=["fit", "data"],
+        help="each experiment's initial state: fitted (default) or taken from the first samples",
+    )
+    p.add_argument(
+        "--holdout", type=float, default=0.25, help="last fraction of each experiment kept for validation (0.25)"
+    )
+    p.add_argument("--out", default=None, metavar="DIR", help="write summary, figures and the preset TOML here")
+    _model_options(p)
+
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
@@ -134,6 +160,7 @@ def _options(ns):
         convention=ns.convention,
         input=ns.input,
         matrices=ns.matrices,
+        preset_file=ns.preset_file,
     )
 
 
@@ -144,6 +171,11 @@ def _model_dict(model) -> dict:
     out = {"source": model.source}
     if model.params is not None:
         out["parameters"] = model.params.as_dict()
+    if model.motor is not None:
+        out["motor"] = model.motor.as_dict() | {
+            "force_gain_N_per_V": model.motor.force_gain,
+            "damping_N_s_per_m": model.motor.damping,
+        }
     out |= serialize.model_dict(model.sys, analysis.structure(model.sys))
     return out
 
@@ -160,6 +192,8 @@ def _header(model) -> str:
     lines = [f"model: {model.source}"]
     if model.params is not None:
         lines.append(f"parameters: {model.params.describe()}")
+    if model.motor is not None:
+        lines.append(f"motor: {model.motor.describe()}; input V [V]")
     return "\n".join(lines)
 
 
@@ -192,6 +226,11 @@ def _q_matrix(ns, n: int):
     return None
 
 
+def _input_unit(model) -> str:
+    """The unit of the model's input: N (force), m/s^2 (acceleration), V (motor voltage)."""
+    return {"F": "N", "a": "m/s^2", "V": "V"}.get(model.sys.input_labels[0], "as the model's input")
+
+
 def cmd_lqr(ns) -> None:
     from .design.lqr import lqr
     from .files import serialize
@@ -206,11 +245,12 @@ def cmd_lqr(ns) -> None:
         "S": serialize.matrix(design.S),
         "closed_loop_poles": serialize.complex_list(design.closed_loop_poles),
         "control_law": "u = -K x",
+        "input_unit": _input_unit(model),
     }
     text = "\n".join(
         [
             _header(model),
-            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x",
+            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x, u in {_input_unit(model)}",
             "Q =",
             serialize.format_matrix(design.Q),
             f"R = {ns.r:g}",
@@ -305,7 +345,9 @@ def cmd_derive(ns) -> None:
     opts = _options(ns)
     if opts.matrices is not None:
         raise ModelError("derive works from the physical parameters; --matrices cannot be used with it")
-    params = build_params(opts.preset, opts.overrides, opts.pendulum)
+    if opts.input == "voltage":
+        raise ModelError("derive derives the force- and acceleration-input models; the voltage input is not derived")
+    params = build_params(opts.preset, opts.overrides, opts.pendulum, opts.preset_file)
     derivation = symbolic.derive(opts.convention, opts.input, opts.pendulum)
     text, _ = derivation_doc.render(derivation, params, ns.format)
     if ns.out is None:
@@ -509,7 +551,64 @@ def cmd_export_gains(ns) -> None:
         sys.stderr.write(f"written: {outputs.write_file(Path(ns.out), text)}\n")
 
 
+def cmd_identify(ns) -> None:
+    from .errors import ModelError
+    from .identify import data, fit, report
+    from .params import MOTOR_NAMES, build_motor, parse_assignments
+
+    opts = _options(ns)
+    if opts.matrices is not None or opts.input == "acceleration" or opts.convention != "problem4":
+        raise ModelError("identify fits physical parameters: no --matrices, --input acceleration or --convention")
+    experiments = data.read_all(ns.experiments)
+    names = tuple(n.strip() for n in ns.fit.split(",") if n.strip())
+    fixed = parse_assignments(ns.fix)
+    mech = {k: v for k, v in opts.overrides.items() if k not in MOTOR_NAMES}
+    from .params import build_params
+
+    params = build_params(opts.preset, mech, opts.pendulum, opts.preset_file)
+    motor = None
+    if experiments[0].input == "voltage":
+        motor_fixed = {k: v for k, v in fixed.items() if k in MOTOR_NAMES}
+        motor_set = {k: v for k, v in opts.overrides.items() if k in MOTOR_NAMES}
+        motor = build_motor(opts.preset_file, motor_set | motor_fixed)
+    result = fit.identify(
+        experiments,
+        fit=names,
+        params=params,
+        motor=motor,
+        fixed=fixed,
+        pendulum=opts.pendulum,
+        initial=ns.initial,
+        holdout=ns.holdout,
+    )
+    summary = report.to_dict(result)
+    text = report.format_text(result)
+    if ns.out is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .files import outputs
+        from .plotting import identification as pid
+
+        out = Path(ns.out)
+        preset_path = str(out / "identified.toml")
+        writers = {
+            "summary.json": outputs.json_writer(summary),
+            "identified.toml": outputs.text_writer(report.preset_toml(result, ns.experiments)),
+            "robustness.toml": outputs.text_writer(report.robustness_toml(result, preset_path)),
+            "residuals.png": outputs.figure_writer(lambda: pid.residual_figure(result)),
+        }
+        for i, e in enumerate(experiments):
+            writers[f"fit_{i + 1}_{Path(e.name).stem}.png"] = outputs.figure_writer(
+                lambda i=i: pid.fit_figure(result, i)
+            )
+        written = outputs.write_all(out, writers)
+        text += "\nwritten:\n" + "\n".join(f"  {p}" for p in written)
+    _emit(ns, summary, text)
+
+
 COMMANDS = {
+    "identify": cmd_identify,
     "sweep": cmd_sweep,
     "report": cmd_report,
     "animate": cmd_animate,

@@ -255,8 +255,9 @@ def parse_assignments(items: Iterable[str]) -> dict[str, float]:
         key = key.strip()
         if not sep or not key:
             raise ParameterError(f"--set expects KEY=VALUE, got {item!r}")
-        if key not in _BOUNDS:
-            raise ParameterError(f"unknown parameter {key!r} in --set; known: {', '.join(_BOUNDS)}")
+        if key not in _BOUNDS and key not in MOTOR_NAMES:
+            known = ", ".join((*_BOUNDS, *MOTOR_NAMES))
+            raise ParameterError(f"unknown parameter {key!r} in --set; known: {known}")
         try:
             out[key] = float(text)
         except ValueError:
@@ -264,15 +265,58 @@ def parse_assignments(items: Iterable[str]) -> dict[str, float]:
     return out
 
 
+def read_preset_file(path) -> tuple[dict[str, float], dict[str, float] | None]:
+    """A preset TOML (as ``invpend identify`` writes): a ``[parameters]`` table
+    of any of M m b l I g c and an optional ``[motor]`` table of R Kt Ke N r.
+    Returns the two mappings (unvalidated values; :func:`build_params` and
+    :func:`build_motor` validate)."""
+    from .files import readers
+
+    data = readers.load_mapping(path, "preset")
+    where = f"preset file {str(path)!r}"
+    readers.check_keys(data, {"parameters", "motor", "uncertainty", "identified"}, {"parameters"}, where)
+    tables = []
+    for key, names in (("parameters", PARAMETER_NAMES), ("motor", MOTOR_NAMES)):
+        table = data.get(key)
+        if table is None:
+            tables.append(None)
+            continue
+        if not isinstance(table, dict):
+            raise ParameterError(f"{where}: [{key}] must be a table")
+        readers.check_keys(table, set(names), set(), f"[{key}] of {where}")
+        for k, v in table.items():
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ParameterError(f"{where}: {key}.{k} must be a number, got {v!r}")
+        tables.append({k: float(v) for k, v in table.items()})
+    return tables[0], tables[1]
+
+
 def build_params(
     preset_name: str = "problem4",
     overrides: Mapping[str, float] | None = None,
     pendulum: str = "inertia",
+    preset_file: str | None = None,
 ) -> Params:
-    """Preset, then overrides, then the pendulum mass distribution."""
+    """Preset (or the preset named, then a preset file's values), then
+    overrides, then the pendulum mass distribution."""
     params = preset(preset_name)
+    if preset_file is not None:
+        params = params.replace(**read_preset_file(preset_file)[0])
     if overrides:
         if "I" in overrides and pendulum != "inertia":
             raise ParameterError(f"--pendulum {pendulum} sets I itself; drop the I override or use --pendulum inertia")
         params = params.replace(**dict(overrides))
     return with_pendulum(params, pendulum)
+
+
+def build_motor(preset_file: str | None, overrides: Mapping[str, float] | None = None) -> Motor | None:
+    """The motor of a preset file's ``[motor]`` table, with overrides; None without one."""
+    table = read_preset_file(preset_file)[1] if preset_file is not None else None
+    overrides = dict(overrides or {})
+    if table is None and not overrides:
+        return None
+    merged = (table or {}) | overrides
+    missing = [k for k in MOTOR_NAMES if k not in merged]
+    if missing:
+        raise ParameterError(f"the motor needs {', '.join(missing)} too (a [motor] table in --preset-file)")
+    return Motor(**merged)

@@ -10,7 +10,7 @@ import numpy as np
 from .. import conventions as conv
 from ..errors import ModelError
 from ..files import readers
-from ..params import Params, build_params
+from ..params import MOTOR_NAMES, Motor, Params, build_motor, build_params
 from . import linear
 
 
@@ -24,6 +24,7 @@ class ModelOptions:
     convention: str = "problem4"
     input: str = "force"
     matrices: str | None = None
+    preset_file: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,6 +35,7 @@ class Model:
     params: Params | None
     options: ModelOptions
     source: str
+    motor: Motor | None = None
 
 
 def convert(sys: control.StateSpace, dst: str) -> control.StateSpace:
@@ -65,9 +67,10 @@ def convert(sys: control.StateSpace, dst: str) -> control.StateSpace:
 def build(options: ModelOptions) -> Model:
     """Model from options: explicit matrices, or linearised parameters."""
     if options.matrices is not None:
-        if options.overrides or options.pendulum != "inertia" or options.input != "force":
+        extra = options.overrides or options.preset_file or options.pendulum != "inertia"
+        if extra or options.input != "force":
             raise ModelError(
-                "--matrices gives the model itself; it cannot be combined with --set, --pendulum or --input"
+                "--matrices gives the model itself; it cannot be combined with --set, --preset-file, --pendulum or --input"
             )
         if options.matrices == "problem4":
             sys = linear.problem4_model()
@@ -87,12 +90,22 @@ def build(options: ModelOptions) -> Model:
         if options.convention != "problem4":
             sys = convert(sys, options.convention)
         return Model(sys, None, options, f"matrices from {options.matrices}")
-    params = build_params(options.preset, options.overrides, options.pendulum)
-    sys = linear.linearize(params, convention=options.convention, input=options.input)
+    mech = {k: v for k, v in options.overrides.items() if k not in MOTOR_NAMES}
+    params = build_params(options.preset, mech, options.pendulum, options.preset_file)
+    motor = None
+    if options.input == "voltage":
+        motor = build_motor(options.preset_file, {k: v for k, v in options.overrides.items() if k in MOTOR_NAMES})
+        if motor is None:
+            raise ModelError("--input voltage needs a motor: a [motor] table (R, Kt, Ke, N, r) in --preset-file")
+    elif len(mech) != len(options.overrides):
+        raise ModelError("motor constants (R, Kt, Ke, N, r) need --input voltage")
+    sys = linear.linearize(params, convention=options.convention, input=options.input, motor=motor)
+    source = options.preset_file if options.preset_file else f"preset {options.preset}"
     return Model(
         sys,
         params,
         options,
-        f"linearised about upright: preset {options.preset}, pendulum {options.pendulum}, "
+        f"linearised about upright: {source}, pendulum {options.pendulum}, "
         f"{options.input} input, convention {options.convention}",
+        motor,
     )

@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import conventions as conv
 from ..errors import ModelError
-from ..params import Params
+from ..params import Motor, Params
 from .nonlinear import INPUTS
 
 #: Problem 4's matrices exactly as printed in seed 001 (state [theta, theta_dot, x, x_dot]).
@@ -31,7 +31,7 @@ PROBLEM4_B = np.array([[0.0], [-2.7584], [0.0], [0.6898]])
 PROBLEM4_C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 PROBLEM4_D = np.zeros((2, 1))
 
-INPUT_NAMES = {"force": "F", "acceleration": "a"}
+INPUT_NAMES = {"force": "F", "acceleration": "a", "voltage": "V"}
 
 
 def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +68,9 @@ def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndar
     return A, B
 
 
-def linearize(params: Params, *, convention: str = "problem4", input: str = "force") -> control.StateSpace:
+def linearize(
+    params: Params, *, convention: str = "problem4", input: str = "force", motor: Motor | None = None
+) -> control.StateSpace:
     """The linear model about upright.
 
     Parameters
@@ -78,7 +80,11 @@ def linearize(params: Params, *, convention: str = "problem4", input: str = "for
         State order and angle sign (:mod:`invpend.conventions`).
     input : {"force", "acceleration"}
         Force on the cart [N] (seed 000 eq. 10) or cart acceleration [m/s^2]
-        (seed 000 eq. 13, derived here for any I).
+        (seed 000 eq. 13, derived here for any I), or ``"voltage"`` [V] with
+        ``motor``: the force model of :meth:`Motor.effective` (b plus the
+        back-EMF damping) with B times :attr:`Motor.force_gain`.
+    motor : Motor, optional
+        Needed by, and only by, the voltage input.
 
     Returns
     -------
@@ -86,7 +92,15 @@ def linearize(params: Params, *, convention: str = "problem4", input: str = "for
         With named states, input (``F`` or ``a``) and outputs.
     """
     c = conv.get(convention)
-    A0, B0 = _canonical_matrices(params, input)
+    if input == "voltage":
+        if motor is None:
+            raise ModelError("the voltage input needs a motor (a [motor] table in --preset-file)")
+        A0, B0 = _canonical_matrices(motor.effective(params), "force")
+        B0 = B0 * motor.force_gain
+    elif motor is not None:
+        raise ModelError(f"a motor needs the voltage input, not {input!r}")
+    else:
+        A0, B0 = _canonical_matrices(params, input)
     T = c.from_canonical
     A = T @ A0 @ T.T
     B = T @ B0

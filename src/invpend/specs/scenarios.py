@@ -170,11 +170,13 @@ def _params(t: _Table) -> tuple[Params, dict]:
     sets = t.table("set", set(PARAMETER_NAMES))
     overrides = {k: sets.number(k) for k in sets.data}
     pendulum = t.string("pendulum", "inertia", PENDULUMS)
+    preset_file = t.string("preset_file", None)  # a preset TOML (invpend identify writes one), path as given
     try:
-        params = build_params(preset, overrides, pendulum)
+        params = build_params(preset, overrides, pendulum, preset_file)
     except InvpendError as exc:
         raise ScenarioError(f"{t.where}: {exc}") from None
-    return params, {"preset": preset, "set": overrides, "pendulum": pendulum}
+    info = {"preset": preset, "set": overrides, "pendulum": pendulum}
+    return params, info | ({"preset_file": preset_file} if preset_file is not None else {})
 
 
 def _pid(t: _Table, defaults: tuple[float, float, float]):
@@ -408,7 +410,7 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     top = _Table(data, "the scenario", TOP_KEYS)
     name = top.string("name", name)
     description = top.string("description", "")
-    plant_t = top.table("plant", {"preset", "set", "pendulum", "input", "model"})
+    plant_t = top.table("plant", {"preset", "preset_file", "set", "pendulum", "input", "model"})
     params, plant_info = _params(plant_t)
     input = plant_t.string("input", "force", ("force", "acceleration"))
     model = plant_t.string("model", "nonlinear", ("nonlinear", "linear"))
