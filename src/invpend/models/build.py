@@ -70,7 +70,8 @@ def build(options: ModelOptions) -> Model:
         extra = options.overrides or options.preset_file or options.pendulum != "inertia"
         if extra or options.input != "force":
             raise ModelError(
-                "--matrices gives the model itself; it cannot be combined with --set, --preset-file, --pendulum or --input"
+                "--matrices gives the model itself; it cannot be combined with "
+                "--set, --preset-file, --pendulum or --input"
             )
         if options.matrices == "problem4":
             sys = linear.problem4_model()
