@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import integrate
+from scipy import integrate, stats
 
-from invpend.errors import DataError
-from invpend.identify import data
+from invpend.errors import DataError, IdentifiabilityError
+from invpend.identify import data, fit, synthetic
 from invpend.models.nonlinear import state_derivative
-from invpend.params import Params
+from invpend.params import Motor, Params
 from invpend.sim.series import SeriesSet, simulate_jobs, simulate_series
 
 TRUTH = Params(M=1.05, m=0.23, b=5.4, l=0.33, I=0.0079, g=9.8, c=0.0015)
@@ -153,3 +153,130 @@ def test_jobs_equal_single_runs_and_gain_scales_the_input():
     out = simulate_jobs(S, rows, np.array([1.0, 0.5]), Z0, np.array([0, 1]))
     np.testing.assert_array_equal(out[0], simulate_series(t, u, Z0[0], rows[:1]))
     np.testing.assert_allclose(out[1], simulate_series(t[:60], u[:60], Z0[1], rows[1:]), atol=1e-12)
+
+
+# ---------------------------------------------------------------- the fit
+SHIPPED = __import__("pathlib").Path(__import__("invpend").__file__).parent / "data" / "experiments"
+GUESS = Params(M=1.42, m=0.23, b=3.0, l=0.25, I=0.005, g=9.8, c=0.001)
+START = TRUTH.replace(b=3.0, l=0.25, I=0.005)  # the fitted ones off, the others true
+
+
+def test_shipped_data_say_what_they_are_and_recover_their_parameters():
+    # the truth is the generator's stated TRUTH, read from the file header (not from our output)
+    header = (SHIPPED / "chirp.csv").read_text().splitlines()[0]
+    assert header.startswith("# SYNTHETIC data made by invpend's engine")
+    truth = dict(kv.split("=") for kv in header.split("not measured: ")[1].split(" (SI)")[0].split())
+    truth = {k: float(v) for k, v in truth.items()}
+    exps = data.read_all([SHIPPED / "chirp.csv", SHIPPED / "decay.csv"])
+    assert exps[0].t_offset == pytest.approx(12.5) and np.ptp(np.diff(exps[0].t)) > 1e-3
+    r = fit.identify(exps, fit=("M", "b", "l", "I", "c"), params=GUESS, fixed={"m": truth["m"]})
+    for k in r.fitted:
+        lo, hi = r.intervals[k]
+        assert lo <= truth[k] <= hi, (k, truth[k], r.intervals[k])
+        assert r.std_errors[k] < 0.02 * truth[k]  # informative data: a few per mille to 2 %
+    np.testing.assert_allclose(np.diag(r.correlation), 1.0)
+    # a perfect model's fit % is limited by the noise only: 100 (1 - sd_noise / sd_signal) on the tail
+    for e, n, hold in zip(exps, r.n_fit, r.fit_percent):
+        ceiling = 100 * (1 - 0.002 / np.std(e.theta[n:]))
+        assert hold["theta"] == pytest.approx(ceiling, abs=3)
+
+
+def _small_experiment(seed, truth, noise=(0.01, 0.002)):
+    t = synthetic.time_stamps(4.0, 50.0)
+    return synthetic.experiment(
+        "small",
+        t,
+        synthetic.chirp(t, 2.0, 0.5, 2.5),
+        [np.pi - 0.2, 0.0, 0.0, 0.0],
+        truth,
+        noise_theta=noise[0],
+        noise_x=noise[1],
+        seed=seed,
+    )
+
+
+def test_95_percent_intervals_cover_the_truth_about_95_percent_of_the_time():
+    """60 seeded noisy data sets (4 s at 50 Hz, noise 0.01 rad / 2 mm), 3 parameters
+    and the initial state fitted.  Tolerance: the hit count K of each parameter
+    must be a plausible Binomial(60, 0.95) draw, P(K or fewer) > 0.001 and P(K or
+    more) > 0.001, i.e. 51 <= K <= 60."""
+    n = 60
+    hits = {k: 0 for k in ("b", "l", "I")}
+    for seed in range(n):
+        r = fit.identify([_small_experiment(seed, TRUTH)], fit=tuple(hits), params=START, holdout=0.0)
+        for k in hits:
+            lo, hi = r.intervals[k]
+            hits[k] += lo <= getattr(TRUTH, k) <= hi
+    for k, K in hits.items():
+        assert stats.binom.cdf(K, n, 0.95) > 1e-3 and stats.binom.sf(K - 1, n, 0.95) > 1e-3, (k, K)
+
+
+def test_asking_for_all_of_M_m_l_I_names_what_the_data_determine():
+    exps = [_small_experiment(0, TRUTH)]
+    with pytest.raises(IdentifiabilityError) as info:
+        fit.identify(exps, fit=("M", "m", "b", "l", "I"), params=GUESS)
+    text = str(info.value)
+    assert "rank" in text and "\n" not in text
+    for combination in ("M + m", "m l", "I + m l^2", "b"):
+        assert combination in text
+    assert "--fix m=VALUE" in text
+    # fixing the mass the message proposes makes the same question answerable
+    r = fit.identify(exps, fit=("M", "b", "l", "I"), params=START.replace(M=1.42))
+    assert r.intervals["l"][0] <= TRUTH.l <= r.intervals["l"][1]
+
+
+def test_a_free_swing_alone_cannot_tell_the_mass_scale():
+    """Without force the equations are homogeneous in (M + m, m l, I + m l^2, b, c): the
+    decay file alone cannot fit all five (a property of these data, found by the rank: the
+    same request on chirp + decay succeeds in the test above)."""
+    decay = data.read(SHIPPED / "decay.csv")
+    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns.*--fix l=VALUE"):
+        fit.identify([decay], fit=("M", "b", "l", "I", "c"), params=GUESS, fixed={"m": 0.23})
+    t = synthetic.time_stamps(3.0, 50.0)
+    still = synthetic.experiment("still", t, np.zeros_like(t), [np.pi, 0, 0, 0], TRUTH, seed=0)
+    with pytest.raises(IdentifiabilityError, match="determine none of the parameters"):
+        fit.identify([still], fit=("b", "c"), params=GUESS, initial="data")
+
+
+# ---------------------------------------------------------------- the motor
+MOTOR = Motor(R=2.6, Kt=0.00768, Ke=0.00768, N=3.71, r=0.00635)
+
+
+def test_motor_force_law_is_the_inductance_free_limit_of_the_armature_circuit():
+    """An independent model: armature current i as a fifth state, L di/dt = V - R i - Ke N x'/r,
+    F = N Kt i / r (solve_ivp).  As L -> 0 it tends to our voltage plant."""
+    t = np.linspace(0, 1.0, 51)
+    V = 6.0 * np.sign(np.sin(7 * t))
+    ours = simulate_series(t, V, [np.pi - 0.3, 0, 0, 0], MOTOR.effective(TRUTH), gain=MOTOR.force_gain)
+    errors = []
+    for L in (1e-3, 1e-4):
+
+        def rhs(_t, y, L=L):
+            k = min(np.searchsorted(t, _t, side="right") - 1, len(t) - 2)
+            i = y[4]
+            F = MOTOR.N * MOTOR.Kt * i / MOTOR.r
+            di = (V[k] - MOTOR.R * i - MOTOR.Ke * MOTOR.N * y[3] / MOTOR.r) / L
+            return np.r_[state_derivative(TRUTH, y[:4], F), di]
+
+        i0 = 0.0
+        Y = [np.r_[np.pi - 0.3, 0, 0, 0, i0]]
+        for k in range(len(t) - 1):
+            Y.append(integrate.solve_ivp(rhs, (t[k], t[k + 1]), Y[-1], method="LSODA", rtol=1e-10, atol=1e-12).y[:, -1])
+        errors.append(np.abs(np.array(Y)[:, :4] - ours).max())
+    assert errors[1] < errors[0] / 5 and errors[1] < 2e-3, errors  # O(L/R) convergence
+
+
+def test_voltage_data_identify_the_mechanics_and_name_the_motor_combinations():
+    t = synthetic.time_stamps(8.0, 50.0)
+    V = synthetic.chirp(t, 3.0, 0.3, 2.5)
+    exp = synthetic.experiment(
+        "v", t, V, [np.pi, 0, 0, 0], TRUTH, motor=MOTOR, noise_theta=0.002, noise_x=0.0005, seed=4
+    )
+    r = fit.identify([exp], fit=("M", "b", "l", "I"), params=START.replace(M=1.42), motor=MOTOR)
+    for k in r.fitted:
+        assert r.intervals[k][0] <= getattr(TRUTH, k) <= r.intervals[k][1], k
+    with pytest.raises(IdentifiabilityError) as info:
+        fit.identify([exp], fit=("b", "Kt", "R"), params=TRUTH, motor=MOTOR)
+    assert "N Kt/(R r)" in str(info.value) and "--fix" in str(info.value)
+    with pytest.raises(DataError, match="need a motor model"):
+        fit.identify([exp], fit=("b",), params=TRUTH)

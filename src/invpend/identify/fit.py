@@ -34,8 +34,14 @@ from .data import MIN_SAMPLES, Experiment
 #: integration tolerances of the fit's simulations: far below any sensor's noise, and the
 #: finite-difference Jacobian's error (~ RTOL / FD_STEP) stays ~1e-4 relative
 RTOL, ATOL = 1e-8, 1e-10
-#: singular values below RANK_TOL times the largest count as zero (column-scaled Jacobian)
+#: singular values of the column-scaled Jacobian (outputs in units of their noise, parameters
+#: relative to their value) count as zero below RANK_TOL times the largest, or below ABS_TOL:
+#: a 100 % change along that direction would move all outputs together by < 1e-3 noise units
 RANK_TOL = 1e-6
+ABS_TOL = 1e-3
+#: the fit keeps each parameter below this multiple of its starting value (runaway values
+#: make the plant stiff and the simulation slow without bound)
+MAX_FACTOR = 1e3
 #: relative finite-difference step on the physical arguments and the initial states
 FD_STEP = 1e-6
 #: the order in which parameters are proposed for fixing: the easiest to measure on a rig first
@@ -125,9 +131,11 @@ class _Problem:
 
     def bounds(self):
         lo = np.full(self.k, -np.inf)
+        hi = np.full(self.k, np.inf)
         for j, name in enumerate(self.fit):
             lo[j] = 1e-6 if name in model.POSITIVE else 0.0
-        return lo, np.full(self.k, np.inf)
+            hi[j] = MAX_FACTOR
+        return lo, hi
 
     def unpack(self, xi):
         v = dict(self.v0)
@@ -159,10 +167,11 @@ class _Problem:
         r = self._residual(states)
         return np.where(np.isfinite(r), r, 1e6)
 
-    def jacobian(self, xi):
-        """Forward differences in q (only the arguments the free parameters
+    def jacobian(self, xi, central: bool = False):
+        """Finite differences in q (only the arguments the free parameters
         move) and in the initial states, all simulations in one parallel call;
-        then the chain rule with the exact dq/dp."""
+        then the chain rule with the exact dq/dp.  Forward differences for the
+        solver; ``central`` (error O(h^2), twice the simulations) for the rank."""
         v, Z = self.unpack(xi)
         q = model.physical(v, self.pendulum, self.motor)
         D = model.physical_jacobian(v, self.fit, self.pendulum, self.motor)
@@ -176,38 +185,51 @@ class _Problem:
             Z0.append(z)
             jobs.append(e)
 
+        signs = (1.0, -1.0) if central else (1.0,)
         steps_q = FD_STEP * np.maximum(np.abs(q), 1e-3)
         for e in range(self.n_exp):
             add(q, Z[e], e)
         for i in active:
-            dq = q.copy()
-            dq[i] += steps_q[i]
-            for e in range(self.n_exp):
-                add(dq, Z[e], e)
+            for sign in signs:
+                dq = q.copy()
+                dq[i] += sign * steps_q[i]
+                for e in range(self.n_exp):
+                    add(dq, Z[e], e)
         if self.z_fitted:
             for e in range(self.n_exp):
                 for i in range(4):
-                    z = Z[e].copy()
-                    z[i] += FD_STEP * STATE_SCALE[i]
-                    add(q, z, e)
+                    for sign in signs:
+                        z = Z[e].copy()
+                        z[i] += sign * FD_STEP * STATE_SCALE[i]
+                        add(q, z, e)
         states = self._simulate(np.array(P), np.array(G), np.array(Z0), np.array(jobs))
         base = self._residual(states[: self.n_exp])
-        sizes = [2 * n for n in self.n_fit]
-        offs = np.concatenate([[0], np.cumsum(sizes)])
+        ns = len(signs)
+        offs = np.concatenate([[0], np.cumsum([2 * n for n in self.n_fit])])
+
+        def difference(plus, minus, ref, h):
+            return (plus - (minus if central else ref)) / (h * ns)
+
         Jq = np.empty((base.shape[0], active.shape[0]))
         for a, i in enumerate(active):
-            r = self._residual(states[self.n_exp * (a + 1) : self.n_exp * (a + 2)])
-            Jq[:, a] = (r - base) / steps_q[i]
+            first = self.n_exp * (1 + ns * a)
+            plus = self._residual(states[first : first + self.n_exp])
+            minus = self._residual(states[first + self.n_exp : first + 2 * self.n_exp]) if central else None
+            Jq[:, a] = difference(plus, minus, base, steps_q[i])
         J = np.zeros((base.shape[0], self.k))
         J[:, : len(self.fit)] = (Jq @ D[active]) * self.p_scale
         if self.z_fitted:
-            first = self.n_exp * (active.shape[0] + 1)
+            first = self.n_exp * (1 + ns * active.shape[0])
+
+            def one(job, e):
+                return ((states[job][:, (0, 2)] - self.meas[e]) * self.weights[e]).T.ravel()
+
             for e in range(self.n_exp):
                 for i in range(4):
-                    Zs = states[first + 4 * e + i]
-                    r = (Zs[:, (0, 2)] - self.meas[e]) * self.weights[e]
+                    job = first + ns * (4 * e + i)
                     col = len(self.fit) + 4 * e + i
-                    J[offs[e] : offs[e + 1], col] = (r.T.ravel() - base[offs[e] : offs[e + 1]]) / FD_STEP
+                    minus = one(job + 1, e) if central else None
+                    J[offs[e] : offs[e + 1], col] = difference(one(job, e), minus, base[offs[e] : offs[e + 1]], FD_STEP)
         return np.where(np.isfinite(J), J, 0.0)
 
     def reweight(self, xi):
@@ -228,14 +250,20 @@ def _names(p: _Problem) -> list[str]:
     return out
 
 
+def _rank(sv: np.ndarray) -> int:
+    if not sv.size:
+        return 0
+    return int(np.sum((sv > RANK_TOL * sv[0]) & (sv > ABS_TOL)))
+
+
 def identifiability(p: _Problem, xi: np.ndarray, J: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Singular values of the column-scaled Jacobian and its numerical rank;
     raises :class:`IdentifiabilityError` naming what the data determine and
     what to fix when the rank is short."""
     if J is None:
-        J = p.jacobian(xi)
+        J = p.jacobian(xi, central=True)
     sv = np.linalg.svd(J, compute_uv=False)
-    rank = int(np.sum(sv > RANK_TOL * sv[0])) if sv.size and sv[0] > 0 else 0
+    rank = _rank(sv)
     if rank == p.k:
         return sv, rank
     _, _, Vt = np.linalg.svd(J)
@@ -262,16 +290,15 @@ def identifiability(p: _Problem, xi: np.ndarray, J: np.ndarray | None = None) ->
             break
         j = p.fit.index(name)
         trial = [c for c in keep if c != j]
-        sv_t = np.linalg.svd(J[:, trial], compute_uv=False)
-        if int(np.sum(sv_t > RANK_TOL * sv_t[0])) == rank:
+        if _rank(np.linalg.svd(J[:, trial], compute_uv=False)) == rank:
             keep, to_fix = trial, to_fix + [name]
     names = _names(p)
     unseen = [names[c] for c in range(p.k) if c not in keep and names[c] not in to_fix]
     fix_hint = " ".join(f"--fix {n}=VALUE" for n in to_fix)
     raise IdentifiabilityError(
         f"the data cannot determine all of {', '.join(p.fit)}: the Jacobian of the simulated outputs has rank "
-        f"{rank} for {p.k} unknowns (singular values below {RANK_TOL:g} x the largest count as zero); "
-        f"they determine {', '.join(told) if told else 'none of the parameters'}"
+        f"{rank} for {p.k} unknowns (singular values below {RANK_TOL:g} x the largest or below {ABS_TOL:g} count as zero); "
+        f"they determine {', '.join(told) if told else 'none of the parameters or their sums'}"
         + (f" (and not {', '.join(unseen)})" if unseen else "")
         + (f"; fix {len(to_fix)} of them from a measurement, e.g. {fix_hint}" if to_fix else "")
     )
@@ -365,8 +392,8 @@ def _solve(prob, N, optimize, stats) -> Identification:
         )
         xi, nfev = sol.x, nfev + sol.nfev
         prob.reweight(xi)
+    sv, _ = identifiability(prob, xi)  # at the optimum: what these data tell
     J = prob.jacobian(xi)
-    sv, _ = identifiability(prob, xi, J)  # at the optimum: what these data tell
     r = prob.residuals(xi)
     dof = N - prob.k
     s2 = float(r @ r) / dof

@@ -42,16 +42,32 @@ def _series(par, gain, z0, t, u, force_input, rtol, atol, K, y_tmp, out):
     return True
 
 
+@njit(cache=True)
+def _job(j, P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, out_starts, out):
+    e = job_series[j]
+    s0 = starts[e]
+    s1 = starts[e + 1]
+    o = out_starts[j]
+    K = np.empty((_N_STAGES + 1, 4))
+    y_tmp = np.empty(4)
+    _series(P[j], G[j], Z0[j], T[s0:s1], U[s0:s1], force_input, rtol, atol, K, y_tmp, out[o : o + s1 - s0])
+
+
 @njit(cache=True, parallel=True)
 def _jobs(P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, out_starts, out):
     for j in prange(P.shape[0]):
-        e = job_series[j]
-        s0 = starts[e]
-        s1 = starts[e + 1]
-        o = out_starts[j]
-        K = np.empty((_N_STAGES + 1, 4))
-        y_tmp = np.empty(4)
-        _series(P[j], G[j], Z0[j], T[s0:s1], U[s0:s1], force_input, rtol, atol, K, y_tmp, out[o : o + s1 - s0])
+        _job(j, P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, out_starts, out)
+
+
+@njit(cache=True)
+def _jobs_serial(P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, out_starts, out):
+    for j in range(P.shape[0]):
+        _job(j, P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, out_starts, out)
+
+
+#: fewer jobs than this run on the calling thread: waking worker threads costs more than
+#: it saves for one or two series (and, on a loaded machine, a scheduler time slice)
+PARALLEL_MIN_JOBS = 4
 
 
 def _force_input(input: str) -> bool:
@@ -107,7 +123,7 @@ def simulate_series(
     if z0.shape != (4,):
         raise ModelError(f"z0 must have 4 entries [theta, theta_dot, x, x_dot], got shape {z0.shape}")
     out = np.empty((t.shape[0], 4))
-    _jobs(
+    _jobs_serial(
         param_rows(params, 1),
         np.array([float(gain)]),
         z0[None, :],
@@ -151,7 +167,7 @@ def simulate_jobs(
 ) -> list[np.ndarray]:
     """Job j simulates series ``job_series[j]`` with parameter row ``P[j]``
     (shape (J, 7)), gain ``G[j]`` and initial state ``Z0[j]``; all jobs in one
-    compiled call, in parallel.  Returns the J state arrays (n_e, 4)."""
+    compiled call, in parallel (from :data:`PARALLEL_MIN_JOBS` jobs on).  Returns the J state arrays (n_e, 4)."""
     P = np.ascontiguousarray(P, dtype=float)
     J = P.shape[0]
     if P.shape != (J, 7):
@@ -164,5 +180,6 @@ def simulate_jobs(
     n = series.lengths[job_series]
     out_starts = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
     out = np.empty((int(out_starts[-1]), 4))
-    _jobs(P, G, Z0, job_series, series.T, series.U, series.starts, _force_input(input), rtol, atol, out_starts, out)
+    kernel = _jobs if J >= PARALLEL_MIN_JOBS else _jobs_serial
+    kernel(P, G, Z0, job_series, series.T, series.U, series.starts, _force_input(input), rtol, atol, out_starts, out)
     return [out[out_starts[j] : out_starts[j + 1]] for j in range(J)]
