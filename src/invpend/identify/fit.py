@@ -297,7 +297,8 @@ def identifiability(p: _Problem, xi: np.ndarray, J: np.ndarray | None = None) ->
     fix_hint = " ".join(f"--fix {n}=VALUE" for n in to_fix)
     raise IdentifiabilityError(
         f"the data cannot determine all of {', '.join(p.fit)}: the Jacobian of the simulated outputs has rank "
-        f"{rank} for {p.k} unknowns (singular values below {RANK_TOL:g} x the largest or below {ABS_TOL:g} count as zero); "
+        f"{rank} for {p.k} unknowns (singular values below {RANK_TOL:g} x the largest or below {ABS_TOL:g} "
+        "count as zero); "
         f"they determine {', '.join(told) if told else 'none of the parameters or their sums'}"
         + (f" (and not {', '.join(unseen)})" if unseen else "")
         + (f"; fix {len(to_fix)} of them from a measurement, e.g. {fix_hint}" if to_fix else "")
