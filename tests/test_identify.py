@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from scipy import integrate, stats
@@ -280,3 +282,88 @@ def test_voltage_data_identify_the_mechanics_and_name_the_motor_combinations():
     assert "N Kt/(R r)" in str(info.value) and "--fix" in str(info.value)
     with pytest.raises(DataError, match="need a motor model"):
         fit.identify([exp], fit=("b",), params=TRUTH)
+
+
+# ---------------------------------------------------------------- the command
+def _cli(capsys, *args):
+    from invpend.cli import main
+
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _strict(text):
+    def bad(name):
+        raise ValueError(f"non-strict JSON constant {name}")
+
+    return json.loads(text, parse_constant=bad)
+
+
+def test_identify_command_writes_summary_figures_and_a_preset_every_command_reads(capsys, tmp_path):
+    files = [SHIPPED / "chirp.csv", SHIPPED / "decay.csv"]
+    out = tmp_path / "id"
+    code, text, err = _cli(capsys, "identify", *files, "--fit", "M,b,l,I,c", "--fix", "m=0.23", "--out", out, "--json")
+    assert code == 0, err
+    d = _strict(text)
+    assert set(d["estimates"]) == {"M", "b", "l", "I", "c"} and len(d["correlation"]) == 5
+    assert d["experiments"][0]["time_offset_s"] == pytest.approx(12.5)
+    for name in ("fit_1_chirp.png", "fit_2_decay.png", "residuals.png"):
+        png = (out / name).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    preset = out / "identified.toml"
+    # the preset file: lqr on it equals lqr with the same values given by --set
+    code, a, err = _cli(capsys, "lqr", "--preset-file", preset, "--json")
+    assert code == 0, err
+    p = d["parameters"]
+    sets = [x for k in ("M", "m", "b", "l", "I", "c") for x in ("--set", f"{k}={p[k]!r}")]
+    code, b, err = _cli(capsys, "lqr", *sets, "--json")
+    assert _strict(a)["K"] == _strict(b)["K"] and _strict(a)["input_unit"] == "N"
+    # and a scenario's plant reads it too
+    sc = tmp_path / "s.toml"
+    sc.write_text(f'[plant]\npreset_file = "{preset}"\n[controller]\ntype = "lqr"\n[simulation]\nduration = 1.0\n')
+    from invpend.specs import scenarios
+
+    assert scenarios.load(str(sc)).loop.params.M == pytest.approx(p["M"])
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--fit", "M,m,b,l,I"], "determine M + m, m l, I + m l^2, b"),
+        (["--fit", "M,Q"], "cannot fit 'Q'"),
+        (["--fit", "b", "--fix", "b=1"], "both in --fit and --fix"),
+        (["--fit", "Kt"], "motor constants need voltage data"),
+    ],
+)
+def test_identify_command_errors_are_one_line_exit_2(capsys, args, message):
+    code, out, err = _cli(capsys, "identify", SHIPPED / "chirp.csv", *args)
+    assert code == 2 and out == "" and err.count("\n") == 1 and message in err, err
+
+
+def test_identify_command_bad_file_exit_2(capsys, tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,u,x\n" + "".join(f"{i / 100},0,0\n" for i in range(30)))
+    code, out, err = _cli(capsys, "identify", bad, "--fit", "b")
+    assert code == 2 and out == "" and f"{bad}: column 'theta' or 'phi' missing" in err
+
+
+def test_voltage_model_is_the_force_model_with_motor_damping_and_gain(capsys, tmp_path):
+    preset = tmp_path / "m.toml"
+    preset.write_text(
+        "[parameters]\nM = 1.05\nm = 0.23\nb = 5.4\nl = 0.33\nI = 0.0079\n"
+        "[motor]\nR = 2.6\nKt = 0.00768\nKe = 0.00768\nN = 3.71\nr = 0.00635\n"
+    )
+    code, v, err = _cli(capsys, "model", "--preset-file", preset, "--input", "voltage", "--json")
+    assert code == 0, err
+    v = _strict(v)
+    # closed forms: F = (N Kt/(R r)) V - (N^2 Kt Ke/(R r^2)) x'
+    gain = 3.71 * 0.00768 / (2.6 * 0.00635)
+    damping = 3.71**2 * 0.00768**2 / (2.6 * 0.00635**2)
+    code, f, err = _cli(capsys, "model", "--preset-file", preset, "--set", f"b={5.4 + damping!r}", "--json")
+    f = _strict(f)
+    np.testing.assert_allclose(v["A"], f["A"], rtol=1e-12)
+    np.testing.assert_allclose(np.array(v["B"]), gain * np.array(f["B"]), rtol=1e-12)
+    assert v["inputs"] == ["V"] and v["motor"]["force_gain_N_per_V"] == pytest.approx(gain)
+    code, out, err = _cli(capsys, "lqr", "--preset-file", preset, "--input", "voltage", "--json")
+    assert code == 0 and _strict(out)["input_unit"] == "V"
