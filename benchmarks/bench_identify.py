@@ -109,8 +109,10 @@ def main() -> None:
         cpu.append(time.process_time() - c0)
     t_ours = min(times)
     print(f"machine load (1 min): {__import__('os').getloadavg()[0]:.1f} on {__import__('os').cpu_count()} cores")
-    print(f"invpend identify (4 parameters + 8 initial states, 2 x 2001 samples): best of {a.repeat} {t_ours:.3f} s"
-          f"  ({'meets' if t_ours < 2 else 'MISSES'} the 2 s target); CPU time of all threads {min(cpu):.3f} s")
+    print(
+        f"invpend identify (4 parameters + 8 initial states, 2 x 2001 samples): best of {a.repeat} {t_ours:.3f} s"
+        f"  ({'meets' if t_ours < 2 else 'MISSES'} the 2 s target); CPU time of all threads {min(cpu):.3f} s"
+    )
     # simulation accuracy at the fit's tolerances, against a tight reference
     p = [getattr(TRUTH, k) for k in ("M", "m", "b", "l", "I", "g", "c")]
     e = exps[0]
@@ -129,8 +131,7 @@ def main() -> None:
     for name, t, est in rows:
         key = name.split()[-1]
         print(
-            f"{name:<16} {t:12.3f} {t / t_ours:8.1f} {err[key]:11.2e}  "
-            + ", ".join(f"{k}={est[k]:.6g}" for k in FIT)
+            f"{name:<16} {t:12.3f} {t / t_ours:8.1f} {err[key]:11.2e}  " + ", ".join(f"{k}={est[k]:.6g}" for k in FIT)
         )
     print("truth: " + ", ".join(f"{k}={getattr(TRUTH, k):g}" for k in FIT))
 

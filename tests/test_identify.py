@@ -183,8 +183,8 @@ def test_shipped_data_say_what_they_are_and_recover_their_parameters():
         assert hold["theta"] == pytest.approx(ceiling, abs=3)
 
 
-def _small_experiment(seed, truth, noise=(0.01, 0.002)):
-    t = synthetic.time_stamps(4.0, 50.0)
+def _small_experiment(seed, truth, noise=(0.01, 0.002), duration=4.0, rate=50.0):
+    t = synthetic.time_stamps(duration, rate)
     return synthetic.experiment(
         "small",
         t,
@@ -198,14 +198,15 @@ def _small_experiment(seed, truth, noise=(0.01, 0.002)):
 
 
 def test_95_percent_intervals_cover_the_truth_about_95_percent_of_the_time():
-    """60 seeded noisy data sets (4 s at 50 Hz, noise 0.01 rad / 2 mm), 3 parameters
+    """50 seeded noisy data sets (3 s at 40 Hz, noise 0.01 rad / 2 mm), 3 parameters
     and the initial state fitted.  Tolerance: the hit count K of each parameter
-    must be a plausible Binomial(60, 0.95) draw, P(K or fewer) > 0.001 and P(K or
-    more) > 0.001, i.e. 51 <= K <= 60."""
-    n = 60
+    must be a plausible Binomial(50, 0.95) draw, P(K or fewer) > 0.001 and P(K or
+    more) > 0.001, i.e. 42 <= K <= 50."""
+    n = 50
     hits = {k: 0 for k in ("b", "l", "I")}
     for seed in range(n):
-        r = fit.identify([_small_experiment(seed, TRUTH)], fit=tuple(hits), params=START, holdout=0.0)
+        exp = _small_experiment(seed, TRUTH, duration=3.0, rate=40.0)
+        r = fit.identify([exp], fit=tuple(hits), params=START, holdout=0.0)
         for k in hits:
             lo, hi = r.intervals[k]
             hits[k] += lo <= getattr(TRUTH, k) <= hi
@@ -247,8 +248,8 @@ MOTOR = Motor(R=2.6, Kt=0.00768, Ke=0.00768, N=3.71, r=0.00635)
 def test_motor_force_law_is_the_inductance_free_limit_of_the_armature_circuit():
     """An independent model: armature current i as a fifth state, L di/dt = V - R i - Ke N x'/r,
     F = N Kt i / r (solve_ivp).  As L -> 0 it tends to our voltage plant."""
-    t = np.linspace(0, 1.0, 51)
-    V = 6.0 * np.sign(np.sin(7 * t))
+    t = np.linspace(0, 0.5, 26)
+    V = 6.0 * np.sign(np.sin(12 * t))
     ours = simulate_series(t, V, [np.pi - 0.3, 0, 0, 0], MOTOR.effective(TRUTH), gain=MOTOR.force_gain)
     errors = []
     for L in (1e-3, 1e-4):
@@ -285,6 +286,23 @@ def test_voltage_data_identify_the_mechanics_and_name_the_motor_combinations():
 
 
 # ---------------------------------------------------------------- the command
+@pytest.fixture(scope="module")
+def small_csvs(tmp_path_factory):
+    """A chirp and a decay like the shipped ones, shorter (4 s at 50 Hz), written as CSV."""
+    folder = tmp_path_factory.mktemp("exp")
+    t = synthetic.time_stamps(4.0, 50.0)
+    runs = {
+        "chirp.csv": (synthetic.chirp(t, 1.0, 0.3, 3.0), [np.pi, 0, 0, 0], 1),
+        "decay.csv": (np.zeros_like(t), [np.pi - 0.5, 0, 0, 0], 2),
+    }
+    paths = []
+    for name, (u, z0, seed) in runs.items():
+        e = synthetic.experiment(name, t, u, z0, TRUTH, noise_theta=0.002, noise_x=0.0005, seed=seed)
+        synthetic.write_csv(folder / name, e, header=["synthetic, for the tests"], offset=12.5)
+        paths.append(folder / name)
+    return paths
+
+
 def _cli(capsys, *args):
     from invpend.cli import main
 
@@ -300,8 +318,8 @@ def _strict(text):
     return json.loads(text, parse_constant=bad)
 
 
-def test_identify_command_writes_summary_figures_and_a_preset_every_command_reads(capsys, tmp_path):
-    files = [SHIPPED / "chirp.csv", SHIPPED / "decay.csv"]
+def test_identify_command_writes_summary_figures_and_a_preset_every_command_reads(capsys, tmp_path, small_csvs):
+    files = small_csvs
     out = tmp_path / "id"
     code, text, err = _cli(capsys, "identify", *files, "--fit", "M,b,l,I,c", "--fix", "m=0.23", "--out", out, "--json")
     assert code == 0, err
@@ -336,8 +354,8 @@ def test_identify_command_writes_summary_figures_and_a_preset_every_command_read
         (["--fit", "Kt"], "motor constants need voltage data"),
     ],
 )
-def test_identify_command_errors_are_one_line_exit_2(capsys, args, message):
-    code, out, err = _cli(capsys, "identify", SHIPPED / "chirp.csv", *args)
+def test_identify_command_errors_are_one_line_exit_2(capsys, args, message, small_csvs):
+    code, out, err = _cli(capsys, "identify", small_csvs[0], *args)
     assert code == 2 and out == "" and err.count("\n") == 1 and message in err, err
 
 

@@ -306,7 +306,7 @@ def cmd_pid(ns) -> None:
         f"   poles {serialize.format_complex(result.T2_poles)}: {result.verdicts()['T2']}",
     ]
     if offset is not None and offset != 0.0:
-        unit = "1 N s of force" if inp == "F" else "1 m/s of cart velocity"
+        unit = {"F": "1 N s of force", "V": "1 V s of motor voltage"}.get(inp, "1 m/s of cart velocity")
         lines.append(f"   after a unit impulse ({unit}) the cart finally comes to rest at x = {offset:.4g} m")
     _emit(ns, data, "\n".join(lines))
 

@@ -393,8 +393,8 @@ def _solve(prob, N, optimize, stats) -> Identification:
         )
         xi, nfev = sol.x, nfev + sol.nfev
         prob.reweight(xi)
-    sv, _ = identifiability(prob, xi)  # at the optimum: what these data tell
-    J = prob.jacobian(xi)
+    J = prob.jacobian(xi, central=True)  # at the optimum: what these data tell, and the covariance
+    sv, _ = identifiability(prob, xi, J)
     r = prob.residuals(xi)
     dof = N - prob.k
     s2 = float(r @ r) / dof

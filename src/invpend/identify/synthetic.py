@@ -64,3 +64,15 @@ def experiment(
         theta=theta,
         x=x,
     )
+
+
+def write_csv(path, e: Experiment, *, header: list[str], offset: float = 0.0) -> None:
+    """Write ``e`` as the CSV :func:`invpend.identify.data.read` reads: ``#`` header
+    lines, then t (plus ``offset``) [s], u [N] or V [V], x [m], theta [rad]."""
+    from pathlib import Path
+
+    col = "u" if e.input == "force" else "V"
+    lines = [f"# {h}" for h in header] + [f"t,{col},x,theta"]
+    for k in range(e.n):
+        lines.append(f"{e.t[k] + offset:.6f},{e.u[k]:.9g},{e.x[k]:.8g},{e.theta[k]:.8g}")
+    Path(path).write_text("\n".join(lines) + "\n")

@@ -68,14 +68,7 @@ def experiments():
     ]
 
 
-def write(path: Path, header: list[str], e, offset: float) -> None:
-    lines = [f"# {h}" for h in header] + ["t,u,x,theta"]
-    for k in range(e.n):
-        lines.append(f"{e.t[k] + offset:.6f},{e.u[k]:.9g},{e.x[k]:.8g},{e.theta[k]:.8g}")
-    path.write_text("\n".join(lines) + "\n")
-
-
 if __name__ == "__main__":
     for name, header, e, offset in experiments():
-        write(HERE / name, header, e, offset)
+        synthetic.write_csv(HERE / name, e, header=header, offset=offset)
         print(f"written {HERE / name}: {e.n} samples")
