@@ -561,7 +561,7 @@ def cmd_identify(ns) -> None:
         raise ModelError("identify fits physical parameters: no --matrices, --input acceleration or --convention")
     experiments = data.read_all(ns.experiments)
     names = tuple(n.strip() for n in ns.fit.split(",") if n.strip())
-    fixed = parse_assignments(ns.fix)
+    fixed = parse_assignments(ns.fix, "--fix")
     mech = {k: v for k, v in opts.overrides.items() if k not in MOTOR_NAMES}
     from .params import build_params
 

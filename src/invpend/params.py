@@ -247,21 +247,21 @@ def with_pendulum(params: Params, pendulum: str) -> Params:
     raise ParameterError(f"unknown pendulum {pendulum!r}; known: {', '.join(PENDULUMS)}")
 
 
-def parse_assignments(items: Iterable[str]) -> dict[str, float]:
-    """Parse ``KEY=VALUE`` strings (from ``--set``) into a mapping."""
+def parse_assignments(items: Iterable[str], option: str = "--set") -> dict[str, float]:
+    """Parse ``KEY=VALUE`` strings (from ``--set``, or ``option``) into a mapping."""
     out: dict[str, float] = {}
     for item in items:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ParameterError(f"--set expects KEY=VALUE, got {item!r}")
+            raise ParameterError(f"{option} expects KEY=VALUE, got {item!r}")
         if key not in _BOUNDS and key not in MOTOR_NAMES:
             known = ", ".join((*_BOUNDS, *MOTOR_NAMES))
-            raise ParameterError(f"unknown parameter {key!r} in --set; known: {known}")
+            raise ParameterError(f"unknown parameter {key!r} in {option}; known: {known}")
         try:
             out[key] = float(text)
         except ValueError:
-            raise ParameterError(f"parameter {key} in --set must be a number, got {text.strip()!r}") from None
+            raise ParameterError(f"parameter {key} in {option} must be a number, got {text.strip()!r}") from None
     return out
 
 

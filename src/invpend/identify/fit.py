@@ -349,7 +349,7 @@ def identify(
     if "I" in fit and pendulum != "inertia":
         raise IdentifiabilityError(f"--pendulum {pendulum} sets I from m and l; I cannot be fitted")
     if not 0 <= holdout < 1:
-        raise DataError(f"holdout must be in [0, 1), got {holdout}")
+        raise DataError(f"--holdout must be in [0, 1) (a fraction of each experiment), got {holdout}")
     if initial not in ("fit", "data"):
         raise DataError(f"initial must be 'fit' or 'data', got {initial!r}")
     v0 = model.values(params, motor if use_motor else None)
