@@ -13,7 +13,12 @@ least_squares' own 2-point Jacobian.  All in this process, same tolerances
 simulator's error against a reference (invpend's, rtol 1e-12, which
 tests/test_identify.py checks against interval-by-interval DOP853).
 
-    .venv/bin/python benchmarks/bench_identify.py [--repeat 3] [--skip-odeint]
+    .venv/bin/python benchmarks/bench_identify.py [--repeat 3] [--skip-odeint] [--estimate]
+
+``--estimate`` does not run the competitors' whole fits (minutes each on a
+loaded machine): it times one residual evaluation of each (one simulation per
+experiment) and prints the fit time that the same number of evaluations as
+invpend's fit would take, 2-point Jacobian included, marked as an estimate.
 """
 
 from __future__ import annotations
@@ -62,8 +67,9 @@ def simulate_scipy(kind, e, p, z0):
     return integrate.odeint(rhs, z0, e.t, rtol=RTOL, atol=ATOL, tfirst=True)
 
 
-def competitor(kind, exps):
-    """The same problem as invpend's: scaled unknowns, pass-1 weights 1/std, pass-2 1/RMS."""
+def competitor(kind, exps, *, time_one_evaluation=False):
+    """The same problem as invpend's: scaled unknowns, pass-1 weights 1/std, pass-2 1/RMS.
+    With ``time_one_evaluation`` returns the time [s] of one residual evaluation instead."""
     names = FIT
     v0 = START.as_dict()
     scale = np.array([v0[k] for k in names])
@@ -84,6 +90,10 @@ def competitor(kind, exps):
         r = np.concatenate(out)
         return np.where(np.isfinite(r), r, 1e6)
 
+    if time_one_evaluation:
+        t0 = time.perf_counter()
+        residuals(x0)
+        return time.perf_counter() - t0
     xi = x0
     for tol in (1e-5, 1e-8):
         xi = optimize.least_squares(residuals, xi, bounds=(lo, hi), method="trf", xtol=tol, ftol=tol).x
@@ -98,6 +108,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--skip-odeint", action="store_true")
+    ap.add_argument("--estimate", action="store_true", help="estimate the competitors' fit time, see above")
     a = ap.parse_args()
     exps = data.read_all([HERE / "chirp.csv", HERE / "decay.csv"])
     ours(exps)  # compile / load the numba cache outside the timing
@@ -123,13 +134,24 @@ def main() -> None:
     for kind in kinds:
         err[kind] = np.abs(simulate_scipy(kind, e, p, z0) - ref).max()
     rows = [("invpend", t_ours, r.estimates)]
+    n_unknowns = len(FIT) + 4 * len(exps)
     for kind in kinds:
+        if a.estimate:
+            t_eval = min(competitor(kind, exps, time_one_evaluation=True) for _ in range(2))
+            # invpend's evaluations: residuals r.nfev, Jacobians ~ r.nfev, each a 2-point Jacobian of n_unknowns
+            t_fit = t_eval * r.nfev * (1 + n_unknowns)
+            print(
+                f"scipy {kind}: one residual evaluation {t_eval:.3f} s; ESTIMATED fit time for {r.nfev} evaluations"
+                f" and as many {n_unknowns}-column 2-point Jacobians: {t_fit:.1f} s"
+            )
+            rows.append((f"scipy {kind} (est.)", t_fit, {k: math.nan for k in FIT}))
+            continue
         t0 = time.perf_counter()
         est = competitor(kind, exps)
         rows.append((f"scipy {kind}", time.perf_counter() - t0, est))
     print(f"{'simulator':<16} {'fit time [s]':>12} {'ratio':>8} {'sim. error':>11}  estimates")
     for name, t, est in rows:
-        key = name.split()[-1]
+        key = name.split()[1] if name.startswith("scipy") else name
         print(
             f"{name:<16} {t:12.3f} {t / t_ours:8.1f} {err[key]:11.2e}  " + ", ".join(f"{k}={est[k]:.6g}" for k in FIT)
         )
