@@ -84,11 +84,15 @@ class ModelSpec(Spec):
 
     def params(self) -> Params:
         """The parameters this model stands for."""
-        return build_params(self.preset, self.set.overrides(), self.pendulum)
+        return build_params(self.preset, self.set.overrides(), self.pendulum, getattr(self, "preset_file", None))
 
 
 class PlantSpec(ModelSpec):
     """The simulated plant."""
+
+    preset_file: Str | None = Field(
+        None, description="a preset TOML (invpend identify writes one), path as given; its values replace the preset's"
+    )
 
     input: Literal["force", "acceleration"] = Field("force", description="what the controller commands")
     model: Literal["nonlinear", "linear"] = Field("nonlinear", description="simulate the nonlinear or linearised plant")
