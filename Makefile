@@ -19,6 +19,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
 	touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed

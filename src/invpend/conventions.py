@@ -16,8 +16,15 @@ and converts at the boundary.
     theta = phi + pi, so its centre of mass is at x - l sin(phi): a positive
     ``phi`` leans towards -x, i.e. ``phi = -theta``.
 
+``gymnasium`` (Gymnasium's ``CartPole-v1``, the ``invpend.envs`` observations)
+    state ``[x, x_dot, theta, theta_dot]``, output ``[x, theta]``.  Gymnasium's
+    cart-pole equations (``gymnasium/envs/classic_control/cartpole.py``) are
+    the ``problem4`` equations for a uniform rod: a positive ``theta`` leans
+    towards +x (the direction action 1 pushes), so only the order differs
+    from ``problem4``; seed 000's ``phi`` has the opposite sign.
+
 ``x`` is the cart position [m], positive in the direction of a positive
-force, in both conventions.
+force, in every convention.
 """
 
 from __future__ import annotations
@@ -125,7 +132,24 @@ SEED000 = Convention(
     description="state [x, x_dot, phi, phi_dot]; phi = -theta, positive towards -x (seed 000)",
 )
 
-CONVENTIONS = {c.name: c for c in (PROBLEM4, SEED000)}
+GYMNASIUM = Convention(
+    name="gymnasium",
+    states=("x", "x_dot", "theta", "theta_dot"),
+    outputs=("x", "theta"),
+    from_canonical=np.array(
+        [
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+        ]
+    ),
+    angle="theta",
+    angle_sign=+1,
+    description="state [x, x_dot, theta, theta_dot]; theta from upright, positive towards +x (Gymnasium's CartPole)",
+)
+
+CONVENTIONS = {c.name: c for c in (PROBLEM4, SEED000, GYMNASIUM)}
 
 
 def get(name: str) -> Convention:

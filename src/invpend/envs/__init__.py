@@ -1,0 +1,87 @@
+"""Gymnasium environments on invpend's plant: the cart-pole with the seeds'
+physics, integrated exactly, and Gymnasium's CartPole-v1 reproduced.
+
+    import gymnasium as gym
+    import invpend.envs  # registers the ids below
+
+    env = gym.make("invpend/CartPoleBalance-v0", integrator="exact", reward="quadratic")
+    envs = gym.make_vec("invpend/CartPoleSwingUp-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+
+Without the import, ``gym.make("invpend.envs:invpend/CartPoleBalance-v0")``
+imports this module itself (Gymnasium 1.x no longer reads plugin entry points).
+Needs the ``gym`` extra: ``pip install 'invpend[gym]'``.
+"""
+
+from __future__ import annotations
+
+try:
+    import gymnasium
+except ImportError:  # pragma: no cover - exercised by a subprocess test without gymnasium on the path
+    raise ModuleNotFoundError("invpend.envs needs Gymnasium: pip install 'invpend[gym]'") from None
+
+from .cartpole import (
+    CartPoleBalanceEnv,
+    CartPoleBalanceVectorEnv,
+    CartPoleSwingUpEnv,
+    CartPoleSwingUpVectorEnv,
+    GymnasiumCartPoleEnv,
+    GymnasiumCartPoleVectorEnv,
+)
+from .config import GYMNASIUM_CARTPOLE, configure
+
+__all__ = [
+    "IDS",
+    "GYMNASIUM_CARTPOLE",
+    "CartPoleBalanceEnv",
+    "CartPoleBalanceVectorEnv",
+    "CartPoleSwingUpEnv",
+    "CartPoleSwingUpVectorEnv",
+    "GymnasiumCartPoleEnv",
+    "GymnasiumCartPoleVectorEnv",
+    "configure",
+    "register_envs",
+    "warm",
+]
+
+#: id -> (environment class, vector class, max_episode_steps, reward_threshold)
+_SPECS = {
+    "invpend/CartPoleBalance-v0": ("CartPoleBalanceEnv", 500, None),
+    "invpend/CartPoleSwingUp-v0": ("CartPoleSwingUpEnv", 1000, None),
+    "invpend/GymnasiumCartPole-v1": ("GymnasiumCartPoleEnv", 500, 475.0),
+}
+IDS = tuple(_SPECS)
+
+
+def register_envs() -> None:
+    """Register the ids with Gymnasium (idempotent; also the ``gymnasium.envs``
+    entry point in pyproject.toml, for Gymnasium versions that load plugins)."""
+    for env_id, (cls, steps, threshold) in _SPECS.items():
+        if env_id in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=env_id,
+            entry_point=f"invpend.envs.cartpole:{cls}",
+            vector_entry_point=f"invpend.envs.cartpole:{cls.replace('Env', 'VectorEnv')}",
+            max_episode_steps=steps,
+            reward_threshold=threshold,
+        )
+
+
+def warm() -> None:
+    """Compile the environments' kernels once (or load numba's cache): one step
+    of every id, single and vector (the first compile takes tens of seconds)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for env_id in IDS:
+            env = gymnasium.make(env_id)
+            env.reset(seed=0)
+            env.step(env.action_space.sample())
+            for threads in (False, True):
+                vec = gymnasium.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", threads=threads)
+                vec.reset(seed=0)
+                vec.step(vec.action_space.sample())
+
+
+register_envs()

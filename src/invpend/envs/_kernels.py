@@ -1,0 +1,294 @@
+"""The compiled step of the environments: N cart-poles advanced by one control
+period with their task's reward, termination and observation, in one call.
+
+Integrators:
+
+``exact``
+    the plant stepper's integrator (:func:`invpend.sim.stepper.advance`: the
+    engine's Dormand-Prince 5(4) pair at the engine's tolerances) with the
+    force held over the period, the same numbers as
+    :func:`invpend.sim.stepper.step`.
+``euler``, ``semi-implicit``
+    Gymnasium's ``CartPole-v1`` integrators (``kinematics_integrator`` "euler"
+    and its "semi-implicit euler"), reproduced on purpose as the bridge for
+    existing code: one explicit step of the accelerations per period.
+
+The accelerations are :func:`invpend.models.nonlinear.accelerations_core`, the
+one copy of the dynamics, for every integrator.  States are in the
+``problem4`` convention; observations are written in the order and sign given
+by ``perm``/``sign`` (from :mod:`invpend.conventions`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange, types
+from numba.extending import overload
+
+from ..models.nonlinear import accelerations_core
+from ..sim import stepper
+from ..sim.stepper import advance
+
+_accel = njit(cache=True, inline="always", error_model="numpy")(accelerations_core)
+
+EXACT, EULER, SEMI_IMPLICIT = 0, 1, 2
+INTEGRATORS = {"exact": EXACT, "euler": EULER, "semi-implicit": SEMI_IMPLICIT}
+
+#: reward codes
+ALIVE, QUADRATIC, SMOOTH_UPRIGHT, SUTTON_BARTO = 0, 1, 2, 3
+#: termination codes: |theta| or |x| beyond the limits (balance), Gymnasium's
+#: four comparisons (NaN does not terminate, as there), never (swing-up)
+TERM_LIMITS, TERM_GYMNASIUM, TERM_NEVER = 0, 1, 2
+
+_N_WORK = stepper._N_STAGES + 1  # rows of the Dormand-Prince work array, as step_many allocates
+
+# dm_control's rewards.tolerance with its default value_at_margin = 0.1 and the
+# gaussian sigmoid: exp(-0.5 (d * scale)^2), scale = sqrt(-2 ln 0.1)
+_GAUSS_SCALE = np.sqrt(-2.0 * np.log(0.1))
+
+
+# The task is one float array (numba dispatches an array much faster than a
+# named tuple, and this call runs once per environment step).  Its layout:
+DT, INTEGRATOR, RTOL, ATOL, MAX_FORCE, X_LIMIT, THETA_LIMIT, REWARD, TERMINATION, END_STOPS, WRAP, R_WEIGHT = range(12)
+PERM = 12  # 4 entries: obs[i] = SIGN[i] * z[PERM[i]]
+SIGN = 16  # 4 entries
+QC = 20  # 16 entries: Q for the problem4 state, row-major
+TASK_SIZE = 36
+
+
+def task_array(
+    *,
+    dt,
+    integrator,
+    rtol,
+    atol,
+    max_force,
+    x_limit,
+    theta_limit,
+    reward,
+    termination,
+    end_stops,
+    wrap,
+    R,
+    perm,
+    sign,
+    Qc,
+) -> np.ndarray:
+    """The task array from named values (see the layout above)."""
+    a = np.zeros(TASK_SIZE)
+    a[:12] = (dt, integrator, rtol, atol, max_force, x_limit, theta_limit, reward, termination, end_stops, wrap, R)
+    a[PERM : PERM + 4] = perm
+    a[SIGN : SIGN + 4] = sign
+    a[QC : QC + 16] = np.asarray(Qc, dtype=float).ravel()
+    return a
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _advance(p, z, F, a, K, y_tmp):
+    """z <- the state after one control period under the held force F."""
+    integrator = int(a[INTEGRATOR])
+    dt = a[DT]
+    if integrator == EXACT:
+        advance(p, z, F, dt, True, a[RTOL], a[ATOL], K, y_tmp, z)
+        return
+    thdd, xdd = _accel(p[0], p[1], p[2], p[3], p[4], p[5], p[6], z[0], z[1], z[3], F, True)
+    if integrator == EULER:
+        z[2] = z[2] + dt * z[3]
+        z[3] = z[3] + dt * xdd
+        z[0] = z[0] + dt * z[1]
+        z[1] = z[1] + dt * thdd
+    else:
+        z[3] = z[3] + dt * xdd
+        z[2] = z[2] + dt * z[3]
+        z[1] = z[1] + dt * thdd
+        z[0] = z[0] + dt * z[1]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _end_stop(p, z, x_limit):
+    """An inelastic stop at the track's end: the cart's velocity drops to zero
+    by an impulse along x, which leaves the pendulum's generalised momentum
+    p_theta = m l cos(theta) x' + (I + m l^2) theta' unchanged."""
+    if abs(z[2]) <= x_limit:
+        return
+    s = 1.0 if z[2] > 0 else -1.0
+    z[2] = s * x_limit
+    if z[3] * s > 0.0:
+        m, l, inertia = p[1], p[3], p[4]
+        z[1] = z[1] + m * l * np.cos(z[0]) * z[3] / (inertia + m * l * l)
+        z[3] = 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _smooth_upright(z, F, max_force):
+    """dm_control's cartpole swing-up reward (suite/cartpole.py, smooth
+    variant): upright * small_control * small_velocity * centered, each factor
+    in [0, 1], with the control normalised to the force limit."""
+    upright = (np.cos(z[0]) + 1.0) / 2.0
+    d = abs(z[2]) / 2.0 * _GAUSS_SCALE
+    centered = (1.0 + np.exp(-0.5 * d * d)) / 2.0
+    u = F / max_force
+    small_control = (4.0 + (1.0 - u * u if abs(u) < 1.0 else 0.0)) / 5.0
+    d = abs(z[1]) / 5.0 * _GAUSS_SCALE
+    small_velocity = (1.0 + np.exp(-0.5 * d * d)) / 2.0
+    return upright * small_control * small_velocity * centered
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _terminated(z, a):
+    kind = int(a[TERMINATION])
+    if kind == TERM_NEVER:
+        return not (np.isfinite(z[0]) and np.isfinite(z[1]) and np.isfinite(z[2]) and np.isfinite(z[3]))
+    xl, tl = a[X_LIMIT], a[THETA_LIMIT]
+    if kind == TERM_GYMNASIUM:
+        return z[2] < -xl or z[2] > xl or z[0] < -tl or z[0] > tl
+    ok = abs(z[0]) <= tl and abs(z[2]) <= xl and np.isfinite(z[1]) and np.isfinite(z[3])
+    return not ok
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def write_obs(z, a, out):
+    """out = the observation of z: out[i] = SIGN[i] z[PERM[i]], theta wrapped
+    to [-pi, pi) when the task says so (exact for |theta| < pi)."""
+    wrap = a[WRAP] > 0.5
+    for i in range(4):
+        j = int(a[PERM + i])
+        v = z[j]
+        if wrap and j == 0:
+            v = v - 2.0 * np.pi * np.floor((v + np.pi) / (2.0 * np.pi))
+        out[i] = a[SIGN + i] * v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _step_row(p, z, F, a, K, y_tmp, obs):
+    """One environment's step; returns (reward, terminated)."""
+    fmax = a[MAX_FORCE]
+    if F > fmax:
+        F = fmax
+    elif F < -fmax:
+        F = -fmax
+    kind = int(a[REWARD])
+    reward = 1.0
+    if kind == QUADRATIC:
+        # left rectangle of the integral of z'Qz + R F^2 over the period
+        acc = a[R_WEIGHT] * F * F
+        for i in range(4):
+            for j in range(4):
+                acc += z[i] * a[QC + 4 * i + j] * z[j]
+        reward = -acc * a[DT]
+    _advance(p, z, F, a, K, y_tmp)
+    if a[END_STOPS] > 0.5:
+        _end_stop(p, z, a[X_LIMIT])
+    term = _terminated(z, a)
+    if kind == SMOOTH_UPRIGHT:
+        reward = _smooth_upright(z, F, fmax)
+    elif kind == SUTTON_BARTO:
+        reward = -1.0 if term else 0.0
+    write_obs(z, a, obs)
+    return reward, term
+
+
+@njit(cache=True, error_model="numpy")
+def step_one(P, Z, U, a, work, obs, out):
+    """Row 0 only, without threads (the single environment): out = [reward,
+    terminated]; ``work`` (stages + 2, 4) holds the integrator's work arrays."""
+    r, t = _step_row(P[0], Z[0], U[0], a, work[:_N_WORK], work[_N_WORK], obs[0])
+    out[0] = r
+    out[1] = 1.0 if t else 0.0
+
+
+def _force(act, fmax):
+    """The force of an action: integers are Gymnasium's discrete actions (1:
+    +F_max, 0: -F_max, anything else NaN), floats a force [N]."""
+
+
+@overload(_force, inline="always")
+def _force_impl(act, fmax):
+    if isinstance(act, types.Integer):
+        return lambda act, fmax: fmax if act == 1 else (-fmax if act == 0 else np.nan)
+    return lambda act, fmax: float(act)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _start_row(z, a, o):
+    """z <- the problem4 state of the observation-order start o."""
+    for i in range(4):
+        z[int(a[PERM + i])] = a[SIGN + i] * o[i]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc):
+    """Row r of :func:`step_all`; returns (finished, bad action)."""
+    if prev_done[r]:
+        write_obs(Z[r], a, obs[r])
+        rew[r] = 0.0
+        term[r] = False
+        trunc[r] = False
+        steps[r] = 0
+        prev_done[r] = False
+        if u_prev.shape[0] > 0:
+            u_prev[r] = 0.0
+        return 0, 0
+    F = _force(actions[r], a[MAX_FORCE])
+    bad = 0 if np.isfinite(F) else 1
+    if u_prev.shape[0] > 0:
+        F, u_prev[r] = u_prev[r], F
+    w = work[r]
+    rr, tt = _step_row(P[r], Z[r], F, a, w[:_N_WORK], w[_N_WORK], obs[r])
+    rew[r] = rr
+    term[r] = tt
+    steps[r] += 1
+    tr = steps[r] >= max_steps
+    trunc[r] = tr
+    if tt or tr:
+        prev_done[r] = True
+        return 1, bad
+    return 0, bad
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, rows, starts, max_steps, obs, rew, term, trunc):
+    """One step of N environments with Gymnasium's next-step autoreset, in one call.
+
+    Rows with ``prev_done`` (listed in ``rows``, in order) are reset to the
+    columns of ``starts`` (4, len(rows), observation order): reward 0, not
+    terminated or truncated, step count 0, their action ignored, as
+    Gymnasium's CartPoleVectorEnv.  The others advance by one period under
+    their action: a force [N] (float ``actions``), or 0 / 1 for -F_max / +F_max
+    (integer ``actions``); with ``u_prev`` non-empty each applies the previous
+    step's force (one-step delay).  ``work`` (N, stages + 2, 4) holds the
+    integrator's work arrays (allocated once: an allocation per row costs more
+    than an Euler step).  Returns how many environments finished (to reset at
+    the next step), or -1 for an invalid action.  On threads.
+    """
+    for j in range(rows.shape[0]):
+        _start_row(Z[rows[j]], a, starts[:, j])
+    n_done = 0
+    bad = 0
+    for r in prange(Z.shape[0]):
+        d, b = _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
+        n_done += d
+        bad += b
+    return -1 if bad else n_done
+
+
+@njit(cache=True, error_model="numpy")
+def step_all_serial(P, Z, actions, u_prev, a, work, steps, prev_done, rows, starts, max_steps, obs, rew, term, trunc):
+    """:func:`step_all` on the calling thread (small N, or a busy machine where
+    waiting for a second thread costs more than it gives)."""
+    for j in range(rows.shape[0]):
+        _start_row(Z[rows[j]], a, starts[:, j])
+    n_done = 0
+    bad = 0
+    for r in range(Z.shape[0]):
+        d, b = _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
+        n_done += d
+        bad += b
+    return -1 if bad else n_done
+
+
+@njit(cache=True, error_model="numpy")
+def write_obs_rows(Z, rows, a, obs):
+    """write_obs for the given rows (the environments just reset)."""
+    for r in rows:
+        write_obs(Z[r], a, obs[r])

@@ -1,0 +1,503 @@
+"""The cart-pole environments and their vector forms.
+
+Every environment advances the nonlinear plant of :mod:`invpend.models.nonlinear`
+by one control period per step in one compiled call (:mod:`._kernels`), with
+the force held over the period.  Internally the state is in the ``problem4``
+convention; observations are in the ``gymnasium`` convention of
+:mod:`invpend.conventions`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.classic_control import utils as gym_utils
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .. import conventions
+from ..errors import ModelError
+from ..params import Params, with_pendulum
+from . import _kernels as k
+from .config import EnvConfig, configure
+from .render import Renderer, Window
+
+_OBS_DOC = """
+    ## Observation Space
+
+    A `ndarray` of shape `(4,)`, the ``gymnasium`` convention of
+    `invpend.conventions` (Gymnasium's own order and sign):
+
+    | Num | Observation           | Unit  |
+    |-----|-----------------------|-------|
+    | 0   | Cart position x       | m     |
+    | 1   | Cart velocity x_dot   | m/s   |
+    | 2   | Pole angle theta      | rad   |
+    | 3   | Pole angular velocity | rad/s |
+
+    theta is measured from upright and is positive when the pole leans towards
+    +x, the direction a positive force pushes the cart (as in Gymnasium's
+    CartPole; seed 000's phi is -theta).  x = 0 is the middle of the track.
+"""
+
+_OPTIONS_DOC = """
+    ## Arguments (``gymnasium.make(id, **options)``)
+
+    | Option | Meaning |
+    |---|---|
+    | `preset` | parameter preset: "problem4", "problem4-pid" or "gymnasium" |
+    | `params` | a `Params`, or a mapping of fields (M m b l I g c, SI) replacing the preset's |
+    | `pendulum` | "inertia", "point-mass" or "uniform-rod" (I = m (2l)^2/12) |
+    | `dt` | control period [s]: the force is held over it |
+    | `integrator` | "exact" (the engine's Dormand-Prince pair, force held), Gymnasium's "euler" or "semi-implicit" |
+    | `max_force` | force limit F_max [N] |
+    | `x_limit`, `theta_limit` | track half-length [m], fall angle [rad] |
+    | `obs_noise` | standard deviation of Gaussian sensor noise, one number or four (observation order) |
+    | `action_delay` | True: each step applies the previous step's action (0 N after a reset) |
+    | `randomize` | {name: (low, high)}: parameters drawn uniformly at every reset from the env's seeded generator |
+"""
+
+
+def _obs_space(cfg: EnvConfig, dtype) -> spaces.Box:
+    inf = np.inf
+    if cfg.task == "gymnasium":
+        # Gymnasium's bounds: twice the termination thresholds
+        high = np.array([cfg.x_limit * 2, inf, cfg.theta_limit * 2, inf], dtype=np.float32)
+    elif cfg.task == "swingup" and not np.any(cfg.obs_noise):
+        high = np.array([cfg.x_limit, inf, math.pi, inf])
+    else:
+        high = np.full(4, inf)
+    return spaces.Box(-high.astype(dtype), high.astype(dtype), dtype=dtype)
+
+
+def _action_space(cfg: EnvConfig) -> spaces.Space:
+    if cfg.task == "gymnasium":
+        return spaces.Discrete(2)
+    return spaces.Box(-cfg.max_force, cfg.max_force, shape=(1,), dtype=np.float32)
+
+
+def _start_obs(cfg: EnvConfig, rng: np.random.Generator, n: int, low: float, high: float) -> np.ndarray:
+    """n start states as a (4, n) array in observation order (the shape
+    Gymnasium's CartPole draws, so its random stream is reproduced)."""
+    if cfg.task == "swingup":
+        # dm_control's swing-up: cart 0.01 randn, pole pi + 0.01 randn, velocities 0.01 randn
+        o = 0.01 * rng.standard_normal((4, n))
+        o[2] += math.pi
+        return o
+    return rng.uniform(low=low, high=high, size=(4, n))
+
+
+def _starts(cfg: EnvConfig, rng: np.random.Generator, n: int, low: float, high: float) -> np.ndarray:
+    """n start states, (n, 4) in the problem4 convention."""
+    o = _start_obs(cfg, rng, n, low, high)
+    return np.ascontiguousarray(conventions.convert_state(o.T, conventions.GYMNASIUM, conventions.PROBLEM4))
+
+
+def _row(p: Params) -> np.ndarray:
+    return np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
+
+
+class _CartPoleEnv(gym.Env):
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    _task = "balance"
+
+    def __init__(self, render_mode: str | None = None, **options: Any):
+        cfg = configure(self._task, **options)
+        self.config = cfg
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ModelError(
+                f"render_mode must be one of {', '.join(self.metadata['render_modes'])}, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / cfg.dt}
+        self._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
+        self.action_space = _action_space(cfg)
+        self.observation_space = _obs_space(cfg, self._dtype)
+        self._args = cfg.task_array()
+        self._P = _row(cfg.params)[None, :].copy()
+        self._Z = np.zeros((1, 4))
+        self._U = np.zeros(1)
+        self._obs = np.zeros((1, 4))
+        self._out = np.zeros(2)  # reward, terminated
+        self._work = np.empty((k._N_WORK + 1, 4))
+        self._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
+        self._discrete = cfg.task == "gymnasium"
+        self._delay = cfg.action_delay
+        self._u_prev = 0.0
+        self._force = 0.0
+        self._fmax = cfg.max_force
+        self._renderer: Renderer | None = None
+        self._window: Window | None = None
+        self._reset_done = False
+
+    # --- what a user may read
+    @property
+    def state(self) -> np.ndarray:
+        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, unwrapped)."""
+        return self._Z[0].copy()
+
+    @property
+    def params(self) -> Params:
+        """The plant of the current episode (randomised at each reset if asked)."""
+        return Params(*self._P[0])
+
+    # --- Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        low, high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
+        self._Z[:] = _starts(self.config, self.np_random, 1, low, high)
+        if self.config.randomize:
+            self._P[:] = self.config.draw_params(self.np_random, 1)
+        self._u_prev = 0.0
+        self._force = 0.0
+        self._steps_beyond_terminated = None
+        k.write_obs(self._Z[0], self._args, self._obs[0])
+        self._reset_done = True
+        if self.render_mode == "human":
+            self.render()
+        return self._observe(), {}
+
+    def _observe(self) -> np.ndarray:
+        obs = self._obs[0].astype(self._dtype)
+        if self._noise is not None:
+            obs += self._noise * self.np_random.standard_normal(4)
+        return obs
+
+    def step(self, action):
+        if self._discrete:
+            if not self.action_space.contains(action):
+                raise ModelError(f"action must be 0 (push left) or 1 (push right), got {action!r}")
+            u = self._fmax if action == 1 else -self._fmax
+        else:
+            u = float(action[0]) if np.ndim(action) else float(action)
+            if not math.isfinite(u):
+                raise ModelError(f"action must be a finite force [N], got {action!r}")
+        if not self._reset_done:
+            raise ModelError("call reset() before step()")
+        if self._delay:
+            u, self._u_prev = self._u_prev, u
+        self._U[0] = u
+        k.step_one(self._P, self._Z, self._U, self._args, self._work, self._obs, self._out)
+        self._force = min(max(u, -self._fmax), self._fmax)
+        reward, terminated = float(self._out[0]), bool(self._out[1])
+        if self._discrete and terminated:
+            reward = self._after_termination(reward)
+        if self.render_mode == "human":
+            self.render()
+        return self._observe(), reward, terminated, False, {}
+
+    def _after_termination(self, reward: float) -> float:
+        """Gymnasium's CartPole: the terminating step keeps its reward, steps
+        after it (undefined behaviour, warned about) get 0 (-1 Sutton-Barto)."""
+        if self._steps_beyond_terminated is None:
+            self._steps_beyond_terminated = 0
+            return reward
+        if self._steps_beyond_terminated == 0:
+            gym.logger.warn(
+                "You are calling 'step()' even though this environment has already returned terminated = True. "
+                "You should always call 'reset()' once you receive 'terminated = True' -- any further steps are "
+                "undefined behavior."
+            )
+        self._steps_beyond_terminated += 1
+        return -1.0 if self.config.reward == "sutton-barto" else 0.0
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode, "
+                'e.g. gymnasium.make(id, render_mode="rgb_array")'
+            )
+            return None
+        if self._renderer is None:
+            p = self.params
+            self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
+        z = self._Z[0]
+        frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
+        if self.render_mode == "human":
+            if self._window is None:
+                self._window = Window(frame.shape[1], frame.shape[0], self.metadata["render_fps"], "invpend cart-pole")
+            self._window.show(frame)
+            return None
+        return frame
+
+    def close(self):
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+
+
+class _CartPoleVectorEnv(VectorEnv):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    _task = "balance"
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 500,
+        render_mode: str | None = None,
+        threads: bool | None = None,
+        **options: Any,
+    ):
+        if not (isinstance(num_envs, int) and num_envs >= 1):
+            raise ModelError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        # threads=None: numba's threads from 256 environments on; below, one thread is faster
+        self._kernel = k.step_all if (num_envs >= 256 if threads is None else threads) else k.step_all_serial
+        rows = None
+        if "params" in options and isinstance(options["params"], list | tuple | np.ndarray):
+            rows = self._per_env_rows(options.pop("params"), num_envs, options.get("pendulum"))
+            if options.get("randomize"):
+                raise ModelError("give per-environment params or randomize, not both")
+        cfg = configure(self._task, **options)
+        self.config = cfg
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ModelError(
+                f"render_mode must be one of {', '.join(self.metadata['render_modes'])}, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / cfg.dt}
+        self.num_envs = num_envs
+        self.max_episode_steps = int(max_episode_steps)
+        self._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
+        self.single_action_space = _action_space(cfg)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.single_observation_space = _obs_space(cfg, self._dtype)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self._args = cfg.task_array()
+        self._fixed_rows = rows
+        self._P = (
+            np.ascontiguousarray(np.broadcast_to(_row(cfg.params), (num_envs, 7))) if rows is None else rows.copy()
+        )
+        self._Z = np.zeros((num_envs, 4))
+        self._U = np.zeros(num_envs)
+        self._u_prev = np.zeros(num_envs if cfg.action_delay else 0)
+        self._obs = np.zeros((num_envs, 4))
+        self._work = np.empty((num_envs, k._N_WORK + 1, 4))
+        self._rdtype = np.float32 if cfg.task == "gymnasium" else np.float64
+        self._n_done = 0
+        self._no_rows = np.zeros(0, dtype=np.int64)
+        self._no_starts = np.zeros((4, 0))
+        self._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
+        self._discrete = cfg.task == "gymnasium"
+        self._fmax = cfg.max_force
+        self.steps = np.zeros(num_envs, dtype=np.int32)
+        self.prev_done = np.zeros(num_envs, dtype=np.bool_)
+        self._low, self._high = -0.05, 0.05
+        self._renderers: Renderer | None = None
+        self._reset_done = False
+
+    @staticmethod
+    def _per_env_rows(params, n: int, pendulum: str | None) -> np.ndarray:
+        items = list(params) if not isinstance(params, np.ndarray) else [Params(*r) for r in np.atleast_2d(params)]
+        if len(items) != n or not all(isinstance(p, Params) for p in items):
+            raise ModelError(f"per-environment params must be {n} Params (or an ({n}, 7) array [M, m, b, l, I, g, c])")
+        return np.array([_row(with_pendulum(p, pendulum or "inertia")) for p in items])
+
+    @property
+    def params(self) -> np.ndarray:
+        """(num_envs, 7) rows [M, m, b, l, I, g, c] of the current episodes."""
+        return self._P.copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """(num_envs, 4) plant states, problem4 convention."""
+        return self._Z.copy()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._low, self._high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
+        self._Z[:] = _starts(self.config, self.np_random, self.num_envs, self._low, self._high)
+        if self.config.randomize:
+            self._P[:] = self.config.draw_params(self.np_random, self.num_envs)
+        self._u_prev[:] = 0.0
+        self.steps[:] = 0
+        self.prev_done[:] = False
+        self._n_done = 0
+        k.write_obs_rows(self._Z, np.arange(self.num_envs), self._args, self._obs)
+        self._reset_done = True
+        obs = self._obs.astype(self._dtype)
+        if self._noise is not None:
+            obs += self._noise * self.np_random.standard_normal((self.num_envs, 4))
+        return obs, {}
+
+    def step(self, actions):
+        if not self._reset_done:
+            raise ModelError("call reset() before step()")
+        a = actions if isinstance(actions, np.ndarray) else np.asarray(actions)
+        if self._discrete:
+            if a.shape != (self.num_envs,) or a.dtype.kind not in "iub":
+                raise ModelError(f"actions must be {self.num_envs} integers, each 0 (push left) or 1 (push right)")
+            a = a.astype(np.int64, copy=False)  # one compiled signature per kind of action
+        else:
+            if a.size != self.num_envs or a.dtype.kind not in "fiu":
+                raise ModelError(f"actions must hold one force [N] per environment ({self.num_envs}), got {a.shape}")
+            a = a.reshape(self.num_envs).astype(np.float64, copy=False)
+        n_done = self._n_done
+        if (
+            n_done
+        ):  # next-step autoreset: draw the starts first (Gymnasium draws them after its step; no other draw between)
+            rows = np.flatnonzero(self.prev_done)
+            starts = _start_obs(self.config, self.np_random, n_done, self._low, self._high)
+            if self.config.randomize:
+                self._P[rows] = self.config.draw_params(self.np_random, n_done)
+        else:
+            rows, starts = self._no_rows, self._no_starts
+        N = self.num_envs
+        obs = np.empty((N, 4), dtype=self._dtype)
+        reward = np.empty(N, dtype=self._rdtype)
+        terminated = np.empty(N, dtype=np.bool_)
+        truncated = np.empty(N, dtype=np.bool_)
+        n = self._kernel(
+            self._P, self._Z, a, self._u_prev, self._args, self._work, self.steps, self.prev_done, rows, starts,
+            self.max_episode_steps, obs, reward, terminated, truncated,
+        )  # fmt: skip
+        if n < 0:
+            raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")
+        self._n_done = n
+        if self._noise is not None:
+            obs += self._noise * self.np_random.standard_normal((N, 4))
+        return obs, reward, terminated, truncated, {}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                'You are calling render without a render mode, e.g. gymnasium.make_vec(id, render_mode="rgb_array")'
+            )
+            return None
+        if self._renderers is None:
+            self._renderers = Renderer(
+                x_limit=self.config.x_limit, l=float(self._P[:, 3].max()), hanging=self.config.task == "swingup"
+            )
+        return [self._renderers.frame(z[2], z[0]) for z in self._Z]
+
+
+class CartPoleBalanceEnv(_CartPoleEnv):
+    __doc__ = (
+        """
+    ## Description
+
+    Balance the cart-pole of seed 001's Problem 4 (M = 1.42 kg, m = 0.12 kg,
+    b = 0.1 N s/m, l = 0.188 m, I = 0.0014 kg m^2) with a continuous force,
+    integrated exactly (the engine's Dormand-Prince pair, force held over the
+    20 ms control period).
+
+    ## Action Space
+
+    `Box(-max_force, max_force, (1,), float32)`: the force on the cart [N]
+    (default 10 N); values outside are clipped.
+"""
+        + _OBS_DOC
+        + """
+    ## Rewards
+
+    `reward="alive"` (default): +1 for every step, including the terminating
+    one (Gymnasium's CartPole).  `reward="quadratic"`:
+    -(o' Q o + R F^2) dt with o the observation before the step and F the force
+    applied over it (the left rectangle of the LQR cost integral), Q (default
+    I, in observation order) and R (default 1) as make options.
+
+    ## Starting State
+
+    Every observation entry uniform in (-0.05, 0.05) (reset options "low",
+    "high" change the bounds, as in Gymnasium).
+
+    ## Episode End
+
+    Termination when |theta| > theta_limit (default 12 degrees) or
+    |x| > x_limit (default 0.8 m); truncation after 500 steps (10 s).
+"""
+        + _OPTIONS_DOC
+    )
+    _task = "balance"
+
+
+class CartPoleSwingUpEnv(_CartPoleEnv):
+    __doc__ = (
+        """
+    ## Description
+
+    Swing the Problem 4 pendulum up from hanging down and keep it upright,
+    with a continuous force limited to max_force (default 10 N) on a track of
+    +-x_limit (default 0.8 m).  The track ends are inelastic stops, applied at
+    the end of a control period: the cart stops there and the pendulum keeps
+    its generalised momentum m l cos(theta) x_dot + (I + m l^2) theta_dot.
+
+    ## Action Space
+
+    `Box(-max_force, max_force, (1,), float32)`: the force on the cart [N].
+"""
+        + _OBS_DOC
+        + """
+    Here theta is observed wrapped to [-pi, pi) (pi = hanging down).
+
+    ## Rewards
+
+    dm_control's smooth cartpole swing-up reward, in [0, 1] per step:
+    upright * small_control * small_velocity * centered, with
+    upright = (cos theta + 1)/2, centered = (1 + tol(x, margin 2 m))/2,
+    small_control = (4 + tol_quadratic(F / max_force, margin 1))/5 and
+    small_velocity = (1 + tol(theta_dot, margin 5 rad/s))/2 (tol: dm_control's
+    gaussian tolerance, 0.1 at the margin).
+
+    ## Starting State
+
+    As dm_control: x = 0.01 N(0,1), theta = pi + 0.01 N(0,1), both velocities
+    0.01 N(0,1).
+
+    ## Episode End
+
+    Truncation only, after 1000 steps of 10 ms (10 s, dm_control's time
+    limit).  (A non-finite state would terminate.)
+"""
+        + _OPTIONS_DOC
+    )
+    _task = "swingup"
+
+
+class GymnasiumCartPoleEnv(_CartPoleEnv):
+    __doc__ = (
+        """
+    ## Description
+
+    Gymnasium's CartPole-v1 step for step (the bridge for existing code): its
+    plant (M = 1, m = 0.1, l = 0.5 half-length, uniform rod, no friction,
+    g = 9.8), its explicit Euler step of tau = 0.02 s, two actions of +-10 N,
+    termination at |theta| > 12 degrees or |x| > 2.4 m, +1 per step
+    (`reward="sutton-barto"` for 0 / -1), starting state uniform in
+    (-0.05, 0.05), float32 observations.  The accelerations come from
+    invpend's one dynamics function; the tests hold it to Gymnasium's
+    observations to 1e-12.  `integrator="exact"` runs the same task on the
+    exactly integrated plant.
+
+    ## Action Space
+
+    `Discrete(2)`: 0 pushes the cart to the left (-10 N), 1 to the right.
+"""
+        + _OBS_DOC
+        + _OPTIONS_DOC
+    )
+    _task = "gymnasium"
+
+
+class CartPoleBalanceVectorEnv(_CartPoleVectorEnv):
+    """`invpend/CartPoleBalance-v0` for num_envs environments in one compiled
+    call, next-step autoreset (as Gymnasium's CartPoleVectorEnv).  ``params``
+    may also be a list of num_envs Params (per-environment plants)."""
+
+    _task = "balance"
+
+
+class CartPoleSwingUpVectorEnv(_CartPoleVectorEnv):
+    """`invpend/CartPoleSwingUp-v0` for num_envs environments (see CartPoleBalanceVectorEnv)."""
+
+    _task = "swingup"
+
+
+class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
+    """`invpend/GymnasiumCartPole-v1` for num_envs environments: Gymnasium's
+    CartPoleVectorEnv step for step, its random stream included."""
+
+    _task = "gymnasium"

@@ -1,0 +1,255 @@
+"""The options of the environments, validated once when an environment is made
+(nothing here runs per step)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .. import conventions
+from ..errors import ModelError, ParameterError
+from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, with_pendulum
+from . import _kernels as k
+
+#: Gymnasium's CartPole-v1 plant (gymnasium/envs/classic_control/cartpole.py):
+#: masscart 1.0, masspole 0.1, length 0.5 ("actually half the pole's length"),
+#: gravity 9.8, no friction; its equations are those of a uniform rod
+#: (I = m (2 l)^2 / 12, J = I + m l^2 = 4/3 m l^2), so it runs with
+#: pendulum="uniform-rod".
+GYMNASIUM_CARTPOLE = Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0, g=9.8)
+
+OBS = conventions.GYMNASIUM
+
+#: defaults of each task; every one can be changed through gymnasium.make(id, **options)
+TASKS: dict[str, dict] = {
+    # 10 N motor and +-0.8 m track of the shipped swing-up scenario; Gymnasium's 12 degrees and 20 ms
+    "balance": dict(
+        preset="problem4",
+        pendulum="inertia",
+        dt=0.02,
+        integrator="exact",
+        max_force=10.0,
+        x_limit=0.8,
+        theta_limit=12 * 2 * math.pi / 360,
+        reward="alive",
+    ),
+    # dm_control's cartpole swingup: 10 ms control period, 10 s episodes, smooth reward
+    "swingup": dict(
+        preset="problem4",
+        pendulum="inertia",
+        dt=0.01,
+        integrator="exact",
+        max_force=10.0,
+        x_limit=0.8,
+        theta_limit=math.inf,
+        reward="smooth",
+    ),
+    "gymnasium": dict(
+        preset="gymnasium",
+        pendulum="uniform-rod",
+        dt=0.02,
+        integrator="euler",
+        max_force=10.0,
+        x_limit=2.4,
+        theta_limit=12 * 2 * math.pi / 360,
+        reward="alive",
+    ),
+}
+REWARDS = {"balance": ("alive", "quadratic"), "swingup": ("smooth",), "gymnasium": ("alive", "sutton-barto")}
+_REWARD_CODES = {"alive": k.ALIVE, "quadratic": k.QUADRATIC, "smooth": k.SMOOTH_UPRIGHT, "sutton-barto": k.SUTTON_BARTO}
+_TERMINATION = {"balance": k.TERM_LIMITS, "swingup": k.TERM_NEVER, "gymnasium": k.TERM_GYMNASIUM}
+
+
+def _positive(name: str, value, *, allow_inf: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be a number, got {value!r}") from None
+    if not (v > 0 and (allow_inf or math.isfinite(v))) or math.isnan(v):
+        raise ModelError(f"{name} must be {'> 0' if allow_inf else 'finite and > 0'}, got {value!r}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """One environment's options (SI units), validated.
+
+    ``base`` is the plant before the pendulum model is applied (randomised
+    fields replace its values at each reset); ``params`` the nominal plant.
+    ``Q`` is in the observation's order [x, x_dot, theta, theta_dot].
+    """
+
+    task: str
+    base: Params
+    pendulum: str
+    dt: float
+    integrator: str
+    max_force: float
+    x_limit: float
+    theta_limit: float
+    reward: str
+    Q: np.ndarray
+    R: float
+    obs_noise: np.ndarray
+    action_delay: bool
+    randomize: tuple[tuple[str, float, float], ...]
+
+    @property
+    def params(self) -> Params:
+        return with_pendulum(self.base, self.pendulum)
+
+    def task_array(self) -> np.ndarray:
+        """The task array the compiled step reads (layout in ``_kernels``)."""
+        from ..sim.loop import ATOL, RTOL
+
+        perm, sign = obs_permutation()
+        return k.task_array(
+            dt=self.dt,
+            integrator=k.INTEGRATORS[self.integrator],
+            rtol=RTOL,
+            atol=ATOL,
+            max_force=self.max_force,
+            x_limit=self.x_limit,
+            theta_limit=self.theta_limit,
+            reward=_REWARD_CODES[self.reward],
+            termination=_TERMINATION[self.task],
+            end_stops=self.task == "swingup",
+            wrap=self.task == "swingup",
+            R=self.R,
+            perm=perm,
+            sign=sign,
+            Qc=self.canonical_Q(),
+        )
+
+    def canonical_Q(self) -> np.ndarray:
+        """Q for the problem4 state: z' (T' Q T) z = o' Q o with o = T z."""
+        T = OBS.from_canonical
+        return np.ascontiguousarray(T.T @ self.Q @ T)
+
+    def draw_params(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, 7) parameter rows [M, m, b, l, I, g, c]: each randomised field
+        uniform in its range (drawn in PARAMETER_NAMES order from ``rng``),
+        then the pendulum model."""
+        draws = {name: rng.uniform(lo, hi, size=n) for name, lo, hi in self.randomize}
+        rows = np.empty((n, 7))
+        for i in range(n):
+            p = with_pendulum(self.base.replace(**{f: float(v[i]) for f, v in draws.items()}), self.pendulum)
+            rows[i] = (p.M, p.m, p.b, p.l, p.I, p.g, p.c)
+        return rows
+
+
+def configure(
+    task: str,
+    *,
+    preset: str | None = None,
+    params: Params | Mapping[str, float] | None = None,
+    pendulum: str | None = None,
+    dt: float | None = None,
+    integrator: str | None = None,
+    max_force: float | None = None,
+    x_limit: float | None = None,
+    theta_limit: float | None = None,
+    reward: str | None = None,
+    Q=None,
+    R: float | None = None,
+    obs_noise=0.0,
+    action_delay: bool = False,
+    randomize: Mapping[str, tuple[float, float]] | None = None,
+) -> EnvConfig:
+    """Validate the options of ``task`` ("balance", "swingup", "gymnasium").
+
+    ``params`` is a :class:`~invpend.params.Params` or a mapping of fields
+    replacing the preset's; ``pendulum`` one of ``invpend.params.PENDULUMS``;
+    ``obs_noise`` the standard deviation of Gaussian sensor noise on each
+    observation entry (a number or 4 numbers in observation order);
+    ``randomize`` maps parameter names to (low, high) ranges drawn uniformly at
+    every reset.
+    """
+    d = TASKS[task]
+    preset_name = d["preset"] if preset is None else preset
+    if isinstance(params, Params):
+        if preset is not None:
+            raise ModelError("give either preset or a Params object as params, not both")
+        base = params
+    else:
+        if preset_name == "gymnasium":
+            base = GYMNASIUM_CARTPOLE
+        elif preset_name in PRESETS:
+            base = PRESETS[preset_name]
+        else:
+            raise ParameterError(f"unknown preset {preset_name!r}; known: {', '.join([*PRESETS, 'gymnasium'])}")
+        if params:
+            if not isinstance(params, Mapping):
+                raise ParameterError(
+                    f"params must be Params or a mapping of parameter names to numbers, got {params!r}"
+                )
+            base = base.replace(**dict(params))
+    pendulum = d["pendulum"] if pendulum is None else pendulum
+    if pendulum not in PENDULUMS:
+        raise ParameterError(f"unknown pendulum {pendulum!r}; known: {', '.join(PENDULUMS)}")
+    integrator = d["integrator"] if integrator is None else integrator
+    if integrator not in k.INTEGRATORS:
+        raise ModelError(f"unknown integrator {integrator!r}; known: {', '.join(k.INTEGRATORS)}")
+    reward = d["reward"] if reward is None else reward
+    if reward not in REWARDS[task]:
+        raise ModelError(f"unknown reward {reward!r} for this environment; known: {', '.join(REWARDS[task])}")
+    Qm = np.eye(4) if Q is None else np.asarray(Q, dtype=float)
+    if Qm.shape == (4,):
+        Qm = np.diag(Qm)
+    if Qm.shape != (4, 4) or not np.all(np.isfinite(Qm)) or not np.allclose(Qm, Qm.T):
+        raise ModelError("Q must be 4 numbers (its diagonal) or a symmetric 4x4 matrix, in observation order")
+    R = 1.0 if R is None else float(R)
+    if not (R >= 0 and math.isfinite(R)):
+        raise ModelError(f"R must be finite and >= 0, got {R!r}")
+    noise = np.broadcast_to(np.asarray(obs_noise, dtype=float), (4,)).copy() if np.ndim(obs_noise) <= 1 else None
+    if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+        raise ModelError(f"obs_noise must be a standard deviation >= 0 or 4 of them, got {obs_noise!r}")
+    ranges = []
+    randomize = dict(randomize or {})
+    for name in randomize:
+        if name not in PARAMETER_NAMES:
+            raise ParameterError(f"unknown parameter {name!r} in randomize; known: {', '.join(PARAMETER_NAMES)}")
+    for name in (n for n in PARAMETER_NAMES if n in randomize):
+        rng = randomize[name]
+        if name == "I" and pendulum != "inertia":
+            raise ParameterError(f"pendulum {pendulum} sets I itself; randomise I only with pendulum='inertia'")
+        try:
+            lo, hi = (float(v) for v in rng)
+        except (TypeError, ValueError):
+            raise ParameterError(f"randomize[{name!r}] must be (low, high), got {rng!r}") from None
+        if not lo <= hi:
+            raise ParameterError(f"randomize[{name!r}] must have low <= high, got ({lo}, {hi})")
+        base.replace(**{name: lo}), base.replace(**{name: hi})  # both ends are valid parameters
+        ranges.append((name, lo, hi))
+    cfg = EnvConfig(
+        task=task,
+        base=base,
+        pendulum=pendulum,
+        dt=_positive("dt (the control period [s])", d["dt"] if dt is None else dt),
+        integrator=integrator,
+        max_force=_positive("max_force [N]", d["max_force"] if max_force is None else max_force),
+        x_limit=_positive("x_limit [m]", d["x_limit"] if x_limit is None else x_limit, allow_inf=True),
+        theta_limit=_positive(
+            "theta_limit [rad]", d["theta_limit"] if theta_limit is None else theta_limit, allow_inf=True
+        ),
+        reward=reward,
+        Q=Qm,
+        R=R,
+        obs_noise=noise,
+        action_delay=bool(action_delay),
+        randomize=tuple(ranges),
+    )
+    with_pendulum(base, pendulum)  # raises if the pendulum model does not apply to the base
+    return cfg
+
+
+def obs_permutation() -> tuple[np.ndarray, np.ndarray]:
+    """(perm, sign) with obs[i] = sign[i] * z_problem4[perm[i]], from the
+    ``gymnasium`` convention's signed permutation."""
+    T = OBS.from_canonical
+    perm = np.argmax(np.abs(T), axis=1).astype(np.int64)
+    sign = T[np.arange(4), perm].astype(float)
+    return perm, sign
