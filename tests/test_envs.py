@@ -372,3 +372,15 @@ def test_without_gymnasium_one_line_naming_the_extra():
     assert out.returncode != 0
     last = out.stderr.strip().splitlines()[-1]
     assert last == "ModuleNotFoundError: invpend.envs needs Gymnasium: pip install 'invpend[gym]'"
+
+
+def test_cem_example_balances_and_writes_its_figure(tmp_path):
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "cem_balance.py"
+    out = tmp_path / "cem.png"
+    run = subprocess.run(
+        [sys.executable, str(script), "--out", str(out)], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert "balances every start: True" in run.stdout
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000

@@ -78,10 +78,9 @@ def warm() -> None:
             env = gymnasium.make(env_id)
             env.reset(seed=0)
             env.step(env.action_space.sample())
-            for threads in (False, True):
-                vec = gymnasium.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", threads=threads)
-                vec.reset(seed=0)
-                vec.step(vec.action_space.sample())
+            vec = gymnasium.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+            vec.reset(seed=0)
+            vec.step(vec.action_space.sample())
 
 
 register_envs()

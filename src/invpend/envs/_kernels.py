@@ -259,28 +259,16 @@ def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, rows, starts, max
     step's force (one-step delay).  ``work`` (N, stages + 2, 4) holds the
     integrator's work arrays (allocated once: an allocation per row costs more
     than an Euler step).  Returns how many environments finished (to reset at
-    the next step), or -1 for an invalid action.  On threads.
+    the next step), or -1 for an invalid action.  On numba's threads (the
+    caller may set their number to 1: numba compiles this loop into much
+    faster code than the same loop without ``parallel``, measured 29 against
+    373 us at N = 1024 with the Euler bridge).
     """
     for j in range(rows.shape[0]):
         _start_row(Z[rows[j]], a, starts[:, j])
     n_done = 0
     bad = 0
     for r in prange(Z.shape[0]):
-        d, b = _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
-        n_done += d
-        bad += b
-    return -1 if bad else n_done
-
-
-@njit(cache=True, error_model="numpy")
-def step_all_serial(P, Z, actions, u_prev, a, work, steps, prev_done, rows, starts, max_steps, obs, rew, term, trunc):
-    """:func:`step_all` on the calling thread (small N, or a busy machine where
-    waiting for a second thread costs more than it gives)."""
-    for j in range(rows.shape[0]):
-        _start_row(Z[rows[j]], a, starts[:, j])
-    n_done = 0
-    bad = 0
-    for r in range(Z.shape[0]):
         d, b = _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
         n_done += d
         bad += b

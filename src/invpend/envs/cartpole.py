@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.classic_control import utils as gym_utils
@@ -245,7 +246,7 @@ class _CartPoleVectorEnv(VectorEnv):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ModelError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         # threads=None: numba's threads from 256 environments on; below, one thread is faster
-        self._kernel = k.step_all if (num_envs >= 256 if threads is None else threads) else k.step_all_serial
+        self._threads = bool(num_envs >= 256 if threads is None else threads)
         rows = None
         if "params" in options and isinstance(options["params"], list | tuple | np.ndarray):
             rows = self._per_env_rows(options.pop("params"), num_envs, options.get("pendulum"))
@@ -350,10 +351,15 @@ class _CartPoleVectorEnv(VectorEnv):
         reward = np.empty(N, dtype=self._rdtype)
         terminated = np.empty(N, dtype=np.bool_)
         truncated = np.empty(N, dtype=np.bool_)
-        n = self._kernel(
+        if not self._threads:
+            threads = numba.get_num_threads()
+            numba.set_num_threads(1)  # thread-local in numba: only this thread's next parallel regions
+        n = k.step_all(
             self._P, self._Z, a, self._u_prev, self._args, self._work, self.steps, self.prev_done, rows, starts,
             self.max_episode_steps, obs, reward, terminated, truncated,
         )  # fmt: skip
+        if not self._threads:
+            numba.set_num_threads(threads)
         if n < 0:
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")
         self._n_done = n

@@ -73,16 +73,10 @@ class Renderer:
             img[self._bar_row : self._bar_row + 4, max(lo, 0) : max(min(hi, self.width), 0)] = _PUSH[force < 0]
         # cart
         hw, hh = self.cart_w / 2, self.cart_h / 2
-        cc = cy + hh  # the pivot sits on top of the cart, the cart on the track
-        self._blend(
-            img,
-            int(cc - hh),
-            int(cc + hh) + 1,
-            int(cx - hw),
-            int(cx + hw) + 1,
-            lambda r, c: np.clip(hh + 0.5 - np.abs(r - cc), 0, 1) * np.clip(hw + 0.5 - np.abs(c - cx), 0, 1),
-            _CART,
-        )
+        # the cart: an axis-aligned box, filled (the pivot sits on its top, the cart on the track)
+        c0, c1 = max(int(round(cx - hw)), 0), min(int(round(cx + hw)), self.width)
+        if c1 > c0:
+            img[int(round(cy)) : int(round(cy + 2 * hh)), c0:c1] = _CART.astype(np.uint8)
         # pole: a thick anti-aliased segment from the pivot to the tip
         tx, ty = cx + self.pole_px * math.sin(theta), cy - self.pole_px * math.cos(theta)
         w = self.pole_half_width
