@@ -98,6 +98,23 @@ def _starts(cfg: EnvConfig, rng: np.random.Generator, n: int, low: float, high: 
     return np.ascontiguousarray(conventions.convert_state(o.T, conventions.GYMNASIUM, conventions.PROBLEM4))
 
 
+def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
+    """What the single and vector environments set up alike: the validated
+    options, the render mode, the rate, dtypes and the kernel's task array."""
+    cfg = configure(env._task, **options)
+    env.config = cfg
+    if render_mode is not None and render_mode not in env.metadata["render_modes"]:
+        raise ModelError(f"render_mode must be one of {', '.join(env.metadata['render_modes'])}, got {render_mode!r}")
+    env.render_mode = render_mode
+    env.metadata = {**env.metadata, "render_fps": 1.0 / cfg.dt}
+    env._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
+    env._args = cfg.task_array()
+    env._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
+    env._discrete = cfg.task == "gymnasium"
+    env._fmax = cfg.max_force
+    return cfg
+
+
 def _row(p: Params) -> np.ndarray:
     return np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
 
@@ -107,30 +124,18 @@ class _CartPoleEnv(gym.Env):
     _task = "balance"
 
     def __init__(self, render_mode: str | None = None, **options: Any):
-        cfg = configure(self._task, **options)
-        self.config = cfg
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ModelError(
-                f"render_mode must be one of {', '.join(self.metadata['render_modes'])}, got {render_mode!r}"
-            )
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": 1.0 / cfg.dt}
-        self._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
+        cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
         self.observation_space = _obs_space(cfg, self._dtype)
-        self._args = cfg.task_array()
         self._P = _row(cfg.params)[None, :].copy()
         self._Z = np.zeros((1, 4))
         self._U = np.zeros(1)
         self._obs = np.zeros((1, 4))
         self._out = np.zeros(2)  # reward, terminated
         self._work = np.empty((k._N_WORK + 1, 4))
-        self._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
-        self._discrete = cfg.task == "gymnasium"
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
-        self._fmax = cfg.max_force
         self._renderer: Renderer | None = None
         self._window: Window | None = None
         self._reset_done = False
@@ -163,7 +168,7 @@ class _CartPoleEnv(gym.Env):
         return self._observe(), {}
 
     def _observe(self) -> np.ndarray:
-        obs = self._obs[0].astype(self._dtype)
+        obs = self._obs[0].astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
         return obs
@@ -174,7 +179,10 @@ class _CartPoleEnv(gym.Env):
                 raise ModelError(f"action must be 0 (push left) or 1 (push right), got {action!r}")
             u = self._fmax if action == 1 else -self._fmax
         else:
-            u = float(action[0]) if np.ndim(action) else float(action)
+            try:
+                u = float(action[0])
+            except (TypeError, IndexError):
+                u = float(action)
             if not math.isfinite(u):
                 raise ModelError(f"action must be a finite force [N], got {action!r}")
         if not self._reset_done:
@@ -252,22 +260,13 @@ class _CartPoleVectorEnv(VectorEnv):
             rows = self._per_env_rows(options.pop("params"), num_envs, options.get("pendulum"))
             if options.get("randomize"):
                 raise ModelError("give per-environment params or randomize, not both")
-        cfg = configure(self._task, **options)
-        self.config = cfg
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ModelError(
-                f"render_mode must be one of {', '.join(self.metadata['render_modes'])}, got {render_mode!r}"
-            )
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": 1.0 / cfg.dt}
+        cfg = _configure(self, render_mode, options)
         self.num_envs = num_envs
         self.max_episode_steps = int(max_episode_steps)
-        self._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
         self.single_action_space = _action_space(cfg)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.single_observation_space = _obs_space(cfg, self._dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self._args = cfg.task_array()
         self._fixed_rows = rows
         self._P = (
             np.ascontiguousarray(np.broadcast_to(_row(cfg.params), (num_envs, 7))) if rows is None else rows.copy()
@@ -281,9 +280,6 @@ class _CartPoleVectorEnv(VectorEnv):
         self._n_done = 0
         self._no_rows = np.zeros(0, dtype=np.int64)
         self._no_starts = np.zeros((4, 0))
-        self._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
-        self._discrete = cfg.task == "gymnasium"
-        self._fmax = cfg.max_force
         self.steps = np.zeros(num_envs, dtype=np.int32)
         self.prev_done = np.zeros(num_envs, dtype=np.bool_)
         self._low, self._high = -0.05, 0.05
