@@ -384,3 +384,16 @@ def test_cem_example_balances_and_writes_its_figure(tmp_path):
     )
     assert "balances every start: True" in run.stdout
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+
+
+def test_a_bad_vector_action_changes_nothing():
+    vec = gym.make_vec("invpend/GymnasiumCartPole-v1", num_envs=4, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    before = vec.unwrapped.state
+    with pytest.raises(InvpendError, match="0 or 1"):
+        vec.step(np.array([0, 1, 2, 1]))
+    np.testing.assert_array_equal(vec.unwrapped.state, before)
+    cont = gym.make_vec("invpend/CartPoleBalance-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    cont.reset(seed=0)
+    with pytest.raises(InvpendError, match="finite"):
+        cont.step(np.array([[1.0], [np.nan]]))

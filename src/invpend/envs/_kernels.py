@@ -218,7 +218,7 @@ def _start_row(z, a, o):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc):
-    """Row r of :func:`step_all`; returns (finished, bad action)."""
+    """Row r of :func:`step_all`; returns 1 if it finished, else 0."""
     if prev_done[r]:
         write_obs(Z[r], a, obs[r])
         rew[r] = 0.0
@@ -228,9 +228,8 @@ def _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs
         prev_done[r] = False
         if u_prev.shape[0] > 0:
             u_prev[r] = 0.0
-        return 0, 0
+        return 0
     F = _force(actions[r], a[MAX_FORCE])
-    bad = 0 if np.isfinite(F) else 1
     if u_prev.shape[0] > 0:
         F, u_prev[r] = u_prev[r], F
     w = work[r]
@@ -242,8 +241,8 @@ def _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs
     trunc[r] = tr
     if tt or tr:
         prev_done[r] = True
-        return 1, bad
-    return 0, bad
+        return 1
+    return 0
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -259,20 +258,20 @@ def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, rows, starts, max
     step's force (one-step delay).  ``work`` (N, stages + 2, 4) holds the
     integrator's work arrays (allocated once: an allocation per row costs more
     than an Euler step).  Returns how many environments finished (to reset at
-    the next step), or -1 for an invalid action.  On numba's threads (the
+    the next step), or -1 (nothing changed) for an invalid action.  On numba's threads (the
     caller may set their number to 1: numba compiles this loop into much
     faster code than the same loop without ``parallel``, measured 29 against
     373 us at N = 1024 with the Euler bridge).
     """
+    for r in range(Z.shape[0]):  # every action checked before anything changes
+        if not (prev_done[r] or np.isfinite(_force(actions[r], a[MAX_FORCE]))):
+            return -1
     for j in range(rows.shape[0]):
         _start_row(Z[rows[j]], a, starts[:, j])
     n_done = 0
-    bad = 0
     for r in prange(Z.shape[0]):
-        d, b = _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
-        n_done += d
-        bad += b
-    return -1 if bad else n_done
+        n_done += _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
+    return n_done
 
 
 @njit(cache=True, error_model="numpy")
