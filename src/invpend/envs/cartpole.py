@@ -115,6 +115,11 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
     return cfg
 
 
+def _wrap(theta):
+    """theta wrapped to [-pi, pi) (SwingUp's observed angle, after sensor noise)."""
+    return theta - 2 * np.pi * np.floor((theta + np.pi) / (2 * np.pi))
+
+
 def _row(p: Params) -> np.ndarray:
     return np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
 
@@ -171,6 +176,8 @@ class _CartPoleEnv(gym.Env):
         obs = self._obs[0].astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
+            if self.config.task == "swingup":
+                obs[2] = _wrap(obs[2])
         return obs
 
     def step(self, action):
@@ -317,7 +324,7 @@ class _CartPoleVectorEnv(VectorEnv):
         self._reset_done = True
         obs = self._obs.astype(self._dtype)
         if self._noise is not None:
-            obs += self._noise * self.np_random.standard_normal((self.num_envs, 4))
+            self._add_noise(obs)
         return obs, {}
 
     def step(self, actions):
@@ -360,8 +367,13 @@ class _CartPoleVectorEnv(VectorEnv):
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")
         self._n_done = n
         if self._noise is not None:
-            obs += self._noise * self.np_random.standard_normal((N, 4))
+            self._add_noise(obs)
         return obs, reward, terminated, truncated, {}
+
+    def _add_noise(self, obs: np.ndarray) -> None:
+        obs += self._noise * self.np_random.standard_normal((self.num_envs, 4))
+        if self.config.task == "swingup":
+            obs[:, 2] = _wrap(obs[:, 2])
 
     def render(self):
         if self.render_mode is None:
