@@ -397,3 +397,22 @@ def test_a_bad_vector_action_changes_nothing():
     cont.reset(seed=0)
     with pytest.raises(InvpendError, match="finite"):
         cont.step(np.array([[1.0], [np.nan]]))
+
+
+@pytest.mark.parametrize("env_id", ["invpend/CartPoleSwingUp-v0", "invpend/CartPoleBalance-v0"])
+def test_vector_env_steps_like_the_single_env(env_id):
+    """One lane of the vector form is the single environment, step for step
+    (the same start draw, the same compiled row), until its episode ends."""
+    single = _quiet_make(env_id, action_delay=True)
+    vec = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", action_delay=True)
+    o1, _ = single.reset(seed=9)
+    o2, _ = vec.reset(seed=9)
+    np.testing.assert_array_equal(o2[0], o1)
+    rng = np.random.default_rng(3)
+    for f in rng.uniform(-10, 10, 300):
+        s1 = single.step(np.array([f], dtype=np.float32))
+        s2 = vec.step(np.array([[f]], dtype=np.float32))
+        np.testing.assert_array_equal(s2[0][0], s1[0])
+        assert (s2[1][0], s2[2][0]) == (s1[1], s1[2])
+        if s1[2]:
+            break
