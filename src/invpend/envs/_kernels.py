@@ -202,11 +202,23 @@ def _force(act, fmax):
     +F_max, 0: -F_max, anything else NaN), floats a force [N]."""
 
 
-@overload(_force, inline="always")
+@overload(_force)
 def _force_impl(act, fmax):
     if isinstance(act, types.Integer):
-        return lambda act, fmax: fmax if act == 1 else (-fmax if act == 0 else np.nan)
-    return lambda act, fmax: float(act)
+
+        def discrete(act, fmax):
+            if act == 1:
+                return fmax
+            if act == 0:
+                return -fmax
+            return np.nan
+
+        return discrete
+
+    def force(act, fmax):
+        return float(act)
+
+    return force
 
 
 @njit(cache=True, inline="always", error_model="numpy")
