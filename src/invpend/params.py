@@ -127,6 +127,97 @@ class Params:
         return dataclasses.asdict(self)
 
 
+_MOTOR_DESCRIPTIONS = {
+    "R": "armature resistance [ohm]",
+    "Kt": "motor torque constant [N m/A]",
+    "Ke": "motor back-EMF constant [V s/rad]",
+    "N": "gear ratio, motor turns per pinion turn [-]",
+    "r": "pinion (pulley) radius [m]",
+}
+MOTOR_NAMES = tuple(_MOTOR_DESCRIPTIONS)
+
+
+@dataclasses.dataclass(frozen=True)
+class Motor:
+    """A DC motor driving the cart through a gearbox and a pinion or belt pulley.
+
+    With voltage input the cart feels
+
+        F = (N Kt / (R r)) V - (N^2 Kt Ke / (R r^2)) x'
+
+    i.e. a voltage gain :attr:`force_gain` [N/V] and extra cart damping
+    :attr:`damping` [N s/m].  Derivation: the armature circuit
+    V = R i + L di/dt + Ke w_m with the inductance L neglected (its time constant
+    L/R, ~1 ms, is far below the pendulum's) gives i = (V - Ke w_m)/R; the motor
+    torque is Kt i; an ideal (lossless, backlash-free) gearbox gives the pinion
+    N Kt i and w_m = N w_p; a rigid belt or rack without slip gives x' = r w_p,
+    so w_m = N x'/r and F = N Kt i / r.  Rotor and gear inertia are not modelled
+    separately: they add N^2 J_rotor / r^2 to the cart mass M, which is how an
+    identified M contains them.
+
+    Parameters
+    ----------
+    R : float
+        Armature resistance [ohm], > 0.
+    Kt : float
+        Torque constant [N m/A], > 0.
+    Ke : float
+        Back-EMF constant [V s/rad], >= 0 (equal to Kt in SI for an ideal motor).
+    N : float
+        Gear ratio (motor turns per pinion turn) [-], > 0.
+    r : float
+        Pinion or pulley radius [m], > 0.
+    """
+
+    R: float
+    Kt: float
+    Ke: float
+    N: float
+    r: float
+
+    def __post_init__(self) -> None:
+        for name, desc in _MOTOR_DESCRIPTIONS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(f"motor parameter {name} ({desc}) must be a number, got {value!r}")
+            value = float(value)
+            ok = math.isfinite(value) and (value >= 0 if name == "Ke" else value > 0)
+            if not ok:
+                rule = ">= 0" if name == "Ke" else "> 0"
+                raise ParameterError(f"motor parameter {name} ({desc}) must be finite and {rule}, got {value!r}")
+            object.__setattr__(self, name, value)
+
+    @property
+    def force_gain(self) -> float:
+        """N Kt / (R r): force per volt at standstill [N/V]."""
+        return self.N * self.Kt / (self.R * self.r)
+
+    @property
+    def damping(self) -> float:
+        """N^2 Kt Ke / (R r^2): the back-EMF's cart damping [N s/m]."""
+        return self.N**2 * self.Kt * self.Ke / (self.R * self.r**2)
+
+    def effective(self, params: Params) -> Params:
+        """The force-input plant that the voltage-driven one is, up to the
+        input gain: b + :attr:`damping`."""
+        return params.replace(b=params.b + self.damping)
+
+    def replace(self, **changes: float) -> Motor:
+        unknown = sorted(set(changes) - set(_MOTOR_DESCRIPTIONS))
+        if unknown:
+            raise ParameterError(f"unknown motor parameter {unknown[0]!r}; known: {', '.join(MOTOR_NAMES)}")
+        return dataclasses.replace(self, **changes)
+
+    def describe(self) -> str:
+        return (
+            f"R={self.R:g} ohm, Kt={self.Kt:g} N m/A, Ke={self.Ke:g} V s/rad, N={self.N:g}, r={self.r:g} m "
+            f"(force gain {self.force_gain:.4g} N/V, back-EMF damping {self.damping:.4g} N s/m)"
+        )
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
 #: Problem 4 of seed 001: M=1.42, m=0.12, b=0.1, l=0.188, I=0.0014, g=9.8.
 PROBLEM4 = Params(M=1.42, m=0.12, b=0.1, l=0.188, I=0.0014, g=9.8)
 
@@ -166,32 +257,76 @@ def with_pendulum(params: Params, pendulum: str) -> Params:
     raise ParameterError(f"unknown pendulum {pendulum!r}; known: {', '.join(PENDULUMS)}")
 
 
-def parse_assignments(items: Iterable[str]) -> dict[str, float]:
-    """Parse ``KEY=VALUE`` strings (from ``--set``) into a mapping."""
+def parse_assignments(items: Iterable[str], option: str = "--set") -> dict[str, float]:
+    """Parse ``KEY=VALUE`` strings (from ``--set``, or ``option``) into a mapping."""
     out: dict[str, float] = {}
     for item in items:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ParameterError(f"--set expects KEY=VALUE, got {item!r}")
-        if key not in _BOUNDS:
-            raise ParameterError(f"unknown parameter {key!r} in --set; known: {', '.join(_BOUNDS)}")
+            raise ParameterError(f"{option} expects KEY=VALUE, got {item!r}")
+        if key not in _BOUNDS and key not in MOTOR_NAMES:
+            known = ", ".join((*_BOUNDS, *MOTOR_NAMES))
+            raise ParameterError(f"unknown parameter {key!r} in {option}; known: {known}")
         try:
             out[key] = float(text)
         except ValueError:
-            raise ParameterError(f"parameter {key} in --set must be a number, got {text.strip()!r}") from None
+            raise ParameterError(f"parameter {key} in {option} must be a number, got {text.strip()!r}") from None
     return out
+
+
+def read_preset_file(path) -> tuple[dict[str, float], dict[str, float] | None]:
+    """A preset TOML (as ``invpend identify`` writes): a ``[parameters]`` table
+    of any of M m b l I g c and an optional ``[motor]`` table of R Kt Ke N r.
+    Returns the two mappings (unvalidated values; :func:`build_params` and
+    :func:`build_motor` validate)."""
+    from .files import readers
+
+    data = readers.load_mapping(path, "preset")
+    where = f"preset file {str(path)!r}"
+    readers.check_keys(data, {"parameters", "motor", "uncertainty", "identified"}, {"parameters"}, where)
+    tables = []
+    for key, names in (("parameters", PARAMETER_NAMES), ("motor", MOTOR_NAMES)):
+        table = data.get(key)
+        if table is None:
+            tables.append(None)
+            continue
+        if not isinstance(table, dict):
+            raise ParameterError(f"{where}: [{key}] must be a table")
+        readers.check_keys(table, set(names), set(), f"[{key}] of {where}")
+        for k, v in table.items():
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ParameterError(f"{where}: {key}.{k} must be a number, got {v!r}")
+        tables.append({k: float(v) for k, v in table.items()})
+    return tables[0], tables[1]
 
 
 def build_params(
     preset_name: str = "problem4",
     overrides: Mapping[str, float] | None = None,
     pendulum: str = "inertia",
+    preset_file: str | None = None,
 ) -> Params:
-    """Preset, then overrides, then the pendulum mass distribution."""
+    """Preset (or the preset named, then a preset file's values), then
+    overrides, then the pendulum mass distribution."""
     params = preset(preset_name)
+    if preset_file is not None:
+        params = params.replace(**read_preset_file(preset_file)[0])
     if overrides:
         if "I" in overrides and pendulum != "inertia":
             raise ParameterError(f"--pendulum {pendulum} sets I itself; drop the I override or use --pendulum inertia")
         params = params.replace(**dict(overrides))
     return with_pendulum(params, pendulum)
+
+
+def build_motor(preset_file: str | None, overrides: Mapping[str, float] | None = None) -> Motor | None:
+    """The motor of a preset file's ``[motor]`` table, with overrides; None without one."""
+    table = read_preset_file(preset_file)[1] if preset_file is not None else None
+    overrides = dict(overrides or {})
+    if table is None and not overrides:
+        return None
+    merged = (table or {}) | overrides
+    missing = [k for k in MOTOR_NAMES if k not in merged]
+    if missing:
+        raise ParameterError(f"the motor needs {', '.join(missing)} too (a [motor] table in --preset-file)")
+    return Motor(**merged)
