@@ -16,8 +16,15 @@ and converts at the boundary.
     theta = phi + pi, so its centre of mass is at x - l sin(phi): a positive
     ``phi`` leans towards -x, i.e. ``phi = -theta``.
 
+``gymnasium`` (Gymnasium's ``CartPole-v1``, the ``invpend.envs`` observations)
+    state ``[x, x_dot, theta, theta_dot]``, output ``[x, theta]``.  Gymnasium's
+    cart-pole equations (``gymnasium/envs/classic_control/cartpole.py``) are
+    the ``problem4`` equations for a uniform rod: a positive ``theta`` leans
+    towards +x (the direction action 1 pushes), so only the order differs
+    from ``problem4``; seed 000's ``phi`` has the opposite sign.
+
 ``x`` is the cart position [m], positive in the direction of a positive
-force, in both conventions.
+force, in every convention.
 """
 
 from __future__ import annotations
@@ -125,7 +132,24 @@ SEED000 = Convention(
     description="state [x, x_dot, phi, phi_dot]; phi = -theta, positive towards -x (seed 000)",
 )
 
-CONVENTIONS = {c.name: c for c in (PROBLEM4, SEED000)}
+GYMNASIUM = Convention(
+    name="gymnasium",
+    states=("x", "x_dot", "theta", "theta_dot"),
+    outputs=("x", "theta"),
+    from_canonical=np.array(
+        [
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+        ]
+    ),
+    angle="theta",
+    angle_sign=+1,
+    description="state [x, x_dot, theta, theta_dot]; theta from upright, positive towards +x (Gymnasium's CartPole)",
+)
+
+CONVENTIONS = {c.name: c for c in (PROBLEM4, SEED000, GYMNASIUM)}
 
 
 def get(name: str) -> Convention:
@@ -147,7 +171,8 @@ def _selectors() -> dict[str, tuple[int, float]]:
     for c in CONVENTIONS.values():
         for row, name in zip(c.from_canonical, c.states):
             i = int(np.argmax(np.abs(row)))
-            out[name] = (i, float(row[i]))
+            if out.setdefault(name, (i, float(row[i]))) != (i, float(row[i])):  # one name, one meaning
+                raise ModelError(f"state {name!r} means two different things in the conventions")
     return out
 
 
