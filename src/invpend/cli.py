@@ -117,6 +117,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="json", choices=["c", "json"])
     p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
 
+    p = sub.add_parser("studio", help="design and tune the controller live in a browser (needs invpend[studio])")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=5006, help="port (default 5006)")
+    p.add_argument("--scenario", default=None, metavar="FILE|NAME", help="start from a scenario file or shipped name")
+    p.add_argument("--no-show", action="store_true", help="do not open a browser")
+
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
@@ -509,7 +515,18 @@ def cmd_export_gains(ns) -> None:
         sys.stderr.write(f"written: {outputs.write_file(Path(ns.out), text)}\n")
 
 
+def cmd_studio(ns) -> None:
+    from .studio import serve
+
+    try:
+        serve(host=ns.host, port=ns.port, scenario=ns.scenario, show=not ns.no_show)
+    except KeyboardInterrupt:
+        sys.stderr.write("invpend studio: interrupted, server stopped\n")
+        raise SystemExit(130) from None
+
+
 COMMANDS = {
+    "studio": cmd_studio,
     "sweep": cmd_sweep,
     "report": cmd_report,
     "animate": cmd_animate,

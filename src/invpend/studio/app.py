@@ -1,0 +1,528 @@
+"""The studio page: Panel widgets and Bokeh figures over :mod:`invpend.studio.core`.
+
+Every input is one :class:`~invpend.studio.core.Settings` field and one URL
+query parameter (``pn.state.location.sync``), so the address bar holds the
+design.  A change redraws the linear views at once and the nonlinear run on
+the next tick (so the fast views never wait for the slower one); a wrong
+value shows its message next to its group of inputs and leaves the last good
+plots in place.  ``#studio-rev``'s ``data-linear`` / ``data-nonlinear``
+attributes count the redraws (the browser test times them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import io
+import json
+import logging
+import math
+import traceback
+
+import numpy as np
+import panel as pn
+import param
+from bokeh.models import ColumnDataSource, CustomJSTickFormatter
+from bokeh.plotting import figure
+
+from ..conventions import UNITS
+from ..params import PRESETS
+from . import core
+
+log = logging.getLogger("invpend.studio")
+
+PARAM_LABELS = {
+    "M": "M cart mass [kg]",
+    "m": "m pendulum mass [kg]",
+    "b": "b cart friction [N s/m]",
+    "l": "l pivot to centre of mass [m]",
+    "I": "I inertia about centre of mass [kg m^2]",
+    "g": "g gravity [m/s^2]",
+    "c": "c pivot friction [N m s/rad]",
+}
+LOG_FORMAT = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
+PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
+
+
+class CartPoleAnimation(pn.reactive.ReactiveHTML):
+    """The cart and the pendulum drawn on a canvas in the browser, replaying ``frames`` ([t, x, theta]) in real time."""
+
+    frames = param.List(default=[])
+    rod = param.Number(default=0.376)  # drawn pendulum length [m]
+
+    _template = (
+        '<canvas id="canvas" width="560" height="210" style="border:1px solid #ccc;background:#fbfbfb"></canvas>'
+    )
+    _scripts = {
+        "render": """
+            state.i = 0;
+            state.draw = () => {
+              const f = data.frames;
+              const ctx = canvas.getContext('2d');
+              ctx.clearRect(0, 0, canvas.width, canvas.height);
+              if (!f.length) return;
+              const k = state.i % f.length;
+              const [t, x, th] = f[k];
+              const xs = f.map(r => Math.abs(r[1]));
+              const span = Math.max(0.5, ...xs) * 1.2 + data.rod;
+              const s = canvas.width / (2 * span), y0 = canvas.height - 40, cx = canvas.width / 2 + x * s;
+              ctx.strokeStyle = '#888'; ctx.beginPath(); ctx.moveTo(0, y0 + 12); ctx.lineTo(canvas.width, y0 + 12);
+              ctx.stroke();
+              ctx.fillStyle = '#4a6fa5'; ctx.fillRect(cx - 25, y0 - 12, 50, 24);
+              const L = Math.min(data.rod * s, y0 - 10);
+              ctx.strokeStyle = '#c0392b'; ctx.lineWidth = 5; ctx.beginPath(); ctx.moveTo(cx, y0 - 12);
+              ctx.lineTo(cx + L * Math.sin(th), y0 - 12 - L * Math.cos(th)); ctx.stroke(); ctx.lineWidth = 1;
+              ctx.fillStyle = '#222'; ctx.font = '13px sans-serif';
+              ctx.fillText(`t = ${t.toFixed(2)} s   x = ${x.toFixed(3)} m   theta = ${th.toFixed(3)} rad`, 10, 18);
+              state.i = k + 1;
+            };
+            state.timer = setInterval(state.draw, 40);
+        """,
+        "frames": "state.i = 0;",
+        "remove": "clearInterval(state.timer);",
+    }
+
+
+def _float_input(name: str, value: float, label: str, **kw) -> pn.widgets.FloatInput:
+    return pn.widgets.FloatInput(name=label, value=float(value), width=kw.pop("width", 150), **kw)
+
+
+def _fmt(v, digits: int = 4) -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}g}"
+
+
+class Studio:
+    """One browser session's page."""
+
+    def __init__(self, initial: core.Settings):
+        self.settings = initial
+        self.linear_rev = 0
+        self.nonlinear_rev = 0
+        self._pending = False
+        self.scenario = None
+        self.data = None
+        self._build_widgets(initial)
+        self._build_figures()
+        self._build_layout()
+
+    # ------------------------------------------------------------------ widgets
+    def _build_widgets(self, s: core.Settings) -> None:
+        w: dict[str, pn.widgets.Widget] = {}
+        w["preset"] = pn.widgets.Select(name="preset", options=list(PRESETS), value=s.preset, width=150)
+        for k, label in PARAM_LABELS.items():
+            w[k] = _float_input(k, getattr(s, k), label, width=150)
+        w["pendulum"] = pn.widgets.Select(
+            name="pendulum model", options=["inertia", "point-mass", "uniform-rod"], value=s.pendulum, width=150
+        )
+        w["input"] = pn.widgets.Select(name="input", options=["force", "acceleration"], value=s.input, width=150)
+        w["controller"] = pn.widgets.Select(
+            name="controller", options=list(core.CONTROLLER_TYPES), value=s.controller, width=150
+        )
+        for i, state in enumerate(("theta", "theta_dot", "x", "x_dot")):
+            w[f"q{i + 1}"] = pn.widgets.FloatSlider(
+                name=f"Q {state}", start=-3, end=3, step=0.1, value=getattr(s, f"q{i + 1}"), format=LOG_FORMAT
+            )
+        w["log_r"] = pn.widgets.FloatSlider(name="R", start=-3, end=3, step=0.1, value=s.log_r, format=LOG_FORMAT)
+        w["q_matrix"] = pn.widgets.TextInput(
+            name="Q matrix (rows split by ';', overrides the sliders)", value=s.q_matrix, width=310
+        )
+        w["poles"] = pn.widgets.TextInput(name="closed-loop poles (s-plane)", value=s.poles, width=310)
+        for k, label in (("kp", "Kp [N/rad]"), ("ki", "Ki [N/(rad s)]"), ("kd", "Kd [N s/rad]"), ("tau", "tau [s]")):
+            w[k] = _float_input(k, getattr(s, k), "angle " + label, width=150)
+            w[f"cart_{k}"] = _float_input(
+                f"cart_{k}", getattr(s, f"cart_{k}"), "cart " + label.replace("rad", "m"), width=150
+            )
+        w["observer"] = pn.widgets.Select(name="observer", options=list(core.OBSERVERS), value=s.observer, width=150)
+        w["observer_poles"] = pn.widgets.TextInput(name="observer poles", value=s.observer_poles, width=310)
+        w["qn_diag"] = pn.widgets.TextInput(name="Kalman Qn diagonal (4)", value=s.qn_diag, width=150)
+        w["rn_diag"] = pn.widgets.TextInput(name="Kalman Rn diagonal (theta, x)", value=s.rn_diag, width=150)
+        w["discrete"] = pn.widgets.Checkbox(name="design in discrete time (dlqr)", value=s.discrete)
+        w["ts"] = _float_input("ts", s.ts, "Ts [s] (0 = continuous)", width=150)
+        w["delay"] = pn.widgets.Checkbox(name="one sample of computation delay", value=s.delay)
+        w["theta0"] = _float_input("theta0", s.theta0, "initial theta [rad]")
+        w["f_max"] = _float_input("f_max", s.f_max, "force limit [N] (0 = none)")
+        w["d_mag"] = _float_input("d_mag", s.d_mag, "disturbance pulse [N]")
+        w["d_start"] = _float_input("d_start", s.d_start, "pulse start [s]")
+        w["d_width"] = _float_input("d_width", s.d_width, "pulse width [s]")
+        w["duration"] = _float_input("duration", s.duration, "duration [s]")
+        self.widgets = w
+        for name, widget in w.items():
+            widget.param.watch(self._on_change, "value")
+        w["preset"].param.watch(self._on_preset, "value")
+        self.errors = {f: pn.pane.HTML("", css_classes=[f"error-{f}"], margin=(0, 5)) for f in core.ERROR_FIELDS}
+
+    def sync_url(self) -> None:
+        """Mirror every input in the URL query (share and reopen a design)."""
+        if pn.state.location is None:
+            return
+        for name, widget in self.widgets.items():
+            pn.state.location.sync(widget, {"value": name})
+
+    def _values(self) -> core.Settings:
+        vals = {}
+        for f in dataclasses.fields(core.Settings):
+            v = self.widgets[f.name].value
+            if v is None:
+                raise core.StudioInputError(core.field_of_setting(f.name), f"{f.name}: a number is needed")
+            vals[f.name] = v
+        return core.Settings(**vals)
+
+    def _on_preset(self, event) -> None:
+        p = PRESETS[event.new]
+        with param.parameterized.batch_call_watchers(self):
+            for k in core.PARAMETER_NAMES:
+                self.widgets[k].value = getattr(p, k)
+
+    def _on_change(self, event) -> None:
+        if self._pending:
+            return
+        self._pending = True
+        doc = pn.state.curdoc
+        if doc is not None and doc.session_context is not None:
+            doc.add_next_tick_callback(self.update)
+        else:
+            self.update()
+
+    # ------------------------------------------------------------------ figures
+    def _build_figures(self) -> None:
+        def fig(title, x_label, y_label, **kw):
+            f = figure(
+                title=title,
+                height=kw.pop("height", 230),
+                width=kw.pop("width", 420),
+                x_axis_label=x_label,
+                y_axis_label=y_label,
+                tools="pan,wheel_zoom,box_zoom,reset,save",
+                toolbar_location="right",
+                **kw,
+            )
+            f.title.text_font_size = "11pt"
+            return f
+
+        self.src = {
+            k: ColumnDataSource({"t": [], "theta": [], "x": [], "u": []}) for k in ("step", "impulse", "nl", "lin")
+        }
+        self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
+        self.fig_imp = fig("linear: unit impulse of force d (1 N s)", "t [s]", "theta [rad], x [m]")
+        for f, k in ((self.fig_step, "step"), (self.fig_imp, "impulse")):
+            f.line("t", "theta", source=self.src[k], color=PALETTE["theta"], legend_label="theta", line_width=2)
+            f.line("t", "x", source=self.src[k], color=PALETTE["x"], legend_label="x", line_width=2)
+            f.legend.location = "top_right"
+        self.fig_nl = fig("nonlinear closed loop (solid) and linear (dashed)", "t [s]", "theta [rad], x [m]", width=560)
+        for name in ("theta", "x"):
+            self.fig_nl.line("t", name, source=self.src["nl"], color=PALETTE[name], legend_label=name, line_width=2)
+            self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
+        self.fig_u = fig("force u (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
+        self.fig_u.line("t", "u", source=self.src["nl"], color=PALETTE["u"], line_width=2)
+        self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros")}
+        self.fig_pz = fig("pole-zero map", "Re", "Im", width=420, height=300)
+        self.fig_pz.scatter(
+            "re", "im", source=self.src_pz["open"], marker="x", size=10, color="#999", legend_label="plant"
+        )
+        self.fig_pz.scatter(
+            "re",
+            "im",
+            source=self.src_pz["closed"],
+            marker="x",
+            size=12,
+            color="#d62728",
+            line_width=2,
+            legend_label="closed loop",
+        )
+        self.fig_pz.scatter(
+            "re",
+            "im",
+            source=self.src_pz["zeros"],
+            marker="circle",
+            size=9,
+            fill_color=None,
+            color="#1f77b4",
+            legend_label="zeros of L",
+        )
+        self.fig_pz.legend.location = "top_left"
+        self.src_rl = ColumnDataSource({"xs": [], "ys": []})
+        self.src_rl_k1 = ColumnDataSource({"re": [], "im": []})
+        self.fig_rl = fig("root locus of 1 + k L(s) (PID designs; k = 1 marked)", "Re", "Im", width=420, height=300)
+        self.fig_rl.multi_line("xs", "ys", source=self.src_rl, color="#555")
+        self.fig_rl.scatter("re", "im", source=self.src_rl_k1, marker="square", size=8, color="#d62728")
+        self.src_bode = ColumnDataSource({"w": [], "mag": [], "phase": []})
+        self.fig_mag = fig(
+            "Bode of L(s), loop broken at the plant input", "omega [rad/s]", "|L| [dB]", x_axis_type="log", height=200
+        )
+        self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
+        self.fig_phase = fig("", "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200)
+        self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
+        self.src_nyq = ColumnDataSource({"re": [], "im": [], "re_m": [], "im_m": []})
+        self.fig_nyq = fig("Nyquist of L(s) (-1 marked)", "Re", "Im", width=420, height=300)
+        self.fig_nyq.line("re", "im", source=self.src_nyq, line_width=2)
+        self.fig_nyq.line("re_m", "im_m", source=self.src_nyq, line_dash="dashed")
+        self.fig_nyq.scatter([-1], [0], marker="cross", size=14, color="#d62728")
+        self.animation = CartPoleAnimation(width=570, height=220)
+        self.plant_info = pn.pane.HTML("", width=330)
+        self.design_info = pn.pane.HTML("", width=560)
+        self.verdicts = pn.pane.HTML("", width=560)
+        self.metrics = pn.pane.HTML("", width=560)
+        self.nl_info = pn.pane.HTML("", width=560)
+        self.marker = pn.pane.HTML('<span id="studio-rev" data-linear="0" data-nonlinear="0"></span>', width=10)
+        self.downloads = pn.Row(
+            pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
+            pn.widgets.FileDownload(callback=self._header, filename="gains.h", label="C header", width=110),
+            pn.widgets.FileDownload(callback=self._json, filename="gains.json", label="JSON", width=90),
+        )
+
+    def _build_layout(self) -> None:
+        w, e = self.widgets, self.errors
+        plant = pn.Column(
+            "### Plant",
+            pn.Row(w["preset"], w["pendulum"]),
+            pn.Row(w["M"], w["m"]),
+            pn.Row(w["l"], w["I"]),
+            pn.Row(w["b"], w["c"]),
+            pn.Row(w["g"], w["input"]),
+            e["plant"],
+            self.plant_info,
+        )
+        ctrl = pn.Column(
+            "### Controller",
+            w["controller"],
+            w["q1"],
+            w["q2"],
+            w["q3"],
+            w["q4"],
+            w["log_r"],
+            w["q_matrix"],
+            w["poles"],
+            pn.Row(w["kp"], w["cart_kp"]),
+            pn.Row(w["ki"], w["cart_ki"]),
+            pn.Row(w["kd"], w["cart_kd"]),
+            pn.Row(w["tau"], w["cart_tau"]),
+            e["controller"],
+            pn.Row(w["observer"]),
+            w["observer_poles"],
+            pn.Row(w["qn_diag"], w["rn_diag"]),
+            e["observer"],
+            "### Digital",
+            w["discrete"],
+            pn.Row(w["ts"]),
+            w["delay"],
+            e["digital"],
+        )
+        nonlinear = pn.Column(
+            "### Nonlinear run",
+            pn.Row(w["theta0"], w["f_max"], w["duration"]),
+            pn.Row(w["d_mag"], w["d_start"], w["d_width"]),
+            e["nonlinear"],
+            self.fig_nl,
+            self.fig_u,
+            self.animation,
+            self.nl_info,
+        )
+        linear = pn.Column(
+            "### Design",
+            self.design_info,
+            self.verdicts,
+            pn.Row(self.fig_step, self.fig_imp),
+            self.metrics,
+            pn.Row(self.fig_pz, self.fig_rl),
+            pn.Row(pn.Column(self.fig_mag, self.fig_phase), self.fig_nyq),
+        )
+        header = pn.Row(pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker)
+        self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
+
+    # ------------------------------------------------------------------ updates
+    def update(self) -> None:
+        """Recompute the linear views now and the nonlinear run on the next tick; never raise."""
+        self._pending = False
+        try:
+            self._update_linear()
+        except Exception as exc:  # the server never dies: any failure is shown, the last good views stay
+            self._show_error(exc)
+            return
+        doc = pn.state.curdoc
+        if doc is not None and doc.session_context is not None:
+            doc.add_next_tick_callback(self._update_nonlinear_safe)
+        else:
+            self._update_nonlinear_safe()
+
+    def _show_error(self, exc: Exception) -> None:
+        if isinstance(exc, core.StudioInputError):
+            field, text = exc.field, str(exc)
+        else:
+            log.error("studio: %s", traceback.format_exc())
+            field, text = "controller", f"internal error ({type(exc).__name__}): {exc}"
+        for f, pane in self.errors.items():
+            pane.object = (
+                f'<div class="studio-error" style="color:#b00020;font-weight:bold">{html.escape(text)}'
+                " (showing the last good result)</div>"
+                if f == field
+                else ""
+            )
+
+    def _clear_errors(self) -> None:
+        for pane in self.errors.values():
+            pane.object = ""
+
+    def _update_linear(self) -> None:
+        s = self._values()
+        scenario, data = core.build_scenario(s)
+        plant = core.plant_view(scenario)
+        views = core.linear_views(scenario)
+        if views.unstable:
+            worst = max(views.closed_loop_poles, key=lambda p: p.real if scenario.loop.sample_time is None else abs(p))
+            raise core.StudioInputError(
+                "controller",
+                f"unstable design: closed-loop pole at {core._fmt_c(worst)}; "
+                + "; ".join(f"{k}: {v}" for k, v in views.verdicts.items()),
+            )
+        self.settings, self.scenario, self.data = s, scenario, data
+        self._clear_errors()
+        self._draw_plant(plant)
+        self._draw_linear(views, plant)
+        self.linear_rev += 1
+        self._mark()
+
+    def _update_nonlinear_safe(self) -> None:
+        try:
+            nl = core.nonlinear_view(self.scenario)
+            self._draw_nonlinear(nl)
+            self.nonlinear_rev += 1
+            self._mark()
+        except Exception as exc:
+            self._show_error(
+                exc
+                if isinstance(exc, core.StudioInputError)
+                else core.StudioInputError("nonlinear", f"{type(exc).__name__}: {exc}")
+            )
+
+    def _mark(self) -> None:
+        self.marker.object = (
+            f'<span id="studio-rev" data-linear="{self.linear_rev}" data-nonlinear="{self.nonlinear_rev}"></span>'
+        )
+
+    def _draw_plant(self, p: core.PlantView) -> None:
+        ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
+        self.plant_info.object = (
+            f"<div id='studio-plant'>open-loop poles: {', '.join(core._fmt_c(z) for z in p.poles)} "
+            f"({p.stability})<br>controllability rank {p.controllability_rank} of {p.n_states}: {ctrb}</div>"
+        )
+        self.src_pz["open"].data = {"re": p.poles.real.tolist(), "im": p.poles.imag.tolist()}
+
+    def _draw_linear(self, v: core.LinearViews, plant: core.PlantView) -> None:
+        d = v.design
+        rows = []
+        if "K" in d:
+            rows.append(
+                "K = [" + ", ".join(f"{k:.6g}" for k in d["K"]) + "]  (u = -K z, z = [theta, theta_dot, x, x_dot])"
+            )
+        if "Q" in d:
+            rows.append("Q diag = [" + ", ".join(f"{d['Q'][i][i]:.4g}" for i in range(4)) + f"], R = {d['R']:.4g}")
+        if "L" in d:
+            rows.append("observer L = " + json.dumps(np.round(np.asarray(d["L"]), 5).tolist()))
+        key = "closed_loop_poles" if "closed_loop_poles" in d else "closed_loop_poles_z"
+        rows.append(
+            ("closed-loop poles: " if key == "closed_loop_poles" else "closed-loop poles (z): ")
+            + ", ".join(core._fmt_c(complex(*p)) for p in d[key])
+        )
+        if v.margins:
+            m = v.margins
+            rows.append(
+                f"gain margin {_fmt(m['gain_margin'])} (at {_fmt(m['phase_crossover'])} rad/s), "
+                f"phase margin {_fmt(m['phase_margin_deg'])} deg (at {_fmt(m['gain_crossover'])} rad/s)"
+            )
+        if v.discrete_note:
+            rows.append(v.discrete_note)
+        payload = html.escape(json.dumps(d | {"margins": v.margins}), quote=True)
+        self.design_info.object = (
+            f"<div id='studio-design' data-json=\"{payload}\">" + "<br>".join(html.escape(r) for r in rows) + "</div>"
+        )
+        vv = "".join(
+            f"<li><b>{html.escape(k)}</b>: <span class='verdict'>{html.escape(t)}</span></li>"
+            for k, t in v.verdicts.items()
+        )
+        vjson = html.escape(json.dumps(v.verdicts), quote=True)
+        self.verdicts.object = f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
+        for key, r in (("step", v.step), ("impulse", v.impulse)):
+            sig = r.signals
+            self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": sig["u"]}
+        self.metrics.object = _metrics_table(v.step, v.impulse)
+        cl = v.closed_loop_poles
+        self.src_pz["closed"].data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
+        self.src_pz["zeros"].data = {"re": v.loop_zeros.real.tolist(), "im": v.loop_zeros.imag.tolist()}
+        if v.locus is not None:
+            gains, loci = v.locus
+            self.src_rl.data = {
+                "xs": [loci[:, j].real for j in range(loci.shape[1])],
+                "ys": [loci[:, j].imag for j in range(loci.shape[1])],
+            }
+            self.src_rl_k1.data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
+        else:
+            self.src_rl.data = {"xs": [], "ys": []}
+            self.src_rl_k1.data = {"re": [], "im": []}
+        if v.bode is not None:
+            w, mag, ph = v.bode
+            self.src_bode.data = {"w": w, "mag": 20 * np.log10(np.maximum(mag, 1e-300)), "phase": np.degrees(ph)}
+            H = mag * np.exp(1j * ph)
+            clip = np.abs(H) < 50  # keep the plot readable near -1
+            self.src_nyq.data = {
+                "re": np.where(clip, H.real, np.nan),
+                "im": np.where(clip, H.imag, np.nan),
+                "re_m": np.where(clip, H.real, np.nan),
+                "im_m": np.where(clip, -H.imag, np.nan),
+            }
+        else:
+            self.src_bode.data = {"w": [], "mag": [], "phase": []}
+            self.src_nyq.data = {"re": [], "im": [], "re_m": [], "im_m": []}
+
+    def _draw_nonlinear(self, nl: core.NonlinearView) -> None:
+        tr, lin = nl.run.trajectory, nl.run.linear
+        self.src["nl"].data = {"t": tr.t, "theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u}
+        if lin is not None:
+            self.src["lin"].data = {"t": lin.t, "theta": lin.column("theta"), "x": lin.column("x"), "u": lin.u}
+        step = max(1, int(round(0.04 / (tr.t[1] - tr.t[0])))) if tr.t.size > 1 else 1
+        idx = np.arange(0, tr.t.size, step)
+        self.animation.rod = 2 * tr.loop.params.l
+        self.animation.frames = np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]]).tolist()
+        fs = nl.summary["final_state"]
+        event = "completed" if tr.event is None else f"{tr.event} at t = {tr.event_time:.3f} s"
+        payload = html.escape(json.dumps({"final_state": fs, "event": tr.event, "max_abs_u": tr.max_abs_u}), quote=True)
+        self.nl_info.object = (
+            f"<div id='studio-nonlinear' data-json=\"{payload}\">run {event}; final state "
+            + ", ".join(f"{k} = {v:.5g} {UNITS[k]}" for k, v in fs.items())
+            + f"; max |u| = {tr.max_abs_u:.4g} N</div>"
+        )
+
+    # ------------------------------------------------------------------ downloads
+    def _toml(self):
+        return io.StringIO(core.to_toml(self.data))
+
+    def _header(self):
+        return io.StringIO(core.gains_text(self.scenario, "c"))
+
+    def _json(self):
+        return io.StringIO(core.gains_text(self.scenario, "json"))
+
+
+def _metrics_table(step, impulse) -> str:
+    rows = []
+    for r in (step, impulse):
+        for name, m in r.metrics().items():
+            if name == "u":
+                continue
+            rows.append(
+                f"<tr><td>{r.kind}</td><td>{name} [{UNITS.get(name, '')}]</td><td>{_fmt(m.rise_time)}</td>"
+                f"<td>{_fmt(m.settling_time)}</td><td>{_fmt(m.overshoot)}</td><td>{_fmt(m.peak)}</td>"
+                f"<td>{_fmt(m.peak_time)}</td><td>{_fmt(m.steady_state)}</td></tr>"
+            )
+    head = (
+        "<tr><th></th><th>signal</th><th>rise [s]</th><th>settling 2% [s]</th><th>overshoot [%]</th>"
+        "<th>peak</th><th>peak time [s]</th><th>final</th></tr>"
+    )
+    return f"<table id='studio-metrics' style='font-size:9pt;border-collapse:collapse'>{head}{''.join(rows)}</table>"
+
+
+def page(initial: core.Settings):
+    """A new page for one browser session."""
+    studio = Studio(initial)
+    studio.sync_url()
+    studio.update()
+    return studio.layout
