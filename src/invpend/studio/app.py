@@ -147,9 +147,29 @@ class Studio:
         w["duration"] = _float_input("duration", s.duration, "duration [s]")
         self.widgets = w
         for name, widget in w.items():
+            widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
-        self.errors = {f: pn.pane.HTML("", css_classes=[f"error-{f}"], margin=(0, 5)) for f in core.ERROR_FIELDS}
+        for key in ("controller", "observer", "pendulum"):
+            w[key].param.watch(self._show_relevant, "value")
+        self._show_relevant()
+        self.errors = {f: pn.pane.HTML(_error_html(f, ""), margin=(0, 5)) for f in core.ERROR_FIELDS}
+
+    def _show_relevant(self, *_) -> None:
+        """Show only the inputs the chosen controller, observer and pendulum model read."""
+        w = self.widgets
+        kind = w["controller"].value
+        for k in ("q1", "q2", "q3", "q4", "log_r", "q_matrix"):
+            w[k].visible = kind == "lqr"
+        w["poles"].visible = kind == "place"
+        for k in ("kp", "ki", "kd", "tau"):
+            w[k].visible = kind in ("pid", "double-pid")
+            w[f"cart_{k}"].visible = kind == "double-pid"
+        feedback = kind in ("lqr", "place")
+        w["observer"].visible = w["discrete"].visible = feedback
+        w["observer_poles"].visible = feedback and w["observer"].value == "place"
+        w["qn_diag"].visible = w["rn_diag"].visible = feedback and w["observer"].value == "kalman"
+        w["I"].disabled = w["pendulum"].value != "inertia"
 
     def sync_url(self) -> None:
         """Mirror every input in the URL query (share and reopen a design)."""
@@ -169,9 +189,8 @@ class Studio:
 
     def _on_preset(self, event) -> None:
         p = PRESETS[event.new]
-        with param.parameterized.batch_call_watchers(self):
-            for k in core.PARAMETER_NAMES:
-                self.widgets[k].value = getattr(p, k)
+        for k in core.PARAMETER_NAMES:  # each change is coalesced into one redraw by _on_change
+            self.widgets[k].value = getattr(p, k)
 
     def _on_change(self, event) -> None:
         if self._pending:
@@ -202,6 +221,7 @@ class Studio:
         self.src = {
             k: ColumnDataSource({"t": [], "theta": [], "x": [], "u": []}) for k in ("step", "impulse", "nl", "lin")
         }
+        self._design_key = None
         self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
         self.fig_imp = fig("linear: unit impulse of force d (1 N s)", "t [s]", "theta [rad], x [m]")
         for f, k in ((self.fig_step, "step"), (self.fig_imp, "impulse")):
@@ -351,20 +371,25 @@ class Studio:
             log.error("studio: %s", traceback.format_exc())
             field, text = "controller", f"internal error ({type(exc).__name__}): {exc}"
         for f, pane in self.errors.items():
-            pane.object = (
-                f'<div class="studio-error" style="color:#b00020;font-weight:bold">{html.escape(text)}'
-                " (showing the last good result)</div>"
-                if f == field
-                else ""
-            )
+            pane.object = _error_html(f, text + " (showing the last good result)" if f == field else "")
 
     def _clear_errors(self) -> None:
-        for pane in self.errors.values():
-            pane.object = ""
+        for f, pane in self.errors.items():
+            pane.object = _error_html(f, "")
 
     def _update_linear(self) -> None:
+        import time as _t
+
+        _t0 = _t.perf_counter()
         s = self._values()
         scenario, data = core.build_scenario(s)
+        key = core.design_key(data)
+        if key == self._design_key:  # only the nonlinear run's inputs changed
+            self.settings, self.scenario, self.data = s, scenario, data
+            self._clear_errors()
+            self.linear_rev += 1
+            self._mark()
+            return
         plant = core.plant_view(scenario)
         views = core.linear_views(scenario)
         if views.unstable:
@@ -374,19 +399,24 @@ class Studio:
                 f"unstable design: closed-loop pole at {core._fmt_c(worst)}; "
                 + "; ".join(f"{k}: {v}" for k, v in views.verdicts.items()),
             )
-        self.settings, self.scenario, self.data = s, scenario, data
-        self._clear_errors()
-        self._draw_plant(plant)
-        self._draw_linear(views, plant)
-        self.linear_rev += 1
-        self._mark()
+        self.settings, self.scenario, self.data, self._design_key = s, scenario, data, key
+        with pn.io.hold():  # one message to the browser for the whole redraw
+            self._clear_errors()
+            self._draw_plant(plant)
+            self._draw_linear(views, plant)
+            self.linear_rev += 1
+            self._mark()
+        import sys as _s
+
+        _s.stderr.write(f"TIMING linear {1e3 * (_t.perf_counter() - _t0):.1f} ms\n")
 
     def _update_nonlinear_safe(self) -> None:
         try:
             nl = core.nonlinear_view(self.scenario)
-            self._draw_nonlinear(nl)
-            self.nonlinear_rev += 1
-            self._mark()
+            with pn.io.hold():
+                self._draw_nonlinear(nl)
+                self.nonlinear_rev += 1
+                self._mark()
         except Exception as exc:
             self._show_error(
                 exc
@@ -443,7 +473,7 @@ class Studio:
         self.verdicts.object = f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
         for key, r in (("step", v.step), ("impulse", v.impulse)):
             sig = r.signals
-            self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": sig["u"]}
+            self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": np.zeros_like(r.t)}
         self.metrics.object = _metrics_table(v.step, v.impulse)
         cl = v.closed_loop_poles
         self.src_pz["closed"].data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
@@ -500,6 +530,10 @@ class Studio:
 
     def _json(self):
         return io.StringIO(core.gains_text(self.scenario, "json"))
+
+
+def _error_html(field: str, text: str) -> str:
+    return f'<div id="error-{field}" style="color:#b00020;font-weight:bold;max-width:330px">{html.escape(text)}</div>'
 
 
 def _metrics_table(step, impulse) -> str:

@@ -23,7 +23,7 @@ from ..params import PARAMETER_NAMES, PRESETS
 OMEGA = np.logspace(-2, 3, 400)
 T_LINEAR = np.linspace(0.0, 8.0, 801)
 #: gain factors k of the root locus of 1 + k L(s)
-LOCUS_GAINS = np.concatenate([[0.0], np.logspace(-3, 2, 200)])
+LOCUS_GAINS = np.concatenate([[0.0], np.logspace(-2, 1, 150)])
 CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "none")
 OBSERVERS = ("none", "kalman", "place")
 #: the groups of inputs an error message is shown next to
@@ -271,6 +271,13 @@ def build_scenario(s: Settings):
         raise StudioInputError(_field_of(str(exc)), str(exc)) from None
 
 
+def design_key(data: dict) -> str:
+    """What the linear views depend on: the plant, the controller and the sampling (not the nonlinear run's inputs)."""
+    import json
+
+    return json.dumps({k: data.get(k) for k in ("plant", "controller", "sampling")}, sort_keys=True)
+
+
 def _field_of(message: str) -> str:
     """Which group of inputs an error from the library is about."""
     for key, field in (
@@ -361,6 +368,16 @@ def loop_gain(plant, ctrl):
     BL = np.vstack([B, np.zeros((nc, 1))])
     CL = -np.concatenate([ctrl.Dc[:n], ctrl.Cc]).reshape(1, -1)
     return control.ss(AL, BL, CL, np.zeros((1, 1)), inputs=["u"], outputs=["-u_controller"], name="L")
+
+
+def frequency_response(L, omega) -> np.ndarray:
+    """L(j omega) = C (j omega I - A)^-1 B of a SISO state-space system, all frequencies in one batched solve
+    (python-control's ``frequency_response`` gives the same numbers, tested, at ten times the cost here)."""
+    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
+    n = A.shape[0]
+    M = 1j * omega[:, None, None] * np.eye(n)[None] - A[None]
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
+    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
 
 
 def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
@@ -475,13 +492,12 @@ def linear_views(scenario) -> LinearViews:
     design = {k: info[k] for k in ("type", "K", "Q", "R", "L", "nbar") if k in info}
     rows = {"theta": np.array([1.0, 0, 0, 0]), "x": np.array([0, 0, 1.0, 0])}
     if loop.sample_time is None:
-        cl = controllers.close_loop(plant, ctrl, outputs=rows)
+        cl = controllers.close_loop(plant, ctrl, outputs=rows)[:2, :]  # theta, x
         poles = np.sort_complex(np.linalg.eigvals(np.asarray(cl.A)))
         step = responses.step(cl, T_LINEAR, title="step in the cart reference r", input=0)
         imp = responses.impulse(cl, T_LINEAR, title="impulse in the disturbance force d", input=1)
         L = loop_gain(plant, ctrl)
-        resp = L.frequency_response(OMEGA)
-        H = np.asarray(resp.complex).reshape(-1)
+        H = frequency_response(L, OMEGA)
         with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
             warnings.simplefilter("ignore", RuntimeWarning)
             gm, pm, wpc, wgc = control.margin(L)
@@ -525,7 +541,7 @@ def _engine_response(tr, kind: str):
     """A :class:`~invpend.analysis.responses.Response` from an engine run (sampled loops)."""
     from ..analysis.responses import Response
 
-    sig = {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u}
+    sig = {"theta": tr.column("theta"), "x": tr.column("x")}
     return Response(f"{kind} (sampled loop)", kind, tr.t, sig, {k: None for k in sig})
 
 

@@ -1,0 +1,435 @@
+"""invpend studio: the computations behind the page, and the page itself in a real browser.
+
+The browser tests start ``invpend studio`` on 127.0.0.1 (a free port), drive
+Debian's chromium through Playwright, and compare what the page shows with
+the CLI (``invpend lqr``, ``invpend pid``, ``invpend simulate``,
+``invpend export-gains``) for the same inputs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("panel")
+pytest.importorskip("tomli_w")
+
+from invpend import cli  # noqa: E402
+from invpend.studio import core  # noqa: E402
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def _poles(pairs) -> list[complex]:
+    """[re, im] pairs (the CLI's JSON) as complex numbers."""
+    return [complex(re, im) for re, im in pairs]
+
+
+def run_cli(*args: str) -> tuple[int, str]:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = cli.main(list(args))
+    return code, out.getvalue()
+
+
+# ----------------------------------------------------------------------------
+# without a browser
+
+
+def test_lqr_page_design_is_the_cli_design():
+    s = core.Settings(q1=1.0, q3=0.5, log_r=-1.0)
+    sc, _ = core.build_scenario(s)
+    v = core.linear_views(sc)
+    q = ",".join(repr(x) for x in s.q_diag)
+    code, text = run_cli("lqr", "--q-diag", q, "--r", repr(s.r), "--json")
+    ref = json.loads(text)
+    assert code == 0
+    np.testing.assert_allclose(v.design["K"], ref["K"][0], rtol=1e-10)
+    ours = np.sort_complex(v.closed_loop_poles)
+    np.testing.assert_allclose(ours, np.sort_complex(_poles(ref["closed_loop_poles"])), rtol=1e-9)
+
+
+def test_lqr_loop_gain_obeys_the_return_difference_inequality():
+    """Kalman's inequality |1 + L(jw)| >= 1 for LQR with the loop broken at the plant input
+    (R scalar): an independent property, so a wrong L (sign, states) fails it."""
+    sc, _ = core.build_scenario(core.Settings(q1=1.3, q2=-0.7, q3=0.4, q4=0.2, log_r=-0.5))
+    v = core.linear_views(sc)
+    w, mag, ph = v.bode
+    H = mag * np.exp(1j * ph)
+    assert np.min(np.abs(1 + H)) >= 1 - 1e-9
+    assert v.margins["phase_margin_deg"] >= 60 - 1e-6  # LQR's guaranteed phase margin
+
+
+def test_pid_loop_gain_is_C_times_P_pend():
+    """L(s) of the page for the angle PID equals C(s) P_pend(s) built by design.pid (u = -C phi)."""
+    from invpend.design.pid import PID, angle_pid
+    from invpend.models.linear import linearize
+    from invpend.params import PRESETS
+
+    s = core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=80, ki=2, kd=20, tau=0.01)
+    sc, _ = core.build_scenario(s)
+    v = core.linear_views(sc)
+    res = angle_pid(linearize(PRESETS["problem4-pid"]), PID(80, 2, 20, 0.01))
+    ref = (res.pid.tf() * res.P_pend)(1j * v.bode[0])
+    H = v.bode[1] * np.exp(1j * v.bode[2])
+    np.testing.assert_allclose(H, np.asarray(ref).reshape(-1), rtol=1e-8)
+
+
+def test_root_locus_equals_python_control():
+    import control
+
+    sc, _ = core.build_scenario(core.Settings(preset="problem4-pid", I=0.014, controller="pid"))
+    L = core.linear_views(sc).loop_gain
+    gains = np.array([0.0, 0.01, 0.3, 1.0, 7.0])
+    _, ours = core.root_locus(L, gains)
+    ref = control.root_locus_map(L, gains=gains).loci
+    for a, b in zip(ours, ref):
+        b = b[np.isfinite(b)]
+        for p in b:  # every python-control root is one of ours (ours also lists L's uncontrollable modes)
+            assert np.min(np.abs(a - p)) <= 1e-6 * max(1.0, abs(p))
+
+
+def test_pid_verdicts_are_the_cli_verdicts():
+    s = core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=100, ki=1, kd=30)
+    sc, _ = core.build_scenario(s)
+    v = core.linear_views(sc)
+    code, text = run_cli("pid", "--kp", "100", "--ki", "1", "--kd", "30", "--json")
+    ref = json.loads(text)
+    assert v.verdicts["T1"] == ref["verdicts"]["T1"]
+    assert v.verdicts["T2"].startswith(ref["verdicts"]["T2"])
+    assert f"x = {ref['T2_impulse_final_offset_m']:.4g} m" in v.verdicts["T2"]  # -490 m (README)
+    assert "-490 m" in v.verdicts["T2"]
+
+
+def test_double_pid_names_its_hidden_pole():
+    sc, _ = core.build_scenario(core.Settings(preset="problem4-pid", I=0.014, controller="double-pid"))
+    v = core.linear_views(sc)
+    assert v.verdicts["closed loop"].endswith(": stable")
+    assert "hidden pole" in v.verdicts and "never moves theta or x" in v.verdicts["hidden pole"]
+
+
+@pytest.mark.parametrize("name", ["lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "digital-lqr"])
+def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
+    """A shipped scenario -> page inputs -> TOML: the same controller gains as the shipped file."""
+    from invpend.specs import scenarios
+
+    data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
+    s = core.settings_from_scenario(data)
+    sc, mine = core.build_scenario(s)
+    shipped = scenarios.load(name)
+    np.testing.assert_allclose(sc.loop.controller.Dc, shipped.loop.controller.Dc, rtol=1e-12, atol=1e-12)
+    assert sc.loop.u_max == shipped.loop.u_max and sc.loop.sample_time == shipped.loop.sample_time
+    path = tmp_path / "s.toml"
+    path.write_text(core.to_toml(mine))
+    assert scenarios.load(path).understood["controller"] == sc.understood["controller"]
+
+
+def test_downloaded_toml_runs_to_the_page_numbers(tmp_path):
+    s = core.Settings(theta0=0.15, f_max=8.0, d_mag=2.0, d_start=1.0, d_width=0.05, duration=3.0)
+    sc, data = core.build_scenario(s)
+    page = core.nonlinear_view(sc).summary["final_state"]
+    path = tmp_path / "studio.toml"
+    path.write_text(core.to_toml(data))
+    code, text = run_cli("simulate", str(path), "--out", str(tmp_path / "out"), "--json")
+    assert code == 0
+    ref = json.loads(text[: text.rindex("}") + 1])["final_state"]
+    for k in ref:
+        assert page[k] == pytest.approx(ref[k], rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    "changes, field, words",
+    [
+        ({"M": -1.0}, "plant", "parameter M"),
+        ({"q_matrix": "1,0,0,0; 0,-1,0,0; 0,0,1,0; 0,0,0,1"}, "controller", "positive semidefinite"),
+        ({"controller": "place", "poles": "1, -2, -3, -4"}, "controller", None),
+        ({"ts": 0.0, "delay": True}, "digital", "sample time"),
+        ({"observer": "kalman", "rn_diag": "1e-4"}, "observer", "needs 2 values"),
+        ({"duration": -1.0}, "nonlinear", "duration"),
+    ],
+)
+def test_bad_input_names_its_field(changes, field, words):
+    s = core.Settings().replace(**changes)
+    try:
+        sc, _ = core.build_scenario(s)
+    except core.StudioInputError as exc:
+        assert exc.field == field and (words is None or words in str(exc))
+        return
+    assert core.linear_views(sc).unstable  # the placed pole at +1 is accepted by place(), judged unstable here
+
+
+def test_studio_without_panel_says_what_to_install(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "panel", None)
+    assert cli.main(["studio", "--no-show"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'invpend[studio]'" in err
+
+
+# ----------------------------------------------------------------------------
+# in the browser
+
+needs_browser = pytest.mark.skipif(
+    not Path(CHROMIUM).exists() or shutil.which("chromium") is None, reason="Debian's chromium is not installed"
+)
+
+FIND_REV = """
+    window.__findRev = () => {
+      const walk = (root) => {
+        const e = root.querySelector('#studio-rev');
+        if (e) return e;
+        for (const el of root.querySelectorAll('*')) {
+          if (el.shadowRoot) { const f = walk(el.shadowRoot); if (f) return f; }
+        }
+        return null;
+      };
+      return walk(document);
+    };
+    window.__t0 = 0;
+    document.addEventListener('keydown', () => { window.__t0 = performance.now(); }, true);
+"""
+WAIT_REV = """([key, prev]) => {
+    const e = window.__findRev();
+    if (e && +e.dataset[key] > prev) { window.__t1 = performance.now(); return true; }
+    return false;
+}"""
+
+
+@contextlib.contextmanager
+def studio_server(*extra: str):
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    exe = Path(sys.executable).with_name("invpend")
+    proc = subprocess.Popen(
+        [str(exe), "studio", "--host", "127.0.0.1", "--port", str(port), "--no-show", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=os.environ | {"BOKEH_LOG_LEVEL": "warn"},
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError("the studio server did not start: " + (proc.stdout.read() or "")) from None
+                time.sleep(0.2)
+        yield f"http://127.0.0.1:{port}", proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@contextlib.contextmanager
+def browser_page(base: str):
+    from playwright.sync_api import sync_playwright
+
+    outside, errors = [], []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            context = browser.new_context(viewport={"width": 1700, "height": 1000}, accept_downloads=True)
+
+            def route(r):
+                url = r.request.url
+                if url.startswith((base + "/", "ws://127.0.0.1", "data:", "blob:" + base)):
+                    r.continue_()
+                else:
+                    outside.append(url)
+                    r.abort()
+
+            context.route("**/*", route)
+            context.add_init_script(script=FIND_REV)
+            page = context.new_page()
+            page.on(
+                "request",
+                lambda r: None if r.url.startswith((base, "data:", "blob:" + base)) else outside.append(r.url),
+            )
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            yield page, outside, errors
+        finally:
+            browser.close()
+
+
+def _design(page) -> dict:
+    return json.loads(page.locator("#studio-design").get_attribute("data-json"))
+
+
+def _rev(page, key: str) -> int:
+    return int(page.evaluate(f"() => +window.__findRev().dataset.{key}"))
+
+
+def _change(page, action) -> tuple[float, float]:
+    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown."""
+    lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
+    action()
+    page.wait_for_function(WAIT_REV, arg=["linear", lin], polling="raf", timeout=20000)
+    t_lin = page.evaluate("() => window.__t1 - window.__t0")
+    page.wait_for_function(WAIT_REV, arg=["nonlinear", nl], polling="raf", timeout=20000)
+    t_nl = page.evaluate("() => window.__t1 - window.__t0")
+    return t_lin, t_nl
+
+
+def _type(page, name: str, value) -> None:
+    box = page.locator(f".w-{name} input")
+    box.fill(str(value))
+    box.press("Enter")
+
+
+@pytest.mark.browser
+@needs_browser
+def test_studio_in_the_browser(tmp_path):
+    with studio_server() as (base, proc), browser_page(base) as (page, outside, errors):
+        page.goto(base + "/")
+        page.wait_for_selector("#studio-design", timeout=30000)
+        page.wait_for_function(WAIT_REV, arg=["nonlinear", 0], polling="raf", timeout=30000)
+
+        # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
+        handle = page.locator(".w-q1 .noUi-handle")
+        handle.focus()
+        _change(page, lambda: page.keyboard.press("ArrowRight"))
+        _change(page, lambda: page.keyboard.press("ArrowRight"))
+        d = _design(page)
+        qd = [d["Q"][i][i] for i in range(4)]
+        assert qd[0] == pytest.approx(10**0.2, rel=1e-9)
+        code, text = run_cli("lqr", "--q-diag", ",".join(map(repr, qd)), "--r", repr(d["R"]), "--json")
+        ref = json.loads(text)
+        np.testing.assert_allclose(d["K"], ref["K"][0], rtol=1e-9)
+        shown = page.locator("#studio-design").inner_text()
+        assert "K = [" + ", ".join(f"{k:.6g}" for k in ref["K"][0]) + "]" in shown
+        ours = np.sort_complex([complex(*p) for p in d["closed_loop_poles"]])
+        theirs = np.sort_complex(_poles(ref["closed_loop_poles"]))
+        np.testing.assert_allclose(ours, theirs, rtol=1e-9)
+
+        # redraw latency: 20 slider changes, from the keydown to the redrawn views (reported, not asserted:
+        # timings on this shared machine are noise for a pass/fail line)
+        lat = [
+            _change(page, lambda i=i: page.keyboard.press("ArrowLeft" if i % 2 else "ArrowRight")) for i in range(20)
+        ]
+        lin_ms = statistics.median(t for t, _ in lat)
+        nl_ms = statistics.median(t for _, t in lat)
+        report = {"median_linear_ms": lin_ms, "median_nonlinear_ms": nl_ms, "samples": lat}
+        (Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path)) / "studio_latency.json").write_text(json.dumps(report))
+        print(f"\nstudio redraw latency, median of 20: linear {lin_ms:.0f} ms, nonlinear {nl_ms:.0f} ms")
+        assert len(lat) == 20 and all(0 < a <= b for a, b in lat)
+
+        # the URL holds the design: a second tab on the same address shows the same K
+        url = page.url
+        assert "q1=" in url
+        other = page.context.new_page()
+        other.goto(url)
+        other.wait_for_selector("#studio-design", timeout=30000)
+        other.wait_for_function(WAIT_REV, arg=["linear", 0], polling="raf", timeout=30000)
+        np.testing.assert_allclose(_design(other)["K"], _design(page)["K"], rtol=1e-12)
+        other.close()
+
+        # the nonlinear run from a new initial angle with a force limit and a disturbance pulse
+        for name, value in (("theta0", 0.25), ("f_max", 9), ("d_mag", 3), ("d_start", 1.5), ("d_width", 0.05)):
+            _change(page, lambda n=name, v=value: _type(page, n, v))
+        nl = json.loads(page.locator("#studio-nonlinear").get_attribute("data-json"))
+        with page.expect_download() as dl:
+            page.get_by_role("button", name="scenario TOML").click()
+        toml_path = tmp_path / "studio.toml"
+        dl.value.save_as(toml_path)
+        code, text = run_cli("simulate", str(toml_path), "--out", str(tmp_path / "run"), "--json")
+        assert code == 0
+        summary = json.loads(text[: text.rindex("}") + 1])
+        assert summary["scenario"]["actuator"]["max_force"] == 9 and summary["scenario"]["disturbance"]
+        for k, v in summary["final_state"].items():
+            assert nl["final_state"][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
+        # the C header and JSON are export-gains' for that file
+        for label, fmt in (("C header", "c"), ("JSON", "json")):
+            with page.expect_download() as dl:
+                page.get_by_role("button", name=label).click()
+            got = tmp_path / f"gains.{fmt}"
+            dl.value.save_as(got)
+            code, text = run_cli("export-gains", str(toml_path), "--format", fmt)
+            assert got.read_text() == text
+
+        # PID gains typed in: the verdicts are invpend pid's
+        page.locator(".w-preset select").select_option("problem4-pid")
+        page.locator(".w-controller select").select_option("pid")
+        for name, value in (("kp", 80), ("ki", 2), ("kd", 20)):
+            _change(page, lambda n=name, v=value: _type(page, n, v))
+        verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))
+        code, text = run_cli("pid", "--preset", "problem4-pid", "--kp", "80", "--ki", "2", "--kd", "20", "--json")
+        ref = json.loads(text)
+        assert verdicts["T1"] == ref["verdicts"]["T1"]
+        assert verdicts["T2"].startswith(ref["verdicts"]["T2"])
+        assert "drifts without bound" in page.locator("#studio-verdicts").inner_text()
+        assert page.locator(".w-I input").input_value() == "0.014"  # the preset's I reached the plant
+        closed = np.array([complex(*p) for p in _design(page)["closed_loop_poles"]])
+        for p in _poles(ref["T1_poles"]):  # T1's poles (minimal form) are closed-loop poles of the page's loop
+            assert np.min(np.abs(closed - p)) <= 1e-6 * max(1.0, abs(p))
+
+        page.screenshot(
+            path=str(Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path)) / "studio.png"), full_page=True
+        )
+        assert not errors, errors
+        assert not outside, outside
+        assert proc.poll() is None
+
+
+@pytest.mark.browser
+@needs_browser
+def test_studio_bad_input_keeps_the_last_good_result():
+    with studio_server("--scenario", "lqr-saturated") as (base, proc), browser_page(base) as (page, outside, errors):
+        page.goto(base + "/")
+        page.wait_for_selector("#studio-design", timeout=30000)
+        page.wait_for_function(WAIT_REV, arg=["nonlinear", 0], polling="raf", timeout=30000)
+        assert page.locator(".w-f_max input").input_value() == "5"  # the scenario's 5 N limit
+        good = _design(page)
+        rev = _rev(page, "linear")
+        cases = [
+            ("M", "-1", "plant", "parameter M", "1.42"),
+            ("q_matrix", "1,0,0,0; 0,-1,0,0; 0,0,1,0; 0,0,0,1", "controller", "positive semidefinite", ""),
+        ]
+        for name, bad, field, words, fixed in cases:
+            _type(page, name, bad)
+            page.locator(f"#error-{field}").filter(has_text=words).wait_for(timeout=10000)
+            assert _design(page) == good and _rev(page, "linear") == rev  # the last good result stays
+            _change(page, lambda n=name, v=fixed: _type(page, n, v))
+            assert page.locator(f"#error-{field}").inner_text() == ""
+            rev = _rev(page, "linear")
+            assert _design(page) == good
+        # an unstable placed design is refused next to the controller, the previous design kept
+        page.locator(".w-controller select").select_option("place")
+        page.wait_for_function(WAIT_REV, arg=["linear", _rev(page, "linear")], polling="raf", timeout=20000)
+        placed = _design(page)
+        _type(page, "poles", "1, -2, -3, -4")
+        page.locator("#error-controller").filter(has_text="unstable design").wait_for(timeout=10000)
+        assert _design(page) == placed
+        assert proc.poll() is None  # the server lives on
+        assert not errors, errors
+        assert not outside, outside
