@@ -97,6 +97,13 @@ def test_pid_loop_gain_is_C_times_P_pend():
     np.testing.assert_allclose(H, np.asarray(ref).reshape(-1), rtol=1e-8)
 
 
+def test_frequency_response_equals_python_control():
+    sc, _ = core.build_scenario(core.Settings(controller="double-pid", preset="problem4-pid", I=0.014))
+    L = core.linear_views(sc).loop_gain
+    ref = np.asarray(L.frequency_response(core.OMEGA).complex).reshape(-1)
+    np.testing.assert_allclose(core.frequency_response(L, core.OMEGA), ref, rtol=1e-10)
+
+
 def test_root_locus_equals_python_control():
     import control
 
@@ -178,6 +185,14 @@ def test_bad_input_names_its_field(changes, field, words):
         assert exc.field == field and (words is None or words in str(exc))
         return
     assert core.linear_views(sc).unstable  # the placed pole at +1 is accepted by place(), judged unstable here
+
+
+def test_studio_bad_scenario_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nset = {M = -1}\n")
+    assert cli.main(["studio", "--no-show", "--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "parameter M" in err
 
 
 def test_studio_without_panel_says_what_to_install(monkeypatch, capsys):
@@ -290,14 +305,19 @@ def _rev(page, key: str) -> int:
     return int(page.evaluate(f"() => +window.__findRev().dataset.{key}"))
 
 
-def _change(page, action) -> tuple[float, float]:
-    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown."""
+def _change(page, action, server: list | None = None) -> tuple[float, float]:
+    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown
+    to the first animation frame showing the new marker.  ``server`` collects the server's own compute times."""
     lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
     action()
     page.wait_for_function(WAIT_REV, arg=["linear", lin], polling="raf", timeout=20000)
     t_lin = page.evaluate("() => window.__t1 - window.__t0")
     page.wait_for_function(WAIT_REV, arg=["nonlinear", nl], polling="raf", timeout=20000)
     t_nl = page.evaluate("() => window.__t1 - window.__t0")
+    if server is not None:
+        server.append(
+            page.evaluate("() => [+window.__findRev().dataset.linearMs, +window.__findRev().dataset.nonlinearMs]")
+        )
     return t_lin, t_nl
 
 
@@ -311,9 +331,11 @@ def _type(page, name: str, value) -> None:
 @needs_browser
 def test_studio_in_the_browser(tmp_path):
     with studio_server() as (base, proc), browser_page(base) as (page, outside, errors):
-        page.goto(base + "/")
+        # the force limit and the disturbance pulse come in through the URL (the URL holds the state)
+        page.goto(base + "/?f_max=9&d_mag=3&d_start=1.5&d_width=0.05")
         page.wait_for_selector("#studio-design", timeout=30000)
         page.wait_for_function(WAIT_REV, arg=["nonlinear", 0], polling="raf", timeout=30000)
+        assert page.locator(".w-f_max input").input_value() == "9"
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
         handle = page.locator(".w-q1 .noUi-handle")
@@ -334,14 +356,29 @@ def test_studio_in_the_browser(tmp_path):
 
         # redraw latency: 20 slider changes, from the keydown to the redrawn views (reported, not asserted:
         # timings on this shared machine are noise for a pass/fail line)
+        server: list = []
         lat = [
-            _change(page, lambda i=i: page.keyboard.press("ArrowLeft" if i % 2 else "ArrowRight")) for i in range(20)
+            _change(page, lambda i=i: page.keyboard.press("ArrowLeft" if i % 2 else "ArrowRight"), server)
+            for i in range(20)
         ]
         lin_ms = statistics.median(t for t, _ in lat)
         nl_ms = statistics.median(t for _, t in lat)
-        report = {"median_linear_ms": lin_ms, "median_nonlinear_ms": nl_ms, "samples": lat}
+        srv = [statistics.median(x[i] for x in server) for i in (0, 1)]
+        load = os.getloadavg()[0]
+        report = {
+            "median_linear_ms": lin_ms,
+            "median_nonlinear_ms": nl_ms,
+            "server_median_ms": srv,
+            "load_average_1min": load,
+            "samples": lat,
+            "server_samples": server,
+        }
         (Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path)) / "studio_latency.json").write_text(json.dumps(report))
-        print(f"\nstudio redraw latency, median of 20: linear {lin_ms:.0f} ms, nonlinear {nl_ms:.0f} ms")
+        print(
+            f"\nstudio redraw latency, median of 20 Q-slider changes: linear views {lin_ms:.0f} ms "
+            f"(server compute {srv[0]:.0f} ms), nonlinear run {nl_ms:.0f} ms (server {srv[1]:.0f} ms); "
+            f"targets 100 / 250 ms; 1-min load average {load:.1f} on {os.cpu_count()} cores"
+        )
         assert len(lat) == 20 and all(0 < a <= b for a, b in lat)
 
         # the URL holds the design: a second tab on the same address shows the same K
@@ -355,8 +392,7 @@ def test_studio_in_the_browser(tmp_path):
         other.close()
 
         # the nonlinear run from a new initial angle with a force limit and a disturbance pulse
-        for name, value in (("theta0", 0.25), ("f_max", 9), ("d_mag", 3), ("d_start", 1.5), ("d_width", 0.05)):
-            _change(page, lambda n=name, v=value: _type(page, n, v))
+        _change(page, lambda: _type(page, "theta0", 0.25))
         nl = json.loads(page.locator("#studio-nonlinear").get_attribute("data-json"))
         with page.expect_download() as dl:
             page.get_by_role("button", name="scenario TOML").click()

@@ -17,6 +17,7 @@ import io
 import json
 import logging
 import math
+import time
 import traceback
 
 import numpy as np
@@ -96,8 +97,8 @@ class Studio:
 
     def __init__(self, initial: core.Settings):
         self.settings = initial
-        self.linear_rev = 0
-        self.nonlinear_rev = 0
+        self.linear_rev = self.nonlinear_rev = 0
+        self.linear_ms = self.nonlinear_ms = 0.0
         self._pending = False
         self.scenario = None
         self.data = None
@@ -153,6 +154,8 @@ class Studio:
         for key in ("controller", "observer", "pendulum"):
             w[key].param.watch(self._show_relevant, "value")
         self._show_relevant()
+        self.upload = pn.widgets.FileInput(accept=".toml", name="scenario file", width=300, css_classes=["w-upload"])
+        self.upload.param.watch(self._on_upload, "value")
         self.errors = {f: pn.pane.HTML(_error_html(f, ""), margin=(0, 5)) for f in core.ERROR_FIELDS}
 
     def _show_relevant(self, *_) -> None:
@@ -191,6 +194,19 @@ class Studio:
         p = PRESETS[event.new]
         for k in core.PARAMETER_NAMES:  # each change is coalesced into one redraw by _on_change
             self.widgets[k].value = getattr(p, k)
+
+    def _on_upload(self, event) -> None:
+        """A scenario (or preset) file from the user's disk: its plant, controller and run fill the inputs."""
+        import tomllib
+
+        try:
+            data = tomllib.loads(event.new.decode("utf-8"))
+            s = core.settings_from_scenario(data, self.settings)
+        except Exception as exc:  # a bad file is shown, never fatal
+            self._show_error(core.StudioInputError("plant", f"cannot read {self.upload.filename!r}: {exc}"))
+            return
+        for f in dataclasses.fields(core.Settings):
+            self.widgets[f.name].value = getattr(s, f.name)
 
     def _on_change(self, event) -> None:
         if self._pending:
@@ -295,6 +311,8 @@ class Studio:
         plant = pn.Column(
             "### Plant",
             pn.Row(w["preset"], w["pendulum"]),
+            pn.pane.HTML("<small>or load a scenario / preset file (TOML):</small>", margin=(0, 5)),
+            self.upload,
             pn.Row(w["M"], w["m"]),
             pn.Row(w["l"], w["I"]),
             pn.Row(w["b"], w["c"]),
@@ -378,9 +396,7 @@ class Studio:
             pane.object = _error_html(f, "")
 
     def _update_linear(self) -> None:
-        import time as _t
-
-        _t0 = _t.perf_counter()
+        t0 = time.perf_counter()
         s = self._values()
         scenario, data = core.build_scenario(s)
         key = core.design_key(data)
@@ -388,6 +404,7 @@ class Studio:
             self.settings, self.scenario, self.data = s, scenario, data
             self._clear_errors()
             self.linear_rev += 1
+            self.linear_ms = 1e3 * (time.perf_counter() - t0)
             self._mark()
             return
         plant = core.plant_view(scenario)
@@ -405,17 +422,17 @@ class Studio:
             self._draw_plant(plant)
             self._draw_linear(views, plant)
             self.linear_rev += 1
+            self.linear_ms = 1e3 * (time.perf_counter() - t0)
             self._mark()
-        import sys as _s
-
-        _s.stderr.write(f"TIMING linear {1e3 * (_t.perf_counter() - _t0):.1f} ms\n")
 
     def _update_nonlinear_safe(self) -> None:
         try:
+            t0 = time.perf_counter()
             nl = core.nonlinear_view(self.scenario)
             with pn.io.hold():
                 self._draw_nonlinear(nl)
                 self.nonlinear_rev += 1
+                self.nonlinear_ms = 1e3 * (time.perf_counter() - t0)
                 self._mark()
         except Exception as exc:
             self._show_error(
@@ -425,8 +442,10 @@ class Studio:
             )
 
     def _mark(self) -> None:
+        """Count the redraws, with the server's own time for each (ms), for the browser test."""
         self.marker.object = (
-            f'<span id="studio-rev" data-linear="{self.linear_rev}" data-nonlinear="{self.nonlinear_rev}"></span>'
+            f'<span id="studio-rev" data-linear="{self.linear_rev}" data-nonlinear="{self.nonlinear_rev}" '
+            f'data-linear-ms="{self.linear_ms:.1f}" data-nonlinear-ms="{self.nonlinear_ms:.1f}"></span>'
         )
 
     def _draw_plant(self, p: core.PlantView) -> None:
