@@ -338,10 +338,9 @@ def test_studio_in_the_browser(tmp_path):
         assert page.locator(".w-f_max input").input_value() == "9"
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
-        handle = page.locator(".w-q1 .noUi-handle")
-        handle.focus()
-        _change(page, lambda: page.keyboard.press("ArrowRight"))
-        _change(page, lambda: page.keyboard.press("ArrowRight"))
+        handle = page.locator(".w-q1 .noUi-handle")  # Locator.press focuses the handle, then presses the key
+        _change(page, lambda: handle.press("ArrowRight"))
+        _change(page, lambda: handle.press("ArrowRight"))
         d = _design(page)
         qd = [d["Q"][i][i] for i in range(4)]
         assert qd[0] == pytest.approx(10**0.2, rel=1e-9)
@@ -358,8 +357,7 @@ def test_studio_in_the_browser(tmp_path):
         # timings on this shared machine are noise for a pass/fail line)
         server: list = []
         lat = [
-            _change(page, lambda i=i: page.keyboard.press("ArrowLeft" if i % 2 else "ArrowRight"), server)
-            for i in range(20)
+            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server) for i in range(20)
         ]
         lin_ms = statistics.median(t for t, _ in lat)
         nl_ms = statistics.median(t for _, t in lat)
@@ -416,6 +414,10 @@ def test_studio_in_the_browser(tmp_path):
         # PID gains typed in: the verdicts are invpend pid's
         page.locator(".w-preset select").select_option("problem4-pid")
         page.locator(".w-controller select").select_option("pid")
+        # the PID inputs appear and the PID analysis is on the page before typing (a box that is re-rendered
+        # while it is typed into loses the keys)
+        page.locator("#studio-verdicts").filter(has_text="T2").wait_for(timeout=20000)
+        page.locator(".w-kp input").wait_for(state="visible")
         for name, value in (("kp", 80), ("ki", 2), ("kd", 20)):
             _change(page, lambda n=name, v=value: _type(page, n, v))
         verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))

@@ -38,6 +38,10 @@ def initial_settings(scenario: str | None):
 
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
     """Start the studio on http://HOST:PORT/ and serve until interrupted."""
+    # one BLAS thread: the page works on 4x4 to 8x8 matrices, where OpenBLAS's threads only contend
+    # (3x slower per change on this 2-core machine under load; benchmarks/bench_studio.py)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     _check_installed()
     settings = initial_settings(scenario)
     # Bokeh's and Panel's JS/CSS from this server, never from a CDN

@@ -89,7 +89,9 @@ def _float_input(name: str, value: float, label: str, **kw) -> pn.widgets.FloatI
 
 
 def _fmt(v, digits: int = 4) -> str:
-    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}g}"
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return "inf" if math.isinf(v) else f"{v:.{digits}g}"
 
 
 class Studio:
@@ -474,8 +476,9 @@ class Studio:
         )
         if v.margins:
             m = v.margins
+            at = "no phase crossover" if math.isnan(m["phase_crossover"]) else f"at {_fmt(m['phase_crossover'])} rad/s"
             rows.append(
-                f"gain margin {_fmt(m['gain_margin'])} (at {_fmt(m['phase_crossover'])} rad/s), "
+                f"gain margin {_fmt(m['gain_margin'])} ({at}), "
                 f"phase margin {_fmt(m['phase_margin_deg'])} deg (at {_fmt(m['gain_crossover'])} rad/s)"
             )
         if v.discrete_note:
@@ -494,6 +497,10 @@ class Studio:
             sig = r.signals
             self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": np.zeros_like(r.t)}
         self.metrics.object = _metrics_table(v.step, v.impulse)
+        reads_r = self.scenario.loop.controller.Dc[-1] != 0 or self.scenario.loop.controller.Bc[:, -1].any()
+        self.fig_step.title.text = "linear: unit step in the cart reference r" + (
+            "" if reads_r else " (this controller does not read r)"
+        )
         cl = v.closed_loop_poles
         self.src_pz["closed"].data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
         self.src_pz["zeros"].data = {"re": v.loop_zeros.real.tolist(), "im": v.loop_zeros.imag.tolist()}
