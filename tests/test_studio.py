@@ -118,6 +118,35 @@ def test_root_locus_equals_python_control():
             assert np.min(np.abs(a - p)) <= 1e-6 * max(1.0, abs(p))
 
 
+@pytest.mark.parametrize("delay", [False, True])
+def test_sampled_loop_poles_are_the_library_s(delay):
+    """The page's z-plane poles of the emulated LQR at Ts: spectral radius equal to design.digital.sampled_radius,
+    and the verdict flips between 150 and 151 ms (55 and 56 ms with a delay; README: 150.3 ms, 55.6 ms)."""
+    from invpend.design.digital import sampled_radius
+    from invpend.design.lqr import lqr
+    from invpend.models.linear import linearize
+    from invpend.params import PRESETS
+
+    plant = linearize(PRESETS["problem4"])
+    K = lqr(plant).K
+    for ts in (0.01, 0.05):
+        sc, _ = core.build_scenario(core.Settings(ts=ts, delay=delay))
+        v = core.linear_views(sc)
+        assert np.max(np.abs(v.closed_loop_poles)) == pytest.approx(sampled_radius(plant, K, ts, delay=delay), rel=1e-9)
+    lo, hi = (0.055, 0.056) if delay else (0.150, 0.151)
+    assert not core.linear_views(core.build_scenario(core.Settings(ts=lo, delay=delay))[0]).unstable
+    assert core.linear_views(core.build_scenario(core.Settings(ts=hi, delay=delay))[0]).unstable
+
+
+def test_acceleration_input_design_is_the_cli_design():
+    sc, _ = core.build_scenario(core.Settings(input="acceleration", pendulum="uniform-rod", q2=1.0))
+    v = core.linear_views(sc)
+    code, text = run_cli(
+        "lqr", "--input", "acceleration", "--pendulum", "uniform-rod", "--q-diag", "1,10,1,1", "--json"
+    )
+    np.testing.assert_allclose(v.design["K"], json.loads(text)["K"][0], rtol=1e-10)
+
+
 def test_pid_verdicts_are_the_cli_verdicts():
     s = core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=100, ki=1, kd=30)
     sc, _ = core.build_scenario(s)
