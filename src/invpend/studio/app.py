@@ -101,6 +101,7 @@ class Studio:
         self.settings = initial
         self.linear_rev = self.nonlinear_rev = 0
         self.linear_ms = self.nonlinear_ms = 0.0
+        self._t_event = self._t_start = None
         self._pending = False
         self.scenario = None
         self.data = None
@@ -214,11 +215,8 @@ class Studio:
         if self._pending:
             return
         self._pending = True
-        doc = pn.state.curdoc
-        if doc is not None and doc.session_context is not None:
-            doc.add_next_tick_callback(self.update)
-        else:
-            self.update()
+        self._t_event = time.perf_counter()  # the server's redraw times count from the first event
+        pn.state.execute(self.update, schedule=True)  # on the next tick, with this session's document current
 
     # ------------------------------------------------------------------ figures
     def _build_figures(self) -> None:
@@ -373,16 +371,14 @@ class Studio:
     def update(self) -> None:
         """Recompute the linear views now and the nonlinear run on the next tick; never raise."""
         self._pending = False
+        self._t_start, self._t_event = self._t_event or time.perf_counter(), None
         try:
             self._update_linear()
         except Exception as exc:  # the server never dies: any failure is shown, the last good views stay
             self._show_error(exc)
             return
-        doc = pn.state.curdoc
-        if doc is not None and doc.session_context is not None:
-            doc.add_next_tick_callback(self._update_nonlinear_safe)
-        else:
-            self._update_nonlinear_safe()
+        # the linear views go out first; the nonlinear run follows on the next tick
+        pn.state.execute(self._update_nonlinear_safe, schedule=True)
 
     def _show_error(self, exc: Exception) -> None:
         if isinstance(exc, core.StudioInputError):
@@ -398,7 +394,7 @@ class Studio:
             pane.object = _error_html(f, "")
 
     def _update_linear(self) -> None:
-        t0 = time.perf_counter()
+        t0 = self._t_start
         s = self._values()
         scenario, data = core.build_scenario(s)
         key = core.design_key(data)
@@ -429,7 +425,7 @@ class Studio:
 
     def _update_nonlinear_safe(self) -> None:
         try:
-            t0 = time.perf_counter()
+            t0 = self._t_start
             nl = core.nonlinear_view(self.scenario)
             with pn.io.hold():
                 self._draw_nonlinear(nl)
@@ -444,7 +440,7 @@ class Studio:
             )
 
     def _mark(self) -> None:
-        """Count the redraws, with the server's own time for each (ms), for the browser test."""
+        """Count the redraws, with the server's time from the input event to each redraw (ms), for the browser test."""
         self.marker.object = (
             f'<span id="studio-rev" data-linear="{self.linear_rev}" data-nonlinear="{self.nonlinear_rev}" '
             f'data-linear-ms="{self.linear_ms:.1f}" data-nonlinear-ms="{self.nonlinear_ms:.1f}"></span>'
