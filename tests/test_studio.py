@@ -13,6 +13,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import socket
 import statistics
 import subprocess
@@ -286,9 +287,9 @@ def studio_server(*extra: str):
                 time.sleep(0.2)
         yield f"http://127.0.0.1:{port}", proc
     finally:
-        proc.terminate()
+        proc.send_signal(signal.SIGINT)  # as Ctrl-C in a terminal
         try:
-            proc.wait(timeout=10)
+            proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
@@ -471,7 +472,8 @@ def test_studio_in_the_browser(tmp_path):
 @pytest.mark.browser
 @needs_browser
 def test_studio_bad_input_keeps_the_last_good_result():
-    with studio_server("--scenario", "lqr-saturated") as (base, proc), browser_page(base) as (page, outside, errors):
+    server = studio_server("--scenario", "lqr-saturated")
+    with server as (base, proc), browser_page(base) as (page, outside, errors):
         page.goto(base + "/")
         page.wait_for_selector("#studio-design", timeout=30000)
         page.wait_for_function(WAIT_REV, arg=["nonlinear", 0], polling="raf", timeout=30000)
@@ -492,11 +494,17 @@ def test_studio_bad_input_keeps_the_last_good_result():
             assert _design(page) == good
         # an unstable placed design is refused next to the controller, the previous design kept
         page.locator(".w-controller select").select_option("place")
-        page.wait_for_function(WAIT_REV, arg=["linear", _rev(page, "linear")], polling="raf", timeout=20000)
+        deadline = time.monotonic() + 20
+        while _design(page)["type"] != "place" and time.monotonic() < deadline:
+            time.sleep(0.05)
         placed = _design(page)
+        assert placed["type"] == "place"
         _type(page, "poles", "1, -2, -3, -4")
         page.locator("#error-controller").filter(has_text="unstable design").wait_for(timeout=10000)
         assert _design(page) == placed
         assert proc.poll() is None  # the server lives on
         assert not errors, errors
         assert not outside, outside
+    # Ctrl-C stops the server with one line and status 130
+    assert proc.returncode == 130
+    assert proc.stdout.read().strip().splitlines()[-1] == "invpend studio: interrupted, server stopped"

@@ -37,7 +37,7 @@ def initial_settings(scenario: str | None):
 
 
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
-    """Start the studio on http://HOST:PORT/ and serve until interrupted."""
+    """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt)."""
     # one BLAS thread: the page works on 4x4 to 8x8 matrices, where OpenBLAS's threads only contend
     # (3x slower per change on this 2-core machine under load; benchmarks/bench_studio.py)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -68,3 +68,5 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
         websocket_origin=[f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"],
         print_url=False,
     )
+    # pn.serve returns only when the server stopped: Tornado swallowed the Ctrl-C; say so like every command
+    raise KeyboardInterrupt
