@@ -183,6 +183,17 @@ def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
     assert scenarios.load(path).understood["controller"] == sc.understood["controller"]
 
 
+def test_what_the_page_leaves_out_of_a_scenario_is_said():
+    from invpend.specs import scenarios
+
+    data, _ = scenarios.read_toml("lqg-digital", scenarios.shipped(), "scenario", "")
+    assert "noise" in core.not_shown(data)
+    data, _ = scenarios.read_toml("swing-up", scenarios.shipped(), "scenario", "")
+    assert any("swing-up" in k for k in core.not_shown(data))
+    data, _ = scenarios.read_toml("lqr-saturated", scenarios.shipped(), "scenario", "")
+    assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith(("analysis", "simulation"))]
+
+
 def test_downloaded_toml_runs_to_the_page_numbers(tmp_path):
     s = core.Settings(theta0=0.15, f_max=8.0, d_mag=2.0, d_start=1.0, d_width=0.05, duration=3.0)
     sc, data = core.build_scenario(s)
@@ -240,9 +251,9 @@ needs_browser = pytest.mark.skipif(
 )
 
 FIND_REV = """
-    window.__findRev = () => {
+    window.__findRev = (stage) => {
       const walk = (root) => {
-        const e = root.querySelector('#studio-rev');
+        const e = root.querySelector('#studio-rev-' + stage);
         if (e) return e;
         for (const el of root.querySelectorAll('*')) {
           if (el.shadowRoot) { const f = walk(el.shadowRoot); if (f) return f; }
@@ -254,9 +265,9 @@ FIND_REV = """
     window.__t0 = 0;
     document.addEventListener('keydown', () => { window.__t0 = performance.now(); }, true);
 """
-WAIT_REV = """([key, prev]) => {
-    const e = window.__findRev();
-    if (e && +e.dataset[key] > prev) { window.__t1 = performance.now(); return true; }
+WAIT_REV = """([stage, prev]) => {
+    const e = window.__findRev(stage);
+    if (e && +e.dataset.rev > prev) { window.__t1 = performance.now(); return true; }
     return false;
 }"""
 
@@ -332,7 +343,7 @@ def _design(page) -> dict:
 
 
 def _rev(page, key: str) -> int:
-    return int(page.evaluate(f"() => +window.__findRev().dataset.{key}"))
+    return int(page.evaluate(f"() => +window.__findRev('{key}').dataset.rev"))
 
 
 def _change(page, action, server: list | None = None) -> tuple[float, float]:
@@ -346,7 +357,7 @@ def _change(page, action, server: list | None = None) -> tuple[float, float]:
     t_nl = page.evaluate("() => window.__t1 - window.__t0")
     if server is not None:
         server.append(
-            page.evaluate("() => [+window.__findRev().dataset.linearMs, +window.__findRev().dataset.nonlinearMs]")
+            page.evaluate("() => [+window.__findRev('linear').dataset.ms, +window.__findRev('nonlinear').dataset.ms]")
         )
     return t_lin, t_nl
 

@@ -33,6 +33,11 @@ def initial_settings(scenario: str | None):
 
     scenarios.load(scenario)  # a bad file is a one-line error before the server starts
     data, _ = scenarios.read_toml(scenario, scenarios.shipped(), "scenario", "shipped scenarios")
+    left_out = core.not_shown(data)
+    if left_out:
+        import sys
+
+        sys.stderr.write(f"invpend studio: the page leaves out {', '.join(left_out)}\n")
     return core.settings_from_scenario(data)
 
 

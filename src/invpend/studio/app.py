@@ -2,11 +2,11 @@
 
 Every input is one :class:`~invpend.studio.core.Settings` field and one URL
 query parameter (``pn.state.location.sync``), so the address bar holds the
-design.  A change redraws the linear views at once and the nonlinear run on
-the next tick (so the fast views never wait for the slower one); a wrong
+design.  A change redraws the linear views and the nonlinear run in one
+message to the browser; a wrong
 value shows its message next to its group of inputs and leaves the last good
-plots in place.  ``#studio-rev``'s ``data-linear`` / ``data-nonlinear``
-attributes count the redraws (the browser test times them).
+plots in place.  ``#studio-rev-linear`` and ``#studio-rev-nonlinear`` count
+the redraws in ``data-rev`` (the browser test times them).
 """
 
 from __future__ import annotations
@@ -299,7 +299,7 @@ class Studio:
         self.verdicts = pn.pane.HTML("", width=560)
         self.metrics = pn.pane.HTML("", width=560)
         self.nl_info = pn.pane.HTML("", width=560)
-        self.marker = pn.pane.HTML('<span id="studio-rev" data-linear="0" data-nonlinear="0"></span>', width=10)
+        self.markers = {k: pn.pane.HTML(_marker_html(k, 0, 0.0), width=10) for k in ("linear", "nonlinear")}
         self.downloads = pn.Row(
             pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
             pn.widgets.FileDownload(callback=self._header, filename="gains.h", label="C header", width=110),
@@ -364,21 +364,26 @@ class Studio:
             pn.Row(self.fig_pz, self.fig_rl),
             pn.Row(pn.Column(self.fig_mag, self.fig_phase), self.fig_nyq),
         )
-        header = pn.Row(pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker)
+        header = pn.Row(
+            pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, *self.markers.values()
+        )
         self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
 
     # ------------------------------------------------------------------ updates
     def update(self) -> None:
-        """Recompute the linear views now and the nonlinear run on the next tick; never raise."""
+        """Recompute the linear views, then the nonlinear run, and send both in one message; never raise.
+
+        (Sending the linear views first and the run on the next tick lost a redraw now and then in the
+        browser test; the run costs a few ms next to the linear views, so they go out together.)"""
         self._pending = False
         self._t_start, self._t_event = self._t_event or time.perf_counter(), None
-        try:
-            self._update_linear()
-        except Exception as exc:  # the server never dies: any failure is shown, the last good views stay
-            self._show_error(exc)
-            return
-        # the linear views go out first; the nonlinear run follows on the next tick
-        pn.state.execute(self._update_nonlinear_safe, schedule=True)
+        with pn.io.hold():
+            try:
+                self._update_linear()
+            except Exception as exc:  # the server never dies: any failure is shown, the last good views stay
+                self._show_error(exc)
+                return
+            self._update_nonlinear_safe()
 
     def _show_error(self, exc: Exception) -> None:
         if isinstance(exc, core.StudioInputError):
@@ -403,7 +408,7 @@ class Studio:
             self._clear_errors()
             self.linear_rev += 1
             self.linear_ms = 1e3 * (time.perf_counter() - t0)
-            self._mark()
+            self._mark("linear")
             return
         plant = core.plant_view(scenario)
         views = core.linear_views(scenario)
@@ -421,7 +426,7 @@ class Studio:
             self._draw_linear(views, plant)
             self.linear_rev += 1
             self.linear_ms = 1e3 * (time.perf_counter() - t0)
-            self._mark()
+            self._mark("linear")
 
     def _update_nonlinear_safe(self) -> None:
         try:
@@ -431,7 +436,7 @@ class Studio:
                 self._draw_nonlinear(nl)
                 self.nonlinear_rev += 1
                 self.nonlinear_ms = 1e3 * (time.perf_counter() - t0)
-                self._mark()
+                self._mark("nonlinear")
         except Exception as exc:
             self._show_error(
                 exc
@@ -439,12 +444,11 @@ class Studio:
                 else core.StudioInputError("nonlinear", f"{type(exc).__name__}: {exc}")
             )
 
-    def _mark(self) -> None:
-        """Count the redraws, with the server's time from the input event to each redraw (ms), for the browser test."""
-        self.marker.object = (
-            f'<span id="studio-rev" data-linear="{self.linear_rev}" data-nonlinear="{self.nonlinear_rev}" '
-            f'data-linear-ms="{self.linear_ms:.1f}" data-nonlinear-ms="{self.nonlinear_ms:.1f}"></span>'
-        )
+    def _mark(self, stage: str) -> None:
+        """Count the redraws of ``stage`` ("linear" or "nonlinear"), with the server's time from the input event
+        to the redraw [ms], for the browser test; each stage has its own marker, written only by that stage."""
+        rev, ms = (self.linear_rev, self.linear_ms) if stage == "linear" else (self.nonlinear_rev, self.nonlinear_ms)
+        self.markers[stage].object = _marker_html(stage, rev, ms)
 
     def _draw_plant(self, p: core.PlantView) -> None:
         ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
@@ -552,6 +556,10 @@ class Studio:
 
     def _json(self):
         return io.StringIO(core.gains_text(self.scenario, "json"))
+
+
+def _marker_html(stage: str, rev: int, ms: float) -> str:
+    return f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
 
 
 def _error_html(field: str, text: str) -> str:

@@ -248,6 +248,51 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     return s.replace(**ch)
 
 
+#: what the page can show of a scenario file: table -> keys (None: the whole table)
+SHOWN = {
+    "name": None,
+    "description": None,
+    "plant": {"preset", "set", "pendulum", "input"},
+    "controller": {
+        "type",
+        "q_diag",
+        "q",
+        "r",
+        "poles",
+        "kp",
+        "ki",
+        "kd",
+        "tau",
+        "angle",
+        "cart",
+        "discrete",
+        "observer",
+    },
+    "initial": {"theta"},
+    "actuator": None,
+    "sampling": None,
+    "simulation": {"duration"},
+}
+
+
+def not_shown(data: dict) -> list[str]:
+    """The keys of a scenario the page leaves out (it runs without them)."""
+    out = []
+    for key, value in data.items():
+        if key not in SHOWN and key != "disturbance":
+            out.append(key)
+        elif isinstance(value, dict) and SHOWN.get(key) is not None:
+            out += [f"{key}.{k}" for k in value if k not in SHOWN[key]]
+    ctrl = data.get("controller", {}).get("type", "lqr")
+    if ctrl not in CONTROLLER_TYPES:
+        out.append(f"controller.type = {ctrl!r} (the page starts with LQR)")
+    dist = data.get("disturbance", [])
+    dist = [dist] if isinstance(dist, dict) else dist
+    if len(dist) > 1 or any(d.get("kind") != "pulse" for d in dist):
+        out.append("disturbance (the page has one pulse)")
+    return out
+
+
 def _complex_text(p) -> str:
     re, im = (p, 0.0) if not isinstance(p, list) else (p[0], p[1])
     return f"{re:g}" if im == 0 else f"{re:g}{im:+g}j"
