@@ -518,4 +518,4 @@ def test_studio_bad_input_keeps_the_last_good_result():
         assert not outside, outside
     # Ctrl-C stops the server with one line and status 130
     assert proc.returncode == 130
-    assert proc.stdout.read().strip().splitlines()[-1] == "invpend studio: interrupted, server stopped"
+    assert proc.stdout.read().strip().splitlines()[-1] == "invpend: interrupted"

@@ -529,11 +529,7 @@ def cmd_export_gains(ns) -> None:
 def cmd_studio(ns) -> None:
     from .studio import serve
 
-    try:
-        serve(host=ns.host, port=ns.port, scenario=ns.scenario, show=not ns.no_show)
-    except KeyboardInterrupt:
-        sys.stderr.write("invpend studio: interrupted, server stopped\n")
-        raise SystemExit(130) from None
+    serve(host=ns.host, port=ns.port, scenario=ns.scenario, show=not ns.no_show)  # Ctrl-C: main's one line, 130
 
 
 COMMANDS = {
