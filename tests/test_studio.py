@@ -230,7 +230,7 @@ def test_bad_input_names_its_field(changes, field, words):
 
 def test_studio_bad_scenario_is_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text("[plant]\nset = {M = -1}\n")
+    bad.write_text('[plant]\nset = {M = -1}\n[controller]\ntype = "lqr"\n')
     assert cli.main(["studio", "--no-show", "--scenario", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "parameter M" in err
