@@ -272,6 +272,14 @@ WAIT_REV = """([stage, prev]) => {
 }"""
 
 
+WAIT_BOTH = """([lin, nl]) => {
+    const now = performance.now();
+    if (window.__tl === null && +window.__findRev('linear').dataset.rev > lin) window.__tl = now;
+    if (window.__tn === null && +window.__findRev('nonlinear').dataset.rev > nl) window.__tn = now;
+    return window.__tl !== null && window.__tn !== null;
+}"""
+
+
 @contextlib.contextmanager
 def studio_server(*extra: str):
     s = socket.socket()
@@ -350,11 +358,11 @@ def _change(page, action, server: list | None = None) -> tuple[float, float]:
     """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown
     to the first animation frame showing the new marker.  ``server`` collects the server's own compute times."""
     lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
+    page.evaluate("() => { window.__tl = window.__tn = null; }")
     action()
-    page.wait_for_function(WAIT_REV, arg=["linear", lin], polling="raf", timeout=20000)
-    t_lin = page.evaluate("() => window.__t1 - window.__t0")
-    page.wait_for_function(WAIT_REV, arg=["nonlinear", nl], polling="raf", timeout=20000)
-    t_nl = page.evaluate("() => window.__t1 - window.__t0")
+    # one animation-frame loop watches both markers, so each time is its own (not one wait after the other)
+    page.wait_for_function(WAIT_BOTH, arg=[lin, nl], polling="raf", timeout=20000)
+    t_lin, t_nl = page.evaluate("() => [window.__tl - window.__t0, window.__tn - window.__t0]")
     if server is not None:
         server.append(
             page.evaluate("() => [+window.__findRev('linear').dataset.ms, +window.__findRev('nonlinear').dataset.ms]")
@@ -418,7 +426,7 @@ def test_studio_in_the_browser(tmp_path):
             f"(server compute {srv[0]:.0f} ms), nonlinear run {nl_ms:.0f} ms (server {srv[1]:.0f} ms); "
             f"targets 100 / 250 ms; 1-min load average {load:.1f} on {os.cpu_count()} cores"
         )
-        assert len(lat) == 20 and all(0 < a <= b for a, b in lat)
+        assert len(lat) == 20 and all(0 < a and 0 < b for a, b in lat)
 
         # the URL holds the design: a second tab on the same address shows the same K
         url = page.url

@@ -498,8 +498,8 @@ class Studio:
             self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": np.zeros_like(r.t)}
         self.metrics.object = _metrics_table(v.step, v.impulse)
         reads_r = self.scenario.loop.controller.Dc[-1] != 0 or self.scenario.loop.controller.Bc[:, -1].any()
-        self.fig_step.title.text = "linear: unit step in the cart reference r" + (
-            "" if reads_r else " (this controller does not read r)"
+        self.fig_step.title.text = (
+            "linear: unit step in the cart reference r" if reads_r else "linear: step in r (not read by this design)"
         )
         cl = v.closed_loop_poles
         self.src_pz["closed"].data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
