@@ -183,6 +183,23 @@ def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
     assert scenarios.load(path).understood["controller"] == sc.understood["controller"]
 
 
+def test_preset_file_fills_the_plant(tmp_path):
+    """A preset file (invpend identify's format) through a scenario and through the upload path: the page's
+    plant is the file's, and its TOML designs the same K as `invpend lqr --preset-file`."""
+    preset = tmp_path / "rig.toml"
+    preset.write_text("[parameters]\nM = 1.3\nm = 0.14\nb = 0.2\nl = 0.2\nI = 0.002\n")
+    s = core.settings_from_scenario({"plant": {"preset_file": str(preset)}, "controller": {"type": "lqr"}})
+    import tomllib
+
+    s2 = core.settings_from_preset_file(tomllib.loads(preset.read_text()), core.Settings())
+    assert (s.M, s.m, s.b, s.l, s.I) == (s2.M, s2.m, s2.b, s2.l, s2.I) == (1.3, 0.14, 0.2, 0.2, 0.002)
+    sc, _ = core.build_scenario(s)
+    code, text = run_cli("lqr", "--preset-file", str(preset), "--json")
+    np.testing.assert_allclose(sc.understood["controller"]["K"], json.loads(text)["K"][0], rtol=1e-10)
+    with pytest.raises(core.StudioInputError, match="parameter M"):
+        core.settings_from_preset_file({"parameters": {"M": -1.0}}, core.Settings())
+
+
 def test_what_the_page_leaves_out_of_a_scenario_is_said():
     from invpend.specs import scenarios
 

@@ -204,7 +204,10 @@ class Studio:
 
         try:
             data = tomllib.loads(event.new.decode("utf-8"))
-            s = core.settings_from_scenario(data, self.settings)
+            if "parameters" in data:  # a preset file
+                s = core.settings_from_preset_file(data, self.settings)
+            else:
+                s = core.settings_from_scenario(data, self.settings)
         except Exception as exc:  # a bad file is shown, never fatal
             self._show_error(core.StudioInputError("plant", f"cannot read {self.upload.filename!r}: {exc}"))
             return

@@ -198,7 +198,7 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     s = base or Settings()
     plant = data.get("plant", {})
     pendulum = plant.get("pendulum", "inertia")
-    p = build_params(plant.get("preset", "problem4"), plant.get("set", {}), pendulum)
+    p = build_params(plant.get("preset", "problem4"), plant.get("set", {}), pendulum, plant.get("preset_file"))
     ch = {k: getattr(p, k) for k in PARAMETER_NAMES} | {
         "preset": plant.get("preset", "problem4"),
         "pendulum": pendulum,
@@ -252,7 +252,7 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
 SHOWN = {
     "name": None,
     "description": None,
-    "plant": {"preset", "set", "pendulum", "input"},
+    "plant": {"preset", "preset_file", "set", "pendulum", "input"},
     "controller": {
         "type",
         "q_diag",
@@ -291,6 +291,21 @@ def not_shown(data: dict) -> list[str]:
     if len(dist) > 1 or any(d.get("kind") != "pulse" for d in dist):
         out.append("disturbance (the page has one pulse)")
     return out
+
+
+def settings_from_preset_file(data: dict, base: Settings) -> Settings:
+    """The page inputs with a preset file's ``[parameters]`` (as ``invpend identify`` writes) over the plant's."""
+    from ..params import Params
+
+    table = data.get("parameters")
+    if not isinstance(table, dict) or set(table) - set(PARAMETER_NAMES):
+        raise StudioInputError("plant", f"a preset file's [parameters] has only {', '.join(PARAMETER_NAMES)}")
+    current = {k: getattr(base, k) for k in PARAMETER_NAMES}
+    try:
+        p = Params(**(current | table))  # validated: a bad value is one line naming the parameter
+    except InvpendError as exc:
+        raise StudioInputError("plant", f"preset file: {exc}") from None
+    return base.replace(pendulum="inertia", **{k: getattr(p, k) for k in PARAMETER_NAMES})
 
 
 def _complex_text(p) -> str:
