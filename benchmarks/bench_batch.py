@@ -1,12 +1,22 @@
-"""Batch speed against looping python-control (issue 6).
+"""Batch speed against looping the fastest python-control form (issue 12, goal 2).
 
 10,000 closed-loop runs of 10 s (LQR, Problem 4 parameters, nonlinear plant,
-random theta0 in +-0.5 rad): invpend's batch engine against
-python-control's input_output_response looped over the same runs.  Looping
-python-control over all 10,000 would take hours, so a sample of its runs is
-timed and the total scaled (said in the output); the sampled runs' final
-states are compared with the batch's.  Also prints the throughput, the
-scaling from 1 to 2 threads and an estimate of the floating-point work.
+random theta0 in +-0.5 rad, 101 outputs each, rtol 1e-10, atol 1e-12):
+invpend's batch engine (SIMD lockstep across lanes, threads) against a
+python-control ``nlsys`` of the same loop written directly (the LQR inside
+its update function, a plain-Python right-hand side) looped over the runs,
+and, as a slower second row, ``to_control``'s interconnected system.  Looping
+python-control over all 10,000 runs would take many minutes, so a sample of
+runs is timed and the total scaled (said in the output).
+
+Also: agreement of the batch with the single-run engine and with
+python-control on sampled runs, the scaling from 1 to 2 threads, and the
+fraction of a ceiling measured here: the throughput of the batch's own
+vectorised right-hand side alone (a Dormand-Prince step needs six of them),
+so 100 % would be a step that costs nothing but its right-hand sides.
+
+The machine may be shared: each figure is a best of N, and the ratios come
+from one process.
 
     .venv/bin/python benchmarks/bench_batch.py [--runs 10000] [--sample 10]
 """
@@ -14,90 +24,130 @@ scaling from 1 to 2 threads and an estimate of the floating-point work.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import control
 import numba
 import numpy as np
+from bench_simulate import plain_rhs
+from numba import njit
 
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.sim import batch
-from invpend.sim.loop import STATES, Loop, to_control
+from invpend.sim import batch, engine
+from invpend.sim.loop import STATES, Loop, simulate, to_control
 
-# floating-point operations per Dormand-Prince step of this loop, counted from the code:
-# 6 new right-hand sides (accelerations_core ~35 flops with sin and cos counted as ~15 each,
-# state feedback 9, saturation 2, assembly 4: ~80), stage sums (sum over stages of 4 states
-# x stage index x 2 = 4 x 21 x 2 = 168), the 5th-order sum (4 x 7 x 2 = 56), the error
-# estimate (56) and its norm (4 x 6 = 24)
-FLOPS_PER_STEP = 6 * 80 + 168 + 56 + 56 + 24
+
+@njit(cache=False, error_model="numpy")
+def _rhs_throughput(Y, OUT, P, S, u, sn, cs, reps):
+    for _ in range(reps):
+        engine._lanes_rhs(Y, OUT, P, S, True, np.inf, 0.0, u, sn, cs, engine.LANES)
+        for lane in range(engine.LANES):  # feed the result back so nothing is hoisted
+            Y[0, lane] += 1e-9 * OUT[1, lane]
+    return OUT[1, 0]
+
+
+def rhs_ceiling(p, K) -> float:
+    """Seconds per lane right-hand side of the batch engine, best of 5 (one thread)."""
+    L = engine.LANES
+    rng = np.random.default_rng(0)
+    Y = np.vstack([rng.uniform(-0.5, 0.5, L), rng.uniform(-1, 1, L), rng.uniform(-0.1, 0.1, L), np.zeros(L)])
+    P = np.tile(np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])[:, None], (1, L))
+    S = np.zeros((1, 5, L))
+    S[0, :4, :] = -K[0][:, None]
+    work = [np.zeros(L) for _ in range(3)]
+    out = np.zeros((4, L))
+    _rhs_throughput(Y, out, P, S, *work, 10)
+    reps = 200_000
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        _rhs_throughput(Y, out, P, S, *work, reps)
+        best = min(best, time.perf_counter() - t0)
+    return best / (reps * L)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10_000)
-    ap.add_argument("--sample", type=int, default=10, help="python-control runs actually timed")
+    ap.add_argument("--sample", type=int, default=10, help="python-control runs actually timed (direct nlsys)")
     args = ap.parse_args()
     p = PRESETS["problem4"]
     K = lqr(linear.linearize(p)).K
     ctrl = controllers.state_feedback(K, STATES)
+    loop = Loop(params=p, controller=ctrl)
     rng = np.random.default_rng(1)
     z0 = np.zeros((args.runs, 4))
     z0[:, 0] = rng.uniform(-0.5, 0.5, args.runs)
+    T = np.linspace(0, 10, 101)
+    kw = dict(rtol=1e-10, atol=1e-12)
 
     batch.simulate_many(ctrl, z0[:4], params=p, duration=10.0)  # compile / load the cache
     timings = {}
     for threads in (1, numba.config.NUMBA_NUM_THREADS):
         numba.set_num_threads(threads)
-        best = []
-        for _ in range(3):  # best of three: the machine is shared
+        best = math.inf
+        for _ in range(3):
             t0 = time.perf_counter()
             res = batch.simulate_many(ctrl, z0, params=p, duration=10.0)
-            best.append(time.perf_counter() - t0)
-        timings[threads] = min(best)
-    wall = timings[max(timings)]
+            best = min(best, time.perf_counter() - t0)
+        timings[threads] = best
+    threads = max(timings)
+    wall = timings[threads]
 
-    sys = to_control(Loop(params=p, controller=ctrl))
-    T = np.linspace(0, 10, 101)
+    f = plain_rhs(p, K)
+    direct = control.nlsys(
+        lambda t, x, u, params: f(t, x), None, inputs=0, states=list(STATES), outputs=list(STATES), name="lqr_loop"
+    )
+    inter = to_control(loop)
     idx = rng.choice(args.runs, size=args.sample, replace=False)
     t0 = time.perf_counter()
     finals = []
     for i in idx:
-        r = control.input_output_response(sys, T, np.zeros((2, T.size)), X0=z0[i],
-                                          solve_ivp_kwargs=dict(rtol=1e-10, atol=1e-12))  # fmt: skip
-        finals.append(r.outputs[:4, -1])
-    pc_each = (time.perf_counter() - t0) / args.sample
-    pc_total = pc_each * args.runs
-    diff = float(np.max(np.abs(np.array(finals) - res.z[idx, -1, :])))
+        r = control.input_output_response(direct, T, 0, X0=z0[i], solve_ivp_kwargs=kw)
+        finals.append(r.states[:, -1])
+    direct_each = (time.perf_counter() - t0) / args.sample
+    n_inter = max(2, args.sample // 4)
+    t0 = time.perf_counter()
+    for i in idx[:n_inter]:
+        control.input_output_response(inter, T, np.zeros((2, T.size)), X0=z0[i], solve_ivp_kwargs=kw)
+    inter_each = (time.perf_counter() - t0) / n_inter
+    diff_pc = float(np.max(np.abs(np.array(finals) - res.z[idx, -1, :])))
+    diff_single = max(
+        float(np.max(np.abs(simulate(loop, z0[i], duration=10.0, output_dt=0.1).z - res.z[i]))) for i in idx
+    )
 
     steps = int(res.steps.sum())
-    print(f"{args.runs} runs of 10 s, LQR from random theta0 in +-0.5 rad, nonlinear plant, rtol 1e-10")
-    print(f"invpend batch ({max(timings)} threads):  {wall:8.2f} s wall")
-    print(
-        f"python-control, looped:  {pc_each:8.3f} s per run, timed on {args.sample} runs and scaled: "
-        f"{pc_total:8.0f} s for all"
-    )
-    print(f"ratio: {pc_total / wall:.0f}x  (target >= 1000x: {'met' if pc_total / wall >= 1000 else 'NOT met'})")
-    print(f"largest final-state difference on the sampled runs: {diff:.2e} (target <= 1e-6)")
+    t_rhs = rhs_ceiling(p, K)
+    ceiling = threads / (6 * t_rhs)  # steps per second if a step cost only its six right-hand sides
+    print(f"{args.runs} runs of 10 s, LQR from random theta0 in +-0.5 rad, nonlinear plant, 101 outputs, rtol 1e-10")
+    print(f"invpend batch, SIMD lockstep ({engine.LANES} lanes a thread, {threads} threads): {wall:8.3f} s wall")
+    for name, each, n in (("python-control nlsys, direct", direct_each, args.sample),
+                          ("python-control to_control interconnect", inter_each, n_inter)):  # fmt: skip
+        print(
+            f"{name + ', looped:':45s} {each * 1e3:8.1f} ms a run (timed on {n} runs), "
+            f"{each * args.runs:8.0f} s for all: invpend is {each * args.runs / wall:,.0f}x"
+        )
+    ratio = direct_each * args.runs / wall
+    print(f"goal >= 2000x the looped direct nlsys: {ratio:,.0f}x {'met' if ratio >= 2000 else 'NOT met'}")
+    print(f"largest difference on the sampled runs: batch vs single-run engine {diff_single:.1e} (all outputs), "
+          f"batch vs python-control {diff_pc:.1e} (final states)")  # fmt: skip
     print(
         f"throughput: {args.runs * 10.0 / wall:,.0f} simulated run-seconds per wall second, "
         f"{steps / wall:,.0f} integration steps per second ({steps / args.runs:.0f} steps per run)"
     )
     print(
         "threads:",
-        ", ".join(f"{k}: {v:.2f} s" for k, v in sorted(timings.items())),
-        f"-> speed-up {timings[1] / wall:.2f}x on {max(timings)} threads",
+        ", ".join(f"{k}: {v:.3f} s" for k, v in sorted(timings.items())),
+        f"-> speed-up {timings[1] / wall:.2f}x on {threads} threads",
     )
-    gflops = FLOPS_PER_STEP * steps / wall / 1e9
-    cores = numba.config.NUMBA_NUM_THREADS
-    peak = cores * 2.6 * 32  # GFLOP/s: 2.6 GHz, AVX-512 with two FMA units = 32 double flops per cycle per core
     print(
-        f"floating-point work: ~{FLOPS_PER_STEP} flops per step -> {gflops:.2f} GFLOP/s achieved, "
-        f"{100 * gflops / peak:.1f} % of this machine's {peak:.0f} GFLOP/s double-precision peak "
-        f"({cores} cores x 2.6 GHz x 32); the runs are scalar and their steps sequential (latency-bound: "
-        "sin, cos and divisions), so a SIMD lockstep across runs is the way to more"
+        f"ceiling measured here: the lanes' right-hand side alone takes {t_rhs * 1e9:.1f} ns per run "
+        f"(one thread), so {threads} threads could take at most {ceiling:,.0f} steps per second; "
+        f"achieved {steps / wall:,.0f} = {100 * steps / wall / ceiling:.0f} % of it"
     )
 
 

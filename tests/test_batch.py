@@ -165,3 +165,46 @@ def test_sweep_cli(capsys, tmp_path):
     assert main(["sweep", "--list"]) == 0 and "robustness" in capsys.readouterr().out
     assert main(["sweep", "gains", "--workers", "0", "--out", str(tmp_path / "x")]) == 2
     assert not (tmp_path / "x").exists()
+
+
+def test_the_lanes_sine_and_cosine_agree_with_numpy():
+    """The batch engine's vectorisable sin/cos (engine.sincos) against numpy's, to 1.2e-16 absolute."""
+    from numba import njit
+
+    from invpend.sim import engine
+
+    @njit(error_model="numpy")
+    def both(x, s, c):
+        for i in range(x.shape[0]):
+            s[i], c[i] = engine.sincos(x[i])
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(-4, 4, 20000), rng.uniform(-1e5, 1e5, 20000), np.arange(-400, 401) * np.pi / 4,
+                        [0.0, -0.0, 1e-300, engine.SINCOS_RANGE]])  # fmt: skip
+    s, c = np.empty_like(x), np.empty_like(x)
+    both(x, s, c)
+    assert np.max(np.abs(s - np.sin(x))) <= 1.2e-16
+    assert np.max(np.abs(c - np.cos(x))) <= 1.2e-16
+
+
+def test_batch_lanes_refill_and_events_match_the_single_run_engine():
+    """More runs than a thread's lanes, some falling part-way (events located per lane), a PID
+    controller with a state: every run's outputs and event time are the single-run engine's."""
+    from invpend.design.pid import PID
+    from invpend.sim import engine
+
+    p = PRESETS["problem4-pid"]
+    pid = controllers.angle_pid(PID(100, 1, 30), STATES)
+    R = engine.LANES + 5
+    z0 = np.zeros((R, 4))
+    z0[:, 0] = np.linspace(-1.2, 1.2, R)
+    res = batch.simulate_many(pid, z0, params=p, duration=3.0, n_out=31, u_max=15.0)
+    assert (res.event == "fell").any() and (res.event == "").any()
+    for i in range(R):
+        one = simulate(Loop(params=p, controller=pid, u_max=15.0), z0[i], duration=3.0, output_dt=0.1)
+        k = len(one.t)
+        np.testing.assert_allclose(res.z[i, :k], one.z, rtol=0, atol=1e-12)
+        assert np.all(np.isnan(res.z[i, k:]))
+        assert res.event[i] == (one.event or "")
+        if one.event:
+            assert abs(res.event_time[i] - one.event_time) < 1e-12

@@ -31,13 +31,17 @@ def accelerations_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, u, force_in
 
     Plain arithmetic on floats or numpy arrays, so that the same function is
     used as it is by numpy code and compiled by numba for the simulation
-    engine (:mod:`invpend.engine`).  ``force_input`` selects the input: the
+    engine (:mod:`invpend.sim.engine`).  ``force_input`` selects the input: the
     force on the cart [N] (True) or the cart acceleration [m/s^2] (False).
     """
+    return accelerations_trig_core(M, m, b, l, I, g, c, np.sin(theta), np.cos(theta), theta_dot, x_dot, u, force_input)
+
+
+def accelerations_trig_core(M, m, b, l, I, g, c, sin, cos, theta_dot, x_dot, u, force_input):
+    """:func:`accelerations_core` with sin(theta) and cos(theta) given (the batch
+    engine computes them for many runs at once, in SIMD)."""
     J = I + m * l * l
     ml = m * l
-    sin = np.sin(theta)
-    cos = np.cos(theta)
     torque = ml * g * sin - c * theta_dot  # gravity and pivot friction about the pivot
     if force_input:
         # solve [[M+m, ml cos], [ml cos, J]] [x'', theta''] = [f_cart, torque]
@@ -47,7 +51,7 @@ def accelerations_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, u, force_in
         theta_ddot = ((M + m) * torque - ml * cos * f_cart) / det
         return theta_ddot, x_ddot
     theta_ddot = (torque - ml * cos * u) / J
-    return theta_ddot, u + 0.0 * theta
+    return theta_ddot, u + 0.0 * sin
 
 
 def force_for_cart_acceleration_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, a):
@@ -55,15 +59,17 @@ def force_for_cart_acceleration_core(M, m, b, l, I, g, c, theta, theta_dot, x_do
     cart equation above solved for F, with theta'' from the pendulum equation.
 
     The inverse of :func:`accelerations_core` in its x'' output; plain
-    arithmetic (numpy or numba), like it.
+    arithmetic (numpy or numba), like it.  With theta'' = (torque - m l cos(theta) a) / J
+    substituted, F = (M + m - (m l cos)^2 / J) a + m l cos torque / J - m l sin theta'^2 + b x'
+    (written in this order, the swing-up controller's force is the one the engine used
+    before it called this function, to the last bit).
     """
     J = I + m * l * l
     ml = m * l
     sin = np.sin(theta)
     cos = np.cos(theta)
     torque = ml * g * sin - c * theta_dot
-    theta_ddot = (torque - ml * cos * a) / J
-    return (M + m) * a + ml * cos * theta_ddot - ml * sin * theta_dot * theta_dot + b * x_dot
+    return (M + m - ml * ml * cos * cos / J) * a + ml * cos * torque / J - ml * sin * theta_dot * theta_dot + b * x_dot
 
 
 def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "force"):

@@ -84,15 +84,16 @@ class BatchResult:
         return np.nanmax(np.abs(self.u), axis=1)
 
 
-def _stack(controllers: list[Controller]) -> tuple[np.ndarray, ...]:
+def _stack(controllers: list[Controller]) -> np.ndarray:
+    """The controllers' system matrices [[Ac, Bc], [Cc, Dc]], one per run."""
     nc = controllers[0].n_states
     if any(c.n_states != nc or c.states != STATES for c in controllers):
         raise ModelError("batch controllers must read the problem4 state and have the same number of states")
-    Ac = np.stack([c.Ac.reshape(nc, nc) for c in controllers]).astype(float)
-    Bc = np.stack([c.Bc.reshape(nc, 5) for c in controllers]).astype(float)
-    Cc = np.stack([c.Cc.reshape(nc) for c in controllers]).astype(float)
-    Dc = np.stack([c.Dc.reshape(5) for c in controllers]).astype(float)
-    return Ac, Bc, Cc, Dc
+    first = controllers[0]
+    if all(c is first for c in controllers):
+        S = engine.system_matrix(first.Ac, first.Bc, first.Cc, first.Dc)
+        return np.ascontiguousarray(np.broadcast_to(S, (len(controllers), *S.shape)))
+    return np.stack([engine.system_matrix(c.Ac, c.Bc, c.Cc, c.Dc) for c in controllers])
 
 
 def simulate_many(
@@ -130,14 +131,12 @@ def simulate_many(
     if any(c.discrete is not None for c in clist):
         raise ModelError("the batch engine runs continuous controllers")
     pars = np.array([[p.M, p.m, p.b, p.l, p.I, p.g, p.c] for p in plist])
-    Ac, Bc, Cc, Dc = _stack(clist)
-    nc = Ac.shape[1]
+    S = _stack(clist)
+    nc = S.shape[1] - 1
     Z0 = np.hstack([z0, np.zeros((R, nc))])
     t_out = np.linspace(0.0, duration, n_out)
-    Y, U, ev, ev_t, steps = engine.batch_core(
-        pars, input == "force", Ac, Bc, Cc, Dc, float(u_max), Z0, float(reference), float(duration), t_out,
-        float(rtol), float(atol), float(theta_limit), float(x_limit),
-        engine.RK_A, engine.RK_B, engine.RK_C, engine.RK_E, engine.RK_P,
-    )  # fmt: skip
+    limits = (float(theta_limit), float(x_limit))
+    opts = engine.Options(float(duration), t_out, float(rtol), float(atol), math.inf, *limits)
+    Y, U, ev, ev_t, steps = engine.batch_core(pars, S, Z0, input == "force", float(u_max), float(reference), opts)
     names = np.array([""] + [engine.EVENT_NAMES[k] for k in sorted(engine.EVENT_NAMES)], dtype=object)
     return BatchResult(t_out, Y[:, :, :4], U, names[ev], ev_t, steps)

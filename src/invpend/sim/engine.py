@@ -10,8 +10,10 @@ coefficients are scipy's own (``scipy.integrate._ivp.rk.RK45``), step-size
 control follows scipy's, and ``tests/test_engine.py`` compares trajectories
 with ``solve_ivp``.
 
-The plant's equations are :func:`invpend.models.nonlinear.accelerations_core`,
-the same function numpy code calls, compiled here: the dynamics exist once.
+The plant's equations are :func:`invpend.models.nonlinear.accelerations_core`
+(and, for the swing-up controller's force, its inverse
+:func:`~invpend.models.nonlinear.force_for_cart_acceleration_core`), the same
+functions numpy code calls, compiled here: the dynamics exist once.
 
 The closed loop, with w = [z, r] (plant state in the problem4 convention and
 cart reference):
@@ -25,24 +27,55 @@ cart reference):
 
 Breakpoints (where d or r jump, and every sample instant) end an integration
 segment exactly, so a 1 ms pulse is never stepped over.
+
+The pieces, each a small compiled function that numba inlines into its caller:
+
+* :func:`dp_step`: one Dormand-Prince step of any right-hand side ``f(y, out, args)``
+  (the closed loop here, the plant under a held force in :mod:`invpend.sim.stepper`);
+  :func:`initial_step`, :func:`shrink` and :func:`grow` choose the step sizes;
+* :func:`loop_rhs` / :func:`control_force`: the closed loop's right-hand side
+  and the force its controller applies;
+* :func:`sample`: the sampled controller's update at a sample instant;
+* :func:`locate`: one bisection on the dense output, for the stop events and
+  the swing-up hand-over alike;
+* :func:`emit`: the output rows that fall inside a step.
+
+The run's data come in named bundles (:class:`PlantArgs`,
+:class:`ControllerArgs`, :class:`SwingUpArgs`, :class:`Schedule`,
+:class:`Options`), numba-typed named tuples of arrays and scalars.
 """
 
 from __future__ import annotations
+
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 from scipy.integrate._ivp.rk import RK45
 
-from ..models.nonlinear import accelerations_core
+from ..models.nonlinear import accelerations_trig_core, force_for_cart_acceleration_core
 
-_accel = njit(cache=True)(accelerations_core)
+#: numba inlines most pieces into their callers
+_INLINE = "always"
 
-# Dormand-Prince 5(4) tableau and dense-output matrix, from scipy
+_accel_trig = njit(cache=True, inline=_INLINE)(accelerations_trig_core)
+_force_for_acceleration = njit(cache=True, inline=_INLINE)(force_for_cart_acceleration_core)
+
+
+@njit(cache=True, inline=_INLINE)
+def _accel(M, m, b, l, I, g, c, theta, theta_dot, x_dot, u, force_input):
+    """:func:`invpend.models.nonlinear.accelerations_core`, compiled (numba cannot call the
+    plain function it delegates to, so the one line that takes sin and cos is here)."""
+    return _accel_trig(M, m, b, l, I, g, c, np.sin(theta), np.cos(theta), theta_dot, x_dot, u, force_input)
+
+
+# Dormand-Prince 5(4) tableau and dense-output matrix, from scipy (compile-time constants)
 RK_C = np.ascontiguousarray(RK45.C, dtype=float)
 RK_A = np.ascontiguousarray(RK45.A, dtype=float)
 RK_B = np.ascontiguousarray(RK45.B, dtype=float)
 RK_E = np.ascontiguousarray(RK45.E, dtype=float)
 RK_P = np.ascontiguousarray(RK45.P, dtype=float)
+N_STAGES = RK_B.shape[0]  # 6; K has N_STAGES + 1 rows (the last is f at the new point: FSAL)
 
 EVENT_NONE, EVENT_FELL, EVENT_TRACK, EVENT_DIVERGED, EVENT_STEP = 0, 1, 2, 3, 4
 EVENT_NAMES = {
@@ -53,75 +86,207 @@ EVENT_NAMES = {
 }
 #: the integration stops (event "step size underflow") rather than take more steps than this
 MAX_STEPS = 50_000_000
+#: a state entry beyond this is divergence (before it overflows)
+DIVERGED = 1e12
 
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+_EXPONENT = -1.0 / 5.0  # step-size exponent: -1 / (error estimator order 4 + 1)
+
+#: the plant: parameters (M, m, b, l, I, g, c) (SI, a tuple of floats), force (True) or
+#: acceleration input, linearised (True: z' = A z + B F with S = [A | B], 4 x 5) or nonlinear
+PlantArgs = namedtuple("PlantArgs", "par force_input linear S")
+#: the controller as system matrices S = [[A, B], [C, D]] ((nc + 1) x (nc + 5), on w = [z, r]):
+#: continuous (Sc), or sampled (Sd) every Ts [s], its output optionally one sample late (delay);
+#: actuator limit u_max [N].  (One matrix, not four: numba counts references to every array a
+#: compiled piece receives, and the right-hand side is entered six times a step.)
+ControllerArgs = namedtuple("ControllerArgs", "continuous Sc Sd Ts delay u_max")
+#: energy swing-up (see :class:`invpend.sim.loop.SwingUp`); ``enabled`` False: none
+SwingUpArgs = namedtuple("SwingUpArgs", "enabled k a_max kx kv theta_switch rate_switch")
+#: breakpoints bp_t [s] with the disturbance bp_d [N] and reference bp_r [m] in force after each;
+#: measurement noise, one row per sample
+Schedule = namedtuple("Schedule", "bp_t bp_d bp_r noise")
+#: end time, output times, tolerances, largest step, stop limits |theta| and |x|
+Options = namedtuple("Options", "t_end t_out rtol atol h_max theta_limit x_limit")
+#: the closed loop's right-hand side on one integration segment: the plant, the controller, and
+#: what is in force there (held force, disturbance, reference, swing-up on).  Flat: numba
+#: unpacking nested bundles in the innermost loop costs reference counting on every array.
+LoopRHS = namedtuple("LoopRHS", "par force_input linear Sp continuous Sc u_max swing u_hold d r swinging")
+#: what :func:`simulate_core` returns
+Result = namedtuple("Result", "Y U D XD n_written event event_time n_steps n_rhs switch_time switch_state")
 
 
-@njit(cache=True)
-def _control_output(xc, z, r, Cc, Dc):
-    u = 0.0
-    for i in range(xc.shape[0]):
-        u += Cc[i] * xc[i]
-    for i in range(4):
-        u += Dc[i] * z[i]
-    return u + Dc[4] * r
+def system_matrix(A, B, C, D) -> np.ndarray:
+    """[[A, B], [C, D]] of an LTI controller on w = [z, r] (nc states): (nc + 1) x (nc + 5)."""
+    nc = np.shape(A)[0] if np.size(A) else 0
+    S = np.zeros((nc + 1, nc + 5))
+    S[:nc, :nc] = np.reshape(A, (nc, nc))
+    S[:nc, nc:] = np.reshape(B, (nc, 5))
+    S[nc, :nc] = np.reshape(C, nc)
+    S[nc, nc:] = np.reshape(D, 5)
+    return S
 
 
-@njit(cache=True)
-def _rhs(y, out, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw):
-    """dy/dt of the closed loop; returns the plant force F.
+# ---------------------------------------------------------------- step: Dormand-Prince
 
-    ``sw`` holds the swing-up controller: [active, enabled, k, a_max, kx, kv,
-    theta_switch, rate_switch]; while active it drives the cart, afterwards
-    (latched) the LTI controller does, on the angle wrapped to (-pi, pi].
+
+@njit(cache=True, inline=_INLINE)
+def _rms(v, y_a, y_b, rtol, atol):
+    acc = 0.0
+    for i in range(v.shape[0]):
+        sc = atol + rtol * max(abs(y_a[i]), abs(y_b[i]))
+        acc += (v[i] / sc) ** 2
+    return np.sqrt(acc / v.shape[0])
+
+
+@njit(cache=True, inline=_INLINE)
+def dp_step(f, args, y, K, h, y_new, y_tmp, err, rtol, atol):
+    """One Dormand-Prince 5(4) step of size ``h`` of y' = f(y) from ``y``.
+
+    ``K[0]`` must hold f(y); fills the stages ``K[1:]`` (``K[N_STAGES]`` is
+    f(y_new), the next step's first stage), the 5th-order solution ``y_new``
+    and returns the scaled RMS norm of the error estimate (1e10 if not finite).
+    ``f(y, out, args)`` writes dy/dt into ``out``.
     """
-    nc = y.shape[0] - 4
-    z = y[:4]
-    if sw[0] > 0.5:
-        u = _swing_up_force(z, par, sw, force_input)
-    elif continuous:
-        xc = y[4:]
-        if sw[1] > 0.5:
-            zw = z.copy()
-            zw[0] = np.arctan2(np.sin(z[0]), np.cos(z[0]))
-            u = _control_output(xc, zw, r, Cc, Dc)
+    n = y.shape[0]
+    for s in range(1, N_STAGES):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += RK_A[s, j] * K[j, i]
+            y_tmp[i] = y[i] + h * acc
+        f(y_tmp, K[s], args)
+    for i in range(n):
+        acc = 0.0
+        for j in range(N_STAGES):
+            acc += RK_B[j] * K[j, i]
+        y_new[i] = y[i] + h * acc
+    f(y_new, K[N_STAGES], args)
+    for i in range(n):
+        acc = 0.0
+        for j in range(N_STAGES + 1):
+            acc += RK_E[j] * K[j, i]
+        err[i] = h * acc
+    en = _rms(err, y, y_new, rtol, atol)
+    if not np.isfinite(en):
+        en = 1e10
+    return en
+
+
+@njit(cache=True, inline=_INLINE)
+def initial_step(f, args, y, K0, rtol, atol, h0_max, h_max, y_tmp, f_tmp):
+    """The first step size (Hairer, Norsett and Wanner II.4), as scipy's
+    ``solve_ivp``; ``K0`` = f(y).  The trial step is at most ``h0_max``, the
+    result at most ``h_max``."""
+    n = y.shape[0]
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(n):
+        sc = atol + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (K0[i] / sc) ** 2
+    d0 = np.sqrt(d0 / n)
+    d1 = np.sqrt(d1 / n)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, h0_max)
+    for i in range(n):
+        y_tmp[i] = y[i] + h0 * K0[i]
+    f(y_tmp, f_tmp, args)
+    d2 = 0.0
+    for i in range(n):
+        sc = atol + abs(y[i]) * rtol
+        d2 += ((f_tmp[i] - K0[i]) / sc) ** 2
+    d2 = np.sqrt(d2 / n) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** -_EXPONENT
+    return min(100 * h0, h1, h_max)
+
+
+@njit(cache=True, inline=_INLINE)
+def shrink(en):
+    """The factor for the step after a rejected one (error norm ``en`` > 1)."""
+    return max(MIN_FACTOR, SAFETY * en**_EXPONENT)
+
+
+@njit(cache=True, inline=_INLINE)
+def grow(en, rejected):
+    """The factor for the step after an accepted one (not above 1 right after a rejection)."""
+    factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**_EXPONENT)
+    return min(1.0, factor) if rejected else factor
+
+
+@njit(cache=True, inline=_INLINE)
+def dense(y_old, K, h, theta, out):
+    """The dense output at the fraction ``theta`` of the step from ``y_old``."""
+    n = y_old.shape[0]
+    t1 = theta
+    t2 = t1 * theta
+    t3 = t2 * theta
+    t4 = t3 * theta
+    for i in range(n):
+        acc = 0.0
+        for s in range(K.shape[0]):
+            acc += K[s, i] * (RK_P[s, 0] * t1 + RK_P[s, 1] * t2 + RK_P[s, 2] * t3 + RK_P[s, 3] * t4)
+        out[i] = y_old[i] + h * acc
+
+
+@njit(cache=True, inline=_INLINE)
+def locate(pred, pargs, y_old, K, h, y_tmp):
+    """The fraction of the step at which ``pred(y, pargs)`` first holds, by
+    bisection on the dense output (``pred`` holds at the step's end)."""
+    lo = 0.0
+    hi = 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        dense(y_old, K, h, mid, y_tmp)
+        if pred(y_tmp, pargs):
+            hi = mid
         else:
-            u = _control_output(xc, z, r, Cc, Dc)
-    else:
-        u = u_hold
-    if u > u_max:
-        u = u_max
-    elif u < -u_max:
-        u = -u_max
-    F = u + d
-    if linear:
-        for i in range(4):
-            acc = B_lin[i] * F
-            for j in range(4):
-                acc += A_lin[i, j] * z[j]
-            out[i] = acc
-    else:
-        thdd, xdd = _accel(par[0], par[1], par[2], par[3], par[4], par[5], par[6], z[0], z[1], z[3], F, force_input)
-        out[0] = z[1]
-        out[1] = thdd
-        out[2] = z[3]
-        out[3] = xdd
-    if continuous:
-        for i in range(nc):
-            acc = Bc[i, 4] * r
-            for j in range(4):
-                acc += Bc[i, j] * z[j]
-            for j in range(nc):
-                acc += Ac[i, j] * y[4 + j]
-            out[4 + i] = acc
+            lo = mid
+    return hi
+
+
+# ---------------------------------------------------------------- the closed loop
+
+
+@njit(cache=True, inline=_INLINE)
+def _plant_derivative(par, force_input, z, F, out):
+    """z' of the nonlinear plant under the force (or cart acceleration) F."""
+    thdd, xdd = _accel(par[0], par[1], par[2], par[3], par[4], par[5], par[6], z[0], z[1], z[3], F, force_input)
+    out[0] = z[1]
+    out[1] = thdd
+    out[2] = z[3]
+    out[3] = xdd
+
+
+@njit(cache=True, inline=_INLINE)
+def held_input_rhs(y, out, args):
+    """The plant alone under a held input: ``args`` = (par, F, force_input)."""
+    par, F, force_input = args
+    _plant_derivative(par, force_input, y, F, out)
     return F
 
 
-@njit(cache=True)
-def _swing_up_force(z, par, sw, force_input):
+@njit(cache=True, inline=_INLINE)
+def _lti_output(S, x, x0, z, theta, r):
+    """C x[x0:] + D [theta, z[1:4], r]: the output of the LTI controller S = [[A, B], [C, D]]
+    (``theta`` in place of z[0])."""
+    nc = S.shape[0] - 1
+    u = 0.0
+    for i in range(nc):
+        u += S[nc, i] * x[x0 + i]
+    u += S[nc, nc] * theta
+    for i in range(1, 4):
+        u += S[nc, nc + i] * z[i]
+    return u + S[nc, nc + 4] * r
+
+
+@njit(cache=True, inline=_INLINE)
+def swing_up_force(z, par, swing, force_input):
     """Energy control (Astrom and Furuta 2000) of the cart acceleration, plus a
     weak spring keeping the cart near x = 0, turned into a force through the
-    model's own cart equation.
+    model's own cart equation (:func:`force_for_cart_acceleration_core`).
 
     E = 1/2 J theta'^2 + m g l (cos theta - 1) is 0 upright at rest; with
     J theta'' = m g l sin theta - m l cos theta x'' - c theta' the energy
@@ -132,58 +297,90 @@ def _swing_up_force(z, par, sw, force_input):
     J = I + m * l * l
     th, thd, x, xd = z[0], z[1], z[2], z[3]
     cos = np.cos(th)
-    sin = np.sin(th)
     E = 0.5 * J * thd * thd + m * g * l * (cos - 1.0)
     sgn = 1.0 if thd * cos >= 0.0 else -1.0
-    a = sw[2] * E * sgn
-    if a > sw[3]:
-        a = sw[3]
-    elif a < -sw[3]:
-        a = -sw[3]
-    a = a - sw[4] * x - sw[5] * xd
+    a = swing.k * E * sgn
+    if a > swing.a_max:
+        a = swing.a_max
+    elif a < -swing.a_max:
+        a = -swing.a_max
+    a = a - swing.kx * x - swing.kv * xd
     if not force_input:
         return a
-    ml = m * l
-    return (
-        (M + m - ml * ml * cos * cos / J) * a + ml * cos * (ml * g * sin - c * thd) / J - ml * sin * thd * thd + b * xd
-    )
+    return _force_for_acceleration(M, m, b, l, I, g, c, th, thd, xd, a)
 
 
-@njit(cache=True)
-def _switch_now(y, sw):
-    th = np.arctan2(np.sin(y[0]), np.cos(y[0]))
-    return abs(th) < sw[6] and abs(y[1]) < sw[7]
+@njit(cache=True, inline=_INLINE)
+def control_force(y, a):
+    """The force the controller applies at the loop state ``y`` (after saturation).
+
+    While the swing-up is on it drives the cart; afterwards (latched) the LTI
+    controller does, on the angle wrapped to (-pi, pi]."""
+    if a.swinging:
+        u = swing_up_force(y, a.par, a.swing, a.force_input)
+    elif a.continuous:
+        theta = np.arctan2(np.sin(y[0]), np.cos(y[0])) if a.swing.enabled else y[0]
+        u = _lti_output(a.Sc, y, 4, y, theta, a.r)
+    else:
+        u = a.u_hold
+    if u > a.u_max:
+        u = a.u_max
+    elif u < -a.u_max:
+        u = -a.u_max
+    return u
 
 
-@njit(cache=True)
-def _rms(v, y_a, y_b, rtol, atol):
-    acc = 0.0
-    for i in range(v.shape[0]):
-        sc = atol + rtol * max(abs(y_a[i]), abs(y_b[i]))
-        acc += (v[i] / sc) ** 2
-    return np.sqrt(acc / v.shape[0])
+@njit(cache=True, inline=_INLINE)
+def loop_rhs(y, out, a):
+    """dy/dt of the closed loop (``a``: a :class:`LoopRHS`); returns the plant force F."""
+    F = control_force(y, a) + a.d
+    if a.linear:
+        Sp = a.Sp
+        for i in range(4):
+            acc = Sp[i, 4] * F
+            for j in range(4):
+                acc += Sp[i, j] * y[j]
+            out[i] = acc
+    else:
+        _plant_derivative(a.par, a.force_input, y, F, out)
+    if a.continuous:
+        Sc, r = a.Sc, a.r
+        nc = y.shape[0] - 4
+        for i in range(nc):
+            acc = Sc[i, nc + 4] * r
+            for j in range(4):
+                acc += Sc[i, nc + j] * y[j]
+            for j in range(nc):
+                acc += Sc[i, j] * y[4 + j]
+            out[4 + i] = acc
+    return F
 
 
-@njit(cache=True)
-def _dense(y_old, K, h, theta, P, out):
-    n = y_old.shape[0]
-    t1 = theta
-    t2 = t1 * theta
-    t3 = t2 * theta
-    t4 = t3 * theta
-    for i in range(n):
-        acc = 0.0
-        for s in range(K.shape[0]):
-            acc += K[s, i] * (P[s, 0] * t1 + P[s, 1] * t2 + P[s, 2] * t3 + P[s, 3] * t4)
-        out[i] = y_old[i] + h * acc
+@njit(cache=True, inline=_INLINE)
+def sample(y, noise_row, r, ctrl, xd, xd_used, zm, xd_new):
+    """The sampled controller at a sample instant: measure (state plus noise),
+    compute its output from its state ``xd`` (kept in ``xd_used``), update
+    ``xd``; returns the output."""
+    for i in range(4):
+        zm[i] = y[i] + noise_row[i]
+    Sd = ctrl.Sd
+    nc = xd.shape[0]
+    u_k = _lti_output(Sd, xd, 0, zm, zm[0], r)
+    xd_used[:] = xd
+    for i in range(nc):
+        acc = Sd[i, nc + 4] * r
+        for j in range(4):
+            acc += Sd[i, nc + j] * zm[j]
+        for j in range(nc):
+            acc += Sd[i, j] * xd[j]
+        xd_new[i] = acc
+    xd[:] = xd_new
+    return u_k
 
 
-#: a state entry beyond this is divergence (before it overflows)
-DIVERGED = 1e12
-
-
-@njit(cache=True)
-def _violation(y, theta_limit, x_limit):
+@njit(cache=True, inline=_INLINE)
+def violation(y, theta_limit, x_limit):
+    """The stop event the state is in (EVENT_NONE if none)."""
     for i in range(y.shape[0]):
         if not np.isfinite(y[i]) or abs(y[i]) > DIVERGED:
             return EVENT_DIVERGED
@@ -194,67 +391,103 @@ def _violation(y, theta_limit, x_limit):
     return EVENT_NONE
 
 
-@njit(cache=True)
-def simulate_core(
-    par,
-    force_input,
-    linear,
-    A_lin,
-    B_lin,
-    Ac,
-    Bc,
-    Cc,
-    Dc,
-    continuous,
-    Ad,
-    Bd,
-    Cd,
-    Dd,
-    Ts,
-    delay,
-    u_max,
-    y0,
-    t_end,
-    bp_t,
-    bp_d,
-    bp_r,
-    noise,
-    t_out,
-    rtol,
-    atol,
-    h_max,
-    theta_limit,
-    x_limit,
-    RA,
-    RB,
-    RC,
-    RE,
-    RP,
-    sw,
-):
-    """Integrate the closed loop.  See the module docstring for the loop.
+@njit(cache=True, inline=_INLINE)
+def _stopped(y, limits):
+    return violation(y, limits[0], limits[1]) != EVENT_NONE
 
-    Returns (Y, U, D, XD, n_written, event, event_time, n_steps, n_rhs): Y
-    holds the state (plant, then continuous controller states) at ``t_out``,
-    U the controller's force after saturation, D the disturbance force, XD the
-    sampled controller's state that the held force was computed from.
+
+@njit(cache=True, inline=_INLINE)
+def _in_catch_region(y, swing):
+    th = np.arctan2(np.sin(y[0]), np.cos(y[0]))
+    return abs(th) < swing.theta_switch and abs(y[1]) < swing.rate_switch
+
+
+# ---------------------------------------------------------------- output rows
+
+
+@njit(cache=True)
+def emit_row(Y, U, D, XD, i, y, u, d, xd_used):
+    """Write output row ``i``: loop state, controller force, disturbance, sampled controller state."""
+    for j in range(y.shape[0]):
+        Y[i, j] = y[j]
+    U[i] = u
+    D[i] = d
+    for j in range(xd_used.shape[0]):
+        XD[i, j] = xd_used[j]
+
+
+@njit(cache=True, inline=_INLINE)
+def _dense_coefficients(K, h, Q):
+    """Q[i, k] = h sum_s K[s, i] P[s, k]: the dense output y_old + sum_k Q[:, k] theta^(k+1)."""
+    for i in range(K.shape[1]):
+        for k in range(4):
+            acc = 0.0
+            for s in range(K.shape[0]):
+                acc += K[s, i] * RK_P[s, k]
+            Q[i, k] = h * acc
+
+
+@njit(cache=True, inline=_INLINE)
+def emit(Y, U, D, XD, i_out, t_out, t, h, t_stop, inner, y, y_new, K, args, xd_used, y_tmp, Q):
+    """The output rows at the times in (t, t_stop] of the step [t, t + h] from
+    ``y`` to ``y_new``, on the dense output; with ``inner`` a time exactly at
+    ``t_stop`` is left to the next segment (it shows the values that start
+    there: right-continuous).  Returns the next row index.  ``Q`` (n, 4) is
+    work space for the dense-output polynomial, formed once per step (a step
+    holds up to dozens of rows)."""
+    n_out = t_out.shape[0]
+    t_tol = 1e-13 * max(1.0, t_stop)
+    formed = False
+    while i_out < n_out and (t_out[i_out] < t_stop - t_tol if inner else t_out[i_out] <= t_stop + t_tol):
+        th = (t_out[i_out] - t) / h
+        if th >= 1.0:
+            y_tmp[:] = y_new
+        else:
+            if not formed:
+                _dense_coefficients(K, h, Q)
+                formed = True
+            for i in range(y.shape[0]):
+                y_tmp[i] = y[i] + th * (Q[i, 0] + th * (Q[i, 1] + th * (Q[i, 2] + th * Q[i, 3])))
+        emit_row(Y, U, D, XD, i_out, y_tmp, control_force(y_tmp, args), args.d, xd_used)
+        i_out += 1
+    return i_out
+
+
+# ---------------------------------------------------------------- the run
+
+
+@njit(cache=True)
+def simulate_core(plant, ctrl, swing, sched, opts, y0):
+    """Integrate the closed loop from ``y0`` (plant, then continuous controller
+    states).  See the module docstring for the loop.
+
+    Returns the fields of a :class:`Result`: Y holds the state at ``opts.t_out``, U the
+    controller's force after saturation, D the disturbance force, XD the
+    sampled controller's state that the held force was computed from;
+    n_rhs counts the integrator's right-hand sides and one force evaluation
+    per output row.
     """
     n = y0.shape[0]
+    t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
+    limits = (opts.theta_limit, opts.x_limit)
+    bp_t, noise = sched.bp_t, sched.noise
     n_out = t_out.shape[0]
+    nc_d = ctrl.Sd.shape[0] - 1
     Y = np.full((n_out, n), np.nan)
     U = np.full(n_out, np.nan)
-    Dist = np.full(n_out, np.nan)
-    K = np.zeros((RB.shape[0] + 1, n))
+    D = np.full(n_out, np.nan)
+    XD = np.full((n_out, nc_d), np.nan)
+    K = np.zeros((N_STAGES + 1, n))
+    Q = np.empty((n, 4))
     y = y0.copy()
     y_new = np.empty(n)
     y_tmp = np.empty(n)
     err = np.empty(n)
     f = np.empty(n)
-    nc_d = Ad.shape[0]
     xd = np.zeros(nc_d)  # sampled controller state
     xd_new = np.zeros(nc_d)
     xd_used = np.zeros(nc_d)  # the state the held output was computed from
-    XD = np.full((n_out, nc_d), np.nan)
+    zm = np.empty(4)
     u_hold = 0.0
     u_next = 0.0  # the delayed sample's output
     n_steps = 0
@@ -265,295 +498,397 @@ def simulate_core(
     k_sample = 0
     event = EVENT_NONE
     event_time = np.nan
+    swinging = swing.enabled
     switch_time = np.nan
     switch_state = np.full(n, np.nan)
     h = 0.0
     n_bp = bp_t.shape[0]
-    order = 4.0  # error estimator order
     while t < t_end and event == EVENT_NONE:
         # schedules in force on this segment
         while i_bp + 1 < n_bp and bp_t[i_bp + 1] <= t:
             i_bp += 1
-        d = bp_d[i_bp]
-        r = bp_r[i_bp]
+        d = sched.bp_d[i_bp]
+        r = sched.bp_r[i_bp]
         seg_end = t_end
         if i_bp + 1 < n_bp and bp_t[i_bp + 1] < seg_end:
             seg_end = bp_t[i_bp + 1]
-        if not continuous:
-            t_k = k_sample * Ts
+        if not ctrl.continuous:
+            t_k = k_sample * ctrl.Ts
             if t >= t_k - 1e-12 * max(1.0, t_k):
-                # sample: measure, compute, update the controller state
-                zm = np.empty(4)
-                for i in range(4):
-                    zm[i] = y[i] + noise[min(k_sample, noise.shape[0] - 1), i]
-                u_k = _control_output(xd, zm, r, Cd, Dd)
-                xd_used[:] = xd
-                for i in range(nc_d):
-                    acc = Bd[i, 4] * r
-                    for j in range(4):
-                        acc += Bd[i, j] * zm[j]
-                    for j in range(nc_d):
-                        acc += Ad[i, j] * xd[j]
-                    xd_new[i] = acc
-                xd[:] = xd_new
-                if delay:
+                u_k = sample(y, noise[min(k_sample, noise.shape[0] - 1)], r, ctrl, xd, xd_used, zm, xd_new)
+                if ctrl.delay:
                     u_hold = u_next
                     u_next = u_k
                 else:
                     u_hold = u_k
                 k_sample += 1
-            t_next_sample = k_sample * Ts
+            t_next_sample = k_sample * ctrl.Ts
             if t_next_sample < seg_end:
                 seg_end = t_next_sample
-        # outputs at the segment start (exactly on a breakpoint)
+        args = LoopRHS(plant.par, plant.force_input, plant.linear, plant.S, ctrl.continuous, ctrl.Sc, ctrl.u_max,
+                       swing, u_hold, d, r, swinging)  # fmt: skip
+        # an output exactly at the segment start (on a breakpoint)
         if i_out < n_out and abs(t_out[i_out] - t) <= 1e-13 * max(1.0, t):
-            Fv = _rhs(y, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw)
+            emit_row(Y, U, D, XD, i_out, y, control_force(y, args), d, xd_used)
             n_rhs += 1
-            Y[i_out, :] = y
-            U[i_out] = Fv - d
-            Dist[i_out] = d
-            XD[i_out, :] = xd_used
             i_out += 1
         # first stage of the segment
-        _rhs(y, K[0], par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw)
+        loop_rhs(y, K[0], args)
         n_rhs += 1
         if h == 0.0:
-            # initial step (Hairer, Norsett and Wanner II.4), as scipy
-            d0 = 0.0
-            d1 = 0.0
-            for i in range(n):
-                sc = atol + abs(y[i]) * rtol
-                d0 += (y[i] / sc) ** 2
-                d1 += (K[0, i] / sc) ** 2
-            d0 = np.sqrt(d0 / n)
-            d1 = np.sqrt(d1 / n)
-            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-            for i in range(n):
-                y_tmp[i] = y[i] + h0 * K[0, i]
-            _rhs(y_tmp, f, par, force_input, linear, A_lin, B_lin, Ac, Bc, Cc, Dc, continuous, u_hold, d, r, u_max, sw)
+            h = initial_step(loop_rhs, args, y, K[0], rtol, atol, np.inf, h_max, y_tmp, f)
             n_rhs += 1
-            d2 = 0.0
-            for i in range(n):
-                sc = atol + abs(y[i]) * rtol
-                d2 += ((f[i] - K[0, i]) / sc) ** 2
-            d2 = np.sqrt(d2 / n) / h0
-            if d1 <= 1e-15 and d2 <= 1e-15:
-                h1 = max(1e-6, h0 * 1e-3)
-            else:
-                h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1.0))
-            h = min(100 * h0, h1, h_max)
         rejected = False
         while t < seg_end and event == EVENT_NONE:
             h_step = min(h, seg_end - t, h_max)
             last = h_step >= seg_end - t
             if last:
                 h_step = seg_end - t
-            # stages
-            for s in range(1, RB.shape[0]):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += RA[s, j] * K[j, i]
-                    y_tmp[i] = y[i] + h_step * acc
-                _rhs(
-                    y_tmp,
-                    K[s],
-                    par,
-                    force_input,
-                    linear,
-                    A_lin,
-                    B_lin,
-                    Ac,
-                    Bc,
-                    Cc,
-                    Dc,
-                    continuous,
-                    u_hold,
-                    d,
-                    r,
-                    u_max,
-                    sw,
-                )
-            for i in range(n):
-                acc = 0.0
-                for j in range(RB.shape[0]):
-                    acc += RB[j] * K[j, i]
-                y_new[i] = y[i] + h_step * acc
-            _rhs(
-                y_new,
-                K[RB.shape[0]],
-                par,
-                force_input,
-                linear,
-                A_lin,
-                B_lin,
-                Ac,
-                Bc,
-                Cc,
-                Dc,
-                continuous,
-                u_hold,
-                d,
-                r,
-                u_max,
-                sw,
-            )
-            n_rhs += RB.shape[0]
-            for i in range(n):
-                acc = 0.0
-                for j in range(RE.shape[0]):
-                    acc += RE[j] * K[j, i]
-                err[i] = h_step * acc
-            en = _rms(err, y, y_new, rtol, atol)
-            if not np.isfinite(en):
-                en = 1e10
+            en = dp_step(loop_rhs, args, y, K, h_step, y_new, y_tmp, err, rtol, atol)
+            n_rhs += N_STAGES
             if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
                 # the step cannot shrink further (or there are too many): stop, do not loop
                 event = EVENT_STEP
                 event_time = t
                 break
             if en > 1.0:
-                h = h_step * max(MIN_FACTOR, SAFETY * en ** (-1.0 / (order + 1.0)))
+                h = h_step * shrink(en)
                 rejected = True
                 continue
             # accepted
             n_steps += 1
             t_new = seg_end if last else t + h_step
-            ev = _violation(y_new, theta_limit, x_limit)
+            ev = violation(y_new, limits[0], limits[1])
             t_stop = t_new
             switching = False
-            if sw[0] > 0.5 and ev == EVENT_NONE and _switch_now(y_new, sw):
+            if swinging and ev == EVENT_NONE and _in_catch_region(y_new, swing):
                 # hand over to the LTI controller where the region is entered
-                lo = 0.0
-                hi = 1.0
-                for _ in range(60):
-                    mid = 0.5 * (lo + hi)
-                    _dense(y, K, h_step, mid, RP, y_tmp)
-                    if _switch_now(y_tmp, sw):
-                        hi = mid
-                    else:
-                        lo = mid
-                t_stop = t + hi * h_step
+                t_stop = t + locate(_in_catch_region, swing, y, K, h_step, y_tmp) * h_step
                 switching = True
             if ev != EVENT_NONE:
-                # locate the crossing on the dense output by bisection
-                lo = 0.0
-                hi = 1.0
-                for _ in range(60):
-                    mid = 0.5 * (lo + hi)
-                    _dense(y, K, h_step, mid, RP, y_tmp)
-                    if _violation(y_tmp, theta_limit, x_limit) != EVENT_NONE:
-                        hi = mid
-                    else:
-                        lo = mid
-                t_stop = t + hi * h_step
+                t_stop = t + locate(_stopped, limits, y, K, h_step, y_tmp) * h_step
                 event = ev
                 event_time = t_stop
-            # outputs inside (t, t_stop]; a point exactly on an inner breakpoint is left to the
-            # next segment, so that it shows the values that start there (right-continuous)
-            t_tol = 1e-13 * max(1.0, t_stop)
-            inner = (last or switching) and event == EVENT_NONE and t_stop < t_end - t_tol
-            while i_out < n_out and (t_out[i_out] < t_stop - t_tol if inner else t_out[i_out] <= t_stop + t_tol):
-                th = (t_out[i_out] - t) / h_step
-                if th >= 1.0:
-                    y_tmp[:] = y_new
-                else:
-                    _dense(y, K, h_step, th, RP, y_tmp)
-                Fv = _rhs(
-                    y_tmp,
-                    f,
-                    par,
-                    force_input,
-                    linear,
-                    A_lin,
-                    B_lin,
-                    Ac,
-                    Bc,
-                    Cc,
-                    Dc,
-                    continuous,
-                    u_hold,
-                    d,
-                    r,
-                    u_max,
-                    sw,
-                )
-                n_rhs += 1
-                Y[i_out, :] = y_tmp
-                U[i_out] = Fv - d
-                Dist[i_out] = d
-                XD[i_out, :] = xd_used
-                i_out += 1
+            inner = (last or switching) and event == EVENT_NONE and t_stop < t_end - 1e-13 * max(1.0, t_stop)
+            i_new = emit(Y, U, D, XD, i_out, t_out, t, h_step, t_stop, inner, y, y_new, K, args, xd_used, y_tmp, Q)
+            n_rhs += i_new - i_out
+            i_out = i_new
             if event != EVENT_NONE:
                 t = t_stop
                 break
             if switching:
-                _dense(y, K, h_step, (t_stop - t) / h_step, RP, y_tmp)
+                dense(y, K, h_step, (t_stop - t) / h_step, y_tmp)
                 y[:] = y_tmp
                 t = t_stop
-                sw[0] = 0.0
+                swinging = False
                 switch_time = t_stop
                 switch_state[:] = y
                 h = h_step
                 break
-            # next step size
-            if en == 0.0:
-                factor = MAX_FACTOR
-            else:
-                factor = min(MAX_FACTOR, SAFETY * en ** (-1.0 / (order + 1.0)))
-            if rejected:
-                factor = min(1.0, factor)
+            factor = grow(en, rejected)
             rejected = False
             if not last:
                 h = h_step * factor
             else:
                 h = max(h, h_step * factor)
             y[:] = y_new
-            K[0, :] = K[RB.shape[0], :]
+            K[0, :] = K[N_STAGES, :]
             t = t_new
-    return Y, U, Dist, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
+    # a plain tuple (Result(*...) in Python): boxing a named tuple unpickles its class on every call
+    return Y, U, D, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
+
+
+# ---------------------------------------------------------------- many runs in SIMD lockstep
+
+#: runs one thread integrates side by side (structure of arrays, the lane index last, so that
+#: LLVM vectorises each lane loop: 8 doubles fill an AVX-512 register, 16 keep two in flight)
+LANES = 16
+#: runs a thread takes at a time; its lanes are refilled from them as runs finish
+BLOCK = 128
+
+# sin and cos that vectorise: Cody-Waite reduction by pi/2 (fdlibm's three-part pi/2) and
+# fdlibm's kernel polynomials (__kernel_sin, __kernel_cos)
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+#: beyond this |x| the lanes call numpy's sin and cos (the reduction above loses accuracy)
+SINCOS_RANGE = 1e5
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def sincos(x):
+    """(sin x, cos x) in branch-free arithmetic that LLVM vectorises across lanes
+    (a call to libm's scalar sin keeps a loop scalar; numba here has no SVML).
+    Within 1.2e-16 (absolute) of numpy's for |x| <= SINCOS_RANGE (tests/test_batch.py)."""
+    k = np.rint(x * _TWO_OVER_PI)
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    z = r * r
+    v = z * r
+    s = r + v * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    c = w + (((1.0 - w) - hz) + z * (z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))))
+    q = np.int64(k)
+    swap = (q & 1) != 0  # odd quadrant: sin from the cosine polynomial and back
+    sn = c if swap else s
+    cs = s if swap else c
+    sn = -sn if (q & 2) != 0 else sn  # quadrants 2, 3
+    cs = -cs if ((q + 1) & 2) != 0 else cs  # quadrants 1, 2
+    return sn, cs
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
+    """:func:`loop_rhs` of L runs at once (continuous LTI controllers, no disturbance):
+    Y, OUT (n, L); P (7, L) plant parameters; S (nc + 1, nc + 5, L) controllers;
+    u, sn, cs (L,) work.  Lane by lane the same sums in the same order as :func:`loop_rhs`."""
+    nc = Y.shape[0] - 4
+    big = False
+    for l in range(L):
+        if not abs(Y[0, l]) <= SINCOS_RANGE:
+            big = True
+    for l in range(L):
+        u[l] = 0.0
+    for i in range(nc):
+        for l in range(L):
+            u[l] += S[nc, i, l] * Y[4 + i, l]
+    for l in range(L):
+        u[l] += S[nc, nc, l] * Y[0, l]
+    for i in range(1, 4):
+        for l in range(L):
+            u[l] += S[nc, nc + i, l] * Y[i, l]
+    # (the lane loops call only functions of floats: an array handed to a compiled
+    # function is reference-counted, and that call keeps the loop scalar)
+    if big:
+        for l in range(L):
+            sn[l] = np.sin(Y[0, l])
+            cs[l] = np.cos(Y[0, l])
+    else:
+        for l in range(L):
+            sn[l], cs[l] = sincos(Y[0, l])
+    for l in range(L):
+        F = u[l] + S[nc, nc + 4, l] * r
+        F = u_max if F > u_max else (-u_max if F < -u_max else F)
+        thdd, xdd = _accel_trig(P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l], P[6, l], sn[l], cs[l],
+                                Y[1, l], Y[3, l], F + 0.0, force_input)  # fmt: skip
+        OUT[0, l] = Y[1, l]
+        OUT[1, l] = thdd
+        OUT[2, l] = Y[3, l]
+        OUT[3, l] = xdd
+    for i in range(nc):
+        for l in range(L):
+            u[l] = S[i, nc + 4, l] * r
+        for j in range(4):
+            for l in range(L):
+                u[l] += S[i, nc + j, l] * Y[j, l]
+        for j in range(nc):
+            for l in range(L):
+                u[l] += S[i, j, l] * Y[4 + j, l]
+        for l in range(L):
+            OUT[4 + i, l] = u[l]
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_step(Y, K, H, Y_new, Y_tmp, EN, P, S, force_input, u_max, r, rtol, atol, acc, u, sn, cs, L):
+    """:func:`dp_step` for L lanes, each with its own step size H[l]; error norms into EN."""
+    n = Y.shape[0]
+    for s in range(1, N_STAGES + 1):
+        out = Y_tmp if s < N_STAGES else Y_new
+        for i in range(n):
+            for l in range(L):
+                acc[l] = 0.0
+            for j in range(s):
+                a = RK_A[s, j] if s < N_STAGES else RK_B[j]
+                for l in range(L):
+                    acc[l] += a * K[j, i, l]
+            for l in range(L):
+                out[i, l] = Y[i, l] + H[l] * acc[l]
+        _lanes_rhs(out, K[s], P, S, force_input, u_max, r, u, sn, cs, L)
+    for l in range(L):
+        EN[l] = 0.0
+    for i in range(n):
+        for l in range(L):
+            acc[l] = 0.0
+        for j in range(N_STAGES + 1):
+            e = RK_E[j]
+            for l in range(L):
+                acc[l] += e * K[j, i, l]
+        for l in range(L):
+            sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
+            EN[l] += (H[l] * acc[l] / sc) ** 2
+    for l in range(L):
+        en = np.sqrt(EN[l] / n)
+        EN[l] = en if np.isfinite(en) else 1e10
+
+
+@njit(cache=True, inline=_INLINE)
+def _lane_args(p, S, force_input, u_max, r, no_plant, swing_off):
+    """The single-run bundle of one batch run (for its first stage, events and output rows)."""
+    par = (p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+    return LoopRHS(par, force_input, False, no_plant, True, S, u_max, swing_off, 0.0, 0.0, r, False)
+
+
+@njit(cache=True, error_model="numpy")
+def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_t, steps):
+    """Runs a..b-1 on LANES lanes: one vectorised Dormand-Prince step for all lanes,
+    then each lane's own step-size control, events and output rows (the single-run
+    pieces), and a new run into a lane whose run ended."""
+    L = LANES
+    n = Z0.shape[1]
+    nc = n - 4
+    t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
+    limits = (opts.theta_limit, opts.x_limit)
+    k_out = t_out.shape[0]
+    no_plant = np.zeros((4, 5))
+    swing_off = SwingUpArgs(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    # the lanes
+    Yl = np.zeros((n, L))
+    Kl = np.zeros((N_STAGES + 1, n, L))
+    Y_new = np.zeros((n, L))
+    Y_tmp = np.zeros((n, L))
+    H = np.zeros(L)  # this step
+    h_next = np.zeros(L)  # the step-size controller's proposal
+    T = np.zeros(L)
+    EN = np.zeros(L)
+    acc = np.zeros(L)
+    u = np.zeros(L)
+    sn = np.zeros(L)
+    cs = np.zeros(L)
+    P = np.zeros((7, L))
+    S = np.zeros((nc + 1, nc + 5, L))
+    run = np.full(L, -1)
+    i_out = np.zeros(L, dtype=np.int64)
+    n_st = np.zeros(L, dtype=np.int64)
+    rejected = np.zeros(L, dtype=np.bool_)
+    last = np.zeros(L, dtype=np.bool_)
+    # one lane as the single-run pieces see it
+    y1 = np.empty(n)
+    y1_new = np.empty(n)
+    y1_tmp = np.empty(n)
+    f1 = np.empty(n)
+    K1 = np.empty((N_STAGES + 1, n))
+    Q = np.empty((n, 4))
+    D1 = np.empty(k_out)
+    XD1 = np.empty((k_out, 0))
+    xd0 = np.empty(0)
+    for l in range(L):
+        P[:, l] = P_all[a]  # idle lanes integrate harmless numbers
+    nxt = a
+    active = 0
+    while True:
+        # fill idle lanes with the next runs: first stage, first step size (single-run pieces)
+        for l in range(L):
+            if run[l] < 0 and nxt < b:
+                i = nxt
+                nxt += 1
+                args = _lane_args(P_all[i], S_all[i], force_input, u_max, r, no_plant, swing_off)
+                y1[:] = Z0[i]
+                j = 0
+                if k_out > 0 and abs(t_out[0]) <= 1e-13:
+                    emit_row(Y[i], U[i], D1, XD1, 0, y1, control_force(y1, args), 0.0, xd0)
+                    j = 1
+                loop_rhs(y1, K1[0], args)
+                h_next[l] = initial_step(loop_rhs, args, y1, K1[0], rtol, atol, np.inf, h_max, y1_tmp, f1)
+                for q in range(n):
+                    Yl[q, l] = y1[q]
+                    Kl[0, q, l] = K1[0, q]
+                P[:, l] = P_all[i]
+                S[:, :, l] = S_all[i]
+                T[l] = 0.0
+                i_out[l] = j
+                n_st[l] = 0
+                rejected[l] = False
+                run[l] = i
+                active += 1
+        if active == 0:
+            break
+        for l in range(L):
+            if run[l] < 0:
+                H[l] = 0.0
+                continue
+            h_step = min(h_next[l], t_end - T[l], h_max)
+            last[l] = h_step >= t_end - T[l]
+            H[l] = t_end - T[l] if last[l] else h_step
+        _lanes_step(Yl, Kl, H, Y_new, Y_tmp, EN, P, S, force_input, u_max, r, rtol, atol, acc, u, sn, cs, L)
+        for l in range(L):
+            i = run[l]
+            if i < 0:
+                continue
+            t, h_step, en = T[l], H[l], EN[l]
+            event = EVENT_NONE
+            event_time = np.nan
+            done = False
+            if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS:
+                event = EVENT_STEP
+                event_time = t
+                done = True
+            elif en > 1.0:
+                h_next[l] = h_step * shrink(en)
+                rejected[l] = True
+                continue
+            else:
+                n_st[l] += 1
+                t_new = t_end if last[l] else t + h_step
+                for q in range(n):
+                    y1_new[q] = Y_new[q, l]
+                event = violation(y1_new, limits[0], limits[1])
+                t_stop = t_new
+                rows = i_out[l] < k_out and t_out[i_out[l]] <= t_stop + 1e-13 * max(1.0, t_stop)
+                if event != EVENT_NONE or rows:
+                    for q in range(n):
+                        y1[q] = Yl[q, l]
+                        for s in range(N_STAGES + 1):
+                            K1[s, q] = Kl[s, q, l]
+                if event != EVENT_NONE:
+                    t_stop = t + locate(_stopped, limits, y1, K1, h_step, y1_tmp) * h_step
+                    event_time = t_stop
+                    done = True
+                if rows:
+                    args = _lane_args(P_all[i], S_all[i], force_input, u_max, r, no_plant, swing_off)
+                    i_out[l] = emit(Y[i], U[i], D1, XD1, i_out[l], t_out, t, h_step, t_stop, False, y1, y1_new, K1,
+                                    args, xd0, y1_tmp, Q)  # fmt: skip
+                if not done:
+                    factor = grow(en, rejected[l])
+                    rejected[l] = False
+                    h_next[l] = h_step * factor if not last[l] else max(h_next[l], h_step * factor)
+                    for q in range(n):
+                        Yl[q, l] = Y_new[q, l]
+                        Kl[0, q, l] = Kl[N_STAGES, q, l]
+                    T[l] = t_new
+                    done = bool(last[l])
+            if done:
+                ev[i] = event
+                ev_t[i] = event_time
+                steps[i] = n_st[l]
+                run[l] = -1
+                active -= 1
 
 
 @njit(cache=True, parallel=True)
-def batch_core(
-    pars, force_input, Ac, Bc, Cc, Dc, u_max, Z0, r, t_end, t_out, rtol, atol, theta_limit, x_limit,
-    RA, RB, RC, RE, RP,
-):  # fmt: skip
-    """Many closed loops at once, one adaptive run per row, in parallel threads.
+def batch_core(P, S, Z0, force_input, u_max, r, opts):
+    """R closed loops (continuous LTI controllers), in SIMD lockstep on threads.
 
-    Row i has its own parameters ``pars[i]``, controller (``Ac[i]``, ``Bc[i]``,
-    ``Cc[i]``, ``Dc[i]``, continuous) and initial state ``Z0[i]`` (plant
-    then controller states); saturation ``u_max`` and the reference ``r`` are
-    shared.  Each run is :func:`simulate_core`, the single-run engine, with
-    outputs only at ``t_out`` (a decimated grid): memory is R x len(t_out).
+    Run i has plant parameters ``P[i]`` ([M, m, b, l, I, g, c]), controller
+    system matrix ``S[i]`` ((nc + 1) x (nc + 5), see :func:`system_matrix`)
+    and initial state ``Z0[i]`` (plant, then controller states); saturation
+    ``u_max``, the cart reference ``r`` and the :class:`Options` are shared.
+    Each run is integrated as :func:`simulate_core` would (its own adaptive
+    steps, events, dense output at ``opts.t_out``); only the sine and cosine
+    of the lanes' right-hand sides are :func:`sincos`.
 
     Returns (Y, U, event, event_time, n_steps) with Y (R, len(t_out), n).
     """
     R = Z0.shape[0]
-    n = Z0.shape[1]
-    k = t_out.shape[0]
-    Y = np.full((R, k, n), np.nan)
+    k = opts.t_out.shape[0]
+    Y = np.full((R, k, Z0.shape[1]), np.nan)
     U = np.full((R, k), np.nan)
     ev = np.zeros(R, dtype=np.int64)
     ev_t = np.full(R, np.nan)
     steps = np.zeros(R, dtype=np.int64)
-    A0 = np.zeros((4, 4))
-    B0 = np.zeros(4)
-    bp_t = np.zeros(1)
-    bp_d = np.zeros(1)
-    bp_r = np.full(1, r)
-    noise = np.zeros((1, 4))
-    e0 = np.zeros((0, 0))
-    sw = np.zeros(8)
-    for i in prange(R):
-        y, u, _, _, nw, e, et, ns, _, _, _ = simulate_core(
-            pars[i], force_input, False, A0, B0, Ac[i], Bc[i], Cc[i], Dc[i], True, e0, np.zeros((0, 5)),
-            np.zeros(0), np.zeros(5), 0.0, False, u_max, Z0[i], t_end, bp_t, bp_d, bp_r, noise, t_out,
-            rtol, atol, np.inf, theta_limit, x_limit, RA, RB, RC, RE, RP, sw.copy(),
-        )  # fmt: skip
-        Y[i, :nw, :] = y[:nw, :]
-        U[i, :nw] = u[:nw]
-        ev[i] = e
-        ev_t[i] = et
-        steps[i] = ns
+    n_blocks = (R + BLOCK - 1) // BLOCK
+    for blk in prange(n_blocks):
+        _lockstep(P, S, Z0, force_input, u_max, r, opts, blk * BLOCK, min(R, (blk + 1) * BLOCK), Y, U, ev, ev_t, steps)
     return Y, U, ev, ev_t, steps

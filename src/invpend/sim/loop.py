@@ -83,11 +83,6 @@ class SwingUp:
     theta_switch: float = 0.35
     rate_switch: float = 3.0
 
-    def array(self, active: bool = True) -> np.ndarray:
-        return np.array(
-            [1.0 if active else 0.0, 1.0, self.k, self.a_max, self.kx, self.kv, self.theta_switch, self.rate_switch]
-        )
-
 
 @dataclasses.dataclass(frozen=True)
 class Loop:
@@ -264,88 +259,78 @@ def simulate(
         raise ModelError(f"too many output points or samples (more than {MAX_POINTS:.0e}); use a larger step")
     if loop.controller.states != STATES:
         raise ModelError("the simulated controller must read the problem4 state [theta, theta_dot, x, x_dot]")
-    p = loop.params
-    par = np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
-    from ..models.linear import linearize
-
-    lin = linearize(p, input=loop.input)
-    A_lin, B_lin = np.ascontiguousarray(lin.A), np.ascontiguousarray(lin.B[:, 0])
     ctrl = loop.controller
     if ctrl.discrete is not None and loop.sample_time is None:
         raise ModelError("the controller was designed in discrete time: the loop needs its sample time")
+    if loop.swing_up is not None and loop.sample_time is not None:
+        raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
+    plant, controller, swing, schedule, options, y0 = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
+    res = engine.Result(*engine.simulate_core(plant, controller, swing, schedule, options, y0))
+    k = int(res.n_written)
+    ev = engine.EVENT_NAMES.get(int(res.event))
+    switched = bool(np.isfinite(res.switch_time))
+    return Trajectory(
+        loop=loop,
+        t=options.t_out[:k],
+        z=res.Y[:k, :4],
+        xc=res.Y[:k, 4:] if controller.continuous else res.XD[:k],
+        u=res.U[:k],
+        d=res.D[:k],
+        event=ev,
+        event_time=None if ev is None else float(res.event_time),
+        n_steps=int(res.n_steps),
+        n_rhs=int(res.n_rhs),
+        switch_time=float(res.switch_time) if switched else None,
+        switch_state=res.switch_state[:4].copy() if switched else None,
+    )
+
+
+_NO_PLANT_MATRIX = np.zeros((4, 5))
+_NO_SAMPLED_CONTROLLER = np.zeros((1, 5))
+_NO_BREAKPOINT = np.zeros(1)
+
+
+def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tuple:
+    """The engine's bundles (:mod:`invpend.sim.engine`) for a checked loop, and its initial state."""
+    p, ctrl = loop.params, loop.controller
+    par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
+    S_lin = _NO_PLANT_MATRIX
+    if loop.plant == "linear":
+        from ..models.linear import linearize
+
+        lin = linearize(p, input=loop.input)
+        S_lin = np.hstack([lin.A, lin.B[:, :1]]).astype(float)
+    plant = engine.PlantArgs(par, loop.input == "force", loop.plant == "linear", S_lin)
     n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
     t_out = np.arange(n_out) * output_dt
-    bp_t, bp_d, bp_r = loop.schedule(duration)
+    if not loop.disturbances and len(loop.reference) == 1 and loop.reference[0][0] <= 0.0:
+        # what schedule() gives, without its sorting (a tenth of a short run's time)
+        bp_t, bp_d, bp_r = _NO_BREAKPOINT, _NO_BREAKPOINT, np.array([float(loop.reference[0][1])])
+    else:
+        bp_t, bp_d, bp_r = loop.schedule(duration)
     continuous = loop.sample_time is None
+    Sc = engine.system_matrix(ctrl.Ac, ctrl.Bc, ctrl.Cc, ctrl.Dc)
     if continuous:
         y0 = np.concatenate([z0, np.zeros(ctrl.n_states)])
-        Ad, Bd, Cd, Dd = np.zeros((0, 0)), np.zeros((0, 5)), np.zeros(0), np.zeros(5)
+        Sd = _NO_SAMPLED_CONTROLLER
         noise = np.zeros((1, 4))
         Ts = 0.0
     else:
         Ts = float(loop.sample_time)
         y0 = z0.copy()
-        Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
+        Sd = engine.system_matrix(*ctrl.discretize(Ts))
         n_samples = int(math.ceil(duration / Ts)) + 2
         rng = np.random.default_rng(loop.noise_seed)
-        noise = rng.standard_normal((n_samples, 4)) * np.asarray(loop.noise_std)
-    if loop.swing_up is not None and not continuous:
-        raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
-    sw = loop.swing_up.array() if loop.swing_up is not None else np.zeros(8)
-    Y, U, D, XD, n_written, event, event_time, n_steps, n_rhs, switch_time, switch_state = engine.simulate_core(
-        par,
-        loop.input == "force",
-        loop.plant == "linear",
-        A_lin,
-        B_lin,
-        np.ascontiguousarray(ctrl.Ac, dtype=float),
-        np.ascontiguousarray(ctrl.Bc, dtype=float),
-        np.ascontiguousarray(ctrl.Cc, dtype=float),
-        np.ascontiguousarray(ctrl.Dc, dtype=float),
-        continuous,
-        np.ascontiguousarray(Ad),
-        np.ascontiguousarray(Bd),
-        np.ascontiguousarray(Cd),
-        np.ascontiguousarray(Dd),
-        Ts,
-        bool(loop.delay),
-        float(loop.u_max),
-        y0,
-        float(duration),
-        bp_t,
-        bp_d,
-        bp_r,
-        np.ascontiguousarray(noise),
-        t_out,
-        float(rtol),
-        float(atol),
-        float(h_max),
-        float(loop.theta_limit),
-        float(loop.x_limit),
-        engine.RK_A,
-        engine.RK_B,
-        engine.RK_C,
-        engine.RK_E,
-        engine.RK_P,
-        sw,
+        noise = np.ascontiguousarray(rng.standard_normal((n_samples, 4)) * np.asarray(loop.noise_std))
+    controller = engine.ControllerArgs(continuous, Sc, Sd, Ts, bool(loop.delay), float(loop.u_max))
+    s = loop.swing_up
+    gains = (0.0,) * 6 if s is None else (s.k, s.a_max, s.kx, s.kv, s.theta_switch, s.rate_switch)
+    swing = engine.SwingUpArgs(s is not None, *(float(v) for v in gains))
+    schedule = engine.Schedule(bp_t, bp_d, bp_r, noise)
+    options = engine.Options(
+        float(duration), t_out, float(rtol), float(atol), float(h_max), float(loop.theta_limit), float(loop.x_limit)
     )
-    k = int(n_written)
-    t = t_out[:k]
-    ev = engine.EVENT_NAMES.get(int(event))
-    return Trajectory(
-        loop=loop,
-        t=t,
-        z=Y[:k, :4].copy(),
-        xc=Y[:k, 4:].copy() if continuous else XD[:k].copy(),
-        u=U[:k].copy(),
-        d=D[:k].copy(),
-        event=ev,
-        event_time=None if ev is None else float(event_time),
-        n_steps=int(n_steps),
-        n_rhs=int(n_rhs),
-        switch_time=None if not np.isfinite(switch_time) else float(switch_time),
-        switch_state=None if not np.isfinite(switch_time) else switch_state[:4].copy(),
-    )
+    return plant, controller, swing, schedule, options, y0
 
 
 def loop_inputs(loop: Loop, T) -> np.ndarray:
@@ -453,15 +438,14 @@ def linearized(loop: Loop) -> Loop:
 
 
 def warm() -> None:
-    """Compile the engine (or load numba's cache) with one short run."""
+    """Compile the engine, the stepper and the batch engine (or load numba's cache) with short runs."""
     from ..design.controllers import none
 
-    simulate(
-        Loop(params=Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0), controller=none(STATES)),
-        [0.1, 0, 0, 0],
-        duration=0.01,
-        output_dt=0.005,
-    )
+    params = Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0)
+    simulate(Loop(params=params, controller=none(STATES)), [0.1, 0, 0, 0], duration=0.01, output_dt=0.005)
     from .stepper import step
 
     step([0.1, 0.0, 0.0, 0.0], 0.0, 0.01)
+    from .batch import simulate_many
+
+    simulate_many(none(STATES), [0.1, 0.0, 0.0, 0.0], params=params, duration=0.01, n_out=2)

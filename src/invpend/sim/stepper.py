@@ -21,20 +21,8 @@ from numba import njit, prange
 
 from ..errors import ModelError
 from ..params import PROBLEM4, Params
-from .engine import RK_A, RK_B, RK_E, _accel, _rms
+from .engine import N_STAGES, dp_step, grow, held_input_rhs, initial_step, shrink
 from .loop import ATOL, RTOL
-
-SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
-_N_STAGES = RK_B.shape[0]
-
-
-@njit(cache=True)
-def _f(par, z, F, force_input, out):
-    thdd, xdd = _accel(par[0], par[1], par[2], par[3], par[4], par[5], par[6], z[0], z[1], z[3], F, force_input)
-    out[0] = z[1]
-    out[1] = thdd
-    out[2] = z[3]
-    out[3] = xdd
 
 
 @njit(cache=True)
@@ -42,38 +30,19 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
     """Integrate z' = f(z, F) over [0, dt] into ``out``; returns the step count
     (negative when the step size underflowed and ``out`` is NaN).
 
-    ``K`` (stages + 1, 4) and ``y_tmp`` (4,) are work arrays.  The first step
-    size is chosen as scipy's ``solve_ivp`` does (Hairer, Norsett and Wanner
-    II.4), so the result depends only on (z, F, dt), never on earlier calls.
+    The engine's pieces (:func:`invpend.sim.engine.dp_step` and its step-size
+    control) on the plant alone.  ``K`` (stages + 1, 4) and ``y_tmp`` (4,) are
+    work arrays.  The first step size is chosen as scipy's ``solve_ivp`` does
+    (Hairer, Norsett and Wanner II.4), so the result depends only on
+    (z, F, dt), never on earlier calls.
     """
     n = 4
+    args = (par, F, force_input)
     y = out
     for i in range(n):
         y[i] = z[i]
-    _f(par, y, F, force_input, K[0])
-    d0 = 0.0
-    d1 = 0.0
-    for i in range(n):
-        sc = atol + abs(y[i]) * rtol
-        d0 += (y[i] / sc) ** 2
-        d1 += (K[0, i] / sc) ** 2
-    d0 = np.sqrt(d0 / n)
-    d1 = np.sqrt(d1 / n)
-    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-    h0 = min(h0, dt)
-    for i in range(n):
-        y_tmp[i] = y[i] + h0 * K[0, i]
-    _f(par, y_tmp, F, force_input, K[_N_STAGES])
-    d2 = 0.0
-    for i in range(n):
-        sc = atol + abs(y[i]) * rtol
-        d2 += ((K[_N_STAGES, i] - K[0, i]) / sc) ** 2
-    d2 = np.sqrt(d2 / n) / h0
-    if d1 <= 1e-15 and d2 <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / max(d1, d2)) ** 0.2
-    h = min(100 * h0, h1, dt)
+    held_input_rhs(y, K[0], args)
+    h = initial_step(held_input_rhs, args, y, K[0], rtol, atol, dt, dt, y_tmp, K[N_STAGES])
     t = 0.0
     steps = 0
     rejected = False
@@ -85,40 +54,17 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
             for i in range(n):
                 y[i] = np.nan
             return -steps - 1
-        for s in range(1, _N_STAGES):
-            for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += RK_A[s, j] * K[j, i]
-                y_tmp[i] = y[i] + h_step * acc
-            _f(par, y_tmp, F, force_input, K[s])
-        for i in range(n):
-            acc = 0.0
-            for j in range(_N_STAGES):
-                acc += RK_B[j] * K[j, i]
-            y_new[i] = y[i] + h_step * acc
-        _f(par, y_new, F, force_input, K[_N_STAGES])
-        for i in range(n):
-            acc = 0.0
-            for j in range(_N_STAGES + 1):
-                acc += RK_E[j] * K[j, i]
-            err[i] = h_step * acc
-        en = _rms(err, y, y_new, rtol, atol)
-        if not np.isfinite(en):
-            en = 1e10
+        en = dp_step(held_input_rhs, args, y, K, h_step, y_new, y_tmp, err, rtol, atol)
         if en > 1.0:
-            h = h_step * max(MIN_FACTOR, SAFETY * en**-0.2)
+            h = h_step * shrink(en)
             rejected = True
             continue
         steps += 1
-        factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**-0.2)
-        if rejected:
-            factor = min(1.0, factor)
+        h = h_step * grow(en, rejected)
         rejected = False
-        h = h_step * factor
         for i in range(n):
             y[i] = y_new[i]
-            K[0, i] = K[_N_STAGES, i]
+            K[0, i] = K[N_STAGES, i]
         t = dt if h_step >= dt - t else t + h_step
     return steps
 
@@ -128,7 +74,7 @@ def _step_many(P, Z, U, dt, force_input, rtol, atol, out):
     N = Z.shape[0]
     shared = P.shape[0] == 1
     for r in prange(N):
-        K = np.empty((_N_STAGES + 1, 4))
+        K = np.empty((N_STAGES + 1, 4))
         y_tmp = np.empty(4)
         advance(P[0] if shared else P[r], Z[r], U[r], dt, force_input, rtol, atol, K, y_tmp, out[r])
 
