@@ -189,7 +189,12 @@ def test_the_lanes_sine_and_cosine_agree_with_numpy():
 
 def test_batch_lanes_refill_and_events_match_the_single_run_engine():
     """More runs than a thread's lanes, some falling part-way (events located per lane), a PID
-    controller with a state: every run's outputs and event time are the single-run engine's."""
+    controller with a state: every run's outputs and event time are the single-run engine's.
+
+    The lanes' sine differs from libm's by up to an ulp.  Smooth loops agree to 1e-12 (measured
+    3e-14); with saturation a kink can flip one step's accept/reject decision (measured: one run
+    took 284 steps in the batch, 285 alone), after which the two differ by the integrator's local
+    error (measured 6.2e-9 at rtol 1e-10), hence 1e-7 there."""
     from invpend.design.pid import PID
     from invpend.sim import engine
 
@@ -198,13 +203,15 @@ def test_batch_lanes_refill_and_events_match_the_single_run_engine():
     R = engine.LANES + 5
     z0 = np.zeros((R, 4))
     z0[:, 0] = np.linspace(-1.2, 1.2, R)
-    res = batch.simulate_many(pid, z0, params=p, duration=3.0, n_out=31, u_max=15.0)
-    assert (res.event == "fell").any() and (res.event == "").any()
-    for i in range(R):
-        one = simulate(Loop(params=p, controller=pid, u_max=15.0), z0[i], duration=3.0, output_dt=0.1)
-        k = len(one.t)
-        np.testing.assert_allclose(res.z[i, :k], one.z, rtol=0, atol=1e-12)
-        assert np.all(np.isnan(res.z[i, k:]))
-        assert res.event[i] == (one.event or "")
-        if one.event:
-            assert abs(res.event_time[i] - one.event_time) < 1e-12
+    for u_max, tol in ((np.inf, 1e-12), (15.0, 1e-7)):
+        res = batch.simulate_many(pid, z0, params=p, duration=3.0, n_out=31, u_max=u_max)
+        if np.isfinite(u_max):  # the 15 N motor cannot catch the widest angles
+            assert (res.event == "fell").any() and (res.event == "").any()
+        for i in range(R):
+            one = simulate(Loop(params=p, controller=pid, u_max=u_max), z0[i], duration=3.0, output_dt=0.1)
+            k = len(one.t)
+            np.testing.assert_allclose(res.z[i, :k], one.z, rtol=0, atol=tol)
+            assert np.all(np.isnan(res.z[i, k:]))
+            assert res.event[i] == (one.event or "")
+            if one.event:
+                assert abs(res.event_time[i] - one.event_time) < max(tol, 1e-12)
