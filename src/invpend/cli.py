@@ -6,7 +6,6 @@ User errors print one line on stderr and exit with status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -28,11 +27,19 @@ def _model_options(p: argparse.ArgumentParser, *, json_flag: bool = True) -> Non
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a parameter: M m b l I g c (repeatable), e.g. --set b=0",
+        help="override a parameter: M m b l I g c, or motor R Kt Ke N r (repeatable), e.g. --set b=0",
+    )
+    g.add_argument(
+        "--preset-file",
+        default=None,
+        metavar="FILE",
+        help="parameters (and a [motor]) from a preset TOML, e.g. the one invpend identify writes",
     )
     g.add_argument("--pendulum", default="inertia", choices=["inertia", "point-mass", "uniform-rod"])
     g.add_argument("--convention", default="problem4", choices=["problem4", "seed000"])
-    g.add_argument("--input", default="force", choices=["force", "acceleration"])
+    g.add_argument(
+        "--input", default="force", choices=["force", "acceleration", "voltage"], help="voltage: the motor's, [V]"
+    )
     g.add_argument(
         "--matrices",
         default=None,
@@ -117,6 +124,24 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="json", choices=["c", "json"])
     p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
 
+    p = sub.add_parser("identify", help="fit M, m, b, l, I, c (and motor constants) to measured experiments")
+    p.add_argument("experiments", nargs="+", metavar="EXPERIMENT", help="CSV or Parquet files, one experiment each")
+    p.add_argument("--fit", required=True, metavar="NAMES", help="parameters to fit, comma-separated, e.g. M,b,l,I")
+    p.add_argument(
+        "--fix", action="append", default=[], metavar="KEY=VALUE", help="a known (measured) value, repeatable"
+    )
+    p.add_argument(
+        "--initial",
+        default="fit",
+        choices=["fit", "data"],
+        help="each experiment's initial state: fitted (default) or taken from the first samples",
+    )
+    p.add_argument(
+        "--holdout", type=float, default=0.25, help="last fraction of each experiment kept for validation (0.25)"
+    )
+    p.add_argument("--out", default=None, metavar="DIR", help="write summary, figures and the preset TOML here")
+    _model_options(p)
+
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
@@ -134,6 +159,7 @@ def _options(ns):
         convention=ns.convention,
         input=ns.input,
         matrices=ns.matrices,
+        preset_file=ns.preset_file,
     )
 
 
@@ -144,14 +170,20 @@ def _model_dict(model) -> dict:
     out = {"source": model.source}
     if model.params is not None:
         out["parameters"] = model.params.as_dict()
+    if model.motor is not None:
+        out["motor"] = model.motor.as_dict() | {
+            "force_gain_N_per_V": model.motor.force_gain,
+            "damping_N_s_per_m": model.motor.damping,
+        }
     out |= serialize.model_dict(model.sys, analysis.structure(model.sys))
     return out
 
 
 def _emit(ns, data: dict, text: str) -> None:
     if ns.json:
-        json.dump(data, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        from .files.outputs import dumps
+
+        sys.stdout.write(dumps(data))
     else:
         sys.stdout.write(text.rstrip() + "\n")
 
@@ -160,6 +192,8 @@ def _header(model) -> str:
     lines = [f"model: {model.source}"]
     if model.params is not None:
         lines.append(f"parameters: {model.params.describe()}")
+    if model.motor is not None:
+        lines.append(f"motor: {model.motor.describe()}; input V [V]")
     return "\n".join(lines)
 
 
@@ -192,6 +226,11 @@ def _q_matrix(ns, n: int):
     return None
 
 
+def _input_unit(model) -> str:
+    """The unit of the model's input: N (force), m/s^2 (acceleration), V (motor voltage)."""
+    return {"F": "N", "a": "m/s^2", "V": "V"}.get(model.sys.input_labels[0], "as the model's input")
+
+
 def cmd_lqr(ns) -> None:
     from .design.lqr import lqr
     from .files import serialize
@@ -206,11 +245,12 @@ def cmd_lqr(ns) -> None:
         "S": serialize.matrix(design.S),
         "closed_loop_poles": serialize.complex_list(design.closed_loop_poles),
         "control_law": "u = -K x",
+        "input_unit": _input_unit(model),
     }
     text = "\n".join(
         [
             _header(model),
-            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x",
+            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x, u in {_input_unit(model)}",
             "Q =",
             serialize.format_matrix(design.Q),
             f"R = {ns.r:g}",
@@ -266,7 +306,7 @@ def cmd_pid(ns) -> None:
         f"   poles {serialize.format_complex(result.T2_poles)}: {result.verdicts()['T2']}",
     ]
     if offset is not None and offset != 0.0:
-        unit = "1 N s of force" if inp == "F" else "1 m/s of cart velocity"
+        unit = {"F": "1 N s of force", "V": "1 V s of motor voltage"}.get(inp, "1 m/s of cart velocity")
         lines.append(f"   after a unit impulse ({unit}) the cart finally comes to rest at x = {offset:.4g} m")
     _emit(ns, data, "\n".join(lines))
 
@@ -279,6 +319,7 @@ def cmd_reproduce(ns) -> None:
     from .documents import problem4
     from .files import outputs
 
+    outputs.check_folder(Path(ns.out))
     study = problem4.reproduce()
     data = study.to_dict()
     r = study.responses
@@ -305,7 +346,9 @@ def cmd_derive(ns) -> None:
     opts = _options(ns)
     if opts.matrices is not None:
         raise ModelError("derive works from the physical parameters; --matrices cannot be used with it")
-    params = build_params(opts.preset, opts.overrides, opts.pendulum)
+    if opts.input == "voltage":
+        raise ModelError("derive derives the force- and acceleration-input models; the voltage input is not derived")
+    params = build_params(opts.preset, opts.overrides, opts.pendulum, opts.preset_file)
     derivation = symbolic.derive(opts.convention, opts.input, opts.pendulum)
     text, _ = derivation_doc.render(derivation, params, ns.format)
     if ns.out is None:
@@ -336,6 +379,7 @@ def cmd_simulate(ns) -> None:
     from .plotting.simulation import comparison_figure, trajectory_figure
     from .sim import runner
 
+    outputs.check_folder(Path(ns.out))
     sc = scenarios.load(ns.scenario)
     result = runner.run(sc)
     summary = result.summary()
@@ -412,6 +456,7 @@ def cmd_animate(ns) -> None:
     for name, value in (("--fps", ns.fps), ("--speed", ns.speed), ("--dpi", ns.dpi)):
         if not value > 0:
             raise InputFileError(f"{name} must be > 0, got {value!r}")
+    outputs.check_folder(out.parent if str(out.parent) else Path("."))
     sc = scenarios.load(ns.scenario)
     T = sc.duration if ns.duration is None else min(ns.duration, sc.duration)
     traj = simulate(sc.loop, sc.z0, duration=T, output_dt=min(sc.output_dt, ns.speed / ns.fps if ns.fps > 0 else 1))
@@ -422,8 +467,10 @@ def cmd_animate(ns) -> None:
 
 def cmd_report(ns) -> None:
     from .documents import report
+    from .files.outputs import check_folder
     from .specs import scenarios
 
+    check_folder(Path(ns.out))
     for name in ns.scenario or ():
         scenarios.load(name)  # fail early, before any work, on a bad scenario
     written = report.write(Path(ns.out), ns.scenario, quiet=ns.quiet)
@@ -443,6 +490,9 @@ def cmd_sweep(ns) -> None:
 
         raise InputFileError("sweep needs a spec file or name (see invpend sweep --list)")
     sweeps.check_client_args(ns.workers, ns.scheduler)
+    from .files.outputs import check_folder
+
+    check_folder(Path(ns.out))
     data, name = sweeps.load_spec(ns.spec)
     job = sweeps.plan(data, name)
     import matplotlib
@@ -480,6 +530,8 @@ def cmd_sweep(ns) -> None:
             disable=ns.quiet or not sys.stderr.isatty(),
         ) as bar:
             result = sweeps.run(job, progress=bar, client=client)
+        if result.interrupted and not result.finished:
+            raise KeyboardInterrupt  # nothing finished: nothing to keep
     finally:
         if client is not None:
             client.close()
@@ -491,10 +543,11 @@ def cmd_sweep(ns) -> None:
     if result.finished:
         writers[f"{job.kind}.png"] = outputs.figure_writer(lambda: figure(result, summary))
     written = outputs.write_all(Path(ns.out), writers)
-    if result.interrupted:
-        sys.stderr.write(f"interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
-    text = json.dumps({k: v for k, v in summary.items()}, indent=2)
+    text = sweeps.format_summary(summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
+    if result.interrupted:  # what finished is kept; the exit status still says Ctrl-C
+        sys.stderr.write(f"invpend: interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
+        return INTERRUPTED
 
 
 def cmd_export_gains(ns) -> None:
@@ -502,14 +555,71 @@ def cmd_export_gains(ns) -> None:
     from .specs import scenarios
 
     data = export.gains(scenarios.load(ns.scenario))
-    text = export.c_header(data) if ns.format == "c" else json.dumps(data, indent=2) + "\n"
+    text = export.c_header(data) if ns.format == "c" else outputs.dumps(data)
     if ns.out is None:
         sys.stdout.write(text)
     else:
         sys.stderr.write(f"written: {outputs.write_file(Path(ns.out), text)}\n")
 
 
+def cmd_identify(ns) -> None:
+    from .errors import ModelError
+    from .identify import data, fit, report
+    from .params import MOTOR_NAMES, build_motor, parse_assignments
+
+    opts = _options(ns)
+    if opts.matrices is not None or opts.input == "acceleration" or opts.convention != "problem4":
+        raise ModelError("identify fits physical parameters: no --matrices, --input acceleration or --convention")
+    experiments = data.read_all(ns.experiments)
+    names = tuple(n.strip() for n in ns.fit.split(",") if n.strip())
+    fixed = parse_assignments(ns.fix, "--fix")
+    mech = {k: v for k, v in opts.overrides.items() if k not in MOTOR_NAMES}
+    from .params import build_params
+
+    params = build_params(opts.preset, mech, opts.pendulum, opts.preset_file)
+    motor = None
+    if experiments[0].input == "voltage":
+        motor_fixed = {k: v for k, v in fixed.items() if k in MOTOR_NAMES}
+        motor_set = {k: v for k, v in opts.overrides.items() if k in MOTOR_NAMES}
+        motor = build_motor(opts.preset_file, motor_set | motor_fixed)
+    result = fit.identify(
+        experiments,
+        fit=names,
+        params=params,
+        motor=motor,
+        fixed=fixed,
+        pendulum=opts.pendulum,
+        initial=ns.initial,
+        holdout=ns.holdout,
+    )
+    summary = report.to_dict(result)
+    text = report.format_text(result)
+    if ns.out is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .files import outputs
+        from .plotting import identification as pid
+
+        out = Path(ns.out)
+        preset_path = str(out / "identified.toml")
+        writers = {
+            "summary.json": outputs.json_writer(summary),
+            "identified.toml": outputs.text_writer(report.preset_toml(result, ns.experiments)),
+            "robustness.toml": outputs.text_writer(report.robustness_toml(result, preset_path)),
+            "residuals.png": outputs.figure_writer(lambda: pid.residual_figure(result)),
+        }
+        for i, e in enumerate(experiments):
+            writers[f"fit_{i + 1}_{Path(e.name).stem}.png"] = outputs.figure_writer(
+                lambda i=i: pid.fit_figure(result, i)
+            )
+        written = outputs.write_all(out, writers)
+        text += "\nwritten:\n" + "\n".join(f"  {p}" for p in written)
+    _emit(ns, summary, text)
+
+
 COMMANDS = {
+    "identify": cmd_identify,
     "sweep": cmd_sweep,
     "report": cmd_report,
     "animate": cmd_animate,
@@ -524,19 +634,40 @@ COMMANDS = {
 }
 
 
+#: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+INTERRUPTED = 130
+
+
 def main(argv: list[str] | None = None) -> int:
-    ns = parser().parse_args(argv)
+    """Run one command: 0 done, 2 a user error (one line), 130 interrupted (one line)."""
+    import warnings
+
     try:
-        COMMANDS[ns.command](ns)
+        with warnings.catch_warnings(record=True) as caught:
+            # numerical warnings (overflow in scipy, a failed QZ iteration) are not shown: a user
+            # error gets its one line, a finished command a one-line note that they happened
+            warnings.simplefilter("always")
+            ns = parser().parse_args(argv)
+            status = COMMANDS[ns.command](ns) or 0
     except InvpendError as exc:
         sys.stderr.write(f"invpend: error: {exc}\n")
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: the writers have removed their temporary files
+        sys.stderr.write("invpend: interrupted\n")
+        return INTERRUPTED
     except BrokenPipeError:  # the reader went away (invpend ... | head): not an error of ours
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    return 0
+    numeric = [w for w in caught if issubclass(w.category, RuntimeWarning | UserWarning)]
+    if numeric and status == 0:
+        first = numeric[0]
+        sys.stderr.write(
+            f"invpend: note: {len(numeric)} numerical warning(s) while computing; first: "
+            f"{first.category.__name__}: {str(first.message).splitlines()[0]}\n"
+        )
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover
