@@ -24,6 +24,8 @@ from ..params import PROBLEM4, Params
 from .engine import N_STAGES, dp_step, grow, held_input_rhs, initial_step, shrink
 from .loop import ATOL, RTOL
 
+_N_STAGES = N_STAGES  # work arrays K are (_N_STAGES + 1, 4) (sim/series.py sizes its own)
+
 
 @njit(cache=True)
 def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
