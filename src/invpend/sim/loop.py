@@ -252,6 +252,10 @@ def simulate(
     h_max : float
         Largest integration step [s].
     """
+    if not isinstance(loop.controller, Controller):  # an optimiser or a schedule: the Python sampled loop
+        from .sampled import simulate_sampled
+
+        return simulate_sampled(loop, z0, duration=duration, output_dt=output_dt, rtol=rtol, atol=atol)
     z0 = _initial(z0)
     for name, v, lo in (("duration", duration, 0.0), ("output_dt", output_dt, 0.0)):
         if not (math.isfinite(v) and v > lo):

@@ -1,0 +1,327 @@
+"""Linear model-predictive control of the cart-pole about upright, solved with OSQP.
+
+At each sample the controller solves, on the zero-order-hold model
+e[k+1] = Phi e[k] + Gamma u[k] of the linearisation (e = z - z_ref,
+z_ref = [0, 0, r, 0]),
+
+    min  sum_{k<N} e_k' Q e_k + u_k' R u_k  +  e_N' P e_N  +  sum_k (w1 s_k + w2 s_k^2)
+    s.t. e_0 = z - z_ref,  e_{k+1} = Phi e_k + Gamma u_k,
+         |u_k| <= u_max                                  (hard: the motor)
+         |x_k| <= x_max + s_k, |theta_k| <= theta_max + s_k,  s_k >= 0   (soft, k = 1..N)
+
+with P the stabilising solution of the discrete algebraic Riccati equation
+(DARE) for (Phi, Gamma, Q, R).  With no constraint active the finite-horizon
+problem with that terminal cost *is* the infinite-horizon LQR problem, so the
+first move equals the discrete LQR law -K e (Rawlings, Mayne and Diehl, Model
+Predictive Control, 2nd ed., sec. 2.5); the tests check that to 1e-8.  The
+slack's linear weight w1 makes the penalty exact (constraints are met whenever
+they can be, Kerrigan and Maciejowski 2000), its quadratic weight keeps the QP
+strictly convex; because only the motor limit is hard and it is a box on u,
+the QP is feasible from every state, so the controller always returns a command.
+
+The QP is the sparse (states and inputs as variables) form of OSQP's own MPC
+example.  Its matrices are built once; per step only the bound vectors l, u
+change (initial state, and the position bounds when the reference moves), and
+OSQP is warm-started from the previous solution shifted by one sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..conventions import PROBLEM4
+from ..errors import DesignError, InvpendError
+
+STATES = PROBLEM4.states
+I_THETA, I_X = STATES.index("theta"), STATES.index("x")
+
+EXTRA_HINT = "pip install 'invpend[mpc]'"
+
+
+class MissingExtraError(InvpendError):
+    """An optional dependency (the ``mpc`` extra) is not installed."""
+
+
+def require(module: str):
+    """Import an optional solver module, or a one-line error naming the extra."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingExtraError(f"the MPC controllers need the optional package {module!r}: {EXTRA_HINT}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCStep:
+    """One solve: the command, the solver's word on it and what it cost.
+
+    ``status`` is OSQP's status string ("solved", "solved inaccurate", ...) or
+    "fallback" when the QP gave no usable solution and the shifted previous
+    plan (or the discrete LQR law, clipped) was used; ``max_slack`` [m or rad]
+    is the largest soft-constraint violation the plan accepts (0 when every
+    state constraint can be met); ``solve_time`` [s] is OSQP's own solve time
+    (setup excluded), ``wall_time`` [s] the whole call."""
+
+    u: float
+    status: str
+    solve_time: float
+    wall_time: float
+    iterations: int
+    max_slack: float
+
+
+@dataclasses.dataclass(frozen=True)
+class MPCDesign:
+    """The design record of a linear MPC: what it was built from.
+
+    Attributes
+    ----------
+    Ts : float
+        Sample time [s].
+    N : int
+        Horizon (number of moves).
+    Phi, Gamma : ndarray
+        Zero-order-hold model (4, 4), (4, 1).
+    Q, R : ndarray
+        Stage weights (4, 4), (1, 1).
+    P : ndarray
+        Terminal weight: the DARE solution for (Phi, Gamma, Q, R).
+    K : ndarray
+        The discrete LQR gain (1, 4) that P belongs to: u = -K e.
+    u_max, x_max, theta_max : float
+        Hard input bound [N] and soft state bounds [m], [rad] (inf: none).
+    slack_l1, slack_l2 : float
+        Linear and quadratic weights of the slack.
+    """
+
+    Ts: float
+    N: int
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    P: np.ndarray
+    K: np.ndarray
+    u_max: float
+    x_max: float
+    theta_max: float
+    slack_l1: float
+    slack_l2: float
+
+    def as_dict(self) -> dict:
+        inf = math.isinf
+        return {
+            "Ts": self.Ts,
+            "horizon": self.N,
+            "Q": self.Q.tolist(),
+            "R": float(self.R[0, 0]),
+            "P": self.P.tolist(),
+            "K_dlqr": self.K[0].tolist(),
+            "u_max": None if inf(self.u_max) else self.u_max,
+            "x_max": None if inf(self.x_max) else self.x_max,
+            "theta_max": None if inf(self.theta_max) else self.theta_max,
+            "slack_l1": self.slack_l1,
+            "slack_l2": self.slack_l2,
+        }
+
+
+def mpc_design(
+    plant,
+    Ts: float,
+    *,
+    N: int = 20,
+    Q=None,
+    R=None,
+    u_max: float = math.inf,
+    x_max: float = math.inf,
+    theta_max: float = math.inf,
+    slack_l1: float = 1e4,
+    slack_l2: float = 1e4,
+) -> MPCDesign:
+    """Discretise ``plant`` (a continuous python-control ``StateSpace`` in the
+    problem4 state order) at ``Ts`` [s] and compute the DARE terminal cost.
+
+    Q defaults to the identity, R to 1 (the LQR's defaults,
+    :func:`invpend.design.lqr.lqr`).
+    """
+    import scipy.linalg
+
+    from .digital import discretize
+    from .lqr import check_weight
+
+    if not (isinstance(N, int) and not isinstance(N, bool) and 1 <= N <= 1000):
+        raise DesignError(f"the MPC horizon must be an integer in [1, 1000], got {N!r}")
+    for name, v in (("u_max", u_max), ("x_max", x_max), ("theta_max", theta_max)):
+        if not v > 0:
+            raise DesignError(f"{name} must be > 0 (inf for no limit), got {v!r}")
+    for name, v in (("slack_l1", slack_l1), ("slack_l2", slack_l2)):
+        if not (math.isfinite(v) and v > 0):
+            raise DesignError(f"{name} must be a finite number > 0, got {v!r}")
+    d = discretize(plant, Ts)
+    Phi, Gamma = np.asarray(d.A, dtype=float), np.asarray(d.B, dtype=float)
+    if Phi.shape != (4, 4) or Gamma.shape != (4, 1):
+        raise DesignError("the MPC needs a single-input model with the four states [theta, theta_dot, x, x_dot]")
+    Q = np.eye(4) if Q is None else check_weight("Q", Q, 4, definite=False)
+    R = np.eye(1) if R is None else check_weight("R", R, 1, definite=True)
+    try:
+        P = scipy.linalg.solve_discrete_are(Phi, Gamma, Q, R)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise DesignError(f"the DARE for the MPC terminal cost has no stabilising solution ({exc})") from None
+    K = np.linalg.solve(R + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi)
+    return MPCDesign(
+        float(Ts), N, Phi, Gamma, Q, R, P, K, float(u_max), float(x_max), float(theta_max), slack_l1, slack_l2
+    )
+
+
+class LinearMPC:
+    """The MPC as a sampled controller: :meth:`solve` maps the measured state
+    (and the cart reference) to the force for the next sample.
+
+    Stateful (the OSQP workspace and its warm start); :meth:`reset` forgets
+    the previous solution so that a run is reproducible.
+
+    Parameters
+    ----------
+    design : MPCDesign
+    eps : float
+        OSQP's absolute and relative tolerance.
+    polish : bool
+        OSQP's solution polishing (an exact solve on the guessed active set).
+    max_iter : int
+    """
+
+    kind = "mpc"
+    states = STATES
+    state_names: tuple[str, ...] = ()
+    n_states = 0
+    discrete = None
+
+    def __init__(self, design: MPCDesign, *, eps: float = 1e-5, polish: bool = False, max_iter: int = 4000):
+        osqp = require("osqp")
+        import scipy.sparse as sp
+
+        self.design = design
+        self.Ts = design.Ts
+        self.gains = {"label": "MPC", **design.as_dict()}
+        N, n = design.N, 4
+        nx, nu = (N + 1) * n, N
+        soft = [i for i, lim in ((I_X, design.x_max), (I_THETA, design.theta_max)) if math.isfinite(lim)]
+        self._soft = soft
+        ns = N * len(soft)  # one slack per soft-constrained state per predicted sample 1..N
+        self._nx, self._nu, self._ns = nx, nu, ns
+        # cost 1/2 v' H v + q' v over v = [e_0..e_N, u_0..u_{N-1}, s]
+        H = sp.block_diag(
+            [sp.kron(sp.eye(N), 2 * design.Q), 2 * design.P, sp.kron(sp.eye(N), 2 * design.R)]
+            + ([2 * design.slack_l2 * sp.eye(ns)] if ns else []),
+            format="csc",
+        )
+        q = np.concatenate([np.zeros(nx + nu), np.full(ns, design.slack_l1)])
+        # dynamics: -e_{k+1} + Phi e_k + Gamma u_k = 0 and e_0 = given
+        Ax = sp.kron(sp.eye(N + 1), -sp.eye(n)) + sp.kron(sp.eye(N + 1, k=-1), design.Phi)
+        Bu = sp.kron(sp.vstack([sp.csc_matrix((1, N)), sp.eye(N)]), design.Gamma)
+        rows = [sp.hstack([Ax, Bu, sp.csc_matrix((nx, ns))])]
+        # input box
+        rows.append(sp.hstack([sp.csc_matrix((nu, nx)), sp.eye(nu), sp.csc_matrix((nu, ns))]))
+        # soft state bounds: e_i,k + s >= lo  and  e_i,k - s <= hi, for k = 1..N; s >= 0
+        for j, i in enumerate(soft):
+            sel = sp.kron(sp.hstack([sp.csc_matrix((N, 1)), sp.eye(N)]), sp.csc_matrix(([1.0], ([0], [i])), (1, n)))
+            S = sp.csc_matrix((np.ones(N), (np.arange(N), j * N + np.arange(N))), (N, ns))
+            rows.append(sp.hstack([sel, sp.csc_matrix((N, nu)), S]))
+            rows.append(sp.hstack([sel, sp.csc_matrix((N, nu)), -S]))
+        if ns:
+            rows.append(sp.hstack([sp.csc_matrix((ns, nx + nu)), sp.eye(ns)]))
+        A = sp.vstack(rows, format="csc")
+        l, u = self._bounds(np.zeros(n), 0.0)
+        self._prob = osqp.OSQP()
+        self._prob.setup(
+            H,
+            q,
+            A,
+            l,
+            u,
+            eps_abs=eps,
+            eps_rel=eps,
+            polishing=polish,
+            max_iter=max_iter,
+            warm_starting=True,
+            verbose=False,
+        )
+        self._prev = None
+
+    def _bounds(self, e0: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+        d, N, n = self.design, self.design.N, 4
+        nx, nu, ns = self._nx, self._nu, self._ns
+        leq = np.zeros(nx)
+        leq[:n] = -e0
+        lo = [leq, np.full(nu, -d.u_max)]
+        hi = [leq.copy(), np.full(nu, d.u_max)]
+        for i in self._soft:
+            lim = d.x_max if i == I_X else d.theta_max
+            shift = r if i == I_X else 0.0  # the bound on x is on e_x + r
+            lo += [np.full(N, -lim - shift), np.full(N, -np.inf)]
+            hi += [np.full(N, np.inf), np.full(N, lim - shift)]
+        if ns:
+            lo.append(np.zeros(ns))
+            hi.append(np.full(ns, np.inf))
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def reset(self) -> None:
+        """Forget the warm start (the next solve starts cold)."""
+        self._prev = None
+        self._prob.warm_start(x=np.zeros(self._nx + self._nu + self._ns), y=np.zeros(self._prob_m()))
+
+    def _prob_m(self) -> int:
+        return self._nx + self._nu + 2 * self._ns + self._ns
+
+    def solve(self, z, r: float = 0.0) -> MPCStep:
+        """The first move of the optimal plan from the measured state ``z``
+        [theta, theta_dot, x, x_dot] with the cart reference ``r`` [m]."""
+        t0 = time.perf_counter()
+        d, N, n = self.design, self.design.N, 4
+        e0 = np.asarray(z, dtype=float) - np.array([0.0, 0.0, r, 0.0])
+        l, u = self._bounds(e0, r)
+        self._prob.update(l=l, u=u)
+        if self._prev is not None:  # shift the previous plan by one sample
+            x, y = self._prev
+            e, uu, s = x[: self._nx].reshape(N + 1, n), x[self._nx : self._nx + self._nu], x[self._nx + self._nu :]
+            e = np.vstack([e0, e[2:], d.Phi @ e[-1] - (d.Gamma @ (d.K @ e[-1]))])
+            uu = np.concatenate([uu[1:], -(d.K @ e[-2])])
+            self._prob.warm_start(x=np.concatenate([e.ravel(), uu, s]), y=y)
+        res = self._prob.solve(raise_error=False)
+        status = res.info.status
+        ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
+        if ok:
+            self._prev = (res.x.copy(), res.y.copy())
+            u0 = float(np.clip(res.x[self._nx], -d.u_max, d.u_max))  # ADMM meets the box only to eps
+            slack = float(np.max(res.x[self._nx + self._nu :], initial=0.0))
+        else:  # never fail to return a command
+            if self._prev is not None and N > 1:
+                u0 = float(self._prev[0][self._nx + 1])
+            else:
+                u0 = float(-(d.K @ e0)[0])
+            u0 = float(np.clip(u0, -d.u_max, d.u_max))
+            status, slack, self._prev = f"fallback ({status})", math.nan, None
+        return MPCStep(
+            u=u0,
+            status=status,
+            solve_time=float(res.info.solve_time),
+            wall_time=time.perf_counter() - t0,
+            iterations=int(res.info.iter),
+            max_slack=max(slack, 0.0) if math.isfinite(slack) else slack,
+        )
+
+    def __call__(self, t: float, z, r: float) -> MPCStep:
+        return self.solve(z, r)
+
+
+def linear_mpc(plant, Ts: float, **options) -> LinearMPC:
+    """:func:`mpc_design` and the OSQP controller on it in one call; keywords
+    ``eps``, ``polish``, ``max_iter`` go to :class:`LinearMPC`, the rest to
+    :func:`mpc_design`."""
+    solver = {k: options.pop(k) for k in ("eps", "polish", "max_iter") if k in options}
+    return LinearMPC(mpc_design(plant, Ts, **options), **solver)

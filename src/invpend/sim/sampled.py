@@ -1,0 +1,231 @@
+"""A sampled closed loop run from Python: for controllers the compiled engine
+cannot run (the MPC, the NMPC, the time-varying LQR: an optimiser or a
+schedule, not an LTI block).
+
+At t_k = k Ts the controller gets the measured state z(t_k) + noise_k and the
+cart reference r(t_k) and returns a command with its solver status; the
+command is clipped to the motor limit and held (zero-order hold; one sample
+late with ``loop.delay``).  Between samples the plant is advanced by the
+public stepper :func:`invpend.sim.stepper.step` (the nonlinear equations
+integrated with the force held, the engine's Dormand-Prince pair and
+tolerances) in sub-steps that end at every output point and every
+disturbance breakpoint, so a pulse is never stepped over; with
+``loop.plant = "linear"`` the linearisation is advanced exactly (matrix
+exponential).  The events (fell, left the track, diverged) are checked at
+the output points.
+
+A controller is any object with ``Ts`` [s], ``reset()`` and
+``__call__(t, z, r)`` returning an object with ``u``, ``status``,
+``solve_time`` (and optionally ``max_slack``): :class:`invpend.design.mpc.LinearMPC`,
+:class:`invpend.design.nmpc.NonlinearMPC`, :class:`invpend.design.trajopt.TVLQRTracker`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from ..errors import ModelError
+from .loop import ATOL, MAX_POINTS, RTOL, STATES, Loop, Trajectory, _initial
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledTrajectory(Trajectory):
+    """A :class:`~invpend.sim.loop.Trajectory` of a Python-sampled loop, with the
+    solver's record per sample.
+
+    Attributes (besides the trajectory's)
+    ----------
+    sample_t : ndarray
+        Sample instants [s].
+    sample_u : ndarray
+        The command at each sample, after clipping to the motor limit [N].
+    status : tuple of str
+        The solver's status per sample.
+    solve_time : ndarray
+        The solver's own time per sample [s].
+    step_time : ndarray
+        Wall time of the whole controller call per sample [s].
+    max_slack : ndarray
+        Largest soft-constraint violation the plan accepted per sample (NaN
+        when the controller has no soft constraints).
+    """
+
+    sample_t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    sample_u: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    status: tuple[str, ...] = ()
+    solve_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    step_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    max_slack: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    def solver_report(self) -> dict:
+        """Status counts and solve-time statistics (for the summary)."""
+        counts: dict[str, int] = {}
+        for s in self.status:
+            counts[s] = counts.get(s, 0) + 1
+        st, wt = self.solve_time, self.step_time
+        finite = self.max_slack[np.isfinite(self.max_slack)]
+
+        def stats(a):
+            if not a.size:
+                return None
+            return {"median": float(np.median(a)), "p95": float(np.quantile(a, 0.95)), "max": float(np.max(a))}
+
+        return {
+            "samples": len(self.status),
+            "sample_time": self.loop.sample_time,
+            "status": counts,
+            "solve_time_s": stats(st),
+            "step_time_s": stats(wt),
+            "real_time": bool(wt.size and np.max(wt) < self.loop.sample_time),
+            "max_slack": float(np.max(finite)) if finite.size else None,
+        }
+
+
+def _linear_stepper(params, input: str):
+    """Exact ZOH step of the linearisation, the matrix exponential cached per step length."""
+    import scipy.linalg
+
+    from ..models.linear import linearize
+
+    lin = linearize(params, input=input)
+    A, B = np.asarray(lin.A), np.asarray(lin.B)
+    cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def step(z, F, h):
+        key = round(h, 14)
+        if key not in cache:
+            E = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 5))]]) * h)
+            cache[key] = (E[:4, :4], E[:4, 4])
+        Phi, Gam = cache[key]
+        return Phi @ z + Gam * F
+
+    return step
+
+
+def simulate_sampled(
+    loop: Loop,
+    z0,
+    *,
+    duration: float,
+    output_dt: float = 1e-3,
+    rtol: float = RTOL,
+    atol: float = ATOL,
+) -> SampledTrajectory:
+    """Run ``loop`` (whose controller is a Python sampled controller) from ``z0``.
+
+    Parameters as :func:`invpend.sim.loop.simulate`; ``loop.sample_time``
+    must equal the controller's ``Ts``.
+    """
+    from .stepper import step as plant_step
+
+    z = _initial(z0).copy()
+    ctrl = loop.controller
+    for name, v in (("duration", duration), ("output_dt", output_dt)):
+        if not (math.isfinite(v) and v > 0):
+            raise ModelError(f"{name} must be a finite number > 0, got {v!r}")
+    Ts = loop.sample_time
+    if Ts is None or not np.isclose(Ts, ctrl.Ts, rtol=1e-12, atol=0.0):
+        raise ModelError(f"the loop's sample time ({Ts}) must be the controller's Ts = {ctrl.Ts:g} s")
+    if duration / output_dt > MAX_POINTS or duration / Ts > MAX_POINTS:
+        raise ModelError(f"too many output points or samples (more than {MAX_POINTS:.0e}); use a larger step")
+    if loop.swing_up is not None:
+        raise ModelError("the energy swing-up runs in the compiled engine with an LTI catching controller")
+    n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
+    t_out = np.arange(n_out) * output_dt
+    n_samples = int(math.ceil(duration / Ts - 1e-9))
+    t_samp = np.arange(n_samples) * Ts
+    bp_t, bp_d, bp_r = loop.schedule(duration)
+    rng = np.random.default_rng(loop.noise_seed)
+    noise = rng.standard_normal((n_samples + 2, 4)) * np.asarray(loop.noise_std)
+    # every instant where something happens, merged within a relative 1e-12
+    grid = np.unique(np.concatenate([t_out, t_samp, bp_t[(bp_t > 0) & (bp_t < duration)], [duration]]))
+    keep = np.concatenate([[True], np.diff(grid) > 1e-12 * max(1.0, duration)])
+    grid = grid[keep]
+    kind_sample = np.zeros(grid.size, bool)
+    kind_out = np.zeros(grid.size, bool)
+    kind_sample[np.minimum(np.searchsorted(grid, t_samp - 1e-12 * max(1.0, duration)), grid.size - 1)] = True
+    out_idx = np.minimum(np.searchsorted(grid, t_out - 1e-12 * max(1.0, duration)), grid.size - 1)
+    kind_out[out_idx] = True
+
+    if loop.plant == "linear":
+        lin_step = _linear_stepper(loop.params, loop.input)
+
+        def advance(zc, F, h):
+            return lin_step(zc, F, h)
+    else:
+
+        def advance(zc, F, h):
+            return plant_step(zc, F, h, loop.params, input=loop.input, rtol=rtol, atol=atol)
+
+    def schedule_at(t):
+        i = np.searchsorted(bp_t, t + 1e-12 * max(1.0, duration), side="right") - 1
+        return (float(bp_d[i]), float(bp_r[i])) if i >= 0 else (0.0, 0.0)
+
+    ctrl.reset()
+    T, Z, U, D = [], [], [], []
+    s_t, s_u, s_status, s_solve, s_wall, s_slack = [], [], [], [], [], []
+    u_hold = 0.0
+    u_prev = 0.0  # the delayed command (one sample late)
+    k = 0
+    event = event_time = None
+    n_calls = 0
+    for gi, t in enumerate(grid):
+        d_now, r_now = schedule_at(t)
+        if kind_sample[gi] and k < n_samples:
+            w = time.perf_counter()
+            res = ctrl(float(t), z + noise[k], r_now)
+            wall = time.perf_counter() - w
+            u_new = float(np.clip(res.u, -loop.u_max, loop.u_max)) if math.isfinite(res.u) else 0.0
+            if loop.delay:
+                u_hold, u_prev = u_prev, u_new
+            else:
+                u_hold = u_new
+            s_t.append(float(t))
+            s_u.append(u_new)
+            s_status.append(str(res.status))
+            s_solve.append(float(res.solve_time))
+            s_wall.append(wall)
+            s_slack.append(float(getattr(res, "max_slack", math.nan)))
+            k += 1
+        if kind_out[gi]:
+            T.append(float(t))
+            Z.append(z.copy())
+            U.append(u_hold)
+            D.append(d_now)
+            if not np.all(np.isfinite(z)):
+                event, event_time = "diverged", float(t)
+                break
+            if abs(z[0]) > loop.theta_limit:
+                event, event_time = "fell", float(t)
+                break
+            if abs(z[2]) > loop.x_limit:
+                event, event_time = "left the track", float(t)
+                break
+        if gi + 1 < grid.size:
+            z = advance(z, u_hold + d_now, float(grid[gi + 1] - t))
+            n_calls += 1
+    return SampledTrajectory(
+        loop=loop,
+        t=np.array(T),
+        z=np.array(Z).reshape(-1, 4),
+        xc=np.zeros((len(T), 0)),
+        u=np.array(U),
+        d=np.array(D),
+        event=event,
+        event_time=event_time,
+        n_steps=n_calls,
+        n_rhs=0,
+        sample_t=np.array(s_t),
+        sample_u=np.array(s_u),
+        status=tuple(s_status),
+        solve_time=np.array(s_solve),
+        step_time=np.array(s_wall),
+        max_slack=np.array(s_slack),
+    )
+
+
+__all__ = ["SampledTrajectory", "simulate_sampled", "STATES"]

@@ -1,0 +1,175 @@
+"""Constrained and optimal control: linear MPC (OSQP), the Python sampled loop,
+NMPC and trajectory optimisation (CasADi).
+
+Reference values come from independent computations: python-control's
+``dlqr`` on python-control's ``c2d`` (the unconstrained MPC law), scipy's
+``lsq_linear`` on the condensed problem (the input-constrained MPC), the
+compiled engine (the sampled loop), scipy's ``solve_ivp`` (the collocation
+trajectory's dynamics).
+"""
+
+import math
+import sys
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from invpend.design import controllers, digital
+from invpend.design.mpc import LinearMPC, MissingExtraError, linear_mpc, mpc_design
+from invpend.models.linear import linearize
+from invpend.params import PRESETS
+from invpend.sim.loop import STATES, Disturbance, Loop, simulate
+from invpend.sim.sampled import simulate_sampled
+
+P4 = PRESETS["problem4"]
+PLANT = linearize(P4)
+Q = np.diag([10.0, 1.0, 10.0, 1.0])
+R = 0.1
+TS = 0.01
+
+
+def _tight(**kw) -> LinearMPC:
+    return linear_mpc(PLANT, TS, Q=Q, R=[[R]], eps=1e-10, polish=True, max_iter=100000, **kw)
+
+
+def test_unconstrained_first_move_is_dlqr():
+    """With the DARE terminal cost and no active constraint the first move is -K z (python-control dlqr)."""
+    K = digital.dlqr(PLANT, TS, Q=Q, R=[[R]]).K  # python-control's dlqr on its c2d
+    mpc = _tight(N=20, u_max=1e3, x_max=10.0, theta_max=1.0)  # soft constraints present but inactive
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        z = rng.uniform(-1, 1, 4) * [0.05, 0.1, 0.05, 0.1]
+        step = mpc.solve(z)
+        assert step.status == "solved"
+        assert step.max_slack < 1e-9
+        assert abs(step.u - float(-(K @ z)[0])) < 1e-8
+
+
+def test_reference_shifts_the_cart():
+    K = digital.dlqr(PLANT, TS, Q=Q, R=[[R]]).K
+    mpc = _tight(N=10, u_max=1e3, x_max=10.0)
+    z = np.array([0.01, 0.0, 0.3, 0.0])
+    assert abs(mpc.solve(z, r=0.5).u - float(-(K @ (z - [0, 0, 0.5, 0]))[0])) < 1e-8
+
+
+def test_input_constrained_plan_equals_bounded_least_squares():
+    """Only the force bound active: the QP is a bounded least-squares problem in the
+    inputs (condensed form), solved independently by scipy's lsq_linear."""
+    N, u_max = 15, 5.0
+    mpc = _tight(N=N, u_max=u_max)
+    d = mpc.design
+    z0 = np.array([0.15, 0.0, 0.05, 0.0])
+    # e_k = Phi^k e0 + sum_j Phi^(k-1-j) Gamma u_j, stacked for k = 0..N
+    Sx = np.vstack([np.linalg.matrix_power(d.Phi, k) for k in range(N + 1)])
+    Su = np.zeros((4 * (N + 1), N))
+    for k in range(1, N + 1):
+        for j in range(k):
+            Su[4 * k : 4 * k + 4, j] = (np.linalg.matrix_power(d.Phi, k - 1 - j) @ d.Gamma)[:, 0]
+    W = np.zeros((4 * (N + 1), 4 * (N + 1)))
+    W[: 4 * N, : 4 * N] = np.kron(np.eye(N), d.Q)
+    W[4 * N :, 4 * N :] = d.P
+    L = np.linalg.cholesky(W).T  # W = L' L (Q and P are positive definite)
+    A = np.vstack([L @ Su, math.sqrt(R) * np.eye(N)])
+    b = np.concatenate([-L @ Sx @ z0, np.zeros(N)])
+    ref = lsq_linear(A, b, bounds=(-u_max, u_max), tol=1e-14, method="bvls")
+    assert abs(ref.x[0]) == pytest.approx(u_max)  # the bound is active: a real constrained case
+    step = mpc.solve(z0)
+    assert step.status == "solved"
+    assert abs(step.u - ref.x[0]) < 1e-7
+
+
+def test_infeasible_start_soft_result_not_a_crash():
+    """Beyond the track and falling fast with 5 N: no plan meets the constraints;
+    the MPC still returns a command within the motor limit and says so."""
+    mpc = linear_mpc(PLANT, TS, Q=Q, R=[[R]], N=20, u_max=5.0, x_max=0.3, theta_max=0.5)
+    step = mpc.solve([0.6, 3.0, 0.5, 1.0])
+    assert math.isfinite(step.u) and abs(step.u) <= 5.0 + 1e-9
+    assert step.status in ("solved", "solved inaccurate") or step.status.startswith("fallback")
+    assert step.max_slack > 0.1  # the plan violates the soft bounds, by a reported amount
+    # and on the plant: runs to the end of the requested time or to an event, never raises
+    loop = Loop(params=P4, controller=mpc, u_max=5.0, sample_time=TS, theta_limit=math.pi / 2, x_limit=0.5)
+    tr = simulate(loop, [0.6, 3.0, 0.29, 1.0], duration=0.3, output_dt=0.01)
+    assert len(tr.status) >= 1 and tr.event in (None, "fell", "left the track")
+    assert np.all(np.abs(tr.u) <= 5.0 + 1e-12)
+
+
+def test_missing_extra_is_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "osqp", None)  # import osqp now raises ImportError
+    with pytest.raises(MissingExtraError) as exc:
+        LinearMPC(mpc_design(PLANT, TS, N=5))
+    msg = str(exc.value)
+    assert "\n" not in msg and "invpend[mpc]" in msg
+
+
+def test_design_errors():
+    from invpend.errors import DesignError
+
+    with pytest.raises(DesignError, match="horizon"):
+        mpc_design(PLANT, TS, N=0)
+    with pytest.raises(DesignError, match="u_max"):
+        mpc_design(PLANT, TS, u_max=-1.0)
+
+
+class _DiscreteK:
+    """u = -K (z - z_ref) as a Python sampled controller: the engine runs the same law compiled."""
+
+    def __init__(self, K, Ts):
+        self.K, self.Ts = np.asarray(K).reshape(4), Ts
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, z, r):
+        from invpend.design.mpc import MPCStep
+
+        u = float(-self.K @ (np.asarray(z) - [0, 0, r, 0]))
+        return MPCStep(u, "ok", 0.0, 0.0, 0, math.nan)
+
+
+@pytest.mark.parametrize("plant", ["nonlinear", "linear"])
+@pytest.mark.parametrize("delay", [False, True])
+def test_sampled_loop_equals_engine(plant, delay):
+    """The Python sampled loop against the compiled engine on the same digital LQR, with a
+    disturbance pulse between samples, a reference step, saturation and noise."""
+    Kd = digital.dlqr(PLANT, TS, Q=Q, R=[[R]]).K
+    common = dict(
+        params=P4,
+        plant=plant,
+        u_max=8.0,
+        sample_time=TS,
+        delay=delay,
+        disturbances=(Disturbance("pulse", start=0.1234, magnitude=20.0, width=0.0031),),
+        reference=((0.0, 0.0), (0.5, 0.2)),
+        noise_std=(1e-3, 0.0, 1e-3, 0.0),
+        noise_seed=3,
+    )
+    eng = simulate(
+        Loop(controller=controllers.discrete_state_feedback(Kd, STATES, TS), **common),
+        [0.2, 0, 0, 0],
+        duration=1.0,
+        output_dt=0.005,
+    )
+    py = simulate_sampled(Loop(controller=_DiscreteK(Kd, TS), **common), [0.2, 0, 0, 0], duration=1.0, output_dt=0.005)
+    assert eng.event is None and py.event is None
+    np.testing.assert_allclose(py.t, eng.t, atol=1e-12)
+    np.testing.assert_allclose(py.z, eng.z, atol=1e-7)
+    np.testing.assert_allclose(py.u, eng.u, atol=1e-6)
+    np.testing.assert_allclose(py.d, eng.d, atol=1e-12)
+    assert len(py.status) == 100
+
+
+def test_sampled_loop_events():
+    """A pendulum left alone falls; the event is reported at the first output point past the limit."""
+
+    class Zero(_DiscreteK):
+        def __init__(self):
+            super().__init__(np.zeros(4), TS)
+
+    tr = simulate_sampled(
+        Loop(params=P4, controller=Zero(), sample_time=TS, theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0
+    )
+    assert tr.event == "fell"
+    assert abs(tr.z[-1, 0]) > 0.5 and abs(tr.z[-2, 0]) <= 0.5
+    eng = simulate(Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0)
+    assert abs(tr.event_time - eng.event_time) <= 1e-3 + 1e-12
