@@ -173,3 +173,49 @@ def test_sampled_loop_events():
     assert abs(tr.z[-1, 0]) > 0.5 and abs(tr.z[-2, 0]) <= 0.5
     eng = simulate(Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0)
     assert abs(tr.event_time - eng.event_time) <= 1e-3 + 1e-12
+
+
+def _shipped_of_type(*kinds):
+    from invpend.specs import scenarios
+
+    shipped = scenarios.shipped()
+    out = []
+    for name in shipped:
+        data, _ = scenarios.read_toml(name, shipped, "scenario", "shipped scenarios")
+        if data.get("controller", {}).get("type") in kinds:
+            out.append(name)
+    return out
+
+
+@pytest.mark.parametrize("name", _shipped_of_type("mpc"))
+def test_shipped_mpc_scenarios_hold_the_limits(name):
+    """On the nonlinear plant: the force never exceeds the motor limit, the cart stays on the
+    track, the pendulum is caught; every sample has a solver status and a solve time."""
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    r = runner.run(scenarios.load(name))
+    tr, loop = r.trajectory, r.scenario.loop
+    assert loop.plant == "nonlinear" and math.isfinite(loop.u_max) and math.isfinite(loop.x_limit)
+    assert tr.event is None and tr.t[-1] == pytest.approx(r.scenario.duration)
+    assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12 and np.max(np.abs(tr.sample_u)) <= loop.u_max + 1e-12
+    assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
+    assert abs(tr.z[-1, 0]) < 1e-2
+    s = r.summary()["solver"]
+    assert s["samples"] == len(tr.sample_t) == round(r.scenario.duration / loop.sample_time)
+    assert sum(s["status"].values()) == s["samples"] and s["solve_time_s"]["median"] > 0
+
+
+def test_simulate_cli_reports_the_solver(tmp_path, capsys):
+    import json
+
+    from invpend.cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", "mpc-constrained", "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert s["solver"]["status"] == {"solved": 500}
+    assert s["scenario"]["controller"]["type"] == "mpc" and s["scenario"]["controller"]["horizon"] == 20
+    assert (out / "diagram.png").stat().st_size > 5000 and (out / "response.png").stat().st_size > 5000
+    assert main(["simulate", "--list"]) == 0
+    assert "mpc-constrained" in capsys.readouterr().out

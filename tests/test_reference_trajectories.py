@@ -17,8 +17,18 @@ REF = Path(__file__).parent / "reference" / "trajectories"
 NAMES = sorted(p.name.removesuffix(".npz") for p in REF.glob("*.npz"))
 
 
+#: controllers run by an optimiser (OSQP, CasADi): their trajectories depend on the solver's termination
+#: to its tolerance, not to 1e-12; tests/test_mpc.py checks them (constraints, catching) instead
+OPTIMISERS = ("mpc", "nmpc", "tvlqr")
+
+
+def _optimised(name: str) -> bool:
+    data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "shipped scenarios")
+    return data.get("controller", {}).get("type") in OPTIMISERS
+
+
 def test_every_shipped_scenario_has_a_reference():
-    assert NAMES == sorted(scenarios.shipped())
+    assert NAMES == sorted(n for n in scenarios.shipped() if not _optimised(n))
 
 
 def _leaves(obj, path=""):

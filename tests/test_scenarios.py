@@ -28,8 +28,12 @@ SHIPPED = [
 ]
 
 
+#: run by an optimiser in the Python sampled loop; tests/test_mpc.py runs and checks them
+OPTIMISER_SHIPPED = ["mpc-constrained"]
+
+
 def test_the_shipped_scenarios_are_the_documented_ones():
-    assert sorted(scenarios.shipped()) == sorted(SHIPPED)
+    assert sorted(scenarios.shipped()) == sorted(SHIPPED + OPTIMISER_SHIPPED)
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +116,8 @@ def test_summary_contents(runs):
 BAD = [
     ({"bogus": 1}, "unknown key 'bogus'"),
     ({"controller": {"type": "lqr", "kp": 1, "zeta": 2}}, "unknown key 'controller.zeta'"),
-    ({"controller": {"type": "mpc"}}, "controller.type must be one of"),
+    ({"controller": {"type": "fuzzy"}}, "controller.type must be one of"),
+    ({"controller": {"type": "mpc"}}, "controller type 'mpc' needs sampling.time"),
     ({"plant": {"set": {"M": -1}}}, "parameter M"),
     ({"plant": {"set": {"q": 1}}}, "unknown key 'plant.set.q'"),
     ({"initial": {"theta": "big"}}, "initial.theta must be a finite number"),

@@ -140,8 +140,8 @@ def mpc_design(
     u_max: float = math.inf,
     x_max: float = math.inf,
     theta_max: float = math.inf,
-    slack_l1: float = 1e4,
-    slack_l2: float = 1e4,
+    slack_l1: float = 1e2,
+    slack_l2: float = 1e2,
 ) -> MPCDesign:
     """Discretise ``plant`` (a continuous python-control ``StateSpace`` in the
     problem4 state order) at ``Ts`` [s] and compute the DARE terminal cost.
@@ -207,7 +207,7 @@ class LinearMPC:
 
         self.design = design
         self.Ts = design.Ts
-        self.gains = {"label": "MPC", **design.as_dict()}
+        self.gains = {"label": "MPC", "diagram": self._describe(), **design.as_dict()}
         N, n = design.N, 4
         nx, nu = (N + 1) * n, N
         soft = [i for i, lim in ((I_X, design.x_max), (I_THETA, design.theta_max)) if math.isfinite(lim)]
@@ -249,9 +249,20 @@ class LinearMPC:
             polishing=polish,
             max_iter=max_iter,
             warm_starting=True,
+            adaptive_rho_interval=25,  # by iterations, not by measured time: runs are reproducible
             verbose=False,
         )
         self._prev = None
+
+    def _describe(self) -> str:
+        d = self.design
+        bounds = [f"|u| <= {d.u_max:g} N" if math.isfinite(d.u_max) else "u free"]
+        bounds += [f"soft |x| <= {d.x_max:g} m"] if math.isfinite(d.x_max) else []
+        bounds += [f"soft |θ| <= {d.theta_max:g} rad"] if math.isfinite(d.theta_max) else []
+        return (
+            f"linear MPC (OSQP), N = {d.N}, Ts = {d.Ts * 1e3:g} ms\n"
+            f"min sum e'Qe + u'Ru + e_N'P e_N (P: DARE)\n" + ", ".join(bounds)
+        )
 
     def _bounds(self, e0: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
         d, N, n = self.design, self.design.N, 4

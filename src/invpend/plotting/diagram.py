@@ -17,6 +17,8 @@ from matplotlib.patches import Circle, FancyBboxPatch
 from ..sim.loop import Loop
 
 BOX_H = 0.9
+#: controller kinds run by the Python sampled loop (:mod:`invpend.sim.sampled`)
+OPTIMISERS = ("mpc", "nmpc", "tvlqr")
 
 
 class _Canvas:
@@ -156,6 +158,11 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
             cv.arrow([(cpid[1], y + 0.9), (s_u[0] + 0.22, y + 0.9), (s_u[0] + 0.22, y + 0.22)])
         last = s_u[1]
         fb_target = (s_a[0] + 0.22, s_a[2] - 0.22)
+    elif kind in OPTIMISERS:  # a sampled optimiser or schedule: one box with what it solves
+        cv.ax.text(x, y + 0.15, "r", fontsize=10, style="italic")
+        box = cv.box(x + 2.6, y, 4.0, ctrl.gains.get("diagram", kind), h=1.5, fontsize=8)
+        cv.arrow([(x, y), (box[0], y)])
+        last, fb_target = box[1], (x + 2.6, y - 0.75)
     else:
         cv.ax.text(x + 0.2, y - 0.6, "no controller (open loop)", fontsize=9)
         last, fb_target = x + 0.6, None
@@ -209,7 +216,15 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
             )
             cv.arrow(pts + [(ob[1], yfb)], "y", where=len(pts) - 1, offset=(0, 0.1))
             pts = [(ob[0], yfb)]
-        sig = {"state-feedback": "z", "observer-feedback": "ẑ", "pid": "φ", "double-pid": "φ"}[kind]
+        sig = {
+            "mpc": "z",
+            "nmpc": "z",
+            "tvlqr": "z",
+            "state-feedback": "z",
+            "observer-feedback": "ẑ",
+            "pid": "φ",
+            "double-pid": "φ",
+        }[kind]
         cv.arrow(pts + [(fb_target[0], yfb), fb_target], sig, where=len(pts) - 1, offset=(0, 0.1))
         if fb_extra is not None:
             cv.arrow([(pts[-1][0], yfb - 0.45), (fb_extra[0], yfb - 0.45), fb_extra], "x", offset=(0, 0.05))
@@ -222,6 +237,9 @@ def diagram_figure(loop: Loop, title: str = "") -> Figure:
         "pid": "angle PID",
         "double-pid": "double PID",
         "none": "no controller",
+        "mpc": "linear MPC (OSQP)",
+        "nmpc": "nonlinear MPC (CasADi)",
+        "tvlqr": "trajectory + time-varying LQR",
     }
     head = f"Closed loop: {names[kind]}" + (" with swing-up" if loop.swing_up else "") + f", {loop.plant} plant"
     cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11, pad=14)

@@ -75,6 +75,9 @@ class Run:
             "metrics": self.metrics(),
             "integration": {"steps": tr.n_steps, "rhs_evaluations": tr.n_rhs},
         }
+        if hasattr(tr, "solver_report"):  # a Python-sampled controller (MPC): its solver per sample
+            out["integration"] = {"stepper_calls": tr.n_steps}
+            out["solver"] = tr.solver_report()
         if self.linear is not None:
             n = min(len(tr.t), len(self.linear.t))
             out["linear_comparison"] = {
@@ -315,5 +318,20 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
             f"largest stabilising sample time for the emulated K: {ms['seconds'] * 1000:.2f} ms"
             + (" (with one sample of delay)" if ms["one_sample_delay"] else "")
         )
-    lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")
+    if "solver" in s:
+        sv = s["solver"]
+        st, wt = sv["solve_time_s"], sv["step_time_s"]
+        status = ", ".join(f"{k}: {v}" for k, v in sv["status"].items())
+        lines.append(f"solver: {sv['samples']} samples ({status})")
+        if st is not None:
+            lines.append(
+                f"  solve time median {st['median'] * 1e3:.3g} ms, p95 {st['p95'] * 1e3:.3g} ms, max "
+                f"{st['max'] * 1e3:.3g} ms; whole step max {wt['max'] * 1e3:.3g} ms "
+                f"({'within' if sv['real_time'] else 'NOT within'} Ts = {sv['sample_time'] * 1e3:g} ms)"
+            )
+        if sv["max_slack"] is not None:
+            lines.append(f"  largest soft-constraint slack in a plan: {sv['max_slack']:.3g}")
+        lines.append(f"integration: {tr.n_steps} plant-stepper calls")
+    else:
+        lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")
     return "\n".join(lines)

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InputFileError, InvpendError
 from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
 
-CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "none")
+CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "mpc", "none")
 DISTURBANCES = ("step", "pulse", "impulse", "series")
 STATE_KEYS = ("theta", "theta_dot", "x", "x_dot", "phi", "phi_dot")
 #: bounds that keep a run finite: times [s] and forces [N]
@@ -40,6 +40,7 @@ CONTROLLER_TYPE_KEYS = {
     "pid": {"kp", "ki", "kd", "tau"},
     "double-pid": {"angle", "cart"},
     "swing-up": {"q_diag", "q", "r", "k", "a_max", "kx", "kv", "theta_switch", "rate_switch"},
+    "mpc": {"q_diag", "q", "r", "horizon", "x_max", "theta_max", "eps"},
     "none": set(),
 }
 
@@ -208,6 +209,46 @@ def _poles_list(t: _Table, key: str, n: int) -> list[complex] | None:
     return out
 
 
+def _weights(t: _Table, info: dict) -> tuple[np.ndarray, float]:
+    """The LQR (and MPC) weights Q (q_diag or q, default the identity) and r (default 1)."""
+    q_diag = t.numbers("q_diag", 4)
+    Qm = t.matrix("q", (4, 4))
+    if q_diag is not None and Qm is not None:
+        raise ScenarioError(f"{t.where}: give q_diag or q, not both")
+    Q = np.diag(q_diag) if q_diag is not None else (Qm if Qm is not None else np.eye(4))
+    R = t.number("r", 1.0, lo=0.0, lo_open=True)
+    info |= {"Q": Q.tolist(), "R": R}
+    return Q, R
+
+
+def _mpc(t: _Table, design_params: Params, input: str, Ts: float, u_max: float, x_limit: float, info: dict):
+    """The linear MPC (OSQP): weights as the LQR's, the force bound from actuator.max_force,
+    the cart bound from controller.x_max (default limits.x)."""
+    from ..design.mpc import LinearMPC, mpc_design
+    from ..models.linear import linearize
+
+    Q, R = _weights(t, info)
+    x_max = t.number("x_max", x_limit, lo=0.0, lo_open=True)
+    theta_max = t.number("theta_max", math.inf, lo=0.0, lo_open=True)
+    horizon = t.integer("horizon", 20)
+    eps = t.number("eps", 1e-5, lo=1e-14, hi=1e-1)
+    try:
+        design = mpc_design(
+            linearize(design_params, input=input),
+            Ts,
+            N=horizon,
+            Q=Q,
+            R=[[R]],
+            u_max=u_max,
+            x_max=x_max,
+            theta_max=theta_max,
+        )
+    except InvpendError as exc:
+        raise ScenarioError(f"{t.where}: {exc}") from None
+    info |= design.as_dict() | {"eps": eps, "solver": "OSQP"}
+    return LinearMPC(design, eps=eps)
+
+
 def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay: bool = False):
     """State feedback (lqr, place, gain), its tracking, an optional observer,
     continuous or designed in discrete time."""
@@ -228,13 +269,7 @@ def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay:
         raise ScenarioError(f"{t.where}.qi is the integral weight: it needs tracking = 'integral'")
     Q = R = None
     if kind == "lqr":
-        q_diag = t.numbers("q_diag", 4)
-        Qm = t.matrix("q", (4, 4))
-        if q_diag is not None and Qm is not None:
-            raise ScenarioError(f"{t.where}: give q_diag or q, not both")
-        Q = np.diag(q_diag) if q_diag is not None else (Qm if Qm is not None else np.eye(4))
-        R = t.number("r", 1.0, lo=0.0, lo_open=True)
-        info |= {"Q": Q.tolist(), "R": R}
+        Q, R = _weights(t, info)
     if track == "integral":
         if discrete or obs_t is not None:
             raise ScenarioError(f"{t.where}: integral tracking is available for continuous full-state feedback only")
@@ -338,6 +373,10 @@ def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, d
                 raise ScenarioError("swing-up runs with a continuous controller: drop sampling.time")
             # the catching controller is an LQR designed like type = "lqr"
             ctrl = _state_feedback(t, "lqr", linearize(design_params, input=input), states, None, out)
+        elif kind == "mpc":
+            if Ts is None:
+                raise ScenarioError("controller type 'mpc' needs sampling.time (the MPC's sample time)")
+            ctrl = None  # built in parse(), once the force and track limits are known
         elif kind == "pid":
             pid = _pid(t, (100.0, 1.0, 30.0))
             ctrl = controllers.angle_pid(pid, states)
@@ -383,6 +422,10 @@ CONTROLLER_KEYS = {
     "kv",
     "theta_switch",
     "rate_switch",
+    "horizon",
+    "x_max",
+    "theta_max",
+    "eps",
 }
 TOP_KEYS = {
     "name",
@@ -513,6 +556,8 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     lim = top.table("limits", {"theta", "x"})
     theta_limit = lim.number("theta", math.pi / 2, lo=0.0, lo_open=True)
     x_limit = lim.number("x", math.inf, lo=0.0, lo_open=True)
+    if ctrl_info["type"] == "mpc":
+        ctrl = _mpc(top.table("controller", CONTROLLER_KEYS), design_params, input, Ts, u_max, x_limit, ctrl_info)
     swing = None
     if ctrl_info["type"] == "swing-up":
         from ..sim.loop import SwingUp
