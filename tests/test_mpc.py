@@ -219,3 +219,53 @@ def test_simulate_cli_reports_the_solver(tmp_path, capsys):
     assert (out / "diagram.png").stat().st_size > 5000 and (out / "response.png").stat().st_size > 5000
     assert main(["simulate", "--list"]) == 0
     assert "mpc-constrained" in capsys.readouterr().out
+
+
+# --- nonlinear MPC (CasADi) ----------------------------------------------------------------------
+
+
+def test_casadi_model_is_accelerations_core():
+    """The CasADi prediction model is accelerations_core called on symbols: equal at random states to 1e-12."""
+    from invpend.design.nmpc import casadi_dynamics
+    from invpend.models.nonlinear import state_derivative
+
+    rng = np.random.default_rng(7)
+    for params in (P4, P4.replace(c=0.01, I=0.0)):
+        for inp in ("force", "acceleration"):
+            f = casadi_dynamics(params, input=inp)
+            for _ in range(50):
+                z = rng.uniform(-1, 1, 4) * [4.0, 10.0, 1.0, 3.0]
+                u = rng.uniform(-20, 20)
+                got = np.asarray(f(z, u)).ravel()
+                want = state_derivative(params, z, u, input=inp)
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_rk4_prediction_converges_to_the_plant():
+    """The RK4 map of the NMPC against the plant stepper (held force): fourth order in the step."""
+    from invpend.design.nmpc import casadi_dynamics, rk4_map
+    from invpend.sim.stepper import step
+
+    f = casadi_dynamics(P4)
+    z, u, Ts = np.array([2.5, -1.0, 0.1, 0.5]), 3.0, 0.05
+    exact = step(z, u, Ts, P4, rtol=1e-12, atol=1e-13)
+    errs = [np.max(np.abs(np.asarray(rk4_map(f, Ts, n)(z, u)).ravel() - exact)) for n in (1, 2, 4)]
+    assert errs[0] < 1e-3 and 12 < errs[0] / errs[1] < 20 and 12 < errs[1] / errs[2] < 20
+
+
+@pytest.mark.parametrize("name", _shipped_of_type("nmpc"))
+def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    r = runner.run(scenarios.load(name))
+    tr, loop = r.trajectory, r.scenario.loop
+    assert loop.plant == "nonlinear" and math.isfinite(loop.u_max) and math.isfinite(loop.x_limit)
+    assert tr.event is None
+    assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12
+    assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
+    s = r.summary()
+    assert abs(r.scenario.z0[0]) > 3.0  # from hanging down
+    assert s["swing_up"]["swing_up_time"] is not None and s["swing_up"]["swing_up_time"] < r.scenario.duration - 1
+    assert abs(s["final_state"]["theta"]) < 1e-2
+    assert s["solver"]["samples"] == round(r.scenario.duration / loop.sample_time)

@@ -53,7 +53,7 @@ class Run:
         for name in STATES:
             target = r_final if name == "x" else 0.0
             settled = None if tr.event is not None else target
-            col = "theta_wrapped" if name == "theta" and tr.loop.swing_up is not None else name
+            col = "theta_wrapped" if name == "theta" and swings_up(tr.loop) else name
             m = response_metrics(
                 tr.t, tr.column(col), kind="step" if target != 0.0 else "impulse", steady_state=settled
             )
@@ -62,7 +62,7 @@ class Run:
 
     def summary(self) -> dict:
         tr = self.trajectory
-        th_col = "theta_wrapped" if tr.loop.swing_up is not None else "theta"
+        th_col = "theta_wrapped" if swings_up(tr.loop) else "theta"
         out = {
             "scenario": self.scenario.understood,
             "events": [] if tr.event is None else [{"event": tr.event, "time": tr.event_time}],
@@ -87,7 +87,7 @@ class Run:
             }
         if self.max_caught_angle is not None:
             out["max_caught_angle"] = self.max_caught_angle
-        if tr.loop.swing_up is not None:
+        if swings_up(tr.loop):
             out["swing_up"] = swing_up_report(tr)
         if self.tracking is not None:
             out["tracking_comparison"] = {"reference": self.tracking.reference, "methods": self.tracking.table}
@@ -120,6 +120,11 @@ class Run:
 
 
 UPRIGHT_BAND = 0.05  # rad
+
+
+def swings_up(loop) -> bool:
+    """The loop swings the pendulum up (energy swing-up, NMPC, trajectory + TVLQR): angles are judged wrapped."""
+    return loop.swing_up is not None or getattr(loop.controller, "swings_up", False)
 
 
 def swing_up_report(tr: Trajectory) -> dict:
@@ -160,7 +165,7 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
     kw = dict(duration=T, output_dt=scenario.output_dt, rtol=scenario.rtol, atol=scenario.atol)
     tr = simulate(scenario.loop, scenario.z0, **kw)
     lin = None
-    if scenario.analysis["compare_linear"] and scenario.loop.plant == "nonlinear" and scenario.loop.swing_up is None:
+    if scenario.analysis["compare_linear"] and scenario.loop.plant == "nonlinear" and not swings_up(scenario.loop):
         lin = simulate(linearized(scenario.loop), scenario.z0, **kw)
     angle = pair = None
     if scenario.analysis["max_caught_angle"]:
@@ -302,6 +307,8 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
                 f"hand-over to LQR at t = {ho['time']:.4f} s: theta={ho['theta']:.4f}, "
                 f"theta_dot={ho['theta_dot']:.4f}, x={ho['x']:.4f}, x_dot={ho['x_dot']:.4f}"
             )
+        elif getattr(sc.loop.controller, "kind", "") == "nmpc":
+            lines.append("no hand-over: the NMPC swings up and balances")
         else:
             lines.append("no hand-over: the pendulum never reached the catching region")
     if "tracking_comparison" in s:

@@ -6,10 +6,11 @@ At t_k = k Ts the controller gets the measured state z(t_k) + noise_k and the
 cart reference r(t_k) and returns a command with its solver status; the
 command is clipped to the motor limit and held (zero-order hold; one sample
 late with ``loop.delay``).  Between samples the plant is advanced by the
-public stepper :func:`invpend.sim.stepper.step` (the nonlinear equations
+plant stepper (:mod:`invpend.sim.stepper`: the nonlinear equations
 integrated with the force held, the engine's Dormand-Prince pair and
-tolerances) in sub-steps that end at every output point and every
-disturbance breakpoint, so a pulse is never stepped over; with
+tolerances; its one-plant kernel, as :func:`~invpend.sim.stepper.step`
+runs it) in sub-steps that end at every output point and every disturbance
+breakpoint, so a pulse is never stepped over; with
 ``loop.plant = "linear"`` the linearisation is advanced exactly (matrix
 exponential).  The events (fell, left the track, diverged) are checked at
 the output points.
@@ -60,6 +61,14 @@ class SampledTrajectory(Trajectory):
     solve_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     step_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     max_slack: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def final_state(self) -> dict[str, float]:
+        """The last state; the angle wrapped to (-pi, pi] for a controller that swings up."""
+        out = {name: float(self.z[-1, i]) for i, name in enumerate(STATES)}
+        if getattr(self.loop.controller, "swings_up", False):
+            out["theta"] = float(np.arctan2(np.sin(out["theta"]), np.cos(out["theta"])))
+        return out
 
     def solver_report(self) -> dict:
         """Status counts and solve-time statistics (for the summary)."""
@@ -120,7 +129,8 @@ def simulate_sampled(
     Parameters as :func:`invpend.sim.loop.simulate`; ``loop.sample_time``
     must equal the controller's ``Ts``.
     """
-    from .stepper import step as plant_step
+    from . import stepper
+    from .stepper import _N_STAGES, _force_input, param_rows
 
     z = _initial(z0).copy()
     ctrl = loop.controller
@@ -157,9 +167,17 @@ def simulate_sampled(
         def advance(zc, F, h):
             return lin_step(zc, F, h)
     else:
+        # the stepper's own compiled kernel for one plant (what step() runs for each row): step() itself
+        # goes through the threaded N-plant kernel, whose thread start-up costs milliseconds per call on a
+        # loaded machine, against microseconds for the kernel
+        par = param_rows(loop.params)[0]
+        work, y_tmp = np.empty((_N_STAGES + 1, 4)), np.empty(4)
+        force = _force_input(loop.input)
 
         def advance(zc, F, h):
-            return plant_step(zc, F, h, loop.params, input=loop.input, rtol=rtol, atol=atol)
+            out = np.empty(4)
+            stepper.advance(par, zc, F, h, force, rtol, atol, work, y_tmp, out)
+            return out
 
     def schedule_at(t):
         i = np.searchsorted(bp_t, t + 1e-12 * max(1.0, duration), side="right") - 1

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InputFileError, InvpendError
 from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
 
-CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "mpc", "none")
+CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "mpc", "nmpc", "none")
 DISTURBANCES = ("step", "pulse", "impulse", "series")
 STATE_KEYS = ("theta", "theta_dot", "x", "x_dot", "phi", "phi_dot")
 #: bounds that keep a run finite: times [s] and forces [N]
@@ -41,6 +41,7 @@ CONTROLLER_TYPE_KEYS = {
     "double-pid": {"angle", "cart"},
     "swing-up": {"q_diag", "q", "r", "k", "a_max", "kx", "kv", "theta_switch", "rate_switch"},
     "mpc": {"q_diag", "q", "r", "horizon", "x_max", "theta_max", "eps"},
+    "nmpc": {"horizon", "x_max", "substeps", "max_iter", "weights"},
     "none": set(),
 }
 
@@ -249,6 +250,29 @@ def _mpc(t: _Table, design_params: Params, input: str, Ts: float, u_max: float, 
     return LinearMPC(design, eps=eps)
 
 
+def _nmpc(t: _Table, design_params: Params, input: str, Ts: float, u_max: float, x_limit: float, info: dict):
+    """The nonlinear MPC (CasADi, IPOPT): force bound actuator.max_force, cart bound x_max (default limits.x)."""
+    from ..design.nmpc import NMPCWeights, NonlinearMPC
+
+    if not math.isfinite(u_max) or not math.isfinite(x_limit) and not t.has("x_max"):
+        raise ScenarioError("controller type 'nmpc' needs actuator.max_force and limits.x (or controller.x_max)")
+    d0 = NMPCWeights()
+    wt = t.table("weights", set(dataclasses.asdict(d0)))
+    weights = NMPCWeights(**{k: wt.number(k, v, lo=0.0, hi=1e6) for k, v in dataclasses.asdict(d0).items()})
+    horizon, substeps, max_iter = t.integer("horizon", 30), t.integer("substeps", 1), t.integer("max_iter", 15)
+    if not 1 <= substeps <= 20 or not 1 <= max_iter <= 1000:
+        raise ScenarioError(f"{t.where}: substeps must be in [1, 20] and max_iter in [1, 1000]")
+    try:
+        ctrl = NonlinearMPC(
+            design_params, Ts, N=horizon, u_max=u_max, x_max=t.number("x_max", x_limit, lo=0.0, lo_open=True),
+            weights=weights, substeps=substeps, max_iter=max_iter, input=input,
+        )  # fmt: skip
+    except InvpendError as exc:
+        raise ScenarioError(f"{t.where}: {exc}") from None
+    info |= {k: v for k, v in ctrl.gains.items() if k not in ("label", "diagram")}
+    return ctrl
+
+
 def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay: bool = False):
     """State feedback (lqr, place, gain), its tracking, an optional observer,
     continuous or designed in discrete time."""
@@ -373,9 +397,9 @@ def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, d
                 raise ScenarioError("swing-up runs with a continuous controller: drop sampling.time")
             # the catching controller is an LQR designed like type = "lqr"
             ctrl = _state_feedback(t, "lqr", linearize(design_params, input=input), states, None, out)
-        elif kind == "mpc":
+        elif kind in ("mpc", "nmpc"):
             if Ts is None:
-                raise ScenarioError("controller type 'mpc' needs sampling.time (the MPC's sample time)")
+                raise ScenarioError(f"controller type {kind!r} needs sampling.time (the MPC's sample time)")
             ctrl = None  # built in parse(), once the force and track limits are known
         elif kind == "pid":
             pid = _pid(t, (100.0, 1.0, 30.0))
@@ -426,6 +450,9 @@ CONTROLLER_KEYS = {
     "x_max",
     "theta_max",
     "eps",
+    "substeps",
+    "max_iter",
+    "weights",
 }
 TOP_KEYS = {
     "name",
@@ -558,6 +585,12 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     x_limit = lim.number("x", math.inf, lo=0.0, lo_open=True)
     if ctrl_info["type"] == "mpc":
         ctrl = _mpc(top.table("controller", CONTROLLER_KEYS), design_params, input, Ts, u_max, x_limit, ctrl_info)
+    if ctrl_info["type"] == "nmpc":
+        ctrl = _nmpc(top.table("controller", CONTROLLER_KEYS), design_params, input, Ts, u_max, x_limit, ctrl_info)
+        if model != "nonlinear":
+            raise ScenarioError("the NMPC runs on the nonlinear plant (plant.model = 'nonlinear')")
+        if not lim.has("theta"):
+            theta_limit = math.inf  # it swings up from anywhere
     swing = None
     if ctrl_info["type"] == "swing-up":
         from ..sim.loop import SwingUp

@@ -1,0 +1,252 @@
+"""Nonlinear MPC of the cart-pole with CasADi: swing-up from hanging down and
+balancing, within the force and track limits.
+
+The prediction model is the one dynamics function,
+:func:`invpend.models.nonlinear.accelerations_core`, called on CasADi
+symbols (:func:`casadi_dynamics`; its plain arithmetic and ``np.sin`` /
+``np.cos`` dispatch to CasADi's own), integrated by classic Runge-Kutta 4
+with ``substeps`` steps per sample.  The optimal-control problem is
+transcribed by multiple shooting (states and inputs at every sample are
+decision variables, the RK4 map an equality constraint) and solved by IPOPT;
+every solve starts from the previous solution shifted by one sample (states,
+inputs and multipliers), the warm start of real-time NMPC (Diehl, Bock and
+Schloeder 2005; acados's "pendulum on cart" example).
+
+Cost, with the angle entering through 1 - cos(theta) so that any multiple of
+2 pi is upright:
+
+    sum_k  w_theta (1 - cos theta_k) + w_rate theta_k'^2 + w_x (x_k - r)^2 + w_v x_k'^2 + w_u u_k^2
+    + terminal_factor * (the same stage terms without u at k = N)
+
+Constraints: |u_k| <= u_max (hard), |x_k| <= x_max (hard, k >= 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+
+import numpy as np
+
+from ..errors import DesignError
+from ..params import Params
+from .mpc import STATES, require
+
+
+def casadi_dynamics(params: Params, *, input: str = "force"):
+    """dz/dt = f(z, u) as a CasADi ``Function`` (SX) built from
+    :func:`~invpend.models.nonlinear.accelerations_core` itself."""
+    ca = require("casadi")
+    from ..models.nonlinear import accelerations_core
+
+    p = params
+    z = ca.SX.sym("z", 4)
+    u = ca.SX.sym("u")
+    with warnings.catch_warnings():
+        # np.sin / np.cos on an SX dispatch to casadi's sin / cos; casadi warns that numpy mode may change
+        warnings.simplefilter("ignore", FutureWarning)
+        thdd, xdd = accelerations_core(p.M, p.m, p.b, p.l, p.I, p.g, p.c, z[0], z[1], z[3], u, input == "force")
+    if not isinstance(thdd, ca.SX):
+        raise DesignError("accelerations_core did not give a CasADi expression for CasADi symbols")
+    return ca.Function("f", [z, u], [ca.vertcat(z[1], thdd, z[3], xdd)], ["z", "u"], ["dz"])
+
+
+def rk4_map(f, Ts: float, substeps: int):
+    """z(k+1) = Phi(z(k), u(k)): ``substeps`` classic RK4 steps of ``f`` with u held over Ts."""
+    ca = require("casadi")
+    z = ca.SX.sym("z", 4)
+    u = ca.SX.sym("u")
+    h = Ts / substeps
+    y = z
+    for _ in range(substeps):
+        k1 = f(y, u)
+        k2 = f(y + h / 2 * k1, u)
+        k3 = f(y + h / 2 * k2, u)
+        k4 = f(y + h * k3, u)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("Phi", [z, u], [y], ["z", "u"], ["z_next"])
+
+
+def _ipopt(name: str, nlp: dict, max_iter: int, *, warm: bool):
+    ca = require("casadi")
+    opts = {
+        "ipopt.print_level": 0,
+        "print_time": False,
+        "ipopt.sb": "yes",
+        "ipopt.tol": 1e-6,
+        "ipopt.acceptable_tol": 1e-4,
+        "ipopt.max_iter": max_iter,
+        "error_on_fail": False,
+    }
+    if warm:  # start from the shifted primal-dual solution, close to the central path
+        opts |= {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3}
+    return ca.nlpsol(name, "ipopt", nlp, opts)
+
+
+@dataclasses.dataclass(frozen=True)
+class NMPCStep:
+    """One NMPC step: the command, IPOPT's return status, the solve's wall time [s] and iterations."""
+
+    u: float
+    status: str
+    solve_time: float
+    iterations: int
+    max_slack: float = math.nan
+
+
+@dataclasses.dataclass(frozen=True)
+class NMPCWeights:
+    """Stage weights of the NMPC cost (module docstring); the terminal state counts ``terminal_factor`` times."""
+
+    theta: float = 10.0
+    rate: float = 0.1
+    x: float = 5.0
+    v: float = 0.1
+    u: float = 0.01
+    terminal_factor: float = 20.0
+
+
+class NonlinearMPC:
+    """Nonlinear MPC as a sampled controller (see the module docstring).
+
+    Parameters
+    ----------
+    params : Params
+        The prediction model's parameters.
+    Ts : float
+        Sample time [s].
+    N : int
+        Horizon in samples.
+    u_max, x_max : float
+        Force [N] and cart-position [m] bounds.
+    weights : NMPCWeights
+    substeps : int
+        RK4 steps per sample in the prediction.
+    max_iter : int
+        IPOPT iterations per sample (the cold first solve gets 10 times as many).
+    """
+
+    kind = "nmpc"
+    #: runs from hanging down: the angle is judged wrapped (2 pi is upright too)
+    swings_up = True
+    states = STATES
+    state_names: tuple[str, ...] = ()
+    n_states = 0
+    discrete = None
+
+    def __init__(
+        self,
+        params: Params,
+        Ts: float,
+        *,
+        N: int = 30,
+        u_max: float = 10.0,
+        x_max: float = 0.8,
+        weights: NMPCWeights = NMPCWeights(),
+        substeps: int = 1,
+        max_iter: int = 15,
+        input: str = "force",
+    ):
+        ca = require("casadi")
+        if not (math.isfinite(Ts) and Ts > 0):
+            raise DesignError(f"the NMPC sample time must be > 0, got {Ts!r}")
+        if not (isinstance(N, int) and 2 <= N <= 500):
+            raise DesignError(f"the NMPC horizon must be an integer in [2, 500], got {N!r}")
+        if not (u_max > 0 and x_max > 0 and math.isfinite(u_max)):
+            raise DesignError("the NMPC needs a finite force bound u_max > 0 and a track bound x_max > 0")
+        self.params, self.Ts, self.N, self.u_max, self.x_max, self.w = params, float(Ts), N, u_max, x_max, weights
+        self.substeps, self.max_iter = substeps, max_iter
+        Phi = rk4_map(casadi_dynamics(params, input=input), Ts, substeps)
+        Z = ca.SX.sym("Z", 4, N + 1)
+        U = ca.SX.sym("U", 1, N)
+        p = ca.SX.sym("p", 5)  # measured state and cart reference
+        w = weights
+
+        def stage(z, r):
+            return w.theta * (1 - ca.cos(z[0])) + w.rate * z[1] ** 2 + w.x * (z[2] - r) ** 2 + w.v * z[3] ** 2
+
+        J = 0
+        g = [Z[:, 0] - p[:4]]
+        for k in range(N):
+            J += stage(Z[:, k], p[4]) + w.u * U[0, k] ** 2
+            g.append(Phi(Z[:, k], U[0, k]) - Z[:, k + 1])
+        J += w.terminal_factor * stage(Z[:, N], p[4])
+        self._nz = 4 * (N + 1)
+        nlp = {"x": ca.vertcat(ca.vec(Z), ca.vec(U)), "p": p, "f": J, "g": ca.vertcat(*g)}
+        self._solver = _ipopt("nmpc", nlp, max_iter, warm=True)
+        self._solver_cold = _ipopt("nmpc_cold", nlp, 10 * max_iter, warm=False)
+        lbz = np.tile([-np.inf, -np.inf, -x_max, -np.inf], N + 1)
+        ubz = -lbz
+        lbz[2], ubz[2] = -np.inf, np.inf  # the measured state may already be past the bound
+        self._lbx = np.concatenate([lbz, np.full(N, -u_max)])
+        self._ubx = np.concatenate([ubz, np.full(N, u_max)])
+        self._ng = 4 * (N + 1)
+        self.gains = {
+            "label": "NMPC",
+            "diagram": (
+                f"nonlinear MPC (CasADi, IPOPT), N = {N}, Ts = {Ts * 1e3:g} ms\n"
+                f"multiple shooting, RK4 on accelerations_core\n|u| <= {u_max:g} N, |x| <= {x_max:g} m"
+            ),
+            "Ts": self.Ts,
+            "horizon": N,
+            "u_max": u_max,
+            "x_max": x_max,
+            "weights": dataclasses.asdict(weights),
+            "substeps": substeps,
+            "solver": "ipopt",
+        }
+        self._guess = None
+
+    def reset(self) -> None:
+        self._guess = None
+
+    def _cold_guess(self, z: np.ndarray) -> np.ndarray:
+        """A guess that breaks the hanging-down symmetry: the angle interpolated to the nearest upright."""
+        N = self.N
+        target = 2 * math.pi * round(z[0] / (2 * math.pi) + (1e-9 if z[0] >= 0 else -1e-9))
+        if abs(z[0] - target) > math.pi - 1e-6:  # exactly hanging: swing through +x first
+            target = z[0] - math.pi
+        th = np.linspace(z[0], target, N + 1)
+        Z = np.column_stack([th, np.zeros(N + 1), np.zeros(N + 1), np.zeros(N + 1)])
+        Z[0] = z
+        return np.concatenate([Z.ravel(), np.zeros(N)])
+
+    def __call__(self, t: float, z, r: float) -> NMPCStep:
+        z = np.asarray(z, dtype=float)
+        N = self.N
+        cold = self._guess is None
+        if cold:
+            x0, lam_x, lam_g = self._cold_guess(z), np.zeros(self._nz + N), np.zeros(self._ng)
+        else:
+            x0, lam_x, lam_g = self._guess
+        p = np.concatenate([z, [r]])
+        t0 = time.perf_counter()
+        solver = self._solver_cold if cold else self._solver
+        sol = solver(x0=x0, lam_x0=lam_x, lam_g0=lam_g, p=p, lbx=self._lbx, ubx=self._ubx, lbg=0, ubg=0)
+        stats = solver.stats()
+        elapsed = time.perf_counter() - t0
+        w = np.asarray(sol["x"]).ravel()
+        status = str(stats.get("return_status", "unknown"))
+        if not np.all(np.isfinite(w)):
+            u0 = 0.0 if self._guess is None else float(self._guess[0][self._nz + 1])
+            self._guess = None
+            return NMPCStep(float(np.clip(u0, -self.u_max, self.u_max)), f"fallback ({status})", elapsed, 0)
+        # shift by one sample for the next call: drop the first state and input, repeat the last
+        Z = w[: self._nz].reshape(N + 1, 4)
+        U = w[self._nz :]
+        Zs = np.vstack([Z[1:], Z[-1:]])
+        Us = np.concatenate([U[1:], U[-1:]])
+        lx = np.asarray(sol["lam_x"]).ravel()
+        lg = np.asarray(sol["lam_g"]).ravel()
+        lxz, lxu = lx[: self._nz].reshape(N + 1, 4), lx[self._nz :]
+        lgz = lg.reshape(N + 1, 4)
+        self._guess = (
+            np.concatenate([Zs.ravel(), Us]),
+            np.concatenate([np.vstack([lxz[1:], lxz[-1:]]).ravel(), np.concatenate([lxu[1:], lxu[-1:]])]),
+            np.vstack([lgz[1:], lgz[-1:]]).ravel(),
+        )
+        self.last_plan = (Z, U)
+        u0 = float(np.clip(U[0], -self.u_max, self.u_max))
+        return NMPCStep(u0, status, elapsed, int(stats.get("iter_count", 0)))
