@@ -253,7 +253,7 @@ def test_rk4_prediction_converges_to_the_plant():
     assert errs[0] < 1e-3 and 12 < errs[0] / errs[1] < 20 and 12 < errs[1] / errs[2] < 20
 
 
-@pytest.mark.parametrize("name", _shipped_of_type("nmpc"))
+@pytest.mark.parametrize("name", _shipped_of_type("nmpc", "tvlqr"))
 def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
     from invpend.sim import runner
     from invpend.specs import scenarios
@@ -269,3 +269,74 @@ def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
     assert s["swing_up"]["swing_up_time"] is not None and s["swing_up"]["swing_up_time"] < r.scenario.duration - 1
     assert abs(s["final_state"]["theta"]) < 1e-2
     assert s["solver"]["samples"] == round(r.scenario.duration / loop.sample_time)
+
+
+# --- trajectory optimisation + TVLQR ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def swing_up_traj():
+    from invpend.design.trajopt import collocate_swing_up
+
+    return {n: collocate_swing_up(P4, N=n, duration=2.0, u_max=10.0, x_max=0.8) for n in (30, 60)}
+
+
+def test_collocation_satisfies_the_dynamics(swing_up_traj):
+    """The collocation equations hold to IPOPT's tolerance, and the knots agree with an independent
+    integration (scipy DOP853 of the one dynamics, the force linear between knots) interval by interval,
+    the error falling at the scheme's order (Hermite-Simpson: local error O(h^5))."""
+    from scipy.integrate import solve_ivp
+
+    from invpend.models.nonlinear import state_derivative
+
+    worst = {}
+    for n, tr in swing_up_traj.items():
+        assert tr.status == "Solve_Succeeded" and tr.max_defect < 1e-8
+        assert np.max(np.abs(tr.u)) <= 10.0 + 1e-8 and np.max(np.abs(tr.z[:, 2])) <= 0.8 + 1e-8
+        np.testing.assert_allclose(tr.z[0], [math.pi, 0, 0, 0], atol=1e-9)
+        np.testing.assert_allclose(tr.z[-1], 0.0, atol=1e-9)
+        errs = []
+        for k in range(n):
+            a, b = tr.t[k], tr.t[k + 1]
+            sol = solve_ivp(
+                lambda t, y, tr=tr: state_derivative(P4, y, tr.input(t)), (a, b), tr.z[k], method="DOP853",
+                rtol=1e-12, atol=1e-12,
+            )  # fmt: skip
+            errs.append(np.max(np.abs(sol.y[:, -1] - tr.z[k + 1])))
+        worst[n] = max(errs)
+    assert worst[60] < 1e-3
+    assert worst[30] / worst[60] > 12  # about 2^5 = 32 asymptotically
+
+
+def test_tvlqr_riccati_at_an_equilibrium_is_the_lqr():
+    """Along the trajectory 'upright at rest' the backward Riccati solution stays at the algebraic one."""
+    from invpend.design.lqr import lqr
+    from invpend.design.trajopt import Collocation, tvlqr
+
+    up = lqr(PLANT, Q=Q, R=[[R]])
+    rest = Collocation(np.linspace(0, 1, 5), np.zeros((5, 4)), np.zeros(5), np.zeros((5, 4)), "", 0.0, "effort", P4)
+    g = tvlqr(rest, Q=Q, R=R, S_final=up.S, n_out=5)
+    np.testing.assert_allclose(g.S, np.broadcast_to(up.S, g.S.shape), rtol=1e-6)
+    np.testing.assert_allclose(g.K, np.broadcast_to(up.K, g.K.shape), rtol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [1.1, 0.9])
+def test_tvlqr_tracks_under_a_10_percent_mass_error(swing_up_traj, scale):
+    """Designed on the nominal model, run on a plant with cart and pendulum 10 % heavier / lighter."""
+    from invpend.design.lqr import lqr
+    from invpend.design.trajopt import TVLQRTracker, tvlqr
+
+    traj = swing_up_traj[60]
+    up = lqr(PLANT, Q=Q, R=[[R]])
+    ctrl = TVLQRTracker(traj, tvlqr(traj, Q=Q, R=R, S_final=up.S), up.K, 0.005, u_max=10.0)
+    plant = P4.replace(M=P4.M * scale, m=P4.m * scale, I=P4.I * scale)
+    loop = Loop(params=plant, controller=ctrl, u_max=10.0, sample_time=0.005, theta_limit=math.inf, x_limit=0.8)
+    tr = simulate(loop, [math.pi, 0, 0, 0], duration=3.0, output_dt=0.005)
+    assert tr.event is None
+    during = tr.t < traj.duration
+    ref = np.array([traj.state(t) for t in tr.t[during]])
+    assert np.max(np.abs(tr.z[during, 0] - ref[:, 0])) < 0.1  # rad, along the whole swing
+    assert np.max(np.abs(tr.z[during, 2] - ref[:, 2])) < 0.05  # m
+    assert tr.switch_time == pytest.approx(traj.duration, abs=0.005)
+    assert abs(math.remainder(tr.z[-1, 0], 2 * math.pi)) < 1e-2 and abs(tr.z[-1, 1]) < 5e-2
+    assert np.max(np.abs(tr.u)) <= 10.0 + 1e-12 and np.max(np.abs(tr.z[:, 2])) <= 0.8

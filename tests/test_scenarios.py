@@ -29,7 +29,7 @@ SHIPPED = [
 
 
 #: run by an optimiser in the Python sampled loop; tests/test_mpc.py runs and checks them
-OPTIMISER_SHIPPED = ["mpc-constrained", "nmpc-swing-up"]
+OPTIMISER_SHIPPED = ["mpc-constrained", "nmpc-swing-up", "trajopt-swing-up"]
 
 
 def test_the_shipped_scenarios_are_the_documented_ones():

@@ -307,7 +307,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
                 f"hand-over to LQR at t = {ho['time']:.4f} s: theta={ho['theta']:.4f}, "
                 f"theta_dot={ho['theta_dot']:.4f}, x={ho['x']:.4f}, x_dot={ho['x_dot']:.4f}"
             )
-        elif getattr(sc.loop.controller, "kind", "") == "nmpc":
+        elif sc.loop.controller.kind == "nmpc":
             lines.append("no hand-over: the NMPC swings up and balances")
         else:
             lines.append("no hand-over: the pendulum never reached the catching region")

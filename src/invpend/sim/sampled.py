@@ -237,6 +237,8 @@ def simulate_sampled(
         event_time=event_time,
         n_steps=n_calls,
         n_rhs=0,
+        switch_time=getattr(ctrl, "handover_time", None),  # a tracker's hand-over to the upright LQR
+        switch_state=getattr(ctrl, "handover_state", None),
         sample_t=np.array(s_t),
         sample_u=np.array(s_u),
         status=tuple(s_status),

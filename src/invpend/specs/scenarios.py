@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InputFileError, InvpendError
 from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
 
-CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "mpc", "nmpc", "none")
+CONTROLLERS = ("lqr", "place", "gain", "pid", "double-pid", "swing-up", "mpc", "nmpc", "tvlqr", "none")
 DISTURBANCES = ("step", "pulse", "impulse", "series")
 STATE_KEYS = ("theta", "theta_dot", "x", "x_dot", "phi", "phi_dot")
 #: bounds that keep a run finite: times [s] and forces [N]
@@ -42,6 +42,7 @@ CONTROLLER_TYPE_KEYS = {
     "swing-up": {"q_diag", "q", "r", "k", "a_max", "kx", "kv", "theta_switch", "rate_switch"},
     "mpc": {"q_diag", "q", "r", "horizon", "x_max", "theta_max", "eps"},
     "nmpc": {"horizon", "x_max", "substeps", "max_iter", "weights"},
+    "tvlqr": {"q_diag", "q", "r", "objective", "trajectory_duration", "knots", "x_max"},
     "none": set(),
 }
 
@@ -273,6 +274,28 @@ def _nmpc(t: _Table, design_params: Params, input: str, Ts: float, u_max: float,
     return ctrl
 
 
+def _tvlqr(t: _Table, design_params: Params, input: str, Ts: float, u_max: float, x_limit: float, info: dict):
+    """A collocated swing-up on the design model tracked by TVLQR, then the upright LQR (same Q, r)."""
+    from ..design.trajopt import trajopt_tvlqr
+
+    if input != "force":
+        raise ScenarioError("controller type 'tvlqr' needs the force input (plant.input = 'force')")
+    if not math.isfinite(u_max) or not math.isfinite(x_limit) and not t.has("x_max"):
+        raise ScenarioError("controller type 'tvlqr' needs actuator.max_force and limits.x (or controller.x_max)")
+    Q, R = _weights(t, info)
+    try:
+        ctrl = trajopt_tvlqr(
+            design_params, Ts, objective=t.string("objective", "effort", ("effort", "time")),
+            duration=t.number("trajectory_duration", 2.0, lo=0.0, lo_open=True, hi=60.0),
+            N=t.integer("knots", 60), u_max=u_max, x_max=t.number("x_max", x_limit, lo=0.0, lo_open=True),
+            Q=Q, R=R,
+        )  # fmt: skip
+    except InvpendError as exc:
+        raise ScenarioError(f"{t.where}: {exc}") from None
+    info |= {k: v for k, v in ctrl.gains.items() if k not in ("label", "diagram")}
+    return ctrl
+
+
 def _state_feedback(t: _Table, kind: str, design, states, Ts, info: dict, delay: bool = False):
     """State feedback (lqr, place, gain), its tracking, an optional observer,
     continuous or designed in discrete time."""
@@ -397,7 +420,7 @@ def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, d
                 raise ScenarioError("swing-up runs with a continuous controller: drop sampling.time")
             # the catching controller is an LQR designed like type = "lqr"
             ctrl = _state_feedback(t, "lqr", linearize(design_params, input=input), states, None, out)
-        elif kind in ("mpc", "nmpc"):
+        elif kind in ("mpc", "nmpc", "tvlqr"):
             if Ts is None:
                 raise ScenarioError(f"controller type {kind!r} needs sampling.time (the MPC's sample time)")
             ctrl = None  # built in parse(), once the force and track limits are known
@@ -453,6 +476,9 @@ CONTROLLER_KEYS = {
     "substeps",
     "max_iter",
     "weights",
+    "objective",
+    "trajectory_duration",
+    "knots",
 }
 TOP_KEYS = {
     "name",
@@ -585,10 +611,11 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
     x_limit = lim.number("x", math.inf, lo=0.0, lo_open=True)
     if ctrl_info["type"] == "mpc":
         ctrl = _mpc(top.table("controller", CONTROLLER_KEYS), design_params, input, Ts, u_max, x_limit, ctrl_info)
-    if ctrl_info["type"] == "nmpc":
-        ctrl = _nmpc(top.table("controller", CONTROLLER_KEYS), design_params, input, Ts, u_max, x_limit, ctrl_info)
+    if ctrl_info["type"] in ("nmpc", "tvlqr"):
+        build = _nmpc if ctrl_info["type"] == "nmpc" else _tvlqr
+        ctrl = build(top.table("controller", CONTROLLER_KEYS), design_params, input, Ts, u_max, x_limit, ctrl_info)
         if model != "nonlinear":
-            raise ScenarioError("the NMPC runs on the nonlinear plant (plant.model = 'nonlinear')")
+            raise ScenarioError(f"controller type {ctrl_info['type']!r} runs on the nonlinear plant (plant.model)")
         if not lim.has("theta"):
             theta_limit = math.inf  # it swings up from anywhere
     swing = None
