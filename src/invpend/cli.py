@@ -112,6 +112,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
+    p = sub.add_parser(
+        "mpc-study", help="constrained and optimal control compared: swing-ups, region of attraction, solve times"
+    )
+    p.add_argument("--out", default="out/mpc-study", metavar="DIR", help="output folder (default ./out/mpc-study)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
     p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--format", default="json", choices=["c", "json"])
@@ -497,6 +503,57 @@ def cmd_sweep(ns) -> None:
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 
 
+def cmd_mpc_study(ns) -> None:
+    from .design.mpc import require
+
+    require("osqp")
+    require("casadi")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .documents import mpc_study as st
+    from .files import outputs
+    from .plotting import mpc as pm
+    from .specs import scenarios
+
+    swing = st.swing_up_comparison()
+    roa = st.roa_comparison()
+    constrained = st.constrained_runs()
+    sc = scenarios.load("nmpc-swing-up")
+    timed = {"linear MPC (mpc-constrained)": constrained["linear MPC"], "NMPC (nmpc-swing-up)": swing.runs["NMPC"]}
+    summary = st.nan_to_none(
+        {
+            "swing_up": swing.table,
+            "region_of_attraction": st.roa_summary(roa),
+            "solve_times": st.solve_time_summary(timed),
+            "nmpc_sample_time_s": sc.loop.sample_time,
+        }
+    )
+    table = st.markdown_table(swing)
+    writers = {
+        "summary.json": outputs.json_writer(summary),
+        "swing_up.md": outputs.text_writer(table),
+        "swing_up.png": outputs.figure_writer(lambda: pm.swing_up_comparison_figure(swing)),
+        "robustness.png": outputs.figure_writer(lambda: pm.robustness_figure(swing)),
+        "roa.png": outputs.figure_writer(lambda: pm.roa_figure(roa)),
+        "constraints.png": outputs.figure_writer(lambda: pm.constraint_trace_figure(constrained)),
+        "solve_times.png": outputs.figure_writer(lambda: pm.solve_time_figure(timed)),
+    }
+    written = outputs.write_all(Path(ns.out), writers)
+    lines = ["swing-up from hanging down (nominal plant; mass columns: cart, pendulum and its inertia scaled):", table]
+    r = summary["region_of_attraction"]
+    lines.append(
+        "region of attraction from rest, 5 N, +-0.3 m: "
+        + ", ".join(f"{k} {v * 100:.0f} %" for k, v in r["caught_fraction"].items())
+    )
+    for name, t in summary["solve_times"].items():
+        lines.append(
+            f"{name}: time per sample median {t['median_s'] * 1e3:.3g} ms, p95 {t['p95_s'] * 1e3:.3g} ms, "
+            f"{t['over_sample_time']} of {t['samples']} over Ts = {t['sample_time_s'] * 1e3:g} ms"
+        )
+    _emit(ns, summary, "\n".join(lines) + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
+
+
 def cmd_export_gains(ns) -> None:
     from .files import export, outputs
     from .specs import scenarios
@@ -516,6 +573,7 @@ COMMANDS = {
     "export-gains": cmd_export_gains,
     "derive": cmd_derive,
     "simulate": cmd_simulate,
+    "mpc-study": cmd_mpc_study,
     "diagram": cmd_diagram,
     "model": cmd_model,
     "lqr": cmd_lqr,
