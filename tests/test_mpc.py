@@ -340,3 +340,12 @@ def test_tvlqr_tracks_under_a_10_percent_mass_error(swing_up_traj, scale):
     assert tr.switch_time == pytest.approx(traj.duration, abs=0.005)
     assert abs(math.remainder(tr.z[-1, 0], 2 * math.pi)) < 1e-2 and abs(tr.z[-1, 1]) < 5e-2
     assert np.max(np.abs(tr.u)) <= 10.0 + 1e-12 and np.max(np.abs(tr.z[:, 2])) <= 0.8
+
+
+def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys):
+    from invpend.cli import main
+
+    monkeypatch.setitem(sys.modules, "osqp", None)
+    assert main(["simulate", "mpc-constrained", "--out", "/nonexistent/never-written"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "invpend[mpc]" in err and "Traceback" not in err

@@ -27,13 +27,11 @@ class SwingUpComparison:
     table: dict  # method -> metrics (nominal) and per mass scale {"caught", "time_to_upright"}
 
 
-def _time_to_upright(tr, band: float = 0.05) -> float | None:
-    """From then on within ``band`` of upright (wrapped angle); None if never or if an event stopped the run."""
-    th = np.arctan2(np.sin(tr.z[:, 0]), np.cos(tr.z[:, 0]))
-    outside = np.flatnonzero(np.abs(th) >= band)
-    if tr.event is not None or (outside.size and outside[-1] == len(th) - 1):
-        return None
-    return float(tr.t[outside[-1] + 1]) if outside.size else 0.0
+def _time_to_upright(tr) -> float | None:
+    """From then on within the upright band (the runner's swing-up report); None if never."""
+    from ..sim.runner import swing_up_report
+
+    return swing_up_report(tr)["swing_up_time"]
 
 
 def _metrics(tr) -> dict:
