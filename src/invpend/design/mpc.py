@@ -178,7 +178,21 @@ def mpc_design(
     )
 
 
-class LinearMPC:
+class SampledController:
+    """What the loop, the diagram and the summary read of a controller that the Python
+    sampled loop (:mod:`invpend.sim.sampled`) runs: it reads the problem4 state, has no
+    LTI realisation (no controller states, no discrete matrices), and ``swings_up`` tells
+    whether angles are judged wrapped (2 pi is upright too)."""
+
+    kind = ""
+    swings_up = False
+    states = STATES
+    state_names: tuple[str, ...] = ()
+    n_states = 0
+    discrete = None
+
+
+class LinearMPC(SampledController):
     """The MPC as a sampled controller: :meth:`solve` maps the measured state
     (and the cart reference) to the force for the next sample.
 
@@ -196,10 +210,6 @@ class LinearMPC:
     """
 
     kind = "mpc"
-    states = STATES
-    state_names: tuple[str, ...] = ()
-    n_states = 0
-    discrete = None
 
     def __init__(self, design: MPCDesign, *, eps: float = 1e-5, polish: bool = False, max_iter: int = 4000):
         osqp = require("osqp")

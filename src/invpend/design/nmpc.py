@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import DesignError
 from ..params import Params
-from .mpc import STATES, require
+from .mpc import SampledController, require
 
 
 def casadi_dynamics(params: Params, *, input: str = "force"):
@@ -108,7 +108,7 @@ class NMPCWeights:
     terminal_factor: float = 20.0
 
 
-class NonlinearMPC:
+class NonlinearMPC(SampledController):
     """Nonlinear MPC as a sampled controller (see the module docstring).
 
     Parameters
@@ -129,12 +129,7 @@ class NonlinearMPC:
     """
 
     kind = "nmpc"
-    #: runs from hanging down: the angle is judged wrapped (2 pi is upright too)
     swings_up = True
-    states = STATES
-    state_names: tuple[str, ...] = ()
-    n_states = 0
-    discrete = None
 
     def __init__(
         self,

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import DesignError
 from ..params import Params
-from .mpc import STATES, require
+from .mpc import SampledController, require
 
 
 @dataclasses.dataclass(frozen=True)
@@ -229,7 +229,7 @@ class TrackStep:
     max_slack: float = math.nan
 
 
-class TVLQRTracker:
+class TVLQRTracker(SampledController):
     """Track a collocated swing-up with TVLQR, then hold upright with the LQR
     (hand-over at the trajectory's end), as a sampled controller.
 
@@ -240,10 +240,6 @@ class TVLQRTracker:
 
     kind = "tvlqr"
     swings_up = True
-    states = STATES
-    state_names: tuple[str, ...] = ()
-    n_states = 0
-    discrete = None
 
     def __init__(self, traj: Collocation, gains: TVLQR, K_upright, Ts: float, *, u_max: float = math.inf):
         if not (math.isfinite(Ts) and Ts > 0):
