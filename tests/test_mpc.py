@@ -349,3 +349,11 @@ def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys):
     assert main(["simulate", "mpc-constrained", "--out", "/nonexistent/never-written"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "invpend[mpc]" in err and "Traceback" not in err
+
+
+def test_export_gains_refuses_an_optimiser(capsys):
+    from invpend.cli import main
+
+    assert main(["export-gains", "mpc-constrained"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no gains to export" in err

@@ -22,6 +22,10 @@ def gains(scenario: Scenario) -> dict:
     loop = scenario.loop
     c = loop.controller
     info = scenario.understood["controller"]
+    if c.kind in ("mpc", "nmpc", "tvlqr"):
+        from ..errors import InvpendError
+
+        raise InvpendError(f"controller type {info['type']!r} solves an optimisation online: it has no gains to export")
     out: dict = {
         "scenario": scenario.name,
         "controller": info["type"],

@@ -22,6 +22,9 @@ EVERY = 10
 
 def main() -> None:
     for name in sorted(scenarios.shipped()):
+        data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "shipped scenarios")
+        if data.get("controller", {}).get("type") in ("mpc", "nmpc", "tvlqr"):
+            continue  # optimisers: held by tests/test_mpc.py, not to 1e-12 (see test_reference_trajectories.py)
         run = runner.run(scenarios.load(name))
         tr = run.trajectory
         np.savez_compressed(
