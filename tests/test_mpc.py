@@ -357,3 +357,32 @@ def test_export_gains_refuses_an_optimiser(capsys):
     assert main(["export-gains", "mpc-constrained"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "no gains to export" in err
+
+
+def test_mpc_study_pieces(tmp_path):
+    """The study's region-of-attraction, constraint and solve-time pieces on a tiny grid (the full
+    study is `invpend mpc-study`); their figures are real images."""
+    from invpend.documents import mpc_study as st
+    from invpend.files import outputs
+    from invpend.plotting import mpc as pm
+
+    roa = st.roa_comparison(theta0=[0.0, 0.3], x0=[0.0], duration=1.0)
+    assert len(roa.caught) == 3
+    for grid in roa.caught.values():  # upright at rest is caught; 0.3 rad with 5 N is beyond anyone's reach
+        assert grid.shape == (1, 2) and grid[0, 0] and not grid[0, 1]
+    assert st.roa_summary(roa)["caught_fraction"] == {k: 0.5 for k in roa.caught}
+    runs = st.constrained_runs()
+    for tr in runs.values():
+        assert np.max(np.abs(tr.u)) <= 5.0 + 1e-12 and tr.event is None
+    times = st.solve_time_summary({"mpc": runs["linear MPC"]})
+    assert times["mpc"]["samples"] == 500 and times["mpc"]["median_s"] > 0
+    written = outputs.write_all(
+        tmp_path,
+        {
+            "roa.png": outputs.figure_writer(lambda: pm.roa_figure(roa)),
+            "constraints.png": outputs.figure_writer(lambda: pm.constraint_trace_figure(runs)),
+            "times.png": outputs.figure_writer(lambda: pm.solve_time_figure({"mpc": runs["linear MPC"]})),
+        },
+    )
+    for p in written:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10000
