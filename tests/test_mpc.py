@@ -217,6 +217,9 @@ def test_simulate_cli_reports_the_solver(tmp_path, capsys):
     assert s["solver"]["status"] == {"solved": 500}
     assert s["scenario"]["controller"]["type"] == "mpc" and s["scenario"]["controller"]["horizon"] == 20
     assert (out / "diagram.png").stat().st_size > 5000 and (out / "response.png").stat().st_size > 5000
+    rows = (out / "solver.csv").read_text().splitlines()
+    assert rows[0] == "t,u,status,solve_time_s,step_time_s,max_slack" and len(rows) == 501
+    assert rows[1].split(",")[2] == "solved" and abs(float(rows[1].split(",")[1])) <= 5.0
     assert main(["simulate", "--list"]) == 0
     assert "mpc-constrained" in capsys.readouterr().out
 

@@ -359,6 +359,8 @@ def cmd_simulate(ns) -> None:
         "diagram.png": outputs.figure_writer(diagram, tight=True),
         "diagram.svg": outputs.figure_writer(diagram, tight=True),
     }
+    if hasattr(result.trajectory, "solver_csv"):  # an optimiser in the sampled loop: its record per sample
+        writers["solver.csv"] = outputs.text_writer(result.trajectory.solver_csv())
     if result.caught_pair is not None:
         from .plotting.simulation import caught_angle_figure
 

@@ -193,9 +193,11 @@ class NonlinearMPC(SampledController):
             "solver": "ipopt",
         }
         self._guess = None
+        self.last_plan = None  # (Z, U) of the last solve
 
     def reset(self) -> None:
         self._guess = None
+        self.last_plan = None
 
     def _cold_guess(self, z: np.ndarray) -> np.ndarray:
         """A guess that breaks the hanging-down symmetry: the angle interpolated to the nearest upright."""

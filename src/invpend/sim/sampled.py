@@ -70,8 +70,17 @@ class SampledTrajectory(Trajectory):
             out["theta"] = float(np.arctan2(np.sin(out["theta"]), np.cos(out["theta"])))
         return out
 
+    def solver_csv(self) -> str:
+        """One row per sample: time, command, status, solve and step times, slack."""
+        lines = ["t,u,status,solve_time_s,step_time_s,max_slack"]
+        for row in zip(self.sample_t, self.sample_u, self.status, self.solve_time, self.step_time, self.max_slack):
+            t, u, st, solve, step, slack = row
+            lines.append(f"{t:.10g},{u:.10g},{st},{solve:.6g},{step:.6g},{'' if math.isnan(slack) else f'{slack:.6g}'}")
+        return "\n".join(lines) + "\n"
+
     def solver_report(self) -> dict:
-        """Status counts and solve-time statistics (for the summary)."""
+        """Status counts and solve-time statistics (for the summary); ``real_time`` is true when
+        every sample's whole controller call (the cold first one included) took less than Ts."""
         counts: dict[str, int] = {}
         for s in self.status:
             counts[s] = counts.get(s, 0) + 1
