@@ -201,7 +201,9 @@ def test_shipped_mpc_scenarios_hold_the_limits(name):
     assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12 and np.max(np.abs(tr.sample_u)) <= loop.u_max + 1e-12
     assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
     assert abs(tr.z[-1, 0]) < 1e-2
-    s = r.summary()["solver"]
+    import json
+
+    s = json.loads(json.dumps(r.summary(), allow_nan=False))["solver"]
     assert s["samples"] == len(tr.sample_t) == round(r.scenario.duration / loop.sample_time)
     assert sum(s["status"].values()) == s["samples"] and s["solve_time_s"]["median"] > 0
 
@@ -268,6 +270,9 @@ def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
     assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12
     assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
     s = r.summary()
+    import json
+
+    json.dumps(s, allow_nan=False)  # strict JSON: no inf for the unlimited angle, no NaN slack
     assert abs(r.scenario.z0[0]) > 3.0  # from hanging down
     assert s["swing_up"]["swing_up_time"] is not None and s["swing_up"]["swing_up_time"] < r.scenario.duration - 1
     assert abs(s["final_state"]["theta"]) < 1e-2

@@ -688,7 +688,10 @@ def parse(data: dict, *, name: str = "scenario") -> Scenario:
         "actuator": {"max_force": None if math.isinf(u_max) else u_max},
         "sampling": {"time": Ts, "delay": delay},
         "simulation": {"duration": duration, "output_dt": output_dt, "rtol": rtol, "atol": atol},
-        "limits": {"theta": theta_limit, "x": None if math.isinf(x_limit) else x_limit},
+        "limits": {
+            "theta": None if math.isinf(theta_limit) else theta_limit,  # None: no limit (strict JSON has no inf)
+            "x": None if math.isinf(x_limit) else x_limit,
+        },
         "analysis": analysis,
     }
     return Scenario(name, description, loop, z0, duration, output_dt, rtol, atol, design_params, analysis, understood)
