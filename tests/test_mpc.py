@@ -394,3 +394,16 @@ def test_mpc_study_pieces(tmp_path):
     )
     for p in written:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10000
+
+
+def test_minimum_time_collocation_is_faster_and_within_the_limits(swing_up_traj):
+    from invpend.design.trajopt import collocate_swing_up
+    from invpend.errors import DesignError
+
+    fast = collocate_swing_up(P4, N=30, objective="time", duration=1.5, u_max=10.0, x_max=0.8)
+    assert fast.status == "Solve_Succeeded" and fast.max_defect < 1e-8
+    assert fast.duration < swing_up_traj[30].duration  # than the 2 s minimum-effort one, same limits
+    assert np.max(np.abs(fast.u)) == pytest.approx(10.0, abs=1e-6)  # minimum time uses the whole motor
+    assert np.max(np.abs(fast.z[:, 2])) <= 0.8 + 1e-8
+    with pytest.raises(DesignError, match="did not converge"):  # one line, not a CasADi traceback
+        collocate_swing_up(P4, N=30, objective="time", duration=1.5, u_max=5.0, x_max=0.3)

@@ -153,16 +153,22 @@ def collocate_swing_up(
         {"print_time": False, "error_on_fail": False},
         {"print_level": 0, "sb": "yes", "tol": tol, "constr_viol_tol": tol, "max_iter": max_iter},
     )
-    sol = opti.solve()
-    status = str(sol.stats().get("return_status", "unknown"))
+    try:
+        sol = opti.solve()
+        status = str(sol.stats().get("return_status", "unknown"))
+    except RuntimeError:  # Opti raises when IPOPT fails; its stats still say how
+        sol, status = None, str(opti.stats().get("return_status", "unknown"))
+    if sol is None or status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        raise DesignError(
+            f"the collocation swing-up did not converge (IPOPT: {status}); "
+            "try a longer trajectory_duration, more knots or wider limits"
+        )
     Tn = float(sol.value(T)) if objective == "time" else float(duration)
     z = np.asarray(sol.value(Z)).T
     u = np.asarray(sol.value(U)).ravel()
     g = np.asarray(sol.value(opti.g)).ravel()
     lbg, ubg = np.asarray(sol.value(opti.lbg)).ravel(), np.asarray(sol.value(opti.ubg)).ravel()
     defect = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0)))
-    if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-        raise DesignError(f"the collocation swing-up did not converge (IPOPT: {status})")
     dz = np.array([np.asarray(f(z[k], u[k])).ravel() for k in range(N + 1)])
     return Collocation(np.linspace(0, Tn, N + 1), z, u, dz, status, defect, objective, params)
 
