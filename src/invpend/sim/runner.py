@@ -190,10 +190,13 @@ def _lqr_design(scenario: Scenario):
 
 def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, tol: float = 1e-4) -> str:
     """Which way the cart goes first after the reference step: "towards" or "away"."""
-    after = np.flatnonzero((t >= t_step) & (np.abs(x - x[np.searchsorted(t, t_step)]) > tol))
+    i0 = np.searchsorted(t, t_step)
+    if i0 >= t.size:  # the run ended before the step
+        return "does not move"
+    after = np.flatnonzero((t >= t_step) & (np.abs(x - x[i0]) > tol))
     if after.size == 0:
         return "does not move"
-    dx = x[after[0]] - x[np.searchsorted(t, t_step)]
+    dx = x[after[0]] - x[i0]
     return "towards the target" if dx * direction > 0 else "away from the target"
 
 
