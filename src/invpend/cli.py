@@ -130,6 +130,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--format", default="json", choices=["c", "json"])
     p.add_argument("--out", default=None, metavar="FILE", help="write to FILE instead of stdout")
 
+    p = sub.add_parser("studio", help="design and tune the controller live in a browser (needs invpend[studio])")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=5006, help="port (default 5006)")
+    p.add_argument("--scenario", default=None, metavar="FILE|NAME", help="start from a scenario file or shipped name")
+    p.add_argument("--no-show", action="store_true", help="do not open a browser")
+
     p = sub.add_parser("identify", help="fit M, m, b, l, I, c (and motor constants) to measured experiments")
     p.add_argument("experiments", nargs="+", metavar="EXPERIMENT", help="CSV or Parquet files, one experiment each")
     p.add_argument("--fit", required=True, metavar="NAMES", help="parameters to fit, comma-separated, e.g. M,b,l,I")
@@ -621,6 +627,12 @@ def cmd_export_gains(ns) -> None:
         sys.stderr.write(f"written: {outputs.write_file(Path(ns.out), text)}\n")
 
 
+def cmd_studio(ns) -> None:
+    from .studio import serve
+
+    serve(host=ns.host, port=ns.port, scenario=ns.scenario, show=not ns.no_show)  # Ctrl-C: main's one line, 130
+
+
 def cmd_identify(ns) -> None:
     from .errors import ModelError
     from .identify import data, fit, report
@@ -678,6 +690,7 @@ def cmd_identify(ns) -> None:
 
 
 COMMANDS = {
+    "studio": cmd_studio,
     "identify": cmd_identify,
     "sweep": cmd_sweep,
     "report": cmd_report,
