@@ -137,14 +137,15 @@ def _options(ns):
     )
 
 
-def _model_dict(model) -> dict:
+def _model_dict(model, *, transfer_functions: bool = True) -> dict:
     from . import analysis
     from .files import serialize
 
     out = {"source": model.source}
     if model.params is not None:
         out["parameters"] = model.params.as_dict()
-    out |= serialize.model_dict(model.sys, analysis.structure(model.sys))
+    sys = model.sys if transfer_functions else model.lin
+    out |= serialize.model_dict(sys, analysis.structure(sys), transfer_functions=transfer_functions)
     return out
 
 
@@ -198,8 +199,9 @@ def cmd_lqr(ns) -> None:
     from .models.build import build
 
     model = build(_options(ns))
-    design = lqr(model.sys, Q=_q_matrix(ns, model.sys.nstates), R=[[ns.r]])
-    data = _model_dict(model) | {
+    design = lqr(model.lin, Q=_q_matrix(ns, model.lin.nstates), R=[[ns.r]])
+    # the model's transfer functions are `invpend model`'s answer: they need python-control
+    data = _model_dict(model, transfer_functions=False) | {
         "Q": serialize.matrix(design.Q),
         "R": serialize.matrix(design.R),
         "K": serialize.matrix(design.K),
@@ -210,7 +212,7 @@ def cmd_lqr(ns) -> None:
     text = "\n".join(
         [
             _header(model),
-            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x",
+            f"states: {', '.join(model.lin.state_labels)};  control law u = -K x",
             "Q =",
             serialize.format_matrix(design.Q),
             f"R = {ns.r:g}",

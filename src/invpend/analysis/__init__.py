@@ -7,9 +7,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
+
+if TYPE_CHECKING:
+    import control
 
 #: real parts within this of zero count as on the imaginary axis
 AXIS_TOL = 1e-12
@@ -58,6 +61,15 @@ class Structure:
         return self.observability_rank == self.n_states
 
 
+def _krylov(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """[B, AB, ..., A^(n-1) B]: ``control.ctrb(A, B)``, and ``control.obsv(A, C)`` transposed
+    for (A', C')."""
+    blocks = [B]
+    for _ in range(A.shape[0] - 1):
+        blocks.append(A @ blocks[-1])
+    return np.hstack(blocks)
+
+
 def structure(sys: control.StateSpace) -> Structure:
     """Poles, stability verdict and the ranks of the controllability and
     observability matrices."""
@@ -66,8 +78,8 @@ def structure(sys: control.StateSpace) -> Structure:
     return Structure(
         poles=poles,
         stability=stability(poles),
-        controllability_rank=int(np.linalg.matrix_rank(control.ctrb(A, B))),
-        observability_rank=int(np.linalg.matrix_rank(control.obsv(A, C))),
+        controllability_rank=int(np.linalg.matrix_rank(_krylov(A, B))),
+        observability_rank=int(np.linalg.matrix_rank(_krylov(A.T, C.T))),
         n_states=A.shape[0],
     )
 
@@ -156,6 +168,8 @@ def response_metrics(t, y, *, kind: str, steady_state: float | None, threshold: 
         return Metrics(None, None, None, peak, peak_time, None, "does not settle (not asymptotically stable)")
     final = float(steady_state)
     if kind == "step" and abs(final) > 1e-9 * max(1.0, peak):
+        import control
+
         info = control.step_info(y, timepts=t, final_output=final, SettlingTimeThreshold=threshold)
         settling = info["SettlingTime"]
         settled = _settling_time(t, y, final, threshold * abs(final)) is not None

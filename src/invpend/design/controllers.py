@@ -16,11 +16,14 @@ or go through a first-order filter when tau > 0.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ..errors import DesignError
+
+if TYPE_CHECKING:
+    import control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +62,8 @@ class Controller:
     def as_statespace(self) -> control.StateSpace:
         """The controller as a python-control system, inputs [*states, r], output u
         (continuous controllers; a discrete design is run by the engine at its Ts)."""
+        import control
+
         if self.discrete is not None:
             raise DesignError("this controller was designed in discrete time; it has no continuous realisation")
         n = len(self.states)
@@ -86,6 +91,8 @@ class Controller:
         if self.n_states == 0:
             n = len(self.states)
             return np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), self.Dc.copy()
+        import control
+
         d = control.c2d(self.as_statespace(), Ts, method="zoh")
         return np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)[0], np.asarray(d.D)[0]
 
@@ -340,6 +347,8 @@ def close_loop(plant: control.StateSpace, ctrl: Controller, outputs: dict | None
     """The linear closed loop, inputs r (reference) and d (force disturbance at
     the plant input), outputs the plant's outputs (or ``outputs``: name -> row
     over the plant state) and u (controller force)."""
+    import control
+
     A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
     out_names = list(plant.output_labels)
     if outputs is not None:

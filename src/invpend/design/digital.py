@@ -12,18 +12,23 @@ computation delay the state is [z[k], u[k-1]] and the matrix is
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ..errors import DesignError
 from .lqr import check_weight
+
+if TYPE_CHECKING:
+    import control
 
 
 def discretize(plant: control.StateSpace, Ts: float) -> control.StateSpace:
     """Zero-order-hold discretisation (python-control ``c2d``)."""
     if not np.isfinite(Ts) or Ts <= 0:
         raise DesignError(f"the sample time must be > 0, got {Ts!r}")
+    import control
+
     return control.c2d(plant, Ts, method="zoh")
 
 
@@ -37,6 +42,8 @@ class DiscreteLQR:
 
 def dlqr(plant: control.StateSpace, Ts: float, *, Q=None, R=None) -> DiscreteLQR:
     """Discrete LQR on the ZOH model: minimises sum z'Qz + u'Ru over samples."""
+    import control
+
     d = discretize(plant, Ts)
     n, m = plant.nstates, plant.ninputs
     Q = np.eye(n) if Q is None else check_weight("Q", Q, n, definite=False)
@@ -56,6 +63,8 @@ def discrete_kalman(plant_d: control.StateSpace, Qn, Rn) -> tuple[np.ndarray, np
     y = C x + v (covariances Qn, Rn): L = Phi P C' (C P C' + Rn)^-1 with P from
     the discrete Riccati equation (python-control ``dlqe``, whose gain is this
     predictor form)."""
+    import control
+
     Phi, C = np.asarray(plant_d.A), np.asarray(plant_d.C)
     n, p = Phi.shape[0], C.shape[0]
     Qn = check_weight("Qn", Qn, n, definite=False)

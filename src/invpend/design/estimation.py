@@ -13,12 +13,15 @@ covariance Qn (on the states, or through G) and measurement noise covariance Rn.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ..errors import DesignError
 from .lqr import check_weight
+
+if TYPE_CHECKING:
+    import control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +54,8 @@ def _poles(poles, n: int, what: str) -> np.ndarray:
 
 def place_state_feedback(plant: control.StateSpace, poles) -> np.ndarray:
     """K with eig(A - B K) = ``poles`` (python-control ``place``)."""
+    import control
+
     A, B = np.asarray(plant.A), np.asarray(plant.B)
     p = _poles(poles, A.shape[0], "state feedback")
     try:
@@ -61,6 +66,8 @@ def place_state_feedback(plant: control.StateSpace, poles) -> np.ndarray:
 
 def place_observer(plant: control.StateSpace, poles) -> Observer:
     """L with eig(A - L C) = ``poles`` (by duality: place on A', C')."""
+    import control
+
     A, C = np.asarray(plant.A), np.asarray(plant.C)
     p = _poles(poles, A.shape[0], "the observer")
     try:
@@ -73,6 +80,8 @@ def place_observer(plant: control.StateSpace, poles) -> Observer:
 def kalman(plant: control.StateSpace, Qn, Rn, G=None) -> Observer:
     """Steady-state Kalman filter: process noise w (covariance Qn, entering as
     G w; G = I by default) and measurement noise v (covariance Rn)."""
+    import control
+
     A, C = np.asarray(plant.A), np.asarray(plant.C)
     n, p = A.shape[0], C.shape[0]
     G = np.eye(n) if G is None else np.asarray(G, dtype=float)

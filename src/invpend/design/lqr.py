@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ..analysis import is_hurwitz
 from ..errors import DesignError
+from ..models.linear import Matrices
+
+if TYPE_CHECKING:
+    import control
 
 #: relative tolerance for the symmetry and semidefiniteness checks
 WEIGHT_RTOL = 1e-10
@@ -20,7 +24,7 @@ class LQRDesign:
 
     Attributes
     ----------
-    plant : control.StateSpace
+    plant : control.StateSpace or invpend.models.linear.Matrices
     Q, R : ndarray
         Weights.
     K : ndarray, shape (inputs, states)
@@ -32,7 +36,7 @@ class LQRDesign:
         Eigenvalues of A - B K.
     """
 
-    plant: control.StateSpace
+    plant: control.StateSpace | Matrices
     Q: np.ndarray
     R: np.ndarray
     K: np.ndarray
@@ -42,6 +46,8 @@ class LQRDesign:
     def closed_loop(self, *, all_states: bool = False) -> control.StateSpace:
         """ss(A - BK, B, C, D), as the seed's MATLAB builds ``Gclose``; with
         ``all_states`` the outputs are the states instead."""
+        import control
+
         p = self.plant
         A = np.asarray(p.A) - np.asarray(p.B) @ self.K
         if all_states:
@@ -91,8 +97,13 @@ def check_weight(name: str, W, n: int, *, definite: bool) -> np.ndarray:
     return W
 
 
-def lqr(plant: control.StateSpace, *, Q=None, R=None) -> LQRDesign:
+def lqr(plant: control.StateSpace | Matrices, *, Q=None, R=None) -> LQRDesign:
     """LQR design for ``plant`` (defaults Q = I, R = I, as seed 001).
+
+    The stabilising solution S of A'S + SA - S B R^-1 B' S + Q = 0 comes from
+    ``scipy.linalg.solve_continuous_are`` and K = R^-1 B' S: the same equations
+    ``control.lqr`` solves (the tests hold the two together), without importing
+    python-control.
 
     Raises
     ------
@@ -104,9 +115,12 @@ def lqr(plant: control.StateSpace, *, Q=None, R=None) -> LQRDesign:
     Q = np.eye(n) if Q is None else check_weight("Q", Q, n, definite=False)
     R = np.eye(m) if R is None else check_weight("R", R, m, definite=True)
     A, B = np.asarray(plant.A), np.asarray(plant.B)
+    from scipy.linalg import solve_continuous_are
+
     try:
-        K, S, E = control.lqr(A, B, Q, R)
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        S = solve_continuous_are(A, B, Q, R)
+        K = np.linalg.solve(R, B.T @ S)
+    except (ValueError, np.linalg.LinAlgError) as exc:
         raise DesignError(
             f"LQR has no stabilising solution for these weights ({exc}); "
             "check that (A, B) is stabilisable and (Q, A) detectable"

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ..analysis import Mode, modes, stability
 from ..errors import DesignError
 from ..models import transfer
+
+if TYPE_CHECKING:
+    import control
 
 ANGLE_NOTE = (
     "the PID acts on phi = -theta (seed 000's sign, positive leaning towards -x), "
@@ -60,6 +63,8 @@ class PID:
 
     def tf(self) -> control.TransferFunction:
         """C(s) as a python-control transfer function."""
+        import control
+
         kp, ki, kd, tau = self.kp, self.ki, self.kd, self.tau
         if tau == 0.0:
             return control.tf([kd, kp, ki], [1.0, 0.0], name="C")
@@ -165,6 +170,8 @@ def _verdict(what: str, tf: control.TransferFunction, verdict: str) -> str:
 
 def angle_pid(plant: control.StateSpace, pid: PID | None = None) -> AnglePID:
     """Build seed 001's T1 and T2 for ``plant`` and the PID (default seed gains)."""
+    import control
+
     pid = pid or PID()
     if plant.ninputs != 1:
         raise DesignError(f"the angle PID needs a single-input plant, this one has {plant.ninputs} inputs")

@@ -14,12 +14,15 @@ Two fixes:
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ..errors import DesignError
 from .lqr import check_weight, lqr
+
+if TYPE_CHECKING:
+    import control
 
 
 def nbar(plant: control.StateSpace, K, output: str = "x") -> float:
@@ -50,6 +53,8 @@ class IntegralLQR:
 
 def integral_lqr(plant: control.StateSpace, *, Q=None, R=None, qi: float = 1.0) -> IntegralLQR:
     """LQR on [z, q] with q' = x - r; ``qi`` weights q (Q weights z)."""
+    import control
+
     states = list(plant.state_labels)
     if "x" not in states:
         raise DesignError("integral action needs a state named 'x'")

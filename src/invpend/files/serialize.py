@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..analysis import Structure
-from ..models import transfer
+
+if TYPE_CHECKING:
+    import control
 
 
 def matrix(a) -> list[list[float]]:
@@ -18,9 +21,10 @@ def complex_list(values) -> list[list[float]]:
     return [[float(v.real), float(v.imag)] for v in np.sort_complex(np.asarray(values, dtype=complex))]
 
 
-def model_dict(sys: control.StateSpace, struct: Structure) -> dict:
-    """The ``invpend model --json`` object."""
-    return {
+def model_dict(sys: control.StateSpace, struct: Structure, *, transfer_functions: bool = True) -> dict:
+    """The ``invpend model --json`` object (without its transfer functions if not ``transfer_functions``:
+    they need python-control)."""
+    out = {
         "A": matrix(sys.A),
         "B": matrix(sys.B),
         "C": matrix(sys.C),
@@ -34,9 +38,14 @@ def model_dict(sys: control.StateSpace, struct: Structure) -> dict:
         "observable": struct.observable,
         "controllability_rank": struct.controllability_rank,
         "observability_rank": struct.observability_rank,
-        "transfer_functions": {ch.key: transfer.coefficients(ch.minimal) for ch in transfer.channels(sys)},
-        "transfer_functions_unreduced": {ch.key: transfer.coefficients(ch.unreduced) for ch in transfer.channels(sys)},
     }
+    if transfer_functions:
+        from ..models import transfer
+
+        chans = transfer.channels(sys)
+        out["transfer_functions"] = {ch.key: transfer.coefficients(ch.minimal) for ch in chans}
+        out["transfer_functions_unreduced"] = {ch.key: transfer.coefficients(ch.unreduced) for ch in chans}
+    return out
 
 
 def format_matrix(a, digits: int = 5, indent: str = "  ") -> str:
@@ -63,6 +72,8 @@ def format_complex(values, digits: int = 5) -> str:
 
 
 def format_model(sys: control.StateSpace, struct: Structure) -> str:
+    from ..models import transfer
+
     lines = [
         f"states:  {', '.join(sys.state_labels)}",
         f"inputs:  {', '.join(sys.input_labels)}",

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from .. import conventions as conv
@@ -12,6 +13,9 @@ from ..errors import ModelError
 from ..files import readers
 from ..params import Params, build_params
 from . import linear
+
+if TYPE_CHECKING:
+    import control
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,15 +32,23 @@ class ModelOptions:
 
 @dataclasses.dataclass(frozen=True)
 class Model:
-    """A linear model and where it came from (``params`` is None for explicit matrices)."""
+    """A linear model and where it came from (``params`` is None for explicit matrices).
 
-    sys: control.StateSpace
+    ``lin`` holds the plain arrays; ``sys`` is the same model as a ``control.StateSpace``,
+    made (and python-control imported) the first time it is asked for.
+    """
+
+    lin: linear.Matrices
     params: Params | None
     options: ModelOptions
     source: str
 
+    @functools.cached_property
+    def sys(self) -> control.StateSpace:
+        return self.lin.to_control()
 
-def convert(sys: control.StateSpace, dst: str) -> control.StateSpace:
+
+def convert(sys: linear.Matrices, dst: str) -> linear.Matrices:
     """Re-express a model whose states are a known convention's in ``dst``."""
     states = tuple(sys.state_labels)
     src = next((c for c in conv.CONVENTIONS.values() if c.states == states), None)
@@ -50,16 +62,8 @@ def convert(sys: control.StateSpace, dst: str) -> control.StateSpace:
         C, outputs = target.output_matrix, list(target.outputs)
     else:  # the user's measurements, unchanged, in the new state coordinates
         C, outputs = C @ T.T, list(sys.output_labels)
-    return control.ss(
-        T @ np.asarray(sys.A) @ T.T,
-        T @ np.asarray(sys.B),
-        C,
-        D,
-        states=list(target.states),
-        inputs=list(sys.input_labels),
-        outputs=outputs,
-        name=f"{sys.name}_{target.name}",
-    )
+    return linear.Matrices(T @ np.asarray(sys.A) @ T.T, T @ np.asarray(sys.B), C, D, tuple(target.states),
+                           tuple(sys.input_labels), tuple(outputs), f"{sys.name}_{target.name}")  # fmt: skip
 
 
 def build(options: ModelOptions) -> Model:
@@ -70,12 +74,12 @@ def build(options: ModelOptions) -> Model:
                 "--matrices gives the model itself; it cannot be combined with --set, --pendulum or --input"
             )
         if options.matrices == "problem4":
-            sys = linear.problem4_model()
+            sys = linear.problem4_matrices()
             if options.convention != "problem4":
                 sys = convert(sys, options.convention)
             return Model(sys, None, options, "Problem 4's A, B, C, D as printed in seed 001")
         data = readers.load_matrices(options.matrices)
-        sys = linear.from_matrices(
+        sys = linear.validated(
             data["A"],
             data["B"],
             data["C"],
@@ -88,7 +92,7 @@ def build(options: ModelOptions) -> Model:
             sys = convert(sys, options.convention)
         return Model(sys, None, options, f"matrices from {options.matrices}")
     params = build_params(options.preset, options.overrides, options.pendulum)
-    sys = linear.linearize(params, convention=options.convention, input=options.input)
+    sys = linear.matrices(params, convention=options.convention, input=options.input)
     return Model(
         sys,
         params,

@@ -10,13 +10,18 @@ check by finite differences; where seed 001 prints something else (its damped
 
 from __future__ import annotations
 
-import control
+import dataclasses
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .. import conventions as conv
 from ..errors import ModelError
 from ..params import Params
 from .nonlinear import INPUTS
+
+if TYPE_CHECKING:
+    import control
 
 #: Problem 4's matrices exactly as printed in seed 001 (state [theta, theta_dot, x, x_dot]).
 PROBLEM4_A = np.array(
@@ -32,6 +37,43 @@ PROBLEM4_C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 PROBLEM4_D = np.zeros((2, 1))
 
 INPUT_NAMES = {"force": "F", "acceleration": "a"}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Matrices:
+    """A, B, C, D with their names: what a command needs of a linear model, without python-control.
+
+    The attribute names are ``StateSpace``'s, so code that reads a model works on either;
+    :meth:`to_control` gives the ``control.StateSpace`` (importing python-control costs
+    about a second, which a command that prints a Riccati solution must not pay).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    state_labels: tuple[str, ...]
+    input_labels: tuple[str, ...]
+    output_labels: tuple[str, ...]
+    name: str
+
+    @property
+    def nstates(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def ninputs(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def noutputs(self) -> int:
+        return self.C.shape[0]
+
+    def to_control(self) -> control.StateSpace:
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_labels),
+                          inputs=list(self.input_labels), outputs=list(self.output_labels), name=self.name)  # fmt: skip
 
 
 def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndarray]:
@@ -69,7 +111,7 @@ def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndar
 
 
 def linearize(params: Params, *, convention: str = "problem4", input: str = "force") -> control.StateSpace:
-    """The linear model about upright.
+    """The linear model about upright (:func:`matrices` as a ``control.StateSpace``).
 
     Parameters
     ----------
@@ -85,6 +127,11 @@ def linearize(params: Params, *, convention: str = "problem4", input: str = "for
     control.StateSpace
         With named states, input (``F`` or ``a``) and outputs.
     """
+    return matrices(params, convention=convention, input=input).to_control()
+
+
+def matrices(params: Params, *, convention: str = "problem4", input: str = "force") -> Matrices:
+    """The linear model about upright as plain arrays (see :func:`linearize`)."""
     c = conv.get(convention)
     A0, B0 = _canonical_matrices(params, input)
     T = c.from_canonical
@@ -92,21 +139,17 @@ def linearize(params: Params, *, convention: str = "problem4", input: str = "for
     B = T @ B0
     C = c.output_matrix
     D = np.zeros((C.shape[0], 1))
-    return control.ss(
-        A,
-        B,
-        C,
-        D,
-        states=list(c.states),
-        inputs=[INPUT_NAMES[input]],
-        outputs=list(c.outputs),
-        name=f"cartpole_{c.name}_{input}",
-    )
+    return Matrices(A, B, C, D, tuple(c.states), (INPUT_NAMES[input],), tuple(c.outputs), f"cartpole_{c.name}_{input}")
 
 
 def problem4_model() -> control.StateSpace:
     """Problem 4's A, B, C, D exactly as printed in seed 001."""
-    return from_matrices(
+    return problem4_matrices().to_control()
+
+
+def problem4_matrices() -> Matrices:
+    """Problem 4's A, B, C, D exactly as printed in seed 001, as plain arrays."""
+    return validated(
         PROBLEM4_A,
         PROBLEM4_B,
         PROBLEM4_C,
@@ -152,6 +195,11 @@ def _matrix(name: str, value, shape: tuple[int | None, int | None]) -> np.ndarra
 
 def from_matrices(A, B, C, D=None, *, states=None, inputs=None, outputs=None, name="explicit") -> control.StateSpace:
     """A validated ``StateSpace`` from explicit matrices, with names."""
+    return validated(A, B, C, D, states=states, inputs=inputs, outputs=outputs, name=name).to_control()
+
+
+def validated(A, B, C, D=None, *, states=None, inputs=None, outputs=None, name="explicit") -> Matrices:
+    """Explicit matrices, checked and named (see :func:`from_matrices`)."""
     A = _matrix("A", A, (None, None))
     n = A.shape[0]
     if A.shape[1] != n:
@@ -166,7 +214,7 @@ def from_matrices(A, B, C, D=None, *, states=None, inputs=None, outputs=None, na
         if len(set(outputs)) != len(outputs):
             outputs = None
     outputs = _names("outputs", outputs, C.shape[0], "y")
-    return control.ss(A, B, C, D, states=states, inputs=inputs, outputs=outputs, name=name)
+    return Matrices(A, B, C, D, tuple(states), tuple(inputs), tuple(outputs), name)
 
 
 def _names(kind: str, names, count: int, prefix: str) -> list[str]:

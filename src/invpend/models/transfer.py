@@ -10,9 +10,12 @@ exactly before any other cancellation.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
+
+if TYPE_CHECKING:
+    import control
 
 #: coefficients smaller than this times the polynomial's largest one are round-off
 COEFF_RTOL = 1e-12
@@ -31,6 +34,8 @@ def polys(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _make(num, den, like: control.TransferFunction | None = None, name=None) -> control.TransferFunction:
+    import control
+
     kwargs = {}
     if like is not None:
         kwargs = dict(inputs=like.input_labels, outputs=like.output_labels)
@@ -58,6 +63,8 @@ def minimal(tf: control.TransferFunction, *, tol: float = 1e-9) -> control.Trans
     PID gain Ki = 0.979999 (just below b g) T1 has a real pole at +1.2e-8
     next to P_pend's zero at 0, and it must not be cancelled away.
     """
+    import control
+
     num, den = polys(clean(tf, monic=False))
     while num.size > 1 and den.size > 1 and num[-1] == 0.0 and den[-1] == 0.0:
         num, den = num[:-1], den[:-1]
@@ -70,6 +77,8 @@ def siso(sys: control.StateSpace, output: str | int, input: str | int = 0) -> co
 
     Its denominator is det(sI - A), the form MATLAB's ``tf(ss)`` prints.
     """
+    import control
+
     sub = sys[output, input] if isinstance(output, str) else sys[output, input]
     return clean(control.ss2tf(sub))
 

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from matplotlib.figure import Figure
 
-from ..analysis.responses import Response
 from ..conventions import SYMBOLS, UNITS
+
+if TYPE_CHECKING:
+    from ..analysis.responses import Response
 
 _STYLES = ["b-", "r--", "g-", "m--", "c-", "k--"]
 

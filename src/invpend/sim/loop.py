@@ -266,9 +266,9 @@ def simulate(
         raise ModelError("the simulated controller must read the problem4 state [theta, theta_dot, x, x_dot]")
     p = loop.params
     par = np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
-    from ..models.linear import linearize
+    from ..models.linear import matrices
 
-    lin = linearize(p, input=loop.input)
+    lin = matrices(p, input=loop.input)
     A_lin, B_lin = np.ascontiguousarray(lin.A), np.ascontiguousarray(lin.B[:, 0])
     ctrl = loop.controller
     if ctrl.discrete is not None and loop.sample_time is None:

@@ -316,7 +316,7 @@ def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, d
     from ..conventions import PROBLEM4
     from ..design import controllers
     from ..design.pid import DoublePIDGains
-    from ..models.linear import linearize
+    from ..models.linear import matrices
 
     kind = t.string("type", "lqr", CONTROLLERS)
     extra = sorted(set(t.data) - {"type", "design"} - CONTROLLER_TYPE_KEYS[kind])
@@ -330,6 +330,12 @@ def _controller(t: _Table, plant_params: Params, input: str, Ts: float | None, d
     if t.has("design"):
         design_params, design_info = _params(t.table("design", {"preset", "set", "pendulum"}))
     out: dict = {"type": kind, "design_model": design_info}
+
+    def linearize(params, input):  # plain arrays where a continuous full-state gain is all that is designed
+        lin = matrices(params, input=input)
+        light = kind in ("lqr", "gain") and Ts is None and not t.has("observer")
+        return lin if light and t.data.get("tracking", "reference-state") == "reference-state" else lin.to_control()
+
     try:
         if kind in ("lqr", "place", "gain"):
             ctrl = _state_feedback(t, kind, linearize(design_params, input=input), states, Ts, out, delay)

@@ -1,0 +1,68 @@
+"""Issue 12 goal 3: the light command paths import neither python-control, matplotlib, sympy nor numba.
+
+Structural, not timed: a fresh interpreter runs the command and reports which of the heavy
+packages ended up in ``sys.modules`` (the wall-time ratios are benchmarks/bench_startup.py's).
+"""
+
+import json
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+
+from invpend.design.lqr import lqr
+from invpend.models import linear
+from invpend.params import PRESETS
+
+HEAVY = ("control", "matplotlib", "sympy", "numba")
+
+
+def loaded_after(argv: list[str]) -> list[str]:
+    code = (
+        "import sys, io, contextlib\n"
+        "from invpend.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        f"    code = main({argv!r})\n"
+        f"print(code, [m for m in {HEAVY!r} if m in sys.modules])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    code, mods = out.strip().split(" ", 1)
+    assert code == "0"
+    return json.loads(mods.replace("'", '"'))
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["lqr", "--json"], ["lqr", "--matrices", "problem4"], ["lqr", "--convention", "seed000", "--q-diag", "10,1,5,1"]],
+)
+def test_lqr_command_imports_no_heavy_package(argv):
+    assert loaded_after(argv) == []
+
+
+def test_lqr_is_control_lqr():
+    """scipy's Riccati solver on plain arrays gives python-control's K, S and poles."""
+    for p in (PRESETS["problem4"], PRESETS["problem4"].replace(b=0.0, m=0.3)):
+        sys_ = linear.linearize(p)
+        Q, R = np.diag([10.0, 1.0, 5.0, 1.0]), np.array([[0.5]])
+        ours = lqr(linear.matrices(p), Q=Q, R=R)
+        K, S, E = control.lqr(sys_, Q, R)
+        np.testing.assert_allclose(ours.K, K, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(ours.S, S, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(ours.closed_loop_poles, np.sort_complex(E), rtol=1e-10)
+
+
+def test_matrices_are_the_statespace():
+    p = PRESETS["problem4"]
+    for conv in ("problem4", "seed000"):
+        for inp in ("force", "acceleration"):
+            m, s = linear.matrices(p, convention=conv, input=inp), linear.linearize(p, convention=conv, input=inp)
+            for k in "ABCD":
+                np.testing.assert_array_equal(getattr(m, k), np.asarray(getattr(s, k)))
+            assert list(m.state_labels) == list(s.state_labels) and list(m.output_labels) == list(s.output_labels)
+
+
+def test_simulate_lqr_needs_only_numba_and_matplotlib(tmp_path):
+    """The engine (numba) and the figures (matplotlib) are what `simulate lqr` needs; no python-control."""
+    assert loaded_after(["simulate", "lqr", "--out", str(tmp_path)]) == ["matplotlib", "numba"]
