@@ -75,7 +75,9 @@ def test_robustness_reports_fractions_distributions_and_sensitivity():
     assert s["linear_view"]["phase_margin_deg_min"] > 30
     # same seed, same draws
     again = sweeps.plan(small("robustness", {"samples": 60, "seed": 2, "spread": {"I": 0.9, "m": 0.1}}))
-    assert [p.I for p in again.params] == [p.I for p in job.params]
+    np.testing.assert_array_equal(again.rows(0, 60).pars, job.rows(0, 60).pars)
+    # any chunk is made from the seed and its own position: rows 25..59 alone are rows 25..59 of all
+    np.testing.assert_array_equal(job.rows(25, 60).pars, job.rows(0, 60).pars[25:])
 
 
 def test_a_heavier_pendulum_than_designed_is_still_caught():
@@ -125,9 +127,7 @@ def test_dask_local_cluster_gives_the_same_results(monkeypatch):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         with distributed.Client(cl) as client:
             remote = sweeps.run(job, client=client)
-    for k in ("caught", "settling", "peak_force", "steps"):
-        np.testing.assert_array_equal(local.rows[k], remote.rows[k])
-    np.testing.assert_array_equal(local.rows["final"], remote.rows["final"])
+    assert sweeps.table(local) == sweeps.table(remote) and remote.finished == 60
 
 
 BAD = [

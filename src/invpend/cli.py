@@ -111,6 +111,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument(
+        "--format",
+        default=None,
+        choices=["csv", "parquet"],
+        help="results.csv, or a Parquet dataset results/ (one file per chunk, written as chunks finish; "
+        "the default above 200000 runs; needs invpend[parquet])",
+    )
+    p.add_argument("--chunk", type=int, default=None, metavar="N", help="runs per chunk (task, Parquet file)")
+    p.add_argument(
+        "--resume", action="store_true", help="finish a killed Parquet sweep in --out: run only the missing chunks"
+    )
 
     p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
@@ -447,6 +458,22 @@ def cmd_sweep(ns) -> None:
     sweeps.check_client_args(ns.workers, ns.scheduler)
     data, name = sweeps.load_spec(ns.spec)
     job = sweeps.plan(data, name)
+    fmt = ns.format or ("parquet" if job.runs > sweeps.CSV_MAX or ns.resume else "csv")
+    if fmt == "csv" and job.runs > sweeps.CSV_MAX:
+        raise InvpendError(f"a sweep of {job.runs} runs (over {sweeps.CSV_MAX}) writes Parquet: --format parquet")
+    if ns.chunk is not None and ns.chunk < 1:
+        raise InvpendError(f"--chunk must be >= 1, got {ns.chunk}")
+    if ns.resume and fmt != "parquet":
+        raise InvpendError("--resume continues a Parquet sweep: --format parquet")
+    folder = None
+    if fmt == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'") from None
+        folder = Path(ns.out) / sweeps.RESULTS
+        if Path(ns.out).exists() and not Path(ns.out).is_dir():
+            raise InvpendError(f"--out {ns.out!r} exists and is not a folder")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -457,8 +484,6 @@ def cmd_sweep(ns) -> None:
 
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
-        from .errors import InvpendError
-
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
@@ -475,13 +500,15 @@ def cmd_sweep(ns) -> None:
             raise InvpendError(f"cannot reach the Dask scheduler {ns.scheduler!r}: {exc}") from None
     try:
         with tqdm(
-            total=len(job.ctrls),
+            total=job.runs,
             unit="run",
             desc=job.spec_name,
             file=sys.stderr,
             disable=ns.quiet or not sys.stderr.isatty(),
         ) as bar:
-            result = sweeps.run(job, progress=bar, client=client)
+            result = sweeps.run(
+                job, progress=bar, client=client, folder=folder, resume=ns.resume, spec_data=data, chunk=ns.chunk
+            )
     finally:
         if client is not None:
             client.close()
@@ -489,12 +516,17 @@ def cmd_sweep(ns) -> None:
             cluster.close()
     summary = sweeps.summarize(result)
     figure = {"roa": psw.roa_figure, "robustness": psw.robustness_figure, "gains": psw.gains_figure}[job.kind]
-    writers = {"results.csv": outputs.text_writer(sweeps.csv(result)), "summary.json": outputs.json_writer(summary)}
+    writers = {"summary.json": outputs.json_writer(summary)}
+    if folder is None:
+        writers = {"results.csv": lambda path: sweeps.write_csv(result, path)} | writers
     if result.finished:
         writers[f"{job.kind}.png"] = outputs.figure_writer(lambda: figure(result, summary))
     written = outputs.write_all(Path(ns.out), writers)
+    if folder is not None:
+        written.insert(0, folder)
     if result.interrupted:
-        sys.stderr.write(f"interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
+        more = "; --resume runs the rest" if folder is not None else ""
+        sys.stderr.write(f"interrupted: kept the {result.finished} of {job.runs} runs that finished{more}\n")
     text = json.dumps({k: v for k, v in summary.items()}, indent=2)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 

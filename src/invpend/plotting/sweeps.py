@@ -10,8 +10,9 @@ from matplotlib.figure import Figure
 
 
 def roa_figure(result, summary: dict) -> Figure:
-    job, r = result.job, result.rows
-    th, thd = job.extra["theta"], job.extra["theta_dot"]
+    from ..sim.sweeps import figure_grid
+
+    job = result.job
     names, forces = job.extra["controllers"], job.extra["forces"]
     fig = Figure(figsize=(4.2 * len(forces), 3.6 * len(names)), layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(names), len(forces), squeeze=False))
@@ -20,12 +21,13 @@ def roa_figure(result, summary: dict) -> Figure:
     for i, cname in enumerate(names):
         for j, fmax in enumerate(forces):
             ax = axes[i, j]
-            block = r["caught"][k : k + th.size * thd.size]
-            k += th.size * thd.size
-            if block.size < th.size * thd.size:
+            shown = figure_grid(result, k, ["caught"])  # at most 400 x 400 points of the grid
+            k += 1
+            if shown is None:
                 ax.set_title(f"{cname}: not finished")
                 continue
-            grid = block.reshape(th.size, thd.size).astype(float)
+            th, thd = shown["axes"]
+            grid = shown["caught"]
             ax.pcolormesh(thd, th, grid, cmap=cmap, vmin=0, vmax=1, shading="nearest")
             if 0 < grid.mean() < 1:
                 ax.contour(thd, th, grid, levels=[0.5], colors="k", linewidths=1.5)
@@ -47,16 +49,18 @@ def roa_figure(result, summary: dict) -> Figure:
 
 
 def robustness_figure(result, summary: dict) -> Figure:
-    r, n = result.rows, result.finished
-    ok = r["caught"][:n]
+    from ..sim.sweeps import histogram
+
+    n = result.finished
     fig = Figure(figsize=(11, 3.8), layout="constrained")
     a, b, c = fig.subplots(1, 3)
-    s = r["settling"][:n][ok]
-    a.hist(s[np.isfinite(s)], bins=30, color="#5dade2")
+    counts, edges = histogram(result, "settling_time")  # read back chunk by chunk
+    a.stairs(counts, edges, fill=True, color="#5dade2")
     a.set_xlabel("settling time [s]: |θ| < 0.01 rad, |x'| < 0.02 m/s for good")
     a.set_ylabel("runs")
     a.set_title(f"stable: {summary['stable_fraction']:.1%} of {n}")
-    b.hist(r["peak_force"][:n][ok], bins=30, color="#58d68d")
+    counts, edges = histogram(result, "peak_force")
+    b.stairs(counts, edges, fill=True, color="#58d68d")
     b.set_xlabel("peak force [N]")
     sens = summary["sensitivity"]["spearman_rho_with_settling_time"]
     keys = list(sens)
@@ -71,23 +75,21 @@ def robustness_figure(result, summary: dict) -> Figure:
 
 
 def gains_figure(result, summary: dict) -> Figure:
-    job, r, n = result.job, result.rows, result.finished
+    from ..sim.sweeps import figure_grid
+
+    job = result.job
     names = list(job.extra["axes"])
-    ax0, ax1 = (job.extra["axes"][k] for k in names)
     fig = Figure(figsize=(11, 4.2), layout="constrained")
     a, b = fig.subplots(1, 2)
-    full = ax0.size * ax1.size
-    settle = np.full(full, np.nan)
-    force = np.full(full, np.nan)
-    ok = np.zeros(full, dtype=bool)
-    settle[:n] = r["settling"][:n]
-    force[:n] = r["peak_force"][:n]
-    ok[:n] = r["caught"][:n]
-    settle[~ok] = np.nan
+    # at most 400 x 400 points; of an interrupted sweep the points that finished, the rest blank
+    shown = figure_grid(result, 0, ["settling_time", "peak_force", "caught"], partial=True)
+    ax0, ax1 = shown["axes"]
+    ok = shown["caught"] == 1.0
+    settle, force = np.where(ok, shown["settling_time"], np.nan), shown["peak_force"]
     for ax, data, label in ((a, settle, "settling time [s]"), (b, force, "peak force [N]")):
-        m = ax.pcolormesh(ax1, ax0, data.reshape(ax0.size, ax1.size), shading="nearest", cmap="viridis")
+        m = ax.pcolormesh(ax1, ax0, data, shading="nearest", cmap="viridis")
         fig.colorbar(m, ax=ax, label=label)
-        bad = ~ok.reshape(ax0.size, ax1.size)
+        bad = ~ok
         if bad.any():
             yy, xx = np.meshgrid(ax0, ax1, indexing="ij")
             ax.plot(xx[bad], yy[bad], "rx", markersize=5, label="not stabilised")

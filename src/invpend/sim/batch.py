@@ -66,17 +66,12 @@ class BatchResult:
     def settling_time(self, theta_band: float = 0.01, rate_band: float = 0.02) -> np.ndarray:
         """When |theta| stays below ``theta_band`` [rad] and |x'| below ``rate_band`` [m/s]
         for good (absolute bands; NaN if not within the run, or the run stopped)."""
-        th = np.abs(self.z[:, :, 0])
-        xd = np.abs(self.z[:, :, 3])
-        out = np.full(th.shape[0], np.nan)
-        for i in range(th.shape[0]):
-            if self.event[i] != "":
-                continue
-            outside = np.flatnonzero((th[i] > theta_band) | (xd[i] > rate_band))
-            if outside.size == 0:
-                out[i] = self.t[0]
-            elif outside[-1] < len(self.t) - 1:
-                out[i] = self.t[outside[-1] + 1]
+        outside = (np.abs(self.z[:, :, 0]) > theta_band) | (np.abs(self.z[:, :, 3]) > rate_band)
+        k = len(self.t)
+        last_out = k - 1 - np.argmax(outside[:, ::-1], axis=1)  # the last sample outside the bands
+        idx = np.minimum(last_out + 1, k - 1)
+        out = np.where(~outside.any(axis=1), self.t[0], np.where(last_out < k - 1, self.t[idx], np.nan))
+        out[self.event != ""] = np.nan
         return out
 
     @property
@@ -99,7 +94,7 @@ def simulate_many(
     controller: Controller | list[Controller],
     z0,
     *,
-    params: Params | list[Params],
+    params: Params | list[Params] | np.ndarray,
     duration: float,
     n_out: int = 101,
     u_max: float = math.inf,
@@ -113,10 +108,14 @@ def simulate_many(
     """Simulate R closed loops (continuous controllers).
 
     ``z0`` is (R, 4) or (4,); ``params`` and ``controller`` are one for all
-    runs or a list of R.  Returns a :class:`BatchResult` with ``n_out``
+    runs or a list of R (``params`` may also be an (R, 7) array of rows
+    [M, m, b, l, I, g, c], the stepper's layout).  Returns a :class:`BatchResult` with ``n_out``
     decimated samples per run.
     """
     z0 = np.atleast_2d(np.asarray(z0, dtype=float))
+    rows = None
+    if isinstance(params, np.ndarray):
+        rows, params = np.ascontiguousarray(params, dtype=float), [None] * len(params)
     R = max(z0.shape[0], len(params) if isinstance(params, list) else 1,
             len(controller) if isinstance(controller, list) else 1)  # fmt: skip
     if z0.shape[1] != 4:
@@ -129,7 +128,7 @@ def simulate_many(
         raise ModelError("initial states, parameters and controllers must come one per run (or one for all)")
     if any(c.discrete is not None for c in clist):
         raise ModelError("the batch engine runs continuous controllers")
-    pars = np.array([[p.M, p.m, p.b, p.l, p.I, p.g, p.c] for p in plist])
+    pars = rows if rows is not None else np.array([[p.M, p.m, p.b, p.l, p.I, p.g, p.c] for p in plist])
     Ac, Bc, Cc, Dc = _stack(clist)
     nc = Ac.shape[1]
     Z0 = np.hstack([z0, np.zeros((R, nc))])

@@ -10,7 +10,10 @@ go to Dask workers (:func:`run` with ``client``).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +21,7 @@ import numpy as np
 from ..design import controllers
 from ..design.pid import PID, DoublePIDGains
 from ..errors import InvpendError
+from ..models import linear
 from ..models.linear import linearize
 from ..params import PARAMETER_NAMES
 from ..specs import scenarios
@@ -30,27 +34,106 @@ CHUNK = 500
 
 
 @dataclasses.dataclass(frozen=True)
+class Rows:
+    """Runs ``a:b`` of a sweep, laid out for the batch engine: one controller shape and force limit."""
+
+    ctrls: list
+    z0: np.ndarray  # (n, 4)
+    pars: np.ndarray  # (n, 7) parameter rows [M, m, b, l, I, g, c]
+    u_max: float
+    labels: dict  # column -> array (n,)
+
+
+@dataclasses.dataclass(frozen=True)
 class Job:
-    """All the runs of a sweep, as rows: initial states, parameters, controllers, labels."""
+    """All the runs of a sweep, laid out lazily: ``rows(a, b)`` makes runs a..b-1 from the plan
+    alone (the robustness samples from the seed and their block number), so no list of all runs
+    is ever held and a chunk can be made anywhere (a Dask worker, a resumed run)."""
 
     spec_name: str
     kind: str
-    z0: np.ndarray
-    params: list
-    ctrls: list
-    labels: list[dict]
-    u_max: list[float]
+    runs: int
+    blocks: tuple  # (start, stop, controller or None (one per run), u_max, labels): one shape and force
     duration: float
     theta_limit: float
     x_limit: float
     extra: dict
 
+    def rows(self, a: int, b: int) -> Rows:
+        start, stop, ctrl, u_max, fixed = next(blk for blk in self.blocks if blk[0] <= a < blk[1])
+        if b > stop:
+            raise ValueError("a chunk must not cross a block")
+        n = b - a
+        if self.kind == "roa":
+            th, thd = self.extra["theta"], self.extra["theta_dot"]
+            k = np.arange(a - start, b - start)
+            i, j = k // thd.size, k % thd.size
+            z0 = np.column_stack([th[i], thd[j], np.full(n, self.extra["x"]), np.zeros(n)])
+            labels = {"controller": np.full(n, fixed["controller"], dtype=object), "max_force": np.full(n, u_max),
+                      "theta0": th[i], "theta_dot0": thd[j]}  # fmt: skip
+            return Rows([ctrl] * n, z0, np.tile(_row(self.extra["params"]), (n, 1)), u_max, labels)
+        if self.kind == "robustness":
+            return self._samples(a, b)
+        return self._gains(a, b)
+
+    def _samples(self, a: int, b: int) -> Rows:
+        x = self.extra
+        nominal, spread, n = x["nominal"], x["spread"], b - a
+        th0 = np.empty(n)
+        draws = {k: np.empty(n) for k in spread}
+        for blk in range(a // SAMPLE_BLOCK, (b - 1) // SAMPLE_BLOCK + 1):
+            lo, hi = blk * SAMPLE_BLOCK, min((blk + 1) * SAMPLE_BLOCK, self.runs)
+            rng = np.random.default_rng([x["seed"], blk])  # block blk's samples: from the seed and blk only
+            m = hi - lo
+            t = rng.uniform(*x["theta0"], m) if isinstance(x["theta0"], list) else np.full(m, x["theta0"])
+            d = {}
+            for k, sd in spread.items():
+                e = rng.uniform(-sd, sd, m) if x["distribution"] == "uniform" else rng.normal(0.0, sd, m)
+                d[k] = np.maximum(getattr(nominal, k) * (1.0 + e), 1e-9 if k in ("M", "m", "l") else 0.0)
+            s0, s1 = max(lo, a), min(hi, b)
+            th0[s0 - a : s1 - a] = t[s0 - lo : s1 - lo]
+            for k in spread:
+                draws[k][s0 - a : s1 - a] = d[k][s0 - lo : s1 - lo]
+        pars = np.tile(_row(nominal), (n, 1))
+        for k, v in draws.items():
+            pars[:, PARAMETER_NAMES.index(k)] = v
+        z0 = np.column_stack([th0, np.zeros((n, 3))])
+        return Rows([self.blocks[0][2]] * n, z0, pars, self.blocks[0][3], {"theta0": th0} | draws)
+
+    def _gains(self, a: int, b: int) -> Rows:
+        x = self.extra
+        (n0, v0), (n1, v1) = x["axes"].items()
+        k = np.arange(a, b)
+        g0, g1 = v0[k // v1.size], v1[k % v1.size]
+        C = []
+        if x["design"] == "lqr":
+            from ..design.lqr import lqr
+
+            for q, r in zip(g0, g1):
+                K = lqr(x["plant"], Q=np.diag([q, 1.0, 1.0, 1.0]), R=[[r]]).K
+                C.append(controllers.state_feedback(K, STATES))
+            labels = {n0: g0, n1: g1}
+        else:
+            for kp, kd in zip(g0, g1):
+                C.append(controllers.angle_pid(PID(float(kp), x["ki"], float(kd)), STATES))
+            labels = {n0: g0, n1: g1, "ki": np.full(b - a, x["ki"])}
+        z0 = np.tile([x["theta0"], 0.0, 0.0, 0.0], (b - a, 1))
+        return Rows(C, z0, np.tile(_row(x["params"]), (b - a, 1)), self.blocks[0][3], labels)
+
+
+#: robustness samples are drawn in blocks of this many, block k from the generator seeded [seed, k]
+SAMPLE_BLOCK = 4096
+
+
+def _row(p) -> np.ndarray:
+    return np.array([getattr(p, k) for k in PARAMETER_NAMES], dtype=float)
+
 
 def _grid(t: _Table, key: str, default) -> np.ndarray:
     v = t.numbers(key, 3) or default
     lo, hi, n = v
-    if not (n >= 1 and n == int(n) and n <= 500 and hi >= lo):
-        raise ScenarioError(f"{t._key(key)} must be [min, max, count] with 1 <= count <= 500 and max >= min")
+    if not (n >= 1 and n == int(n) and hi >= lo):
+        raise ScenarioError(f"{t._key(key)} must be [min, max, count] with a whole count >= 1 and max >= min")
     return np.linspace(lo, hi, int(n))
 
 
@@ -113,30 +196,16 @@ def plan(data: dict, name: str = "sweep") -> Job:
         elif math.isfinite(loop.u_max):
             forces = [loop.u_max, math.inf]
         ctrls = _named_controllers(names, base)
-        rows, P, C, L, U = [], [], [], [], []
+        blocks, per = [], th.size * thd.size
         for cname, ctrl in ctrls.items():
             for fmax in forces:
-                for a in th:
-                    for b in thd:
-                        rows.append([a, b, x0, 0.0])
-                        P.append(loop.params)
-                        C.append(ctrl)
-                        U.append(fmax)
-                        L.append({"controller": cname, "max_force": fmax, "theta0": float(a), "theta_dot0": float(b)})
-        return Job(
-            name,
-            kind,
-            np.array(rows),
-            P,
-            C,
-            L,
-            U,
-            extra={"theta": th, "theta_dot": thd, "forces": forces, "controllers": list(ctrls)},
-            **common,
-        )
+                blocks.append((len(blocks) * per, (len(blocks) + 1) * per, ctrl, fmax, {"controller": cname}))
+        extra = {"theta": th, "theta_dot": thd, "x": x0, "forces": forces, "controllers": list(ctrls),
+                 "params": loop.params}  # fmt: skip
+        return Job(name, kind, len(blocks) * per, tuple(blocks), extra=extra, **common)
     if kind == "robustness":
         t = top.table("robustness", {"samples", "seed", "distribution", "spread", "theta0"})
-        n_raw = t.number("samples", 1000, lo=1, hi=2e5)
+        n_raw = t.number("samples", 1000, lo=1)
         if n_raw != int(n_raw):
             raise ScenarioError(f"robustness.samples must be a whole number, got {n_raw:g}")
         n = int(n_raw)
@@ -154,129 +223,158 @@ def plan(data: dict, name: str = "sweep") -> Job:
                 )
         if not spread:
             spread = {"M": 0.2, "m": 0.2, "b": 0.5, "l": 0.1, "I": 0.5}
-        rng = np.random.default_rng(seed)
         if isinstance(t.data.get("theta0"), list):
             lo, hi = t.numbers("theta0", 2)
             if not -math.pi <= lo <= hi <= math.pi:
                 raise ScenarioError("robustness.theta0 = [min, max] must lie in [-pi, pi] with min <= max")
             theta0 = [lo, hi]
-            th0 = rng.uniform(lo, hi, n)
         else:
             theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
-            th0 = np.full(n, theta0)
-        nominal = loop.params
-        draws = {}
-        for k, s in spread.items():
-            e = rng.uniform(-s, s, n) if dist == "uniform" else rng.normal(0.0, s, n)
-            draws[k] = np.maximum(getattr(nominal, k) * (1.0 + e), 1e-9 if k in ("M", "m", "l") else 0.0)
-        P = [nominal.replace(**{k: float(v[i]) for k, v in draws.items()}) for i in range(n)]
-        z0 = np.column_stack([th0, np.zeros((n, 3))])
-        L = [{"theta0": float(th0[i])} | {k: float(v[i]) for k, v in draws.items()} for i in range(n)]
-        return Job(
-            name,
-            kind,
-            z0,
-            P,
-            [loop.controller] * n,
-            L,
-            [loop.u_max] * n,
-            extra={"spread": spread, "distribution": dist, "nominal": nominal, "theta0": theta0},
-            **common,
-        )
+        extra = {"spread": spread, "distribution": dist, "nominal": loop.params, "theta0": theta0, "seed": seed}
+        return Job(name, kind, n, ((0, n, loop.controller, loop.u_max, {}),), extra=extra, **common)
     # gains: an LQR weight grid or a PID gain grid
     t = top.table("gains", {"design", "q_theta", "r", "kp", "kd", "ki", "theta0"})
     design = t.string("design", "lqr", ("lqr", "pid"))
     theta0 = t.number("theta0", 0.2, lo=-math.pi, hi=math.pi)
-    C, L = [], []
+    extra = {"design": design, "theta0": theta0, "params": loop.params}
     if design == "lqr":
-        from ..design.lqr import lqr
-
-        qs = _grid(t, "q_theta", [1.0, 100.0, 12])
-        rs = _grid(t, "r", [0.05, 2.0, 12])
-        plant = linearize(base.design_params)
-        for q in qs:
-            for r in rs:
-                K = lqr(plant, Q=np.diag([q, 1.0, 1.0, 1.0]), R=[[r]]).K
-                C.append(controllers.state_feedback(K, STATES))
-                L.append({"q_theta": float(q), "r": float(r)})
-        axes = {"q_theta": qs, "r": rs}
+        extra["axes"] = {"q_theta": _grid(t, "q_theta", [1.0, 100.0, 12]), "r": _grid(t, "r", [0.05, 2.0, 12])}
+        extra["plant"] = linear.matrices(base.design_params)
     else:
-        kps = _grid(t, "kp", [20.0, 200.0, 12])
-        kds = _grid(t, "kd", [2.0, 40.0, 12])
-        ki = t.number("ki", 1.0)
-        for kp in kps:
-            for kd in kds:
-                C.append(controllers.angle_pid(PID(float(kp), ki, float(kd)), STATES))
-                L.append({"kp": float(kp), "kd": float(kd), "ki": ki})
-        axes = {"kp": kps, "kd": kds}
-    n = len(C)
-    return Job(
-        name,
-        kind,
-        np.tile([theta0, 0.0, 0.0, 0.0], (n, 1)),
-        [loop.params] * n,
-        C,
-        L,
-        [loop.u_max] * n,
-        extra={"design": design, "axes": axes, "theta0": theta0},
-        **common,
-    )
+        extra["axes"] = {"kp": _grid(t, "kp", [20.0, 200.0, 12]), "kd": _grid(t, "kd", [2.0, 40.0, 12])}
+        extra["ki"] = t.number("ki", 1.0)
+    n = math.prod(v.size for v in extra["axes"].values())
+    return Job(name, kind, n, ((0, n, None, loop.u_max, {}),), extra=extra, **common)
 
 
-def _chunks(job: Job) -> list[tuple[int, int]]:
-    """Row ranges with one controller shape and one force limit each (the batch engine's unit)."""
-    out, start = [], 0
-    R = len(job.ctrls)
-    while start < R:
-        end = start + 1
-        while (end < R and end - start < CHUNK and job.u_max[end] == job.u_max[start]
-               and job.ctrls[end].n_states == job.ctrls[start].n_states):  # fmt: skip
-            end += 1
-        out.append((start, end))
-        start = end
+#: the most runs one chunk (one task, one Parquet file) holds; BATCH of them go to the engine at a time
+CHUNK = 20_000
+BATCH = 2_000
+#: a sweep with more runs than this writes Parquet (a CSV of them is held in memory first)
+CSV_MAX = 200_000
+RESULTS = "results"  # the dataset folder of a Parquet sweep: one file per chunk
+COLUMNS = ("caught", "settling_time", "peak_force", "event", "event_time", "steps")
+
+
+def chunks(job: Job, size: int | None = None) -> list[tuple[int, int]]:
+    """Row ranges within one block each (one controller shape and force limit: the batch engine's unit).
+
+    ``size`` runs each, by default about 64 chunks for a small sweep (so Dask workers share it)
+    and at most ``CHUNK`` runs each."""
+    size = size or max(1, min(CHUNK, max(500, -(-job.runs // 64))))
+    out = []
+    for start, stop, *_ in job.blocks:
+        out += [(a, min(a + size, stop)) for a in range(start, stop, size)]
     return out
 
 
-def _piece(job: Job, a: int, b: int) -> tuple:
-    """What one chunk needs (sent to a Dask worker instead of the whole job)."""
-    return (job.ctrls[a:b], job.z0[a:b], job.params[a:b], job.u_max[a], job.duration, job.theta_limit, job.x_limit)
-
-
-def run_piece(piece: tuple) -> dict:
-    ctrls, z0, params, u_max, duration, theta_limit, x_limit = piece
-    res = batch.simulate_many(
-        ctrls, z0, params=params, duration=duration, u_max=u_max, theta_limit=theta_limit, x_limit=x_limit, n_out=201
-    )
-    return {
-        "caught": res.caught(),
-        "settling": res.settling_time(),
-        "peak_force": res.peak_force,
-        "event": res.event,
-        "event_time": res.event_time,
-        "final": res.z[:, -1, :],
-        "steps": res.steps,
-    }
-
-
 def run_chunk(job: Job, a: int, b: int) -> dict:
-    return run_piece(_piece(job, a, b))
+    """Runs a..b-1 as result columns: their labels, then COLUMNS."""
+    parts = []
+    for c in range(a, b, BATCH):
+        r = job.rows(c, min(c + BATCH, b))
+        res = batch.simulate_many(r.ctrls, r.z0, params=r.pars, duration=job.duration, u_max=r.u_max,
+                                  theta_limit=job.theta_limit, x_limit=job.x_limit, n_out=201)  # fmt: skip
+        parts.append(r.labels | {"caught": res.caught(), "settling_time": res.settling_time(),
+                                 "peak_force": res.peak_force, "event": res.event.astype(str),
+                                 "event_time": res.event_time, "steps": res.steps.astype(np.int64)})  # fmt: skip
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _part(folder: Path, k: int) -> Path:
+    return folder / f"part-{k:06d}.parquet"
+
+
+def write_chunk(job: Job, k: int, a: int, b: int, folder: str) -> int:
+    """Run chunk ``k`` and write it as ``part-k.parquet`` (written beside, then renamed: a chunk
+    file is complete or absent).  What a Dask worker runs: the rows never travel back."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols = run_chunk(job, a, b)
+    path = _part(Path(folder), k)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pq.write_table(pa.table(cols), tmp)
+    os.replace(tmp, path)
+    return b - a
 
 
 @dataclasses.dataclass
 class SweepResult:
+    """The finished runs of a sweep: chunks in memory, or the chunk files of a Parquet dataset."""
+
     job: Job
-    rows: dict  # column -> array over the finished runs
     finished: int
     interrupted: bool
+    parts: list | None = None  # in memory: (a, columns) per finished chunk, in order
+    folder: Path | None = None  # on disk: the dataset folder
+    size: int | None = None  # the chunk size asked for
+
+    def chunks(self, columns=None):
+        """(first run, {column: array}) of each finished chunk in run order, one chunk at a time."""
+        if self.parts is not None:
+            for a, cols in self.parts:
+                yield a, cols if columns is None else {k: cols[k] for k in columns}
+            return
+        import pyarrow.parquet as pq
+
+        for k, (a, _) in enumerate(chunks(self.job, self.size)):
+            path = _part(self.folder, k)
+            if path.exists():
+                t = pq.read_table(path, columns=None if columns is None else list(columns))
+                yield a, {n: t.column(n).to_numpy(zero_copy_only=False) for n in t.column_names}
+
+    def column(self, name: str, where=None):
+        """A factory of one column's chunks (``where(cols)`` picks rows), for the streaming statistics."""
+        need = [name] + ([] if where is None else list(where[0]))
+
+        def values():
+            for _, cols in self.chunks(need):
+                v = cols[name].astype(float)
+                yield v if where is None else v[where[1](cols)]
+
+        return values
 
 
-def run(job: Job, *, progress=None, client=None) -> SweepResult:
-    """Run every chunk (locally, or on a Dask ``client``); Ctrl-C keeps what finished."""
+def _manifest(job: Job, spec_data, size) -> dict:
+    import hashlib
+
+    digest = hashlib.sha256(json.dumps(spec_data, sort_keys=True, default=str).encode()).hexdigest()
+    return {"spec_sha256": digest, "runs": job.runs, "chunks": [list(c) for c in chunks(job, size)]}
+
+
+def run(
+    job: Job, *, progress=None, client=None, folder=None, resume: bool = False, spec_data=None, chunk: int | None = None
+) -> SweepResult:
+    """Run every chunk (locally, or on a Dask ``client``); Ctrl-C keeps what finished.
+
+    With ``folder`` each chunk is written to ``folder/part-k.parquet`` as it finishes (by the
+    worker that ran it, under Dask) and nothing is held in memory; ``resume`` keeps the chunk
+    files a killed run of the same spec left there and runs only the missing ones.
+    """
     import signal
     import threading
 
-    chunks = _chunks(job)
-    parts: list[dict] = []
+    todo = todo_all = list(enumerate(chunks(job, chunk)))
+    parts: list = []
+    if folder is not None:
+        folder = Path(folder)
+        manifest = _manifest(job, spec_data, chunk)
+        mpath = folder / "_sweep.json"
+        if resume:
+            old = json.loads(mpath.read_text()) if mpath.exists() else None
+            if old != manifest:
+                raise InvpendError(
+                    f"--resume: {str(folder)!r} holds no run of this sweep spec with these chunks (spec, --chunk)"
+                )
+        else:
+            shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir(parents=True, exist_ok=True)
+        mpath.write_text(json.dumps(manifest) + "\n")
+        done = [k for k, _ in todo if _part(folder, k).exists()]
+        if progress is not None and done:
+            progress.update(sum(b - a for k, (a, b) in todo if k in set(done)))
+        todo = [(k, c) for k, c in todo if k not in set(done)]
     stop = {"asked": False}
     previous = None
     if threading.current_thread() is threading.main_thread():
@@ -286,41 +384,101 @@ def run(job: Job, *, progress=None, client=None) -> SweepResult:
             stop["asked"] = True
 
         previous = signal.signal(signal.SIGINT, ask_to_stop)
-    futures = None
+    pending: list = []
     try:
-        if client is not None:
-            futures = [client.submit(run_piece, _piece(job, a, b), pure=False) for a, b in chunks]
-        for k, (a, b) in enumerate(chunks):
-            if stop["asked"]:
-                break
-            parts.append(run_chunk(job, a, b) if futures is None else futures[k].result())
-            if progress is not None:
-                progress.update(b - a)
+        if client is None:
+            for k, (a, b) in todo:
+                if stop["asked"]:
+                    break
+                if folder is None:
+                    parts.append((a, run_chunk(job, a, b)))
+                else:
+                    write_chunk(job, k, a, b, str(folder))
+                if progress is not None:
+                    progress.update(b - a)
+        else:
+            parts += _run_dask(job, todo, client, folder, progress, stop, pending)
     except KeyboardInterrupt:
         stop["asked"] = True
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
-        if futures is not None and stop["asked"]:
-            client.cancel(futures)
-    interrupted = stop["asked"] and len(parts) < len(chunks)
-    finished = sum(len(p["caught"]) for p in parts)
-    rows = {k: np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in
-            ("caught", "settling", "peak_force", "event", "event_time", "steps")}  # fmt: skip
-    rows["final"] = np.concatenate([p["final"] for p in parts]) if parts else np.zeros((0, 4))
-    return SweepResult(job, rows, finished, interrupted)
+        if pending and stop["asked"]:
+            client.cancel(pending)
+    if folder is not None:
+        finished = sum(b - a for k, (a, b) in todo_all if _part(folder, k).exists())
+    else:
+        parts.sort(key=lambda p: p[0])
+        finished = sum(len(p[1]["caught"]) for p in parts)
+        # in memory, only the leading finished chunks count (as before: a prefix of the runs)
+        keep, nxt = [], 0
+        for a, cols in parts:
+            if a != nxt:
+                break
+            keep.append((a, cols))
+            nxt = a + len(cols["caught"])
+        parts, finished = keep, nxt
+    return SweepResult(job, finished, finished < job.runs, parts if folder is None else None, folder, chunk)
+
+
+def _run_dask(job, todo, client, folder, progress, stop, pending) -> list:
+    """At most a few chunks per worker in flight (the scheduler holds no list of all chunks)."""
+    from dask.distributed import as_completed
+
+    remote = client.scatter(job, broadcast=True)
+    width = 2 * max(1, len(client.scheduler_info().get("workers", {})) or 1)
+    queue, parts = list(todo), []
+
+    def submit(k, a, b):
+        if folder is None:
+            return client.submit(run_chunk, remote, a, b, pure=False, key=f"sweep-chunk-{k}-{id(job)}")
+        return client.submit(write_chunk, remote, k, a, b, str(folder), pure=False, key=f"sweep-chunk-{k}-{id(job)}")
+
+    bounds = {}
+    for k, (a, b) in queue[:width]:
+        f = submit(k, a, b)
+        bounds[f.key] = (a, b)
+        pending.append(f)
+    queue = queue[width:]
+    seq = as_completed(pending)
+    for f in seq:
+        a, b = bounds.pop(f.key)
+        out = f.result()
+        pending.remove(f)
+        if folder is None:
+            parts.append((a, out))
+        if progress is not None:
+            progress.update(b - a)
+        if stop["asked"]:
+            break
+        if queue:
+            (k, (a2, b2)), queue = queue[0], queue[1:]
+            g = submit(k, a2, b2)
+            bounds[g.key] = (a2, b2)
+            pending.append(g)
+            seq.add(g)
+    return parts
 
 
 def table(result: SweepResult) -> list[dict]:
-    """One row per finished run: its labels and results."""
+    """One row per finished run: its labels and results (for small sweeps)."""
     out = []
-    r = result.rows
-    for i in range(result.finished):
-        row = dict(result.job.labels[i])
-        row |= {"caught": bool(r["caught"][i]), "settling_time": _num(r["settling"][i]),
-                "peak_force": _num(r["peak_force"][i]), "event": r["event"][i] or "",
-                "event_time": _num(r["event_time"][i]), "steps": int(r["steps"][i])}  # fmt: skip
-        out.append(row)
+    for _, cols in result.chunks():
+        keys = list(cols)
+        for i in range(len(cols["caught"])):
+            row = {}
+            for k in keys:
+                v = cols[k][i]
+                if k == "caught":
+                    v = bool(v)
+                elif k == "steps":
+                    v = int(v)
+                elif k in ("controller", "event"):
+                    v = str(v)
+                else:
+                    v = _num(v) if k in COLUMNS else float(v)  # a label as it is (max_force = inf)
+                row["settling_time" if k == "settling" else k] = v
+            out.append(row)
     return out
 
 
@@ -329,101 +487,178 @@ def _num(v):
     return v if math.isfinite(v) else None
 
 
+def percentiles(values, q) -> list[float] | None:
+    """``np.percentile`` (linear) of every value ``values()`` yields, in bounded memory.
+
+    ``values`` is a factory of chunk iterators (the column is read back chunk-wise, never whole):
+    each order statistic is bracketed by histogram passes (1024 bins a pass) until its bracket
+    holds at most 2^16 values, which are then sorted: the result is exact, as np.percentile's.
+    """
+    n, lo, hi = 0, math.inf, -math.inf
+    for v in values():
+        if v.size:
+            n, lo, hi = n + v.size, min(lo, float(v.min())), max(hi, float(v.max()))
+    if n == 0:
+        return None
+    out = []
+    for p in q:
+        h = (n - 1) * p / 100.0
+        k = int(math.floor(h))
+        a = _kth(values, k, lo, hi)
+        b = _kth(values, min(k + 1, n - 1), lo, hi) if h > k else a
+        t = h - k
+        out.append(float(b - (b - a) * (1 - t) if t >= 0.5 else a + (b - a) * t))  # numpy's _lerp
+    return out
+
+
+#: a bracket with at most this many values is sorted (bounds the memory of percentiles())
+EXACT = 1 << 16
+
+
+def _kth(values, k: int, lo: float, hi: float) -> float:
+    below, closed = 0, True  # values < lo already counted; the bracket is [lo, hi] or [lo, hi)
+    while True:
+
+        def inside(v, lo=lo, hi=hi, closed=closed):
+            return v[(v >= lo) & ((v < hi) | (closed & (v == hi)))]
+
+        count = sum(inside(v).size for v in values())
+        if count <= EXACT or lo == hi:
+            if lo == hi:
+                return lo
+            got = np.sort(np.concatenate([inside(v) for v in values()]))
+            return float(got[k - below])
+        counts = np.zeros(1024, dtype=np.int64)
+        edges = None
+        for v in values():
+            c, edges = np.histogram(inside(v), bins=1024, range=(lo, hi))
+            counts += c
+        cum = np.cumsum(counts)
+        i = int(np.searchsorted(cum, k - below, side="right"))
+        below += int(cum[i - 1]) if i else 0
+        lo, hi, closed = float(edges[i]), float(edges[i + 1]), closed and i == 1023
+        if lo == hi:
+            return lo
+
+
 def summarize(result: SweepResult) -> dict:
-    """The sweep's answers (what the figures show too)."""
-    job, r = result.job, result.rows
-    out: dict = {"name": job.spec_name, "kind": job.kind, "runs": len(job.ctrls), "finished": result.finished,
+    """The sweep's answers (what the figures show too), read back chunk by chunk."""
+    job, n = result.job, result.finished
+    out: dict = {"name": job.spec_name, "kind": job.kind, "runs": job.runs, "finished": n,
                  "interrupted": result.interrupted}  # fmt: skip
-    n = result.finished
     if job.kind == "roa":
         th, thd = job.extra["theta"], job.extra["theta_dot"]
+        j0 = int(np.argmin(np.abs(thd)))  # the theta_dot0 closest to 0
+        per = th.size * thd.size
+        stats = {}
+        for a, cols in result.chunks(("caught", "theta0", "theta_dot0")):
+            blk = a // per
+            s = stats.setdefault(blk, {"n": 0, "caught": 0, "largest": 0.0, "any": False})
+            c = cols["caught"].astype(bool)
+            s["n"] += c.size
+            s["caught"] += int(c.sum())
+            at0 = c & (cols["theta_dot0"] == thd[j0])
+            if at0.any():
+                s["largest"] = max(s["largest"], float(np.abs(cols["theta0"][at0]).max()))
+                s["any"] = True
         best = {}
-        k = 0
-        for cname in job.extra["controllers"]:
-            for fmax in job.extra["forces"]:
-                block = slice(k, k + len(th) * len(thd))
-                k += len(th) * len(thd)
-                if block.stop > n:
-                    continue
-                grid = r["caught"][block].reshape(len(th), len(thd))
-                j0 = int(np.argmin(np.abs(thd)))  # the theta_dot0 closest to 0
-                caught_th = np.abs(th[grid[:, j0]])
-                key = f"{cname}, max force {'none' if math.isinf(fmax) else f'{fmax:g} N'}"
-                largest = float(caught_th.max()) if caught_th.size else 0.0
-                best[key] = {
-                    "largest_caught_abs_theta0_at_theta_dot_0": largest,
-                    "theta_dot0_used": float(thd[j0]),
-                    "at_the_grid_edge": bool(caught_th.size and largest >= float(np.max(np.abs(th))) - 1e-12),
-                    "caught_fraction_of_grid": float(grid.mean()),
-                }
+        for blk, (_, _, _, fmax, fixed) in enumerate(job.blocks):
+            s = stats.get(blk)
+            if s is None or s["n"] < per:
+                continue
+            key = f"{fixed['controller']}, max force {'none' if math.isinf(fmax) else f'{fmax:g} N'}"
+            best[key] = {
+                "largest_caught_abs_theta0_at_theta_dot_0": s["largest"],
+                "theta_dot0_used": float(thd[j0]),
+                "at_the_grid_edge": bool(s["any"] and s["largest"] >= float(np.max(np.abs(th))) - 1e-12),
+                "caught_fraction_of_grid": s["caught"] / per,
+            }
         out["region_of_attraction"] = best
         out["caught_means"] = "completed with |theta|, |theta'| < 0.01 and the cart stopped (|x'| < 0.05 m/s)"
     elif job.kind == "robustness":
-        ok = r["caught"][:n]
-        out["stable_fraction"] = float(ok.mean()) if n else None
-        s = r["settling"][:n][ok]
-        f = r["peak_force"][:n][ok]
-        q = [5, 50, 95]
-        out["settling_time_percentiles"] = (
-            dict(zip(("p5", "p50", "p95"), map(float, np.percentile(s, q)))) if s.size else None
-        )
-        out["peak_force_percentiles"] = (
-            dict(zip(("p5", "p50", "p95"), map(float, np.percentile(f, q)))) if f.size else None
-        )
-        out["sensitivity"] = _sensitivity(job, r, n)
+        caught = sum(int(c["caught"].sum()) for _, c in result.chunks(("caught",)))
+        out["stable_fraction"] = caught / n if n else None
+        ok = (("caught",), lambda c: c["caught"].astype(bool))
+        for key, col in (("settling_time_percentiles", "settling_time"), ("peak_force_percentiles", "peak_force")):
+            p = percentiles(result.column(col, ok), [5, 50, 95])
+            out[key] = dict(zip(("p5", "p50", "p95"), p)) if p else None
+        out["sensitivity"] = _sensitivity(result)
         out["linear_view"] = _linear_view(job, n)
     else:
         axes = job.extra["axes"]
         names = list(axes)
-        settle = np.array([_num(v) if v is not None else np.nan for v in r["settling"][:n]], dtype=float)
-        ok = r["caught"][:n]
-        score = np.where(ok & np.isfinite(settle), settle, np.inf)
-        if np.isfinite(score).any():
-            i = int(np.argmin(score))
-            edge = any(job.labels[i][k] in (float(v[0]), float(v[-1])) for k, v in axes.items())
-            out["best"] = job.labels[i] | {
-                "settling_time": float(settle[i]),
-                "peak_force": float(r["peak_force"][i]),
-                "at_the_grid_edge": bool(edge),
-            }
-        out["stable_fraction"] = float(ok.mean()) if n else None
+        best, caught = None, 0
+        for _, cols in result.chunks():
+            ok = cols["caught"].astype(bool)
+            caught += int(ok.sum())
+            settle = cols["settling_time"].astype(float)
+            score = np.where(ok & np.isfinite(settle), settle, np.inf)
+            if np.isfinite(score).any():
+                i = int(np.argmin(score))
+                if best is None or score[i] < best[0]:
+                    best = (float(score[i]), {k: float(cols[k][i]) for k in names}, float(cols["peak_force"][i]),
+                            {k: float(cols[k][i]) for k in cols if k not in COLUMNS})  # fmt: skip
+        if best is not None:
+            score, point, force, labels = best
+            edge = any(point[k] in (float(v[0]), float(v[-1])) for k, v in axes.items())
+            out["best"] = labels | {"settling_time": score, "peak_force": force, "at_the_grid_edge": bool(edge)}
+        out["stable_fraction"] = caught / n if n else None
         out["axes"] = {k: v.tolist() for k, v in axes.items()}
         out["grid"] = names
     return out
 
 
-def _sensitivity(job: Job, r: dict, n: int) -> dict:
+#: the rank correlations of a robustness sweep use its first runs (a bounded sample)
+SENSITIVITY_RUNS = 200_000
+
+
+def _sensitivity(result: SweepResult) -> dict:
     """Spearman rank correlation of each parameter's relative error (and of |theta0| when it varies)
-    with the settling time (a failed run counts as the slowest); the one that matters most has the
-    largest |rho|."""
+    with the settling time (a failed run counts as the slowest), over the first SENSITIVITY_RUNS
+    runs; the one that matters most has the largest |rho|."""
     from scipy.stats import spearmanr
 
+    job = result.job
     nominal = job.extra["nominal"]
-    badness = np.where(r["caught"][:n], np.nan_to_num(r["settling"][:n], nan=job.duration), 2 * job.duration)
-    out = {}
     keys = list(job.extra["spread"]) + (["theta0"] if isinstance(job.extra["theta0"], list) else [])
+    got: dict = {k: [] for k in [*keys, "caught", "settling_time"]}
+    have = 0
+    for _, cols in result.chunks(list(got)):
+        if have >= SENSITIVITY_RUNS:
+            break
+        take = min(SENSITIVITY_RUNS - have, len(cols["caught"]))
+        for k in got:
+            got[k].append(cols[k][:take])
+        have += take
+    cols = {k: np.concatenate(v) if v else np.zeros(0) for k, v in got.items()}
+    n = have
+    badness = np.where(cols["caught"].astype(bool), np.nan_to_num(cols["settling_time"].astype(float),
+                       nan=job.duration), 2 * job.duration)  # fmt: skip
+    out = {}
     for k in keys:
-        values = np.array([lab[k] for lab in job.labels[:n]])
+        values = cols[k].astype(float)
         rel = np.abs(values) if k == "theta0" else values / max(getattr(nominal, k), 1e-12) - 1.0
         rho = spearmanr(rel, badness).statistic if n > 2 and np.ptp(rel) > 0 else float("nan")
         out[k] = None if not np.isfinite(rho) else float(rho)
     # the parameter that matters most (the initial angle, when it varies, is reported but not ranked)
     ranked = [k for k, v in sorted(out.items(), key=lambda kv: -abs(kv[1] or 0.0)) if v is not None and k != "theta0"]
-    return {"spearman_rho_with_settling_time": out, "matters_most": ranked[0] if ranked else None}
+    return {"spearman_rho_with_settling_time": out, "matters_most": ranked[0] if ranked else None,
+            "runs_used": n}  # fmt: skip
 
 
 def _linear_view(job: Job, n: int, limit: int = 300) -> dict:
     """Closed-loop eigenvalues and the margins of the loop broken at the plant input, for the first samples."""
     import control
 
-    ctrl = job.ctrls[0]
+    ctrl = job.blocks[0][2]
     if ctrl.n_states or ctrl.kind != "state-feedback":
         return {"note": "margins computed for static state feedback only"}
     K = -ctrl.Dc[:4].reshape(1, 4)
     gm, pm, slowest = [], [], []
-    for p in job.params[: min(n, limit)]:
-        sys = linearize(p)
-        A, B = np.asarray(sys.A), np.asarray(sys.B)
+    rows = job.rows(0, min(n, limit)) if n else None
+    for par in [] if rows is None else rows.pars:
+        lin = linear.matrices(job.extra["nominal"].replace(**dict(zip(PARAMETER_NAMES, map(float, par)))))
+        A, B = lin.A, lin.B
         slowest.append(float(np.max(np.linalg.eigvals(A - B @ K).real)))
         if slowest[-1] >= 0:
             continue  # margins only mean something for a loop that is stable
@@ -431,9 +666,11 @@ def _linear_view(job: Job, n: int, limit: int = 300) -> dict:
         gm.append(float(g))
         pm.append(float(ph))
     gm_a, pm_a = np.array(gm), np.array(pm)
+    if not slowest:
+        return {"samples": 0}
     return {
         "samples": len(slowest),
-        "linearly_stable_fraction": float(np.mean(np.array(slowest) < 0)) if slowest else None,
+        "linearly_stable_fraction": float(np.mean(np.array(slowest) < 0)),
         "slowest_closed_loop_pole_real_part": {"max": max(slowest), "median": float(np.median(slowest))},
         "loop_broken_at_plant_input": "L(s) = K (sI - A)^-1 B",
         "gain_margin_note": "over the linearly stable samples; the open loop is unstable, so the loop stays stable "
@@ -444,16 +681,81 @@ def _linear_view(job: Job, n: int, limit: int = 300) -> dict:
     }
 
 
+def figure_grid(result: SweepResult, block: int, columns, limit: int = 400, partial: bool = False) -> dict | None:
+    """A block's grid of ``columns`` for a figure, at most ``limit`` points a side (every k-th point
+    of a finer grid): bounded whatever the grid's size.  None if the block is not finished, unless
+    ``partial`` (then unfinished points are NaN)."""
+    x = result.job.extra
+    ax0, ax1 = (x["theta"], x["theta_dot"]) if result.job.kind == "roa" else tuple(x["axes"].values())
+    s0, s1 = -(-ax0.size // limit), -(-ax1.size // limit)
+    i0, i1 = np.arange(0, ax0.size, s0), np.arange(0, ax1.size, s1)
+    start, stop = result.job.blocks[block][:2]
+    grids = {c: np.full((i0.size, i1.size), np.nan) for c in columns}
+    seen = 0
+    for a, cols in result.chunks(columns):
+        if a >= stop or a + len(cols[columns[0]]) <= start:
+            continue
+        k = np.arange(a, a + len(cols[columns[0]])) - start
+        i, j = k // ax1.size, k % ax1.size
+        pick = (i % s0 == 0) & (j % s1 == 0)
+        seen += len(k)
+        for c in columns:
+            grids[c][i[pick] // s0, j[pick] // s1] = cols[c][pick].astype(float)
+    if seen < stop - start and not partial:
+        return None
+    return {"axes": (ax0[i0], ax1[i1]), **grids}
+
+
+def histogram(result: SweepResult, column: str, bins: int = 30):
+    """(counts, edges) of a column over the caught runs, in two passes (range, then counts)."""
+    values = result.column(column, (("caught",), lambda c: c["caught"].astype(bool)))
+    lo, hi = math.inf, -math.inf
+    for v in values():
+        v = v[np.isfinite(v)]
+        if v.size:
+            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+    if lo > hi:
+        return np.zeros(bins), np.linspace(0.0, 1.0, bins + 1)
+    counts = np.zeros(bins)
+    edges = None
+    for v in values():
+        c, edges = np.histogram(v[np.isfinite(v)], bins=bins, range=(lo, hi))
+        counts += c
+    return counts, edges
+
+
+def write_csv(result: SweepResult, path: Path) -> None:
+    """The finished runs as CSV, written chunk by chunk."""
+    with open(path, "w", encoding="utf-8") as fh:
+        first = True
+        for _, cols in result.chunks():
+            keys = list(cols)
+            if first:
+                fh.write(",".join(keys) + "\n")
+                first = False
+            for i in range(len(cols["caught"])):
+                fh.write(",".join(_cell(k, cols[k][i]) for k in keys) + "\n")
+        if first:
+            fh.write("\n")
+
+
+def _cell(k: str, v) -> str:
+    if k == "caught":
+        return str(bool(v))
+    if k == "steps":
+        return str(int(v))
+    if isinstance(v, str):
+        return v
+    v = float(v)
+    return f"{v:.10g}" if math.isfinite(v) or k not in COLUMNS else ""
+
+
 def csv(result: SweepResult) -> str:
-    rows = table(result)
-    if not rows:
-        return "\n"
-    keys = list(rows[0])
-    lines = [",".join(keys)]
-    for row in rows:
-        lines.append(",".join("" if row[k] is None else (f"{row[k]:.10g}" if isinstance(row[k], float) else str(row[k]))
-                              for k in keys))  # fmt: skip
-    return "\n".join(lines) + "\n"
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        write_csv(result, Path(tmp) / "r.csv")
+        return (Path(tmp) / "r.csv").read_text()
 
 
 def check_client_args(workers: int | None, scheduler: str | None) -> None:
