@@ -1,5 +1,7 @@
 """Issue 6: the batch engine, the sweeps, interruption and Dask."""
 
+import importlib.util
+
 import control
 import numpy as np
 import pytest
@@ -119,7 +121,7 @@ def test_interrupted_sweeps_keep_what_finished(monkeypatch):
     assert len(sweeps.table(res)) == 10 and sweeps.summarize(res)["interrupted"]
 
 
-def test_dask_local_cluster_gives_the_same_results(monkeypatch):
+def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     monkeypatch.setattr(sweeps, "CHUNK", 20)
     job = sweeps.plan(small("robustness", {"samples": 60, "seed": 5}))
@@ -127,7 +129,11 @@ def test_dask_local_cluster_gives_the_same_results(monkeypatch):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         with distributed.Client(cl) as client:
             remote = sweeps.run(job, client=client)
-    assert sweeps.table(local) == sweeps.table(remote) and remote.finished == 60
+            assert sweeps.table(local) == sweeps.table(remote) and remote.finished == 60
+            if importlib.util.find_spec("pyarrow") is not None:  # issue 12: the workers write the chunks
+                on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
+                assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
+                assert sweeps.table(on_disk) == sweeps.table(local)
 
 
 BAD = [

@@ -325,13 +325,15 @@ class SweepResult:
                 yield a, {n: t.column(n).to_numpy(zero_copy_only=False) for n in t.column_names}
 
     def column(self, name: str, where=None):
-        """A factory of one column's chunks (``where(cols)`` picks rows), for the streaming statistics."""
+        """A factory of one column's finite values chunk by chunk (``where = (columns, pick)`` picks
+        rows), for the streaming statistics."""
         need = [name] + ([] if where is None else list(where[0]))
 
         def values():
             for _, cols in self.chunks(need):
                 v = cols[name].astype(float)
-                yield v if where is None else v[where[1](cols)]
+                v = v if where is None else v[where[1](cols)]
+                yield v[np.isfinite(v)]  # a caught run that never settled has no settling time
 
         return values
 
@@ -516,29 +518,41 @@ EXACT = 1 << 16
 
 
 def _kth(values, k: int, lo: float, hi: float) -> float:
-    below, closed = 0, True  # values < lo already counted; the bracket is [lo, hi] or [lo, hi)
+    """The k-th smallest value (0-based): bracket [lo, hi] (or [lo, hi)) narrowed by histograms."""
+    below, closed = 0, True  # values < lo already counted
     while True:
 
         def inside(v, lo=lo, hi=hi, closed=closed):
             return v[(v >= lo) & ((v < hi) | (closed & (v == hi)))]
 
-        count = sum(inside(v).size for v in values())
-        if count <= EXACT or lo == hi:
-            if lo == hi:
-                return lo
+        count, vmin, vmax = 0, math.inf, -math.inf
+        for v in values():
+            w = inside(v)
+            if w.size:
+                count, vmin, vmax = count + w.size, min(vmin, float(w.min())), max(vmax, float(w.max()))
+        if vmin == vmax:
+            return vmin
+        lo, hi, closed = vmin, vmax, True
+        edges = np.linspace(lo, hi, 1025)
+        if count <= EXACT or not np.all(np.diff(edges) > 0):
+            if count > EXACT:  # a range of a few floats: count the distinct values
+                uniq: dict = {}
+                for v in values():
+                    u, c = np.unique(inside(v), return_counts=True)
+                    for x, n in zip(u.tolist(), c.tolist()):
+                        uniq[x] = uniq.get(x, 0) + n
+                keys = sorted(uniq)
+                cum = np.cumsum([uniq[x] for x in keys])
+                return float(keys[int(np.searchsorted(cum, k - below, side="right"))])
             got = np.sort(np.concatenate([inside(v) for v in values()]))
             return float(got[k - below])
         counts = np.zeros(1024, dtype=np.int64)
-        edges = None
         for v in values():
-            c, edges = np.histogram(inside(v), bins=1024, range=(lo, hi))
-            counts += c
+            counts += np.histogram(inside(v), bins=edges)[0]
         cum = np.cumsum(counts)
         i = int(np.searchsorted(cum, k - below, side="right"))
         below += int(cum[i - 1]) if i else 0
-        lo, hi, closed = float(edges[i]), float(edges[i + 1]), closed and i == 1023
-        if lo == hi:
-            return lo
+        lo, hi, closed = float(edges[i]), float(edges[i + 1]), i == 1023
 
 
 def summarize(result: SweepResult) -> dict:
@@ -638,7 +652,8 @@ def _sensitivity(result: SweepResult) -> dict:
     for k in keys:
         values = cols[k].astype(float)
         rel = np.abs(values) if k == "theta0" else values / max(getattr(nominal, k), 1e-12) - 1.0
-        rho = spearmanr(rel, badness).statistic if n > 2 and np.ptp(rel) > 0 else float("nan")
+        varies = n > 2 and np.ptp(rel) > 0 and np.ptp(badness) > 0  # else rho is undefined
+        rho = spearmanr(rel, badness).statistic if varies else float("nan")
         out[k] = None if not np.isfinite(rho) else float(rho)
     # the parameter that matters most (the initial angle, when it varies, is reported but not ranked)
     ranked = [k for k, v in sorted(out.items(), key=lambda kv: -abs(kv[1] or 0.0)) if v is not None and k != "theta0"]

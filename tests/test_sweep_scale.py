@@ -1,0 +1,129 @@
+"""Issue 12 goals 4-5: sweeps in bounded memory (lazy plans, Parquet chunks, streaming summaries)
+and resumable after SIGKILL."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from invpend.sim import sweeps
+
+pq = pytest.importorskip("pyarrow.parquet")
+
+
+def small(kind, table, duration=4.0):
+    return {
+        "kind": kind,
+        "scenario": {"controller": {"type": "lqr"}, "simulation": {"duration": duration}},
+        kind: table,
+    }
+
+
+def test_percentiles_are_numpys_read_chunk_wise(monkeypatch):
+    monkeypatch.setattr(sweeps, "EXACT", 40)  # force the histogram passes on a small column
+    rng = np.random.default_rng(7)
+    for data in (rng.normal(size=5003), np.repeat(rng.uniform(size=30), 97), np.round(rng.exponential(size=4001), 2)):
+        parts = np.array_split(data, 13)
+        got = sweeps.percentiles(lambda parts=parts: iter(parts), [0, 5, 37.5, 50, 95, 100])
+        assert got == list(np.percentile(data, [0, 5, 37.5, 50, 95, 100]))
+
+
+def test_plans_are_lazy_and_uncapped():
+    t0 = time.perf_counter()
+    job = sweeps.plan(small("robustness", {"samples": 10**7, "seed": 3}))
+    roa = sweeps.plan(small("roa", {"theta": [-1, 1, 3000], "theta_dot": [-3, 3, 3000]}))
+    assert time.perf_counter() - t0 < 5  # nothing per run is made at planning time
+    assert job.runs == 10**7 and roa.runs == 9 * 10**6
+    last = job.rows(10**7 - 5, 10**7)
+    assert last.pars.shape == (5, 7) and np.all(last.pars[:, 0] > 0)
+    r = roa.rows(9 * 10**6 - 1, 9 * 10**6)
+    assert r.z0[0, 0] == 1.0 and r.z0[0, 1] == 3.0
+    # a sample depends on the seed and its position only, not on how the runs are cut into chunks
+    np.testing.assert_array_equal(job.rows(4090, 4100).pars, job.rows(4000, 8200).pars[90:100])
+
+
+def test_parquet_chunks_are_the_in_memory_run(tmp_path):
+    data = small("robustness", {"samples": 90, "seed": 4, "theta0": [-0.3, 0.3]})
+    job = sweeps.plan(data)
+    mem = sweeps.run(job, chunk=25)
+    disk = sweeps.run(job, folder=tmp_path / "r", spec_data=data, chunk=40)
+    assert sorted(p.name for p in (tmp_path / "r").glob("part-*.parquet")) == [
+        f"part-00000{k}.parquet" for k in range(3)
+    ]
+    assert sweeps.table(mem) == sweeps.table(disk)
+    assert sweeps.summarize(mem) == sweeps.summarize(disk)
+
+
+def test_a_sigkilled_sweep_resumes_to_the_uninterrupted_result(tmp_path, capsys):
+    from invpend.cli import main
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        'kind = "robustness"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 2.0 }\n'
+        "[robustness]\nsamples = 1000\nseed = 11\ntheta0 = [-0.4, 0.4]\n"
+    )
+    out = tmp_path / "out"
+    args = ["sweep", str(spec), "--out", str(out), "--quiet", "--chunk", "20"]
+    cmd = [sys.executable, "-m", "invpend.cli", *args, "--format", "parquet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    results = out / "results"
+    deadline = time.monotonic() + 120
+    while len(list(results.glob("part-*.parquet"))) < 5 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in results.glob("part-*.parquet")}
+    assert 5 <= len(before) < 50, f"the kill came too late to test anything ({len(before)} of 50 chunks)"
+    assert not (out / "summary.json").exists()
+    capsys.readouterr()
+    assert main([*args, "--resume", "--json"]) == 0  # resumed here (a fresh process would do the same)
+    stdout = capsys.readouterr().out
+    summary = json.loads(stdout[: stdout.rindex("}") + 1])
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in results.glob("part-*.parquet")}
+    assert len(after) == 50 and all(after[k] == v for k, v in before.items())  # finished chunks never rerun
+    # identical to an uninterrupted run
+    data, name = sweeps.load_spec(spec)
+    whole = sweeps.run(sweeps.plan(data, name), chunk=100)
+    resumed = pq.read_table(sorted(results.glob("part-*.parquet"))).to_pydict()
+    assert resumed == {
+        k: [
+            v if k not in ("settling_time", "event_time") or v == v else None
+            for v in (c.tolist() if not isinstance(c[0], str) else list(c))
+        ]  # fmt: skip
+        for k, c in whole_columns(whole).items()
+    } or _same(resumed, whole)
+    assert summary == json.loads((out / "summary.json").read_text()) == sweeps.summarize(whole) | {}
+
+
+def whole_columns(result):
+    parts = [cols for _, cols in result.chunks()]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _same(resumed, whole):
+    cols = whole_columns(whole)
+    for k, v in cols.items():
+        got = np.array(resumed[k], dtype=v.dtype if v.dtype != object else object)
+        if v.dtype.kind == "f":
+            np.testing.assert_array_equal(got, v)
+        else:
+            assert list(got) == list(v), k
+    return True
+
+
+def test_resume_refuses_another_spec(tmp_path, capsys):
+    from invpend.cli import main
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('kind = "robustness"\n[scenario]\nsimulation = { duration = 2.0 }\n[robustness]\nsamples = 20\n')
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--format", "parquet", "--quiet"]) == 0
+    spec.write_text('kind = "robustness"\n[scenario]\nsimulation = { duration = 2.0 }\n[robustness]\nsamples = 21\n')
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--resume", "--quiet"]) == 2
+    assert "holds no run of this sweep spec" in capsys.readouterr().err
