@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import conventions as conv
 from ..errors import ModelError
-from ..params import Params
+from ..params import Motor, Params
 from .nonlinear import INPUTS
 
 if TYPE_CHECKING:
@@ -36,7 +36,7 @@ PROBLEM4_B = np.array([[0.0], [-2.7584], [0.0], [0.6898]])
 PROBLEM4_C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 PROBLEM4_D = np.zeros((2, 1))
 
-INPUT_NAMES = {"force": "F", "acceleration": "a"}
+INPUT_NAMES = {"force": "F", "acceleration": "a", "voltage": "V"}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -110,7 +110,9 @@ def _canonical_matrices(params: Params, input: str) -> tuple[np.ndarray, np.ndar
     return A, B
 
 
-def linearize(params: Params, *, convention: str = "problem4", input: str = "force") -> control.StateSpace:
+def linearize(
+    params: Params, *, convention: str = "problem4", input: str = "force", motor: Motor | None = None
+) -> control.StateSpace:
     """The linear model about upright (:func:`matrices` as a ``control.StateSpace``).
 
     Parameters
@@ -120,20 +122,34 @@ def linearize(params: Params, *, convention: str = "problem4", input: str = "for
         State order and angle sign (:mod:`invpend.conventions`).
     input : {"force", "acceleration"}
         Force on the cart [N] (seed 000 eq. 10) or cart acceleration [m/s^2]
-        (seed 000 eq. 13, derived here for any I).
+        (seed 000 eq. 13, derived here for any I), or ``"voltage"`` [V] with
+        ``motor``: the force model of :meth:`Motor.effective` (b plus the
+        back-EMF damping) with B times :attr:`Motor.force_gain`.
+    motor : Motor, optional
+        Needed by, and only by, the voltage input.
 
     Returns
     -------
     control.StateSpace
-        With named states, input (``F`` or ``a``) and outputs.
+        With named states, input (``F``, ``a`` or ``V``) and outputs.
     """
-    return matrices(params, convention=convention, input=input).to_control()
+    return matrices(params, convention=convention, input=input, motor=motor).to_control()
 
 
-def matrices(params: Params, *, convention: str = "problem4", input: str = "force") -> Matrices:
+def matrices(
+    params: Params, *, convention: str = "problem4", input: str = "force", motor: Motor | None = None
+) -> Matrices:
     """The linear model about upright as plain arrays (see :func:`linearize`)."""
     c = conv.get(convention)
-    A0, B0 = _canonical_matrices(params, input)
+    if input == "voltage":
+        if motor is None:
+            raise ModelError("the voltage input needs a motor (a [motor] table in --preset-file)")
+        A0, B0 = _canonical_matrices(motor.effective(params), "force")
+        B0 = B0 * motor.force_gain
+    elif motor is not None:
+        raise ModelError(f"a motor needs the voltage input, not {input!r}")
+    else:
+        A0, B0 = _canonical_matrices(params, input)
     T = c.from_canonical
     A = T @ A0 @ T.T
     B = T @ B0
