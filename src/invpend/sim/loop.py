@@ -296,9 +296,9 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
     S_lin = _NO_PLANT_MATRIX
     if loop.plant == "linear":
-        from ..models.linear import linearize
+        from ..models.linear import matrices
 
-        lin = linearize(p, input=loop.input)
+        lin = matrices(p, input=loop.input)
         S_lin = np.hstack([lin.A, lin.B[:, :1]]).astype(float)
     plant = engine.PlantArgs(par, loop.input == "force", loop.plant == "linear", S_lin)
     n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
