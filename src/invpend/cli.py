@@ -118,6 +118,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument(
+        "--format",
+        default=None,
+        choices=["csv", "parquet"],
+        help="results.csv, or a Parquet dataset results/ (one file per chunk, written as chunks finish; "
+        "the default above 200000 runs; needs invpend[parquet])",
+    )
+    p.add_argument("--chunk", type=int, default=None, metavar="N", help="runs per chunk (task, Parquet file)")
+    p.add_argument(
+        "--resume", action="store_true", help="finish a killed Parquet sweep in --out: run only the missing chunks"
+    )
 
     p = sub.add_parser(
         "mpc-study", help="constrained and optimal control compared: swing-ups, region of attraction, solve times"
@@ -175,7 +186,7 @@ def _options(ns):
     )
 
 
-def _model_dict(model) -> dict:
+def _model_dict(model, *, transfer_functions: bool = True) -> dict:
     from . import analysis
     from .files import serialize
 
@@ -187,7 +198,8 @@ def _model_dict(model) -> dict:
             "force_gain_N_per_V": model.motor.force_gain,
             "damping_N_s_per_m": model.motor.damping,
         }
-    out |= serialize.model_dict(model.sys, analysis.structure(model.sys))
+    sys = model.sys if transfer_functions else model.lin
+    out |= serialize.model_dict(sys, analysis.structure(sys), transfer_functions=transfer_functions)
     return out
 
 
@@ -240,7 +252,7 @@ def _q_matrix(ns, n: int):
 
 def _input_unit(model) -> str:
     """The unit of the model's input: N (force), m/s^2 (acceleration), V (motor voltage)."""
-    return {"F": "N", "a": "m/s^2", "V": "V"}.get(model.sys.input_labels[0], "as the model's input")
+    return {"F": "N", "a": "m/s^2", "V": "V"}.get(model.lin.input_labels[0], "as the model's input")
 
 
 def cmd_lqr(ns) -> None:
@@ -249,8 +261,9 @@ def cmd_lqr(ns) -> None:
     from .models.build import build
 
     model = build(_options(ns))
-    design = lqr(model.sys, Q=_q_matrix(ns, model.sys.nstates), R=[[ns.r]])
-    data = _model_dict(model) | {
+    design = lqr(model.lin, Q=_q_matrix(ns, model.lin.nstates), R=[[ns.r]])
+    # the model's transfer functions are `invpend model`'s answer: they need python-control
+    data = _model_dict(model, transfer_functions=False) | {
         "Q": serialize.matrix(design.Q),
         "R": serialize.matrix(design.R),
         "K": serialize.matrix(design.K),
@@ -262,7 +275,7 @@ def cmd_lqr(ns) -> None:
     text = "\n".join(
         [
             _header(model),
-            f"states: {', '.join(model.sys.state_labels)};  control law u = -K x, u in {_input_unit(model)}",
+            f"states: {', '.join(model.lin.state_labels)};  control law u = -K x, u in {_input_unit(model)}",
             "Q =",
             serialize.format_matrix(design.Q),
             f"R = {ns.r:g}",
@@ -509,6 +522,22 @@ def cmd_sweep(ns) -> None:
     check_folder(Path(ns.out))
     data, name = sweeps.load_spec(ns.spec)
     job = sweeps.plan(data, name)
+    fmt = ns.format or ("parquet" if job.runs > sweeps.CSV_MAX or ns.resume else "csv")
+    if fmt == "csv" and job.runs > sweeps.CSV_MAX:
+        raise InvpendError(f"a sweep of {job.runs} runs (over {sweeps.CSV_MAX}) writes Parquet: --format parquet")
+    if ns.chunk is not None and ns.chunk < 1:
+        raise InvpendError(f"--chunk must be >= 1, got {ns.chunk}")
+    if ns.resume and fmt != "parquet":
+        raise InvpendError("--resume continues a Parquet sweep: --format parquet")
+    folder = None
+    if fmt == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'") from None
+        folder = Path(ns.out) / sweeps.RESULTS
+        if Path(ns.out).exists() and not Path(ns.out).is_dir():
+            raise InvpendError(f"--out {ns.out!r} exists and is not a folder")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -519,8 +548,6 @@ def cmd_sweep(ns) -> None:
 
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
-        from .errors import InvpendError
-
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
@@ -537,13 +564,15 @@ def cmd_sweep(ns) -> None:
             raise InvpendError(f"cannot reach the Dask scheduler {ns.scheduler!r}: {exc}") from None
     try:
         with tqdm(
-            total=len(job.ctrls),
+            total=job.runs,
             unit="run",
             desc=job.spec_name,
             file=sys.stderr,
             disable=ns.quiet or not sys.stderr.isatty(),
         ) as bar:
-            result = sweeps.run(job, progress=bar, client=client)
+            result = sweeps.run(
+                job, progress=bar, client=client, folder=folder, resume=ns.resume, spec_data=data, chunk=ns.chunk
+            )
         if result.interrupted and not result.finished:
             raise KeyboardInterrupt  # nothing finished: nothing to keep
     finally:
@@ -553,14 +582,19 @@ def cmd_sweep(ns) -> None:
             cluster.close()
     summary = sweeps.summarize(result)
     figure = {"roa": psw.roa_figure, "robustness": psw.robustness_figure, "gains": psw.gains_figure}[job.kind]
-    writers = {"results.csv": outputs.text_writer(sweeps.csv(result)), "summary.json": outputs.json_writer(summary)}
+    writers = {"summary.json": outputs.json_writer(summary)}
+    if folder is None:
+        writers = {"results.csv": lambda path: sweeps.write_csv(result, path)} | writers
     if result.finished:
         writers[f"{job.kind}.png"] = outputs.figure_writer(lambda: figure(result, summary))
     written = outputs.write_all(Path(ns.out), writers)
+    if folder is not None:
+        written.insert(0, folder)
     text = sweeps.format_summary(summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
     if result.interrupted:  # what finished is kept; the exit status still says Ctrl-C
-        sys.stderr.write(f"invpend: interrupted: kept the {result.finished} of {len(job.ctrls)} runs that finished\n")
+        more = "; --resume runs the rest" if folder is not None else ""
+        sys.stderr.write(f"invpend: interrupted: kept the {result.finished} of {job.runs} runs that finished{more}\n")
         return INTERRUPTED
 
 
