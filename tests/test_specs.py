@@ -49,7 +49,7 @@ def test_the_schema_validates_the_scenarios_the_tests_use_and_rejects_bad_ones()
         scenarios.spec(data)  # and invpend agrees
     bad = [
         {"bogus": 1},
-        {"controller": {"type": "mpc"}},
+        {"controller": {"type": "fuzzy"}},
         {"controller": {"type": "lqr", "r": 0}},
         {"initial": {"theta": "big"}},
         {"sampling": {"delay": "yes"}},
@@ -223,6 +223,6 @@ def test_a_sweep_designs_its_named_controllers_from_the_spec_defaults():
 
     job = sweeps.plan({"kind": "roa", "roa": {"controllers": ["lqr", "pid", "double-pid"], "theta": [0, 0.1, 2],
                                               "theta_dot": [0, 0, 1]}})  # fmt: skip
-    lqr, pid, dpid = (job.ctrls[i] for i in (0, 2, 4))  # 2 angles each, no force limit
+    lqr, pid, dpid = (job.blocks[i][2] for i in (0, 1, 2))  # one block per controller, no force limit
     np.testing.assert_array_equal(lqr.Dc, scenarios.parse({}).loop.controller.Dc)
     assert pid.gains["angle"] == {"kp": 100.0, "ki": 1.0, "kd": 30.0, "tau": 0.0} and dpid.kind == "double-pid"

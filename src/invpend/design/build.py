@@ -81,6 +81,8 @@ class DesignRecord:
     angle_pid: object | None = None
     cart_pid: object | None = None
     swing_up: dict | None = None
+    #: an optimiser's settings and what it computed once (MPC: horizon, P, the DLQR K; NMPC; trajectory)
+    optimiser: dict | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready: arrays as lists, complex numbers as [re, im], what does not apply left out."""
@@ -124,6 +126,8 @@ def _build(spec: ScenarioSpec, params: Params):
     c, states = spec.controller, PROBLEM4.states
     if c.type in ("lqr", "place", "gain", "swing-up"):
         return _state_feedback(spec, params)
+    if c.type in ("mpc", "nmpc", "tvlqr"):
+        return _optimiser(spec, params)
     if c.type == "pid":
         from .pid import PID
 
@@ -141,7 +145,7 @@ def _build(spec: ScenarioSpec, params: Params):
 def _state_feedback(spec: ScenarioSpec, params: Params):
     """lqr, place, gain (and the LQR that catches a swing-up): the gain, its tracking,
     an optional observer, continuous or designed in discrete time."""
-    from ..models.linear import linearize
+    from ..models.linear import matrices
     from . import controllers, digital, estimation, tracking
     from .lqr import lqr
 
@@ -151,7 +155,9 @@ def _state_feedback(spec: ScenarioSpec, params: Params):
     discrete = getattr(c, "discrete", False)
     obs = getattr(c, "observer", None)
     Ts = spec.sampling.time
-    plant = linearize(params, input=spec.plant.input)
+    plant = matrices(params, input=spec.plant.input)
+    if not (kind in ("lqr", "gain") and Ts is None and obs is None and track == "reference-state"):
+        plant = plant.to_control()  # python-control's StateSpace where more than a full-state gain is designed
     base = dict(design_params=params, plant=plant, tracking=track, discrete=discrete, Ts=Ts, delay=spec.sampling.delay)
     base["swing_up"] = c.settings() if c.type == "swing-up" else None
     Q = R = None
@@ -206,3 +212,41 @@ def _state_feedback(spec: ScenarioSpec, params: Params):
         ctrl = controllers.discrete_observer_feedback(K, L, plant_d, Ts, delay=spec.sampling.delay)
         return ctrl, DesignRecord(c.type, "digital LQG", **base)
     return controllers.observer_feedback(K, L, plant), DesignRecord(c.type, "LQG", **base)
+
+
+def _optimiser(spec: ScenarioSpec, params: Params):
+    """The linear MPC, the NMPC or the trajectory + TVLQR tracker (run by the Python sampled loop)."""
+    from ..models.linear import linearize
+
+    c, Ts, u_max = spec.controller, spec.sampling.time, spec.u_max()
+    x_max = c.x_max if c.x_max is not None else spec.x_limit()
+    base = dict(design_params=params, Ts=Ts, delay=spec.sampling.delay)
+    if c.type == "mpc":
+        from .mpc import LinearMPC, mpc_design
+
+        Q, R = c.Q(), c.r
+        d = mpc_design(
+            linearize(params, input=spec.plant.input), Ts, N=c.horizon, Q=Q, R=[[R]], u_max=u_max, x_max=x_max,
+            theta_max=c.theta_max if c.theta_max is not None else float("inf"),
+        )  # fmt: skip
+        ctrl = LinearMPC(d, eps=c.eps)
+        record = DesignRecord("mpc", "linear MPC", Q=Q, R=R, S=d.P, K=d.K[0], Phi=d.Phi, Gamma=d.Gamma, **base)
+    elif c.type == "nmpc":
+        from .nmpc import NMPCWeights, NonlinearMPC
+
+        ctrl = NonlinearMPC(
+            params, Ts, N=c.horizon, u_max=u_max, x_max=x_max, weights=NMPCWeights(**c.weights.model_dump()),
+            substeps=c.substeps, max_iter=c.max_iter, input=spec.plant.input,
+        )  # fmt: skip
+        record = DesignRecord("nmpc", "NMPC", **base)
+    else:
+        from .trajopt import trajopt_tvlqr
+
+        Q, R = c.Q(), c.r
+        ctrl = trajopt_tvlqr(
+            params, Ts, objective=c.objective, duration=c.trajectory_duration, N=c.knots, u_max=u_max, x_max=x_max,
+            Q=Q, R=R,
+        )  # fmt: skip
+        record = DesignRecord("tvlqr", "trajopt + TVLQR", Q=Q, R=R, K=ctrl.K_up, **base)
+    settings = {k: v for k, v in ctrl.gains.items() if k not in ("label", "diagram")}
+    return ctrl, dataclasses.replace(record, optimiser=settings)

@@ -22,6 +22,10 @@ def gains(scenario: Scenario) -> dict:
     """The controller of ``scenario`` as plain data, read from its design record."""
     loop, d = scenario.loop, scenario.design
     c = loop.controller
+    if d.type in ("mpc", "nmpc", "tvlqr"):
+        from ..errors import InvpendError
+
+        raise InvpendError(f"controller type {d.type!r} solves an optimisation online: it has no gains to export")
     out: dict = {
         "scenario": scenario.name,
         "controller": d.type,

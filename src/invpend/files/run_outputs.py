@@ -47,6 +47,12 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
         Output("diagram.png", f"{name}: block diagram", "figure", diagram, tight=True),
         Output("diagram.svg", f"{name}: block diagram", "figure", diagram, tight=True),
     ]
+    if hasattr(tr, "solver_csv"):  # an optimiser in the sampled loop: its record per sample
+        out.append(
+            Output(
+                "solver.csv", "per sample: time, command, solver status, solve and step times", "text", tr.solver_csv
+            )
+        )
     if result.caught_pair is not None:
         out.append(
             Output(

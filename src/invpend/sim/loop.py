@@ -144,14 +144,23 @@ def _is_number(v) -> bool:
     return isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool)
 
 
+def is_sampled_controller(c) -> bool:
+    """A controller the Python sampled loop runs (:mod:`invpend.sim.sampled`): an MPC, NMPC, tracker."""
+    return hasattr(c, "Ts") and callable(getattr(c, "reset", None)) and callable(c)
+
+
 def _check_loop(loop: Loop) -> None:
     def bad(field: str, what: str, value) -> ModelError:
         return ModelError(f"Loop.{field} must be {what}, got {value!r}")
 
     if not isinstance(loop.params, Params):
         raise bad("params", "an invpend Params", type(loop.params).__name__)
-    if not isinstance(loop.controller, Controller):
-        raise bad("controller", "an invpend.design.controllers.Controller", type(loop.controller).__name__)
+    if not isinstance(loop.controller, Controller) and not is_sampled_controller(loop.controller):
+        raise bad(
+            "controller",
+            "an invpend.design.controllers.Controller or a sampled controller (Ts, reset(), called as (t, z, r))",
+            type(loop.controller).__name__,
+        )
     for field, choices in (("input", ("force", "acceleration")), ("plant", ("nonlinear", "linear"))):
         if getattr(loop, field) not in choices:
             raise bad(field, f"one of {', '.join(choices)}", getattr(loop, field))
@@ -283,6 +292,10 @@ def simulate(
     h_max : float
         Largest integration step [s].
     """
+    if not isinstance(loop.controller, Controller):  # an optimiser or a schedule: the Python sampled loop
+        from .sampled import simulate_sampled
+
+        return simulate_sampled(loop, z0, duration=duration, output_dt=output_dt, rtol=rtol, atol=atol)
     z0 = _initial(z0)
     for name, v, lo in (("duration", duration, 0.0), ("output_dt", output_dt, 0.0)):
         if not (math.isfinite(v) and v > lo):
@@ -332,9 +345,9 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
     S_lin = _NO_PLANT_MATRIX
     if loop.plant == "linear":
-        from ..models.linear import linearize
+        from ..models.linear import matrices
 
-        lin = linearize(p, input=loop.input)
+        lin = matrices(p, input=loop.input)
         S_lin = np.hstack([lin.A, lin.B[:, :1]]).astype(float)
     plant = engine.PlantArgs(par, loop.input == "force", loop.plant == "linear", S_lin)
     n_out = int(math.floor(duration / output_dt + 1e-9)) + 1

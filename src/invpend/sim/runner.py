@@ -53,7 +53,7 @@ class Run:
         for name in STATES:
             target = r_final if name == "x" else 0.0
             settled = None if tr.event is not None else target
-            col = "theta_wrapped" if name == "theta" and tr.loop.swing_up is not None else name
+            col = "theta_wrapped" if name == "theta" and swings_up(tr.loop) else name
             m = response_metrics(
                 tr.t, tr.column(col), kind="step" if target != 0.0 else "impulse", steady_state=settled
             )
@@ -68,7 +68,7 @@ class Run:
 
     def summary(self) -> dict:
         tr = self.trajectory
-        th_col = "theta_wrapped" if tr.loop.swing_up is not None else "theta"
+        th_col = "theta_wrapped" if swings_up(tr.loop) else "theta"
         out = {
             "scenario": self.scenario_echo(),
             "design": self.scenario.design.as_dict(),
@@ -82,6 +82,9 @@ class Run:
             "metrics": self.metrics(),
             "integration": {"steps": tr.n_steps, "rhs_evaluations": tr.n_rhs},
         }
+        if hasattr(tr, "solver_report"):  # a Python-sampled controller (MPC): its solver per sample
+            out["integration"] = {"stepper_calls": tr.n_steps}
+            out["solver"] = tr.solver_report()
         if self.linear is not None:
             n = min(len(tr.t), len(self.linear.t))
             out["linear_comparison"] = {
@@ -91,7 +94,7 @@ class Run:
             }
         if self.max_caught_angle is not None:
             out["max_caught_angle"] = self.max_caught_angle
-        if tr.loop.swing_up is not None:
+        if swings_up(tr.loop):
             out["swing_up"] = swing_up_report(tr)
         if self.tracking is not None:
             out["tracking_comparison"] = {"reference": self.tracking.reference, "methods": self.tracking.table}
@@ -124,6 +127,11 @@ class Run:
 
 
 UPRIGHT_BAND = 0.05  # rad
+
+
+def swings_up(loop) -> bool:
+    """The loop swings the pendulum up (energy swing-up, NMPC, trajectory + TVLQR): angles are judged wrapped."""
+    return loop.swing_up is not None or getattr(loop.controller, "swings_up", False)
 
 
 def swing_up_report(tr: Trajectory) -> dict:
@@ -164,7 +172,7 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
     kw = dict(duration=T, output_dt=scenario.output_dt, rtol=scenario.rtol, atol=scenario.atol)
     tr = simulate(scenario.loop, scenario.z0, **kw)
     lin = None
-    if scenario.analysis.compare_linear and scenario.loop.plant == "nonlinear" and scenario.loop.swing_up is None:
+    if scenario.analysis.compare_linear and scenario.loop.plant == "nonlinear" and not swings_up(scenario.loop):
         lin = simulate(linearized(scenario.loop), scenario.z0, **kw)
     angle = pair = None
     if scenario.analysis.max_caught_angle:
@@ -312,6 +320,8 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
                 f"hand-over to LQR at t = {ho['time']:.4f} s: theta={ho['theta']:.4f}, "
                 f"theta_dot={ho['theta_dot']:.4f}, x={ho['x']:.4f}, x_dot={ho['x_dot']:.4f}"
             )
+        elif sc.loop.controller.kind == "nmpc":
+            lines.append("no hand-over: the NMPC swings up and balances")
         else:
             lines.append("no hand-over: the pendulum never reached the catching region")
     if "tracking_comparison" in s:
@@ -328,5 +338,20 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
             f"largest stabilising sample time for the emulated K: {ms['seconds'] * 1000:.2f} ms"
             + (" (with one sample of delay)" if ms["one_sample_delay"] else "")
         )
-    lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")
+    if "solver" in s:
+        sv = s["solver"]
+        st, wt = sv["solve_time_s"], sv["step_time_s"]
+        status = ", ".join(f"{k}: {v}" for k, v in sv["status"].items())
+        lines.append(f"solver: {sv['samples']} samples ({status})")
+        if st is not None:
+            lines.append(
+                f"  solve time median {st['median'] * 1e3:.3g} ms, p95 {st['p95'] * 1e3:.3g} ms, max "
+                f"{st['max'] * 1e3:.3g} ms; whole step max {wt['max'] * 1e3:.3g} ms "
+                f"({'within' if sv['real_time'] else 'NOT within'} Ts = {sv['sample_time'] * 1e3:g} ms)"
+            )
+        if sv["max_slack"] is not None:
+            lines.append(f"  largest soft-constraint slack in a plan: {sv['max_slack']:.3g}")
+        lines.append(f"integration: {tr.n_steps} plant-stepper calls")
+    else:
+        lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")
     return "\n".join(lines)

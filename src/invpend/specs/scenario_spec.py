@@ -283,6 +283,58 @@ class SwingUpController(_Weights):
         return {k: getattr(self, k) for k in ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")}
 
 
+class MPCController(_Weights):
+    """Linear MPC (OSQP) at sampling.time: stage weights as the LQR's, terminal cost the DARE solution;
+    the force bound is actuator.max_force (hard), the cart and angle bounds soft (slack)."""
+
+    type: Literal["mpc"]
+    design: ModelSpec | None = Field(None, description="design on another model than the plant")
+    horizon: Int = Field(20, ge=1, le=1000, description="number of predicted moves N")
+    x_max: Num | None = Field(None, gt=0.0, description="soft cart bound [m] (default limits.x)")
+    theta_max: Num | None = Field(None, gt=0.0, description="soft angle bound [rad] (default none)")
+    eps: Num = Field(1e-5, ge=1e-14, le=1e-1, description="OSQP's absolute and relative tolerance")
+
+
+class NMPCWeightsSpec(Spec):
+    """Stage weights of the NMPC cost; the terminal state counts terminal_factor times."""
+
+    theta: Num = Field(10.0, ge=0.0, le=1e6, description="on 1 - cos(theta)")
+    rate: Num = Field(0.1, ge=0.0, le=1e6, description="on theta'^2")
+    x: Num = Field(5.0, ge=0.0, le=1e6, description="on (x - r)^2")
+    v: Num = Field(0.1, ge=0.0, le=1e6, description="on x'^2")
+    u: Num = Field(0.01, ge=0.0, le=1e6, description="on u^2")
+    terminal_factor: Num = Field(20.0, ge=0.0, le=1e6, description="weight of the terminal state")
+
+
+class NMPCController(Spec):
+    """Nonlinear MPC (CasADi, IPOPT; multiple shooting, RK4 on accelerations_core) at sampling.time,
+    swings up and balances within actuator.max_force and x_max."""
+
+    type: Literal["nmpc"]
+    design: ModelSpec | None = Field(None, description="the prediction model, if not the plant")
+    horizon: Int = Field(30, ge=2, le=500, description="number of predicted samples N")
+    x_max: Num | None = Field(None, gt=0.0, description="hard cart bound in the prediction [m] (default limits.x)")
+    substeps: Int = Field(1, ge=1, le=20, description="RK4 steps per sample in the prediction")
+    max_iter: Int = Field(15, ge=1, le=1000, description="IPOPT iterations per sample (warm-started)")
+    weights: NMPCWeightsSpec = Field(NMPCWeightsSpec(), description="the cost's weights")
+
+
+class TVLQRController(_Weights):
+    """A direct-collocation swing-up (CasADi, IPOPT) tracked by time-varying LQR (weights q_diag/q, r)
+    at sampling.time, then the upright LQR."""
+
+    type: Literal["tvlqr"]
+    design: ModelSpec | None = Field(None, description="collocate and design on another model than the plant")
+    objective: Literal["effort", "time"] = Field("effort", description="minimum effort in trajectory_duration, or time")
+    trajectory_duration: Num = Field(2.0, gt=0.0, le=60.0, description="[s] (objective 'time': the initial guess)")
+    knots: Int = Field(60, ge=4, le=2000, description="collocation intervals")
+    x_max: Num | None = Field(None, gt=0.0, description="cart bound of the trajectory [m] (default limits.x)")
+
+
+#: controllers run by the Python sampled loop (optimisers and schedules)
+OPTIMISERS = ("mpc", "nmpc", "tvlqr")
+
+
 class NoController(Spec):
     """No controller: the open loop."""
 
@@ -291,9 +343,31 @@ class NoController(Spec):
 
 
 Controller = Annotated[
-    LQR | Placed | Gain | PIDController | DoublePID | SwingUpController | NoController, Field(discriminator="type")
+    LQR
+    | Placed
+    | Gain
+    | PIDController
+    | DoublePID
+    | SwingUpController
+    | MPCController
+    | NMPCController
+    | TVLQRController
+    | NoController,
+    Field(discriminator="type"),
 ]
-CONTROLLER_KEYS = variant_keys(LQR, Placed, Gain, PIDController, DoublePID, SwingUpController, NoController, tag="type")
+CONTROLLER_KEYS = variant_keys(
+    LQR,
+    Placed,
+    Gain,
+    PIDController,
+    DoublePID,
+    SwingUpController,
+    MPCController,
+    NMPCController,
+    TVLQRController,
+    NoController,
+    tag="type",
+)
 CONTROLLERS = tuple(CONTROLLER_KEYS)
 
 
@@ -525,6 +599,15 @@ class ScenarioSpec(Spec):
             theta = self.limits.theta
             if theta is not None and theta < math.pi + abs(self.initial.z0()[0]):
                 raise fail("limits.theta must let the pendulum swing: at least pi plus the initial angle")
+        if kind in OPTIMISERS:
+            if Ts is None:
+                raise fail(f"controller type {kind!r} needs sampling.time (its sample time)")
+            if kind != "mpc" and self.plant.model != "nonlinear":
+                raise fail(f"controller type {kind!r} runs on the nonlinear plant (plant.model)")
+            if kind != "mpc" and (self.actuator.max_force is None or (self.limits.x is None and c.x_max is None)):
+                raise fail(f"controller type {kind!r} needs actuator.max_force and limits.x (or controller.x_max)")
+            if kind == "tvlqr" and self.plant.input != "force":
+                raise fail("controller type 'tvlqr' needs the force input (plant.input = 'force')")
         if self.disturbance and self.plant.input != "force":
             raise fail("disturbance forces need the force input (plant.input = 'force')")
         if any(self.noise.std()) and Ts is None:
@@ -557,7 +640,7 @@ class ScenarioSpec(Spec):
     def theta_limit(self) -> float:
         if self.limits.theta is not None:
             return self.limits.theta
-        return math.inf if self.controller.type == "swing-up" else math.pi / 2
+        return math.inf if self.controller.type in ("swing-up", "nmpc", "tvlqr") else math.pi / 2
 
     def u_max(self) -> float:
         return math.inf if self.actuator.max_force is None else self.actuator.max_force

@@ -24,8 +24,8 @@ def _grid(v):
     if not isinstance(v, tuple) or len(v) != 3:
         return v
     lo, hi, n = v
-    if not (n >= 1 and n == int(n) and n <= 500 and hi >= lo):
-        raise fail(f"{HERE} must be [min, max, count] with 1 <= count <= 500 and max >= min")
+    if not (n >= 1 and n == int(n) and hi >= lo):
+        raise fail(f"{HERE} must be [min, max, count] with a whole count >= 1 and max >= min")
     return v
 
 
@@ -59,7 +59,7 @@ class RegionOfAttraction(Spec):
 class Robustness(Spec):
     """The scenario's controller on plants drawn around the nominal one."""
 
-    samples: Num = Field(1000, ge=1, le=2e5, description="how many plants")
+    samples: Num = Field(1000, ge=1, description="how many plants")
     seed: Int = Field(0, ge=0, description="random seed")
     distribution: Literal["uniform", "normal"] = Field("uniform", description="relative errors: uniform or normal")
     spread: dict[SpreadName, Annotated[Num, Field(ge=0.0, le=20.0)]] = Field(

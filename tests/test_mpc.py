@@ -1,0 +1,409 @@
+"""Constrained and optimal control: linear MPC (OSQP), the Python sampled loop,
+NMPC and trajectory optimisation (CasADi).
+
+Reference values come from independent computations: python-control's
+``dlqr`` on python-control's ``c2d`` (the unconstrained MPC law), scipy's
+``lsq_linear`` on the condensed problem (the input-constrained MPC), the
+compiled engine (the sampled loop), scipy's ``solve_ivp`` (the collocation
+trajectory's dynamics).
+"""
+
+import math
+import sys
+
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+from invpend.design import controllers, digital
+from invpend.design.mpc import LinearMPC, MissingExtraError, linear_mpc, mpc_design
+from invpend.models.linear import linearize
+from invpend.params import PRESETS
+from invpend.sim.loop import STATES, Disturbance, Loop, simulate
+from invpend.sim.sampled import simulate_sampled
+
+P4 = PRESETS["problem4"]
+PLANT = linearize(P4)
+Q = np.diag([10.0, 1.0, 10.0, 1.0])
+R = 0.1
+TS = 0.01
+
+
+def _tight(**kw) -> LinearMPC:
+    return linear_mpc(PLANT, TS, Q=Q, R=[[R]], eps=1e-10, polish=True, max_iter=100000, **kw)
+
+
+def test_unconstrained_first_move_is_dlqr():
+    """With the DARE terminal cost and no active constraint the first move is -K z (python-control dlqr)."""
+    K = digital.dlqr(PLANT, TS, Q=Q, R=[[R]]).K  # python-control's dlqr on its c2d
+    mpc = _tight(N=20, u_max=1e3, x_max=10.0, theta_max=1.0)  # soft constraints present but inactive
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        z = rng.uniform(-1, 1, 4) * [0.05, 0.1, 0.05, 0.1]
+        step = mpc.solve(z)
+        assert step.status == "solved"
+        assert step.max_slack < 1e-9
+        assert abs(step.u - float(-(K @ z)[0])) < 1e-8
+
+
+def test_reference_shifts_the_cart():
+    K = digital.dlqr(PLANT, TS, Q=Q, R=[[R]]).K
+    mpc = _tight(N=10, u_max=1e3, x_max=10.0)
+    z = np.array([0.01, 0.0, 0.3, 0.0])
+    assert abs(mpc.solve(z, r=0.5).u - float(-(K @ (z - [0, 0, 0.5, 0]))[0])) < 1e-8
+
+
+def test_input_constrained_plan_equals_bounded_least_squares():
+    """Only the force bound active: the QP is a bounded least-squares problem in the
+    inputs (condensed form), solved independently by scipy's lsq_linear."""
+    N, u_max = 15, 5.0
+    mpc = _tight(N=N, u_max=u_max)
+    d = mpc.design
+    z0 = np.array([0.15, 0.0, 0.05, 0.0])
+    # e_k = Phi^k e0 + sum_j Phi^(k-1-j) Gamma u_j, stacked for k = 0..N
+    Sx = np.vstack([np.linalg.matrix_power(d.Phi, k) for k in range(N + 1)])
+    Su = np.zeros((4 * (N + 1), N))
+    for k in range(1, N + 1):
+        for j in range(k):
+            Su[4 * k : 4 * k + 4, j] = (np.linalg.matrix_power(d.Phi, k - 1 - j) @ d.Gamma)[:, 0]
+    W = np.zeros((4 * (N + 1), 4 * (N + 1)))
+    W[: 4 * N, : 4 * N] = np.kron(np.eye(N), d.Q)
+    W[4 * N :, 4 * N :] = d.P
+    L = np.linalg.cholesky(W).T  # W = L' L (Q and P are positive definite)
+    A = np.vstack([L @ Su, math.sqrt(R) * np.eye(N)])
+    b = np.concatenate([-L @ Sx @ z0, np.zeros(N)])
+    ref = lsq_linear(A, b, bounds=(-u_max, u_max), tol=1e-14, method="bvls")
+    assert abs(ref.x[0]) == pytest.approx(u_max)  # the bound is active: a real constrained case
+    step = mpc.solve(z0)
+    assert step.status == "solved"
+    assert abs(step.u - ref.x[0]) < 1e-7
+
+
+def test_infeasible_start_soft_result_not_a_crash():
+    """Beyond the track and falling fast with 5 N: no plan meets the constraints;
+    the MPC still returns a command within the motor limit and says so."""
+    mpc = linear_mpc(PLANT, TS, Q=Q, R=[[R]], N=20, u_max=5.0, x_max=0.3, theta_max=0.5)
+    step = mpc.solve([0.6, 3.0, 0.5, 1.0])
+    assert math.isfinite(step.u) and abs(step.u) <= 5.0 + 1e-9
+    assert step.status in ("solved", "solved inaccurate") or step.status.startswith("fallback")
+    assert step.max_slack > 0.1  # the plan violates the soft bounds, by a reported amount
+    # and on the plant: runs to the end of the requested time or to an event, never raises
+    loop = Loop(params=P4, controller=mpc, u_max=5.0, sample_time=TS, theta_limit=math.pi / 2, x_limit=0.5)
+    tr = simulate(loop, [0.6, 3.0, 0.29, 1.0], duration=0.3, output_dt=0.01)
+    assert len(tr.status) >= 1 and tr.event in (None, "fell", "left the track")
+    assert np.all(np.abs(tr.u) <= 5.0 + 1e-12)
+
+
+def test_missing_extra_is_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "osqp", None)  # import osqp now raises ImportError
+    with pytest.raises(MissingExtraError) as exc:
+        LinearMPC(mpc_design(PLANT, TS, N=5))
+    msg = str(exc.value)
+    assert "\n" not in msg and "invpend[mpc]" in msg
+
+
+def test_design_errors():
+    from invpend.errors import DesignError
+
+    with pytest.raises(DesignError, match="horizon"):
+        mpc_design(PLANT, TS, N=0)
+    with pytest.raises(DesignError, match="u_max"):
+        mpc_design(PLANT, TS, u_max=-1.0)
+
+
+class _DiscreteK:
+    """u = -K (z - z_ref) as a Python sampled controller: the engine runs the same law compiled."""
+
+    def __init__(self, K, Ts):
+        self.K, self.Ts = np.asarray(K).reshape(4), Ts
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, z, r):
+        from invpend.design.mpc import MPCStep
+
+        u = float(-self.K @ (np.asarray(z) - [0, 0, r, 0]))
+        return MPCStep(u, "ok", 0.0, 0.0, 0, math.nan)
+
+
+@pytest.mark.parametrize("plant", ["nonlinear", "linear"])
+@pytest.mark.parametrize("delay", [False, True])
+def test_sampled_loop_equals_engine(plant, delay):
+    """The Python sampled loop against the compiled engine on the same digital LQR, with a
+    disturbance pulse between samples, a reference step, saturation and noise."""
+    Kd = digital.dlqr(PLANT, TS, Q=Q, R=[[R]]).K
+    common = dict(
+        params=P4,
+        plant=plant,
+        u_max=8.0,
+        sample_time=TS,
+        delay=delay,
+        disturbances=(Disturbance("pulse", start=0.1234, magnitude=20.0, width=0.0031),),
+        reference=((0.0, 0.0), (0.5, 0.2)),
+        noise_std=(1e-3, 0.0, 1e-3, 0.0),
+        noise_seed=3,
+    )
+    eng = simulate(
+        Loop(controller=controllers.discrete_state_feedback(Kd, STATES, TS), **common),
+        [0.2, 0, 0, 0],
+        duration=1.0,
+        output_dt=0.005,
+    )
+    py = simulate_sampled(Loop(controller=_DiscreteK(Kd, TS), **common), [0.2, 0, 0, 0], duration=1.0, output_dt=0.005)
+    assert eng.event is None and py.event is None
+    np.testing.assert_allclose(py.t, eng.t, atol=1e-12)
+    np.testing.assert_allclose(py.z, eng.z, atol=1e-7)
+    np.testing.assert_allclose(py.u, eng.u, atol=1e-6)
+    np.testing.assert_allclose(py.d, eng.d, atol=1e-12)
+    assert len(py.status) == 100
+
+
+def test_sampled_loop_events():
+    """A pendulum left alone falls; the event is reported at the first output point past the limit."""
+
+    class Zero(_DiscreteK):
+        def __init__(self):
+            super().__init__(np.zeros(4), TS)
+
+    tr = simulate_sampled(
+        Loop(params=P4, controller=Zero(), sample_time=TS, theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0
+    )
+    assert tr.event == "fell"
+    assert abs(tr.z[-1, 0]) > 0.5 and abs(tr.z[-2, 0]) <= 0.5
+    eng = simulate(Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0)
+    assert abs(tr.event_time - eng.event_time) <= 1e-3 + 1e-12
+
+
+def _shipped_of_type(*kinds):
+    from invpend.specs import scenarios
+
+    shipped = scenarios.shipped()
+    out = []
+    for name in shipped:
+        data, _ = scenarios.read_toml(name, shipped, "scenario", "shipped scenarios")
+        if data.get("controller", {}).get("type") in kinds:
+            out.append(name)
+    return out
+
+
+@pytest.mark.parametrize("name", _shipped_of_type("mpc"))
+def test_shipped_mpc_scenarios_hold_the_limits(name):
+    """On the nonlinear plant: the force never exceeds the motor limit, the cart stays on the
+    track, the pendulum is caught; every sample has a solver status and a solve time."""
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    r = runner.run(scenarios.load(name))
+    tr, loop = r.trajectory, r.scenario.loop
+    assert loop.plant == "nonlinear" and math.isfinite(loop.u_max) and math.isfinite(loop.x_limit)
+    assert tr.event is None and tr.t[-1] == pytest.approx(r.scenario.duration)
+    assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12 and np.max(np.abs(tr.sample_u)) <= loop.u_max + 1e-12
+    assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
+    assert abs(tr.z[-1, 0]) < 1e-2
+    import json
+
+    s = json.loads(json.dumps(r.summary(), allow_nan=False))["solver"]
+    assert s["samples"] == len(tr.sample_t) == round(r.scenario.duration / loop.sample_time)
+    assert sum(s["status"].values()) == s["samples"] and s["solve_time_s"]["median"] > 0
+
+
+def test_simulate_cli_reports_the_solver(tmp_path, capsys):
+    import json
+
+    from invpend.cli import main
+
+    out = tmp_path / "run"
+    assert main(["simulate", "mpc-constrained", "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert s["solver"]["status"] == {"solved": 500}
+    assert s["scenario"]["controller"]["type"] == "mpc" and s["scenario"]["controller"]["horizon"] == 20
+    assert (out / "diagram.png").stat().st_size > 5000 and (out / "response.png").stat().st_size > 5000
+    rows = (out / "solver.csv").read_text().splitlines()
+    assert rows[0] == "t,u,status,solve_time_s,step_time_s,max_slack" and len(rows) == 501
+    assert rows[1].split(",")[2] == "solved" and abs(float(rows[1].split(",")[1])) <= 5.0
+    assert main(["simulate", "--list"]) == 0
+    assert "mpc-constrained" in capsys.readouterr().out
+
+
+# --- nonlinear MPC (CasADi) ----------------------------------------------------------------------
+
+
+def test_casadi_model_is_accelerations_core():
+    """The CasADi prediction model is accelerations_core called on symbols: equal at random states to 1e-12."""
+    from invpend.design.nmpc import casadi_dynamics
+    from invpend.models.nonlinear import state_derivative
+
+    rng = np.random.default_rng(7)
+    for params in (P4, P4.replace(c=0.01, I=0.0)):
+        for inp in ("force", "acceleration"):
+            f = casadi_dynamics(params, input=inp)
+            for _ in range(50):
+                z = rng.uniform(-1, 1, 4) * [4.0, 10.0, 1.0, 3.0]
+                u = rng.uniform(-20, 20)
+                got = np.asarray(f(z, u)).ravel()
+                want = state_derivative(params, z, u, input=inp)
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_rk4_prediction_converges_to_the_plant():
+    """The RK4 map of the NMPC against the plant stepper (held force): fourth order in the step."""
+    from invpend.design.nmpc import casadi_dynamics, rk4_map
+    from invpend.sim.stepper import step
+
+    f = casadi_dynamics(P4)
+    z, u, Ts = np.array([2.5, -1.0, 0.1, 0.5]), 3.0, 0.05
+    exact = step(z, u, Ts, P4, rtol=1e-12, atol=1e-13)
+    errs = [np.max(np.abs(np.asarray(rk4_map(f, Ts, n)(z, u)).ravel() - exact)) for n in (1, 2, 4)]
+    assert errs[0] < 1e-3 and 12 < errs[0] / errs[1] < 20 and 12 < errs[1] / errs[2] < 20
+
+
+@pytest.mark.parametrize("name", _shipped_of_type("nmpc", "tvlqr"))
+def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    r = runner.run(scenarios.load(name))
+    tr, loop = r.trajectory, r.scenario.loop
+    assert loop.plant == "nonlinear" and math.isfinite(loop.u_max) and math.isfinite(loop.x_limit)
+    assert tr.event is None
+    assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12
+    assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
+    s = r.summary()
+    import json
+
+    json.dumps(s, allow_nan=False)  # strict JSON: no inf for the unlimited angle, no NaN slack
+    assert abs(r.scenario.z0[0]) > 3.0  # from hanging down
+    assert s["swing_up"]["swing_up_time"] is not None and s["swing_up"]["swing_up_time"] < r.scenario.duration - 1
+    assert abs(s["final_state"]["theta"]) < 1e-2
+    assert s["solver"]["samples"] == round(r.scenario.duration / loop.sample_time)
+
+
+# --- trajectory optimisation + TVLQR ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def swing_up_traj():
+    from invpend.design.trajopt import collocate_swing_up
+
+    return {n: collocate_swing_up(P4, N=n, duration=2.0, u_max=10.0, x_max=0.8) for n in (30, 60)}
+
+
+def test_collocation_satisfies_the_dynamics(swing_up_traj):
+    """The collocation equations hold to IPOPT's tolerance, and the knots agree with an independent
+    integration (scipy DOP853 of the one dynamics, the force linear between knots) interval by interval,
+    the error falling at the scheme's order (Hermite-Simpson: local error O(h^5))."""
+    from scipy.integrate import solve_ivp
+
+    from invpend.models.nonlinear import state_derivative
+
+    worst = {}
+    for n, tr in swing_up_traj.items():
+        assert tr.status == "Solve_Succeeded" and tr.max_defect < 1e-8
+        assert np.max(np.abs(tr.u)) <= 10.0 + 1e-8 and np.max(np.abs(tr.z[:, 2])) <= 0.8 + 1e-8
+        np.testing.assert_allclose(tr.z[0], [math.pi, 0, 0, 0], atol=1e-9)
+        np.testing.assert_allclose(tr.z[-1], 0.0, atol=1e-9)
+        errs = []
+        for k in range(n):
+            a, b = tr.t[k], tr.t[k + 1]
+            sol = solve_ivp(
+                lambda t, y, tr=tr: state_derivative(P4, y, tr.input(t)), (a, b), tr.z[k], method="DOP853",
+                rtol=1e-12, atol=1e-12,
+            )  # fmt: skip
+            errs.append(np.max(np.abs(sol.y[:, -1] - tr.z[k + 1])))
+        worst[n] = max(errs)
+    assert worst[60] < 1e-3
+    assert worst[30] / worst[60] > 12  # about 2^5 = 32 asymptotically
+
+
+def test_tvlqr_riccati_at_an_equilibrium_is_the_lqr():
+    """Along the trajectory 'upright at rest' the backward Riccati solution stays at the algebraic one."""
+    from invpend.design.lqr import lqr
+    from invpend.design.trajopt import Collocation, tvlqr
+
+    up = lqr(PLANT, Q=Q, R=[[R]])
+    rest = Collocation(np.linspace(0, 1, 5), np.zeros((5, 4)), np.zeros(5), np.zeros((5, 4)), "", 0.0, "effort", P4)
+    g = tvlqr(rest, Q=Q, R=R, S_final=up.S, n_out=5)
+    np.testing.assert_allclose(g.S, np.broadcast_to(up.S, g.S.shape), rtol=1e-6)
+    np.testing.assert_allclose(g.K, np.broadcast_to(up.K, g.K.shape), rtol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [1.1, 0.9])
+def test_tvlqr_tracks_under_a_10_percent_mass_error(swing_up_traj, scale):
+    """Designed on the nominal model, run on a plant with cart and pendulum 10 % heavier / lighter."""
+    from invpend.design.lqr import lqr
+    from invpend.design.trajopt import TVLQRTracker, tvlqr
+
+    traj = swing_up_traj[60]
+    up = lqr(PLANT, Q=Q, R=[[R]])
+    ctrl = TVLQRTracker(traj, tvlqr(traj, Q=Q, R=R, S_final=up.S), up.K, 0.005, u_max=10.0)
+    plant = P4.replace(M=P4.M * scale, m=P4.m * scale, I=P4.I * scale)
+    loop = Loop(params=plant, controller=ctrl, u_max=10.0, sample_time=0.005, theta_limit=math.inf, x_limit=0.8)
+    tr = simulate(loop, [math.pi, 0, 0, 0], duration=3.0, output_dt=0.005)
+    assert tr.event is None
+    during = tr.t < traj.duration
+    ref = np.array([traj.state(t) for t in tr.t[during]])
+    assert np.max(np.abs(tr.z[during, 0] - ref[:, 0])) < 0.1  # rad, along the whole swing
+    assert np.max(np.abs(tr.z[during, 2] - ref[:, 2])) < 0.05  # m
+    assert tr.switch_time == pytest.approx(traj.duration, abs=0.005)
+    assert abs(math.remainder(tr.z[-1, 0], 2 * math.pi)) < 1e-2 and abs(tr.z[-1, 1]) < 5e-2
+    assert np.max(np.abs(tr.u)) <= 10.0 + 1e-12 and np.max(np.abs(tr.z[:, 2])) <= 0.8
+
+
+def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys):
+    from invpend.cli import main
+
+    monkeypatch.setitem(sys.modules, "osqp", None)
+    assert main(["simulate", "mpc-constrained", "--out", "/nonexistent/never-written"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "invpend[mpc]" in err and "Traceback" not in err
+
+
+def test_export_gains_refuses_an_optimiser(capsys):
+    from invpend.cli import main
+
+    assert main(["export-gains", "mpc-constrained"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no gains to export" in err
+
+
+def test_mpc_study_pieces(tmp_path):
+    """The study's region-of-attraction, constraint and solve-time pieces on a tiny grid (the full
+    study is `invpend mpc-study`); their figures are real images."""
+    from invpend.documents import mpc_study as st
+    from invpend.files import outputs
+    from invpend.plotting import mpc as pm
+
+    roa = st.roa_comparison(theta0=[0.0, 0.3], x0=[0.0], duration=1.0)
+    assert len(roa.caught) == 3
+    for grid in roa.caught.values():  # upright at rest is caught; 0.3 rad with 5 N is beyond anyone's reach
+        assert grid.shape == (1, 2) and grid[0, 0] and not grid[0, 1]
+    assert st.roa_summary(roa)["caught_fraction"] == {k: 0.5 for k in roa.caught}
+    runs = st.constrained_runs()
+    for tr in runs.values():
+        assert np.max(np.abs(tr.u)) <= 5.0 + 1e-12 and tr.event is None
+    times = st.solve_time_summary({"mpc": runs["linear MPC"]})
+    assert times["mpc"]["samples"] == 500 and times["mpc"]["median_s"] > 0
+    written = outputs.write_all(
+        tmp_path,
+        {
+            "roa.png": outputs.figure_writer(lambda: pm.roa_figure(roa)),
+            "constraints.png": outputs.figure_writer(lambda: pm.constraint_trace_figure(runs)),
+            "times.png": outputs.figure_writer(lambda: pm.solve_time_figure({"mpc": runs["linear MPC"]})),
+        },
+    )
+    for p in written:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10000
+
+
+def test_minimum_time_collocation_is_faster_and_within_the_limits(swing_up_traj):
+    from invpend.design.trajopt import collocate_swing_up
+    from invpend.errors import DesignError
+
+    fast = collocate_swing_up(P4, N=30, objective="time", duration=1.5, u_max=10.0, x_max=0.8)
+    assert fast.status == "Solve_Succeeded" and fast.max_defect < 1e-8
+    assert fast.duration < swing_up_traj[30].duration  # than the 2 s minimum-effort one, same limits
+    assert np.max(np.abs(fast.u)) == pytest.approx(10.0, abs=1e-6)  # minimum time uses the whole motor
+    assert np.max(np.abs(fast.z[:, 2])) <= 0.8 + 1e-8
+    with pytest.raises(DesignError, match="did not converge"):  # one line, not a CasADi traceback
+        collocate_swing_up(P4, N=30, objective="time", duration=1.5, u_max=5.0, x_max=0.3)
