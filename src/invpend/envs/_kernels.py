@@ -25,11 +25,12 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload
 
-from ..models.nonlinear import accelerations_core
 from ..sim import stepper
-from ..sim.stepper import advance
 
-_accel = njit(cache=True, inline="always", error_model="numpy")(accelerations_core)
+# the engine's compiled accelerations_core (numba cannot compile that function as it stands: it delegates
+# to accelerations_trig_core, a plain function the engine compiles beside it)
+from ..sim.engine import _accel
+from ..sim.stepper import advance
 
 EXACT, EULER, SEMI_IMPLICIT = 0, 1, 2
 INTEGRATORS = {"exact": EXACT, "euler": EULER, "semi-implicit": SEMI_IMPLICIT}
