@@ -16,6 +16,18 @@ if os.environ.get("CI"):
 
 REFERENCE = Path(__file__).parent / "reference"
 
+#: headless Debian chromium on a machine with no network: no background connections, no first-run work
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
 
 @pytest.fixture(scope="session")
 def seed001():

@@ -11,6 +11,8 @@ from PIL import Image
 from invpend.cli import main
 from invpend.documents import report
 
+from .conftest import CHROMIUM_FLAGS
+
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
@@ -70,17 +72,7 @@ window.addEventListener('load', function () {
 });
 </script>"""
 
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--hide-scrollbars",
-]
+FLAGS = [*CHROMIUM_FLAGS, "--hide-scrollbars"]
 
 
 def test_html_in_headless_chromium(written, tmp_path):

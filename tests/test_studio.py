@@ -30,17 +30,10 @@ pytest.importorskip("tomli_w")
 from invpend import cli  # noqa: E402
 from invpend.studio import core  # noqa: E402
 
+from .conftest import CHROMIUM_FLAGS  # noqa: E402
+
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+CHROMIUM_ARGS = CHROMIUM_FLAGS
 
 
 def _poles(pairs) -> list[complex]:
