@@ -34,10 +34,15 @@ def test_percentiles_are_numpys_read_chunk_wise(monkeypatch):
 
 
 def test_plans_are_lazy_and_uncapped():
-    t0 = time.perf_counter()
+    import tracemalloc
+
+    tracemalloc.start()
     job = sweeps.plan(small("robustness", {"samples": 10**7, "seed": 3}))
     roa = sweeps.plan(small("roa", {"theta": [-1, 1, 3000], "theta_dot": [-3, 3, 3000]}))
-    assert time.perf_counter() - t0 < 5  # nothing per run is made at planning time
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    # nothing per run is made at planning time: 10^7 runs would be >= 80 MB for one float each
+    assert peak < 20e6, f"planning allocated {peak / 1e6:.0f} MB"
     assert job.runs == 10**7 and roa.runs == 9 * 10**6
     last = job.rows(10**7 - 5, 10**7)
     assert last.pars.shape == (5, 7) and np.all(last.pars[:, 0] > 0)
