@@ -32,7 +32,11 @@ import numpy as np
 
 from ..errors import DesignError
 from ..params import Params
+from ..specs.scenario_spec import NMPCWeightsSpec
 from .mpc import SampledController, require
+
+# the defaults are the scenario file's (typed once, in its spec)
+_W = NMPCWeightsSpec()
 
 
 def casadi_dynamics(params: Params, *, input: str = "force"):
@@ -100,12 +104,12 @@ class NMPCStep:
 class NMPCWeights:
     """Stage weights of the NMPC cost (module docstring); the terminal state counts ``terminal_factor`` times."""
 
-    theta: float = 10.0
-    rate: float = 0.1
-    x: float = 5.0
-    v: float = 0.1
-    u: float = 0.01
-    terminal_factor: float = 20.0
+    theta: float = _W.theta
+    rate: float = _W.rate
+    x: float = _W.x
+    v: float = _W.v
+    u: float = _W.u
+    terminal_factor: float = _W.terminal_factor
 
 
 class NonlinearMPC(SampledController):
