@@ -18,6 +18,10 @@ import numpy as np
 
 from ..errors import InvpendError
 from ..params import PARAMETER_NAMES, PRESETS
+from ..specs.scenario_spec import CartPIDGains, PIDGains
+
+# the PID defaults are the scenario file's (typed once, in its spec)
+_ANGLE, _CART = PIDGains(), CartPIDGains()
 
 #: the loop-gain frequency grid [rad/s] and the linear response window [s]
 OMEGA = np.logspace(-2, 3, 400)
@@ -77,14 +81,14 @@ class Settings:
     log_r: float = 0.0
     q_matrix: str = ""
     poles: str = "-2, -3, -4+1j, -4-1j"
-    kp: float = 100.0
-    ki: float = 1.0
-    kd: float = 30.0
-    tau: float = 0.0
-    cart_kp: float = -10.5
-    cart_ki: float = -3.5
-    cart_kd: float = -13.5
-    cart_tau: float = 0.0
+    kp: float = _ANGLE.kp
+    ki: float = _ANGLE.ki
+    kd: float = _ANGLE.kd
+    tau: float = _ANGLE.tau
+    cart_kp: float = _CART.kp
+    cart_ki: float = _CART.ki
+    cart_kd: float = _CART.kd
+    cart_tau: float = _CART.tau
     observer: str = "none"
     observer_poles: str = "-10, -11, -12, -13"
     qn_diag: str = "1, 1, 1, 1"
