@@ -342,3 +342,29 @@ def test_every_printed_json_is_strict(capsys, args):
     code, out, err = run(capsys, *args, *(["--json"] if args[0] != "export-gains" else []))
     assert code == 0 and err == "", err
     strict_loads(out)
+
+
+def test_ctrl_c_inside_a_compiled_call_is_an_interrupt(monkeypatch, capsys):
+    """Ctrl-C during a numba call surfaces as SystemError caused by KeyboardInterrupt (seen in CI):
+    it is still one line and exit 130, not a traceback."""
+    from invpend import cli
+
+    def compiled_call_interrupted(ns):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError(
+                "CPUDispatcher(<function simulate_core>) returned a result with an exception set"
+            ) from exc
+
+    monkeypatch.setitem(cli.COMMANDS, "lqr", compiled_call_interrupted)
+    assert cli.main(["lqr"]) == 130
+    err = capsys.readouterr().err
+    assert err == "invpend: interrupted\n"
+
+    def other_system_error(ns):
+        raise SystemError("a real bug")
+
+    monkeypatch.setitem(cli.COMMANDS, "lqr", other_system_error)
+    with pytest.raises(SystemError, match="a real bug"):
+        cli.main(["lqr"])

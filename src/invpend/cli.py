@@ -741,6 +741,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C: the writers have removed their temporary files
         sys.stderr.write("invpend: interrupted\n")
         return INTERRUPTED
+    except SystemError as exc:
+        # Ctrl-C while a numba-compiled call runs: the interrupt surfaces when the call returns, and
+        # CPython reports it as "returned a result with an exception set", the KeyboardInterrupt its cause
+        if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            raise
+        sys.stderr.write("invpend: interrupted\n")
+        return INTERRUPTED
     except BrokenPipeError:  # the reader went away (invpend ... | head): not an error of ours
         import os
 
