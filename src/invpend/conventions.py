@@ -63,8 +63,9 @@ class Convention:
     Attributes
     ----------
     name : str
+        The convention's name (``problem4``, ``seed000``, ``gymnasium``).
     states : tuple of str
-        State names in order.
+        State names in order; units from :data:`UNITS` (``theta`` [rad], ``x`` [m], ...).
     outputs : tuple of str
         Measured outputs, each one of ``states``.
     from_canonical : ndarray, shape (4, 4)
@@ -73,6 +74,8 @@ class Convention:
         Name of the pendulum angle state.
     angle_sign : int
         +1 if a positive angle leans towards +x, -1 if towards -x.
+    description : str
+        One line saying the order and the sign, for summaries.
     """
 
     name: str
@@ -85,6 +88,7 @@ class Convention:
 
     @property
     def to_canonical(self) -> np.ndarray:
+        """``z_problem4 = to_canonical @ z_self``: the inverse of :attr:`from_canonical`, shape (4, 4)."""
         # a signed permutation is orthogonal
         return self.from_canonical.T
 
@@ -97,6 +101,23 @@ class Convention:
         return C
 
     def index(self, state: str) -> int:
+        """Position of a state in :attr:`states`.
+
+        Parameters
+        ----------
+        state : str
+            A state name of this convention.
+
+        Returns
+        -------
+        int
+            Its index, 0 to 3.
+
+        Raises
+        ------
+        ModelError
+            If this convention has no such state.
+        """
         try:
             return self.states.index(state)
         except ValueError:
@@ -153,6 +174,23 @@ CONVENTIONS = {c.name: c for c in (PROBLEM4, SEED000, GYMNASIUM)}
 
 
 def get(name: str) -> Convention:
+    """The convention of a name.
+
+    Parameters
+    ----------
+    name : str
+        ``problem4``, ``seed000`` or ``gymnasium`` (a key of :data:`CONVENTIONS`).
+
+    Returns
+    -------
+    Convention
+        The convention.
+
+    Raises
+    ------
+    ModelError
+        For an unknown name.
+    """
     try:
         return CONVENTIONS[name]
     except KeyError:
@@ -160,7 +198,20 @@ def get(name: str) -> Convention:
 
 
 def convert_state(z: np.ndarray, src: Convention, dst: Convention) -> np.ndarray:
-    """Convert state vector(s) ``z`` (last axis = state) from ``src`` to ``dst``."""
+    """Convert state vector(s) ``z`` (last axis = state) from ``src`` to ``dst``.
+
+    Parameters
+    ----------
+    z : array_like, shape (..., 4)
+        States in ``src``'s order and sign, components in [rad], [rad/s], [m], [m/s].
+    src, dst : Convention
+        The conventions to convert from and to.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        The same states in ``dst``'s order and sign.
+    """
     T = dst.from_canonical @ src.to_canonical
     return np.asarray(z, dtype=float) @ T.T
 
@@ -178,7 +229,18 @@ def _selectors() -> dict[str, tuple[int, float]]:
 
 def selector(name: str) -> tuple[int, float]:
     """``(i, s)`` with state ``name`` (of any convention) = s * z[i] of the problem4 state z;
-    e.g. ``selector("phi") == (0, -1.0)``: phi = -theta."""
+    e.g. ``selector("phi") == (0, -1.0)``: phi = -theta.
+
+    Parameters
+    ----------
+    name : str
+        A state name of any convention (``theta``, ``phi_dot``, ``x``, ...).
+
+    Returns
+    -------
+    tuple of (int, float)
+        The index into the problem4 state and the sign, +1.0 or -1.0.
+    """
     try:
         return _SELECTORS[name]
     except KeyError:
@@ -186,13 +248,35 @@ def selector(name: str) -> tuple[int, float]:
 
 
 def relation(name: str) -> str:
-    """The state ``name`` in problem4 terms, as text: ``relation("phi") == "phi = -theta"``."""
+    """The state ``name`` in problem4 terms, as text: ``relation("phi") == "phi = -theta"``.
+
+    Parameters
+    ----------
+    name : str
+        A state name of any convention.
+
+    Returns
+    -------
+    str
+        ``"<name> = [-]<problem4 state>"``.
+    """
     i, s = selector(name)
     return f"{name} = {'-' if s < 0 else ''}{PROBLEM4.states[i]}"
 
 
 def sign_between(a: str, b: str) -> float:
-    """``s`` with a = s * b, for two names of the same physical state (``sign_between("phi", "theta") == -1``)."""
+    """``s`` with a = s * b, for two names of the same physical state (``sign_between("phi", "theta") == -1``).
+
+    Parameters
+    ----------
+    a, b : str
+        State names of any conventions, naming the same physical state.
+
+    Returns
+    -------
+    float
+        +1.0 or -1.0.
+    """
     (i, sa), (j, sb) = selector(a), selector(b)
     if i != j:
         raise ModelError(f"{a} and {b} are not the same state")
@@ -200,7 +284,20 @@ def sign_between(a: str, b: str) -> float:
 
 
 def state_column(z: np.ndarray, name: str) -> np.ndarray:
-    """State ``name`` (of any convention) from problem4 states ``z`` (last axis = state), exactly."""
+    """State ``name`` (of any convention) from problem4 states ``z`` (last axis = state), exactly.
+
+    Parameters
+    ----------
+    z : array_like, shape (..., 4)
+        Problem4 states [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    name : str
+        A state name of any convention.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        That state, in its unit (:data:`UNITS`), sign flipped where the convention's sign differs.
+    """
     i, s = selector(name)
     col = np.asarray(z)[..., i]
     return -col if s < 0 else col
@@ -208,7 +305,24 @@ def state_column(z: np.ndarray, name: str) -> np.ndarray:
 
 def state_from_names(values: dict[str, float]) -> np.ndarray:
     """The problem4 state [theta, theta_dot, x, x_dot] from states given by name, in either
-    convention (theta or phi, ...); states not named are 0."""
+    convention (theta or phi, ...); states not named are 0.
+
+    Parameters
+    ----------
+    values : dict of str to float
+        Values by state name, in the state's unit: ``theta``/``phi`` [rad],
+        ``theta_dot``/``phi_dot`` [rad/s], ``x`` [m], ``x_dot`` [m/s].
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        The problem4 state.
+
+    Raises
+    ------
+    ModelError
+        For an unknown name, or two names of the same state.
+    """
     z = np.zeros(4)
     seen: dict[int, str] = {}
     for name, v in values.items():

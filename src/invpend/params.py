@@ -110,7 +110,24 @@ class Params:
         return self.I * self.total_mass + self.M * self.m * self.l**2
 
     def replace(self, **changes: float) -> Params:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes : float
+            New values by field name (``M``, ``m``, ``b``, ``l``, ``I``, ``g``, ``c``), in the
+            fields' SI units.
+
+        Returns
+        -------
+        Params
+            The copy.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown field or a value out of range.
+        """
         unknown = sorted(set(changes) - set(_BOUNDS))
         if unknown:
             raise ParameterError(f"unknown parameter {unknown[0]!r}; known: {', '.join(_BOUNDS)}")
@@ -124,6 +141,7 @@ class Params:
         )
 
     def as_dict(self) -> dict[str, float]:
+        """The fields as a mapping of name to value, SI units (``M`` [kg] ... ``c`` [N m s/rad])."""
         return dataclasses.asdict(self)
 
 
@@ -198,23 +216,48 @@ class Motor:
         return self.N**2 * self.Kt * self.Ke / (self.R * self.r**2)
 
     def effective(self, params: Params) -> Params:
-        """The force-input plant that the voltage-driven one is, up to the
-        input gain: b + :attr:`damping`."""
+        """The force-input plant that the voltage-driven one is, up to the input gain.
+
+        Parameters
+        ----------
+        params : Params
+            The cart-pole the motor drives.
+
+        Returns
+        -------
+        Params
+            ``params`` with the cart friction b [N s/m] raised by :attr:`damping`.
+        """
         return params.replace(b=params.b + self.damping)
 
     def replace(self, **changes: float) -> Motor:
+        """A copy with some motor constants changed (validated again).
+
+        Parameters
+        ----------
+        **changes : float
+            New values by name: ``R`` [ohm], ``Kt`` [N m/A], ``Ke`` [V s/rad], ``N`` [-],
+            ``r`` [m].
+
+        Returns
+        -------
+        Motor
+            The copy.
+        """
         unknown = sorted(set(changes) - set(_MOTOR_DESCRIPTIONS))
         if unknown:
             raise ParameterError(f"unknown motor parameter {unknown[0]!r}; known: {', '.join(MOTOR_NAMES)}")
         return dataclasses.replace(self, **changes)
 
     def describe(self) -> str:
+        """One line with units and the derived force gain [N/V] and damping [N s/m], for summaries."""
         return (
             f"R={self.R:g} ohm, Kt={self.Kt:g} N m/A, Ke={self.Ke:g} V s/rad, N={self.N:g}, r={self.r:g} m "
             f"(force gain {self.force_gain:.4g} N/V, back-EMF damping {self.damping:.4g} N s/m)"
         )
 
     def as_dict(self) -> dict[str, float]:
+        """The constants as a mapping: ``R`` [ohm], ``Kt`` [N m/A], ``Ke`` [V s/rad], ``N`` [-], ``r`` [m]."""
         return dataclasses.asdict(self)
 
 
@@ -234,7 +277,18 @@ PENDULUMS = ("inertia", "point-mass", "uniform-rod")
 
 
 def preset(name: str) -> Params:
-    """The named preset (``problem4`` or ``problem4-pid``)."""
+    """The named preset (``problem4`` or ``problem4-pid``).
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PRESETS`.
+
+    Returns
+    -------
+    Params
+        The preset's parameters (SI units).
+    """
     try:
         return PRESETS[name]
     except KeyError:
@@ -247,6 +301,18 @@ def with_pendulum(params: Params, pendulum: str) -> Params:
     ``inertia`` keeps I; ``point-mass`` sets I = 0 (seed 001's "rod" model,
     whose formulas assume I = 0); ``uniform-rod`` sets I = m (2l)^2 / 12 for a
     uniform rod of length 2l (seed 000 eq. 11).
+
+    Parameters
+    ----------
+    params : Params
+        The parameters to start from.
+    pendulum : str
+        One of :data:`PENDULUMS`: ``inertia``, ``point-mass`` or ``uniform-rod``.
+
+    Returns
+    -------
+    Params
+        ``params`` with I [kg m^2] as the distribution sets it.
     """
     if pendulum == "inertia":
         return params
@@ -258,7 +324,21 @@ def with_pendulum(params: Params, pendulum: str) -> Params:
 
 
 def parse_assignments(items: Iterable[str], option: str = "--set") -> dict[str, float]:
-    """Parse ``KEY=VALUE`` strings (from ``--set``, or ``option``) into a mapping."""
+    """Parse ``KEY=VALUE`` strings (from ``--set``, or ``option``) into a mapping.
+
+    Parameters
+    ----------
+    items : iterable of str
+        ``KEY=VALUE`` strings; keys are parameter names (M m b l I g c) or motor constants
+        (R Kt Ke N r), values in their SI units.
+    option : str
+        The command-line option the strings came from, named in error messages.
+
+    Returns
+    -------
+    dict of str to float
+        The values by key (unvalidated: :class:`Params` validates).
+    """
     out: dict[str, float] = {}
     for item in items:
         key, sep, text = item.partition("=")
@@ -279,7 +359,19 @@ def read_preset_file(path) -> tuple[dict[str, float], dict[str, float] | None]:
     """A preset TOML (as ``invpend identify`` writes): a ``[parameters]`` table
     of any of M m b l I g c and an optional ``[motor]`` table of R Kt Ke N r.
     Returns the two mappings (unvalidated values; :func:`build_params` and
-    :func:`build_motor` validate)."""
+    :func:`build_motor` validate).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The TOML (or JSON) file.
+
+    Returns
+    -------
+    tuple of (dict of str to float, dict of str to float or None)
+        The ``[parameters]`` values (SI units) and the ``[motor]`` values, or None without a
+        ``[motor]`` table.
+    """
     from .files import readers
 
     data = readers.load_mapping(path, "preset")
@@ -308,7 +400,24 @@ def build_params(
     preset_file: str | None = None,
 ) -> Params:
     """Preset (or the preset named, then a preset file's values), then
-    overrides, then the pendulum mass distribution."""
+    overrides, then the pendulum mass distribution.
+
+    Parameters
+    ----------
+    preset_name : str
+        A key of :data:`PRESETS`.
+    overrides : mapping of str to float, optional
+        Parameter values that replace the preset's (SI units, e.g. ``{"b": 0.0}``).
+    pendulum : str
+        One of :data:`PENDULUMS`, applied last (see :func:`with_pendulum`).
+    preset_file : str, optional
+        A preset TOML (see :func:`read_preset_file`) whose ``[parameters]`` replace the preset's.
+
+    Returns
+    -------
+    Params
+        The validated parameters.
+    """
     params = preset(preset_name)
     if preset_file is not None:
         params = params.replace(**read_preset_file(preset_file)[0])
@@ -320,7 +429,21 @@ def build_params(
 
 
 def build_motor(preset_file: str | None, overrides: Mapping[str, float] | None = None) -> Motor | None:
-    """The motor of a preset file's ``[motor]`` table, with overrides; None without one."""
+    """The motor of a preset file's ``[motor]`` table, with overrides; None without one.
+
+    Parameters
+    ----------
+    preset_file : str or None
+        A preset TOML with an optional ``[motor]`` table (see :func:`read_preset_file`).
+    overrides : mapping of str to float, optional
+        Motor constants that replace the file's (``R`` [ohm], ``Kt`` [N m/A], ``Ke`` [V s/rad],
+        ``N`` [-], ``r`` [m]).
+
+    Returns
+    -------
+    Motor or None
+        The validated motor, or None when neither gives one.
+    """
     table = read_preset_file(preset_file)[1] if preset_file is not None else None
     overrides = dict(overrides or {})
     if table is None and not overrides:

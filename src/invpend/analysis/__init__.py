@@ -20,7 +20,21 @@ AXIS_TOL = 1e-12
 
 def stability(poles, *, tol: float = AXIS_TOL) -> str:
     """``"stable"`` (all Re < 0), ``"marginally stable"`` (simple poles on the
-    imaginary axis, none to the right) or ``"unstable"``."""
+    imaginary axis, none to the right) or ``"unstable"``.
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        Continuous-time poles [1/s].
+    tol : float
+        Real parts within ``tol`` times max(1, largest ``|pole|``) of zero count as on the
+        imaginary axis.
+
+    Returns
+    -------
+    str
+        The verdict.
+    """
     poles = np.atleast_1d(np.asarray(poles, dtype=complex))
     if poles.size == 0:
         return "stable"
@@ -39,12 +53,40 @@ def stability(poles, *, tol: float = AXIS_TOL) -> str:
 
 
 def is_hurwitz(poles, *, tol: float = AXIS_TOL) -> bool:
+    """True if every pole lies strictly in the left half plane (:func:`stability` is ``"stable"``).
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        Continuous-time poles [1/s].
+    tol : float
+        Relative tolerance of the imaginary axis, as in :func:`stability`.
+
+    Returns
+    -------
+    bool
+        Whether the poles are Hurwitz.
+    """
     return stability(poles, tol=tol) == "stable"
 
 
 @dataclasses.dataclass(frozen=True)
 class Structure:
-    """Open-loop structure of a state-space model."""
+    """Open-loop structure of a state-space model (what :func:`structure` returns).
+
+    Parameters
+    ----------
+    poles : ndarray of complex
+        Eigenvalues of A [1/s], sorted.
+    stability : str
+        :func:`stability` of the poles.
+    controllability_rank : int
+        Rank of [B, AB, ..., A^(n-1) B].
+    observability_rank : int
+        Rank of [C; CA; ...; CA^(n-1)].
+    n_states : int
+        Number of states n.
+    """
 
     poles: np.ndarray
     stability: str
@@ -54,10 +96,12 @@ class Structure:
 
     @property
     def controllable(self) -> bool:
+        """True if the controllability matrix has full rank n."""
         return self.controllability_rank == self.n_states
 
     @property
     def observable(self) -> bool:
+        """True if the observability matrix has full rank n."""
         return self.observability_rank == self.n_states
 
 
@@ -72,7 +116,18 @@ def _krylov(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 def structure(sys: control.StateSpace) -> Structure:
     """Poles, stability verdict and the ranks of the controllability and
-    observability matrices."""
+    observability matrices.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A continuous-time state-space model.
+
+    Returns
+    -------
+    Structure
+        Its open-loop structure.
+    """
     A, B, C = (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C))
     poles = np.sort_complex(np.linalg.eigvals(A))
     return Structure(
@@ -87,7 +142,19 @@ def structure(sys: control.StateSpace) -> Structure:
 @dataclasses.dataclass(frozen=True)
 class Mode:
     """One eigenvalue of a realization and whether the inputs reach it and
-    the outputs see it (PBH rank tests)."""
+    the outputs see it (PBH rank tests).
+
+    Parameters
+    ----------
+    pole : complex
+        The eigenvalue lambda [1/s].
+    controllable : bool
+        rank [A - lambda I, B] = n.
+    observable : bool
+        rank [A - lambda I; C] = n.
+    vector : ndarray
+        The right eigenvector (unit norm, in the model's state order).
+    """
 
     pole: complex
     controllable: bool
@@ -97,7 +164,20 @@ class Mode:
 
 def modes(sys: control.StateSpace, *, tol: float = 1e-8) -> list[Mode]:
     """Every eigenvalue of ``sys.A`` with its PBH controllability and
-    observability (rank of [A - lambda I, B] and [A - lambda I; C])."""
+    observability (rank of [A - lambda I, B] and [A - lambda I; C]).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A state-space model.
+    tol : float
+        Relative rank tolerance, scaled by max(1, ``|lambda|``).
+
+    Returns
+    -------
+    list of Mode
+        The modes, sorted by real then imaginary part.
+    """
     A, B, C = (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C))
     n = A.shape[0]
     w, V = np.linalg.eig(A)
@@ -113,7 +193,25 @@ def modes(sys: control.StateSpace, *, tol: float = 1e-8) -> list[Mode]:
 @dataclasses.dataclass(frozen=True)
 class Metrics:
     """Metrics of one response signal.  ``None`` where a metric is undefined
-    (``note`` says why)."""
+    (``note`` says why).
+
+    Parameters
+    ----------
+    rise_time : float or None
+        10-90 % rise time [s].
+    settling_time : float or None
+        2 % (or the chosen band) settling time [s].
+    overshoot : float or None
+        Overshoot [%] of the final value.
+    peak : float
+        Largest ``|y|``, in the signal's unit.
+    peak_time : float
+        Time of the peak [s].
+    steady_state : float or None
+        The final value the metrics refer to, in the signal's unit.
+    note : str
+        Why a metric is None, or empty.
+    """
 
     rise_time: float | None
     settling_time: float | None
@@ -124,6 +222,7 @@ class Metrics:
     note: str = ""
 
     def as_dict(self) -> dict:
+        """The metrics as a mapping of field name to value (times [s], overshoot [%])."""
         return dataclasses.asdict(self)
 
 
@@ -144,12 +243,18 @@ def response_metrics(t, y, *, kind: str, steady_state: float | None, threshold: 
     t, y : array_like
         Time [s] and the signal.
     kind : {"step", "impulse"}
+        Which response ``y`` is.
     steady_state : float or None
         The true final value (e.g. the DC gain for a stable step response, 0
         for the impulse response of a stable strictly proper system), or None
         if the response does not settle (unstable or marginally stable system).
     threshold : float
         Settling band, as a fraction (2 %).
+
+    Returns
+    -------
+    Metrics
+        The metrics; None where undefined, with the reason in ``note``.
 
     Notes
     -----
@@ -158,7 +263,7 @@ def response_metrics(t, y, *, kind: str, steady_state: float | None, threshold: 
     definitions, computed by ``step_info`` itself.  Where the final value is 0
     (an impulse response, or an output that returns to zero) rise time and
     overshoot are undefined; settling time is then when |y| stays within
-    ``threshold`` of its peak |y|.
+    ``threshold`` of its peak ``|y|``.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)

@@ -23,11 +23,13 @@ class Response:
     Attributes
     ----------
     title : str
+        Title of the response (for figures and summaries).
     kind : {"step", "impulse", "forced"}
+        The input that made it.
     t : ndarray
         Time [s].
     signals : dict of str -> ndarray
-        Each signal on ``t``.
+        Each signal on ``t``, in its unit (:meth:`unit`: ``theta`` [rad], ``x`` [m], ...).
     final_values : dict of str -> float or None
         True final value of each signal (None where it does not settle).
     """
@@ -39,9 +41,22 @@ class Response:
     final_values: dict[str, float | None]
 
     def unit(self, name: str) -> str:
+        """The unit of a signal (``"rad"``, ``"m"``, ...; ``""`` if unknown).
+
+        Parameters
+        ----------
+        name : str
+            A key of :attr:`signals`.
+
+        Returns
+        -------
+        str
+            The unit from :data:`invpend.conventions.UNITS`.
+        """
         return UNITS.get(name, "")
 
     def metrics(self) -> dict[str, Metrics]:
+        """The metrics of every signal (:func:`invpend.analysis.response_metrics`), by name."""
         return {
             name: response_metrics(self.t, y, kind=self.kind, steady_state=self.final_values[name])
             for name, y in self.signals.items()
@@ -67,7 +82,26 @@ def _final_values(sys: control.StateSpace, kind: str, input: int) -> list[float 
 
 
 def step(sys, t, *, title: str, names=None, input: int = 0) -> Response:
-    """Unit step on input ``input`` (python-control ``step_response``)."""
+    """Unit step on input ``input`` (python-control ``step_response``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        The linear system.
+    t : array_like
+        Time grid [s].
+    title : str
+        Title of the response.
+    names : list of str, optional
+        Output names; the system's output labels by default.
+    input : int
+        Index of the input that steps (a unit step: 1 N for a force input).
+
+    Returns
+    -------
+    Response
+        The outputs with their final values.
+    """
     sys = control.ss(sys)[:, input]
     t = np.asarray(t, dtype=float)
     r = control.step_response(sys, timepts=t)
@@ -75,7 +109,26 @@ def step(sys, t, *, title: str, names=None, input: int = 0) -> Response:
 
 
 def impulse(sys, t, *, title: str, names=None, input: int = 0) -> Response:
-    """Unit impulse on input ``input`` (python-control ``impulse_response``)."""
+    """Unit impulse on input ``input`` (python-control ``impulse_response``).
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        The linear system.
+    t : array_like
+        Time grid [s].
+    title : str
+        Title of the response.
+    names : list of str, optional
+        Output names; the system's output labels by default.
+    input : int
+        Index of the input (a unit impulse: 1 N s for a force input).
+
+    Returns
+    -------
+    Response
+        The outputs with their final values.
+    """
     sys = control.ss(sys)[:, input]
     t = np.asarray(t, dtype=float)
     r = control.impulse_response(sys, timepts=t)

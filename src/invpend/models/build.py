@@ -20,7 +20,27 @@ if TYPE_CHECKING:
 
 @dataclasses.dataclass(frozen=True)
 class ModelOptions:
-    """The model options every CLI command shares."""
+    """The model options every CLI command shares.
+
+    Parameters
+    ----------
+    preset : str
+        Parameter preset (a key of :data:`invpend.params.PRESETS`).
+    overrides : dict of str to float
+        ``--set`` values: parameters M m b l I g c, and motor constants R Kt Ke N r with
+        ``input="voltage"``, in SI units.
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod`` (:func:`invpend.params.with_pendulum`).
+    convention : str
+        State convention of the model (:mod:`invpend.conventions`).
+    input : str
+        ``force`` [N], ``acceleration`` [m/s^2] or ``voltage`` [V] (needs a motor).
+    matrices : str or None
+        ``problem4`` (seed 001's A, B, C, D as printed) or a TOML/JSON file of matrices; None to
+        linearise the parameters.
+    preset_file : str or None
+        A preset TOML (as ``invpend identify`` writes) applied after the preset.
+    """
 
     preset: str = "problem4"
     overrides: dict[str, float] = dataclasses.field(default_factory=dict)
@@ -37,6 +57,19 @@ class Model:
 
     ``lin`` holds the plain arrays; ``sys`` is the same model as a ``control.StateSpace``,
     made (and python-control imported) the first time it is asked for.
+
+    Parameters
+    ----------
+    lin : invpend.models.linear.Matrices
+        A, B, C, D with state, input and output names.
+    params : Params or None
+        The parameters it was linearised from.
+    options : ModelOptions
+        The options that built it.
+    source : str
+        Where it came from, one line for summaries.
+    motor : Motor or None
+        The DC motor of a voltage-input model.
     """
 
     lin: linear.Matrices
@@ -47,11 +80,26 @@ class Model:
 
     @functools.cached_property
     def sys(self) -> control.StateSpace:
+        """The model as a python-control ``StateSpace``, with named signals (built once)."""
         return self.lin.to_control()
 
 
 def convert(sys: linear.Matrices, dst: str) -> linear.Matrices:
-    """Re-express a model whose states are a known convention's in ``dst``."""
+    """Re-express a model whose states are a known convention's in ``dst``.
+
+    Parameters
+    ----------
+    sys : invpend.models.linear.Matrices
+        A model whose state names are one convention's states, in order.
+    dst : str
+        The convention to express it in.
+
+    Returns
+    -------
+    invpend.models.linear.Matrices
+        The model in ``dst``'s state order and angle sign; the standard outputs [angle, x] are
+        renamed, other outputs kept.
+    """
     states = tuple(sys.state_labels)
     src = next((c for c in conv.CONVENTIONS.values() if c.states == states), None)
     if src is None:
@@ -69,7 +117,24 @@ def convert(sys: linear.Matrices, dst: str) -> linear.Matrices:
 
 
 def build(options: ModelOptions) -> Model:
-    """Model from options: explicit matrices, or linearised parameters."""
+    """Model from options: explicit matrices, or linearised parameters.
+
+    Parameters
+    ----------
+    options : ModelOptions
+        The model options.
+
+    Returns
+    -------
+    Model
+        The linear model with its source.
+
+    Raises
+    ------
+    ModelError
+        For options that contradict each other (matrices with ``--set``, a voltage input without
+        a motor, ...).
+    """
     if options.matrices is not None:
         extra = options.overrides or options.preset_file or options.pendulum != "inertia"
         if extra or options.input != "force":

@@ -46,6 +46,16 @@ class Matrices:
     The attribute names are ``StateSpace``'s, so code that reads a model works on either;
     :meth:`to_control` gives the ``control.StateSpace`` (importing python-control costs
     about a second, which a command that prints a Riccati solution must not pay).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        State, input, output and feedthrough matrices, shapes (n, n), (n, p), (q, n), (q, p),
+        in the units of the named signals (states [rad], [rad/s], [m], [m/s]; input [N]).
+    state_labels, input_labels, output_labels : tuple of str
+        Signal names, in order.
+    name : str
+        The model's name.
     """
 
     A: np.ndarray
@@ -59,17 +69,21 @@ class Matrices:
 
     @property
     def nstates(self) -> int:
+        """Number of states n."""
         return self.A.shape[0]
 
     @property
     def ninputs(self) -> int:
+        """Number of inputs p."""
         return self.B.shape[1]
 
     @property
     def noutputs(self) -> int:
+        """Number of outputs q."""
         return self.C.shape[0]
 
     def to_control(self) -> control.StateSpace:
+        """The same model as a python-control ``StateSpace`` with the names (imports python-control)."""
         import control
 
         return control.ss(self.A, self.B, self.C, self.D, states=list(self.state_labels),
@@ -118,6 +132,7 @@ def linearize(
     Parameters
     ----------
     params : Params
+        The cart-pole (SI units).
     convention : {"problem4", "seed000"}
         State order and angle sign (:mod:`invpend.conventions`).
     input : {"force", "acceleration"}
@@ -139,7 +154,24 @@ def linearize(
 def matrices(
     params: Params, *, convention: str = "problem4", input: str = "force", motor: Motor | None = None
 ) -> Matrices:
-    """The linear model about upright as plain arrays (see :func:`linearize`)."""
+    """The linear model about upright as plain arrays (see :func:`linearize`).
+
+    Parameters
+    ----------
+    params : Params
+        The cart-pole (SI units).
+    convention : str
+        State order and angle sign (:mod:`invpend.conventions`).
+    input : {"force", "acceleration", "voltage"}
+        Force [N], cart acceleration [m/s^2] or motor voltage [V] (with ``motor``).
+    motor : Motor, optional
+        The DC motor, for the voltage input only.
+
+    Returns
+    -------
+    Matrices
+        A, B, C, D with named states, input and outputs.
+    """
     c = conv.get(convention)
     if input == "voltage":
         if motor is None:
@@ -210,12 +242,61 @@ def _matrix(name: str, value, shape: tuple[int | None, int | None]) -> np.ndarra
 
 
 def from_matrices(A, B, C, D=None, *, states=None, inputs=None, outputs=None, name="explicit") -> control.StateSpace:
-    """A validated ``StateSpace`` from explicit matrices, with names."""
+    """A validated ``StateSpace`` from explicit matrices, with names.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, p)
+        Input matrix.
+    C : array_like, shape (q, n)
+        Output matrix.
+    D : array_like, shape (q, p), optional
+        Feedthrough; zeros by default.
+    states, inputs, outputs : list of str, optional
+        Signal names; ``x1..``, ``u1..`` and, for one-hot rows of C, the state measured (else
+        ``y1..``) by default.
+    name : str
+        The model's name.
+
+    Returns
+    -------
+    control.StateSpace
+        The model.
+    """
     return validated(A, B, C, D, states=states, inputs=inputs, outputs=outputs, name=name).to_control()
 
 
 def validated(A, B, C, D=None, *, states=None, inputs=None, outputs=None, name="explicit") -> Matrices:
-    """Explicit matrices, checked and named (see :func:`from_matrices`)."""
+    """Explicit matrices, checked and named (see :func:`from_matrices`).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B : array_like, shape (n, p)
+        Input matrix.
+    C : array_like, shape (q, n)
+        Output matrix.
+    D : array_like, shape (q, p), optional
+        Feedthrough; zeros by default.
+    states, inputs, outputs : list of str, optional
+        Signal names; ``x1..``, ``u1..`` and, for one-hot rows of C, the state measured (else
+        ``y1..``) by default.
+    name : str
+        The model's name.
+
+    Returns
+    -------
+    Matrices
+        The model.
+
+    Raises
+    ------
+    ModelError
+        For a non-numeric or non-finite entry, wrong shapes or bad names.
+    """
     A = _matrix("A", A, (None, None))
     n = A.shape[0]
     if A.shape[1] != n:

@@ -33,13 +33,74 @@ def accelerations_core(M, m, b, l, I, g, c, theta, theta_dot, x_dot, u, force_in
     used as it is by numpy code and compiled by numba for the simulation
     engine (:mod:`invpend.sim.engine`).  ``force_input`` selects the input: the
     force on the cart [N] (True) or the cart acceleration [m/s^2] (False).
+
+    Parameters
+    ----------
+    M, m : float or ndarray
+        Cart and pendulum masses [kg].
+    b : float or ndarray
+        Cart viscous friction [N s/m].
+    l : float or ndarray
+        Pivot to the pendulum's centre of mass [m].
+    I : float or ndarray
+        Pendulum inertia about its centre of mass [kg m^2].
+    g : float or ndarray
+        Gravitational acceleration [m/s^2].
+    c : float or ndarray
+        Pivot viscous friction [N m s/rad].
+    theta : float or ndarray
+        Pendulum angle from upright [rad], positive towards +x (:mod:`invpend.conventions`).
+    theta_dot : float or ndarray
+        Angular velocity [rad/s].
+    x_dot : float or ndarray
+        Cart velocity [m/s].
+    u : float or ndarray
+        Force on the cart [N], or the cart acceleration [m/s^2] when ``force_input`` is False.
+    force_input : bool
+        Which of the two ``u`` is.
+
+    Returns
+    -------
+    theta_ddot, x_ddot : float or ndarray
+        Angular acceleration [rad/s^2] and cart acceleration [m/s^2].
     """
     return accelerations_trig_core(M, m, b, l, I, g, c, np.sin(theta), np.cos(theta), theta_dot, x_dot, u, force_input)
 
 
 def accelerations_trig_core(M, m, b, l, I, g, c, sin, cos, theta_dot, x_dot, u, force_input):
     """:func:`accelerations_core` with sin(theta) and cos(theta) given (the batch
-    engine computes them for many runs at once, in SIMD)."""
+    engine computes them for many runs at once, in SIMD).
+
+    Parameters
+    ----------
+    M, m : float or ndarray
+        Cart and pendulum masses [kg].
+    b : float or ndarray
+        Cart viscous friction [N s/m].
+    l : float or ndarray
+        Pivot to the pendulum's centre of mass [m].
+    I : float or ndarray
+        Pendulum inertia about its centre of mass [kg m^2].
+    g : float or ndarray
+        Gravitational acceleration [m/s^2].
+    c : float or ndarray
+        Pivot viscous friction [N m s/rad].
+    sin, cos : float or ndarray
+        sin(theta) and cos(theta) of the pendulum angle theta [rad] (dimensionless).
+    theta_dot : float or ndarray
+        Angular velocity [rad/s].
+    x_dot : float or ndarray
+        Cart velocity [m/s].
+    u : float or ndarray
+        Force on the cart [N], or the cart acceleration [m/s^2] when ``force_input`` is False.
+    force_input : bool
+        Which of the two ``u`` is.
+
+    Returns
+    -------
+    theta_ddot, x_ddot : float or ndarray
+        Angular acceleration [rad/s^2] and cart acceleration [m/s^2].
+    """
     J = I + m * l * l
     ml = m * l
     torque = ml * g * sin - c * theta_dot  # gravity and pivot friction about the pivot
@@ -63,6 +124,34 @@ def force_for_cart_acceleration_core(M, m, b, l, I, g, c, theta, theta_dot, x_do
     substituted, F = (M + m - (m l cos)^2 / J) a + m l cos torque / J - m l sin theta'^2 + b x'
     (written in this order, the swing-up controller's force is the one the engine used
     before it called this function, to the last bit).
+
+    Parameters
+    ----------
+    M, m : float or ndarray
+        Cart and pendulum masses [kg].
+    b : float or ndarray
+        Cart viscous friction [N s/m].
+    l : float or ndarray
+        Pivot to the pendulum's centre of mass [m].
+    I : float or ndarray
+        Pendulum inertia about its centre of mass [kg m^2].
+    g : float or ndarray
+        Gravitational acceleration [m/s^2].
+    c : float or ndarray
+        Pivot viscous friction [N m s/rad].
+    theta : float or ndarray
+        Pendulum angle from upright [rad], positive towards +x.
+    theta_dot : float or ndarray
+        Angular velocity [rad/s].
+    x_dot : float or ndarray
+        Cart velocity [m/s].
+    a : float or ndarray
+        The cart acceleration wanted [m/s^2].
+
+    Returns
+    -------
+    float or ndarray
+        The force on the cart [N].
     """
     J = I + m * l * l
     ml = m * l
@@ -78,6 +167,7 @@ def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "f
     Parameters
     ----------
     params : Params
+        The cart-pole (SI units).
     theta : array_like
         Pendulum angle from upright [rad], positive towards +x.
     theta_dot : array_like
@@ -88,6 +178,7 @@ def accelerations(params: Params, theta, theta_dot, x_dot, u, *, input: str = "f
         Input: horizontal force on the cart [N] (``input="force"``) or the cart
         acceleration itself [m/s^2] (``input="acceleration"``, seed 000 eq. 13).
     input : {"force", "acceleration"}
+        What ``u`` is.
 
     Returns
     -------
@@ -107,6 +198,22 @@ def state_derivative(params: Params, z, u, *, input: str = "force") -> np.ndarra
     """dz/dt for the ``problem4`` state z = [theta, theta_dot, x, x_dot].
 
     ``z`` may have leading batch axes (``z[..., 4]``); ``u`` broadcasts.
+
+    Parameters
+    ----------
+    params : Params
+        The cart-pole (SI units).
+    z : array_like, shape (..., 4)
+        State [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]] (problem4 convention).
+    u : array_like
+        Force on the cart [N], or the cart acceleration [m/s^2] with ``input="acceleration"``.
+    input : {"force", "acceleration"}
+        What ``u`` is.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        [theta_dot [rad/s], theta_ddot [rad/s^2], x_dot [m/s], x_ddot [m/s^2]].
     """
     z = np.asarray(z, dtype=float)
     theta, theta_dot, x_dot = z[..., 0], z[..., 1], z[..., 3]
@@ -118,6 +225,18 @@ def pendulum_energy(params: Params, z) -> np.ndarray:
     """Total mechanical energy [J] of cart and pendulum, zero potential at the pivot.
 
     Conserved when b = c = 0 and u = 0 (force input); a check for integrators.
+
+    Parameters
+    ----------
+    params : Params
+        The cart-pole (SI units).
+    z : array_like, shape (..., 4)
+        State [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]] (problem4 convention).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Kinetic plus potential energy [J].
     """
     z = np.asarray(z, dtype=float)
     theta, theta_dot, x_dot = z[..., 0], z[..., 1], z[..., 3]

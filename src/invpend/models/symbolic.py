@@ -71,6 +71,16 @@ def newton_euler_equations(input: str = "force") -> list[sp.Eq]:
     H, V are the horizontal and vertical forces of the cart on the pendulum at
     the pivot.  With ``input="acceleration"`` the cart's equation is replaced
     by x'' = a (the cart is driven kinematically).
+
+    Parameters
+    ----------
+    input : {"force", "acceleration"}
+        The input: force F on the cart [N], or the cart acceleration a [m/s^2].
+
+    Returns
+    -------
+    list of sympy.Eq
+        The four equations (seed 000 eqs. 1-4, seed 001's system), with c the pivot friction.
     """
     xc, yc = centre_of_mass()
     eqs = [
@@ -98,7 +108,18 @@ def lagrangian():
 
 def lagrange_equations(input: str = "force") -> list[sp.Expr]:
     """Euler-Lagrange residuals d/dt dL/dq' - dL/dq - Q_q (= 0) for q = x, theta,
-    with generalized forces Q_x = F - b x', Q_theta = -c theta'."""
+    with generalized forces Q_x = F - b x', Q_theta = -c theta'.
+
+    Parameters
+    ----------
+    input : {"force", "acceleration"}
+        The input: force F on the cart [N], or the cart acceleration a [m/s^2].
+
+    Returns
+    -------
+    list of sympy.Expr
+        The residuals for x and theta (for the acceleration input, x'' - a and theta's).
+    """
     L = lagrangian()
     ex = _plain(L.diff(_x.diff(t)).diff(t) - L.diff(_x)) - (F - b * x_dot)
     eth = _plain(L.diff(_theta.diff(t)).diff(t) - L.diff(_theta)) - (-c * theta_dot)
@@ -109,7 +130,37 @@ def lagrange_equations(input: str = "force") -> list[sp.Expr]:
 
 @dataclasses.dataclass(frozen=True)
 class Derivation:
-    """Every step of the derivation for one set of model options."""
+    """Every step of the derivation for one set of model options.
+
+    Parameters
+    ----------
+    convention : str
+        State convention (:mod:`invpend.conventions`).
+    input : str
+        ``force`` (F [N]) or ``acceleration`` (a [m/s^2]).
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod``.
+    newton_euler : list of sympy.Eq
+        The free-body equations.
+    reactions : dict of sympy.Symbol to sympy.Expr
+        The pivot forces H, V [N] solved from them.
+    lagrange_agrees : bool
+        Whether Lagrange's equations give the same accelerations.
+    accelerations : dict of str to sympy.Expr
+        The nonlinear accelerations [rad/s^2], [m/s^2], in the convention's angle.
+    linear_equations : list of sympy.Eq
+        The equations linearised about upright.
+    states : tuple of str
+        The convention's state names.
+    input_symbol : sympy.Symbol
+        F or a.
+    A, B, C, D : sympy.Matrix
+        The linear model, symbolic in M, m, b, l, I, g, c.
+    transfer_functions : dict of str to tuple of sympy.Expr
+        ``"output/input"`` to minimal (num, den), polynomials in s.
+    substitutions : dict of sympy.Symbol to sympy.Expr
+        What the pendulum choice substituted (I = 0, I = m (2l)^2/12).
+    """
 
     convention: str
     input: str
@@ -129,7 +180,20 @@ class Derivation:
     substitutions: dict[sp.Symbol, sp.Expr]
 
     def numeric(self, expr, params) -> sp.Expr:
-        """``expr`` with the parameter values of ``params`` substituted."""
+        """``expr`` with the parameter values of ``params`` substituted.
+
+        Parameters
+        ----------
+        expr : sympy.Expr or object sympy can sympify
+            An expression in the parameter symbols M, m, b, l, I, g, c.
+        params : Params
+            The values (SI units).
+
+        Returns
+        -------
+        sympy.Expr
+            The expression with the numbers substituted.
+        """
         values = {sym: getattr(params, name) for name, sym in PARAMETERS.items()}
         return sp.sympify(expr).subs(values)
 
@@ -162,7 +226,22 @@ def _tidy(expr):
 
 @functools.lru_cache(maxsize=16)
 def derive(convention: str = "problem4", input: str = "force", pendulum: str = "inertia") -> Derivation:
-    """Derive the model symbolically (cached: the result is immutable)."""
+    """Derive the model symbolically (cached: the result is immutable).
+
+    Parameters
+    ----------
+    convention : str
+        State convention (:mod:`invpend.conventions`).
+    input : {"force", "acceleration"}
+        Force F [N] or cart acceleration a [m/s^2].
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod``.
+
+    Returns
+    -------
+    Derivation
+        Every step, from the free-body equations to the transfer functions.
+    """
     if input not in INPUTS:
         raise ModelError(f"unknown input {input!r}; known: {', '.join(INPUTS)}")
     cv = conv.get(convention)
@@ -238,11 +317,33 @@ def derive(convention: str = "problem4", input: str = "force", pendulum: str = "
 
 
 def tf_coefficients(num: sp.Expr, den: sp.Expr) -> tuple[list[sp.Expr], list[sp.Expr]]:
-    """Coefficient lists (highest power first) of a transfer function in s."""
+    """Coefficient lists (highest power first) of a transfer function in s.
+
+    Parameters
+    ----------
+    num, den : sympy.Expr
+        Numerator and denominator, polynomials in s.
+
+    Returns
+    -------
+    tuple of (list of sympy.Expr, list of sympy.Expr)
+        The coefficients of num and den.
+    """
     return sp.Poly(num, s).all_coeffs(), sp.Poly(den, s).all_coeffs()
 
 
 def with_delta(expr):
-    """Display helper: write I(M+m) + M m l^2 as Delta."""
+    """Display helper: write I(M+m) + M m l^2 as Delta.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        An expression in the parameter symbols.
+
+    Returns
+    -------
+    sympy.Expr
+        The same with every occurrence of I(M+m) + M m l^2 [kg^2 m^2] written as Delta.
+    """
     expanded = sp.expand(DELTA)
     return sp.sympify(expr).subs(expanded, Delta)

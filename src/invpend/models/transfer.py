@@ -29,7 +29,18 @@ def _trim(poly: np.ndarray, scale: float, rtol: float = COEFF_RTOL) -> np.ndarra
 
 
 def polys(tf: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
-    """(num, den) of a SISO transfer function, highest power first."""
+    """(num, den) of a SISO transfer function, highest power first.
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        A SISO transfer function.
+
+    Returns
+    -------
+    num, den : ndarray
+        The coefficients.
+    """
     return np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float)
 
 
@@ -43,7 +54,20 @@ def _make(num, den, like: control.TransferFunction | None = None, name=None) -> 
 
 
 def clean(tf: control.TransferFunction, *, monic: bool = True) -> control.TransferFunction:
-    """Remove round-off coefficients; optionally scale to a monic denominator."""
+    """Remove round-off coefficients; optionally scale to a monic denominator.
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        A SISO transfer function.
+    monic : bool
+        Scale numerator and denominator so that the denominator's leading coefficient is 1.
+
+    Returns
+    -------
+    control.TransferFunction
+        The cleaned transfer function.
+    """
     num, den = polys(tf)
     # scipy forms the numerator as a difference of characteristic polynomials, so
     # its round-off is relative to the larger of the two polynomials
@@ -62,6 +86,18 @@ def minimal(tf: control.TransferFunction, *, tol: float = 1e-9) -> control.Trans
     ``tol`` is small so that a pole near, but not at, a zero is kept: with
     PID gain Ki = 0.979999 (just below b g) T1 has a real pole at +1.2e-8
     next to P_pend's zero at 0, and it must not be cancelled away.
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        A SISO transfer function.
+    tol : float
+        Distance below which a pole and a zero cancel (``minreal``'s tolerance).
+
+    Returns
+    -------
+    control.TransferFunction
+        The minimal form, cleaned and monic.
     """
     import control
 
@@ -76,6 +112,20 @@ def siso(sys: control.StateSpace, output: str | int, input: str | int = 0) -> co
     """The unreduced transfer function output/input of a state-space model.
 
     Its denominator is det(sI - A), the form MATLAB's ``tf(ss)`` prints.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        The model.
+    output : str or int
+        Output name or index.
+    input : str or int
+        Input name or index.
+
+    Returns
+    -------
+    control.TransferFunction
+        output/input, in the signals' units (e.g. [rad/N] for theta/F).
     """
     import control
 
@@ -85,7 +135,17 @@ def siso(sys: control.StateSpace, output: str | int, input: str | int = 0) -> co
 
 @dataclasses.dataclass(frozen=True)
 class Channel:
-    """One input-output channel: unreduced and minimal forms with poles and zeros."""
+    """One input-output channel: unreduced and minimal forms with poles and zeros.
+
+    Parameters
+    ----------
+    output, input : str
+        The channel's output and input names.
+    unreduced : control.TransferFunction
+        Denominator det(sI - A), as MATLAB prints it.
+    minimal : control.TransferFunction
+        The coprime form (:func:`minimal`).
+    """
 
     output: str
     input: str
@@ -94,19 +154,33 @@ class Channel:
 
     @property
     def key(self) -> str:
+        """``"output/input"``, e.g. ``"theta/F"``."""
         return f"{self.output}/{self.input}"
 
     @property
     def poles(self) -> np.ndarray:
+        """Poles of the minimal form [1/s], sorted."""
         return np.sort_complex(self.minimal.poles())
 
     @property
     def zeros(self) -> np.ndarray:
+        """Zeros of the minimal form [1/s], sorted."""
         return np.sort_complex(self.minimal.zeros())
 
 
 def channels(sys: control.StateSpace) -> list[Channel]:
-    """Every output/input channel of ``sys``."""
+    """Every output/input channel of ``sys``.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        The model.
+
+    Returns
+    -------
+    list of Channel
+        Input by input, output by output.
+    """
     out = []
     for j, inp in enumerate(sys.input_labels):
         for i, outp in enumerate(sys.output_labels):
@@ -116,18 +190,60 @@ def channels(sys: control.StateSpace) -> list[Channel]:
 
 
 def coefficients(tf: control.TransferFunction) -> dict[str, list[float]]:
-    """{"num": [...], "den": [...]}, highest power first (for JSON)."""
+    """{"num": [...], "den": [...]}, highest power first (for JSON).
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        A SISO transfer function.
+
+    Returns
+    -------
+    dict of str to list of float
+        The coefficients.
+    """
     num, den = polys(tf)
     return {"num": [float(v) for v in num], "den": [float(v) for v in den]}
 
 
 def format_tf(tf: control.TransferFunction, var: str = "s", digits: int = 4) -> str:
-    """One-line ``(num) / (den)`` with ``digits`` significant figures."""
+    """One-line ``(num) / (den)`` with ``digits`` significant figures.
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        A SISO transfer function.
+    var : str
+        The variable's name.
+    digits : int
+        Significant figures of each coefficient.
+
+    Returns
+    -------
+    str
+        The transfer function as text.
+    """
     num, den = polys(tf)
     return f"({format_poly(num, var, digits)}) / ({format_poly(den, var, digits)})"
 
 
 def format_poly(poly, var: str = "s", digits: int = 4) -> str:
+    """A polynomial as text, ``"s^2 + 0.1 s - 41.63"``.
+
+    Parameters
+    ----------
+    poly : array_like
+        Coefficients, highest power first.
+    var : str
+        The variable's name.
+    digits : int
+        Significant figures of each coefficient.
+
+    Returns
+    -------
+    str
+        The polynomial, zero terms left out (``"0"`` when all are zero).
+    """
     poly = np.asarray(poly, dtype=float)
     n = len(poly) - 1
     terms = []
