@@ -53,6 +53,9 @@ class DesignRecord:
         PID gains.
     swing_up : dict
         The swing-up law's settings.
+    optimiser : dict
+        An optimiser's settings and what it computed once (MPC: horizon, P, the DLQR K; NMPC;
+        the trajectory of ``tvlqr``).
     """
 
     type: str
@@ -105,6 +108,11 @@ class DesignRecord:
 
 def build(spec: ScenarioSpec):
     """The controller of ``spec`` and its design record, designed once.
+
+    Parameters
+    ----------
+    spec : ScenarioSpec
+        The validated scenario.
 
     Returns
     -------

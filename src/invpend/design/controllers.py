@@ -43,6 +43,14 @@ class Controller:
         Names of the controller's own states.
     gains : dict
         What a diagram or summary shows (K, PID gains).
+    discrete : tuple or None
+        For a controller designed in discrete time, ``(Ts, Ad, Bd, Cd, Dd)`` with Ts [s], run as
+        they are; None for a continuous controller.
+
+    Notes
+    -----
+    u is the force on the cart [N]; w = [z, r] with z in the states' units ([rad], [rad/s],
+    [m], [m/s]) and r the cart-position reference [m].
     """
 
     kind: str
@@ -58,11 +66,23 @@ class Controller:
 
     @property
     def n_states(self) -> int:
+        """Number of the controller's own states nc."""
         return self.Ac.shape[0]
 
     def as_statespace(self) -> control.StateSpace:
-        """The controller as a python-control system, inputs [*states, r], output u
-        (continuous controllers; a discrete design is run by the engine at its Ts)."""
+        """The controller as a python-control system, inputs ``[*states, r]``, output u [N]
+        (continuous controllers; a discrete design is run by the engine at its Ts).
+
+        Returns
+        -------
+        control.StateSpace
+            The controller.
+
+        Raises
+        ------
+        DesignError
+            For a controller designed in discrete time.
+        """
         import control
 
         if self.discrete is not None:
@@ -82,7 +102,23 @@ class Controller:
     def discretize(self, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The controller at sample time Ts: its own discrete matrices if it was
         designed in discrete time, else the zero-order-hold discretisation of
-        its dynamics (exact for the integrators given held samples of w)."""
+        its dynamics (exact for the integrators given held samples of w).
+
+        Parameters
+        ----------
+        Ts : float
+            Sample time [s].
+
+        Returns
+        -------
+        Ad, Bd, Cd, Dd : ndarray
+            Shapes (nc, nc), (nc, n + 1), (nc,), (n + 1,).
+
+        Raises
+        ------
+        DesignError
+            If the controller was designed for another sample time.
+        """
         if self.discrete is not None:
             if not np.isclose(self.discrete[0], Ts, rtol=1e-12, atol=0.0):
                 raise DesignError(
@@ -106,7 +142,19 @@ def _index(states, names: tuple[str, ...], what: str) -> tuple[int, str]:
 
 
 def phi_row(states) -> np.ndarray:
-    """phi as a row over the plant state."""
+    """phi as a row over the plant state.
+
+    Parameters
+    ----------
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The row giving phi = -theta [rad] from the state.
+    """
     return _phi_rows(tuple(states))[0][:-1]
 
 
@@ -153,6 +201,25 @@ def state_feedback(K, states, *, kind_label: str = "LQR", tracking: str = "refer
     x = r; "nbar": u = -K z + Nbar r (``nbar`` from
     :func:`invpend.design.tracking.nbar`); "none": u = -K z + r, the input
     seed 001's step response applies (its cart ends at the wrong place).
+
+    Parameters
+    ----------
+    K : array_like, shape (n,)
+        The gain, one entry per state (on the problem4 state [N/rad, N s/rad, N/m, N s/m]).
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+    kind_label : str
+        The design's name shown in summaries and diagrams.
+    tracking : {"reference-state", "nbar", "none"}
+        How the reference r [m] enters.
+    nbar : float, optional
+        The precompensator gain [N/m], for ``tracking="nbar"``.
+
+    Returns
+    -------
+    Controller
+        A static controller (no states).
     """
     states = tuple(states)
     n = len(states)
@@ -174,7 +241,25 @@ def state_feedback(K, states, *, kind_label: str = "LQR", tracking: str = "refer
 
 
 def integral_state_feedback(K, ki: float, states, *, kind_label: str = "LQR + integral") -> Controller:
-    """u = -K (z - z_ref) - ki q with q' = x - r (integral action on the cart position)."""
+    """u = -K (z - z_ref) - ki q with q' = x - r (integral action on the cart position).
+
+    Parameters
+    ----------
+    K : array_like, shape (n,)
+        The state gain.
+    ki : float
+        The integral gain [N/(m s)].
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+    kind_label : str
+        The design's name shown in summaries and diagrams.
+
+    Returns
+    -------
+    Controller
+        A controller with one state, ``int_e_x`` [m s].
+    """
     states = tuple(states)
     n = len(states)
     K = _gain_vector(K, n)
@@ -201,12 +286,30 @@ def _estimator(F, G, C, K, L, states):
 
 
 def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG") -> Controller:
-    """Output feedback through a full-order observer (continuous time):
+    """Output feedback through a full-order observer (continuous time).
+
+    The controller is
 
         xhat' = A xhat + B u + L (y - C xhat),  u = -K (xhat - z_ref),
 
     with y = C z the plant's measured outputs.  (The observer assumes the
     commanded u is applied; under saturation it is not.)
+
+    Parameters
+    ----------
+    K : array_like, shape (n,)
+        The state-feedback gain.
+    L : array_like, shape (n, q)
+        The observer gain.
+    plant : control.StateSpace
+        The design model (A, B, C; its state names are the controller's ``states``).
+    kind_label : str
+        The design's name shown in summaries and diagrams.
+
+    Returns
+    -------
+    Controller
+        A controller whose states are the estimates ``<state>_hat``.
     """
     states = tuple(plant.state_labels)
     A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
@@ -219,7 +322,9 @@ def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG
 def discrete_observer_feedback(
     Kd, Ld, plant_d: control.StateSpace, Ts: float, *, delay: bool = False, kind_label: str = "digital LQG"
 ):
-    """Output feedback designed in discrete time (predictive estimator):
+    """Output feedback designed in discrete time (predictive estimator).
+
+    The controller is
 
         xhat[k+1] = Phi xhat[k] + Gamma u[k] + L (y[k] - C xhat[k]),  u[k] = -K (xhat[k] - z_ref),
 
@@ -234,6 +339,26 @@ def discrete_observer_feedback(
 
     For the design model the closed-loop eigenvalues are then those of
     Phi - Gamma K, of Phi - L C, and zeros.
+
+    Parameters
+    ----------
+    Kd : array_like, shape (n,)
+        The discrete state-feedback gain.
+    Ld : array_like, shape (n, q)
+        The predictor gain.
+    plant_d : control.StateSpace
+        The discrete design model (Phi, Gamma, C).
+    Ts : float
+        Sample time [s].
+    delay : bool
+        Compensate one sample of computation delay.
+    kind_label : str
+        The design's name shown in summaries and diagrams.
+
+    Returns
+    -------
+    Controller
+        A controller run in discrete time at Ts.
     """
     states = tuple(plant_d.state_labels)
     n = len(states)
@@ -261,7 +386,25 @@ def discrete_observer_feedback(
 
 
 def discrete_state_feedback(Kd, states, Ts: float, *, kind_label: str = "digital LQR") -> Controller:
-    """u[k] = -K (z[k] - z_ref), K designed in discrete time at Ts."""
+    """u[k] = -K (z[k] - z_ref), K designed in discrete time at Ts.
+
+    Parameters
+    ----------
+    Kd : array_like, shape (n,)
+        The discrete gain.
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+    Ts : float
+        Sample time [s].
+    kind_label : str
+        The design's name shown in summaries and diagrams.
+
+    Returns
+    -------
+    Controller
+        A static controller run in discrete time at Ts.
+    """
     c = state_feedback(Kd, states, kind_label=kind_label)
     n = len(c.states)
     empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
@@ -269,6 +412,19 @@ def discrete_state_feedback(Kd, states, Ts: float, *, kind_label: str = "digital
 
 
 def none(states) -> Controller:
+    """No control: u = 0 (an open-loop run).
+
+    Parameters
+    ----------
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+
+    Returns
+    -------
+    Controller
+        The zero controller.
+    """
     n = len(tuple(states))
     return Controller(
         "none", tuple(states), np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), np.zeros(n + 1), (), {}
@@ -314,7 +470,21 @@ class _Builder:
 
 
 def angle_pid(pid, states) -> Controller:
-    """u = -C(s) phi (seed 001's angle PID)."""
+    """u = -C(s) phi (seed 001's angle PID).
+
+    Parameters
+    ----------
+    pid : invpend.design.pid.PID
+        kp [N/rad], ki [N/(rad s)], kd [N s/rad], derivative filter tau [s].
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+
+    Returns
+    -------
+    Controller
+        With an integrator state ``int_phi`` where ki != 0 and a filter state where tau > 0.
+    """
     states = tuple(states)
     phi, phi_dot = _phi_rows(states)
     b = _Builder(len(states))
@@ -323,7 +493,21 @@ def angle_pid(pid, states) -> Controller:
 
 
 def double_pid(gains, states) -> Controller:
-    """u = -C_phi(s) phi + C_x(s) (r - x), derivative of the cart loop on the measurement."""
+    """u = -C_phi(s) phi + C_x(s) (r - x), derivative of the cart loop on the measurement.
+
+    Parameters
+    ----------
+    gains : invpend.design.pid.DoublePIDGains
+        The angle loop's and the cart loop's PID gains.
+    states : sequence of str
+        The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
+        ``x``, ``x_dot``).
+
+    Returns
+    -------
+    Controller
+        The double PID as one LTI block.
+    """
     states = tuple(states)
     phi, phi_dot = _phi_rows(states)
     x, x_dot = _x_rows(states)
@@ -347,7 +531,22 @@ def double_pid(gains, states) -> Controller:
 def close_loop(plant: control.StateSpace, ctrl: Controller, outputs: dict | None = None) -> control.StateSpace:
     """The linear closed loop, inputs r (reference) and d (force disturbance at
     the plant input), outputs the plant's outputs (or ``outputs``: name -> row
-    over the plant state) and u (controller force)."""
+    over the plant state) and u (controller force).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The continuous single-input plant, states named as ``ctrl.states``.
+    ctrl : Controller
+        A continuous controller.
+    outputs : dict of str to array_like, optional
+        Outputs to use instead of the plant's, name to row over the plant state.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs r [m] and d [N], outputs the chosen outputs and u [N].
+    """
     import control
 
     A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)

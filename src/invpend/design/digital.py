@@ -24,7 +24,20 @@ if TYPE_CHECKING:
 
 
 def discretize(plant: control.StateSpace, Ts: float) -> control.StateSpace:
-    """Zero-order-hold discretisation (python-control ``c2d``)."""
+    """Zero-order-hold discretisation (python-control ``c2d``).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The continuous-time plant.
+    Ts : float
+        Sample time [s], > 0.
+
+    Returns
+    -------
+    control.StateSpace
+        The discrete plant Phi, Gamma, C, D with sample time ``Ts``.
+    """
     if not np.isfinite(Ts) or Ts <= 0:
         raise DesignError(f"the sample time must be > 0, got {Ts!r}")
     import control
@@ -34,6 +47,20 @@ def discretize(plant: control.StateSpace, Ts: float) -> control.StateSpace:
 
 @dataclasses.dataclass(frozen=True)
 class DiscreteLQR:
+    """A discrete LQR design on the zero-order-hold model (what :func:`dlqr` returns).
+
+    Parameters
+    ----------
+    Ts : float
+        Sample time [s].
+    K : ndarray, shape (m, n)
+        Gain of u[k] = -K z[k].
+    S : ndarray, shape (n, n)
+        Solution of the discrete Riccati equation.
+    closed_loop_poles : ndarray of complex
+        Eigenvalues of Phi - Gamma K (z-plane, dimensionless), sorted.
+    """
+
     Ts: float
     K: np.ndarray
     S: np.ndarray
@@ -41,7 +68,24 @@ class DiscreteLQR:
 
 
 def dlqr(plant: control.StateSpace, Ts: float, *, Q=None, R=None) -> DiscreteLQR:
-    """Discrete LQR on the ZOH model: minimises sum z'Qz + u'Ru over samples."""
+    """Discrete LQR on the ZOH model: minimises sum z'Qz + u'Ru over samples.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The continuous-time plant.
+    Ts : float
+        Sample time [s].
+    Q : array_like, shape (n, n), optional
+        State weight, symmetric PSD; I by default.
+    R : array_like, shape (m, m), optional
+        Input weight, symmetric PD; I by default.
+
+    Returns
+    -------
+    DiscreteLQR
+        The gain, the Riccati solution and the z-plane poles.
+    """
     import control
 
     d = discretize(plant, Ts)
@@ -62,7 +106,24 @@ def discrete_kalman(plant_d: control.StateSpace, Qn, Rn) -> tuple[np.ndarray, np
     """Predictive steady-state Kalman gain L for x[k+1] = Phi x + Gamma u + w,
     y = C x + v (covariances Qn, Rn): L = Phi P C' (C P C' + Rn)^-1 with P from
     the discrete Riccati equation (python-control ``dlqe``, whose gain is this
-    predictor form)."""
+    predictor form).
+
+    Parameters
+    ----------
+    plant_d : control.StateSpace
+        The discrete plant (:func:`discretize`).
+    Qn : array_like, shape (n, n)
+        Process noise covariance per sample, symmetric PSD.
+    Rn : array_like, shape (q, q)
+        Measurement noise covariance, symmetric PD, in the outputs' units squared.
+
+    Returns
+    -------
+    L : ndarray, shape (n, q)
+        The predictor gain.
+    poles : ndarray of complex
+        Eigenvalues of Phi - L C (z-plane), sorted.
+    """
     import control
 
     Phi, C = np.asarray(plant_d.A), np.asarray(plant_d.C)
@@ -79,7 +140,22 @@ def discrete_kalman(plant_d: control.StateSpace, Qn, Rn) -> tuple[np.ndarray, np
 
 def place_discrete_observer(plant_d: control.StateSpace, poles_z) -> tuple[np.ndarray, np.ndarray]:
     """L with eig(Phi - L C) = ``poles_z`` (z-plane): the same duality as the
-    continuous observer, on the discrete model's Phi."""
+    continuous observer, on the discrete model's Phi.
+
+    Parameters
+    ----------
+    plant_d : control.StateSpace
+        The discrete plant (:func:`discretize`).
+    poles_z : array_like of complex
+        The n observer poles in the z-plane (inside the unit circle to be stable).
+
+    Returns
+    -------
+    L : ndarray, shape (n, q)
+        The gain.
+    poles : ndarray of complex
+        The eigenvalues of Phi - L C obtained, sorted.
+    """
     from .estimation import place_observer
 
     ob = place_observer(plant_d, poles_z)
@@ -87,7 +163,24 @@ def place_discrete_observer(plant_d: control.StateSpace, poles_z) -> tuple[np.nd
 
 
 def sampled_radius(plant: control.StateSpace, K, Ts: float, *, delay: bool = False) -> float:
-    """Spectral radius of the sampled-data loop with state feedback K at Ts."""
+    """Spectral radius of the sampled-data loop with state feedback K at Ts.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The continuous-time plant.
+    K : array_like, shape (1, n)
+        State-feedback gain of u = -K z.
+    Ts : float
+        Sample time [s].
+    delay : bool
+        One sample of computation delay (u[k] applied at k + 1).
+
+    Returns
+    -------
+    float
+        The largest eigenvalue magnitude; the loop is stable below 1.
+    """
     d = discretize(plant, Ts)
     Phi, Gam = np.asarray(d.A), np.asarray(d.B)
     K = np.asarray(K, dtype=float).reshape(1, -1)
@@ -110,6 +203,29 @@ def max_sample_time(
     Scans a geometric grid from ``ts_min`` and refines the first crossing by
     bisection.  Raises if the loop is unstable already at ``ts_min`` or still
     stable at ``ts_max``.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The continuous-time plant.
+    K : array_like, shape (1, n)
+        State-feedback gain of u = -K z.
+    delay : bool
+        One sample of computation delay.
+    ts_min, ts_max : float
+        The range of sample times searched [s].
+    rtol : float
+        Relative width of the final bisection bracket.
+
+    Returns
+    -------
+    float
+        The critical sample time [s].
+
+    Raises
+    ------
+    DesignError
+        If the loop is unstable at ``ts_min`` or still stable at ``ts_max``.
     """
     grid = np.geomspace(ts_min, ts_max, 400)
     radii = [sampled_radius(plant, K, t, delay=delay) for t in grid[:1]]

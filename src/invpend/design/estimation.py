@@ -29,6 +29,18 @@ class Observer:
     """An observer gain L and the estimator's poles (eigenvalues of A - L C).
 
     ``P`` is the Kalman filter's error covariance (None for pole placement).
+
+    Parameters
+    ----------
+    kind : str
+        ``placement`` or ``kalman``.
+    L : ndarray, shape (n, q)
+        Observer gain, in the units of state over output (e.g. [1/s] from theta [rad] to
+        theta [rad]).
+    poles : ndarray of complex
+        Eigenvalues of A - L C [1/s], sorted.
+    P : ndarray, shape (n, n), optional
+        Steady-state error covariance of the Kalman filter, in the states' units squared.
     """
 
     kind: str
@@ -53,7 +65,20 @@ def _poles(poles, n: int, what: str) -> np.ndarray:
 
 
 def place_state_feedback(plant: control.StateSpace, poles) -> np.ndarray:
-    """K with eig(A - B K) = ``poles`` (python-control ``place``)."""
+    """K with eig(A - B K) = ``poles`` (python-control ``place``).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear plant (A, B, C).
+    poles : array_like of complex
+        The n closed-loop poles [1/s], complex ones in conjugate pairs.
+
+    Returns
+    -------
+    ndarray, shape (m, n)
+        The gain for u = -K x.
+    """
     import control
 
     A, B = np.asarray(plant.A), np.asarray(plant.B)
@@ -65,7 +90,20 @@ def place_state_feedback(plant: control.StateSpace, poles) -> np.ndarray:
 
 
 def place_observer(plant: control.StateSpace, poles) -> Observer:
-    """L with eig(A - L C) = ``poles`` (by duality: place on A', C')."""
+    """L with eig(A - L C) = ``poles`` (by duality: place on A', C').
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear plant (A, B, C).
+    poles : array_like of complex
+        The n observer poles [1/s], complex ones in conjugate pairs.
+
+    Returns
+    -------
+    Observer
+        The gain and the poles obtained.
+    """
     import control
 
     A, C = np.asarray(plant.A), np.asarray(plant.C)
@@ -79,7 +117,25 @@ def place_observer(plant: control.StateSpace, poles) -> Observer:
 
 def kalman(plant: control.StateSpace, Qn, Rn, G=None) -> Observer:
     """Steady-state Kalman filter: process noise w (covariance Qn, entering as
-    G w; G = I by default) and measurement noise v (covariance Rn)."""
+    G w; G = I by default) and measurement noise v (covariance Rn).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear plant (A, B, C).
+    Qn : array_like
+        Process noise covariance, symmetric PSD, size of G's columns.
+    Rn : array_like, shape (q, q)
+        Measurement noise covariance, symmetric PD, in the outputs' units squared ([rad^2],
+        [m^2]).
+    G : array_like, shape (n, k), optional
+        How the process noise enters the state derivative; I by default.
+
+    Returns
+    -------
+    Observer
+        L, the poles of A - L C and the error covariance P (python-control ``lqe``).
+    """
     import control
 
     A, C = np.asarray(plant.A), np.asarray(plant.C)

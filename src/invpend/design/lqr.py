@@ -25,15 +25,17 @@ class LQRDesign:
     Attributes
     ----------
     plant : control.StateSpace or invpend.models.linear.Matrices
+        The linear plant designed for.
     Q, R : ndarray
         Weights.
     K : ndarray, shape (inputs, states)
-        Gain for u = -K x.
+        Gain for u = -K x; on the problem4 state and force input its entries are in
+        [N/rad, N s/rad, N/m, N s/m].
     S : ndarray
         Stabilising solution of the Riccati equation
         A'S + SA - S B R^-1 B' S + Q = 0.
     closed_loop_poles : ndarray
-        Eigenvalues of A - B K.
+        Eigenvalues of A - B K [1/s].
     """
 
     plant: control.StateSpace | Matrices
@@ -45,7 +47,18 @@ class LQRDesign:
 
     def closed_loop(self, *, all_states: bool = False) -> control.StateSpace:
         """ss(A - BK, B, C, D), as the seed's MATLAB builds ``Gclose``; with
-        ``all_states`` the outputs are the states instead."""
+        ``all_states`` the outputs are the states instead.
+
+        Parameters
+        ----------
+        all_states : bool
+            Output every state (C = I) instead of the plant's outputs.
+
+        Returns
+        -------
+        control.StateSpace
+            The closed loop, input the plant's (a reference added to -K x).
+        """
         import control
 
         p = self.plant
@@ -75,7 +88,29 @@ class LQRDesign:
 
 
 def check_weight(name: str, W, n: int, *, definite: bool) -> np.ndarray:
-    """Validate a weight matrix: n x n, finite, symmetric, PSD (or PD)."""
+    """Validate a weight matrix: n x n, finite, symmetric, PSD (or PD).
+
+    Parameters
+    ----------
+    name : str
+        The matrix's name, for error messages (``"Q"``, ``"R"``).
+    W : array_like
+        The matrix (a scalar is a 1 x 1 matrix).
+    n : int
+        Its required size.
+    definite : bool
+        Require positive definite (R) rather than semidefinite (Q).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        The matrix as floats.
+
+    Raises
+    ------
+    DesignError
+        Naming what is wrong.
+    """
     try:
         W = np.array(W, dtype=float)
     except (TypeError, ValueError):
@@ -104,6 +139,20 @@ def lqr(plant: control.StateSpace | Matrices, *, Q=None, R=None) -> LQRDesign:
     ``scipy.linalg.solve_continuous_are`` and K = R^-1 B' S: the same equations
     ``control.lqr`` solves (the tests hold the two together), without importing
     python-control.
+
+    Parameters
+    ----------
+    plant : control.StateSpace or invpend.models.linear.Matrices
+        The linear plant.
+    Q : array_like, shape (n, n), optional
+        State weight, symmetric positive semidefinite.
+    R : array_like, shape (m, m), optional
+        Input weight, symmetric positive definite.
+
+    Returns
+    -------
+    LQRDesign
+        K, S and the closed-loop poles.
 
     Raises
     ------

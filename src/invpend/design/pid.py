@@ -88,12 +88,37 @@ def _output_index(plant: control.StateSpace, names: tuple[str, ...], what: str) 
 
 
 def angle_signal(plant: control.StateSpace) -> tuple[int, float]:
-    """(output index, sign) such that phi = sign * y[index]."""
+    """(output index, sign) such that phi = sign * y[index].
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear single-input plant (force [N] or cart acceleration [m/s^2] input), with an
+        angle output (``theta`` or ``phi``) and ``x``.
+
+    Returns
+    -------
+    tuple of (int, float)
+        The index of the angle output and the sign (+1.0 for phi, -1.0 for theta).
+    """
     i = _output_index(plant, ("phi", "theta"), "the pendulum angle")
     return i, sign_between("phi", plant.output_labels[i])
 
 
 def cart_signal(plant: control.StateSpace) -> int:
+    """The index of the cart-position output ``x`` [m].
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear single-input plant (force [N] or cart acceleration [m/s^2] input), with an
+        angle output (``theta`` or ``phi``) and ``x``.
+
+    Returns
+    -------
+    int
+        The output index.
+    """
     return _output_index(plant, ("x",), "the cart position")
 
 
@@ -105,6 +130,21 @@ class AnglePID:
     ``T2 = feedback(1, P_pend C) P_cart`` (force disturbance to cart
     position), unreduced exactly as the seed's MATLAB builds them, and their
     minimal forms.
+
+    Parameters
+    ----------
+    pid : PID
+        The controller C(s).
+    P_pend : control.TransferFunction
+        phi/F [rad/N] (seed 001's positive numerator m l s / q).
+    P_cart : control.TransferFunction
+        x/F [m/N].
+    T1, T2 : control.TransferFunction
+        Unreduced closed loops, force disturbance to phi [rad/N] and to x [m/N].
+    T1_min, T2_min : control.TransferFunction
+        Their minimal forms.
+    note : str
+        The angle-sign note (the PID acts on phi = -theta).
     """
 
     pid: PID
@@ -118,18 +158,22 @@ class AnglePID:
 
     @property
     def T1_poles(self) -> np.ndarray:
+        """Poles of the minimal T1 [1/s], sorted."""
         return np.sort_complex(self.T1_min.poles())
 
     @property
     def T2_poles(self) -> np.ndarray:
+        """Poles of the minimal T2 [1/s], sorted."""
         return np.sort_complex(self.T2_min.poles())
 
     @property
     def T1_stability(self) -> str:
+        """:func:`invpend.analysis.stability` of T1's poles."""
         return stability(self.T1_poles)
 
     @property
     def T2_stability(self) -> str:
+        """:func:`invpend.analysis.stability` of T2's poles."""
         return stability(self.T2_poles)
 
     def verdicts(self) -> dict[str, str]:
@@ -153,7 +197,18 @@ class AnglePID:
 
 def impulse_final_value(tf: control.TransferFunction) -> float | None:
     """lim s->0 of s*G(s): the final value of the impulse response, when that
-    limit exists (all poles stable but at most one simple pole at 0)."""
+    limit exists (all poles stable but at most one simple pole at 0).
+
+    Parameters
+    ----------
+    tf : control.TransferFunction
+        A SISO transfer function G(s).
+
+    Returns
+    -------
+    float or None
+        The final value (in G's output unit per unit impulse), None where it does not exist.
+    """
     num, den = transfer.polys(tf)
     poles = tf.poles()
     at_zero = np.abs(poles) <= 1e-9 * max(1.0, float(np.max(np.abs(poles))))
@@ -174,7 +229,21 @@ def _verdict(what: str, tf: control.TransferFunction, verdict: str) -> str:
 
 
 def angle_pid(plant: control.StateSpace, pid: PID | None = None) -> AnglePID:
-    """Build seed 001's T1 and T2 for ``plant`` and the PID (default seed gains)."""
+    """Build seed 001's T1 and T2 for ``plant`` and the PID (default seed gains).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear single-input plant (force [N] or cart acceleration [m/s^2] input), with an
+        angle output (``theta`` or ``phi``) and ``x``.
+    pid : PID, optional
+        The angle PID; seed 001's Kp = 100, Ki = 1, Kd = 30 by default.
+
+    Returns
+    -------
+    AnglePID
+        T1 and T2, unreduced and minimal.
+    """
     import control
 
     pid = pid or PID()
@@ -213,6 +282,13 @@ class DoublePIDGains:
     reference step).  The cart gains are negative: to move the cart towards
     +x the pendulum must first lean towards +x, so the cart is first pushed
     the other way (x/F has a zero in the right half plane).
+
+    Parameters
+    ----------
+    angle : PID
+        The angle loop on phi: kp [N/rad], ki [N/(rad s)], kd [N s/rad], tau [s].
+    cart : PID
+        The cart loop on r - x: kp [N/m], ki [N/(m s)], kd [N s/m], tau [s].
     """
 
     # the seed's angle gains; the cart gains come from tune_cart_gains() on the
@@ -229,6 +305,13 @@ class DoublePID:
     (disturbance force [N]) and outputs ``phi`` [rad], ``x`` [m] and ``u``,
     the controller's force [N] (without d);
     its states are the plant's, the two integrators and any derivative filters.
+
+    Parameters
+    ----------
+    gains : DoublePIDGains
+        The gains of both loops.
+    closed_loop : control.StateSpace
+        The linear closed loop described above.
     """
 
     gains: DoublePIDGains
@@ -269,7 +352,21 @@ class DoublePID:
 
 
 def double_pid(plant: control.StateSpace, gains: DoublePIDGains | None = None) -> DoublePID:
-    """Close the double PID around a linear plant (force or acceleration input)."""
+    """Close the double PID around a linear plant (force or acceleration input).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear single-input plant (force [N] or cart acceleration [m/s^2] input), with an
+        angle output (``theta`` or ``phi``) and ``x``.
+    gains : DoublePIDGains, optional
+        The gains; the defaults of the scenario spec by default.
+
+    Returns
+    -------
+    DoublePID
+        The closed loop.
+    """
     from . import controllers
 
     gains = gains or DoublePIDGains()
@@ -284,7 +381,21 @@ def double_pid(plant: control.StateSpace, gains: DoublePIDGains | None = None) -
 
 
 def slowest_reachable_pole(plant: control.StateSpace, gains: DoublePIDGains) -> float:
-    """Largest real part among the double-PID closed-loop poles r, d excite."""
+    """Largest real part among the double-PID closed-loop poles r, d excite.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear single-input plant (force [N] or cart acceleration [m/s^2] input), with an
+        angle output (``theta`` or ``phi``) and ``x``.
+    gains : DoublePIDGains
+        The gains.
+
+    Returns
+    -------
+    float
+        The largest real part [1/s]; negative when the loop is stable.
+    """
     return float(np.max(double_pid(plant, gains).reachable_poles.real))
 
 
@@ -297,7 +408,27 @@ def tune_cart_gains(
     """Cart-loop gains (kp, ki, kd) that make the double PID fast on every
     plant at once: Nelder-Mead on the worst slowest reachable pole, from
     ``start`` (a local optimum: the objective is not convex, other starts
-    find other gains).  This is how the default gains were found."""
+    find other gains).  This is how the default gains were found.
+
+    Parameters
+    ----------
+    plants : list of control.StateSpace
+        The plants to be fast on at once.
+    angle : PID, optional
+        The angle loop's gains (seed 001's by default).
+    start : tuple of float
+        Initial cart gains (kp [N/m], ki [N/(m s)], kd [N s/m]).
+
+    Returns
+    -------
+    PID
+        The cart-loop gains found.
+
+    Raises
+    ------
+    DesignError
+        If no gains stabilise every plant.
+    """
     from scipy.optimize import minimize
 
     angle = angle or PID()

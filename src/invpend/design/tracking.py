@@ -26,7 +26,22 @@ if TYPE_CHECKING:
 
 
 def nbar(plant: control.StateSpace, K, output: str = "x") -> float:
-    """Nbar = -1 / (C_x (A - B K)^-1 B) for the output ``output``."""
+    """Nbar = -1 / (C_x (A - B K)^-1 B) for the output ``output``.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear plant, with named states.
+    K : array_like, shape (1, n)
+        The state-feedback gain of u = -K z.
+    output : str
+        The state to track (the cart position ``x`` [m]).
+
+    Returns
+    -------
+    float
+        Nbar [N/m] for a force input and the cart position: u = -K z + Nbar r.
+    """
     A, B = np.asarray(plant.A), np.asarray(plant.B)
     K = np.asarray(K, dtype=float).reshape(1, -1)
     states = list(plant.state_labels)
@@ -42,7 +57,21 @@ def nbar(plant: control.StateSpace, K, output: str = "x") -> float:
 
 @dataclasses.dataclass(frozen=True)
 class IntegralLQR:
-    """Augmented LQR with q' = x - r: u = -K z - ki q."""
+    """Augmented LQR with q' = x - r: u = -K z - ki q.
+
+    Parameters
+    ----------
+    K : ndarray, shape (1, n)
+        Gain on the plant state z.
+    ki : float
+        Gain on the integral q of the cart position error [N/(m s)].
+    closed_loop_poles : ndarray of complex
+        Poles of the augmented closed loop [1/s].
+    Q : ndarray, shape (n + 1, n + 1)
+        The augmented state weight (``qi`` last).
+    R : ndarray
+        Input weight.
+    """
 
     K: np.ndarray
     ki: float
@@ -52,7 +81,24 @@ class IntegralLQR:
 
 
 def integral_lqr(plant: control.StateSpace, *, Q=None, R=None, qi: float = 1.0) -> IntegralLQR:
-    """LQR on [z, q] with q' = x - r; ``qi`` weights q (Q weights z)."""
+    """LQR on [z, q] with q' = x - r; ``qi`` weights q (Q weights z).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linear plant, with a state named ``x``.
+    Q : array_like, shape (n, n), optional
+        Weight of the plant state; I by default.
+    R : array_like, optional
+        Input weight; I by default.
+    qi : float
+        Weight of the integral state q, > 0.
+
+    Returns
+    -------
+    IntegralLQR
+        The gains and the augmented closed-loop poles.
+    """
     import control
 
     states = list(plant.state_labels)
