@@ -262,7 +262,7 @@ def response_metrics(t, y, *, kind: str, steady_state: float | None, threshold: 
     overshoot (%), peak and peak time are python-control's ``step_info``
     definitions, computed by ``step_info`` itself.  Where the final value is 0
     (an impulse response, or an output that returns to zero) rise time and
-    overshoot are undefined; settling time is then when |y| stays within
+    overshoot are undefined; settling time is then when ``|y|`` stays within
     ``threshold`` of its peak ``|y|``.
     """
     t = np.asarray(t, dtype=float)

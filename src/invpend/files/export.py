@@ -19,7 +19,19 @@ from ..specs.scenarios import Scenario
 
 
 def gains(scenario: Scenario) -> dict:
-    """The controller of ``scenario`` as plain data, read from its design record."""
+    """The controller of ``scenario`` as plain data, read from its design record.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        A parsed scenario (its controller designed once).
+
+    Returns
+    -------
+    dict
+        JSON-ready gains (K on the problem4 state [N/rad, N s/rad, N/m, N s/m], L, Ts [s], the
+        PID gains, ...), state order and units, what ``invpend export-gains`` writes.
+    """
     loop, d = scenario.loop, scenario.design
     c = loop.controller
     if d.type in ("mpc", "nmpc", "tvlqr"):
@@ -108,7 +120,18 @@ def _c_array(name: str, values, comment: str = "") -> str:
 
 
 def c_header(data: dict) -> str:
-    """The gains as a C header (float constants)."""
+    """The gains as a C header (float constants).
+
+    Parameters
+    ----------
+    data : dict
+        What :func:`gains` returns.
+
+    Returns
+    -------
+    str
+        A header with an include guard and one ``static const float`` per gain.
+    """
     guard = "INVPEND_GAINS_H"
     lines = [
         f"/* Controller gains exported by invpend export-gains, scenario '{data['scenario']}'. */",

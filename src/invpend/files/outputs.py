@@ -30,6 +30,16 @@ def strict(data):
     A non-finite value under key ``k`` becomes ``k: null`` plus ``k_note``; a list holding
     non-finite entries gets the note under its own key (``k_note``).  numpy scalars and
     arrays become plain numbers and lists.
+
+    Parameters
+    ----------
+    data : object
+        Nested dicts, lists, numbers, strings, numpy values.
+
+    Returns
+    -------
+    object
+        The JSON-safe copy.
     """
     value, _ = _strict(data)
     return value
@@ -62,11 +72,35 @@ def _strict(v):
 
 
 def dumps(data) -> str:
-    """Strict JSON (what any parser accepts: no NaN or Infinity), indented, with a final newline."""
+    """Strict JSON (what any parser accepts: no NaN or Infinity), indented, with a final newline.
+
+    Parameters
+    ----------
+    data : object
+        What to write (see :func:`strict`).
+
+    Returns
+    -------
+    str
+        The JSON text.
+    """
     return json.dumps(strict(data), indent=2, allow_nan=False) + "\n"
 
 
 def json_writer(data) -> Writer:
+    """A writer of ``data`` as strict JSON (:func:`dumps`).
+
+    Parameters
+    ----------
+    data : object
+        What to write.
+
+    Returns
+    -------
+    callable
+        ``write(path)`` for :func:`write_all`.
+    """
+
     def write(path: Path) -> None:
         path.write_text(dumps(data), encoding="utf-8")
 
@@ -74,6 +108,19 @@ def json_writer(data) -> Writer:
 
 
 def text_writer(text: str) -> Writer:
+    """A writer of a UTF-8 text file.
+
+    Parameters
+    ----------
+    text : str
+        The file's content.
+
+    Returns
+    -------
+    callable
+        ``write(path)`` for :func:`write_all`.
+    """
+
     def write(path: Path) -> None:
         path.write_text(text, encoding="utf-8")
 
@@ -81,7 +128,22 @@ def text_writer(text: str) -> Writer:
 
 
 def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool = False) -> Writer:
-    """Writes the figure (``tight`` crops to the drawn content: one more draw)."""
+    """Writes the figure (``tight`` crops to the drawn content: one more draw).
+
+    Parameters
+    ----------
+    make_figure : callable
+        Returns a matplotlib ``Figure``; called only when the file is written.
+    dpi : int
+        Resolution of raster formats [1/inch].
+    tight : bool
+        Crop to the drawn content.
+
+    Returns
+    -------
+    callable
+        ``write(path)`` for :func:`write_all`.
+    """
 
     def write(path: Path) -> None:
         make_figure().savefig(path, dpi=dpi, bbox_inches="tight" if tight else None)
@@ -90,7 +152,18 @@ def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool
 
 
 def check_folder(out: Path) -> None:
-    """Fail now, before any computing, if ``out`` cannot become a result folder."""
+    """Fail now, before any computing, if ``out`` cannot become a result folder.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The folder to be.
+
+    Raises
+    ------
+    InvpendError
+        If it exists as a file, or a folder on its way is a file.
+    """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InvpendError(f"--out {str(out)!r} exists and is not a folder")
@@ -98,7 +171,25 @@ def check_folder(out: Path) -> None:
 
 
 def write_all(out: Path, writers: Mapping[str, Writer]) -> list[Path]:
-    """Write ``writers`` (file name -> writer) into ``out`` atomically per folder."""
+    """Write ``writers`` (file name -> writer) into ``out`` atomically per folder.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The result folder (created; files of the same names replaced).
+    writers : mapping of str to callable
+        File name to ``write(path)``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+
+    Raises
+    ------
+    InvpendError
+        If the folder cannot be written (nothing is left behind).
+    """
     out = Path(out)
     check_folder(out)
     parent = out.parent if str(out.parent) else Path(".")
@@ -126,7 +217,20 @@ def write_all(out: Path, writers: Mapping[str, Writer]) -> list[Path]:
 
 
 def write_file(path: Path, text: str) -> Path:
-    """Write one text file atomically (temporary file, then rename)."""
+    """Write one text file atomically (temporary file, then rename).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    text : str
+        Its content (UTF-8).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     path = Path(path)
     if path.is_dir():
         raise InvpendError(f"--out {str(path)!r} is a folder, expected a file name")

@@ -16,6 +16,21 @@ class Output:
 
     ``make`` returns the text (kind "text"), the JSON-ready data ("json") or
     the matplotlib figure ("figure").
+
+    Parameters
+    ----------
+    name : str
+        File name in the result folder.
+    caption : str
+        What it shows (the report's caption).
+    kind : {"text", "json", "figure"}
+        What ``make`` returns.
+    make : callable
+        Makes the content, only when written.
+    in_report : bool
+        Whether the report shows it.
+    tight : bool
+        Crop a figure to its drawn content.
     """
 
     name: str
@@ -27,7 +42,20 @@ class Output:
 
 
 def outputs(result, summary: dict | None = None) -> list[Output]:
-    """The files of a :class:`invpend.sim.runner.Run`, in the order written (``summary`` if computed)."""
+    """The files of a :class:`invpend.sim.runner.Run`, in the order written (``summary`` if computed).
+
+    Parameters
+    ----------
+    result : invpend.sim.runner.Run
+        The finished run.
+    summary : dict, optional
+        Its summary if already computed (else ``summary.json`` computes it).
+
+    Returns
+    -------
+    list of Output
+        ``trajectory.csv``, ``summary.json``, the figures and the diagram that apply.
+    """
     from ..plotting import simulation as psim
     from ..plotting.diagram import diagram_figure
 
@@ -97,7 +125,18 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
 
 
 def writers(items: list[Output]) -> dict:
-    """The all-or-nothing writers of :mod:`invpend.files.outputs` for these outputs."""
+    """The all-or-nothing writers of :mod:`invpend.files.outputs` for these outputs.
+
+    Parameters
+    ----------
+    items : list of Output
+        The outputs.
+
+    Returns
+    -------
+    dict of str to callable
+        File name to ``write(path)``, for :func:`invpend.files.outputs.write_all`.
+    """
     from . import outputs as files
 
     made = {}

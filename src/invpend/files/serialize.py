@@ -13,17 +13,55 @@ if TYPE_CHECKING:
 
 
 def matrix(a) -> list[list[float]]:
+    """A matrix (or a vector or scalar, as one row) as a list of rows of floats, for JSON.
+
+    Parameters
+    ----------
+    a : array_like
+        The values.
+
+    Returns
+    -------
+    list of list of float
+        The rows.
+    """
     return [[float(v) for v in row] for row in np.atleast_2d(np.asarray(a, dtype=float))]
 
 
 def complex_list(values) -> list[list[float]]:
-    """Complex numbers as [re, im] pairs, sorted."""
+    """Complex numbers as [re, im] pairs, sorted.
+
+    Parameters
+    ----------
+    values : array_like of complex
+        E.g. poles [1/s].
+
+    Returns
+    -------
+    list of list of float
+        ``[[re, im], ...]`` sorted by real then imaginary part.
+    """
     return [[float(v.real), float(v.imag)] for v in np.sort_complex(np.asarray(values, dtype=complex))]
 
 
 def model_dict(sys: control.StateSpace, struct: Structure, *, transfer_functions: bool = True) -> dict:
-    """The ``invpend model --json`` object (without its transfer functions if not ``transfer_functions``:
-    they need python-control)."""
+    """The ``invpend model --json`` object.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or invpend.models.linear.Matrices
+        The model.
+    struct : Structure
+        Its structure (:func:`invpend.analysis.structure`).
+    transfer_functions : bool
+        Include the transfer functions, minimal and unreduced (they need python-control).
+
+    Returns
+    -------
+    dict
+        A, B, C, D, names, poles as [re, im], stability, ranks and the transfer functions'
+        coefficients.
+    """
     out = {
         "A": matrix(sys.A),
         "B": matrix(sys.B),
@@ -49,6 +87,22 @@ def model_dict(sys: control.StateSpace, struct: Structure, *, transfer_functions
 
 
 def format_matrix(a, digits: int = 5, indent: str = "  ") -> str:
+    """A matrix as aligned text, one bracketed row per line.
+
+    Parameters
+    ----------
+    a : array_like
+        The matrix (a vector or scalar is one row).
+    digits : int
+        Significant figures.
+    indent : str
+        Put before every row.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     a = np.atleast_2d(np.asarray(a, dtype=float))
     cells = [[f"{v:.{digits}g}" for v in row] for row in a]
     width = max(len(c) for row in cells for c in row)
@@ -56,12 +110,38 @@ def format_matrix(a, digits: int = 5, indent: str = "  ") -> str:
 
 
 def format_vector(values, digits: int = 6) -> str:
-    """A real vector in its own order."""
+    """A real vector in its own order.
+
+    Parameters
+    ----------
+    values : array_like
+        The vector (flattened).
+    digits : int
+        Significant figures.
+
+    Returns
+    -------
+    str
+        ``"[v1, v2, ...]"``.
+    """
     return "[" + ", ".join(f"{float(v):.{digits}g}" for v in np.ravel(values)) + "]"
 
 
 def format_complex(values, digits: int = 5) -> str:
-    """Complex numbers (poles, zeros), sorted."""
+    """Complex numbers (poles, zeros), sorted.
+
+    Parameters
+    ----------
+    values : array_like of complex
+        The numbers.
+    digits : int
+        Significant figures of each part.
+
+    Returns
+    -------
+    str
+        ``"[-1.2, 3+4j, ...]"``, real numbers without an imaginary part.
+    """
     out = []
     for v in np.sort_complex(np.asarray(values, dtype=complex)):
         if abs(v.imag) < 1e-12 * max(1.0, abs(v)):
@@ -72,6 +152,20 @@ def format_complex(values, digits: int = 5) -> str:
 
 
 def format_model(sys: control.StateSpace, struct: Structure) -> str:
+    """The readable ``invpend model`` summary: names, A, B, C, D, poles, ranks, transfer functions.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        The model.
+    struct : Structure
+        Its structure (:func:`invpend.analysis.structure`).
+
+    Returns
+    -------
+    str
+        The text, several lines.
+    """
     from ..models import transfer
 
     lines = [

@@ -46,13 +46,43 @@ class Spec(BaseModel):
 
 
 def fail(text: str) -> PydanticCustomError:
-    """An error raised inside a validator; ``HERE`` in ``text`` becomes its location."""
+    """An error raised inside a validator; ``HERE`` in ``text`` becomes its location.
+
+    Parameters
+    ----------
+    text : str
+        The one-line message, with :data:`HERE` where the key's path goes.
+
+    Returns
+    -------
+    pydantic_core.PydanticCustomError
+        To be raised; :func:`message` turns it into the line.
+    """
     return PydanticCustomError("invpend", "{text}", {"text": text})
 
 
 def check_tagged_keys(data: Any, tag: str, default: str | None, keys: dict[str, set[str]], noun: str) -> Any:
     """Before a tagged union (controller types, observer types): fill the default tag,
-    and say whether a key is unknown to every variant or only to this one."""
+    and say whether a key is unknown to every variant or only to this one.
+
+    Parameters
+    ----------
+    data : object
+        The raw table (anything else is passed on for pydantic to reject).
+    tag : str
+        The tag key (``"type"``, ``"kind"``).
+    default : str or None
+        The tag value of a table without one (``"lqr"`` for a controller), or None.
+    keys : dict of str to set of str
+        Each variant's keys by tag value (:func:`variant_keys`).
+    noun : str
+        What the table is, for the message (``"controller"``).
+
+    Returns
+    -------
+    object
+        ``data``, with the default tag filled in.
+    """
     if not isinstance(data, dict):
         return data
     if default is not None and tag not in data:
@@ -72,7 +102,20 @@ def check_tagged_keys(data: Any, tag: str, default: str | None, keys: dict[str, 
 
 
 def variant_keys(*members: type[Spec], tag: str) -> dict[str, set[str]]:
-    """Each variant's keys by its tag value."""
+    """Each variant's keys by its tag value.
+
+    Parameters
+    ----------
+    *members : type
+        The specs of a tagged union.
+    tag : str
+        The tag key.
+
+    Returns
+    -------
+    dict of str to set of str
+        Tag value to the variant's other keys.
+    """
     return {_tag_values(m, tag)[0]: set(m.model_fields) - {tag} for m in members}
 
 
@@ -130,7 +173,22 @@ def _got(v) -> str:
 
 
 def message(error: dict, root: type[BaseModel], top: str) -> str:
-    """One pydantic error as one line in the file's words."""
+    """One pydantic error as one line in the file's words.
+
+    Parameters
+    ----------
+    error : dict
+        One entry of ``ValidationError.errors()``.
+    root : type
+        The spec model validated.
+    top : str
+        The file's name for its top level (``"scenario"``).
+
+    Returns
+    -------
+    str
+        The message, naming the key as written in the file and what is allowed.
+    """
     loc = tuple(error["loc"])
     if loc and loc[-1] == "[key]":  # a table with fixed key names (robustness.spread)
         path, _, _ = _walk(root, loc[:-2])
@@ -186,7 +244,24 @@ def _rank(error: dict) -> int:
 
 
 def validate(model: type[Spec], data: Any, *, top: str, error: type[ScenarioError] = ScenarioError):
-    """``model`` from ``data``, or ``error`` with the first problem in one line."""
+    """``model`` from ``data``, or ``error`` with the first problem in one line.
+
+    Parameters
+    ----------
+    model : type
+        The spec model.
+    data : object
+        The parsed file (a table).
+    top : str
+        The file's name for its top level.
+    error : type
+        The :class:`ScenarioError` subclass to raise.
+
+    Returns
+    -------
+    Spec
+        The validated spec.
+    """
     if not isinstance(data, dict):
         raise error(f"{top} must be a table")
     try:
@@ -200,7 +275,20 @@ def schema_of(model: type[Spec], title: str) -> dict:
     """The JSON Schema (draft 2020-12) of a spec file.
 
     pydantic writes a tagged union as ``oneOf``; a controller table without
-    ``type`` is an LQR (and can match several variants), so the schema says ``anyOf``."""
+    ``type`` is an LQR (and can match several variants), so the schema says ``anyOf``.
+
+    Parameters
+    ----------
+    model : type
+        The spec model.
+    title : str
+        The schema's title.
+
+    Returns
+    -------
+    dict
+        The schema, strict-JSON ready.
+    """
     schema = model.model_json_schema()
 
     def relax(node):

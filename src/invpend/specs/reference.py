@@ -113,7 +113,18 @@ def markdown() -> str:
 
 
 def replace_in(text: str) -> str:
-    """``text`` with the part between the markers replaced by :func:`markdown`."""
+    """``text`` with the part between the markers replaced by :func:`markdown`.
+
+    Parameters
+    ----------
+    text : str
+        The README's text, with the :data:`BEGIN` and :data:`END` marker lines.
+
+    Returns
+    -------
+    str
+        The text with a fresh reference.
+    """
     if BEGIN not in text or END not in text:
         raise SystemExit(f"the file has no {BEGIN!r} ... {END!r} section")
     head, rest = text.split(BEGIN, 1)
@@ -122,6 +133,18 @@ def replace_in(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m invpend.specs.reference [README.md]``: rewrite the file's reference in place.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (the file; ``README.md`` by default); ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    int
+        The exit status, 0.
+    """
     args = sys.argv[1:] if argv is None else argv
     path = Path(args[0] if args else "README.md")
     path.write_text(replace_in(path.read_text(encoding="utf-8")), encoding="utf-8")

@@ -61,6 +61,7 @@ class ParameterSet(Spec):
     c: Num | None = Field(None, description="pivot friction [N m s/rad]")
 
     def overrides(self) -> dict[str, float]:
+        """The parameters given, by name, in SI units (M [kg] ... c [N m s/rad])."""
         return {k: v for k, v in self if v is not None}
 
 
@@ -210,6 +211,18 @@ def _poles(v):
 
 
 def complex_poles(poles) -> np.ndarray:
+    """Poles as the file writes them (a number, or [re, im]) as complex numbers.
+
+    Parameters
+    ----------
+    poles : sequence of float or tuple of float
+        The poles [1/s].
+
+    Returns
+    -------
+    ndarray of complex
+        The same poles.
+    """
     return np.array([complex(*p) if isinstance(p, tuple) else complex(p) for p in poles])
 
 
@@ -298,11 +311,11 @@ class MPCController(_Weights):
 class NMPCWeightsSpec(Spec):
     """Stage weights of the NMPC cost; the terminal state counts terminal_factor times."""
 
-    theta: Num = Field(10.0, ge=0.0, le=1e6, description="on 1 - cos(theta)")
-    rate: Num = Field(0.1, ge=0.0, le=1e6, description="on theta'^2")
-    x: Num = Field(5.0, ge=0.0, le=1e6, description="on (x - r)^2")
-    v: Num = Field(0.1, ge=0.0, le=1e6, description="on x'^2")
-    u: Num = Field(0.01, ge=0.0, le=1e6, description="on u^2")
+    theta: Num = Field(10.0, ge=0.0, le=1e6, description="on 1 - cos(theta), theta [rad] (dimensionless weight)")
+    rate: Num = Field(0.1, ge=0.0, le=1e6, description="on theta'^2 [s^2/rad^2]")
+    x: Num = Field(5.0, ge=0.0, le=1e6, description="on (x - r)^2 [1/m^2], x and r [m]")
+    v: Num = Field(0.1, ge=0.0, le=1e6, description="on x'^2 [s^2/m^2]")
+    u: Num = Field(0.01, ge=0.0, le=1e6, description="on u^2 [1/N^2], u the force [N]")
     terminal_factor: Num = Field(20.0, ge=0.0, le=1e6, description="weight of the terminal state")
 
 
@@ -430,6 +443,7 @@ class Reference(Spec):
         return self
 
     def schedule(self) -> tuple[tuple[float, float], ...]:
+        """The reference as (time [s], cart position [m]) steps: ``steps``, or ``x`` from t = 0."""
         return tuple(self.steps) if self.steps is not None else ((0.0, self.x if self.x is not None else 0.0),)
 
 
@@ -495,10 +509,14 @@ Disturbance = Annotated[Step | Pulse | Impulse | Series, Field(discriminator="ki
 
 
 class Actuator(Spec):
+    """The actuator: the force saturation."""
+
     max_force: Num | None = Field(None, gt=0.0, description="saturation +-F_max [N] (default: none)")
 
 
 class Sampling(Spec):
+    """A digital controller: sample time and computation delay (none: continuous control)."""
+
     time: Num | None = Field(None, gt=0.0, description="digital controller: sample, compute, zero-order hold [s]")
     delay: Bool = Field(False, description="one sample of computation delay")
 
@@ -519,10 +537,13 @@ class Noise(Spec):
     x_dot: Num = Field(0.0, ge=0.0, description="[m/s]")
 
     def std(self) -> tuple[float, float, float, float]:
+        """Standard deviations in problem4 state order: theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]."""
         return (self.theta, self.theta_dot, self.x, self.x_dot)
 
 
 class Limits(Spec):
+    """When a run stops early: the pendulum fell, or the cart left the track."""
+
     theta: Num | None = Field(
         None,
         gt=0.0,
@@ -532,6 +553,8 @@ class Limits(Spec):
 
 
 class Simulation(Spec):
+    """How long to simulate, the output grid and the integrator's tolerances."""
+
     duration: Num = Field(10.0, gt=0.0, le=MAX_TIME, description="simulated time [s]")
     output_dt: Num = Field(1e-3, gt=0.0, description="output interval [s]")
     rtol: Num = Field(1e-10, ge=1e-14, le=1e-2, description="relative integration tolerance")
@@ -550,6 +573,8 @@ class Simulation(Spec):
 
 
 class Analysis(Spec):
+    """Studies to run besides the simulation itself."""
+
     max_caught_angle: Bool = Field(False, description="bisection for the largest initial angle caught from rest")
     compare_linear: Bool = Field(True, description="the same loop around the linearised plant")
     tracking_comparison: Bool = Field(False, description="the LQR with no tracking, Nbar and integral action")
@@ -638,14 +663,17 @@ class ScenarioSpec(Spec):
         return getattr(self.controller, "design", None) or self.plant
 
     def theta_limit(self) -> float:
+        """The angle at which the run stops [rad]: limits.theta, else pi/2 (inf for swing-up, nmpc, tvlqr)."""
         if self.limits.theta is not None:
             return self.limits.theta
         return math.inf if self.controller.type in ("swing-up", "nmpc", "tvlqr") else math.pi / 2
 
     def u_max(self) -> float:
+        """The force saturation [N]: actuator.max_force, else inf."""
         return math.inf if self.actuator.max_force is None else self.actuator.max_force
 
     def x_limit(self) -> float:
+        """The cart position at which the run stops [m]: limits.x, else inf."""
         return math.inf if self.limits.x is None else self.limits.x
 
 

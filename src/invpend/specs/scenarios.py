@@ -55,6 +55,15 @@ class Scenario:
 
     ``loop`` is the :class:`invpend.sim.loop.Loop` to run from ``z0`` for
     ``duration`` seconds; everything else is read from ``spec`` and ``design``.
+
+    Parameters
+    ----------
+    spec : ScenarioSpec
+        The validated file.
+    design : invpend.design.build.DesignRecord
+        What the controller's design computed, once.
+    loop : invpend.sim.loop.Loop
+        Plant, controller, schedule and options, ready to simulate.
     """
 
     spec: ScenarioSpec
@@ -63,46 +72,85 @@ class Scenario:
 
     @property
     def name(self) -> str:
+        """The scenario's name (the file's, or its stem)."""
         return self.spec.name
 
     @property
     def description(self) -> str:
+        """The file's one-paragraph description."""
         return self.spec.description
 
     @property
     def z0(self) -> np.ndarray:
+        """Initial state, problem4 order [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]]."""
         return self.spec.initial.z0()
 
     @property
     def duration(self) -> float:
+        """Simulated time [s]."""
         return self.spec.simulation.duration
 
     @property
     def output_dt(self) -> float:
+        """Output interval of the trajectory [s]."""
         return self.spec.simulation.output_dt
 
     @property
     def rtol(self) -> float:
+        """Relative tolerance of the integrator."""
         return self.spec.simulation.rtol
 
     @property
     def atol(self) -> float:
+        """Absolute tolerance of the integrator (in the states' units)."""
         return self.spec.simulation.atol
 
     @property
     def design_params(self):
+        """The :class:`invpend.params.Params` the controller was designed on (may differ from the plant's)."""
         return self.design.design_params
 
     @property
     def analysis(self):
+        """The file's ``[analysis]`` table: which studies to run besides the simulation."""
         return self.spec.analysis
 
     def replace(self, **changes) -> Scenario:
+        """A copy with some of ``spec``, ``design``, ``loop`` replaced (not designed again).
+
+        Parameters
+        ----------
+        **changes : object
+            New values by field name.
+
+        Returns
+        -------
+        Scenario
+            The copy.
+        """
         return dataclasses.replace(self, **changes)
 
 
 def spec(data: dict, *, name: str = "scenario") -> ScenarioSpec:
-    """The scenario spec of ``data`` (the parsed TOML), validated; ``name`` if the file names none."""
+    """The scenario spec of ``data`` (the parsed TOML), validated; ``name`` if the file names none.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    name : str
+        The scenario's name if ``data`` has none.
+
+    Returns
+    -------
+    ScenarioSpec
+        The validated spec.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first bad key.
+    """
     if isinstance(data, dict) and "name" not in data:
         data = {"name": name, **data}
     return validate(ScenarioSpec, data, top="the scenario")
@@ -134,7 +182,20 @@ def from_spec(s: ScenarioSpec) -> Scenario:
 
 
 def parse(data: dict, *, name: str = "scenario") -> Scenario:
-    """Validate a scenario given as a dict (the parsed TOML), design it and build its loop."""
+    """Validate a scenario given as a dict (the parsed TOML), design it and build its loop.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    name : str
+        The scenario's name if ``data`` has none.
+
+    Returns
+    -------
+    Scenario
+        The spec, its design record and its loop.
+    """
     return from_spec(spec(data, name=name))
 
 
@@ -144,7 +205,23 @@ def shipped() -> dict[str, Path]:
 
 
 def load(path_or_name: str | Path) -> Scenario:
-    """Load a scenario file, or a shipped scenario by name."""
+    """Load a scenario file, or a shipped scenario by name.
+
+    Parameters
+    ----------
+    path_or_name : str or pathlib.Path
+        A TOML file, or a name from :func:`shipped`.
+
+    Returns
+    -------
+    Scenario
+        The spec, its design record and its loop.
+
+    Raises
+    ------
+    ScenarioError
+        With the file's name and the first problem.
+    """
     data, path = read_toml(path_or_name, shipped(), "scenario", "shipped scenarios")
     if not isinstance(data.get("controller"), dict) or "type" not in data["controller"]:
         # an empty file (or one with only a name) would otherwise run a default LQR from rest
