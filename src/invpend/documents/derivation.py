@@ -210,7 +210,25 @@ def _numeric_poly(d: S.Derivation, poly, params: Params):
 
 
 def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown") -> tuple[str, list[str]]:
-    """The document text and the list of LaTeX formulas in it."""
+    """The document text and the list of LaTeX formulas in it.
+
+    Parameters
+    ----------
+    derivation : invpend.models.symbolic.Derivation
+        The symbolic derivation (:func:`invpend.models.symbolic.derive`).
+    params : Params or None
+        Parameters for the numeric A, B, C, D and transfer functions (SI units); None for the
+        symbolic results only.
+    fmt : {"markdown", "latex", "text"}
+        The output format.
+
+    Returns
+    -------
+    text : str
+        The document.
+    formulas : list of str
+        Every LaTeX formula in it (the tests parse each with matplotlib's mathtext).
+    """
     if fmt not in FORMATS:
         raise ModelError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
     d = derivation

@@ -32,7 +32,27 @@ T_DOUBLE = np.arange(0, 1501) * 0.01
 
 @dataclasses.dataclass(frozen=True)
 class Study:
-    """Everything ``invpend reproduce`` reports."""
+    """Everything ``invpend reproduce`` reports.
+
+    Parameters
+    ----------
+    params : Params
+        The LQR part's parameters (SI units).
+    pid_params : Params
+        The PID part's parameters (``problem4-pid``: I = 0.014 kg m^2, as the seed's PID code).
+    printed : control.StateSpace
+        Problem 4's A, B, C, D as printed in seed 001.
+    parametric_b0, parametric : control.StateSpace
+        The same linearised from ``params``, without and with cart friction b.
+    lqr_printed, lqr_b0, lqr_friction : invpend.design.lqr.LQRDesign
+        LQR on each of the three models.
+    pid : invpend.design.pid.AnglePID
+        Seed 001's angle PID, T1 and T2.
+    double : invpend.design.pid.DoublePID
+        The double PID.
+    responses : dict of str to invpend.analysis.responses.Response
+        Every response the figures show, by name.
+    """
 
     params: Params
     pid_params: Params
@@ -48,7 +68,7 @@ class Study:
 
     @property
     def printed_vs_b0(self) -> float:
-        """Largest |printed - parametric(b=0)| entry over A and B."""
+        """Largest ``|printed - parametric(b=0)|`` entry over A and B (in the entries' own units)."""
         return float(
             max(
                 np.max(np.abs(self.printed.A - self.parametric_b0.A)),
@@ -57,6 +77,7 @@ class Study:
         )
 
     def to_dict(self) -> dict:
+        """The study as ``summary.json``: parameters, conventions, models, gains, poles, verdicts, metrics."""
         m = serialize.matrix
         c = serialize.complex_list
         pid = self.pid
@@ -163,6 +184,17 @@ def reproduce(
     pid_params : Params
         PID-part parameters (default ``problem4-pid``: I = 0.014 as the
         seed's PID code).
+    pid : PID, optional
+        The angle PID; seed 001's Kp = 100, Ki = 1, Kd = 30 by default.
+    double_gains : DoublePIDGains, optional
+        The double PID's gains; the scenario spec's defaults by default.
+    Q, R : array_like, optional
+        LQR weights; I and 1 (seed 001) by default.
+
+    Returns
+    -------
+    Study
+        Every model, design and response.
     """
     params = params or PRESETS["problem4"]
     pid_params = pid_params or PRESETS["problem4-pid"]
@@ -222,7 +254,18 @@ def _metrics_table(response: Response) -> list[str]:
 
 
 def format_study(study: Study) -> str:
-    """The readable summary ``invpend reproduce`` prints."""
+    """The readable summary ``invpend reproduce`` prints.
+
+    Parameters
+    ----------
+    study : Study
+        What :func:`reproduce` returned.
+
+    Returns
+    -------
+    str
+        The text, many lines.
+    """
     fm, fc, ftf = serialize.format_matrix, serialize.format_complex, transfer.format_tf
     fv = serialize.format_vector
     p, pp = study.params, study.pid_params

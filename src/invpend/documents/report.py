@@ -23,6 +23,26 @@ DEFAULT_SCENARIOS = ("lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "
 
 @dataclasses.dataclass
 class Block:
+    """One block of the report, rendered to HTML and Markdown alike.
+
+    Parameters
+    ----------
+    kind : str
+        ``"h"``, ``"p"``, ``"table"``, ``"img"`` or ``"formula"``.
+    text : str
+        Heading, paragraph, caption or LaTeX.
+    level : int
+        Heading level.
+    header : list of str
+        A table's header.
+    rows : list of list of str
+        A table's rows.
+    png : bytes
+        A figure's or formula's image.
+    name : str
+        The image's file name.
+    """
+
     kind: str  # "h", "p", "table", "img", "formula"
     text: str = ""
     level: int = 2
@@ -33,28 +53,70 @@ class Block:
 
 
 class Report:
+    """The report as a list of blocks, filled in order and rendered at the end."""
+
     def __init__(self):
         self.blocks: list[Block] = []
         self._figures = 0  # figures and formulas are numbered separately: figure-01 is the first figure
         self._formulas = 0
 
     def h(self, text: str, level: int = 2) -> None:
+        """Add a heading.
+
+        Parameters
+        ----------
+        text : str
+            The heading.
+        level : int
+            1 for the title, 2 for a section, ...
+        """
         self.blocks.append(Block("h", text, level))
 
     def p(self, text: str) -> None:
+        """Add a paragraph (with the report's Markdown: backticks for code, ``**strong**``, ``*emphasis*``).
+
+        Parameters
+        ----------
+        text : str
+            The paragraph.
+        """
         self.blocks.append(Block("p", text))
 
     def table(self, header, rows) -> None:
+        """Add a table.
+
+        Parameters
+        ----------
+        header : sequence
+            Column titles.
+        rows : sequence of sequence
+            The cells, converted to text.
+        """
         self.blocks.append(Block("table", header=[str(h) for h in header], rows=[[str(c) for c in r] for r in rows]))
 
     def figure(self, fig, caption: str) -> None:
+        """Add a figure, rendered to PNG now.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure
+            The figure.
+        caption : str
+            Its caption (and alt text).
+        """
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=90)
         self._figures += 1
         self.blocks.append(Block("img", caption, png=buf.getvalue(), name=f"figure-{self._figures:02d}.png"))
 
     def formula(self, tex: str) -> None:
-        """A display formula rendered to PNG with mathtext."""
+        """A display formula rendered to PNG with mathtext.
+
+        Parameters
+        ----------
+        tex : str
+            The formula, LaTeX without the dollars.
+        """
         from matplotlib.figure import Figure
 
         fig = Figure(figsize=(0.01, 0.01))
@@ -67,6 +129,18 @@ class Report:
     # ---- renderers ---------------------------------------------------------
 
     def html(self, title: str) -> str:
+        """The report as one self-contained HTML page (images inline).
+
+        Parameters
+        ----------
+        title : str
+            The page title.
+
+        Returns
+        -------
+        str
+            The HTML.
+        """
         out = [
             "<!DOCTYPE html>",
             '<html lang="en"><head><meta charset="utf-8">',
@@ -101,6 +175,20 @@ class Report:
         return "\n".join(out) + "\n"
 
     def markdown(self, files: str = "report_files") -> tuple[str, dict[str, bytes]]:
+        """The report as Markdown with its images beside it.
+
+        Parameters
+        ----------
+        files : str
+            The folder the images are linked from.
+
+        Returns
+        -------
+        text : str
+            The Markdown.
+        images : dict of str to bytes
+            Image file name to PNG data.
+        """
         out, images = [], {}
         for b in self.blocks:
             if b.kind == "h":
@@ -183,7 +271,18 @@ def _cells(line: str) -> list[str]:
 
 
 def errata_sections(text: str | None = None) -> list[tuple[str, list[str], list[list[str]]]]:
-    """The errata document's sections with entries, as (title without its number, table header, rows)."""
+    """The errata document's sections with entries, as (title without its number, table header, rows).
+
+    Parameters
+    ----------
+    text : str, optional
+        The document; :func:`errata_text` by default.
+
+    Returns
+    -------
+    list of tuple
+        ``(title, header, rows)`` per section that has a table.
+    """
     text = errata_text() if text is None else text
     out = []
     for section in re.split(r"^## ", text, flags=re.M)[1:]:
@@ -217,7 +316,20 @@ def _errata(rep: Report) -> None:
 
 
 def build(scenario_names=None, *, progress=None) -> Report:
-    """The report as blocks (figures rendered)."""
+    """The report as blocks (figures rendered).
+
+    Parameters
+    ----------
+    scenario_names : list of str, optional
+        Shipped scenarios to run and show; :data:`DEFAULT_SCENARIOS` by default.
+    progress : tqdm.tqdm, optional
+        A progress bar to advance per section.
+
+    Returns
+    -------
+    Report
+        Problem 4, the derivation, the scenarios, the MPC study and the errata.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -396,7 +508,22 @@ def build(scenario_names=None, *, progress=None) -> Report:
 
 
 def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
-    """Write report.html, report.md and report_files/ into ``out`` (all or nothing)."""
+    """Write report.html, report.md and report_files/ into ``out`` (all or nothing).
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The result folder.
+    scenario_names : list of str, optional
+        Shipped scenarios to include; :data:`DEFAULT_SCENARIOS` by default.
+    quiet : bool
+        No progress bar on stderr.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     import sys
 
     from tqdm import tqdm

@@ -166,12 +166,38 @@ MAX_FRAMES = 20_000
 
 def gif_delay_ms(fps: float) -> int:
     """GIF stores frame delays in hundredths of a second (and players treat < 20 ms as slow):
-    the delay actually written for ``fps``."""
+    the delay actually written for ``fps``.
+
+    Parameters
+    ----------
+    fps : float
+        Frames per second asked for [Hz].
+
+    Returns
+    -------
+    int
+        The frame delay written [ms], a multiple of 10, at least 20.
+    """
     return max(20, 10 * int(round(100.0 / fps)))
 
 
 def frame_times(traj: Trajectory, fps: float, speed: float) -> np.ndarray:
-    """Simulation times of the frames: real time times ``speed``."""
+    """Simulation times of the frames: real time times ``speed``.
+
+    Parameters
+    ----------
+    traj : invpend.sim.loop.Trajectory
+        The simulated run.
+    fps : float
+        Frames per second [Hz].
+    speed : float
+        Simulated seconds per second of playback.
+
+    Returns
+    -------
+    ndarray
+        The frame times [s], from the first sample to the last.
+    """
     if not (fps > 0 and speed > 0):
         raise InvpendError(f"--fps and --speed must be > 0, got {fps!r} and {speed!r}")
     t_end = float(traj.t[-1]) if traj.t.size else 0.0
@@ -191,7 +217,32 @@ def animate(
     dpi: int = 80,
     quiet: bool = False,
 ) -> Path:
-    """Write the animation of ``traj`` to ``path`` (.gif or .mp4); returns the path."""
+    """Write the animation of ``traj`` to ``path`` (.gif or .mp4); returns the path.
+
+    Parameters
+    ----------
+    traj : invpend.sim.loop.Trajectory
+        The simulated run.
+    path : str or pathlib.Path
+        The file; ``.gif`` or ``.mp4`` (needs ffmpeg: extra ``video``).
+    fps : float
+        Frames per second [Hz].
+    speed : float
+        Simulated seconds per second of playback.
+    plots : bool
+        Draw theta, x and u against time beside the cart.
+    title : str
+        The animation's title.
+    dpi : int
+        Resolution [1/inch].
+    quiet : bool
+        No progress bar on stderr.
+
+    Returns
+    -------
+    pathlib.Path
+        The file written (complete, or not at all).
+    """
     path = Path(path)
     kind = path.suffix.lower()
     if kind not in (".gif", ".mp4"):

@@ -120,7 +120,22 @@ def _observer_text(ctrl, gains) -> tuple[str, float]:
 
 def diagram_figure(loop: Loop, title: str = "", *, design=None) -> Figure:
     """The closed loop as a block diagram (returns the figure); ``design``: the
-    :class:`invpend.design.build.DesignRecord` of a scenario's controller."""
+    :class:`invpend.design.build.DesignRecord` of a scenario's controller.
+
+    Parameters
+    ----------
+    loop : invpend.sim.loop.Loop
+        The loop as simulated: the boxes are read from it.
+    title : str
+        The diagram's title.
+    design : invpend.design.build.DesignRecord, optional
+        The design record; without it the boxes show the controller's own description.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     ctrl = loop.controller
     gains = _gains(loop, design)
     kind = ctrl.kind

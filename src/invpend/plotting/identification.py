@@ -10,7 +10,20 @@ from matplotlib.figure import Figure
 
 def fit_figure(result, index: int) -> Figure:
     """theta, x measured (dots) and simulated by the fitted model (line), and the
-    input; the held-out tail is shaded."""
+    input; the held-out tail is shaded.
+
+    Parameters
+    ----------
+    result : invpend.identify.fit.Identification
+        A finished identification.
+    index : int
+        Which experiment.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     e = result.experiments[index]
     Z = result.simulated[index]
     n = result.n_fit[index]
@@ -42,7 +55,18 @@ def fit_figure(result, index: int) -> Figure:
 
 
 def residual_figure(result) -> Figure:
-    """Residuals (measured - simulated) of every experiment, with the fitted noise level."""
+    """Residuals (measured - simulated) of every experiment, with the fitted noise level.
+
+    Parameters
+    ----------
+    result : invpend.identify.fit.Identification
+        A finished identification.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(9, 2.4 * len(result.experiments)))
     axes = np.atleast_1d(fig.subplots(len(result.experiments), 1, squeeze=False)[:, 0])
     for ax, e, Z in zip(axes, result.experiments, result.simulated):

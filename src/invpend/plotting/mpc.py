@@ -11,7 +11,18 @@ COLORS = {"energy + LQR": "tab:blue", "NMPC": "tab:red", "trajopt + TVLQR": "tab
 
 
 def swing_up_comparison_figure(cmp) -> Figure:
-    """Wrapped angle, cart position and force of the three swing-ups (nominal plant)."""
+    """Wrapped angle, cart position and force of the three swing-ups (nominal plant).
+
+    Parameters
+    ----------
+    cmp : invpend.documents.mpc_study.SwingUpComparison
+        The comparison.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(9, 8), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     limits = {}
@@ -45,7 +56,18 @@ def swing_up_comparison_figure(cmp) -> Figure:
 
 
 def robustness_figure(cmp) -> Figure:
-    """Time to upright per method and mass scale (a cross where the swing-up failed)."""
+    """Time to upright per method and mass scale (a cross where the swing-up failed).
+
+    Parameters
+    ----------
+    cmp : invpend.documents.mpc_study.SwingUpComparison
+        The comparison.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
     methods = list(cmp.table)
@@ -70,7 +92,18 @@ def robustness_figure(cmp) -> Figure:
 
 
 def roa_figure(roa) -> Figure:
-    """Caught (green) or lost (red) from rest, per controller, on the (theta0, x0) grid."""
+    """Caught (green) or lost (red) from rest, per controller, on the (theta0, x0) grid.
+
+    Parameters
+    ----------
+    roa : invpend.documents.mpc_study.ROAComparison
+        The grid of initial angles [rad] and cart positions [m] and the outcomes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     names = list(roa.caught)
     fig = Figure(figsize=(4.5 * len(names), 4), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(names)))
@@ -88,7 +121,18 @@ def roa_figure(roa) -> Figure:
 
 
 def constraint_trace_figure(runs: dict) -> Figure:
-    """Force and cart position against their limits, MPC vs saturated LQR from the same start."""
+    """Force and cart position against their limits, MPC vs saturated LQR from the same start.
+
+    Parameters
+    ----------
+    runs : dict
+        Trajectories by controller name (:func:`invpend.documents.mpc_study.constrained_runs`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     styles = {"linear MPC": ("tab:red", "-"), "LQR (saturated)": ("tab:blue", "--")}
@@ -117,7 +161,18 @@ def constraint_trace_figure(runs: dict) -> Figure:
 
 
 def solve_time_figure(trajectories: dict) -> Figure:
-    """Histograms of the controller's time per sample, against the sample time."""
+    """Histograms of the controller's time per sample, against the sample time.
+
+    Parameters
+    ----------
+    trajectories : dict
+        Sampled-loop trajectories with their solver records, by controller name.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(4.5 * len(trajectories), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(trajectories)))
     for ax, (name, tr) in zip(axes, trajectories.items()):

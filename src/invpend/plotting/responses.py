@@ -32,7 +32,19 @@ def _panel(ax, response: Response, names, styles, title: str) -> None:
 
 
 def lqr_step_figure(response: Response) -> Figure:
-    """Seed 001's LQR figure: theta and theta_dot above, x and x_dot below."""
+    """Seed 001's LQR figure: theta and theta_dot above, x and x_dot below.
+
+    Parameters
+    ----------
+    response : invpend.analysis.responses.Response
+        The closed-loop step response with signals ``theta`` [rad], ``theta_dot`` [rad/s],
+        ``x`` [m], ``x_dot`` [m/s].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1)
     _panel(top, response, ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity")
@@ -42,7 +54,18 @@ def lqr_step_figure(response: Response) -> Figure:
 
 
 def open_loop_figure(response: Response) -> Figure:
-    """Open-loop step response of [P_cart; P_pend] (it diverges)."""
+    """Open-loop step response of [P_cart; P_pend] (it diverges).
+
+    Parameters
+    ----------
+    response : invpend.analysis.responses.Response
+        The open-loop step response, signals ``x`` [m] and ``theta`` [rad].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(2, 1)
     for ax, name, style in zip(axes, ["x", "phi"], ["b-", "r-"]):
@@ -52,7 +75,22 @@ def open_loop_figure(response: Response) -> Figure:
 
 
 def pid_impulse_figure(t1: Response, t2: Response, verdicts: dict[str, str] | None = None) -> Figure:
-    """Seed 001's PID figure: impulse response of T1 above, T2 below."""
+    """Seed 001's PID figure: impulse response of T1 above, T2 below.
+
+    Parameters
+    ----------
+    t1 : invpend.analysis.responses.Response
+        Impulse response of T1, the angle phi [rad].
+    t2 : invpend.analysis.responses.Response
+        Impulse response of T2, the cart position x [m].
+    verdicts : dict of str to str, optional
+        Stability verdicts of ``"T1"`` and ``"T2"``, shown under the panels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1)
     v1 = v2 = ""
@@ -66,7 +104,20 @@ def pid_impulse_figure(t1: Response, t2: Response, verdicts: dict[str, str] | No
 
 
 def double_pid_figure(impulse: Response, step: Response) -> Figure:
-    """Double PID: response to an impulse force (left) and a cart reference step (right)."""
+    """Double PID: response to an impulse force (left) and a cart reference step (right).
+
+    Parameters
+    ----------
+    impulse : invpend.analysis.responses.Response
+        Response to a unit impulse of force (1 N s): phi [rad], x [m].
+    step : invpend.analysis.responses.Response
+        Response to a unit step of the cart reference (1 m): phi [rad], x [m].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(11, 8), layout="constrained")
     axes = fig.subplots(3, 2, sharex="col")
     for col, (resp, title) in enumerate(((impulse, "unit impulse force d"), (step, "unit step in cart reference r"))):
@@ -84,6 +135,22 @@ def double_pid_figure(impulse: Response, step: Response) -> Figure:
 
 
 def save(fig: Figure, path: str | Path, *, dpi: int = 110) -> Path:
+    """Save a figure (the format from the file name).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or pathlib.Path
+        The file.
+    dpi : int
+        Resolution of raster formats [1/inch].
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
     path = Path(path)
     fig.savefig(path, dpi=dpi)
     return path

@@ -42,7 +42,20 @@ def _event(ax, traj: Trajectory) -> None:
 
 
 def trajectory_figure(traj: Trajectory, title: str) -> Figure:
-    """The seed's layout (theta, theta_dot above; x, x_dot below) plus the force."""
+    """The seed's layout (theta, theta_dot above; x, x_dot below) plus the force.
+
+    Parameters
+    ----------
+    traj : invpend.sim.loop.Trajectory
+        The simulated run.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 8), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     for ax, names, styles, head in (
@@ -84,7 +97,20 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
 
 
 def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> Figure:
-    """Nonlinear plant versus its linearisation under the same controller."""
+    """Nonlinear plant versus its linearisation under the same controller.
+
+    Parameters
+    ----------
+    nonlinear, linear : invpend.sim.loop.Trajectory
+        The same loop around the nonlinear plant and around its linearisation.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 8), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     for ax, name in zip(axes, ["theta", "x", "u"]):
@@ -103,7 +129,22 @@ def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> 
 
 
 def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, title: str) -> Figure:
-    """The largest initial angle the loop catches: a run just inside, one just outside."""
+    """The largest initial angle the loop catches: a run just inside, one just outside.
+
+    Parameters
+    ----------
+    caught, lost : invpend.sim.loop.Trajectory
+        The runs from just inside and just outside the largest caught angle.
+    angle : float
+        The largest caught initial angle [rad].
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
     for tr, style, label in ((caught, "b-", "caught"), (lost, "r--", "lost")):
@@ -124,7 +165,20 @@ def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, titl
 
 
 def estimate_figure(traj: Trajectory, title: str) -> Figure:
-    """True states against the observer's estimates (the controller states *_hat)."""
+    """True states against the observer's estimates (the controller states ``*_hat``).
+
+    Parameters
+    ----------
+    traj : invpend.sim.loop.Trajectory
+        The simulated run.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     names = list(traj.loop.controller.state_names)
     fig = Figure(figsize=(9, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True).ravel()
@@ -150,7 +204,20 @@ def estimate_figure(traj: Trajectory, title: str) -> Figure:
 
 
 def tracking_figure(study, title: str) -> Figure:
-    """Cart position and angle under each tracking method."""
+    """Cart position and angle under each tracking method.
+
+    Parameters
+    ----------
+    study : invpend.sim.runner.TrackingStudy
+        The tracking comparison of a run: trajectories by method.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(9, 7), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
     for (name, tr), style in zip(study.runs.items(), ["r-", "b-", "g-"]):
@@ -179,7 +246,20 @@ def _ref(reference, t):
 
 
 def sample_time_figure(study, title: str) -> Figure:
-    """Spectral radius, settling time and cost of the emulated LQR against Ts."""
+    """Spectral radius, settling time and cost of the emulated LQR against Ts.
+
+    Parameters
+    ----------
+    study : invpend.sim.runner.SampleTimeStudy
+        The sample-time study of a run: sample times [s] and what each gave.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     ts = study.sample_times * 1000

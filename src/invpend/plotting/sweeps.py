@@ -10,6 +10,20 @@ from matplotlib.figure import Figure
 
 
 def roa_figure(result, summary: dict) -> Figure:
+    """Region of attraction: caught or lost per initial angle [rad] and cart position [m], per controller.
+
+    Parameters
+    ----------
+    result : invpend.sim.sweeps.SweepResult
+        A finished ``roa`` sweep.
+    summary : dict
+        Its summary (:func:`invpend.sim.sweeps.summarize`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     from ..sim.sweeps import figure_grid
 
     job = result.job
@@ -49,6 +63,20 @@ def roa_figure(result, summary: dict) -> Figure:
 
 
 def robustness_figure(result, summary: dict) -> Figure:
+    """Robustness: the share of plants caught, and the settling times [s], under parameter errors.
+
+    Parameters
+    ----------
+    result : invpend.sim.sweeps.SweepResult
+        A finished ``robustness`` sweep.
+    summary : dict
+        Its summary (:func:`invpend.sim.sweeps.summarize`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     from ..sim.sweeps import histogram
 
     n = result.finished
@@ -75,6 +103,20 @@ def robustness_figure(result, summary: dict) -> Figure:
 
 
 def gains_figure(result, summary: dict) -> Figure:
+    """Gain grid: the outcome of each pair of gains swept.
+
+    Parameters
+    ----------
+    result : invpend.sim.sweeps.SweepResult
+        A finished ``gains`` sweep.
+    summary : dict
+        Its summary (:func:`invpend.sim.sweeps.summarize`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     from ..sim.sweeps import figure_grid
 
     job = result.job
