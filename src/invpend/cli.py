@@ -51,6 +51,13 @@ def _model_options(p: argparse.ArgumentParser, *, json_flag: bool = True) -> Non
 
 
 def parser() -> argparse.ArgumentParser:
+    """The ``invpend`` argument parser, every subcommand with its options (the CLI reference is made from it).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The parser.
+    """
     from . import __version__
 
     top = _Parser(prog="invpend", description="Model and control the cart-pole inverted pendulum.")
@@ -224,6 +231,13 @@ def _header(model) -> str:
 
 
 def cmd_model(ns) -> None:
+    """``invpend model``: print the linear model (A, B, C, D, poles, ranks, transfer functions).
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from . import analysis
     from .files import serialize
     from .models.build import build
@@ -258,6 +272,13 @@ def _input_unit(model) -> str:
 
 
 def cmd_lqr(ns) -> None:
+    """``invpend lqr``: design the LQR and print K, S and the closed-loop poles.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .design.lqr import lqr
     from .files import serialize
     from .models.build import build
@@ -292,6 +313,13 @@ def cmd_lqr(ns) -> None:
 
 
 def cmd_pid(ns) -> None:
+    """``invpend pid``: seed 001's angle PID, T1 and T2 with their stability verdicts.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .design.pid import PID, angle_pid, impulse_final_value
     from .files import serialize
     from .models import transfer
@@ -341,6 +369,13 @@ def cmd_pid(ns) -> None:
 
 
 def cmd_reproduce(ns) -> None:
+    """``invpend reproduce``: Problem 4 end to end, printed and written to ``--out``.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -366,6 +401,13 @@ def cmd_reproduce(ns) -> None:
 
 
 def cmd_derive(ns) -> None:
+    """``invpend derive``: the symbolic derivation as Markdown, LaTeX or text.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .documents import derivation as derivation_doc
     from .errors import ModelError
     from .files import outputs
@@ -388,6 +430,13 @@ def cmd_derive(ns) -> None:
 
 
 def cmd_simulate(ns) -> None:
+    """``invpend simulate``: run a scenario and write its result folder.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .specs import scenarios
 
     if ns.schema:
@@ -421,6 +470,13 @@ def cmd_simulate(ns) -> None:
 
 
 def cmd_diagram(ns) -> None:
+    """``invpend diagram``: draw a scenario's closed loop as a block diagram.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -439,6 +495,13 @@ def cmd_diagram(ns) -> None:
 
 
 def cmd_animate(ns) -> None:
+    """``invpend animate``: animate a scenario's run as a GIF or MP4.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -466,6 +529,13 @@ def cmd_animate(ns) -> None:
 
 
 def cmd_report(ns) -> None:
+    """``invpend report``: write the HTML and Markdown report.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .documents import report
     from .files.outputs import check_folder
     from .specs import scenarios
@@ -478,6 +548,13 @@ def cmd_report(ns) -> None:
 
 
 def cmd_sweep(ns) -> None:
+    """``invpend sweep``: run a sweep file (threads or a Dask cluster) and summarise it.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     if ns.schema:
         from .files.outputs import dumps
         from .specs.sweep_spec import json_schema
@@ -578,6 +655,13 @@ def cmd_sweep(ns) -> None:
 
 
 def cmd_mpc_study(ns) -> None:
+    """``invpend mpc-study``: compare the MPC, NMPC and trajectory-tracking controllers.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .design.mpc import require
 
     require("osqp")
@@ -629,6 +713,13 @@ def cmd_mpc_study(ns) -> None:
 
 
 def cmd_export_gains(ns) -> None:
+    """``invpend export-gains``: write a scenario's gains as JSON or a C header.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .files import export, outputs
     from .specs import scenarios
 
@@ -641,12 +732,26 @@ def cmd_export_gains(ns) -> None:
 
 
 def cmd_studio(ns) -> None:
+    """``invpend studio``: serve the browser studio on this machine.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .studio import serve
 
     serve(host=ns.host, port=ns.port, scenario=ns.scenario, show=not ns.no_show)  # Ctrl-C: main's one line, 130
 
 
 def cmd_identify(ns) -> None:
+    """``invpend identify``: fit the parameters to measured experiments.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+    """
     from .errors import ModelError
     from .identify import data, fit, report
     from .params import MOTOR_NAMES, build_motor, parse_assignments
@@ -725,7 +830,18 @@ INTERRUPTED = 130
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command: 0 done, 2 a user error (one line), 130 interrupted (one line)."""
+    """Run one command: 0 done, 2 a user error (one line), 130 interrupted (one line).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``invpend``; ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     import warnings
 
     try:

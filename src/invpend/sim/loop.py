@@ -42,6 +42,23 @@ class Disturbance:
     [start, start + width); "impulse": a pulse of ``area`` [N s] and ``width``
     (default 1 ms); "series": ``values[i]`` on [times[i], times[i+1]) (zero-order
     hold, the last value held to the end).
+
+    Parameters
+    ----------
+    kind : {"step", "pulse", "impulse", "series"}
+        The shape.
+    start : float
+        When it begins [s].
+    magnitude : float
+        The force of a step or pulse [N].
+    width : float
+        Duration of a pulse or impulse [s].
+    area : float
+        Impulse of an impulse [N s].
+    times : tuple of float
+        Breakpoints of a series [s], increasing.
+    values : tuple of float
+        The force from each breakpoint on [N].
     """
 
     kind: str
@@ -53,7 +70,7 @@ class Disturbance:
     values: tuple[float, ...] = ()
 
     def pieces(self) -> list[tuple[float, float, float]]:
-        """(t_from, t_to, force) pieces."""
+        """(t_from [s], t_to [s], force [N]) pieces; t_to may be inf."""
         if self.kind == "step":
             return [(self.start, math.inf, self.magnitude)]
         if self.kind == "pulse":
@@ -74,8 +91,23 @@ class SwingUp:
     The cart acceleration is k E sign(theta' cos theta), limited to ``a_max``
     [m/s^2], minus ``kx`` x + ``kv`` x' to keep the cart on the track; E is
     the pendulum's energy relative to upright at rest.  When the wrapped angle
-    is within ``theta_switch`` [rad] of upright and |theta'| < ``rate_switch``
+    is within ``theta_switch`` [rad] of upright and ``|theta'|`` < ``rate_switch``
     [rad/s] the loop's controller takes over for good.
+
+    Parameters
+    ----------
+    k : float
+        Energy gain [m/(s^2 J)]: cart acceleration per joule of energy error.
+    a_max : float
+        Largest cart acceleration [m/s^2].
+    kx : float
+        Cart-position gain [1/s^2].
+    kv : float
+        Cart-velocity gain [1/s].
+    theta_switch : float
+        Hand-over angle from upright [rad].
+    rate_switch : float
+        Hand-over angular rate [rad/s].
     """
 
     # the defaults are the scenario file's (typed once, in its spec)
@@ -89,7 +121,43 @@ class SwingUp:
 
 @dataclasses.dataclass(frozen=True)
 class Loop:
-    """The closed loop (see the module docstring)."""
+    """The closed loop (see the module docstring).
+
+    Parameters
+    ----------
+    params : Params
+        The plant (SI units).
+    controller : Controller or sampled controller
+        An LTI :class:`~invpend.design.controllers.Controller` on [z, r] (run by the engine), or an
+        object with ``Ts``, ``reset()`` and ``__call__(t, z, r)`` (MPC, NMPC, a tracker: run by
+        :mod:`invpend.sim.sampled`).
+    input : {"force", "acceleration"}
+        What the controller commands: the force [N] or the cart acceleration [m/s^2].
+    plant : {"nonlinear", "linear"}
+        The plant simulated: the nonlinear equations or their linearisation about upright.
+    u_max : float
+        Actuator saturation ``|u|`` <= u_max [N] (inf: none).
+    sample_time : float or None
+        Sample time of a digital controller [s] (sample, compute, zero-order hold); None for
+        continuous control.
+    delay : bool
+        One sample of computation delay.
+    disturbances : tuple of Disturbance
+        Forces on the cart [N].
+    reference : tuple of (float, float)
+        Cart-position reference steps, (time [s], position [m]).
+    noise_std : tuple of 4 float
+        Standard deviations of the measurement noise at the samples, problem4 order
+        (theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]).
+    noise_seed : int
+        Seed of the noise.
+    theta_limit : float
+        The run stops ("fell") when ``|theta|`` exceeds this [rad].
+    x_limit : float
+        The run stops ("left the track") when ``|x|`` exceeds this [m].
+    swing_up : SwingUp or None
+        Energy swing-up before the controller takes over.
+    """
 
     params: Params
     controller: Controller
@@ -111,13 +179,40 @@ class Loop:
         _check_loop(self)
 
     def replace(self, **changes) -> Loop:
+        """A copy with some fields changed (checked again).
+
+        Parameters
+        ----------
+        **changes : object
+            New values by field name.
+
+        Returns
+        -------
+        Loop
+            The copy.
+        """
         return dataclasses.replace(self, **changes)
 
     def schedule(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Breakpoints and the (disturbance, reference) values in force after each.
 
         One sorted sweep: each piece adds its force at its start and removes it
-        at its end (O(n log n) in the number of pieces)."""
+        at its end (O(n log n) in the number of pieces).
+
+        Parameters
+        ----------
+        duration : float
+            The simulated time [s]; breakpoints at or after it are left out.
+
+        Returns
+        -------
+        breakpoints : ndarray
+            Times [s], sorted, the first 0.
+        disturbance : ndarray
+            The disturbance force from each breakpoint on [N].
+        reference : ndarray
+            The cart reference from each breakpoint on [m].
+        """
         pieces = np.array([p for d in self.disturbances for p in d.pieces()], dtype=float).reshape(-1, 3)
         ref = np.array(sorted(self.reference), dtype=float).reshape(-1, 2)
         cand = np.concatenate([[0.0], pieces[:, 0], pieces[:, 1], ref[:, 0]])
@@ -136,7 +231,7 @@ class Loop:
         return bp, dist, refv
 
     def final_reference(self) -> float:
-        """The cart reference in force at the end (the last step in time)."""
+        """The cart reference in force at the end (the last step in time) [m]."""
         return _ref_at(self.reference, math.inf)
 
 
@@ -145,7 +240,18 @@ def _is_number(v) -> bool:
 
 
 def is_sampled_controller(c) -> bool:
-    """A controller the Python sampled loop runs (:mod:`invpend.sim.sampled`): an MPC, NMPC, tracker."""
+    """A controller the Python sampled loop runs (:mod:`invpend.sim.sampled`): an MPC, NMPC, tracker.
+
+    Parameters
+    ----------
+    c : object
+        A controller.
+
+    Returns
+    -------
+    bool
+        True if it has ``Ts``, ``reset()`` and is callable.
+    """
     return hasattr(c, "Ts") and callable(getattr(c, "reset", None)) and callable(c)
 
 
@@ -204,10 +310,12 @@ class Trajectory:
 
     Attributes
     ----------
+    loop : Loop
+        The loop that ran.
     t : ndarray
         Output times [s] (up to the event, if one stopped the run).
     z : ndarray, shape (len(t), 4)
-        Plant state [theta, theta_dot, x, x_dot] (problem4 convention).
+        Plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]] (problem4 convention).
     xc : ndarray
         Controller states (for a sampled controller: the state its held output
         was computed from), e.g. an observer's estimate.
@@ -218,6 +326,15 @@ class Trajectory:
     event : str or None
         "fell", "left the track" or "diverged"; None if the run completed.
     event_time : float or None
+        When the event happened [s].
+    n_steps : int
+        Integrator steps taken.
+    n_rhs : int
+        Right-hand-side evaluations.
+    switch_time : float or None
+        Swing-up hand-over time [s].
+    switch_state : ndarray or None
+        Plant state at the hand-over [rad, rad/s, m, m/s].
     """
 
     loop: Loop
@@ -235,6 +352,20 @@ class Trajectory:
     switch_state: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
+        """One signal by name, on :attr:`t`.
+
+        Parameters
+        ----------
+        name : str
+            A state (``theta`` [rad], ``theta_dot`` [rad/s], ``x`` [m], ``x_dot`` [m/s]),
+            ``phi``/``phi_dot`` (= -theta), ``theta_wrapped`` (to (-pi, pi]), ``u``, ``d`` or
+            ``F`` = u + d [N].
+
+        Returns
+        -------
+        ndarray
+            The signal.
+        """
         if name in STATES:
             return self.z[:, STATES.index(name)]
         if name == "theta_wrapped":
@@ -257,6 +388,7 @@ class Trajectory:
 
     @property
     def max_abs_u(self) -> float:
+        """Largest ``|u|``, the controller force after saturation [N]."""
         return float(np.max(np.abs(self.u))) if self.u.size else 0.0
 
 
@@ -283,6 +415,11 @@ def simulate(
 
     Parameters
     ----------
+    loop : Loop
+        The closed loop.
+    z0 : array_like or dict
+        Initial plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], or by name
+        in either convention (:func:`invpend.conventions.state_from_names`).
     duration : float
         Simulated time [s].
     output_dt : float
@@ -291,6 +428,11 @@ def simulate(
         Integration tolerances.
     h_max : float
         Largest integration step [s].
+
+    Returns
+    -------
+    Trajectory
+        The run, up to the event that stopped it, if any.
     """
     if not isinstance(loop.controller, Controller):  # an optimiser or a schedule: the Python sampled loop
         from .sampled import simulate_sampled
@@ -389,6 +531,18 @@ def loop_inputs(loop: Loop, T) -> np.ndarray:
     python-control interpolates inputs linearly between the points of T, so a
     step or pulse is only as sharp as T is fine: a 1 ms pulse needs T finer
     than 1 ms around it, where :func:`simulate` needs nothing.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+    T : array_like
+        Times [s], increasing.
+
+    Returns
+    -------
+    ndarray, shape (2, len(T))
+        The reference r [m] and the disturbance d [N] at each time.
     """
     T = np.asarray(T, dtype=float)
     bp, dist, ref = loop.schedule(float(T[-1]) + 1.0)
@@ -403,6 +557,16 @@ def to_control(loop: Loop):
     and the force F = u + d.  Continuous controllers only: python-control
     cannot interconnect a continuous plant with a discrete-time controller,
     and the swing-up switch is not an LTI block.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Inputs r [m] and d [N]; outputs theta [rad], theta_dot [rad/s], x [m], x_dot [m/s], F [N].
     """
     import control
 
@@ -455,8 +619,25 @@ def to_control(loop: Loop):
 
 
 def caught(traj: Trajectory, tol: float = 1e-2, cart_tol: float = 0.05) -> bool:
-    """True if the run completed with the pendulum upright and at rest (|theta|, |theta'| < ``tol``)
-    and the cart stopped (|x'| < ``cart_tol``), as :meth:`invpend.batch.BatchResult.caught`."""
+    """True if the run completed with the pendulum upright and at rest and the cart stopped.
+
+    As :meth:`invpend.sim.batch.BatchResult.caught`: ``|theta|`` and ``|theta'|`` below ``tol``,
+    ``|x'|`` below ``cart_tol``, at the end of a run no event stopped.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run.
+    tol : float
+        Bound on ``|theta|`` [rad] and ``|theta'|`` [rad/s].
+    cart_tol : float
+        Bound on ``|x'|`` [m/s].
+
+    Returns
+    -------
+    bool
+        Whether the loop caught the pendulum.
+    """
     z = traj.z[-1]
     return traj.event is None and abs(z[0]) < tol and abs(z[1]) < tol and abs(z[3]) < cart_tol
 
@@ -466,6 +647,24 @@ def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi 
 
     Assumes the caught set is an interval [0, theta_max) in theta0 (true for
     the saturated LQR loops shipped; the result is checked at both ends).
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+    duration : float
+        Simulated time of each run [s].
+    upper : float
+        The largest angle tried [rad].
+    tol : float
+        Width of the final bisection bracket [rad].
+    **kw : object
+        Passed to :func:`simulate` (``rtol``, ``atol``, ...).
+
+    Returns
+    -------
+    float
+        The largest caught initial angle [rad] (0 if not even 1e-6 rad is caught).
     """
     lo, hi = 0.0, upper
     if not caught(simulate(loop, [1e-6, 0, 0, 0], duration=duration, output_dt=duration / 10, **kw)):
@@ -482,7 +681,18 @@ def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi 
 
 
 def linearized(loop: Loop) -> Loop:
-    """The same loop around the linearised plant."""
+    """The same loop around the linearised plant.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+
+    Returns
+    -------
+    Loop
+        ``loop`` with ``plant="linear"``.
+    """
     return loop.replace(plant="linear")
 
 

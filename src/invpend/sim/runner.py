@@ -16,7 +16,17 @@ from .loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
 
 @dataclasses.dataclass(frozen=True)
 class TrackingStudy:
-    """The same LQR tracking a cart-position step by each method."""
+    """The same LQR tracking a cart-position step by each method.
+
+    Parameters
+    ----------
+    runs : dict of str to Trajectory
+        The run of each method (``none``, ``nbar``, ``integral``).
+    reference : float
+        The cart-position step [m].
+    table : dict of str to dict
+        Per method: which way the cart first moves, the final x [m] and the steady-state error [m].
+    """
 
     runs: dict  # method -> Trajectory
     reference: float
@@ -25,7 +35,23 @@ class TrackingStudy:
 
 @dataclasses.dataclass(frozen=True)
 class SampleTimeStudy:
-    """How the emulated LQR degrades as the sample time grows."""
+    """How the emulated LQR degrades as the sample time grows.
+
+    Parameters
+    ----------
+    max_sample_time : float
+        The smallest Ts at which the sampled-data loop is unstable [s].
+    delay : bool
+        With one sample of computation delay.
+    sample_times : ndarray
+        The sample times simulated [s].
+    radius : ndarray
+        Spectral radius of the sampled-data loop at each.
+    settling : ndarray
+        Settling time of theta at each [s] (NaN: not settled).
+    cost : ndarray
+        The LQR cost integral of z'Qz + u'Ru of each run (NaN where it did not complete).
+    """
 
     max_sample_time: float
     delay: bool
@@ -37,6 +63,26 @@ class SampleTimeStudy:
 
 @dataclasses.dataclass(frozen=True)
 class Run:
+    """A finished scenario run: the trajectory and whatever the scenario's analysis asked for.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The scenario that ran.
+    trajectory : Trajectory
+        The simulated closed loop.
+    linear : Trajectory or None
+        The same loop around the linearised plant (``analysis.compare_linear``).
+    max_caught_angle : float or None
+        The largest initial angle caught from rest [rad] (``analysis.max_caught_angle``).
+    caught_pair : tuple of Trajectory, optional
+        Runs just inside and just outside that angle.
+    tracking : TrackingStudy, optional
+        The tracking comparison (``analysis.tracking_comparison``).
+    sample_time : SampleTimeStudy, optional
+        The sample-time study (``analysis.max_sample_time``).
+    """
+
     scenario: Scenario
     trajectory: Trajectory
     linear: Trajectory | None
@@ -47,6 +93,7 @@ class Run:
     sample_time: SampleTimeStudy | None = None
 
     def metrics(self) -> dict:
+        """Step/impulse metrics of each state (times [s], overshoot [%]); the cart's against its final reference."""
         tr = self.trajectory
         r_final = tr.loop.final_reference()
         out = {}
@@ -67,6 +114,7 @@ class Run:
         return out
 
     def summary(self) -> dict:
+        """``summary.json``: the scenario echo, the design record, events, final state, peaks, metrics, studies."""
         tr = self.trajectory
         th_col = "theta_wrapped" if swings_up(tr.loop) else "theta"
         out = {
@@ -117,6 +165,7 @@ class Run:
         return out
 
     def csv(self) -> str:
+        """``trajectory.csv``: t [s], the states [rad, rad/s, m, m/s], controller states, u and d [N]."""
         tr = self.trajectory
         names = [*STATES, *tr.loop.controller.state_names] if tr.xc.shape[1] else list(STATES)
         header = ",".join(["t", *names, "u", "d"])
@@ -130,13 +179,36 @@ UPRIGHT_BAND = 0.05  # rad
 
 
 def swings_up(loop) -> bool:
-    """The loop swings the pendulum up (energy swing-up, NMPC, trajectory + TVLQR): angles are judged wrapped."""
+    """The loop swings the pendulum up (energy swing-up, NMPC, trajectory + TVLQR): angles are judged wrapped.
+
+    Parameters
+    ----------
+    loop : invpend.sim.loop.Loop
+        The loop.
+
+    Returns
+    -------
+    bool
+        Whether it swings up.
+    """
     return loop.swing_up is not None or getattr(loop.controller, "swings_up", False)
 
 
 def swing_up_report(tr: Trajectory) -> dict:
     """Swing-up time (from then on within 0.05 rad of upright), hand-over time
-    and state, peak force and peak cart excursion."""
+    and state, peak force and peak cart excursion.
+
+    Parameters
+    ----------
+    tr : Trajectory
+        A swing-up run.
+
+    Returns
+    -------
+    dict
+        Times [s], the hand-over state [rad, rad/s, m, m/s], the peak force [N] and cart
+        excursion [m].
+    """
     th = tr.column("theta_wrapped")
     outside = np.flatnonzero(np.abs(th) >= UPRIGHT_BAND)
     upright = None
@@ -167,7 +239,20 @@ def swing_up_report(tr: Trajectory) -> dict:
 
 
 def run(scenario: Scenario, *, duration: float | None = None) -> Run:
-    """Simulate a scenario (optionally shortened to ``duration``)."""
+    """Simulate a scenario (optionally shortened to ``duration``).
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The scenario.
+    duration : float, optional
+        Simulate at most this long [s] (the tests shorten long scenarios).
+
+    Returns
+    -------
+    Run
+        The run and the studies its analysis asks for.
+    """
     T = scenario.duration if duration is None else min(duration, scenario.duration)
     kw = dict(duration=T, output_dt=scenario.output_dt, rtol=scenario.rtol, atol=scenario.atol)
     tr = simulate(scenario.loop, scenario.z0, **kw)
@@ -186,12 +271,44 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
 
 def with_controller(spec, **changes):
     """The same scenario spec with some controller keys changed (not validated again: for
-    variants of a design that was)."""
+    variants of a design that was).
+
+    Parameters
+    ----------
+    spec : ScenarioSpec
+        A validated scenario spec.
+    **changes : object
+        Controller keys and their new values.
+
+    Returns
+    -------
+    ScenarioSpec
+        The copy.
+    """
     return spec.model_copy(update={"controller": spec.controller.model_copy(update=changes)})
 
 
 def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, tol: float = 1e-4) -> str:
-    """Which way the cart goes first after the reference step: "towards" or "away"."""
+    """Which way the cart goes first after the reference step: "towards" or "away".
+
+    Parameters
+    ----------
+    t : ndarray
+        Times [s].
+    x : ndarray
+        Cart position [m] on ``t``.
+    t_step : float
+        When the reference steps [s].
+    direction : float
+        The sign of the step.
+    tol : float
+        Movement smaller than this is no movement [m].
+
+    Returns
+    -------
+    str
+        ``"towards"``, ``"away"`` or ``"does not move"``.
+    """
     i = int(np.searchsorted(t, t_step))
     if i >= len(t):  # the run ended (or stopped) before the step
         return "does not move"
@@ -204,7 +321,20 @@ def first_move(t: np.ndarray, x: np.ndarray, t_step: float, direction: float, to
 
 def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
     """Run the scenario's LQR, as a continuous full-state design, with no tracking (the seed's
-    u = -K x + r), Nbar and integral action: three designs of the same spec with another tracking."""
+    u = -K x + r), Nbar and integral action: three designs of the same spec with another tracking.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The scenario.
+    T : float
+        Simulated time of each run [s].
+
+    Returns
+    -------
+    TrackingStudy
+        The three runs and their table.
+    """
     from ..design.build import build
 
     r_final = scenario.loop.final_reference()
@@ -239,7 +369,22 @@ def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
 
 
 def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeStudy:
-    """Largest stabilising Ts for the emulated K, and performance on the nonlinear plant as Ts grows."""
+    """Largest stabilising Ts for the emulated K, and performance on the nonlinear plant as Ts grows.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The scenario.
+    T : float
+        Simulated time of each run [s].
+    n : int
+        How many sample times to simulate, up to 0.98 times the largest.
+
+    Returns
+    -------
+    SampleTimeStudy
+        The critical Ts and the performance at each Ts.
+    """
     from ..design import digital
 
     d = scenario.design  # a continuous full-state LQR (the spec checks it)
@@ -265,7 +410,18 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
 
 
 def describe_controller(summary: dict) -> str:
-    """The controller as the spec gives it, with the gains the design found."""
+    """The controller as the spec gives it, with the gains the design found.
+
+    Parameters
+    ----------
+    summary : dict
+        A run's summary (:meth:`Run.summary`).
+
+    Returns
+    -------
+    str
+        ``"type=lqr, r=0.1, ..., K=[...]"``.
+    """
     c, d = summary["scenario"]["controller"], summary["design"]
     parts = [f"type={c['type']}"] + [f"{k}={v}" for k, v in c.items() if v is not None and k not in ("type", "design")]
     parts += [f"{k}={d[k]}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
@@ -273,7 +429,20 @@ def describe_controller(summary: dict) -> str:
 
 
 def format_summary(result: Run, summary: dict | None = None) -> str:
-    """The readable summary ``invpend simulate`` prints (of ``summary`` if already computed)."""
+    """The readable summary ``invpend simulate`` prints (of ``summary`` if already computed).
+
+    Parameters
+    ----------
+    result : Run
+        The run.
+    summary : dict, optional
+        Its summary, if already computed.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     sc, tr = result.scenario, result.trajectory
     s = summary if summary is not None else result.summary()
     lines = [f"== scenario {sc.name} ==", sc.description, f"plant: {sc.loop.params.describe()} ({sc.loop.plant})"]

@@ -107,16 +107,20 @@ def simulate_series(
         Input samples; ``gain * u`` is the force [N] (or cart acceleration
         [m/s^2] with ``input="acceleration"``).  ``u[-1]`` is not used.
     z0 : array_like, shape (4,)
-        State at ``t[0]``: [theta, theta_dot, x, x_dot] (problem4 convention).
+        State at ``t[0]``: [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]] (problem4 convention).
     params : Params or array of shape (1, 7)
         The plant; rows [M, m, b, l, I, g, c] as in :mod:`invpend.sim.stepper`.
     gain : float
         Input gain, e.g. a motor's N Kt/(R r) [N/V] for a voltage series.
+    input : {"force", "acceleration"}
+        What ``gain * u`` is.
+    rtol, atol : float
+        Integration tolerances (atol in the states' units).
 
     Returns
     -------
     ndarray, shape (n, 4)
-        NaN from where the integration broke down.
+        The states [rad, rad/s, m, m/s] at ``t``; NaN from where the integration broke down.
     """
     t, u = _check_series(t, u)
     z0 = np.ascontiguousarray(z0, dtype=float)
@@ -141,7 +145,13 @@ def simulate_series(
 
 
 class SeriesSet:
-    """Several input series (experiments) laid end to end for :func:`simulate_jobs`."""
+    """Several input series (experiments) laid end to end for :func:`simulate_jobs`.
+
+    Parameters
+    ----------
+    series : list of (ndarray, ndarray)
+        ``(t, u)`` per experiment: time stamps [s] and input samples, as :func:`simulate_series`.
+    """
 
     def __init__(self, series: list[tuple[np.ndarray, np.ndarray]]):
         checked = [_check_series(t, u) for t, u in series]
@@ -167,7 +177,30 @@ def simulate_jobs(
 ) -> list[np.ndarray]:
     """Job j simulates series ``job_series[j]`` with parameter row ``P[j]``
     (shape (J, 7)), gain ``G[j]`` and initial state ``Z0[j]``; all jobs in one
-    compiled call, in parallel (from :data:`PARALLEL_MIN_JOBS` jobs on).  Returns the J state arrays (n_e, 4)."""
+    compiled call, in parallel (from :data:`PARALLEL_MIN_JOBS` jobs on).  Returns the J state arrays (n_e, 4).
+
+    Parameters
+    ----------
+    series : SeriesSet
+        The input series.
+    P : ndarray, shape (J, 7)
+        Parameter rows [M [kg], m [kg], b [N s/m], l [m], I [kg m^2], g [m/s^2], c [N m s/rad]].
+    G : array_like, shape (J,)
+        Input gain of each job (1 for a force series, [N/V] for a voltage one).
+    Z0 : array_like, shape (J, 4)
+        Initial states [rad, rad/s, m, m/s].
+    job_series : array_like of int, shape (J,)
+        Which series each job runs.
+    input : {"force", "acceleration"}
+        What ``gain * u`` is.
+    rtol, atol : float
+        Integration tolerances (atol in the states' units).
+
+    Returns
+    -------
+    list of ndarray
+        Per job, the states at its series' time stamps, shape (n_e, 4).
+    """
     P = np.ascontiguousarray(P, dtype=float)
     J = P.shape[0]
     if P.shape != (J, 7):
