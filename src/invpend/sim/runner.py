@@ -80,7 +80,8 @@ class Run:
     tracking : TrackingStudy, optional
         The tracking comparison (``analysis.tracking_comparison``).
     sample_time : SampleTimeStudy, optional
-        The sample-time study (``analysis.max_sample_time``).
+        The sample-time study (``analysis.max_sample_time``): the critical sample time [s] and the
+        performance as Ts grows.
     """
 
     scenario: Scenario
