@@ -124,10 +124,10 @@ def kalman(plant: control.StateSpace, Qn, Rn, G=None) -> Observer:
     plant : control.StateSpace
         The linear plant (A, B, C).
     Qn : array_like
-        Process noise covariance, symmetric PSD, size of G's columns.
+        Process noise intensity (the covariance of continuous white noise), symmetric PSD, size of
+        G's columns.
     Rn : array_like, shape (q, q)
-        Measurement noise covariance, symmetric PD, in the outputs' units squared ([rad^2],
-        [m^2]).
+        Measurement noise intensity, symmetric PD (for theta [rad] and x [m]: [rad^2 s], [m^2 s]).
     G : array_like, shape (n, k), optional
         How the process noise enters the state derivative; I by default.
 
