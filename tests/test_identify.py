@@ -385,3 +385,64 @@ def test_voltage_model_is_the_force_model_with_motor_damping_and_gain(capsys, tm
     assert v["inputs"] == ["V"] and v["motor"]["force_gain_N_per_V"] == pytest.approx(gain)
     code, out, err = _cli(capsys, "lqr", "--preset-file", preset, "--input", "voltage", "--json")
     assert code == 0 and _strict(out)["input_unit"] == "V"
+
+
+# ---------------------------------------------------------------- the README walkthrough
+def _walkthrough() -> list[str]:
+    """The README's design-to-rig walkthrough: the shell lines of its code block, as written."""
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "README.md").read_text()
+    start = text.index("**Walkthrough**")
+    block = text[text.index("```\n", start) + 4 :]
+    block = block[: block.index("```")]
+    return [line for line in block.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+
+
+def test_the_readme_walkthrough_runs_end_to_end_as_written(capsys, tmp_path, monkeypatch):
+    """identify the shipped experiments -> LQR on the fitted model -> the Monte Carlo sweep over the
+    fitted uncertainty -> export the gains: every command of the README block, in order, exit 0,
+    and the estimates it quotes are what the fit gives."""
+    import re
+    import shlex
+    import subprocess
+    from pathlib import Path
+
+    from invpend.cli import main
+
+    lines = _walkthrough()
+    assert [ln.split()[0] for ln in lines] == ["D=src/invpend/data/experiments", "invpend", "invpend", "invpend",
+                                              "printf", "invpend"]  # fmt: skip
+    root = Path(__file__).parents[1]
+    D = root / lines[0].split("=", 1)[1]
+    assert D.resolve() == (Path(data.__file__).parents[1] / "data" / "experiments").resolve()
+    monkeypatch.chdir(tmp_path)
+    outputs = []
+    for line in lines[1:]:
+        line = line.replace("$D", str(D))
+        if line.startswith("printf"):
+            assert subprocess.run(["bash", "-c", line], cwd=tmp_path).returncode == 0
+            continue
+        code = main(shlex.split(line)[1:])
+        out, err = capsys.readouterr()
+        assert code == 0, f"{line}: {err}"
+        outputs.append(out)
+    rig = tmp_path / "out" / "rig"
+    assert (rig / "identified.toml").exists() and (rig / "robustness.toml").exists()
+    assert "INVPEND_K[4]" in (rig / "gains.h").read_text()
+    # the values the README quotes after step 1 are this fit's (rounded as printed there)
+    readme = (root / "README.md").read_text()
+    i = readme.index("# 1. identify")
+    step1 = readme[i : readme.index("# 2.", i)]
+    quoted = {k: (v, se) for k, v, se in re.findall(r"(\b[MblIc]) = ([0-9.]+) ± ([0-9.]+) (?:kg|N|m\b)", step1)}
+    assert set(quoted) == {"M", "b", "l", "I", "c"}
+    fitted = {}
+    for row in outputs[0].splitlines():  # the estimates' table: name, estimate, standard error, interval
+        parts = row.split()
+        if parts and parts[0] in quoted and parts[0] not in fitted:
+            fitted[parts[0]] = (float(parts[1]), float(parts[2]))
+    for k, (v, se) in quoted.items():
+        digits = len(v.split(".")[1])
+        assert round(fitted[k][0], digits) == float(v), (k, fitted[k], v)
+        assert round(fitted[k][1], digits) == float(se), (k, fitted[k], se)
+    assert "caught" in outputs[2]  # the sweep's summary

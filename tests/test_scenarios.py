@@ -25,6 +25,7 @@ SHIPPED = [
     "swing-up",
     "tracking",
     "lqg-digital",
+    "motor-lqr",
 ]
 
 

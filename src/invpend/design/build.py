@@ -15,7 +15,7 @@ import numpy as np
 
 from ..conventions import PROBLEM4
 from ..errors import InvpendError
-from ..params import Params
+from ..params import Motor, Params
 from ..specs.base import ScenarioError
 from ..specs.scenario_spec import ScenarioSpec, complex_poles
 
@@ -30,6 +30,9 @@ class DesignRecord:
         The spec's controller type; the controller's name ("LQR", "digital LQG", ...).
     design_params : Params
         The model designed on (``controller.design``, or the plant).
+    motor : Motor or None
+        The DC motor of the voltage input (the plant's; a design on another model keeps
+        the plant's actuator): K is then in volts per state unit [V/rad, V s/rad, V/m, V s/m].
     plant : control.StateSpace or None
         The linear design model (state-feedback designs).
     Q, R, S : ndarray, float, ndarray
@@ -58,6 +61,7 @@ class DesignRecord:
     type: str
     label: str
     design_params: Params
+    motor: Motor | None = None
     plant: object | None = None
     Q: np.ndarray | None = None
     R: float | None = None
@@ -91,6 +95,9 @@ class DesignRecord:
             v = getattr(self, f.name)
             if f.name in ("type", "label", "design_params", "plant") or v is None:
                 continue
+            if f.name == "motor":
+                out["motor"] = v.as_dict() | {"force_gain_N_per_V": v.force_gain, "damping_N_s_per_m": v.damping}
+                continue
             if f.name in ("angle_pid", "cart_pid"):
                 v = dataclasses.asdict(v)
             elif f.name.endswith("poles"):
@@ -113,11 +120,12 @@ def build(spec: ScenarioSpec):
     model = spec.design_model()
     params = model.params()
     try:
-        return _build(spec, params)
+        ctrl, record = _build(spec, params)
     except ScenarioError:
         raise
     except InvpendError as exc:
         raise ScenarioError(f"controller: {exc}") from None
+    return ctrl, dataclasses.replace(record, motor=spec.plant.motor_model())
 
 
 def _build(spec: ScenarioSpec, params: Params):
@@ -155,7 +163,7 @@ def _state_feedback(spec: ScenarioSpec, params: Params):
     discrete = getattr(c, "discrete", False)
     obs = getattr(c, "observer", None)
     Ts = spec.sampling.time
-    plant = matrices(params, input=spec.plant.input)
+    plant = matrices(params, input=spec.plant.input, motor=spec.plant.motor_model())
     if not (kind in ("lqr", "gain") and Ts is None and obs is None and track == "reference-state"):
         plant = plant.to_control()  # python-control's StateSpace where more than a full-state gain is designed
     base = dict(design_params=params, plant=plant, tracking=track, discrete=discrete, Ts=Ts, delay=spec.sampling.delay)
@@ -225,8 +233,9 @@ def _optimiser(spec: ScenarioSpec, params: Params):
         from .mpc import LinearMPC, mpc_design
 
         Q, R = c.Q(), c.r
+        lin = linearize(params, input=spec.plant.input, motor=spec.plant.motor_model())  # V or N: generic in B
         d = mpc_design(
-            linearize(params, input=spec.plant.input), Ts, N=c.horizon, Q=Q, R=[[R]], u_max=u_max, x_max=x_max,
+            lin, Ts, N=c.horizon, Q=Q, R=[[R]], u_max=u_max, x_max=x_max,
             theta_max=c.theta_max if c.theta_max is not None else float("inf"),
         )  # fmt: skip
         ctrl = LinearMPC(d, eps=c.eps)

@@ -17,6 +17,14 @@ import numpy as np
 from ..conventions import PROBLEM4, UNITS, relation
 from ..specs.scenarios import Scenario
 
+#: what the controller's output u is, by the loop's input
+INPUTS = {
+    "force": "F [N], force on the cart",
+    "acceleration": "a [m/s^2], cart acceleration",
+    "voltage": "V [V], motor armature voltage (the DC motor and drive of plant.motor)",
+}
+INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
+
 
 def gains(scenario: Scenario) -> dict:
     """The controller of ``scenario`` as plain data, read from its design record."""
@@ -32,12 +40,20 @@ def gains(scenario: Scenario) -> dict:
         "state_order": list(PROBLEM4.states),
         "state_units": [UNITS[s] for s in PROBLEM4.states],
         "convention": PROBLEM4.description,
-        "input": "F [N], force on the cart" if loop.input == "force" else "a [m/s^2], cart acceleration",
-        "input_unit": "N" if loop.input == "force" else "m/s^2",
+        "input": INPUTS[loop.input],
+        "input_unit": INPUT_UNITS[loop.input],
         "sample_time": loop.sample_time,
         "time": "discrete" if c.discrete is not None else "continuous",
-        "force_limit": None if math.isinf(loop.u_max) else loop.u_max,
+        "force_limit": None if math.isinf(loop.u_max) or loop.input == "voltage" else loop.u_max,
     }
+    if loop.motor is not None:  # the gains are volts per state unit; the firmware drives the motor's voltage
+        m = loop.motor
+        out["voltage_limit"] = None if math.isinf(loop.u_max) else loop.u_max
+        out["motor"] = m.as_dict() | {
+            "force_gain_N_per_V": m.force_gain,
+            "damping_N_s_per_m": m.damping,
+            "model": "F = (N Kt/(R r)) V - (N^2 Kt Ke/(R r^2)) x_dot (armature inductance neglected)",
+        }
     delay_compensated = d.observer is not None and d.discrete and d.delay
     if d.K is not None:
         out["K"] = list(map(float, d.K))
@@ -121,11 +137,14 @@ def c_header(data: dict) -> str:
         f"#define {guard}",
         "#define INVPEND_N_STATES 4",
         "static const char *const INVPEND_STATE_ORDER[4] = {" + ", ".join(f'"{s}"' for s in data["state_order"]) + "};",
+        f'#define INVPEND_INPUT_UNIT "{data["input_unit"]}"  /* the unit of u, the gains\' output */',
     ]
     if data["sample_time"]:
         lines.append(f"#define INVPEND_TS {_cfloat(data['sample_time'])}  /* [s] */")
     if data.get("force_limit") is not None:
         lines.append(f"#define INVPEND_FORCE_LIMIT {_cfloat(data['force_limit'])}  /* [N] */")
+    if data.get("voltage_limit") is not None:
+        lines.append(f"#define INVPEND_VOLTAGE_LIMIT {_cfloat(data['voltage_limit'])}  /* [V] */")
     if "K" in data:
         lines.append(_c_array("INVPEND_K", data["K"], data["control_law"]))
         lines.append(

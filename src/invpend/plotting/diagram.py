@@ -202,7 +202,8 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None) -> Figure:
     # --- actuator, hold, disturbance, plant ------------------------------
     xpos = last + 0.6
     if math.isfinite(loop.u_max):
-        sat = cv.box(xpos + 0.8, y, 1.6, f"saturation\n±{loop.u_max:g} N", color="#fdebd0")
+        unit = "V" if loop.motor is not None else "N"
+        sat = cv.box(xpos + 0.8, y, 1.6, f"saturation\n±{loop.u_max:g} {unit}", color="#fdebd0")
         cv.arrow([(last, y), (sat[0], y)], "u")
         last, xpos = sat[1], sat[1] + 0.6
     if loop.sample_time is not None:
@@ -215,6 +216,12 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None) -> Figure:
         )
         cv.arrow([(last, y), (zoh[0], y)], "u_k")
         last, xpos = zoh[1], zoh[1] + 0.6
+    if loop.motor is not None:  # the voltage becomes a force through the DC motor and drive
+        m = loop.motor
+        mot = cv.box(xpos + 1.1, y, 2.2, f"DC motor + drive\nF = {m.force_gain:.4g} V\n− {m.damping:.4g} x'",
+                     color="#fdebd0", h=1.3)  # fmt: skip
+        cv.arrow([(last, y), (mot[0], y)], "V")
+        last, xpos = mot[1], mot[1] + 0.6
     sd = cv.summer(xpos + 0.3, y, left="+", top="+")
     cv.arrow([(last, y), (sd[0], y)], "u" if not math.isfinite(loop.u_max) and loop.sample_time is None else None)
     dist = ", ".join(d.kind for d in loop.disturbances) or "none"

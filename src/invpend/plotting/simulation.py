@@ -57,10 +57,12 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
         ax.legend(loc="best")
         _event(ax, traj)
     ax = axes[2]
-    ax.plot(traj.t, traj.u, "k-", linewidth=1.5, label="controller force u [N]")
+    volts = traj.loop.motor is not None  # u is the motor voltage; d stays a force
+    unit = "V" if volts else "N"
+    ax.plot(traj.t, traj.u, "k-", linewidth=1.5, label=f"controller {'voltage' if volts else 'force'} u [{unit}]")
     d_peak = float(abs(traj.d).max()) if traj.d.size else 0.0
     u_peak = float(abs(traj.u).max()) if traj.u.size else 0.0
-    if d_peak > 3 * max(u_peak, 1e-12):
+    if d_peak > 0 and (volts or d_peak > 3 * max(u_peak, 1e-12)):
         # a short hard push (1000 N for 1 ms) would flatten the controller's force: its own axis
         right = ax.twinx()
         right.plot(traj.t, traj.d, "c-", linewidth=1)
@@ -72,9 +74,9 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     if traj.loop.u_max != float("inf"):
         for s in (1, -1):
             ax.axhline(s * traj.loop.u_max, color="tab:red", linestyle="--", linewidth=1)
-        ax.plot([], [], "--", color="tab:red", label=f"saturation ±{traj.loop.u_max:g} N")
-    ax.set_title("Force on the cart")
-    ax.set_ylabel("force [N]")
+        ax.plot([], [], "--", color="tab:red", label=f"saturation ±{traj.loop.u_max:g} {unit}")
+    ax.set_title("Motor voltage" if volts else "Force on the cart")
+    ax.set_ylabel("voltage [V]" if volts else "force [N]")
     ax.set_xlabel("time [s]")
     ax.grid(True)
     ax.legend(loc="best")

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..design.controllers import Controller
 from ..errors import ModelError
-from ..params import Params
+from ..params import Motor, Params
 from . import engine
 from .loop import ATOL, RTOL, STATES
 
@@ -32,7 +32,7 @@ class BatchResult:
     z : ndarray (R, k, 4)
         Plant states at ``t`` (NaN after a run stopped).
     u : ndarray (R, k)
-        Controller force at ``t`` [N].
+        Controller output at ``t``: force [N] (voltage [V] with the motor).
     event : ndarray of str (R,)
         "", "fell", "left the track", "diverged" or "step size underflow".
     event_time : ndarray (R,)
@@ -105,14 +105,21 @@ def simulate_many(
     input: str = "force",
     rtol: float = RTOL,
     atol: float = ATOL,
+    motor: Motor | None = None,
 ) -> BatchResult:
     """Simulate R closed loops (continuous controllers).
 
     ``z0`` is (R, 4) or (4,); ``params`` and ``controller`` are one for all
     runs or a list of R (``params`` may also be an (R, 7) array of rows
     [M, m, b, l, I, g, c], the stepper's layout).  Returns a :class:`BatchResult` with ``n_out``
-    decimated samples per run.
+    decimated samples per run.  ``input="voltage"`` needs the ``motor``: then ``u_max`` and the
+    result's ``u`` are volts, and each plant's b is its mechanical friction (the back-EMF's
+    damping is added here, :meth:`invpend.params.Motor.effective`).
     """
+    if input not in ("force", "acceleration", "voltage"):
+        raise ModelError(f"input must be force, acceleration or voltage, got {input!r}")
+    if (input == "voltage") != (motor is not None):
+        raise ModelError("the voltage input needs the motor, and the motor the voltage input")
     z0 = np.atleast_2d(np.asarray(z0, dtype=float))
     rows = None
     if isinstance(params, np.ndarray):
@@ -131,11 +138,19 @@ def simulate_many(
         raise ModelError("the batch engine runs continuous controllers")
     pars = rows if rows is not None else np.array([[p.M, p.m, p.b, p.l, p.I, p.g, p.c] for p in plist])
     S = _stack(clist)
+    gain = 1.0
+    if motor is not None:  # the force plant with the back-EMF in b, driven by force_gain V
+        gain = motor.force_gain
+        pars = pars.copy()
+        pars[:, 2] += motor.damping
+        S[:, -1, :] *= gain
     nc = S.shape[1] - 1
     Z0 = np.hstack([z0, np.zeros((R, nc))])
     t_out = np.linspace(0.0, duration, n_out)
     limits = (float(theta_limit), float(x_limit))
     opts = engine.Options(float(duration), t_out, float(rtol), float(atol), math.inf, *limits)
-    Y, U, ev, ev_t, steps = engine.batch_core(pars, S, Z0, input == "force", float(u_max), float(reference), opts)
+    Y, U, ev, ev_t, steps = engine.batch_core(
+        pars, S, Z0, input != "acceleration", float(gain * u_max), float(reference), opts
+    )
     names = np.array([""] + [engine.EVENT_NAMES[k] for k in sorted(engine.EVENT_NAMES)], dtype=object)
-    return BatchResult(t_out, Y[:, :, :4], U, names[ev], ev_t, steps)
+    return BatchResult(t_out, Y[:, :, :4], U / gain if gain != 1.0 else U, names[ev], ev_t, steps)

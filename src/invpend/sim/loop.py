@@ -21,7 +21,7 @@ import numpy as np
 from ..conventions import PROBLEM4, state_column, state_from_names
 from ..design.controllers import Controller
 from ..errors import ModelError
-from ..params import Params
+from ..params import Motor, Params
 from ..specs.scenario_spec import PULSE_WIDTH, Simulation, SwingUpController
 from . import engine
 
@@ -105,6 +105,8 @@ class Loop:
     theta_limit: float = math.pi / 2
     x_limit: float = math.inf
     swing_up: SwingUp | None = None
+    #: the DC motor of the voltage input (``input="voltage"``; ``u_max`` is then in volts)
+    motor: Motor | None = None
 
     def __post_init__(self) -> None:
         """Check every field: a misspelt option is an error, not a silent default."""
@@ -139,6 +141,27 @@ class Loop:
         """The cart reference in force at the end (the last step in time)."""
         return _ref_at(self.reference, math.inf)
 
+    def force_plant(self) -> tuple[Params, str, float]:
+        """The plant as the engine runs it: (parameters, "force" or "acceleration", input gain).
+
+        The voltage-driven plant is the force-driven one with the back-EMF's damping added
+        to b and the force gain V -> F (:class:`invpend.params.Motor`):
+        F = force_gain V - damping x', so (``motor.effective(params)``, "force",
+        ``motor.force_gain`` [N/V]); the other inputs are themselves with gain 1.
+
+        Returns
+        -------
+        params : Params
+            The force- (or acceleration-) input plant.
+        input : str
+            "force" or "acceleration".
+        gain : float
+            Plant input per controller output: [N/V] for the voltage input, else 1.
+        """
+        if self.input == "voltage":
+            return self.motor.effective(self.params), "force", self.motor.force_gain
+        return self.params, self.input, 1.0
+
 
 def _is_number(v) -> bool:
     return isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool)
@@ -161,9 +184,13 @@ def _check_loop(loop: Loop) -> None:
             "an invpend.design.controllers.Controller or a sampled controller (Ts, reset(), called as (t, z, r))",
             type(loop.controller).__name__,
         )
-    for field, choices in (("input", ("force", "acceleration")), ("plant", ("nonlinear", "linear"))):
+    for field, choices in (("input", ("force", "acceleration", "voltage")), ("plant", ("nonlinear", "linear"))):
         if getattr(loop, field) not in choices:
             raise bad(field, f"one of {', '.join(choices)}", getattr(loop, field))
+    if loop.motor is not None and not isinstance(loop.motor, Motor):
+        raise bad("motor", "an invpend Motor or None", type(loop.motor).__name__)
+    if (loop.input == "voltage") != (loop.motor is not None):
+        raise ModelError("Loop.motor goes with the voltage input and only with it (input='voltage', motor=Motor(...))")
     for field in ("u_max", "theta_limit", "x_limit"):
         v = getattr(loop, field)
         if not _is_number(v) or math.isnan(v) or not v > 0:
@@ -212,7 +239,8 @@ class Trajectory:
         Controller states (for a sampled controller: the state its held output
         was computed from), e.g. an observer's estimate.
     u : ndarray
-        Controller force after saturation [N].
+        Controller output after saturation: force [N] (the motor voltage [V] with
+        the voltage input, the cart acceleration [m/s^2] with that input).
     d : ndarray
         Disturbance force [N].
     event : str or None
@@ -244,6 +272,9 @@ class Trajectory:
         if name in ("u", "d"):
             return getattr(self, name)
         if name == "F":
+            if self.loop.motor is not None:  # the motor's force at the cart, F = gain V - damping x'
+                mot = self.loop.motor
+                return mot.force_gain * self.u - mot.damping * self.z[:, 3] + self.d
             return self.u + self.d
         raise ModelError(f"unknown trajectory column {name!r}")
 
@@ -316,6 +347,7 @@ def simulate(
     plant, controller, swing, schedule, options, y0 = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
     res = engine.Result(*engine.simulate_core(plant, controller, swing, schedule, options, y0))
     k = int(res.n_written)
+    gain = loop.force_plant()[2]
     ev = engine.EVENT_NAMES.get(int(res.event))
     switched = bool(np.isfinite(res.switch_time))
     return Trajectory(
@@ -323,7 +355,7 @@ def simulate(
         t=options.t_out[:k],
         z=res.Y[:k, :4],
         xc=res.Y[:k, 4:] if controller.continuous else res.XD[:k],
-        u=res.U[:k],
+        u=res.U[:k] / gain if gain != 1.0 else res.U[:k],
         d=res.D[:k],
         event=ev,
         event_time=None if ev is None else float(res.event_time),
@@ -340,16 +372,20 @@ _NO_BREAKPOINT = np.zeros(1)
 
 
 def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tuple:
-    """The engine's bundles (:mod:`invpend.sim.engine`) for a checked loop, and its initial state."""
-    p, ctrl = loop.params, loop.controller
+    """The engine's bundles (:mod:`invpend.sim.engine`) for a checked loop, and its initial state.
+
+    The voltage input runs as the force plant of :meth:`Loop.force_plant`, the controller's
+    output row and the limit scaled by the force gain (F = gain V)."""
+    ctrl = loop.controller
+    p, inp, gain = loop.force_plant()
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
     S_lin = _NO_PLANT_MATRIX
     if loop.plant == "linear":
         from ..models.linear import matrices
 
-        lin = matrices(p, input=loop.input)
+        lin = matrices(p, input=inp)
         S_lin = np.hstack([lin.A, lin.B[:, :1]]).astype(float)
-    plant = engine.PlantArgs(par, loop.input == "force", loop.plant == "linear", S_lin)
+    plant = engine.PlantArgs(par, inp == "force", loop.plant == "linear", S_lin)
     n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
     t_out = np.arange(n_out) * output_dt
     if not loop.disturbances and len(loop.reference) == 1 and loop.reference[0][0] <= 0.0:
@@ -358,7 +394,7 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     else:
         bp_t, bp_d, bp_r = loop.schedule(duration)
     continuous = loop.sample_time is None
-    Sc = engine.system_matrix(ctrl.Ac, ctrl.Bc, ctrl.Cc, ctrl.Dc)
+    Sc = engine.system_matrix(ctrl.Ac, ctrl.Bc, gain * ctrl.Cc, gain * ctrl.Dc)
     if continuous:
         y0 = np.concatenate([z0, np.zeros(ctrl.n_states)])
         Sd = _NO_SAMPLED_CONTROLLER
@@ -367,11 +403,12 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     else:
         Ts = float(loop.sample_time)
         y0 = z0.copy()
-        Sd = engine.system_matrix(*ctrl.discretize(Ts))
+        Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
+        Sd = engine.system_matrix(Ad, Bd, gain * Cd, gain * Dd)
         n_samples = int(math.ceil(duration / Ts)) + 2
         rng = np.random.default_rng(loop.noise_seed)
         noise = np.ascontiguousarray(rng.standard_normal((n_samples, 4)) * np.asarray(loop.noise_std))
-    controller = engine.ControllerArgs(continuous, Sc, Sd, Ts, bool(loop.delay), float(loop.u_max))
+    controller = engine.ControllerArgs(continuous, Sc, Sd, Ts, bool(loop.delay), float(gain * loop.u_max))
     s = loop.swing_up
     gains = (0.0,) * 6 if s is None else (s.k, s.a_max, s.kx, s.kv, s.theta_switch, s.rate_switch)
     swing = engine.SwingUpArgs(s is not None, *(float(v) for v in gains))
@@ -400,7 +437,8 @@ def to_control(loop: Loop):
     """The same closed loop as a python-control interconnected system.
 
     Inputs ``r`` and ``d`` (see :func:`loop_inputs`), outputs the four states
-    and the force F = u + d.  Continuous controllers only: python-control
+    and the force F = u + d (voltage input: F = force_gain V + d into the plant whose b holds the
+    back-EMF's damping).  Continuous controllers only: python-control
     cannot interconnect a continuous plant with a discrete-time controller,
     and the swing-up switch is not an LTI block.
     """
@@ -412,7 +450,7 @@ def to_control(loop: Loop):
         raise ModelError("python-control cannot interconnect a continuous plant with a sampled controller")
     if loop.swing_up is not None:
         raise ModelError("the swing-up switch is not an LTI block; to_control covers the LTI controllers")
-    p, inp = loop.params, loop.input
+    p, inp, gain = loop.force_plant()
     if loop.plant == "linear":
         from ..models.linear import linearize
 
@@ -439,7 +477,7 @@ def to_control(loop: Loop):
     umax = loop.u_max
     sat = control.nlsys(
         None,
-        lambda t, x, u, params: [float(np.clip(u[0], -umax, umax)) + u[1]],
+        lambda t, x, u, params: [gain * float(np.clip(u[0], -umax, umax)) + u[1]],
         inputs=["u", "d"],
         outputs=["F"],
         name="actuator",

@@ -82,6 +82,15 @@ class Run:
             "metrics": self.metrics(),
             "integration": {"steps": tr.n_steps, "rhs_evaluations": tr.n_rhs},
         }
+        if tr.loop.motor is not None:  # u is the motor voltage; what the cart feels is the motor's force
+            m = tr.loop.motor
+            out["input_unit"] = "V"
+            out["voltage_limit"] = None if not np.isfinite(tr.loop.u_max) else tr.loop.u_max
+            out["motor"] = m.as_dict() | {
+                "force_gain_N_per_V": m.force_gain,
+                "damping_N_s_per_m": m.damping,
+                "max_abs_motor_force": float(np.max(np.abs(tr.column("F") - tr.d))) if tr.t.size else 0.0,
+            }
         if hasattr(tr, "solver_report"):  # a Python-sampled controller (MPC): its solver per sample
             out["integration"] = {"stepper_calls": tr.n_steps}
             out["solver"] = tr.solver_report()
@@ -277,6 +286,11 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
     sc, tr = result.scenario, result.trajectory
     s = summary if summary is not None else result.summary()
     lines = [f"== scenario {sc.name} ==", sc.description, f"plant: {sc.loop.params.describe()} ({sc.loop.plant})"]
+    if sc.loop.motor is not None:
+        lim = s["voltage_limit"]
+        lines.append(
+            f"motor: {sc.loop.motor.describe()}; input V [V]" + (f", limit ±{lim:g} V" if lim is not None else "")
+        )
     lines.append("controller: " + describe_controller(s))
     if tr.event is None:
         lines.append(f"completed {tr.t[-1]:g} s")
@@ -289,7 +303,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
     fs = s["final_state"]
     lines.append("final state: " + ", ".join(f"{k}={v:.4g}" for k, v in fs.items()))
     lines.append(
-        f"max |u| = {s['max_abs_u']:.4g} N, max |theta| = {s['max_abs_theta']:.4g} rad, "
+        f"max |u| = {s['max_abs_u']:.4g} {s.get('input_unit', 'N')}, max |theta| = {s['max_abs_theta']:.4g} rad, "
         f"max |x| = {s['max_abs_x']:.4g} m"
     )
     for name, m in s["metrics"].items():

@@ -170,8 +170,10 @@ def simulate_sampled(
     out_idx = np.minimum(np.searchsorted(grid, t_out - 1e-12 * max(1.0, duration)), grid.size - 1)
     kind_out[out_idx] = True
 
+    # the voltage input runs as the force plant (back-EMF in b) driven by force_gain * V
+    plant_params, plant_input, gain = loop.force_plant()
     if loop.plant == "linear":
-        lin_step = _linear_stepper(loop.params, loop.input)
+        lin_step = _linear_stepper(plant_params, plant_input)
 
         def advance(zc, F, h):
             return lin_step(zc, F, h)
@@ -179,9 +181,9 @@ def simulate_sampled(
         # the stepper's own compiled kernel for one plant (what step() runs for each row): step() itself
         # goes through the threaded N-plant kernel, whose thread start-up costs milliseconds per call on a
         # loaded machine, against microseconds for the kernel
-        par = param_rows(loop.params)[0]
+        par = param_rows(plant_params)[0]
         work, y_tmp = np.empty((_N_STAGES + 1, 4)), np.empty(4)
-        force = _force_input(loop.input)
+        force = _force_input(plant_input)
 
         def advance(zc, F, h):
             out = np.empty(4)
@@ -233,7 +235,7 @@ def simulate_sampled(
                 event, event_time = "left the track", float(t)
                 break
         if gi + 1 < grid.size:
-            z = advance(z, u_hold + d_now, float(grid[gi + 1] - t))
+            z = advance(z, gain * u_hold + d_now, float(grid[gi + 1] - t))
             n_calls += 1
     return SampledTrajectory(
         loop=loop,

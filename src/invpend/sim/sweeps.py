@@ -22,7 +22,7 @@ from ..design import controllers
 from ..design.pid import PID
 from ..errors import InvpendError
 from ..models import linear
-from ..params import PARAMETER_NAMES, Params
+from ..params import PARAMETER_NAMES, Motor, Params
 from ..specs import scenarios
 from ..specs.base import validate
 from ..specs.files import package_files, read_toml
@@ -60,6 +60,15 @@ class Job:
     theta_limit: float
     x_limit: float
     extra: dict
+    #: the base scenario's input ("force", "acceleration" or "voltage") and, for the voltage, its motor:
+    #: forces, limits and peak values are then volts, the sampled b the mechanical friction
+    input: str = "force"
+    motor: Motor | None = None
+
+    @property
+    def input_unit(self) -> str:
+        """The unit of the controller output, the limits and the peak values: N, m/s^2 or V."""
+        return {"force": "N", "acceleration": "m/s^2", "voltage": "V"}[self.input]
 
     def rows(self, a: int, b: int) -> Rows:
         start, stop, ctrl, u_max, fixed = next(blk for blk in self.blocks if blk[0] <= a < blk[1])
@@ -178,7 +187,9 @@ def plan(data: dict, name: str = "sweep") -> Job:
     name, kind = s.name, s.kind
     base = scenarios.from_spec(s.scenario)
     loop = base.loop
-    common = dict(duration=base.duration, theta_limit=loop.theta_limit, x_limit=loop.x_limit)
+    common = dict(
+        duration=base.duration, theta_limit=loop.theta_limit, x_limit=loop.x_limit, input=loop.input, motor=loop.motor
+    )
     if kind == "roa":
         t = s.roa
         th, thd, x0 = _axis(t.theta), _axis(t.theta_dot), t.x
@@ -206,7 +217,7 @@ def plan(data: dict, name: str = "sweep") -> Job:
     extra = {"design": t.design, "theta0": t.theta0, "params": loop.params}
     if t.design == "lqr":
         extra["axes"] = {"q_theta": _axis(t.q_theta), "r": _axis(t.r)}
-        extra["plant"] = linear.matrices(base.design_params)
+        extra["plant"] = linear.matrices(base.design_params, input=loop.input, motor=loop.motor)
     else:
         extra["axes"] = {"kp": _axis(t.kp), "kd": _axis(t.kd)}
         extra["ki"] = t.ki
@@ -235,7 +246,7 @@ def chunks(job: Job, size: int | None = None) -> list[tuple[int, int]]:
     return out
 
 
-def slowest_motion_rate(ctrl, params) -> float:
+def slowest_motion_rate(ctrl, params, *, input: str = "force", motor: Motor | None = None) -> float:
     """The largest real part [1/s] among the modes of the linearised closed loop (about upright, cart at
     rest) that the motion (theta, theta', x') shows.
 
@@ -243,7 +254,7 @@ def slowest_motion_rate(ctrl, params) -> float:
     PID's loop has its slowest such mode at -0.00024 1/s (T2's poles): its cart is still accelerating after
     a 10 s run, and passes through rest only by chance.
     """
-    plant = linear.matrices(params)
+    plant = linear.matrices(params, input=input, motor=motor)
     A, B = plant.A, plant.B
     nc = ctrl.n_states
     Acl = A + B @ ctrl.Dc.reshape(1, 5)[:, :4]  # u = Dc [z; r] + Cc xc, xc' = Ac xc + Bc [z; r]
@@ -256,7 +267,7 @@ def slowest_motion_rate(ctrl, params) -> float:
     return float(seen.max()) if seen.size else -math.inf
 
 
-def _rest_reachable(rows: Rows, duration: float) -> np.ndarray:
+def _rest_reachable(rows: Rows, job: Job) -> np.ndarray:
     """Per run: the slowest mode the motion shows decays within the run (time constant <= duration)."""
     cache: dict = {}
     out = np.zeros(len(rows.ctrls), dtype=bool)
@@ -264,7 +275,7 @@ def _rest_reachable(rows: Rows, duration: float) -> np.ndarray:
         key = (id(c), par.tobytes())
         if key not in cache:
             p = Params(**dict(zip(PARAMETER_NAMES, map(float, par))))
-            cache[key] = slowest_motion_rate(c, p) < -1.0 / duration
+            cache[key] = slowest_motion_rate(c, p, input=job.input, motor=job.motor) < -1.0 / job.duration
         out[i] = cache[key]
     return out
 
@@ -275,10 +286,11 @@ def run_chunk(job: Job, a: int, b: int) -> dict:
     for c in range(a, b, BATCH):
         r = job.rows(c, min(c + BATCH, b))
         res = batch.simulate_many(r.ctrls, r.z0, params=r.pars, duration=job.duration, u_max=r.u_max,
-                                  theta_limit=job.theta_limit, x_limit=job.x_limit, n_out=201)  # fmt: skip
+                                  theta_limit=job.theta_limit, x_limit=job.x_limit, n_out=201,
+                                  input=job.input, motor=job.motor)  # fmt: skip
         # at rest at the end, in a loop whose slowest visible mode has had time to decay: a run that is
         # merely passing through rest (the angle-only PID's cart) is not caught
-        caught = res.caught() & _rest_reachable(r, job.duration)
+        caught = res.caught() & _rest_reachable(r, job)
         parts.append(r.labels | {"caught": caught, "settling_time": res.settling_time(),
                                  "peak_force": res.peak_force, "event": res.event.astype(str),
                                  "event_time": res.event_time, "steps": res.steps.astype(np.int64)})  # fmt: skip
@@ -575,6 +587,8 @@ def summarize(result: SweepResult) -> dict:
     job, n = result.job, result.finished
     out: dict = {"name": job.spec_name, "kind": job.kind, "runs": job.runs, "finished": n,
                  "interrupted": result.interrupted}  # fmt: skip
+    if job.input != "force":  # peak_force and the limits are then the input's (volts for the motor)
+        out["input_unit"] = job.input_unit
     if job.kind == "roa":
         th, thd = job.extra["theta"], job.extra["theta_dot"]
         j0 = int(np.argmin(np.abs(thd)))  # the theta_dot0 closest to 0
@@ -595,7 +609,9 @@ def summarize(result: SweepResult) -> dict:
             s = stats.get(blk)
             if s is None or s["n"] < per:
                 continue
-            key = f"{fixed['controller']}, max force {'none' if math.isinf(fmax) else f'{fmax:g} N'}"
+            limit = "none" if math.isinf(fmax) else f"{fmax:g} {job.input_unit}"
+            # the limit is the input's: volts for the motor
+            key = f"{fixed['controller']}, {'max force' if job.input == 'force' else 'input limit'} {limit}"
             best[key] = {
                 "largest_caught_abs_theta0_at_theta_dot_0": s["largest"],
                 "theta_dot0_used": float(thd[j0]),
@@ -605,7 +621,9 @@ def summarize(result: SweepResult) -> dict:
         out["region_of_attraction"] = best
         out["caught_means"] = CAUGHT_MEANS
         out["slowest_motion_mode_time_constant_s"] = {
-            fixed["controller"]: _time_constant(slowest_motion_rate(ctrl, job.extra["params"]))
+            fixed["controller"]: _time_constant(
+                slowest_motion_rate(ctrl, job.extra["params"], input=job.input, motor=job.motor)
+            )
             for _, _, ctrl, _, fixed in job.blocks
         }
     elif job.kind == "robustness":
@@ -652,6 +670,8 @@ def format_summary(summary: dict) -> str:
         return "-" if v is None else f"{v:{fmt}}{unit}"
 
     s = summary
+    in_unit = s.get("input_unit", "N")
+    peak = "peak force" if in_unit == "N" else "peak input"
     lines = [f"== sweep {s['name']} ({s['kind']}) ==", f"runs: {s['finished']} of {s['runs']} finished"]
     if s["interrupted"]:
         lines[-1] += " (interrupted)"
@@ -667,7 +687,7 @@ def format_summary(summary: dict) -> str:
     elif s["kind"] == "robustness":
         lines.append(f"caught (upright, cart stopped): {num(s['stable_fraction'], '.1%')}")
         for key, label, unit in (("settling_time_percentiles", "settling time", " s"),
-                                 ("peak_force_percentiles", "peak force", " N")):  # fmt: skip
+                                 ("peak_force_percentiles", peak, f" {in_unit}")):  # fmt: skip
             q = s.get(key)
             if q:
                 lines.append(
@@ -695,7 +715,7 @@ def format_summary(summary: dict) -> str:
         else:
             at = ", ".join(f"{k} = {best[k]:g}" for k in s["grid"])
             lines.append(
-                f"  best: {at}: settling {best['settling_time']:.3g} s, peak force {best['peak_force']:.3g} N"
+                f"  best: {at}: settling {best['settling_time']:.3g} s, {peak} {best['peak_force']:.3g} {in_unit}"
                 + (" (at the grid edge)" if best["at_the_grid_edge"] else "")
             )
     return "\n".join(lines)
@@ -751,7 +771,8 @@ def _linear_view(job: Job, n: int, limit: int = 300) -> dict:
     gm, pm, slowest = [], [], []
     rows = job.rows(0, min(n, limit)) if n else None
     for par in [] if rows is None else rows.pars:
-        lin = linear.matrices(job.extra["nominal"].replace(**dict(zip(PARAMETER_NAMES, map(float, par)))))
+        p = job.extra["nominal"].replace(**dict(zip(PARAMETER_NAMES, map(float, par))))
+        lin = linear.matrices(p, input=job.input, motor=job.motor)
         A, B = lin.A, lin.B
         slowest.append(float(np.max(np.linalg.eigvals(A - B @ K).real)))
         if slowest[-1] >= 0:

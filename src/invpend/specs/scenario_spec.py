@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ..errors import InvpendError
-from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
+from ..params import MOTOR_NAMES, PARAMETER_NAMES, PENDULUMS, PRESETS, Motor, Params, build_motor, build_params
 from .base import (
     HERE,
     MAX_FORCE,
@@ -87,6 +87,26 @@ class ModelSpec(Spec):
         return build_params(self.preset, self.set.overrides(), self.pendulum, getattr(self, "preset_file", None))
 
 
+class MotorSpec(Spec):
+    """A DC motor driving the cart through a gearbox and a pinion or belt pulley (plant.input = 'voltage').
+
+    The cart feels F = (N Kt/(R r)) V - (N^2 Kt Ke/(R r^2)) x': a voltage gain and extra cart damping
+    (armature inductance neglected, ideal gearbox, rigid belt; see invpend.params.Motor).  Each key given
+    replaces the preset file's [motor] value; all five are needed between them."""
+
+    R: Num | None = Field(None, gt=0.0, description="armature resistance [ohm]")
+    Kt: Num | None = Field(None, gt=0.0, description="torque constant [N m/A]")
+    Ke: Num | None = Field(None, ge=0.0, description="back-EMF constant [V s/rad]")
+    N: Num | None = Field(None, gt=0.0, description="gear ratio, motor turns per pinion turn [-]")
+    r: Num | None = Field(None, gt=0.0, description="pinion or pulley radius [m]")
+
+    def overrides(self) -> dict[str, float]:
+        return {k: v for k, v in self if v is not None}
+
+
+assert tuple(MotorSpec.model_fields) == MOTOR_NAMES  # the table names every motor constant
+
+
 class PlantSpec(ModelSpec):
     """The simulated plant."""
 
@@ -94,8 +114,35 @@ class PlantSpec(ModelSpec):
         None, description="a preset TOML (invpend identify writes one), path as given; its values replace the preset's"
     )
 
-    input: Literal["force", "acceleration"] = Field("force", description="what the controller commands")
+    input: Literal["force", "acceleration", "voltage"] = Field(
+        "force", description="what the controller commands: force [N], cart acceleration [m/s^2], motor voltage [V]"
+    )
+    motor: MotorSpec | None = Field(
+        None, description="the DC motor and drive of the voltage input {R, Kt, Ke, N, r} (or the preset file's [motor])"
+    )
     model: Literal["nonlinear", "linear"] = Field("nonlinear", description="simulate the nonlinear or linearised plant")
+
+    @model_validator(mode="after")
+    def _valid_motor(self):
+        if self.input != "voltage":
+            if self.motor is not None:
+                raise fail(f"{HERE}.motor drives the voltage input: set {HERE}.input = 'voltage'")
+            return self
+        try:
+            if self.motor_model() is None:
+                raise fail(
+                    f"{HERE}.input = 'voltage' needs a motor: {HERE}.motor = {{R, Kt, Ke, N, r}} "
+                    "or a [motor] table in the preset file"
+                )
+        except InvpendError as exc:
+            raise fail(f"{HERE}: {exc}") from None
+        return self
+
+    def motor_model(self) -> Motor | None:
+        """The motor of the voltage input (plant.motor over the preset file's [motor]); None for the others."""
+        if self.input != "voltage":
+            return None
+        return build_motor(self.preset_file, self.motor.overrides() if self.motor is not None else None)
 
 
 # ---- controllers ---------------------------------------------------------------
@@ -285,7 +332,7 @@ class SwingUpController(_Weights):
 
 class MPCController(_Weights):
     """Linear MPC (OSQP) at sampling.time: stage weights as the LQR's, terminal cost the DARE solution;
-    the force bound is actuator.max_force (hard), the cart and angle bounds soft (slack)."""
+    the input bound is actuator.max_force (max_voltage) (hard), the cart and angle bounds soft (slack)."""
 
     type: Literal["mpc"]
     design: ModelSpec | None = Field(None, description="design on another model than the plant")
@@ -496,6 +543,9 @@ Disturbance = Annotated[Step | Pulse | Impulse | Series, Field(discriminator="ki
 
 class Actuator(Spec):
     max_force: Num | None = Field(None, gt=0.0, description="saturation +-F_max [N] (default: none)")
+    max_voltage: Num | None = Field(
+        None, gt=0.0, description="saturation +-V_max [V] of the voltage input (plant.input = 'voltage'; default: none)"
+    )
 
 
 class Sampling(Spec):
@@ -589,6 +639,16 @@ class ScenarioSpec(Spec):
     @model_validator(mode="after")
     def _consistent(self):
         c, Ts, kind = self.controller, self.sampling.time, self.controller.type
+        voltage = self.plant.input == "voltage"
+        if voltage and self.actuator.max_force is not None:
+            raise fail("the voltage input is limited in volts: actuator.max_voltage, not actuator.max_force")
+        if not voltage and self.actuator.max_voltage is not None:
+            raise fail("actuator.max_voltage limits the voltage input: it needs plant.input = 'voltage'")
+        if voltage and kind in ("nmpc", "tvlqr"):
+            raise fail(
+                f"controller type {kind!r} predicts with a force or acceleration input; the voltage plant takes "
+                "lqr, place, gain, pid, double-pid, swing-up, mpc or none"
+            )
         if getattr(c, "discrete", False) and Ts is None:
             raise fail("controller.discrete needs sampling.time")
         if kind == "swing-up":
@@ -608,8 +668,9 @@ class ScenarioSpec(Spec):
                 raise fail(f"controller type {kind!r} needs actuator.max_force and limits.x (or controller.x_max)")
             if kind == "tvlqr" and self.plant.input != "force":
                 raise fail("controller type 'tvlqr' needs the force input (plant.input = 'force')")
-        if self.disturbance and self.plant.input != "force":
-            raise fail("disturbance forces need the force input (plant.input = 'force')")
+        if self.disturbance and self.plant.input == "acceleration":
+            # with the motor, a disturbance is a force on the cart besides the motor's
+            raise fail("disturbance forces need the force or voltage input (plant.input)")
         if any(self.noise.std()) and Ts is None:
             raise fail("noise needs a sampled controller (sampling.time): it is added at the sample instants")
         a = self.analysis
@@ -643,7 +704,9 @@ class ScenarioSpec(Spec):
         return math.inf if self.controller.type in ("swing-up", "nmpc", "tvlqr") else math.pi / 2
 
     def u_max(self) -> float:
-        return math.inf if self.actuator.max_force is None else self.actuator.max_force
+        """The input's limit: actuator.max_voltage [V] for the voltage input, else max_force [N] (inf: none)."""
+        limit = self.actuator.max_voltage if self.plant.input == "voltage" else self.actuator.max_force
+        return math.inf if limit is None else limit
 
     def x_limit(self) -> float:
         return math.inf if self.limits.x is None else self.limits.x

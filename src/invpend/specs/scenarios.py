@@ -129,6 +129,7 @@ def from_spec(s: ScenarioSpec) -> Scenario:
         theta_limit=s.theta_limit(),
         x_limit=s.x_limit(),
         swing_up=SwingUp(**record.swing_up) if record.swing_up is not None else None,
+        motor=record.motor,
     )
     return Scenario(s, record, loop)
 

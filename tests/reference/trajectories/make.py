@@ -1,7 +1,8 @@
 """Make the stored reference trajectories of every shipped scenario.
 
 Run once, before a change that must not alter behaviour (issue "One shape for
-a scenario"): ``python tests/reference/trajectories/make.py``.  Each scenario's
+a scenario"): ``python tests/reference/trajectories/make.py``; ``make.py NAME ...``
+makes only the named scenarios' (a newly shipped one), leaving the others as they are.  Each scenario's
 trajectory (every 10th output row: t, plant states, controller states, u, d)
 goes to ``NAME.npz`` and its summary, less the scenario echo and the design record, to
 ``NAME.summary.json``.  Source: the engine as of the commit that added them
@@ -9,6 +10,7 @@ goes to ``NAME.npz`` and its summary, less the scenario echo and the design reco
 """
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +22,8 @@ HERE = Path(__file__).parent
 EVERY = 10
 
 
-def main() -> None:
-    for name in sorted(scenarios.shipped()):
+def main(names: list[str]) -> None:
+    for name in names or sorted(scenarios.shipped()):
         data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "shipped scenarios")
         if data.get("controller", {}).get("type") in ("mpc", "nmpc", "tvlqr"):
             continue  # optimisers: held by tests/test_mpc.py, not to 1e-12 (see test_reference_trajectories.py)
@@ -39,4 +41,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
