@@ -131,12 +131,13 @@ class Loop:
         An LTI :class:`~invpend.design.controllers.Controller` on [z, r] (run by the engine), or an
         object with ``Ts``, ``reset()`` and ``__call__(t, z, r)`` (MPC, NMPC, a tracker: run by
         :mod:`invpend.sim.sampled`).
-    input : {"force", "acceleration"}
-        What the controller commands: the force [N] or the cart acceleration [m/s^2].
+    input : {"force", "acceleration", "voltage"}
+        What the controller commands: the force [N], the cart acceleration [m/s^2] or the motor
+        voltage [V] (with ``motor``).
     plant : {"nonlinear", "linear"}
         The plant simulated: the nonlinear equations or their linearisation about upright.
     u_max : float
-        Actuator saturation ``|u|`` <= u_max [N] (inf: none).
+        Actuator saturation ``|u|`` <= u_max, in the input's unit ([N], or [V] for the motor) (inf: none).
     sample_time : float or None
         Sample time of a digital controller [s] (sample, compute, zero-order hold); None for
         continuous control.
@@ -157,6 +158,8 @@ class Loop:
         The run stops ("left the track") when ``|x|`` exceeds this [m].
     swing_up : SwingUp or None
         Energy swing-up before the controller takes over.
+    motor : Motor or None
+        The DC motor of the voltage input (and only of it).
     """
 
     params: Params

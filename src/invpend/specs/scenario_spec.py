@@ -102,6 +102,7 @@ class MotorSpec(Spec):
     r: Num | None = Field(None, gt=0.0, description="pinion or pulley radius [m]")
 
     def overrides(self) -> dict[str, float]:
+        """The motor constants given, by name: R [ohm], Kt [N m/A], Ke [V s/rad], N [-], r [m]."""
         return {k: v for k, v in self if v is not None}
 
 
