@@ -18,7 +18,8 @@ What "public" means here (the docs site's API reference uses the same definition
    whose names do not start with ``_``: functions, classmethods, staticmethods, properties and
    cached properties.  Inherited members are checked in the class that defines them.  The
    parameters of ``__init__`` (a dataclass's or NamedTuple's fields) are documented in the class
-   docstring's ``Parameters`` or ``Attributes`` section, the numpydoc convention.
+   docstring's ``Parameters`` or ``Attributes`` section, the numpydoc convention (a dataclass's
+   fields that a dataclass base class of invpend defines are documented there).
 4. **Pydantic models** (``invpend.specs``, the environment configs): each field defined in the
    model itself carries ``Field(description=...)`` (what the JSON Schema and the scenario
    reference show), with its unit where the field is a physical quantity; the class docstring
@@ -282,9 +283,14 @@ def _signature_params(entry: Entry) -> list[str] | None:
         sig = inspect.signature(obj)
     else:
         return None
+    inherited = set()
+    if entry.kind == "class" and dataclasses.is_dataclass(obj):  # fields a documented base class defines
+        for base in obj.__mro__[1:]:
+            if dataclasses.is_dataclass(base) and base.__module__.startswith("invpend"):
+                inherited |= {f.name for f in dataclasses.fields(base)}
     names = []
     for i, p in enumerate(sig.parameters.values()):
-        if i == 0 and p.name in ("self", "cls") and entry.kind != "class":
+        if (i == 0 and p.name in ("self", "cls") and entry.kind != "class") or p.name in inherited:
             continue
         names.append({p.VAR_POSITIONAL: "*", p.VAR_KEYWORD: "**"}.get(p.kind, "") + p.name)
     return names
