@@ -24,6 +24,9 @@ What "public" means here (the docs site's API reference uses the same definition
    model itself carries ``Field(description=...)`` (what the JSON Schema and the scenario
    reference show), with its unit where the field is a physical quantity; the class docstring
    need not repeat the fields.
+5. **Data**: module-level constants and class attributes (public names of public modules and
+   classes) that carry a ``#:`` comment, which autodoc shows as their documentation: the comment
+   must be valid reStructuredText (``|x|`` is a substitution there; write ````|x|````).
 
 Checks on each docstring: it exists and starts with a summary line; numpydoc's ``docscrape``
 parses it without a warning, and the reStructuredText numpydoc makes of it parses with docutils
@@ -250,7 +253,26 @@ def public_api() -> list[Entry]:
                     entries.append(Entry(f"{qual}.{member}", kind, value, owner=obj))
             else:
                 entries.append(Entry(qual, "function", obj))
+    entries += _comment_docs(modules)
     return entries
+
+
+def _comment_docs(modules: dict) -> list[Entry]:
+    """The ``#:`` comments that document public data (rule 5): what autodoc shows for them."""
+    from sphinx.pycode import ModuleAnalyzer
+
+    out = []
+    for modname, module in modules.items():
+        try:
+            docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
+        except Exception:  # pragma: no cover - a module without source
+            continue
+        for (owner, name), lines in docs.items():
+            if name.startswith("_") or (owner and (owner.startswith("_") or not hasattr(module, owner))):
+                continue
+            where = f"{modname}.{owner}.{name}" if owner else f"{modname}.{name}"
+            out.append(Entry(where, "data", "\n".join(lines)))
+    return out
 
 
 # ---- the checks ---------------------------------------------------------------------------------
@@ -298,6 +320,8 @@ def _signature_params(entry: Entry) -> list[str] | None:
 
 def _doc_of(entry: Entry) -> str | None:
     obj = entry.obj
+    if entry.kind == "data":
+        return obj
     if entry.kind == "property":
         fget = obj.fget if isinstance(obj, property) else obj.func
         return fget.__doc__
@@ -439,6 +463,8 @@ def _field_kind(annotation) -> str:
 def check_entry(entry: Entry) -> list[str]:
     """The problems of one public object, including its pydantic fields' descriptions (rule 4)."""
     doc = _doc_of(entry)
+    if entry.kind == "data":  # a comment, rendered as reST: only its markup is checked
+        return [f"reST: {line}" for line in _Rst.problems(doc)]
     problems = check_docstring(doc, _signature_params(entry), entry.kind)
     if entry.kind == "property":
         short = entry.name.rsplit(".", 1)[1]
@@ -587,6 +613,8 @@ def test_checker_fails_on_a_synthetic_function_and_model():
         t: float
 
     assert check_entry(Entry("Record", "class", Record)) == ["no docstring (class)"]
+    assert check_entry(Entry("LIMIT", "data", "stop when |x| exceeds this")) != []
+    assert check_entry(Entry("LIMIT", "data", "stop when ``|x|`` exceeds this")) == []
 
 
 def test_units_in_reads_brackets():
