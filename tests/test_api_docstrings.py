@@ -26,7 +26,9 @@ What "public" means here (the docs site's API reference uses the same definition
    need not repeat the fields.
 5. **Data**: module-level constants and class attributes (public names of public modules and
    classes) that carry a ``#:`` comment, which autodoc shows as their documentation: the comment
-   must be valid reStructuredText (``|x|`` is a substitution there; write ````|x|````).
+   must be valid reStructuredText (``|x|`` is a substitution there; write ````|x|````).  A
+   ``collections.namedtuple`` without a docstring of its own is documented this way too (autodoc
+   shows the comment as the class's text).
 
 Checks on each docstring: it exists and starts with a summary line; numpydoc's ``docscrape``
 parses it without a warning, and the reStructuredText numpydoc makes of it parses with docutils
@@ -44,6 +46,7 @@ Returns sections are not required (numpydoc does not require them either).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import importlib
@@ -253,8 +256,16 @@ def public_api() -> list[Entry]:
                     entries.append(Entry(f"{qual}.{member}", kind, value, owner=obj))
             else:
                 entries.append(Entry(qual, "function", obj))
-    entries += _comment_docs(modules)
-    return entries
+    comments = _comment_docs(modules)
+    documented_by_comment = {e.name for e in comments}
+    # a namedtuple without a docstring of its own is documented by the #: comment on its
+    # assignment (autodoc shows that comment as the class's text): rule 5 checks the comment
+    entries = [e for e in entries if not (_is_namedtuple(e.obj) and e.name in documented_by_comment)]
+    return entries + comments
+
+
+def _is_namedtuple(obj) -> bool:
+    return inspect.isclass(obj) and issubclass(obj, tuple) and hasattr(obj, "_fields")
 
 
 def _comment_docs(modules: dict) -> list[Entry]:
@@ -327,8 +338,8 @@ def _doc_of(entry: Entry) -> str | None:
         return fget.__doc__
     if entry.kind == "class":
         doc = obj.__dict__.get("__doc__")  # not inherited
-        if dataclasses.is_dataclass(obj) and doc and doc.startswith(f"{obj.__name__}("):
-            return None  # the signature that @dataclass writes where the class has no docstring
+        if (dataclasses.is_dataclass(obj) or _is_namedtuple(obj)) and doc and doc.startswith(f"{obj.__name__}("):
+            return None  # the signature that @dataclass or namedtuple writes where the class has no docstring
         return doc
     return obj.__doc__
 
@@ -614,6 +625,8 @@ def test_checker_fails_on_a_synthetic_function_and_model():
 
     assert check_entry(Entry("Record", "class", Record)) == ["no docstring (class)"]
     assert check_entry(Entry("LIMIT", "data", "stop when |x| exceeds this")) != []
+    Bundle = collections.namedtuple("Bundle", "t u")
+    assert check_entry(Entry("Bundle", "class", Bundle)) == ["no docstring (class)"]
     assert check_entry(Entry("LIMIT", "data", "stop when ``|x|`` exceeds this")) == []
 
 
