@@ -159,20 +159,89 @@ def test_sampled_loop_equals_engine(plant, delay):
     assert len(py.status) == 100
 
 
-def test_sampled_loop_events():
-    """A pendulum left alone falls; the event is reported at the first output point past the limit."""
+def _held_segment_event(z, F, t0, theta_limit, x_limit):
+    """The first stop event after t0 with the force F held: scipy's DOP853 with event functions
+    (an independent integrator and root finder), on the one dynamics."""
+    from scipy.integrate import solve_ivp
 
-    class Zero(_DiscreteK):
-        def __init__(self):
-            super().__init__(np.zeros(4), TS)
+    from invpend.models.nonlinear import state_derivative
 
+    def fell(t, y):
+        return abs(y[0]) - theta_limit
+
+    def track(t, y):
+        return abs(y[2]) - x_limit
+
+    fell.terminal = track.terminal = True
+    sol = solve_ivp(
+        lambda t, y: state_derivative(P4, y, F), (t0, t0 + 5.0), z, method="DOP853", rtol=1e-13, atol=1e-13,
+        events=[fell, track],
+    )  # fmt: skip
+    hits = [(te[0], name) for te, name in zip(sol.t_events, ("fell", "left the track")) if te.size]
+    return min(hits)
+
+
+class _Zero(_DiscreteK):
+    def __init__(self):
+        super().__init__(np.zeros(4), TS)
+
+
+@pytest.mark.parametrize("output_dt", [1e-3, 0.05])
+def test_sampled_loop_locates_a_fall_inside_the_step(output_dt):
+    """A pendulum left alone falls: the event time is where |theta| reaches the limit (DOP853 with
+    an event function, and the compiled engine's located event), not the next output point."""
     tr = simulate_sampled(
-        Loop(params=P4, controller=Zero(), sample_time=TS, theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0
+        Loop(params=P4, controller=_Zero(), sample_time=TS, theta_limit=0.5),
+        [0.1, 0, 0, 0],
+        duration=3.0,
+        output_dt=output_dt,
     )
-    assert tr.event == "fell"
-    assert abs(tr.z[-1, 0]) > 0.5 and abs(tr.z[-2, 0]) <= 0.5
-    eng = simulate(Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0)
-    assert abs(tr.event_time - eng.event_time) <= 1e-3 + 1e-12
+    want, name = _held_segment_event(np.array([0.1, 0, 0, 0]), 0.0, 0.0, 0.5, math.inf)
+    assert tr.event == name == "fell"
+    assert abs(tr.event_time - want) < 1e-8  # at the output points it was up to output_dt late
+    assert tr.t[-1] <= tr.event_time < tr.t[-1] + output_dt  # rows end at the last output point before it
+    assert abs(tr.z[-1, 0]) <= 0.5
+    eng = simulate(
+        Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5),
+        [0.1, 0, 0, 0],
+        duration=3.0,
+        output_dt=output_dt,
+    )
+    assert eng.event == "fell" and abs(eng.event_time - tr.event_time) < 1e-8
+    np.testing.assert_allclose(tr.t, eng.t, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("z0", "x_limit"), [([0.6, 3.0, 0.29, 1.0], 0.5), ([0.25, 0.5, 0.2, 0.8], 0.32), ([0.1, 0.0, 0.2, 1.5], 0.4)]
+)
+def test_sampled_mpc_leaving_the_track_is_located_on_its_held_segment(z0, x_limit):
+    """The MPC cannot keep the cart on the track: the event lies inside a held-force segment, at
+    the time DOP853 with event functions finds from that segment's sample state and command."""
+    mpc = linear_mpc(PLANT, TS, Q=Q, R=[[R]], N=20, u_max=5.0, x_max=0.3, theta_max=0.5)
+    loop = Loop(params=P4, controller=mpc, u_max=5.0, sample_time=TS, theta_limit=math.pi / 2, x_limit=x_limit)
+    tr = simulate(loop, z0, duration=2.0, output_dt=1e-3)
+    assert tr.event == "left the track"
+    k = int(np.searchsorted(tr.sample_t, tr.event_time, side="right")) - 1  # the segment's sample
+    row = int(np.argmin(np.abs(tr.t - tr.sample_t[k])))
+    assert abs(tr.t[row] - tr.sample_t[k]) < 1e-12 and tr.sample_t[k] < tr.event_time < tr.sample_t[k] + TS
+    want, name = _held_segment_event(tr.z[row], tr.sample_u[k], tr.sample_t[k], math.pi / 2, x_limit)
+    assert name == tr.event and abs(tr.event_time - want) < 1e-9
+    assert np.all(np.abs(tr.z[:, 2]) <= x_limit) and tr.t[-1] <= tr.event_time
+
+
+def test_sampled_loop_hand_over_at_the_first_sample_after_the_trajectory():
+    """A tracker's law changes at a sample: with a trajectory end between samples the hand-over is
+    the first sample instant at or after it."""
+    from invpend.design.lqr import lqr
+    from invpend.design.trajopt import Collocation, TVLQRTracker, tvlqr
+
+    up = lqr(PLANT, Q=Q, R=[[R]])
+    T = 0.1234
+    rest = Collocation(np.linspace(0, T, 5), np.zeros((5, 4)), np.zeros(5), np.zeros((5, 4)), "", 0.0, "effort", P4)
+    ctrl = TVLQRTracker(rest, tvlqr(rest, Q=Q, R=R, S_final=up.S, n_out=5), up.K, TS, u_max=10.0)
+    tr = simulate(Loop(params=P4, controller=ctrl, sample_time=TS), [0.01, 0, 0, 0], duration=0.3)
+    assert tr.switch_time == pytest.approx(math.ceil(T / TS) * TS, abs=1e-12)
+    assert tr.status[int(round(tr.switch_time / TS)) - 1] == "tvlqr" and tr.status[-1] == "lqr"
 
 
 def _shipped_of_type(*kinds):
@@ -220,7 +289,8 @@ def test_simulate_cli_reports_the_solver(tmp_path, capsys):
     assert s["scenario"]["controller"]["type"] == "mpc" and s["scenario"]["controller"]["horizon"] == 20
     assert (out / "diagram.png").stat().st_size > 5000 and (out / "response.png").stat().st_size > 5000
     rows = (out / "solver.csv").read_text().splitlines()
-    assert rows[0] == "t,u,status,solve_time_s,step_time_s,max_slack" and len(rows) == 501
+    assert rows[0] == "t,u,status,solve_time_s,step_time_s,max_slack,iterations" and len(rows) == 501
+    assert all(int(r.split(",")[6]) >= 1 for r in rows[1:])  # OSQP iterates at least once per solve
     assert rows[1].split(",")[2] == "solved" and abs(float(rows[1].split(",")[1])) <= 5.0
     assert main(["simulate", "--list"]) == 0
     assert "mpc-constrained" in capsys.readouterr().out

@@ -12,12 +12,26 @@ tolerances; its one-plant kernel, as :func:`~invpend.sim.stepper.step`
 runs it) in sub-steps that end at every output point and every disturbance
 breakpoint, so a pulse is never stepped over; with
 ``loop.plant = "linear"`` the linearisation is advanced exactly (matrix
-exponential).  The events (fell, left the track, diverged) are checked at
-the output points.
+exponential).
+
+Events, located where they happen, not at the next output point:
+
+* the stop events (fell, left the track, diverged: the engine's
+  :func:`~invpend.sim.engine.violation`) are checked at the end of every
+  sub-step; when one holds, its time inside that held-force sub-step is
+  found by bisection to 2^-52 of the sub-step, each trial state integrated
+  from the sub-step's start by the same stepper (the engine bisects its dense
+  output the same way).  As in the engine, the run stops there and its output
+  rows end at the last output point before the event;
+* disturbance edges and reference steps are sub-step ends (exact);
+* the force limit is applied to each held command (clipping at the sample);
+* a tracker's hand-over to the upright LQR is a change of the sampled law, so
+  it happens at a sample instant: the first one at or after the trajectory's
+  end (``switch_time`` reports it).
 
 A controller is any object with ``Ts`` [s], ``reset()`` and
 ``__call__(t, z, r)`` returning an object with ``u``, ``status``,
-``solve_time`` (and optionally ``max_slack``): :class:`invpend.design.mpc.LinearMPC`,
+``solve_time`` (and optionally ``max_slack`` and ``iterations``): :class:`invpend.design.mpc.LinearMPC`,
 :class:`invpend.design.nmpc.NonlinearMPC`, :class:`invpend.design.trajopt.TVLQRTracker`.
 """
 
@@ -30,6 +44,7 @@ import time
 import numpy as np
 
 from ..errors import ModelError
+from . import engine
 from .loop import ATOL, MAX_POINTS, RTOL, STATES, Loop, Trajectory, _initial
 
 
@@ -53,6 +68,8 @@ class SampledTrajectory(Trajectory):
     max_slack : ndarray
         Largest soft-constraint violation the plan accepted per sample (NaN
         when the controller has no soft constraints).
+    iterations : ndarray of int
+        The solver's iterations per sample (-1 for a controller that does not iterate).
     """
 
     sample_t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -61,6 +78,7 @@ class SampledTrajectory(Trajectory):
     solve_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     step_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     max_slack: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    iterations: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, int))
 
     @property
     def final_state(self) -> dict[str, float]:
@@ -71,21 +89,39 @@ class SampledTrajectory(Trajectory):
         return out
 
     def solver_csv(self) -> str:
-        """One row per sample: time, command, status, solve and step times, slack."""
-        lines = ["t,u,status,solve_time_s,step_time_s,max_slack"]
-        for row in zip(self.sample_t, self.sample_u, self.status, self.solve_time, self.step_time, self.max_slack):
-            t, u, st, solve, step, slack = row
-            lines.append(f"{t:.10g},{u:.10g},{st},{solve:.6g},{step:.6g},{'' if math.isnan(slack) else f'{slack:.6g}'}")
+        """One row per sample: time, command, status, solve and step times, slack, iterations."""
+        lines = ["t,u,status,solve_time_s,step_time_s,max_slack,iterations"]
+        rows = zip(self.sample_t, self.sample_u, self.status, self.solve_time, self.step_time, self.max_slack)
+        for (t, u, st, solve, step, slack), it in zip(rows, self._iterations()):
+            sl = "" if math.isnan(slack) else f"{slack:.6g}"
+            lines.append(f"{t:.10g},{u:.10g},{st},{solve:.6g},{step:.6g},{sl},{'' if it < 0 else it}")
         return "\n".join(lines) + "\n"
 
+    def _iterations(self) -> np.ndarray:
+        it = np.asarray(self.iterations, dtype=int)
+        return it if it.size == len(self.status) else np.full(len(self.status), -1)
+
     def solver_report(self) -> dict:
-        """Status counts and solve-time statistics (for the summary); ``real_time`` is true when
-        every sample's whole controller call (the cold first one included) took less than Ts."""
+        """Status counts, solve-time and iteration statistics and the real-time margin (for the summary).
+
+        Returns
+        -------
+        dict
+            ``samples``; ``sample_time`` [s]; ``status`` (count per status string);
+            ``solve_time_s`` and ``step_time_s`` (median, p95, max [s]: the solver's own time and
+            the whole controller call); ``iterations`` (median, max, total; None for a controller
+            that does not iterate); ``real_time`` (true when every whole call, the cold first one
+            included, took less than Ts); ``real_time_margin`` (``worst_s`` = Ts minus the longest
+            call [s], ``median_fraction_of_Ts``, ``samples_over_Ts``); ``max_slack`` (largest
+            soft-constraint slack of a plan, None without soft constraints).
+        """
         counts: dict[str, int] = {}
         for s in self.status:
             counts[s] = counts.get(s, 0) + 1
-        st, wt = self.solve_time, self.step_time
+        st, wt, Ts = self.solve_time, self.step_time, self.loop.sample_time
         finite = self.max_slack[np.isfinite(self.max_slack)]
+        it = self._iterations()
+        it = it[it >= 0]
 
         def stats(a):
             if not a.size:
@@ -94,11 +130,21 @@ class SampledTrajectory(Trajectory):
 
         return {
             "samples": len(self.status),
-            "sample_time": self.loop.sample_time,
+            "sample_time": Ts,
             "status": counts,
             "solve_time_s": stats(st),
             "step_time_s": stats(wt),
-            "real_time": bool(wt.size and np.max(wt) < self.loop.sample_time),
+            "iterations": None
+            if not it.size
+            else {"median": float(np.median(it)), "max": int(np.max(it)), "total": int(np.sum(it))},
+            "real_time": bool(wt.size and np.max(wt) < Ts),
+            "real_time_margin": None
+            if not wt.size
+            else {
+                "worst_s": float(Ts - np.max(wt)),
+                "median_fraction_of_Ts": float(np.median(wt) / Ts),
+                "samples_over_Ts": int(np.sum(wt >= Ts)),
+            },
             "max_slack": float(np.max(finite)) if finite.size else None,
         }
 
@@ -115,13 +161,70 @@ def _linear_stepper(params, input: str):
 
     def step(z, F, h):
         key = round(h, 14)
-        if key not in cache:
+        hit = cache.get(key)
+        if hit is None:
             E = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 5))]]) * h)
-            cache[key] = (E[:4, :4], E[:4, 4])
-        Phi, Gam = cache[key]
+            hit = (E[:4, :4], E[:4, 4])
+            if len(cache) < 64:  # the grid's few step lengths; not every trial point of an event search
+                cache[key] = hit
+        Phi, Gam = hit
         return Phi @ z + Gam * F
 
     return step
+
+
+def _plant_advance(loop: Loop, rtol: float, atol: float):
+    """``advance(z, F, h)``: the plant state after ``h`` [s] with the force ``F`` [N] held."""
+    if loop.plant == "linear":
+        return _linear_stepper(loop.params, loop.input)
+    from . import stepper
+    from .stepper import _N_STAGES, _force_input, param_rows
+
+    # the stepper's own compiled kernel for one plant (what step() runs for each row): step() itself
+    # goes through the threaded N-plant kernel, whose thread start-up costs milliseconds per call on a
+    # loaded machine, against microseconds for the kernel
+    par = param_rows(loop.params)[0]
+    work, y_tmp = np.empty((_N_STAGES + 1, 4)), np.empty(4)
+    force = _force_input(loop.input)
+
+    def advance(zc, F, h):
+        out = np.empty(4)
+        stepper.advance(par, zc, F, h, force, rtol, atol, work, y_tmp, out)
+        return out
+
+    return advance
+
+
+_EVENT_NAMES = engine.EVENT_NAMES
+
+
+def _violation(z: np.ndarray, loop: Loop) -> int:
+    """The engine's stop event the state is in (:func:`invpend.sim.engine.violation`: diverged,
+    fell, left the track; 0 for none)."""
+    return int(engine.violation(z, float(loop.theta_limit), float(loop.x_limit)))
+
+
+def _locate(stopped) -> tuple[float, int]:
+    """The fraction of a held-force segment at which ``stopped(fraction)`` first holds, by
+    bisection (``stopped(1)`` holds), each trial state integrated afresh from the segment's
+    start; as the engine's :func:`~invpend.sim.engine.locate` on its dense output.
+
+    Returns
+    -------
+    fraction : float
+        The event's place in the segment, in (0, 1], to 2^-52.
+    calls : int
+        Plant integrations it took.
+    """
+    lo, hi, n = 0.0, 1.0, 0
+    while hi - lo > 2.0**-52:
+        mid = 0.5 * (lo + hi)
+        n += 1
+        if stopped(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi, n
 
 
 def simulate_sampled(
@@ -138,9 +241,6 @@ def simulate_sampled(
     Parameters as :func:`invpend.sim.loop.simulate`; ``loop.sample_time``
     must equal the controller's ``Ts``.
     """
-    from . import stepper
-    from .stepper import _N_STAGES, _force_input, param_rows
-
     z = _initial(z0).copy()
     ctrl = loop.controller
     for name, v in (("duration", duration), ("output_dt", output_dt)):
@@ -170,23 +270,7 @@ def simulate_sampled(
     out_idx = np.minimum(np.searchsorted(grid, t_out - 1e-12 * max(1.0, duration)), grid.size - 1)
     kind_out[out_idx] = True
 
-    if loop.plant == "linear":
-        lin_step = _linear_stepper(loop.params, loop.input)
-
-        def advance(zc, F, h):
-            return lin_step(zc, F, h)
-    else:
-        # the stepper's own compiled kernel for one plant (what step() runs for each row): step() itself
-        # goes through the threaded N-plant kernel, whose thread start-up costs milliseconds per call on a
-        # loaded machine, against microseconds for the kernel
-        par = param_rows(loop.params)[0]
-        work, y_tmp = np.empty((_N_STAGES + 1, 4)), np.empty(4)
-        force = _force_input(loop.input)
-
-        def advance(zc, F, h):
-            out = np.empty(4)
-            stepper.advance(par, zc, F, h, force, rtol, atol, work, y_tmp, out)
-            return out
+    advance = _plant_advance(loop, rtol, atol)
 
     def schedule_at(t):
         i = np.searchsorted(bp_t, t + 1e-12 * max(1.0, duration), side="right") - 1
@@ -194,7 +278,7 @@ def simulate_sampled(
 
     ctrl.reset()
     T, Z, U, D = [], [], [], []
-    s_t, s_u, s_status, s_solve, s_wall, s_slack = [], [], [], [], [], []
+    s_t, s_u, s_status, s_solve, s_wall, s_slack, s_iter = [], [], [], [], [], [], []
     u_hold = 0.0
     u_prev = 0.0  # the delayed command (one sample late)
     k = 0
@@ -217,24 +301,33 @@ def simulate_sampled(
             s_solve.append(float(res.solve_time))
             s_wall.append(wall)
             s_slack.append(float(getattr(res, "max_slack", math.nan)))
+            s_iter.append(int(getattr(res, "iterations", -1)))
             k += 1
         if kind_out[gi]:
             T.append(float(t))
             Z.append(z.copy())
             U.append(u_hold)
             D.append(d_now)
-            if not np.all(np.isfinite(z)):
-                event, event_time = "diverged", float(t)
-                break
-            if abs(z[0]) > loop.theta_limit:
-                event, event_time = "fell", float(t)
-                break
-            if abs(z[2]) > loop.x_limit:
-                event, event_time = "left the track", float(t)
-                break
-        if gi + 1 < grid.size:
-            z = advance(z, u_hold + d_now, float(grid[gi + 1] - t))
-            n_calls += 1
+        if gi + 1 == grid.size:
+            break
+        h = float(grid[gi + 1] - t)
+        F = u_hold + d_now
+        z_new = advance(z, F, h)
+        n_calls += 1
+        code = _violation(z_new, loop)
+        if code:
+            # the event inside this held-force segment, as the engine locates it inside a step
+            frac, n_more = _locate(lambda s, z=z, F=F, h=h: _violation(advance(z, F, s * h), loop) != 0)
+            n_calls += n_more + 1
+            code = _violation(advance(z, F, frac * h), loop) or code  # the first of the events that happened
+            event, event_time = _EVENT_NAMES[code], float(t + frac * h)
+            if kind_out[gi + 1] and grid[gi + 1] - event_time <= 1e-13 * max(1.0, event_time):
+                T.append(float(grid[gi + 1]))  # an output point at the event itself (right-closed, as the engine)
+                Z.append(z_new.copy())
+                U.append(u_hold)
+                D.append(d_now)
+            break
+        z = z_new
     return SampledTrajectory(
         loop=loop,
         t=np.array(T),
@@ -254,6 +347,7 @@ def simulate_sampled(
         solve_time=np.array(s_solve),
         step_time=np.array(s_wall),
         max_slack=np.array(s_slack),
+        iterations=np.array(s_iter, dtype=int),
     )
 
 
