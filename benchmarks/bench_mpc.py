@@ -75,8 +75,8 @@ def run_python_control(design, Z, *, iosystem: bool):
         xc = np.zeros(ctrl.nstates)
         for z in Z:
             t0 = time.perf_counter()
-            u = ctrl._out(0.0, xc, z)
-            xc = ctrl._rhs(0.0, xc, z)
+            u = ctrl.output(0.0, xc, z)  # what a closed-loop simulation calls at each sample:
+            xc = ctrl.dynamics(0.0, xc, z)  # the output, then the state update (the shifted plan)
             T.append(time.perf_counter() - t0)
             U.append(float(np.ravel(u)[0]))
         return np.array(U), np.array(T)

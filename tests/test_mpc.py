@@ -477,3 +477,37 @@ def test_minimum_time_collocation_is_faster_and_within_the_limits(swing_up_traj)
     assert np.max(np.abs(fast.z[:, 2])) <= 0.8 + 1e-8
     with pytest.raises(DesignError, match="did not converge"):  # one line, not a CasADi traceback
         collocate_swing_up(P4, N=30, objective="time", duration=1.5, u_max=5.0, x_max=0.3)
+
+
+def test_report_solver_section():
+    """`invpend report` on an MPC scenario: status counts, solve-time and iteration statistics, the
+    real-time margin and the constraints against their limits, with the solver and constraint
+    figures; the numbers are the run's own record, recomputed here from the per-sample arrays."""
+    from invpend.documents import report
+    from invpend.files import run_outputs
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    run = runner.run(scenarios.load("mpc-constrained"), duration=1.0)
+    tr, s = run.trajectory, run.summary()
+    sv = s["solver"]
+    assert sv["samples"] == 100 and sv["status"] == {"solved": 100}
+    assert sv["iterations"]["max"] == int(np.max(tr.iterations)) and np.all(tr.iterations >= 1)
+    assert sv["real_time_margin"]["worst_s"] == pytest.approx(TS - np.max(tr.step_time))
+    assert sv["real_time_margin"]["samples_over_Ts"] == int(np.sum(tr.step_time >= TS))
+    rep = report.Report()
+    report._solver_section(rep, tr, sv)
+    md, _ = rep.markdown()
+    assert "#### Solver" in md and "| solved | 100 | 100.0 |" in md
+    assert f"| iterations | {np.median(tr.iterations):.5g} | - | {np.max(tr.iterations)} |" in md
+    assert f"| max \\|u\\| [N] | {tr.max_abs_u:.5g} | 5 | yes |" in md
+    assert "| max \\|x\\| [m] (track) |" in md and "| samples over Ts |" in md
+    figs = {o.name: o for o in run_outputs.outputs(run, s) if o.in_report}
+    assert {"solver.png", "constraints.png"} <= set(figs)
+    import io
+
+    for name in ("solver.png", "constraints.png"):
+        buf = io.BytesIO()
+        figs[name].make().savefig(buf, format="png", dpi=50)
+        assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n" and len(buf.getvalue()) > 10000
+    assert "mpc-constrained" in report.default_scenarios()  # the extra is installed here

@@ -106,7 +106,8 @@ def parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="FILE",
-        help="a scenario to include (repeatable; default: lqr, pid-impulse, double-pid-step, lqr-saturated, swing-up)",
+        help="a scenario to include (repeatable; default: lqr, pid-impulse, double-pid-step, lqr-saturated, swing-up, "
+        "and mpc-constrained with the mpc extra)",
     )
     p.add_argument("--out", default="out/report", metavar="DIR", help="output folder (default ./out/report)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -610,7 +611,13 @@ def cmd_mpc_study(ns) -> None:
         "swing_up.png": outputs.figure_writer(lambda: pm.swing_up_comparison_figure(swing)),
         "robustness.png": outputs.figure_writer(lambda: pm.robustness_figure(swing)),
         "roa.png": outputs.figure_writer(lambda: pm.roa_figure(roa)),
-        "constraints.png": outputs.figure_writer(lambda: pm.constraint_trace_figure(constrained)),
+        "constraints.png": outputs.figure_writer(
+            lambda: pm.constraint_trace_figure(
+                constrained,
+                title="Constraint satisfaction on the nonlinear plant (mpc-constrained)",
+                force_note="the MPC plans within the bound, the LQR is clipped: here they coincide",
+            )
+        ),
         "solve_times.png": outputs.figure_writer(lambda: pm.solve_time_figure(timed)),
     }
     written = outputs.write_all(Path(ns.out), writers)

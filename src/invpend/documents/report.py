@@ -19,6 +19,26 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_SCENARIOS = ("lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "swing-up")
+#: with the ``mpc`` extra installed the default report also runs this one (its solver section)
+MPC_SCENARIO = "mpc-constrained"
+
+
+def mpc_available() -> bool:
+    """Whether the ``mpc`` extra's QP solver (OSQP) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("osqp") is not None
+
+
+def default_scenarios() -> tuple[str, ...]:
+    """The scenarios of a report asked for without ``--scenario``: :data:`DEFAULT_SCENARIOS`, and
+    :data:`MPC_SCENARIO` when the ``mpc`` extra is installed.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return DEFAULT_SCENARIOS + ((MPC_SCENARIO,) if mpc_available() else ())
 
 
 @dataclasses.dataclass
@@ -216,6 +236,59 @@ def _errata(rep: Report) -> None:
         rep.table(header, rows)
 
 
+def _ms(v) -> str:
+    return "-" if v is None else f"{v * 1e3:.3g}"
+
+
+def _solver_section(rep: Report, tr, sv: dict) -> None:
+    """The solver record of a sampled (optimising) controller: status counts, solve-time and
+    iteration statistics, the real-time margin and the constraints against their limits (the
+    run's solver and constraint figures follow, from :mod:`invpend.files.run_outputs`)."""
+    n = sv["samples"]
+    Ts = sv["sample_time"]
+    rep.h("Solver", 4)
+    rep.p(
+        f"The controller is an optimiser (or a schedule) run by the Python sampled loop: {n} samples at "
+        f"Ts = {Ts * 1e3:g} ms, each with the solver's status, its own solve time and the whole call's wall time "
+        "on this machine (shared, so the times are noisy)."
+    )
+    rep.table(
+        ["status", "samples", "share [%]"],
+        [[k, str(v), f"{100 * v / n:.1f}"] for k, v in sorted(sv["status"].items(), key=lambda kv: -kv[1])],
+    )
+    rows = []
+    for label, key in (("solver's own time [ms]", "solve_time_s"), ("whole controller call [ms]", "step_time_s")):
+        st = sv[key]
+        if st is not None:
+            rows.append([label, _ms(st["median"]), _ms(st["p95"]), _ms(st["max"])])
+    it = sv.get("iterations")
+    if it is not None:
+        rows.append(["iterations", _fmt(it["median"]), "-", str(it["max"])])
+    rep.table(["per sample", "median", "p95", "max"], rows)
+    m = sv.get("real_time_margin")
+    if m is not None:
+        rep.table(
+            ["real time at Ts", "value"],
+            [
+                ["Ts [ms]", f"{Ts * 1e3:g}"],
+                ["worst margin, Ts − longest call [ms]", f"{m['worst_s'] * 1e3:.3g}"],
+                ["median call / Ts [%]", f"{m['median_fraction_of_Ts'] * 100:.2g}"],
+                ["samples over Ts", str(m["samples_over_Ts"])],
+                ["every sample within Ts", "yes" if sv["real_time"] else "no"],
+            ],
+        )
+    loop = tr.loop
+    rows = [["max |u| [N]", _fmt(tr.max_abs_u), _fmt(loop.u_max), "yes" if tr.max_abs_u <= loop.u_max else "NO"]]
+    x = float(np.max(np.abs(tr.z[:, 2]))) if tr.t.size else 0.0
+    rows.append(["max |x| [m] (track)", _fmt(x), _fmt(loop.x_limit), "yes" if x <= loop.x_limit else "NO"])
+    soft = getattr(getattr(loop.controller, "design", None), "x_max", None)
+    if soft is not None and np.isfinite(soft) and soft != loop.x_limit:
+        rows.append(["max |x| [m] (MPC soft bound)", _fmt(x), _fmt(soft), "yes" if x <= soft else "no (soft)"])
+    if sv.get("max_slack") is not None:
+        rows.append(["largest slack of a plan", _fmt(sv["max_slack"]), "0", "-"])
+    rep.table(["constraint", "largest", "limit", "held"], rows)
+
+
 def build(scenario_names=None, *, progress=None) -> Report:
     """The report as blocks (figures rendered)."""
     import matplotlib
@@ -358,7 +431,12 @@ def build(scenario_names=None, *, progress=None) -> Report:
     tick()
     # nonlinear simulations
     rep.h("Nonlinear closed loops")
-    for name in scenario_names or DEFAULT_SCENARIOS:
+    if not scenario_names and not mpc_available():
+        rep.p(
+            f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
+            "optional extra, `pip install 'invpend[mpc]'`."
+        )
+    for name in scenario_names or default_scenarios():
         sc = scenarios.load(name)
         run = runner.run(sc)
         s = run.summary()
@@ -386,6 +464,8 @@ def build(scenario_names=None, *, progress=None) -> Report:
                 ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
             )
         rep.table(["quantity", "value"], rows)
+        if "solver" in s:
+            _solver_section(rep, run.trajectory, s["solver"])
         for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
             if out.in_report:
                 rep.figure(out.make(), out.caption)
@@ -403,7 +483,7 @@ def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
 
     from ..files import outputs
 
-    names = list(scenario_names or DEFAULT_SCENARIOS)
+    names = list(scenario_names or default_scenarios())
     with tqdm(
         total=7 + len(names), unit="section", desc="report", file=sys.stderr, disable=quiet or not sys.stderr.isatty()
     ) as bar:

@@ -48,11 +48,30 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
         Output("diagram.svg", f"{name}: block diagram", "figure", diagram, tight=True),
     ]
     if hasattr(tr, "solver_csv"):  # an optimiser in the sampled loop: its record per sample
-        out.append(
+        from ..plotting import mpc as pmpc
+
+        out += [
             Output(
-                "solver.csv", "per sample: time, command, solver status, solve and step times", "text", tr.solver_csv
-            )
-        )
+                "solver.csv",
+                "per sample: time, command, solver status, solve and step times, slack, iterations",
+                "text",
+                tr.solver_csv,
+            ),
+            Output(
+                "solver.png",
+                f"{name}: solve times against the sample time, real-time margin, iterations and status",
+                "figure",
+                lambda: pmpc.solver_figure(tr, name),
+                in_report=True,
+            ),
+            Output(
+                "constraints.png",
+                f"{name}: force and cart position against their limits",
+                "figure",
+                lambda: pmpc.constraint_trace_figure({name: tr}, title=f"{name}: constraint satisfaction"),
+                in_report=True,
+            ),
+        ]
     if result.caught_pair is not None:
         out.append(
             Output(

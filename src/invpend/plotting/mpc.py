@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
-from matplotlib.ticker import NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 COLORS = {"energy + LQR": "tab:blue", "NMPC": "tab:red", "trajopt + TVLQR": "tab:green"}
 
@@ -87,50 +87,174 @@ def roa_figure(roa) -> Figure:
     return fig
 
 
-def constraint_trace_figure(runs: dict) -> Figure:
-    """Force and cart position against their limits, MPC vs saturated LQR from the same start."""
+def _cart_bound(tr) -> float | None:
+    """The controller's own cart bound [m]: a linear MPC's soft x_max, the NMPC's prediction bound."""
+    ctrl = tr.loop.controller
+    v = getattr(getattr(ctrl, "design", None), "x_max", getattr(ctrl, "x_max", None))
+    return float(v) if v is not None and np.isfinite(v) else None
+
+
+def _plain_log_ticks(axis) -> None:
+    """Ticks at 1, 2, 5 per decade, written as plain numbers (not 2 x 10^0)."""
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def constraint_trace_figure(runs: dict, *, title: str | None = None, force_note: str = "") -> Figure:
+    """Force and cart position against their limits, for one or more runs from the same start.
+
+    Parameters
+    ----------
+    runs : dict
+        Label -> trajectory (a :class:`~invpend.sim.sampled.SampledTrajectory` also shows its
+        held commands and, for a linear MPC, its soft cart bound and the slack its plans accepted).
+    title : str, optional
+        The figure's title.
+    force_note : str
+        Appended to the force panel's title.
+
+    Returns
+    -------
+    Figure
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     styles = {"linear MPC": ("tab:red", "-"), "LQR (saturated)": ("tab:blue", "--")}
     for name, tr in runs.items():
-        c, ls = styles.get(name, ("k", "-"))
+        c, ls = styles.get(name, ("tab:red", "-"))
         axes[0].plot(tr.t, tr.u, color=c, linestyle=ls, label=name)
         axes[1].plot(tr.t, tr.z[:, 2], color=c, linestyle=ls, label=name)
         loop = tr.loop
     for ax, lim, what in ((axes[0], loop.u_max, "force limit"), (axes[1], loop.x_limit, "track end")):
-        for s in (1, -1):
-            ax.axhline(s * lim, color="k", linewidth=1, linestyle=":", label=what if s == 1 else None)
+        if np.isfinite(lim):
+            for s in (1, -1):
+                ax.axhline(s * lim, color="k", linewidth=1, linestyle=":", label=what if s == 1 else None)
+    sampled = [(n, tr) for n, tr in runs.items() if hasattr(tr, "max_slack")]
+    cart_note = ""
+    for name, tr in sampled[:1]:
+        soft = _cart_bound(tr)
+        if soft is not None and soft != loop.x_limit:
+            for s in (1, -1):
+                label = "controller's cart bound" if s == 1 else None
+                axes[1].axhline(s * soft, color="tab:purple", linewidth=1, linestyle="-.", label=label)
+        slack = tr.max_slack[np.isfinite(tr.max_slack)]
+        if slack.size and np.max(slack) <= 1e-9:
+            cart_note = f" ({name}: every plan met the soft bounds, slack 0)"
+        elif slack.size:
+            ax2 = axes[1].twinx()
+            ax2.step(tr.sample_t, tr.max_slack, where="post", color="tab:orange", linewidth=0.8, alpha=0.7)
+            ax2.set_ylabel(f"{name}: plan slack [m]", color="tab:orange")
+            ax2.tick_params(axis="y", colors="tab:orange")
+            ax2.set_ylim(bottom=0)
+    for ax in axes:
         ax.grid(True)
         ax.legend(fontsize=8, loc="best")
     axes[0].set_ylabel("u [N]")
-    axes[0].set_title("Force on the cart (the MPC plans within the bound, the LQR is clipped: here they coincide)")
+    axes[0].set_title("Force on the cart" + (f" ({force_note})" if force_note else ""))
     axes[1].set_ylabel("x [m]")
-    axes[1].set_title("Cart position")
+    axes[1].set_title("Cart position" + cart_note)
     axes[1].set_xlabel("time [s]")
-    mpc = runs.get("linear MPC")
-    if mpc is not None and hasattr(mpc, "max_slack"):
-        ax2 = axes[1].twinx()
-        ax2.step(mpc.sample_t, mpc.max_slack, where="post", color="tab:orange", linewidth=0.8, alpha=0.7)
-        ax2.set_ylabel("MPC plan slack [m]", color="tab:orange")
-    fig.suptitle("Constraint satisfaction on the nonlinear plant (mpc-constrained)")
+    fig.suptitle(title or "Constraint satisfaction on the nonlinear plant")
     return fig
 
 
+def _time_histogram(ax, tr, *, solver_too: bool = False) -> None:
+    """Histogram of the controller's whole call per sample [ms] (log axis), its median and Ts."""
+    st = tr.step_time * 1e3
+    bins = np.geomspace(
+        max(min(st.min(), (tr.solve_time * 1e3).min() if solver_too else st.min()), 1e-3), st.max() * 1.05, 40
+    )
+    if solver_too and np.any(tr.solve_time > 0):
+        ax.hist(tr.solve_time * 1e3, bins=bins, color="tab:blue", alpha=0.5, label="solver's own time")
+    ax.hist(
+        st, bins=bins, color="tab:gray", alpha=0.8 if solver_too else 1.0, label="whole call" if solver_too else None
+    )
+    ax.set_xscale("log")
+    _plain_log_ticks(ax.xaxis)
+    ax.axvline(np.median(st), color="tab:red", label=f"median call {np.median(st):.3g} ms")
+    ax.axvline(tr.loop.sample_time * 1e3, color="k", linestyle="--", label=f"Ts = {tr.loop.sample_time * 1e3:g} ms")
+    ax.set_xlabel("time per sample [ms] (log)")
+    ax.set_ylabel("samples")
+    ax.legend(fontsize=8)
+
+
 def solve_time_figure(trajectories: dict) -> Figure:
-    """Histograms of the controller's time per sample, against the sample time."""
+    """Histograms of the controller's time per sample, against the sample time.
+
+    Parameters
+    ----------
+    trajectories : dict
+        Label -> :class:`~invpend.sim.sampled.SampledTrajectory`.
+
+    Returns
+    -------
+    Figure
+    """
     fig = Figure(figsize=(4.5 * len(trajectories), 3.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(trajectories)))
     for ax, (name, tr) in zip(axes, trajectories.items()):
-        st = tr.step_time * 1e3
-        bins = np.geomspace(max(st.min(), 1e-3), st.max() * 1.05, 40)
-        ax.hist(st, bins=bins, color="tab:gray")
-        ax.set_xscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.axvline(np.median(st), color="tab:red", label=f"median {np.median(st):.3g} ms")
-        ax.axvline(tr.loop.sample_time * 1e3, color="k", linestyle="--", label=f"Ts = {tr.loop.sample_time * 1e3:g} ms")
-        ax.set_xlabel("time per sample [ms] (log)")
-        ax.set_ylabel("samples")
+        _time_histogram(ax, tr)
         ax.set_title(name, fontsize=10)
-        ax.legend(fontsize=8)
     fig.suptitle("Controller time per sample (whole call, this machine, shared and noisy)")
+    return fig
+
+
+def solver_figure(tr, title: str) -> Figure:
+    """One sampled run's solver record: the histogram of its times per sample against Ts, the time
+    of every sample against Ts (the real-time margin), and the solver's iterations per sample,
+    samples whose status is not the run's commonest marked.
+
+    Parameters
+    ----------
+    tr : SampledTrajectory
+    title : str
+
+    Returns
+    -------
+    Figure
+    """
+    fig = Figure(figsize=(9, 8), layout="constrained")
+    axes = fig.subplots(3, 1)
+    Ts = tr.loop.sample_time
+    _time_histogram(axes[0], tr, solver_too=True)
+    axes[0].set_title("Time per sample (this machine, shared and noisy)")
+    ax = axes[1]
+    ax.plot(tr.sample_t, tr.step_time * 1e3, ".", color="tab:gray", markersize=3, label="whole call")
+    if np.any(tr.solve_time > 0):
+        ax.plot(tr.sample_t, tr.solve_time * 1e3, ".", color="tab:blue", markersize=2, label="solver's own time")
+    ax.axhline(Ts * 1e3, color="k", linestyle="--", label=f"Ts = {Ts * 1e3:g} ms")
+    ax.set_yscale("log")
+    _plain_log_ticks(ax.yaxis)
+    over = int(np.sum(tr.step_time >= Ts))
+    margin = (Ts - float(np.max(tr.step_time))) * 1e3
+    ax.set_title(f"Real-time margin: worst Ts − call = {margin:.3g} ms; {over} of {tr.step_time.size} samples over Ts")
+    ax.set_ylabel("[ms] (log)")
+    ax.grid(True, which="both", alpha=0.4)
+    ax.legend(fontsize=8, loc="upper right")
+    ax = axes[2]
+    it = np.asarray(getattr(tr, "iterations", np.zeros(0)))
+    status = np.array(tr.status)
+    common = max(set(tr.status), key=tr.status.count) if tr.status else ""
+    if it.size == status.size and np.any(it >= 0):
+        ax.step(tr.sample_t, it, where="post", color="tab:green", linewidth=1, label="iterations")
+        ax.set_ylabel("iterations")
+        ax.set_ylim(bottom=0)
+        for i, st in enumerate(sorted(set(tr.status) - {common})):
+            mask = status == st
+            ax.plot(tr.sample_t[mask], it[mask], "x", color=f"C{i + 3}", markersize=7, label=f"{st} ({mask.sum()})")
+        ax.set_title(f"Solver iterations per sample; status {common!r} on {tr.status.count(common)} of {status.size}")
+    else:  # not an iterative solver (a schedule): which law or status each sample had
+        names = list(dict.fromkeys(tr.status))
+        ax.step(tr.sample_t, [names.index(v) for v in tr.status], where="post", color="tab:green", label="status")
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(-0.5, len(names) - 0.5)
+        ax.set_ylabel("status / law")
+        ax.set_title("Status (the law in use) per sample; no solver iterations")
+    ax.set_xlabel("time [s]")
+    ax.grid(True)
+    ax.legend(fontsize=8, loc="upper right")
+    for a in axes[1:]:
+        a.set_xlim(0, tr.t[-1] if tr.t.size else 1)
+    fig.suptitle(f"{title}: solver record")
     return fig
