@@ -8,6 +8,7 @@ compiled engine (the sampled loop), scipy's ``solve_ivp`` (the collocation
 trajectory's dynamics).
 """
 
+import dataclasses
 import math
 import sys
 
@@ -263,11 +264,31 @@ def test_shipped_mpc_scenarios_hold_the_limits(name):
     from invpend.sim import runner
     from invpend.specs import scenarios
 
-    r = runner.run(scenarios.load(name))
+    sc = scenarios.load(name)
+    raw = []
+
+    class Recorder:  # the QP's own first moves, before any clipping (the loop and the MPC both clip)
+        def __init__(self, inner):
+            self.inner, self.Ts = inner, inner.Ts
+
+        def reset(self):
+            self.inner.reset()
+
+        def __call__(self, t, z, r):
+            step = self.inner(t, z, r)
+            raw.append(step.u_raw)
+            return step
+
+    mpc = sc.loop.controller
+    sc = dataclasses.replace(sc, loop=sc.loop.replace(controller=Recorder(mpc)))
+    r = runner.run(sc)
     tr, loop = r.trajectory, r.scenario.loop
     assert loop.plant == "nonlinear" and math.isfinite(loop.u_max) and math.isfinite(loop.x_limit)
     assert tr.event is None and tr.t[-1] == pytest.approx(r.scenario.duration)
     assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12 and np.max(np.abs(tr.sample_u)) <= loop.u_max + 1e-12
+    # the bound is hard in the QP: the plan itself meets it (to OSQP's tolerance), and it is active
+    assert len(raw) >= len(tr.sample_t) and np.max(np.abs(raw)) <= mpc.design.u_max + 1e-4  # (and the linear run)
+    assert np.max(np.abs(raw)) >= mpc.design.u_max - 1e-4 and mpc.design.u_max == loop.u_max
     assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
     assert abs(tr.z[-1, 0]) < 1e-2
     import json
@@ -420,11 +441,14 @@ def test_tvlqr_tracks_under_a_10_percent_mass_error(swing_up_traj, scale):
     assert np.max(np.abs(tr.u)) <= 10.0 + 1e-12 and np.max(np.abs(tr.z[:, 2])) <= 0.8
 
 
-def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys):
+@pytest.mark.parametrize(
+    ("module", "name"), [("osqp", "mpc-constrained"), ("casadi", "nmpc-swing-up"), ("casadi", "trajopt-swing-up")]
+)
+def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys, module, name):
     from invpend.cli import main
 
-    monkeypatch.setitem(sys.modules, "osqp", None)
-    assert main(["simulate", "mpc-constrained", "--out", "/nonexistent/never-written"]) == 2
+    monkeypatch.setitem(sys.modules, module, None)  # import now raises ImportError
+    assert main(["simulate", name, "--out", "/nonexistent/never-written"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "invpend[mpc]" in err and "Traceback" not in err
 

@@ -65,7 +65,9 @@ class MPCStep:
     plan (or the discrete LQR law, clipped) was used; ``max_slack`` [m or rad]
     is the largest soft-constraint violation the plan accepts (0 when every
     state constraint can be met); ``solve_time`` [s] is OSQP's own solve time
-    (setup excluded), ``wall_time`` [s] the whole call."""
+    (setup excluded), ``wall_time`` [s] the whole call; ``u_raw`` [N] is the
+    QP's first move before ``u`` clips it to the hard bound (ADMM meets the
+    box only to its tolerance; NaN for a fallback)."""
 
     u: float
     status: str
@@ -73,6 +75,7 @@ class MPCStep:
     wall_time: float
     iterations: int
     max_slack: float
+    u_raw: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -318,7 +321,8 @@ class LinearMPC(SampledController):
         ok = status in ("solved", "solved inaccurate") and res.x is not None and np.all(np.isfinite(res.x))
         if ok:
             self._prev = (res.x.copy(), res.y.copy())
-            u0 = float(np.clip(res.x[self._nx], -d.u_max, d.u_max))  # ADMM meets the box only to eps
+            u_raw = float(res.x[self._nx])
+            u0 = float(np.clip(u_raw, -d.u_max, d.u_max))  # ADMM meets the box only to eps
             slack = float(np.max(res.x[self._nx + self._nu :], initial=0.0))
         else:  # never fail to return a command
             if self._prev is not None and N > 1:
@@ -326,7 +330,7 @@ class LinearMPC(SampledController):
             else:
                 u0 = float(-(d.K @ e0)[0])
             u0 = float(np.clip(u0, -d.u_max, d.u_max))
-            status, slack, self._prev = f"fallback ({status})", math.nan, None
+            status, slack, self._prev, u_raw = f"fallback ({status})", math.nan, None, math.nan
         return MPCStep(
             u=u0,
             status=status,
@@ -334,6 +338,7 @@ class LinearMPC(SampledController):
             wall_time=time.perf_counter() - t0,
             iterations=int(res.info.iter),
             max_slack=max(slack, 0.0) if math.isfinite(slack) else slack,
+            u_raw=u_raw,
         )
 
     def __call__(self, t: float, z, r: float) -> MPCStep:
