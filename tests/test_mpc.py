@@ -535,3 +535,61 @@ def test_report_solver_section():
         figs[name].make().savefig(buf, format="png", dpi=50)
         assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n" and len(buf.getvalue()) > 10000
     assert "mpc-constrained" in report.default_scenarios()  # the extra is installed here
+
+
+def test_retune_keeps_the_workspace_and_equals_a_fresh_build():
+    """LinearMPC.retune: new weights and limits with the same QP sparsity update the OSQP workspace
+    in place (no new setup); a new soft bound changes the structure and sets up afresh. Either way
+    the moves equal those of a controller built from scratch on the new design."""
+    z = np.array([0.15, -0.2, 0.1, 0.3])
+    mpc = _tight(N=15, u_max=5.0, x_max=0.3)
+    first = mpc.solve(z).u
+    for kw, setups in (
+        (dict(Q=np.diag([20.0, 2.0, 5.0, 1.0]), R=[[0.3]], u_max=3.0, x_max=0.25), 1),
+        (dict(Q=Q, R=[[R]], u_max=4.0, x_max=0.3, theta_max=0.2), 2),
+    ):
+        d = mpc_design(PLANT, TS, N=15, **kw)
+        assert mpc.retune(d) is mpc and mpc.setups == setups
+        fresh = LinearMPC(d, eps=1e-10, polish=True, max_iter=100000)
+        for zz in (z, z * 0.5, -z):
+            a, b = mpc.solve(zz), fresh.solve(zz)
+            assert a.status == b.status == "solved" and abs(a.u - b.u) < 1e-7
+    assert abs(mpc.solve(z).u - first) > 1e-3  # the retuned controller is really another one
+
+
+def test_nmpc_retune_without_rebuilding_equals_a_fresh_build():
+    from invpend.design.nmpc import NMPCWeights, NonlinearMPC
+
+    z = np.array([2.8, 0.5, 0.1, 0.0])
+    kw = dict(N=12, substeps=1, max_iter=200)
+    a = NonlinearMPC(P4, 0.05, u_max=10.0, x_max=0.7, **kw)
+    solver = a._solver
+    w = NMPCWeights(theta=20.0, rate=0.2, x=2.0, v=0.05, u=0.02, terminal_factor=10.0)
+    a.retune(weights=w, u_max=6.0, x_max=0.5)
+    assert a._solver is solver and a.gains["u_max"] == 6.0
+    b = NonlinearMPC(P4, 0.05, u_max=6.0, x_max=0.5, weights=w, **kw)
+    sa, sb = a(0.0, z, 0.0), b(0.0, z, 0.0)
+    assert sa.status == sb.status == "Solve_Succeeded"
+    assert abs(sa.u - sb.u) < 1e-8 and abs(sa.u) <= 6.0 + 1e-9
+
+
+def test_mpc_is_generic_in_the_plant_input():
+    """A plant driven through an input gain k (a DC motor's volts: F = k V, B_V = k B_F) gets the
+    same MPC in its own unit: with R_V = k^2 R_F and u_max_V = u_max_F / k the plans are the same
+    forces, u_V = u_F / k, also with the bound active; the record names the input and its unit."""
+    import control
+
+    k = 1.7
+    A, B = np.asarray(PLANT.A), np.asarray(PLANT.B)
+    volt = control.ss(A, k * B, np.eye(4), np.zeros((4, 1)), states=list(STATES), inputs=["V"])
+    dF = mpc_design(PLANT, TS, N=20, Q=Q, R=[[R]], u_max=5.0, x_max=0.3)
+    dV = mpc_design(volt, TS, N=20, Q=Q, R=[[R * k * k]], u_max=5.0 / k, x_max=0.3)
+    assert dV.input == "V" and dV.input_unit == "V" and dF.input_unit == "N"
+    np.testing.assert_allclose(dV.K * k, dF.K, rtol=1e-9)
+    F = LinearMPC(dF, eps=1e-10, polish=True, max_iter=100000)
+    V = LinearMPC(dV, eps=1e-10, polish=True, max_iter=100000)
+    assert "|u| <= 2.94118 V" in V.gains["diagram"] and V.gains["input_unit"] == "V"
+    for z in ([0.02, 0, 0, 0], [0.2, 0, 0.05, 0]):  # the bound inactive, then active
+        sf, sv = F.solve(z), V.solve(z)
+        assert abs(sv.u * k - sf.u) < 1e-7
+    assert abs(sf.u) == pytest.approx(5.0)

@@ -40,6 +40,8 @@ STATES = PROBLEM4.states
 I_THETA, I_X = STATES.index("theta"), STATES.index("x")
 
 EXTRA_HINT = "pip install 'invpend[mpc]'"
+#: the unit of each input label a linear model of the plant can carry (force, motor voltage, cart acceleration)
+INPUT_UNITS = {"F": "N", "V": "V", "a": "m/s^2"}
 
 
 class MissingExtraError(InvpendError):
@@ -97,9 +99,13 @@ class MPCDesign:
     K : ndarray
         The discrete LQR gain (1, 4) that P belongs to: u = -K e.
     u_max, x_max, theta_max : float
-        Hard input bound [N] and soft state bounds [m], [rad] (inf: none).
+        Hard input bound, in the plant's own input unit (:attr:`input_unit`: [N] for the force,
+        [V] for a motor voltage, [m/s^2] for the cart acceleration), and soft state bounds
+        [m], [rad] (inf: none).
     slack_l1, slack_l2 : float
         Linear and quadratic weights of the slack.
+    input : str
+        The plant's input label ("F", "V" or "a"), from the linear model it was built from.
     """
 
     Ts: float
@@ -115,10 +121,24 @@ class MPCDesign:
     theta_max: float
     slack_l1: float
     slack_l2: float
+    input: str = "F"
+
+    @property
+    def input_unit(self) -> str:
+        """The unit of the input and of ``u_max``: "N", "V" or "m/s^2"."""
+        return INPUT_UNITS.get(self.input, "input unit")
 
     def as_dict(self) -> dict:
+        """The record as JSON-ready data (None for an absent bound).
+
+        Returns
+        -------
+        dict
+        """
         inf = math.isinf
         return {
+            "input": self.input,
+            "input_unit": self.input_unit,
             "Ts": self.Ts,
             "horizon": self.N,
             "Q": self.Q.tolist(),
@@ -149,8 +169,31 @@ def mpc_design(
     """Discretise ``plant`` (a continuous python-control ``StateSpace`` in the
     problem4 state order) at ``Ts`` [s] and compute the DARE terminal cost.
 
-    Q defaults to the identity, R to 1 (the LQR's defaults,
-    :func:`invpend.design.lqr.lqr`).
+    Generic in the plant's input: the input matrix B and the input label come
+    from ``plant`` (a force [N], a DC motor's voltage [V] with its back-EMF in
+    A, a cart acceleration [m/s^2]), and ``u_max`` is in that same unit; nothing
+    else depends on what drives the cart.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Continuous linear model, states [theta, theta_dot, x, x_dot], one input.
+    Ts : float
+        Sample time [s].
+    N : int
+        Horizon (number of moves).
+    Q, R : array_like, optional
+        Stage weights; default the LQR's (Q = I, R = 1, :func:`invpend.design.lqr.lqr`).
+    u_max : float
+        Hard input bound, in the plant's input unit ([N], [V] or [m/s^2]).
+    x_max, theta_max : float
+        Soft bounds on the cart position [m] and the angle [rad] (inf: none).
+    slack_l1, slack_l2 : float
+        Linear and quadratic slack weights.
+
+    Returns
+    -------
+    MPCDesign
     """
     import scipy.linalg
 
@@ -169,6 +212,10 @@ def mpc_design(
     Phi, Gamma = np.asarray(d.A, dtype=float), np.asarray(d.B, dtype=float)
     if Phi.shape != (4, 4) or Gamma.shape != (4, 1):
         raise DesignError("the MPC needs a single-input model with the four states [theta, theta_dot, x, x_dot]")
+    labels = tuple(getattr(plant, "state_labels", STATES))
+    if labels != STATES and not all(lab.startswith("x[") for lab in labels):  # python-control's default names
+        raise DesignError(f"the MPC needs the states in the order {list(STATES)}, got {list(labels)}")
+    input_label = (list(getattr(plant, "input_labels", ["F"])) or ["F"])[0]
     Q = np.eye(4) if Q is None else check_weight("Q", Q, 4, definite=False)
     R = np.eye(1) if R is None else check_weight("R", R, 1, definite=True)
     try:
@@ -177,8 +224,9 @@ def mpc_design(
         raise DesignError(f"the DARE for the MPC terminal cost has no stabilising solution ({exc})") from None
     K = np.linalg.solve(R + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi)
     return MPCDesign(
-        float(Ts), N, Phi, Gamma, Q, R, P, K, float(u_max), float(x_max), float(theta_max), slack_l1, slack_l2
-    )
+        float(Ts), N, Phi, Gamma, Q, R, P, K, float(u_max), float(x_max), float(theta_max), slack_l1, slack_l2,
+        input_label,
+    )  # fmt: skip
 
 
 class SampledController:
@@ -197,10 +245,16 @@ class SampledController:
 
 class LinearMPC(SampledController):
     """The MPC as a sampled controller: :meth:`solve` maps the measured state
-    (and the cart reference) to the force for the next sample.
+    (and the cart reference) to the command for the next sample.
 
     Stateful (the OSQP workspace and its warm start); :meth:`reset` forgets
     the previous solution so that a run is reproducible.
+
+    Reuse: one object serves any number of runs (``simulate`` calls
+    :meth:`reset` first, so each run is reproducible and none rebuilds the
+    QP); :meth:`retune` swaps in another design (weights, limits, model,
+    sample time) keeping the OSQP workspace when the QP's sparsity is
+    unchanged, so a studio or a sweep that re-tunes pays no setup.
 
     Parameters
     ----------
@@ -215,18 +269,28 @@ class LinearMPC(SampledController):
     kind = "mpc"
 
     def __init__(self, design: MPCDesign, *, eps: float = 1e-5, polish: bool = False, max_iter: int = 4000):
-        osqp = require("osqp")
+        self._osqp = require("osqp")
+        self._settings = dict(
+            eps_abs=eps,
+            eps_rel=eps,
+            polishing=polish,
+            max_iter=max_iter,
+            warm_starting=True,
+            adaptive_rho_interval=25,  # by iterations, not by measured time: runs are reproducible
+            verbose=False,
+        )
+        self.setups = 0  # OSQP workspaces built (one, unless retune had to change the QP's structure)
+        self._prob = None
+        self.retune(design)
+
+    def _matrices(self, design: MPCDesign):
+        """The QP's cost (upper triangle of H), q and constraint matrix A for ``design`` (sparse, CSC)."""
         import scipy.sparse as sp
 
-        self.design = design
-        self.Ts = design.Ts
-        self.gains = {"label": "MPC", "diagram": self._describe(), **design.as_dict()}
         N, n = design.N, 4
         nx, nu = (N + 1) * n, N
         soft = [i for i, lim in ((I_X, design.x_max), (I_THETA, design.theta_max)) if math.isfinite(lim)]
-        self._soft = soft
         ns = N * len(soft)  # one slack per soft-constrained state per predicted sample 1..N
-        self._nx, self._nu, self._ns = nx, nu, ns
         # cost 1/2 v' H v + q' v over v = [e_0..e_N, u_0..u_{N-1}, s]
         H = sp.block_diag(
             [sp.kron(sp.eye(N), 2 * design.Q), 2 * design.P, sp.kron(sp.eye(N), 2 * design.R)]
@@ -249,27 +313,56 @@ class LinearMPC(SampledController):
         if ns:
             rows.append(sp.hstack([sp.csc_matrix((ns, nx + nu)), sp.eye(ns)]))
         A = sp.vstack(rows, format="csc")
-        l, u = self._bounds(np.zeros(n), 0.0)
-        self._prob = osqp.OSQP()
-        self._prob.setup(
-            H,
-            q,
-            A,
-            l,
-            u,
-            eps_abs=eps,
-            eps_rel=eps,
-            polishing=polish,
-            max_iter=max_iter,
-            warm_starting=True,
-            adaptive_rho_interval=25,  # by iterations, not by measured time: runs are reproducible
-            verbose=False,
+        Hu = sp.triu(H, format="csc")
+        for M in (Hu, A):
+            M.sort_indices()
+        return Hu, q, A, soft, (nx, nu, ns)
+
+    def retune(self, design: MPCDesign) -> LinearMPC:
+        """Use ``design`` from the next solve on, and forget the warm start.
+
+        When the new QP has the sparsity of the current one (same horizon, same soft
+        bounds present, weights and model with the same nonzero pattern) the OSQP
+        workspace is kept and only its matrix values and vectors are updated
+        (``OSQP.update``); otherwise it is set up afresh (:attr:`setups` counts that).
+
+        Parameters
+        ----------
+        design : MPCDesign
+
+        Returns
+        -------
+        LinearMPC
+            This controller.
+        """
+        Hu, q, A, soft, sizes = self._matrices(design)
+        pattern = (
+            Hu.shape,
+            Hu.indptr.tobytes(),
+            Hu.indices.tobytes(),
+            A.shape,
+            A.indptr.tobytes(),
+            A.indices.tobytes(),
         )
+        self.design, self.Ts = design, design.Ts
+        self.gains = {"label": "MPC", "diagram": self._describe(), **design.as_dict()}
+        self._soft, (self._nx, self._nu, self._ns) = soft, sizes
+        l, u = self._bounds(np.zeros(4), 0.0)
+        if self._prob is not None and pattern == self._pattern:
+            self._prob.update(Px=Hu.data, Ax=A.data, q=q, l=l, u=u)
+        else:
+            self._prob = self._osqp.OSQP()
+            self._prob.setup(Hu, q, A, l, u, **self._settings)
+            self._pattern = pattern
+            self.setups += 1
+        self._m = A.shape[0]
         self._prev = None
+        self._prob.warm_start(x=np.zeros(A.shape[1]), y=np.zeros(self._m))
+        return self
 
     def _describe(self) -> str:
         d = self.design
-        bounds = [f"|u| <= {d.u_max:g} N" if math.isfinite(d.u_max) else "u free"]
+        bounds = [f"|u| <= {d.u_max:g} {d.input_unit}" if math.isfinite(d.u_max) else "u free"]
         bounds += [f"soft |x| <= {d.x_max:g} m"] if math.isfinite(d.x_max) else []
         bounds += [f"soft |θ| <= {d.theta_max:g} rad"] if math.isfinite(d.theta_max) else []
         return (
@@ -297,10 +390,7 @@ class LinearMPC(SampledController):
     def reset(self) -> None:
         """Forget the warm start (the next solve starts cold)."""
         self._prev = None
-        self._prob.warm_start(x=np.zeros(self._nx + self._nu + self._ns), y=np.zeros(self._prob_m()))
-
-    def _prob_m(self) -> int:
-        return self._nx + self._nu + 2 * self._ns + self._ns
+        self._prob.warm_start(x=np.zeros(self._nx + self._nu + self._ns), y=np.zeros(self._m))
 
     def solve(self, z, r: float = 0.0) -> MPCStep:
         """The first move of the optimal plan from the measured state ``z``

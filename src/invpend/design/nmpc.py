@@ -37,6 +37,7 @@ from .mpc import SampledController, require
 
 # the defaults are the scenario file's (typed once, in its spec)
 _W = NMPCWeightsSpec()
+_WEIGHT_FIELDS = ("theta", "rate", "x", "v", "u", "terminal_factor")
 
 
 def casadi_dynamics(params: Params, *, input: str = "force"):
@@ -155,53 +156,86 @@ class NonlinearMPC(SampledController):
             raise DesignError(f"the NMPC horizon must be an integer in [2, 500], got {N!r}")
         if not (u_max > 0 and x_max > 0 and math.isfinite(u_max)):
             raise DesignError("the NMPC needs a finite force bound u_max > 0 and a track bound x_max > 0")
-        self.params, self.Ts, self.N, self.u_max, self.x_max, self.w = params, float(Ts), N, u_max, x_max, weights
+        self.params, self.Ts, self.N = params, float(Ts), N
         self.substeps, self.max_iter = substeps, max_iter
         Phi = rk4_map(casadi_dynamics(params, input=input), Ts, substeps)
         Z = ca.SX.sym("Z", 4, N + 1)
         U = ca.SX.sym("U", 1, N)
-        p = ca.SX.sym("p", 5)  # measured state and cart reference
-        w = weights
+        # parameters: the measured state, the cart reference and the weights (retune changes them, no rebuild)
+        p = ca.SX.sym("p", 5 + len(_WEIGHT_FIELDS))
+        w = dict(zip(_WEIGHT_FIELDS, ca.vertsplit(p[5:])))
 
         def stage(z, r):
-            return w.theta * (1 - ca.cos(z[0])) + w.rate * z[1] ** 2 + w.x * (z[2] - r) ** 2 + w.v * z[3] ** 2
+            return (
+                w["theta"] * (1 - ca.cos(z[0])) + w["rate"] * z[1] ** 2 + w["x"] * (z[2] - r) ** 2 + w["v"] * z[3] ** 2
+            )
 
         J = 0
         g = [Z[:, 0] - p[:4]]
         for k in range(N):
-            J += stage(Z[:, k], p[4]) + w.u * U[0, k] ** 2
+            J += stage(Z[:, k], p[4]) + w["u"] * U[0, k] ** 2
             g.append(Phi(Z[:, k], U[0, k]) - Z[:, k + 1])
-        J += w.terminal_factor * stage(Z[:, N], p[4])
+        J += w["terminal_factor"] * stage(Z[:, N], p[4])
         self._nz = 4 * (N + 1)
         nlp = {"x": ca.vertcat(ca.vec(Z), ca.vec(U)), "p": p, "f": J, "g": ca.vertcat(*g)}
         self._solver = _ipopt("nmpc", nlp, max_iter, warm=True)
         self._solver_cold = _ipopt("nmpc_cold", nlp, 10 * max_iter, warm=False)
+        self._ng = 4 * (N + 1)
+        self.retune(weights=weights, u_max=u_max, x_max=x_max)
+
+    def retune(self, *, weights: NMPCWeights | None = None, u_max: float | None = None, x_max: float | None = None):
+        """Change the cost weights and the force and track bounds without rebuilding the solver
+        (they are NLP parameters and variable bounds), and forget the warm start.
+
+        Parameters
+        ----------
+        weights : NMPCWeights, optional
+        u_max : float, optional
+            Force bound [N] (the plant's input unit).
+        x_max : float, optional
+            Cart bound in the prediction [m].
+
+        Returns
+        -------
+        NonlinearMPC
+            This controller.
+        """
+        w = self.w if weights is None else weights
+        u_max = self.u_max if u_max is None else u_max
+        x_max = self.x_max if x_max is None else x_max
+        if not (u_max > 0 and x_max > 0 and math.isfinite(u_max)):
+            raise DesignError("the NMPC needs a finite force bound u_max > 0 and a track bound x_max > 0")
+        if not all(math.isfinite(getattr(w, f)) and getattr(w, f) >= 0 for f in _WEIGHT_FIELDS):
+            raise DesignError(f"the NMPC weights must be finite and >= 0, got {w}")
+        self.w, self.u_max, self.x_max = w, float(u_max), float(x_max)
+        self._wvec = np.array([getattr(w, f) for f in _WEIGHT_FIELDS], dtype=float)
+        N = self.N
         lbz = np.tile([-np.inf, -np.inf, -x_max, -np.inf], N + 1)
         ubz = -lbz
         lbz[2], ubz[2] = -np.inf, np.inf  # the measured state may already be past the bound
         self._lbx = np.concatenate([lbz, np.full(N, -u_max)])
         self._ubx = np.concatenate([ubz, np.full(N, u_max)])
-        self._ng = 4 * (N + 1)
         self.gains = {
             "label": "NMPC",
             "diagram": (
-                f"nonlinear MPC (CasADi, IPOPT), N = {N}, Ts = {Ts * 1e3:g} ms\n"
+                f"nonlinear MPC (CasADi, IPOPT), N = {N}, Ts = {self.Ts * 1e3:g} ms\n"
                 f"multiple shooting, RK4 on accelerations_core\n|u| <= {u_max:g} N, |x| <= {x_max:g} m"
             ),
             "Ts": self.Ts,
             "horizon": N,
-            "u_max": u_max,
-            "x_max": x_max,
-            "weights": dataclasses.asdict(weights),
-            "substeps": substeps,
+            "u_max": self.u_max,
+            "x_max": self.x_max,
+            "weights": dataclasses.asdict(w),
+            "substeps": self.substeps,
             "solver": "ipopt",
         }
-        self._guess = None
-        self.last_plan = None  # (Z, U) of the last solve
+        self.reset()
+        return self
 
     def reset(self) -> None:
+        """Forget the warm start (the next solve starts cold, from the symmetric-breaking guess)."""
         self._guess = None
-        self.last_plan = None
+        self.last_plan = None  # (Z, U) of the last solve
 
     def _cold_guess(self, z: np.ndarray) -> np.ndarray:
         """A guess that breaks the hanging-down symmetry: the angle interpolated to the nearest upright."""
@@ -222,7 +256,7 @@ class NonlinearMPC(SampledController):
             x0, lam_x, lam_g = self._cold_guess(z), np.zeros(self._nz + N), np.zeros(self._ng)
         else:
             x0, lam_x, lam_g = self._guess
-        p = np.concatenate([z, [r]])
+        p = np.concatenate([z, [r], self._wvec])
         t0 = time.perf_counter()
         solver = self._solver_cold if cold else self._solver
         sol = solver(x0=x0, lam_x0=lam_x, lam_g0=lam_g, p=p, lbx=self._lbx, ubx=self._ubx, lbg=0, ubg=0)

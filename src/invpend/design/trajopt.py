@@ -299,12 +299,41 @@ def trajopt_tvlqr(
     x_max: float = 0.8,
     Q=None,
     R: float = 0.1,
+    trajectory: Collocation | None = None,
 ) -> TVLQRTracker:
-    """Collocate a swing-up on ``params`` and build its TVLQR tracker with the upright LQR hand-over."""
+    """Collocate a swing-up on ``params`` and build its TVLQR tracker with the upright LQR hand-over.
+
+    Reuse: the tracker serves any number of runs (``simulate`` resets it); the collocation is
+    most of the build (seconds, against a fraction of a second for the Riccati equation), so a
+    caller that changes only the tracking weights ``Q``, ``R`` or ``Ts`` passes the earlier
+    tracker's ``traj`` as ``trajectory`` and skips it (``objective``, ``duration``, ``N``,
+    ``u_max``, ``x_max`` are then the trajectory's, not re-solved).
+
+    Parameters
+    ----------
+    params : Params
+        The model the trajectory and the gains are designed on.
+    Ts : float
+        The tracker's sample time [s].
+    objective, duration, N, u_max, x_max
+        As :func:`collocate_swing_up` (``duration`` [s], ``u_max`` [N], ``x_max`` [m]).
+    Q : array_like, optional
+        TVLQR and upright-LQR state weight (default diag(10, 1, 10, 1)).
+    R : float
+        Input weight.
+    trajectory : Collocation, optional
+        A collocated swing-up to track instead of solving one.
+
+    Returns
+    -------
+    TVLQRTracker
+    """
     from ..models.linear import linearize
     from .lqr import lqr
 
-    traj = collocate_swing_up(params, N=N, objective=objective, duration=duration, u_max=u_max, x_max=x_max)
+    traj = trajectory
+    if traj is None:
+        traj = collocate_swing_up(params, N=N, objective=objective, duration=duration, u_max=u_max, x_max=x_max)
     Qm = np.diag([10.0, 1.0, 10.0, 1.0]) if Q is None else Q
     up = lqr(linearize(params), Q=Qm, R=[[R]])
     return TVLQRTracker(traj, tvlqr(traj, Q=Qm, R=R, S_final=up.S), up.K, Ts, u_max=u_max)
