@@ -210,6 +210,11 @@ def test_sampled_loop_locates_a_fall_inside_the_step(output_dt):
     )
     assert eng.event == "fell" and abs(eng.event_time - tr.event_time) < 1e-8
     np.testing.assert_allclose(tr.t, eng.t, atol=1e-12)
+    # the linearised plant (advanced exactly by the matrix exponential) against the engine's
+    lin = dict(params=P4, plant="linear", theta_limit=0.5)
+    tl = simulate_sampled(Loop(controller=_Zero(), sample_time=TS, **lin), [0.1, 0, 0, 0], duration=3.0)
+    el = simulate(Loop(controller=controllers.none(STATES), **lin), [0.1, 0, 0, 0], duration=3.0)
+    assert tl.event == el.event == "fell" and abs(tl.event_time - el.event_time) < 1e-8
 
 
 @pytest.mark.parametrize(
@@ -368,6 +373,10 @@ def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
     assert s["swing_up"]["swing_up_time"] is not None and s["swing_up"]["swing_up_time"] < r.scenario.duration - 1
     assert abs(s["final_state"]["theta"]) < 1e-2
     assert s["solver"]["samples"] == round(r.scenario.duration / loop.sample_time)
+    if loop.controller.kind == "nmpc":  # initialised before t = 0: every sample is a warm solve
+        pre = s["solver"]["prepared_before_start"]
+        assert pre["status"] == "Solve_Succeeded" and pre["iterations"] >= 1 and pre["time_s"] > 0
+        assert 1 <= np.max(tr.iterations) <= loop.controller.max_iter
 
 
 # --- trajectory optimisation + TVLQR ----------------------------------------------------------------

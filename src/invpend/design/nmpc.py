@@ -248,7 +248,33 @@ class NonlinearMPC(SampledController):
         Z[0] = z
         return np.concatenate([Z.ravel(), np.zeros(N)])
 
+    def prepare(self, z, r: float = 0.0) -> NMPCStep:
+        """Initialise the solver before the loop starts, as a rig does before switching on: the cold
+        solve (up to 10 times ``max_iter`` iterations) at the known initial state ``z``, kept unshifted
+        as the warm start of the first sample at that same state, so that every sample of the run is
+        a warm, real-time solve.  :func:`invpend.sim.sampled.simulate_sampled` calls it after
+        :meth:`reset` and reports its time apart from the samples'.
+
+        Parameters
+        ----------
+        z : array_like
+            The measured state at t = 0 [theta, theta_dot, x, x_dot].
+        r : float
+            The cart reference at t = 0 [m].
+
+        Returns
+        -------
+        NMPCStep
+            The cold solve's command, status, time [s] and iterations.
+        """
+        self.reset()
+        return self._solve(z, r, shift=False)
+
     def __call__(self, t: float, z, r: float) -> NMPCStep:
+        """The command for the sample at ``t`` [s] from the measured state ``z`` with the cart reference ``r`` [m]."""
+        return self._solve(z, r, shift=True)
+
+    def _solve(self, z, r: float, *, shift: bool) -> NMPCStep:
         z = np.asarray(z, dtype=float)
         N = self.N
         cold = self._guess is None
@@ -271,16 +297,19 @@ class NonlinearMPC(SampledController):
         # shift by one sample for the next call: drop the first state and input, repeat the last
         Z = w[: self._nz].reshape(N + 1, 4)
         U = w[self._nz :]
-        Zs = np.vstack([Z[1:], Z[-1:]])
-        Us = np.concatenate([U[1:], U[-1:]])
         lx = np.asarray(sol["lam_x"]).ravel()
         lg = np.asarray(sol["lam_g"]).ravel()
         lxz, lxu = lx[: self._nz].reshape(N + 1, 4), lx[self._nz :]
         lgz = lg.reshape(N + 1, 4)
+        k = 1 if shift else 0  # prepare(): the next solve is at the same instant, unshifted
+
+        def shifted(a):
+            return np.concatenate([a[k:], a[len(a) - k :]]) if k else a
+
         self._guess = (
-            np.concatenate([Zs.ravel(), Us]),
-            np.concatenate([np.vstack([lxz[1:], lxz[-1:]]).ravel(), np.concatenate([lxu[1:], lxu[-1:]])]),
-            np.vstack([lgz[1:], lgz[-1:]]).ravel(),
+            np.concatenate([shifted(Z).ravel(), shifted(U)]),
+            np.concatenate([shifted(lxz).ravel(), shifted(lxu)]),
+            shifted(lgz).ravel(),
         )
         self.last_plan = (Z, U)
         u0 = float(np.clip(U[0], -self.u_max, self.u_max))

@@ -275,7 +275,12 @@ def _solver_section(rep: Report, tr, sv: dict) -> None:
                 ["median call / Ts [%]", f"{m['median_fraction_of_Ts'] * 100:.2g}"],
                 ["samples over Ts", str(m["samples_over_Ts"])],
                 ["every sample within Ts", "yes" if sv["real_time"] else "no"],
-            ],
+            ]
+            + (
+                [["solver initialisation before t = 0 [ms] (cold solve, not a sample)", _ms(pre["time_s"])]]
+                if (pre := sv.get("prepared_before_start"))
+                else []
+            ),
         )
     loop = tr.loop
     rows = [["max |u| [N]", _fmt(tr.max_abs_u), _fmt(loop.u_max), "yes" if tr.max_abs_u <= loop.u_max else "NO"]]

@@ -29,6 +29,11 @@ Events, located where they happen, not at the next output point:
   it happens at a sample instant: the first one at or after the trajectory's
   end (``switch_time`` reports it).
 
+A controller with a ``prepare(z, r)`` method (the NMPC) gets it called once
+after ``reset()``, with the measured state and reference at t = 0, before the
+loop starts: the solver's initialisation (a cold solve), which a rig does
+before switching on; its time is reported apart from the samples'.
+
 A controller is any object with ``Ts`` [s], ``reset()`` and
 ``__call__(t, z, r)`` returning an object with ``u``, ``status``,
 ``solve_time`` (and optionally ``max_slack`` and ``iterations``): :class:`invpend.design.mpc.LinearMPC`,
@@ -70,6 +75,9 @@ class SampledTrajectory(Trajectory):
         when the controller has no soft constraints).
     iterations : ndarray of int
         The solver's iterations per sample (-1 for a controller that does not iterate).
+    prepared : dict or None
+        The solver's initialisation before t = 0 (a controller's ``prepare``: the NMPC's cold
+        solve at the initial state): its status, wall time [s] and iterations; None without one.
     """
 
     sample_t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -79,6 +87,7 @@ class SampledTrajectory(Trajectory):
     step_time: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     max_slack: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     iterations: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, int))
+    prepared: dict | None = None
 
     @property
     def final_state(self) -> dict[str, float]:
@@ -113,7 +122,8 @@ class SampledTrajectory(Trajectory):
             that does not iterate); ``real_time`` (true when every whole call, the cold first one
             included, took less than Ts); ``real_time_margin`` (``worst_s`` = Ts minus the longest
             call [s], ``median_fraction_of_Ts``, ``samples_over_Ts``); ``max_slack`` (largest
-            soft-constraint slack of a plan, None without soft constraints).
+            soft-constraint slack of a plan, None without soft constraints);
+            ``prepared_before_start`` (the solver's initialisation before t = 0, or None).
         """
         counts: dict[str, int] = {}
         for s in self.status:
@@ -146,6 +156,7 @@ class SampledTrajectory(Trajectory):
                 "samples_over_Ts": int(np.sum(wt >= Ts)),
             },
             "max_slack": float(np.max(finite)) if finite.size else None,
+            "prepared_before_start": self.prepared,
         }
 
 
@@ -277,6 +288,12 @@ def simulate_sampled(
         return (float(bp_d[i]), float(bp_r[i])) if i >= 0 else (0.0, 0.0)
 
     ctrl.reset()
+    prepared = None
+    if hasattr(ctrl, "prepare"):  # the solver's initialisation before the loop starts (not a sample)
+        d0, r0 = schedule_at(0.0)
+        w = time.perf_counter()
+        res = ctrl.prepare(z + noise[0], r0)
+        prepared = {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
     T, Z, U, D = [], [], [], []
     s_t, s_u, s_status, s_solve, s_wall, s_slack, s_iter = [], [], [], [], [], [], []
     u_hold = 0.0
@@ -348,6 +365,7 @@ def simulate_sampled(
         step_time=np.array(s_wall),
         max_slack=np.array(s_slack),
         iterations=np.array(s_iter, dtype=int),
+        prepared=prepared,
     )
 
 
