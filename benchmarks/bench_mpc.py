@@ -147,9 +147,11 @@ def main() -> None:
     tr, Ts = nmpc_steps(args.nmpc_seconds)
     st = tr.step_time
     print(f"NMPC (nmpc-swing-up: CasADi/IPOPT, N = {tr.loop.controller.N}, Ts = {Ts * 1e3:g} ms), {st.size} samples")
+    pre = tr.prepared
     print(
         f"  step time median {np.median(st) * 1e3:.2f} ms, p95 {np.quantile(st, 0.95) * 1e3:.2f} ms, "
-        f"max {np.max(st) * 1e3:.2f} ms (first, cold solve {st[0] * 1e3:.2f} ms)"
+        f"max {np.max(st) * 1e3:.2f} ms; the cold solve that initialises the solver before t = 0: "
+        f"{pre['time_s'] * 1e3:.2f} ms ({pre['iterations']} iterations, {pre['status']})"
     )
     over = int(np.sum(st > Ts))
     print(

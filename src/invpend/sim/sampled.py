@@ -290,7 +290,7 @@ def simulate_sampled(
     ctrl.reset()
     prepared = None
     if hasattr(ctrl, "prepare"):  # the solver's initialisation before the loop starts (not a sample)
-        d0, r0 = schedule_at(0.0)
+        r0 = schedule_at(0.0)[1]
         w = time.perf_counter()
         res = ctrl.prepare(z + noise[0], r0)
         prepared = {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
