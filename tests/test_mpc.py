@@ -319,7 +319,8 @@ def test_simulate_cli_reports_the_solver(tmp_path, capsys):
     assert all(int(r.split(",")[6]) >= 1 for r in rows[1:])  # OSQP iterates at least once per solve
     assert rows[1].split(",")[2] == "solved" and abs(float(rows[1].split(",")[1])) <= 5.0
     assert main(["simulate", "--list"]) == 0
-    assert "mpc-constrained" in capsys.readouterr().out
+    listed = capsys.readouterr().out
+    assert all(n in listed for n in ("mpc-constrained", "nmpc-swing-up", "trajopt-swing-up"))
 
 
 # --- nonlinear MPC (CasADi) ----------------------------------------------------------------------

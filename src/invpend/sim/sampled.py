@@ -63,7 +63,8 @@ class SampledTrajectory(Trajectory):
     sample_t : ndarray
         Sample instants [s].
     sample_u : ndarray
-        The command at each sample, after clipping to the motor limit [N].
+        The command at each sample, after clipping to the motor limit, in the plant's input
+        unit ([N] for the force).
     status : tuple of str
         The solver's status per sample.
     solve_time : ndarray
