@@ -186,18 +186,21 @@ def _linear_stepper(params, input: str):
 
 
 def _plant_advance(loop: Loop, rtol: float, atol: float):
-    """``advance(z, F, h)``: the plant state after ``h`` [s] with the force ``F`` [N] held."""
+    """``advance(z, F, h)``: the plant state after ``h`` [s] with the force ``F`` [N] held (the
+    voltage-driven plant as its force plant, :meth:`~invpend.sim.loop.Loop.force_plant`)."""
+    # the voltage input runs as the force plant (back-EMF in b) driven by force_gain * V
+    plant_params, plant_input, _ = loop.force_plant()
     if loop.plant == "linear":
-        return _linear_stepper(loop.params, loop.input)
+        return _linear_stepper(plant_params, plant_input)
     from . import stepper
     from .stepper import _N_STAGES, _force_input, param_rows
 
     # the stepper's own compiled kernel for one plant (what step() runs for each row): step() itself
     # goes through the threaded N-plant kernel, whose thread start-up costs milliseconds per call on a
     # loaded machine, against microseconds for the kernel
-    par = param_rows(loop.params)[0]
+    par = param_rows(plant_params)[0]
     work, y_tmp = np.empty((_N_STAGES + 1, 4)), np.empty(4)
-    force = _force_input(loop.input)
+    force = _force_input(plant_input)
 
     def advance(zc, F, h):
         out = np.empty(4)
@@ -283,6 +286,7 @@ def simulate_sampled(
     kind_out[out_idx] = True
 
     advance = _plant_advance(loop, rtol, atol)
+    gain = loop.force_plant()[2]  # plant input per controller output: [N/V] for the voltage input, else 1
 
     def schedule_at(t):
         i = np.searchsorted(bp_t, t + 1e-12 * max(1.0, duration), side="right") - 1
@@ -329,7 +333,7 @@ def simulate_sampled(
         if gi + 1 == grid.size:
             break
         h = float(grid[gi + 1] - t)
-        F = u_hold + d_now
+        F = gain * u_hold + d_now  # the force on the cart [N]
         z_new = advance(z, F, h)
         n_calls += 1
         code = _violation(z_new, loop)
