@@ -603,3 +603,21 @@ def test_mpc_is_generic_in_the_plant_input():
         sf, sv = F.solve(z), V.solve(z)
         assert abs(sv.u * k - sf.u) < 1e-7
     assert abs(sf.u) == pytest.approx(5.0)
+
+
+def test_mpc_on_the_shipped_motor_plant_is_in_volts():
+    """The DC-motor scenario with an MPC: built from the plant's voltage model, no special case; the
+    bound and the record are in volts."""
+    import tomllib
+    from importlib import resources
+
+    from invpend.specs import scenarios
+
+    text = resources.files("invpend").joinpath("data", "scenarios", "motor-lqr.toml").read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    data["controller"] = {"type": "mpc", "q_diag": [10.0, 1.0, 10.0, 1.0], "r": 0.1, "horizon": 10}
+    data["sampling"] = {"time": 0.02}
+    sc = scenarios.parse(data, name="motor-mpc")
+    d = sc.loop.controller.design
+    assert d.input == "V" and d.input_unit == "V" and d.u_max == data["actuator"]["max_voltage"]
+    assert sc.loop.controller.gains["diagram"].splitlines()[-1].startswith("|u| <= 6 V")
