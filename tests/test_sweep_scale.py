@@ -52,6 +52,26 @@ def test_plans_are_lazy_and_uncapped():
     np.testing.assert_array_equal(job.rows(4090, 4100).pars, job.rows(4000, 8200).pars[90:100])
 
 
+def test_stacked_motion_rates_are_the_per_run_ones():
+    # the per-chunk "rest reachable" check: one stacked eigen-decomposition (plant matrices by complex step
+    # through the one dynamics function) against linear.matrices and numpy's eig run by run
+    from invpend.models import linear
+    from invpend.params import PARAMETER_NAMES, Params
+
+    rob = sweeps.plan(small("robustness", {"samples": 300, "seed": 5}))
+    pid = sweeps.plan(small("gains", {"design": "pid", "kp": [20, 80, 4], "kd": [2, 12, 3]}))
+    for job in (rob, pid):
+        r = job.rows(0, job.runs)
+        plants = [Params(**dict(zip(PARAMETER_NAMES, map(float, p)))) for p in r.pars]
+        A, B = sweeps._plant_matrices(r.pars)
+        for i, p in enumerate(plants):
+            m = linear.matrices(p)
+            np.testing.assert_allclose(A[i], m.A, rtol=1e-13, atol=1e-13)
+            np.testing.assert_allclose(B[i], m.B, rtol=1e-13, atol=1e-13)
+        want = [sweeps.slowest_motion_rate(c, p) for c, p in zip(r.ctrls, plants)]
+        np.testing.assert_allclose(sweeps.slowest_motion_rates(r.ctrls, r.pars), want, rtol=1e-9, atol=1e-12)
+
+
 def test_parquet_chunks_are_the_in_memory_run(tmp_path):
     data = small("robustness", {"samples": 90, "seed": 4, "theta0": [-0.3, 0.3]})
     job = sweeps.plan(data)

@@ -22,7 +22,7 @@ from ..design import controllers
 from ..design.pid import PID
 from ..errors import InvpendError
 from ..models import linear
-from ..params import PARAMETER_NAMES, Params
+from ..params import PARAMETER_NAMES
 from ..specs import scenarios
 from ..specs.base import validate
 from ..specs.files import package_files, read_toml
@@ -256,17 +256,57 @@ def slowest_motion_rate(ctrl, params) -> float:
     return float(seen.max()) if seen.size else -math.inf
 
 
+def _plant_matrices(pars: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A (n, 4, 4) and B (n, 4, 1) of the force-input plant about upright, one per parameter row
+    [M, m, b, l, I, g, c]: the complex-step Jacobian of :func:`accelerations_core` (exact to
+    rounding; tests/test_sweep.py compares it with :func:`invpend.models.linear.matrices`)."""
+    from ..models.nonlinear import accelerations_core
+
+    n = pars.shape[0]
+    A = np.zeros((n, 4, 4))
+    B = np.zeros((n, 4, 1))
+    A[:, 0, 1] = A[:, 2, 3] = 1.0
+    h = 1e-30
+    cols = pars.T.astype(complex)
+    zero, step = np.zeros(n, dtype=complex), np.full(n, 1j * h)
+    # (theta, theta', x', F) perturbed one at a time; the column of A (or B) each gives
+    for k, (target, col) in enumerate(((A, 0), (A, 1), (A, 3), (B, 0))):
+        th, thd, xd, u = (step if k == j else zero for j in range(4))
+        thdd, xdd = accelerations_core(*cols, th, thd, xd, u, True)
+        target[:, 1, col] = thdd.imag / h
+        target[:, 3, col] = xdd.imag / h
+    return A, B
+
+
+def slowest_motion_rates(ctrls, pars: np.ndarray) -> np.ndarray:
+    """:func:`slowest_motion_rate` of many runs at once (controller ``ctrls[i]`` on the plant with
+    parameter row ``pars[i]``; all controllers of one state count), by one stacked eigen-decomposition
+    of the distinct (controller, plant) pairs."""
+    keys = {}
+    idx = np.empty(len(ctrls), dtype=np.int64)
+    for i, (c, par) in enumerate(zip(ctrls, pars)):
+        idx[i] = keys.setdefault((id(c), par.tobytes()), len(keys))
+    first = np.zeros(len(keys), dtype=np.int64)
+    first[idx[::-1]] = np.arange(len(ctrls))[::-1]
+    cs = [ctrls[i] for i in first]
+    A, B = _plant_matrices(np.asarray(pars, dtype=float)[first])
+    nc = cs[0].n_states
+    Dc = np.stack([c.Dc.reshape(1, 5)[:, :4] for c in cs])
+    Acl = A + B @ Dc  # u = Dc [z; r] + Cc xc, xc' = Ac xc + Bc [z; r]
+    if nc:
+        Ac = np.stack([c.Ac.reshape(nc, nc) for c in cs])
+        Bc = np.stack([c.Bc.reshape(nc, 5)[:, :4] for c in cs])
+        Cc = np.stack([c.Cc.reshape(1, nc) for c in cs])
+        Acl = np.concatenate([np.concatenate([Acl, B @ Cc], axis=2), np.concatenate([Bc, Ac], axis=2)], axis=1)
+    w, V = np.linalg.eig(Acl)
+    seen = np.linalg.norm(V[:, [0, 1, 3]], axis=1) > 1e-8 * np.linalg.norm(V, axis=1)
+    rates = np.where(seen, w.real, -np.inf).max(axis=1)
+    return rates[idx]
+
+
 def _rest_reachable(rows: Rows, duration: float) -> np.ndarray:
     """Per run: the slowest mode the motion shows decays within the run (time constant <= duration)."""
-    cache: dict = {}
-    out = np.zeros(len(rows.ctrls), dtype=bool)
-    for i, (c, par) in enumerate(zip(rows.ctrls, rows.pars)):
-        key = (id(c), par.tobytes())
-        if key not in cache:
-            p = Params(**dict(zip(PARAMETER_NAMES, map(float, par))))
-            cache[key] = slowest_motion_rate(c, p) < -1.0 / duration
-        out[i] = cache[key]
-    return out
+    return slowest_motion_rates(rows.ctrls, rows.pars) < -1.0 / duration
 
 
 def run_chunk(job: Job, a: int, b: int) -> dict:
