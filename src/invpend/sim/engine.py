@@ -130,6 +130,14 @@ def system_matrix(A, B, C, D) -> np.ndarray:
 
 
 @njit(cache=True, inline=_INLINE)
+def copy(dst, src):
+    """dst[...] = src for 1-d arrays of one length, element by element (a slice assignment
+    needs numba's reference counting, which the kernels run without)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True, inline=_INLINE)
 def _rms(v, y_a, y_b, rtol, atol):
     acc = 0.0
     for i in range(v.shape[0]):
@@ -366,7 +374,7 @@ def sample(y, noise_row, r, ctrl, xd, xd_used, zm, xd_new):
     Sd = ctrl.Sd
     nc = xd.shape[0]
     u_k = _lti_output(Sd, xd, 0, zm, zm[0], r)
-    xd_used[:] = xd
+    copy(xd_used, xd)
     for i in range(nc):
         acc = Sd[i, nc + 4] * r
         for j in range(4):
@@ -374,7 +382,7 @@ def sample(y, noise_row, r, ctrl, xd, xd_used, zm, xd_new):
         for j in range(nc):
             acc += Sd[i, j] * xd[j]
         xd_new[i] = acc
-    xd[:] = xd_new
+    copy(xd, xd_new)
     return u_k
 
 
@@ -405,7 +413,7 @@ def _in_catch_region(y, swing):
 # ---------------------------------------------------------------- output rows
 
 
-@njit(cache=True)
+@njit(cache=True, inline=_INLINE)
 def emit_row(Y, U, D, XD, i, y, u, d, xd_used):
     """Write output row ``i``: loop state, controller force, disturbance, sampled controller state."""
     for j in range(y.shape[0]):
@@ -441,7 +449,7 @@ def emit(Y, U, D, XD, i_out, t_out, t, h, t_stop, inner, y, y_new, K, args, xd_u
     while i_out < n_out and (t_out[i_out] < t_stop - t_tol if inner else t_out[i_out] <= t_stop + t_tol):
         th = (t_out[i_out] - t) / h
         if th >= 1.0:
-            y_tmp[:] = y_new
+            copy(y_tmp, y_new)
         else:
             if not formed:
                 _dense_coefficients(K, h, Q)
@@ -468,26 +476,39 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
     per output row.
     """
     n = y0.shape[0]
-    t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
-    limits = (opts.theta_limit, opts.x_limit)
-    bp_t, noise = sched.bp_t, sched.noise
-    n_out = t_out.shape[0]
+    n_out = opts.t_out.shape[0]
     nc_d = ctrl.Sd.shape[0] - 1
     Y = np.full((n_out, n), np.nan)
     U = np.full(n_out, np.nan)
     D = np.full(n_out, np.nan)
     XD = np.full((n_out, nc_d), np.nan)
-    K = np.zeros((N_STAGES + 1, n))
-    Q = np.empty((n, 4))
-    y = y0.copy()
-    y_new = np.empty(n)
-    y_tmp = np.empty(n)
-    err = np.empty(n)
-    f = np.empty(n)
-    xd = np.zeros(nc_d)  # sampled controller state
-    xd_new = np.zeros(nc_d)
-    xd_used = np.zeros(nc_d)  # the state the held output was computed from
-    zm = np.empty(4)
+    switch_state = np.full(n, np.nan)
+    work = (np.zeros((N_STAGES + 1, n)), np.empty((n, 4)), y0.copy(), np.empty(n), np.empty(n), np.empty(n),
+            np.empty(n), np.zeros(nc_d), np.zeros(nc_d), np.zeros(nc_d), np.empty(4))  # fmt: skip
+    i_out, event, event_time, n_steps, n_rhs, switch_time = _integrate(
+        plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work
+    )
+    # a plain tuple (Result(*...) in Python): boxing a named tuple unpickles its class on every call
+    return Y, U, D, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
+
+
+#: the integrating kernels are compiled without numba's reference counting (``_nrt=False``): they
+#: allocate nothing (their callers hand them every array), and counting the references to the arrays
+#: in the bundles, which every inlined piece re-binds, made the closed loop's right-hand side about
+#: 20 times slower than its arithmetic (290 ns against 14 ns, measured on this machine)
+_NO_REFCOUNT = dict(cache=True, _nrt=False)
+
+
+@njit(**_NO_REFCOUNT)
+def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work):
+    """:func:`simulate_core`'s integration into the output arrays it allocated, with its work arrays
+    ``work`` = (K, Q, y (holding y0), y_new, y_tmp, err, f, xd, xd_new, xd_used, zm); returns
+    (rows written, event, event time, steps, right-hand sides, switch time)."""
+    K, Q, y, y_new, y_tmp, err, f, xd, xd_new, xd_used, zm = work
+    t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
+    limits = (opts.theta_limit, opts.x_limit)
+    bp_t, noise = sched.bp_t, sched.noise
+    n_out = t_out.shape[0]
     u_hold = 0.0
     u_next = 0.0  # the delayed sample's output
     n_steps = 0
@@ -500,7 +521,6 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
     event_time = np.nan
     swinging = swing.enabled
     switch_time = np.nan
-    switch_state = np.full(n, np.nan)
     h = 0.0
     n_bp = bp_t.shape[0]
     while t < t_end and event == EVENT_NONE:
@@ -578,11 +598,11 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
                 break
             if switching:
                 dense(y, K, h_step, (t_stop - t) / h_step, y_tmp)
-                y[:] = y_tmp
+                copy(y, y_tmp)
                 t = t_stop
                 swinging = False
                 switch_time = t_stop
-                switch_state[:] = y
+                copy(switch_state, y)
                 h = h_step
                 break
             factor = grow(en, rejected)
@@ -591,11 +611,10 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
                 h = h_step * factor
             else:
                 h = max(h, h_step * factor)
-            y[:] = y_new
-            K[0, :] = K[N_STAGES, :]
+            copy(y, y_new)
+            copy(K[0], K[N_STAGES])
             t = t_new
-    # a plain tuple (Result(*...) in Python): boxing a named tuple unpickles its class on every call
-    return Y, U, D, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
+    return i_out, event, event_time, n_steps, n_rhs, switch_time
 
 
 # ---------------------------------------------------------------- many runs in SIMD lockstep
@@ -731,51 +750,42 @@ def _lane_args(p, S, force_input, u_max, r, no_plant, swing_off):
     return LoopRHS(par, force_input, False, no_plant, True, S, u_max, swing_off, 0.0, 0.0, r, False)
 
 
-@njit(cache=True, error_model="numpy")
-def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_t, steps):
+@njit(cache=True)
+def _lane_work(n, k_out):
+    """The work arrays of :func:`_lockstep` for loop states of size ``n`` and ``k_out`` output rows."""
+    L = LANES
+    nc = n - 4
+    lanes = (np.zeros((n, L)), np.zeros((N_STAGES + 1, n, L)), np.zeros((n, L)), np.zeros((n, L)), np.zeros(L),
+             np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L),
+             np.zeros((7, L)), np.zeros((nc + 1, nc + 5, L)))  # fmt: skip
+    flags = (np.full(L, -1), np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.bool_),
+             np.zeros(L, dtype=np.bool_))  # fmt: skip
+    one = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N_STAGES + 1, n)), np.empty((n, 4)),
+           np.empty(k_out), np.empty((k_out, 0)), np.empty(0), np.zeros((4, 5)))  # fmt: skip
+    return lanes, flags, one
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_t, steps, work):
     """Runs a..b-1 on LANES lanes: one vectorised Dormand-Prince step for all lanes,
     then each lane's own step-size control, events and output rows (the single-run
-    pieces), and a new run into a lane whose run ended."""
+    pieces), and a new run into a lane whose run ended.  ``work``: :func:`_lane_work`
+    (compiled without reference counting, as :func:`_integrate`)."""
     L = LANES
     n = Z0.shape[1]
-    nc = n - 4
     t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
     limits = (opts.theta_limit, opts.x_limit)
     k_out = t_out.shape[0]
-    no_plant = np.zeros((4, 5))
     swing_off = SwingUpArgs(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    # the lanes
-    Yl = np.zeros((n, L))
-    Kl = np.zeros((N_STAGES + 1, n, L))
-    Y_new = np.zeros((n, L))
-    Y_tmp = np.zeros((n, L))
-    H = np.zeros(L)  # this step
-    h_next = np.zeros(L)  # the step-size controller's proposal
-    T = np.zeros(L)
-    EN = np.zeros(L)
-    acc = np.zeros(L)
-    u = np.zeros(L)
-    sn = np.zeros(L)
-    cs = np.zeros(L)
-    P = np.zeros((7, L))
-    S = np.zeros((nc + 1, nc + 5, L))
-    run = np.full(L, -1)
-    i_out = np.zeros(L, dtype=np.int64)
-    n_st = np.zeros(L, dtype=np.int64)
-    rejected = np.zeros(L, dtype=np.bool_)
-    last = np.zeros(L, dtype=np.bool_)
+    # the lanes: states, stages, this step H, the step-size controller's proposal h_next, ...
+    (Yl, Kl, Y_new, Y_tmp, H, h_next, T, EN, acc, u, sn, cs, P, S), flags, one = work
+    run, i_out, n_st, rejected, last = flags
     # one lane as the single-run pieces see it
-    y1 = np.empty(n)
-    y1_new = np.empty(n)
-    y1_tmp = np.empty(n)
-    f1 = np.empty(n)
-    K1 = np.empty((N_STAGES + 1, n))
-    Q = np.empty((n, 4))
-    D1 = np.empty(k_out)
-    XD1 = np.empty((k_out, 0))
-    xd0 = np.empty(0)
+    y1, y1_new, y1_tmp, f1, K1, Q, D1, XD1, xd0, no_plant = one
     for l in range(L):
-        P[:, l] = P_all[a]  # idle lanes integrate harmless numbers
+        run[l] = -1
+        for q in range(7):
+            P[q, l] = P_all[a, q]  # idle lanes integrate harmless numbers
     nxt = a
     active = 0
     while True:
@@ -785,7 +795,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
                 i = nxt
                 nxt += 1
                 args = _lane_args(P_all[i], S_all[i], force_input, u_max, r, no_plant, swing_off)
-                y1[:] = Z0[i]
+                copy(y1, Z0[i])
                 j = 0
                 if k_out > 0 and abs(t_out[0]) <= 1e-13:
                     emit_row(Y[i], U[i], D1, XD1, 0, y1, control_force(y1, args), 0.0, xd0)
@@ -795,8 +805,11 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
                 for q in range(n):
                     Yl[q, l] = y1[q]
                     Kl[0, q, l] = K1[0, q]
-                P[:, l] = P_all[i]
-                S[:, :, l] = S_all[i]
+                for q in range(7):
+                    P[q, l] = P_all[i, q]
+                for q in range(S.shape[0]):
+                    for c in range(S.shape[1]):
+                        S[q, c, l] = S_all[i, q, c]
                 T[l] = 0.0
                 i_out[l] = j
                 n_st[l] = 0
@@ -890,5 +903,7 @@ def batch_core(P, S, Z0, force_input, u_max, r, opts):
     steps = np.zeros(R, dtype=np.int64)
     n_blocks = (R + BLOCK - 1) // BLOCK
     for blk in prange(n_blocks):
-        _lockstep(P, S, Z0, force_input, u_max, r, opts, blk * BLOCK, min(R, (blk + 1) * BLOCK), Y, U, ev, ev_t, steps)
+        work = _lane_work(Z0.shape[1], k)
+        _lockstep(P, S, Z0, force_input, u_max, r, opts, blk * BLOCK, min(R, (blk + 1) * BLOCK), Y, U, ev, ev_t, steps,
+                  work)  # fmt: skip
     return Y, U, ev, ev_t, steps
