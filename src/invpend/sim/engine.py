@@ -690,13 +690,19 @@ def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
             sn[l], cs[l] = sincos(Y[0, l])
     for l in range(L):
         F = u[l] + S[nc, nc + 4, l] * r
-        F = u_max if F > u_max else (-u_max if F < -u_max else F)
-        thdd, xdd = _accel_trig(P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l], P[6, l], sn[l], cs[l],
-                                Y[1, l], Y[3, l], F + 0.0, force_input)  # fmt: skip
+        u[l] = u_max if F > u_max else (-u_max if F < -u_max else F)
+    # the rows as 1-d arrays: LLVM then vectorises this loop, divisions included (with 2-d indexing
+    # it reports "cannot identify array bounds" and leaves it scalar)
+    M, m, b, lp, I, g, c = P[0], P[1], P[2], P[3], P[4], P[5], P[6]
+    thd, xd, out_thdd, out_xdd = Y[1], Y[3], OUT[1], OUT[3]
+    for l in range(L):
+        thdd, xdd = _accel_trig(M[l], m[l], b[l], lp[l], I[l], g[l], c[l], sn[l], cs[l], thd[l], xd[l], u[l] + 0.0,
+                                force_input)  # fmt: skip
+        out_thdd[l] = thdd
+        out_xdd[l] = xdd
+    for l in range(L):
         OUT[0, l] = Y[1, l]
-        OUT[1, l] = thdd
         OUT[2, l] = Y[3, l]
-        OUT[3, l] = xdd
     for i in range(nc):
         for l in range(L):
             u[l] = S[i, nc + 4, l] * r
