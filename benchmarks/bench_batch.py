@@ -15,10 +15,11 @@ fraction of a ceiling measured here: the throughput of the batch's own
 vectorised right-hand side alone (a Dormand-Prince step needs six of them),
 so 100 % would be a step that costs nothing but its right-hand sides.
 
-The machine may be shared: each figure is a best of N, and the ratios come
-from one process.
+The machine may be shared: the batch (on 1 and on all threads) and the sampled
+python-control runs are timed in interleaved rounds (``--rounds``), each keeping
+its best, so that the ratio compares them under the same load.
 
-    .venv/bin/python benchmarks/bench_batch.py [--runs 10000] [--sample 10]
+    .venv/bin/python benchmarks/bench_batch.py [--runs 10000] [--sample 10] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import time
 import control
 import numba
 import numpy as np
-from bench_simulate import plain_rhs
+from bench_simulate import best_of, plain_rhs
 from numba import njit
 
 from invpend.design import controllers
@@ -41,7 +42,8 @@ from invpend.sim import batch, engine
 from invpend.sim.loop import STATES, Loop, simulate, to_control
 
 
-@njit(cache=False, error_model="numpy")
+# compiled as the engine's kernels are: without reference counting
+@njit(cache=False, error_model="numpy", _nrt=False)
 def _rhs_throughput(Y, OUT, P, S, u, sn, cs, reps):
     for _ in range(reps):
         engine._lanes_rhs(Y, OUT, P, S, True, np.inf, 0.0, u, sn, cs, engine.LANES)
@@ -74,6 +76,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10_000)
     ap.add_argument("--sample", type=int, default=10, help="python-control runs actually timed (direct nlsys)")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds; each side keeps its best")
     args = ap.parse_args()
     p = PRESETS["problem4"]
     K = lqr(linear.linearize(p)).K
@@ -86,30 +89,30 @@ def main() -> None:
     kw = dict(rtol=1e-10, atol=1e-12)
 
     batch.simulate_many(ctrl, z0[:4], params=p, duration=10.0)  # compile / load the cache
-    timings = {}
-    for threads in (1, numba.config.NUMBA_NUM_THREADS):
-        numba.set_num_threads(threads)
-        best = math.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            res = batch.simulate_many(ctrl, z0, params=p, duration=10.0)
-            best = min(best, time.perf_counter() - t0)
-        timings[threads] = best
-    threads = max(timings)
-    wall = timings[threads]
-
     f = plain_rhs(p, K)
     direct = control.nlsys(
         lambda t, x, u, params: f(t, x), None, inputs=0, states=list(STATES), outputs=list(STATES), name="lqr_loop"
     )
     inter = to_control(loop)
     idx = rng.choice(args.runs, size=args.sample, replace=False)
-    t0 = time.perf_counter()
-    finals = []
-    for i in idx:
-        r = control.input_output_response(direct, T, 0, X0=z0[i], solve_ivp_kwargs=kw)
-        finals.append(r.states[:, -1])
-    direct_each = (time.perf_counter() - t0) / args.sample
+    # interleaved rounds (batch on 1 thread, on all threads, then each sampled python-control run), so that
+    # both sides meet the same load; each keeps its best round
+    all_threads = numba.config.NUMBA_NUM_THREADS
+    timings = {1: math.inf, all_threads: math.inf}
+    each_best = np.full(args.sample, math.inf)
+    finals = [None] * args.sample
+    for _ in range(args.rounds):
+        for threads in timings:
+            numba.set_num_threads(threads)
+            t, res = best_of(lambda: batch.simulate_many(ctrl, z0, params=p, duration=10.0), 1)
+            timings[threads] = min(timings[threads], t)
+        for k, i in enumerate(idx):
+            t, r = best_of(lambda i=i: control.input_output_response(direct, T, 0, X0=z0[i], solve_ivp_kwargs=kw), 1)
+            each_best[k] = min(each_best[k], t)
+            finals[k] = r.states[:, -1]
+    threads = all_threads
+    wall = timings[threads]
+    direct_each = float(each_best.mean())
     n_inter = max(2, args.sample // 4)
     t0 = time.perf_counter()
     for i in idx[:n_inter]:
@@ -124,6 +127,7 @@ def main() -> None:
     t_rhs = rhs_ceiling(p, K)
     ceiling = threads / (6 * t_rhs)  # steps per second if a step cost only its six right-hand sides
     print(f"{args.runs} runs of 10 s, LQR from random theta0 in +-0.5 rad, nonlinear plant, 101 outputs, rtol 1e-10")
+    print(f"best of {args.rounds} interleaved rounds (batch and each sampled python-control run)")
     print(f"invpend batch, SIMD lockstep ({engine.LANES} lanes a thread, {threads} threads): {wall:8.3f} s wall")
     for name, each, n in (("python-control nlsys, direct", direct_each, args.sample),
                           ("python-control to_control interconnect", inter_each, n_inter)):  # fmt: skip
