@@ -5,8 +5,11 @@ packages ended up in ``sys.modules`` (the wall-time ratios are benchmarks/bench_
 """
 
 import json
+import os
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import control
 import numpy as np
@@ -19,18 +22,31 @@ from invpend.params import PRESETS
 HEAVY = ("control", "matplotlib", "sympy", "numba")
 
 
-def loaded_after(argv: list[str]) -> list[str]:
+def loaded_after(argv: list[str], env: dict | None = None, *, figures: bool = False):
+    """The heavy packages a fresh interpreter has loaded after running the command; with
+    ``figures``, also those the figure process had (None: there was none)."""
     code = (
-        "import sys, io, contextlib\n"
+        "import sys, io, contextlib, json, os\n"
+        "import invpend.plotting.renderer as r\n"
+        "serve = r._serve\n"
+        "def probe(*a):\n"  # the figure process reports what it imported when it is done
+        "    serve(*a)\n"
+        f"    mods = [m for m in {HEAVY!r} if m in sys.modules]\n"
+        "    open(os.environ['INVPEND_TEST_PROBE'], 'w').write(json.dumps(mods))\n"
+        "r._serve = probe\n"
         "from invpend.cli import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         f"    code = main({argv!r})\n"
-        f"print(code, [m for m in {HEAVY!r} if m in sys.modules])\n"
+        f"print(code, json.dumps([m for m in {HEAVY!r} if m in sys.modules]))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    code, mods = out.strip().split(" ", 1)
-    assert code == "0"
-    return json.loads(mods.replace("'", '"'))
+    with tempfile.TemporaryDirectory() as tmp:
+        probe = Path(tmp) / "probe.json"
+        env = os.environ | (env or {}) | {"INVPEND_TEST_PROBE": str(probe)}
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+        code, mods = out.strip().split(" ", 1)
+        assert code == "0"
+        child = json.loads(probe.read_text()) if probe.exists() else None
+    return (json.loads(mods), child) if figures else json.loads(mods)
 
 
 @pytest.mark.parametrize(
@@ -64,5 +80,29 @@ def test_matrices_are_the_statespace():
 
 
 def test_simulate_lqr_needs_only_numba_and_matplotlib(tmp_path):
-    """The engine (numba) and the figures (matplotlib) are what `simulate lqr` needs; no python-control."""
-    assert loaded_after(["simulate", "lqr", "--out", str(tmp_path)]) == ["matplotlib", "numba"]
+    """The engine (numba) and the figures (matplotlib) are what `simulate lqr` needs; no python-control.
+    The figures are drawn in a second process: matplotlib is imported there, numba here."""
+    command, figures = loaded_after(["simulate", "lqr", "--out", str(tmp_path / "a")], figures=True)
+    assert (command, figures) == (["numba"], ["matplotlib"])
+    # drawn in the command's own process, it needs both
+    here = {"INVPEND_FIGURE_PROCESS": "0"}
+    same = loaded_after(["simulate", "lqr", "--out", str(tmp_path / "b")], here, figures=True)
+    assert same == (["matplotlib", "numba"], None)
+
+
+def test_diagram_needs_no_engine(tmp_path):
+    """A block diagram is drawn from the loop as built: the engine (numba) is not imported."""
+    assert loaded_after(["diagram", "lqr", "--out", str(tmp_path / "loop.svg")]) == ["matplotlib"]
+
+
+def test_dormand_prince_tableau_is_scipys():
+    """The engine writes the Dormand-Prince tableau out (importing scipy.integrate costs a command
+    0.3 s or more); every coefficient is bit for bit scipy's RK45."""
+    from scipy.integrate._ivp.rk import RK45
+
+    from invpend.sim import engine
+
+    for name in "CABEP":
+        ours, theirs = getattr(engine, f"RK_{name}"), np.asarray(getattr(RK45, name), dtype=float)
+        assert ours.shape == theirs.shape and ours.dtype == np.float64
+        np.testing.assert_array_equal(ours, theirs, err_msg=f"RK_{name}")

@@ -406,16 +406,20 @@ def cmd_simulate(ns) -> None:
         from .errors import InputFileError
 
         raise InputFileError("simulate needs a scenario file or name (see invpend simulate --list)")
-    import matplotlib
-
-    matplotlib.use("Agg")
     from .files import outputs, run_outputs
-    from .sim import runner
+    from .plotting.renderer import Renderer
 
     outputs.check_folder(Path(ns.out))
-    result = runner.run(scenarios.load(ns.scenario))
-    summary = result.summary()
-    written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary)))
+    # the figures are drawn in a second process (matplotlib is imported there) while this one
+    # imports numba and runs the loop; the block diagram, known from the scenario, goes first
+    with Renderer.start() as renderer:
+        from .sim import runner
+
+        scenario = scenarios.load(ns.scenario)
+        run_outputs.writers(run_outputs.scenario_outputs(scenario), renderer)
+        result = runner.run(scenario)
+        summary = result.summary()
+        written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary), renderer))
     text = runner.format_summary(result, summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 

@@ -9,13 +9,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
+from ..plotting.renderer import Plot
+
 
 @dataclasses.dataclass(frozen=True)
 class Output:
     """One file of a run: its name, what it shows, how to make it.
 
     ``make`` returns the text (kind "text"), the JSON-ready data ("json") or
-    the matplotlib figure ("figure").
+    the matplotlib figure ("figure": a :class:`invpend.plotting.renderer.Plot`, which the
+    figure process can be sent).
     """
 
     name: str
@@ -26,14 +29,24 @@ class Output:
     tight: bool = False
 
 
+def scenario_outputs(scenario) -> list[Output]:
+    """The files that depend on the scenario alone (the block diagram, PNG and SVG of one figure):
+    known, and drawn, before the loop has run."""
+    from ..plotting.diagram import gains_shown
+
+    # the boxes' contents as plain values: a design record may hold python-control systems
+    gains = gains_shown(scenario.loop, scenario.design)
+    diagram = Plot("diagram", "diagram_figure", (scenario.loop, scenario.name), {"gains": gains})
+    return [
+        Output("diagram.png", f"{scenario.name}: block diagram", "figure", diagram, tight=True),
+        Output("diagram.svg", f"{scenario.name}: block diagram", "figure", diagram, tight=True),
+    ]
+
+
 def outputs(result, summary: dict | None = None) -> list[Output]:
     """The files of a :class:`invpend.sim.runner.Run`, in the order written (``summary`` if computed)."""
-    from ..plotting import simulation as psim
-    from ..plotting.diagram import diagram_figure
-
     sc, tr = result.scenario, result.trajectory
     name = sc.name
-    diagram = _once(lambda: diagram_figure(sc.loop, name, design=sc.design))  # one figure, PNG and SVG
     out = [
         Output("trajectory.csv", "t, every state by name, controller states, u, d", "text", result.csv),
         Output("summary.json", "the summary", "json", (lambda: summary) if summary is not None else result.summary),
@@ -41,11 +54,10 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
             "response.png",
             f"{name}: the nonlinear closed loop" if sc.loop.plant == "nonlinear" else f"{name}: the closed loop",
             "figure",
-            lambda: psim.trajectory_figure(tr, name),
+            Plot("simulation", "trajectory_figure", (tr, name)),
             in_report=True,
         ),
-        Output("diagram.png", f"{name}: block diagram", "figure", diagram, tight=True),
-        Output("diagram.svg", f"{name}: block diagram", "figure", diagram, tight=True),
+        *scenario_outputs(sc),
     ]
     if hasattr(tr, "solver_csv"):  # an optimiser in the sampled loop: its record per sample
         out.append(
@@ -59,11 +71,11 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
                 "caught_angle.png",
                 f"{name}: just inside and just outside the largest caught angle",
                 "figure",
-                lambda: psim.caught_angle_figure(*result.caught_pair, result.max_caught_angle, name),
+                Plot("simulation", "caught_angle_figure", (*result.caught_pair, result.max_caught_angle, name)),
             )
         )
     if tr.loop.controller.kind == "observer-feedback":
-        make = lambda: psim.estimate_figure(tr, name)  # noqa: E731
+        make = Plot("simulation", "estimate_figure", (tr, name))
         out.append(Output("estimate.png", f"{name}: true and estimated states", "figure", make))
     if result.tracking is not None:
         out.append(
@@ -71,7 +83,7 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
                 "tracking.png",
                 f"{name}: tracking by each method",
                 "figure",
-                lambda: psim.tracking_figure(result.tracking, name),
+                Plot("simulation", "tracking_figure", (result.tracking, name)),
             )
         )
     if result.sample_time is not None:
@@ -80,7 +92,7 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
                 "sample_time.png",
                 f"{name}: the emulated LQR as the sample time grows",
                 "figure",
-                lambda: psim.sample_time_figure(result.sample_time, name),
+                Plot("simulation", "sample_time_figure", (result.sample_time, name)),
             )
         )
     if result.linear is not None:
@@ -89,26 +101,41 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
                 "compare.png",
                 f"{name}: linear versus nonlinear plant",
                 "figure",
-                lambda: psim.comparison_figure(tr, result.linear, name),
+                Plot("simulation", "comparison_figure", (tr, result.linear, name)),
                 in_report=True,
             )
         )
     return out
 
 
-def writers(items: list[Output]) -> dict:
-    """The all-or-nothing writers of :mod:`invpend.files.outputs` for these outputs."""
+def writers(items: list[Output], renderer=None) -> dict:
+    """The all-or-nothing writers of :mod:`invpend.files.outputs` for these outputs.
+
+    With a :class:`invpend.plotting.renderer.Renderer` the figures are sent to it first (outputs
+    sharing one ``make`` are one figure saved in each format), so that they are drawn while
+    the text files are made here; without one they are drawn when written.
+    """
     from . import outputs as files
 
+    figures: dict[int, list[Output]] = {}
+    for o in items:
+        if o.kind == "figure":
+            figures.setdefault(id(o.make), []).append(o)
     made = {}
+    for group in figures.values():
+        if renderer is None:
+            make = _once(group[0].make)
+            made |= {o.name: files.figure_writer(make, tight=o.tight) for o in group}
+        else:
+            formats = [(o.name.rsplit(".", 1)[-1], o.tight) for o in group]
+            job = renderer.submit(group[0].make, formats, key=tuple(o.name for o in group))
+            made |= {o.name: job.writer(i) for i, o in enumerate(group)}
     for o in items:
         if o.kind == "text":
             made[o.name] = files.text_writer(o.make())
         elif o.kind == "json":
             made[o.name] = files.json_writer(o.make())
-        else:
-            made[o.name] = files.figure_writer(o.make, tight=o.tight)
-    return made
+    return {o.name: made[o.name] for o in items}
 
 
 def _once(make: Callable[[], object]) -> Callable[[], object]:

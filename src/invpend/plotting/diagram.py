@@ -10,11 +10,12 @@ models.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from matplotlib.figure import Figure
-from matplotlib.patches import Circle, FancyBboxPatch
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-from ..sim.loop import Loop
+    from ..sim.loop import Loop
 
 BOX_H = 0.9
 #: controller kinds run by the Python sampled loop (:mod:`invpend.sim.sampled`)
@@ -23,6 +24,9 @@ OPTIMISERS = ("mpc", "nmpc", "tvlqr")
 
 class _Canvas:
     def __init__(self, width: float, height: float):
+        # matplotlib here, not at the top: what the boxes show (gains_shown) is read without it
+        from matplotlib.figure import Figure
+
         self.fig = Figure(figsize=(width * 0.8, height * 0.8), layout="constrained")
         self.ax = self.fig.add_subplot()
         self.ax.set_xlim(-0.5, width)
@@ -32,6 +36,8 @@ class _Canvas:
         self.blocks: list[str] = []
 
     def box(self, x, y, w, text, *, color="#e8f0fe", h=BOX_H, fontsize=8.5):
+        from matplotlib.patches import FancyBboxPatch
+
         self.ax.add_patch(
             FancyBboxPatch(
                 (x - w / 2, y - h / 2),
@@ -49,6 +55,8 @@ class _Canvas:
 
     def summer(self, x, y, left: str = "", bottom: str = "", top: str = ""):
         """A summing junction with the sign of each input it has (left, bottom, top)."""
+        from matplotlib.patches import Circle
+
         self.ax.add_patch(Circle((x, y), 0.22, facecolor="white", edgecolor="#1a3d7c", linewidth=1.3))
         self.ax.text(x, y, "Σ", ha="center", va="center", fontsize=9)
         for sign, (dx, dy) in ((left, (-0.38, 0.18)), (bottom, (0.18, -0.38)), (top, (0.18, 0.36))):
@@ -87,9 +95,22 @@ def _plant_text(loop: Loop) -> str:
     return f"cart-pole ({kind})\n{law}\nM={p.M:g} m={p.m:g} b={p.b:g}\nl={p.l:g} I={p.I:g}"
 
 
-def _gains(loop: Loop, design) -> dict:
-    """What the boxes show: read from the design record when there is one (a scenario's), else
-    from the controller's own description (a loop built by hand)."""
+def gains_shown(loop: Loop, design=None) -> dict:
+    """What the diagram's boxes show, as plain values.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop drawn.
+    design : DesignRecord, optional
+        The :class:`invpend.design.build.DesignRecord` of a scenario's controller: read from it
+        when given, else from the controller's own description (a loop built by hand).
+
+    Returns
+    -------
+    dict
+        Label, tracking, gains K [SI units of u over z], measured outputs, PID gains and the like.
+    """
     if design is None:
         return loop.controller.gains
     g = {k: getattr(design, k) for k in ("label", "tracking", "ki") if getattr(design, k) is not None}
@@ -118,11 +139,27 @@ def _observer_text(ctrl, gains) -> tuple[str, float]:
     return text, 0.078 * max(len(line) for line in text.split("\n")) + 0.6
 
 
-def diagram_figure(loop: Loop, title: str = "", *, design=None) -> Figure:
-    """The closed loop as a block diagram (returns the figure); ``design``: the
-    :class:`invpend.design.build.DesignRecord` of a scenario's controller."""
+def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | None = None) -> Figure:
+    """The closed loop as a block diagram.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop drawn.
+    title : str
+        Appended to the heading.
+    design : DesignRecord, optional
+        The :class:`invpend.design.build.DesignRecord` of a scenario's controller.
+    gains : dict, optional
+        What the boxes show, as :func:`gains_shown` gives it (instead of ``design``: plain values
+        travel to the figure process where a design record holding python-control systems cannot).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     ctrl = loop.controller
-    gains = _gains(loop, design)
+    gains = gains_shown(loop, design) if gains is None else gains
     kind = ctrl.kind
     width, height = 17.0, 6.2
     cv = _Canvas(width, height)

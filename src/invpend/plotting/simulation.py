@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from matplotlib.figure import Figure
 
 from ..conventions import UNITS
-from ..sim.loop import Trajectory
 from .responses import _label
+
+if TYPE_CHECKING:  # the figure process draws trajectories without importing the engine (numba)
+    from ..sim.loop import Trajectory
 
 
 def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:

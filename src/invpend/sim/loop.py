@@ -23,7 +23,6 @@ from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Params
 from ..specs.scenario_spec import PULSE_WIDTH, Simulation, SwingUpController
-from . import engine
 
 STATES = PROBLEM4.states
 _SWING_UP = SwingUpController(type="swing-up")
@@ -313,6 +312,8 @@ def simulate(
         raise ModelError("the controller was designed in discrete time: the loop needs its sample time")
     if loop.swing_up is not None and loop.sample_time is not None:
         raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
+    from . import engine  # numba: imported by what runs a loop, not by what only builds one (a diagram)
+
     plant, controller, swing, schedule, options, y0 = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
     res = engine.Result(*engine.simulate_core(plant, controller, swing, schedule, options, y0))
     k = int(res.n_written)
@@ -341,6 +342,8 @@ _NO_BREAKPOINT = np.zeros(1)
 
 def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tuple:
     """The engine's bundles (:mod:`invpend.sim.engine`) for a checked loop, and its initial state."""
+    from . import engine
+
     p, ctrl = loop.params, loop.controller
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
     S_lin = _NO_PLANT_MATRIX
