@@ -2,11 +2,14 @@
 
 Issue 12 goal 3: `invpend lqr --json` <= 1.5x and `invpend simulate lqr` (its figures
 included) <= 3.5x the wall time of `python -c "import numpy, scipy.linalg"`, measured
-in this one script, interleaved (base, lqr, simulate, base, ...) so that the load of
-the machine hits all three alike; best of N each (the machine is shared: the best is
-the least disturbed).  With --all it also times `invpend simulate` on every shipped
-scenario.  Run after one `invpend simulate lqr` (the numba cache of the compiled
-engine must exist: the very first run compiles it).
+in this one script, interleaved (base, lqr, simulate, ..., base, ...) so that the load of
+the machine hits all alike; best of N each (the machine is shared: the best is the least
+disturbed).  Also printed: the CPU time [s] of each (user + system, the figure process
+included: what the command costs, which the load disturbs less than the wall time), the
+load average before and after, and `simulate lqr` with its figures drawn in its own process
+(INVPEND_FIGURE_PROCESS=0: what the second process buys).  With --all it also times
+`invpend simulate` on every shipped scenario.  Run after one `invpend simulate lqr` (the
+numba cache of the compiled engine must exist: the very first run compiles it).
 
     .venv/bin/python benchmarks/bench_startup.py [--repeat 7] [--all]
 """
@@ -14,6 +17,8 @@ engine must exist: the very first run compiles it).
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -21,10 +26,18 @@ import time
 from pathlib import Path
 
 
-def wall(cmd: list) -> float:
+def wall(cmd: list, env: dict | None = None) -> tuple[float, float]:
+    """Wall time [s] and CPU time [s] (user + system, its children included) of one run."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
-    return time.perf_counter() - t0
+    subprocess.run(cmd, check=True, capture_output=True, env=None if env is None else os.environ | env)
+    t = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return t, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+SIMULATE = "invpend simulate lqr (6 files, 4 figures)"
+HERE = "  the same, figures drawn in its own process"
 
 
 def main() -> None:
@@ -35,29 +48,37 @@ def main() -> None:
     exe = str(Path(sys.executable).with_name("invpend"))
     with tempfile.TemporaryDirectory() as tmp:
         cases = {
-            "python -c 'import numpy, scipy.linalg'": [sys.executable, "-c", "import numpy, scipy.linalg"],
-            "invpend lqr --json": [exe, "lqr", "--json"],
-            "invpend simulate lqr (5 files, 4 figures)": [exe, "simulate", "lqr", "--out", tmp],
+            "python -c 'import numpy, scipy.linalg'": ([sys.executable, "-c", "import numpy, scipy.linalg"], None),
+            "invpend lqr --json": ([exe, "lqr", "--json"], None),
+            SIMULATE: ([exe, "simulate", "lqr", "--out", tmp], None),
+            HERE: ([exe, "simulate", "lqr", "--out", tmp], {"INVPEND_FIGURE_PROCESS": "0"}),
         }
-        wall(cases["invpend simulate lqr (5 files, 4 figures)"])  # warm the numba cache and the file cache
-        times: dict[str, list[float]] = {k: [] for k in cases}
+        wall(*cases[SIMULATE])  # warm the numba cache and the file cache
+        load = os.getloadavg()
+        times: dict[str, list[tuple[float, float]]] = {k: [] for k in cases}
         for _ in range(args.repeat):
-            for k, cmd in cases.items():
-                times[k].append(wall(cmd))
-        base = min(next(iter(times.values())))
-        targets = {"invpend lqr --json": 1.5, "invpend simulate lqr (5 files, 4 figures)": 3.5}
-        print(f"best of {args.repeat}, interleaved; ratios to the first row")
-        print(f"{'command':<44} {'best [s]':>9} {'median [s]':>11} {'ratio':>6}  target")
+            for k, (cmd, env) in cases.items():
+                times[k].append(wall(cmd, env))
+        base = min(t for t, _ in next(iter(times.values())))
+        targets = {"invpend lqr --json": 1.5, SIMULATE: 3.5}
+        print(f"best of {args.repeat}, interleaved; ratios to the first row's best wall time")
+        print(f"load average (1, 5, 15 min) before: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}", end="")
+        load = os.getloadavg()
+        print(f"; after: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} ({os.cpu_count()} CPUs)")
+        print(f"{'command':<44} {'best [s]':>9} {'median [s]':>11} {'ratio':>6} {'cpu [s]':>8}  target")
         for k, ts in times.items():
-            ts = sorted(ts)
+            walls = sorted(t for t, _ in ts)
+            cpu = min(c for _, c in ts)
             t = targets.get(k)
-            verdict = "" if t is None else f"<= {t}x: {'met' if ts[0] / base <= t else 'NOT met'}"
-            print(f"{k:<44} {ts[0]:9.3f} {ts[len(ts) // 2]:11.3f} {ts[0] / base:6.2f}  {verdict}")
+            verdict = "" if t is None else f"<= {t}x: {'met' if walls[0] / base <= t else 'NOT met'}"
+            print(
+                f"{k:<44} {walls[0]:9.3f} {walls[len(walls) // 2]:11.3f} {walls[0] / base:6.2f} {cpu:8.3f}  {verdict}"
+            )
         if args.all:
             from invpend.specs.scenarios import shipped
 
             for name in shipped():
-                t = min(wall([exe, "simulate", name, "--out", tmp]) for _ in range(3))
+                t = min(wall([exe, "simulate", name, "--out", tmp])[0] for _ in range(3))
                 print(f"simulate {name:<35} {t:9.3f} {'':>11} {t / base:6.2f}")
 
 

@@ -28,12 +28,13 @@ def loaded_after(argv: list[str], env: dict | None = None, *, figures: bool = Fa
     code = (
         "import sys, io, contextlib, json, os\n"
         "import invpend.plotting.renderer as r\n"
-        "serve = r._serve\n"
-        "def probe(*a):\n"  # the figure process reports what it imported when it is done
-        "    serve(*a)\n"
+        "result = r._result\n"
+        "def probe(*a):\n"  # the figure process reports what it has imported after each figure
+        "    out = result(*a)\n"
         f"    mods = [m for m in {HEAVY!r} if m in sys.modules]\n"
         "    open(os.environ['INVPEND_TEST_PROBE'], 'w').write(json.dumps(mods))\n"
-        "r._serve = probe\n"
+        "    return out\n"
+        "r._result = probe\n"
         "from invpend.cli import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         f"    code = main({argv!r})\n"
@@ -106,3 +107,54 @@ def test_dormand_prince_tableau_is_scipys():
         ours, theirs = getattr(engine, f"RK_{name}"), np.asarray(getattr(RK45, name), dtype=float)
         assert ours.shape == theirs.shape and ours.dtype == np.float64
         np.testing.assert_array_equal(ours, theirs, err_msg=f"RK_{name}")
+
+
+JIT_MODULE = """
+from numba import njit
+
+@njit(cache=True)
+def f(x, n):
+    s = 0.0
+    for i in range(n):
+        s += x[i] * i
+    return s
+"""
+
+
+def test_cached_code_loads_without_numbas_compiler(tmp_path):
+    """invpend.sim.jitcache.load_cached: with nothing cached it does nothing (numba compiles on
+    the call); with the code cached it loads it, and the call gives the same answer."""
+    (tmp_path / "jitmod.py").write_text(JIT_MODULE)
+    code = (
+        "import sys, numpy as np\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "import jitmod\n"
+        "from invpend.sim.jitcache import load_cached\n"
+        "x = np.arange(5.0)\n"
+        "loaded = load_cached(jitmod.f, (x, 5))\n"
+        "print(loaded, jitmod.f(x, 5), sum(jitmod.f.stats.cache_hits.values()), len(jitmod.f.signatures))\n"
+    )
+    env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run():
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+
+    assert run().stdout.split() == ["False", "30.0", "0", "1"]  # compiled on the call, and cached
+    assert run().stdout.split() == ["True", "30.0", "1", "1"]  # loaded from the cache
+
+
+def test_simulate_loads_the_engine_from_the_cache(tmp_path):
+    """The command's first engine call is a cache hit (not a compilation), loaded by load_cached:
+    numba's compiler (here: its numpy linear algebra, sets, typed dicts) was never set up."""
+    code = (
+        "import sys\n"
+        "from invpend.sim import engine, loop\n"
+        "from invpend.specs import scenarios\n"
+        "sc = scenarios.load('lqr')\n"
+        "tr = loop.simulate(sc.loop, sc.z0, duration=1.0)\n"
+        "stats = engine.simulate_core.stats\n"
+        "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
+        "print([m for m in ('numba.np.linalg', 'numba.cpython.setobj', 'numba.typed.typeddict') if m in sys.modules])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.splitlines() == ["1 0", "[]"]

@@ -27,8 +27,10 @@ class _Canvas:
         # matplotlib here, not at the top: what the boxes show (gains_shown) is read without it
         from matplotlib.figure import Figure
 
-        self.fig = Figure(figsize=(width * 0.8, height * 0.8), layout="constrained")
-        self.ax = self.fig.add_subplot()
+        self.fig = Figure(figsize=(width * 0.8, height * 0.8))
+        # the whole figure but the heading (no layout engine: it measured every text twice more
+        # for a figure that is cropped to what is drawn anyway)
+        self.ax = self.fig.add_axes((0.005, 0.005, 0.99, 1 - 0.45 / (height * 0.8)))
         self.ax.set_xlim(-0.5, width)
         self.ax.set_ylim(-0.5, height)
         self.ax.set_aspect("equal")

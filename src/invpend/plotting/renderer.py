@@ -124,7 +124,7 @@ class Renderer:
     """Draws figures in a forked process (or here): use as a context manager.
 
     ``with Renderer.start() as r:`` forks; :meth:`submit` sends a figure; leaving the block
-    ends the figure process (stopping it if the block failed or was interrupted).
+    ends the figure process.
     """
 
     def __init__(self, pid: int | None = None, jobs=None, results=None):
@@ -215,16 +215,19 @@ class Renderer:
             raise KeyboardInterrupt
         raise RuntimeError(f"the figure process ended unexpectedly (exit status {code})")
 
-    def close(self, *, stop: bool = False) -> None:
-        """End the figure process: it finishes when it has nothing more to draw (``stop``: now)."""
+    def close(self) -> None:
+        """End the figure process and reap it.
+
+        Called when every file it drew has come back (or the command failed): nothing it could
+        still do is wanted, so it is killed rather than asked.
+        """
         if self.pid is None:
             return
         pid, self.pid = self.pid, None
-        if stop or self._queue:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         for f in (self._jobs, self._results):
             try:
                 f.close()
@@ -236,7 +239,7 @@ class Renderer:
         return self
 
     def __exit__(self, kind, value, tb) -> None:
-        self.close(stop=kind is not None)
+        self.close()
 
 
 def _draw_here(make, formats, dpi) -> list[bytes]:
@@ -285,10 +288,29 @@ def _serve(jobs_fd: int, results_fd: int) -> None:
     threading.Thread(target=read, daemon=True).start()
     writer = threading.Thread(target=write, daemon=True)
     writer.start()
-    while (job := jobs.get()) is not None:
+    idle = [_load_fonts]  # done while no figure is waiting (the command is still computing)
+    while True:
+        if idle and jobs.empty():
+            idle.pop()()
+            continue
+        if (job := jobs.get()) is None:
+            break
         results.put(_result(*job))
     results.put(None)
     writer.join()
+
+
+def _load_fonts() -> None:
+    """Load the fonts and the math-text parser the figures' labels use (the first label drawn
+    pays for them): the labels' symbols, drawn once where nobody sees them."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from ..conventions import SYMBOLS
+
+    fig = Figure(figsize=(1, 1), dpi=DPI)
+    fig.text(0, 0, " ".join(SYMBOLS.values()) + " [rad/s]")
+    FigureCanvasAgg(fig).draw()
 
 
 def _result(make, formats, dpi) -> bytes:

@@ -14,6 +14,29 @@ if TYPE_CHECKING:  # the figure process draws trajectories without importing the
     from ..sim.loop import Trajectory
 
 
+def _label_room(axis) -> float:
+    """Width [in] of an axis's tick labels and label: 0.09 in a character at matplotlib's default
+    10 pt (a digit is 0.088 in), plus the ticks, the pads and the rotated label."""
+    labels = axis.major.formatter.format_ticks(axis.get_majorticklocs())
+    return 0.45 + 0.09 * max((len(s) for s in labels), default=1)
+
+
+def _stack(fig, axes, title: str, *, gap: float, right_axis=None) -> None:
+    """Stacked panels placed with fixed margins [in] and ``gap`` [in] between them, and the title.
+
+    Not constrained layout: it measures every text twice more and costs about a third of
+    drawing the figure (benchmarks/bench_startup.py's command).  The left margin follows the
+    longest tick label (and the right one a right-hand axis's), counted in characters.
+    """
+    w, h = fig.get_size_inches()
+    left = max(_label_room(ax.yaxis) for ax in axes)
+    right = 0.15 if right_axis is None else _label_room(right_axis.yaxis)
+    top, bottom = 0.62, 0.48  # the title and the first panel's heading; the time axis
+    height = (h - top - bottom - (len(axes) - 1) * gap) / len(axes)
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, hspace=gap / height)
+    fig.suptitle(title, y=1 - 0.08 / h, va="top")
+
+
 def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
     ax.axvline(t, color=color, linestyle=linestyle, linewidth=1)
     ax.annotate(
@@ -47,8 +70,9 @@ def _event(ax, traj: Trajectory) -> None:
 
 def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     """The seed's layout (theta, theta_dot above; x, x_dot below) plus the force."""
-    fig = Figure(figsize=(8, 8), layout="constrained")
+    fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
+    right = None
     for ax, names, styles, head in (
         (axes[0], ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity"),
         (axes[1], ["x", "x_dot"], ["g-", "m--"], "Cart position and velocity"),
@@ -83,13 +107,13 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     ax.grid(True)
     ax.legend(loc="best")
     _event(ax, traj)
-    fig.suptitle(title)
+    _stack(fig, axes, title, gap=0.36, right_axis=right)
     return fig
 
 
 def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> Figure:
     """Nonlinear plant versus its linearisation under the same controller."""
-    fig = Figure(figsize=(8, 8), layout="constrained")
+    fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
     for ax, name in zip(axes, ["theta", "x", "u"]):
         ax.plot(nonlinear.t, nonlinear.column(name), "b-", linewidth=2, label="nonlinear plant")
@@ -102,7 +126,7 @@ def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> 
     gap = abs(nonlinear.column("theta")[:n] - linear.column("theta")[:n]).max() if n else float("nan")
     axes[0].set_title(f"Linear versus nonlinear: largest angle difference {gap:.3g} rad")
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
+    _stack(fig, axes, title, gap=0.14)
     return fig
 
 

@@ -313,9 +313,12 @@ def simulate(
     if loop.swing_up is not None and loop.sample_time is not None:
         raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
     from . import engine  # numba: imported by what runs a loop, not by what only builds one (a diagram)
+    from .jitcache import load_cached
 
-    plant, controller, swing, schedule, options, y0 = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
-    res = engine.Result(*engine.simulate_core(plant, controller, swing, schedule, options, y0))
+    args = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
+    load_cached(engine.simulate_core, args)  # the first call: from numba's cache, without its compiler
+    plant, controller, swing, schedule, options, y0 = args
+    res = engine.Result(*engine.simulate_core(*args))
     k = int(res.n_written)
     ev = engine.EVENT_NAMES.get(int(res.event))
     switched = bool(np.isfinite(res.switch_time))
