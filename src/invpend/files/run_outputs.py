@@ -19,6 +19,21 @@ class Output:
     ``make`` returns the text (kind "text"), the JSON-ready data ("json") or
     the matplotlib figure ("figure": a :class:`invpend.plotting.renderer.Plot`, which the
     figure process can be sent).
+
+    Parameters
+    ----------
+    name : str
+        File name in the result folder.
+    caption : str
+        What it shows (the report's caption).
+    kind : {"text", "json", "figure"}
+        What ``make`` returns.
+    make : callable
+        Makes the content, only when written.
+    in_report : bool
+        Whether the report shows it.
+    tight : bool
+        Crop a figure to its drawn content.
     """
 
     name: str
@@ -31,7 +46,18 @@ class Output:
 
 def scenario_outputs(scenario) -> list[Output]:
     """The files that depend on the scenario alone (the block diagram, PNG and SVG of one figure):
-    known, and drawn, before the loop has run."""
+    known, and drawn, before the loop has run.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The scenario as loaded (its loop and design record).
+
+    Returns
+    -------
+    list of Output
+        ``diagram.png`` and ``diagram.svg``.
+    """
     from ..plotting.diagram import gains_shown
 
     # the boxes' contents as plain values: a design record may hold python-control systems
@@ -44,7 +70,20 @@ def scenario_outputs(scenario) -> list[Output]:
 
 
 def outputs(result, summary: dict | None = None) -> list[Output]:
-    """The files of a :class:`invpend.sim.runner.Run`, in the order written (``summary`` if computed)."""
+    """The files of a :class:`invpend.sim.runner.Run`, in the order written (``summary`` if computed).
+
+    Parameters
+    ----------
+    result : invpend.sim.runner.Run
+        The finished run.
+    summary : dict, optional
+        Its summary if already computed (else ``summary.json`` computes it).
+
+    Returns
+    -------
+    list of Output
+        ``trajectory.csv``, ``summary.json``, the figures and the diagram that apply.
+    """
     sc, tr = result.scenario, result.trajectory
     name = sc.name
     out = [
@@ -114,6 +153,18 @@ def writers(items: list[Output], renderer=None) -> dict:
     With a :class:`invpend.plotting.renderer.Renderer` the figures are sent to it first (outputs
     sharing one ``make`` are one figure saved in each format), so that they are drawn while
     the text files are made here; without one they are drawn when written.
+
+    Parameters
+    ----------
+    items : list of Output
+        The outputs.
+    renderer : invpend.plotting.renderer.Renderer, optional
+        Where the figures are drawn.
+
+    Returns
+    -------
+    dict of str to callable
+        File name to ``write(path)``, for :func:`invpend.files.outputs.write_all`.
     """
     from . import outputs as files
 

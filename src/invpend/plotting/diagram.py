@@ -102,10 +102,10 @@ def gains_shown(loop: Loop, design=None) -> dict:
 
     Parameters
     ----------
-    loop : Loop
+    loop : invpend.sim.loop.Loop
         The closed loop drawn.
-    design : DesignRecord, optional
-        The :class:`invpend.design.build.DesignRecord` of a scenario's controller: read from it
+    design : invpend.design.build.DesignRecord, optional
+        The design record of a scenario's controller: read from it
         when given, else from the controller's own description (a loop built by hand).
 
     Returns
@@ -146,12 +146,12 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
 
     Parameters
     ----------
-    loop : Loop
-        The closed loop drawn.
+    loop : invpend.sim.loop.Loop
+        The loop as simulated: the boxes are read from it.
     title : str
-        Appended to the heading.
-    design : DesignRecord, optional
-        The :class:`invpend.design.build.DesignRecord` of a scenario's controller.
+        The diagram's title.
+    design : invpend.design.build.DesignRecord, optional
+        The design record; without it the boxes show the controller's own description.
     gains : dict, optional
         What the boxes show, as :func:`gains_shown` gives it (instead of ``design``: plain values
         travel to the figure process where a design record holding python-control systems cannot).
@@ -159,6 +159,7 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
     Returns
     -------
     matplotlib.figure.Figure
+        The figure (not shown, not saved).
     """
     ctrl = loop.controller
     gains = gains_shown(loop, design) if gains is None else gains
@@ -241,7 +242,8 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
     # --- actuator, hold, disturbance, plant ------------------------------
     xpos = last + 0.6
     if math.isfinite(loop.u_max):
-        sat = cv.box(xpos + 0.8, y, 1.6, f"saturation\n±{loop.u_max:g} N", color="#fdebd0")
+        unit = "V" if loop.motor is not None else "N"
+        sat = cv.box(xpos + 0.8, y, 1.6, f"saturation\n±{loop.u_max:g} {unit}", color="#fdebd0")
         cv.arrow([(last, y), (sat[0], y)], "u")
         last, xpos = sat[1], sat[1] + 0.6
     if loop.sample_time is not None:
@@ -254,6 +256,12 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
         )
         cv.arrow([(last, y), (zoh[0], y)], "u_k")
         last, xpos = zoh[1], zoh[1] + 0.6
+    if loop.motor is not None:  # the voltage becomes a force through the DC motor and drive
+        m = loop.motor
+        mot = cv.box(xpos + 1.1, y, 2.2, f"DC motor + drive\nF = {m.force_gain:.4g} V\n− {m.damping:.4g} x'",
+                     color="#fdebd0", h=1.3)  # fmt: skip
+        cv.arrow([(last, y), (mot[0], y)], "V")
+        last, xpos = mot[1], mot[1] + 0.6
     sd = cv.summer(xpos + 0.3, y, left="+", top="+")
     cv.arrow([(last, y), (sd[0], y)], "u" if not math.isfinite(loop.u_max) and loop.sample_time is None else None)
     dist = ", ".join(d.kind for d in loop.disturbances) or "none"

@@ -21,7 +21,7 @@ import numpy as np
 from ..conventions import PROBLEM4, state_column, state_from_names
 from ..design.controllers import Controller
 from ..errors import ModelError
-from ..params import Params
+from ..params import Motor, Params
 from ..specs.scenario_spec import PULSE_WIDTH, Simulation, SwingUpController
 
 STATES = PROBLEM4.states
@@ -41,6 +41,23 @@ class Disturbance:
     [start, start + width); "impulse": a pulse of ``area`` [N s] and ``width``
     (default 1 ms); "series": ``values[i]`` on [times[i], times[i+1]) (zero-order
     hold, the last value held to the end).
+
+    Parameters
+    ----------
+    kind : {"step", "pulse", "impulse", "series"}
+        The shape.
+    start : float
+        When it begins [s].
+    magnitude : float
+        The force of a step or pulse [N].
+    width : float
+        Duration of a pulse or impulse [s].
+    area : float
+        Impulse of an impulse [N s].
+    times : tuple of float
+        Breakpoints of a series [s], increasing.
+    values : tuple of float
+        The force from each breakpoint on [N].
     """
 
     kind: str
@@ -52,7 +69,7 @@ class Disturbance:
     values: tuple[float, ...] = ()
 
     def pieces(self) -> list[tuple[float, float, float]]:
-        """(t_from, t_to, force) pieces."""
+        """(t_from [s], t_to [s], force [N]) pieces; t_to may be inf."""
         if self.kind == "step":
             return [(self.start, math.inf, self.magnitude)]
         if self.kind == "pulse":
@@ -73,8 +90,23 @@ class SwingUp:
     The cart acceleration is k E sign(theta' cos theta), limited to ``a_max``
     [m/s^2], minus ``kx`` x + ``kv`` x' to keep the cart on the track; E is
     the pendulum's energy relative to upright at rest.  When the wrapped angle
-    is within ``theta_switch`` [rad] of upright and |theta'| < ``rate_switch``
+    is within ``theta_switch`` [rad] of upright and ``|theta'|`` < ``rate_switch``
     [rad/s] the loop's controller takes over for good.
+
+    Parameters
+    ----------
+    k : float
+        Energy gain [m/(s^2 J)]: cart acceleration per joule of energy error.
+    a_max : float
+        Largest cart acceleration [m/s^2].
+    kx : float
+        Cart-position gain [1/s^2].
+    kv : float
+        Cart-velocity gain [1/s].
+    theta_switch : float
+        Hand-over angle from upright [rad].
+    rate_switch : float
+        Hand-over angular rate [rad/s].
     """
 
     # the defaults are the scenario file's (typed once, in its spec)
@@ -88,7 +120,43 @@ class SwingUp:
 
 @dataclasses.dataclass(frozen=True)
 class Loop:
-    """The closed loop (see the module docstring)."""
+    """The closed loop (see the module docstring).
+
+    Parameters
+    ----------
+    params : Params
+        The plant (SI units).
+    controller : Controller or sampled controller
+        An LTI :class:`~invpend.design.controllers.Controller` on [z, r] (run by the engine), or an
+        object with ``Ts``, ``reset()`` and ``__call__(t, z, r)`` (MPC, NMPC, a tracker: run by
+        :mod:`invpend.sim.sampled`).
+    input : {"force", "acceleration"}
+        What the controller commands: the force [N] or the cart acceleration [m/s^2].
+    plant : {"nonlinear", "linear"}
+        The plant simulated: the nonlinear equations or their linearisation about upright.
+    u_max : float
+        Actuator saturation ``|u|`` <= u_max [N] (inf: none).
+    sample_time : float or None
+        Sample time of a digital controller [s] (sample, compute, zero-order hold); None for
+        continuous control.
+    delay : bool
+        One sample of computation delay.
+    disturbances : tuple of Disturbance
+        Forces on the cart [N].
+    reference : tuple of (float, float)
+        Cart-position reference steps, (time [s], position [m]).
+    noise_std : tuple of 4 float
+        Standard deviations of the measurement noise at the samples, problem4 order
+        (theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]).
+    noise_seed : int
+        Seed of the noise.
+    theta_limit : float
+        The run stops ("fell") when ``|theta|`` exceeds this [rad].
+    x_limit : float
+        The run stops ("left the track") when ``|x|`` exceeds this [m].
+    swing_up : SwingUp or None
+        Energy swing-up before the controller takes over.
+    """
 
     params: Params
     controller: Controller
@@ -104,19 +172,48 @@ class Loop:
     theta_limit: float = math.pi / 2
     x_limit: float = math.inf
     swing_up: SwingUp | None = None
+    #: the DC motor of the voltage input (``input="voltage"``; ``u_max`` is then in volts)
+    motor: Motor | None = None
 
     def __post_init__(self) -> None:
         """Check every field: a misspelt option is an error, not a silent default."""
         _check_loop(self)
 
     def replace(self, **changes) -> Loop:
+        """A copy with some fields changed (checked again).
+
+        Parameters
+        ----------
+        **changes : object
+            New values by field name.
+
+        Returns
+        -------
+        Loop
+            The copy.
+        """
         return dataclasses.replace(self, **changes)
 
     def schedule(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Breakpoints and the (disturbance, reference) values in force after each.
 
         One sorted sweep: each piece adds its force at its start and removes it
-        at its end (O(n log n) in the number of pieces)."""
+        at its end (O(n log n) in the number of pieces).
+
+        Parameters
+        ----------
+        duration : float
+            The simulated time [s]; breakpoints at or after it are left out.
+
+        Returns
+        -------
+        breakpoints : ndarray
+            Times [s], sorted, the first 0.
+        disturbance : ndarray
+            The disturbance force from each breakpoint on [N].
+        reference : ndarray
+            The cart reference from each breakpoint on [m].
+        """
         pieces = np.array([p for d in self.disturbances for p in d.pieces()], dtype=float).reshape(-1, 3)
         ref = np.array(sorted(self.reference), dtype=float).reshape(-1, 2)
         cand = np.concatenate([[0.0], pieces[:, 0], pieces[:, 1], ref[:, 0]])
@@ -135,8 +232,29 @@ class Loop:
         return bp, dist, refv
 
     def final_reference(self) -> float:
-        """The cart reference in force at the end (the last step in time)."""
+        """The cart reference in force at the end (the last step in time) [m]."""
         return _ref_at(self.reference, math.inf)
+
+    def force_plant(self) -> tuple[Params, str, float]:
+        """The plant as the engine runs it: (parameters, "force" or "acceleration", input gain).
+
+        The voltage-driven plant is the force-driven one with the back-EMF's damping added
+        to b and the force gain V -> F (:class:`invpend.params.Motor`):
+        F = force_gain V - damping x', so (``motor.effective(params)``, "force",
+        ``motor.force_gain`` [N/V]); the other inputs are themselves with gain 1.
+
+        Returns
+        -------
+        params : Params
+            The force- (or acceleration-) input plant.
+        input : str
+            "force" or "acceleration".
+        gain : float
+            Plant input per controller output: [N/V] for the voltage input, else 1.
+        """
+        if self.input == "voltage":
+            return self.motor.effective(self.params), "force", self.motor.force_gain
+        return self.params, self.input, 1.0
 
 
 def _is_number(v) -> bool:
@@ -144,7 +262,18 @@ def _is_number(v) -> bool:
 
 
 def is_sampled_controller(c) -> bool:
-    """A controller the Python sampled loop runs (:mod:`invpend.sim.sampled`): an MPC, NMPC, tracker."""
+    """A controller the Python sampled loop runs (:mod:`invpend.sim.sampled`): an MPC, NMPC, tracker.
+
+    Parameters
+    ----------
+    c : object
+        A controller.
+
+    Returns
+    -------
+    bool
+        True if it has ``Ts``, ``reset()`` and is callable.
+    """
     return hasattr(c, "Ts") and callable(getattr(c, "reset", None)) and callable(c)
 
 
@@ -160,9 +289,13 @@ def _check_loop(loop: Loop) -> None:
             "an invpend.design.controllers.Controller or a sampled controller (Ts, reset(), called as (t, z, r))",
             type(loop.controller).__name__,
         )
-    for field, choices in (("input", ("force", "acceleration")), ("plant", ("nonlinear", "linear"))):
+    for field, choices in (("input", ("force", "acceleration", "voltage")), ("plant", ("nonlinear", "linear"))):
         if getattr(loop, field) not in choices:
             raise bad(field, f"one of {', '.join(choices)}", getattr(loop, field))
+    if loop.motor is not None and not isinstance(loop.motor, Motor):
+        raise bad("motor", "an invpend Motor or None", type(loop.motor).__name__)
+    if (loop.input == "voltage") != (loop.motor is not None):
+        raise ModelError("Loop.motor goes with the voltage input and only with it (input='voltage', motor=Motor(...))")
     for field in ("u_max", "theta_limit", "x_limit"):
         v = getattr(loop, field)
         if not _is_number(v) or math.isnan(v) or not v > 0:
@@ -203,20 +336,32 @@ class Trajectory:
 
     Attributes
     ----------
+    loop : Loop
+        The loop that ran.
     t : ndarray
         Output times [s] (up to the event, if one stopped the run).
     z : ndarray, shape (len(t), 4)
-        Plant state [theta, theta_dot, x, x_dot] (problem4 convention).
+        Plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]] (problem4 convention).
     xc : ndarray
         Controller states (for a sampled controller: the state its held output
         was computed from), e.g. an observer's estimate.
     u : ndarray
-        Controller force after saturation [N].
+        Controller output after saturation: force [N] (the motor voltage [V] with
+        the voltage input, the cart acceleration [m/s^2] with that input).
     d : ndarray
         Disturbance force [N].
     event : str or None
         "fell", "left the track" or "diverged"; None if the run completed.
     event_time : float or None
+        When the event happened [s].
+    n_steps : int
+        Integrator steps taken.
+    n_rhs : int
+        Right-hand-side evaluations.
+    switch_time : float or None
+        Swing-up hand-over time [s].
+    switch_state : ndarray or None
+        Plant state at the hand-over [rad, rad/s, m, m/s].
     """
 
     loop: Loop
@@ -234,6 +379,20 @@ class Trajectory:
     switch_state: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
+        """One signal by name, on :attr:`t`.
+
+        Parameters
+        ----------
+        name : str
+            A state (``theta`` [rad], ``theta_dot`` [rad/s], ``x`` [m], ``x_dot`` [m/s]),
+            ``phi``/``phi_dot`` (= -theta), ``theta_wrapped`` (to (-pi, pi]), ``u``, ``d`` or
+            ``F`` = u + d [N].
+
+        Returns
+        -------
+        ndarray
+            The signal.
+        """
         if name in STATES:
             return self.z[:, STATES.index(name)]
         if name == "theta_wrapped":
@@ -243,6 +402,9 @@ class Trajectory:
         if name in ("u", "d"):
             return getattr(self, name)
         if name == "F":
+            if self.loop.motor is not None:  # the motor's force at the cart, F = gain V - damping x'
+                mot = self.loop.motor
+                return mot.force_gain * self.u - mot.damping * self.z[:, 3] + self.d
             return self.u + self.d
         raise ModelError(f"unknown trajectory column {name!r}")
 
@@ -256,6 +418,7 @@ class Trajectory:
 
     @property
     def max_abs_u(self) -> float:
+        """Largest ``|u|``, the controller force after saturation [N]."""
         return float(np.max(np.abs(self.u))) if self.u.size else 0.0
 
 
@@ -282,6 +445,11 @@ def simulate(
 
     Parameters
     ----------
+    loop : Loop
+        The closed loop.
+    z0 : array_like or dict
+        Initial plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], or by name
+        in either convention (:func:`invpend.conventions.state_from_names`).
     duration : float
         Simulated time [s].
     output_dt : float
@@ -290,6 +458,11 @@ def simulate(
         Integration tolerances.
     h_max : float
         Largest integration step [s].
+
+    Returns
+    -------
+    Trajectory
+        The run, up to the event that stopped it, if any.
     """
     if not isinstance(loop.controller, Controller):  # an optimiser or a schedule: the Python sampled loop
         from .sampled import simulate_sampled
@@ -320,6 +493,7 @@ def simulate(
     plant, controller, swing, schedule, options, y0 = args
     res = engine.Result(*engine.simulate_core(*args))
     k = int(res.n_written)
+    gain = loop.force_plant()[2]
     ev = engine.EVENT_NAMES.get(int(res.event))
     switched = bool(np.isfinite(res.switch_time))
     return Trajectory(
@@ -327,7 +501,7 @@ def simulate(
         t=options.t_out[:k],
         z=res.Y[:k, :4],
         xc=res.Y[:k, 4:] if controller.continuous else res.XD[:k],
-        u=res.U[:k],
+        u=res.U[:k] / gain if gain != 1.0 else res.U[:k],
         d=res.D[:k],
         event=ev,
         event_time=None if ev is None else float(res.event_time),
@@ -344,18 +518,22 @@ _NO_BREAKPOINT = np.zeros(1)
 
 
 def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tuple:
-    """The engine's bundles (:mod:`invpend.sim.engine`) for a checked loop, and its initial state."""
+    """The engine's bundles (:mod:`invpend.sim.engine`) for a checked loop, and its initial state.
+
+    The voltage input runs as the force plant of :meth:`Loop.force_plant`, the controller's
+    output row and the limit scaled by the force gain (F = gain V)."""
     from . import engine
 
-    p, ctrl = loop.params, loop.controller
+    ctrl = loop.controller
+    p, inp, gain = loop.force_plant()
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
     S_lin = _NO_PLANT_MATRIX
     if loop.plant == "linear":
         from ..models.linear import matrices
 
-        lin = matrices(p, input=loop.input)
+        lin = matrices(p, input=inp)
         S_lin = np.hstack([lin.A, lin.B[:, :1]]).astype(float)
-    plant = engine.PlantArgs(par, loop.input == "force", loop.plant == "linear", S_lin)
+    plant = engine.PlantArgs(par, inp == "force", loop.plant == "linear", S_lin)
     n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
     t_out = np.arange(n_out) * output_dt
     if not loop.disturbances and len(loop.reference) == 1 and loop.reference[0][0] <= 0.0:
@@ -364,7 +542,7 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     else:
         bp_t, bp_d, bp_r = loop.schedule(duration)
     continuous = loop.sample_time is None
-    Sc = engine.system_matrix(ctrl.Ac, ctrl.Bc, ctrl.Cc, ctrl.Dc)
+    Sc = engine.system_matrix(ctrl.Ac, ctrl.Bc, gain * ctrl.Cc, gain * ctrl.Dc)
     if continuous:
         y0 = np.concatenate([z0, np.zeros(ctrl.n_states)])
         Sd = _NO_SAMPLED_CONTROLLER
@@ -373,11 +551,12 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     else:
         Ts = float(loop.sample_time)
         y0 = z0.copy()
-        Sd = engine.system_matrix(*ctrl.discretize(Ts))
+        Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
+        Sd = engine.system_matrix(Ad, Bd, gain * Cd, gain * Dd)
         n_samples = int(math.ceil(duration / Ts)) + 2
         rng = np.random.default_rng(loop.noise_seed)
         noise = np.ascontiguousarray(rng.standard_normal((n_samples, 4)) * np.asarray(loop.noise_std))
-    controller = engine.ControllerArgs(continuous, Sc, Sd, Ts, bool(loop.delay), float(loop.u_max))
+    controller = engine.ControllerArgs(continuous, Sc, Sd, Ts, bool(loop.delay), float(gain * loop.u_max))
     s = loop.swing_up
     gains = (0.0,) * 6 if s is None else (s.k, s.a_max, s.kx, s.kv, s.theta_switch, s.rate_switch)
     swing = engine.SwingUpArgs(s is not None, *(float(v) for v in gains))
@@ -395,6 +574,18 @@ def loop_inputs(loop: Loop, T) -> np.ndarray:
     python-control interpolates inputs linearly between the points of T, so a
     step or pulse is only as sharp as T is fine: a 1 ms pulse needs T finer
     than 1 ms around it, where :func:`simulate` needs nothing.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+    T : array_like
+        Times [s], increasing.
+
+    Returns
+    -------
+    ndarray, shape (2, len(T))
+        The reference r [m] and the disturbance d [N] at each time.
     """
     T = np.asarray(T, dtype=float)
     bp, dist, ref = loop.schedule(float(T[-1]) + 1.0)
@@ -406,9 +597,20 @@ def to_control(loop: Loop):
     """The same closed loop as a python-control interconnected system.
 
     Inputs ``r`` and ``d`` (see :func:`loop_inputs`), outputs the four states
-    and the force F = u + d.  Continuous controllers only: python-control
+    and the force F = u + d (voltage input: F = force_gain V + d into the plant whose b holds the
+    back-EMF's damping).  Continuous controllers only: python-control
     cannot interconnect a continuous plant with a discrete-time controller,
     and the swing-up switch is not an LTI block.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Inputs r [m] and d [N]; outputs theta [rad], theta_dot [rad/s], x [m], x_dot [m/s], F [N].
     """
     import control
 
@@ -418,7 +620,7 @@ def to_control(loop: Loop):
         raise ModelError("python-control cannot interconnect a continuous plant with a sampled controller")
     if loop.swing_up is not None:
         raise ModelError("the swing-up switch is not an LTI block; to_control covers the LTI controllers")
-    p, inp = loop.params, loop.input
+    p, inp, gain = loop.force_plant()
     if loop.plant == "linear":
         from ..models.linear import linearize
 
@@ -445,7 +647,7 @@ def to_control(loop: Loop):
     umax = loop.u_max
     sat = control.nlsys(
         None,
-        lambda t, x, u, params: [float(np.clip(u[0], -umax, umax)) + u[1]],
+        lambda t, x, u, params: [gain * float(np.clip(u[0], -umax, umax)) + u[1]],
         inputs=["u", "d"],
         outputs=["F"],
         name="actuator",
@@ -461,8 +663,25 @@ def to_control(loop: Loop):
 
 
 def caught(traj: Trajectory, tol: float = 1e-2, cart_tol: float = 0.05) -> bool:
-    """True if the run completed with the pendulum upright and at rest (|theta|, |theta'| < ``tol``)
-    and the cart stopped (|x'| < ``cart_tol``), as :meth:`invpend.batch.BatchResult.caught`."""
+    """True if the run completed with the pendulum upright and at rest and the cart stopped.
+
+    As :meth:`invpend.sim.batch.BatchResult.caught`: ``|theta|`` and ``|theta'|`` below ``tol``,
+    ``|x'|`` below ``cart_tol``, at the end of a run no event stopped.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run.
+    tol : float
+        Bound on ``|theta|`` [rad] and ``|theta'|`` [rad/s].
+    cart_tol : float
+        Bound on ``|x'|`` [m/s].
+
+    Returns
+    -------
+    bool
+        Whether the loop caught the pendulum.
+    """
     z = traj.z[-1]
     return traj.event is None and abs(z[0]) < tol and abs(z[1]) < tol and abs(z[3]) < cart_tol
 
@@ -472,6 +691,24 @@ def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi 
 
     Assumes the caught set is an interval [0, theta_max) in theta0 (true for
     the saturated LQR loops shipped; the result is checked at both ends).
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+    duration : float
+        Simulated time of each run [s].
+    upper : float
+        The largest angle tried [rad].
+    tol : float
+        Width of the final bisection bracket [rad].
+    **kw : object
+        Passed to :func:`simulate` (``rtol``, ``atol``, ...).
+
+    Returns
+    -------
+    float
+        The largest caught initial angle [rad] (0 if not even 1e-6 rad is caught).
     """
     lo, hi = 0.0, upper
     if not caught(simulate(loop, [1e-6, 0, 0, 0], duration=duration, output_dt=duration / 10, **kw)):
@@ -488,7 +725,18 @@ def largest_caught_angle(loop: Loop, *, duration: float, upper: float = math.pi 
 
 
 def linearized(loop: Loop) -> Loop:
-    """The same loop around the linearised plant."""
+    """The same loop around the linearised plant.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop.
+
+    Returns
+    -------
+    Loop
+        ``loop`` with ``plant="linear"``.
+    """
     return loop.replace(plant="linear")
 
 

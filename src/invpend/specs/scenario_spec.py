@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ..errors import InvpendError
-from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, build_params
+from ..params import MOTOR_NAMES, PARAMETER_NAMES, PENDULUMS, PRESETS, Motor, Params, build_motor, build_params
 from .base import (
     HERE,
     MAX_FORCE,
@@ -61,6 +61,7 @@ class ParameterSet(Spec):
     c: Num | None = Field(None, description="pivot friction [N m s/rad]")
 
     def overrides(self) -> dict[str, float]:
+        """The parameters given, by name, in SI units (M [kg] ... c [N m s/rad])."""
         return {k: v for k, v in self if v is not None}
 
 
@@ -87,6 +88,26 @@ class ModelSpec(Spec):
         return build_params(self.preset, self.set.overrides(), self.pendulum, getattr(self, "preset_file", None))
 
 
+class MotorSpec(Spec):
+    """A DC motor driving the cart through a gearbox and a pinion or belt pulley (plant.input = 'voltage').
+
+    The cart feels F = (N Kt/(R r)) V - (N^2 Kt Ke/(R r^2)) x': a voltage gain and extra cart damping
+    (armature inductance neglected, ideal gearbox, rigid belt; see invpend.params.Motor).  Each key given
+    replaces the preset file's [motor] value; all five are needed between them."""
+
+    R: Num | None = Field(None, gt=0.0, description="armature resistance [ohm]")
+    Kt: Num | None = Field(None, gt=0.0, description="torque constant [N m/A]")
+    Ke: Num | None = Field(None, ge=0.0, description="back-EMF constant [V s/rad]")
+    N: Num | None = Field(None, gt=0.0, description="gear ratio, motor turns per pinion turn [-]")
+    r: Num | None = Field(None, gt=0.0, description="pinion or pulley radius [m]")
+
+    def overrides(self) -> dict[str, float]:
+        return {k: v for k, v in self if v is not None}
+
+
+assert tuple(MotorSpec.model_fields) == MOTOR_NAMES  # the table names every motor constant
+
+
 class PlantSpec(ModelSpec):
     """The simulated plant."""
 
@@ -94,8 +115,35 @@ class PlantSpec(ModelSpec):
         None, description="a preset TOML (invpend identify writes one), path as given; its values replace the preset's"
     )
 
-    input: Literal["force", "acceleration"] = Field("force", description="what the controller commands")
+    input: Literal["force", "acceleration", "voltage"] = Field(
+        "force", description="what the controller commands: force [N], cart acceleration [m/s^2], motor voltage [V]"
+    )
+    motor: MotorSpec | None = Field(
+        None, description="the DC motor and drive of the voltage input {R, Kt, Ke, N, r} (or the preset file's [motor])"
+    )
     model: Literal["nonlinear", "linear"] = Field("nonlinear", description="simulate the nonlinear or linearised plant")
+
+    @model_validator(mode="after")
+    def _valid_motor(self):
+        if self.input != "voltage":
+            if self.motor is not None:
+                raise fail(f"{HERE}.motor drives the voltage input: set {HERE}.input = 'voltage'")
+            return self
+        try:
+            if self.motor_model() is None:
+                raise fail(
+                    f"{HERE}.input = 'voltage' needs a motor: {HERE}.motor = {{R, Kt, Ke, N, r}} "
+                    "or a [motor] table in the preset file"
+                )
+        except InvpendError as exc:
+            raise fail(f"{HERE}: {exc}") from None
+        return self
+
+    def motor_model(self) -> Motor | None:
+        """The motor of the voltage input (plant.motor over the preset file's [motor]); None for the others."""
+        if self.input != "voltage":
+            return None
+        return build_motor(self.preset_file, self.motor.overrides() if self.motor is not None else None)
 
 
 # ---- controllers ---------------------------------------------------------------
@@ -210,6 +258,18 @@ def _poles(v):
 
 
 def complex_poles(poles) -> np.ndarray:
+    """Poles as the file writes them (a number, or [re, im]) as complex numbers.
+
+    Parameters
+    ----------
+    poles : sequence of float or tuple of float
+        The poles [1/s].
+
+    Returns
+    -------
+    ndarray of complex
+        The same poles.
+    """
     return np.array([complex(*p) if isinstance(p, tuple) else complex(p) for p in poles])
 
 
@@ -285,7 +345,7 @@ class SwingUpController(_Weights):
 
 class MPCController(_Weights):
     """Linear MPC (OSQP) at sampling.time: stage weights as the LQR's, terminal cost the DARE solution;
-    the force bound is actuator.max_force (hard), the cart and angle bounds soft (slack)."""
+    the input bound is actuator.max_force (max_voltage) (hard), the cart and angle bounds soft (slack)."""
 
     type: Literal["mpc"]
     design: ModelSpec | None = Field(None, description="design on another model than the plant")
@@ -298,11 +358,11 @@ class MPCController(_Weights):
 class NMPCWeightsSpec(Spec):
     """Stage weights of the NMPC cost; the terminal state counts terminal_factor times."""
 
-    theta: Num = Field(10.0, ge=0.0, le=1e6, description="on 1 - cos(theta)")
-    rate: Num = Field(0.1, ge=0.0, le=1e6, description="on theta'^2")
-    x: Num = Field(5.0, ge=0.0, le=1e6, description="on (x - r)^2")
-    v: Num = Field(0.1, ge=0.0, le=1e6, description="on x'^2")
-    u: Num = Field(0.01, ge=0.0, le=1e6, description="on u^2")
+    theta: Num = Field(10.0, ge=0.0, le=1e6, description="on 1 - cos(theta), theta [rad] (dimensionless weight)")
+    rate: Num = Field(0.1, ge=0.0, le=1e6, description="on theta'^2 [s^2/rad^2]")
+    x: Num = Field(5.0, ge=0.0, le=1e6, description="on (x - r)^2 [1/m^2], x and r [m]")
+    v: Num = Field(0.1, ge=0.0, le=1e6, description="on x'^2 [s^2/m^2]")
+    u: Num = Field(0.01, ge=0.0, le=1e6, description="on u^2 [1/N^2], u the force [N]")
     terminal_factor: Num = Field(20.0, ge=0.0, le=1e6, description="weight of the terminal state")
 
 
@@ -430,6 +490,7 @@ class Reference(Spec):
         return self
 
     def schedule(self) -> tuple[tuple[float, float], ...]:
+        """The reference as (time [s], cart position [m]) steps: ``steps``, or ``x`` from t = 0."""
         return tuple(self.steps) if self.steps is not None else ((0.0, self.x if self.x is not None else 0.0),)
 
 
@@ -495,10 +556,17 @@ Disturbance = Annotated[Step | Pulse | Impulse | Series, Field(discriminator="ki
 
 
 class Actuator(Spec):
+    """The actuator: the input's saturation (force [N], or voltage [V] for the motor plant)."""
+
     max_force: Num | None = Field(None, gt=0.0, description="saturation +-F_max [N] (default: none)")
+    max_voltage: Num | None = Field(
+        None, gt=0.0, description="saturation +-V_max [V] of the voltage input (plant.input = 'voltage'; default: none)"
+    )
 
 
 class Sampling(Spec):
+    """A digital controller: sample time and computation delay (none: continuous control)."""
+
     time: Num | None = Field(None, gt=0.0, description="digital controller: sample, compute, zero-order hold [s]")
     delay: Bool = Field(False, description="one sample of computation delay")
 
@@ -519,10 +587,13 @@ class Noise(Spec):
     x_dot: Num = Field(0.0, ge=0.0, description="[m/s]")
 
     def std(self) -> tuple[float, float, float, float]:
+        """Standard deviations in problem4 state order: theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]."""
         return (self.theta, self.theta_dot, self.x, self.x_dot)
 
 
 class Limits(Spec):
+    """When a run stops early: the pendulum fell, or the cart left the track."""
+
     theta: Num | None = Field(
         None,
         gt=0.0,
@@ -532,6 +603,8 @@ class Limits(Spec):
 
 
 class Simulation(Spec):
+    """How long to simulate, the output grid and the integrator's tolerances."""
+
     duration: Num = Field(10.0, gt=0.0, le=MAX_TIME, description="simulated time [s]")
     output_dt: Num = Field(1e-3, gt=0.0, description="output interval [s]")
     rtol: Num = Field(1e-10, ge=1e-14, le=1e-2, description="relative integration tolerance")
@@ -550,6 +623,8 @@ class Simulation(Spec):
 
 
 class Analysis(Spec):
+    """Studies to run besides the simulation itself."""
+
     max_caught_angle: Bool = Field(False, description="bisection for the largest initial angle caught from rest")
     compare_linear: Bool = Field(True, description="the same loop around the linearised plant")
     tracking_comparison: Bool = Field(False, description="the LQR with no tracking, Nbar and integral action")
@@ -589,6 +664,16 @@ class ScenarioSpec(Spec):
     @model_validator(mode="after")
     def _consistent(self):
         c, Ts, kind = self.controller, self.sampling.time, self.controller.type
+        voltage = self.plant.input == "voltage"
+        if voltage and self.actuator.max_force is not None:
+            raise fail("the voltage input is limited in volts: actuator.max_voltage, not actuator.max_force")
+        if not voltage and self.actuator.max_voltage is not None:
+            raise fail("actuator.max_voltage limits the voltage input: it needs plant.input = 'voltage'")
+        if voltage and kind in ("nmpc", "tvlqr"):
+            raise fail(
+                f"controller type {kind!r} predicts with a force or acceleration input; the voltage plant takes "
+                "lqr, place, gain, pid, double-pid, swing-up, mpc or none"
+            )
         if getattr(c, "discrete", False) and Ts is None:
             raise fail("controller.discrete needs sampling.time")
         if kind == "swing-up":
@@ -608,8 +693,9 @@ class ScenarioSpec(Spec):
                 raise fail(f"controller type {kind!r} needs actuator.max_force and limits.x (or controller.x_max)")
             if kind == "tvlqr" and self.plant.input != "force":
                 raise fail("controller type 'tvlqr' needs the force input (plant.input = 'force')")
-        if self.disturbance and self.plant.input != "force":
-            raise fail("disturbance forces need the force input (plant.input = 'force')")
+        if self.disturbance and self.plant.input == "acceleration":
+            # with the motor, a disturbance is a force on the cart besides the motor's
+            raise fail("disturbance forces need the force or voltage input (plant.input)")
         if any(self.noise.std()) and Ts is None:
             raise fail("noise needs a sampled controller (sampling.time): it is added at the sample instants")
         a = self.analysis
@@ -638,14 +724,18 @@ class ScenarioSpec(Spec):
         return getattr(self.controller, "design", None) or self.plant
 
     def theta_limit(self) -> float:
+        """The angle at which the run stops [rad]: limits.theta, else pi/2 (inf for swing-up, nmpc, tvlqr)."""
         if self.limits.theta is not None:
             return self.limits.theta
         return math.inf if self.controller.type in ("swing-up", "nmpc", "tvlqr") else math.pi / 2
 
     def u_max(self) -> float:
-        return math.inf if self.actuator.max_force is None else self.actuator.max_force
+        """The input's limit: actuator.max_voltage [V] for the voltage input, else max_force [N] (inf: none)."""
+        limit = self.actuator.max_voltage if self.plant.input == "voltage" else self.actuator.max_force
+        return math.inf if limit is None else limit
 
     def x_limit(self) -> float:
+        """The cart position at which the run stops [m]: limits.x, else inf."""
         return math.inf if self.limits.x is None else self.limits.x
 
 
