@@ -75,8 +75,8 @@ def run_python_control(design, Z, *, iosystem: bool):
         xc = np.zeros(ctrl.nstates)
         for z in Z:
             t0 = time.perf_counter()
-            u = ctrl._out(0.0, xc, z)
-            xc = ctrl._rhs(0.0, xc, z)
+            u = ctrl.output(0.0, xc, z)  # what a closed-loop simulation calls at each sample:
+            xc = ctrl.dynamics(0.0, xc, z)  # the output, then the state update (the shifted plan)
             T.append(time.perf_counter() - t0)
             U.append(float(np.ravel(u)[0]))
         return np.array(U), np.array(T)
@@ -147,9 +147,11 @@ def main() -> None:
     tr, Ts = nmpc_steps(args.nmpc_seconds)
     st = tr.step_time
     print(f"NMPC (nmpc-swing-up: CasADi/IPOPT, N = {tr.loop.controller.N}, Ts = {Ts * 1e3:g} ms), {st.size} samples")
+    pre = tr.prepared
     print(
         f"  step time median {np.median(st) * 1e3:.2f} ms, p95 {np.quantile(st, 0.95) * 1e3:.2f} ms, "
-        f"max {np.max(st) * 1e3:.2f} ms (first, cold solve {st[0] * 1e3:.2f} ms)"
+        f"max {np.max(st) * 1e3:.2f} ms; the cold solve that initialises the solver before t = 0: "
+        f"{pre['time_s'] * 1e3:.2f} ms ({pre['iterations']} iterations, {pre['status']})"
     )
     over = int(np.sum(st > Ts))
     print(
