@@ -2,7 +2,7 @@
 
 At each sample the controller solves, on the zero-order-hold model
 e[k+1] = Phi e[k] + Gamma u[k] of the linearisation (e = z - z_ref,
-z_ref = [0, 0, r, 0]),
+z_ref = [0, 0, r, 0])::
 
     min  sum_{k<N} e_k' Q e_k + u_k' R u_k  +  e_N' P e_N  +  sum_k (w1 s_k + w2 s_k^2)
     s.t. e_0 = z - z_ref,  e_{k+1} = Phi e_k + Gamma u_k,
@@ -49,7 +49,23 @@ class MissingExtraError(InvpendError):
 
 
 def require(module: str):
-    """Import an optional solver module, or a one-line error naming the extra."""
+    """Import an optional solver module, or a one-line error naming the extra.
+
+    Parameters
+    ----------
+    module : str
+        The module (``"osqp"``, ``"casadi"``).
+
+    Returns
+    -------
+    module
+        The imported module.
+
+    Raises
+    ------
+    MissingExtraError
+        Naming the extra to install.
+    """
     import importlib
 
     try:
@@ -69,7 +85,25 @@ class MPCStep:
     state constraint can be met); ``solve_time`` [s] is OSQP's own solve time
     (setup excluded), ``wall_time`` [s] the whole call; ``u_raw`` [N] is the
     QP's first move before ``u`` clips it to the hard bound (ADMM meets the
-    box only to its tolerance; NaN for a fallback)."""
+    box only to its tolerance; NaN for a fallback).
+
+    Parameters
+    ----------
+    u : float
+        The command for the next sample: force [N] (voltage [V] on the motor plant).
+    status : str
+        OSQP's status, or ``"fallback (...)"``.
+    solve_time : float
+        OSQP's solve time [s].
+    wall_time : float
+        The whole call [s].
+    iterations : int
+        ADMM iterations.
+    max_slack : float
+        Largest soft-constraint violation accepted [m or rad] (NaN on a fallback).
+    u_raw : float
+        The QP's first move before clipping to the hard bound, in ``u``'s unit (NaN on a fallback).
+    """
 
     u: float
     status: str
@@ -259,11 +293,13 @@ class LinearMPC(SampledController):
     Parameters
     ----------
     design : MPCDesign
+        What the controller is built from.
     eps : float
         OSQP's absolute and relative tolerance.
     polish : bool
         OSQP's solution polishing (an exact solve on the guessed active set).
     max_iter : int
+        OSQP's iteration limit.
     """
 
     kind = "mpc"
@@ -394,7 +430,20 @@ class LinearMPC(SampledController):
 
     def solve(self, z, r: float = 0.0) -> MPCStep:
         """The first move of the optimal plan from the measured state ``z``
-        [theta, theta_dot, x, x_dot] with the cart reference ``r`` [m]."""
+        [theta, theta_dot, x, x_dot] with the cart reference ``r`` [m].
+
+        Parameters
+        ----------
+        z : array_like, shape (4,)
+            Measured state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+        r : float
+            Cart-position reference [m].
+
+        Returns
+        -------
+        MPCStep
+            The command and the solver's report.
+        """
         t0 = time.perf_counter()
         d, N, n = self.design, self.design.N, 4
         e0 = np.asarray(z, dtype=float) - np.array([0.0, 0.0, r, 0.0])
@@ -438,6 +487,21 @@ class LinearMPC(SampledController):
 def linear_mpc(plant, Ts: float, **options) -> LinearMPC:
     """:func:`mpc_design` and the OSQP controller on it in one call; keywords
     ``eps``, ``polish``, ``max_iter`` go to :class:`LinearMPC`, the rest to
-    :func:`mpc_design`."""
+    :func:`mpc_design`.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The continuous plant.
+    Ts : float
+        Sample time [s].
+    **options : object
+        Keywords of :func:`mpc_design` and :class:`LinearMPC`.
+
+    Returns
+    -------
+    LinearMPC
+        The controller.
+    """
     solver = {k: options.pop(k) for k in ("eps", "polish", "max_iter") if k in options}
     return LinearMPC(mpc_design(plant, Ts, **options), **solver)

@@ -13,12 +13,12 @@ inputs and multipliers), the warm start of real-time NMPC (Diehl, Bock and
 Schloeder 2005; acados's "pendulum on cart" example).
 
 Cost, with the angle entering through 1 - cos(theta) so that any multiple of
-2 pi is upright:
+2 pi is upright::
 
     sum_k  w_theta (1 - cos theta_k) + w_rate theta_k'^2 + w_x (x_k - r)^2 + w_v x_k'^2 + w_u u_k^2
     + terminal_factor * (the same stage terms without u at k = N)
 
-Constraints: |u_k| <= u_max (hard), |x_k| <= x_max (hard, k >= 1).
+Constraints: ``|u_k| <= u_max`` (hard), ``|x_k| <= x_max`` (hard, k >= 1).
 """
 
 from __future__ import annotations
@@ -42,7 +42,20 @@ _WEIGHT_FIELDS = ("theta", "rate", "x", "v", "u", "terminal_factor")
 
 def casadi_dynamics(params: Params, *, input: str = "force"):
     """dz/dt = f(z, u) as a CasADi ``Function`` (SX) built from
-    :func:`~invpend.models.nonlinear.accelerations_core` itself."""
+    :func:`~invpend.models.nonlinear.accelerations_core` itself.
+
+    Parameters
+    ----------
+    params : Params
+        The prediction model's parameters (SI units).
+    input : {"force", "acceleration"}
+        What u is: the force [N] or the cart acceleration [m/s^2].
+
+    Returns
+    -------
+    casadi.Function
+        ``f(z, u) -> dz``, z = [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    """
     ca = require("casadi")
     from ..models.nonlinear import accelerations_core
 
@@ -59,7 +72,22 @@ def casadi_dynamics(params: Params, *, input: str = "force"):
 
 
 def rk4_map(f, Ts: float, substeps: int):
-    """z(k+1) = Phi(z(k), u(k)): ``substeps`` classic RK4 steps of ``f`` with u held over Ts."""
+    """z(k+1) = Phi(z(k), u(k)): ``substeps`` classic RK4 steps of ``f`` with u held over Ts.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        ``f(z, u) -> dz`` (:func:`casadi_dynamics`).
+    Ts : float
+        Sample time [s].
+    substeps : int
+        RK4 steps per sample.
+
+    Returns
+    -------
+    casadi.Function
+        ``Phi(z, u) -> z_next``.
+    """
     ca = require("casadi")
     z = ca.SX.sym("z", 4)
     u = ca.SX.sym("u")
@@ -92,7 +120,21 @@ def _ipopt(name: str, nlp: dict, max_iter: int, *, warm: bool):
 
 @dataclasses.dataclass(frozen=True)
 class NMPCStep:
-    """One NMPC step: the command, IPOPT's return status, the solve's wall time [s] and iterations."""
+    """One NMPC step: the command, IPOPT's return status, the solve's wall time [s] and iterations.
+
+    Parameters
+    ----------
+    u : float
+        The command for the next sample [N].
+    status : str
+        IPOPT's return status.
+    solve_time : float
+        Wall time of the solve [s].
+    iterations : int
+        IPOPT iterations.
+    max_slack : float
+        Not used by the NMPC (its constraints are hard): NaN.
+    """
 
     u: float
     status: str
@@ -103,7 +145,23 @@ class NMPCStep:
 
 @dataclasses.dataclass(frozen=True)
 class NMPCWeights:
-    """Stage weights of the NMPC cost (module docstring); the terminal state counts ``terminal_factor`` times."""
+    """Stage weights of the NMPC cost (module docstring); the terminal state counts ``terminal_factor`` times.
+
+    Parameters
+    ----------
+    theta : float
+        On 1 - cos(theta), theta [rad] (dimensionless weight).
+    rate : float
+        On theta'^2 [s^2/rad^2].
+    x : float
+        On (x - r)^2 [1/m^2], x and r [m].
+    v : float
+        On x'^2 [s^2/m^2].
+    u : float
+        On u^2 [1/N^2], u the force [N].
+    terminal_factor : float
+        How many times the terminal state's stage cost counts.
+    """
 
     theta: float = _W.theta
     rate: float = _W.rate
@@ -127,10 +185,13 @@ class NonlinearMPC(SampledController):
     u_max, x_max : float
         Force [N] and cart-position [m] bounds.
     weights : NMPCWeights
+        The cost's weights.
     substeps : int
         RK4 steps per sample in the prediction.
     max_iter : int
         IPOPT iterations per sample (the cold first solve gets 10 times as many).
+    input : {"force", "acceleration"}
+        What the command is: force [N] or cart acceleration [m/s^2].
     """
 
     kind = "nmpc"
@@ -258,7 +319,7 @@ class NonlinearMPC(SampledController):
         Parameters
         ----------
         z : array_like
-            The measured state at t = 0 [theta, theta_dot, x, x_dot].
+            The measured state at t = 0 [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
         r : float
             The cart reference at t = 0 [m].
 

@@ -14,7 +14,7 @@ integral of u^2 over a fixed duration T, "time" minimises T (plus a small
 effort term that makes the bang-bang solution unique).
 
 TVLQR: along the trajectory, A(t) = df/dz, B(t) = df/du (CasADi Jacobians of
-the same model), and S(t) from the Riccati equation integrated backward,
+the same model), and S(t) from the Riccati equation integrated backward::
 
     -S' = A'S + SA - S B R^-1 B' S + Q,    S(T) = S_LQR (the upright LQR's),
 
@@ -44,17 +44,19 @@ class Collocation:
     t : ndarray (N + 1,)
         Knot times [s].
     z : ndarray (N + 1, 4)
-        Knot states (problem4 convention).
+        Knot states [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]] (problem4 convention).
     u : ndarray (N + 1,)
         Knot forces [N] (linear in between).
     dz : ndarray (N + 1, 4)
-        f(z_k, u_k): the slopes of the cubic state interpolant.
+        f(z_k, u_k): the slopes of the cubic state interpolant [rad/s, rad/s^2, m/s, m/s^2].
     status : str
         IPOPT's return status.
     max_defect : float
         Largest residual of the collocation equations.
     objective : str
+        ``"effort"`` or ``"time"``.
     params : Params
+        The model it was optimised on.
     """
 
     t: np.ndarray
@@ -68,6 +70,7 @@ class Collocation:
 
     @property
     def duration(self) -> float:
+        """The trajectory's length T [s]."""
         return float(self.t[-1])
 
     def _interval(self, t: float) -> tuple[int, float, float]:
@@ -76,14 +79,36 @@ class Collocation:
         return k, h, (t - self.t[k]) / h
 
     def state(self, t: float) -> np.ndarray:
-        """The cubic Hermite interpolant at t (clamped to [0, T])."""
+        """The cubic Hermite interpolant at t (clamped to [0, T]).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        ndarray, shape (4,)
+            The reference state [rad, rad/s, m, m/s].
+        """
         t = min(max(t, 0.0), self.duration)
         k, h, s = self._interval(t)
         h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
         return h00 * self.z[k] + h10 * h * self.dz[k] + h01 * self.z[k + 1] + h11 * h * self.dz[k + 1]
 
     def input(self, t: float) -> float:
-        """The force at t [N]: linear between knots."""
+        """The force at t [N]: linear between knots.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (clamped to [0, T]).
+
+        Returns
+        -------
+        float
+            The reference force [N].
+        """
         t = min(max(t, 0.0), self.duration)
         return float(np.interp(t, self.t, self.u))
 
@@ -104,8 +129,34 @@ def collocate_swing_up(
     theta0 = pi the optimiser chooses which way to swing).
 
     ``objective`` "effort" (fixed ``duration`` [s]) or "time" (``duration`` is
-    the initial guess).  Bounds |u| <= u_max [N], |x| <= x_max [m] at every
+    the initial guess).  Bounds ``|u|`` <= u_max [N], ``|x|`` <= x_max [m] at every
     knot and midpoint.
+
+    Parameters
+    ----------
+    params : Params
+        The model (SI units).
+    z0 : sequence of 4 float
+        Initial state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]]; hanging at rest by default.
+    N : int
+        Number of intervals.
+    objective : {"effort", "time"}
+        Minimise the integral of u^2 over ``duration``, or the time.
+    duration : float
+        T [s], fixed ("effort") or the initial guess ("time").
+    u_max : float
+        Force bound [N].
+    x_max : float
+        Track bound [m].
+    tol : float
+        IPOPT's tolerance.
+    max_iter : int
+        IPOPT's iteration limit.
+
+    Returns
+    -------
+    Collocation
+        The trajectory, IPOPT's status and the largest defect.
     """
     ca = require("casadi")
     from .nmpc import casadi_dynamics
@@ -175,19 +226,60 @@ def collocate_swing_up(
 
 @dataclasses.dataclass(frozen=True)
 class TVLQR:
-    """Time-varying LQR gains along a trajectory: K(t) at ``t`` (interpolated linearly), and S(t)."""
+    """Time-varying LQR gains along a trajectory: K(t) at ``t`` (interpolated linearly), and S(t).
+
+    Parameters
+    ----------
+    t : ndarray (n,)
+        Times [s].
+    K : ndarray (n, 4)
+        Gains [N/rad, N s/rad, N/m, N s/m] at ``t``.
+    S : ndarray (n, 4, 4)
+        Riccati solutions at ``t``.
+    """
 
     t: np.ndarray
     K: np.ndarray  # (n, 4)
     S: np.ndarray  # (n, 4, 4)
 
     def gain(self, t: float) -> np.ndarray:
+        """K(t), interpolated linearly between the stored times.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        ndarray, shape (4,)
+            The gain.
+        """
         return np.array([np.interp(t, self.t, self.K[:, i]) for i in range(4)])
 
 
 def tvlqr(traj: Collocation, *, Q=None, R: float = 0.1, S_final=None, n_out: int = 400) -> TVLQR:
     """Integrate the Riccati equation backward along ``traj`` (scipy ``solve_ivp``,
-    LSODA, rtol 1e-8) from S(T) = ``S_final`` (default: the upright LQR's S for Q, R)."""
+    LSODA, rtol 1e-8) from S(T) = ``S_final`` (default: the upright LQR's S for Q, R).
+
+    Parameters
+    ----------
+    traj : Collocation
+        The trajectory.
+    Q : array_like, shape (4, 4), optional
+        State weight; diag(10, 1, 10, 1) by default.
+    R : float
+        Input weight [1/N^2].
+    S_final : array_like, shape (4, 4), optional
+        S(T).
+    n_out : int
+        Number of times K and S are stored at.
+
+    Returns
+    -------
+    TVLQR
+        K(t) and S(t).
+    """
     ca = require("casadi")
     from scipy.integrate import solve_ivp
 
@@ -227,7 +319,19 @@ def tvlqr(traj: Collocation, *, Q=None, R: float = 0.1, S_final=None, n_out: int
 
 @dataclasses.dataclass(frozen=True)
 class TrackStep:
-    """One tracker sample: the command, which law gave it ("tvlqr" or "lqr"), its compute time [s]."""
+    """One tracker sample: the command, which law gave it ("tvlqr" or "lqr"), its compute time [s].
+
+    Parameters
+    ----------
+    u : float
+        The command [N].
+    status : str
+        ``"tvlqr"`` or ``"lqr"``.
+    solve_time : float
+        Compute time [s].
+    max_slack : float
+        Not used (NaN).
+    """
 
     u: float
     status: str
@@ -242,6 +346,19 @@ class TVLQRTracker(SampledController):
     Angles enter wrapped: the tracking error uses the difference of the
     plant's and the reference's angles wrapped to (-pi, pi]; after the
     hand-over the LQR acts on the wrapped angle.
+
+    Parameters
+    ----------
+    traj : Collocation
+        The swing-up to track.
+    gains : TVLQR
+        The time-varying gains along it.
+    K_upright : array_like, shape (4,)
+        The upright LQR's gain.
+    Ts : float
+        Sample time [s].
+    u_max : float
+        Force saturation [N].
     """
 
     kind = "tvlqr"
@@ -269,6 +386,7 @@ class TVLQRTracker(SampledController):
         self.reset()
 
     def reset(self) -> None:
+        """Forget the hand-over (a new run)."""
         self.handover_time = None
         self.handover_state = None
 

@@ -23,6 +23,17 @@ MASS_SCALES = (0.8, 1.0, 1.2)
 
 @dataclasses.dataclass(frozen=True)
 class SwingUpComparison:
+    """The three swing-ups compared: nominal runs and, per mass scale, caught or not.
+
+    Parameters
+    ----------
+    runs : dict of str to Trajectory
+        The nominal run of each method.
+    table : dict of str to dict
+        Per method: time to upright [s], peak force [N], cart excursion [m], control energy
+        [N^2 s], and per mass scale whether it was caught and when.
+    """
+
     runs: dict  # method -> nominal Trajectory
     table: dict  # method -> metrics (nominal) and per mass scale {"caught", "time_to_upright"}
 
@@ -47,7 +58,18 @@ def _metrics(tr) -> dict:
 
 def swing_up_comparison(scales=MASS_SCALES) -> SwingUpComparison:
     """The three swing-ups on the nominal plant and with cart and pendulum masses (and the
-    pendulum's inertia) scaled by each of ``scales``."""
+    pendulum's inertia) scaled by each of ``scales``.
+
+    Parameters
+    ----------
+    scales : sequence of float
+        Factors on M, m and I (1 is the nominal plant).
+
+    Returns
+    -------
+    SwingUpComparison
+        The runs and the table.
+    """
     from ..sim.loop import simulate
     from ..specs import scenarios
 
@@ -70,6 +92,22 @@ def swing_up_comparison(scales=MASS_SCALES) -> SwingUpComparison:
 
 @dataclasses.dataclass(frozen=True)
 class ROAComparison:
+    """Caught or not from rest on a grid of initial angles and cart positions, per controller.
+
+    Parameters
+    ----------
+    theta0 : ndarray
+        Initial angles [rad].
+    x0 : ndarray
+        Initial cart positions [m].
+    caught : dict of str to ndarray of bool
+        Per controller, shape (len(x0), len(theta0)).
+    u_max : float
+        The force limit [N].
+    x_limit : float
+        The track limit [m].
+    """
+
     theta0: np.ndarray
     x0: np.ndarray
     caught: dict  # name -> bool array (len(x0), len(theta0))
@@ -80,7 +118,22 @@ class ROAComparison:
 def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROAComparison:
     """Caught or not from rest at (theta0, x0) for the saturated LQR, the linear MPC of
     ``mpc-constrained`` (same Q, R; 5 N; +-0.3 m track; horizon 0.2 s) and the same MPC with a
-    0.6 s horizon (N = 30 at 20 ms), on the nonlinear plant."""
+    0.6 s horizon (N = 30 at 20 ms), on the nonlinear plant.
+
+    Parameters
+    ----------
+    theta0 : array_like, optional
+        Initial angles [rad]; a default grid when None.
+    x0 : array_like, optional
+        Initial cart positions [m]; a default grid when None.
+    duration : float
+        Simulated time of each run [s].
+
+    Returns
+    -------
+    ROAComparison
+        The grid and the outcomes.
+    """
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
@@ -138,6 +191,19 @@ def _mpc_settings(sc) -> dict:
 
 
 def markdown_table(cmp: SwingUpComparison) -> str:
+    """The swing-up comparison as a Markdown table (times [s], force [N], excursion [m], energy [N^2 s]).
+
+    Parameters
+    ----------
+    cmp : SwingUpComparison
+        The comparison.
+
+    Returns
+    -------
+    str
+        The table.
+    """
+
     def fmt(v, spec=".3g"):
         return "-" if v is None else format(v, spec)
 
@@ -163,6 +229,19 @@ def markdown_table(cmp: SwingUpComparison) -> str:
 
 
 def roa_summary(roa: ROAComparison) -> dict:
+    """The region-of-attraction comparison as JSON-ready numbers.
+
+    Parameters
+    ----------
+    roa : ROAComparison
+        The comparison.
+
+    Returns
+    -------
+    dict
+        The grid [rad, m], the limits [N, m], each controller's caught fraction and the starts only
+        it catches.
+    """
     return {
         "grid": {"theta0_rad": roa.theta0.tolist(), "x0_m": roa.x0.tolist(), "from_rest": True},
         "limits": {"force_N": roa.u_max, "track_m": roa.x_limit},
@@ -175,6 +254,18 @@ def roa_summary(roa: ROAComparison) -> dict:
 
 
 def solve_time_summary(trajectories: dict) -> dict:
+    """Per controller: median, 95th percentile and largest compute time per sample [s], against Ts.
+
+    Parameters
+    ----------
+    trajectories : dict
+        Sampled-loop trajectories (with ``step_time``) by controller name.
+
+    Returns
+    -------
+    dict
+        The statistics [s] and how many samples took longer than the sample time.
+    """
     out = {}
     for name, tr in trajectories.items():
         st = tr.step_time
@@ -190,6 +281,18 @@ def solve_time_summary(trajectories: dict) -> dict:
 
 
 def nan_to_none(obj):
+    """``obj`` with every non-finite float in nested dicts and lists replaced by None (for strict JSON).
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists and numbers.
+
+    Returns
+    -------
+    object
+        The copy.
+    """
     if isinstance(obj, dict):
         return {k: nan_to_none(v) for k, v in obj.items()}
     if isinstance(obj, list):

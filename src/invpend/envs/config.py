@@ -80,6 +80,37 @@ class EnvConfig:
     ``base`` is the plant before the pendulum model is applied (randomised
     fields replace its values at each reset); ``params`` the nominal plant.
     ``Q`` is in the observation's order [x, x_dot, theta, theta_dot].
+
+    Parameters
+    ----------
+    task : str
+        ``balance``, ``swingup`` or ``gymnasium``.
+    base : Params
+        The plant before the pendulum model (SI units).
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod`` (:data:`invpend.params.PENDULUMS`).
+    dt : float
+        Control period [s]: the force is held over it.
+    integrator : str
+        ``exact`` (the engine's Dormand-Prince pair), or Gymnasium's ``euler`` or ``semi-implicit``.
+    max_force : float
+        Force limit F_max [N].
+    x_limit : float
+        Track half-length [m].
+    theta_limit : float
+        Fall angle [rad].
+    reward : str
+        The reward (``alive``, ``quadratic``, ``smooth``, ``sutton-barto``, as the task allows).
+    Q : ndarray, shape (4, 4)
+        Weight of the quadratic reward on the observation [x, x_dot, theta, theta_dot].
+    R : float
+        Weight of the quadratic reward on the force [1/N^2].
+    obs_noise : ndarray, shape (4,)
+        Standard deviations of the sensor noise, observation order [m, m/s, rad, rad/s].
+    action_delay : bool
+        Each step applies the previous step's action.
+    randomize : tuple of (str, float, float)
+        ``(name, low, high)`` per parameter drawn uniformly at each reset (SI units).
     """
 
     task: str
@@ -99,6 +130,7 @@ class EnvConfig:
 
     @property
     def params(self) -> Params:
+        """The nominal plant: ``base`` with the pendulum model applied."""
         return with_pendulum(self.base, self.pendulum)
 
     def task_array(self) -> np.ndarray:
@@ -132,7 +164,20 @@ class EnvConfig:
     def draw_params(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """(n, 7) parameter rows [M, m, b, l, I, g, c]: each randomised field
         uniform in its range (drawn in PARAMETER_NAMES order from ``rng``),
-        then the pendulum model."""
+        then the pendulum model.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The environment's seeded generator.
+        n : int
+            How many plants.
+
+        Returns
+        -------
+        ndarray, shape (n, 7)
+            Rows [M [kg], m [kg], b [N s/m], l [m], I [kg m^2], g [m/s^2], c [N m s/rad]].
+        """
         draws = {name: rng.uniform(lo, hi, size=n) for name, lo, hi in self.randomize}
         rows = np.empty((n, 7))
         for i in range(n):
@@ -167,6 +212,44 @@ def configure(
     observation entry (a number or 4 numbers in observation order);
     ``randomize`` maps parameter names to (low, high) ranges drawn uniformly at
     every reset.
+
+    Parameters
+    ----------
+    task : str
+        ``balance``, ``swingup`` or ``gymnasium``.
+    preset : str, optional
+        Parameter preset (the task's default when None).
+    params : Params or mapping of str to float, optional
+        The plant, or fields replacing the preset's (SI units).
+    pendulum : str, optional
+        ``inertia``, ``point-mass`` or ``uniform-rod`` (:data:`invpend.params.PENDULUMS`).
+    dt : float, optional
+        Control period [s]: the force is held over it.
+    integrator : str
+        ``exact`` (the engine's Dormand-Prince pair), or Gymnasium's ``euler`` or ``semi-implicit``.
+    max_force : float
+        Force limit F_max [N].
+    x_limit : float
+        Track half-length [m].
+    theta_limit : float
+        Fall angle [rad].
+    reward : str
+        The reward (``alive``, ``quadratic``, ``smooth``, ``sutton-barto``, as the task allows).
+    Q : ndarray, shape (4, 4)
+        Weight of the quadratic reward on the observation [x, x_dot, theta, theta_dot].
+    R : float
+        Weight of the quadratic reward on the force [1/N^2].
+    obs_noise : ndarray, shape (4,)
+        Standard deviations of the sensor noise, observation order [m, m/s, rad, rad/s].
+    action_delay : bool
+        Each step applies the previous step's action.
+    randomize : mapping of str to (float, float), optional
+        Parameter ranges (SI units) drawn uniformly at every reset.
+
+    Returns
+    -------
+    EnvConfig
+        The validated options (defaults filled in).
     """
     d = TASKS[task]
     preset_name = d["preset"] if preset is None else preset

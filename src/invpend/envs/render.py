@@ -23,7 +23,19 @@ _PUSH = (np.array([60, 160, 60], dtype=np.uint8), np.array([200, 60, 60], dtype=
 
 class Renderer:
     """Draws frames of width x height pixels for a track of +-``x_limit`` [m]
-    and a pendulum of centre-of-mass distance ``l`` [m]."""
+    and a pendulum of centre-of-mass distance ``l`` [m].
+
+    Parameters
+    ----------
+    x_limit : float
+        Track half-length [m] (inf: no end stops drawn).
+    l : float
+        Pivot to the pendulum's centre of mass [m]; the pole is drawn 2 l long.
+    hanging : bool
+        Leave room below the pivot (a swing-up task).
+    width, height : int
+        Frame size [pixels].
+    """
 
     def __init__(self, *, x_limit: float, l: float, hanging: bool, width: int = 600, height: int = 400):  # noqa: E741
         self.width, self.height = width, height
@@ -62,7 +74,24 @@ class Renderer:
 
     def frame(self, x: float, theta: float, force: float = 0.0, max_force: float = 1.0) -> np.ndarray:
         """An (height, width, 3) uint8 RGB frame; ``theta`` [rad] from upright,
-        positive leaning towards +x (drawn to the right)."""
+        positive leaning towards +x (drawn to the right).
+
+        Parameters
+        ----------
+        x : float
+            Cart position [m].
+        theta : float
+            Pendulum angle [rad] (problem4 convention).
+        force : float
+            The force applied [N], drawn as a bar.
+        max_force : float
+            The force limit [N] (the bar's full length).
+
+        Returns
+        -------
+        ndarray, shape (height, width, 3)
+            The frame, uint8 RGB.
+        """
         img = self._background.copy()
         cx, cy = self._col(x), self.pivot_row
         # force bar
@@ -112,7 +141,17 @@ class Renderer:
 
 
 class Window:
-    """A pygame window showing frames at the environment's rate (render_mode "human")."""
+    """A pygame window showing frames at the environment's rate (render_mode "human").
+
+    Parameters
+    ----------
+    width, height : int
+        Window size [pixels].
+    fps : float
+        Frames per second [Hz].
+    title : str
+        Window title.
+    """
 
     def __init__(self, width: int, height: int, fps: float, title: str):
         try:
@@ -129,6 +168,13 @@ class Window:
         self.fps = fps
 
     def show(self, frame: np.ndarray) -> None:
+        """Show a frame and wait for the next frame time.
+
+        Parameters
+        ----------
+        frame : ndarray, shape (height, width, 3)
+            A uint8 RGB frame.
+        """
         pg = self._pg
         surf = pg.surfarray.make_surface(np.ascontiguousarray(frame.transpose(1, 0, 2)))
         self.screen.blit(surf, (0, 0))
@@ -137,4 +183,5 @@ class Window:
         self.clock.tick(self.fps)
 
     def close(self) -> None:
+        """Close the window."""
         self._pg.display.quit()

@@ -63,10 +63,11 @@ class Experiment:
     u : ndarray
         Input held on [t[k], t[k+1]): force [N] or voltage [V] (``input``).
     input : {"force", "voltage"}
+        What ``u`` is.
     theta, x : ndarray
         Measured angle [rad] (problem4 convention) and cart position [m].
     theta_dot, x_dot : ndarray or None
-        Measured velocities, when the file has them.
+        Measured velocities [rad/s], [m/s], when the file has them.
     notes : tuple of str
         What was done to the data on the way in (conversion, unwrapping).
     """
@@ -84,10 +85,12 @@ class Experiment:
 
     @property
     def n(self) -> int:
+        """Number of samples."""
         return self.t.shape[0]
 
     @property
     def duration(self) -> float:
+        """Time of the last sample [s]."""
         return float(self.t[-1])
 
     def outputs(self) -> np.ndarray:
@@ -180,7 +183,23 @@ def _one_of(path: Path, columns, names: tuple[str, ...], what: str, required: bo
 
 
 def read(path: str | Path) -> Experiment:
-    """One experiment from a ``.csv`` or ``.parquet`` file (see the module doc)."""
+    """One experiment from a ``.csv`` or ``.parquet`` file (see the module doc).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file (``.parquet`` needs the extra ``parquet``).
+
+    Returns
+    -------
+    Experiment
+        The data in the problem4 convention, SI units, time from 0.
+
+    Raises
+    ------
+    InputFileError
+        Naming the file and what is wrong (a missing column, a non-number with its row, ...).
+    """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".parquet", ".pq"):
@@ -261,7 +280,18 @@ def read(path: str | Path) -> Experiment:
 
 
 def read_all(paths) -> list[Experiment]:
-    """Several files, several experiments; they must share one input kind."""
+    """Several files, several experiments; they must share one input kind.
+
+    Parameters
+    ----------
+    paths : iterable of str or pathlib.Path
+        The files.
+
+    Returns
+    -------
+    list of Experiment
+        One per file, in order.
+    """
     paths = list(paths)
     if not paths:
         raise DataError("identify needs at least one experiment file")

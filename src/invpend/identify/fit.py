@@ -60,6 +60,54 @@ class Identification:
     ``fit_percent[experiment][signal]`` is the NRMSE fit % on the held-out tail
     (``fit_percent_train`` on the samples used).  ``simulated[e]`` is the fitted
     model's (n, 4) state through the whole experiment.
+
+    Parameters
+    ----------
+    fitted : tuple of str
+        The fitted parameters' names.
+    estimates : dict of str to float
+        Their values (SI units: M, m [kg], b [N s/m], l [m], I [kg m^2], c [N m s/rad], motor
+        constants in theirs).
+    std_errors : dict of str to float
+        Their standard errors, in the same units.
+    intervals : dict of str to tuple of float
+        95 % confidence intervals.
+    correlation : ndarray
+        Correlation matrix of the estimates, in the order of ``fitted``.
+    fixed : dict of str to float
+        The values held fixed.
+    params : Params
+        The full fitted plant.
+    motor : Motor or None
+        The full fitted motor of a voltage input.
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod``.
+    initial : str
+        ``fit`` or ``data``: where the initial states came from.
+    initial_states : tuple of ndarray
+        Each experiment's initial state [rad, rad/s, m, m/s].
+    experiments : tuple of Experiment
+        The data.
+    n_fit : tuple of int
+        Samples of each experiment used for the fit (the rest is held out).
+    simulated : tuple of ndarray
+        The fitted model's states through each experiment, shape (n, 4).
+    residual_rms : tuple of dict
+        RMS residual of theta [rad] and x [m] per experiment.
+    fit_percent : tuple of dict
+        NRMSE fit [%] of theta and x on the held-out tail.
+    fit_percent_train : tuple of dict
+        The same on the samples fitted.
+    singular_values : ndarray
+        Of the column-scaled Jacobian (the identifiability check).
+    dof : int
+        Degrees of freedom of the residual.
+    cost : float
+        Final least-squares cost.
+    nfev : int
+        Function evaluations.
+    holdout : float
+        The fraction held out.
     """
 
     fitted: tuple[str, ...]
@@ -87,7 +135,20 @@ class Identification:
 
 
 def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
-    """NRMSE fit % = 100 (1 - ||y - y_hat|| / ||y - mean(y)||) (MATLAB's ``compare``)."""
+    """NRMSE fit % = 100 (1 - ``||y - y_hat||`` / ``||y - mean(y)||``) (MATLAB's ``compare``).
+
+    Parameters
+    ----------
+    y : ndarray
+        Measured signal.
+    y_hat : ndarray
+        Simulated signal, in the same unit.
+
+    Returns
+    -------
+    float
+        The fit [%]; 100 is perfect, it can be negative.
+    """
     spread = np.linalg.norm(y - y.mean())
     if spread == 0:
         return math.nan
@@ -259,7 +320,24 @@ def _rank(sv: np.ndarray) -> int:
 def identifiability(p: _Problem, xi: np.ndarray, J: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Singular values of the column-scaled Jacobian and its numerical rank;
     raises :class:`IdentifiabilityError` naming what the data determine and
-    what to fix when the rank is short."""
+    what to fix when the rank is short.
+
+    Parameters
+    ----------
+    p : object
+        The least-squares problem (internal).
+    xi : ndarray
+        The scaled unknowns at the solution.
+    J : ndarray, optional
+        The Jacobian there, if already computed.
+
+    Returns
+    -------
+    singular_values : ndarray
+        Of the column-scaled Jacobian, descending.
+    rank : int
+        Its numerical rank.
+    """
     if J is None:
         J = p.jacobian(xi, central=True)
     sv = np.linalg.svd(J, compute_uv=False)
@@ -326,6 +404,32 @@ def identify(
     samples).  The last ``holdout`` fraction of each experiment is kept for
     validation.  Raises :class:`IdentifiabilityError` when the data cannot
     determine what is asked (Jacobian rank).
+
+    Parameters
+    ----------
+    experiments : list of Experiment
+        The measured experiments, one input kind.
+    fit : tuple of str
+        The parameters to fit (M m b l I c, and R Kt Ke N r for a voltage input).
+    params : Params
+        Starting values and everything not fitted (SI units).
+    motor : Motor, optional
+        The motor of a voltage input: starting values of its constants.
+    fixed : dict of str to float, optional
+        Values that override ``params``/``motor`` (SI units).
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod``.
+    initial : {"fit", "data"}
+        Fit each experiment's initial state, or take it from the first samples.
+    holdout : float
+        Fraction at the end of each experiment kept for validation.
+    rtol, atol : float
+        Integration tolerances.
+
+    Returns
+    -------
+    Identification
+        Estimates, standard errors, intervals, fits and the identifiability check.
     """
     from scipy import optimize, stats
 

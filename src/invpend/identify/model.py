@@ -44,11 +44,37 @@ POSITIVE = {"M", "m", "l", "R", "Kt", "N", "r"}
 
 
 def physical_names(motor: bool) -> tuple[str, ...]:
+    """Names of the physical arguments q the simulation depends on (see the module doc).
+
+    Parameters
+    ----------
+    motor : bool
+        Whether the input is a motor voltage (adds the motor's constants).
+
+    Returns
+    -------
+    tuple of str
+        ``("M + m", "m l", "I + m l^2", "b", "c")``, with the motor's damping in b and its gain.
+    """
     b = "b + N^2 Kt Ke/(R r^2)" if motor else "b"
     return ("M + m", "m l", "I + m l^2", b, "c") + (("N Kt/(R r)",) if motor else ())
 
 
 def values(params: Params, motor: Motor | None) -> dict[str, float]:
+    """Every parameter value by name.
+
+    Parameters
+    ----------
+    params : Params
+        The cart-pole (SI units).
+    motor : Motor or None
+        The DC motor.
+
+    Returns
+    -------
+    dict of str to float
+        M m b l I g c, and R Kt Ke N r with a motor.
+    """
     out = params.as_dict()
     if motor is not None:
         out |= motor.as_dict()
@@ -56,12 +82,42 @@ def values(params: Params, motor: Motor | None) -> dict[str, float]:
 
 
 def split(v: dict[str, float], motor: bool) -> tuple[Params, Motor | None]:
+    """The parameter values back as a :class:`Params` and a :class:`Motor` (validated).
+
+    Parameters
+    ----------
+    v : dict of str to float
+        Parameter values by name (M m b l I g c, and R Kt Ke N r with a motor), SI units.
+    motor : bool
+        Whether the input is a motor voltage (adds the motor's constants).
+
+    Returns
+    -------
+    tuple of (Params, Motor or None)
+        The plant and the motor.
+    """
     p = Params(**{k: v[k] for k in MECHANICAL})
     return p, (Motor(**{k: v[k] for k in MOTOR_NAMES}) if motor else None)
 
 
 def physical(v: dict[str, float], pendulum: str, motor: bool) -> np.ndarray:
-    """q (see the module doc) from parameter values ``v``."""
+    """q (see the module doc) from parameter values ``v``.
+
+    Parameters
+    ----------
+    v : dict of str to float
+        Parameter values by name (M m b l I g c, and R Kt Ke N r with a motor), SI units.
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod`` (whether I is tied to m and l).
+    motor : bool
+        Whether the input is a motor voltage (adds the motor's constants).
+
+    Returns
+    -------
+    ndarray
+        q = [M + m [kg], m l [kg m], I + m l^2 [kg m^2], b [N s/m], c [N m s/rad]] and the motor's
+        force gain [N/V].
+    """
     I = RHO[pendulum] * v["m"] * v["l"] ** 2 if pendulum in RHO else v["I"]
     q = [v["M"] + v["m"], v["m"] * v["l"], I + v["m"] * v["l"] ** 2, v["b"], v["c"]]
     if motor:
@@ -72,7 +128,24 @@ def physical(v: dict[str, float], pendulum: str, motor: bool) -> np.ndarray:
 
 
 def physical_jacobian(v: dict[str, float], free: tuple[str, ...], pendulum: str, motor: bool) -> np.ndarray:
-    """dq/dp (len(q), len(free)), exact."""
+    """dq/dp (len(q), len(free)), exact.
+
+    Parameters
+    ----------
+    v : dict of str to float
+        Parameter values by name (M m b l I g c, and R Kt Ke N r with a motor), SI units.
+    free : tuple of str
+        The parameters p being fitted.
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod`` (whether I is tied to m and l).
+    motor : bool
+        Whether the input is a motor voltage (adds the motor's constants).
+
+    Returns
+    -------
+    ndarray, shape (len(q), len(free))
+        The Jacobian.
+    """
     m, l = v["m"], v["l"]
     rho = RHO.get(pendulum)
     nq = 6 if motor else 5
@@ -111,7 +184,22 @@ def physical_jacobian(v: dict[str, float], free: tuple[str, ...], pendulum: str,
 
 def plant_row(q: np.ndarray, g: float) -> tuple[np.ndarray, float]:
     """A stepper parameter row [M, m, b, l, I, g, c] with the physical arguments
-    q (l = 1, so m = m l and I = (I + m l^2) - m l) and the input gain."""
+    q (l = 1, so m = m l and I = (I + m l^2) - m l) and the input gain.
+
+    Parameters
+    ----------
+    q : ndarray
+        The physical arguments (:func:`physical`).
+    g : float
+        Gravitational acceleration [m/s^2].
+
+    Returns
+    -------
+    row : ndarray, shape (7,)
+        The stepper row (a plant with the same dynamics, not the same M, m, l, I).
+    gain : float
+        The input gain (1 for a force input, [N/V] for a voltage).
+    """
     Mt, ml, J, b, c = q[:5]
     gain = q[5] if q.shape[0] > 5 else 1.0
     return np.array([Mt - ml, ml, b, 1.0, J - ml, g, c]), float(gain)

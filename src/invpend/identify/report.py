@@ -17,6 +17,18 @@ def _finite(v):
 
 
 def to_dict(r: Identification) -> dict:
+    """The identification as ``summary.json`` (strict-JSON ready; SI units).
+
+    Parameters
+    ----------
+    r : Identification
+        The identification.
+
+    Returns
+    -------
+    dict
+        Estimates, standard errors, intervals, correlations, fits and the identifiability check.
+    """
     return {
         "fitted": list(r.fitted),
         "estimates": {k: r.estimates[k] for k in r.fitted},
@@ -65,6 +77,18 @@ def to_dict(r: Identification) -> dict:
 
 
 def format_text(r: Identification) -> str:
+    """The readable summary ``invpend identify`` prints.
+
+    Parameters
+    ----------
+    r : Identification
+        The identification.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     lines = [f"identified {', '.join(r.fitted)} from {len(r.experiments)} experiment(s) (initial state: {r.initial})"]
     lines.append(f"{'':>4} {'estimate':>12} {'std error':>11} {'95 % interval':>27}")
     for k in r.fitted:
@@ -88,7 +112,20 @@ def format_text(r: Identification) -> str:
 
 def preset_toml(r: Identification, sources: list[str]) -> str:
     """The fitted plant as a preset file (``--preset-file``); fitted values carry
-    their standard error in ``[uncertainty]``."""
+    their standard error in ``[uncertainty]``.
+
+    Parameters
+    ----------
+    r : Identification
+        The identification.
+    sources : list of str
+        The data files, named in the header.
+
+    Returns
+    -------
+    str
+        The TOML.
+    """
     lines = [
         "# invpend preset written by `invpend identify` from " + ", ".join(sources),
         "# use it with any command: --preset-file FILE (or plant.preset_file in a scenario)",
@@ -111,7 +148,20 @@ def preset_toml(r: Identification, sources: list[str]) -> str:
 def robustness_toml(r: Identification, preset_path: str) -> str:
     """A robustness sweep spec: the nominal LQR on plants drawn from the fitted
     normal uncertainty (spread = standard error / estimate of each fitted M, m,
-    b, l, I)."""
+    b, l, I).
+
+    Parameters
+    ----------
+    r : Identification
+        The identification.
+    preset_path : str
+        The preset file the sweep's plant reads.
+
+    Returns
+    -------
+    str
+        The sweep TOML.
+    """
     spread = {k: r.std_errors[k] / abs(r.estimates[k]) for k in r.fitted if k in ("M", "m", "b", "l", "I")}
     body = ", ".join(f"{k} = {v:.6g}" for k, v in spread.items())
     return "\n".join(

@@ -30,12 +30,13 @@ class BatchResult:
     t : ndarray (k,)
         The decimated output times [s].
     z : ndarray (R, k, 4)
-        Plant states at ``t`` (NaN after a run stopped).
+        Plant states at ``t`` [rad, rad/s, m, m/s], problem4 order (NaN after a run stopped).
     u : ndarray (R, k)
         Controller output at ``t``: force [N] (voltage [V] with the motor).
     event : ndarray of str (R,)
         "", "fell", "left the track", "diverged" or "step size underflow".
     event_time : ndarray (R,)
+        When the event happened [s] (NaN for a completed run).
     steps : ndarray (R,)
         Integration steps taken.
     """
@@ -58,14 +59,42 @@ class BatchResult:
         return out
 
     def caught(self, tol: float = 1e-2, cart_tol: float = 0.05) -> np.ndarray:
-        """Runs that completed upright and at rest: |theta|, |theta'| < tol and the cart
-        stopped, |x'| < cart_tol (an angle-only PID holds the pendulum while the cart runs off)."""
+        """Runs that completed upright and at rest, the cart stopped.
+
+        ``|theta|`` and ``|theta'|`` below ``tol`` and ``|x'|`` below ``cart_tol`` at the end (an
+        angle-only PID holds the pendulum while the cart runs off).
+
+        Parameters
+        ----------
+        tol : float
+            Bound on ``|theta|`` [rad] and ``|theta'|`` [rad/s].
+        cart_tol : float
+            Bound on ``|x'|`` [m/s].
+
+        Returns
+        -------
+        ndarray of bool, shape (R,)
+            Which runs were caught.
+        """
         f = self.z[:, -1, :]
         return (self.event == "") & (np.abs(f[:, 0]) < tol) & (np.abs(f[:, 1]) < tol) & (np.abs(f[:, 3]) < cart_tol)
 
     def settling_time(self, theta_band: float = 0.01, rate_band: float = 0.02) -> np.ndarray:
-        """When |theta| stays below ``theta_band`` [rad] and |x'| below ``rate_band`` [m/s]
-        for good (absolute bands; NaN if not within the run, or the run stopped)."""
+        """When ``|theta|`` stays below ``theta_band`` [rad] and ``|x'|`` below ``rate_band`` [m/s]
+        for good (absolute bands; NaN if not within the run, or the run stopped).
+
+        Parameters
+        ----------
+        theta_band : float
+            Angle band [rad].
+        rate_band : float
+            Cart-velocity band [m/s].
+
+        Returns
+        -------
+        ndarray, shape (R,)
+            Settling times [s] on the decimated grid.
+        """
         outside = (np.abs(self.z[:, :, 0]) > theta_band) | (np.abs(self.z[:, :, 3]) > rate_band)
         k = len(self.t)
         last_out = k - 1 - np.argmax(outside[:, ::-1], axis=1)  # the last sample outside the bands
@@ -76,6 +105,7 @@ class BatchResult:
 
     @property
     def peak_force(self) -> np.ndarray:
+        """Largest ``|u|`` of each run on the decimated grid [N]."""
         return np.nanmax(np.abs(self.u), axis=1)
 
 
@@ -115,6 +145,38 @@ def simulate_many(
     decimated samples per run.  ``input="voltage"`` needs the ``motor``: then ``u_max`` and the
     result's ``u`` are volts, and each plant's b is its mechanical friction (the back-EMF's
     damping is added here, :meth:`invpend.params.Motor.effective`).
+
+    Parameters
+    ----------
+    controller : Controller or list of Controller
+        Continuous controllers reading the problem4 state, all with the same number of states.
+    z0 : array_like, shape (R, 4) or (4,)
+        Initial states [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    params : Params, list of Params or ndarray, shape (R, 7)
+        The plants (SI units; rows [M, m, b, l, I, g, c]).
+    duration : float
+        Simulated time [s].
+    n_out : int
+        Decimated output samples per run.
+    u_max : float
+        Input saturation, force [N] (voltage [V] for the motor).
+    reference : float
+        Cart-position reference [m], the same for every run.
+    theta_limit : float
+        A run stops ("fell") when ``|theta|`` exceeds this [rad].
+    x_limit : float
+        A run stops ("left the track") when ``|x|`` exceeds this [m].
+    input : {"force", "acceleration", "voltage"}
+        What the controller commands: force [N], cart acceleration [m/s^2] or motor voltage [V].
+    rtol, atol : float
+        Integration tolerances.
+    motor : Motor, optional
+        The DC motor of the voltage input.
+
+    Returns
+    -------
+    BatchResult
+        The decimated runs.
     """
     if input not in ("force", "acceleration", "voltage"):
         raise ModelError(f"input must be force, acceleration or voltage, got {input!r}")

@@ -58,7 +58,9 @@ class SampledTrajectory(Trajectory):
     """A :class:`~invpend.sim.loop.Trajectory` of a Python-sampled loop, with the
     solver's record per sample.
 
-    Attributes (besides the trajectory's)
+    The attributes below come besides the trajectory's.
+
+    Attributes
     ----------
     sample_t : ndarray
         Sample instants [s].
@@ -255,6 +257,24 @@ def simulate_sampled(
 
     Parameters as :func:`invpend.sim.loop.simulate`; ``loop.sample_time``
     must equal the controller's ``Ts``.
+
+    Parameters
+    ----------
+    loop : Loop
+        The closed loop, with a sampled controller.
+    z0 : array_like or dict
+        Initial plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], or by name.
+    duration : float
+        Simulated time [s].
+    output_dt : float
+        Output sample interval [s].
+    rtol, atol : float
+        Integration tolerances of the stepper.
+
+    Returns
+    -------
+    SampledTrajectory
+        The run with the solver's record per sample.
     """
     z = _initial(z0).copy()
     ctrl = loop.controller

@@ -37,6 +37,32 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
     work arrays.  The first step size is chosen as scipy's ``solve_ivp`` does
     (Hairer, Norsett and Wanner II.4), so the result depends only on
     (z, F, dt), never on earlier calls.
+
+    Parameters
+    ----------
+    par : ndarray, shape (7,)
+        Parameter row [M [kg], m [kg], b [N s/m], l [m], I [kg m^2], g [m/s^2], c [N m s/rad]].
+    z : ndarray, shape (4,)
+        State [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    F : float
+        The held input: force [N], or cart acceleration [m/s^2] when ``force_input`` is False.
+    dt : float
+        How long it is held [s].
+    force_input : bool
+        Which of the two ``F`` is.
+    rtol, atol : float
+        Integration tolerances.
+    K : ndarray, shape (stages + 1, 4)
+        Work array (stage derivatives).
+    y_tmp : ndarray, shape (4,)
+        Work array.
+    out : ndarray, shape (4,)
+        Receives the state after ``dt``.
+
+    Returns
+    -------
+    int
+        Steps taken; negative when the step size underflowed.
     """
     n = 4
     args = (par, F, force_input)
@@ -83,7 +109,21 @@ def _step_many(P, Z, U, dt, force_input, rtol, atol, out):
 
 def param_rows(params: Params | np.ndarray | None, n: int | None = None) -> np.ndarray:
     """Parameters as rows [M, m, b, l, I, g, c] (SI): one row for a
-    :class:`~invpend.params.Params`, or an (n, 7) array as given."""
+    :class:`~invpend.params.Params`, or an (n, 7) array as given.
+
+    Parameters
+    ----------
+    params : Params, ndarray or None
+        One plant, or rows [M [kg], m [kg], b [N s/m], l [m], I [kg m^2], g [m/s^2],
+        c [N m s/rad]]; None for Problem 4's.
+    n : int, optional
+        The number of plants an array must have rows for (1 or n).
+
+    Returns
+    -------
+    ndarray, shape (1, 7) or (n, 7)
+        The rows, contiguous floats.
+    """
     if params is None:
         params = PROBLEM4
     if isinstance(params, Params):
@@ -114,7 +154,28 @@ def step(
 ) -> np.ndarray:
     """The state after ``dt`` [s] with the input ``u`` held (force [N] or cart
     acceleration [m/s^2]), from ``z`` = [theta, theta_dot, x, x_dot]
-    (problem4 convention).  NaN where the integration broke down."""
+    (problem4 convention).  NaN where the integration broke down.
+
+    Parameters
+    ----------
+    z : array_like, shape (4,)
+        State [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    u : float
+        The held input: force [N] (or cart acceleration [m/s^2]).
+    dt : float
+        How long it is held [s], > 0.
+    params : Params, optional
+        The plant; Problem 4's by default.
+    input : {"force", "acceleration"}
+        What the input is: force [N] or cart acceleration [m/s^2].
+    rtol, atol : float
+        Integration tolerances (atol in the states' units).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        The state after ``dt`` [rad, rad/s, m, m/s].
+    """
     if not dt > 0:
         raise ModelError(f"dt must be > 0 s, got {dt}")
     z = np.ascontiguousarray(z, dtype=float)
@@ -142,6 +203,28 @@ def step_many(
     :class:`~invpend.params.Params` for all or an (N, 7) array of rows
     [M, m, b, l, I, g, c] (per-plant parameters).  Writes into ``out`` (N, 4)
     when given (it may be ``Z`` itself).
+
+    Parameters
+    ----------
+    Z : array_like, shape (N, 4)
+        States [rad, rad/s, m, m/s], problem4 order.
+    U : array_like, shape (N,)
+        Held inputs: forces [N] (or cart accelerations [m/s^2]).
+    dt : float
+        How long they are held [s], > 0.
+    params : Params or ndarray, shape (N, 7), optional
+        The plants (rows as :func:`param_rows`); Problem 4's by default.
+    input : {"force", "acceleration"}
+        What the input is: force [N] or cart acceleration [m/s^2].
+    rtol, atol : float
+        Integration tolerances (atol in the states' units).
+    out : ndarray, shape (N, 4), optional
+        Where to write the result.
+
+    Returns
+    -------
+    ndarray, shape (N, 4)
+        The states after ``dt``.
     """
     if not dt > 0:
         raise ModelError(f"dt must be > 0 s, got {dt}")

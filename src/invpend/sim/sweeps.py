@@ -50,7 +50,32 @@ class Rows:
 class Job:
     """All the runs of a sweep, laid out lazily: ``rows(a, b)`` makes runs a..b-1 from the plan
     alone (the robustness samples from the seed and their block number), so no list of all runs
-    is ever held and a chunk can be made anywhere (a Dask worker, a resumed run)."""
+    is ever held and a chunk can be made anywhere (a Dask worker, a resumed run).
+
+    Parameters
+    ----------
+    spec_name : str
+        The sweep's name.
+    kind : {"roa", "robustness", "gains"}
+        What it sweeps.
+    runs : int
+        Number of runs.
+    blocks : tuple
+        ``(start, stop, controller, u_max, labels)`` per block of runs with one controller shape
+        and force limit u_max [N].
+    duration : float
+        Simulated time of each run [s].
+    theta_limit : float
+        A run stops ("fell") beyond this angle [rad].
+    x_limit : float
+        A run stops ("left the track") beyond this cart position [m].
+    extra : dict
+        What :meth:`rows` needs of the plan (grids of initial angles [rad], rates [rad/s], seeds).
+    input : {"force", "acceleration", "voltage"}
+        The base scenario's input; forces, limits and peaks are in its unit ([N], [m/s^2], [V]).
+    motor : Motor, optional
+        The motor of the voltage input.
+    """
 
     spec_name: str
     kind: str
@@ -71,6 +96,18 @@ class Job:
         return {"force": "N", "acceleration": "m/s^2", "voltage": "V"}[self.input]
 
     def rows(self, a: int, b: int) -> Rows:
+        """Runs ``a`` to ``b - 1``, made from the plan alone (within one block).
+
+        Parameters
+        ----------
+        a, b : int
+            The first run and one past the last.
+
+        Returns
+        -------
+        Rows
+            Controllers, initial states [rad, rad/s, m, m/s], parameter rows and labels.
+        """
         start, stop, ctrl, u_max, fixed = next(blk for blk in self.blocks if blk[0] <= a < blk[1])
         if b > stop:
             raise ValueError("a chunk must not cross a block")
@@ -159,7 +196,18 @@ def _named_controllers(names, base) -> dict:
 
 
 def load_spec(path_or_name) -> tuple[dict, str]:
-    """A sweep spec file, or a shipped one by name, as (data, name)."""
+    """A sweep spec file, or a shipped one by name, as (data, name).
+
+    Parameters
+    ----------
+    path_or_name : str or pathlib.Path
+        A TOML file or a shipped sweep's name.
+
+    Returns
+    -------
+    tuple of (dict, str)
+        The parsed TOML and the sweep's name.
+    """
     data, path = read_toml(path_or_name, shipped(), "sweep spec", "shipped")
     return data, path.stem
 
@@ -170,7 +218,20 @@ def shipped() -> dict[str, Path]:
 
 
 def spec(data: dict, name: str = "sweep") -> SweepSpec:
-    """The validated sweep spec of ``data`` (the parsed TOML); ``name`` if the file names none."""
+    """The validated sweep spec of ``data`` (the parsed TOML); ``name`` if the file names none.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    name : str
+        The name if ``data`` has none.
+
+    Returns
+    -------
+    SweepSpec
+        The validated spec.
+    """
     if isinstance(data, dict) and "name" not in data:
         data = {"name": name, **data}
     return validate(SweepSpec, data, top="the sweep")
@@ -182,7 +243,20 @@ def _axis(grid) -> np.ndarray:
 
 
 def plan(data: dict, name: str = "sweep") -> Job:
-    """Validate a sweep spec and lay out its runs."""
+    """Validate a sweep spec and lay out its runs.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    name : str
+        The name if ``data`` has none.
+
+    Returns
+    -------
+    Job
+        The plan (no run made yet).
+    """
     s = spec(data, name)
     name, kind = s.name, s.kind
     base = scenarios.from_spec(s.scenario)
@@ -368,7 +442,23 @@ def write_chunk(job: Job, k: int, a: int, b: int, folder: str) -> int:
 
 @dataclasses.dataclass
 class SweepResult:
-    """The finished runs of a sweep: chunks in memory, or the chunk files of a Parquet dataset."""
+    """The finished runs of a sweep: chunks in memory, or the chunk files of a Parquet dataset.
+
+    Parameters
+    ----------
+    job : Job
+        The plan.
+    finished : int
+        Runs finished.
+    interrupted : bool
+        Whether Ctrl-C stopped it.
+    parts : list, optional
+        In memory: ``(first run, columns)`` per finished chunk, in order.
+    folder : pathlib.Path, optional
+        On disk: the Parquet dataset's folder.
+    size : int, optional
+        The chunk size asked for.
+    """
 
     job: Job
     finished: int
@@ -378,7 +468,18 @@ class SweepResult:
     size: int | None = None  # the chunk size asked for
 
     def chunks(self, columns=None):
-        """(first run, {column: array}) of each finished chunk in run order, one chunk at a time."""
+        """(first run, {column: array}) of each finished chunk in run order, one chunk at a time.
+
+        Parameters
+        ----------
+        columns : iterable of str, optional
+            Only these columns (all when None).
+
+        Yields
+        ------
+        tuple of (int, dict of str to ndarray)
+            The chunk's first run and its columns.
+        """
         if self.parts is not None:
             for a, cols in self.parts:
                 yield a, cols if columns is None else {k: cols[k] for k in columns}
@@ -393,7 +494,20 @@ class SweepResult:
 
     def column(self, name: str, where=None):
         """A factory of one column's finite values chunk by chunk (``where = (columns, pick)`` picks
-        rows), for the streaming statistics."""
+        rows), for the streaming statistics.
+
+        Parameters
+        ----------
+        name : str
+            The column.
+        where : tuple of (list of str, callable), optional
+            Columns to read and a function of them returning the rows to keep.
+
+        Returns
+        -------
+        callable
+            ``values()``, a generator of the finite values chunk by chunk.
+        """
         need = [name] + ([] if where is None else list(where[0]))
 
         def values():
@@ -420,6 +534,28 @@ def run(
     With ``folder`` each chunk is written to ``folder/part-k.parquet`` as it finishes (by the
     worker that ran it, under Dask) and nothing is held in memory; ``resume`` keeps the chunk
     files a killed run of the same spec left there and runs only the missing ones.
+
+    Parameters
+    ----------
+    job : Job
+        The plan.
+    progress : tqdm.tqdm, optional
+        Advanced by the runs of each finished chunk.
+    client : distributed.Client, optional
+        A Dask client to run the chunks on.
+    folder : str or pathlib.Path, optional
+        Write the chunks there as a Parquet dataset (extra ``parquet``).
+    resume : bool
+        Keep the chunk files a killed run of the same spec left in ``folder``.
+    spec_data : dict, optional
+        The spec as parsed, to recognise the same spec on resume.
+    chunk : int, optional
+        Runs per chunk.
+
+    Returns
+    -------
+    SweepResult
+        What finished.
     """
     import signal
     import threading
@@ -541,7 +677,18 @@ def _time_constant(rate: float) -> float | None:
 
 
 def table(result: SweepResult) -> list[dict]:
-    """One row per finished run: its labels and results (for small sweeps)."""
+    """One row per finished run: its labels and results (for small sweeps).
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished (or interrupted) sweep.
+
+    Returns
+    -------
+    list of dict
+        Column name to value, per run.
+    """
     out = []
     for _, cols in result.chunks():
         keys = list(cols)
@@ -634,7 +781,19 @@ def _kth(values, k: int, lo: float, hi: float) -> float:
 
 
 def summarize(result: SweepResult) -> dict:
-    """The sweep's answers (what the figures show too), read back chunk by chunk."""
+    """The sweep's answers (what the figures show too), read back chunk by chunk.
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished (or interrupted) sweep.
+
+    Returns
+    -------
+    dict
+        Per kind: caught fractions, largest caught angles [rad], settling-time percentiles [s],
+        sensitivities; strict-JSON ready.
+    """
     job, n = result.job, result.finished
     out: dict = {"name": job.spec_name, "kind": job.kind, "runs": job.runs, "finished": n,
                  "interrupted": result.interrupted}  # fmt: skip
@@ -917,6 +1076,18 @@ def _cell(k: str, v) -> str:
 
 
 def csv(result: SweepResult) -> str:
+    """The finished runs as CSV text (:func:`write_csv` through a temporary file).
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished (or interrupted) sweep.
+
+    Returns
+    -------
+    str
+        The CSV.
+    """
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:

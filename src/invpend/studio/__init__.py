@@ -24,7 +24,18 @@ def _check_installed() -> None:
 
 
 def initial_settings(scenario: str | None):
-    """The page's starting inputs: the defaults, or those of a scenario file or shipped name."""
+    """The page's starting inputs: the defaults, or those of a scenario file or shipped name.
+
+    Parameters
+    ----------
+    scenario : str or None
+        A scenario TOML file or a shipped scenario's name; None for the defaults.
+
+    Returns
+    -------
+    invpend.studio.core.Settings
+        The inputs.
+    """
     from . import core
 
     if scenario is None:
@@ -42,7 +53,19 @@ def initial_settings(scenario: str | None):
 
 
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
-    """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt)."""
+    """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt).
+
+    Parameters
+    ----------
+    host : str
+        The address to listen on (this machine by default).
+    port : int
+        The TCP port.
+    scenario : str, optional
+        A scenario file or shipped name to open with.
+    show : bool
+        Open the page in a browser.
+    """
     # one BLAS thread: the page works on 4x4 to 8x8 matrices, where OpenBLAS's threads only contend
     # (3x slower per change on this 2-core machine under load; benchmarks/bench_studio.py)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -95,7 +95,13 @@ def _fmt(v, digits: int = 4) -> str:
 
 
 class Studio:
-    """One browser session's page."""
+    """One browser session's page.
+
+    Parameters
+    ----------
+    initial : invpend.studio.core.Settings
+        The inputs the page opens with.
+    """
 
     def __init__(self, initial: core.Settings):
         self.settings = initial
@@ -588,7 +594,18 @@ def _metrics_table(step, impulse) -> str:
 
 
 def page(initial: core.Settings):
-    """A new page for one browser session."""
+    """A new page for one browser session.
+
+    Parameters
+    ----------
+    initial : invpend.studio.core.Settings
+        The inputs the page opens with.
+
+    Returns
+    -------
+    panel.viewable.Viewable
+        The page's layout.
+    """
     studio = Studio(initial)
     studio.sync_url()
     studio.update()

@@ -41,12 +41,31 @@ _SETTING_GROUPS = {
 
 
 def field_of_setting(name: str) -> str:
-    """The group of inputs a :class:`Settings` field belongs to."""
+    """The group of inputs a :class:`Settings` field belongs to.
+
+    Parameters
+    ----------
+    name : str
+        A field of :class:`Settings`.
+
+    Returns
+    -------
+    str
+        The group (``"plant"``, ``"controller"``, ...), where the page shows an error.
+    """
     return next((g for g, names in _SETTING_GROUPS.items() if name in names), "controller")
 
 
 class StudioInputError(InvpendError):
-    """A value typed on the page is wrong; ``field`` names the group it belongs to."""
+    """A value typed on the page is wrong; ``field`` names the group it belongs to.
+
+    Parameters
+    ----------
+    field : str
+        The group of inputs the value belongs to (:func:`field_of_setting`).
+    message : str
+        The one-line message.
+    """
 
     def __init__(self, field: str, message: str):
         super().__init__(message)
@@ -104,14 +123,28 @@ class Settings:
     duration: float = 5.0
 
     def replace(self, **changes) -> Settings:
+        """A copy with some inputs changed.
+
+        Parameters
+        ----------
+        **changes : object
+            New values by field name, in the fields' units.
+
+        Returns
+        -------
+        Settings
+            The copy.
+        """
         return dataclasses.replace(self, **changes)
 
     @property
     def q_diag(self) -> list[float]:
+        """The LQR state weights, 10 to the power of ``q1``..``q4``."""
         return [10.0**v for v in (self.q1, self.q2, self.q3, self.q4)]
 
     @property
     def r(self) -> float:
+        """The LQR input weight, 10 to the power of ``log_r`` [1/N^2]."""
         return 10.0**self.log_r
 
 
@@ -141,7 +174,18 @@ def _pid_table(kp, ki, kd, tau) -> dict:
 
 
 def scenario_data(s: Settings) -> dict:
-    """The scenario (documented TOML format, README "A scenario file") the page shows."""
+    """The scenario (documented TOML format, README "A scenario file") the page shows.
+
+    Parameters
+    ----------
+    s : Settings
+        The page's inputs.
+
+    Returns
+    -------
+    dict
+        The scenario's tables.
+    """
     sets = {k: float(getattr(s, k)) for k in PARAMETER_NAMES if not (k == "I" and s.pendulum != "inertia")}
     plant = {"preset": s.preset, "set": sets, "pendulum": s.pendulum, "input": s.input}
     ctrl: dict = {"type": s.controller}
@@ -196,7 +240,20 @@ def scenario_data(s: Settings) -> dict:
 
 
 def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings:
-    """The page inputs for a scenario file (what the page cannot show is left at its default)."""
+    """The page inputs for a scenario file (what the page cannot show is left at its default).
+
+    Parameters
+    ----------
+    data : dict
+        A scenario as a mapping (the TOML's tables).
+    base : Settings, optional
+        The inputs to start from; the defaults when None.
+
+    Returns
+    -------
+    Settings
+        The inputs.
+    """
     from ..params import build_params
 
     s = base or Settings()
@@ -280,7 +337,18 @@ SHOWN = {
 
 
 def not_shown(data: dict) -> list[str]:
-    """The keys of a scenario the page leaves out (it runs without them)."""
+    """The keys of a scenario the page leaves out (it runs without them).
+
+    Parameters
+    ----------
+    data : dict
+        A scenario as a mapping (the TOML's tables).
+
+    Returns
+    -------
+    list of str
+        Dotted keys, e.g. ``"noise.theta"``.
+    """
     out = []
     for key, value in data.items():
         if key not in SHOWN and key != "disturbance":
@@ -298,7 +366,20 @@ def not_shown(data: dict) -> list[str]:
 
 
 def settings_from_preset_file(data: dict, base: Settings) -> Settings:
-    """The page inputs with a preset file's ``[parameters]`` (as ``invpend identify`` writes) over the plant's."""
+    """The page inputs with a preset file's ``[parameters]`` (as ``invpend identify`` writes) over the plant's.
+
+    Parameters
+    ----------
+    data : dict
+        The preset file's tables.
+    base : Settings
+        The current inputs.
+
+    Returns
+    -------
+    Settings
+        The inputs with the file's parameters (SI units).
+    """
     from ..params import Params
 
     table = data.get("parameters")
@@ -318,14 +399,41 @@ def _complex_text(p) -> str:
 
 
 def to_toml(data: dict) -> str:
-    """The scenario as TOML text (tomli-w: floats written exactly, so it re-reads to the same numbers)."""
+    """The scenario as TOML text (tomli-w: floats written exactly, so it re-reads to the same numbers).
+
+    Parameters
+    ----------
+    data : dict
+        A scenario as a mapping (the TOML's tables).
+
+    Returns
+    -------
+    str
+        The TOML.
+    """
     import tomli_w
 
     return tomli_w.dumps(data)
 
 
 def build_scenario(s: Settings):
-    """The :class:`~invpend.specs.scenarios.Scenario` the page runs (the library's own parser and designs)."""
+    """The :class:`~invpend.specs.scenarios.Scenario` the page runs (the library's own parser and designs).
+
+    Parameters
+    ----------
+    s : Settings
+        The page's inputs.
+
+    Returns
+    -------
+    tuple
+        The scenario and its data (:func:`scenario_data`).
+
+    Raises
+    ------
+    StudioInputError
+        Naming the group of the input that is wrong.
+    """
     from ..specs import scenarios
 
     data = scenario_data(s)
@@ -336,7 +444,18 @@ def build_scenario(s: Settings):
 
 
 def design_key(data: dict) -> str:
-    """What the linear views depend on: the plant, the controller and the sampling (not the nonlinear run's inputs)."""
+    """What the linear views depend on: the plant, the controller and the sampling (not the nonlinear run's inputs).
+
+    Parameters
+    ----------
+    data : dict
+        A scenario as a mapping (the TOML's tables).
+
+    Returns
+    -------
+    str
+        A key: equal keys give equal linear views.
+    """
     import json
 
     return json.dumps({k: data.get(k) for k in ("plant", "controller", "sampling")}, sort_keys=True)
@@ -366,6 +485,20 @@ def _field_of(message: str) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class PlantView:
+    """The linearised plant's open loop, as the page shows it.
+
+    Parameters
+    ----------
+    poles : ndarray of complex
+        Open-loop poles [1/s].
+    stability : str
+        Their verdict.
+    controllability_rank : int
+        Rank of the controllability matrix.
+    n_states : int
+        Number of states.
+    """
+
     poles: np.ndarray
     stability: str
     controllability_rank: int
@@ -373,7 +506,18 @@ class PlantView:
 
 
 def plant_view(scenario) -> PlantView:
-    """Open-loop poles and controllability of the linearised plant (the loop's own parameters)."""
+    """Open-loop poles and controllability of the linearised plant (the loop's own parameters).
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The page's scenario.
+
+    Returns
+    -------
+    PlantView
+        Poles, verdict and rank.
+    """
     from ..analysis import structure
     from ..models.linear import linearize
 
@@ -393,6 +537,31 @@ class LinearViews:
     (step in the cart reference r [m], impulse in the force disturbance d
     [N s]); ``loop_gain`` is L(s) with the loop broken at the plant input
     (closed loop 1 + L = 0), None for a sampled controller.
+
+    Parameters
+    ----------
+    design : dict
+        The design record as data.
+    closed_loop_poles : ndarray of complex
+        Closed-loop poles [1/s] (z-plane for a sampled controller).
+    verdicts : dict of str to str
+        Stability verdicts, by what they judge.
+    unstable : bool
+        Whether the closed loop is unstable.
+    step, impulse : invpend.analysis.responses.Response
+        The linear responses.
+    loop_gain : control.StateSpace or None
+        L(s).
+    bode : tuple of ndarray or None
+        Frequencies [rad/s], magnitude and phase [deg] of L.
+    margins : dict or None
+        Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
+    locus : tuple of ndarray or None
+        Gains and the closed-loop poles at each (:func:`root_locus`).
+    loop_zeros : ndarray of complex
+        Zeros of L [1/s].
+    discrete_note : str
+        What the views of a sampled controller mean.
     """
 
     design: dict
@@ -420,6 +589,18 @@ def loop_gain(plant, ctrl):
 
     ``plant`` is the design model (states the controller reads), ``ctrl`` a
     continuous :class:`~invpend.design.controllers.Controller` with r = 0.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The design model.
+    ctrl : invpend.design.controllers.Controller
+        A continuous controller.
+
+    Returns
+    -------
+    control.StateSpace
+        L(s), input u [N], output minus the controller's u [N].
     """
     import control
 
@@ -436,7 +617,20 @@ def loop_gain(plant, ctrl):
 
 def frequency_response(L, omega) -> np.ndarray:
     """L(j omega) = C (j omega I - A)^-1 B of a SISO state-space system, all frequencies in one batched solve
-    (python-control's ``frequency_response`` gives the same numbers, tested, at ten times the cost here)."""
+    (python-control's ``frequency_response`` gives the same numbers, tested, at ten times the cost here).
+
+    Parameters
+    ----------
+    L : control.StateSpace
+        A SISO system.
+    omega : ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    ndarray of complex
+        L(j omega) at each frequency.
+    """
     A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
     n = A.shape[0]
     M = 1j * omega[:, None, None] * np.eye(n)[None] - A[None]
@@ -450,6 +644,20 @@ def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
     The same map as python-control's ``root_locus_map`` (tested), which spends
     ~60 ms here in polynomial arithmetic, too slow for a live page; loci are
     matched from one gain to the next by nearest neighbour so the lines do not jump.
+
+    Parameters
+    ----------
+    L : control.StateSpace
+        The loop gain.
+    gains : array_like
+        The gains k.
+
+    Returns
+    -------
+    gains : ndarray
+        The gains.
+    loci : ndarray of complex, shape (len(gains), n)
+        The closed-loop poles [1/s] at each gain.
     """
     A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
     loci = np.empty((len(gains), A.shape[0]), dtype=complex)
@@ -542,7 +750,18 @@ def _fmt_c(p) -> str:
 
 
 def linear_views(scenario) -> LinearViews:
-    """Step, impulse, poles, loop gain, Bode, margins, root locus and verdicts of the scenario's design."""
+    """Step, impulse, poles, loop gain, Bode, margins, root locus and verdicts of the scenario's design.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The page's scenario.
+
+    Returns
+    -------
+    LinearViews
+        The linear views.
+    """
     import control
 
     from ..analysis import responses, stability
@@ -615,12 +834,33 @@ def _engine_response(tr, kind: str):
 
 @dataclasses.dataclass(frozen=True)
 class NonlinearView:
+    """The scenario's nonlinear run and its summary, as the page shows them.
+
+    Parameters
+    ----------
+    run : invpend.sim.runner.Run
+        The run.
+    summary : dict
+        Its summary.
+    """
+
     run: object  # invpend.sim.runner.Run
     summary: dict
 
 
 def nonlinear_view(scenario) -> NonlinearView:
-    """The scenario's run on the nonlinear plant with the linear loop beside it (``invpend simulate``'s runner)."""
+    """The scenario's run on the nonlinear plant with the linear loop beside it (``invpend simulate``'s runner).
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The page's scenario.
+
+    Returns
+    -------
+    NonlinearView
+        The run and its summary.
+    """
     from ..sim import runner
 
     run = runner.run(scenario)
@@ -628,7 +868,20 @@ def nonlinear_view(scenario) -> NonlinearView:
 
 
 def gains_text(scenario, fmt: str) -> str:
-    """The design as ``invpend export-gains`` writes it (``fmt`` "c" or "json")."""
+    """The design as ``invpend export-gains`` writes it (``fmt`` "c" or "json").
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The page's scenario.
+    fmt : {"c", "json"}
+        A C header or JSON.
+
+    Returns
+    -------
+    str
+        The text.
+    """
     import json
 
     from ..files import export
@@ -638,7 +891,13 @@ def gains_text(scenario, fmt: str) -> str:
 
 
 def warm(settings: Settings) -> None:
-    """Load python-control and the compiled engine once, so the first page opens quickly."""
+    """Load python-control and the compiled engine once, so the first page opens quickly.
+
+    Parameters
+    ----------
+    settings : Settings
+        The inputs of the first page.
+    """
     try:
         sc, _ = build_scenario(settings)
     except StudioInputError:
