@@ -35,7 +35,8 @@ parses it without a warning, and the reStructuredText numpydoc makes of it parse
 without a warning (what a Sphinx build with warnings as errors would stop at); every parameter in
 the signature is in ``Parameters`` (``self``/``cls`` excepted; for a class also ``Attributes``) and
 no documented parameter is missing from the signature; a parameter (or property, or pydantic field)
-whose name is in :data:`PHYSICAL` has one of its units in brackets in its description.
+whose name is in :data:`PHYSICAL` has one of its units in brackets in its description (or ``[-]``,
+which says that this one is dimensionless, e.g. the step fraction ``theta`` of a dense output).
 
 Not quantities, so no unit: a parameter whose documented type is ``str``, ``bool``, ``int``,
 ``callable`` or ``object`` (a name, a flag, a count or a thing, such as ``sign_between(a, b)``'s
@@ -169,7 +170,7 @@ def units_in(text: str) -> set[str]:
 def unit_problem(name: str, text: str) -> str | None:
     """None when ``name`` is not a physical quantity or ``text`` gives it one of its units."""
     allowed = PHYSICAL.get(name)
-    if allowed is None or units_in(text) & set(allowed):
+    if allowed is None or units_in(text) & {*allowed, "-"}:  # [-]: said to be dimensionless
         return None
     return f"{name!r} is a physical quantity: its description needs a unit in brackets, one of " + ", ".join(
         f"[{u}]" for u in allowed

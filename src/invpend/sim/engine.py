@@ -17,7 +17,7 @@ The plant's equations are :func:`invpend.models.nonlinear.accelerations_core`
 functions numpy code calls, compiled here: the dynamics exist once.
 
 The closed loop, with w = [z, r] (plant state in the problem4 convention and
-cart reference):
+cart reference)::
 
     continuous controller:  xc' = Ac xc + Bc w,  u_c = Cc xc + Dc w
     sampled controller:     at t_k = k Ts, w_k = [z(t_k) + noise_k, r(t_k)],
@@ -129,7 +129,7 @@ SwingUpArgs = namedtuple("SwingUpArgs", "enabled k a_max kx kv theta_switch rate
 #: breakpoints bp_t [s] with the disturbance bp_d [N] and reference bp_r [m] in force after each;
 #: measurement noise, one row per sample
 Schedule = namedtuple("Schedule", "bp_t bp_d bp_r noise")
-#: end time, output times, tolerances, largest step, stop limits |theta| and |x|
+#: end time, output times, tolerances, largest step, stop limits ``|theta|`` and ``|x|``
 Options = namedtuple("Options", "t_end t_out rtol atol h_max theta_limit x_limit")
 #: the closed loop's right-hand side on one integration segment: the plant, the controller, and
 #: what is in force there (held force, disturbance, reference, swing-up on).  Flat: numba
@@ -140,7 +140,19 @@ Result = namedtuple("Result", "Y U D XD n_written event event_time n_steps n_rhs
 
 
 def system_matrix(A, B, C, D) -> np.ndarray:
-    """[[A, B], [C, D]] of an LTI controller on w = [z, r] (nc states): (nc + 1) x (nc + 5)."""
+    """[[A, B], [C, D]] of an LTI controller on w = [z, r] (nc states): (nc + 1) x (nc + 5).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        The controller's matrices, shapes (nc, nc), (nc, 5), (nc,), (5,); its output is the
+        force [N] on w = [theta, theta_dot, x, x_dot, r].
+
+    Returns
+    -------
+    ndarray, shape (nc + 1, nc + 5)
+        The system matrix.
+    """
     nc = np.shape(A)[0] if np.size(A) else 0
     S = np.zeros((nc + 1, nc + 5))
     S[:nc, :nc] = np.reshape(A, (nc, nc))
@@ -156,7 +168,15 @@ def system_matrix(A, B, C, D) -> np.ndarray:
 @njit(cache=True, inline=_INLINE)
 def copy(dst, src):
     """dst[...] = src for 1-d arrays of one length, element by element (a slice assignment
-    needs numba's reference counting, which the kernels run without)."""
+    needs numba's reference counting, which the kernels run without).
+
+    Parameters
+    ----------
+    dst : ndarray
+        Written.
+    src : ndarray
+        Read, the same length.
+    """
     for i in range(dst.shape[0]):
         dst[i] = src[i]
 
@@ -178,6 +198,30 @@ def dp_step(f, args, y, K, h, y_new, y_tmp, err, rtol, atol):
     f(y_new), the next step's first stage), the 5th-order solution ``y_new``
     and returns the scaled RMS norm of the error estimate (1e10 if not finite).
     ``f(y, out, args)`` writes dy/dt into ``out``.
+
+    Parameters
+    ----------
+    f : callable
+        The right-hand side, compiled.
+    args : tuple
+        Its last argument.
+    y : ndarray
+        The state at the step's start.
+    K : ndarray, shape (N_STAGES + 1, n)
+        Stage derivatives; ``K[0]`` given, the rest written.
+    h : float
+        Step size [s].
+    y_new : ndarray
+        Receives the 5th-order solution.
+    y_tmp, err : ndarray
+        Work arrays.
+    rtol, atol : float
+        Integration tolerances.
+
+    Returns
+    -------
+    float
+        The error norm (accept the step when <= 1).
     """
     n = y.shape[0]
     for s in range(1, N_STAGES):
@@ -208,7 +252,32 @@ def dp_step(f, args, y, K, h, y_new, y_tmp, err, rtol, atol):
 def initial_step(f, args, y, K0, rtol, atol, h0_max, h_max, y_tmp, f_tmp):
     """The first step size (Hairer, Norsett and Wanner II.4), as scipy's
     ``solve_ivp``; ``K0`` = f(y).  The trial step is at most ``h0_max``, the
-    result at most ``h_max``."""
+    result at most ``h_max``.
+
+    Parameters
+    ----------
+    f : callable
+        The right-hand side, compiled.
+    args : tuple
+        Its last argument.
+    y : ndarray
+        The initial state.
+    K0 : ndarray
+        f(y).
+    rtol, atol : float
+        Integration tolerances.
+    h0_max : float
+        Largest trial step [s].
+    h_max : float
+        Largest step [s].
+    y_tmp, f_tmp : ndarray
+        Work arrays.
+
+    Returns
+    -------
+    float
+        The first step size [s].
+    """
     n = y.shape[0]
     d0 = 0.0
     d1 = 0.0
@@ -237,20 +306,58 @@ def initial_step(f, args, y, K0, rtol, atol, h0_max, h_max, y_tmp, f_tmp):
 
 @njit(cache=True, inline=_INLINE)
 def shrink(en):
-    """The factor for the step after a rejected one (error norm ``en`` > 1)."""
+    """The factor for the step after a rejected one (error norm ``en`` > 1).
+
+    Parameters
+    ----------
+    en : float
+        The rejected step's error norm.
+
+    Returns
+    -------
+    float
+        The factor, in [MIN_FACTOR, 1).
+    """
     return max(MIN_FACTOR, SAFETY * en**_EXPONENT)
 
 
 @njit(cache=True, inline=_INLINE)
 def grow(en, rejected):
-    """The factor for the step after an accepted one (not above 1 right after a rejection)."""
+    """The factor for the step after an accepted one (not above 1 right after a rejection).
+
+    Parameters
+    ----------
+    en : float
+        The accepted step's error norm.
+    rejected : bool
+        Whether the step before it was rejected.
+
+    Returns
+    -------
+    float
+        The factor, at most MAX_FACTOR.
+    """
     factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**_EXPONENT)
     return min(1.0, factor) if rejected else factor
 
 
 @njit(cache=True, inline=_INLINE)
 def dense(y_old, K, h, theta, out):
-    """The dense output at the fraction ``theta`` of the step from ``y_old``."""
+    """The dense output at the fraction ``theta`` of the step from ``y_old``.
+
+    Parameters
+    ----------
+    y_old : ndarray
+        The state at the step's start.
+    K : ndarray
+        The step's stage derivatives.
+    h : float
+        Step size [s].
+    theta : float
+        Fraction of the step [-], in [0, 1] (not an angle).
+    out : ndarray
+        Receives the state.
+    """
     n = y_old.shape[0]
     t1 = theta
     t2 = t1 * theta
@@ -266,7 +373,28 @@ def dense(y_old, K, h, theta, out):
 @njit(cache=True, inline=_INLINE)
 def locate(pred, pargs, y_old, K, h, y_tmp):
     """The fraction of the step at which ``pred(y, pargs)`` first holds, by
-    bisection on the dense output (``pred`` holds at the step's end)."""
+    bisection on the dense output (``pred`` holds at the step's end).
+
+    Parameters
+    ----------
+    pred : callable
+        ``pred(y, pargs) -> bool``, compiled.
+    pargs : tuple
+        Its second argument.
+    y_old : ndarray
+        The state at the step's start.
+    K : ndarray
+        The step's stage derivatives.
+    h : float
+        Step size [s].
+    y_tmp : ndarray
+        Work array.
+
+    Returns
+    -------
+    float
+        The fraction, in (0, 1].
+    """
     lo = 0.0
     hi = 1.0
     for _ in range(60):
@@ -294,7 +422,23 @@ def _plant_derivative(par, force_input, z, F, out):
 
 @njit(cache=True, inline=_INLINE)
 def held_input_rhs(y, out, args):
-    """The plant alone under a held input: ``args`` = (par, F, force_input)."""
+    """The plant alone under a held input: ``args`` = (par, F, force_input).
+
+    Parameters
+    ----------
+    y : ndarray, shape (4,)
+        Plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    out : ndarray, shape (4,)
+        Receives dy/dt.
+    args : tuple
+        Parameter row [M, m, b, l, I, g, c], the held force F [N] (or cart acceleration
+        [m/s^2]) and whether it is a force.
+
+    Returns
+    -------
+    float
+        F.
+    """
     par, F, force_input = args
     _plant_derivative(par, force_input, y, F, out)
     return F
@@ -324,6 +468,22 @@ def swing_up_force(z, par, swing, force_input):
     J theta'' = m g l sin theta - m l cos theta x'' - c theta' the energy
     changes as dE/dt = -m l cos(theta) theta' x'' - c theta'^2, so
     x'' = k E sign(theta' cos theta) drives E to 0 from either side.
+
+    Parameters
+    ----------
+    z : ndarray
+        Plant state [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+    par : ndarray, shape (7,)
+        Parameter row [M [kg], m [kg], b [N s/m], l [m], I [kg m^2], g [m/s^2], c [N m s/rad]].
+    swing : SwingUpArgs
+        The swing-up gains.
+    force_input : bool
+        Return the force [N] (True) or the cart acceleration [m/s^2].
+
+    Returns
+    -------
+    float
+        The force [N], or the cart acceleration [m/s^2].
     """
     M, m, b, l, I, g, c = par[0], par[1], par[2], par[3], par[4], par[5], par[6]
     J = I + m * l * l
@@ -347,7 +507,21 @@ def control_force(y, a):
     """The force the controller applies at the loop state ``y`` (after saturation).
 
     While the swing-up is on it drives the cart; afterwards (latched) the LTI
-    controller does, on the angle wrapped to (-pi, pi]."""
+    controller does, on the angle wrapped to (-pi, pi].
+
+    Parameters
+    ----------
+    y : ndarray
+        The loop state: plant [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], then the
+        continuous controller's states.
+    a : LoopRHS
+        The segment's loop.
+
+    Returns
+    -------
+    float
+        The force [N] (or cart acceleration [m/s^2]), saturated.
+    """
     if a.swinging:
         u = swing_up_force(y, a.par, a.swing, a.force_input)
     elif a.continuous:
@@ -364,7 +538,23 @@ def control_force(y, a):
 
 @njit(cache=True, inline=_INLINE)
 def loop_rhs(y, out, a):
-    """dy/dt of the closed loop (``a``: a :class:`LoopRHS`); returns the plant force F."""
+    """dy/dt of the closed loop (``a``: a :class:`LoopRHS`); returns the plant force F.
+
+    Parameters
+    ----------
+    y : ndarray
+        The loop state: plant [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], then the
+        continuous controller's states.
+    out : ndarray
+        Receives dy/dt.
+    a : LoopRHS
+        The segment's loop.
+
+    Returns
+    -------
+    float
+        The plant force F = u + d [N].
+    """
     F = control_force(y, a) + a.d
     if a.linear:
         Sp = a.Sp
@@ -392,7 +582,33 @@ def loop_rhs(y, out, a):
 def sample(y, noise_row, r, ctrl, xd, xd_used, zm, xd_new):
     """The sampled controller at a sample instant: measure (state plus noise),
     compute its output from its state ``xd`` (kept in ``xd_used``), update
-    ``xd``; returns the output."""
+    ``xd``; returns the output.
+
+    Parameters
+    ----------
+    y : ndarray
+        The loop state: plant [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], then the
+        continuous controller's states.
+    noise_row : ndarray, shape (4,)
+        The measurement noise at this sample [rad, rad/s, m, m/s].
+    r : float
+        The cart reference [m].
+    ctrl : ControllerArgs
+        The controller.
+    xd : ndarray
+        The sampled controller's state, updated.
+    xd_used : ndarray
+        Receives the state the output was computed from.
+    zm : ndarray, shape (4,)
+        Receives the measurement.
+    xd_new : ndarray
+        Work array.
+
+    Returns
+    -------
+    float
+        The controller's output [N], before saturation.
+    """
     for i in range(4):
         zm[i] = y[i] + noise_row[i]
     Sd = ctrl.Sd
@@ -412,7 +628,23 @@ def sample(y, noise_row, r, ctrl, xd, xd_used, zm, xd_new):
 
 @njit(cache=True, inline=_INLINE)
 def violation(y, theta_limit, x_limit):
-    """The stop event the state is in (EVENT_NONE if none)."""
+    """The stop event the state is in (EVENT_NONE if none).
+
+    Parameters
+    ----------
+    y : ndarray
+        The loop state: plant [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], then the
+        continuous controller's states.
+    theta_limit : float
+        The run stops ("fell") when ``|theta|`` exceeds this [rad].
+    x_limit : float
+        The run stops ("left the track") when ``|x|`` exceeds this [m].
+
+    Returns
+    -------
+    int
+        EVENT_NONE, EVENT_FELL, EVENT_TRACK or EVENT_DIVERGED.
+    """
     for i in range(y.shape[0]):
         if not np.isfinite(y[i]) or abs(y[i]) > DIVERGED:
             return EVENT_DIVERGED
@@ -439,7 +671,24 @@ def _in_catch_region(y, swing):
 
 @njit(cache=True, inline=_INLINE)
 def emit_row(Y, U, D, XD, i, y, u, d, xd_used):
-    """Write output row ``i``: loop state, controller force, disturbance, sampled controller state."""
+    """Write output row ``i``: loop state, controller force, disturbance, sampled controller state.
+
+    Parameters
+    ----------
+    Y, U, D, XD : ndarray
+        The output arrays (states, force [N], disturbance [N], sampled controller states).
+    i : int
+        The row.
+    y : ndarray
+        The loop state: plant [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]], then the
+        continuous controller's states.
+    u : float
+        The controller's force [N].
+    d : float
+        The disturbance force [N].
+    xd_used : ndarray
+        The sampled controller's state.
+    """
     for j in range(y.shape[0]):
         Y[i, j] = y[j]
     U[i] = u
@@ -466,7 +715,42 @@ def emit(Y, U, D, XD, i_out, t_out, t, h, t_stop, inner, y, y_new, K, args, xd_u
     ``t_stop`` is left to the next segment (it shows the values that start
     there: right-continuous).  Returns the next row index.  ``Q`` (n, 4) is
     work space for the dense-output polynomial, formed once per step (a step
-    holds up to dozens of rows)."""
+    holds up to dozens of rows).
+
+    Parameters
+    ----------
+    Y, U, D, XD : ndarray
+        The output arrays.
+    i_out : int
+        The next row to write.
+    t_out : ndarray
+        Output times [s].
+    t : float
+        The step's start [s].
+    h : float
+        Step size [s].
+    t_stop : float
+        End of the segment [s].
+    inner : bool
+        The segment ends at a breakpoint inside the run.
+    y, y_new : ndarray
+        The loop state at the step's start and end.
+    K : ndarray
+        The step's stage derivatives.
+    args : LoopRHS
+        The segment's loop.
+    xd_used : ndarray
+        The sampled controller's state.
+    y_tmp : ndarray
+        Work array.
+    Q : ndarray, shape (n, 4)
+        Work array.
+
+    Returns
+    -------
+    int
+        The next row index.
+    """
     n_out = t_out.shape[0]
     t_tol = 1e-13 * max(1.0, t_stop)
     formed = False
@@ -498,6 +782,26 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
     sampled controller's state that the held force was computed from;
     n_rhs counts the integrator's right-hand sides and one force evaluation
     per output row.
+
+    Parameters
+    ----------
+    plant : PlantArgs
+        The plant.
+    ctrl : ControllerArgs
+        The controller.
+    swing : SwingUpArgs
+        The swing-up.
+    sched : Schedule
+        Breakpoints [s], disturbance [N], reference [m], noise.
+    opts : Options
+        End time [s], output times [s], tolerances, largest step [s], stop limits [rad], [m].
+    y0 : ndarray
+        Initial loop state [rad, rad/s, m, m/s, controller states].
+
+    Returns
+    -------
+    tuple
+        The fields of a :class:`Result`.
     """
     n = y0.shape[0]
     n_out = opts.t_out.shape[0]
@@ -657,7 +961,7 @@ _S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.9841
 _S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
 _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-#: beyond this |x| the lanes call numpy's sin and cos (the reduction above loses accuracy)
+#: beyond this ``|x|`` the lanes call numpy's sin and cos (the reduction above loses accuracy)
 SINCOS_RANGE = 1e5
 
 
@@ -665,7 +969,18 @@ SINCOS_RANGE = 1e5
 def sincos(x):
     """(sin x, cos x) in branch-free arithmetic that LLVM vectorises across lanes
     (a call to libm's scalar sin keeps a loop scalar; numba here has no SVML).
-    Within 1.2e-16 (absolute) of numpy's for |x| <= SINCOS_RANGE (tests/test_batch.py)."""
+    Within 1.2e-16 (absolute) of numpy's for ``|x|`` <= SINCOS_RANGE (tests/test_batch.py).
+
+    Parameters
+    ----------
+    x : float
+        An angle [rad].
+
+    Returns
+    -------
+    tuple of float
+        (sin x, cos x).
+    """
     k = np.rint(x * _TWO_OVER_PI)
     r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
     z = r * r
@@ -923,6 +1238,28 @@ def batch_core(P, S, Z0, force_input, u_max, r, opts):
     of the lanes' right-hand sides are :func:`sincos`.
 
     Returns (Y, U, event, event_time, n_steps) with Y (R, len(t_out), n).
+
+    Parameters
+    ----------
+    P : ndarray, shape (R, 7)
+        Parameter rows [M [kg], m [kg], b [N s/m], l [m], I [kg m^2], g [m/s^2], c [N m s/rad]].
+    S : ndarray, shape (R, nc + 1, nc + 5)
+        Controller system matrices.
+    Z0 : ndarray, shape (R, 4 + nc)
+        Initial states [rad, rad/s, m, m/s, controller states].
+    force_input : bool
+        Force [N] (True) or cart-acceleration [m/s^2] input.
+    u_max : float
+        Saturation [N].
+    r : float
+        Cart reference [m].
+    opts : Options
+        End time [s], output times [s], tolerances, largest step [s], stop limits [rad], [m].
+
+    Returns
+    -------
+    tuple of ndarray
+        Y (states at ``opts.t_out``), U [N], event codes, event times [s], step counts.
     """
     R = Z0.shape[0]
     k = opts.t_out.shape[0]
