@@ -95,7 +95,21 @@ def render(make: Callable[[], object], formats: list[tuple[str, bool]], dpi: int
 
 
 class Job:
-    """A figure on its way: :meth:`files` waits for it (or draws it here)."""
+    """A figure on its way: :meth:`files` waits for it (or draws it here).
+
+    Parameters
+    ----------
+    renderer : Renderer
+        The renderer it was submitted to.
+    make : Plot or callable
+        Draws the figure.
+    formats : list of (str, bool)
+        Per file: the format (``"png"``, ``"svg"``) and whether to crop to the drawn content.
+    dpi : int
+        Resolution of raster formats [1/inch].
+    remote : bool
+        Drawn in the figure process (else here, when asked for).
+    """
 
     def __init__(self, renderer: Renderer, make, formats, dpi, remote: bool):
         self._renderer, self._make, self._formats, self._dpi = renderer, make, formats, dpi
@@ -112,7 +126,18 @@ class Job:
         return self._files
 
     def writer(self, i: int) -> Callable[[Path], None]:
-        """A writer (path -> None) of the ``i``-th file, for :func:`invpend.files.outputs.write_all`."""
+        """A writer (path -> None) of the ``i``-th file, for :func:`invpend.files.outputs.write_all`.
+
+        Parameters
+        ----------
+        i : int
+            Index into the formats submitted.
+
+        Returns
+        -------
+        callable
+            ``write(path)``.
+        """
 
         def write(path: Path) -> None:
             Path(path).write_bytes(self.files()[i])
@@ -125,6 +150,13 @@ class Renderer:
 
     ``with Renderer.start() as r:`` forks; :meth:`submit` sends a figure; leaving the block
     ends the figure process.
+
+    Parameters
+    ----------
+    pid : int, optional
+        The figure process's id (None: draw here).
+    jobs, results : file descriptor, optional
+        The pipes to and from the figure process.
     """
 
     def __init__(self, pid: int | None = None, jobs=None, results=None):
@@ -173,6 +205,22 @@ class Renderer:
 
         ``key``: the same key again returns the job already submitted (a figure sent early,
         before the results it is part of were known).
+
+        Parameters
+        ----------
+        make : Plot or callable
+            Draws the figure (a :class:`Plot` can be sent to the figure process).
+        formats : list of (str, bool)
+            Per file: the format (``"png"``, ``"svg"``) and whether to crop to the drawn content.
+        key : hashable, optional
+            Identifies the figure.
+        dpi : int
+            Resolution of raster formats [1/inch].
+
+        Returns
+        -------
+        Job
+            The figure on its way.
         """
         if key is not None and key in self._submitted:
             return self._submitted[key]

@@ -80,6 +80,71 @@ class Settings:
     sliders); ``q_matrix`` (rows separated by ``;``) overrides the diagonal
     when not empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no
     force limit, ``d_mag = 0`` no disturbance pulse.
+
+    Parameters
+    ----------
+    preset : str
+        Parameter preset.
+    M, m : float
+        Cart and pendulum masses [kg].
+    b : float
+        Cart friction [N s/m].
+    l : float
+        Pivot to the pendulum's centre of mass [m].
+    I : float
+        Pendulum inertia about its centre of mass [kg m^2].
+    g : float
+        Gravitational acceleration [m/s^2].
+    c : float
+        Pivot friction [N m s/rad].
+    pendulum : str
+        ``inertia``, ``point-mass`` or ``uniform-rod``.
+    input : str
+        ``force`` [N] or ``acceleration`` [m/s^2].
+    controller : str
+        The scenario's controller type (``lqr``, ``place``, ``pid``, ``double-pid``, ...).
+    q1, q2, q3, q4 : float
+        log10 of the LQR state weights.
+    log_r : float
+        log10 of the LQR input weight.
+    q_matrix : str
+        A full Q, rows separated by ``;`` (overrides the diagonal when not empty).
+    poles : str
+        Closed-loop poles for placement [1/s], comma-separated (``-4+1j``).
+    kp, ki, kd : float
+        Angle PID gains on phi [N/rad, N/(rad s), N s/rad].
+    tau : float
+        Its derivative filter time constant [s].
+    cart_kp, cart_ki, cart_kd : float
+        Cart PID gains on r - x [N/m, N/(m s), N s/m].
+    cart_tau : float
+        Its derivative filter time constant [s].
+    observer : str
+        ``none``, ``kalman`` or ``place``.
+    observer_poles : str
+        Observer poles [1/s], comma-separated.
+    qn_diag : str
+        Diagonal of the Kalman filter's process noise intensity.
+    rn_diag : str
+        Diagonal of its measurement noise intensity, theta [rad^2 s] and x [m^2 s].
+    discrete : bool
+        Design in discrete time.
+    ts : float
+        Sample time [s] (0: continuous controller).
+    delay : bool
+        One sample of computation delay.
+    theta0 : float
+        Initial angle [rad].
+    f_max : float
+        Force limit [N] (0: none).
+    d_mag : float
+        Disturbance pulse [N] (0: none).
+    d_start : float
+        When the pulse starts [s].
+    d_width : float
+        How long it lasts [s].
+    duration : float
+        Simulated time [s].
     """
 
     preset: str = "problem4"
