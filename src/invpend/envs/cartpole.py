@@ -28,17 +28,17 @@ from .config import EnvConfig, configure
 from .render import Renderer, Window
 
 _OBS_DOC = """
-    ## Observation Space
+    **Observation space.** An ``ndarray`` of shape ``(4,)``, the ``gymnasium`` convention of
+    :mod:`invpend.conventions` (Gymnasium's own order and sign):
 
-    A `ndarray` of shape `(4,)`, the ``gymnasium`` convention of
-    `invpend.conventions` (Gymnasium's own order and sign):
-
-    | Num | Observation           | Unit  |
-    |-----|-----------------------|-------|
-    | 0   | Cart position x       | m     |
-    | 1   | Cart velocity x_dot   | m/s   |
-    | 2   | Pole angle theta      | rad   |
-    | 3   | Pole angular velocity | rad/s |
+    ===  =====================  =====
+    Num  Observation            Unit
+    ===  =====================  =====
+    0    Cart position x        m
+    1    Cart velocity x_dot    m/s
+    2    Pole angle theta       rad
+    3    Pole angular velocity  rad/s
+    ===  =====================  =====
 
     theta is measured from upright and is positive when the pole leans towards
     +x, the direction a positive force pushes the cart (as in Gymnasium's
@@ -46,20 +46,28 @@ _OBS_DOC = """
 """
 
 _OPTIONS_DOC = """
-    ## Arguments (``gymnasium.make(id, **options)``)
+    **Options** (``gymnasium.make(id, **options)``):
 
-    | Option | Meaning |
-    |---|---|
-    | `preset` | parameter preset: "problem4", "problem4-pid" or "gymnasium" |
-    | `params` | a `Params`, or a mapping of fields (M m b l I g c, SI) replacing the preset's |
-    | `pendulum` | "inertia", "point-mass" or "uniform-rod" (I = m (2l)^2/12) |
-    | `dt` | control period [s]: the force is held over it |
-    | `integrator` | "exact" (the engine's Dormand-Prince pair, force held), Gymnasium's "euler" or "semi-implicit" |
-    | `max_force` | force limit F_max [N] |
-    | `x_limit`, `theta_limit` | track half-length [m], fall angle [rad] |
-    | `obs_noise` | standard deviation of Gaussian sensor noise, one number or four (observation order) |
-    | `action_delay` | True: each step applies the previous step's action (0 N after a reset) |
-    | `randomize` | {name: (low, high)}: parameters drawn uniformly at every reset from the env's seeded generator |
+    ``preset``
+        parameter preset: "problem4", "problem4-pid" or "gymnasium"
+    ``params``
+        a ``Params``, or a mapping of fields (M m b l I g c, SI) replacing the preset's
+    ``pendulum``
+        "inertia", "point-mass" or "uniform-rod" (I = m (2l)^2/12)
+    ``dt``
+        control period [s]: the force is held over it
+    ``integrator``
+        "exact" (the engine's Dormand-Prince pair, force held), Gymnasium's "euler" or "semi-implicit"
+    ``max_force``
+        force limit F_max [N]
+    ``x_limit``, ``theta_limit``
+        track half-length [m], fall angle [rad]
+    ``obs_noise``
+        standard deviation of Gaussian sensor noise, one number or four (observation order)
+    ``action_delay``
+        True: each step applies the previous step's action (0 N after a reset)
+    ``randomize``
+        {name: (low, high)}: parameters drawn uniformly at every reset from the env's seeded generator
 """
 
 
@@ -390,38 +398,37 @@ class _CartPoleVectorEnv(VectorEnv):
 
 class CartPoleBalanceEnv(_CartPoleEnv):
     __doc__ = (
-        """
-    ## Description
+        """Balance the cart-pole of seed 001's Problem 4 with a continuous force (``invpend/CartPoleBalance-v0``).
 
-    Balance the cart-pole of seed 001's Problem 4 (M = 1.42 kg, m = 0.12 kg,
-    b = 0.1 N s/m, l = 0.188 m, I = 0.0014 kg m^2) with a continuous force,
-    integrated exactly (the engine's Dormand-Prince pair, force held over the
+    The plant is Problem 4's (M = 1.42 kg, m = 0.12 kg, b = 0.1 N s/m, l = 0.188 m,
+    I = 0.0014 kg m^2), integrated exactly (the engine's Dormand-Prince pair, force held over the
     20 ms control period).
 
-    ## Action Space
+    Parameters
+    ----------
+    render_mode : {"human", "rgb_array"}, optional
+        ``"rgb_array"``: :meth:`render` returns frames; ``"human"``: it shows them in a pygame window.
+    **options : object
+        The environment's options (``gymnasium.make(id, **options)``), listed below.
 
-    `Box(-max_force, max_force, (1,), float32)`: the force on the cart [N]
+    Notes
+    -----
+    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N]
     (default 10 N); values outside are clipped.
 """
         + _OBS_DOC
         + """
-    ## Rewards
-
-    `reward="alive"` (default): +1 for every step, including the terminating
-    one (Gymnasium's CartPole).  `reward="quadratic"`:
+    **Rewards.** ``reward="alive"`` (default): +1 for every step, including the terminating
+    one (Gymnasium's CartPole).  ``reward="quadratic"``:
     -(o' Q o + R F^2) dt with o the observation before the step and F the force
     applied over it (the left rectangle of the LQR cost integral), Q (default
     I, in observation order) and R (default 1) as make options.
 
-    ## Starting State
-
-    Every observation entry uniform in (-0.05, 0.05) (reset options "low",
+    **Starting state.** Every observation entry uniform in (-0.05, 0.05) (reset options "low",
     "high" change the bounds, as in Gymnasium).
 
-    ## Episode End
-
-    Termination when |theta| > theta_limit (default 12 degrees) or
-    |x| > x_limit (default 0.8 m); truncation after 500 steps (10 s).
+    **Episode end.** Termination when ``|theta|`` > theta_limit (default 12 degrees) or
+    ``|x|`` > x_limit (default 0.8 m); truncation after 500 steps (10 s).
 """
         + _OPTIONS_DOC
     )
@@ -430,40 +437,39 @@ class CartPoleBalanceEnv(_CartPoleEnv):
 
 class CartPoleSwingUpEnv(_CartPoleEnv):
     __doc__ = (
-        """
-    ## Description
+        """Swing the Problem 4 pendulum up from hanging down and keep it upright (``invpend/CartPoleSwingUp-v0``).
 
-    Swing the Problem 4 pendulum up from hanging down and keep it upright,
-    with a continuous force limited to max_force (default 10 N) on a track of
-    +-x_limit (default 0.8 m).  The track ends are inelastic stops, applied at
-    the end of a control period: the cart stops there and the pendulum keeps
-    its generalised momentum m l cos(theta) x_dot + (I + m l^2) theta_dot.
+    A continuous force limited to max_force (default 10 N) on a track of +-x_limit (default
+    0.8 m).  The track ends are inelastic stops, applied at the end of a control period: the cart
+    stops there and the pendulum keeps its generalised momentum
+    m l cos(theta) x_dot + (I + m l^2) theta_dot.
 
-    ## Action Space
+    Parameters
+    ----------
+    render_mode : {"human", "rgb_array"}, optional
+        ``"rgb_array"``: :meth:`render` returns frames; ``"human"``: it shows them in a pygame window.
+    **options : object
+        The environment's options (``gymnasium.make(id, **options)``), listed below.
 
-    `Box(-max_force, max_force, (1,), float32)`: the force on the cart [N].
+    Notes
+    -----
+    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N].
 """
         + _OBS_DOC
         + """
     Here theta is observed wrapped to [-pi, pi) (pi = hanging down).
 
-    ## Rewards
-
-    dm_control's smooth cartpole swing-up reward, in [0, 1] per step:
+    **Rewards.** dm_control's smooth cartpole swing-up reward, in [0, 1] per step:
     upright * small_control * small_velocity * centered, with
     upright = (cos theta + 1)/2, centered = (1 + tol(x, margin 2 m))/2,
     small_control = (4 + tol_quadratic(F / max_force, margin 1))/5 and
     small_velocity = (1 + tol(theta_dot, margin 5 rad/s))/2 (tol: dm_control's
     gaussian tolerance, 0.1 at the margin).
 
-    ## Starting State
-
-    As dm_control: x = 0.01 N(0,1), theta = pi + 0.01 N(0,1), both velocities
+    **Starting state.** As dm_control: x = 0.01 N(0,1), theta = pi + 0.01 N(0,1), both velocities
     0.01 N(0,1).
 
-    ## Episode End
-
-    Truncation only, after 1000 steps of 10 ms (10 s, dm_control's time
+    **Episode end.** Truncation only, after 1000 steps of 10 ms (10 s, dm_control's time
     limit).  (A non-finite state would terminate.)
 """
         + _OPTIONS_DOC
@@ -473,22 +479,25 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
 
 class GymnasiumCartPoleEnv(_CartPoleEnv):
     __doc__ = (
-        """
-    ## Description
+        """Gymnasium's CartPole-v1 step for step, the bridge for existing code (``invpend/GymnasiumCartPole-v1``).
 
-    Gymnasium's CartPole-v1 step for step (the bridge for existing code): its
-    plant (M = 1, m = 0.1, l = 0.5 half-length, uniform rod, no friction,
-    g = 9.8), its explicit Euler step of tau = 0.02 s, two actions of +-10 N,
-    termination at |theta| > 12 degrees or |x| > 2.4 m, +1 per step
-    (`reward="sutton-barto"` for 0 / -1), starting state uniform in
-    (-0.05, 0.05), float32 observations.  The accelerations come from
-    invpend's one dynamics function; the tests hold it to Gymnasium's
-    observations to 1e-12.  `integrator="exact"` runs the same task on the
-    exactly integrated plant.
+    Its plant (M = 1, m = 0.1, l = 0.5 half-length, uniform rod, no friction, g = 9.8), its
+    explicit Euler step of tau = 0.02 s, two actions of +-10 N, termination at ``|theta|`` > 12
+    degrees or ``|x|`` > 2.4 m, +1 per step (``reward="sutton-barto"`` for 0 / -1), starting state
+    uniform in (-0.05, 0.05), float32 observations.  The accelerations come from invpend's one
+    dynamics function; the tests hold it to Gymnasium's observations to 1e-12.
+    ``integrator="exact"`` runs the same task on the exactly integrated plant.
 
-    ## Action Space
+    Parameters
+    ----------
+    render_mode : {"human", "rgb_array"}, optional
+        ``"rgb_array"``: :meth:`render` returns frames; ``"human"``: it shows them in a pygame window.
+    **options : object
+        The environment's options (``gymnasium.make(id, **options)``), listed below.
 
-    `Discrete(2)`: 0 pushes the cart to the left (-10 N), 1 to the right.
+    Notes
+    -----
+    **Action space.** ``Discrete(2)``: 0 pushes the cart to the left (-10 N), 1 to the right.
 """
         + _OBS_DOC
         + _OPTIONS_DOC
@@ -497,21 +506,63 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
 
 
 class CartPoleBalanceVectorEnv(_CartPoleVectorEnv):
-    """`invpend/CartPoleBalance-v0` for num_envs environments in one compiled
+    """``invpend/CartPoleBalance-v0`` for num_envs environments in one compiled
     call, next-step autoreset (as Gymnasium's CartPoleVectorEnv).  ``params``
-    may also be a list of num_envs Params (per-environment plants)."""
+    may also be a list of num_envs Params (per-environment plants).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments.
+    max_episode_steps : int
+        Truncation after this many steps.
+    render_mode : {"rgb_array"}, optional
+        ``"rgb_array"``: :meth:`render` returns a frame per environment.
+    threads : bool, optional
+        Step on numba's threads (None: from 256 environments on).
+    **options : object
+        The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
+    """
 
     _task = "balance"
 
 
 class CartPoleSwingUpVectorEnv(_CartPoleVectorEnv):
-    """`invpend/CartPoleSwingUp-v0` for num_envs environments (see CartPoleBalanceVectorEnv)."""
+    """``invpend/CartPoleSwingUp-v0`` for num_envs environments (see CartPoleBalanceVectorEnv).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments.
+    max_episode_steps : int
+        Truncation after this many steps.
+    render_mode : {"rgb_array"}, optional
+        ``"rgb_array"``: :meth:`render` returns a frame per environment.
+    threads : bool, optional
+        Step on numba's threads (None: from 256 environments on).
+    **options : object
+        The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
+    """
 
     _task = "swingup"
 
 
 class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
-    """`invpend/GymnasiumCartPole-v1` for num_envs environments: Gymnasium's
-    CartPoleVectorEnv step for step, its random stream included."""
+    """``invpend/GymnasiumCartPole-v1`` for num_envs environments: Gymnasium's
+    CartPoleVectorEnv step for step, its random stream included.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments.
+    max_episode_steps : int
+        Truncation after this many steps.
+    render_mode : {"rgb_array"}, optional
+        ``"rgb_array"``: :meth:`render` returns a frame per environment.
+    threads : bool, optional
+        Step on numba's threads (None: from 256 environments on).
+    **options : object
+        The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
+    """
 
     _task = "gymnasium"
