@@ -11,7 +11,11 @@ load average before and after, and `simulate lqr` with its figures drawn in its 
 `invpend simulate` on every shipped scenario.  Run after one `invpend simulate lqr` (the
 numba cache of the compiled engine must exist: the very first run compiles it).
 
-    .venv/bin/python benchmarks/bench_startup.py [--repeat 7] [--all]
+With --before SRC it also runs `simulate lqr` from another checkout's ``src`` folder
+(``git archive COMMIT src | tar -x -C DIR``, then one run to compile its engine), in the
+same rounds: before and after under the same load.
+
+    .venv/bin/python benchmarks/bench_startup.py [--repeat 7] [--all] [--before DIR/src]
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--all", action="store_true", help="also every shipped scenario")
+    ap.add_argument("--before", metavar="SRC", help="also simulate lqr from this src folder")
     args = ap.parse_args()
     exe = str(Path(sys.executable).with_name("invpend"))
     with tempfile.TemporaryDirectory() as tmp:
@@ -53,7 +58,11 @@ def main() -> None:
             SIMULATE: ([exe, "simulate", "lqr", "--out", tmp], None),
             HERE: ([exe, "simulate", "lqr", "--out", tmp], {"INVPEND_FIGURE_PROCESS": "0"}),
         }
-        wall(*cases[SIMULATE])  # warm the numba cache and the file cache
+        if args.before:
+            before = [sys.executable, "-m", "invpend", "simulate", "lqr", "--out", tmp]
+            cases[f"  the same from {args.before}"] = (before, {"PYTHONPATH": args.before})
+        for cmd, env in list(cases.values())[2:]:
+            wall(cmd, env)  # warm the numba caches and the file cache
         load = os.getloadavg()
         times: dict[str, list[tuple[float, float]]] = {k: [] for k in cases}
         for _ in range(args.repeat):

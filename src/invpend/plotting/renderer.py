@@ -95,7 +95,21 @@ def render(make: Callable[[], object], formats: list[tuple[str, bool]], dpi: int
 
 
 class Job:
-    """A figure on its way: :meth:`files` waits for it (or draws it here)."""
+    """A figure on its way: :meth:`files` waits for it (or draws it here).
+
+    Parameters
+    ----------
+    renderer : Renderer
+        The renderer it was submitted to.
+    make : callable
+        Returns the figure.
+    formats : list of (str, bool)
+        File format and whether to crop, as :func:`render` takes them.
+    dpi : int
+        Resolution [dots per inch].
+    remote : bool
+        Drawn in the figure process (else here, when asked for).
+    """
 
     def __init__(self, renderer: Renderer, make, formats, dpi, remote: bool):
         self._renderer, self._make, self._formats, self._dpi = renderer, make, formats, dpi
@@ -103,7 +117,13 @@ class Job:
         self._files: list[bytes] | None = None
 
     def files(self) -> list[bytes]:
-        """The content of each file (the order of the formats submitted)."""
+        """The files' content.
+
+        Returns
+        -------
+        list of bytes
+            One per format, in the order submitted.
+        """
         if self._files is None:
             if self.remote:
                 self._renderer._wait_for(self)
@@ -112,7 +132,18 @@ class Job:
         return self._files
 
     def writer(self, i: int) -> Callable[[Path], None]:
-        """A writer (path -> None) of the ``i``-th file, for :func:`invpend.files.outputs.write_all`."""
+        """A writer of one of the files, for :func:`invpend.files.outputs.write_all`.
+
+        Parameters
+        ----------
+        i : int
+            Which format (its index in the formats submitted).
+
+        Returns
+        -------
+        callable
+            ``write(path)``: writes that file's bytes to ``path``.
+        """
 
         def write(path: Path) -> None:
             Path(path).write_bytes(self.files()[i])
@@ -125,6 +156,13 @@ class Renderer:
 
     ``with Renderer.start() as r:`` forks; :meth:`submit` sends a figure; leaving the block
     ends the figure process.
+
+    Parameters
+    ----------
+    pid : int, optional
+        The figure process (None: every figure is drawn here).
+    jobs, results : file, optional
+        The pipes to it and from it.
     """
 
     def __init__(self, pid: int | None = None, jobs=None, results=None):
@@ -134,7 +172,14 @@ class Renderer:
 
     @classmethod
     def start(cls) -> Renderer:
-        """Fork the figure process now (before the command's heavy imports), if it can be done safely."""
+        """Fork the figure process now (before the command's heavy imports), if it can be done safely.
+
+        Returns
+        -------
+        Renderer
+            With a figure process, or (no ``fork``, other threads running, or
+            ``INVPEND_FIGURE_PROCESS=0``) one that draws here.
+        """
         if os.environ.get(ENV) == "0" or not hasattr(os, "fork") or threading.active_count() > 1:
             return cls()  # a forked copy of a threaded process may inherit a held lock
         jobs_r, jobs_w = os.pipe()
@@ -169,10 +214,24 @@ class Renderer:
         return cls(pid, os.fdopen(jobs_w, "wb"), os.fdopen(results_r, "rb"))
 
     def submit(self, make, formats: list[tuple[str, bool]], *, key=None, dpi: int = DPI) -> Job:
-        """Send a figure to be drawn and saved in each format (a :class:`Job`).
+        """Send a figure to be drawn and saved in each format.
 
-        ``key``: the same key again returns the job already submitted (a figure sent early,
-        before the results it is part of were known).
+        Parameters
+        ----------
+        make : callable
+            Returns the figure: a :class:`Plot` can travel to the figure process; what cannot
+            be pickled is drawn here.
+        formats : list of (str, bool)
+            File format ("png", "svg") and whether to crop to the drawn content.
+        key : hashable, optional
+            The same key again returns the job already submitted (a figure sent early, before
+            the results it is part of were known).
+        dpi : int
+            Resolution [dots per inch].
+
+        Returns
+        -------
+        Job
         """
         if key is not None and key in self._submitted:
             return self._submitted[key]
