@@ -8,6 +8,7 @@ compiled engine (the sampled loop), scipy's ``solve_ivp`` (the collocation
 trajectory's dynamics).
 """
 
+import dataclasses
 import math
 import sys
 
@@ -159,20 +160,94 @@ def test_sampled_loop_equals_engine(plant, delay):
     assert len(py.status) == 100
 
 
-def test_sampled_loop_events():
-    """A pendulum left alone falls; the event is reported at the first output point past the limit."""
+def _held_segment_event(z, F, t0, theta_limit, x_limit):
+    """The first stop event after t0 with the force F held: scipy's DOP853 with event functions
+    (an independent integrator and root finder), on the one dynamics."""
+    from scipy.integrate import solve_ivp
 
-    class Zero(_DiscreteK):
-        def __init__(self):
-            super().__init__(np.zeros(4), TS)
+    from invpend.models.nonlinear import state_derivative
 
+    def fell(t, y):
+        return abs(y[0]) - theta_limit
+
+    def track(t, y):
+        return abs(y[2]) - x_limit
+
+    fell.terminal = track.terminal = True
+    sol = solve_ivp(
+        lambda t, y: state_derivative(P4, y, F), (t0, t0 + 5.0), z, method="DOP853", rtol=1e-13, atol=1e-13,
+        events=[fell, track],
+    )  # fmt: skip
+    hits = [(te[0], name) for te, name in zip(sol.t_events, ("fell", "left the track")) if te.size]
+    return min(hits)
+
+
+class _Zero(_DiscreteK):
+    def __init__(self):
+        super().__init__(np.zeros(4), TS)
+
+
+@pytest.mark.parametrize("output_dt", [1e-3, 0.05])
+def test_sampled_loop_locates_a_fall_inside_the_step(output_dt):
+    """A pendulum left alone falls: the event time is where |theta| reaches the limit (DOP853 with
+    an event function, and the compiled engine's located event), not the next output point."""
     tr = simulate_sampled(
-        Loop(params=P4, controller=Zero(), sample_time=TS, theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0
+        Loop(params=P4, controller=_Zero(), sample_time=TS, theta_limit=0.5),
+        [0.1, 0, 0, 0],
+        duration=3.0,
+        output_dt=output_dt,
     )
-    assert tr.event == "fell"
-    assert abs(tr.z[-1, 0]) > 0.5 and abs(tr.z[-2, 0]) <= 0.5
-    eng = simulate(Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5), [0.1, 0, 0, 0], duration=3.0)
-    assert abs(tr.event_time - eng.event_time) <= 1e-3 + 1e-12
+    want, name = _held_segment_event(np.array([0.1, 0, 0, 0]), 0.0, 0.0, 0.5, math.inf)
+    assert tr.event == name == "fell"
+    assert abs(tr.event_time - want) < 1e-8  # at the output points it was up to output_dt late
+    assert tr.t[-1] <= tr.event_time < tr.t[-1] + output_dt  # rows end at the last output point before it
+    assert abs(tr.z[-1, 0]) <= 0.5
+    eng = simulate(
+        Loop(params=P4, controller=controllers.none(STATES), theta_limit=0.5),
+        [0.1, 0, 0, 0],
+        duration=3.0,
+        output_dt=output_dt,
+    )
+    assert eng.event == "fell" and abs(eng.event_time - tr.event_time) < 1e-8
+    np.testing.assert_allclose(tr.t, eng.t, atol=1e-12)
+    # the linearised plant (advanced exactly by the matrix exponential) against the engine's
+    lin = dict(params=P4, plant="linear", theta_limit=0.5)
+    tl = simulate_sampled(Loop(controller=_Zero(), sample_time=TS, **lin), [0.1, 0, 0, 0], duration=3.0)
+    el = simulate(Loop(controller=controllers.none(STATES), **lin), [0.1, 0, 0, 0], duration=3.0)
+    assert tl.event == el.event == "fell" and abs(tl.event_time - el.event_time) < 1e-8
+
+
+@pytest.mark.parametrize(
+    ("z0", "x_limit"), [([0.6, 3.0, 0.29, 1.0], 0.5), ([0.25, 0.5, 0.2, 0.8], 0.32), ([0.1, 0.0, 0.2, 1.5], 0.4)]
+)
+def test_sampled_mpc_leaving_the_track_is_located_on_its_held_segment(z0, x_limit):
+    """The MPC cannot keep the cart on the track: the event lies inside a held-force segment, at
+    the time DOP853 with event functions finds from that segment's sample state and command."""
+    mpc = linear_mpc(PLANT, TS, Q=Q, R=[[R]], N=20, u_max=5.0, x_max=0.3, theta_max=0.5)
+    loop = Loop(params=P4, controller=mpc, u_max=5.0, sample_time=TS, theta_limit=math.pi / 2, x_limit=x_limit)
+    tr = simulate(loop, z0, duration=2.0, output_dt=1e-3)
+    assert tr.event == "left the track"
+    k = int(np.searchsorted(tr.sample_t, tr.event_time, side="right")) - 1  # the segment's sample
+    row = int(np.argmin(np.abs(tr.t - tr.sample_t[k])))
+    assert abs(tr.t[row] - tr.sample_t[k]) < 1e-12 and tr.sample_t[k] < tr.event_time < tr.sample_t[k] + TS
+    want, name = _held_segment_event(tr.z[row], tr.sample_u[k], tr.sample_t[k], math.pi / 2, x_limit)
+    assert name == tr.event and abs(tr.event_time - want) < 1e-9
+    assert np.all(np.abs(tr.z[:, 2]) <= x_limit) and tr.t[-1] <= tr.event_time
+
+
+def test_sampled_loop_hand_over_at_the_first_sample_after_the_trajectory():
+    """A tracker's law changes at a sample: with a trajectory end between samples the hand-over is
+    the first sample instant at or after it."""
+    from invpend.design.lqr import lqr
+    from invpend.design.trajopt import Collocation, TVLQRTracker, tvlqr
+
+    up = lqr(PLANT, Q=Q, R=[[R]])
+    T = 0.1234
+    rest = Collocation(np.linspace(0, T, 5), np.zeros((5, 4)), np.zeros(5), np.zeros((5, 4)), "", 0.0, "effort", P4)
+    ctrl = TVLQRTracker(rest, tvlqr(rest, Q=Q, R=R, S_final=up.S, n_out=5), up.K, TS, u_max=10.0)
+    tr = simulate(Loop(params=P4, controller=ctrl, sample_time=TS), [0.01, 0, 0, 0], duration=0.3)
+    assert tr.switch_time == pytest.approx(math.ceil(T / TS) * TS, abs=1e-12)
+    assert tr.status[int(round(tr.switch_time / TS)) - 1] == "tvlqr" and tr.status[-1] == "lqr"
 
 
 def _shipped_of_type(*kinds):
@@ -194,11 +269,31 @@ def test_shipped_mpc_scenarios_hold_the_limits(name):
     from invpend.sim import runner
     from invpend.specs import scenarios
 
-    r = runner.run(scenarios.load(name))
+    sc = scenarios.load(name)
+    raw = []
+
+    class Recorder:  # the QP's own first moves, before any clipping (the loop and the MPC both clip)
+        def __init__(self, inner):
+            self.inner, self.Ts = inner, inner.Ts
+
+        def reset(self):
+            self.inner.reset()
+
+        def __call__(self, t, z, r):
+            step = self.inner(t, z, r)
+            raw.append(step.u_raw)
+            return step
+
+    mpc = sc.loop.controller
+    sc = dataclasses.replace(sc, loop=sc.loop.replace(controller=Recorder(mpc)))
+    r = runner.run(sc)
     tr, loop = r.trajectory, r.scenario.loop
     assert loop.plant == "nonlinear" and math.isfinite(loop.u_max) and math.isfinite(loop.x_limit)
     assert tr.event is None and tr.t[-1] == pytest.approx(r.scenario.duration)
     assert np.max(np.abs(tr.u)) <= loop.u_max + 1e-12 and np.max(np.abs(tr.sample_u)) <= loop.u_max + 1e-12
+    # the bound is hard in the QP: the plan itself meets it (to OSQP's tolerance), and it is active
+    assert len(raw) >= len(tr.sample_t) and np.max(np.abs(raw)) <= mpc.design.u_max + 1e-4  # (and the linear run)
+    assert np.max(np.abs(raw)) >= mpc.design.u_max - 1e-4 and mpc.design.u_max == loop.u_max
     assert np.max(np.abs(tr.z[:, 2])) <= loop.x_limit
     assert abs(tr.z[-1, 0]) < 1e-2
     import json
@@ -220,10 +315,12 @@ def test_simulate_cli_reports_the_solver(tmp_path, capsys):
     assert s["scenario"]["controller"]["type"] == "mpc" and s["scenario"]["controller"]["horizon"] == 20
     assert (out / "diagram.png").stat().st_size > 5000 and (out / "response.png").stat().st_size > 5000
     rows = (out / "solver.csv").read_text().splitlines()
-    assert rows[0] == "t,u,status,solve_time_s,step_time_s,max_slack" and len(rows) == 501
+    assert rows[0] == "t,u,status,solve_time_s,step_time_s,max_slack,iterations" and len(rows) == 501
+    assert all(int(r.split(",")[6]) >= 1 for r in rows[1:])  # OSQP iterates at least once per solve
     assert rows[1].split(",")[2] == "solved" and abs(float(rows[1].split(",")[1])) <= 5.0
     assert main(["simulate", "--list"]) == 0
-    assert "mpc-constrained" in capsys.readouterr().out
+    listed = capsys.readouterr().out
+    assert all(n in listed for n in ("mpc-constrained", "nmpc-swing-up", "trajopt-swing-up"))
 
 
 # --- nonlinear MPC (CasADi) ----------------------------------------------------------------------
@@ -277,6 +374,10 @@ def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
     assert s["swing_up"]["swing_up_time"] is not None and s["swing_up"]["swing_up_time"] < r.scenario.duration - 1
     assert abs(s["final_state"]["theta"]) < 1e-2
     assert s["solver"]["samples"] == round(r.scenario.duration / loop.sample_time)
+    if loop.controller.kind == "nmpc":  # initialised before t = 0: every sample is a warm solve
+        pre = s["solver"]["prepared_before_start"]
+        assert pre["status"] == "Solve_Succeeded" and pre["iterations"] >= 1 and pre["time_s"] > 0
+        assert 1 <= np.max(tr.iterations) <= loop.controller.max_iter
 
 
 # --- trajectory optimisation + TVLQR ----------------------------------------------------------------
@@ -350,11 +451,14 @@ def test_tvlqr_tracks_under_a_10_percent_mass_error(swing_up_traj, scale):
     assert np.max(np.abs(tr.u)) <= 10.0 + 1e-12 and np.max(np.abs(tr.z[:, 2])) <= 0.8
 
 
-def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys):
+@pytest.mark.parametrize(
+    ("module", "name"), [("osqp", "mpc-constrained"), ("casadi", "nmpc-swing-up"), ("casadi", "trajopt-swing-up")]
+)
+def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys, module, name):
     from invpend.cli import main
 
-    monkeypatch.setitem(sys.modules, "osqp", None)
-    assert main(["simulate", "mpc-constrained", "--out", "/nonexistent/never-written"]) == 2
+    monkeypatch.setitem(sys.modules, module, None)  # import now raises ImportError
+    assert main(["simulate", name, "--out", "/nonexistent/never-written"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "invpend[mpc]" in err and "Traceback" not in err
 
@@ -407,3 +511,113 @@ def test_minimum_time_collocation_is_faster_and_within_the_limits(swing_up_traj)
     assert np.max(np.abs(fast.z[:, 2])) <= 0.8 + 1e-8
     with pytest.raises(DesignError, match="did not converge"):  # one line, not a CasADi traceback
         collocate_swing_up(P4, N=30, objective="time", duration=1.5, u_max=5.0, x_max=0.3)
+
+
+def test_report_solver_section():
+    """`invpend report` on an MPC scenario: status counts, solve-time and iteration statistics, the
+    real-time margin and the constraints against their limits, with the solver and constraint
+    figures; the numbers are the run's own record, recomputed here from the per-sample arrays."""
+    from invpend.documents import report
+    from invpend.files import run_outputs
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    run = runner.run(scenarios.load("mpc-constrained"), duration=1.0)
+    tr, s = run.trajectory, run.summary()
+    sv = s["solver"]
+    assert sv["samples"] == 100 and sv["status"] == {"solved": 100}
+    assert sv["iterations"]["max"] == int(np.max(tr.iterations)) and np.all(tr.iterations >= 1)
+    assert sv["real_time_margin"]["worst_s"] == pytest.approx(TS - np.max(tr.step_time))
+    assert sv["real_time_margin"]["samples_over_Ts"] == int(np.sum(tr.step_time >= TS))
+    rep = report.Report()
+    report._solver_section(rep, tr, sv)
+    md, _ = rep.markdown()
+    assert "#### Solver" in md and "| solved | 100 | 100.0 |" in md
+    assert f"| iterations | {np.median(tr.iterations):.5g} | - | {np.max(tr.iterations)} |" in md
+    assert f"| max \\|u\\| [N] | {tr.max_abs_u:.5g} | 5 | yes |" in md
+    assert "| max \\|x\\| [m] (track) |" in md and "| samples over Ts |" in md
+    figs = {o.name: o for o in run_outputs.outputs(run, s) if o.in_report}
+    assert {"solver.png", "constraints.png"} <= set(figs)
+    import io
+
+    for name in ("solver.png", "constraints.png"):
+        buf = io.BytesIO()
+        figs[name].make().savefig(buf, format="png", dpi=50)
+        assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n" and len(buf.getvalue()) > 10000
+    assert "mpc-constrained" in report.default_scenarios()  # the extra is installed here
+
+
+def test_retune_keeps_the_workspace_and_equals_a_fresh_build():
+    """LinearMPC.retune: new weights and limits with the same QP sparsity update the OSQP workspace
+    in place (no new setup); a new soft bound changes the structure and sets up afresh. Either way
+    the moves equal those of a controller built from scratch on the new design."""
+    z = np.array([0.15, -0.2, 0.1, 0.3])
+    mpc = _tight(N=15, u_max=5.0, x_max=0.3)
+    first = mpc.solve(z).u
+    for kw, setups in (
+        (dict(Q=np.diag([20.0, 2.0, 5.0, 1.0]), R=[[0.3]], u_max=3.0, x_max=0.25), 1),
+        (dict(Q=Q, R=[[R]], u_max=4.0, x_max=0.3, theta_max=0.2), 2),
+    ):
+        d = mpc_design(PLANT, TS, N=15, **kw)
+        assert mpc.retune(d) is mpc and mpc.setups == setups
+        fresh = LinearMPC(d, eps=1e-10, polish=True, max_iter=100000)
+        for zz in (z, z * 0.5, -z):
+            a, b = mpc.solve(zz), fresh.solve(zz)
+            assert a.status == b.status == "solved" and abs(a.u - b.u) < 1e-7
+    assert abs(mpc.solve(z).u - first) > 1e-3  # the retuned controller is really another one
+
+
+def test_nmpc_retune_without_rebuilding_equals_a_fresh_build():
+    from invpend.design.nmpc import NMPCWeights, NonlinearMPC
+
+    z = np.array([2.8, 0.5, 0.1, 0.0])
+    kw = dict(N=12, substeps=1, max_iter=200)
+    a = NonlinearMPC(P4, 0.05, u_max=10.0, x_max=0.7, **kw)
+    solver = a._solver
+    w = NMPCWeights(theta=20.0, rate=0.2, x=2.0, v=0.05, u=0.02, terminal_factor=10.0)
+    a.retune(weights=w, u_max=6.0, x_max=0.5)
+    assert a._solver is solver and a.gains["u_max"] == 6.0
+    b = NonlinearMPC(P4, 0.05, u_max=6.0, x_max=0.5, weights=w, **kw)
+    sa, sb = a(0.0, z, 0.0), b(0.0, z, 0.0)
+    assert sa.status == sb.status == "Solve_Succeeded"
+    assert abs(sa.u - sb.u) < 1e-8 and abs(sa.u) <= 6.0 + 1e-9
+
+
+def test_mpc_is_generic_in_the_plant_input():
+    """A plant driven through an input gain k (a DC motor's volts: F = k V, B_V = k B_F) gets the
+    same MPC in its own unit: with R_V = k^2 R_F and u_max_V = u_max_F / k the plans are the same
+    forces, u_V = u_F / k, also with the bound active; the record names the input and its unit."""
+    import control
+
+    k = 1.7
+    A, B = np.asarray(PLANT.A), np.asarray(PLANT.B)
+    volt = control.ss(A, k * B, np.eye(4), np.zeros((4, 1)), states=list(STATES), inputs=["V"])
+    dF = mpc_design(PLANT, TS, N=20, Q=Q, R=[[R]], u_max=5.0, x_max=0.3)
+    dV = mpc_design(volt, TS, N=20, Q=Q, R=[[R * k * k]], u_max=5.0 / k, x_max=0.3)
+    assert dV.input == "V" and dV.input_unit == "V" and dF.input_unit == "N"
+    np.testing.assert_allclose(dV.K * k, dF.K, rtol=1e-9)
+    F = LinearMPC(dF, eps=1e-10, polish=True, max_iter=100000)
+    V = LinearMPC(dV, eps=1e-10, polish=True, max_iter=100000)
+    assert "|u| <= 2.94118 V" in V.gains["diagram"] and V.gains["input_unit"] == "V"
+    for z in ([0.02, 0, 0, 0], [0.2, 0, 0.05, 0]):  # the bound inactive, then active
+        sf, sv = F.solve(z), V.solve(z)
+        assert abs(sv.u * k - sf.u) < 1e-7
+    assert abs(sf.u) == pytest.approx(5.0)
+
+
+def test_mpc_on_the_shipped_motor_plant_is_in_volts():
+    """The DC-motor scenario with an MPC: built from the plant's voltage model, no special case; the
+    bound and the record are in volts."""
+    import tomllib
+    from importlib import resources
+
+    from invpend.specs import scenarios
+
+    text = resources.files("invpend").joinpath("data", "scenarios", "motor-lqr.toml").read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    data["controller"] = {"type": "mpc", "q_diag": [10.0, 1.0, 10.0, 1.0], "r": 0.1, "horizon": 10}
+    data["sampling"] = {"time": 0.02}
+    sc = scenarios.parse(data, name="motor-mpc")
+    d = sc.loop.controller.design
+    assert d.input == "V" and d.input_unit == "V" and d.u_max == data["actuator"]["max_voltage"]
+    assert sc.loop.controller.gains["diagram"].splitlines()[-1].startswith("|u| <= 6 V")
