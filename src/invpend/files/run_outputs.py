@@ -99,8 +99,6 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
         *scenario_outputs(sc),
     ]
     if hasattr(tr, "solver_csv"):  # an optimiser in the sampled loop: its record per sample
-        from ..plotting import mpc as pmpc
-
         out += [
             Output(
                 "solver.csv",
@@ -112,14 +110,14 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
                 "solver.png",
                 f"{name}: solve times against the sample time, real-time margin, iterations and status",
                 "figure",
-                lambda: pmpc.solver_figure(tr, name),
+                Plot("mpc", "solver_figure", (tr, name)),
                 in_report=True,
             ),
             Output(
                 "constraints.png",
                 f"{name}: force and cart position against their limits",
                 "figure",
-                lambda: pmpc.constraint_trace_figure({name: tr}, title=f"{name}: constraint satisfaction"),
+                Plot("mpc", "constraint_trace_figure", ({name: tr},), {"title": f"{name}: constraint satisfaction"}),
                 in_report=True,
             ),
         ]

@@ -243,8 +243,11 @@ class Renderer:
                 message = None  # drawn here
             if message is not None:
                 job = Job(self, make, formats, dpi, remote=True)
-                self._jobs.write(message)
-                self._jobs.flush()
+                try:
+                    self._jobs.write(message)
+                    self._jobs.flush()
+                except OSError:  # the figure process has ended (Ctrl-C reached it first?)
+                    self._lost()
                 self._queue.append(job)
         if job is None:
             job = Job(self, make, formats, dpi, remote=False)
@@ -256,7 +259,7 @@ class Renderer:
         while job._files is None:
             try:
                 status, files, caught, error = pickle.load(self._results)
-            except EOFError:
+            except (EOFError, OSError, pickle.UnpicklingError):
                 self._lost()
             done = self._queue.pop(0)
             for category, message in caught:  # where the command's warnings are counted
