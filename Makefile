@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
 
-.PHONY: run test lint clean
+.PHONY: run test lint docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,9 +28,22 @@ run: $(VENV)/.installed
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q
 
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
+	touch $@
+
+# the site: Sphinx, warnings as errors, every notebook executed; then its checks (links, no network, screenshots)
+docs: $(VENV)/.installed-docs
+	rm -rf docs/_build/html docs/_build/screenshots
+	$(BIN)/python -m sphinx -E -W --keep-going -q -b html docs docs/_build/html
+	$(BIN)/python docs/check_site.py docs/_build/html --screenshots docs/_build/screenshots
+	@echo "the site: docs/_build/html/index.html"
+
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache docs/_build docs/_generated docs/reference/api docs/jupyter_execute

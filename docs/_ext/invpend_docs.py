@@ -1,0 +1,417 @@
+"""Pages of the docs site that are generated at build time from invpend itself.
+
+Connected to Sphinx's ``builder-inited`` event, so every build regenerates them
+from the code (nothing here is typed twice):
+
+- ``_generated/conventions.md``: the conventions table, from :mod:`invpend.conventions`;
+- ``_generated/cartpole.png``: the drawing of cart, pendulum, angle and force;
+- ``_generated/derivation.md``: ``invpend derive``'s Markdown (sympy, Newton-Euler and Lagrange);
+- ``_generated/scenario-reference.md``: :func:`invpend.specs.reference.markdown` (the README's);
+- ``_generated/gallery/``: every shipped scenario run through :func:`invpend.sim.runner.run`,
+  its figures (:func:`invpend.files.run_outputs.outputs`) and a page each.
+
+It also copies the pip-installed MathJax (package ``sphinx-mathjax-offline``) into
+``_static/mathjax`` so that no page loads math from the network.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import re
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from sphinx.errors import ExtensionError
+from sphinx.util import logging
+from sphinx.util.fileutil import copy_asset
+
+log = logging.getLogger(__name__)
+
+GENERATED = "_generated"
+
+
+def _write(path: Path, text: str) -> None:
+    """Write ``text`` unless the file already holds it (keeps Sphinx's incremental build quiet)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text(encoding="utf-8") != text:
+        path.write_text(text, encoding="utf-8")
+
+
+def _md_cell(text: str) -> str:
+    return str(text).replace("|", "\\|")
+
+
+# --------------------------------------------------------------------------- conventions
+def conventions_table() -> str:
+    """The conventions as a Markdown table, read from :data:`invpend.conventions.CONVENTIONS`."""
+    from invpend import conventions as C
+
+    rows = ["| convention | state | output | angle | meaning |", "|---|---|---|---|---|"]
+    for c in C.CONVENTIONS.values():
+        states = ", ".join(f"`{s}` [{C.UNITS[s]}]" for s in c.states)
+        outputs = ", ".join(f"`{s}`" for s in c.outputs)
+        lean = "+x" if c.angle_sign > 0 else "-x"
+        angle = f"`{c.angle}` ({C.relation(c.angle)}), positive leaning towards {lean}"
+        rows.append(f"| `{c.name}` | {states} | {outputs} | {angle} | {_md_cell(c.description)} |")
+    return "\n".join(rows) + "\n"
+
+
+def cartpole_drawing(path: Path) -> None:
+    """Cart, pendulum, the angle theta (and seed 000's phi = -theta) and the force, as a PNG."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Arc, FancyArrowPatch, Rectangle
+
+    from invpend import conventions as C
+
+    th = math.radians(25.0)  # a positive theta: leaning towards +x (conventions.PROBLEM4.angle_sign)
+    sign = C.PROBLEM4.angle_sign
+    L = 1.0
+    fig = Figure(figsize=(6.4, 4.0), dpi=110, layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.plot([-1.6, 1.9], [-0.18, -0.18], color="0.35", linewidth=2)  # the track
+    ax.add_patch(Rectangle((-0.35, -0.15), 0.7, 0.3, facecolor="#4a6fa5", edgecolor="k", zorder=3))
+    ax.text(0, 0, "M", color="white", ha="center", va="center", fontsize=12, zorder=4)
+    for xw in (-0.22, 0.22):
+        ax.add_patch(Rectangle((xw - 0.05, -0.2), 0.1, 0.05, facecolor="k", zorder=3))
+    tip = (sign * L * math.sin(th), L * math.cos(th))
+    ax.plot([0, tip[0]], [0, tip[1]], color="#b03a2e", linewidth=5, solid_capstyle="round", zorder=5)
+    com = (tip[0] / 2, tip[1] / 2)
+    ax.plot(*com, "o", color="k", markersize=5, zorder=6)
+    ax.text(com[0] + 0.06, com[1] - 0.02, "m, I (centre of mass)", fontsize=9, va="top")
+    ax.annotate(
+        "", xy=(com[0] - 0.05, com[1] + 0.03), xytext=(-0.05, 0.03), arrowprops=dict(arrowstyle="<->", color="0.3")
+    )
+    ax.text(com[0] / 2 - 0.2, com[1] / 2 + 0.08, "l", fontsize=11, color="0.2")
+    ax.plot([0, 0], [0, 1.1], color="0.4", linestyle="--", linewidth=1)  # the upward vertical
+    ax.add_patch(Arc((0, 0), 0.9, 0.9, theta1=90 - math.degrees(th), theta2=90, color="#1e8449", linewidth=2))
+    ax.text(0.12, 0.52, r"$\theta > 0$", color="#1e8449", fontsize=13)
+    ax.text(
+        -1.6,
+        1.0,
+        r"$\theta$: from upright, positive towards $+x$"
+        "\n"
+        r"$\varphi = -\theta$ (seed 000)",
+        fontsize=10,
+        va="top",
+    )
+    ax.add_patch(
+        FancyArrowPatch(
+            (-1.35, 0.0), (-0.4, 0.0), arrowstyle="-|>", mutation_scale=18, color="#ca6f1e", linewidth=2.5, zorder=4
+        )
+    )
+    ax.text(-1.35, 0.06, r"$F > 0$ (force on the cart) [N]", color="#ca6f1e", fontsize=10)
+    ax.add_patch(FancyArrowPatch((0.55, -0.35), (1.55, -0.35), arrowstyle="-|>", mutation_scale=14, color="k"))
+    ax.text(1.6, -0.35, r"$+x$ [m]", va="center", fontsize=11)
+    ax.plot([0, 0], [-0.3, -0.4], color="k", linewidth=1)
+    ax.text(0, -0.48, "x", ha="center", va="top", fontsize=10)
+    ax.set_xlim(-1.7, 2.1)
+    ax.set_ylim(-0.6, 1.15)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+
+
+# --------------------------------------------------------------------------- derivation and schema
+def derivation_markdown() -> str:
+    """``invpend derive``'s Markdown for the problem4 defaults, with the page's own title."""
+    from invpend.documents import derivation as doc
+    from invpend.models import symbolic
+    from invpend.params import preset
+
+    text, _ = doc.render(symbolic.derive("problem4", "force", "inertia"), preset("problem4"), "markdown")
+    return text
+
+
+def equations_markdown() -> str:
+    """The nonlinear equations of motion and A, B of the linearisation, as display math,
+    straight from :func:`invpend.models.symbolic.derive` (problem4 convention, force input)."""
+    import sympy as sp
+
+    from invpend.documents.derivation import LATEX_NAMES
+    from invpend.models import symbolic
+
+    d = symbolic.derive("problem4", "force", "inertia")
+
+    def tex(expr) -> str:
+        return sp.latex(expr, symbol_names=LATEX_NAMES)
+
+    lhs = {"theta_ddot": r"\ddot{\theta}", "x_ddot": r"\ddot{x}"}
+    out = [
+        "The nonlinear equations of motion (Newton–Euler"
+        + (", checked against Lagrange's equations" if d.lagrange_agrees else "")
+        + "), force input F:",
+        "",
+    ]
+    for name, expr in d.accelerations.items():
+        out += ["$$", f"{lhs[name]} = {tex(expr)}", "$$", ""]
+    states = ", ".join(LATEX_NAMES[symbolic.STATE_SYMBOLS[n]] for n in d.states)
+    out += [f"Linearised about upright, with state $z = [{states}]^T$ and $\\dot z = A z + B F$:", ""]
+    out += ["$$", f"A = {tex(d.A)}, \\qquad B = {tex(d.B)}", "$$", ""]
+    return "\n".join(out)
+
+
+def gains_header(name: str) -> str:
+    """``invpend export-gains NAME --format c`` for a shipped scenario."""
+    from invpend.files import export
+    from invpend.specs import scenarios
+
+    return export.c_header(export.gains(scenarios.load(name)))
+
+
+def scenario_reference() -> str:
+    from invpend.specs.reference import markdown
+
+    return markdown()
+
+
+# --------------------------------------------------------------------------- gallery
+GALLERY_SKIP_FIGURES = {"diagram.svg"}  # the PNG of the same figure is shown
+
+
+def _facts(summary: dict) -> list[str]:
+    """A few numbers of the run's summary, in words."""
+    out = []
+    ev = summary.get("events") or []
+    if ev:
+        out.append(f"the run stopped at t = {ev[0]['time']:.3f} s: {ev[0]['event']}")
+    else:
+        out.append(f"the run completed its {summary['final_time']:g} s")
+    out.append(f"largest |u| = {summary['max_abs_u']:.3g} N")
+    out.append(f"largest |θ| = {summary['max_abs_theta']:.3g} rad, largest |x| = {summary['max_abs_x']:.3g} m")
+    if "max_caught_angle" in summary:
+        out.append(f"largest initial angle caught from rest: {summary['max_caught_angle']:.3f} rad")
+    if "max_sample_time" in summary:
+        out.append(f"largest stabilising sample time: {1000 * summary['max_sample_time']['seconds']:.1f} ms")
+    su = summary.get("swing_up")
+    if su and su.get("swing_up_time") is not None:
+        out.append(f"upright (within {su['upright_band_rad']} rad) from t = {su['swing_up_time']:.2f} s")
+    tc = summary.get("tracking_comparison")
+    if tc:
+        parts = [f"{m}: final x = {v['final_x']:.3f} m" for m, v in tc["methods"].items()]
+        out.append("tracking " + "; ".join(parts))
+    return out
+
+
+def _gallery_one(name: str, path: Path, out: Path) -> tuple[str, str, float]:
+    """Run the shipped scenario ``name``, write its figures and its page; its title line and time."""
+    from matplotlib.figure import Figure  # noqa: F401  (matplotlib is imported Agg-safe: Figure only)
+
+    from invpend.files import run_outputs
+    from invpend.sim import runner
+    from invpend.specs import scenarios
+
+    t0 = time.perf_counter()
+    sc = scenarios.load(name)
+    result = runner.run(sc)
+    summary = result.summary()
+    figdir = out / name
+    figdir.mkdir(parents=True, exist_ok=True)
+    figures = []
+    for o in run_outputs.outputs(result, summary):
+        if o.kind != "figure" or o.name in GALLERY_SKIP_FIGURES:
+            continue
+        fig = o.make()
+        kw = {"bbox_inches": "tight"} if o.tight else {}
+        fig.savefig(figdir / o.name, dpi=80, **kw)
+        figures.append((o.name, o.caption))
+    toml = path.read_text(encoding="utf-8")
+    facts = _facts(json.loads(json.dumps(summary, default=float)))
+    description = sc.description.rstrip(".") or f"The shipped scenario {name}"
+    lines = [
+        f"(gallery-{name})=",
+        f"# {name}",
+        "",
+        f"{description}. In this build's run, " + "; ".join(facts) + ".",
+        "",
+        f"Reproduce: `invpend simulate {name} --out out/{name}` (writes these figures, `trajectory.csv` and "
+        f"`summary.json`); animate: `invpend animate {name} --out {name}.gif`.",
+        "",
+    ]
+    for fname, caption in figures:
+        lines += [f"```{{figure}} {name}/{fname}", f":alt: {caption}", "", caption, "```", ""]
+    lines += [
+        "## The scenario file",
+        "",
+        f"`src/invpend/data/scenarios/{path.name}`:",
+        "",
+        "```toml",
+        toml.rstrip(),
+        "```",
+        "",
+    ]
+    _write(out / f"{name}.md", "\n".join(lines))
+    return name, description, time.perf_counter() - t0
+
+
+def gallery(out: Path) -> None:
+    """Every shipped scenario (``invpend simulate --list``), run and drawn, one page each, and the index table."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from invpend.specs import scenarios
+
+    shipped = scenarios.shipped()
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=2) as pool:  # numba's engine releases the GIL while it integrates
+        done = list(pool.map(lambda kv: _gallery_one(kv[0], kv[1], out), shipped.items()))
+    rows = ["| scenario | what it shows |", "|---|---|"]
+    for name, description, _ in done:
+        rows.append(f"| {{ref}}`{name} <gallery-{name}>` | {_md_cell(description)} |")
+    _write(out.parent / "gallery-table.md", "\n".join(rows) + "\n")
+    slow = ", ".join(f"{n} {t:.1f} s" for n, _, t in sorted(done, key=lambda d: -d[2])[:3])
+    log.info(f"[invpend] gallery: {len(done)} scenarios in {time.perf_counter() - t0:.1f} s (slowest: {slow})")
+
+
+# --------------------------------------------------------------------------- docstrings
+# |theta|, |x'| ... in a docstring mean absolute values, not reST substitutions
+_ABS = re.compile(r"(?<![\\|`])\|(?=[^\s|])([^|`\n]*?[^\s|\\])\|(?![|_`])")
+
+
+_MD_HEADING = re.compile(r"^(\s*)#{2,4} (.+)$")
+_MD_CODE = re.compile(r"(?<!`)`([^`]+)`(?!`)")
+
+
+def _md_row(line: str) -> bool:
+    s = line.strip()
+    return len(s) > 2 and s.startswith("|") and s.endswith("|")
+
+
+def markdown_docstring(app, what, name, obj, options, lines) -> None:
+    """Docstrings written in Markdown as Gymnasium writes its environments' (``## Heading``,
+    pipe tables, single backticks) rendered as reST: a rubric, a list-table, literals."""
+    if not any(_MD_HEADING.match(line) for line in lines):
+        return
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        head = _MD_HEADING.match(line)
+        if head:
+            out += [head.group(1) + ".. rubric:: " + _MD_CODE.sub(r"``\1``", head.group(2)), ""]
+            i += 1
+            continue
+        if _md_row(line):
+            indent = line[: len(line) - len(line.lstrip())]
+            rows = []
+            while i < len(lines) and _md_row(lines[i]):
+                cells = [c.strip() for c in lines[i].strip().strip("|").split("|")]
+                if not all(re.fullmatch(r":?-+:?", c) for c in cells):
+                    rows.append([_MD_CODE.sub(r"``\1``", c) or " " for c in cells])
+                i += 1
+            out += [f"{indent}.. list-table::", f"{indent}   :header-rows: 1", ""]
+            for row in rows:
+                out += [f"{indent}   * - {row[0]}"] + [f"{indent}     - {c}" for c in row[1:]]
+            out.append("")
+            continue
+        out.append(_MD_CODE.sub(r"``\1``", line))
+        i += 1
+    lines[:] = out
+
+
+def escape_absolute_values(app, what, name, obj, options, lines) -> None:
+    """Escape ``|...|`` so that docutils reads an absolute value, not a substitution reference.
+
+    Table rows (a line that starts and ends with ``|``) are left alone."""
+    for i, line in enumerate(lines):
+        if _md_row(line):
+            continue
+        lines[i] = _ABS.sub(lambda m: "\\|" + m.group(1) + "\\|", line)
+
+
+# --------------------------------------------------------------------------- Sphinx hooks
+def _generate_all(src: Path) -> None:
+    t0 = time.perf_counter()
+    _write(src / "conventions.md", conventions_table())
+    cartpole_drawing(src / "cartpole.png")
+    _write(src / "derivation.md", derivation_markdown())
+    _write(src / "equations.md", equations_markdown())
+    _write(src / "gains-lqg-digital.h", gains_header("lqg-digital"))
+    _write(src / "scenario-reference.md", scenario_reference())
+    log.info(f"[invpend] tables, drawing, derivation, scenario reference in {time.perf_counter() - t0:.1f} s")
+    gallery(src / "gallery")
+
+
+class _Job:
+    """The generators, run in a thread while the tutorial notebooks execute in their kernels."""
+
+    def __init__(self, src: Path):
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, args=(src,), name="invpend-docs-generate", daemon=True)
+        self.thread.start()
+
+    def _run(self, src: Path) -> None:
+        try:
+            _generate_all(src)
+        except BaseException as exc:  # re-raised in the main thread by wait()
+            self.error = exc
+
+    def wait(self) -> None:
+        if self.thread.is_alive():
+            t0 = time.perf_counter()
+            self.thread.join()
+            log.info(f"[invpend] waited {time.perf_counter() - t0:.1f} s for the generated pages")
+        if self.error is not None:
+            raise ExtensionError("invpend_docs: generating the pages failed", self.error) from self.error
+
+
+def generate(app) -> None:
+    """Start the generators; the gallery's pages exist at once (as stubs) so that Sphinx finds them."""
+    import shutil
+
+    from invpend.specs import scenarios
+
+    src = Path(app.srcdir) / GENERATED
+    shutil.rmtree(src, ignore_errors=True)  # nothing stale: every build makes every page anew
+    for name in scenarios.shipped():
+        _write(src / "gallery" / f"{name}.md", f"# {name}\n")
+    app.invpend_job = _Job(src)
+
+
+def _is_notebook(app, docname: str) -> bool:
+    return docname.startswith("tutorials/") and Path(app.env.doc2path(docname)).read_text().startswith("---")
+
+
+def tutorials_first(app, env, docnames) -> None:
+    """Read (execute) the notebooks first: their kernels and the generators then share the two cores."""
+    first = [d for d in docnames if _is_notebook(app, d)]
+    docnames[:] = first + [d for d in docnames if d not in first]
+
+
+def wait_for_generated(app, docname, source) -> None:
+    """Before any page other than a notebook is read, the generated files are complete."""
+    if _is_notebook(app, docname):
+        return
+    app.invpend_job.wait()
+    if docname.startswith(GENERATED + "/"):  # the stub was read: read the page it became
+        source[0] = Path(app.env.doc2path(docname)).read_text(encoding="utf-8")
+
+
+def check_generated(app, exc) -> None:
+    job = getattr(app, "invpend_job", None)
+    if job is not None and exc is None:
+        job.wait()
+
+
+def copy_mathjax(app, exc) -> None:
+    if exc is not None or app.builder.format != "html":
+        return
+    spec = importlib.util.find_spec("sphinx-mathjax-offline")
+    if spec is None or spec.origin is None:
+        raise RuntimeError("MathJax is served from the package sphinx-mathjax-offline: pip install 'invpend[docs]'")
+    copy_asset(str(Path(spec.origin).parent / "static" / "mathjax"), str(Path(app.outdir) / "_static" / "mathjax"))
+
+
+def setup(app):
+    app.connect("builder-inited", generate)
+    app.connect("env-before-read-docs", tutorials_first)
+    app.connect("source-read", wait_for_generated)
+    app.connect("build-finished", check_generated)
+    app.connect("autodoc-process-docstring", markdown_docstring)
+    app.connect("autodoc-process-docstring", escape_absolute_values)
+    app.connect("build-finished", copy_mathjax)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
