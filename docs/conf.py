@@ -57,7 +57,8 @@ html_theme_options = {
     "footer_end": ["sphinx-version"],
 }
 html_context = {"default_mode": "light"}
-html_sidebars = {"index": [], "gallery/index": []}
+# the section navigation only where a section has pages to navigate
+html_sidebars = {"index": [], "getting-started": [], "about": [], "gallery/index": []}
 html_show_sourcelink = False
 html_copy_source = False
 

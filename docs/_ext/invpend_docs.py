@@ -50,13 +50,15 @@ def conventions_table() -> str:
     """The conventions as a Markdown table, read from :data:`invpend.conventions.CONVENTIONS`."""
     from invpend import conventions as C
 
-    rows = ["| convention | state | output | angle | meaning |", "|---|---|---|---|---|"]
+    rows = ["| convention | state | output | angle |", "|---|---|---|---|"]
     for c in C.CONVENTIONS.values():
         states = ", ".join(f"`{s}` [{C.UNITS[s]}]" for s in c.states)
         outputs = ", ".join(f"`{s}`" for s in c.outputs)
-        lean = "+x" if c.angle_sign > 0 else "-x"
-        angle = f"`{c.angle}` ({C.relation(c.angle)}), positive leaning towards {lean}"
-        rows.append(f"| `{c.name}` | {states} | {outputs} | {angle} | {_md_cell(c.description)} |")
+        lean = "+x" if c.angle_sign > 0 else "−x"
+        rel = C.relation(c.angle)  # in problem4 terms: "phi = -theta"
+        angle = f"`{c.angle}`" + (f" ({rel.split(' = ', 1)[1]})" if rel != f"{c.angle} = {c.angle}" else "")
+        angle += f": 0 = upright, positive leaning towards {lean}"
+        rows.append(f"| `{c.name}` | {states} | {outputs} | {angle} |")
     return "\n".join(rows) + "\n"
 
 
@@ -67,51 +69,47 @@ def cartpole_drawing(path: Path) -> None:
 
     from invpend import conventions as C
 
-    th = math.radians(25.0)  # a positive theta: leaning towards +x (conventions.PROBLEM4.angle_sign)
-    sign = C.PROBLEM4.angle_sign
-    L = 1.0
-    fig = Figure(figsize=(6.4, 4.0), dpi=110, layout="constrained")
+    sign = C.PROBLEM4.angle_sign  # +1: a positive theta leans towards +x
+    th = math.radians(25.0)
+    L, top = 1.1, 0.32  # drawn rod length, height of the pivot on the cart
+    fig = Figure(figsize=(7.0, 4.6), dpi=110, layout="constrained")
     ax = fig.add_subplot()
     ax.set_aspect("equal")
     ax.axis("off")
-    ax.plot([-1.6, 1.9], [-0.18, -0.18], color="0.35", linewidth=2)  # the track
-    ax.add_patch(Rectangle((-0.35, -0.15), 0.7, 0.3, facecolor="#4a6fa5", edgecolor="k", zorder=3))
-    ax.text(0, 0, "M", color="white", ha="center", va="center", fontsize=12, zorder=4)
-    for xw in (-0.22, 0.22):
-        ax.add_patch(Rectangle((xw - 0.05, -0.2), 0.1, 0.05, facecolor="k", zorder=3))
-    tip = (sign * L * math.sin(th), L * math.cos(th))
-    ax.plot([0, tip[0]], [0, tip[1]], color="#b03a2e", linewidth=5, solid_capstyle="round", zorder=5)
-    com = (tip[0] / 2, tip[1] / 2)
-    ax.plot(*com, "o", color="k", markersize=5, zorder=6)
-    ax.text(com[0] + 0.06, com[1] - 0.02, "m, I (centre of mass)", fontsize=9, va="top")
-    ax.annotate(
-        "", xy=(com[0] - 0.05, com[1] + 0.03), xytext=(-0.05, 0.03), arrowprops=dict(arrowstyle="<->", color="0.3")
-    )
-    ax.text(com[0] / 2 - 0.2, com[1] / 2 + 0.08, "l", fontsize=11, color="0.2")
-    ax.plot([0, 0], [0, 1.1], color="0.4", linestyle="--", linewidth=1)  # the upward vertical
-    ax.add_patch(Arc((0, 0), 0.9, 0.9, theta1=90 - math.degrees(th), theta2=90, color="#1e8449", linewidth=2))
-    ax.text(0.12, 0.52, r"$\theta > 0$", color="#1e8449", fontsize=13)
-    ax.text(
-        -1.6,
-        1.0,
-        r"$\theta$: from upright, positive towards $+x$"
-        "\n"
-        r"$\varphi = -\theta$ (seed 000)",
-        fontsize=10,
-        va="top",
-    )
-    ax.add_patch(
-        FancyArrowPatch(
-            (-1.35, 0.0), (-0.4, 0.0), arrowstyle="-|>", mutation_scale=18, color="#ca6f1e", linewidth=2.5, zorder=4
-        )
-    )
-    ax.text(-1.35, 0.06, r"$F > 0$ (force on the cart) [N]", color="#ca6f1e", fontsize=10)
-    ax.add_patch(FancyArrowPatch((0.55, -0.35), (1.55, -0.35), arrowstyle="-|>", mutation_scale=14, color="k"))
-    ax.text(1.6, -0.35, r"$+x$ [m]", va="center", fontsize=11)
-    ax.plot([0, 0], [-0.3, -0.4], color="k", linewidth=1)
-    ax.text(0, -0.48, "x", ha="center", va="top", fontsize=10)
-    ax.set_xlim(-1.7, 2.1)
-    ax.set_ylim(-0.6, 1.15)
+    ax.plot([-1.75, 1.9], [-0.07, -0.07], color="0.35", linewidth=2)  # the track
+    ax.add_patch(Rectangle((-0.4, 0.0), 0.8, top, facecolor="#4a6fa5", edgecolor="k", zorder=3))
+    for xw in (-0.25, 0.25):
+        ax.add_patch(Rectangle((xw - 0.06, -0.06), 0.12, 0.06, facecolor="k", zorder=3))
+    ax.text(-0.22, top / 2, "M", color="white", ha="center", va="center", fontsize=14, zorder=4)
+    pivot = (0.0, top)
+    tip = (pivot[0] + sign * L * math.sin(th), pivot[1] + L * math.cos(th))
+    ax.plot([pivot[0], tip[0]], [pivot[1], tip[1]], color="#b03a2e", linewidth=6, solid_capstyle="round", zorder=5)
+    ax.plot(*pivot, "o", color="k", markersize=6, zorder=6)
+    com = ((pivot[0] + tip[0]) / 2, (pivot[1] + tip[1]) / 2)
+    ax.plot(*com, "o", color="k", markersize=7, zorder=6)
+    ax.text(com[0] + 0.1, com[1] - 0.04, "centre of mass\nm, I", fontsize=11, va="center")
+    nx, ny = -math.cos(th), math.sin(th)  # unit normal to the rod, to its left
+    off = 0.13
+    ax.annotate("", xy=(com[0] + off * nx, com[1] + off * ny), xytext=(pivot[0] + off * nx, pivot[1] + off * ny),
+                arrowprops=dict(arrowstyle="<->", color="0.25", linewidth=1.2))
+    ax.text((pivot[0] + com[0]) / 2 + 1.9 * off * nx, (pivot[1] + com[1]) / 2 + 1.9 * off * ny, "l",
+            fontsize=13, color="0.2", ha="center", va="center", style="italic")
+    ax.plot([0, 0], [top, top + 1.0], color="0.4", linestyle="--", linewidth=1)  # the upward vertical
+    ax.add_patch(Arc(pivot, 1.3, 1.3, theta1=90 - math.degrees(th), theta2=90, color="#1e8449", linewidth=2))
+    mid = math.radians(90 - math.degrees(th) / 2)
+    ax.text(0.8 * math.cos(mid), top + 0.8 * math.sin(mid), r"$\theta$", color="#1e8449", fontsize=16,
+            ha="center", va="center")
+    ax.text(-1.75, 1.55, r"$\theta$: from upright, positive leaning towards $+x$" "\n"
+            r"$\varphi = -\theta$ (seed 000's angle)", fontsize=11, va="top")
+    ax.add_patch(FancyArrowPatch((-1.5, top / 2), (-0.42, top / 2), arrowstyle="-|>", mutation_scale=20,
+                                 color="#ca6f1e", linewidth=2.5, zorder=4))
+    ax.text(-1.5, top / 2 + 0.07, r"$F > 0$ [N]", color="#ca6f1e", fontsize=12, va="bottom")
+    ax.add_patch(FancyArrowPatch((-1.75, -0.32), (1.75, -0.32), arrowstyle="-|>", mutation_scale=16, color="k"))
+    ax.text(1.8, -0.32, r"$+x$ [m]", va="center", fontsize=12)
+    ax.plot([0, 0], [-0.27, -0.37], color="k", linewidth=1.2)
+    ax.text(0, -0.42, "x: the cart's position", ha="center", va="top", fontsize=11)
+    ax.set_xlim(-1.8, 2.3)
+    ax.set_ylim(-0.6, 1.6)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
 
