@@ -53,7 +53,7 @@ def test_unresolved_invpend_cross_references_are_found(check, tmp_path):
         tmp_path,
         {
             "index.html": '<a class="reference internal" href="index.html"><code class="xref py py-func">'
-            "invpend.ok</code></a> <code class=\"xref py py-func\">invpend.sim.gone</code>"
+            'invpend.ok</code></a> <code class="xref py py-func">invpend.sim.gone</code>'
             ' <code class="xref py py-class">object</code>'
         },
     )
@@ -69,7 +69,7 @@ def test_resources_from_the_network_are_found(check, tmp_path):
             '<link rel="stylesheet" href="//fonts.example.org/css">'
             '<link rel="canonical" href="https://example.org/docs/">'  # a link, not loaded
             '<img srcset="a.png 1x, http://example.org/b.png 2x">'
-            '<div style="background: url(\'https://example.org/bg.png\')"></div>'
+            "<div style=\"background: url('https://example.org/bg.png')\"></div>"
             '<script src="_static/local.js"></script>',
             "_static/theme.css": "",
         },

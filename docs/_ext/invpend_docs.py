@@ -90,19 +90,54 @@ def cartpole_drawing(path: Path) -> None:
     ax.text(com[0] + 0.1, com[1] - 0.04, "centre of mass\nm, I", fontsize=11, va="center")
     nx, ny = -math.cos(th), math.sin(th)  # unit normal to the rod, to its left
     off = 0.13
-    ax.annotate("", xy=(com[0] + off * nx, com[1] + off * ny), xytext=(pivot[0] + off * nx, pivot[1] + off * ny),
-                arrowprops=dict(arrowstyle="<->", color="0.25", linewidth=1.2))
-    ax.text((pivot[0] + com[0]) / 2 + 1.9 * off * nx, (pivot[1] + com[1]) / 2 + 1.9 * off * ny, "l",
-            fontsize=13, color="0.2", ha="center", va="center", style="italic")
+    ax.annotate(
+        "",
+        xy=(com[0] + off * nx, com[1] + off * ny),
+        xytext=(pivot[0] + off * nx, pivot[1] + off * ny),
+        arrowprops=dict(arrowstyle="<->", color="0.25", linewidth=1.2),
+    )
+    ax.text(
+        (pivot[0] + com[0]) / 2 + 1.9 * off * nx,
+        (pivot[1] + com[1]) / 2 + 1.9 * off * ny,
+        "l",
+        fontsize=13,
+        color="0.2",
+        ha="center",
+        va="center",
+        style="italic",
+    )
     ax.plot([0, 0], [top, top + 1.0], color="0.4", linestyle="--", linewidth=1)  # the upward vertical
     ax.add_patch(Arc(pivot, 1.3, 1.3, theta1=90 - math.degrees(th), theta2=90, color="#1e8449", linewidth=2))
     mid = math.radians(90 - math.degrees(th) / 2)
-    ax.text(0.8 * math.cos(mid), top + 0.8 * math.sin(mid), r"$\theta$", color="#1e8449", fontsize=16,
-            ha="center", va="center")
-    ax.text(-1.75, 1.55, r"$\theta$: from upright, positive leaning towards $+x$" "\n"
-            r"$\varphi = -\theta$ (seed 000's angle)", fontsize=11, va="top")
-    ax.add_patch(FancyArrowPatch((-1.5, top / 2), (-0.42, top / 2), arrowstyle="-|>", mutation_scale=20,
-                                 color="#ca6f1e", linewidth=2.5, zorder=4))
+    ax.text(
+        0.8 * math.cos(mid),
+        top + 0.8 * math.sin(mid),
+        r"$\theta$",
+        color="#1e8449",
+        fontsize=16,
+        ha="center",
+        va="center",
+    )
+    ax.text(
+        -1.75,
+        1.55,
+        r"$\theta$: from upright, positive leaning towards $+x$"
+        "\n"
+        r"$\varphi = -\theta$ (seed 000's angle)",
+        fontsize=11,
+        va="top",
+    )
+    ax.add_patch(
+        FancyArrowPatch(
+            (-1.5, top / 2),
+            (-0.42, top / 2),
+            arrowstyle="-|>",
+            mutation_scale=20,
+            color="#ca6f1e",
+            linewidth=2.5,
+            zorder=4,
+        )
+    )
     ax.text(-1.5, top / 2 + 0.07, r"$F > 0$ [N]", color="#ca6f1e", fontsize=12, va="bottom")
     ax.add_patch(FancyArrowPatch((-1.75, -0.32), (1.75, -0.32), arrowstyle="-|>", mutation_scale=16, color="k"))
     ax.text(1.8, -0.32, r"$+x$ [m]", va="center", fontsize=12)
@@ -125,32 +160,22 @@ def derivation_markdown() -> str:
     return text
 
 
-def equations_markdown() -> str:
-    """The nonlinear equations of motion and A, B of the linearisation, as display math,
-    straight from :func:`invpend.models.symbolic.derive` (problem4 convention, force input)."""
-    import sympy as sp
+def _sections(markdown: str, titles: tuple[str, ...]) -> str:
+    """The ``## `` sections of a Markdown text whose titles start with one of ``titles``, as ``### ``."""
+    out, keep = [], False
+    for line in markdown.splitlines():
+        if line.startswith("## "):
+            keep = line[3:].startswith(titles)
+            line = "#" + line if keep else line
+        if keep:
+            out.append(line)
+    return "\n".join(out) + "\n"
 
-    from invpend.documents.derivation import LATEX_NAMES
-    from invpend.models import symbolic
 
-    d = symbolic.derive("problem4", "force", "inertia")
-
-    def tex(expr) -> str:
-        return sp.latex(expr, symbol_names=LATEX_NAMES)
-
-    lhs = {"theta_ddot": r"\ddot{\theta}", "x_ddot": r"\ddot{x}"}
-    out = [
-        "The nonlinear equations of motion (Newton–Euler"
-        + (", checked against Lagrange's equations" if d.lagrange_agrees else "")
-        + "), force input F:",
-        "",
-    ]
-    for name, expr in d.accelerations.items():
-        out += ["$$", f"{lhs[name]} = {tex(expr)}", "$$", ""]
-    states = ", ".join(LATEX_NAMES[symbolic.STATE_SYMBOLS[n]] for n in d.states)
-    out += [f"Linearised about upright, with state $z = [{states}]^T$ and $\\dot z = A z + B F$:", ""]
-    out += ["$$", f"A = {tex(d.A)}, \\qquad B = {tex(d.B)}", "$$", ""]
-    return "\n".join(out)
+def equations_markdown(derivation: str) -> str:
+    """The nonlinear equations of motion and the state-space model, the derivation page's own
+    sections (one renderer: :func:`invpend.documents.derivation.render`)."""
+    return _sections(derivation, ("Nonlinear equations of motion", "Linearization about upright", "State-space model"))
 
 
 def gains_header(name: str) -> str:
@@ -326,8 +351,9 @@ def _generate_all(src: Path) -> None:
     t0 = time.perf_counter()
     _write(src / "conventions.md", conventions_table())
     cartpole_drawing(src / "cartpole.png")
-    _write(src / "derivation.md", derivation_markdown())
-    _write(src / "equations.md", equations_markdown())
+    derivation = derivation_markdown()
+    _write(src / "derivation.md", derivation)
+    _write(src / "equations.md", equations_markdown(derivation))
     _write(src / "gains-lqg-digital.h", gains_header("lqg-digital"))
     _write(src / "scenario-reference.md", scenario_reference())
     log.info(f"[invpend] tables, drawing, derivation, scenario reference in {time.perf_counter() - t0:.1f} s")
@@ -389,6 +415,19 @@ def wait_for_generated(app, docname, source) -> None:
         source[0] = Path(app.env.doc2path(docname)).read_text(encoding="utf-8")
 
 
+def copy_notebooks(app, exc) -> None:
+    """The executed tutorial notebooks (myst-nb's jupyter_execute) as downloads: ``notebooks/NAME.ipynb``."""
+    if exc is not None or app.builder.format != "html":
+        return
+    import shutil
+
+    executed = Path(app.outdir).parent / "jupyter_execute" / "tutorials"
+    target = Path(app.outdir) / "notebooks"
+    target.mkdir(exist_ok=True)
+    for nb in executed.glob("*.ipynb"):
+        shutil.copy2(nb, target / nb.name)
+
+
 def check_generated(app, exc) -> None:
     job = getattr(app, "invpend_job", None)
     if job is not None and exc is None:
@@ -412,4 +451,5 @@ def setup(app):
     app.connect("autodoc-process-docstring", markdown_docstring)
     app.connect("autodoc-process-docstring", escape_absolute_values)
     app.connect("build-finished", copy_mathjax)
+    app.connect("build-finished", copy_notebooks)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
