@@ -2,6 +2,7 @@
 
     python docs/check_site.py docs/_build/html [--screenshots DIR] [--no-browser]
 
+0. every public module of invpend has its page in the API reference;
 1. every tutorial notebook executed: its page has cell outputs, figures among them, and no
    error output (myst-nb's ``nb_execution_raise_on_error`` already stops the build on one);
 2. no link or resource in any built page points to a missing file or a missing anchor
@@ -177,6 +178,21 @@ def check_no_network(site: Path) -> list[str]:
     return problems
 
 
+def check_api_pages(site: Path) -> list[str]:
+    """Every public module of invpend (none of its dotted parts starting with ``_``) has its API page."""
+    import pkgutil
+
+    import invpend
+
+    problems = []
+    for mod in pkgutil.walk_packages(invpend.__path__, "invpend."):
+        if any(part.startswith("_") for part in mod.name.split(".")):
+            continue
+        if not (site / "reference" / "api" / f"{mod.name}.html").exists():
+            problems.append(f"reference/api/{mod.name}.html: the API page of a public module is missing")
+    return problems
+
+
 def check_notebooks(site: Path) -> list[str]:
     """Each tutorial page holds executed output (figures among it) and no error output."""
     problems = []
@@ -305,7 +321,7 @@ def main(argv=None) -> int:
     if not (site / "index.html").exists():
         print(f"check_site: {site} holds no built site", file=sys.stderr)
         return 2
-    problems = check_notebooks(site)
+    problems = check_notebooks(site) + check_api_pages(site)
     links, external = check_links(site)
     problems += links + check_no_network(site)
     n_pages = len(built_pages(site))

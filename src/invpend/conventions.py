@@ -35,6 +35,7 @@ import numpy as np
 
 from .errors import ModelError
 
+#: the unit of each state (of every convention), of the force F and of the cart acceleration a
 UNITS = {
     "theta": "rad",
     "theta_dot": "rad/s",

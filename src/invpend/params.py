@@ -264,6 +264,7 @@ class Motor:
 #: Problem 4 of seed 001: M=1.42, m=0.12, b=0.1, l=0.188, I=0.0014, g=9.8.
 PROBLEM4 = Params(M=1.42, m=0.12, b=0.1, l=0.188, I=0.0014, g=9.8)
 
+#: the parameter presets by name (``problem4``, ``problem4-pid``)
 PRESETS: dict[str, Params] = {
     "problem4": PROBLEM4,
     # seed 001's PID code sets I = 0.014, ten times the problem statement's value.

@@ -1,6 +1,6 @@
 """The derivation as a document: Markdown (``$...$`` math), LaTeX or plain text.
 
-Every formula is produced by sympy from :mod:`invpend.symbolic`; nothing is
+Every formula is produced by sympy from :mod:`invpend.models.symbolic`; nothing is
 typed in by hand except the prose.
 """
 

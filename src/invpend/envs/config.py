@@ -23,7 +23,7 @@ GYMNASIUM_CARTPOLE = Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0, g=9.8)
 
 OBS = conventions.GYMNASIUM
 
-#: defaults of each task; every one can be changed through gymnasium.make(id, **options)
+#: defaults of each task; every one can be changed through ``gymnasium.make(id, **options)``
 TASKS: dict[str, dict] = {
     # 10 N motor and +-0.8 m track of the shipped swing-up scenario; Gymnasium's 12 degrees and 20 ms
     "balance": dict(

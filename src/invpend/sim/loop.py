@@ -3,7 +3,7 @@
 A :class:`Loop` is the block diagram: plant, controller, actuator saturation,
 disturbance forces, measurement noise, cart reference and an optional
 sample-and-hold.  :func:`simulate` runs it with the compiled engine
-(:mod:`invpend.engine`) and returns a :class:`Trajectory`.
+(:mod:`invpend.sim.engine`) and returns a :class:`Trajectory`.
 :func:`to_control` hands the same loop to python-control as an
 interconnected system.
 

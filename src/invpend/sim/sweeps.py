@@ -2,7 +2,7 @@
 
 A sweep spec (TOML) names a ``kind`` and a base ``[scenario]`` (any scenario
 keys: plant, controller, actuator, limits, simulation), plus the table of its
-kind.  Runs go through the batch engine (:mod:`invpend.batch`) in chunks, so a
+kind.  Runs go through the batch engine (:mod:`invpend.sim.batch`) in chunks, so a
 progress bar can follow them, Ctrl-C keeps what finished, and the chunks can
 go to Dask workers (:func:`run` with ``client``).
 """
