@@ -2,7 +2,7 @@
 
 At each sample the controller solves, on the zero-order-hold model
 e[k+1] = Phi e[k] + Gamma u[k] of the linearisation (e = z - z_ref,
-z_ref = [0, 0, r, 0]),
+z_ref = [0, 0, r, 0]), ::
 
     min  sum_{k<N} e_k' Q e_k + u_k' R u_k  +  e_N' P e_N  +  sum_k (w1 s_k + w2 s_k^2)
     s.t. e_0 = z - z_ref,  e_{k+1} = Phi e_k + Gamma u_k,

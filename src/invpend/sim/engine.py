@@ -16,7 +16,7 @@ The plant's equations are :func:`invpend.models.nonlinear.accelerations_core`
 functions numpy code calls, compiled here: the dynamics exist once.
 
 The closed loop, with w = [z, r] (plant state in the problem4 convention and
-cart reference):
+cart reference)::
 
     continuous controller:  xc' = Ac xc + Bc w,  u_c = Cc xc + Dc w
     sampled controller:     at t_k = k Ts, w_k = [z(t_k) + noise_k, r(t_k)],

@@ -36,9 +36,9 @@ from .loop import ATOL, MAX_POINTS, RTOL, STATES, Loop, Trajectory, _initial
 @dataclasses.dataclass(frozen=True)
 class SampledTrajectory(Trajectory):
     """A :class:`~invpend.sim.loop.Trajectory` of a Python-sampled loop, with the
-    solver's record per sample.
+    solver's record per sample (the attributes below, besides the trajectory's).
 
-    Attributes (besides the trajectory's)
+    Attributes
     ----------
     sample_t : ndarray
         Sample instants [s].
