@@ -12,7 +12,13 @@ reset on termination / truncation as a training loop does):
   vectorization_mode="vector_entry_point")``: Gymnasium's CartPoleVectorEnv
   (numpy, the fastest thing Gymnasium offers), the bridge and exact Balance,
   each with numba's threads and on one thread;
-- a rendered rgb_array frame against a step.
+- a rendered rgb_array frame against a step;
+- the ceiling of exact mode: the lanes' right-hand side alone (ns per plant
+  and evaluation, one thread, :func:`invpend.sim.stepper._lanes_rhs` in a
+  compiled loop), times the evaluations one 20 ms period takes (6 per
+  Dormand-Prince step, counted, plus 2 for the first step size), on all of
+  numba's threads: the fastest exact mode could step at the engine's
+  tolerances, against Gymnasium's vector env.
 
 Timings on a shared 2-core machine are noisy: blocks are interleaved and the
 best kept, and only ratios measured here, in this process, are printed.
@@ -113,6 +119,14 @@ def main() -> None:
     for name, r in rates.items():
         print(f"  {name:40s} {r:14,.0f}   {r / ref:6.3f}x Gymnasium")
     print(f"  bridge vs Gymnasium's vector env over {m} steps: largest observation difference {diff:.1e}")
+    import numba
+
+    ns, evals, ceiling = exact_ceiling(vecs["CartPoleBalance-v0 exact, threads"][0], numba.get_num_threads(), 5)
+    print(
+        f"  exact-mode ceiling: {ns:.1f} ns a lane right-hand side (1 thread) x {evals:.1f} evaluations an env-step"
+        f" -> {ceiling:,.0f} env-steps/s on {numba.get_num_threads()} threads = {ceiling / ref:.2f}x Gymnasium;"
+        f" exact mode reaches {rates['CartPoleBalance-v0 exact, threads'] / ceiling:.0%} of it"
+    )
 
     print("\nrendering (rgb_array, 600 x 400) against a step of CartPoleBalance-v0:")
     env = gym.make("invpend/CartPoleBalance-v0", render_mode="rgb_array")
@@ -130,6 +144,49 @@ def main() -> None:
         )
     except gym.error.DependencyNotInstalled:
         print("  (Gymnasium's own frame needs pygame)")
+
+
+def exact_ceiling(vec_env, n_threads: int, repeats: int) -> tuple[float, float, float]:
+    """(ns per lane right-hand side on one thread, right-hand sides per env-step,
+    the env-steps/s they allow on n_threads) for the plants of ``vec_env``."""
+    from numba import njit
+
+    from invpend.sim import stepper
+    from invpend.sim.loop import ATOL, RTOL
+
+    @njit(cache=False, error_model="numpy")
+    def rhs_loop(P, Y, reps, L):
+        _, Pl, F, _, K, _, V = stepper.lane_work(L)
+        Yl = np.zeros((4, L))
+        for l in range(L):
+            for q in range(7):
+                Pl[q, l] = P[l, q]
+            for i in range(4):
+                Yl[i, l] = Y[l, i]
+            F[l] = 1.0
+        for _ in range(reps):
+            stepper._lanes_rhs(Yl, K[1], Pl, F, True, V[0], V[1])
+            for l in range(L):
+                Yl[0, l] += 1e-12 * K[1, 1, l]  # a dependency, so that no evaluation is skipped
+        return Yl[0, 0]
+
+    env = vec_env.unwrapped
+    L, reps = stepper.LANES, 20_000
+    P, Z = env._P[:L].copy(), env._Z[:L].copy()
+    rhs_loop(P, Z, 10, L)
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        rhs_loop(P, Z, reps, L)
+        best = min(best, time.perf_counter() - t)
+    ns = best / reps / L * 1e9
+    K, y_tmp, out = np.empty((stepper._N_STAGES + 1, 4)), np.empty(4), np.empty(4)
+    steps = [
+        stepper.advance(env._P[i], env._Z[i], f, 0.02, True, RTOL, ATOL, K, y_tmp, out)
+        for i, f in zip(range(env.num_envs), np.random.default_rng(0).uniform(-10, 10, env.num_envs))
+    ]
+    evals = 6 * float(np.mean(steps)) + 2
+    return ns, evals, n_threads / (evals * ns * 1e-9)
 
 
 def rates_single_step(env) -> float:

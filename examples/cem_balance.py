@@ -60,6 +60,11 @@ def main() -> None:
     n_elite = max(2, args.population // 5)
     history = []
     t0 = time.perf_counter()
+    for e in (envs, check):  # the compiled step: loaded from numba's cache, or compiled once (tens of seconds)
+        e.reset(seed=0)
+        e.step(np.zeros((e.num_envs, 1)))
+    print(f"compiled step ready in {time.perf_counter() - t0:.1f} s (not counted below)")
+    t0 = time.perf_counter()
     for gen in range(args.generations):
         W = mean + std * rng.standard_normal((args.population, 4))
         R = episode_returns(envs, W, seed=args.seed * 1000 + gen)

@@ -272,8 +272,9 @@ def test_per_environment_parameters_in_the_vector_env():
     vec.step(U)
     from invpend.sim.stepper import step
 
-    for i, p in enumerate(plants):
-        np.testing.assert_array_equal(vec.unwrapped.state[i], step(Z0[i], float(U[i, 0]), 0.02, p))
+    for i, p in enumerate(plants):  # (the vector form's SIMD sin and cos: see the test below)
+        np.testing.assert_allclose(vec.unwrapped.state[i], step(Z0[i], float(U[i, 0]), 0.02, p), rtol=0, atol=1e-12)
+    assert np.abs(vec.unwrapped.state[0] - vec.unwrapped.state[3]).max() > 1e-4  # the plants differ
 
 
 def test_action_delay_and_sensor_noise():
@@ -354,12 +355,23 @@ def test_render_rgb_array_and_human(monkeypatch):
 
 
 def test_make_without_import_and_the_entry_point():
+    # Gymnasium 1.x reads no entry points (gymnasium/envs/registration.py: _find_spec imports the
+    # module before the colon); make and make_vec both go through it
     code = (
-        "import gymnasium as gym; e = gym.make('invpend.envs:invpend/CartPoleBalance-v0'); "
-        "print(type(e.unwrapped).__name__)"
+        "import sys, gymnasium as gym; assert 'invpend.envs' not in sys.modules; "
+        "e = gym.make('invpend.envs:invpend/CartPoleBalance-v0'); "
+        "v = gym.make_vec('invpend.envs:invpend/CartPoleSwingUp-v0', num_envs=2, "
+        "vectorization_mode='vector_entry_point'); "
+        "print(type(e.unwrapped).__name__, type(v.unwrapped).__name__)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "CartPoleBalanceEnv"
+    assert out.stdout.strip() == "CartPoleBalanceEnv CartPoleSwingUpVectorEnv"
+    bare = subprocess.run(
+        [sys.executable, "-c", "import gymnasium as gym; gym.make('invpend/CartPoleBalance-v0')"],
+        capture_output=True,
+        text=True,
+    )
+    assert bare.returncode != 0 and "NamespaceNotFound" in bare.stderr  # as the README says: no plugin loading
     (ep,) = [e for e in importlib.metadata.entry_points(group="gymnasium.envs") if e.name == "invpend"]
     assert ep.load() is invpend.envs.register_envs
 
@@ -402,7 +414,9 @@ def test_a_bad_vector_action_changes_nothing():
 @pytest.mark.parametrize("env_id", ["invpend/CartPoleSwingUp-v0", "invpend/CartPoleBalance-v0"])
 def test_vector_env_steps_like_the_single_env(env_id):
     """One lane of the vector form is the single environment, step for step
-    (the same start draw, the same compiled row), until its episode ends."""
+    (the same start draw, the same step control), until its episode ends: to
+    1e-12, not bit for bit, because the vector form integrates in SIMD lanes
+    whose sin and cos are the engine's polynomial (within 1.2e-16 of numpy's)."""
     single = _quiet_make(env_id, action_delay=True)
     vec = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", action_delay=True)
     o1, _ = single.reset(seed=9)
@@ -412,7 +426,40 @@ def test_vector_env_steps_like_the_single_env(env_id):
     for f in rng.uniform(-10, 10, 300):
         s1 = single.step(np.array([f], dtype=np.float32))
         s2 = vec.step(np.array([[f]], dtype=np.float32))
-        np.testing.assert_array_equal(s2[0][0], s1[0])
-        assert (s2[1][0], s2[2][0]) == (s1[1], s1[2])
+        np.testing.assert_allclose(s2[0][0], s1[0], rtol=0, atol=1e-12)
+        assert s2[1][0] == pytest.approx(s1[1], rel=1e-12, abs=1e-12) and s2[2][0] == s1[2]
         if s1[2]:
             break
+
+
+def test_lockstep_lanes_equal_the_one_plant_stepper():
+    """advance_lanes (the vector environments' exact integrator: LANES plants
+    side by side, each its own step sizes) against advance, one plant at a
+    time: per-plant parameters, random states and forces, a plant count that
+    is not a multiple of LANES, angles beyond the polynomial sin's range."""
+    from invpend.sim import stepper
+    from invpend.sim.loop import ATOL, RTOL
+
+    rng = np.random.default_rng(12)
+    n = 3 * stepper.LANES + 5
+    base = np.array([PROBLEM4.M, PROBLEM4.m, PROBLEM4.b, PROBLEM4.l, PROBLEM4.I, PROBLEM4.g, PROBLEM4.c])
+    P = base * rng.uniform(0.7, 1.3, (n, 7))
+    Z = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-5, 5, n), rng.uniform(-1, 1, n), rng.uniform(-2, 2, n)])
+    Z[4, 0] = 2e5  # numpy's sin and cos in that lane only
+    U = rng.uniform(-20, 20, n)
+    out = np.full_like(Z, np.nan)
+    for chunks in (1, 2):
+        stepper._step_lanes(P, Z, U, 0.02, True, RTOL, ATOL, out, stepper.LANES, chunks)
+        K, y_tmp, one = np.empty((stepper._N_STAGES + 1, 4)), np.empty(4), np.empty(4)
+        for i in range(n):
+            assert stepper.advance(P[i], Z[i], U[i], 0.02, True, RTOL, ATOL, K, y_tmp, one) > 0
+            np.testing.assert_allclose(out[i], one, rtol=1e-13, atol=1e-13)
+        assert np.abs(out - Z).min(axis=0).max() > 0  # every plant moved
+
+
+def test_import_envs_stays_light():
+    """import invpend.envs loads neither python-control, matplotlib, sympy nor pygame."""
+    heavy = ("control", "matplotlib", "sympy", "pygame")
+    code = f"import sys, invpend.envs; print([m for m in {heavy!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

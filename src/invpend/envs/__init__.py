@@ -8,7 +8,16 @@ physics, integrated exactly, and Gymnasium's CartPole-v1 reproduced.
     envs = gym.make_vec("invpend/CartPoleSwingUp-v0", num_envs=1024, vectorization_mode="vector_entry_point")
 
 Without the import, ``gym.make("invpend.envs:invpend/CartPoleBalance-v0")``
-imports this module itself (Gymnasium 1.x no longer reads plugin entry points).
+(and ``gym.make_vec`` alike) imports this module itself: Gymnasium's
+``gymnasium/envs/registration.py``, function ``_find_spec`` (which ``make`` and
+``make_vec`` call), imports the module named before the colon.  A bare
+``gym.make("invpend/CartPoleBalance-v0")`` without the import fails with
+``NamespaceNotFound``: Gymnasium 1.x reads no plugin entry points (checked in
+1.4.0: nothing in the package calls ``importlib.metadata.entry_points``;
+``gymnasium/envs/__init__.py`` only registers Gymnasium's own ids, although its
+docstring still says it loads plugins).  The ``gymnasium.envs`` entry point
+stays declared in pyproject.toml for Gymnasium versions that read it (0.29.1's
+``load_plugin_envs`` in registration.py, which its envs/__init__.py calls).
 Needs the ``gym`` extra: ``pip install 'invpend[gym]'``.
 """
 

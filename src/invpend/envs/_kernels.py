@@ -161,41 +161,64 @@ def write_obs(z, a, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _step_row(p, z, F, a, K, y_tmp, obs):
-    """One environment's step; returns (reward, terminated)."""
+def _before(z, F, a):
+    """What a step knows before the plant moves: (the force clipped to the
+    limit, the reward so far)."""
     fmax = a[MAX_FORCE]
     if F > fmax:
         F = fmax
     elif F < -fmax:
         F = -fmax
-    kind = int(a[REWARD])
     reward = 1.0
-    if kind == QUADRATIC:
+    if int(a[REWARD]) == QUADRATIC:
         # left rectangle of the integral of z'Qz + R F^2 over the period
         acc = a[R_WEIGHT] * F * F
         for i in range(4):
             for j in range(4):
                 acc += z[i] * a[QC + 4 * i + j] * z[j]
         reward = -acc * a[DT]
-    _advance(p, z, F, a, K, y_tmp)
+    return F, reward
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _after(p, z, F, reward, a, obs):
+    """The rest of a step once the plant has moved: end stops, termination,
+    the reward, the observation; returns (reward, terminated)."""
     if a[END_STOPS] > 0.5:
         _end_stop(p, z, a[X_LIMIT])
     term = _terminated(z, a)
+    kind = int(a[REWARD])
     if kind == SMOOTH_UPRIGHT:
-        reward = _smooth_upright(z, F, fmax)
+        reward = _smooth_upright(z, F, a[MAX_FORCE])
     elif kind == SUTTON_BARTO:
         reward = -1.0 if term else 0.0
     write_obs(z, a, obs)
     return reward, term
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _step_row(p, z, F, a, K, y_tmp, obs):
+    """One environment's step; returns (reward, terminated)."""
+    F, reward = _before(z, F, a)
+    _advance(p, z, F, a, K, y_tmp)
+    return _after(p, z, F, reward, a, obs)
+
+
+#: the single environment's buffer: parameters, state, force, observation, [reward, terminated]
+ONE_P, ONE_Z, ONE_U, ONE_OBS, ONE_OUT, ONE_SIZE = 0, 7, 11, 12, 16, 18
+
+
 @njit(cache=True, error_model="numpy")
-def step_one(P, Z, U, a, work, obs, out):
-    """Row 0 only, without threads (the single environment): out = [reward,
-    terminated]; ``work`` (stages + 2, 4) holds the integrator's work arrays."""
-    r, t = _step_row(P[0], Z[0], U[0], a, work[:_N_WORK], work[_N_WORK], obs[0])
-    out[0] = r
-    out[1] = 1.0 if t else 0.0
+def step_one(buf, a, work):
+    """The single environment's step (no threads) on its buffer (layout
+    ``ONE_*``): the state advanced, the observation, reward and termination
+    written; ``work`` (stages + 2, 4) holds the integrator's work arrays."""
+    z = buf[ONE_Z : ONE_Z + 4]
+    r, t = _step_row(
+        buf[ONE_P : ONE_P + 7], z, buf[ONE_U], a, work[:_N_WORK], work[_N_WORK], buf[ONE_OBS : ONE_OBS + 4]
+    )
+    buf[ONE_OUT] = r
+    buf[ONE_OUT + 1] = 1.0 if t else 0.0
 
 
 def _force(act, fmax):
@@ -233,57 +256,88 @@ def _start_row(z, a, o):
 def _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc):
     """Row r of :func:`step_all`; returns 1 if it finished, else 0."""
     if prev_done[r]:
-        write_obs(Z[r], a, obs[r])
-        rew[r] = 0.0
-        term[r] = False
-        trunc[r] = False
-        steps[r] = 0
-        prev_done[r] = False
-        if u_prev.shape[0] > 0:
-            u_prev[r] = 0.0
+        _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc)
         return 0
     F = _force(actions[r], a[MAX_FORCE])
     if u_prev.shape[0] > 0:
         F, u_prev[r] = u_prev[r], F
     w = work[r]
     rr, tt = _step_row(P[r], Z[r], F, a, w[:_N_WORK], w[_N_WORK], obs[r])
-    rew[r] = rr
-    term[r] = tt
+    return _record(r, rr, tt, steps, prev_done, max_steps, rew, term, trunc)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc):
+    """Row r's autoreset step (Gymnasium's next-step mode): its start observed,
+    reward 0, neither terminated nor truncated, step count 0, no delayed force."""
+    write_obs(Z[r], a, obs[r])
+    rew[r] = 0.0
+    term[r] = False
+    trunc[r] = False
+    steps[r] = 0
+    prev_done[r] = False
+    if u_prev.shape[0] > 0:
+        u_prev[r] = 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _record(r, reward, terminated, steps, prev_done, max_steps, rew, term, trunc):
+    """Row r's reward, termination, step count and truncation after its step;
+    returns 1 if it finished (to reset at the next step), else 0."""
+    rew[r] = reward
+    term[r] = terminated
     steps[r] += 1
     tr = steps[r] >= max_steps
     trunc[r] = tr
-    if tt or tr:
+    if terminated or tr:
         prev_done[r] = True
         return 1
     return 0
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _prepare(Z, actions, a, prev_done, starts):
+    """The serial part of a vector step: every action checked before anything
+    changes (False: an invalid one), then the environments that finished at the
+    last step put at their starts, the columns of ``starts`` (4, n, observation
+    order) in row order."""
+    N = Z.shape[0]
+    for r in range(N):
+        if not (prev_done[r] or np.isfinite(_force(actions[r], a[MAX_FORCE]))):
+            return False
+    j = 0
+    for r in range(N):
+        if prev_done[r] and j < starts.shape[1]:
+            _start_row(Z[r], a, starts[:, j])
+            j += 1
+    return True
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
-def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, rows, starts, max_steps, obs, rew, term, trunc):
+def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, starts, max_steps, obs, rew, term, trunc, n_chunks):
     """One step of N environments with Gymnasium's next-step autoreset, in one call.
 
-    Rows with ``prev_done`` (listed in ``rows``, in order) are reset to the
-    columns of ``starts`` (4, len(rows), observation order): reward 0, not
-    terminated or truncated, step count 0, their action ignored, as
-    Gymnasium's CartPoleVectorEnv.  The others advance by one period under
-    their action: a force [N] (float ``actions``), or 0 / 1 for -F_max / +F_max
-    (integer ``actions``); with ``u_prev`` non-empty each applies the previous
-    step's force (one-step delay).  ``work`` (N, stages + 2, 4) holds the
-    integrator's work arrays (allocated once: an allocation per row costs more
-    than an Euler step).  Returns how many environments finished (to reset at
-    the next step), or -1 (nothing changed) for an invalid action.  On numba's threads (the
-    caller may set their number to 1: numba compiles this loop into much
-    faster code than the same loop without ``parallel``, measured 29 against
-    373 us at N = 1024 with the Euler bridge).
+    Rows with ``prev_done`` are reset to the columns of ``starts`` (4, n_done,
+    observation order, in row order): reward 0, not terminated or truncated,
+    step count 0, their action ignored, as Gymnasium's CartPoleVectorEnv.  The
+    others advance by one period under their action: a force [N] (float
+    ``actions``), or 0 / 1 for -F_max / +F_max (integer ``actions``); with
+    ``u_prev`` non-empty each applies the previous step's force (one-step
+    delay).  ``work`` (N, stages + 2, 4) holds the integrator's work arrays
+    (allocated once: an allocation per row costs more than an Euler step).
+    Returns how many environments finished (to reset at the next step), or -1
+    (nothing changed) for an invalid action.  The rows are split into
+    ``n_chunks`` contiguous chunks on numba's threads (1: one thread, without
+    changing numba's thread count, which costs more than a small step).
     """
-    for r in range(Z.shape[0]):  # every action checked before anything changes
-        if not (prev_done[r] or np.isfinite(_force(actions[r], a[MAX_FORCE]))):
-            return -1
-    for j in range(rows.shape[0]):
-        _start_row(Z[rows[j]], a, starts[:, j])
+    if not _prepare(Z, actions, a, prev_done, starts):
+        return -1
+    N = Z.shape[0]
+    n_chunks = max(1, min(N, n_chunks))
     n_done = 0
-    for r in prange(Z.shape[0]):
-        n_done += _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
+    for c in prange(n_chunks):
+        for r in range(c * N // n_chunks, (c + 1) * N // n_chunks):
+            n_done += _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
     return n_done
 
 
@@ -292,3 +346,54 @@ def write_obs_rows(Z, rows, a, obs):
     """write_obs for the given rows (the environments just reset)."""
     for r in rows:
         write_obs(Z[r], a, obs[r])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def step_all_lanes(
+    P_all, Z, actions, u_prev, a, steps, prev_done, starts, max_steps, obs, rew, term, trunc, L, n_chunks
+):
+    """:func:`step_all` for the exact integrator: the plants of LANES
+    environments integrated side by side (:func:`invpend.sim.stepper.advance_lanes`,
+    SIMD lockstep, each lane its own step sizes), the blocks split into one
+    contiguous chunk per thread.  The same arguments (and L, the lanes, and
+    ``n_chunks``, the threads), the same results (to the last bits of sin and
+    cos: see advance_lanes)."""
+    if not _prepare(Z, actions, a, prev_done, starts):
+        return -1
+    N = Z.shape[0]
+    dt, rtol, atol = a[DT], a[RTOL], a[ATOL]
+    delay = u_prev.shape[0] > 0
+    n_blocks = (N + L - 1) // L
+    n_chunks = max(1, min(n_blocks, n_chunks))
+    n_done = 0
+    for c in prange(n_chunks):
+        Y, P, F, act, K, W, V = stepper.lane_work(L)
+        R0 = np.zeros(L)
+        for b in range(c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks):
+            for l in range(L):
+                r = b * L + l
+                rr = min(r, N - 1)  # lanes past the end integrate the last plant, unused
+                act[l] = False
+                if r < N and prev_done[r]:
+                    _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc)
+                    F[l] = 0.0
+                elif r < N:
+                    f = _force(actions[r], a[MAX_FORCE])
+                    if delay:
+                        f, u_prev[r] = u_prev[r], f
+                    F[l], R0[l] = _before(Z[r], f, a)
+                    act[l] = True
+                for i in range(4):
+                    Y[i, l] = Z[rr, i]
+                for q in range(7):
+                    P[q, l] = P_all[rr, q]
+            stepper.advance_lanes(P, Y, F, dt, True, rtol, atol, act, K, W, V)
+            for l in range(L):
+                if act[l]:
+                    r = b * L + l
+                    z = Z[r]
+                    for i in range(4):
+                        z[i] = Y[i, l]
+                    rr_, tt = _after(P_all[r], z, F[l], R0[l], a, obs[r])
+                    n_done += _record(r, rr_, tt, steps, prev_done, max_steps, rew, term, trunc)
+    return n_done

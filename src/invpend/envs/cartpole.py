@@ -23,8 +23,9 @@ from gymnasium.vector.utils import batch_space
 from .. import conventions
 from ..errors import ModelError
 from ..params import Params, with_pendulum
+from ..sim.stepper import LANES
 from . import _kernels as k
-from .config import EnvConfig, configure
+from .config import EnvConfig, configure, obs_permutation
 from .render import Renderer, Window
 
 _OBS_DOC = """
@@ -98,6 +99,12 @@ def _starts(cfg: EnvConfig, rng: np.random.Generator, n: int, low: float, high: 
     return np.ascontiguousarray(conventions.convert_state(o.T, conventions.GYMNASIUM, conventions.PROBLEM4))
 
 
+#: z = (SIGN o)[_TO_STATE]: the gymnasium convention's signed permutation read backwards (the
+#: single environment's reset, where convert_state's generality cost more than the step)
+_PERM, _SIGN = obs_permutation()
+_TO_STATE = np.argsort(_PERM)
+
+
 def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
     """What the single and vector environments set up alike: the validated
     options, the render mode, the rate, dtypes and the kernel's task array."""
@@ -132,11 +139,14 @@ class _CartPoleEnv(gym.Env):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
         self.observation_space = _obs_space(cfg, self._dtype)
-        self._P = _row(cfg.params)[None, :].copy()
-        self._Z = np.zeros((1, 4))
-        self._U = np.zeros(1)
-        self._obs = np.zeros((1, 4))
-        self._out = np.zeros(2)  # reward, terminated
+        # one buffer for the compiled step (handing numba one array costs less than five), read through views
+        self._buf = np.zeros(k.ONE_SIZE)
+        self._P = self._buf[k.ONE_P : k.ONE_P + 7].reshape(1, 7)
+        self._P[0] = _row(cfg.params)
+        self._Z = self._buf[k.ONE_Z : k.ONE_Z + 4].reshape(1, 4)
+        self._U = self._buf[k.ONE_U : k.ONE_U + 1]
+        self._obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].reshape(1, 4)
+        self._out = self._buf[k.ONE_OUT : k.ONE_OUT + 2]  # reward, terminated
         self._work = np.empty((k._N_WORK + 1, 4))
         self._delay = cfg.action_delay
         self._u_prev = 0.0
@@ -160,7 +170,7 @@ class _CartPoleEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         low, high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
-        self._Z[:] = _starts(self.config, self.np_random, 1, low, high)
+        self._Z[0] = (_SIGN * _start_obs(self.config, self.np_random, 1, low, high)[:, 0])[_TO_STATE]
         if self.config.randomize:
             self._P[:] = self.config.draw_params(self.np_random, 1)
         self._u_prev = 0.0
@@ -197,7 +207,7 @@ class _CartPoleEnv(gym.Env):
         if self._delay:
             u, self._u_prev = self._u_prev, u
         self._U[0] = u
-        k.step_one(self._P, self._Z, self._U, self._args, self._work, self._obs, self._out)
+        k.step_one(self._buf, self._args, self._work)
         self._force = min(max(u, -self._fmax), self._fmax)
         reward, terminated = float(self._out[0]), bool(self._out[1])
         if self._discrete and terminated:
@@ -262,6 +272,7 @@ class _CartPoleVectorEnv(VectorEnv):
             raise ModelError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         # threads=None: numba's threads from 256 environments on; below, one thread is faster
         self._threads = bool(num_envs >= 256 if threads is None else threads)
+        self._chunks = numba.get_num_threads() if self._threads else 1  # contiguous chunks of rows, one a thread
         rows = None
         if "params" in options and isinstance(options["params"], list | tuple | np.ndarray):
             rows = self._per_env_rows(options.pop("params"), num_envs, options.get("pendulum"))
@@ -282,10 +293,10 @@ class _CartPoleVectorEnv(VectorEnv):
         self._U = np.zeros(num_envs)
         self._u_prev = np.zeros(num_envs if cfg.action_delay else 0)
         self._obs = np.zeros((num_envs, 4))
-        self._work = np.empty((num_envs, k._N_WORK + 1, 4))
+        self._lanes = cfg.integrator == "exact"  # SIMD lockstep (advance_lanes); Euler rows one by one
+        self._work = np.empty((0 if self._lanes else num_envs, k._N_WORK + 1, 4))
         self._rdtype = np.float32 if cfg.task == "gymnasium" else np.float64
         self._n_done = 0
-        self._no_rows = np.zeros(0, dtype=np.int64)
         self._no_starts = np.zeros((4, 0))
         self.steps = np.zeros(num_envs, dtype=np.int32)
         self.prev_done = np.zeros(num_envs, dtype=np.bool_)
@@ -340,27 +351,35 @@ class _CartPoleVectorEnv(VectorEnv):
                 raise ModelError(f"actions must hold one force [N] per environment ({self.num_envs}), got {a.shape}")
             a = a.reshape(self.num_envs).astype(np.float64, copy=False)
         n_done = self._n_done
+        starts = self._no_starts
         if (
             n_done
         ):  # next-step autoreset: draw the starts first (Gymnasium draws them after its step; no other draw between)
-            rows = np.flatnonzero(self.prev_done)
             starts = _start_obs(self.config, self.np_random, n_done, self._low, self._high)
             if self.config.randomize:
-                self._P[rows] = self.config.draw_params(self.np_random, n_done)
-        else:
-            rows, starts = self._no_rows, self._no_starts
+                self._P[np.flatnonzero(self.prev_done)] = self.config.draw_params(self.np_random, n_done)
         N = self.num_envs
         obs = np.empty((N, 4), dtype=self._dtype)
         reward = np.empty(N, dtype=self._rdtype)
         terminated = np.empty(N, dtype=np.bool_)
         truncated = np.empty(N, dtype=np.bool_)
+        chunks = self._chunks
         if not self._threads:
+            # one thread: numba's count set to 1 (thread-local: only this thread's next parallel regions)
+            # rather than a chunk count of 1 alone, which still wakes the other threads (and on a loaded
+            # machine waits for them: milliseconds)
             threads = numba.get_num_threads()
-            numba.set_num_threads(1)  # thread-local in numba: only this thread's next parallel regions
-        n = k.step_all(
-            self._P, self._Z, a, self._u_prev, self._args, self._work, self.steps, self.prev_done, rows, starts,
-            self.max_episode_steps, obs, reward, terminated, truncated,
-        )  # fmt: skip
+            numba.set_num_threads(1)
+        if self._lanes:
+            n = k.step_all_lanes(
+                self._P, self._Z, a, self._u_prev, self._args, self.steps, self.prev_done, starts,
+                self.max_episode_steps, obs, reward, terminated, truncated, LANES, chunks,
+            )  # fmt: skip
+        else:
+            n = k.step_all(
+                self._P, self._Z, a, self._u_prev, self._args, self._work, self.steps, self.prev_done, starts,
+                self.max_episode_steps, obs, reward, terminated, truncated, chunks,
+            )  # fmt: skip
         if not self._threads:
             numba.set_num_threads(threads)
         if n < 0:

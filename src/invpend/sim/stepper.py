@@ -21,7 +21,24 @@ from numba import njit, prange
 
 from ..errors import ModelError
 from ..params import PROBLEM4, Params
-from .engine import N_STAGES, dp_step, grow, held_input_rhs, initial_step, shrink
+from .engine import (
+    _EXPONENT,
+    MAX_FACTOR,
+    MIN_FACTOR,
+    N_STAGES,
+    RK_A,
+    RK_B,
+    RK_E,
+    SAFETY,
+    SINCOS_RANGE,
+    _accel_trig,
+    dp_step,
+    grow,
+    held_input_rhs,
+    initial_step,
+    shrink,
+    sincos,
+)
 from .loop import ATOL, RTOL
 
 _N_STAGES = N_STAGES  # work arrays K are (_N_STAGES + 1, 4) (sim/series.py sizes its own)
@@ -69,6 +86,239 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
             K[0, i] = K[N_STAGES, i]
         t = dt if h_step >= dt - t else t + h_step
     return steps
+
+
+# ---------------------------------------------------------------- many plants in SIMD lockstep
+
+#: plants :func:`advance_lanes` integrates side by side in the vector environments (structure
+#: of arrays, the lane index last, so that LLVM vectorises every lane loop: two 4-wide registers)
+LANES = 8
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _lanes_rhs(Y, OUT, P, F, force_input, sn, cs):
+    """z' of L plants: Y, OUT (4, L), P (7, L) parameter columns, F (L,) held
+    inputs; sn, cs (L,) work.  Lane by lane the sums of :func:`held_input_rhs`, with the
+    engine's vectorisable :func:`~invpend.sim.engine.sincos`."""
+    L = Y.shape[1]  # a trip count known only at run time: LLVM vectorises these loops, unrolled ones it did not
+    for l in range(L):
+        sn[l], cs[l] = sincos(Y[0, l])
+    big = False
+    for l in range(L):  # (a separate loop: the test inside the one above kept it scalar)
+        if not abs(Y[0, l]) <= SINCOS_RANGE:
+            big = True
+    if big:  # numpy's sin and cos where the reduction would lose accuracy (lane by lane: no lane sees another)
+        for l in range(L):
+            if not abs(Y[0, l]) <= SINCOS_RANGE:
+                sn[l] = np.sin(Y[0, l])
+                cs[l] = np.cos(Y[0, l])
+    for l in range(L):
+        thdd, xdd = _accel_trig(P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l], P[6, l], sn[l], cs[l],
+                                Y[1, l], Y[3, l], F[l], force_input)  # fmt: skip
+        OUT[0, l] = Y[1, l]
+        OUT[1, l] = thdd
+        OUT[2, l] = Y[3, l]
+        OUT[3, l] = xdd
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V):
+    """:func:`advance` for L plants at once (SIMD lockstep), in place.
+
+    Each lane takes the steps :func:`advance` takes (the same first step size,
+    the same step-size controller, its own step sizes); only sin and cos are
+    the engine's :func:`~invpend.sim.engine.sincos` (within 1.2e-16 of numpy's),
+    so a lane equals :func:`advance` to rounding, not bit for bit.
+
+    Parameters
+    ----------
+    P : ndarray (7, L)
+        Parameter rows [M, m, b, l, I, g, c] as columns [kg, kg, N s/m, m, kg m^2, m/s^2, N m s/rad].
+    Y : ndarray (4, L)
+        States [theta, theta_dot, x, x_dot] (problem4 convention) [rad, rad/s, m, m/s];
+        overwritten with the states after ``dt``.
+    F : ndarray (L,)
+        Held inputs: force [N] (or cart acceleration [m/s^2] with ``force_input`` False).
+    dt : float
+        Interval [s].
+    force_input : bool
+        True: ``F`` is a force.
+    rtol, atol : float
+        The engine's tolerances.
+    act : ndarray (L,)
+        Lanes to integrate; the others are left as they are.
+    K, W, V : ndarray
+        Work arrays from :func:`lane_work`: (stages + 1, 4, L), (2, 4, L), (10, L).
+
+    Returns
+    -------
+    int
+        How many lanes broke down (step-size underflow; their state is NaN).
+    """
+    Y_new, Y_tmp = W[0], W[1]
+    H, HN, T, EN, acc, sn, cs, live, rej, last = V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9]
+    n = 4
+    L = Y.shape[1]
+    _lanes_rhs(Y, K[0], P, F, force_input, sn, cs)
+    # the first step size of each lane (engine.initial_step, lane by lane)
+    for l in range(L):
+        EN[l] = 0.0
+        acc[l] = 0.0
+    for i in range(n):
+        for l in range(L):
+            sc = atol + abs(Y[i, l]) * rtol
+            EN[l] += (Y[i, l] / sc) ** 2
+            acc[l] += (K[0, i, l] / sc) ** 2
+    for l in range(L):
+        d0 = np.sqrt(EN[l] / n)
+        d1 = np.sqrt(acc[l] / n)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        H[l] = min(h0, dt)
+        acc[l] = d1
+    for i in range(n):
+        for l in range(L):
+            Y_tmp[i, l] = Y[i, l] + H[l] * K[0, i, l]
+    _lanes_rhs(Y_tmp, K[N_STAGES], P, F, force_input, sn, cs)
+    for l in range(L):
+        EN[l] = 0.0
+    for i in range(n):
+        for l in range(L):
+            sc = atol + abs(Y[i, l]) * rtol
+            EN[l] += ((K[N_STAGES, i, l] - K[0, i, l]) / sc) ** 2
+    for l in range(L):
+        h0 = H[l]
+        d1 = acc[l]
+        d2 = np.sqrt(EN[l] / n) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** -_EXPONENT
+        HN[l] = min(100 * h0, h1, dt)
+        T[l] = 0.0
+        rej[l] = 0.0
+        live[l] = 1.0 if act[l] else 0.0
+    failed = 0
+    while True:
+        n_live = 0
+        for l in range(L):
+            if live[l] > 0.0:
+                n_live += 1
+        if n_live == 0:
+            return failed
+        for l in range(L):
+            rest = dt - T[l]
+            h_step = min(HN[l], rest)
+            last[l] = 1.0 if h_step >= rest else 0.0
+            H[l] = h_step if live[l] > 0.0 else 0.0
+        # one Dormand-Prince step of every lane (engine.dp_step, lane by lane).  The twin of the engine's
+        # _lanes_step, which is bound to the closed loop's right-hand side; one lane step taking its
+        # right-hand side as an argument, as dp_step does, would serve both (the engine's file)
+        for s in range(1, N_STAGES + 1):
+            out = Y_tmp if s < N_STAGES else Y_new
+            for i in range(n):
+                for l in range(L):
+                    acc[l] = 0.0
+                for j in range(s):
+                    c = RK_A[s, j] if s < N_STAGES else RK_B[j]
+                    for l in range(L):
+                        acc[l] += c * K[j, i, l]
+                for l in range(L):
+                    out[i, l] = Y[i, l] + H[l] * acc[l]
+            _lanes_rhs(out, K[s], P, F, force_input, sn, cs)
+        for l in range(L):
+            EN[l] = 0.0
+        for i in range(n):
+            for l in range(L):
+                acc[l] = 0.0
+            for j in range(N_STAGES + 1):
+                e = RK_E[j]
+                for l in range(L):
+                    acc[l] += e * K[j, i, l]
+            for l in range(L):
+                sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
+                EN[l] += (H[l] * acc[l] / sc) ** 2
+        for l in range(L):
+            en = np.sqrt(EN[l] / n)
+            EN[l] = en if np.isfinite(en) else 1e10
+        # each lane's own step-size control (advance's, lane by lane)
+        for l in range(L):
+            if live[l] <= 0.0:
+                continue
+            h_step = H[l]
+            if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, dt)):
+                for i in range(n):
+                    Y[i, l] = np.nan
+                live[l] = 0.0
+                failed += 1
+                continue
+            en = EN[l]
+            if en > 1.0:
+                HN[l] = h_step * max(MIN_FACTOR, SAFETY * en**_EXPONENT)
+                rej[l] = 1.0
+                continue
+            factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**_EXPONENT)
+            HN[l] = h_step * (min(1.0, factor) if rej[l] > 0.0 else factor)
+            rej[l] = 0.0
+            for i in range(n):
+                Y[i, l] = Y_new[i, l]
+                K[0, i, l] = K[N_STAGES, i, l]
+            if last[l] > 0.0:
+                T[l] = dt
+                live[l] = 0.0
+            else:
+                T[l] = T[l] + h_step
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def lane_work(L):
+    """The work arrays of :func:`advance_lanes`.
+
+    Parameters
+    ----------
+    L : int
+        Lanes.  It must reach compiled code as a run-time value (an argument):
+        with the trip count known at compile time LLVM unrolled the lane loops
+        and then vectorised none of them.
+
+    Returns
+    -------
+    tuple of ndarray
+        (Y (4, L), P (7, L), F (L,), act (L,) bool, K, W, V), zeros.
+    """
+    Y = np.zeros((4, L))
+    P = np.zeros((7, L))
+    F = np.zeros(L)
+    act = np.zeros(L, dtype=np.bool_)
+    K = np.zeros((N_STAGES + 1, 4, L))
+    W = np.zeros((2, 4, L))
+    V = np.zeros((10, L))
+    return Y, P, F, act, K, W, V
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _step_lanes(P_all, Z, U, dt, force_input, rtol, atol, out, L, n_chunks):
+    """:func:`_step_many` in SIMD lockstep: blocks of L plants (:data:`LANES`),
+    the blocks split into ``n_chunks`` contiguous chunks, one per thread."""
+    N = Z.shape[0]
+    shared = P_all.shape[0] == 1
+    n_blocks = (N + L - 1) // L
+    n_chunks = max(1, min(n_blocks, n_chunks))
+    for c in prange(n_chunks):
+        Y, P, F, act, K, W, V = lane_work(L)
+        for b in range(c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks):
+            for l in range(L):
+                r = min(b * L + l, N - 1)  # lanes past the end integrate the last plant, unused
+                act[l] = b * L + l < N
+                for i in range(4):
+                    Y[i, l] = Z[r, i]
+                for q in range(7):
+                    P[q, l] = P_all[0 if shared else r, q]
+                F[l] = U[r]
+            advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V)
+            for l in range(L):
+                if act[l]:
+                    for i in range(4):
+                        out[b * L + l, i] = Y[i, l]
 
 
 @njit(cache=True, parallel=True)
