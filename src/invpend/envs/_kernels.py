@@ -348,52 +348,64 @@ def write_obs_rows(Z, rows, a, obs):
         write_obs(Z[r], a, obs[r])
 
 
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _lanes_chunk(P_all, Z, actions, u_prev, a, steps, prev_done, max_steps, obs, rew, term, trunc, b0, b1, work, R0):
+    """Blocks b0..b1-1 of :func:`step_all_lanes` (without numba's reference
+    counting: it allocates nothing, its caller hands it the lanes' work arrays);
+    returns how many environments finished."""
+    Y, P, F, act, K, W, V = work
+    N = Z.shape[0]
+    L = Y.shape[1]
+    delay = u_prev.shape[0] > 0
+    n_done = 0
+    for b in range(b0, b1):
+        for l in range(L):
+            r = b * L + l
+            rr = min(r, N - 1)  # lanes past the end integrate the last plant, unused
+            act[l] = False
+            if r < N and prev_done[r]:
+                _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc)
+                F[l] = 0.0
+            elif r < N:
+                f = _force(actions[r], a[MAX_FORCE])
+                if delay:
+                    f, u_prev[r] = u_prev[r], f
+                F[l], R0[l] = _before(Z[r], f, a)
+                act[l] = True
+            for i in range(4):
+                Y[i, l] = Z[rr, i]
+            for q in range(7):
+                P[q, l] = P_all[rr, q]
+        stepper.advance_lanes(P, Y, F, a[DT], True, a[RTOL], a[ATOL], act, K, W, V)
+        for l in range(L):
+            if act[l]:
+                r = b * L + l
+                z = Z[r]
+                for i in range(4):
+                    z[i] = Y[i, l]
+                rr_, tt = _after(P_all[r], z, F[l], R0[l], a, obs[r])
+                n_done += _record(r, rr_, tt, steps, prev_done, max_steps, rew, term, trunc)
+    return n_done
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_all_lanes(
     P_all, Z, actions, u_prev, a, steps, prev_done, starts, max_steps, obs, rew, term, trunc, L, n_chunks
 ):
-    """:func:`step_all` for the exact integrator: the plants of LANES
+    """:func:`step_all` for the exact integrator: the plants of L
     environments integrated side by side (:func:`invpend.sim.stepper.advance_lanes`,
-    SIMD lockstep, each lane its own step sizes), the blocks split into one
-    contiguous chunk per thread.  The same arguments (and L, the lanes, and
-    ``n_chunks``, the threads), the same results (to the last bits of sin and
-    cos: see advance_lanes)."""
+    SIMD lockstep, each lane its own step sizes), the blocks split into
+    ``n_chunks`` contiguous chunks, one a thread.  The same arguments (and L,
+    the lanes), the same results to rounding (the lanes' sin and cos: see
+    advance_lanes)."""
     if not _prepare(Z, actions, a, prev_done, starts):
         return -1
-    N = Z.shape[0]
-    dt, rtol, atol = a[DT], a[RTOL], a[ATOL]
-    delay = u_prev.shape[0] > 0
-    n_blocks = (N + L - 1) // L
+    n_blocks = (Z.shape[0] + L - 1) // L
     n_chunks = max(1, min(n_blocks, n_chunks))
     n_done = 0
     for c in prange(n_chunks):
-        Y, P, F, act, K, W, V = stepper.lane_work(L)
+        work = stepper.lane_work(L)
         R0 = np.zeros(L)
-        for b in range(c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks):
-            for l in range(L):
-                r = b * L + l
-                rr = min(r, N - 1)  # lanes past the end integrate the last plant, unused
-                act[l] = False
-                if r < N and prev_done[r]:
-                    _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc)
-                    F[l] = 0.0
-                elif r < N:
-                    f = _force(actions[r], a[MAX_FORCE])
-                    if delay:
-                        f, u_prev[r] = u_prev[r], f
-                    F[l], R0[l] = _before(Z[r], f, a)
-                    act[l] = True
-                for i in range(4):
-                    Y[i, l] = Z[rr, i]
-                for q in range(7):
-                    P[q, l] = P_all[rr, q]
-            stepper.advance_lanes(P, Y, F, dt, True, rtol, atol, act, K, W, V)
-            for l in range(L):
-                if act[l]:
-                    r = b * L + l
-                    z = Z[r]
-                    for i in range(4):
-                        z[i] = Y[i, l]
-                    rr_, tt = _after(P_all[r], z, F[l], R0[l], a, obs[r])
-                    n_done += _record(r, rr_, tt, steps, prev_done, max_steps, rew, term, trunc)
+        n_done += _lanes_chunk(P_all, Z, actions, u_prev, a, steps, prev_done, max_steps, obs, rew, term, trunc,
+                               c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks, work, R0)  # fmt: skip
     return n_done

@@ -112,13 +112,18 @@ def _lanes_rhs(Y, OUT, P, F, force_input, sn, cs):
             if not abs(Y[0, l]) <= SINCOS_RANGE:
                 sn[l] = np.sin(Y[0, l])
                 cs[l] = np.cos(Y[0, l])
+    # the rows as 1-d arrays: LLVM then vectorises this loop, divisions included (the engine's finding:
+    # with 2-d indexing it cannot identify the array bounds and leaves the loop scalar)
+    M, m, b, lp, I, g, c = P[0], P[1], P[2], P[3], P[4], P[5], P[6]
+    thd, xd, out_thdd, out_xdd = Y[1], Y[3], OUT[1], OUT[3]
     for l in range(L):
-        thdd, xdd = _accel_trig(P[0, l], P[1, l], P[2, l], P[3, l], P[4, l], P[5, l], P[6, l], sn[l], cs[l],
-                                Y[1, l], Y[3, l], F[l], force_input)  # fmt: skip
+        thdd, xdd = _accel_trig(M[l], m[l], b[l], lp[l], I[l], g[l], c[l], sn[l], cs[l], thd[l], xd[l], F[l],
+                                force_input)  # fmt: skip
+        out_thdd[l] = thdd
+        out_xdd[l] = xdd
+    for l in range(L):
         OUT[0, l] = Y[1, l]
-        OUT[1, l] = thdd
         OUT[2, l] = Y[3, l]
-        OUT[3, l] = xdd
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -295,30 +300,44 @@ def lane_work(L):
     return Y, P, F, act, K, W, V
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+#: kernels that allocate nothing run without numba's reference counting (as the engine's: counting
+#: the references of every row and work array an inlined piece re-binds costs more than the arithmetic)
+_NO_REFCOUNT = dict(cache=True, error_model="numpy", _nrt=False)
+
+
+@njit(**_NO_REFCOUNT)
+def _lanes_chunk(P_all, Z, U, dt, force_input, rtol, atol, out, b0, b1, work):
+    """Blocks b0..b1-1 of :func:`_step_lanes` on the work arrays of :func:`lane_work`."""
+    Y, P, F, act, K, W, V = work
+    N = Z.shape[0]
+    L = Y.shape[1]
+    shared = P_all.shape[0] == 1
+    for b in range(b0, b1):
+        for l in range(L):
+            r = min(b * L + l, N - 1)  # lanes past the end integrate the last plant, unused
+            act[l] = b * L + l < N
+            for i in range(4):
+                Y[i, l] = Z[r, i]
+            for q in range(7):
+                P[q, l] = P_all[0 if shared else r, q]
+            F[l] = U[r]
+        advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V)
+        for l in range(L):
+            if act[l]:
+                for i in range(4):
+                    out[b * L + l, i] = Y[i, l]
+
+
+@njit(cache=True, parallel=True)
 def _step_lanes(P_all, Z, U, dt, force_input, rtol, atol, out, L, n_chunks):
     """:func:`_step_many` in SIMD lockstep: blocks of L plants (:data:`LANES`),
     the blocks split into ``n_chunks`` contiguous chunks, one per thread."""
-    N = Z.shape[0]
-    shared = P_all.shape[0] == 1
-    n_blocks = (N + L - 1) // L
+    n_blocks = (Z.shape[0] + L - 1) // L
     n_chunks = max(1, min(n_blocks, n_chunks))
     for c in prange(n_chunks):
-        Y, P, F, act, K, W, V = lane_work(L)
-        for b in range(c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks):
-            for l in range(L):
-                r = min(b * L + l, N - 1)  # lanes past the end integrate the last plant, unused
-                act[l] = b * L + l < N
-                for i in range(4):
-                    Y[i, l] = Z[r, i]
-                for q in range(7):
-                    P[q, l] = P_all[0 if shared else r, q]
-                F[l] = U[r]
-            advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V)
-            for l in range(L):
-                if act[l]:
-                    for i in range(4):
-                        out[b * L + l, i] = Y[i, l]
+        work = lane_work(L)
+        _lanes_chunk(P_all, Z, U, dt, force_input, rtol, atol, out, c * n_blocks // n_chunks,
+                     (c + 1) * n_blocks // n_chunks, work)  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
