@@ -48,10 +48,13 @@ def _single(env, actions):
     return run
 
 
-def _vector(env, actions):
+def _vector(env, actions, times=None):
     def run():
         for a in actions:
+            t = time.perf_counter()
             env.step(a)
+            if times is not None:
+                times.append(time.perf_counter() - t)
 
     return run
 
@@ -114,18 +117,26 @@ def main() -> None:
     g.reset(seed=1)
     b.reset(seed=1)
     diff = max(float(np.abs(g.step(a)[0] - b.step(a)[0]).max()) for a in A)
-    rates = best_rates({k: _vector(e, a) for k, (e, a) in vecs.items()}, m * N, args.repeats)
+    step_times = {k: [] for k in vecs}
+    rates = best_rates({k: _vector(e, a, step_times[k]) for k, (e, a) in vecs.items()}, m * N, args.repeats)
     ref = rates["Gymnasium CartPoleVectorEnv"]
+    # the median single step as well: on a loaded machine a block of steps is often preempted (tens of
+    # ms), more often the longer it runs, so best-of-blocks favours the faster competitor
+    med = {k: N / float(np.median(v)) for k, v in step_times.items()}
+    med_ref = med["Gymnasium CartPoleVectorEnv"]
+    print(f"  {'':40s} {'best block':>14s}   {'ratio':>6s}    {'median step':>14s}   {'ratio':>6s}")
     for name, r in rates.items():
-        print(f"  {name:40s} {r:14,.0f}   {r / ref:6.3f}x Gymnasium")
+        print(f"  {name:40s} {r:14,.0f}   {r / ref:6.3f}x   {med[name]:14,.0f}   {med[name] / med_ref:6.3f}x")
     print(f"  bridge vs Gymnasium's vector env over {m} steps: largest observation difference {diff:.1e}")
     import numba
 
     ns, evals, ceiling = exact_ceiling(vecs["CartPoleBalance-v0 exact, threads"][0], numba.get_num_threads(), 5)
+    exact = max(med["CartPoleBalance-v0 exact, threads"], med["CartPoleBalance-v0 exact, 1 thread"])
     print(
         f"  exact-mode ceiling: {ns:.1f} ns a lane right-hand side (1 thread) x {evals:.1f} evaluations an env-step"
         f" -> {ceiling:,.0f} env-steps/s on {numba.get_num_threads()} threads = {ceiling / ref:.2f}x Gymnasium;"
-        f" exact mode reaches {rates['CartPoleBalance-v0 exact, threads'] / ceiling:.0%} of it"
+        f" exact mode reaches {exact / ceiling:.0%} of it (median step; one thread:"
+        f" {med['CartPoleBalance-v0 exact, 1 thread'] / (ceiling / numba.get_num_threads()):.0%} of one thread's)"
     )
 
     print("\nrendering (rgb_array, 600 x 400) against a step of CartPoleBalance-v0:")

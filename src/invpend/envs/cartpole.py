@@ -270,8 +270,10 @@ class _CartPoleVectorEnv(VectorEnv):
     ):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ModelError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        # threads=None: numba's threads from 256 environments on; below, one thread is faster
-        self._threads = bool(num_envs >= 256 if threads is None else threads)
+        # threads=None: one thread.  numba's threads pay only on a quiet machine (bridge, N = 1024: about
+        # 1.2x one thread at load 9-15); on a loaded one every parallel region waits for descheduled
+        # workers (0.002-0.006x of one thread at load 20 on 2 cores, benchmarks/bench_envs.py)
+        self._threads = bool(False if threads is None else threads)
         self._chunks = numba.get_num_threads() if self._threads else 1  # contiguous chunks of rows, one a thread
         rows = None
         if "params" in options and isinstance(options["params"], list | tuple | np.ndarray):
