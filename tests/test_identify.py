@@ -157,6 +157,25 @@ def test_jobs_equal_single_runs_and_gain_scales_the_input():
     np.testing.assert_allclose(out[1], simulate_series(t[:60], u[:60], Z0[1], rows[1:]), atol=1e-12)
 
 
+def test_jobs_on_threads_or_on_one_give_the_same_bits(monkeypatch):
+    """simulate_jobs runs serially on a loaded machine (series.parallel_pays): the answer must not depend on it."""
+    from invpend.sim import series
+
+    t = np.linspace(0.0, 2.0, 201)
+    S = SeriesSet([(t, np.sin(3 * t)), (t, np.zeros_like(t))])
+    rows = np.tile([1.0, 0.1, 0.2, 0.3, 0.002, 9.8, 0.001], (8, 1)) * np.linspace(1.0, 1.5, 8)[:, None]
+    Z0 = np.tile([np.pi - 0.3, 0.0, 0.0, 0.0], (8, 1))
+    jobs = np.arange(8) % 2
+    a = simulate_jobs(S, rows, 1.0, Z0, jobs, parallel=True)
+    b = simulate_jobs(S, rows, 1.0, Z0, jobs, parallel=False)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    monkeypatch.setattr(series.os, "getloadavg", lambda: (1e3, 1e3, 1e3))
+    assert not series.parallel_pays(8) and not series.parallel_pays(2)
+    monkeypatch.setattr(series.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert series.parallel_pays(8) and not series.parallel_pays(series.PARALLEL_MIN_JOBS - 1)
+
+
 # ---------------------------------------------------------------- the fit
 SHIPPED = __import__("pathlib").Path(__import__("invpend").__file__).parent / "data" / "experiments"
 GUESS = Params(M=1.42, m=0.23, b=3.0, l=0.25, I=0.005, g=9.8, c=0.001)

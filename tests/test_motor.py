@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -307,3 +308,18 @@ def test_the_schema_knows_the_motor():
 
     schema = json.dumps(json_schema())
     assert "max_voltage" in schema and "back-EMF constant [V s/rad]" in schema and math.isfinite(6.0)
+
+
+def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
+    """The swing-up law asks the force plant (back-EMF in b) for a force, the loop turns it into
+    volts and clips at 12 V; it swings up from hanging and hands over to the LQR in volts."""
+    from invpend.sim import runner
+
+    data = tomllib.loads(scenarios.shipped()["swing-up"].read_text())
+    data["plant"] = {"preset": "problem4", "input": "voltage", "motor": dict(IP02)}
+    data["actuator"] = {"max_voltage": 12.0}
+    run = runner.run(scenarios.parse(data, name="swing-up-volts"))
+    tr, s = run.trajectory, run.summary()
+    assert tr.event is None and s["swing_up"]["swing_up_time"] is not None and tr.switch_time is not None
+    assert np.max(np.abs(tr.u)) <= 12.0 * (1 + 1e-12)
+    assert "peak voltage" in runner.format_summary(run, s)

@@ -84,6 +84,8 @@ class Identification:
     cost: float
     nfev: int
     holdout: float
+    #: Jacobian evaluations of the solver (each one call of the parallel simulator)
+    njev: int = 0
 
 
 def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
@@ -379,7 +381,7 @@ def _solve(prob, N, optimize, stats) -> Identification:
     xi = prob.x0()
     identifiability(prob, xi)  # structural: asked for more than the model can tell, before any fitting
     lo, hi = prob.bounds()
-    nfev = 0
+    nfev = njev = 0
     for tol in (1e-5, 1e-8):  # pass 2 weights each signal by pass 1's residual RMS
         sol = optimize.least_squares(
             prob.residuals,
@@ -391,7 +393,7 @@ def _solve(prob, N, optimize, stats) -> Identification:
             xtol=tol,
             ftol=tol,
         )
-        xi, nfev = sol.x, nfev + sol.nfev
+        xi, nfev, njev = sol.x, nfev + sol.nfev, njev + (sol.njev or 0)
         prob.reweight(xi)
     J = prob.jacobian(xi, central=True)  # at the optimum: what these data tell, and the covariance
     sv, _ = identifiability(prob, xi, J)
@@ -447,5 +449,6 @@ def _solve(prob, N, optimize, stats) -> Identification:
         dof=dof,
         cost=float(r @ r),
         nfev=nfev,
+        njev=njev,
         holdout=prob.holdout,
     )

@@ -57,6 +57,7 @@ def to_dict(r: Identification) -> dict:
         "degrees_of_freedom": r.dof,
         "weighted_cost": r.cost,
         "function_evaluations": r.nfev,
+        "jacobian_evaluations": r.njev,
         "holdout_fraction": r.holdout,
         "fit_percent_definition": "100 (1 - ||y - y_sim|| / ||y - mean(y)||) on the held-out tail of each experiment",
         "method": "simulation-error least squares (scipy least_squares, trf), signals weighted by their residual RMS; "

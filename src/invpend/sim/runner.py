@@ -325,8 +325,13 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
         ho = su["handover"]
         up = "never" if su["swing_up_time"] is None else f"{su['swing_up_time']:.3f} s"
         lines.append(
-            f"swing-up: upright (within {su['upright_band_rad']} rad for good) at {up}; peak force "
-            f"{su['peak_force']:.3g} N (limit {su['force_limit']}), peak cart excursion "
+            f"swing-up: upright (within {su['upright_band_rad']} rad for good) at {up}; "
+            + (
+                f"peak force {su['peak_force']:.3g} N (limit {su['force_limit']}), "
+                if "input_unit" not in s
+                else f"peak voltage {su['peak_force']:.3g} V (limit {su['force_limit']} V), "
+            )
+            + "peak cart excursion "
             f"{su['peak_cart_excursion']:.3g} m (track ±{su['track_limit']})"
         )
         if ho:

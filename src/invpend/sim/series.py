@@ -16,6 +16,8 @@ States are in the problem4 convention: z = [theta, theta_dot, x, x_dot].
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numba import njit, prange
 
@@ -68,6 +70,37 @@ def _jobs_serial(P, G, Z0, job_series, T, U, starts, force_input, rtol, atol, ou
 #: fewer jobs than this run on the calling thread: waking worker threads costs more than
 #: it saves for one or two series (and, on a loaded machine, a scheduler time slice)
 PARALLEL_MIN_JOBS = 4
+#: threads only while the 1-minute load average is below this many times the usable cores
+PARALLEL_MAX_LOAD = 1.5
+
+
+def parallel_pays(n_jobs: int) -> bool:
+    """Whether :func:`simulate_jobs` should spread ``n_jobs`` simulations over numba's threads.
+
+    Not for fewer than :data:`PARALLEL_MIN_JOBS`, and not while the machine has no idle core
+    (load average >= :data:`PARALLEL_MAX_LOAD` x cores): then the workers are preempted by
+    other processes and the parallel region waits for the last of them.  Measured on the
+    2-core machine at a load of 12.8 (benchmarks/bench_identify.py --threads): the
+    4-parameter fit took 2.60 s median wall (0.73 s CPU) on one thread, 4.47 s (0.82 s)
+    on two.  The results are the same either way (each job is computed alone).
+
+    Parameters
+    ----------
+    n_jobs : int
+        The number of simulations in the call.
+
+    Returns
+    -------
+    bool
+    """
+    if n_jobs < PARALLEL_MIN_JOBS:
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # no load average (some platforms): threads as numba has them
+        return True
+    return load < PARALLEL_MAX_LOAD * cores
 
 
 def _force_input(input: str) -> bool:
@@ -164,10 +197,12 @@ def simulate_jobs(
     input: str = "force",
     rtol: float = RTOL,
     atol: float = ATOL,
+    parallel: bool | None = None,
 ) -> list[np.ndarray]:
     """Job j simulates series ``job_series[j]`` with parameter row ``P[j]``
     (shape (J, 7)), gain ``G[j]`` and initial state ``Z0[j]``; all jobs in one
-    compiled call, in parallel (from :data:`PARALLEL_MIN_JOBS` jobs on).  Returns the J state arrays (n_e, 4)."""
+    compiled call, on numba's threads when ``parallel`` (None: when
+    :func:`parallel_pays`).  Returns the J state arrays (n_e, 4)."""
     P = np.ascontiguousarray(P, dtype=float)
     J = P.shape[0]
     if P.shape != (J, 7):
@@ -180,6 +215,6 @@ def simulate_jobs(
     n = series.lengths[job_series]
     out_starts = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
     out = np.empty((int(out_starts[-1]), 4))
-    kernel = _jobs if J >= PARALLEL_MIN_JOBS else _jobs_serial
+    kernel = _jobs if (parallel_pays(J) if parallel is None else parallel) else _jobs_serial
     kernel(P, G, Z0, job_series, series.T, series.U, series.starts, _force_input(input), rtol, atol, out_starts, out)
     return [out[out_starts[j] : out_starts[j + 1]] for j in range(J)]
