@@ -323,3 +323,16 @@ def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
     assert tr.event is None and s["swing_up"]["swing_up_time"] is not None and tr.switch_time is not None
     assert np.max(np.abs(tr.u)) <= 12.0 * (1 + 1e-12)
     assert "peak voltage" in runner.format_summary(run, s)
+
+
+def test_a_voltage_region_of_attraction_names_its_limit_in_volts_and_refuses_a_force_limit():
+    from invpend.sim import sweeps
+
+    scenario = {k: v for k, v in _scenario().items() if k in ("plant", "controller", "actuator", "simulation")}
+    data = {"kind": "roa", "scenario": scenario, "roa": {"theta": [-0.3, 0.3, 3], "theta_dot": [0, 0, 1],
+                                                        "controllers": ["scenario"]}}  # fmt: skip
+    s = sweeps.summarize(sweeps.run(sweeps.plan(data, "v-roa")))
+    assert set(s["region_of_attraction"]) == {"scenario, input limit 6 V", "scenario, input limit none"}
+    data["roa"]["max_force"] = 10.0
+    with pytest.raises(ScenarioError, match="roa.max_force is a force"):
+        sweeps.plan(data, "v-roa")

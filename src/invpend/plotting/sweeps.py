@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 
 
 def roa_figure(result, summary: dict) -> Figure:
-    from ..sim.sweeps import figure_grid
+    from ..sim.sweeps import figure_grid, limit_label
 
     job = result.job
     names, forces = job.extra["controllers"], job.extra["forces"]
@@ -31,8 +31,11 @@ def roa_figure(result, summary: dict) -> Figure:
             ax.pcolormesh(thd, th, grid, cmap=cmap, vmin=0, vmax=1, shading="nearest")
             if 0 < grid.mean() < 1:
                 ax.contour(thd, th, grid, levels=[0.5], colors="k", linewidths=1.5)
-            force = "no force limit" if math.isinf(fmax) else f"|F| <= {fmax:g} N"
-            key = f"{cname}, max force {'none' if math.isinf(fmax) else f'{fmax:g} N'}"
+            sym, unit = ("F", "N") if job.input == "force" else ("u", job.input_unit)
+            force = "no input limit" if math.isinf(fmax) else f"|{sym}| <= {fmax:g} {unit}"
+            if job.input == "force" and math.isinf(fmax):
+                force = "no force limit"
+            key = f"{cname}, {limit_label(job, fmax)}"
             info = summary["region_of_attraction"].get(key, {})
             best = info.get("largest_caught_abs_theta0_at_theta_dot_0")
             edge = " (grid edge)" if info.get("at_the_grid_edge") else ""
@@ -48,6 +51,11 @@ def roa_figure(result, summary: dict) -> Figure:
     return fig
 
 
+def _peak_label(job) -> str:
+    """The peak controller output's axis label: force [N], or the input's own (voltage [V])."""
+    return "peak force [N]" if job.input == "force" else f"peak input [{job.input_unit}]"
+
+
 def robustness_figure(result, summary: dict) -> Figure:
     from ..sim.sweeps import histogram
 
@@ -61,7 +69,7 @@ def robustness_figure(result, summary: dict) -> Figure:
     a.set_title(f"stable: {summary['stable_fraction']:.1%} of {n}")
     counts, edges = histogram(result, "peak_force")
     b.stairs(counts, edges, fill=True, color="#58d68d")
-    b.set_xlabel("peak force [N]")
+    b.set_xlabel(_peak_label(result.job))
     sens = summary["sensitivity"]["spearman_rho_with_settling_time"]
     keys = list(sens)
     c.bar(keys, [abs(sens[k] or 0.0) for k in keys], color="#f5b041")
@@ -86,7 +94,7 @@ def gains_figure(result, summary: dict) -> Figure:
     ax0, ax1 = shown["axes"]
     ok = shown["caught"] == 1.0
     settle, force = np.where(ok, shown["settling_time"], np.nan), shown["peak_force"]
-    for ax, data, label in ((a, settle, "settling time [s]"), (b, force, "peak force [N]")):
+    for ax, data, label in ((a, settle, "settling time [s]"), (b, force, _peak_label(job))):
         m = ax.pcolormesh(ax1, ax0, data, shading="nearest", cmap="viridis")
         fig.colorbar(m, ax=ax, label=label)
         bad = ~ok

@@ -246,6 +246,24 @@ def chunks(job: Job, size: int | None = None) -> list[tuple[int, int]]:
     return out
 
 
+def limit_label(job: Job, limit: float) -> str:
+    """How a block's input limit is named: "max force 10 N" (force input), "input limit 6 V" (others).
+
+    Parameters
+    ----------
+    job : Job
+        The sweep.
+    limit : float
+        The limit in the input's unit (inf: none).
+
+    Returns
+    -------
+    str
+    """
+    value = "none" if math.isinf(limit) else f"{limit:g} {job.input_unit}"
+    return f"{'max force' if job.input == 'force' else 'input limit'} {value}"
+
+
 def slowest_motion_rate(ctrl, params, *, input: str = "force", motor: Motor | None = None) -> float:
     """The largest real part [1/s] among the modes of the linearised closed loop (about upright, cart at
     rest) that the motion (theta, theta', x') shows.
@@ -609,9 +627,7 @@ def summarize(result: SweepResult) -> dict:
             s = stats.get(blk)
             if s is None or s["n"] < per:
                 continue
-            limit = "none" if math.isinf(fmax) else f"{fmax:g} {job.input_unit}"
-            # the limit is the input's: volts for the motor
-            key = f"{fixed['controller']}, {'max force' if job.input == 'force' else 'input limit'} {limit}"
+            key = f"{fixed['controller']}, {limit_label(job, fmax)}"
             best[key] = {
                 "largest_caught_abs_theta0_at_theta_dot_0": s["largest"],
                 "theta_dot0_used": float(thd[j0]),

@@ -128,6 +128,8 @@ class SweepSpec(Spec):
             raise fail("sweeps run continuous LTI controllers (no sampling.time, no swing-up)")
         if s.disturbance or s.plant.model != "nonlinear":
             raise fail("sweeps run the nonlinear plant without disturbances")
+        if s.plant.input == "voltage" and self.roa.max_force is not None:
+            raise fail("roa.max_force is a force: the voltage plant is limited by scenario.actuator.max_voltage")
         return self
 
 
