@@ -225,13 +225,14 @@ def main() -> None:
     ref = simulate_series(e.t, e.u, z0, TRUTH, rtol=1e-12, atol=1e-14)
     err = {"invpend": np.abs(simulate_series(e.t, e.u, z0, TRUTH, rtol=RTOL, atol=ATOL) - ref).max()}
     # the competitor's two forms: cost per residual evaluation
-    per_eval, rhs_per_eval = {}, {}
+    per_eval, cpu_eval, rhs_per_eval = {}, {}, {}
     for form in SIMULATORS:
         err[form] = np.abs(SIMULATORS[form](e, p, z0) - ref).max()
         comp = Competitor(form, exps)
         Counter.rhs = 0
         times = [_timed(comp.residuals, comp.x0())[1:] for _ in range(a.evals)]
         per_eval[form] = min(w for w, _ in times)
+        cpu_eval[form] = min(c for _, c in times)
         rhs_per_eval[form] = Counter.rhs // a.evals
         print(
             f"scipy solve_ivp, {form:<8}: one residual evaluation best of {a.evals} {per_eval[form]:.3f} s wall "
@@ -245,7 +246,7 @@ def main() -> None:
     form = min(per_eval, key=per_eval.get)
     k = len(FIT) + 4 * len(exps)
     needed = r.nfev + r.njev * k  # the same iterations with a 2-point Jacobian of k columns
-    projected = per_eval[form] * needed
+    projected, projected_cpu = per_eval[form] * needed, cpu_eval[form] * needed
     print(f"faster form: {form}. The fit it runs (budget {a.budget:g} s):")
     comp = Competitor(form, exps, deadline=time.perf_counter() + a.budget)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -270,7 +271,8 @@ def main() -> None:
         print(
             f"HEADLINE (per evaluation, measured): {per_eval[form] / t_eval_ours:.0f}x; per fit (measured cost per "
             f"evaluation x the {needed} evaluations the same {r.nfev} iterations need, {r.njev} Jacobians of {k} "
-            f"columns): {projected:.0f} s, {projected / t_ours:.0f}x invpend's fit"
+            f"columns): {projected:.0f} s wall, {projected / t_ours:.0f}x invpend's fit; in CPU time "
+            f"{projected_cpu:.0f} s, {projected_cpu / cpu_ours:.0f}x invpend's {cpu_ours:.2f} s"
         )
     print("truth: " + ", ".join(f"{q}={getattr(TRUTH, q):g}" for q in FIT))
     if a.threads:

@@ -102,6 +102,12 @@ class MotorSpec(Spec):
     r: Num | None = Field(None, gt=0.0, description="pinion or pulley radius [m]")
 
     def overrides(self) -> dict[str, float]:
+        """The motor constants given, by name (SI: [ohm], [N m/A], [V s/rad], [-], [m]).
+
+        Returns
+        -------
+        dict of str to float
+        """
         return {k: v for k, v in self if v is not None}
 
 
@@ -140,7 +146,13 @@ class PlantSpec(ModelSpec):
         return self
 
     def motor_model(self) -> Motor | None:
-        """The motor of the voltage input (plant.motor over the preset file's [motor]); None for the others."""
+        """The motor of the voltage input (plant.motor over the preset file's [motor]).
+
+        Returns
+        -------
+        Motor or None
+            None for the force and acceleration inputs.
+        """
         if self.input != "voltage":
             return None
         return build_motor(self.preset_file, self.motor.overrides() if self.motor is not None else None)
