@@ -23,7 +23,6 @@ from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Motor, Params
 from ..specs.scenario_spec import PULSE_WIDTH, Simulation, SwingUpController
-from . import engine
 
 STATES = PROBLEM4.states
 _SWING_UP = SwingUpController(type="swing-up")
@@ -486,8 +485,13 @@ def simulate(
         raise ModelError("the controller was designed in discrete time: the loop needs its sample time")
     if loop.swing_up is not None and loop.sample_time is not None:
         raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
-    plant, controller, swing, schedule, options, y0 = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
-    res = engine.Result(*engine.simulate_core(plant, controller, swing, schedule, options, y0))
+    from . import engine  # numba: imported by what runs a loop, not by what only builds one (a diagram)
+    from .jitcache import load_cached
+
+    args = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
+    load_cached(engine.simulate_core, args)  # the first call: from numba's cache, without its compiler
+    plant, controller, swing, schedule, options, y0 = args
+    res = engine.Result(*engine.simulate_core(*args))
     k = int(res.n_written)
     gain = loop.force_plant()[2]
     ev = engine.EVENT_NAMES.get(int(res.event))
@@ -518,6 +522,8 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
 
     The voltage input runs as the force plant of :meth:`Loop.force_plant`, the controller's
     output row and the limit scaled by the force gain (F = gain V)."""
+    from . import engine
+
     ctrl = loop.controller
     p, inp, gain = loop.force_plant()
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
