@@ -101,12 +101,12 @@ class Job:
     ----------
     renderer : Renderer
         The renderer it was submitted to.
-    make : Plot or callable
-        Draws the figure.
+    make : callable
+        Returns the figure.
     formats : list of (str, bool)
-        Per file: the format (``"png"``, ``"svg"``) and whether to crop to the drawn content.
+        File format and whether to crop, as :func:`render` takes them.
     dpi : int
-        Resolution of raster formats [1/inch].
+        Resolution [dots per inch].
     remote : bool
         Drawn in the figure process (else here, when asked for).
     """
@@ -117,7 +117,13 @@ class Job:
         self._files: list[bytes] | None = None
 
     def files(self) -> list[bytes]:
-        """The content of each file (the order of the formats submitted)."""
+        """The files' content.
+
+        Returns
+        -------
+        list of bytes
+            One per format, in the order submitted.
+        """
         if self._files is None:
             if self.remote:
                 self._renderer._wait_for(self)
@@ -126,17 +132,17 @@ class Job:
         return self._files
 
     def writer(self, i: int) -> Callable[[Path], None]:
-        """A writer (path -> None) of the ``i``-th file, for :func:`invpend.files.outputs.write_all`.
+        """A writer of one of the files, for :func:`invpend.files.outputs.write_all`.
 
         Parameters
         ----------
         i : int
-            Index into the formats submitted.
+            Which format (its index in the formats submitted).
 
         Returns
         -------
         callable
-            ``write(path)``.
+            ``write(path)``: writes that file's bytes to ``path``.
         """
 
         def write(path: Path) -> None:
@@ -154,9 +160,9 @@ class Renderer:
     Parameters
     ----------
     pid : int, optional
-        The figure process's id (None: draw here).
-    jobs, results : file descriptor, optional
-        The pipes to and from the figure process.
+        The figure process (None: every figure is drawn here).
+    jobs, results : file, optional
+        The pipes to it and from it.
     """
 
     def __init__(self, pid: int | None = None, jobs=None, results=None):
@@ -166,7 +172,14 @@ class Renderer:
 
     @classmethod
     def start(cls) -> Renderer:
-        """Fork the figure process now (before the command's heavy imports), if it can be done safely."""
+        """Fork the figure process now (before the command's heavy imports), if it can be done safely.
+
+        Returns
+        -------
+        Renderer
+            With a figure process, or (no ``fork``, other threads running, or
+            ``INVPEND_FIGURE_PROCESS=0``) one that draws here.
+        """
         if os.environ.get(ENV) == "0" or not hasattr(os, "fork") or threading.active_count() > 1:
             return cls()  # a forked copy of a threaded process may inherit a held lock
         jobs_r, jobs_w = os.pipe()
@@ -201,26 +214,24 @@ class Renderer:
         return cls(pid, os.fdopen(jobs_w, "wb"), os.fdopen(results_r, "rb"))
 
     def submit(self, make, formats: list[tuple[str, bool]], *, key=None, dpi: int = DPI) -> Job:
-        """Send a figure to be drawn and saved in each format (a :class:`Job`).
-
-        ``key``: the same key again returns the job already submitted (a figure sent early,
-        before the results it is part of were known).
+        """Send a figure to be drawn and saved in each format.
 
         Parameters
         ----------
-        make : Plot or callable
-            Draws the figure (a :class:`Plot` can be sent to the figure process).
+        make : callable
+            Returns the figure: a :class:`Plot` can travel to the figure process; what cannot
+            be pickled is drawn here.
         formats : list of (str, bool)
-            Per file: the format (``"png"``, ``"svg"``) and whether to crop to the drawn content.
+            File format ("png", "svg") and whether to crop to the drawn content.
         key : hashable, optional
-            Identifies the figure.
+            The same key again returns the job already submitted (a figure sent early, before
+            the results it is part of were known).
         dpi : int
-            Resolution of raster formats [1/inch].
+            Resolution [dots per inch].
 
         Returns
         -------
         Job
-            The figure on its way.
         """
         if key is not None and key in self._submitted:
             return self._submitted[key]
@@ -232,8 +243,11 @@ class Renderer:
                 message = None  # drawn here
             if message is not None:
                 job = Job(self, make, formats, dpi, remote=True)
-                self._jobs.write(message)
-                self._jobs.flush()
+                try:
+                    self._jobs.write(message)
+                    self._jobs.flush()
+                except OSError:  # the figure process has ended (Ctrl-C reached it first?)
+                    self._lost()
                 self._queue.append(job)
         if job is None:
             job = Job(self, make, formats, dpi, remote=False)
@@ -245,7 +259,7 @@ class Renderer:
         while job._files is None:
             try:
                 status, files, caught, error = pickle.load(self._results)
-            except EOFError:
+            except (EOFError, OSError, pickle.UnpicklingError):
                 self._lost()
             done = self._queue.pop(0)
             for category, message in caught:  # where the command's warnings are counted

@@ -56,7 +56,7 @@ from .loop import ATOL, MAX_POINTS, RTOL, STATES, Loop, Trajectory, _initial
 @dataclasses.dataclass(frozen=True)
 class SampledTrajectory(Trajectory):
     """A :class:`~invpend.sim.loop.Trajectory` of a Python-sampled loop, with the
-    solver's record per sample.
+    solver's record per sample (the attributes below, besides the trajectory's).
 
     The attributes below come besides the trajectory's.
 

@@ -2,7 +2,7 @@
 
 A sweep spec (TOML) names a ``kind`` and a base ``[scenario]`` (any scenario
 keys: plant, controller, actuator, limits, simulation), plus the table of its
-kind.  Runs go through the batch engine (:mod:`invpend.batch`) in chunks, so a
+kind.  Runs go through the batch engine (:mod:`invpend.sim.batch`) in chunks, so a
 progress bar can follow them, Ctrl-C keeps what finished, and the chunks can
 go to Dask workers (:func:`run` with ``client``).
 """
@@ -318,6 +318,24 @@ def chunks(job: Job, size: int | None = None) -> list[tuple[int, int]]:
     for start, stop, *_ in job.blocks:
         out += [(a, min(a + size, stop)) for a in range(start, stop, size)]
     return out
+
+
+def limit_label(job: Job, limit: float) -> str:
+    """How a block's input limit is named: "max force 10 N" (force input), "input limit 6 V" (others).
+
+    Parameters
+    ----------
+    job : Job
+        The sweep.
+    limit : float
+        The limit in the input's unit (inf: none).
+
+    Returns
+    -------
+    str
+    """
+    value = "none" if math.isinf(limit) else f"{limit:g} {job.input_unit}"
+    return f"{'max force' if job.input == 'force' else 'input limit'} {value}"
 
 
 def slowest_motion_rate(ctrl, params, *, input: str = "force", motor: Motor | None = None) -> float:
@@ -819,9 +837,7 @@ def summarize(result: SweepResult) -> dict:
             s = stats.get(blk)
             if s is None or s["n"] < per:
                 continue
-            limit = "none" if math.isinf(fmax) else f"{fmax:g} {job.input_unit}"
-            # the limit is the input's: volts for the motor
-            key = f"{fixed['controller']}, {'max force' if job.input == 'force' else 'input limit'} {limit}"
+            key = f"{fixed['controller']}, {limit_label(job, fmax)}"
             best[key] = {
                 "largest_caught_abs_theta0_at_theta_dot_0": s["largest"],
                 "theta_dot0_used": float(thd[j0]),
