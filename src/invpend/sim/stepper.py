@@ -153,7 +153,7 @@ def _lanes_rhs(Y, OUT, P, F, force_input, sn, cs):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V):
+def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, S):
     """:func:`advance` for L plants at once (SIMD lockstep), in place.
 
     Each lane takes the steps :func:`advance` takes (the same first step size,
@@ -178,8 +178,9 @@ def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V):
         The engine's tolerances.
     act : ndarray (L,)
         Lanes to integrate; the others are left as they are.
-    K, W, V : ndarray
-        Work arrays from :func:`lane_work`: (stages + 1, 4, L), (2, 4, L), (10, L).
+    K, W, S : ndarray
+        Work arrays from :func:`lane_work`: stages (stages + 1, 4, L), states (2, 4, L)
+        and per-lane scalars (10, L).
 
     Returns
     -------
@@ -187,7 +188,7 @@ def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, V):
         How many lanes broke down (step-size underflow; their state is NaN).
     """
     Y_new, Y_tmp = W[0], W[1]
-    H, HN, T, EN, acc, sn, cs, live, rej, last = V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9]
+    H, HN, T, EN, acc, sn, cs, live, rej, last = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8], S[9]
     n = 4
     L = Y.shape[1]
     _lanes_rhs(Y, K[0], P, F, force_input, sn, cs)
