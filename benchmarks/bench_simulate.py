@@ -13,6 +13,9 @@ floats, the LQR inside it; checked against invpend's one dynamics function):
 * the same loop through ``invpend.sim.loop.to_control`` (an interconnection of
   plant, controller and actuator blocks): a slower second row.
 
+It also prints where invpend's time goes: the compiled run with all 10,001 output
+rows, the same with two rows (the integration alone) and the Python around it.
+
 Errors are the largest state deviation from a reference solved by DOP853 at
 rtol 1e-13, atol 1e-15.  Times are best-of-N wall times; the machine may be
 shared, so the ratios (measured in one process, interleaved) are the figures
@@ -36,7 +39,8 @@ from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
-from invpend.sim.loop import STATES, Loop, simulate, to_control
+from invpend.sim import engine
+from invpend.sim.loop import STATES, Loop, _engine_args, _initial, simulate, to_control
 
 RTOL, ATOL = 1e-10, 1e-12
 
@@ -121,6 +125,25 @@ def main() -> None:
     for name in runs:
         ratio = best[name] / ours
         print(f"{name:42s} {best[name] * 1e3:10.3f} {err[name]:10.1e} {ratio:10.1f}x")
+
+    # where invpend's time goes: the compiled run with every output row, with two rows (integration only),
+    # and the Python around it (checks, the engine's bundles, the Trajectory)
+    def core(dt):
+        bundles = _engine_args(loop, _initial(z0), 10.0, dt, RTOL, ATOL, math.inf)
+        return lambda: engine.simulate_core(*bundles)
+
+    full, two = core(1e-3), core(10.0)
+    two()
+    t_full = t_two = math.inf
+    for _ in range(args.rounds):
+        t_full = min(t_full, best_of(full, 20)[0])
+        t_two = min(t_two, best_of(two, 20)[0])
+    n_steps = int(full()[7])
+    print(
+        f"\nwhere invpend's {ours * 1e3:.3f} ms go: integration {t_two * 1e3:.3f} ms ({n_steps} steps, "
+        f"{t_two / n_steps * 1e9:.0f} ns a step), 10,001 output rows {(t_full - t_two) * 1e3:.3f} ms "
+        f"({(t_full - t_two) / 10001 * 1e9:.1f} ns a row), Python set-up and result {(ours - t_full) * 1e3:.3f} ms\n"
+    )
     for name, target in (("python-control nlsys, direct", 500), ("scipy odeint (LSODA), plain rhs", 5)):
         ratio = best[name] / ours
         same = err["invpend simulate"] <= 1.01 * err[name]
