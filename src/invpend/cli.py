@@ -113,7 +113,8 @@ def parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="FILE",
-        help="a scenario to include (repeatable; default: lqr, pid-impulse, double-pid-step, lqr-saturated, swing-up)",
+        help="a scenario to include (repeatable; default: lqr, pid-impulse, double-pid-step, lqr-saturated, swing-up, "
+        "and mpc-constrained with the mpc extra)",
     )
     p.add_argument("--out", default="out/report", metavar="DIR", help="output folder (default ./out/report)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -455,16 +456,20 @@ def cmd_simulate(ns) -> None:
         from .errors import InputFileError
 
         raise InputFileError("simulate needs a scenario file or name (see invpend simulate --list)")
-    import matplotlib
-
-    matplotlib.use("Agg")
     from .files import outputs, run_outputs
-    from .sim import runner
+    from .plotting.renderer import Renderer
 
     outputs.check_folder(Path(ns.out))
-    result = runner.run(scenarios.load(ns.scenario))
-    summary = result.summary()
-    written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary)))
+    # the figures are drawn in a second process (matplotlib is imported there) while this one
+    # imports numba and runs the loop; the block diagram, known from the scenario, goes first
+    with Renderer.start() as renderer:
+        from .sim import runner
+
+        scenario = scenarios.load(ns.scenario)
+        run_outputs.writers(run_outputs.scenario_outputs(scenario), renderer)
+        result = runner.run(scenario)
+        summary = result.summary()
+        written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary), renderer))
     text = runner.format_summary(result, summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 
@@ -694,7 +699,13 @@ def cmd_mpc_study(ns) -> None:
         "swing_up.png": outputs.figure_writer(lambda: pm.swing_up_comparison_figure(swing)),
         "robustness.png": outputs.figure_writer(lambda: pm.robustness_figure(swing)),
         "roa.png": outputs.figure_writer(lambda: pm.roa_figure(roa)),
-        "constraints.png": outputs.figure_writer(lambda: pm.constraint_trace_figure(constrained)),
+        "constraints.png": outputs.figure_writer(
+            lambda: pm.constraint_trace_figure(
+                constrained,
+                title="Constraint satisfaction on the nonlinear plant (mpc-constrained)",
+                force_note="the MPC plans within the bound, the LQR is clipped: here they coincide",
+            )
+        ),
         "solve_times.png": outputs.figure_writer(lambda: pm.solve_time_figure(timed)),
     }
     written = outputs.write_all(Path(ns.out), writers)
