@@ -156,7 +156,13 @@ def system_matrix(A, B, C, D) -> np.ndarray:
 @njit(cache=True, inline=_INLINE)
 def copy(dst, src):
     """dst[...] = src for 1-d arrays of one length, element by element (a slice assignment
-    needs numba's reference counting, which the kernels run without)."""
+    needs numba's reference counting, which the kernels run without).
+
+    Parameters
+    ----------
+    dst, src : ndarray (n,)
+        Written, read.
+    """
     for i in range(dst.shape[0]):
         dst[i] = src[i]
 

@@ -290,9 +290,21 @@ def _plant_matrices(pars: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def slowest_motion_rates(ctrls, pars: np.ndarray) -> np.ndarray:
-    """:func:`slowest_motion_rate` of many runs at once (controller ``ctrls[i]`` on the plant with
-    parameter row ``pars[i]``; all controllers of one state count), by one stacked eigen-decomposition
-    of the distinct (controller, plant) pairs."""
+    """:func:`slowest_motion_rate` of many runs of the force-input plant at once, by one stacked
+    eigen-decomposition of the distinct (controller, plant) pairs.
+
+    Parameters
+    ----------
+    ctrls : list of Controller
+        One per run, all with the same number of states.
+    pars : ndarray (n, 7)
+        Parameter rows [M, m, b, l, I, g, c] (SI: [kg], [kg], [N s/m], [m], [kg m^2], [m/s^2], [N m s/rad]).
+
+    Returns
+    -------
+    ndarray (n,)
+        The largest real part [1/s] among the modes the motion shows, per run.
+    """
     keys = {}
     idx = np.empty(len(ctrls), dtype=np.int64)
     for i, (c, par) in enumerate(zip(ctrls, pars)):
