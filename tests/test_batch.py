@@ -221,3 +221,25 @@ def test_batch_lanes_refill_and_events_match_the_single_run_engine():
             assert res.event[i] == (one.event or "")
             if one.event:
                 assert abs(res.event_time[i] - one.event_time) < max(tol, 1e-12)
+
+
+def test_a_slow_dask_shutdown_does_not_fail_a_finished_sweep():
+    # under load distributed's close raises TimeoutError after the results are in (seen at load 20+)
+    from invpend.cli import _close_dask
+
+    closed = []
+
+    class Slow:
+        def close(self, timeout=None):
+            closed.append(timeout)
+            raise TimeoutError("timed out")
+
+    _close_dask(Slow(), Slow())
+    assert len(closed) == 2
+
+    class Interrupted:
+        def close(self, timeout=None):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C still is one
+        _close_dask(Interrupted(), None)

@@ -552,6 +552,22 @@ def cmd_report(ns) -> None:
     sys.stdout.write("written:\n" + "\n".join(f"  {p}" for p in written) + "\n")
 
 
+def _close_dask(client, cluster) -> None:
+    """Close the sweep's Dask client and local cluster; a slow shutdown does not fail the command.
+
+    The results are in the parent by now (and chunk files on disk), so a cluster that does not
+    close in time under load (distributed's close raises TimeoutError then) is left to exit with
+    this process instead of turning a finished sweep into a traceback.
+    """
+    for closable in (client, cluster):
+        if closable is None:
+            continue
+        try:
+            closable.close(timeout=30)
+        except (TimeoutError, OSError, RuntimeError):
+            pass
+
+
 def cmd_sweep(ns) -> None:
     """``invpend sweep``: run a sweep file (threads or a Dask cluster) and summarise it.
 
@@ -637,10 +653,7 @@ def cmd_sweep(ns) -> None:
         if result.interrupted and not result.finished:
             raise KeyboardInterrupt  # nothing finished: nothing to keep
     finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        _close_dask(client, cluster)
     summary = sweeps.summarize(result)
     figure = {"roa": psw.roa_figure, "robustness": psw.robustness_figure, "gains": psw.gains_figure}[job.kind]
     writers = {"summary.json": outputs.json_writer(summary)}
