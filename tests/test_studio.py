@@ -112,6 +112,97 @@ def test_root_locus_equals_python_control():
             assert np.min(np.abs(a - p)) <= 1e-6 * max(1.0, abs(p))
 
 
+@pytest.mark.parametrize(
+    "settings",
+    [
+        core.Settings(q1=1.0, log_r=-1.0),
+        core.Settings(observer="kalman"),
+        core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=80, ki=2, kd=20, tau=0.01),
+        core.Settings(preset="problem4-pid", I=0.014, controller="double-pid"),
+    ],
+    ids=["lqr", "lqg", "pid", "double-pid"],
+)
+def test_linear_responses_equal_the_library_s(settings):
+    """The page's fast step and impulse responses (doubling of the ZOH transition matrix) equal
+    invpend.analysis.responses (python-control's step_response / impulse_response), final values included."""
+    from invpend.analysis import responses
+    from invpend.design import controllers
+
+    sc, _ = core.build_scenario(settings)
+    plant = core._design_plant(sc)
+    rows = {"theta": np.array([1.0, 0, 0, 0]), "x": np.array([0, 0, 1.0, 0])}
+    cl = controllers.close_loop(plant, sc.loop.controller, outputs=rows)[:2, :]
+    for kind, fn, inp in (("step", responses.step, 0), ("impulse", responses.impulse, 1)):
+        ours = core.lti_response(cl, core.T_LINEAR, kind=kind, input=inp, title="")
+        ref = fn(cl, core.T_LINEAR, title="", input=inp)
+        for name in ("theta", "x"):
+            scale = max(1.0, float(np.max(np.abs(ref.signals[name]))))
+            np.testing.assert_allclose(ours.signals[name], ref.signals[name], rtol=0, atol=1e-10 * scale)
+            if ref.final_values[name] is None:
+                assert ours.final_values[name] is None
+            else:
+                assert ours.final_values[name] == pytest.approx(ref.final_values[name], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("delay", [False, True])
+@pytest.mark.parametrize(
+    "settings",
+    [
+        core.Settings(ts=0.02),
+        core.Settings(ts=0.01, discrete=True, observer="kalman"),
+        core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=80, ki=2, kd=20, tau=0.01, ts=0.005),
+    ],
+    ids=["emulated-lqr", "digital-lqg", "pid"],
+)
+def test_sampled_loop_gain_is_python_control_s(settings, delay):
+    """L(e^{j w Ts}) of a sampled loop equals python-control's frequency response of the same discrete loop
+    built independently: c2d of the plant (ZOH), the controller's discrete matrices, z^-1 for the delay,
+    L = -C(z) P(z) through python-control's own interconnection; its margins are control.margin's of that
+    system, and 1 + L = 0 gives the loop's z-plane poles."""
+    import control
+
+    if settings.observer != "none" and delay and not settings.discrete:
+        pytest.skip("the spec refuses a delay with a continuous observer")
+    sc, _ = core.build_scenario(settings.replace(delay=delay))
+    Ts = sc.loop.sample_time
+    v = core.linear_views(sc)
+    P = control.c2d(core._design_plant(sc), Ts, method="zoh")  # outputs: the measured rows; use the full state
+    Pz = control.ss(P.A, P.B, np.eye(4), np.zeros((4, 1)), dt=Ts)
+    Ad, Bd, Cd, Dd = sc.loop.controller.discretize(Ts)
+    n = 4
+    if Ad.shape[0]:
+        Cz = control.ss(Ad, Bd[:, :n], Cd.reshape(1, -1), Dd[:n].reshape(1, -1), dt=Ts)
+    else:
+        Cz = control.ss([], [], [], Dd[:n].reshape(1, -1), dt=Ts)
+    Lref = -(Cz * Pz)
+    if delay:
+        Lref = Lref * control.tf([1], [1, 0], dt=Ts)
+    w = v.bode[0]
+    assert w[-1] < np.pi / Ts
+    ref = np.asarray(Lref.frequency_response(w).complex).reshape(-1)
+    H = v.bode[1] * np.exp(1j * v.bode[2])
+    np.testing.assert_allclose(H, ref, rtol=1e-9, atol=1e-12)
+    # the margins, checked on the independent system at the crossovers found: |L| = 1 at the gain crossover,
+    # phase -180 deg at the phase crossover
+    m = v.margins
+    at = lambda w0: complex(np.asarray(Lref.frequency_response([w0]).complex).reshape(-1)[0])  # noqa: E731
+    if np.isfinite(m["gain_crossover"]):
+        Lg = at(m["gain_crossover"])
+        assert abs(Lg) == pytest.approx(1.0, abs=1e-6)
+        assert (np.degrees(np.angle(Lg)) - m["phase_margin_deg"]) % 360 == pytest.approx(180, abs=1e-6)
+    if np.isfinite(m["phase_crossover"]):
+        Lp = at(m["phase_crossover"])
+        assert abs(Lp.imag) <= 1e-6 * abs(Lp) and Lp.real < 0
+        assert m["gain_margin"] == pytest.approx(1 / abs(Lp), rel=1e-6)
+    if np.isfinite(m["gain_margin"]):  # the loop with gain gm has a pole on the unit circle at e^{j wpc Ts}
+        A, B, C = (np.asarray(M) for M in (v.loop_gain.A, v.loop_gain.B, v.loop_gain.C))
+        ev = np.linalg.eigvals(A - m["gain_margin"] * B @ C)
+        assert np.min(np.abs(ev - np.exp(1j * m["phase_crossover"] * Ts))) <= 1e-6
+    closed = control.feedback(Lref, 1)  # u = -L u: the roots of 1 + L
+    for p in np.asarray(closed.poles()):
+        assert np.min(np.abs(v.closed_loop_poles - p)) <= 1e-6
+
+
 @pytest.mark.parametrize("delay", [False, True])
 def test_sampled_loop_poles_are_the_library_s(delay):
     """The page's z-plane poles of the emulated LQR at Ts: spectral radius equal to design.digital.sampled_radius,

@@ -391,8 +391,10 @@ class LinearViews:
 
     ``step`` and ``impulse`` are :class:`invpend.analysis.responses.Response`
     (step in the cart reference r [m], impulse in the force disturbance d
-    [N s]); ``loop_gain`` is L(s) with the loop broken at the plant input
-    (closed loop 1 + L = 0), None for a sampled controller.
+    [N s]); ``loop_gain`` is the loop gain with the loop broken at the plant
+    input (closed loop 1 + L = 0): L(s), or for a sampled loop L(z) (a
+    discrete system with dt = Ts); ``bode`` is (omega [rad/s], |L|, phase
+    [rad]) on the frequencies drawn.
     """
 
     design: dict
@@ -401,9 +403,9 @@ class LinearViews:
     unstable: bool
     step: object
     impulse: object
-    loop_gain: object | None
-    bode: tuple[np.ndarray, np.ndarray, np.ndarray] | None
-    margins: dict | None
+    loop_gain: object
+    bode: tuple[np.ndarray, np.ndarray, np.ndarray]
+    margins: dict
     locus: tuple[np.ndarray, np.ndarray] | None
     loop_zeros: np.ndarray
     discrete_note: str = ""
@@ -467,31 +469,94 @@ def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(gains, dtype=float), loci
 
 
-def _sampled_closed_loop(scenario) -> np.ndarray:
-    """Eigenvalues (z-plane) of the sampled-data loop around the ZOH design model, controller as the engine runs it."""
+def sampled_loop_gain(scenario, ctrl=None):
+    """L(z) of the sampled-data loop broken at the plant input, as a discrete python-control system (dt = Ts).
+
+    The plant is the zero-order-hold model of the design plant at Ts; the
+    controller runs as the engine runs it (its own discrete matrices, or the
+    ZOH of a continuous one); with ``sampling.delay`` the command computed at
+    sample k reaches the plant at k + 1 (one more state).  Closing u = -L u
+    gives the loop's z-plane poles.  ``ctrl`` replaces the loop's controller
+    (the unconstrained law of an MPC).
+    """
+    import control
+
     from ..design.digital import discretize
 
     loop = scenario.loop
+    ctrl = loop.controller if ctrl is None else ctrl
     Ts = float(loop.sample_time)
     d = discretize(_design_plant(scenario), Ts)
     Phi, Gam = np.asarray(d.A), np.asarray(d.B)
-    Ad, Bd, Cd, Dd = loop.controller.discretize(Ts)
+    Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
     n, nc = Phi.shape[0], Ad.shape[0]
-    # u[k] = Cd xc[k] + Dd z[k]; xc[k+1] = Ad xc + Bd z; with a delay u[k-1] is applied (one more state)
-    Bz, Dz = Bd[:, :n], Dd[:n]
-    if not loop.delay:
-        top = np.hstack([Phi + np.outer(Gam[:, 0], Dz), np.outer(Gam[:, 0], Cd)])
-        bot = np.hstack([Bz, Ad])
-        M = np.vstack([top, bot])
+    Bz, Dz = Bd[:, :n], Dd[:n]  # the controller's state inputs (r = 0)
+    m = n + nc + (1 if loop.delay else 0)
+    AL = np.zeros((m, m))
+    AL[:n, :n] = Phi
+    AL[n : n + nc, :n] = Bz
+    AL[n : n + nc, n : n + nc] = Ad
+    BL = np.zeros((m, 1))
+    BL[:n, 0] = Gam[:, 0]
+    CL = np.zeros((1, m))
+    if loop.delay:  # w[k+1] = controller output v[k]; the plant gets w
+        AL[-1, :n], AL[-1, n : n + nc] = Dz, Cd
+        CL[0, -1] = -1.0
     else:
-        M = np.zeros((n + nc + 1, n + nc + 1))
-        M[:n, :n] = Phi
-        M[:n, -1] = Gam[:, 0]
-        M[n : n + nc, :n] = Bz
-        M[n : n + nc, n : n + nc] = Ad
-        M[-1, :n] = Dz
-        M[-1, n : n + nc] = Cd
-    return np.linalg.eigvals(M)
+        CL[0, :n], CL[0, n : n + nc] = -Dz, -Cd
+    return control.ss(AL, BL, CL, np.zeros((1, 1)), dt=Ts, inputs=["u"], outputs=["-u_controller"], name="L")
+
+
+def discrete_frequency_response(L, omega) -> np.ndarray:
+    """L(e^{j omega Ts}) of a SISO discrete state-space system, all frequencies in one batched solve
+    (python-control's ``frequency_response`` of the same system gives the same numbers, tested)."""
+    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
+    n = A.shape[0]
+    z = np.exp(1j * omega * L.dt)
+    M = z[:, None, None] * np.eye(n)[None] - A[None]
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
+    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
+
+
+def discrete_omega(Ts: float) -> np.ndarray:
+    """The frequency grid [rad/s] of a sampled loop: :data:`OMEGA` up to just below the Nyquist frequency pi/Ts."""
+    w_n = math.pi / Ts
+    return np.concatenate([OMEGA[OMEGA < 0.999 * w_n], [0.999 * w_n]])
+
+
+def discrete_margins(L, omega: np.ndarray, H: np.ndarray) -> dict:
+    """Gain and phase margins of a discrete loop gain from its frequency response, each crossing refined
+    by Brent's method on the exact L(e^{j omega Ts}).
+
+    python-control's ``margin`` finds the crossings as roots of polynomials in
+    z; for this loop (poles near z = 1) that arithmetic yields crossings that
+    are not there (|L| = 3.3 at its "gain crossover", tested), so the sampled
+    loop is judged here on the response itself.  As python-control does, the
+    gain margin is the one closest to 1 (in log) and the phase margin the
+    smallest in magnitude; NaN (and inf gain margin) where there is no crossing.
+    """
+    from scipy.optimize import brentq
+
+    def at(w):
+        return complex(discrete_frequency_response(L, np.array([w]))[0])
+
+    def roots(f, vals):
+        idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
+        return [brentq(f, omega[i], omega[i + 1], xtol=1e-14, rtol=4 * np.finfo(float).eps) for i in idx]
+
+    wgc = roots(lambda w: abs(at(w)) - 1.0, np.abs(H) - 1.0)
+    wpc = [w for w in roots(lambda w: at(w).imag, H.imag) if at(w).real < 0]
+    nan = math.nan
+    out = {"gain_margin": math.inf, "phase_margin_deg": nan, "phase_crossover": nan, "gain_crossover": nan}
+    if wpc:
+        gms = [(1.0 / abs(at(w)), w) for w in wpc]
+        gm, w = min(gms, key=lambda g: abs(math.log(g[0])))
+        out |= {"gain_margin": gm, "phase_crossover": w}
+    if wgc:
+        pms = [((math.degrees(np.angle(at(w))) % 360.0) - 180.0, w) for w in wgc]
+        pm, w = min(pms, key=lambda p: abs(p[0]))
+        out |= {"phase_margin_deg": pm, "gain_crossover": w}
+    return out
 
 
 def _verdicts(scenario, plant, poles) -> dict[str, str]:
@@ -541,64 +606,154 @@ def _fmt_c(p) -> str:
     return f"{p.real:.4g}{p.imag:+.4g}j"
 
 
-def linear_views(scenario) -> LinearViews:
-    """Step, impulse, poles, loop gain, Bode, margins, root locus and verdicts of the scenario's design."""
+def linear_controller(scenario):
+    """The LTI controller the linear views analyse: the loop's own, or for a linear MPC its unconstrained law.
+
+    With the DARE terminal cost and no constraint active the MPC's move is the
+    discrete LQR law -K z (``design.mpc``; tested there to 1e-8), so the
+    linear views of an MPC are those of that digital LQR at the same Ts.
+    """
+    ctrl = scenario.loop.controller
+    if scenario.design.type == "mpc":
+        from ..conventions import PROBLEM4
+        from ..design.controllers import discrete_state_feedback
+
+        return discrete_state_feedback(np.asarray(scenario.design.K), PROBLEM4.states, float(scenario.loop.sample_time))
+    return ctrl
+
+
+def _margins(L) -> dict:
     import control
 
-    from ..analysis import responses, stability
+    with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
+        warnings.simplefilter("ignore", RuntimeWarning)
+        gm, pm, wpc, wgc = control.margin(L)
+    return {
+        "gain_margin": float(gm),
+        "phase_margin_deg": float(pm),
+        "phase_crossover": float(wpc),
+        "gain_crossover": float(wgc),
+    }
+
+
+def linear_views(scenario) -> LinearViews:
+    """Step, impulse, poles, loop gain, Bode, margins, root locus and verdicts of the scenario's design.
+
+    A continuous loop is analysed in s (L(s) at the plant input); a sampled
+    one in z (L(e^{j omega Ts}) with the ZOH plant and the delay), its step and
+    impulse from the engine on the linearised plant (the true response between
+    samples).  An MPC is analysed through its unconstrained law
+    (:func:`linear_controller`), a swing-up through its catching LQR.
+    """
+    from ..analysis import modes, stability
     from ..design import controllers
-    from ..sim.loop import linearized, simulate
+    from ..sim.loop import Disturbance, linearized, simulate
 
     loop = scenario.loop
-    ctrl = loop.controller
+    ctrl = linear_controller(scenario)
     plant = _design_plant(scenario)
     record = scenario.design.as_dict()
-    design = {k: record[k] for k in ("type", "K", "Q", "R", "L", "nbar") if k in record}
+    design = {k: record[k] for k in ("type", "K", "Q", "R", "L", "nbar", "ki") if k in record}
     rows = {"theta": np.array([1.0, 0, 0, 0]), "x": np.array([0, 0, 1.0, 0])}
+    note = ""
     if loop.sample_time is None:
         cl = controllers.close_loop(plant, ctrl, outputs=rows)[:2, :]  # theta, x
         poles = np.sort_complex(np.linalg.eigvals(np.asarray(cl.A)))
-        step = responses.step(cl, T_LINEAR, title="step in the cart reference r", input=0)
-        imp = responses.impulse(cl, T_LINEAR, title="impulse in the disturbance force d", input=1)
+        step = lti_response(cl, T_LINEAR, kind="step", input=0, title="step in the cart reference r")
+        imp = lti_response(cl, T_LINEAR, kind="impulse", input=1, title="impulse in the disturbance force d")
         L = loop_gain(plant, ctrl)
         H = frequency_response(L, OMEGA)
-        with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
-            warnings.simplefilter("ignore", RuntimeWarning)
-            gm, pm, wpc, wgc = control.margin(L)
-        margins = {
-            "gain_margin": float(gm),
-            "phase_margin_deg": float(pm),
-            "phase_crossover": float(wpc),
-            "gain_crossover": float(wgc),
-        }
+        omega = OMEGA
         zeros = np.asarray(L.zeros()) if ctrl.kind != "none" else np.zeros(0)
-        locus = None
-        if ctrl.kind in ("pid", "double-pid"):
-            locus = root_locus(L, LOCUS_GAINS)
-        bode = (OMEGA, np.abs(H), np.unwrap(np.angle(H)))
+        locus = root_locus(L, LOCUS_GAINS) if ctrl.kind in ("pid", "double-pid") else None
         design["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in poles]
         # the closed loop is judged on the poles r and d reach (PBH): the double PID's hidden pole at 0 is no fault
-        from ..analysis import modes
-
         reach = [m.pole for m in modes(cl) if m.controllable]
         unstable = stability(reach) == "unstable"
-        note = ""
+        if loop.swing_up is not None:
+            note = "swing-up: the linear views are those of the catching LQR about upright"
     else:
-        poles = _sampled_closed_loop(scenario)
+        Ts = float(loop.sample_time)
+        L = sampled_loop_gain(scenario, ctrl)
+        poles = np.linalg.eigvals(np.asarray(L.A) - np.asarray(L.B) @ np.asarray(L.C))
         kw = dict(duration=float(T_LINEAR[-1]), output_dt=float(T_LINEAR[1] - T_LINEAR[0]))
-        lin = linearized(loop).replace(u_max=math.inf, theta_limit=math.inf, disturbances=())
+        lin = linearized(loop).replace(
+            controller=ctrl, u_max=math.inf, theta_limit=math.inf, x_limit=math.inf, disturbances=(),
+            noise_std=(0.0, 0.0, 0.0, 0.0),
+        )  # fmt: skip
         step = _engine_response(simulate(lin.replace(reference=((0.0, 1.0),)), np.zeros(4), **kw), "step")
-        from ..sim.loop import Disturbance
-
         kick = (Disturbance(kind="impulse", start=0.0, area=1.0, width=1e-3),)
         imp = _engine_response(simulate(lin.replace(disturbances=kick), np.zeros(4), **kw), "impulse")
-        L = bode = margins = locus = None
-        zeros = np.zeros(0)
+        omega = discrete_omega(Ts)
+        H = discrete_frequency_response(L, omega)
+        zeros, locus = np.zeros(0), None
         design["closed_loop_poles_z"] = [[float(p.real), float(p.imag)] for p in poles]
         unstable = float(np.max(np.abs(poles))) >= 1
-        note = "sampled loop: responses from the engine on the linearised plant, poles in the z-plane"
+        note = (
+            f"sampled loop at Ts = {Ts:g} s: responses from the engine on the linearised plant, poles in the z-plane, "
+            f"L(z) at z = exp(j omega Ts) up to the Nyquist frequency {math.pi / Ts:.4g} rad/s"
+        )
+        if scenario.design.type == "mpc":
+            note += "; MPC: the views of its unconstrained law, the discrete LQR with the DARE terminal cost"
+    margins = _margins(L) if loop.sample_time is None else discrete_margins(L, omega, H)
+    bode = (omega, np.abs(H), np.unwrap(np.angle(H)))
     verdicts = _verdicts(scenario, plant, poles)
     return LinearViews(design, poles, verdicts, unstable, step, imp, L, bode, margins, locus, zeros, note)
+
+
+def lti_response(sys, t, *, kind: str, input: int, title: str):
+    """The unit step or impulse response of one input of a continuous state-space system, on a uniform grid.
+
+    The same numbers as :func:`invpend.analysis.responses.step` / ``impulse``
+    (python-control's ``step_response`` / ``impulse_response``: the exact
+    zero-order-hold recursion x[k+1] = Phi x[k] + Gamma u[k], tested), at a
+    fraction of the cost: the powers of the augmented transition matrix are
+    applied by doubling (ten matrix products for 801 samples), and the final
+    values come from -C A^-1 B when A is Hurwitz; otherwise (a PID's drifting
+    cart, a hidden pole) from the library's minimal-realisation rule.
+
+    Returns
+    -------
+    invpend.analysis.responses.Response
+    """
+    from scipy.linalg import expm
+
+    from ..analysis.responses import Response, _final_values
+
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    b, d = B[:, input], D[:, input]
+    t = np.asarray(t, dtype=float)
+    n, N = A.shape[0], t.size
+    dt = t[1] - t[0]
+    if not np.allclose(np.diff(t), dt, rtol=1e-9, atol=0.0):
+        raise ValueError("lti_response needs a uniform time grid")
+    E = np.zeros((n + 1, n + 1))
+    E[:n, :n], E[:n, n] = A, b
+    F = expm(E * dt)  # [[Phi, Gamma], [0, 1]]: one step of the held unit input
+    if kind == "step":
+        P, y0 = F, np.concatenate([np.zeros(n), [1.0]])
+    else:  # impulse: x(0+) = B, then free motion
+        P, y0 = F[:n, :n], b.copy()
+    X = np.empty((N, P.shape[0]))
+    X[0] = y0
+    m = 1
+    while m < N:  # X[m:2m] = X[0:m] P^m'
+        k = min(m, N - m)
+        X[m : m + k] = X[:k] @ P.T
+        P = P @ P
+        m += k
+    Y = X[:, :n] @ C.T + (d if kind == "step" else 0.0)
+    names = list(sys.output_labels)
+    if np.all(np.linalg.eigvals(A).real < 0):
+        if kind == "step":
+            finals = list(d - C @ np.linalg.solve(A, b))
+        else:
+            finals = [0.0 if v == 0 else None for v in d]
+    else:
+        import control
+
+        finals = _final_values(control.ss(A, b.reshape(-1, 1), C, d.reshape(-1, 1)), kind, 0)
+    return Response(title, kind, t, {nm: Y[:, i] for i, nm in enumerate(names)}, dict(zip(names, finals)))
 
 
 def _engine_response(tr, kind: str):
