@@ -381,15 +381,45 @@ WAIT_BOTH = """([lin, nl]) => {
 }"""
 
 
-@contextlib.contextmanager
-def studio_server(*extra: str):
+#: the bare Panel round trip: the same slider widget and one HTML pane counting its changes, nothing computed
+#: (the framework's share of the studio's redraw latency, measured in the same browser)
+BARE_APP = """
+import os, sys
+os.environ["BOKEH_RESOURCES"] = "server"
+import panel as pn
+pn.extension(inline=False, notifications=False)
+pn.config.design = None
+def page():
+    slider = pn.widgets.FloatSlider(name="Q", start=-3, end=3, step=0.1, value=0.0, css_classes=["w-q1"])
+    marker = pn.pane.HTML('<span id="studio-rev-linear" data-rev="0"></span>', width=10)
+    count = [0]
+    def changed(event):
+        count[0] += 1
+        marker.object = f'<span id="studio-rev-linear" data-rev="{count[0]}"></span>'
+    slider.param.watch(changed, "value")
+    return pn.Column(slider, marker)
+pn.serve({"/": page}, address="127.0.0.1", port=int(sys.argv[1]), show=False, print_url=False)
+"""
+
+
+def _free_port() -> int:
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
+    return port
+
+
+@contextlib.contextmanager
+def studio_server(*extra: str, bare: bool = False):
+    """``invpend studio`` (or, ``bare``, the bare Panel app) on 127.0.0.1 at a free port; stopped by SIGINT after."""
+    port = _free_port()
     exe = Path(sys.executable).with_name("invpend")
+    cmd = [str(exe), "studio", "--host", "127.0.0.1", "--port", str(port), "--no-show", *extra]
+    if bare:
+        cmd = [sys.executable, "-c", BARE_APP, str(port)]
     proc = subprocess.Popen(
-        [str(exe), "studio", "--host", "127.0.0.1", "--port", str(port), "--no-show", *extra],
+        cmd,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -420,6 +450,9 @@ def browser_page(base: str):
     from playwright.sync_api import sync_playwright
 
     outside, errors = [], []
+    # this machine only (the studio, and the bare Panel app the latency test compares with, on another port)
+    LOCAL = ("http://127.0.0.1:", "ws://127.0.0.1:", "data:", "blob:http://127.0.0.1:")
+    assert base.startswith("http://127.0.0.1:")
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
@@ -427,7 +460,7 @@ def browser_page(base: str):
 
             def route(r):
                 url = r.request.url
-                if url.startswith((base + "/", "ws://127.0.0.1", "data:", "blob:" + base)):
+                if url.startswith(LOCAL):
                     r.continue_()
                 else:
                     outside.append(url)
@@ -438,7 +471,7 @@ def browser_page(base: str):
             page = context.new_page()
             page.on(
                 "request",
-                lambda r: None if r.url.startswith((base, "data:", "blob:" + base)) else outside.append(r.url),
+                lambda r: None if r.url.startswith(LOCAL) else outside.append(r.url),
             )
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
@@ -469,6 +502,25 @@ def _change(page, action, server: list | None = None) -> tuple[float, float]:
             page.evaluate("() => [+window.__findRev('linear').dataset.ms, +window.__findRev('nonlinear').dataset.ms]")
         )
     return t_lin, t_nl
+
+
+def _bare_round_trip(context, n: int = 20) -> float:
+    """Median ms from the keydown on a slider to the redrawn pane of the bare Panel app (:data:`BARE_APP`)."""
+    with studio_server(bare=True) as (base, _):
+        page = context.new_page()
+        try:
+            page.goto(base + "/")
+            page.wait_for_function("() => !!window.__findRev('linear')", polling="raf", timeout=30000)
+            handle = page.locator(".w-q1 .noUi-handle")
+            lat = []
+            for i in range(n):
+                prev = _rev(page, "linear")
+                handle.press("ArrowLeft" if i % 2 else "ArrowRight")
+                page.wait_for_function(WAIT_REV, arg=["linear", prev], polling="raf", timeout=20000)
+                lat.append(page.evaluate("() => window.__t1 - window.__t0"))
+        finally:
+            page.close()
+    return statistics.median(lat)
 
 
 def _type(page, name: str, value) -> None:
@@ -528,6 +580,12 @@ def test_studio_in_the_browser(tmp_path):
             f"targets 100 / 250 ms; 1-min load average {load:.1f} on {os.cpu_count()} cores"
         )
         assert len(lat) == 20 and all(0 < a and 0 < b for a, b in lat)
+
+        # the framework's own round trip for the same kind of change, in the same browser
+        bare = _bare_round_trip(page.context)
+        report["bare_panel_round_trip_median_ms"] = bare
+        (Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path)) / "studio_latency.json").write_text(json.dumps(report))
+        print(f"bare Panel round trip (slider -> HTML pane, nothing computed): median {bare:.0f} ms")
 
         # the URL holds the design: a second tab on the same address shows the same K
         url = page.url

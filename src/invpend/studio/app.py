@@ -237,9 +237,8 @@ class Studio:
             f.title.text_font_size = "11pt"
             return f
 
-        self.src = {
-            k: ColumnDataSource({"t": [], "theta": [], "x": [], "u": []}) for k in ("step", "impulse", "nl", "lin")
-        }
+        self.src = {k: ColumnDataSource({"t": [], "theta": [], "x": []}) for k in ("step", "impulse", "lin")}
+        self.src["nl"] = ColumnDataSource({"t": [], "theta": [], "x": [], "u": []})
         self._design_key = None
         self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
         self.fig_imp = fig("linear: unit impulse of force d (1 N s)", "t [s]", "theta [rad], x [m]")
@@ -291,18 +290,19 @@ class Studio:
         self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
         self.fig_phase = fig("", "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200)
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
-        self.src_nyq = ColumnDataSource({"re": [], "im": [], "re_m": [], "im_m": []})
+        self.src_nyq = ColumnDataSource({"re": [], "im": [], "im_m": []})
         self.fig_nyq = fig("Nyquist of L(s) (-1 marked)", "Re", "Im", width=420, height=300)
         self.fig_nyq.line("re", "im", source=self.src_nyq, line_width=2)
-        self.fig_nyq.line("re_m", "im_m", source=self.src_nyq, line_dash="dashed")
+        self.fig_nyq.line("re", "im_m", source=self.src_nyq, line_dash="dashed")
         self.fig_nyq.scatter([-1], [0], marker="cross", size=14, color="#d62728")
         self.animation = CartPoleAnimation(width=570, height=220)
+        # Panel HTML panes (a Bokeh Div re-lays out the whole page in the browser on each text change: twice
+        # the client time, measured); few of them, each set only when its text changed (~10 ms of server
+        # work per pane update under load)
         self.plant_info = pn.pane.HTML("", width=330)
-        self.design_info = pn.pane.HTML("", width=560)
-        self.verdicts = pn.pane.HTML("", width=560)
-        self.metrics = pn.pane.HTML("", width=560)
+        self.design_info = pn.pane.HTML("", width=560)  # K, poles, margins, verdicts and step metrics
         self.nl_info = pn.pane.HTML("", width=560)
-        self.markers = {k: pn.pane.HTML(_marker_html(k, 0, 0.0), width=10) for k in ("linear", "nonlinear")}
+        self.marker = pn.pane.HTML(_marker_html(0, 0.0, 0, 0.0), width=10)
         self.downloads = pn.Row(
             pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
             pn.widgets.FileDownload(callback=self._header, filename="gains.h", label="C header", width=110),
@@ -361,15 +361,11 @@ class Studio:
         linear = pn.Column(
             "### Design",
             self.design_info,
-            self.verdicts,
             pn.Row(self.fig_step, self.fig_imp),
-            self.metrics,
             pn.Row(self.fig_pz, self.fig_rl),
             pn.Row(pn.Column(self.fig_mag, self.fig_phase), self.fig_nyq),
         )
-        header = pn.Row(
-            pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, *self.markers.values()
-        )
+        header = pn.Row(pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker)
         self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
 
     # ------------------------------------------------------------------ updates
@@ -387,6 +383,7 @@ class Studio:
                 self._show_error(exc)
                 return
             self._update_nonlinear_safe()
+            self._mark()
 
     def _show_error(self, exc: Exception) -> None:
         if isinstance(exc, core.StudioInputError):
@@ -395,11 +392,11 @@ class Studio:
             log.error("studio: %s", traceback.format_exc())
             field, text = "controller", f"internal error ({type(exc).__name__}): {exc}"
         for f, pane in self.errors.items():
-            pane.object = _error_html(f, text + " (showing the last good result)" if f == field else "")
+            _set_text(pane, _error_html(f, text + " (showing the last good result)" if f == field else ""))
 
     def _clear_errors(self) -> None:
         for f, pane in self.errors.items():
-            pane.object = _error_html(f, "")
+            _set_text(pane, _error_html(f, ""))
 
     def _update_linear(self) -> None:
         t0 = self._t_start
@@ -411,7 +408,6 @@ class Studio:
             self._clear_errors()
             self.linear_rev += 1
             self.linear_ms = 1e3 * (time.perf_counter() - t0)
-            self._mark("linear")
             return
         plant = core.plant_view(scenario)
         views = core.linear_views(scenario)
@@ -423,23 +419,19 @@ class Studio:
                 + "; ".join(f"{k}: {v}" for k, v in views.verdicts.items()),
             )
         self.settings, self.scenario, self.data, self._design_key = s, scenario, data, key
-        with pn.io.hold():  # one message to the browser for the whole redraw
-            self._clear_errors()
-            self._draw_plant(plant)
-            self._draw_linear(views, plant)
-            self.linear_rev += 1
-            self.linear_ms = 1e3 * (time.perf_counter() - t0)
-            self._mark("linear")
+        self._clear_errors()
+        self._draw_plant(plant)
+        self._draw_linear(views, plant)
+        self.linear_rev += 1
+        self.linear_ms = 1e3 * (time.perf_counter() - t0)
 
     def _update_nonlinear_safe(self) -> None:
         try:
             t0 = self._t_start
             nl = core.nonlinear_view(self.scenario)
-            with pn.io.hold():
-                self._draw_nonlinear(nl)
-                self.nonlinear_rev += 1
-                self.nonlinear_ms = 1e3 * (time.perf_counter() - t0)
-                self._mark("nonlinear")
+            self._draw_nonlinear(nl)
+            self.nonlinear_rev += 1
+            self.nonlinear_ms = 1e3 * (time.perf_counter() - t0)
         except Exception as exc:
             self._show_error(
                 exc
@@ -447,19 +439,21 @@ class Studio:
                 else core.StudioInputError("nonlinear", f"{type(exc).__name__}: {exc}")
             )
 
-    def _mark(self, stage: str) -> None:
-        """Count the redraws of ``stage`` ("linear" or "nonlinear"), with the server's time from the input event
-        to the redraw [ms], for the browser test; each stage has its own marker, written only by that stage."""
-        rev, ms = (self.linear_rev, self.linear_ms) if stage == "linear" else (self.nonlinear_rev, self.nonlinear_ms)
-        self.markers[stage].object = _marker_html(stage, rev, ms)
+    def _mark(self) -> None:
+        """The redraw counts of the linear views and of the nonlinear run, with the server's time from the input
+        event to each redraw [ms], for the browser test (one pane, sent with the redraw it counts)."""
+        self.marker.object = _marker_html(self.linear_rev, self.linear_ms, self.nonlinear_rev, self.nonlinear_ms)
 
     def _draw_plant(self, p: core.PlantView) -> None:
         ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
-        self.plant_info.object = (
-            f"<div id='studio-plant'>open-loop poles: {', '.join(core._fmt_c(z) for z in p.poles)} "
-            f"({p.stability})<br>controllability rank {p.controllability_rank} of {p.n_states}: {ctrb}</div>"
+        _set_text(
+            self.plant_info,
+            (
+                f"<div id='studio-plant'>open-loop poles: {', '.join(core._fmt_c(z) for z in p.poles)} "
+                f"({p.stability})<br>controllability rank {p.controllability_rank} of {p.n_states}: {ctrb}</div>"
+            ),
         )
-        self.src_pz["open"].data = {"re": p.poles.real.tolist(), "im": p.poles.imag.tolist()}
+        _send(self.src_pz["open"], re=p.poles.real, im=p.poles.imag)
 
     def _draw_linear(self, v: core.LinearViews, plant: core.PlantView) -> None:
         d = v.design
@@ -487,56 +481,61 @@ class Studio:
         if v.discrete_note:
             rows.append(v.discrete_note)
         payload = html.escape(json.dumps(d | {"margins": v.margins}), quote=True)
-        self.design_info.object = (
-            f"<div id='studio-design' data-json=\"{payload}\">" + "<br>".join(html.escape(r) for r in rows) + "</div>"
-        )
         vv = "".join(
             f"<li><b>{html.escape(k)}</b>: <span class='verdict'>{html.escape(t)}</span></li>"
             for k, t in v.verdicts.items()
         )
         vjson = html.escape(json.dumps(v.verdicts), quote=True)
-        self.verdicts.object = f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
+        _set_text(
+            self.design_info,
+            f"<div id='studio-design' data-json=\"{payload}\">" + "<br>".join(html.escape(r) for r in rows) + "</div>"
+            f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
+            + _metrics_table(v.step, v.impulse),
+        )
         for key, r in (("step", v.step), ("impulse", v.impulse)):
             sig = r.signals
-            self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": np.zeros_like(r.t)}
-        self.metrics.object = _metrics_table(v.step, v.impulse)
-        reads_r = self.scenario.loop.controller.Dc[-1] != 0 or self.scenario.loop.controller.Bc[:, -1].any()
-        self.fig_step.title.text = (
+            _send(self.src[key], t=r.t, theta=sig["theta"], x=sig["x"])
+        ctrl = core.linear_controller(self.scenario)
+        reads_r = ctrl.Dc[-1] != 0 or ctrl.Bc[:, -1].any()
+        title = (
             "linear: unit step in the cart reference r" if reads_r else "linear: step in r (not read by this design)"
         )
+        if self.fig_step.title.text != title:
+            self.fig_step.title.text = title
         cl = v.closed_loop_poles
-        self.src_pz["closed"].data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
-        self.src_pz["zeros"].data = {"re": v.loop_zeros.real.tolist(), "im": v.loop_zeros.imag.tolist()}
+        _send(self.src_pz["closed"], re=cl.real, im=cl.imag)
+        _send(self.src_pz["zeros"], re=v.loop_zeros.real, im=v.loop_zeros.imag)
         if v.locus is not None:
             gains, loci = v.locus
             self.src_rl.data = {
                 "xs": [loci[:, j].real for j in range(loci.shape[1])],
                 "ys": [loci[:, j].imag for j in range(loci.shape[1])],
             }
-            self.src_rl_k1.data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
-        else:
+            _send(self.src_rl_k1, re=cl.real, im=cl.imag)
+        elif self.src_rl.data["xs"]:
             self.src_rl.data = {"xs": [], "ys": []}
-            self.src_rl_k1.data = {"re": [], "im": []}
+            _send(self.src_rl_k1, re=np.zeros(0), im=np.zeros(0))
         if v.bode is not None:
             w, mag, ph = v.bode
-            self.src_bode.data = {"w": w, "mag": 20 * np.log10(np.maximum(mag, 1e-300)), "phase": np.degrees(ph)}
+            _send(self.src_bode, w=w, mag=20 * np.log10(np.maximum(mag, 1e-300)), phase=np.degrees(ph))
             H = mag * np.exp(1j * ph)
             clip = np.abs(H) < 50  # keep the plot readable near -1
-            self.src_nyq.data = {
-                "re": np.where(clip, H.real, np.nan),
-                "im": np.where(clip, H.imag, np.nan),
-                "re_m": np.where(clip, H.real, np.nan),
-                "im_m": np.where(clip, -H.imag, np.nan),
-            }
+            re = np.where(clip, H.real, np.nan)
+            _send(self.src_nyq, re=re, im=np.where(clip, H.imag, np.nan), im_m=np.where(clip, -H.imag, np.nan))
         else:
-            self.src_bode.data = {"w": [], "mag": [], "phase": []}
-            self.src_nyq.data = {"re": [], "im": [], "re_m": [], "im_m": []}
+            e = np.zeros(0)
+            _send(self.src_bode, w=e, mag=e, phase=e)
+            _send(self.src_nyq, re=e, im=e, im_m=e)
 
     def _draw_nonlinear(self, nl: core.NonlinearView) -> None:
         tr, lin = nl.run.trajectory, nl.run.linear
-        self.src["nl"].data = {"t": tr.t, "theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u}
+        t, cols = _display(tr.t, {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u})
+        _send(self.src["nl"], t=t, **cols)
         if lin is not None:
-            self.src["lin"].data = {"t": lin.t, "theta": lin.column("theta"), "x": lin.column("x"), "u": lin.u}
+            t, cols = _display(lin.t, {"theta": lin.column("theta"), "x": lin.column("x")})
+            _send(self.src["lin"], t=t, **cols)
+        else:
+            _send(self.src["lin"], t=np.zeros(0), theta=np.zeros(0), x=np.zeros(0))
         step = max(1, int(round(0.04 / (tr.t[1] - tr.t[0])))) if tr.t.size > 1 else 1
         idx = np.arange(0, tr.t.size, step)
         self.animation.rod = 2 * tr.loop.params.l
@@ -561,8 +560,46 @@ class Studio:
         return io.StringIO(core.gains_text(self.scenario, "json"))
 
 
-def _marker_html(stage: str, rev: int, ms: float) -> str:
-    return f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
+#: at most this many points of a nonlinear run go to the browser (a 20-s run at 1 ms has 20001)
+MAX_DISPLAY_POINTS = 1500
+
+
+def _display(t: np.ndarray, cols: dict) -> tuple[np.ndarray, dict]:
+    """A run decimated for display (every k-th sample, the last kept): the plot's pixels, not the file's rows."""
+    k = max(1, -(-t.size // MAX_DISPLAY_POINTS))
+    if k == 1:
+        return t, cols
+    idx = np.unique(np.concatenate([np.arange(0, t.size, k), [t.size - 1]]))
+    return t[idx], {n: c[idx] for n, c in cols.items()}
+
+
+def _same(a, b) -> bool:
+    return isinstance(a, np.ndarray) and a.shape == np.shape(b) and np.array_equal(a, b, equal_nan=True)
+
+
+def _send(src: ColumnDataSource, **cols) -> None:
+    """Update ``src`` in place, sending only the columns that changed (the time axis mostly stays);
+    all columns at once when the length changes."""
+    cols = {k: np.ascontiguousarray(v, dtype=float) for k, v in cols.items()}
+    n = {c.size for c in cols.values()}
+    if len(n) != 1 or any(np.shape(v) != next(iter(cols.values())).shape for v in src.data.values()):
+        src.data = cols
+        return
+    changed = {k: v for k, v in cols.items() if not _same(src.data.get(k), v)}
+    if changed:
+        src.data.update(changed)
+
+
+def _set_text(pane: pn.pane.HTML, text: str) -> None:
+    if pane.object != text:
+        pane.object = text
+
+
+def _marker_html(lin_rev: int, lin_ms: float, nl_rev: int, nl_ms: float) -> str:
+    return "".join(
+        f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
+        for stage, rev, ms in (("linear", lin_rev, lin_ms), ("nonlinear", nl_rev, nl_ms))
+    )
 
 
 def _error_html(field: str, text: str) -> str:
