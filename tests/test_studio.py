@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import shutil
 import signal
@@ -251,17 +252,26 @@ def test_double_pid_names_its_hidden_pole():
     assert "hidden pole" in v.verdicts and "never moves theta or x" in v.verdicts["hidden pole"]
 
 
-@pytest.mark.parametrize("name", ["lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "digital-lqr"])
+SHOWN_SCENARIOS = [
+    "lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "digital-lqr", "lqg-digital", "swing-up",
+    "mpc-constrained", "tracking",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", SHOWN_SCENARIOS)
 def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
-    """A shipped scenario -> page inputs -> TOML: the same controller gains as the shipped file."""
+    """A shipped scenario -> page inputs -> TOML: the same design record (gains, weights, poles, observer,
+    MPC horizon and bounds, swing-up settings) and the same loop (limits, sampling, noise, reference)."""
     from invpend.specs import scenarios
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
     s = core.settings_from_scenario(data)
     sc, mine = core.build_scenario(s)
     shipped = scenarios.load(name)
-    np.testing.assert_allclose(sc.loop.controller.Dc, shipped.loop.controller.Dc, rtol=1e-12, atol=1e-12)
-    assert sc.loop.u_max == shipped.loop.u_max and sc.loop.sample_time == shipped.loop.sample_time
+    assert sc.design.as_dict() == shipped.design.as_dict()
+    for key in ("u_max", "x_limit", "theta_limit", "sample_time", "delay", "noise_std", "noise_seed", "reference"):
+        assert getattr(sc.loop, key) == getattr(shipped.loop, key), key
+    assert (sc.loop.swing_up is None) == (shipped.loop.swing_up is None)
     path = tmp_path / "s.toml"
     path.write_text(core.to_toml(mine))
     assert scenarios.load(path).design.as_dict() == sc.design.as_dict()  # the same controller, as designed
@@ -287,25 +297,97 @@ def test_preset_file_fills_the_plant(tmp_path):
 def test_what_the_page_leaves_out_of_a_scenario_is_said():
     from invpend.specs import scenarios
 
-    data, _ = scenarios.read_toml("lqg-digital", scenarios.shipped(), "scenario", "")
-    assert "noise" in core.not_shown(data)
-    data, _ = scenarios.read_toml("swing-up", scenarios.shipped(), "scenario", "")
-    assert any("swing-up" in k for k in core.not_shown(data))
+    data, _ = scenarios.read_toml("nmpc-swing-up", scenarios.shipped(), "scenario", "")
+    assert any("nmpc" in k for k in core.not_shown(data))
+    data, _ = scenarios.read_toml("tracking", scenarios.shipped(), "scenario", "")
+    out = core.not_shown(data)
+    assert "analysis.tracking_comparison" in out and not any(
+        k.startswith(("reference", "controller.tracking")) for k in out
+    )
+    data = {"controller": {"type": "lqr"}, "reference": {"steps": [[0.0, 0.1], [2.0, 0.3]]}}
+    assert core.not_shown(data) == ["reference (the page has one step or a ramp)"]
     data, _ = scenarios.read_toml("lqr-saturated", scenarios.shipped(), "scenario", "")
     assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith(("analysis", "simulation"))]
 
 
-def test_downloaded_toml_runs_to_the_page_numbers(tmp_path):
-    s = core.Settings(theta0=0.15, f_max=8.0, d_mag=2.0, d_start=1.0, d_width=0.05, duration=3.0)
+@pytest.mark.parametrize("ts", [0.0, 0.02])
+def test_ramp_reference_is_a_staircase_reaching_the_target(ts):
+    """A ramp from 0 at t = 1 s to 0.3 m at t = 3 s: steps every 10 ms (continuous) or every Ts (what a sampled
+    controller reads), each the ramp's value at the end of its interval, the target reached at 3 s and held."""
+    s = core.Settings(ref_kind="ramp", ref_x=0.3, ref_start=1.0, ref_ramp=2.0, ts=ts)
+    steps = np.array(core.reference_steps(s))
+    dt = ts or core.RAMP_DT
+    assert steps[0].tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(np.diff(steps[1:, 0]), dt, rtol=1e-9)
+    np.testing.assert_allclose(steps[1:, 1], 0.3 * np.minimum(1.0, (steps[1:, 0] - 1.0 + dt) / 2.0), rtol=1e-12)
+    assert steps[-1, 1] == 0.3 and steps[-1, 0] == pytest.approx(3.0 - dt)
+    sc, _ = core.build_scenario(s)
+    assert sc.loop.final_reference() == 0.3
+    assert core.reference_steps(s.replace(ref_kind="step")) == [[0.0, 0.0], [1.0, 0.3]]
+
+
+def test_noise_reaches_the_run_not_the_linear_views():
+    """Measurement noise (a sampled controller): the nonlinear run changes with it and with its seed; the
+    linear views (the design) do not."""
+    base = core.Settings(ts=0.01, discrete=True, observer="kalman")
+    noisy = base.replace(noise_theta=1e-3, noise_x=1e-3, noise_seed=1)
+    runs = [core.nonlinear_view(core.build_scenario(s)[0]).summary["final_state"] for s in (base, noisy)]
+    runs.append(core.nonlinear_view(core.build_scenario(noisy.replace(noise_seed=2))[0]).summary["final_state"])
+    assert runs[0] != runs[1] != runs[2]
+    views = [core.linear_views(core.build_scenario(s)[0]) for s in (base, noisy)]
+    np.testing.assert_array_equal(views[0].step.signals["x"], views[1].step.signals["x"])
+    with pytest.raises(core.StudioInputError) as exc:
+        core.build_scenario(noisy.replace(ts=0.0, discrete=False))
+    assert exc.value.field == "nonlinear" and "noise needs a sampled controller" in str(exc.value)
+
+
+def test_mpc_page_views_are_its_unconstrained_dlqr():
+    """The MPC's linear views are those of the discrete LQR with the same weights at Ts (python-control's
+    dlqr on the ZOH model: the unconstrained MPC law with the DARE terminal cost)."""
+    import control
+
+    s = core.Settings(controller="mpc", ts=0.01, f_max=5.0, x_limit=0.3, q1=1.0, q3=1.0, log_r=-1.0)
     sc, data = core.build_scenario(s)
-    page = core.nonlinear_view(sc).summary["final_state"]
+    v = core.linear_views(sc)
+    Pd = control.c2d(core._design_plant(sc), 0.01, method="zoh")
+    K, _, _ = control.dlqr(Pd.A, Pd.B, np.diag(s.q_diag), [[s.r]])
+    np.testing.assert_allclose(v.design["K"], K[0], rtol=1e-8)
+    ref = np.linalg.eigvals(np.asarray(Pd.A) - np.asarray(Pd.B) @ K)
+    np.testing.assert_allclose(np.sort_complex(v.closed_loop_poles), np.sort_complex(ref), rtol=1e-8, atol=1e-10)
+    assert "unconstrained law" in v.discrete_note and data["analysis"] == {"compare_linear": False}
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        core.Settings(theta0=0.15, f_max=8.0, d_mag=2.0, d_start=1.0, d_width=0.05, duration=3.0),
+        core.Settings(
+            controller="mpc", ts=0.01, f_max=5.0, x_limit=0.3, mpc_x_max=0.3, q1=1.0, q3=1.0, log_r=-1.0, duration=3
+        ),
+        core.Settings(controller="swing-up", theta0=math.pi, f_max=10.0, x_limit=0.8, duration=10.0, log_r=-1.0),
+        core.Settings(ref_kind="ramp", ref_x=0.3, tracking="integral", duration=6.0),
+        core.Settings(ts=0.01, discrete=True, observer="kalman", noise_theta=1e-3, noise_x=1e-3, noise_seed=3),
+    ],
+    ids=["lqr-saturated-pulse", "mpc", "swing-up", "ramp-integral", "lqg-noise"],
+)
+def test_downloaded_toml_runs_to_the_page_numbers(settings, tmp_path):
+    """The page's run and `invpend simulate` of its TOML: the same final state to 1e-12 (MPC: and the
+    same solver statuses; swing-up: the same swing-up time)."""
+    sc, data = core.build_scenario(settings)
+    page = core.nonlinear_view(sc).summary
     path = tmp_path / "studio.toml"
     path.write_text(core.to_toml(data))
     code, text = run_cli("simulate", str(path), "--out", str(tmp_path / "out"), "--json")
     assert code == 0
-    ref = json.loads(text[: text.rindex("}") + 1])["final_state"]
-    for k in ref:
-        assert page[k] == pytest.approx(ref[k], rel=1e-12, abs=1e-15)
+    ref = json.loads(text[: text.rindex("}") + 1])
+    for k in ref["final_state"]:
+        assert page["final_state"][k] == pytest.approx(ref["final_state"][k], rel=1e-12, abs=1e-15)
+    if settings.controller == "mpc":
+        assert ref["completed"] and page["solver"]["status"] == ref["solver"]["status"] == {"solved": 300}
+        assert ref["max_abs_u"] <= 5.0 + 1e-12
+    if settings.controller == "swing-up":
+        assert page["swing_up"]["swing_up_time"] == ref["swing_up"]["swing_up_time"] is not None
+        assert abs(ref["final_state"]["theta"]) < ref["swing_up"]["upright_band_rad"]
 
 
 @pytest.mark.parametrize(
@@ -619,6 +701,28 @@ def test_studio_in_the_browser(tmp_path):
             code, text = run_cli("export-gains", str(toml_path), "--format", fmt)
             assert got.read_text() == text
 
+        # the MPC: choosing it brings its shipped example's sample time, force limit and track; the page shows
+        # the solver's statuses and times, and its TOML runs in invpend simulate to the same final state
+        page.locator(".w-controller select").select_option("mpc")
+        page.locator("#studio-nonlinear").filter(has_text="solver: ").wait_for(timeout=30000)
+        nl = json.loads(page.locator("#studio-nonlinear").get_attribute("data-json"))
+        assert page.locator(".w-ts input").input_value() == "0.01" and nl["solver"]["samples"] == 500
+        assert "solve time median" in page.locator("#studio-nonlinear").inner_text()
+        shot_dir = Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path))
+        page.screenshot(path=str(shot_dir / "studio-mpc.png"), full_page=True)
+        with page.expect_download() as dl:
+            page.get_by_role("button", name="scenario TOML").click()
+        dl.value.save_as(toml_path)
+        code, text = run_cli("simulate", str(toml_path), "--out", str(tmp_path / "run-mpc"), "--json")
+        summary = json.loads(text[: text.rindex("}") + 1])
+        assert code == 0 and summary["scenario"]["controller"]["type"] == "mpc"
+        assert summary["solver"]["status"] == nl["solver"]["status"]
+        for k, v in summary["final_state"].items():
+            assert nl["final_state"][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
+        page.locator(".w-controller select").select_option("pid")  # the PID, then back to a continuous loop
+        page.locator(".w-kp input").wait_for(state="visible")
+        _change(page, lambda: _type(page, "ts", 0))
+
         # PID gains typed in: the verdicts are invpend pid's
         page.locator(".w-preset select").select_option("problem4-pid")
         page.locator(".w-controller select").select_option("pid")
@@ -639,9 +743,7 @@ def test_studio_in_the_browser(tmp_path):
         for p in _poles(ref["T1_poles"]):  # T1's poles (minimal form) are closed-loop poles of the page's loop
             assert np.min(np.abs(closed - p)) <= 1e-6 * max(1.0, abs(p))
 
-        page.screenshot(
-            path=str(Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path)) / "studio.png"), full_page=True
-        )
+        page.screenshot(path=str(shot_dir / "studio.png"), full_page=True)
         assert not errors, errors
         assert not outside, outside
         assert proc.poll() is None

@@ -272,6 +272,43 @@ def describe_controller(summary: dict) -> str:
     return ", ".join(parts)
 
 
+def swing_up_lines(su: dict, controller_kind: str = "") -> list[str]:
+    """The summary's "swing_up" report in words (``invpend simulate`` and the studio print these lines)."""
+    ho = su["handover"]
+    up = "never" if su["swing_up_time"] is None else f"{su['swing_up_time']:.3f} s"
+    lines = [
+        f"swing-up: upright (within {su['upright_band_rad']} rad for good) at {up}; peak force "
+        f"{su['peak_force']:.3g} N (limit {su['force_limit']}), peak cart excursion "
+        f"{su['peak_cart_excursion']:.3g} m (track ±{su['track_limit']})"
+    ]
+    if ho:
+        lines.append(
+            f"hand-over to LQR at t = {ho['time']:.4f} s: theta={ho['theta']:.4f}, "
+            f"theta_dot={ho['theta_dot']:.4f}, x={ho['x']:.4f}, x_dot={ho['x_dot']:.4f}"
+        )
+    elif controller_kind == "nmpc":
+        lines.append("no hand-over: the NMPC swings up and balances")
+    else:
+        lines.append("no hand-over: the pendulum never reached the catching region")
+    return lines
+
+
+def solver_lines(sv: dict) -> list[str]:
+    """The summary's "solver" report (an optimising controller's status counts and times) in words."""
+    st, wt = sv["solve_time_s"], sv["step_time_s"]
+    status = ", ".join(f"{k}: {v}" for k, v in sv["status"].items())
+    lines = [f"solver: {sv['samples']} samples ({status})"]
+    if st is not None:
+        lines.append(
+            f"  solve time median {st['median'] * 1e3:.3g} ms, p95 {st['p95'] * 1e3:.3g} ms, max "
+            f"{st['max'] * 1e3:.3g} ms; whole step max {wt['max'] * 1e3:.3g} ms "
+            f"({'within' if sv['real_time'] else 'NOT within'} Ts = {sv['sample_time'] * 1e3:g} ms)"
+        )
+    if sv["max_slack"] is not None:
+        lines.append(f"  largest soft-constraint slack in a plan: {sv['max_slack']:.3g}")
+    return lines
+
+
 def format_summary(result: Run, summary: dict | None = None) -> str:
     """The readable summary ``invpend simulate`` prints (of ``summary`` if already computed)."""
     sc, tr = result.scenario, result.trajectory
@@ -307,23 +344,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
             f"({s['max_caught_angle'] * 57.29578:.2f} deg)"
         )
     if "swing_up" in s:
-        su = s["swing_up"]
-        ho = su["handover"]
-        up = "never" if su["swing_up_time"] is None else f"{su['swing_up_time']:.3f} s"
-        lines.append(
-            f"swing-up: upright (within {su['upright_band_rad']} rad for good) at {up}; peak force "
-            f"{su['peak_force']:.3g} N (limit {su['force_limit']}), peak cart excursion "
-            f"{su['peak_cart_excursion']:.3g} m (track ±{su['track_limit']})"
-        )
-        if ho:
-            lines.append(
-                f"hand-over to LQR at t = {ho['time']:.4f} s: theta={ho['theta']:.4f}, "
-                f"theta_dot={ho['theta_dot']:.4f}, x={ho['x']:.4f}, x_dot={ho['x_dot']:.4f}"
-            )
-        elif sc.loop.controller.kind == "nmpc":
-            lines.append("no hand-over: the NMPC swings up and balances")
-        else:
-            lines.append("no hand-over: the pendulum never reached the catching region")
+        lines += swing_up_lines(s["swing_up"], sc.loop.controller.kind)
     if "tracking_comparison" in s:
         tc = s["tracking_comparison"]
         lines.append(f"tracking a cart step to {tc['reference']:g} m:")
@@ -339,18 +360,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
             + (" (with one sample of delay)" if ms["one_sample_delay"] else "")
         )
     if "solver" in s:
-        sv = s["solver"]
-        st, wt = sv["solve_time_s"], sv["step_time_s"]
-        status = ", ".join(f"{k}: {v}" for k, v in sv["status"].items())
-        lines.append(f"solver: {sv['samples']} samples ({status})")
-        if st is not None:
-            lines.append(
-                f"  solve time median {st['median'] * 1e3:.3g} ms, p95 {st['p95'] * 1e3:.3g} ms, max "
-                f"{st['max'] * 1e3:.3g} ms; whole step max {wt['max'] * 1e3:.3g} ms "
-                f"({'within' if sv['real_time'] else 'NOT within'} Ts = {sv['sample_time'] * 1e3:g} ms)"
-            )
-        if sv["max_slack"] is not None:
-            lines.append(f"  largest soft-constraint slack in a plan: {sv['max_slack']:.3g}")
+        lines += solver_lines(s["solver"])
         lines.append(f"integration: {tr.n_steps} plant-stepper calls")
     else:
         lines.append(f"integration: {tr.n_steps} steps, {tr.n_rhs} right-hand-side evaluations")

@@ -41,6 +41,20 @@ PARAM_LABELS = {
     "g": "g gravity [m/s^2]",
     "c": "c pivot friction [N m s/rad]",
 }
+SWING_UP_LABELS = {
+    "k": "swing-up energy gain k",
+    "a_max": "largest cart acceleration [m/s^2]",
+    "kx": "cart position gain kx [1/s^2]",
+    "kv": "cart velocity gain kv [1/s]",
+    "theta_switch": "hand over below |theta| [rad]",
+    "rate_switch": "and |theta_dot| [rad/s]",
+}
+_WEIGHTS = {"q1", "q2", "q3", "q4", "log_r", "q_matrix"}
+#: what choosing a controller takes from its shipped example: the run it needs and the weights tuned for it
+SWITCH_KEYS = {
+    "swing-up": {"theta0", "f_max", "x_limit", "duration", "ts", "delay", "discrete", "observer", *_WEIGHTS},
+    "mpc": {"ts", "f_max", "x_limit", "mpc_x_max", "horizon", "discrete", "observer", "theta0", *_WEIGHTS},
+}
 LOG_FORMAT = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
 PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
 
@@ -131,6 +145,14 @@ class Studio:
             name="Q matrix (rows split by ';', overrides the sliders)", value=s.q_matrix, width=310
         )
         w["poles"] = pn.widgets.TextInput(name="closed-loop poles (s-plane)", value=s.poles, width=310)
+        w["tracking"] = pn.widgets.Select(
+            name="cart reference tracking", options=list(core.TRACKINGS), value=s.tracking, width=150
+        )
+        for k, label in SWING_UP_LABELS.items():
+            w[f"su_{k}"] = _float_input(f"su_{k}", getattr(s, f"su_{k}"), label, width=150)
+        w["horizon"] = pn.widgets.IntInput(name="MPC horizon N", value=int(s.horizon), start=1, end=1000, width=150)
+        w["mpc_x_max"] = _float_input("mpc_x_max", s.mpc_x_max, "MPC soft |x| bound [m] (0 = track)", width=150)
+        w["mpc_theta_max"] = _float_input("mpc_theta_max", s.mpc_theta_max, "MPC soft |theta| [rad] (0 = none)")
         for k, label in (("kp", "Kp [N/rad]"), ("ki", "Ki [N/(rad s)]"), ("kd", "Kd [N s/rad]"), ("tau", "tau [s]")):
             w[k] = _float_input(k, getattr(s, k), "angle " + label, width=150)
             w[f"cart_{k}"] = _float_input(
@@ -145,6 +167,15 @@ class Studio:
         w["delay"] = pn.widgets.Checkbox(name="one sample of computation delay", value=s.delay)
         w["theta0"] = _float_input("theta0", s.theta0, "initial theta [rad]")
         w["f_max"] = _float_input("f_max", s.f_max, "force limit [N] (0 = none)")
+        w["x_limit"] = _float_input("x_limit", s.x_limit, "track limit |x| [m] (0 = none)")
+        w["ref_kind"] = pn.widgets.Select(name="cart reference", options=list(core.REFERENCES), value=s.ref_kind)
+        w["ref_kind"].width = 150
+        w["ref_x"] = _float_input("ref_x", s.ref_x, "reference x [m]")
+        w["ref_start"] = _float_input("ref_start", s.ref_start, "reference from t [s]")
+        w["ref_ramp"] = _float_input("ref_ramp", s.ref_ramp, "ramp duration [s]")
+        for k, unit in (("theta", "rad"), ("theta_dot", "rad/s"), ("x", "m"), ("x_dot", "m/s")):
+            w[f"noise_{k}"] = _float_input(f"noise_{k}", getattr(s, f"noise_{k}"), f"noise std {k} [{unit}]")
+        w["noise_seed"] = pn.widgets.IntInput(name="noise seed", value=int(s.noise_seed), start=0, width=150)
         w["d_mag"] = _float_input("d_mag", s.d_mag, "disturbance pulse [N]")
         w["d_start"] = _float_input("d_start", s.d_start, "pulse start [s]")
         w["d_width"] = _float_input("d_width", s.d_width, "pulse width [s]")
@@ -154,8 +185,9 @@ class Studio:
             widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
-        for key in ("controller", "observer", "pendulum"):
+        for key in ("controller", "observer", "pendulum", "ref_kind"):
             w[key].param.watch(self._show_relevant, "value")
+        w["controller"].param.watch(self._on_controller, "value")
         self._show_relevant()
         self.upload = pn.widgets.FileInput(accept=".toml", name="scenario file", width=300, css_classes=["w-upload"])
         self.upload.param.watch(self._on_upload, "value")
@@ -166,8 +198,15 @@ class Studio:
         w = self.widgets
         kind = w["controller"].value
         for k in ("q1", "q2", "q3", "q4", "log_r", "q_matrix"):
-            w[k].visible = kind == "lqr"
+            w[k].visible = kind in ("lqr", "swing-up", "mpc")
         w["poles"].visible = kind == "place"
+        w["tracking"].visible = kind in ("lqr", "place")
+        for k in SWING_UP_LABELS:
+            w[f"su_{k}"].visible = kind == "swing-up"
+        for k in ("horizon", "mpc_x_max", "mpc_theta_max"):
+            w[k].visible = kind == "mpc"
+        w["ref_x"].visible = w["ref_start"].visible = w["ref_kind"].value != "none"
+        w["ref_ramp"].visible = w["ref_kind"].value == "ramp"
         for k in ("kp", "ki", "kd", "tau"):
             w[k].visible = kind in ("pid", "double-pid")
             w[f"cart_{k}"].visible = kind == "double-pid"
@@ -192,6 +231,27 @@ class Studio:
                 raise core.StudioInputError(core.field_of_setting(f.name), f"{f.name}: a number is needed")
             vals[f.name] = v
         return core.Settings(**vals)
+
+    def _on_controller(self, event) -> None:
+        """Choosing the swing-up or the MPC brings its shipped example's run (hanging down with a force limit
+        and a track; a sample time, a 5 N motor on a +-0.3 m track) and the weights tuned for it."""
+        example = {"swing-up": "swing-up", "mpc": "mpc-constrained"}.get(event.new)
+        if example is None:
+            return
+        from ..specs import scenarios
+
+        data, _ = scenarios.read_toml(example, scenarios.shipped(), "scenario", "shipped scenarios")
+        shipped = core.settings_from_scenario(data, self._values_or_default())
+        keep = set(core.PARAMETER_NAMES) | {"preset", "pendulum", "input", "controller"}
+        for f in dataclasses.fields(core.Settings):
+            if f.name not in keep and f.name in SWITCH_KEYS[event.new]:
+                self.widgets[f.name].value = getattr(shipped, f.name)
+
+    def _values_or_default(self) -> core.Settings:
+        try:
+            return self._values()
+        except core.StudioInputError:
+            return self.settings
 
     def _on_preset(self, event) -> None:
         p = PRESETS[event.new]
@@ -238,7 +298,7 @@ class Studio:
             return f
 
         self.src = {k: ColumnDataSource({"t": [], "theta": [], "x": []}) for k in ("step", "impulse", "lin")}
-        self.src["nl"] = ColumnDataSource({"t": [], "theta": [], "x": [], "u": []})
+        self.src["nl"] = ColumnDataSource({"t": [], "theta": [], "x": [], "u": [], "r": []})
         self._design_key = None
         self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
         self.fig_imp = fig("linear: unit impulse of force d (1 N s)", "t [s]", "theta [rad], x [m]")
@@ -250,10 +310,12 @@ class Studio:
         for name in ("theta", "x"):
             self.fig_nl.line("t", name, source=self.src["nl"], color=PALETTE[name], legend_label=name, line_width=2)
             self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
+        self.fig_nl.line("t", "r", source=self.src["nl"], color="#777", line_dash="dotted", legend_label="x reference")
         self.fig_u = fig("force u (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
         self.fig_u.line("t", "u", source=self.src["nl"], color=PALETTE["u"], line_width=2)
-        self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros")}
-        self.fig_pz = fig("pole-zero map", "Re", "Im", width=420, height=300)
+        self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros", "circle")}
+        self.fig_pz = fig("pole-zero map (s-plane)", "Re", "Im", width=420, height=300)
+        self.fig_pz.line("re", "im", source=self.src_pz["circle"], color="#bbb", line_dash="dashed")
         self.fig_pz.scatter(
             "re", "im", source=self.src_pz["open"], marker="x", size=10, color="#999", legend_label="plant"
         )
@@ -333,6 +395,12 @@ class Studio:
             w["log_r"],
             w["q_matrix"],
             w["poles"],
+            w["tracking"],
+            pn.Row(w["su_k"], w["su_a_max"]),
+            pn.Row(w["su_kx"], w["su_kv"]),
+            pn.Row(w["su_theta_switch"], w["su_rate_switch"]),
+            pn.Row(w["horizon"], w["mpc_x_max"]),
+            w["mpc_theta_max"],
             pn.Row(w["kp"], w["cart_kp"]),
             pn.Row(w["ki"], w["cart_ki"]),
             pn.Row(w["kd"], w["cart_kd"]),
@@ -350,8 +418,12 @@ class Studio:
         )
         nonlinear = pn.Column(
             "### Nonlinear run",
-            pn.Row(w["theta0"], w["f_max"], w["duration"]),
+            pn.Row(w["theta0"], w["f_max"], w["x_limit"]),
+            pn.Row(w["duration"], w["ref_kind"]),
+            pn.Row(w["ref_x"], w["ref_start"], w["ref_ramp"]),
             pn.Row(w["d_mag"], w["d_start"], w["d_width"]),
+            pn.Row(w["noise_theta"], w["noise_x"], w["noise_seed"]),
+            pn.Row(w["noise_theta_dot"], w["noise_x_dot"]),
             e["nonlinear"],
             self.fig_nl,
             self.fig_u,
@@ -453,7 +525,6 @@ class Studio:
                 f"({p.stability})<br>controllability rank {p.controllability_rank} of {p.n_states}: {ctrb}</div>"
             ),
         )
-        _send(self.src_pz["open"], re=p.poles.real, im=p.poles.imag)
 
     def _draw_linear(self, v: core.LinearViews, plant: core.PlantView) -> None:
         d = v.design
@@ -503,6 +574,15 @@ class Studio:
         if self.fig_step.title.text != title:
             self.fig_step.title.text = title
         cl = v.closed_loop_poles
+        Ts = self.scenario.loop.sample_time
+        # one plane per map: a sampled loop's plant poles as z = exp(p Ts), with the unit circle
+        open_poles = plant.poles if Ts is None else np.exp(plant.poles * Ts)
+        _send(self.src_pz["open"], re=open_poles.real, im=open_poles.imag)
+        circle = np.exp(1j * np.linspace(0, 2 * np.pi, 181)) if Ts is not None else np.zeros(0)
+        _send(self.src_pz["circle"], re=circle.real, im=circle.imag)
+        title = "pole-zero map (s-plane)" if Ts is None else f"pole-zero map (z-plane, Ts = {Ts:g} s)"
+        if self.fig_pz.title.text != title:
+            self.fig_pz.title.text = title
         _send(self.src_pz["closed"], re=cl.real, im=cl.imag)
         _send(self.src_pz["zeros"], re=v.loop_zeros.real, im=v.loop_zeros.imag)
         if v.locus is not None:
@@ -529,7 +609,10 @@ class Studio:
 
     def _draw_nonlinear(self, nl: core.NonlinearView) -> None:
         tr, lin = nl.run.trajectory, nl.run.linear
-        t, cols = _display(tr.t, {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u})
+        from ..sim.loop import loop_inputs
+
+        ref = loop_inputs(tr.loop, tr.t)[0] if tr.t.size else np.zeros(0)
+        t, cols = _display(tr.t, {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u, "r": ref})
         _send(self.src["nl"], t=t, **cols)
         if lin is not None:
             t, cols = _display(lin.t, {"theta": lin.column("theta"), "x": lin.column("x")})
@@ -542,11 +625,25 @@ class Studio:
         self.animation.frames = np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]]).tolist()
         fs = nl.summary["final_state"]
         event = "completed" if tr.event is None else f"{tr.event} at t = {tr.event_time:.3f} s"
-        payload = html.escape(json.dumps({"final_state": fs, "event": tr.event, "max_abs_u": tr.max_abs_u}), quote=True)
-        self.nl_info.object = (
-            f"<div id='studio-nonlinear' data-json=\"{payload}\">run {event}; final state "
+        extra = {k: nl.summary[k] for k in ("solver", "swing_up") if k in nl.summary}
+        payload = {"final_state": fs, "event": tr.event, "max_abs_u": tr.max_abs_u, **extra}
+        rows = [
+            f"run {event}; final state "
             + ", ".join(f"{k} = {v:.5g} {UNITS[k]}" for k, v in fs.items())
-            + f"; max |u| = {tr.max_abs_u:.4g} N</div>"
+            + f"; max |u| = {tr.max_abs_u:.4g} N, max |x| = {nl.summary['max_abs_x']:.4g} m"
+        ]
+        from ..sim.runner import solver_lines, swing_up_lines
+
+        if "solver" in extra:
+            rows += solver_lines(extra["solver"])
+        if "swing_up" in extra:
+            rows += swing_up_lines(extra["swing_up"], tr.loop.controller.kind)
+        if nl.run.linear is None and not extra.get("swing_up"):
+            rows.append("(no linear run dashed: the MPC runs once, on the nonlinear plant)")
+        self.nl_info.object = (
+            f"<div id='studio-nonlinear' data-json=\"{html.escape(json.dumps(payload), quote=True)}\">"
+            + "<br>".join(html.escape(r) for r in rows)
+            + "</div>"
         )
 
     # ------------------------------------------------------------------ downloads

@@ -18,17 +18,31 @@ import numpy as np
 
 from ..errors import InvpendError
 from ..params import PARAMETER_NAMES, PRESETS
-from ..specs.scenario_spec import CartPIDGains, PIDGains
+from ..specs.scenario_spec import LQR, CartPIDGains, MPCController, PIDGains, SwingUpController, Tracking
 
-# the PID defaults are the scenario file's (typed once, in its spec)
+# the defaults are the scenario file's (typed once, in its spec)
 _ANGLE, _CART = PIDGains(), CartPIDGains()
+
+
+def _default(spec, name: str):
+    return spec.model_fields[name].default
+
+
+#: the energy swing-up's settings (the spec's keys)
+SWING_UP_KEYS = ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")
 
 #: the loop-gain frequency grid [rad/s] and the linear response window [s]
 OMEGA = np.logspace(-2, 3, 400)
 T_LINEAR = np.linspace(0.0, 8.0, 801)
 #: gain factors k of the root locus of 1 + k L(s)
 LOCUS_GAINS = np.concatenate([[0.0], np.logspace(-2, 1, 150)])
-CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "none")
+CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "swing-up", "mpc", "none")
+TRACKINGS = Tracking.__args__
+REFERENCES = ("none", "step", "ramp")
+#: a ramp reference is a staircase of steps this far apart [s] for a continuous controller (at a sampled
+#: controller's Ts, where the staircase is exactly the sampled ramp it reads): the scenario format's
+#: reference is a step schedule
+RAMP_DT = 0.01
 OBSERVERS = ("none", "kalman", "place")
 #: the groups of inputs an error message is shown next to
 ERROR_FIELDS = ("plant", "controller", "observer", "digital", "nonlinear")
@@ -36,7 +50,24 @@ _SETTING_GROUPS = {
     "plant": {"preset", "pendulum", "input", *PARAMETER_NAMES},
     "observer": {"observer", "observer_poles", "qn_diag", "rn_diag"},
     "digital": {"discrete", "ts", "delay"},
-    "nonlinear": {"theta0", "f_max", "d_mag", "d_start", "d_width", "duration"},
+    "nonlinear": {
+        "theta0",
+        "f_max",
+        "x_limit",
+        "d_mag",
+        "d_start",
+        "d_width",
+        "duration",
+        "ref_kind",
+        "ref_x",
+        "ref_start",
+        "ref_ramp",
+        "noise_theta",
+        "noise_theta_dot",
+        "noise_x",
+        "noise_x_dot",
+        "noise_seed",
+    },
 }
 
 
@@ -58,9 +89,15 @@ class Settings:
     """Every input of the page (SI units; angles [rad]).
 
     ``q1``..``q4`` and ``log_r`` are log10 of the LQR weights (the log
-    sliders); ``q_matrix`` (rows separated by ``;``) overrides the diagonal
-    when not empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no
-    force limit, ``d_mag = 0`` no disturbance pulse.
+    sliders, also the MPC's stage weights and the swing-up's catching LQR);
+    ``q_matrix`` (rows separated by ``;``) overrides the diagonal when not
+    empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no force
+    limit, ``x_limit = 0`` no track limit, ``d_mag = 0`` no disturbance
+    pulse, ``ref_kind`` the cart reference (a step to ``ref_x`` [m] at
+    ``ref_start`` [s], or a ramp reaching it ``ref_ramp`` [s] later), the
+    ``noise_*`` standard deviations are the measurement noise of a sampled
+    controller, ``su_*`` the energy swing-up's settings, ``horizon``,
+    ``mpc_x_max`` and ``mpc_theta_max`` (0: none) the MPC's.
     """
 
     preset: str = "problem4"
@@ -80,6 +117,7 @@ class Settings:
     q4: float = 0.0
     log_r: float = 0.0
     q_matrix: str = ""
+    tracking: str = _default(LQR, "tracking")
     poles: str = "-2, -3, -4+1j, -4-1j"
     kp: float = _ANGLE.kp
     ki: float = _ANGLE.ki
@@ -96,8 +134,27 @@ class Settings:
     discrete: bool = False
     ts: float = 0.0
     delay: bool = False
+    su_k: float = _default(SwingUpController, "k")
+    su_a_max: float = _default(SwingUpController, "a_max")
+    su_kx: float = _default(SwingUpController, "kx")
+    su_kv: float = _default(SwingUpController, "kv")
+    su_theta_switch: float = _default(SwingUpController, "theta_switch")
+    su_rate_switch: float = _default(SwingUpController, "rate_switch")
+    horizon: int = _default(MPCController, "horizon")
+    mpc_x_max: float = 0.0
+    mpc_theta_max: float = 0.0
     theta0: float = 0.2
     f_max: float = 0.0
+    x_limit: float = 0.0
+    ref_kind: str = "none"
+    ref_x: float = 0.2
+    ref_start: float = 1.0
+    ref_ramp: float = 2.0
+    noise_theta: float = 0.0
+    noise_theta_dot: float = 0.0
+    noise_x: float = 0.0
+    noise_x_dot: float = 0.0
+    noise_seed: int = 0
     d_mag: float = 0.0
     d_start: float = 1.0
     d_width: float = 0.1
@@ -145,12 +202,25 @@ def scenario_data(s: Settings) -> dict:
     sets = {k: float(getattr(s, k)) for k in PARAMETER_NAMES if not (k == "I" and s.pendulum != "inertia")}
     plant = {"preset": s.preset, "set": sets, "pendulum": s.pendulum, "input": s.input}
     ctrl: dict = {"type": s.controller}
-    if s.controller == "lqr":
+    data_extra: dict = {}
+    if s.controller in ("lqr", "swing-up", "mpc"):  # the LQR weights (the MPC's stage cost, the catching LQR)
         if s.q_matrix.strip():
             ctrl["q"] = _q_matrix(s.q_matrix)
         else:
             ctrl["q_diag"] = s.q_diag
         ctrl["r"] = s.r
+    if s.controller == "swing-up":
+        ctrl |= {k: float(getattr(s, f"su_{k}")) for k in SWING_UP_KEYS}
+    elif s.controller == "mpc":
+        ctrl["horizon"] = int(s.horizon)
+        if s.mpc_x_max > 0:
+            ctrl["x_max"] = float(s.mpc_x_max)
+        if s.mpc_theta_max > 0:
+            ctrl["theta_max"] = float(s.mpc_theta_max)
+        # no second MPC run on the linearised plant: it would double the page's slowest redraw
+        data_extra = {"analysis": {"compare_linear": False}}
+    elif s.controller == "lqr":
+        pass
     elif s.controller == "place":
         poles = _numbers(s.poles, "controller", "closed-loop poles", 4, complex_ok=True)
         ctrl["poles"] = [[p.real, p.imag] for p in poles]
@@ -163,6 +233,8 @@ def scenario_data(s: Settings) -> dict:
         raise StudioInputError("controller", f"unknown controller {s.controller!r}")
     sampled = s.ts > 0
     if s.controller in ("lqr", "place"):
+        if s.tracking != _default(LQR, "tracking"):
+            ctrl["tracking"] = s.tracking
         if s.discrete:
             ctrl["discrete"] = True
         if s.observer == "kalman":
@@ -181,6 +253,7 @@ def scenario_data(s: Settings) -> dict:
         "controller": ctrl,
         "initial": {"theta": float(s.theta0)},
         "simulation": {"duration": float(s.duration), "output_dt": 0.01},
+        **data_extra,
     }
     if s.d_mag != 0:
         data["disturbance"] = [
@@ -188,11 +261,38 @@ def scenario_data(s: Settings) -> dict:
         ]
     if s.f_max > 0:
         data["actuator"] = {"max_force": float(s.f_max)}
+    if s.x_limit > 0:
+        data["limits"] = {"x": float(s.x_limit)}
+    if s.ref_kind != "none":
+        data["reference"] = {"steps": reference_steps(s)}
+    std = {k: float(getattr(s, f"noise_{k}")) for k in ("theta", "theta_dot", "x", "x_dot")}
+    if any(std.values()):
+        data["noise"] = {"seed": int(s.noise_seed), **{k: v for k, v in std.items() if v}}
     if sampled:
         data["sampling"] = {"time": float(s.ts), "delay": bool(s.delay)}
     elif s.delay or s.discrete:
         raise StudioInputError("digital", "a discrete design or a delay needs a sample time Ts > 0")
     return data
+
+
+def reference_steps(s: Settings) -> list[list[float]]:
+    """The cart reference as the scenario's step schedule [[time, x], ...]: one step, or a ramp as a staircase
+    (every :data:`RAMP_DT`, or every Ts for a sampled controller) from ``ref_start`` to ``ref_start + ref_ramp``."""
+    if s.ref_kind not in REFERENCES:
+        raise StudioInputError("nonlinear", f"reference: one of {', '.join(REFERENCES)}, got {s.ref_kind!r}")
+    if not (math.isfinite(s.ref_x) and math.isfinite(s.ref_start) and s.ref_start >= 0):
+        raise StudioInputError("nonlinear", "reference: a finite target x and a start time >= 0")
+    first = [[0.0, 0.0]] if s.ref_start > 0 else []
+    if s.ref_kind == "step" or s.ref_ramp <= 0:
+        if s.ref_kind == "ramp":
+            raise StudioInputError("nonlinear", "reference: the ramp's duration must be > 0 s")
+        return first + [[float(s.ref_start), float(s.ref_x)]]
+    dt = s.ts if s.ts > 0 else RAMP_DT
+    n = max(1, math.ceil(s.ref_ramp / dt - 1e-9))
+    if n > 10_000:
+        raise StudioInputError("nonlinear", f"reference: a ramp of {n} steps; at most 10000 (shorten it or raise Ts)")
+    steps = [[float(s.ref_start + i * dt), float(s.ref_x * min(1.0, (i + 1) / n))] for i in range(n)]
+    return first + steps
 
 
 def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings:
@@ -228,6 +328,12 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
         if k in c.get("cart", {}):
             ch[f"cart_{k}"] = float(c["cart"][k])
     ch["discrete"] = bool(c.get("discrete", False))
+    ch["tracking"] = c.get("tracking", _default(LQR, "tracking"))
+    ch |= {f"su_{k}": float(c[k]) for k in SWING_UP_KEYS if k in c}
+    if kind == "mpc":
+        ch["horizon"] = int(c.get("horizon", _default(MPCController, "horizon")))
+        ch["mpc_x_max"] = float(c.get("x_max") or 0.0)
+        ch["mpc_theta_max"] = float(c.get("theta_max") or 0.0)
     obs = c.get("observer")
     if obs:
         ch["observer"] = obs.get("type", "kalman")
@@ -241,6 +347,11 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     ch["delay"] = bool(samp.get("delay", False))
     ch["theta0"] = float(data.get("initial", {}).get("theta", 0.0))
     ch["f_max"] = float(data.get("actuator", {}).get("max_force", 0.0))
+    ch["x_limit"] = float(data.get("limits", {}).get("x") or 0.0)
+    ch |= _reference_settings(data.get("reference", {}))
+    noise = data.get("noise", {})
+    ch |= {f"noise_{k}": float(noise.get(k, 0.0)) for k in ("theta", "theta_dot", "x", "x_dot")}
+    ch["noise_seed"] = int(noise.get("seed", 0))
     ch["duration"] = float(data.get("simulation", {}).get("duration", s.duration))
     dist = data.get("disturbance", [])
     dist = [dist] if isinstance(dist, dict) else dist
@@ -250,6 +361,15 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
         ch |= {"d_mag": float(d.get("magnitude", 0.0)), "d_start": float(d.get("start", 0.0))}
         ch["d_width"] = float(d.get("width", 1e-3))
     return s.replace(**ch)
+
+
+def _reference_settings(ref: dict) -> dict:
+    """The page's reference inputs for a scenario's [reference] (one step; several are left out, see not_shown)."""
+    steps = ref.get("steps") or ([[0.0, ref["x"]]] if ref.get("x") else [])
+    moves = [(float(t), float(x)) for t, x in steps if x != 0.0]
+    if len(moves) == 1 and all(x == 0.0 for t, x in steps if t < moves[0][0]):
+        return {"ref_kind": "step", "ref_start": moves[0][0], "ref_x": moves[0][1]}
+    return {"ref_kind": "none"}
 
 
 #: what the page can show of a scenario file: table -> keys (None: the whole table)
@@ -271,11 +391,20 @@ SHOWN = {
         "cart",
         "discrete",
         "observer",
+        "tracking",
+        "horizon",
+        "x_max",
+        "theta_max",
+        *SWING_UP_KEYS,
     },
     "initial": {"theta"},
     "actuator": None,
     "sampling": None,
+    "noise": None,
+    "reference": None,
+    "limits": {"x"},
     "simulation": {"duration"},
+    "analysis": {"compare_linear"},
 }
 
 
@@ -294,6 +423,8 @@ def not_shown(data: dict) -> list[str]:
     dist = [dist] if isinstance(dist, dict) else dist
     if len(dist) > 1 or any(d.get("kind") != "pulse" for d in dist):
         out.append("disturbance (the page has one pulse)")
+    if "reference" in data and _reference_settings(data["reference"])["ref_kind"] == "none":
+        out.append("reference (the page has one step or a ramp)")
     return out
 
 
@@ -345,6 +476,9 @@ def design_key(data: dict) -> str:
 def _field_of(message: str) -> str:
     """Which group of inputs an error from the library is about."""
     for key, field in (
+        ("noise", "nonlinear"),
+        ("reference", "nonlinear"),
+        ("limits", "nonlinear"),
         ("parameter", "plant"),
         ("plant", "plant"),
         ("observer", "observer"),
