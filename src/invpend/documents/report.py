@@ -19,10 +19,50 @@ from pathlib import Path
 import numpy as np
 
 DEFAULT_SCENARIOS = ("lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "swing-up")
+#: with the ``mpc`` extra installed the default report also runs this one (its solver section)
+MPC_SCENARIO = "mpc-constrained"
+
+
+def mpc_available() -> bool:
+    """Whether the ``mpc`` extra's QP solver (OSQP) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("osqp") is not None
+
+
+def default_scenarios() -> tuple[str, ...]:
+    """The scenarios of a report asked for without ``--scenario``: :data:`DEFAULT_SCENARIOS`, and
+    :data:`MPC_SCENARIO` when the ``mpc`` extra is installed.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return DEFAULT_SCENARIOS + ((MPC_SCENARIO,) if mpc_available() else ())
 
 
 @dataclasses.dataclass
 class Block:
+    """One block of the report, rendered to HTML and Markdown alike.
+
+    Parameters
+    ----------
+    kind : str
+        ``"h"``, ``"p"``, ``"table"``, ``"img"`` or ``"formula"``.
+    text : str
+        Heading, paragraph, caption or LaTeX.
+    level : int
+        Heading level.
+    header : list of str
+        A table's header.
+    rows : list of list of str
+        A table's rows.
+    png : bytes
+        A figure's or formula's image.
+    name : str
+        The image's file name.
+    """
+
     kind: str  # "h", "p", "table", "img", "formula"
     text: str = ""
     level: int = 2
@@ -33,28 +73,70 @@ class Block:
 
 
 class Report:
+    """The report as a list of blocks, filled in order and rendered at the end."""
+
     def __init__(self):
         self.blocks: list[Block] = []
         self._figures = 0  # figures and formulas are numbered separately: figure-01 is the first figure
         self._formulas = 0
 
     def h(self, text: str, level: int = 2) -> None:
+        """Add a heading.
+
+        Parameters
+        ----------
+        text : str
+            The heading.
+        level : int
+            1 for the title, 2 for a section, ...
+        """
         self.blocks.append(Block("h", text, level))
 
     def p(self, text: str) -> None:
+        """Add a paragraph (with the report's Markdown: backticks for code, ``**strong**``, ``*emphasis*``).
+
+        Parameters
+        ----------
+        text : str
+            The paragraph.
+        """
         self.blocks.append(Block("p", text))
 
     def table(self, header, rows) -> None:
+        """Add a table.
+
+        Parameters
+        ----------
+        header : sequence
+            Column titles.
+        rows : sequence of sequence
+            The cells, converted to text.
+        """
         self.blocks.append(Block("table", header=[str(h) for h in header], rows=[[str(c) for c in r] for r in rows]))
 
     def figure(self, fig, caption: str) -> None:
+        """Add a figure, rendered to PNG now.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure
+            The figure.
+        caption : str
+            Its caption (and alt text).
+        """
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=90)
         self._figures += 1
         self.blocks.append(Block("img", caption, png=buf.getvalue(), name=f"figure-{self._figures:02d}.png"))
 
     def formula(self, tex: str) -> None:
-        """A display formula rendered to PNG with mathtext."""
+        """A display formula rendered to PNG with mathtext.
+
+        Parameters
+        ----------
+        tex : str
+            The formula, LaTeX without the dollars.
+        """
         from matplotlib.figure import Figure
 
         fig = Figure(figsize=(0.01, 0.01))
@@ -67,6 +149,18 @@ class Report:
     # ---- renderers ---------------------------------------------------------
 
     def html(self, title: str) -> str:
+        """The report as one self-contained HTML page (images inline).
+
+        Parameters
+        ----------
+        title : str
+            The page title.
+
+        Returns
+        -------
+        str
+            The HTML.
+        """
         out = [
             "<!DOCTYPE html>",
             '<html lang="en"><head><meta charset="utf-8">',
@@ -101,6 +195,20 @@ class Report:
         return "\n".join(out) + "\n"
 
     def markdown(self, files: str = "report_files") -> tuple[str, dict[str, bytes]]:
+        """The report as Markdown with its images beside it.
+
+        Parameters
+        ----------
+        files : str
+            The folder the images are linked from.
+
+        Returns
+        -------
+        text : str
+            The Markdown.
+        images : dict of str to bytes
+            Image file name to PNG data.
+        """
         out, images = [], {}
         for b in self.blocks:
             if b.kind == "h":
@@ -183,7 +291,18 @@ def _cells(line: str) -> list[str]:
 
 
 def errata_sections(text: str | None = None) -> list[tuple[str, list[str], list[list[str]]]]:
-    """The errata document's sections with entries, as (title without its number, table header, rows)."""
+    """The errata document's sections with entries, as (title without its number, table header, rows).
+
+    Parameters
+    ----------
+    text : str, optional
+        The document; :func:`errata_text` by default.
+
+    Returns
+    -------
+    list of tuple
+        ``(title, header, rows)`` per section that has a table.
+    """
     text = errata_text() if text is None else text
     out = []
     for section in re.split(r"^## ", text, flags=re.M)[1:]:
@@ -216,8 +335,79 @@ def _errata(rep: Report) -> None:
         rep.table(header, rows)
 
 
+def _ms(v) -> str:
+    return "-" if v is None else f"{v * 1e3:.3g}"
+
+
+def _solver_section(rep: Report, tr, sv: dict) -> None:
+    """The solver record of a sampled (optimising) controller: status counts, solve-time and
+    iteration statistics, the real-time margin and the constraints against their limits (the
+    run's solver and constraint figures follow, from :mod:`invpend.files.run_outputs`)."""
+    n = sv["samples"]
+    Ts = sv["sample_time"]
+    rep.h("Solver", 4)
+    rep.p(
+        f"The controller is an optimiser (or a schedule) run by the Python sampled loop: {n} samples at "
+        f"Ts = {Ts * 1e3:g} ms, each with the solver's status, its own solve time and the whole call's wall time "
+        "on this machine (shared, so the times are noisy)."
+    )
+    rep.table(
+        ["status", "samples", "share [%]"],
+        [[k, str(v), f"{100 * v / n:.1f}"] for k, v in sorted(sv["status"].items(), key=lambda kv: -kv[1])],
+    )
+    rows = []
+    for label, key in (("solver's own time [ms]", "solve_time_s"), ("whole controller call [ms]", "step_time_s")):
+        st = sv[key]
+        if st is not None:
+            rows.append([label, _ms(st["median"]), _ms(st["p95"]), _ms(st["max"])])
+    it = sv.get("iterations")
+    if it is not None:
+        rows.append(["iterations", _fmt(it["median"]), "-", str(it["max"])])
+    rep.table(["per sample", "median", "p95", "max"], rows)
+    m = sv.get("real_time_margin")
+    if m is not None:
+        rep.table(
+            ["real time at Ts", "value"],
+            [
+                ["Ts [ms]", f"{Ts * 1e3:g}"],
+                ["worst margin, Ts − longest call [ms]", f"{m['worst_s'] * 1e3:.3g}"],
+                ["median call / Ts [%]", f"{m['median_fraction_of_Ts'] * 100:.2g}"],
+                ["samples over Ts", str(m["samples_over_Ts"])],
+                ["every sample within Ts", "yes" if sv["real_time"] else "no"],
+            ]
+            + (
+                [["solver initialisation before t = 0 [ms] (cold solve, not a sample)", _ms(pre["time_s"])]]
+                if (pre := sv.get("prepared_before_start"))
+                else []
+            ),
+        )
+    loop = tr.loop
+    rows = [["max |u| [N]", _fmt(tr.max_abs_u), _fmt(loop.u_max), "yes" if tr.max_abs_u <= loop.u_max else "NO"]]
+    x = float(np.max(np.abs(tr.z[:, 2]))) if tr.t.size else 0.0
+    rows.append(["max |x| [m] (track)", _fmt(x), _fmt(loop.x_limit), "yes" if x <= loop.x_limit else "NO"])
+    soft = getattr(getattr(loop.controller, "design", None), "x_max", None)
+    if soft is not None and np.isfinite(soft) and soft != loop.x_limit:
+        rows.append(["max |x| [m] (MPC soft bound)", _fmt(x), _fmt(soft), "yes" if x <= soft else "no (soft)"])
+    if sv.get("max_slack") is not None:
+        rows.append(["largest slack of a plan", _fmt(sv["max_slack"]), "0", "-"])
+    rep.table(["constraint", "largest", "limit", "held"], rows)
+
+
 def build(scenario_names=None, *, progress=None) -> Report:
-    """The report as blocks (figures rendered)."""
+    """The report as blocks (figures rendered).
+
+    Parameters
+    ----------
+    scenario_names : list of str, optional
+        Shipped scenarios to run and show; :data:`DEFAULT_SCENARIOS` by default.
+    progress : tqdm.tqdm, optional
+        A progress bar to advance per section.
+
+    Returns
+    -------
+    Report
+        Problem 4, the derivation, the scenarios, the MPC study and the errata.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -358,7 +548,12 @@ def build(scenario_names=None, *, progress=None) -> Report:
     tick()
     # nonlinear simulations
     rep.h("Nonlinear closed loops")
-    for name in scenario_names or DEFAULT_SCENARIOS:
+    if not scenario_names and not mpc_available():
+        rep.p(
+            f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
+            "optional extra, `pip install 'invpend[mpc]'`."
+        )
+    for name in scenario_names or default_scenarios():
         sc = scenarios.load(name)
         run = runner.run(sc)
         s = run.summary()
@@ -386,6 +581,8 @@ def build(scenario_names=None, *, progress=None) -> Report:
                 ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
             )
         rep.table(["quantity", "value"], rows)
+        if "solver" in s:
+            _solver_section(rep, run.trajectory, s["solver"])
         for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
             if out.in_report:
                 rep.figure(out.make(), out.caption)
@@ -396,14 +593,29 @@ def build(scenario_names=None, *, progress=None) -> Report:
 
 
 def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
-    """Write report.html, report.md and report_files/ into ``out`` (all or nothing)."""
+    """Write report.html, report.md and report_files/ into ``out`` (all or nothing).
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The result folder.
+    scenario_names : list of str, optional
+        Shipped scenarios to include; :data:`DEFAULT_SCENARIOS` by default.
+    quiet : bool
+        No progress bar on stderr.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     import sys
 
     from tqdm import tqdm
 
     from ..files import outputs
 
-    names = list(scenario_names or DEFAULT_SCENARIOS)
+    names = list(scenario_names or default_scenarios())
     with tqdm(
         total=7 + len(names), unit="section", desc="report", file=sys.stderr, disable=quiet or not sys.stderr.isatty()
     ) as bar:

@@ -2,12 +2,39 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from matplotlib.figure import Figure
 
 from ..conventions import UNITS
-from ..sim.loop import Trajectory
 from .responses import _label
+
+if TYPE_CHECKING:  # the figure process draws trajectories without importing the engine (numba)
+    from ..sim.loop import Trajectory
+
+
+def _label_room(axis) -> float:
+    """Width [in] of an axis's tick labels and label: 0.09 in a character at matplotlib's default
+    10 pt (a digit is 0.088 in), plus the ticks, the pads and the rotated label."""
+    labels = axis.major.formatter.format_ticks(axis.get_majorticklocs())
+    return 0.45 + 0.09 * max((len(s) for s in labels), default=1)
+
+
+def _stack(fig, axes, title: str, *, gap: float, right_axis=None) -> None:
+    """Stacked panels placed with fixed margins [in] and ``gap`` [in] between them, and the title.
+
+    Not constrained layout: it measures every text twice more and costs about a third of
+    drawing the figure (benchmarks/bench_startup.py's command).  The left margin follows the
+    longest tick label (and the right one a right-hand axis's), counted in characters.
+    """
+    w, h = fig.get_size_inches()
+    left = max(_label_room(ax.yaxis) for ax in axes)
+    right = 0.15 if right_axis is None else _label_room(right_axis.yaxis)
+    top, bottom = 0.62, 0.48  # the title and the first panel's heading; the time axis
+    height = (h - top - bottom - (len(axes) - 1) * gap) / len(axes)
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, hspace=gap / height)
+    fig.suptitle(title, y=1 - 0.08 / h, va="top")
 
 
 def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
@@ -42,9 +69,23 @@ def _event(ax, traj: Trajectory) -> None:
 
 
 def trajectory_figure(traj: Trajectory, title: str) -> Figure:
-    """The seed's layout (theta, theta_dot above; x, x_dot below) plus the force."""
-    fig = Figure(figsize=(8, 8), layout="constrained")
+    """The seed's layout (theta, theta_dot above; x, x_dot below) plus the force.
+
+    Parameters
+    ----------
+    traj : invpend.sim.loop.Trajectory
+        The simulated run.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
+    fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
+    right = None
     for ax, names, styles, head in (
         (axes[0], ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity"),
         (axes[1], ["x", "x_dot"], ["g-", "m--"], "Cart position and velocity"),
@@ -57,10 +98,12 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
         ax.legend(loc="best")
         _event(ax, traj)
     ax = axes[2]
-    ax.plot(traj.t, traj.u, "k-", linewidth=1.5, label="controller force u [N]")
+    volts = traj.loop.motor is not None  # u is the motor voltage; d stays a force
+    unit = "V" if volts else "N"
+    ax.plot(traj.t, traj.u, "k-", linewidth=1.5, label=f"controller {'voltage' if volts else 'force'} u [{unit}]")
     d_peak = float(abs(traj.d).max()) if traj.d.size else 0.0
     u_peak = float(abs(traj.u).max()) if traj.u.size else 0.0
-    if d_peak > 3 * max(u_peak, 1e-12):
+    if d_peak > 0 and (volts or d_peak > 3 * max(u_peak, 1e-12)):
         # a short hard push (1000 N for 1 ms) would flatten the controller's force: its own axis
         right = ax.twinx()
         right.plot(traj.t, traj.d, "c-", linewidth=1)
@@ -72,20 +115,33 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     if traj.loop.u_max != float("inf"):
         for s in (1, -1):
             ax.axhline(s * traj.loop.u_max, color="tab:red", linestyle="--", linewidth=1)
-        ax.plot([], [], "--", color="tab:red", label=f"saturation ±{traj.loop.u_max:g} N")
-    ax.set_title("Force on the cart")
-    ax.set_ylabel("force [N]")
+        ax.plot([], [], "--", color="tab:red", label=f"saturation ±{traj.loop.u_max:g} {unit}")
+    ax.set_title("Motor voltage" if volts else "Force on the cart")
+    ax.set_ylabel("voltage [V]" if volts else "force [N]")
     ax.set_xlabel("time [s]")
     ax.grid(True)
     ax.legend(loc="best")
     _event(ax, traj)
-    fig.suptitle(title)
+    _stack(fig, axes, title, gap=0.36, right_axis=right)
     return fig
 
 
 def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> Figure:
-    """Nonlinear plant versus its linearisation under the same controller."""
-    fig = Figure(figsize=(8, 8), layout="constrained")
+    """Nonlinear plant versus its linearisation under the same controller.
+
+    Parameters
+    ----------
+    nonlinear, linear : invpend.sim.loop.Trajectory
+        The same loop around the nonlinear plant and around its linearisation.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
+    fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
     for ax, name in zip(axes, ["theta", "x", "u"]):
         ax.plot(nonlinear.t, nonlinear.column(name), "b-", linewidth=2, label="nonlinear plant")
@@ -98,12 +154,27 @@ def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> 
     gap = abs(nonlinear.column("theta")[:n] - linear.column("theta")[:n]).max() if n else float("nan")
     axes[0].set_title(f"Linear versus nonlinear: largest angle difference {gap:.3g} rad")
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
+    _stack(fig, axes, title, gap=0.14)
     return fig
 
 
 def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, title: str) -> Figure:
-    """The largest initial angle the loop catches: a run just inside, one just outside."""
+    """The largest initial angle the loop catches: a run just inside, one just outside.
+
+    Parameters
+    ----------
+    caught, lost : invpend.sim.loop.Trajectory
+        The runs from just inside and just outside the largest caught angle.
+    angle : float
+        The largest caught initial angle [rad].
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
     for tr, style, label in ((caught, "b-", "caught"), (lost, "r--", "lost")):
@@ -124,7 +195,20 @@ def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, titl
 
 
 def estimate_figure(traj: Trajectory, title: str) -> Figure:
-    """True states against the observer's estimates (the controller states *_hat)."""
+    """True states against the observer's estimates (the controller states ``*_hat``).
+
+    Parameters
+    ----------
+    traj : invpend.sim.loop.Trajectory
+        The simulated run.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     names = list(traj.loop.controller.state_names)
     fig = Figure(figsize=(9, 7), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True).ravel()
@@ -150,7 +234,20 @@ def estimate_figure(traj: Trajectory, title: str) -> Figure:
 
 
 def tracking_figure(study, title: str) -> Figure:
-    """Cart position and angle under each tracking method."""
+    """Cart position and angle under each tracking method.
+
+    Parameters
+    ----------
+    study : invpend.sim.runner.TrackingStudy
+        The tracking comparison of a run: trajectories by method.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(9, 7), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True)
     for (name, tr), style in zip(study.runs.items(), ["r-", "b-", "g-"]):
@@ -179,7 +276,20 @@ def _ref(reference, t):
 
 
 def sample_time_figure(study, title: str) -> Figure:
-    """Spectral radius, settling time and cost of the emulated LQR against Ts."""
+    """Spectral radius, settling time and cost of the emulated LQR against Ts.
+
+    Parameters
+    ----------
+    study : invpend.sim.runner.SampleTimeStudy
+        The sample-time study of a run: sample times [s] and what each gave.
+    title : str
+        The figure's title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (not shown, not saved).
+    """
     fig = Figure(figsize=(8, 6), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     ts = study.sample_times * 1000
