@@ -71,6 +71,9 @@ def main() -> None:
         "pid": core.Settings(preset="problem4-pid", I=0.014, controller="pid"),
         "double-pid": core.Settings(preset="problem4-pid", I=0.014, controller="double-pid"),
         "digital lqr": core.Settings(ts=0.01, discrete=True),
+        "motor lqr": core.Settings(input="voltage", f_max=6.0),
+        "swing-up": core.Settings(controller="swing-up", theta0=3.141592653589793, f_max=10, x_limit=0.8, duration=12),
+        "mpc": core.Settings(controller="mpc", ts=0.01, f_max=5, x_limit=0.3, mpc_x_max=0.3, q1=1, q3=1, log_r=-1),
     }
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {args.repeat}, ms")
     print(f"{'design':<14}{'parse+design':>13}{'plant':>8}{'linear':>8}{'nonlinear':>10}{'python-control':>16}")
@@ -81,7 +84,7 @@ def main() -> None:
         t_plant = best_of(lambda sc=sc: core.plant_view(sc), args.repeat)
         t_lin = best_of(lambda sc=sc: core.linear_views(sc), args.repeat)
         t_nl = best_of(lambda sc=sc: core.nonlinear_view(sc), args.repeat)
-        sampled = sc.loop.sample_time is not None
+        sampled = sc.loop.sample_time is not None  # python-control has no sampled-loop step to compare with
         t_pc = float("nan") if sampled else best_of(lambda sc=sc: python_control_views(sc), args.repeat)
         print(
             f"{name:<14}{1e3 * t_parse:>13.1f}{1e3 * t_plant:>8.1f}{1e3 * t_lin:>8.1f}{1e3 * t_nl:>10.1f}"

@@ -254,7 +254,7 @@ def test_double_pid_names_its_hidden_pole():
 
 SHOWN_SCENARIOS = [
     "lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "digital-lqr", "lqg-digital", "swing-up",
-    "mpc-constrained", "tracking",
+    "mpc-constrained", "tracking", "motor-lqr",
 ]  # fmt: skip
 
 
@@ -269,12 +269,41 @@ def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
     sc, mine = core.build_scenario(s)
     shipped = scenarios.load(name)
     assert sc.design.as_dict() == shipped.design.as_dict()
-    for key in ("u_max", "x_limit", "theta_limit", "sample_time", "delay", "noise_std", "noise_seed", "reference"):
+    for key in (
+        "u_max", "x_limit", "theta_limit", "sample_time", "delay", "noise_std", "noise_seed", "reference", "input",
+        "motor",
+    ):  # fmt: skip
         assert getattr(sc.loop, key) == getattr(shipped.loop, key), key
     assert (sc.loop.swing_up is None) == (shipped.loop.swing_up is None)
     path = tmp_path / "s.toml"
     path.write_text(core.to_toml(mine))
     assert scenarios.load(path).design.as_dict() == sc.design.as_dict()  # the same controller, as designed
+
+
+def test_motor_page_design_is_the_cli_design():
+    """The voltage (DC motor) plant on the page: K and the closed-loop poles are `invpend lqr --input voltage`'s
+    for the same motor, and the plant is the force plant with the cart damping b + N^2 Kt Ke/(R r^2) and the
+    input gain N Kt/(R r) (issue 16's model, written out here)."""
+    from invpend.models.linear import linearize
+    from invpend.params import PRESETS
+
+    s = core.Settings(input="voltage", motor_R=2.0, motor_Kt=0.01, motor_Ke=0.009, motor_N=3.0, motor_r=0.008, q1=1)
+    sc, _ = core.build_scenario(s)
+    v = core.linear_views(sc)
+    sets = [f"--set={k}={getattr(s, f'motor_{k}')!r}" for k in ("R", "Kt", "Ke", "N", "r")]
+    code, text = run_cli("lqr", "--input", "voltage", *sets, "--q-diag", "10,1,1,1", "--json")
+    assert code == 0
+    ref = json.loads(text)
+    np.testing.assert_allclose(v.design["K"], ref["K"][0], rtol=1e-10)
+    np.testing.assert_allclose(
+        np.sort_complex(v.closed_loop_poles), np.sort_complex(_poles(ref["closed_loop_poles"])), rtol=1e-9
+    )
+    p = PRESETS["problem4"]
+    gain, damping = 3.0 * 0.01 / (2.0 * 0.008), 9.0 * 0.01 * 0.009 / (2.0 * 0.008**2)
+    force = linearize(p.replace(b=p.b + damping))
+    plant = core._design_plant(sc)
+    np.testing.assert_allclose(plant.A, force.A, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plant.B, gain * np.asarray(force.B), rtol=1e-12)
 
 
 def test_preset_file_fills_the_plant(tmp_path):
@@ -367,8 +396,9 @@ def test_mpc_page_views_are_its_unconstrained_dlqr():
         core.Settings(controller="swing-up", theta0=math.pi, f_max=10.0, x_limit=0.8, duration=10.0, log_r=-1.0),
         core.Settings(ref_kind="ramp", ref_x=0.3, tracking="integral", duration=6.0),
         core.Settings(ts=0.01, discrete=True, observer="kalman", noise_theta=1e-3, noise_x=1e-3, noise_seed=3),
+        core.Settings(input="voltage", f_max=6.0, motor_N=4.0, d_mag=1.0, duration=4.0),
     ],
-    ids=["lqr-saturated-pulse", "mpc", "swing-up", "ramp-integral", "lqg-noise"],
+    ids=["lqr-saturated-pulse", "mpc", "swing-up", "ramp-integral", "lqg-noise", "motor-voltage"],
 )
 def test_downloaded_toml_runs_to_the_page_numbers(settings, tmp_path):
     """The page's run and `invpend simulate` of its TOML: the same final state to 1e-12 (MPC: and the

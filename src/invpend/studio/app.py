@@ -41,6 +41,15 @@ PARAM_LABELS = {
     "g": "g gravity [m/s^2]",
     "c": "c pivot friction [N m s/rad]",
 }
+#: the unit of the controller's output u for each plant input
+INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
+MOTOR_LABELS = {
+    "R": "motor R armature [ohm]",
+    "Kt": "motor Kt torque [N m/A]",
+    "Ke": "motor Ke back-EMF [V s/rad]",
+    "N": "gear ratio N [-]",
+    "r": "pinion radius r [m]",
+}
 SWING_UP_LABELS = {
     "k": "swing-up energy gain k",
     "a_max": "largest cart acceleration [m/s^2]",
@@ -132,7 +141,11 @@ class Studio:
         w["pendulum"] = pn.widgets.Select(
             name="pendulum model", options=["inertia", "point-mass", "uniform-rod"], value=s.pendulum, width=150
         )
-        w["input"] = pn.widgets.Select(name="input", options=["force", "acceleration"], value=s.input, width=150)
+        w["input"] = pn.widgets.Select(
+            name="input", options=["force", "acceleration", "voltage"], value=s.input, width=150
+        )
+        for k, label in MOTOR_LABELS.items():
+            w[f"motor_{k}"] = _float_input(f"motor_{k}", getattr(s, f"motor_{k}"), label, width=150)
         w["controller"] = pn.widgets.Select(
             name="controller", options=list(core.CONTROLLER_TYPES), value=s.controller, width=150
         )
@@ -185,7 +198,7 @@ class Studio:
             widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
-        for key in ("controller", "observer", "pendulum", "ref_kind"):
+        for key in ("controller", "observer", "pendulum", "ref_kind", "input"):
             w[key].param.watch(self._show_relevant, "value")
         w["controller"].param.watch(self._on_controller, "value")
         self._show_relevant()
@@ -215,6 +228,10 @@ class Studio:
         w["observer_poles"].visible = feedback and w["observer"].value == "place"
         w["qn_diag"].visible = w["rn_diag"].visible = feedback and w["observer"].value == "kalman"
         w["I"].disabled = w["pendulum"].value != "inertia"
+        voltage = w["input"].value == "voltage"
+        for k in MOTOR_LABELS:
+            w[f"motor_{k}"].visible = voltage
+        w["f_max"].name = "voltage limit [V] (0 = none)" if voltage else "force limit [N] (0 = none)"
 
     def sync_url(self) -> None:
         """Mirror every input in the URL query (share and reopen a design)."""
@@ -301,7 +318,7 @@ class Studio:
         self.src["nl"] = ColumnDataSource({"t": [], "theta": [], "x": [], "u": [], "r": []})
         self._design_key = None
         self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
-        self.fig_imp = fig("linear: unit impulse of force d (1 N s)", "t [s]", "theta [rad], x [m]")
+        self.fig_imp = fig("linear: unit impulse at the plant input (1 N s)", "t [s]", "theta [rad], x [m]")
         for f, k in ((self.fig_step, "step"), (self.fig_imp, "impulse")):
             f.line("t", "theta", source=self.src[k], color=PALETTE["theta"], legend_label="theta", line_width=2)
             f.line("t", "x", source=self.src[k], color=PALETTE["x"], legend_label="x", line_width=2)
@@ -311,7 +328,7 @@ class Studio:
             self.fig_nl.line("t", name, source=self.src["nl"], color=PALETTE[name], legend_label=name, line_width=2)
             self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
         self.fig_nl.line("t", "r", source=self.src["nl"], color="#777", line_dash="dotted", legend_label="x reference")
-        self.fig_u = fig("force u (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
+        self.fig_u = fig("controller output u [N] (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
         self.fig_u.line("t", "u", source=self.src["nl"], color=PALETTE["u"], line_width=2)
         self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros", "circle")}
         self.fig_pz = fig("pole-zero map (s-plane)", "Re", "Im", width=420, height=300)
@@ -382,6 +399,9 @@ class Studio:
             pn.Row(w["l"], w["I"]),
             pn.Row(w["b"], w["c"]),
             pn.Row(w["g"], w["input"]),
+            pn.Row(w["motor_R"], w["motor_Kt"]),
+            pn.Row(w["motor_Ke"], w["motor_N"]),
+            w["motor_r"],
             e["plant"],
             self.plant_info,
         )
@@ -573,6 +593,10 @@ class Studio:
         )
         if self.fig_step.title.text != title:
             self.fig_step.title.text = title
+        unit = INPUT_UNITS[self.scenario.loop.input]
+        title = f"linear: unit impulse at the plant input (1 {unit} s)"
+        if self.fig_imp.title.text != title:
+            self.fig_imp.title.text = title
         cl = v.closed_loop_poles
         Ts = self.scenario.loop.sample_time
         # one plane per map: a sampled loop's plant poles as z = exp(p Ts), with the unit circle
@@ -609,6 +633,10 @@ class Studio:
 
     def _draw_nonlinear(self, nl: core.NonlinearView) -> None:
         tr, lin = nl.run.trajectory, nl.run.linear
+        unit = INPUT_UNITS[tr.loop.input]
+        if self.fig_u.yaxis.axis_label != f"u [{unit}]":
+            self.fig_u.yaxis.axis_label = f"u [{unit}]"
+            self.fig_u.title.text = f"controller output u [{unit}] (nonlinear run)"
         from ..sim.loop import loop_inputs
 
         ref = loop_inputs(tr.loop, tr.t)[0] if tr.t.size else np.zeros(0)

@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 
 from ..errors import InvpendError
-from ..params import PARAMETER_NAMES, PRESETS
+from ..params import MOTOR_NAMES, PARAMETER_NAMES, PRESETS
 from ..specs.scenario_spec import LQR, CartPIDGains, MPCController, PIDGains, SwingUpController, Tracking
 
 # the defaults are the scenario file's (typed once, in its spec)
@@ -27,6 +27,18 @@ _ANGLE, _CART = PIDGains(), CartPIDGains()
 def _default(spec, name: str):
     return spec.model_fields[name].default
 
+
+def _shipped_motor() -> dict[str, float]:
+    """The DC motor and drive of the shipped motor-lqr scenario (a Quanser IP02 cart; its sources are in that
+    file): the page's starting motor for the voltage input."""
+    import tomllib
+
+    from ..specs.files import package_files
+
+    return tomllib.loads(package_files("scenarios")["motor-lqr"].read_text())["plant"]["motor"]
+
+
+_MOTOR = _shipped_motor()
 
 #: the energy swing-up's settings (the spec's keys)
 SWING_UP_KEYS = ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")
@@ -47,7 +59,7 @@ OBSERVERS = ("none", "kalman", "place")
 #: the groups of inputs an error message is shown next to
 ERROR_FIELDS = ("plant", "controller", "observer", "digital", "nonlinear")
 _SETTING_GROUPS = {
-    "plant": {"preset", "pendulum", "input", *PARAMETER_NAMES},
+    "plant": {"preset", "pendulum", "input", *PARAMETER_NAMES, *(f"motor_{k}" for k in MOTOR_NAMES)},
     "observer": {"observer", "observer_poles", "qn_diag", "rn_diag"},
     "digital": {"discrete", "ts", "delay"},
     "nonlinear": {
@@ -97,7 +109,10 @@ class Settings:
     ``ref_start`` [s], or a ramp reaching it ``ref_ramp`` [s] later), the
     ``noise_*`` standard deviations are the measurement noise of a sampled
     controller, ``su_*`` the energy swing-up's settings, ``horizon``,
-    ``mpc_x_max`` and ``mpc_theta_max`` (0: none) the MPC's.
+    ``mpc_x_max`` and ``mpc_theta_max`` (0: none) the MPC's.  With
+    ``input = "voltage"`` the ``motor_*`` constants (R [ohm], Kt [N m/A],
+    Ke [V s/rad], N [-], r [m]) are the DC motor's and ``f_max`` is the
+    voltage limit [V].
     """
 
     preset: str = "problem4"
@@ -110,6 +125,11 @@ class Settings:
     c: float = PRESETS["problem4"].c
     pendulum: str = "inertia"
     input: str = "force"
+    motor_R: float = _MOTOR["R"]
+    motor_Kt: float = _MOTOR["Kt"]
+    motor_Ke: float = _MOTOR["Ke"]
+    motor_N: float = _MOTOR["N"]
+    motor_r: float = _MOTOR["r"]
     controller: str = "lqr"
     q1: float = 0.0
     q2: float = 0.0
@@ -201,6 +221,8 @@ def scenario_data(s: Settings) -> dict:
     """The scenario (documented TOML format, README "A scenario file") the page shows."""
     sets = {k: float(getattr(s, k)) for k in PARAMETER_NAMES if not (k == "I" and s.pendulum != "inertia")}
     plant = {"preset": s.preset, "set": sets, "pendulum": s.pendulum, "input": s.input}
+    if s.input == "voltage":
+        plant["motor"] = {k: float(getattr(s, f"motor_{k}")) for k in MOTOR_NAMES}
     ctrl: dict = {"type": s.controller}
     data_extra: dict = {}
     if s.controller in ("lqr", "swing-up", "mpc"):  # the LQR weights (the MPC's stage cost, the catching LQR)
@@ -260,7 +282,7 @@ def scenario_data(s: Settings) -> dict:
             {"kind": "pulse", "start": float(s.d_start), "magnitude": float(s.d_mag), "width": float(s.d_width)}
         ]
     if s.f_max > 0:
-        data["actuator"] = {"max_force": float(s.f_max)}
+        data["actuator"] = {"max_voltage" if s.input == "voltage" else "max_force": float(s.f_max)}
     if s.x_limit > 0:
         data["limits"] = {"x": float(s.x_limit)}
     if s.ref_kind != "none":
@@ -346,7 +368,13 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     ch["ts"] = float(samp.get("time", 0.0))
     ch["delay"] = bool(samp.get("delay", False))
     ch["theta0"] = float(data.get("initial", {}).get("theta", 0.0))
-    ch["f_max"] = float(data.get("actuator", {}).get("max_force", 0.0))
+    act = data.get("actuator", {})
+    ch["f_max"] = float(act.get("max_voltage" if ch["input"] == "voltage" else "max_force") or 0.0)
+    if ch["input"] == "voltage":
+        from ..specs.scenarios import spec
+
+        motor = spec({"plant": plant, "controller": {"type": "none"}}).plant.motor_model()  # over a preset file
+        ch |= {f"motor_{k}": float(getattr(motor, k)) for k in MOTOR_NAMES}
     ch["x_limit"] = float(data.get("limits", {}).get("x") or 0.0)
     ch |= _reference_settings(data.get("reference", {}))
     noise = data.get("noise", {})
@@ -376,7 +404,7 @@ def _reference_settings(ref: dict) -> dict:
 SHOWN = {
     "name": None,
     "description": None,
-    "plant": {"preset", "preset_file", "set", "pendulum", "input"},
+    "plant": {"preset", "preset_file", "set", "pendulum", "input", "motor"},
     "controller": {
         "type",
         "q_diag",
@@ -511,7 +539,7 @@ def plant_view(scenario) -> PlantView:
     from ..analysis import structure
     from ..models.linear import linearize
 
-    st = structure(linearize(scenario.loop.params, input=scenario.loop.input))
+    st = structure(linearize(scenario.loop.params, input=scenario.loop.input, motor=scenario.loop.motor))
     return PlantView(st.poles, st.stability, st.controllability_rank, st.n_states)
 
 
@@ -548,7 +576,7 @@ class LinearViews:
 def _design_plant(scenario):
     from ..models.linear import linearize
 
-    return linearize(scenario.design_params, input=scenario.loop.input)
+    return linearize(scenario.design_params, input=scenario.loop.input, motor=scenario.design.motor)
 
 
 def loop_gain(plant, ctrl):
