@@ -754,7 +754,8 @@ def test_studio_in_the_browser(tmp_path):
         _change(page, lambda: _type(page, "ts", 0))
 
         # PID gains typed in: the verdicts are invpend pid's
-        page.locator(".w-preset select").select_option("problem4-pid")
+        # (wait for the preset's redraw: the PID's T2 verdict is already on the page, so it cannot tell)
+        _change(page, lambda: page.locator(".w-preset select").select_option("problem4-pid"))
         page.locator(".w-controller select").select_option("pid")
         # the PID inputs appear and the PID analysis is on the page before typing (a box that is re-rendered
         # while it is typed into loses the keys)
