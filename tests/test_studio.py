@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import shutil
 import signal
@@ -112,6 +113,97 @@ def test_root_locus_equals_python_control():
             assert np.min(np.abs(a - p)) <= 1e-6 * max(1.0, abs(p))
 
 
+@pytest.mark.parametrize(
+    "settings",
+    [
+        core.Settings(q1=1.0, log_r=-1.0),
+        core.Settings(observer="kalman"),
+        core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=80, ki=2, kd=20, tau=0.01),
+        core.Settings(preset="problem4-pid", I=0.014, controller="double-pid"),
+    ],
+    ids=["lqr", "lqg", "pid", "double-pid"],
+)
+def test_linear_responses_equal_the_library_s(settings):
+    """The page's fast step and impulse responses (doubling of the ZOH transition matrix) equal
+    invpend.analysis.responses (python-control's step_response / impulse_response), final values included."""
+    from invpend.analysis import responses
+    from invpend.design import controllers
+
+    sc, _ = core.build_scenario(settings)
+    plant = core._design_plant(sc)
+    rows = {"theta": np.array([1.0, 0, 0, 0]), "x": np.array([0, 0, 1.0, 0])}
+    cl = controllers.close_loop(plant, sc.loop.controller, outputs=rows)[:2, :]
+    for kind, fn, inp in (("step", responses.step, 0), ("impulse", responses.impulse, 1)):
+        ours = core.lti_response(cl, core.T_LINEAR, kind=kind, input=inp, title="")
+        ref = fn(cl, core.T_LINEAR, title="", input=inp)
+        for name in ("theta", "x"):
+            scale = max(1.0, float(np.max(np.abs(ref.signals[name]))))
+            np.testing.assert_allclose(ours.signals[name], ref.signals[name], rtol=0, atol=1e-10 * scale)
+            if ref.final_values[name] is None:
+                assert ours.final_values[name] is None
+            else:
+                assert ours.final_values[name] == pytest.approx(ref.final_values[name], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("delay", [False, True])
+@pytest.mark.parametrize(
+    "settings",
+    [
+        core.Settings(ts=0.02),
+        core.Settings(ts=0.01, discrete=True, observer="kalman"),
+        core.Settings(preset="problem4-pid", I=0.014, controller="pid", kp=80, ki=2, kd=20, tau=0.01, ts=0.005),
+    ],
+    ids=["emulated-lqr", "digital-lqg", "pid"],
+)
+def test_sampled_loop_gain_is_python_control_s(settings, delay):
+    """L(e^{j w Ts}) of a sampled loop equals python-control's frequency response of the same discrete loop
+    built independently: c2d of the plant (ZOH), the controller's discrete matrices, z^-1 for the delay,
+    L = -C(z) P(z) through python-control's own interconnection; its margins are control.margin's of that
+    system, and 1 + L = 0 gives the loop's z-plane poles."""
+    import control
+
+    if settings.observer != "none" and delay and not settings.discrete:
+        pytest.skip("the spec refuses a delay with a continuous observer")
+    sc, _ = core.build_scenario(settings.replace(delay=delay))
+    Ts = sc.loop.sample_time
+    v = core.linear_views(sc)
+    P = control.c2d(core._design_plant(sc), Ts, method="zoh")  # outputs: the measured rows; use the full state
+    Pz = control.ss(P.A, P.B, np.eye(4), np.zeros((4, 1)), dt=Ts)
+    Ad, Bd, Cd, Dd = sc.loop.controller.discretize(Ts)
+    n = 4
+    if Ad.shape[0]:
+        Cz = control.ss(Ad, Bd[:, :n], Cd.reshape(1, -1), Dd[:n].reshape(1, -1), dt=Ts)
+    else:
+        Cz = control.ss([], [], [], Dd[:n].reshape(1, -1), dt=Ts)
+    Lref = -(Cz * Pz)
+    if delay:
+        Lref = Lref * control.tf([1], [1, 0], dt=Ts)
+    w = v.bode[0]
+    assert w[-1] < np.pi / Ts
+    ref = np.asarray(Lref.frequency_response(w).complex).reshape(-1)
+    H = v.bode[1] * np.exp(1j * v.bode[2])
+    np.testing.assert_allclose(H, ref, rtol=1e-9, atol=1e-12)
+    # the margins, checked on the independent system at the crossovers found: |L| = 1 at the gain crossover,
+    # phase -180 deg at the phase crossover
+    m = v.margins
+    at = lambda w0: complex(np.asarray(Lref.frequency_response([w0]).complex).reshape(-1)[0])  # noqa: E731
+    if np.isfinite(m["gain_crossover"]):
+        Lg = at(m["gain_crossover"])
+        assert abs(Lg) == pytest.approx(1.0, abs=1e-6)
+        assert (np.degrees(np.angle(Lg)) - m["phase_margin_deg"]) % 360 == pytest.approx(180, abs=1e-6)
+    if np.isfinite(m["phase_crossover"]):
+        Lp = at(m["phase_crossover"])
+        assert abs(Lp.imag) <= 1e-6 * abs(Lp) and Lp.real < 0
+        assert m["gain_margin"] == pytest.approx(1 / abs(Lp), rel=1e-6)
+    if np.isfinite(m["gain_margin"]):  # the loop with gain gm has a pole on the unit circle at e^{j wpc Ts}
+        A, B, C = (np.asarray(M) for M in (v.loop_gain.A, v.loop_gain.B, v.loop_gain.C))
+        ev = np.linalg.eigvals(A - m["gain_margin"] * B @ C)
+        assert np.min(np.abs(ev - np.exp(1j * m["phase_crossover"] * Ts))) <= 1e-6
+    closed = control.feedback(Lref, 1)  # u = -L u: the roots of 1 + L
+    for p in np.asarray(closed.poles()):
+        assert np.min(np.abs(v.closed_loop_poles - p)) <= 1e-6
+
+
 @pytest.mark.parametrize("delay", [False, True])
 def test_sampled_loop_poles_are_the_library_s(delay):
     """The page's z-plane poles of the emulated LQR at Ts: spectral radius equal to design.digital.sampled_radius,
@@ -160,20 +252,58 @@ def test_double_pid_names_its_hidden_pole():
     assert "hidden pole" in v.verdicts and "never moves theta or x" in v.verdicts["hidden pole"]
 
 
-@pytest.mark.parametrize("name", ["lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "digital-lqr"])
+SHOWN_SCENARIOS = [
+    "lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "digital-lqr", "lqg-digital", "swing-up",
+    "mpc-constrained", "tracking", "motor-lqr",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", SHOWN_SCENARIOS)
 def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
-    """A shipped scenario -> page inputs -> TOML: the same controller gains as the shipped file."""
+    """A shipped scenario -> page inputs -> TOML: the same design record (gains, weights, poles, observer,
+    MPC horizon and bounds, swing-up settings) and the same loop (limits, sampling, noise, reference)."""
     from invpend.specs import scenarios
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
     s = core.settings_from_scenario(data)
     sc, mine = core.build_scenario(s)
     shipped = scenarios.load(name)
-    np.testing.assert_allclose(sc.loop.controller.Dc, shipped.loop.controller.Dc, rtol=1e-12, atol=1e-12)
-    assert sc.loop.u_max == shipped.loop.u_max and sc.loop.sample_time == shipped.loop.sample_time
+    assert sc.design.as_dict() == shipped.design.as_dict()
+    for key in (
+        "u_max", "x_limit", "theta_limit", "sample_time", "delay", "noise_std", "noise_seed", "reference", "input",
+        "motor",
+    ):  # fmt: skip
+        assert getattr(sc.loop, key) == getattr(shipped.loop, key), key
+    assert (sc.loop.swing_up is None) == (shipped.loop.swing_up is None)
     path = tmp_path / "s.toml"
     path.write_text(core.to_toml(mine))
     assert scenarios.load(path).design.as_dict() == sc.design.as_dict()  # the same controller, as designed
+
+
+def test_motor_page_design_is_the_cli_design():
+    """The voltage (DC motor) plant on the page: K and the closed-loop poles are `invpend lqr --input voltage`'s
+    for the same motor, and the plant is the force plant with the cart damping b + N^2 Kt Ke/(R r^2) and the
+    input gain N Kt/(R r) (issue 16's model, written out here)."""
+    from invpend.models.linear import linearize
+    from invpend.params import PRESETS
+
+    s = core.Settings(input="voltage", motor_R=2.0, motor_Kt=0.01, motor_Ke=0.009, motor_N=3.0, motor_r=0.008, q1=1)
+    sc, _ = core.build_scenario(s)
+    v = core.linear_views(sc)
+    sets = [f"--set={k}={getattr(s, f'motor_{k}')!r}" for k in ("R", "Kt", "Ke", "N", "r")]
+    code, text = run_cli("lqr", "--input", "voltage", *sets, "--q-diag", "10,1,1,1", "--json")
+    assert code == 0
+    ref = json.loads(text)
+    np.testing.assert_allclose(v.design["K"], ref["K"][0], rtol=1e-10)
+    np.testing.assert_allclose(
+        np.sort_complex(v.closed_loop_poles), np.sort_complex(_poles(ref["closed_loop_poles"])), rtol=1e-9
+    )
+    p = PRESETS["problem4"]
+    gain, damping = 3.0 * 0.01 / (2.0 * 0.008), 9.0 * 0.01 * 0.009 / (2.0 * 0.008**2)
+    force = linearize(p.replace(b=p.b + damping))
+    plant = core._design_plant(sc)
+    np.testing.assert_allclose(plant.A, force.A, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(plant.B, gain * np.asarray(force.B), rtol=1e-12)
 
 
 def test_preset_file_fills_the_plant(tmp_path):
@@ -196,25 +326,98 @@ def test_preset_file_fills_the_plant(tmp_path):
 def test_what_the_page_leaves_out_of_a_scenario_is_said():
     from invpend.specs import scenarios
 
-    data, _ = scenarios.read_toml("lqg-digital", scenarios.shipped(), "scenario", "")
-    assert "noise" in core.not_shown(data)
-    data, _ = scenarios.read_toml("swing-up", scenarios.shipped(), "scenario", "")
-    assert any("swing-up" in k for k in core.not_shown(data))
+    data, _ = scenarios.read_toml("nmpc-swing-up", scenarios.shipped(), "scenario", "")
+    assert any("nmpc" in k for k in core.not_shown(data))
+    data, _ = scenarios.read_toml("tracking", scenarios.shipped(), "scenario", "")
+    out = core.not_shown(data)
+    assert "analysis.tracking_comparison" in out and not any(
+        k.startswith(("reference", "controller.tracking")) for k in out
+    )
+    data = {"controller": {"type": "lqr"}, "reference": {"steps": [[0.0, 0.1], [2.0, 0.3]]}}
+    assert core.not_shown(data) == ["reference (the page has one step or a ramp)"]
     data, _ = scenarios.read_toml("lqr-saturated", scenarios.shipped(), "scenario", "")
     assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith(("analysis", "simulation"))]
 
 
-def test_downloaded_toml_runs_to_the_page_numbers(tmp_path):
-    s = core.Settings(theta0=0.15, f_max=8.0, d_mag=2.0, d_start=1.0, d_width=0.05, duration=3.0)
+@pytest.mark.parametrize("ts", [0.0, 0.02])
+def test_ramp_reference_is_a_staircase_reaching_the_target(ts):
+    """A ramp from 0 at t = 1 s to 0.3 m at t = 3 s: steps every 10 ms (continuous) or every Ts (what a sampled
+    controller reads), each the ramp's value at the end of its interval, the target reached at 3 s and held."""
+    s = core.Settings(ref_kind="ramp", ref_x=0.3, ref_start=1.0, ref_ramp=2.0, ts=ts)
+    steps = np.array(core.reference_steps(s))
+    dt = ts or core.RAMP_DT
+    assert steps[0].tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(np.diff(steps[1:, 0]), dt, rtol=1e-9)
+    np.testing.assert_allclose(steps[1:, 1], 0.3 * np.minimum(1.0, (steps[1:, 0] - 1.0 + dt) / 2.0), rtol=1e-12)
+    assert steps[-1, 1] == 0.3 and steps[-1, 0] == pytest.approx(3.0 - dt)
+    sc, _ = core.build_scenario(s)
+    assert sc.loop.final_reference() == 0.3
+    assert core.reference_steps(s.replace(ref_kind="step")) == [[0.0, 0.0], [1.0, 0.3]]
+
+
+def test_noise_reaches_the_run_not_the_linear_views():
+    """Measurement noise (a sampled controller): the nonlinear run changes with it and with its seed; the
+    linear views (the design) do not."""
+    base = core.Settings(ts=0.01, discrete=True, observer="kalman")
+    noisy = base.replace(noise_theta=1e-3, noise_x=1e-3, noise_seed=1)
+    runs = [core.nonlinear_view(core.build_scenario(s)[0]).summary["final_state"] for s in (base, noisy)]
+    runs.append(core.nonlinear_view(core.build_scenario(noisy.replace(noise_seed=2))[0]).summary["final_state"])
+    assert runs[0] != runs[1] != runs[2]
+    views = [core.linear_views(core.build_scenario(s)[0]) for s in (base, noisy)]
+    np.testing.assert_array_equal(views[0].step.signals["x"], views[1].step.signals["x"])
+    with pytest.raises(core.StudioInputError) as exc:
+        core.build_scenario(noisy.replace(ts=0.0, discrete=False))
+    assert exc.value.field == "nonlinear" and "noise needs a sampled controller" in str(exc.value)
+
+
+def test_mpc_page_views_are_its_unconstrained_dlqr():
+    """The MPC's linear views are those of the discrete LQR with the same weights at Ts (python-control's
+    dlqr on the ZOH model: the unconstrained MPC law with the DARE terminal cost)."""
+    import control
+
+    s = core.Settings(controller="mpc", ts=0.01, f_max=5.0, x_limit=0.3, q1=1.0, q3=1.0, log_r=-1.0)
     sc, data = core.build_scenario(s)
-    page = core.nonlinear_view(sc).summary["final_state"]
+    v = core.linear_views(sc)
+    Pd = control.c2d(core._design_plant(sc), 0.01, method="zoh")
+    K, _, _ = control.dlqr(Pd.A, Pd.B, np.diag(s.q_diag), [[s.r]])
+    np.testing.assert_allclose(v.design["K"], K[0], rtol=1e-8)
+    ref = np.linalg.eigvals(np.asarray(Pd.A) - np.asarray(Pd.B) @ K)
+    np.testing.assert_allclose(np.sort_complex(v.closed_loop_poles), np.sort_complex(ref), rtol=1e-8, atol=1e-10)
+    assert "unconstrained law" in v.discrete_note and data["analysis"] == {"compare_linear": False}
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        core.Settings(theta0=0.15, f_max=8.0, d_mag=2.0, d_start=1.0, d_width=0.05, duration=3.0),
+        core.Settings(
+            controller="mpc", ts=0.01, f_max=5.0, x_limit=0.3, mpc_x_max=0.3, q1=1.0, q3=1.0, log_r=-1.0, duration=3
+        ),
+        core.Settings(controller="swing-up", theta0=math.pi, f_max=10.0, x_limit=0.8, duration=10.0, log_r=-1.0),
+        core.Settings(ref_kind="ramp", ref_x=0.3, tracking="integral", duration=6.0),
+        core.Settings(ts=0.01, discrete=True, observer="kalman", noise_theta=1e-3, noise_x=1e-3, noise_seed=3),
+        core.Settings(input="voltage", f_max=6.0, motor_N=4.0, d_mag=1.0, duration=4.0),
+    ],
+    ids=["lqr-saturated-pulse", "mpc", "swing-up", "ramp-integral", "lqg-noise", "motor-voltage"],
+)
+def test_downloaded_toml_runs_to_the_page_numbers(settings, tmp_path):
+    """The page's run and `invpend simulate` of its TOML: the same final state to 1e-12 (MPC: and the
+    same solver statuses; swing-up: the same swing-up time)."""
+    sc, data = core.build_scenario(settings)
+    page = core.nonlinear_view(sc).summary
     path = tmp_path / "studio.toml"
     path.write_text(core.to_toml(data))
     code, text = run_cli("simulate", str(path), "--out", str(tmp_path / "out"), "--json")
     assert code == 0
-    ref = json.loads(text[: text.rindex("}") + 1])["final_state"]
-    for k in ref:
-        assert page[k] == pytest.approx(ref[k], rel=1e-12, abs=1e-15)
+    ref = json.loads(text[: text.rindex("}") + 1])
+    for k in ref["final_state"]:
+        assert page["final_state"][k] == pytest.approx(ref["final_state"][k], rel=1e-12, abs=1e-15)
+    if settings.controller == "mpc":
+        assert ref["completed"] and page["solver"]["status"] == ref["solver"]["status"] == {"solved": 300}
+        assert ref["max_abs_u"] <= 5.0 + 1e-12
+    if settings.controller == "swing-up":
+        assert page["swing_up"]["swing_up_time"] == ref["swing_up"]["swing_up_time"] is not None
+        assert abs(ref["final_state"]["theta"]) < ref["swing_up"]["upright_band_rad"]
 
 
 @pytest.mark.parametrize(
@@ -290,15 +493,45 @@ WAIT_BOTH = """([lin, nl]) => {
 }"""
 
 
-@contextlib.contextmanager
-def studio_server(*extra: str):
+#: the bare Panel round trip: the same slider widget and one HTML pane counting its changes, nothing computed
+#: (the framework's share of the studio's redraw latency, measured in the same browser)
+BARE_APP = """
+import os, sys
+os.environ["BOKEH_RESOURCES"] = "server"
+import panel as pn
+pn.extension(inline=False, notifications=False)
+pn.config.design = None
+def page():
+    slider = pn.widgets.FloatSlider(name="Q", start=-3, end=3, step=0.1, value=0.0, css_classes=["w-q1"])
+    marker = pn.pane.HTML('<span id="studio-rev-linear" data-rev="0"></span>', width=10)
+    count = [0]
+    def changed(event):
+        count[0] += 1
+        marker.object = f'<span id="studio-rev-linear" data-rev="{count[0]}"></span>'
+    slider.param.watch(changed, "value")
+    return pn.Column(slider, marker)
+pn.serve({"/": page}, address="127.0.0.1", port=int(sys.argv[1]), show=False, print_url=False)
+"""
+
+
+def _free_port() -> int:
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
+    return port
+
+
+@contextlib.contextmanager
+def studio_server(*extra: str, bare: bool = False):
+    """``invpend studio`` (or, ``bare``, the bare Panel app) on 127.0.0.1 at a free port; stopped by SIGINT after."""
+    port = _free_port()
     exe = Path(sys.executable).with_name("invpend")
+    cmd = [str(exe), "studio", "--host", "127.0.0.1", "--port", str(port), "--no-show", *extra]
+    if bare:
+        cmd = [sys.executable, "-c", BARE_APP, str(port)]
     proc = subprocess.Popen(
-        [str(exe), "studio", "--host", "127.0.0.1", "--port", str(port), "--no-show", *extra],
+        cmd,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -329,6 +562,9 @@ def browser_page(base: str):
     from playwright.sync_api import sync_playwright
 
     outside, errors = [], []
+    # this machine only (the studio, and the bare Panel app the latency test compares with, on another port)
+    LOCAL = ("http://127.0.0.1:", "ws://127.0.0.1:", "data:", "blob:http://127.0.0.1:")
+    assert base.startswith("http://127.0.0.1:")
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
@@ -336,7 +572,7 @@ def browser_page(base: str):
 
             def route(r):
                 url = r.request.url
-                if url.startswith((base + "/", "ws://127.0.0.1", "data:", "blob:" + base)):
+                if url.startswith(LOCAL):
                     r.continue_()
                 else:
                     outside.append(url)
@@ -347,7 +583,7 @@ def browser_page(base: str):
             page = context.new_page()
             page.on(
                 "request",
-                lambda r: None if r.url.startswith((base, "data:", "blob:" + base)) else outside.append(r.url),
+                lambda r: None if r.url.startswith(LOCAL) else outside.append(r.url),
             )
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
@@ -378,6 +614,25 @@ def _change(page, action, server: list | None = None) -> tuple[float, float]:
             page.evaluate("() => [+window.__findRev('linear').dataset.ms, +window.__findRev('nonlinear').dataset.ms]")
         )
     return t_lin, t_nl
+
+
+def _bare_round_trip(context, n: int = 20) -> float:
+    """Median ms from the keydown on a slider to the redrawn pane of the bare Panel app (:data:`BARE_APP`)."""
+    with studio_server(bare=True) as (base, _):
+        page = context.new_page()
+        try:
+            page.goto(base + "/")
+            page.wait_for_function("() => !!window.__findRev('linear')", polling="raf", timeout=30000)
+            handle = page.locator(".w-q1 .noUi-handle")
+            lat = []
+            for i in range(n):
+                prev = _rev(page, "linear")
+                handle.press("ArrowLeft" if i % 2 else "ArrowRight")
+                page.wait_for_function(WAIT_REV, arg=["linear", prev], polling="raf", timeout=20000)
+                lat.append(page.evaluate("() => window.__t1 - window.__t0"))
+        finally:
+            page.close()
+    return statistics.median(lat)
 
 
 def _type(page, name: str, value) -> None:
@@ -438,6 +693,12 @@ def test_studio_in_the_browser(tmp_path):
         )
         assert len(lat) == 20 and all(0 < a and 0 < b for a, b in lat)
 
+        # the framework's own round trip for the same kind of change, in the same browser
+        bare = _bare_round_trip(page.context)
+        report["bare_panel_round_trip_median_ms"] = bare
+        (Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path)) / "studio_latency.json").write_text(json.dumps(report))
+        print(f"bare Panel round trip (slider -> HTML pane, nothing computed): median {bare:.0f} ms")
+
         # the URL holds the design: a second tab on the same address shows the same K
         url = page.url
         assert "q1=" in url
@@ -470,8 +731,31 @@ def test_studio_in_the_browser(tmp_path):
             code, text = run_cli("export-gains", str(toml_path), "--format", fmt)
             assert got.read_text() == text
 
+        # the MPC: choosing it brings its shipped example's sample time, force limit and track; the page shows
+        # the solver's statuses and times, and its TOML runs in invpend simulate to the same final state
+        page.locator(".w-controller select").select_option("mpc")
+        page.locator("#studio-nonlinear").filter(has_text="solver: ").wait_for(timeout=30000)
+        nl = json.loads(page.locator("#studio-nonlinear").get_attribute("data-json"))
+        assert page.locator(".w-ts input").input_value() == "0.01" and nl["solver"]["samples"] == 500
+        assert "solve time median" in page.locator("#studio-nonlinear").inner_text()
+        shot_dir = Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path))
+        page.screenshot(path=str(shot_dir / "studio-mpc.png"), full_page=True)
+        with page.expect_download() as dl:
+            page.get_by_role("button", name="scenario TOML").click()
+        dl.value.save_as(toml_path)
+        code, text = run_cli("simulate", str(toml_path), "--out", str(tmp_path / "run-mpc"), "--json")
+        summary = json.loads(text[: text.rindex("}") + 1])
+        assert code == 0 and summary["scenario"]["controller"]["type"] == "mpc"
+        assert summary["solver"]["status"] == nl["solver"]["status"]
+        for k, v in summary["final_state"].items():
+            assert nl["final_state"][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
+        page.locator(".w-controller select").select_option("pid")  # the PID, then back to a continuous loop
+        page.locator(".w-kp input").wait_for(state="visible")
+        _change(page, lambda: _type(page, "ts", 0))
+
         # PID gains typed in: the verdicts are invpend pid's
-        page.locator(".w-preset select").select_option("problem4-pid")
+        # (wait for the preset's redraw: the PID's T2 verdict is already on the page, so it cannot tell)
+        _change(page, lambda: page.locator(".w-preset select").select_option("problem4-pid"))
         page.locator(".w-controller select").select_option("pid")
         # the PID inputs appear and the PID analysis is on the page before typing (a box that is re-rendered
         # while it is typed into loses the keys)
@@ -490,9 +774,7 @@ def test_studio_in_the_browser(tmp_path):
         for p in _poles(ref["T1_poles"]):  # T1's poles (minimal form) are closed-loop poles of the page's loop
             assert np.min(np.abs(closed - p)) <= 1e-6 * max(1.0, abs(p))
 
-        page.screenshot(
-            path=str(Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path)) / "studio.png"), full_page=True
-        )
+        page.screenshot(path=str(shot_dir / "studio.png"), full_page=True)
         assert not errors, errors
         assert not outside, outside
         assert proc.poll() is None

@@ -41,6 +41,29 @@ PARAM_LABELS = {
     "g": "g gravity [m/s^2]",
     "c": "c pivot friction [N m s/rad]",
 }
+#: the unit of the controller's output u for each plant input
+INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
+MOTOR_LABELS = {
+    "R": "motor R armature [ohm]",
+    "Kt": "motor Kt torque [N m/A]",
+    "Ke": "motor Ke back-EMF [V s/rad]",
+    "N": "gear ratio N [-]",
+    "r": "pinion radius r [m]",
+}
+SWING_UP_LABELS = {
+    "k": "swing-up energy gain k",
+    "a_max": "largest cart acceleration [m/s^2]",
+    "kx": "cart position gain kx [1/s^2]",
+    "kv": "cart velocity gain kv [1/s]",
+    "theta_switch": "hand over below |theta| [rad]",
+    "rate_switch": "and |theta_dot| [rad/s]",
+}
+_WEIGHTS = {"q1", "q2", "q3", "q4", "log_r", "q_matrix"}
+#: what choosing a controller takes from its shipped example: the run it needs and the weights tuned for it
+SWITCH_KEYS = {
+    "swing-up": {"theta0", "f_max", "x_limit", "duration", "ts", "delay", "discrete", "observer", *_WEIGHTS},
+    "mpc": {"ts", "f_max", "x_limit", "mpc_x_max", "horizon", "discrete", "observer", "theta0", *_WEIGHTS},
+}
 LOG_FORMAT = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
 PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
 
@@ -124,7 +147,11 @@ class Studio:
         w["pendulum"] = pn.widgets.Select(
             name="pendulum model", options=["inertia", "point-mass", "uniform-rod"], value=s.pendulum, width=150
         )
-        w["input"] = pn.widgets.Select(name="input", options=["force", "acceleration"], value=s.input, width=150)
+        w["input"] = pn.widgets.Select(
+            name="input", options=["force", "acceleration", "voltage"], value=s.input, width=150
+        )
+        for k, label in MOTOR_LABELS.items():
+            w[f"motor_{k}"] = _float_input(f"motor_{k}", getattr(s, f"motor_{k}"), label, width=150)
         w["controller"] = pn.widgets.Select(
             name="controller", options=list(core.CONTROLLER_TYPES), value=s.controller, width=150
         )
@@ -137,6 +164,14 @@ class Studio:
             name="Q matrix (rows split by ';', overrides the sliders)", value=s.q_matrix, width=310
         )
         w["poles"] = pn.widgets.TextInput(name="closed-loop poles (s-plane)", value=s.poles, width=310)
+        w["tracking"] = pn.widgets.Select(
+            name="cart reference tracking", options=list(core.TRACKINGS), value=s.tracking, width=150
+        )
+        for k, label in SWING_UP_LABELS.items():
+            w[f"su_{k}"] = _float_input(f"su_{k}", getattr(s, f"su_{k}"), label, width=150)
+        w["horizon"] = pn.widgets.IntInput(name="MPC horizon N", value=int(s.horizon), start=1, end=1000, width=150)
+        w["mpc_x_max"] = _float_input("mpc_x_max", s.mpc_x_max, "MPC soft |x| bound [m] (0 = track)", width=150)
+        w["mpc_theta_max"] = _float_input("mpc_theta_max", s.mpc_theta_max, "MPC soft |theta| [rad] (0 = none)")
         for k, label in (("kp", "Kp [N/rad]"), ("ki", "Ki [N/(rad s)]"), ("kd", "Kd [N s/rad]"), ("tau", "tau [s]")):
             w[k] = _float_input(k, getattr(s, k), "angle " + label, width=150)
             w[f"cart_{k}"] = _float_input(
@@ -151,6 +186,15 @@ class Studio:
         w["delay"] = pn.widgets.Checkbox(name="one sample of computation delay", value=s.delay)
         w["theta0"] = _float_input("theta0", s.theta0, "initial theta [rad]")
         w["f_max"] = _float_input("f_max", s.f_max, "force limit [N] (0 = none)")
+        w["x_limit"] = _float_input("x_limit", s.x_limit, "track limit |x| [m] (0 = none)")
+        w["ref_kind"] = pn.widgets.Select(name="cart reference", options=list(core.REFERENCES), value=s.ref_kind)
+        w["ref_kind"].width = 150
+        w["ref_x"] = _float_input("ref_x", s.ref_x, "reference x [m]")
+        w["ref_start"] = _float_input("ref_start", s.ref_start, "reference from t [s]")
+        w["ref_ramp"] = _float_input("ref_ramp", s.ref_ramp, "ramp duration [s]")
+        for k, unit in (("theta", "rad"), ("theta_dot", "rad/s"), ("x", "m"), ("x_dot", "m/s")):
+            w[f"noise_{k}"] = _float_input(f"noise_{k}", getattr(s, f"noise_{k}"), f"noise std {k} [{unit}]")
+        w["noise_seed"] = pn.widgets.IntInput(name="noise seed", value=int(s.noise_seed), start=0, width=150)
         w["d_mag"] = _float_input("d_mag", s.d_mag, "disturbance pulse [N]")
         w["d_start"] = _float_input("d_start", s.d_start, "pulse start [s]")
         w["d_width"] = _float_input("d_width", s.d_width, "pulse width [s]")
@@ -160,8 +204,9 @@ class Studio:
             widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
-        for key in ("controller", "observer", "pendulum"):
+        for key in ("controller", "observer", "pendulum", "ref_kind", "input"):
             w[key].param.watch(self._show_relevant, "value")
+        w["controller"].param.watch(self._on_controller, "value")
         self._show_relevant()
         self.upload = pn.widgets.FileInput(accept=".toml", name="scenario file", width=300, css_classes=["w-upload"])
         self.upload.param.watch(self._on_upload, "value")
@@ -172,8 +217,15 @@ class Studio:
         w = self.widgets
         kind = w["controller"].value
         for k in ("q1", "q2", "q3", "q4", "log_r", "q_matrix"):
-            w[k].visible = kind == "lqr"
+            w[k].visible = kind in ("lqr", "swing-up", "mpc")
         w["poles"].visible = kind == "place"
+        w["tracking"].visible = kind in ("lqr", "place")
+        for k in SWING_UP_LABELS:
+            w[f"su_{k}"].visible = kind == "swing-up"
+        for k in ("horizon", "mpc_x_max", "mpc_theta_max"):
+            w[k].visible = kind == "mpc"
+        w["ref_x"].visible = w["ref_start"].visible = w["ref_kind"].value != "none"
+        w["ref_ramp"].visible = w["ref_kind"].value == "ramp"
         for k in ("kp", "ki", "kd", "tau"):
             w[k].visible = kind in ("pid", "double-pid")
             w[f"cart_{k}"].visible = kind == "double-pid"
@@ -182,6 +234,10 @@ class Studio:
         w["observer_poles"].visible = feedback and w["observer"].value == "place"
         w["qn_diag"].visible = w["rn_diag"].visible = feedback and w["observer"].value == "kalman"
         w["I"].disabled = w["pendulum"].value != "inertia"
+        voltage = w["input"].value == "voltage"
+        for k in MOTOR_LABELS:
+            w[f"motor_{k}"].visible = voltage
+        w["f_max"].name = "voltage limit [V] (0 = none)" if voltage else "force limit [N] (0 = none)"
 
     def sync_url(self) -> None:
         """Mirror every input in the URL query (share and reopen a design)."""
@@ -198,6 +254,27 @@ class Studio:
                 raise core.StudioInputError(core.field_of_setting(f.name), f"{f.name}: a number is needed")
             vals[f.name] = v
         return core.Settings(**vals)
+
+    def _on_controller(self, event) -> None:
+        """Choosing the swing-up or the MPC brings its shipped example's run (hanging down with a force limit
+        and a track; a sample time, a 5 N motor on a +-0.3 m track) and the weights tuned for it."""
+        example = {"swing-up": "swing-up", "mpc": "mpc-constrained"}.get(event.new)
+        if example is None:
+            return
+        from ..specs import scenarios
+
+        data, _ = scenarios.read_toml(example, scenarios.shipped(), "scenario", "shipped scenarios")
+        shipped = core.settings_from_scenario(data, self._values_or_default())
+        keep = set(core.PARAMETER_NAMES) | {"preset", "pendulum", "input", "controller"}
+        for f in dataclasses.fields(core.Settings):
+            if f.name not in keep and f.name in SWITCH_KEYS[event.new]:
+                self.widgets[f.name].value = getattr(shipped, f.name)
+
+    def _values_or_default(self) -> core.Settings:
+        try:
+            return self._values()
+        except core.StudioInputError:
+            return self.settings
 
     def _on_preset(self, event) -> None:
         p = PRESETS[event.new]
@@ -243,12 +320,11 @@ class Studio:
             f.title.text_font_size = "11pt"
             return f
 
-        self.src = {
-            k: ColumnDataSource({"t": [], "theta": [], "x": [], "u": []}) for k in ("step", "impulse", "nl", "lin")
-        }
+        self.src = {k: ColumnDataSource({"t": [], "theta": [], "x": []}) for k in ("step", "impulse", "lin")}
+        self.src["nl"] = ColumnDataSource({"t": [], "theta": [], "x": [], "u": [], "r": []})
         self._design_key = None
         self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
-        self.fig_imp = fig("linear: unit impulse of force d (1 N s)", "t [s]", "theta [rad], x [m]")
+        self.fig_imp = fig("linear: unit impulse at the plant input (1 N s)", "t [s]", "theta [rad], x [m]")
         for f, k in ((self.fig_step, "step"), (self.fig_imp, "impulse")):
             f.line("t", "theta", source=self.src[k], color=PALETTE["theta"], legend_label="theta", line_width=2)
             f.line("t", "x", source=self.src[k], color=PALETTE["x"], legend_label="x", line_width=2)
@@ -257,10 +333,12 @@ class Studio:
         for name in ("theta", "x"):
             self.fig_nl.line("t", name, source=self.src["nl"], color=PALETTE[name], legend_label=name, line_width=2)
             self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
-        self.fig_u = fig("force u (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
+        self.fig_nl.line("t", "r", source=self.src["nl"], color="#777", line_dash="dotted", legend_label="x reference")
+        self.fig_u = fig("controller output u [N] (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
         self.fig_u.line("t", "u", source=self.src["nl"], color=PALETTE["u"], line_width=2)
-        self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros")}
-        self.fig_pz = fig("pole-zero map", "Re", "Im", width=420, height=300)
+        self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros", "circle")}
+        self.fig_pz = fig("pole-zero map (s-plane)", "Re", "Im", width=420, height=300)
+        self.fig_pz.line("re", "im", source=self.src_pz["circle"], color="#bbb", line_dash="dashed")
         self.fig_pz.scatter(
             "re", "im", source=self.src_pz["open"], marker="x", size=10, color="#999", legend_label="plant"
         )
@@ -297,18 +375,19 @@ class Studio:
         self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
         self.fig_phase = fig("", "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200)
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
-        self.src_nyq = ColumnDataSource({"re": [], "im": [], "re_m": [], "im_m": []})
+        self.src_nyq = ColumnDataSource({"re": [], "im": [], "im_m": []})
         self.fig_nyq = fig("Nyquist of L(s) (-1 marked)", "Re", "Im", width=420, height=300)
         self.fig_nyq.line("re", "im", source=self.src_nyq, line_width=2)
-        self.fig_nyq.line("re_m", "im_m", source=self.src_nyq, line_dash="dashed")
+        self.fig_nyq.line("re", "im_m", source=self.src_nyq, line_dash="dashed")
         self.fig_nyq.scatter([-1], [0], marker="cross", size=14, color="#d62728")
         self.animation = CartPoleAnimation(width=570, height=220)
+        # Panel HTML panes (a Bokeh Div re-lays out the whole page in the browser on each text change: twice
+        # the client time, measured); few of them, each set only when its text changed (~10 ms of server
+        # work per pane update under load)
         self.plant_info = pn.pane.HTML("", width=330)
-        self.design_info = pn.pane.HTML("", width=560)
-        self.verdicts = pn.pane.HTML("", width=560)
-        self.metrics = pn.pane.HTML("", width=560)
+        self.design_info = pn.pane.HTML("", width=560)  # K, poles, margins, verdicts and step metrics
         self.nl_info = pn.pane.HTML("", width=560)
-        self.markers = {k: pn.pane.HTML(_marker_html(k, 0, 0.0), width=10) for k in ("linear", "nonlinear")}
+        self.marker = pn.pane.HTML(_marker_html(0, 0.0, 0, 0.0), width=10)
         self.downloads = pn.Row(
             pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
             pn.widgets.FileDownload(callback=self._header, filename="gains.h", label="C header", width=110),
@@ -326,6 +405,9 @@ class Studio:
             pn.Row(w["l"], w["I"]),
             pn.Row(w["b"], w["c"]),
             pn.Row(w["g"], w["input"]),
+            pn.Row(w["motor_R"], w["motor_Kt"]),
+            pn.Row(w["motor_Ke"], w["motor_N"]),
+            w["motor_r"],
             e["plant"],
             self.plant_info,
         )
@@ -339,6 +421,12 @@ class Studio:
             w["log_r"],
             w["q_matrix"],
             w["poles"],
+            w["tracking"],
+            pn.Row(w["su_k"], w["su_a_max"]),
+            pn.Row(w["su_kx"], w["su_kv"]),
+            pn.Row(w["su_theta_switch"], w["su_rate_switch"]),
+            pn.Row(w["horizon"], w["mpc_x_max"]),
+            w["mpc_theta_max"],
             pn.Row(w["kp"], w["cart_kp"]),
             pn.Row(w["ki"], w["cart_ki"]),
             pn.Row(w["kd"], w["cart_kd"]),
@@ -356,8 +444,12 @@ class Studio:
         )
         nonlinear = pn.Column(
             "### Nonlinear run",
-            pn.Row(w["theta0"], w["f_max"], w["duration"]),
+            pn.Row(w["theta0"], w["f_max"], w["x_limit"]),
+            pn.Row(w["duration"], w["ref_kind"]),
+            pn.Row(w["ref_x"], w["ref_start"], w["ref_ramp"]),
             pn.Row(w["d_mag"], w["d_start"], w["d_width"]),
+            pn.Row(w["noise_theta"], w["noise_x"], w["noise_seed"]),
+            pn.Row(w["noise_theta_dot"], w["noise_x_dot"]),
             e["nonlinear"],
             self.fig_nl,
             self.fig_u,
@@ -367,15 +459,11 @@ class Studio:
         linear = pn.Column(
             "### Design",
             self.design_info,
-            self.verdicts,
             pn.Row(self.fig_step, self.fig_imp),
-            self.metrics,
             pn.Row(self.fig_pz, self.fig_rl),
             pn.Row(pn.Column(self.fig_mag, self.fig_phase), self.fig_nyq),
         )
-        header = pn.Row(
-            pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, *self.markers.values()
-        )
+        header = pn.Row(pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker)
         self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
 
     # ------------------------------------------------------------------ updates
@@ -393,6 +481,7 @@ class Studio:
                 self._show_error(exc)
                 return
             self._update_nonlinear_safe()
+            self._mark()
 
     def _show_error(self, exc: Exception) -> None:
         if isinstance(exc, core.StudioInputError):
@@ -401,11 +490,11 @@ class Studio:
             log.error("studio: %s", traceback.format_exc())
             field, text = "controller", f"internal error ({type(exc).__name__}): {exc}"
         for f, pane in self.errors.items():
-            pane.object = _error_html(f, text + " (showing the last good result)" if f == field else "")
+            _set_text(pane, _error_html(f, text + " (showing the last good result)" if f == field else ""))
 
     def _clear_errors(self) -> None:
         for f, pane in self.errors.items():
-            pane.object = _error_html(f, "")
+            _set_text(pane, _error_html(f, ""))
 
     def _update_linear(self) -> None:
         t0 = self._t_start
@@ -417,7 +506,6 @@ class Studio:
             self._clear_errors()
             self.linear_rev += 1
             self.linear_ms = 1e3 * (time.perf_counter() - t0)
-            self._mark("linear")
             return
         plant = core.plant_view(scenario)
         views = core.linear_views(scenario)
@@ -429,23 +517,19 @@ class Studio:
                 + "; ".join(f"{k}: {v}" for k, v in views.verdicts.items()),
             )
         self.settings, self.scenario, self.data, self._design_key = s, scenario, data, key
-        with pn.io.hold():  # one message to the browser for the whole redraw
-            self._clear_errors()
-            self._draw_plant(plant)
-            self._draw_linear(views, plant)
-            self.linear_rev += 1
-            self.linear_ms = 1e3 * (time.perf_counter() - t0)
-            self._mark("linear")
+        self._clear_errors()
+        self._draw_plant(plant)
+        self._draw_linear(views, plant)
+        self.linear_rev += 1
+        self.linear_ms = 1e3 * (time.perf_counter() - t0)
 
     def _update_nonlinear_safe(self) -> None:
         try:
             t0 = self._t_start
             nl = core.nonlinear_view(self.scenario)
-            with pn.io.hold():
-                self._draw_nonlinear(nl)
-                self.nonlinear_rev += 1
-                self.nonlinear_ms = 1e3 * (time.perf_counter() - t0)
-                self._mark("nonlinear")
+            self._draw_nonlinear(nl)
+            self.nonlinear_rev += 1
+            self.nonlinear_ms = 1e3 * (time.perf_counter() - t0)
         except Exception as exc:
             self._show_error(
                 exc
@@ -453,19 +537,20 @@ class Studio:
                 else core.StudioInputError("nonlinear", f"{type(exc).__name__}: {exc}")
             )
 
-    def _mark(self, stage: str) -> None:
-        """Count the redraws of ``stage`` ("linear" or "nonlinear"), with the server's time from the input event
-        to the redraw [ms], for the browser test; each stage has its own marker, written only by that stage."""
-        rev, ms = (self.linear_rev, self.linear_ms) if stage == "linear" else (self.nonlinear_rev, self.nonlinear_ms)
-        self.markers[stage].object = _marker_html(stage, rev, ms)
+    def _mark(self) -> None:
+        """The redraw counts of the linear views and of the nonlinear run, with the server's time from the input
+        event to each redraw [ms], for the browser test (one pane, sent with the redraw it counts)."""
+        self.marker.object = _marker_html(self.linear_rev, self.linear_ms, self.nonlinear_rev, self.nonlinear_ms)
 
     def _draw_plant(self, p: core.PlantView) -> None:
         ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
-        self.plant_info.object = (
-            f"<div id='studio-plant'>open-loop poles: {', '.join(core._fmt_c(z) for z in p.poles)} "
-            f"({p.stability})<br>controllability rank {p.controllability_rank} of {p.n_states}: {ctrb}</div>"
+        _set_text(
+            self.plant_info,
+            (
+                f"<div id='studio-plant'>open-loop poles: {', '.join(core._fmt_c(z) for z in p.poles)} "
+                f"({p.stability})<br>controllability rank {p.controllability_rank} of {p.n_states}: {ctrb}</div>"
+            ),
         )
-        self.src_pz["open"].data = {"re": p.poles.real.tolist(), "im": p.poles.imag.tolist()}
 
     def _draw_linear(self, v: core.LinearViews, plant: core.PlantView) -> None:
         d = v.design
@@ -493,67 +578,107 @@ class Studio:
         if v.discrete_note:
             rows.append(v.discrete_note)
         payload = html.escape(json.dumps(d | {"margins": v.margins}), quote=True)
-        self.design_info.object = (
-            f"<div id='studio-design' data-json=\"{payload}\">" + "<br>".join(html.escape(r) for r in rows) + "</div>"
-        )
         vv = "".join(
             f"<li><b>{html.escape(k)}</b>: <span class='verdict'>{html.escape(t)}</span></li>"
             for k, t in v.verdicts.items()
         )
         vjson = html.escape(json.dumps(v.verdicts), quote=True)
-        self.verdicts.object = f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
+        _set_text(
+            self.design_info,
+            f"<div id='studio-design' data-json=\"{payload}\">" + "<br>".join(html.escape(r) for r in rows) + "</div>"
+            f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
+            + _metrics_table(v.step, v.impulse),
+        )
         for key, r in (("step", v.step), ("impulse", v.impulse)):
             sig = r.signals
-            self.src[key].data = {"t": r.t, "theta": sig["theta"], "x": sig["x"], "u": np.zeros_like(r.t)}
-        self.metrics.object = _metrics_table(v.step, v.impulse)
-        reads_r = self.scenario.loop.controller.Dc[-1] != 0 or self.scenario.loop.controller.Bc[:, -1].any()
-        self.fig_step.title.text = (
+            _send(self.src[key], t=r.t, theta=sig["theta"], x=sig["x"])
+        ctrl = core.linear_controller(self.scenario)
+        reads_r = ctrl.Dc[-1] != 0 or ctrl.Bc[:, -1].any()
+        title = (
             "linear: unit step in the cart reference r" if reads_r else "linear: step in r (not read by this design)"
         )
+        if self.fig_step.title.text != title:
+            self.fig_step.title.text = title
+        unit = INPUT_UNITS[self.scenario.loop.input]
+        title = f"linear: unit impulse at the plant input (1 {unit} s)"
+        if self.fig_imp.title.text != title:
+            self.fig_imp.title.text = title
         cl = v.closed_loop_poles
-        self.src_pz["closed"].data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
-        self.src_pz["zeros"].data = {"re": v.loop_zeros.real.tolist(), "im": v.loop_zeros.imag.tolist()}
+        Ts = self.scenario.loop.sample_time
+        # one plane per map: a sampled loop's plant poles as z = exp(p Ts), with the unit circle
+        open_poles = plant.poles if Ts is None else np.exp(plant.poles * Ts)
+        _send(self.src_pz["open"], re=open_poles.real, im=open_poles.imag)
+        circle = np.exp(1j * np.linspace(0, 2 * np.pi, 181)) if Ts is not None else np.zeros(0)
+        _send(self.src_pz["circle"], re=circle.real, im=circle.imag)
+        title = "pole-zero map (s-plane)" if Ts is None else f"pole-zero map (z-plane, Ts = {Ts:g} s)"
+        if self.fig_pz.title.text != title:
+            self.fig_pz.title.text = title
+        _send(self.src_pz["closed"], re=cl.real, im=cl.imag)
+        _send(self.src_pz["zeros"], re=v.loop_zeros.real, im=v.loop_zeros.imag)
         if v.locus is not None:
             gains, loci = v.locus
             self.src_rl.data = {
                 "xs": [loci[:, j].real for j in range(loci.shape[1])],
                 "ys": [loci[:, j].imag for j in range(loci.shape[1])],
             }
-            self.src_rl_k1.data = {"re": cl.real.tolist(), "im": cl.imag.tolist()}
-        else:
+            _send(self.src_rl_k1, re=cl.real, im=cl.imag)
+        elif self.src_rl.data["xs"]:
             self.src_rl.data = {"xs": [], "ys": []}
-            self.src_rl_k1.data = {"re": [], "im": []}
+            _send(self.src_rl_k1, re=np.zeros(0), im=np.zeros(0))
         if v.bode is not None:
             w, mag, ph = v.bode
-            self.src_bode.data = {"w": w, "mag": 20 * np.log10(np.maximum(mag, 1e-300)), "phase": np.degrees(ph)}
+            _send(self.src_bode, w=w, mag=20 * np.log10(np.maximum(mag, 1e-300)), phase=np.degrees(ph))
             H = mag * np.exp(1j * ph)
             clip = np.abs(H) < 50  # keep the plot readable near -1
-            self.src_nyq.data = {
-                "re": np.where(clip, H.real, np.nan),
-                "im": np.where(clip, H.imag, np.nan),
-                "re_m": np.where(clip, H.real, np.nan),
-                "im_m": np.where(clip, -H.imag, np.nan),
-            }
+            re = np.where(clip, H.real, np.nan)
+            _send(self.src_nyq, re=re, im=np.where(clip, H.imag, np.nan), im_m=np.where(clip, -H.imag, np.nan))
         else:
-            self.src_bode.data = {"w": [], "mag": [], "phase": []}
-            self.src_nyq.data = {"re": [], "im": [], "re_m": [], "im_m": []}
+            e = np.zeros(0)
+            _send(self.src_bode, w=e, mag=e, phase=e)
+            _send(self.src_nyq, re=e, im=e, im_m=e)
 
     def _draw_nonlinear(self, nl: core.NonlinearView) -> None:
         tr, lin = nl.run.trajectory, nl.run.linear
-        self.src["nl"].data = {"t": tr.t, "theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u}
+        unit = INPUT_UNITS[tr.loop.input]
+        if self.fig_u.yaxis.axis_label != f"u [{unit}]":
+            self.fig_u.yaxis.axis_label = f"u [{unit}]"
+            self.fig_u.title.text = f"controller output u [{unit}] (nonlinear run)"
+        from ..sim.loop import loop_inputs
+
+        ref = loop_inputs(tr.loop, tr.t)[0] if tr.t.size else np.zeros(0)
+        t, cols = _display(tr.t, {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u, "r": ref})
+        _send(self.src["nl"], t=t, **cols)
         if lin is not None:
-            self.src["lin"].data = {"t": lin.t, "theta": lin.column("theta"), "x": lin.column("x"), "u": lin.u}
+            t, cols = _display(lin.t, {"theta": lin.column("theta"), "x": lin.column("x")})
+            _send(self.src["lin"], t=t, **cols)
+        else:
+            _send(self.src["lin"], t=np.zeros(0), theta=np.zeros(0), x=np.zeros(0))
         step = max(1, int(round(0.04 / (tr.t[1] - tr.t[0])))) if tr.t.size > 1 else 1
         idx = np.arange(0, tr.t.size, step)
         self.animation.rod = 2 * tr.loop.params.l
         self.animation.frames = np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]]).tolist()
         fs = nl.summary["final_state"]
         event = "completed" if tr.event is None else f"{tr.event} at t = {tr.event_time:.3f} s"
-        payload = html.escape(json.dumps({"final_state": fs, "event": tr.event, "max_abs_u": tr.max_abs_u}), quote=True)
-        self.nl_info.object = (
-            f"<div id='studio-nonlinear' data-json=\"{payload}\">run {event}; final state "
+        extra = {k: nl.summary[k] for k in ("solver", "swing_up") if k in nl.summary}
+        payload = {"final_state": fs, "event": tr.event, "max_abs_u": tr.max_abs_u, **extra}
+        unit = nl.summary.get("input_unit", "N")
+        rows = [
+            f"run {event}; final state "
             + ", ".join(f"{k} = {v:.5g} {UNITS[k]}" for k, v in fs.items())
-            + f"; max |u| = {tr.max_abs_u:.4g} N</div>"
+            + f"; max |u| = {tr.max_abs_u:.4g} {unit}, max |x| = {nl.summary['max_abs_x']:.4g} m"
+        ]
+        from ..sim.runner import solver_lines, swing_up_lines
+
+        if "solver" in extra:
+            rows += solver_lines(extra["solver"])
+        if "swing_up" in extra:
+            rows += swing_up_lines(extra["swing_up"], tr.loop.controller.kind, unit)
+        if nl.run.linear is None and not extra.get("swing_up"):
+            rows.append("(no linear run dashed: the MPC runs once, on the nonlinear plant)")
+        self.nl_info.object = (
+            f"<div id='studio-nonlinear' data-json=\"{html.escape(json.dumps(payload), quote=True)}\">"
+            + "<br>".join(html.escape(r) for r in rows)
+            + "</div>"
         )
 
     # ------------------------------------------------------------------ downloads
@@ -567,8 +692,46 @@ class Studio:
         return io.StringIO(core.gains_text(self.scenario, "json"))
 
 
-def _marker_html(stage: str, rev: int, ms: float) -> str:
-    return f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
+#: at most this many points of a nonlinear run go to the browser (a 20-s run at 1 ms has 20001)
+MAX_DISPLAY_POINTS = 1500
+
+
+def _display(t: np.ndarray, cols: dict) -> tuple[np.ndarray, dict]:
+    """A run decimated for display (every k-th sample, the last kept): the plot's pixels, not the file's rows."""
+    k = max(1, -(-t.size // MAX_DISPLAY_POINTS))
+    if k == 1:
+        return t, cols
+    idx = np.unique(np.concatenate([np.arange(0, t.size, k), [t.size - 1]]))
+    return t[idx], {n: c[idx] for n, c in cols.items()}
+
+
+def _same(a, b) -> bool:
+    return isinstance(a, np.ndarray) and a.shape == np.shape(b) and np.array_equal(a, b, equal_nan=True)
+
+
+def _send(src: ColumnDataSource, **cols) -> None:
+    """Update ``src`` in place, sending only the columns that changed (the time axis mostly stays);
+    all columns at once when the length changes."""
+    cols = {k: np.ascontiguousarray(v, dtype=float) for k, v in cols.items()}
+    n = {c.size for c in cols.values()}
+    if len(n) != 1 or any(np.shape(v) != next(iter(cols.values())).shape for v in src.data.values()):
+        src.data = cols
+        return
+    changed = {k: v for k, v in cols.items() if not _same(src.data.get(k), v)}
+    if changed:
+        src.data.update(changed)
+
+
+def _set_text(pane: pn.pane.HTML, text: str) -> None:
+    if pane.object != text:
+        pane.object = text
+
+
+def _marker_html(lin_rev: int, lin_ms: float, nl_rev: int, nl_ms: float) -> str:
+    return "".join(
+        f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
+        for stage, rev, ms in (("linear", lin_rev, lin_ms), ("nonlinear", nl_rev, nl_ms))
+    )
 
 
 def _error_html(field: str, text: str) -> str:

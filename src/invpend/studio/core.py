@@ -17,26 +17,69 @@ import warnings
 import numpy as np
 
 from ..errors import InvpendError
-from ..params import PARAMETER_NAMES, PRESETS
-from ..specs.scenario_spec import CartPIDGains, PIDGains
+from ..params import MOTOR_NAMES, PARAMETER_NAMES, PRESETS
+from ..specs.scenario_spec import LQR, CartPIDGains, MPCController, PIDGains, SwingUpController, Tracking
 
-# the PID defaults are the scenario file's (typed once, in its spec)
+# the defaults are the scenario file's (typed once, in its spec)
 _ANGLE, _CART = PIDGains(), CartPIDGains()
+
+
+def _default(spec, name: str):
+    return spec.model_fields[name].default
+
+
+def _shipped_motor() -> dict[str, float]:
+    """The DC motor and drive of the shipped motor-lqr scenario (a Quanser IP02 cart; its sources are in that
+    file): the page's starting motor for the voltage input."""
+    import tomllib
+
+    from ..specs.files import package_files
+
+    return tomllib.loads(package_files("scenarios")["motor-lqr"].read_text())["plant"]["motor"]
+
+
+_MOTOR = _shipped_motor()
+
+#: the energy swing-up's settings (the spec's keys)
+SWING_UP_KEYS = ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")
 
 #: the loop-gain frequency grid [rad/s] and the linear response window [s]
 OMEGA = np.logspace(-2, 3, 400)
 T_LINEAR = np.linspace(0.0, 8.0, 801)
 #: gain factors k of the root locus of 1 + k L(s)
 LOCUS_GAINS = np.concatenate([[0.0], np.logspace(-2, 1, 150)])
-CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "none")
+CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "swing-up", "mpc", "none")
+TRACKINGS = Tracking.__args__
+REFERENCES = ("none", "step", "ramp")
+#: a ramp reference is a staircase of steps this far apart [s] for a continuous controller (at a sampled
+#: controller's Ts, where the staircase is exactly the sampled ramp it reads): the scenario format's
+#: reference is a step schedule
+RAMP_DT = 0.01
 OBSERVERS = ("none", "kalman", "place")
 #: the groups of inputs an error message is shown next to
 ERROR_FIELDS = ("plant", "controller", "observer", "digital", "nonlinear")
 _SETTING_GROUPS = {
-    "plant": {"preset", "pendulum", "input", *PARAMETER_NAMES},
+    "plant": {"preset", "pendulum", "input", *PARAMETER_NAMES, *(f"motor_{k}" for k in MOTOR_NAMES)},
     "observer": {"observer", "observer_poles", "qn_diag", "rn_diag"},
     "digital": {"discrete", "ts", "delay"},
-    "nonlinear": {"theta0", "f_max", "d_mag", "d_start", "d_width", "duration"},
+    "nonlinear": {
+        "theta0",
+        "f_max",
+        "x_limit",
+        "d_mag",
+        "d_start",
+        "d_width",
+        "duration",
+        "ref_kind",
+        "ref_x",
+        "ref_start",
+        "ref_ramp",
+        "noise_theta",
+        "noise_theta_dot",
+        "noise_x",
+        "noise_x_dot",
+        "noise_seed",
+    },
 }
 
 
@@ -77,9 +120,18 @@ class Settings:
     """Every input of the page (SI units; angles [rad]).
 
     ``q1``..``q4`` and ``log_r`` are log10 of the LQR weights (the log
-    sliders); ``q_matrix`` (rows separated by ``;``) overrides the diagonal
-    when not empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no
-    force limit, ``d_mag = 0`` no disturbance pulse.
+    sliders, also the MPC's stage weights and the swing-up's catching LQR);
+    ``q_matrix`` (rows separated by ``;``) overrides the diagonal when not
+    empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no force
+    limit, ``x_limit = 0`` no track limit, ``d_mag = 0`` no disturbance
+    pulse, ``ref_kind`` the cart reference (a step to ``ref_x`` [m] at
+    ``ref_start`` [s], or a ramp reaching it ``ref_ramp`` [s] later), the
+    ``noise_*`` standard deviations are the measurement noise of a sampled
+    controller, ``su_*`` the energy swing-up's settings, ``horizon``,
+    ``mpc_x_max`` and ``mpc_theta_max`` (0: none) the MPC's.  With
+    ``input = "voltage"`` the ``motor_*`` constants (R [ohm], Kt [N m/A],
+    Ke [V s/rad], N [-], r [m]) are the DC motor's and ``f_max`` is the
+    voltage limit [V].
 
     Parameters
     ----------
@@ -100,7 +152,17 @@ class Settings:
     pendulum : str
         ``inertia``, ``point-mass`` or ``uniform-rod``.
     input : str
-        ``force`` [N] or ``acceleration`` [m/s^2].
+        ``force`` [N], ``acceleration`` [m/s^2] or ``voltage`` [V] (the DC-motor plant).
+    motor_R : float
+        The DC motor's armature resistance [ohm] (``input = "voltage"``).
+    motor_Kt : float
+        Its torque constant [N m/A].
+    motor_Ke : float
+        Its back-EMF constant [V s/rad].
+    motor_N : float
+        Gear ratio [-].
+    motor_r : float
+        Pulley (pinion) radius [m].
     controller : str
         The scenario's controller type (``lqr``, ``place``, ``pid``, ``double-pid``, ...).
     q1, q2, q3, q4 : float
@@ -109,6 +171,8 @@ class Settings:
         log10 of the LQR input weight.
     q_matrix : str
         A full Q, rows separated by ``;`` (overrides the diagonal when not empty).
+    tracking : str
+        The LQR's cart-reference tracking option (the scenario's ``controller.tracking``).
     poles : str
         Closed-loop poles for placement [1/s], comma-separated (``-4+1j``).
     kp, ki, kd : float
@@ -133,10 +197,48 @@ class Settings:
         Sample time [s] (0: continuous controller).
     delay : bool
         One sample of computation delay.
+    su_k : float
+        Swing-up energy gain (cart acceleration k E sign(theta' cos theta)).
+    su_a_max : float
+        Largest swing-up cart acceleration [m/s^2].
+    su_kx : float
+        Swing-up cart position feedback [1/s^2].
+    su_kv : float
+        Swing-up cart velocity feedback [1/s].
+    su_theta_switch : float
+        Hand over to the LQR when ``abs(theta)`` is below it [rad].
+    su_rate_switch : float
+        and ``abs(theta_dot)`` below it [rad/s].
+    horizon : int
+        The MPC's number of predicted moves N.
+    mpc_x_max : float
+        The MPC's soft cart bound [m] (0: none).
+    mpc_theta_max : float
+        The MPC's soft angle bound [rad] (0: none).
     theta0 : float
         Initial angle [rad].
     f_max : float
-        Force limit [N] (0: none).
+        Force limit [N], or the voltage limit [V] for the motor plant (0: none).
+    x_limit : float
+        Track limit: the run stops when the cart leaves +-x_limit [m] (0: none).
+    ref_kind : str
+        Cart reference: ``none``, ``step`` or ``ramp``.
+    ref_x : float
+        Its target position [m].
+    ref_start : float
+        When it starts [s].
+    ref_ramp : float
+        How long the ramp takes to reach ``ref_x`` [s].
+    noise_theta : float
+        Measurement noise standard deviation on theta [rad].
+    noise_theta_dot : float
+        On theta_dot [rad/s].
+    noise_x : float
+        On x [m].
+    noise_x_dot : float
+        On x_dot [m/s].
+    noise_seed : int
+        The noise generator's seed.
     d_mag : float
         Disturbance pulse [N] (0: none).
     d_start : float
@@ -157,6 +259,11 @@ class Settings:
     c: float = PRESETS["problem4"].c
     pendulum: str = "inertia"
     input: str = "force"
+    motor_R: float = _MOTOR["R"]
+    motor_Kt: float = _MOTOR["Kt"]
+    motor_Ke: float = _MOTOR["Ke"]
+    motor_N: float = _MOTOR["N"]
+    motor_r: float = _MOTOR["r"]
     controller: str = "lqr"
     q1: float = 0.0
     q2: float = 0.0
@@ -164,6 +271,7 @@ class Settings:
     q4: float = 0.0
     log_r: float = 0.0
     q_matrix: str = ""
+    tracking: str = _default(LQR, "tracking")
     poles: str = "-2, -3, -4+1j, -4-1j"
     kp: float = _ANGLE.kp
     ki: float = _ANGLE.ki
@@ -180,8 +288,27 @@ class Settings:
     discrete: bool = False
     ts: float = 0.0
     delay: bool = False
+    su_k: float = _default(SwingUpController, "k")
+    su_a_max: float = _default(SwingUpController, "a_max")
+    su_kx: float = _default(SwingUpController, "kx")
+    su_kv: float = _default(SwingUpController, "kv")
+    su_theta_switch: float = _default(SwingUpController, "theta_switch")
+    su_rate_switch: float = _default(SwingUpController, "rate_switch")
+    horizon: int = _default(MPCController, "horizon")
+    mpc_x_max: float = 0.0
+    mpc_theta_max: float = 0.0
     theta0: float = 0.2
     f_max: float = 0.0
+    x_limit: float = 0.0
+    ref_kind: str = "none"
+    ref_x: float = 0.2
+    ref_start: float = 1.0
+    ref_ramp: float = 2.0
+    noise_theta: float = 0.0
+    noise_theta_dot: float = 0.0
+    noise_x: float = 0.0
+    noise_x_dot: float = 0.0
+    noise_seed: int = 0
     d_mag: float = 0.0
     d_start: float = 1.0
     d_width: float = 0.1
@@ -253,13 +380,28 @@ def scenario_data(s: Settings) -> dict:
     """
     sets = {k: float(getattr(s, k)) for k in PARAMETER_NAMES if not (k == "I" and s.pendulum != "inertia")}
     plant = {"preset": s.preset, "set": sets, "pendulum": s.pendulum, "input": s.input}
+    if s.input == "voltage":
+        plant["motor"] = {k: float(getattr(s, f"motor_{k}")) for k in MOTOR_NAMES}
     ctrl: dict = {"type": s.controller}
-    if s.controller == "lqr":
+    data_extra: dict = {}
+    if s.controller in ("lqr", "swing-up", "mpc"):  # the LQR weights (the MPC's stage cost, the catching LQR)
         if s.q_matrix.strip():
             ctrl["q"] = _q_matrix(s.q_matrix)
         else:
             ctrl["q_diag"] = s.q_diag
         ctrl["r"] = s.r
+    if s.controller == "swing-up":
+        ctrl |= {k: float(getattr(s, f"su_{k}")) for k in SWING_UP_KEYS}
+    elif s.controller == "mpc":
+        ctrl["horizon"] = int(s.horizon)
+        if s.mpc_x_max > 0:
+            ctrl["x_max"] = float(s.mpc_x_max)
+        if s.mpc_theta_max > 0:
+            ctrl["theta_max"] = float(s.mpc_theta_max)
+        # no second MPC run on the linearised plant: it would double the page's slowest redraw
+        data_extra = {"analysis": {"compare_linear": False}}
+    elif s.controller == "lqr":
+        pass
     elif s.controller == "place":
         poles = _numbers(s.poles, "controller", "closed-loop poles", 4, complex_ok=True)
         ctrl["poles"] = [[p.real, p.imag] for p in poles]
@@ -272,6 +414,8 @@ def scenario_data(s: Settings) -> dict:
         raise StudioInputError("controller", f"unknown controller {s.controller!r}")
     sampled = s.ts > 0
     if s.controller in ("lqr", "place"):
+        if s.tracking != _default(LQR, "tracking"):
+            ctrl["tracking"] = s.tracking
         if s.discrete:
             ctrl["discrete"] = True
         if s.observer == "kalman":
@@ -290,18 +434,59 @@ def scenario_data(s: Settings) -> dict:
         "controller": ctrl,
         "initial": {"theta": float(s.theta0)},
         "simulation": {"duration": float(s.duration), "output_dt": 0.01},
+        **data_extra,
     }
     if s.d_mag != 0:
         data["disturbance"] = [
             {"kind": "pulse", "start": float(s.d_start), "magnitude": float(s.d_mag), "width": float(s.d_width)}
         ]
     if s.f_max > 0:
-        data["actuator"] = {"max_force": float(s.f_max)}
+        data["actuator"] = {"max_voltage" if s.input == "voltage" else "max_force": float(s.f_max)}
+    if s.x_limit > 0:
+        data["limits"] = {"x": float(s.x_limit)}
+    if s.ref_kind != "none":
+        data["reference"] = {"steps": reference_steps(s)}
+    std = {k: float(getattr(s, f"noise_{k}")) for k in ("theta", "theta_dot", "x", "x_dot")}
+    if any(std.values()):
+        data["noise"] = {"seed": int(s.noise_seed), **{k: v for k, v in std.items() if v}}
     if sampled:
         data["sampling"] = {"time": float(s.ts), "delay": bool(s.delay)}
     elif s.delay or s.discrete:
         raise StudioInputError("digital", "a discrete design or a delay needs a sample time Ts > 0")
     return data
+
+
+def reference_steps(s: Settings) -> list[list[float]]:
+    """The cart reference as the scenario's step schedule [[time, x], ...].
+
+    One step, or a ramp as a staircase (every :data:`RAMP_DT`, or every Ts for a
+    sampled controller) from ``ref_start`` to ``ref_start + ref_ramp``.
+
+    Parameters
+    ----------
+    s : Settings
+        The page's inputs (``ref_kind``, ``ref_x`` [m], ``ref_start`` [s], ``ref_ramp`` [s], ``ts`` [s]).
+
+    Returns
+    -------
+    list of [float, float]
+        The steps: time [s] and cart position [m].
+    """
+    if s.ref_kind not in REFERENCES:
+        raise StudioInputError("nonlinear", f"reference: one of {', '.join(REFERENCES)}, got {s.ref_kind!r}")
+    if not (math.isfinite(s.ref_x) and math.isfinite(s.ref_start) and s.ref_start >= 0):
+        raise StudioInputError("nonlinear", "reference: a finite target x and a start time >= 0")
+    first = [[0.0, 0.0]] if s.ref_start > 0 else []
+    if s.ref_kind == "step" or s.ref_ramp <= 0:
+        if s.ref_kind == "ramp":
+            raise StudioInputError("nonlinear", "reference: the ramp's duration must be > 0 s")
+        return first + [[float(s.ref_start), float(s.ref_x)]]
+    dt = s.ts if s.ts > 0 else RAMP_DT
+    n = max(1, math.ceil(s.ref_ramp / dt - 1e-9))
+    if n > 10_000:
+        raise StudioInputError("nonlinear", f"reference: a ramp of {n} steps; at most 10000 (shorten it or raise Ts)")
+    steps = [[float(s.ref_start + i * dt), float(s.ref_x * min(1.0, (i + 1) / n))] for i in range(n)]
+    return first + steps
 
 
 def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings:
@@ -350,6 +535,12 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
         if k in c.get("cart", {}):
             ch[f"cart_{k}"] = float(c["cart"][k])
     ch["discrete"] = bool(c.get("discrete", False))
+    ch["tracking"] = c.get("tracking", _default(LQR, "tracking"))
+    ch |= {f"su_{k}": float(c[k]) for k in SWING_UP_KEYS if k in c}
+    if kind == "mpc":
+        ch["horizon"] = int(c.get("horizon", _default(MPCController, "horizon")))
+        ch["mpc_x_max"] = float(c.get("x_max") or 0.0)
+        ch["mpc_theta_max"] = float(c.get("theta_max") or 0.0)
     obs = c.get("observer")
     if obs:
         ch["observer"] = obs.get("type", "kalman")
@@ -362,7 +553,18 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     ch["ts"] = float(samp.get("time", 0.0))
     ch["delay"] = bool(samp.get("delay", False))
     ch["theta0"] = float(data.get("initial", {}).get("theta", 0.0))
-    ch["f_max"] = float(data.get("actuator", {}).get("max_force", 0.0))
+    act = data.get("actuator", {})
+    ch["f_max"] = float(act.get("max_voltage" if ch["input"] == "voltage" else "max_force") or 0.0)
+    if ch["input"] == "voltage":
+        from ..specs.scenarios import spec
+
+        motor = spec({"plant": plant, "controller": {"type": "none"}}).plant.motor_model()  # over a preset file
+        ch |= {f"motor_{k}": float(getattr(motor, k)) for k in MOTOR_NAMES}
+    ch["x_limit"] = float(data.get("limits", {}).get("x") or 0.0)
+    ch |= _reference_settings(data.get("reference", {}))
+    noise = data.get("noise", {})
+    ch |= {f"noise_{k}": float(noise.get(k, 0.0)) for k in ("theta", "theta_dot", "x", "x_dot")}
+    ch["noise_seed"] = int(noise.get("seed", 0))
     ch["duration"] = float(data.get("simulation", {}).get("duration", s.duration))
     dist = data.get("disturbance", [])
     dist = [dist] if isinstance(dist, dict) else dist
@@ -374,11 +576,20 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     return s.replace(**ch)
 
 
+def _reference_settings(ref: dict) -> dict:
+    """The page's reference inputs for a scenario's [reference] (one step; several are left out, see not_shown)."""
+    steps = ref.get("steps") or ([[0.0, ref["x"]]] if ref.get("x") else [])
+    moves = [(float(t), float(x)) for t, x in steps if x != 0.0]
+    if len(moves) == 1 and all(x == 0.0 for t, x in steps if t < moves[0][0]):
+        return {"ref_kind": "step", "ref_start": moves[0][0], "ref_x": moves[0][1]}
+    return {"ref_kind": "none"}
+
+
 #: what the page can show of a scenario file: table -> keys (None: the whole table)
 SHOWN = {
     "name": None,
     "description": None,
-    "plant": {"preset", "preset_file", "set", "pendulum", "input"},
+    "plant": {"preset", "preset_file", "set", "pendulum", "input", "motor"},
     "controller": {
         "type",
         "q_diag",
@@ -393,11 +604,20 @@ SHOWN = {
         "cart",
         "discrete",
         "observer",
+        "tracking",
+        "horizon",
+        "x_max",
+        "theta_max",
+        *SWING_UP_KEYS,
     },
     "initial": {"theta"},
     "actuator": None,
     "sampling": None,
+    "noise": None,
+    "reference": None,
+    "limits": {"x"},
     "simulation": {"duration"},
+    "analysis": {"compare_linear"},
 }
 
 
@@ -427,6 +647,8 @@ def not_shown(data: dict) -> list[str]:
     dist = [dist] if isinstance(dist, dict) else dist
     if len(dist) > 1 or any(d.get("kind") != "pulse" for d in dist):
         out.append("disturbance (the page has one pulse)")
+    if "reference" in data and _reference_settings(data["reference"])["ref_kind"] == "none":
+        out.append("reference (the page has one step or a ramp)")
     return out
 
 
@@ -529,6 +751,9 @@ def design_key(data: dict) -> str:
 def _field_of(message: str) -> str:
     """Which group of inputs an error from the library is about."""
     for key, field in (
+        ("noise", "nonlinear"),
+        ("reference", "nonlinear"),
+        ("limits", "nonlinear"),
         ("parameter", "plant"),
         ("plant", "plant"),
         ("observer", "observer"),
@@ -586,7 +811,7 @@ def plant_view(scenario) -> PlantView:
     from ..analysis import structure
     from ..models.linear import linearize
 
-    st = structure(linearize(scenario.loop.params, input=scenario.loop.input))
+    st = structure(linearize(scenario.loop.params, input=scenario.loop.input, motor=scenario.loop.motor))
     return PlantView(st.poles, st.stability, st.controllability_rank, st.n_states)
 
 
@@ -600,8 +825,10 @@ class LinearViews:
 
     ``step`` and ``impulse`` are :class:`invpend.analysis.responses.Response`
     (step in the cart reference r [m], impulse in the force disturbance d
-    [N s]); ``loop_gain`` is L(s) with the loop broken at the plant input
-    (closed loop 1 + L = 0), None for a sampled controller.
+    [N s]); ``loop_gain`` is the loop gain with the loop broken at the plant
+    input (closed loop 1 + L = 0): L(s), or for a sampled loop L(z) (a
+    discrete system with dt = Ts); ``bode`` is (omega [rad/s], ``abs(L)``,
+    phase [rad]) on the frequencies drawn.
 
     Parameters
     ----------
@@ -615,10 +842,10 @@ class LinearViews:
         Whether the closed loop is unstable.
     step, impulse : invpend.analysis.responses.Response
         The linear responses.
-    loop_gain : control.StateSpace or None
-        L(s).
-    bode : tuple of ndarray or None
-        Frequencies [rad/s], magnitude and phase [deg] of L.
+    loop_gain : control.StateSpace
+        L(s), or L(z) of a sampled loop (dt = Ts).
+    bode : tuple of ndarray
+        Frequencies omega [rad/s], magnitude and phase [rad] of L.
     margins : dict or None
         Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
     locus : tuple of ndarray or None
@@ -635,9 +862,9 @@ class LinearViews:
     unstable: bool
     step: object
     impulse: object
-    loop_gain: object | None
-    bode: tuple[np.ndarray, np.ndarray, np.ndarray] | None
-    margins: dict | None
+    loop_gain: object
+    bode: tuple[np.ndarray, np.ndarray, np.ndarray]
+    margins: dict
     locus: tuple[np.ndarray, np.ndarray] | None
     loop_zeros: np.ndarray
     discrete_note: str = ""
@@ -646,7 +873,7 @@ class LinearViews:
 def _design_plant(scenario):
     from ..models.linear import linearize
 
-    return linearize(scenario.design_params, input=scenario.loop.input)
+    return linearize(scenario.design_params, input=scenario.loop.input, motor=scenario.design.motor)
 
 
 def loop_gain(plant, ctrl):
@@ -740,31 +967,145 @@ def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(gains, dtype=float), loci
 
 
-def _sampled_closed_loop(scenario) -> np.ndarray:
-    """Eigenvalues (z-plane) of the sampled-data loop around the ZOH design model, controller as the engine runs it."""
+def sampled_loop_gain(scenario, ctrl=None):
+    """L(z) of the sampled-data loop broken at the plant input, as a discrete python-control system (dt = Ts).
+
+    The plant is the zero-order-hold model of the design plant at Ts; the
+    controller runs as the engine runs it (its own discrete matrices, or the
+    ZOH of a continuous one); with ``sampling.delay`` the command computed at
+    sample k reaches the plant at k + 1 (one more state).  Closing u = -L u
+    gives the loop's z-plane poles.  ``ctrl`` replaces the loop's controller
+    (the unconstrained law of an MPC).
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The page's scenario (a sampled loop).
+    ctrl : invpend.design.controllers.Controller, optional
+        The controller to use instead of the loop's.
+
+    Returns
+    -------
+    control.StateSpace
+        L(z), a SISO discrete system with dt = Ts [s].
+    """
+    import control
+
     from ..design.digital import discretize
 
     loop = scenario.loop
+    ctrl = loop.controller if ctrl is None else ctrl
     Ts = float(loop.sample_time)
     d = discretize(_design_plant(scenario), Ts)
     Phi, Gam = np.asarray(d.A), np.asarray(d.B)
-    Ad, Bd, Cd, Dd = loop.controller.discretize(Ts)
+    Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
     n, nc = Phi.shape[0], Ad.shape[0]
-    # u[k] = Cd xc[k] + Dd z[k]; xc[k+1] = Ad xc + Bd z; with a delay u[k-1] is applied (one more state)
-    Bz, Dz = Bd[:, :n], Dd[:n]
-    if not loop.delay:
-        top = np.hstack([Phi + np.outer(Gam[:, 0], Dz), np.outer(Gam[:, 0], Cd)])
-        bot = np.hstack([Bz, Ad])
-        M = np.vstack([top, bot])
+    Bz, Dz = Bd[:, :n], Dd[:n]  # the controller's state inputs (r = 0)
+    m = n + nc + (1 if loop.delay else 0)
+    AL = np.zeros((m, m))
+    AL[:n, :n] = Phi
+    AL[n : n + nc, :n] = Bz
+    AL[n : n + nc, n : n + nc] = Ad
+    BL = np.zeros((m, 1))
+    BL[:n, 0] = Gam[:, 0]
+    CL = np.zeros((1, m))
+    if loop.delay:  # w[k+1] = controller output v[k]; the plant gets w
+        AL[-1, :n], AL[-1, n : n + nc] = Dz, Cd
+        CL[0, -1] = -1.0
     else:
-        M = np.zeros((n + nc + 1, n + nc + 1))
-        M[:n, :n] = Phi
-        M[:n, -1] = Gam[:, 0]
-        M[n : n + nc, :n] = Bz
-        M[n : n + nc, n : n + nc] = Ad
-        M[-1, :n] = Dz
-        M[-1, n : n + nc] = Cd
-    return np.linalg.eigvals(M)
+        CL[0, :n], CL[0, n : n + nc] = -Dz, -Cd
+    return control.ss(AL, BL, CL, np.zeros((1, 1)), dt=Ts, inputs=["u"], outputs=["-u_controller"], name="L")
+
+
+def discrete_frequency_response(L, omega) -> np.ndarray:
+    """L(e^{j omega Ts}) of a SISO discrete state-space system, all frequencies in one batched solve.
+
+    python-control's ``frequency_response`` of the same system gives the same numbers (tested).
+
+    Parameters
+    ----------
+    L : control.StateSpace
+        A SISO discrete system (its ``dt`` is Ts [s]).
+    omega : ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    ndarray of complex
+        The response at each frequency.
+    """
+    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
+    n = A.shape[0]
+    z = np.exp(1j * omega * L.dt)
+    M = z[:, None, None] * np.eye(n)[None] - A[None]
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
+    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
+
+
+def discrete_omega(Ts: float) -> np.ndarray:
+    """The frequency grid of a sampled loop: :data:`OMEGA` up to just below the Nyquist frequency pi/Ts.
+
+    Parameters
+    ----------
+    Ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    ndarray
+        Frequencies [rad/s].
+    """
+    w_n = math.pi / Ts
+    return np.concatenate([OMEGA[OMEGA < 0.999 * w_n], [0.999 * w_n]])
+
+
+def discrete_margins(L, omega: np.ndarray, H: np.ndarray) -> dict:
+    """Gain and phase margins of a discrete loop gain from its frequency response, each crossing refined
+    by Brent's method on the exact ``L(e^{j omega Ts})``.
+
+    python-control's ``margin`` finds the crossings as roots of polynomials in
+    z; for this loop (poles near z = 1) that arithmetic yields crossings that
+    are not there (``abs(L)`` = 3.3 at its "gain crossover", tested), so the sampled
+    loop is judged here on the response itself.  As python-control does, the
+    gain margin is the one closest to 1 (in log) and the phase margin the
+    smallest in magnitude; NaN (and inf gain margin) where there is no crossing.
+
+    Parameters
+    ----------
+    L : control.StateSpace
+        The discrete loop gain (dt = Ts [s]).
+    omega : ndarray
+        Frequencies [rad/s] of ``H``.
+    H : ndarray of complex
+        L at those frequencies (:func:`discrete_frequency_response`).
+
+    Returns
+    -------
+    dict
+        Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
+    """
+    from scipy.optimize import brentq
+
+    def at(w):
+        return complex(discrete_frequency_response(L, np.array([w]))[0])
+
+    def roots(f, vals):
+        idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
+        return [brentq(f, omega[i], omega[i + 1], xtol=1e-14, rtol=4 * np.finfo(float).eps) for i in idx]
+
+    wgc = roots(lambda w: abs(at(w)) - 1.0, np.abs(H) - 1.0)
+    wpc = [w for w in roots(lambda w: at(w).imag, H.imag) if at(w).real < 0]
+    nan = math.nan
+    out = {"gain_margin": math.inf, "phase_margin_deg": nan, "phase_crossover": nan, "gain_crossover": nan}
+    if wpc:
+        gms = [(1.0 / abs(at(w)), w) for w in wpc]
+        gm, w = min(gms, key=lambda g: abs(math.log(g[0])))
+        out |= {"gain_margin": gm, "phase_crossover": w}
+    if wgc:
+        pms = [((math.degrees(np.angle(at(w))) % 360.0) - 180.0, w) for w in wgc]
+        pm, w = min(pms, key=lambda p: abs(p[0]))
+        out |= {"phase_margin_deg": pm, "gain_crossover": w}
+    return out
 
 
 def _verdicts(scenario, plant, poles) -> dict[str, str]:
@@ -814,8 +1155,54 @@ def _fmt_c(p) -> str:
     return f"{p.real:.4g}{p.imag:+.4g}j"
 
 
+def linear_controller(scenario):
+    """The LTI controller the linear views analyse: the loop's own, or for a linear MPC its unconstrained law.
+
+    With the DARE terminal cost and no constraint active the MPC's move is the
+    discrete LQR law -K z (``design.mpc``; tested there to 1e-8), so the
+    linear views of an MPC are those of that digital LQR at the same Ts.
+
+    Parameters
+    ----------
+    scenario : invpend.specs.scenarios.Scenario
+        The page's scenario.
+
+    Returns
+    -------
+    invpend.design.controllers.Controller
+        The controller (an LTI block on [z, r]).
+    """
+    ctrl = scenario.loop.controller
+    if scenario.design.type == "mpc":
+        from ..conventions import PROBLEM4
+        from ..design.controllers import discrete_state_feedback
+
+        return discrete_state_feedback(np.asarray(scenario.design.K), PROBLEM4.states, float(scenario.loop.sample_time))
+    return ctrl
+
+
+def _margins(L) -> dict:
+    import control
+
+    with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
+        warnings.simplefilter("ignore", RuntimeWarning)
+        gm, pm, wpc, wgc = control.margin(L)
+    return {
+        "gain_margin": float(gm),
+        "phase_margin_deg": float(pm),
+        "phase_crossover": float(wpc),
+        "gain_crossover": float(wgc),
+    }
+
+
 def linear_views(scenario) -> LinearViews:
     """Step, impulse, poles, loop gain, Bode, margins, root locus and verdicts of the scenario's design.
+
+    A continuous loop is analysed in s (L(s) at the plant input); a sampled
+    one in z (L(e^{j omega Ts}) with the ZOH plant and the delay), its step and
+    impulse from the engine on the linearised plant (the true response between
+    samples).  An MPC is analysed through its unconstrained law
+    (:func:`linear_controller`), a swing-up through its catching LQR.
 
     Parameters
     ----------
@@ -827,62 +1214,129 @@ def linear_views(scenario) -> LinearViews:
     LinearViews
         The linear views.
     """
-    import control
-
-    from ..analysis import responses, stability
+    from ..analysis import modes, stability
     from ..design import controllers
-    from ..sim.loop import linearized, simulate
+    from ..sim.loop import Disturbance, linearized, simulate
 
     loop = scenario.loop
-    ctrl = loop.controller
+    ctrl = linear_controller(scenario)
     plant = _design_plant(scenario)
     record = scenario.design.as_dict()
-    design = {k: record[k] for k in ("type", "K", "Q", "R", "L", "nbar") if k in record}
+    design = {k: record[k] for k in ("type", "K", "Q", "R", "L", "nbar", "ki") if k in record}
     rows = {"theta": np.array([1.0, 0, 0, 0]), "x": np.array([0, 0, 1.0, 0])}
+    note = ""
     if loop.sample_time is None:
         cl = controllers.close_loop(plant, ctrl, outputs=rows)[:2, :]  # theta, x
         poles = np.sort_complex(np.linalg.eigvals(np.asarray(cl.A)))
-        step = responses.step(cl, T_LINEAR, title="step in the cart reference r", input=0)
-        imp = responses.impulse(cl, T_LINEAR, title="impulse in the disturbance force d", input=1)
+        step = lti_response(cl, T_LINEAR, kind="step", input=0, title="step in the cart reference r")
+        imp = lti_response(cl, T_LINEAR, kind="impulse", input=1, title="impulse in the disturbance force d")
         L = loop_gain(plant, ctrl)
         H = frequency_response(L, OMEGA)
-        with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
-            warnings.simplefilter("ignore", RuntimeWarning)
-            gm, pm, wpc, wgc = control.margin(L)
-        margins = {
-            "gain_margin": float(gm),
-            "phase_margin_deg": float(pm),
-            "phase_crossover": float(wpc),
-            "gain_crossover": float(wgc),
-        }
+        omega = OMEGA
         zeros = np.asarray(L.zeros()) if ctrl.kind != "none" else np.zeros(0)
-        locus = None
-        if ctrl.kind in ("pid", "double-pid"):
-            locus = root_locus(L, LOCUS_GAINS)
-        bode = (OMEGA, np.abs(H), np.unwrap(np.angle(H)))
+        locus = root_locus(L, LOCUS_GAINS) if ctrl.kind in ("pid", "double-pid") else None
         design["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in poles]
         # the closed loop is judged on the poles r and d reach (PBH): the double PID's hidden pole at 0 is no fault
-        from ..analysis import modes
-
         reach = [m.pole for m in modes(cl) if m.controllable]
         unstable = stability(reach) == "unstable"
-        note = ""
+        if loop.swing_up is not None:
+            note = "swing-up: the linear views are those of the catching LQR about upright"
     else:
-        poles = _sampled_closed_loop(scenario)
+        Ts = float(loop.sample_time)
+        L = sampled_loop_gain(scenario, ctrl)
+        poles = np.linalg.eigvals(np.asarray(L.A) - np.asarray(L.B) @ np.asarray(L.C))
         kw = dict(duration=float(T_LINEAR[-1]), output_dt=float(T_LINEAR[1] - T_LINEAR[0]))
-        lin = linearized(loop).replace(u_max=math.inf, theta_limit=math.inf, disturbances=())
+        lin = linearized(loop).replace(
+            controller=ctrl, u_max=math.inf, theta_limit=math.inf, x_limit=math.inf, disturbances=(),
+            noise_std=(0.0, 0.0, 0.0, 0.0),
+        )  # fmt: skip
         step = _engine_response(simulate(lin.replace(reference=((0.0, 1.0),)), np.zeros(4), **kw), "step")
-        from ..sim.loop import Disturbance
-
         kick = (Disturbance(kind="impulse", start=0.0, area=1.0, width=1e-3),)
         imp = _engine_response(simulate(lin.replace(disturbances=kick), np.zeros(4), **kw), "impulse")
-        L = bode = margins = locus = None
-        zeros = np.zeros(0)
+        omega = discrete_omega(Ts)
+        H = discrete_frequency_response(L, omega)
+        zeros, locus = np.zeros(0), None
         design["closed_loop_poles_z"] = [[float(p.real), float(p.imag)] for p in poles]
         unstable = float(np.max(np.abs(poles))) >= 1
-        note = "sampled loop: responses from the engine on the linearised plant, poles in the z-plane"
+        note = (
+            f"sampled loop at Ts = {Ts:g} s: responses from the engine on the linearised plant, poles in the z-plane, "
+            f"L(z) at z = exp(j omega Ts) up to the Nyquist frequency {math.pi / Ts:.4g} rad/s"
+        )
+        if scenario.design.type == "mpc":
+            note += "; MPC: the views of its unconstrained law, the discrete LQR with the DARE terminal cost"
+    margins = _margins(L) if loop.sample_time is None else discrete_margins(L, omega, H)
+    bode = (omega, np.abs(H), np.unwrap(np.angle(H)))
     verdicts = _verdicts(scenario, plant, poles)
     return LinearViews(design, poles, verdicts, unstable, step, imp, L, bode, margins, locus, zeros, note)
+
+
+def lti_response(sys, t, *, kind: str, input: int, title: str):
+    """The unit step or impulse response of one input of a continuous state-space system, on a uniform grid.
+
+    The same numbers as :func:`invpend.analysis.responses.step` / ``impulse``
+    (python-control's ``step_response`` / ``impulse_response``: the exact
+    zero-order-hold recursion x[k+1] = Phi x[k] + Gamma u[k], tested), at a
+    fraction of the cost: the powers of the augmented transition matrix are
+    applied by doubling (ten matrix products for 801 samples), and the final
+    values come from -C A^-1 B when A is Hurwitz; otherwise (a PID's drifting
+    cart, a hidden pole) from the library's minimal-realisation rule.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        A continuous system.
+    t : ndarray
+        Uniform time grid [s], starting at 0.
+    kind : str
+        ``"step"`` or ``"impulse"``.
+    input : int
+        Which input.
+    title : str
+        The response's title.
+
+    Returns
+    -------
+    invpend.analysis.responses.Response
+        The response of every output.
+    """
+    from scipy.linalg import expm
+
+    from ..analysis.responses import Response, _final_values
+
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    b, d = B[:, input], D[:, input]
+    t = np.asarray(t, dtype=float)
+    n, N = A.shape[0], t.size
+    dt = t[1] - t[0]
+    if not np.allclose(np.diff(t), dt, rtol=1e-9, atol=0.0):
+        raise ValueError("lti_response needs a uniform time grid")
+    E = np.zeros((n + 1, n + 1))
+    E[:n, :n], E[:n, n] = A, b
+    F = expm(E * dt)  # [[Phi, Gamma], [0, 1]]: one step of the held unit input
+    if kind == "step":
+        P, y0 = F, np.concatenate([np.zeros(n), [1.0]])
+    else:  # impulse: x(0+) = B, then free motion
+        P, y0 = F[:n, :n], b.copy()
+    X = np.empty((N, P.shape[0]))
+    X[0] = y0
+    m = 1
+    while m < N:  # X[m:2m] = X[0:m] P^m'
+        k = min(m, N - m)
+        X[m : m + k] = X[:k] @ P.T
+        P = P @ P
+        m += k
+    Y = X[:, :n] @ C.T + (d if kind == "step" else 0.0)
+    names = list(sys.output_labels)
+    if np.all(np.linalg.eigvals(A).real < 0):
+        if kind == "step":
+            finals = list(d - C @ np.linalg.solve(A, b))
+        else:
+            finals = [0.0 if v == 0 else None for v in d]
+    else:
+        import control
+
+        finals = _final_values(control.ss(A, b.reshape(-1, 1), C, d.reshape(-1, 1)), kind, 0)
+    return Response(title, kind, t, {nm: Y[:, i] for i, nm in enumerate(names)}, dict(zip(names, finals)))
 
 
 def _engine_response(tr, kind: str):
