@@ -1056,8 +1056,39 @@ def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lanes_step(Y, K, H, Y_new, Y_tmp, EN, P, S, force_input, u_max, r, rtol, atol, acc, u, sn, cs, L):
-    """:func:`dp_step` for L lanes, each with its own step size H[l]; error norms into EN."""
+def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
+    """:func:`dp_step` for L lanes at once (SIMD lockstep), each with its own step size.
+
+    The one lane step of invpend: the batch engine's closed loops and the stepper's
+    plants under held forces (:func:`invpend.sim.stepper.advance_lanes`) both call it with
+    their right-hand side ``f(Y, OUT, args)``, which writes dY/dt of all lanes into ``OUT``
+    (compiled; numba inlines it).  Lane by lane the same sums in the same order as
+    :func:`dp_step`.  ``K[0]`` must hold f(Y); fills the stages ``K[1:]``, the 5th-order
+    solutions ``Y_new`` and the error norms ``EN`` (1e10 where not finite).
+
+    Parameters
+    ----------
+    f : callable
+        The lanes' right-hand side, compiled.
+    args : tuple
+        Its last argument.
+    Y : ndarray, shape (n, L)
+        The states at the step's start, one column a lane.
+    K : ndarray, shape (N_STAGES + 1, n, L)
+        Stage derivatives; ``K[0]`` given, the rest written.
+    H : ndarray, shape (L,)
+        Step sizes [s] (0 for an idle lane).
+    Y_new, Y_tmp : ndarray, shape (n, L)
+        Receives the 5th-order solutions; work array.
+    EN : ndarray, shape (L,)
+        Receives the error norms (accept a lane's step when <= 1).
+    rtol, atol : float
+        Integration tolerances.
+    acc : ndarray, shape (L,)
+        Work array.
+    L : int
+        Lanes.
+    """
     n = Y.shape[0]
     for s in range(1, N_STAGES + 1):
         out = Y_tmp if s < N_STAGES else Y_new
@@ -1070,7 +1101,7 @@ def _lanes_step(Y, K, H, Y_new, Y_tmp, EN, P, S, force_input, u_max, r, rtol, at
                     acc[l] += a * K[j, i, l]
             for l in range(L):
                 out[i, l] = Y[i, l] + H[l] * acc[l]
-        _lanes_rhs(out, K[s], P, S, force_input, u_max, r, u, sn, cs, L)
+        f(out, K[s], args)
     for l in range(L):
         EN[l] = 0.0
     for i in range(n):
@@ -1086,6 +1117,13 @@ def _lanes_step(Y, K, H, Y_new, Y_tmp, EN, P, S, force_input, u_max, r, rtol, at
     for l in range(L):
         en = np.sqrt(EN[l] / n)
         EN[l] = en if np.isfinite(en) else 1e10
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_loop_rhs(Y, OUT, a):
+    """:func:`_lanes_rhs` as :func:`lanes_dp_step` calls it: ``a`` = (P, S, force_input, u_max, r, u, sn, cs, L)."""
+    P, S, force_input, u_max, r, u, sn, cs, L = a
+    _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L)
 
 
 @njit(cache=True, inline=_INLINE)
@@ -1170,7 +1208,8 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             h_step = min(h_next[l], t_end - T[l], h_max)
             last[l] = h_step >= t_end - T[l]
             H[l] = t_end - T[l] if last[l] else h_step
-        _lanes_step(Yl, Kl, H, Y_new, Y_tmp, EN, P, S, force_input, u_max, r, rtol, atol, acc, u, sn, cs, L)
+        lanes_dp_step(_lanes_loop_rhs, (P, S, force_input, u_max, r, u, sn, cs, L), Yl, Kl, H, Y_new, Y_tmp, EN, rtol,
+                      atol, acc, L)  # fmt: skip
         for l in range(L):
             i = run[l]
             if i < 0:
