@@ -26,9 +26,6 @@ from .engine import (
     MAX_FACTOR,
     MIN_FACTOR,
     N_STAGES,
-    RK_A,
-    RK_B,
-    RK_E,
     SAFETY,
     SINCOS_RANGE,
     _accel_trig,
@@ -36,6 +33,7 @@ from .engine import (
     grow,
     held_input_rhs,
     initial_step,
+    lanes_dp_step,
     shrink,
     sincos,
 )
@@ -153,6 +151,13 @@ def _lanes_rhs(Y, OUT, P, F, force_input, sn, cs):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _held_lanes_rhs(Y, OUT, a):
+    """:func:`_lanes_rhs` as :func:`~invpend.sim.engine.lanes_dp_step` calls it: ``a`` = (P, F, force_input, sn, cs)."""
+    P, F, force_input, sn, cs = a
+    _lanes_rhs(Y, OUT, P, F, force_input, sn, cs)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, S):
     """:func:`advance` for L plants at once (SIMD lockstep), in place.
 
@@ -242,36 +247,8 @@ def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, S):
             h_step = min(HN[l], rest)
             last[l] = 1.0 if h_step >= rest else 0.0
             H[l] = h_step if live[l] > 0.0 else 0.0
-        # one Dormand-Prince step of every lane (engine.dp_step, lane by lane).  The twin of the engine's
-        # _lanes_step, which is bound to the closed loop's right-hand side; one lane step taking its
-        # right-hand side as an argument, as dp_step does, would serve both (the engine's file)
-        for s in range(1, N_STAGES + 1):
-            out = Y_tmp if s < N_STAGES else Y_new
-            for i in range(n):
-                for l in range(L):
-                    acc[l] = 0.0
-                for j in range(s):
-                    c = RK_A[s, j] if s < N_STAGES else RK_B[j]
-                    for l in range(L):
-                        acc[l] += c * K[j, i, l]
-                for l in range(L):
-                    out[i, l] = Y[i, l] + H[l] * acc[l]
-            _lanes_rhs(out, K[s], P, F, force_input, sn, cs)
-        for l in range(L):
-            EN[l] = 0.0
-        for i in range(n):
-            for l in range(L):
-                acc[l] = 0.0
-            for j in range(N_STAGES + 1):
-                e = RK_E[j]
-                for l in range(L):
-                    acc[l] += e * K[j, i, l]
-            for l in range(L):
-                sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
-                EN[l] += (H[l] * acc[l] / sc) ** 2
-        for l in range(L):
-            en = np.sqrt(EN[l] / n)
-            EN[l] = en if np.isfinite(en) else 1e10
+        # one Dormand-Prince step of every lane: the engine's lane step, on the plants' right-hand side
+        lanes_dp_step(_held_lanes_rhs, (P, F, force_input, sn, cs), Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L)
         # each lane's own step-size control (advance's, lane by lane)
         for l in range(L):
             if live[l] <= 0.0:
