@@ -948,10 +948,13 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
 # ---------------------------------------------------------------- many runs in SIMD lockstep
 
 #: runs one thread integrates side by side (structure of arrays, the lane index last, so that
-#: LLVM vectorises each lane loop: 8 doubles fill an AVX-512 register, 16 keep two in flight)
-LANES = 16
-#: runs a thread takes at a time; its lanes are refilled from them as runs finish
-BLOCK = 128
+#: LLVM vectorises each lane loop).  The kernels receive it at run time (the work arrays' width):
+#: with the trip count known at compile time LLVM unrolled the lane loops and vectorised fewer of
+#: them (the stepper's finding); 64 lanes amortise each small lane loop's set-up (measured, one
+#: thread: 104 ns a lane-step against 122 with 16 and 126 with 32 lanes)
+LANES = 64
+#: runs a thread takes at a time; its lanes are refilled from them as runs finish (8 runs a lane)
+BLOCK = 512
 
 # sin and cos that vectorise: Cody-Waite reduction by pi/2 (fdlibm's three-part pi/2) and
 # fdlibm's kernel polynomials (__kernel_sin, __kernel_cos)
@@ -999,15 +1002,11 @@ def sincos(x):
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
-    """:func:`loop_rhs` of L runs at once (continuous LTI controllers, no disturbance):
-    Y, OUT (n, L); P (7, L) plant parameters; S (nc + 1, nc + 5, L) controllers;
-    u, sn, cs (L,) work.  Lane by lane the same sums in the same order as :func:`loop_rhs`."""
+def _lanes_force(Y, S, u_max, r, u, L):
+    """:func:`control_force` of L lanes (continuous LTI controllers, no swing-up) into ``u``:
+    Y (n, L) loop states, S (nc + 1, nc + 5, L) controllers; the sums of :func:`_lti_output`
+    in its order, then the saturation at ``u_max``."""
     nc = Y.shape[0] - 4
-    big = False
-    for l in range(L):
-        if not abs(Y[0, l]) <= SINCOS_RANGE:
-            big = True
     for l in range(L):
         u[l] = 0.0
     for i in range(nc):
@@ -1018,6 +1017,22 @@ def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
     for i in range(1, 4):
         for l in range(L):
             u[l] += S[nc, nc + i, l] * Y[i, l]
+    for l in range(L):
+        F = u[l] + S[nc, nc + 4, l] * r
+        u[l] = u_max if F > u_max else (-u_max if F < -u_max else F)
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
+    """:func:`loop_rhs` of L runs at once (continuous LTI controllers, no disturbance):
+    Y, OUT (n, L); P (7, L) plant parameters; S (nc + 1, nc + 5, L) controllers;
+    u, sn, cs (L,) work.  Lane by lane the same sums in the same order as :func:`loop_rhs`."""
+    nc = Y.shape[0] - 4
+    big = False
+    for l in range(L):
+        if not abs(Y[0, l]) <= SINCOS_RANGE:
+            big = True
+    _lanes_force(Y, S, u_max, r, u, L)
     # (the lane loops call only functions of floats: an array handed to a compiled
     # function is reference-counted, and that call keeps the loop scalar)
     if big:
@@ -1027,9 +1042,6 @@ def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
     else:
         for l in range(L):
             sn[l], cs[l] = sincos(Y[0, l])
-    for l in range(L):
-        F = u[l] + S[nc, nc + 4, l] * r
-        u[l] = u_max if F > u_max else (-u_max if F < -u_max else F)
     # the rows as 1-d arrays: LLVM then vectorises this loop, divisions included (with 2-d indexing
     # it reports "cannot identify array bounds" and leaves it scalar)
     M, m, b, lp, I, g, c = P[0], P[1], P[2], P[3], P[4], P[5], P[6]
@@ -1134,27 +1146,83 @@ def _lane_args(p, S, force_input, u_max, r, no_plant, swing_off):
 
 
 @njit(cache=True)
-def _lane_work(n, k_out):
-    """The work arrays of :func:`_lockstep` for loop states of size ``n`` and ``k_out`` output rows."""
-    L = LANES
+def _lane_work(n, k_out, L):
+    """The work arrays of :func:`_lockstep` for loop states of size ``n``, ``k_out`` output rows and
+    ``L`` lanes."""
     nc = n - 4
     lanes = (np.zeros((n, L)), np.zeros((N_STAGES + 1, n, L)), np.zeros((n, L)), np.zeros((n, L)), np.zeros(L),
              np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L),
              np.zeros((7, L)), np.zeros((nc + 1, nc + 5, L)))  # fmt: skip
-    flags = (np.full(L, -1), np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.bool_),
-             np.zeros(L, dtype=np.bool_))  # fmt: skip
+    flags = (np.full(L, -1), np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.int64), np.zeros(L), np.zeros(L),
+             np.zeros(L), np.zeros(L))  # fmt: skip
     one = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N_STAGES + 1, n)), np.empty((n, 4)),
            np.empty(k_out), np.empty((k_out, 0)), np.empty(0), np.zeros((4, 5)))  # fmt: skip
     return lanes, flags, one
 
 
+#: what a lane's step came to (:func:`_lockstep`, as floats: the lane loops stay vectorisable)
+_IDLE, _ACCEPTED, _REJECTED, _SCALAR = 0.0, 1.0, 2.0, 3.0
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, theta_limit, x_limit, L):
+    """Classify every lane's step into ``code`` (vectorised): idle, accepted, rejected, or for the
+    scalar path (step size underflow, too many steps, or a stop event in the new state:
+    :func:`violation`'s conditions; the scalar path then names the event)."""
+    n = Y_new.shape[0]
+    for l in range(L):
+        code[l] = 0.0
+    for i in range(n):  # diverged: not finite or beyond DIVERGED (a NaN fails the comparison)
+        for l in range(L):
+            code[l] = code[l] if abs(Y_new[i, l]) <= DIVERGED else 1.0
+    for l in range(L):
+        stop = code[l] > 0.0 or abs(Y_new[0, l]) > theta_limit or abs(Y_new[2, l]) > x_limit
+        t, h = T[l], H[l]
+        bad = not (h > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS
+        c = _SCALAR if bad else (_REJECTED if EN[l] > 1.0 else (_SCALAR if stop else _ACCEPTED))
+        code[l] = c if run[l] >= 0 else _IDLE
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lane_rows(Y, U, Yl, Kl, Y_new, l, t, h, t_stop, i_out, t_out, S, u_max, r):
+    """The output rows in (t, t_stop] of lane ``l``'s accepted step [t, t + h] into one run's
+    rows ``Y``, ``U``, as :func:`emit` writes them (the same sums in the same order), read
+    straight from the lane arrays; returns the next row index."""
+    n = Yl.shape[0]
+    k_out = t_out.shape[0]
+    t_tol = 1e-13 * max(1.0, t_stop)
+    while i_out < k_out and t_out[i_out] <= t_stop + t_tol:
+        th = (t_out[i_out] - t) / h
+        row = Y[i_out]
+        for i in range(n):
+            if th >= 1.0:
+                row[i] = Y_new[i, l]
+            else:
+                q0 = 0.0
+                q1 = 0.0
+                q2 = 0.0
+                q3 = 0.0
+                for s in range(N_STAGES + 1):
+                    k = Kl[s, i, l]
+                    q0 += k * RK_P[s, 0]
+                    q1 += k * RK_P[s, 1]
+                    q2 += k * RK_P[s, 2]
+                    q3 += k * RK_P[s, 3]
+                row[i] = Yl[i, l] + th * (h * q0 + th * (h * q1 + th * (h * q2 + th * (h * q3))))
+        u = _lti_output(S, row, 4, row, row[0], r)
+        U[i_out] = u_max if u > u_max else (-u_max if u < -u_max else u)
+        i_out += 1
+    return i_out
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_t, steps, work):
-    """Runs a..b-1 on LANES lanes: one vectorised Dormand-Prince step for all lanes,
-    then each lane's own step-size control, events and output rows (the single-run
-    pieces), and a new run into a lane whose run ended.  ``work``: :func:`_lane_work`
+    """Runs a..b-1 on the lanes of ``work`` (:func:`_lane_work`): one vectorised Dormand-Prince
+    step for all lanes, then the step-size control and the state update of every lane in
+    vectorised lane loops, the output rows lane by lane straight from the lane arrays
+    (:func:`_lane_rows`); the rare lanes whose step stopped the run (an event, a step-size
+    underflow) take the single-run pieces, and a new run enters a lane whose run ended
     (compiled without reference counting, as :func:`_integrate`)."""
-    L = LANES
     n = Z0.shape[1]
     t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
     limits = (opts.theta_limit, opts.x_limit)
@@ -1162,9 +1230,10 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
     swing_off = SwingUpArgs(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     # the lanes: states, stages, this step H, the step-size controller's proposal h_next, ...
     (Yl, Kl, Y_new, Y_tmp, H, h_next, T, EN, acc, u, sn, cs, P, S), flags, one = work
-    run, i_out, n_st, rejected, last = flags
+    run, i_out, n_st, rejected, last, code, t_new = flags
+    L = H.shape[0]  # a run-time trip count (see LANES)
     # one lane as the single-run pieces see it
-    y1, y1_new, y1_tmp, f1, K1, Q, D1, XD1, xd0, no_plant = one
+    y1, y1_new, y1_tmp, f1, K1, Q1, D1, XD1, xd0, no_plant = one
     for l in range(L):
         run[l] = -1
         for q in range(7):
@@ -1173,92 +1242,105 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
     active = 0
     while True:
         # fill idle lanes with the next runs: first stage, first step size (single-run pieces)
-        for l in range(L):
-            if run[l] < 0 and nxt < b:
-                i = nxt
-                nxt += 1
-                args = _lane_args(P_all[i], S_all[i], force_input, u_max, r, no_plant, swing_off)
-                copy(y1, Z0[i])
-                j = 0
-                if k_out > 0 and abs(t_out[0]) <= 1e-13:
-                    emit_row(Y[i], U[i], D1, XD1, 0, y1, control_force(y1, args), 0.0, xd0)
-                    j = 1
-                loop_rhs(y1, K1[0], args)
-                h_next[l] = initial_step(loop_rhs, args, y1, K1[0], rtol, atol, np.inf, h_max, y1_tmp, f1)
-                for q in range(n):
-                    Yl[q, l] = y1[q]
-                    Kl[0, q, l] = K1[0, q]
-                for q in range(7):
-                    P[q, l] = P_all[i, q]
-                for q in range(S.shape[0]):
-                    for c in range(S.shape[1]):
-                        S[q, c, l] = S_all[i, q, c]
-                T[l] = 0.0
-                i_out[l] = j
-                n_st[l] = 0
-                rejected[l] = False
-                run[l] = i
-                active += 1
+        if nxt < b and active < L:
+            for l in range(L):
+                if run[l] < 0 and nxt < b:
+                    i = nxt
+                    nxt += 1
+                    args = _lane_args(P_all[i], S_all[i], force_input, u_max, r, no_plant, swing_off)
+                    copy(y1, Z0[i])
+                    j = 0
+                    if k_out > 0 and abs(t_out[0]) <= 1e-13:
+                        emit_row(Y[i], U[i], D1, XD1, 0, y1, control_force(y1, args), 0.0, xd0)
+                        j = 1
+                    loop_rhs(y1, K1[0], args)
+                    h_next[l] = initial_step(loop_rhs, args, y1, K1[0], rtol, atol, np.inf, h_max, y1_tmp, f1)
+                    for q in range(n):
+                        Yl[q, l] = y1[q]
+                        Kl[0, q, l] = K1[0, q]
+                    for q in range(7):
+                        P[q, l] = P_all[i, q]
+                    for q in range(S.shape[0]):
+                        for c in range(S.shape[1]):
+                            S[q, c, l] = S_all[i, q, c]
+                    T[l] = 0.0
+                    i_out[l] = j
+                    n_st[l] = 0
+                    rejected[l] = 0.0
+                    run[l] = i
+                    active += 1
         if active == 0:
             break
         for l in range(L):
-            if run[l] < 0:
-                H[l] = 0.0
-                continue
-            h_step = min(h_next[l], t_end - T[l], h_max)
-            last[l] = h_step >= t_end - T[l]
-            H[l] = t_end - T[l] if last[l] else h_step
+            rest = t_end - T[l]
+            h_step = min(h_next[l], rest, h_max)
+            is_last = h_step >= rest
+            last[l] = 1.0 if is_last else 0.0
+            h_step = rest if is_last else h_step
+            H[l] = h_step if run[l] >= 0 else 0.0
+            t_new[l] = t_end if is_last else T[l] + h_step
         lanes_dp_step(_lanes_loop_rhs, (P, S, force_input, u_max, r, u, sn, cs, L), Yl, Kl, H, Y_new, Y_tmp, EN, rtol,
                       atol, acc, L)  # fmt: skip
+        _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, limits[0], limits[1], L)
+        # the rare lanes the vectorised path does not take: the single-run pieces, lane by lane
         for l in range(L):
+            if code[l] != _SCALAR:
+                continue
             i = run[l]
-            if i < 0:
-                continue
             t, h_step, en = T[l], H[l], EN[l]
-            event = EVENT_NONE
-            event_time = np.nan
-            done = False
-            if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS:
-                event = EVENT_STEP
-                event_time = t
-                done = True
-            elif en > 1.0:
-                h_next[l] = h_step * shrink(en)
-                rejected[l] = True
-                continue
-            else:
+            event = EVENT_STEP
+            event_time = t
+            if h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:
+                # accepted, and the new state stops the run
                 n_st[l] += 1
-                t_new = t_end if last[l] else t + h_step
                 for q in range(n):
                     y1_new[q] = Y_new[q, l]
+                    y1[q] = Yl[q, l]
+                    for s in range(N_STAGES + 1):
+                        K1[s, q] = Kl[s, q, l]
                 event = violation(y1_new, limits[0], limits[1])
-                t_stop = t_new
-                rows = i_out[l] < k_out and t_out[i_out[l]] <= t_stop + 1e-13 * max(1.0, t_stop)
-                if event != EVENT_NONE or rows:
-                    for q in range(n):
-                        y1[q] = Yl[q, l]
-                        for s in range(N_STAGES + 1):
-                            K1[s, q] = Kl[s, q, l]
-                if event != EVENT_NONE:
-                    t_stop = t + locate(_stopped, limits, y1, K1, h_step, y1_tmp) * h_step
-                    event_time = t_stop
-                    done = True
-                if rows:
+                t_stop = t + locate(_stopped, limits, y1, K1, h_step, y1_tmp) * h_step
+                event_time = t_stop
+                if i_out[l] < k_out:
                     args = _lane_args(P_all[i], S_all[i], force_input, u_max, r, no_plant, swing_off)
                     i_out[l] = emit(Y[i], U[i], D1, XD1, i_out[l], t_out, t, h_step, t_stop, False, y1, y1_new, K1,
-                                    args, xd0, y1_tmp, Q)  # fmt: skip
-                if not done:
-                    factor = grow(en, rejected[l])
-                    rejected[l] = False
-                    h_next[l] = h_step * factor if not last[l] else max(h_next[l], h_step * factor)
-                    for q in range(n):
-                        Yl[q, l] = Y_new[q, l]
-                        Kl[0, q, l] = Kl[N_STAGES, q, l]
-                    T[l] = t_new
-                    done = bool(last[l])
-            if done:
-                ev[i] = event
-                ev_t[i] = event_time
+                                    args, xd0, y1_tmp, Q1)  # fmt: skip
+            ev[i] = event
+            ev_t[i] = event_time
+            steps[i] = n_st[l]
+            run[l] = -1
+            code[l] = _IDLE
+            active -= 1
+        # the output rows inside the accepted steps, then every lane's step-size control and update
+        if k_out > 0:
+            for l in range(L):
+                if code[l] == _ACCEPTED and i_out[l] < k_out:
+                    tn = t_new[l]
+                    if t_out[i_out[l]] <= tn + 1e-13 * max(1.0, tn):
+                        i = run[l]
+                        i_out[l] = _lane_rows(Y[i], U[i], Yl, Kl, Y_new, l, T[l], H[l], tn, i_out[l], t_out, S_all[i],
+                                              u_max, r)  # fmt: skip
+        for l in range(L):
+            en, h_step, c = EN[l], H[l], code[l]
+            p = en**_EXPONENT
+            grown = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * p)
+            grown = min(1.0, grown) if rejected[l] > 0.0 else grown
+            h_acc = h_step * grown if last[l] == 0.0 else max(h_next[l], h_step * grown)
+            h_rej = h_step * max(MIN_FACTOR, SAFETY * p)
+            h_next[l] = h_acc if c == _ACCEPTED else (h_rej if c == _REJECTED else h_next[l])
+            rejected[l] = 0.0 if c == _ACCEPTED else (1.0 if c == _REJECTED else rejected[l])
+            n_st[l] += 1 if c == _ACCEPTED else 0
+            T[l] = t_new[l] if c == _ACCEPTED else T[l]
+        for q in range(n):
+            for l in range(L):
+                keep = code[l] != _ACCEPTED
+                Yl[q, l] = Yl[q, l] if keep else Y_new[q, l]
+                Kl[0, q, l] = Kl[0, q, l] if keep else Kl[N_STAGES, q, l]
+        for l in range(L):  # runs that reached the end
+            if code[l] == _ACCEPTED and last[l] > 0.0:
+                i = run[l]
+                ev[i] = EVENT_NONE
+                ev_t[i] = np.nan
                 steps[i] = n_st[l]
                 run[l] = -1
                 active -= 1
@@ -1308,8 +1390,9 @@ def batch_core(P, S, Z0, force_input, u_max, r, opts):
     ev_t = np.full(R, np.nan)
     steps = np.zeros(R, dtype=np.int64)
     n_blocks = (R + BLOCK - 1) // BLOCK
+    lanes = max(1, min(LANES, R))
     for blk in prange(n_blocks):
-        work = _lane_work(Z0.shape[1], k)
+        work = _lane_work(Z0.shape[1], k, lanes)
         _lockstep(P, S, Z0, force_input, u_max, r, opts, blk * BLOCK, min(R, (blk + 1) * BLOCK), Y, U, ev, ev_t, steps,
                   work)  # fmt: skip
     return Y, U, ev, ev_t, steps
