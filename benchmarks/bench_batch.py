@@ -45,15 +45,17 @@ from invpend.sim.loop import STATES, Loop, simulate, to_control
 # compiled as the engine's kernels are: without reference counting
 @njit(cache=False, error_model="numpy", _nrt=False)
 def _rhs_throughput(Y, OUT, P, S, u, sn, cs, reps):
+    L = Y.shape[1]  # a run-time lane count, as the engine's kernels have it
     for _ in range(reps):
-        engine._lanes_rhs(Y, OUT, P, S, True, np.inf, 0.0, u, sn, cs, engine.LANES)
-        for lane in range(engine.LANES):  # feed the result back so nothing is hoisted
+        engine._lanes_rhs(Y, OUT, P, S, True, np.inf, 0.0, u, sn, cs, L)
+        for lane in range(L):  # feed the result back so nothing is hoisted
             Y[0, lane] += 1e-9 * OUT[1, lane]
     return OUT[1, 0]
 
 
 def rhs_ceiling(p, K) -> float:
-    """Seconds per lane right-hand side of the batch engine, best of 5 (one thread)."""
+    """Seconds per lane right-hand side of the batch engine, best of 5 (one thread, the
+    engine's lane count)."""
     L = engine.LANES
     rng = np.random.default_rng(0)
     Y = np.vstack([rng.uniform(-0.5, 0.5, L), rng.uniform(-1, 1, L), rng.uniform(-0.1, 0.1, L), np.zeros(L)])
@@ -63,7 +65,7 @@ def rhs_ceiling(p, K) -> float:
     work = [np.zeros(L) for _ in range(3)]
     out = np.zeros((4, L))
     _rhs_throughput(Y, out, P, S, *work, 10)
-    reps = 200_000
+    reps = 3_200_000 // L
     best = math.inf
     for _ in range(5):
         t0 = time.perf_counter()
@@ -100,12 +102,16 @@ def main() -> None:
     all_threads = numba.config.NUMBA_NUM_THREADS
     timings = {1: math.inf, all_threads: math.inf}
     each_best = np.full(args.sample, math.inf)
+    cpu_1 = math.inf
     finals = [None] * args.sample
     for _ in range(args.rounds):
         for threads in timings:
             numba.set_num_threads(threads)
+            c0 = time.process_time()
             t, res = best_of(lambda: batch.simulate_many(ctrl, z0, params=p, duration=10.0), 1)
             timings[threads] = min(timings[threads], t)
+            if threads == 1:  # CPU time: what the load disturbs least
+                cpu_1 = min(cpu_1, time.process_time() - c0)
         for k, i in enumerate(idx):
             t, r = best_of(lambda i=i: control.input_output_response(direct, T, 0, X0=z0[i], solve_ivp_kwargs=kw), 1)
             each_best[k] = min(each_best[k], t)
@@ -148,6 +154,7 @@ def main() -> None:
         ", ".join(f"{k}: {v:.3f} s" for k, v in sorted(timings.items())),
         f"-> speed-up {timings[1] / wall:.2f}x on {threads} threads",
     )
+    print(f"one thread: {cpu_1 * 1e9 / steps:.0f} ns of CPU time a lane-step (accepted steps; rejected ones included)")
     print(
         f"ceiling measured here: the lanes' right-hand side alone takes {t_rhs * 1e9:.1f} ns per run "
         f"(one thread), so {threads} threads could take at most {ceiling:,.0f} steps per second; "
