@@ -323,6 +323,10 @@ def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
     assert tr.event is None and s["swing_up"]["swing_up_time"] is not None and tr.switch_time is not None
     assert np.max(np.abs(tr.u)) <= 12.0 * (1 + 1e-12)
     assert "peak voltage" in runner.format_summary(run, s)
+    # the swing-up entry names its input as the plant's: volts, not a force
+    su = s["swing_up"]
+    assert "peak_force" not in su and "force_limit" not in su
+    assert su["voltage_limit"] == 12.0 and su["peak_voltage"] == np.max(np.abs(tr.u))
 
 
 def test_a_voltage_region_of_attraction_names_its_limit_in_volts_and_refuses_a_force_limit():

@@ -216,8 +216,8 @@ def swing_up_report(tr: Trajectory) -> dict:
     Returns
     -------
     dict
-        Times [s], the hand-over state [rad, rad/s, m, m/s], the peak force [N] and cart
-        excursion [m].
+        Times [s], the hand-over state [rad, rad/s, m, m/s], the peak input (``peak_force`` [N], or
+        ``peak_voltage`` [V] on the motor plant, with its limit) and cart excursion [m].
     """
     th = tr.column("theta_wrapped")
     outside = np.flatnonzero(np.abs(th) >= UPRIGHT_BAND)
@@ -227,6 +227,7 @@ def swing_up_report(tr: Trajectory) -> dict:
     elif tr.event is None and not outside.size:
         upright = 0.0
     handover = None
+    volts = tr.loop.motor is not None
     if tr.switch_time is not None:
         z = tr.switch_state
         handover = {
@@ -240,8 +241,9 @@ def swing_up_report(tr: Trajectory) -> dict:
         "swing_up_time": upright,
         "upright_band_rad": UPRIGHT_BAND,
         "handover": handover,
-        "peak_force": tr.max_abs_u,
-        "force_limit": None if not np.isfinite(tr.loop.u_max) else tr.loop.u_max,
+        # the plant's input: a force [N], or the motor plant's voltage [V] (named so, as the summary's limit)
+        ("peak_voltage" if volts else "peak_force"): tr.max_abs_u,
+        ("voltage_limit" if volts else "force_limit"): None if not np.isfinite(tr.loop.u_max) else tr.loop.u_max,
         "peak_cart_excursion": float(np.max(np.abs(tr.z[:, 2]))),
         "track_limit": None if not np.isfinite(tr.loop.x_limit) else tr.loop.x_limit,
         "stayed_on_track": tr.event != "left the track",
@@ -458,7 +460,7 @@ def swing_up_lines(su: dict, controller_kind: str = "", input_unit: str = "N") -
     ho = su["handover"]
     up = "never" if su["swing_up_time"] is None else f"{su['swing_up_time']:.3f} s"
     peak = (
-        f"peak voltage {su['peak_force']:.3g} V (limit {su['force_limit']} V), "
+        f"peak voltage {su['peak_voltage']:.3g} V (limit {su['voltage_limit']} V), "
         if input_unit == "V"
         else f"peak force {su['peak_force']:.3g} N (limit {su['force_limit']}), "
     )
