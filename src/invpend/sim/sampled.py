@@ -278,33 +278,13 @@ def simulate_sampled(
     """
     z = _initial(z0).copy()
     ctrl = loop.controller
-    for name, v in (("duration", duration), ("output_dt", output_dt)):
-        if not (math.isfinite(v) and v > 0):
-            raise ModelError(f"{name} must be a finite number > 0, got {v!r}")
+    _check(loop, duration, output_dt)
     Ts = loop.sample_time
-    if Ts is None or not np.isclose(Ts, ctrl.Ts, rtol=1e-12, atol=0.0):
-        raise ModelError(f"the loop's sample time ({Ts}) must be the controller's Ts = {ctrl.Ts:g} s")
-    if duration / output_dt > MAX_POINTS or duration / Ts > MAX_POINTS:
-        raise ModelError(f"too many output points or samples (more than {MAX_POINTS:.0e}); use a larger step")
-    if loop.swing_up is not None:
-        raise ModelError("the energy swing-up runs in the compiled engine with an LTI catching controller")
-    n_out = int(math.floor(duration / output_dt + 1e-9)) + 1
-    t_out = np.arange(n_out) * output_dt
     n_samples = int(math.ceil(duration / Ts - 1e-9))
-    t_samp = np.arange(n_samples) * Ts
     bp_t, bp_d, bp_r = loop.schedule(duration)
+    grid, kind_sample, kind_out = _instants(duration, output_dt, Ts, n_samples, bp_t)
     rng = np.random.default_rng(loop.noise_seed)
     noise = rng.standard_normal((n_samples + 2, 4)) * np.asarray(loop.noise_std)
-    # every instant where something happens, merged within a relative 1e-12
-    grid = np.unique(np.concatenate([t_out, t_samp, bp_t[(bp_t > 0) & (bp_t < duration)], [duration]]))
-    keep = np.concatenate([[True], np.diff(grid) > 1e-12 * max(1.0, duration)])
-    grid = grid[keep]
-    kind_sample = np.zeros(grid.size, bool)
-    kind_out = np.zeros(grid.size, bool)
-    kind_sample[np.minimum(np.searchsorted(grid, t_samp - 1e-12 * max(1.0, duration)), grid.size - 1)] = True
-    out_idx = np.minimum(np.searchsorted(grid, t_out - 1e-12 * max(1.0, duration)), grid.size - 1)
-    kind_out[out_idx] = True
-
     advance = _plant_advance(loop, rtol, atol)
     gain = loop.force_plant()[2]  # plant input per controller output: [N/V] for the voltage input, else 1
 
@@ -315,12 +295,11 @@ def simulate_sampled(
     ctrl.reset()
     prepared = None
     if hasattr(ctrl, "prepare"):  # the solver's initialisation before the loop starts (not a sample)
-        r0 = schedule_at(0.0)[1]
         w = time.perf_counter()
-        res = ctrl.prepare(z + noise[0], r0)
+        res = ctrl.prepare(z + noise[0], schedule_at(0.0)[1])
         prepared = {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
-    T, Z, U, D = [], [], [], []
-    s_t, s_u, s_status, s_solve, s_wall, s_slack, s_iter = [], [], [], [], [], [], []
+    rows = ([], [], [], [])  # output rows: t, z, u, d
+    log = _SampleLog()
     u_hold = 0.0
     u_prev = 0.0  # the delayed command (one sample late)
     k = 0
@@ -337,19 +316,10 @@ def simulate_sampled(
                 u_hold, u_prev = u_prev, u_new
             else:
                 u_hold = u_new
-            s_t.append(float(t))
-            s_u.append(u_new)
-            s_status.append(str(res.status))
-            s_solve.append(float(res.solve_time))
-            s_wall.append(wall)
-            s_slack.append(float(getattr(res, "max_slack", math.nan)))
-            s_iter.append(int(getattr(res, "iterations", -1)))
+            log.add(float(t), u_new, res, wall)
             k += 1
         if kind_out[gi]:
-            T.append(float(t))
-            Z.append(z.copy())
-            U.append(u_hold)
-            D.append(d_now)
+            _emit(rows, t, z, u_hold, d_now)
         if gi + 1 == grid.size:
             break
         h = float(grid[gi + 1] - t)
@@ -364,12 +334,10 @@ def simulate_sampled(
             code = _violation(advance(z, F, frac * h), loop) or code  # the first of the events that happened
             event, event_time = _EVENT_NAMES[code], float(t + frac * h)
             if kind_out[gi + 1] and grid[gi + 1] - event_time <= 1e-13 * max(1.0, event_time):
-                T.append(float(grid[gi + 1]))  # an output point at the event itself (right-closed, as the engine)
-                Z.append(z_new.copy())
-                U.append(u_hold)
-                D.append(d_now)
+                _emit(rows, grid[gi + 1], z_new, u_hold, d_now)  # an output point at the event (right-closed)
             break
         z = z_new
+    T, Z, U, D = rows
     return SampledTrajectory(
         loop=loop,
         t=np.array(T),
@@ -383,15 +351,66 @@ def simulate_sampled(
         n_rhs=0,
         switch_time=getattr(ctrl, "handover_time", None),  # a tracker's hand-over to the upright LQR
         switch_state=getattr(ctrl, "handover_state", None),
-        sample_t=np.array(s_t),
-        sample_u=np.array(s_u),
-        status=tuple(s_status),
-        solve_time=np.array(s_solve),
-        step_time=np.array(s_wall),
-        max_slack=np.array(s_slack),
-        iterations=np.array(s_iter, dtype=int),
         prepared=prepared,
+        **log.columns(),
     )
+
+
+def _check(loop: Loop, duration: float, output_dt: float) -> None:
+    """The run's arguments against its loop: one-line errors."""
+    for name, v in (("duration", duration), ("output_dt", output_dt)):
+        if not (math.isfinite(v) and v > 0):
+            raise ModelError(f"{name} must be a finite number > 0, got {v!r}")
+    Ts, ctrl = loop.sample_time, loop.controller
+    if Ts is None or not np.isclose(Ts, ctrl.Ts, rtol=1e-12, atol=0.0):
+        raise ModelError(f"the loop's sample time ({Ts}) must be the controller's Ts = {ctrl.Ts:g} s")
+    if duration / output_dt > MAX_POINTS or duration / Ts > MAX_POINTS:
+        raise ModelError(f"too many output points or samples (more than {MAX_POINTS:.0e}); use a larger step")
+    if loop.swing_up is not None:
+        raise ModelError("the energy swing-up runs in the compiled engine with an LTI catching controller")
+
+
+def _instants(duration: float, output_dt: float, Ts: float, n_samples: int, bp_t: np.ndarray):
+    """Every instant where something happens (output points, samples, disturbance and reference
+    breakpoints, the end), merged within a relative 1e-12, with which of them are samples and
+    which output points."""
+    tol = 1e-12 * max(1.0, duration)
+    t_out = np.arange(int(math.floor(duration / output_dt + 1e-9)) + 1) * output_dt
+    t_samp = np.arange(n_samples) * Ts
+    grid = np.unique(np.concatenate([t_out, t_samp, bp_t[(bp_t > 0) & (bp_t < duration)], [duration]]))
+    grid = grid[np.concatenate([[True], np.diff(grid) > tol])]
+    kind_sample = np.zeros(grid.size, bool)
+    kind_out = np.zeros(grid.size, bool)
+    kind_sample[np.minimum(np.searchsorted(grid, t_samp - tol), grid.size - 1)] = True
+    kind_out[np.minimum(np.searchsorted(grid, t_out - tol), grid.size - 1)] = True
+    return grid, kind_sample, kind_out
+
+
+def _emit(rows, t, z, u, d) -> None:
+    """Append one output row (t [s], z, the held command, the disturbance force [N])."""
+    for col, v in zip(rows, (float(t), z.copy(), u, d)):
+        col.append(v)
+
+
+class _SampleLog:
+    """The controller's record, one entry per sample: the SampledTrajectory's solver columns."""
+
+    def __init__(self):
+        self.t, self.u, self.status, self.solve, self.wall, self.slack, self.iters = [], [], [], [], [], [], []
+
+    def add(self, t: float, u: float, res, wall: float) -> None:
+        self.t.append(t)
+        self.u.append(u)
+        self.status.append(str(res.status))
+        self.solve.append(float(res.solve_time))
+        self.wall.append(wall)
+        self.slack.append(float(getattr(res, "max_slack", math.nan)))
+        self.iters.append(int(getattr(res, "iterations", -1)))
+
+    def columns(self) -> dict:
+        return dict(sample_t=np.array(self.t), sample_u=np.array(self.u), status=tuple(self.status),
+                    solve_time=np.array(self.solve), step_time=np.array(self.wall),
+                    max_slack=np.array(self.slack), iterations=np.array(self.iters, dtype=int))  # fmt: skip
 
 
 __all__ = ["SampledTrajectory", "simulate_sampled", "STATES"]
