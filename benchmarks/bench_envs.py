@@ -183,7 +183,7 @@ def exact_ceiling(vec_env, n_threads: int, repeats: int) -> tuple[float, float, 
 
     env = vec_env.unwrapped
     L, reps = stepper.LANES, 20_000
-    P, Z = env._P[:L].copy(), env._Z[:L].copy()
+    P, Z = env.params[:L].copy(), env.state[:L].copy()
     rhs_loop(P, Z, 10, L)
     best = np.inf
     for _ in range(repeats):
@@ -192,8 +192,9 @@ def exact_ceiling(vec_env, n_threads: int, repeats: int) -> tuple[float, float, 
         best = min(best, time.perf_counter() - t)
     ns = best / reps / L * 1e9
     K, y_tmp, out = np.empty((stepper._N_STAGES + 1, 4)), np.empty(4), np.empty(4)
+    P_all, Z_all = env.params, env.state
     steps = [
-        stepper.advance(env._P[i], env._Z[i], f, 0.02, True, RTOL, ATOL, K, y_tmp, out)
+        stepper.advance(P_all[i], Z_all[i], f, 0.02, True, RTOL, ATOL, K, y_tmp, out)
         for i, f in zip(range(env.num_envs), np.random.default_rng(0).uniform(-10, 10, env.num_envs))
     ]
     evals = 6 * float(np.mean(steps)) + 2

@@ -209,14 +209,18 @@ def test_smooth_reward_is_dm_controls():
     """Spot values of dm_control's formula: upright at rest, centred, no force -> 1;
     each factor at its margin."""
     a = invpend.envs.configure("swingup").task_array()
-    assert _kernels._smooth_upright(np.array([0.0, 0.0, 0.0, 0.0]), 0.0, 10.0) == 1.0
+
+    def smooth(z, F, fmax):  # (theta, theta_dot, x, x_dot) -> the kernel's scalar arguments
+        return _kernels._smooth_upright(z[0], z[1], z[2], F, fmax)
+
+    assert smooth([0.0, 0.0, 0.0, 0.0], 0.0, 10.0) == 1.0
     # x at the margin (2 m): centered = (1 + 0.1) / 2; theta_dot at its margin (5): (1 + 0.1) / 2
-    assert _kernels._smooth_upright(np.array([0.0, 0.0, 2.0, 0.0]), 0.0, 10.0) == pytest.approx(0.55, rel=1e-12)
-    assert _kernels._smooth_upright(np.array([0.0, 5.0, 0.0, 0.0]), 0.0, 10.0) == pytest.approx(0.55, rel=1e-12)
+    assert smooth([0.0, 0.0, 2.0, 0.0], 0.0, 10.0) == pytest.approx(0.55, rel=1e-12)
+    assert smooth([0.0, 5.0, 0.0, 0.0], 0.0, 10.0) == pytest.approx(0.55, rel=1e-12)
     # full force: small_control = 4/5; half force: (4 + 0.75)/5; hanging: upright = 0
-    assert _kernels._smooth_upright(np.zeros(4), 10.0, 10.0) == pytest.approx(0.8, rel=1e-12)
-    assert _kernels._smooth_upright(np.zeros(4), 5.0, 10.0) == pytest.approx(0.95, rel=1e-12)
-    assert _kernels._smooth_upright(np.array([np.pi, 0, 0, 0]), 0.0, 10.0) == pytest.approx(0.0, abs=1e-15)
+    assert smooth(np.zeros(4), 10.0, 10.0) == pytest.approx(0.8, rel=1e-12)
+    assert smooth(np.zeros(4), 5.0, 10.0) == pytest.approx(0.95, rel=1e-12)
+    assert smooth([np.pi, 0, 0, 0], 0.0, 10.0) == pytest.approx(0.0, abs=1e-15)
     assert a[_kernels.END_STOPS] == 1.0 and a[_kernels.TERMINATION] == _kernels.TERM_NEVER
 
 
@@ -226,11 +230,11 @@ def test_end_stop_keeps_the_pendulums_momentum():
     for z in ([0.4, 1.0, 0.83, 2.0], [2.5, -3.0, -0.9, -1.5]):
         z = np.array(z)
         before = PROBLEM4.m * PROBLEM4.l * np.cos(z[0]) * z[3] + J * z[1]
-        _kernels._end_stop(p, z, 0.8)
+        z[1:] = _kernels._end_stop(p[1], p[3], p[4], *z, 0.8)
         assert abs(z[2]) == 0.8 and z[3] == 0.0
         assert J * z[1] == pytest.approx(before, rel=1e-14)
     z = np.array([0.1, 0.2, 0.85, -1.0])  # beyond the end but moving back in: only the position is clamped
-    _kernels._end_stop(p, z, 0.8)
+    z[1:] = _kernels._end_stop(p[1], p[3], p[4], *z, 0.8)
     np.testing.assert_array_equal(z, [0.1, 0.2, 0.8, -1.0])
 
 

@@ -24,12 +24,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from ..sim import stepper
 
 # the engine's compiled accelerations_core (numba cannot compile that function as it stands: it delegates
 # to accelerations_trig_core, a plain function the engine compiles beside it)
-from ..sim.engine import _accel
+from ..sim.engine import SINCOS_RANGE, _accel, _accel_trig, sincos
 from ..sim.stepper import advance
 
 EXACT, EULER, SEMI_IMPLICIT = 0, 1, 2
@@ -84,124 +85,130 @@ def task_array(
     return a
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _advance(p, z, F, a, K, y_tmp):
-    """z <- the state after one control period under the held force F."""
-    integrator = int(a[INTEGRATOR])
-    dt = a[DT]
-    if integrator == EXACT:
-        advance(p, z, F, dt, True, a[RTOL], a[ATOL], K, y_tmp, z)
-        return
-    thdd, xdd = _accel(p[0], p[1], p[2], p[3], p[4], p[5], p[6], z[0], z[1], z[3], F, True)
-    if integrator == EULER:
-        z[2] = z[2] + dt * z[3]
-        z[3] = z[3] + dt * xdd
-        z[0] = z[0] + dt * z[1]
-        z[1] = z[1] + dt * thdd
-    else:
-        z[3] = z[3] + dt * xdd
-        z[2] = z[2] + dt * z[3]
-        z[1] = z[1] + dt * thdd
-        z[0] = z[0] + dt * z[1]
+# ---------------------------------------------------------------- one environment's step, in scalars
+# (every piece takes and returns floats: the vector kernels call them row by row without an array
+# view per row, which numba's reference counting made dearer than the arithmetic)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _end_stop(p, z, x_limit):
+def _end_stop(m, l, inertia, th, thd, x, xd, x_limit):
     """An inelastic stop at the track's end: the cart's velocity drops to zero
     by an impulse along x, which leaves the pendulum's generalised momentum
-    p_theta = m l cos(theta) x' + (I + m l^2) theta' unchanged."""
-    if abs(z[2]) <= x_limit:
-        return
-    s = 1.0 if z[2] > 0 else -1.0
-    z[2] = s * x_limit
-    if z[3] * s > 0.0:
-        m, l, inertia = p[1], p[3], p[4]
-        z[1] = z[1] + m * l * np.cos(z[0]) * z[3] / (inertia + m * l * l)
-        z[3] = 0.0
+    p_theta = m l cos(theta) x' + (I + m l^2) theta' unchanged; returns
+    (theta_dot, x, x_dot)."""
+    if abs(x) <= x_limit:
+        return thd, x, xd
+    s = 1.0 if x > 0 else -1.0
+    x = s * x_limit
+    if xd * s > 0.0:
+        thd = thd + m * l * np.cos(th) * xd / (inertia + m * l * l)
+        xd = 0.0
+    return thd, x, xd
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _smooth_upright(z, F, max_force):
+def _smooth_upright(th, thd, x, F, max_force):
     """dm_control's cartpole swing-up reward (suite/cartpole.py, smooth
     variant): upright * small_control * small_velocity * centered, each factor
     in [0, 1], with the control normalised to the force limit."""
-    upright = (np.cos(z[0]) + 1.0) / 2.0
-    d = abs(z[2]) / 2.0 * _GAUSS_SCALE
+    upright = (np.cos(th) + 1.0) / 2.0
+    d = abs(x) / 2.0 * _GAUSS_SCALE
     centered = (1.0 + np.exp(-0.5 * d * d)) / 2.0
     u = F / max_force
     small_control = (4.0 + (1.0 - u * u if abs(u) < 1.0 else 0.0)) / 5.0
-    d = abs(z[1]) / 5.0 * _GAUSS_SCALE
+    d = abs(thd) / 5.0 * _GAUSS_SCALE
     small_velocity = (1.0 + np.exp(-0.5 * d * d)) / 2.0
     return upright * small_control * small_velocity * centered
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _terminated(z, a):
+def _terminated(th, thd, x, xd, a):
+    """Whether the state ends the episode (the task's comparisons; bitwise
+    operators and a select, no branches, so that a loop of them vectorises)."""
     kind = int(a[TERMINATION])
-    if kind == TERM_NEVER:
-        return not (np.isfinite(z[0]) and np.isfinite(z[1]) and np.isfinite(z[2]) and np.isfinite(z[3]))
     xl, tl = a[X_LIMIT], a[THETA_LIMIT]
-    if kind == TERM_GYMNASIUM:
-        return z[2] < -xl or z[2] > xl or z[0] < -tl or z[0] > tl
-    ok = abs(z[0]) <= tl and abs(z[2]) <= xl and np.isfinite(z[1]) and np.isfinite(z[3])
-    return not ok
+    # Gymnasium's four comparisons (NaN does not terminate, as there)
+    gym = (x < -xl) | (x > xl) | (th < -tl) | (th > tl)
+    limits = not ((abs(th) <= tl) & (abs(x) <= xl) & np.isfinite(thd) & np.isfinite(xd))
+    diverged = not (np.isfinite(th) & np.isfinite(thd) & np.isfinite(x) & np.isfinite(xd))
+    return diverged if kind == TERM_NEVER else (gym if kind == TERM_GYMNASIUM else limits)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def write_obs(z, a, out):
-    """out = the observation of z: out[i] = SIGN[i] z[PERM[i]], theta wrapped
-    to [-pi, pi) when the task says so (exact for |theta| < pi)."""
-    wrap = a[WRAP] > 0.5
+def _wrap(th):
+    """theta wrapped to [-pi, pi) (exact for |theta| < pi)."""
+    return th - 2.0 * np.pi * np.floor((th + np.pi) / (2.0 * np.pi))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def write_obs(th, thd, x, xd, a, out):
+    """out = the observation of the state (th, thd, x, xd): out[i] = SIGN[i] z[PERM[i]],
+    theta wrapped to [-pi, pi) when the task says so (exact for |theta| < pi)."""
+    if a[WRAP] > 0.5:
+        th = _wrap(th)
     for i in range(4):
         j = int(a[PERM + i])
-        v = z[j]
-        if wrap and j == 0:
-            v = v - 2.0 * np.pi * np.floor((v + np.pi) / (2.0 * np.pi))
+        v = th if j == 0 else (thd if j == 1 else (x if j == 2 else xd))
         out[i] = a[SIGN + i] * v
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _before(z, F, a):
+def _clip(F, fmax):
+    """The force limited to [-fmax, fmax] (NaN stays NaN)."""
+    return fmax if F > fmax else (-fmax if F < -fmax else F)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _quadratic(th, thd, x, xd, F, a):
+    """-(z'Qz + R F^2) dt: the left rectangle of the quadratic cost's integral over the period."""
+    z = (th, thd, x, xd)
+    acc = a[R_WEIGHT] * F * F
+    for i in range(4):
+        for j in range(4):
+            acc += z[i] * a[QC + 4 * i + j] * z[j]
+    return -acc * a[DT]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _before(th, thd, x, xd, F, a):
     """What a step knows before the plant moves: (the force clipped to the
     limit, the reward so far)."""
-    fmax = a[MAX_FORCE]
-    if F > fmax:
-        F = fmax
-    elif F < -fmax:
-        F = -fmax
-    reward = 1.0
-    if int(a[REWARD]) == QUADRATIC:
-        # left rectangle of the integral of z'Qz + R F^2 over the period
-        acc = a[R_WEIGHT] * F * F
-        for i in range(4):
-            for j in range(4):
-                acc += z[i] * a[QC + 4 * i + j] * z[j]
-        reward = -acc * a[DT]
-    return F, reward
+    F = _clip(F, a[MAX_FORCE])
+    return F, (_quadratic(th, thd, x, xd, F, a) if int(a[REWARD]) == QUADRATIC else 1.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _after(p, z, F, reward, a, obs):
-    """The rest of a step once the plant has moved: end stops, termination,
-    the reward, the observation; returns (reward, terminated)."""
-    if a[END_STOPS] > 0.5:
-        _end_stop(p, z, a[X_LIMIT])
-    term = _terminated(z, a)
+def _reward(th, thd, x, F, reward, terminated, a):
+    """The step's reward once the plant has moved (``reward``: what
+    :func:`_before` gave)."""
     kind = int(a[REWARD])
     if kind == SMOOTH_UPRIGHT:
-        reward = _smooth_upright(z, F, a[MAX_FORCE])
-    elif kind == SUTTON_BARTO:
-        reward = -1.0 if term else 0.0
-    write_obs(z, a, obs)
-    return reward, term
+        return _smooth_upright(th, thd, x, F, a[MAX_FORCE])
+    if kind == SUTTON_BARTO:
+        return -1.0 if terminated else 0.0
+    return reward
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _step_row(p, z, F, a, K, y_tmp, obs):
-    """One environment's step; returns (reward, terminated)."""
-    F, reward = _before(z, F, a)
-    _advance(p, z, F, a, K, y_tmp)
-    return _after(p, z, F, reward, a, obs)
+def _after(m, l, inertia, th, thd, x, xd, F, reward, a):
+    """The rest of a step once the plant has moved: end stops, termination,
+    the reward; returns (theta_dot, x, x_dot, reward, terminated)."""
+    if a[END_STOPS] > 0.5:
+        thd, x, xd = _end_stop(m, l, inertia, th, thd, x, xd, a[X_LIMIT])
+    term = _terminated(th, thd, x, xd, a)
+    return thd, x, xd, _reward(th, thd, x, F, reward, term, a), term
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _euler_step(p, th, thd, x, xd, F, a):
+    """(theta, theta_dot, x, x_dot) after one Euler or semi-implicit Euler period (Gymnasium's)."""
+    dt = a[DT]
+    thdd, xdd = _accel(p[0], p[1], p[2], p[3], p[4], p[5], p[6], th, thd, xd, F, True)
+    if int(a[INTEGRATOR]) == EULER:
+        return th + dt * thd, thd + dt * thdd, x + dt * xd, xd + dt * xdd
+    xd = xd + dt * xdd
+    thd = thd + dt * thdd
+    return th + dt * thd, thd, x + dt * xd, xd
 
 
 #: the single environment's buffer: parameters, state, force, observation, [reward, terminated]
@@ -213,12 +220,23 @@ def step_one(buf, a, work):
     """The single environment's step (no threads) on its buffer (layout
     ``ONE_*``): the state advanced, the observation, reward and termination
     written; ``work`` (stages + 2, 4) holds the integrator's work arrays."""
+    p = buf[ONE_P : ONE_P + 7]
     z = buf[ONE_Z : ONE_Z + 4]
-    r, t = _step_row(
-        buf[ONE_P : ONE_P + 7], z, buf[ONE_U], a, work[:_N_WORK], work[_N_WORK], buf[ONE_OBS : ONE_OBS + 4]
-    )
-    buf[ONE_OUT] = r
-    buf[ONE_OUT + 1] = 1.0 if t else 0.0
+    F, reward = _before(z[0], z[1], z[2], z[3], buf[ONE_U], a)
+    if int(a[INTEGRATOR]) == EXACT:
+        advance(p, z, F, a[DT], True, a[RTOL], a[ATOL], work[:_N_WORK], work[_N_WORK], z)
+    else:
+        z[0], z[1], z[2], z[3] = _euler_step(p, z[0], z[1], z[2], z[3], F, a)
+    z[1], z[2], z[3], reward, term = _after(p[1], p[3], p[4], z[0], z[1], z[2], z[3], F, reward, a)
+    write_obs(z[0], z[1], z[2], z[3], a, buf[ONE_OBS : ONE_OBS + 4])
+    buf[ONE_OUT] = reward
+    buf[ONE_OUT + 1] = 1.0 if term else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def write_obs_one(buf, a):
+    """The single environment's observation of its state (after a reset)."""
+    write_obs(buf[ONE_Z], buf[ONE_Z + 1], buf[ONE_Z + 2], buf[ONE_Z + 3], a, buf[ONE_OBS : ONE_OBS + 4])
 
 
 def _force(act, fmax):
@@ -245,77 +263,212 @@ def _force_impl(act, fmax):
     return force
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _start_row(z, a, o):
-    """z <- the problem4 state of the observation-order start o."""
-    for i in range(4):
-        z[int(a[PERM + i])] = a[SIGN + i] * o[i]
+# ---------------------------------------------------------------- N environments in one call
+# The vector environments keep their states and parameters as structure of arrays: S (4, n)
+# [theta, theta_dot, x, x_dot] (problem4) and PT (7, n) [M, m, b, l, I, g, c], n the number of
+# environments rounded up to whole blocks of lanes (the columns past num_envs are never read back).
+# W (6, n) is work: each step's forces, rewards so far and the starts of the rows reset.  A step
+# is three passes: the actions checked, the forces and the starts of the finished environments
+# prepared (before anything changes); every plant advanced; then termination, reward and
+# observation, the finished environments put at their starts.
+
+_VEC = dict(cache=True, error_model="numpy", _nrt=False)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc):
-    """Row r of :func:`step_all`; returns 1 if it finished, else 0."""
-    if prev_done[r]:
-        _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc)
-        return 0
-    F = _force(actions[r], a[MAX_FORCE])
-    if u_prev.shape[0] > 0:
-        F, u_prev[r] = u_prev[r], F
-    w = work[r]
-    rr, tt = _step_row(P[r], Z[r], F, a, w[:_N_WORK], w[_N_WORK], obs[r])
-    return _record(r, rr, tt, steps, prev_done, max_steps, rew, term, trunc)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc):
-    """Row r's autoreset step (Gymnasium's next-step mode): its start observed,
-    reward 0, neither terminated nor truncated, step count 0, no delayed force."""
-    write_obs(Z[r], a, obs[r])
-    rew[r] = 0.0
-    term[r] = False
-    trunc[r] = False
-    steps[r] = 0
-    prev_done[r] = False
-    if u_prev.shape[0] > 0:
-        u_prev[r] = 0.0
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _record(r, reward, terminated, steps, prev_done, max_steps, rew, term, trunc):
-    """Row r's reward, termination, step count and truncation after its step;
-    returns 1 if it finished (to reset at the next step), else 0."""
-    rew[r] = reward
-    term[r] = terminated
-    steps[r] += 1
-    tr = steps[r] >= max_steps
-    trunc[r] = tr
-    if terminated or tr:
-        prev_done[r] = True
-        return 1
-    return 0
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _prepare(Z, actions, a, prev_done, starts):
-    """The serial part of a vector step: every action checked before anything
-    changes (False: an invalid one), then the environments that finished at the
-    last step put at their starts, the columns of ``starts`` (4, n, observation
-    order) in row order."""
-    N = Z.shape[0]
+@njit(**_VEC)
+def _vec_prepare(S, actions, u_prev, a, prev_done, starts, W):
+    """Every action checked before anything changes (False: an invalid one),
+    then each environment's force (delayed, clipped) and reward so far in W,
+    and the starts of the environments that finished at the last step (the
+    columns of ``starts``, (4, n_done) observation order, in row order) in W
+    until the finishing pass.  (Loops over every row with selects, the
+    branches only where a row is reset: LLVM vectorises them.)"""
+    t = to_fixed_tuple(a, TASK_SIZE)  # the task as values, not loads (a store to any array may alias it)
+    N = actions.shape[0]
+    fmax = t[MAX_FORCE]
+    F, R0 = W[0, :N], W[1, :N]
+    done = prev_done[:N]
+    ok = True
     for r in range(N):
-        if not (prev_done[r] or np.isfinite(_force(actions[r], a[MAX_FORCE]))):
-            return False
+        f = _force(actions[r], fmax)
+        ok &= done[r] | np.isfinite(f)
+        F[r] = f
+    if not ok:
+        return False
+    if u_prev.shape[0] > 0:  # one-step delay: the previous step's force now (0 N after a reset)
+        for r in range(N):
+            f = F[r]
+            F[r] = u_prev[r]
+            u_prev[r] = 0.0 if done[r] else f
+    for r in range(N):
+        F[r] = 0.0 if done[r] else _clip(F[r], fmax)
+    if int(t[REWARD]) == QUADRATIC:
+        for r in range(N):
+            R0[r] = _quadratic(S[0, r], S[1, r], S[2, r], S[3, r], F[r], t)
+    else:
+        for r in range(N):
+            R0[r] = 1.0
     j = 0
     for r in range(N):
-        if prev_done[r] and j < starts.shape[1]:
-            _start_row(Z[r], a, starts[:, j])
+        if done[r]:
+            # the start waits in W until the finishing pass (the integrating pass advances every row)
+            for i in range(4):
+                W[2 + i, r] = S[i, r]
+            if j < starts.shape[1]:
+                for i in range(4):
+                    W[2 + int(t[PERM + i]), r] = t[SIGN + i] * starts[i, j]
             j += 1
     return True
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, starts, max_steps, obs, rew, term, trunc, n_chunks):
-    """One step of N environments with Gymnasium's next-step autoreset, in one call.
+@njit(cache=True, inline="always", error_model="numpy")
+def _euler_row(M, m, b, l, I, g, c, th, thd, x, xd, F, dt, semi, numpy_trig):
+    """One Euler (``semi``: semi-implicit Euler) step of dt, with numpy's sin and
+    cos or the engine's vectorisable :func:`~invpend.sim.engine.sincos`."""
+    if numpy_trig:
+        sn, cs = np.sin(th), np.cos(th)
+    else:
+        sn, cs = sincos(th)
+    thdd, xdd = _accel_trig(M, m, b, l, I, g, c, sn, cs, thd, xd, F, True)
+    thd_new = thd + dt * thdd
+    xd_new = xd + dt * xdd
+    return th + dt * (thd_new if semi else thd), thd_new, x + dt * (xd_new if semi else xd), xd_new
+
+
+@njit(**_VEC)
+def _vec_euler(PT, S, a, W, r0, r1):
+    """Rows r0..r1-1 advanced by Gymnasium's Euler (or semi-implicit) step,
+    every row (the finished ones get their starts back when finishing): loops
+    LLVM vectorises, the rows 1-d slices indexed from 0 (a loop from r0, a
+    select per row, or numpy's scalar sin, it left scalar).  sin and cos are
+    the engine's :func:`~invpend.sim.engine.sincos` (within 1.2e-16 of
+    numpy's), numpy's when an angle is beyond its range."""
+    th, thd, x, xd = S[0, r0:r1], S[1, r0:r1], S[2, r0:r1], S[3, r0:r1]
+    M, m, b, lp = PT[0, r0:r1], PT[1, r0:r1], PT[2, r0:r1], PT[3, r0:r1]
+    I, g, c = PT[4, r0:r1], PT[5, r0:r1], PT[6, r0:r1]
+    F = W[0, r0:r1]
+    dt = a[DT]
+    n = r1 - r0
+    big = False
+    for r in range(n):
+        if not abs(th[r]) <= SINCOS_RANGE:
+            big = True
+    semi = int(a[INTEGRATOR]) == SEMI_IMPLICIT
+    if big:  # (two loops: a test inside the loop kept it scalar)
+        for r in range(n):
+            th[r], thd[r], x[r], xd[r] = _euler_row(M[r], m[r], b[r], lp[r], I[r], g[r], c[r], th[r], thd[r], x[r],
+                                                    xd[r], F[r], dt, semi, True)  # fmt: skip
+    else:
+        for r in range(n):
+            th[r], thd[r], x[r], xd[r] = _euler_row(M[r], m[r], b[r], lp[r], I[r], g[r], c[r], th[r], thd[r], x[r],
+                                                    xd[r], F[r], dt, semi, False)  # fmt: skip
+
+
+@njit(**_VEC)
+def _vec_exact(PT, S, a, W, prev_done, r0, r1, work):
+    """Rows r0..r1-1 (r0 a multiple of the lanes) advanced by the exact
+    integrator in SIMD lockstep, blocks of L lanes (:func:`invpend.sim.stepper.advance_lanes`),
+    the finished ones left at their starts."""
+    Y, P, F, act, K, Wk, V = work
+    N = prev_done.shape[0]
+    L = Y.shape[1]
+    for b0 in range(r0, r1, L):
+        for l in range(L):
+            r = b0 + l
+            act[l] = r < N and not prev_done[r]
+            for i in range(4):
+                Y[i, l] = S[i, r]
+            for q in range(7):
+                P[q, l] = PT[q, r]
+            F[l] = W[0, r]
+        stepper.advance_lanes(P, Y, F, a[DT], True, a[RTOL], a[ATOL], act, K, Wk, V)
+        for l in range(L):
+            if act[l]:
+                for i in range(4):
+                    S[i, b0 + l] = Y[i, l]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _count_rows(th, thd, x, xd, F, R0, done, st, rw, te, tr, max_steps, t, n, smooth):
+    """Termination, reward, step count and truncation of n rows (1-d slices),
+    ``done`` the rows reset at this step (updated to those finishing now);
+    returns how many finish.  ``smooth``: the task's reward is the smooth
+    upright one (a constant in each inlined copy)."""
+    n_done = 0
+    for r in range(n):
+        d = done[r]
+        terminated = _terminated(th[r], thd[r], x[r], xd[r], t) & (not d)
+        if smooth:
+            reward = _smooth_upright(th[r], thd[r], x[r], F[r], t[MAX_FORCE])
+        else:
+            reward = _reward(th[r], thd[r], x[r], F[r], R0[r], terminated, t)
+        count = 0 if d else st[r] + 1
+        truncated = (count >= max_steps) & (not d)
+        rw[r] = 0.0 if d else reward
+        te[r] = terminated
+        tr[r] = truncated
+        st[r] = count
+        finished = terminated | truncated
+        done[r] = finished
+        n_done += 1 if finished else 0
+    return n_done
+
+
+@njit(**_VEC)
+def _vec_finish(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1):
+    """Rows r0..r1-1 after the plants moved: end stops, termination, reward,
+    observation, step count and truncation (Gymnasium's next-step autoreset:
+    a row that finished at the last step is observed at its start with reward
+    0, neither terminated nor truncated, step count 0); returns how many
+    finished (to reset at the next step).  Simple loops, each over every row
+    with selects rather than branches (LLVM vectorises them)."""
+    t = to_fixed_tuple(a, TASK_SIZE)
+    n = r1 - r0
+    done = prev_done[r0:r1]
+    th, thd, x, xd = S[0, r0:r1], S[1, r0:r1], S[2, r0:r1], S[3, r0:r1]
+    for r in range(n):
+        if done[r]:
+            for i in range(4):
+                S[i, r0 + r] = W[2 + i, r0 + r]
+    if t[END_STOPS] > 0.5:
+        for r in range(n):
+            if not done[r]:
+                q = r0 + r
+                thd[r], x[r], xd[r] = _end_stop(PT[1, q], PT[3, q], PT[4, q], th[r], thd[r], x[r], xd[r], t[X_LIMIT])
+    F, R0 = W[0, r0:r1], W[1, r0:r1]
+    st, rw, te, tr = steps[r0:r1], rew[r0:r1], term[r0:r1], trunc[r0:r1]
+    # (the smooth reward calls numpy's cos and exp, which keep a loop scalar: a loop of its own)
+    if int(t[REWARD]) == SMOOTH_UPRIGHT:
+        n_done = _count_rows(th, thd, x, xd, F, R0, done, st, rw, te, tr, max_steps, t, n, True)
+    else:
+        n_done = _count_rows(th, thd, x, xd, F, R0, done, st, rw, te, tr, max_steps, t, n, False)
+    for i in range(4):
+        j = int(t[PERM + i])
+        sign = t[SIGN + i]
+        src = S[j, r0:r1]
+        if j == 0 and t[WRAP] > 0.5:
+            for r in range(n):
+                obs[r0 + r, i] = sign * _wrap(src[r])
+        else:
+            for r in range(n):
+                obs[r0 + r, i] = sign * src[r]
+    return n_done
+
+
+@njit(**_VEC)
+def _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1, work):
+    """Rows r0..r1-1 of a vector step, once prepared: advanced, then finished."""
+    if int(a[INTEGRATOR]) == EXACT:
+        _vec_exact(PT, S, a, W, prev_done, r0, r1, work)
+    else:
+        _vec_euler(PT, S, a, W, r0, r1)
+    return _vec_finish(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1)
+
+
+@njit(cache=True, error_model="numpy")
+def step_vec(PT, S, actions, u_prev, a, W, steps, prev_done, starts, max_steps, obs, rew, term, trunc, L):
+    """One step of N environments with Gymnasium's next-step autoreset, in one
+    call on one thread.
 
     Rows with ``prev_done`` are reset to the columns of ``starts`` (4, n_done,
     observation order, in row order): reward 0, not terminated or truncated,
@@ -323,89 +476,38 @@ def step_all(P, Z, actions, u_prev, a, work, steps, prev_done, starts, max_steps
     others advance by one period under their action: a force [N] (float
     ``actions``), or 0 / 1 for -F_max / +F_max (integer ``actions``); with
     ``u_prev`` non-empty each applies the previous step's force (one-step
-    delay).  ``work`` (N, stages + 2, 4) holds the integrator's work arrays
-    (allocated once: an allocation per row costs more than an Euler step).
-    Returns how many environments finished (to reset at the next step), or -1
-    (nothing changed) for an invalid action.  The rows are split into
-    ``n_chunks`` contiguous chunks on numba's threads (1: one thread, without
-    changing numba's thread count, which costs more than a small step).
+    delay).  ``PT`` (7, n) and ``S`` (4, n) are the parameters and states as
+    structure of arrays, n >= N rounded up to whole blocks of ``L`` lanes;
+    ``W`` (6, n) is work.  Returns how many environments finished (to reset at
+    the next step), or -1 (nothing changed) for an invalid action.
     """
-    if not _prepare(Z, actions, a, prev_done, starts):
+    if not _vec_prepare(S, actions, u_prev, a, prev_done, starts, W):
         return -1
-    N = Z.shape[0]
-    n_chunks = max(1, min(N, n_chunks))
+    work = stepper.lane_work(L if int(a[INTEGRATOR]) == EXACT else 0)
+    return _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, 0, actions.shape[0], work)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def step_vec_threads(PT, S, actions, u_prev, a, W, steps, prev_done, starts, max_steps, obs, rew, term, trunc, L,
+                     n_chunks):  # fmt: skip
+    """:func:`step_vec` on numba's threads: the rows split into ``n_chunks``
+    contiguous chunks of whole lane blocks, one a thread."""
+    if not _vec_prepare(S, actions, u_prev, a, prev_done, starts, W):
+        return -1
+    N = actions.shape[0]
+    n_blocks = (N + L - 1) // L
+    n_chunks = max(1, min(n_blocks, n_chunks))
     n_done = 0
     for c in prange(n_chunks):
-        for r in range(c * N // n_chunks, (c + 1) * N // n_chunks):
-            n_done += _vec_row(r, P, Z, actions, u_prev, a, work, steps, prev_done, max_steps, obs, rew, term, trunc)
+        work = stepper.lane_work(L if int(a[INTEGRATOR]) == EXACT else 0)
+        r0 = c * n_blocks // n_chunks * L
+        r1 = min(N, (c + 1) * n_blocks // n_chunks * L)
+        n_done += _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1, work)
     return n_done
 
 
 @njit(cache=True, error_model="numpy")
-def write_obs_rows(Z, rows, a, obs):
-    """write_obs for the given rows (the environments just reset)."""
-    for r in rows:
-        write_obs(Z[r], a, obs[r])
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _lanes_chunk(P_all, Z, actions, u_prev, a, steps, prev_done, max_steps, obs, rew, term, trunc, b0, b1, work, R0):
-    """Blocks b0..b1-1 of :func:`step_all_lanes` (without numba's reference
-    counting: it allocates nothing, its caller hands it the lanes' work arrays);
-    returns how many environments finished."""
-    Y, P, F, act, K, W, V = work
-    N = Z.shape[0]
-    L = Y.shape[1]
-    delay = u_prev.shape[0] > 0
-    n_done = 0
-    for b in range(b0, b1):
-        for l in range(L):
-            r = b * L + l
-            rr = min(r, N - 1)  # lanes past the end integrate the last plant, unused
-            act[l] = False
-            if r < N and prev_done[r]:
-                _autoreset(r, Z, a, u_prev, steps, prev_done, obs, rew, term, trunc)
-                F[l] = 0.0
-            elif r < N:
-                f = _force(actions[r], a[MAX_FORCE])
-                if delay:
-                    f, u_prev[r] = u_prev[r], f
-                F[l], R0[l] = _before(Z[r], f, a)
-                act[l] = True
-            for i in range(4):
-                Y[i, l] = Z[rr, i]
-            for q in range(7):
-                P[q, l] = P_all[rr, q]
-        stepper.advance_lanes(P, Y, F, a[DT], True, a[RTOL], a[ATOL], act, K, W, V)
-        for l in range(L):
-            if act[l]:
-                r = b * L + l
-                z = Z[r]
-                for i in range(4):
-                    z[i] = Y[i, l]
-                rr_, tt = _after(P_all[r], z, F[l], R0[l], a, obs[r])
-                n_done += _record(r, rr_, tt, steps, prev_done, max_steps, rew, term, trunc)
-    return n_done
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def step_all_lanes(
-    P_all, Z, actions, u_prev, a, steps, prev_done, starts, max_steps, obs, rew, term, trunc, L, n_chunks
-):
-    """:func:`step_all` for the exact integrator: the plants of L
-    environments integrated side by side (:func:`invpend.sim.stepper.advance_lanes`,
-    SIMD lockstep, each lane its own step sizes), the blocks split into
-    ``n_chunks`` contiguous chunks, one a thread.  The same arguments (and L,
-    the lanes), the same results to rounding (the lanes' sin and cos: see
-    advance_lanes)."""
-    if not _prepare(Z, actions, a, prev_done, starts):
-        return -1
-    n_blocks = (Z.shape[0] + L - 1) // L
-    n_chunks = max(1, min(n_blocks, n_chunks))
-    n_done = 0
-    for c in prange(n_chunks):
-        work = stepper.lane_work(L)
-        R0 = np.zeros(L)
-        n_done += _lanes_chunk(P_all, Z, actions, u_prev, a, steps, prev_done, max_steps, obs, rew, term, trunc,
-                               c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks, work, R0)  # fmt: skip
-    return n_done
+def write_obs_cols(S, a, obs):
+    """The observations of every state column (after a reset)."""
+    for r in range(obs.shape[0]):
+        write_obs(S[0, r], S[1, r], S[2, r], S[3, r], a, obs[r])

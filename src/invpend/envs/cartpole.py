@@ -184,7 +184,7 @@ class _CartPoleEnv(gym.Env):
         self._u_prev = 0.0
         self._force = 0.0
         self._steps_beyond_terminated = None
-        k.write_obs(self._Z[0], self._args, self._obs[0])
+        k.write_obs_one(self._buf, self._args)
         self._reset_done = True
         if self.render_mode == "human":
             self.render()
@@ -296,15 +296,15 @@ class _CartPoleVectorEnv(VectorEnv):
         self.single_observation_space = _obs_space(cfg, self._dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._fixed_rows = rows
-        self._P = (
-            np.ascontiguousarray(np.broadcast_to(_row(cfg.params), (num_envs, 7))) if rows is None else rows.copy()
-        )
-        self._Z = np.zeros((num_envs, 4))
-        self._U = np.zeros(num_envs)
+        # structure of arrays, the columns rounded up to whole blocks of lanes (the kernels' layout)
+        n = -(-num_envs // LANES) * LANES
+        self._PT = np.empty((7, n))
+        self._PT[:] = _row(cfg.params)[:, None]
+        if rows is not None:
+            self._PT[:, :num_envs] = rows.T
+        self._S = np.zeros((4, n))
+        self._W = np.zeros((6, n))  # the kernels' work: forces, rewards so far, starts
         self._u_prev = np.zeros(num_envs if cfg.action_delay else 0)
-        self._obs = np.zeros((num_envs, 4))
-        self._lanes = cfg.integrator == "exact"  # SIMD lockstep (advance_lanes); Euler rows one by one
-        self._work = np.empty((0 if self._lanes else num_envs, k._N_WORK + 1, 4))
         self._rdtype = np.float32 if cfg.task == "gymnasium" else np.float64
         self._n_done = 0
         self._no_starts = np.zeros((4, 0))
@@ -324,26 +324,27 @@ class _CartPoleVectorEnv(VectorEnv):
     @property
     def params(self) -> np.ndarray:
         """(num_envs, 7) rows [M, m, b, l, I, g, c] of the current episodes."""
-        return self._P.copy()
+        return self._PT[:, : self.num_envs].T.copy()
 
     @property
     def state(self) -> np.ndarray:
         """(num_envs, 4) plant states, problem4 convention."""
-        return self._Z.copy()
+        return self._S[:, : self.num_envs].T.copy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._low, self._high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
-        self._Z[:] = _starts(self.config, self.np_random, self.num_envs, self._low, self._high)
+        N = self.num_envs
+        self._S[:, :N] = _starts(self.config, self.np_random, N, self._low, self._high).T
         if self.config.randomize:
-            self._P[:] = self.config.draw_params(self.np_random, self.num_envs)
+            self._PT[:, :N] = self.config.draw_params(self.np_random, N).T
         self._u_prev[:] = 0.0
         self.steps[:] = 0
         self.prev_done[:] = False
         self._n_done = 0
-        k.write_obs_rows(self._Z, np.arange(self.num_envs), self._args, self._obs)
+        obs = np.empty((N, 4), dtype=self._dtype)
+        k.write_obs_cols(self._S, self._args, obs)
         self._reset_done = True
-        obs = self._obs.astype(self._dtype)
         if self._noise is not None:
             self._add_noise(obs)
         return obs, {}
@@ -360,38 +361,22 @@ class _CartPoleVectorEnv(VectorEnv):
             if a.size != self.num_envs or a.dtype.kind not in "fiu":
                 raise ModelError(f"actions must hold one force [N] per environment ({self.num_envs}), got {a.shape}")
             a = a.reshape(self.num_envs).astype(np.float64, copy=False)
-        n_done = self._n_done
         starts = self._no_starts
+        n_done = self._n_done
         if (
             n_done
         ):  # next-step autoreset: draw the starts first (Gymnasium draws them after its step; no other draw between)
             starts = _start_obs(self.config, self.np_random, n_done, self._low, self._high)
             if self.config.randomize:
-                self._P[np.flatnonzero(self.prev_done)] = self.config.draw_params(self.np_random, n_done)
+                self._PT[:, np.flatnonzero(self.prev_done)] = self.config.draw_params(self.np_random, n_done).T
         N = self.num_envs
         obs = np.empty((N, 4), dtype=self._dtype)
         reward = np.empty(N, dtype=self._rdtype)
         terminated = np.empty(N, dtype=np.bool_)
         truncated = np.empty(N, dtype=np.bool_)
-        chunks = self._chunks
-        if not self._threads:
-            # one thread: numba's count set to 1 (thread-local: only this thread's next parallel regions)
-            # rather than a chunk count of 1 alone, which still wakes the other threads (and on a loaded
-            # machine waits for them: milliseconds)
-            threads = numba.get_num_threads()
-            numba.set_num_threads(1)
-        if self._lanes:
-            n = k.step_all_lanes(
-                self._P, self._Z, a, self._u_prev, self._args, self.steps, self.prev_done, starts,
-                self.max_episode_steps, obs, reward, terminated, truncated, LANES, chunks,
-            )  # fmt: skip
-        else:
-            n = k.step_all(
-                self._P, self._Z, a, self._u_prev, self._args, self._work, self.steps, self.prev_done, starts,
-                self.max_episode_steps, obs, reward, terminated, truncated, chunks,
-            )  # fmt: skip
-        if not self._threads:
-            numba.set_num_threads(threads)
+        args = (self._PT, self._S, a, self._u_prev, self._args, self._W, self.steps, self.prev_done, starts,
+                self.max_episode_steps, obs, reward, terminated, truncated, LANES)  # fmt: skip
+        n = k.step_vec_threads(*args, self._chunks) if self._threads else k.step_vec(*args)
         if n < 0:
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")
         self._n_done = n
@@ -412,9 +397,11 @@ class _CartPoleVectorEnv(VectorEnv):
             return None
         if self._renderers is None:
             self._renderers = Renderer(
-                x_limit=self.config.x_limit, l=float(self._P[:, 3].max()), hanging=self.config.task == "swingup"
+                x_limit=self.config.x_limit,
+                l=float(self._PT[3, : self.num_envs].max()),
+                hanging=self.config.task == "swingup",
             )
-        return [self._renderers.frame(z[2], z[0]) for z in self._Z]
+        return [self._renderers.frame(z[2], z[0]) for z in self.state]
 
 
 class CartPoleBalanceEnv(_CartPoleEnv):
