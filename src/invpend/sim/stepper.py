@@ -153,6 +153,47 @@ def _lanes_rhs(Y, OUT, P, F, force_input, sn, cs):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _lanes_stage_state(s, Y, K, H, out, L):
+    """out = the state of Dormand-Prince stage s (1..6; 6: the new state) of L
+    lanes, Y + H sum_j a_sj K_j, the four sums of a lane in one loop (in the
+    order of engine.dp_step; one loop per state and coefficient, as before,
+    cost four times the arithmetic in loads and stores)."""
+    y0, y1, y2, y3 = Y[0], Y[1], Y[2], Y[3]
+    o0, o1, o2, o3 = out[0], out[1], out[2], out[3]
+    for l in range(L):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(s):
+            c = RK_A[s, j] if s < N_STAGES else RK_B[j]
+            a0 += c * K[j, 0, l]
+            a1 += c * K[j, 1, l]
+            a2 += c * K[j, 2, l]
+            a3 += c * K[j, 3, l]
+        o0[l] = y0[l] + H[l] * a0
+        o1[l] = y1[l] + H[l] * a1
+        o2[l] = y2[l] + H[l] * a2
+        o3[l] = y3[l] + H[l] * a3
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _lanes_error(Y, Y_new, K, H, EN, rtol, atol, L):
+    """EN = the error norm of each lane's step (engine.dp_step's: the RMS of the
+    embedded error over the scale atol + rtol max(|y|, |y_new|)), 1e10 where not finite."""
+    for l in range(L):
+        acc = 0.0
+        for i in range(4):
+            e = 0.0
+            for j in range(N_STAGES + 1):
+                e += RK_E[j] * K[j, i, l]
+            sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
+            acc += (H[l] * e / sc) ** 2
+        en = np.sqrt(acc / 4)
+        EN[l] = en if np.isfinite(en) else 1e10
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, S):
     """:func:`advance` for L plants at once (SIMD lockstep), in place.
 
@@ -247,31 +288,9 @@ def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, S):
         # right-hand side as an argument, as dp_step does, would serve both (the engine's file)
         for s in range(1, N_STAGES + 1):
             out = Y_tmp if s < N_STAGES else Y_new
-            for i in range(n):
-                for l in range(L):
-                    acc[l] = 0.0
-                for j in range(s):
-                    c = RK_A[s, j] if s < N_STAGES else RK_B[j]
-                    for l in range(L):
-                        acc[l] += c * K[j, i, l]
-                for l in range(L):
-                    out[i, l] = Y[i, l] + H[l] * acc[l]
+            _lanes_stage_state(s, Y, K, H, out, L)
             _lanes_rhs(out, K[s], P, F, force_input, sn, cs)
-        for l in range(L):
-            EN[l] = 0.0
-        for i in range(n):
-            for l in range(L):
-                acc[l] = 0.0
-            for j in range(N_STAGES + 1):
-                e = RK_E[j]
-                for l in range(L):
-                    acc[l] += e * K[j, i, l]
-            for l in range(L):
-                sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
-                EN[l] += (H[l] * acc[l] / sc) ** 2
-        for l in range(L):
-            en = np.sqrt(EN[l] / n)
-            EN[l] = en if np.isfinite(en) else 1e10
+        _lanes_error(Y, Y_new, K, H, EN, rtol, atol, L)
         # each lane's own step-size control (advance's, lane by lane)
         for l in range(L):
             if live[l] <= 0.0:
