@@ -27,6 +27,7 @@ best kept, and only ratios measured here, in this process, are printed.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 import warnings
 
@@ -77,6 +78,7 @@ def main() -> None:
     args = ap.parse_args()
     invpend.envs.warm()
     rng = np.random.default_rng(0)
+    print("load average (1, 5, 15 min) at the start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
     print("one environment through gymnasium.make (steps/s):")
     n = 2000
@@ -145,6 +147,10 @@ def main() -> None:
     env.render()
     frame = best_rates({"frame": lambda: [env.render() for _ in range(50)]}, 50, 5)["frame"]
     print(f"  invpend: {1e6 / frame:8.1f} us a frame, {1e6 / rates_single_step(env):8.1f} us a step")
+    # Gymnasium's frame is drawn by pygame, whose SDL opens a video driver even for rgb_array; without a
+    # display (this machine, CI) SDL printed "XDG_RUNTIME_DIR is invalid" on its way to a working default.
+    # Its offscreen driver draws the same frame and says nothing (pygame is imported here, not before)
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     try:
         ref = gym.make("CartPole-v1", render_mode="rgb_array")
         ref.reset(seed=0)
@@ -155,6 +161,7 @@ def main() -> None:
         )
     except gym.error.DependencyNotInstalled:
         print("  (Gymnasium's own frame needs pygame)")
+    print("\nload average (1, 5, 15 min) at the end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
 def exact_ceiling(vec_env, n_threads: int, repeats: int) -> tuple[float, float, float]:

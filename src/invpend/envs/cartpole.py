@@ -278,9 +278,9 @@ class _CartPoleVectorEnv(VectorEnv):
     ):
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ModelError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        # threads=None: one thread.  numba's threads pay only on a quiet machine (bridge, N = 1024: about
-        # 1.2x one thread at load 9-15); on a loaded one every parallel region waits for descheduled
-        # workers (0.002-0.006x of one thread at load 20 on 2 cores, benchmarks/bench_envs.py)
+        # threads=None: one thread.  numba's threads pay only on a quiet machine; on a loaded one every
+        # parallel region waits for descheduled workers (bridge, N = 1024, load 6 on 2 cores: one thread
+        # 20 us a step, two threads 25 us at best and a median of 150-630 us, benchmarks/bench_envs.py)
         self._threads = bool(False if threads is None else threads)
         self._chunks = numba.get_num_threads() if self._threads else 1  # contiguous chunks of rows, one a thread
         rows = None
@@ -527,7 +527,7 @@ class CartPoleBalanceVectorEnv(_CartPoleVectorEnv):
     render_mode : {"rgb_array"}, optional
         ``"rgb_array"``: :meth:`render` returns a frame per environment.
     threads : bool, optional
-        Step on numba's threads (None: from 256 environments on).
+        Step on numba's threads (None: one thread; threads pay only on a quiet machine).
     **options : object
         The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
     """
@@ -547,7 +547,7 @@ class CartPoleSwingUpVectorEnv(_CartPoleVectorEnv):
     render_mode : {"rgb_array"}, optional
         ``"rgb_array"``: :meth:`render` returns a frame per environment.
     threads : bool, optional
-        Step on numba's threads (None: from 256 environments on).
+        Step on numba's threads (None: one thread; threads pay only on a quiet machine).
     **options : object
         The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
     """
@@ -568,7 +568,7 @@ class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
     render_mode : {"rgb_array"}, optional
         ``"rgb_array"``: :meth:`render` returns a frame per environment.
     threads : bool, optional
-        Step on numba's threads (None: from 256 environments on).
+        Step on numba's threads (None: one thread; threads pay only on a quiet machine).
     **options : object
         The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
     """
