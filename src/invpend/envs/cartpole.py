@@ -296,8 +296,10 @@ class _CartPoleVectorEnv(VectorEnv):
         self.single_observation_space = _obs_space(cfg, self._dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._fixed_rows = rows
-        # structure of arrays, the columns rounded up to whole blocks of lanes (the kernels' layout)
-        n = -(-num_envs // LANES) * LANES
+        # structure of arrays, the columns rounded up to whole blocks of lanes (the kernels' layout);
+        # fewer lanes for a few environments (a block computes all its lanes while one is live)
+        self._L = min(LANES, -(-num_envs // 8) * 8)
+        n = -(-num_envs // self._L) * self._L
         self._PT = np.empty((7, n))
         self._PT[:] = _row(cfg.params)[:, None]
         if rows is not None:
@@ -375,7 +377,7 @@ class _CartPoleVectorEnv(VectorEnv):
         terminated = np.empty(N, dtype=np.bool_)
         truncated = np.empty(N, dtype=np.bool_)
         args = (self._PT, self._S, a, self._u_prev, self._args, self._W, self.steps, self.prev_done, starts,
-                self.max_episode_steps, obs, reward, terminated, truncated, LANES)  # fmt: skip
+                self.max_episode_steps, obs, reward, terminated, truncated, self._L)  # fmt: skip
         n = k.step_vec_threads(*args, self._chunks) if self._threads else k.step_vec(*args)
         if n < 0:
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")

@@ -117,8 +117,10 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
 # ---------------------------------------------------------------- many plants in SIMD lockstep
 
 #: plants :func:`advance_lanes` integrates side by side in the vector environments (structure
-#: of arrays, the lane index last, so that LLVM vectorises every lane loop: two 4-wide registers)
-LANES = 8
+#: of arrays, the lane index last, so that LLVM vectorises every lane loop).  32 rather than 8:
+#: the exact vector step at N = 1024 took 380 us against 520 us (64: 370 us; load 11), a block's
+#: wait for its slowest lane costing less than the shorter loops saved
+LANES = 32
 
 
 @njit(cache=True, inline="always", error_model="numpy")
