@@ -42,6 +42,25 @@ def roa(g: int, duration: float) -> str:
     )
 
 
+def _descendants(pid: int) -> list[int]:
+    """Every process under ``pid`` (the Dask nanny and worker processes of a sweep with --workers)."""
+    import psutil  # Dask's own dependency
+
+    try:
+        return [c.pid for c in psutil.Process(pid).children(recursive=True)]
+    except psutil.Error:
+        return []
+
+
+def _hwm_kb(pid: int) -> int:
+    """A process's peak resident set size so far (``VmHWM`` in /proc/PID/status) [kB]; 0 once gone."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return next((int(line.split()[1]) for line in f if line.startswith("VmHWM:")), 0)
+    except OSError:
+        return 0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=float, nargs="*", default=[1e5, 1e6, 1e7])
@@ -55,7 +74,7 @@ def main() -> None:
     jobs += [(f"ROA {g} x {g}, {args.roa_duration:g} s a run", g * g, roa(g, args.roa_duration)) for g in args.roa]
     print(
         "Parquet chunks of at most 20000 runs"
-        + (f", Dask {args.workers} workers (peak RSS of the client process only)" if args.workers else "")
+        + (f", Dask {args.workers} workers (peak RSS: the client; its workers' below it)" if args.workers else "")
         + f"; load average {os.getloadavg()[0]:.1f} at the start"
     )
     print(
@@ -72,7 +91,14 @@ def main() -> None:
                 cmd += ["--workers", str(args.workers)]
             t0 = time.perf_counter()
             proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
-            _, status, usage = os.wait4(proc.pid, 0)
+            workers: dict[int, int] = {}  # Dask worker processes: their high-water marks [kB]
+            while True:
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+                if pid:
+                    break
+                for q in _descendants(proc.pid):
+                    workers[q] = max(workers.get(q, 0), _hwm_kb(q))
+                time.sleep(0.5)
             wall = time.perf_counter() - t0
             if status != 0:
                 raise SystemExit(f"sweep of {n} runs failed (status {status})")
@@ -83,6 +109,9 @@ def main() -> None:
                 f"{len(files):>12} {size:14.1f} {os.getloadavg()[0]:5.1f}",
                 flush=True,
             )
+            if args.workers:
+                big = sorted((v for v in workers.values() if v > 100 * 1024), reverse=True)
+                print(f"{'':>34} processes under it over 100 MiB, peak RSS [MiB]: {[round(v / 1024) for v in big]}")
             for f in files:
                 f.unlink()
 

@@ -626,6 +626,8 @@ def cmd_sweep(ns) -> None:
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
         try:
+            import logging
+
             from dask.distributed import Client, LocalCluster
         except ImportError:
             raise InvpendError("--workers and --scheduler need Dask: pip install 'invpend[dask]'") from None
@@ -633,8 +635,18 @@ def cmd_sweep(ns) -> None:
             if ns.scheduler is not None:
                 client = Client(ns.scheduler, timeout=10)
             else:
+                # On 127.0.0.1 only.  No dashboard; the scheduler's HTTP server (health, metrics), which it
+                # starts anyway, on a free port of 127.0.0.1 rather than 8787 (taken: a warning).
+                # distributed's own warnings (a worker slow to exit at close under load: "still alive
+                # after 4.0 seconds, killing") stay off the terminal; its errors do not.
                 cluster = LocalCluster(
-                    n_workers=ns.workers, threads_per_worker=1, processes=True, dashboard_address=None
+                    n_workers=ns.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+                    silence_logs=logging.ERROR,
                 )
                 client = Client(cluster)
         except (OSError, ValueError, TimeoutError) as exc:

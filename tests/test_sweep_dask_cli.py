@@ -1,0 +1,39 @@
+"""`invpend sweep --workers N` as a user runs it: a local Dask cluster on 127.0.0.1 whose workers write
+the chunk files, and a terminal that shows the summary and nothing of distributed's own logging."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+pytest.importorskip("distributed")
+
+
+def test_a_sweep_on_local_workers_writes_its_chunks_and_prints_only_the_result(tmp_path):
+    spec = tmp_path / "mc.toml"
+    spec.write_text(
+        'kind = "robustness"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 0.05 }\n'
+        "[robustness]\nsamples = 3000\nseed = 1\ntheta0 = [-0.3, 0.3]\n"
+    )
+    out = tmp_path / "out"
+    exe = Path(sys.executable).with_name("invpend")
+    env = os.environ | {"PYTHONWARNINGS": "default"}  # a warning would show, not be swallowed by a filter
+    p = subprocess.run(
+        [str(exe), "sweep", str(spec), "--workers", "2", "--format", "parquet", "--out", str(out), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == ""  # no distributed log lines, warnings or progress bar (stderr is not a terminal)
+    summary = json.loads(p.stdout)
+    assert summary["runs"] == 3000 and summary["finished"] == 3000
+    parts = sorted((out / "results").glob("part-*.parquet"))
+    assert parts and sum(pq.read_metadata(f).num_rows for f in parts) == 3000
