@@ -637,8 +637,10 @@ def cmd_sweep(ns) -> None:
             else:
                 # On 127.0.0.1 only.  No dashboard; the scheduler's HTTP server (health, metrics), which it
                 # starts anyway, on a free port of 127.0.0.1 rather than 8787 (taken: a warning).
-                # distributed's own warnings (a worker slow to exit at close under load: "still alive
-                # after 4.0 seconds, killing") stay off the terminal; its errors do not.
+                # distributed's own log lines stay off the terminal: at close under load a worker slow to exit
+                # is "still alive after 4.0 seconds, killing", and one whose scheduler closed first logs its
+                # failed heartbeat as an ERROR with a traceback.  A chunk that fails still fails the sweep:
+                # its exception comes back through its future.
                 cluster = LocalCluster(
                     n_workers=ns.workers,
                     threads_per_worker=1,
@@ -646,7 +648,7 @@ def cmd_sweep(ns) -> None:
                     host="127.0.0.1",
                     dashboard_address=None,
                     scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-                    silence_logs=logging.ERROR,
+                    silence_logs=logging.CRITICAL,
                 )
                 client = Client(cluster)
         except (OSError, ValueError, TimeoutError) as exc:
