@@ -626,6 +626,8 @@ def cmd_sweep(ns) -> None:
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
         try:
+            import logging
+
             from dask.distributed import Client, LocalCluster
         except ImportError:
             raise InvpendError("--workers and --scheduler need Dask: pip install 'invpend[dask]'") from None
@@ -633,8 +635,20 @@ def cmd_sweep(ns) -> None:
             if ns.scheduler is not None:
                 client = Client(ns.scheduler, timeout=10)
             else:
+                # On 127.0.0.1 only.  No dashboard; the scheduler's HTTP server (health, metrics), which it
+                # starts anyway, on a free port of 127.0.0.1 rather than 8787 (taken: a warning).
+                # distributed's own log lines stay off the terminal: at close under load a worker slow to exit
+                # is "still alive after 4.0 seconds, killing", and one whose scheduler closed first logs its
+                # failed heartbeat as an ERROR with a traceback.  A chunk that fails still fails the sweep:
+                # its exception comes back through its future.
                 cluster = LocalCluster(
-                    n_workers=ns.workers, threads_per_worker=1, processes=True, dashboard_address=None
+                    n_workers=ns.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+                    silence_logs=logging.CRITICAL,
                 )
                 client = Client(cluster)
         except (OSError, ValueError, TimeoutError) as exc:

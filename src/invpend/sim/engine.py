@@ -1068,6 +1068,46 @@ def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_stage_plant(s, Y, K, H, out, L):
+    """Rows 0..3 (the plant) of out = the state of Dormand-Prince stage s (1..6; 6: the new
+    state) of L lanes, Y + H sum_j a_sj K_j, the four sums of a lane in one loop, in the order
+    of :func:`dp_step` (one loop per state and coefficient cost four times the arithmetic in
+    loads and stores: the stepper's finding)."""
+    y0, y1, y2, y3 = Y[0], Y[1], Y[2], Y[3]
+    o0, o1, o2, o3 = out[0], out[1], out[2], out[3]
+    for l in range(L):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(s):
+            c = RK_A[s, j] if s < N_STAGES else RK_B[j]
+            a0 += c * K[j, 0, l]
+            a1 += c * K[j, 1, l]
+            a2 += c * K[j, 2, l]
+            a3 += c * K[j, 3, l]
+        o0[l] = y0[l] + H[l] * a0
+        o1[l] = y1[l] + H[l] * a1
+        o2[l] = y2[l] + H[l] * a2
+        o3[l] = y3[l] + H[l] * a3
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L):
+    """EN = the sum over rows 0..3 (the plant) of the squared scaled embedded error of each
+    lane's step (:func:`dp_step`'s terms, scale atol + rtol max(|y|, |y_new|)), in its order."""
+    for l in range(L):
+        acc = 0.0
+        for i in range(4):
+            e = 0.0
+            for j in range(N_STAGES + 1):
+                e += RK_E[j] * K[j, i, l]
+            sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
+            acc += (H[l] * e / sc) ** 2
+        EN[l] = acc
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
 def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
     """:func:`dp_step` for L lanes at once (SIMD lockstep), each with its own step size.
 
@@ -1104,7 +1144,8 @@ def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
     n = Y.shape[0]
     for s in range(1, N_STAGES + 1):
         out = Y_tmp if s < N_STAGES else Y_new
-        for i in range(n):
+        _lanes_stage_plant(s, Y, K, H, out, L)
+        for i in range(4, n):  # controller states, a row at a time
             for l in range(L):
                 acc[l] = 0.0
             for j in range(s):
@@ -1114,9 +1155,8 @@ def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
             for l in range(L):
                 out[i, l] = Y[i, l] + H[l] * acc[l]
         f(out, K[s], args)
-    for l in range(L):
-        EN[l] = 0.0
-    for i in range(n):
+    _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L)
+    for i in range(4, n):
         for l in range(L):
             acc[l] = 0.0
         for j in range(N_STAGES + 1):
