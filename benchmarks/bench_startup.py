@@ -15,6 +15,11 @@ With --before SRC it also runs `simulate lqr` from another checkout's ``src`` fo
 (``git archive COMMIT src | tar -x -C DIR``, then one run to compile its engine), in the
 same rounds: before and after under the same load.
 
+invpend's modules are compiled to bytecode first (``compileall``), as installing a wheel does:
+an editable install writes them on first import, unless PYTHONDONTWRITEBYTECODE is set (as it
+is on the machine of this session), and then every run compiles every module again (about
+0.1 s for `simulate lqr`); numpy's and scipy's are compiled at their installation.
+
     .venv/bin/python benchmarks/bench_startup.py [--repeat 7] [--all] [--before DIR/src]
 """
 
@@ -61,6 +66,10 @@ def main() -> None:
         if args.before:
             before = [sys.executable, "-m", "invpend", "simulate", "lqr", "--out", tmp]
             cases[f"  the same from {args.before}"] = (before, {"PYTHONPATH": args.before})
+        import invpend
+
+        for src in [Path(invpend.__file__).parent, *([Path(args.before) / "invpend"] if args.before else [])]:
+            subprocess.run([sys.executable, "-m", "compileall", "-q", str(src)], check=True)
         for cmd, env in list(cases.values())[2:]:
             wall(cmd, env)  # warm the numba caches and the file cache
         load = os.getloadavg()

@@ -438,8 +438,6 @@ def cmd_simulate(ns) -> None:
     ns : argparse.Namespace
         The parsed arguments.
     """
-    from .specs import scenarios
-
     if ns.schema:
         from .files.outputs import dumps
         from .specs.scenario_spec import json_schema
@@ -447,6 +445,8 @@ def cmd_simulate(ns) -> None:
         sys.stdout.write(dumps(json_schema()))
         return
     if ns.list:
+        from .specs import scenarios
+
         shipped = scenarios.shipped()
         for name in shipped:  # the descriptions only: no need to design every controller
             data, _ = scenarios.read_toml(name, shipped, "scenario", "shipped scenarios")
@@ -460,10 +460,12 @@ def cmd_simulate(ns) -> None:
     from .plotting.renderer import Renderer
 
     outputs.check_folder(Path(ns.out))
-    # the figures are drawn in a second process (matplotlib is imported there) while this one
-    # imports numba and runs the loop; the block diagram, known from the scenario, goes first
+    # the figures are drawn in other processes, forked before anything heavy is imported here
+    # (matplotlib is imported there) while this one imports numba and runs the loop; the block
+    # diagram, known from the scenario, goes first
     with Renderer.start() as renderer:
         from .sim import runner
+        from .specs import scenarios
 
         scenario = scenarios.load(ns.scenario)
         run_outputs.writers(run_outputs.scenario_outputs(scenario), renderer)
@@ -866,8 +868,13 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit status.
     """
+    import os
     import warnings
 
+    if "numpy" not in sys.modules:
+        # the commands' linear algebra is 4x4 to a few hundred: BLAS threads only cost (OpenBLAS's
+        # spin while waiting for work: 0.27 s of CPU in `simulate lqr`, taken from its figure processes)
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         with warnings.catch_warnings(record=True) as caught:
             # numerical warnings (overflow in scipy, a failed QZ iteration) are not shown: a user
@@ -889,8 +896,6 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("invpend: interrupted\n")
         return INTERRUPTED
     except BrokenPipeError:  # the reader went away (invpend ... | head): not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     numeric = [w for w in caught if issubclass(w.category, RuntimeWarning | UserWarning)]
@@ -900,6 +905,10 @@ def main(argv: list[str] | None = None) -> int:
             f"invpend: note: {len(numeric)} numerical warning(s) while computing; first: "
             f"{first.category.__name__}: {str(first.message).splitlines()[0]}\n"
         )
+    if argv is None:  # the process ends next: its last collection would walk every object the
+        import gc  # imports made (about 0.1 s after numba and scipy), for nothing
+
+        gc.freeze()
     return status
 
 

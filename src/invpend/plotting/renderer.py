@@ -1,32 +1,40 @@
-"""Figures drawn in a second process while the command computes.
+"""Figures drawn in other processes while the command computes.
 
 A command that writes figures (``invpend simulate``) starts a :class:`Renderer` before its
-heavy work: on a POSIX system it forks a process that imports matplotlib and draws each
-figure it is sent, while this process imports numba and runs the loop; the machine's second
-core does the drawing.  A figure goes there as a :class:`Plot` (a plotting function by name
-and its arguments, pickled) and comes back as the bytes of each file; this process writes
-them, so the figure process never touches the result folder and the folder stays
+heavy imports: on a POSIX system it forks a figure process that imports matplotlib (and loads
+its fonts) while this process imports numba and runs the loop.  That process then forks two
+copies of itself, which have paid for none of it again, so that the figures of a run (the
+block diagram, the response, the comparison) are drawn side by side on the machine's cores.
+A figure goes there as a :class:`Plot` (a plotting function by name and its arguments,
+pickled), to each figure process in turn (a figure's data reach a process that waits for
+them, not one busy drawing), and comes back as the bytes of each file; this process writes
+them, so no figure process ever touches the result folder and the folder stays
 all-or-nothing (:func:`invpend.files.outputs.write_all`).
 
 What cannot be pickled (a controller holding a solver), and everything when there is no
 ``fork`` (or other threads are running, or ``INVPEND_FIGURE_PROCESS=0``), is drawn here, in
-the same way: the files are the same either way.
+the same way: the files are the same either way.  Where this process cannot become the
+reaper of the copies (Linux's ``PR_SET_CHILD_SUBREAPER``), or there is one core, the first
+figure process draws every figure.
 
-An error in the figure process is raised here (an :class:`~invpend.errors.InvpendError` as
+An error in a figure process is raised here (an :class:`~invpend.errors.InvpendError` as
 itself, so the command still ends with one line and status 2); its warnings are issued here;
-Ctrl-C reaches both processes (the terminal signals the whole process group) and the figure
-process ends without a word; a figure process that ends by itself, or is left running when
-the command fails, is stopped and reaped.
+Ctrl-C reaches every process (the terminal signals the whole process group) and the figure
+processes end without a word; a figure process that ends by itself, or is left running when
+the command fails, is stopped and reaped (the copies too: they are this process's children
+once the first figure process has ended).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import gc
 import importlib
 import io
 import os
 import pickle
 import signal
+import sys
 import threading
 import warnings
 from collections.abc import Callable
@@ -36,6 +44,13 @@ from pathlib import Path
 ENV = "INVPEND_FIGURE_PROCESS"
 #: resolution of the PNG files [dots per inch]
 DPI = 110
+#: figure processes where there are two cores or more: one a figure of a run (the diagram, the
+#: response, the comparison), so that a figure's data reach a process that waits for them rather
+#: than one that draws (which reads them only when its drawing lets go of the interpreter), and
+#: the cores share the drawing to the end
+PROCESSES = 3
+#: Linux prctl option: orphaned descendants are re-parented to this process, not to init
+_PR_SET_CHILD_SUBREAPER = 36
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -107,14 +122,19 @@ class Job:
         File format and whether to crop, as :func:`render` takes them.
     dpi : int
         Resolution [dots per inch].
-    remote : bool
-        Drawn in the figure process (else here, when asked for).
+    channel : _Channel, optional
+        The pipes to the figure process drawing it (None: drawn here, when asked for).
     """
 
-    def __init__(self, renderer: Renderer, make, formats, dpi, remote: bool):
+    def __init__(self, renderer: Renderer, make, formats, dpi, channel: _Channel | None = None):
         self._renderer, self._make, self._formats, self._dpi = renderer, make, formats, dpi
-        self.remote = remote
+        self._channel = channel
         self._files: list[bytes] | None = None
+
+    @property
+    def remote(self) -> bool:
+        """Whether it is drawn in a figure process (else here)."""
+        return self._channel is not None
 
     def files(self) -> list[bytes]:
         """The files' content.
@@ -151,23 +171,50 @@ class Job:
         return write
 
 
+class _Channel:
+    """The pipes to one figure process, this side: jobs out, results in (the first result
+    is the pid of the process serving it), and the jobs whose files have not come back."""
+
+    def __init__(self, jobs, results):
+        self.jobs, self.results = jobs, results
+        self.pid: int | None = None
+        self.queue: list[Job] = []
+
+    def server(self) -> int:
+        """The pid of the figure process serving this channel (its first message)."""
+        if self.pid is None:
+            self.pid = pickle.load(self.results)
+        return self.pid
+
+    def close(self) -> None:
+        for f in (self.jobs, self.results):
+            try:
+                f.close()
+            except OSError:
+                pass
+
+
 class Renderer:
-    """Draws figures in a forked process (or here): use as a context manager.
+    """Draws figures in forked processes (or here): use as a context manager.
 
     ``with Renderer.start() as r:`` forks; :meth:`submit` sends a figure; leaving the block
-    ends the figure process.
+    ends the figure processes.
 
     Parameters
     ----------
     pid : int, optional
-        The figure process (None: every figure is drawn here).
-    jobs, results : file, optional
-        The pipes to it and from it.
+        The first figure process (None: every figure is drawn here).
+    channels : list of _Channel, optional
+        The pipes to each figure process (the first forks the others).
+    reaper : bool
+        Whether this process was made the reaper of its orphans for them (undone at the end).
     """
 
-    def __init__(self, pid: int | None = None, jobs=None, results=None):
-        self.pid, self._jobs, self._results = pid, jobs, results
-        self._queue: list[Job] = []  # remote jobs whose files have not come back, in order
+    def __init__(self, pid: int | None = None, channels=(), reaper: bool = False):
+        self.pid = pid
+        self._channels: list[_Channel] = list(channels)
+        self._reaper = reaper
+        self._sent = 0
         self._submitted: dict = {}
 
     @classmethod
@@ -177,15 +224,19 @@ class Renderer:
         Returns
         -------
         Renderer
-            With a figure process, or (no ``fork``, other threads running, or
+            With figure processes (:data:`PROCESSES` where there are two cores or more and this
+            process can reap the copies, else one), or (no ``fork``, other threads running, or
             ``INVPEND_FIGURE_PROCESS=0``) one that draws here.
         """
         if os.environ.get(ENV) == "0" or not hasattr(os, "fork") or threading.active_count() > 1:
             return cls()  # a forked copy of a threaded process may inherit a held lock
-        jobs_r, jobs_w = os.pipe()
-        results_r, results_w = os.pipe()
+        reaper = _cores() > 1 and _reap_orphans(True)
+        pipes = [(*os.pipe(), *os.pipe()) for _ in range(PROCESSES if reaper else 1)]  # jobs r/w, results r/w
+        for _, jobs_w, _, _ in pipes:
+            _widen(jobs_w)
         # Ctrl-C between the fork and the child's handler would print a traceback from the child
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        gc.freeze()  # the figure process's collections skip what it inherits (Python's advice for fork)
         try:
             pid = os.fork()
         except OSError:
@@ -193,10 +244,10 @@ class Renderer:
         if pid == 0:  # the figure process: never returns into the command's code
             status = 1
             try:
-                os.close(jobs_w)
-                os.close(results_r)
-                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-                _serve(jobs_r, results_w)
+                for _, jobs_w, results_r, _ in pipes:
+                    os.close(jobs_w)
+                    os.close(results_r)
+                _figure_process([(jobs_r, results_w) for jobs_r, _, _, results_w in pipes], mask)
                 status = 0
             except KeyboardInterrupt:
                 status = 130
@@ -204,14 +255,20 @@ class Renderer:
                 status = 1
             finally:
                 os._exit(status)
+        gc.unfreeze()
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        os.close(jobs_r)
-        os.close(results_w)
+        for jobs_r, _, _, results_w in pipes:
+            os.close(jobs_r)
+            os.close(results_w)
         if pid is None:
-            os.close(jobs_w)
-            os.close(results_r)
+            for _, jobs_w, results_r, _ in pipes:
+                os.close(jobs_w)
+                os.close(results_r)
+            if reaper:
+                _reap_orphans(False)
             return cls()
-        return cls(pid, os.fdopen(jobs_w, "wb"), os.fdopen(results_r, "rb"))
+        channels = [_Channel(os.fdopen(jobs_w, "wb"), os.fdopen(results_r, "rb")) for _, jobs_w, results_r, _ in pipes]
+        return cls(pid, channels, reaper)
 
     def submit(self, make, formats: list[tuple[str, bool]], *, key=None, dpi: int = DPI) -> Job:
         """Send a figure to be drawn and saved in each format.
@@ -219,8 +276,8 @@ class Renderer:
         Parameters
         ----------
         make : callable
-            Returns the figure: a :class:`Plot` can travel to the figure process; what cannot
-            be pickled is drawn here.
+            Returns the figure: a :class:`Plot` can travel to a figure process (each in turn);
+            what cannot be pickled is drawn here.
         formats : list of (str, bool)
             File format ("png", "svg") and whether to crop to the drawn content.
         key : hashable, optional
@@ -242,66 +299,134 @@ class Renderer:
             except (pickle.PicklingError, TypeError, AttributeError):
                 message = None  # drawn here
             if message is not None:
-                job = Job(self, make, formats, dpi, remote=True)
+                channel = self._channels[self._sent % len(self._channels)]
+                self._sent += 1
+                job = Job(self, make, formats, dpi, channel)
                 try:
-                    self._jobs.write(message)
-                    self._jobs.flush()
+                    channel.jobs.write(message)
+                    channel.jobs.flush()
                 except OSError:  # the figure process has ended (Ctrl-C reached it first?)
-                    self._lost()
-                self._queue.append(job)
+                    self._lost(channel)
+                channel.queue.append(job)
         if job is None:
-            job = Job(self, make, formats, dpi, remote=False)
+            job = Job(self, make, formats, dpi)
         if key is not None:
             self._submitted[key] = job
         return job
 
     def _wait_for(self, job: Job) -> None:
+        channel = job._channel
         while job._files is None:
             try:
-                status, files, caught, error = pickle.load(self._results)
+                channel.server()
+                status, files, caught, error = pickle.load(channel.results)
             except (EOFError, OSError, pickle.UnpicklingError):
-                self._lost()
-            done = self._queue.pop(0)
+                self._lost(channel)
+            done = channel.queue.pop(0)
             for category, message in caught:  # where the command's warnings are counted
                 warnings.warn(message, category, stacklevel=2)
             if status != "ok":
                 raise error
             done._files = files
 
-    def _lost(self) -> None:
-        """The figure process ended without sending a figure."""
-        _, status = os.waitpid(self.pid, 0)
-        self.pid = None
-        code = os.waitstatus_to_exitcode(status)
+    def _lost(self, channel: _Channel) -> None:
+        """A figure process ended without sending a figure: its exit status says why."""
+        first = self.pid
+        codes = self._end()
+        code = codes.get(channel.pid if channel.pid is not None else first)
         if code in (130, -signal.SIGINT):
             raise KeyboardInterrupt
         raise RuntimeError(f"the figure process ended unexpectedly (exit status {code})")
 
-    def close(self) -> None:
-        """End the figure process and reap it.
-
-        Called when every file it drew has come back (or the command failed): nothing it could
-        still do is wanted, so it is killed rather than asked.
-        """
+    def _end(self) -> dict[int, int | None]:
+        """Stop every figure process and reap it; their exit statuses by pid."""
+        codes: dict[int, int | None] = {}
         if self.pid is None:
-            return
-        pid, self.pid = self.pid, None
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        for f in (self._jobs, self._results):
+            return codes
+        first, self.pid = self.pid, None
+        known = [first] + [c.pid for c in self._channels if c.pid not in (None, first)]
+        for pid in known:  # all at once: each one's teardown overlaps the others'
+            _kill(pid)
+        codes[first] = _reap(first)
+        # the others were forked by the first: now that it has ended they are this process's
+        # children (it is their reaper); each channel's first message names its process, or
+        # the channel is closed: nobody served it
+        for channel in self._channels:
             try:
-                f.close()
-            except OSError:
-                pass
-        os.waitpid(pid, 0)
+                pid = channel.server()
+            except (EOFError, OSError, pickle.UnpicklingError):
+                continue
+            if pid not in codes:
+                if pid not in known:
+                    _kill(pid)
+                codes[pid] = _reap(pid)
+        for channel in self._channels:
+            channel.close()
+        if self._reaper:
+            self._reaper = False
+            _reap_orphans(False)
+        return codes
+
+    def close(self) -> None:
+        """End the figure processes and reap them.
+
+        Called when every file they drew has come back (or the command failed): nothing they
+        could still do is wanted, so they are killed rather than asked.
+        """
+        self._end()
 
     def __enter__(self) -> Renderer:
         return self
 
     def __exit__(self, kind, value, tb) -> None:
         self.close()
+
+
+def _kill(pid: int) -> None:
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+def _reap(pid: int) -> int | None:
+    """Wait for a figure process to end: its exit status (None if it is not a child of ours)."""
+    try:
+        _, status = os.waitpid(pid, 0)
+    except ChildProcessError:
+        return None
+    return os.waitstatus_to_exitcode(status)
+
+
+def _widen(fd: int) -> None:
+    """Let a pipe hold a trajectory's job (about 0.6 MB) so that sending it does not wait for the
+    figure process to read it (Linux; elsewhere, and above the system's limit, it stays as it is)."""
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (ImportError, AttributeError, OSError):
+        pass
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _reap_orphans(on: bool) -> bool:
+    """Make this process (or no longer) the reaper of its orphaned descendants (Linux), so that
+    the copies of the first figure process (its children) are reaped here.  False where it cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, int(on), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def _draw_here(make, formats, dpi) -> list[bytes]:
@@ -311,55 +436,103 @@ def _draw_here(make, formats, dpi) -> list[bytes]:
     return render(make, formats, dpi)
 
 
-def _serve(jobs_fd: int, results_fd: int) -> None:
-    """The figure process: draw each job read from ``jobs_fd`` and write its files to ``results_fd``.
+def _figure_process(channels: list[tuple[int, int]], mask) -> None:
+    """The first figure process: import and warm up, fork a copy for each channel but the first
+    (or serve a channel itself where the fork fails), then serve.
 
-    Two threads keep the pipes moving (a job or a result larger than a pipe holds would
-    otherwise stall the other side); this thread only draws.
+    Parameters
+    ----------
+    channels : list of (int, int)
+        Each channel's jobs (read) and results (write) file descriptors.
+    mask : set
+        The signal mask to restore (SIGINT is blocked until the handlers are in place).
     """
-    import queue
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    gc.disable()  # the imports make no garbage worth collecting
+    _prepare()
+    gc.freeze()  # as before the first fork: the others' collections skip what they inherit
+    gc.enable()
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    served = channels
+    if len(channels) > 1:
+        served = channels[:1]
+        for fds in channels[1:]:
+            try:
+                pid = os.fork()  # before any thread is started here
+            except OSError:
+                served.append(fds)  # this process serves it too
+                continue
+            if pid == 0:
+                served = [fds]
+                break
+    for fds in channels:
+        if fds not in served:
+            for fd in fds:
+                os.close(fd)
+    for _, results in served:  # the first message of a channel: who serves it
+        os.write(results, pickle.dumps(os.getpid(), protocol=pickle.HIGHEST_PROTOCOL))
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    _serve(served)
 
+
+def _prepare() -> None:
+    """What every figure needs, imported and loaded before the first figure arrives (and before
+    the copies are forked, which then have it too)."""
     import matplotlib
 
     matplotlib.use("Agg")
-    from matplotlib.figure import Figure  # noqa: F401 - what every figure needs, imported while idle
+    from matplotlib.figure import Figure  # noqa: F401 - what every figure needs
 
+    from ..sim import loop  # noqa: F401 - what the figures' arguments are made of (unpickled here)
     from . import diagram, simulation  # noqa: F401 - the figures of a run
 
-    jobs: queue.SimpleQueue = queue.SimpleQueue()
-    results: queue.SimpleQueue = queue.SimpleQueue()
+    _load_fonts()
 
-    def read() -> None:
-        with open(jobs_fd, "rb") as f:
+
+def _serve(channels: list[tuple[int, int]]) -> None:
+    """A figure process: draw each job read from a channel's jobs and write its files to its results.
+
+    Two threads a channel keep the pipes moving (a job or a result larger than a pipe holds
+    would otherwise stall the other side); this thread only draws.
+    """
+    import queue
+
+    jobs: queue.SimpleQueue = queue.SimpleQueue()  # (channel, job) from every channel; job None: closed
+    results = [queue.SimpleQueue() for _ in channels]
+
+    def read(i: int, fd: int) -> None:
+        with open(fd, "rb") as f:
             while True:
                 try:
-                    jobs.put(pickle.load(f))
-                except EOFError:
-                    jobs.put(None)
+                    jobs.put((i, pickle.load(f)))
+                except Exception:  # noqa: BLE001 - closed (or the command died mid-message)
+                    jobs.put((i, None))
                     return
 
-    def write() -> None:
+    def write(i: int, fd: int) -> None:
         try:
-            with open(results_fd, "wb") as f:
-                while (item := results.get()) is not None:
+            with open(fd, "wb") as f:
+                while (item := results[i].get()) is not None:
                     f.write(item)
                     f.flush()
         except OSError:  # the command went away
             os._exit(1)
 
-    threading.Thread(target=read, daemon=True).start()
-    writer = threading.Thread(target=write, daemon=True)
-    writer.start()
-    idle = [_load_fonts]  # done while no figure is waiting (the command is still computing)
-    while True:
-        if idle and jobs.empty():
-            idle.pop()()
-            continue
-        if (job := jobs.get()) is None:
-            break
-        results.put(_result(*job))
-    results.put(None)
-    writer.join()
+    writers = []
+    for i, (jobs_fd, results_fd) in enumerate(channels):
+        threading.Thread(target=read, args=(i, jobs_fd), daemon=True).start()
+        writers.append(threading.Thread(target=write, args=(i, results_fd), daemon=True))
+        writers[-1].start()
+    open_channels = len(channels)
+    while open_channels:
+        i, job = jobs.get()
+        if job is None:
+            open_channels -= 1
+            results[i].put(None)
+        else:
+            results[i].put(_result(*job))
+    for writer in writers:
+        writer.join()
 
 
 def _load_fonts() -> None:
