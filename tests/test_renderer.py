@@ -19,6 +19,7 @@ LAUNCHER = """
 import os, pathlib, sys, time
 import invpend.plotting.simulation as psim
 from invpend.errors import InvpendError
+import invpend.plotting.diagram as pdia
 how = os.environ.get("INVPEND_TEST_FIGURE", "")
 original = psim.comparison_figure
 def replaced(*args, **kwargs):
@@ -29,6 +30,15 @@ def replaced(*args, **kwargs):
         time.sleep(60)
     return original(*args, **kwargs)
 psim.comparison_figure = replaced
+def recorded(name, function):  # INVPEND_TEST_PIDS: each figure appends the pid of the process drawing it
+    def record(*args, **kwargs):
+        if "INVPEND_TEST_PIDS" in os.environ:
+            with open(os.environ["INVPEND_TEST_PIDS"], "a") as f:
+                f.write(f"{name} {os.getpid()}\\n")
+        return function(*args, **kwargs)
+    return record
+for owner, name in ((psim, "trajectory_figure"), (psim, "comparison_figure"), (pdia, "diagram_figure")):
+    setattr(owner, name, recorded(name, getattr(owner, name)))
 from invpend.cli import main
 sys.exit(main(sys.argv[1:]))
 """
@@ -106,3 +116,70 @@ def test_a_figure_that_cannot_travel_is_drawn_here(tmp_path):
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stdout.split() == ["True", "False"], r.stderr
+
+
+def _drawers(path) -> dict[str, int]:
+    return {name: int(pid) for name, pid in (line.split() for line in path.read_text().splitlines())}
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the copies need Linux's child subreaper")
+def test_the_figures_are_drawn_side_by_side_and_every_figure_process_is_reaped(tmp_path):
+    """Three figure processes (the first and two copies of it), one figure each; when the command
+    has ended none of them is left, not even as a zombie (they are reaped by the command)."""
+    pids = tmp_path / "pids"
+    r = _run(["simulate", "lqr", "--out", str(tmp_path / "out")], {"INVPEND_TEST_PIDS": str(pids)})
+    assert (r.returncode, r.stderr) == (0, ""), r.stderr
+    drawers = _drawers(pids)
+    assert sorted(drawers) == ["comparison_figure", "diagram_figure", "trajectory_figure"]
+    assert len(set(drawers.values())) == 3
+    assert all(_gone(pid) for pid in drawers.values()), drawers
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the copies need Linux's child subreaper")
+def test_an_error_in_a_copy_is_one_line_and_every_figure_process_is_reaped(tmp_path):
+    """The comparison is drawn by a copy of the first figure process: its error is the command's
+    one line and status 2, nothing is written, and the processes still drawing are stopped."""
+    pids = tmp_path / "pids"
+    env = {"INVPEND_TEST_FIGURE": "user-error", "INVPEND_TEST_PIDS": str(pids)}
+    r = _run(["simulate", "lqr", "--out", str(tmp_path / "out")], env)
+    assert (r.returncode, r.stdout) == (2, "")
+    assert r.stderr == "invpend: error: the figure cannot be drawn: a test says so\n"
+    drawers = _drawers(pids)
+    assert drawers["comparison_figure"] not in (drawers["diagram_figure"], drawers["trajectory_figure"])
+    assert all(_gone(pid) for pid in drawers.values()), drawers
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pids"]
+
+
+def test_a_command_that_fails_before_its_figures_leaves_no_figure_process(tmp_path):
+    """A bad scenario is found while the figure process still imports matplotlib: one line,
+    status 2, and the figure process (which has forked no copy yet) is stopped and reaped."""
+    code = (
+        "import os, sys\n"
+        "import invpend.plotting.renderer as r\n"
+        "start = r.Renderer.start\n"
+        "def started():\n"
+        "    renderer = start()\n"
+        "    open(os.environ['INVPEND_TEST_PIDS'], 'w').write(str(renderer.pid))\n"
+        "    return renderer\n"
+        "r.Renderer.start = started\n"
+        "from invpend.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    pids = tmp_path / "pid"
+    r = subprocess.run(
+        [sys.executable, "-c", code, "simulate", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        env=os.environ | {"INVPEND_TEST_PIDS": str(pids)},
+    )
+    assert r.returncode == 2 and r.stderr.startswith("invpend: error: ") and r.stderr.count("\n") == 1, r.stderr
+    assert _gone(int(pids.read_text()))
+    assert not (tmp_path / "out").exists()
