@@ -101,12 +101,29 @@ def render(make: Callable[[], object], formats: list[tuple[str, bool]], dpi: int
         Each file's content, in the order of ``formats``.
     """
     fig = make()
+    crop = "tight"
+    if sum(tight for _, tight in formats) > 1:  # each save would lay the figure out again to find it
+        crop = _drawn_box(fig, dpi)
     files = []
     for fmt, tight in formats:
         buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches="tight" if tight else None)
+        fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches=crop if tight else None)
         files.append(buf.getvalue())
     return files
+
+
+def _drawn_box(fig, dpi: int):
+    """What ``bbox_inches="tight"`` crops a figure to [in], found once for several files: the
+    figure laid out (not rendered) at ``dpi``, its drawn extent with matplotlib's padding."""
+    import matplotlib
+
+    dpi_before = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        fig.draw_without_rendering()
+        return fig.get_tightbbox().padded(matplotlib.rcParams["savefig.pad_inches"])
+    finally:
+        fig.set_dpi(dpi_before)
 
 
 class Job:
@@ -236,7 +253,10 @@ class Renderer:
             _widen(jobs_w)
         # Ctrl-C between the fork and the child's handler would print a traceback from the child
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        gc.freeze()  # the figure process's collections skip what it inherits (Python's advice for fork)
+        # the figure process's collections skip what it inherits (Python's advice for fork); not
+        # undone below if the program had frozen objects itself
+        unfreeze = gc.get_freeze_count() == 0
+        gc.freeze()
         try:
             pid = os.fork()
         except OSError:
@@ -255,7 +275,8 @@ class Renderer:
                 status = 1
             finally:
                 os._exit(status)
-        gc.unfreeze()
+        if unfreeze:
+            gc.unfreeze()
         signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         for jobs_r, _, _, results_w in pipes:
             os.close(jobs_r)
