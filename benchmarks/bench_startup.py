@@ -20,7 +20,12 @@ an editable install writes them on first import, unless PYTHONDONTWRITEBYTECODE 
 is on the machine of this session), and then every run compiles every module again (about
 0.1 s for `simulate lqr`); numpy's and scipy's are compiled at their installation.
 
-    .venv/bin/python benchmarks/bench_startup.py [--repeat 7] [--all] [--before DIR/src]
+With --burst (Linux, as root) each command runs in a session of its own whose scheduling group
+has nice -20, one at a time with a pause of a second between them: on a machine other jobs load,
+the command then has the cores as on a quiet machine (its processes still share them among
+themselves as the scheduler shares them), and the others are held up for a second at a time.
+
+    .venv/bin/python benchmarks/bench_startup.py [--repeat 7] [--all] [--before DIR/src] [--burst]
 """
 
 from __future__ import annotations
@@ -34,12 +39,29 @@ import tempfile
 import time
 from pathlib import Path
 
+BURST = False
+
+
+def _own_group() -> None:
+    """In the child before exec (--burst): a session of its own, its scheduling group at nice -20."""
+    os.setsid()
+    with open("/proc/self/autogroup", "w") as f:
+        f.write("-20")
+
 
 def wall(cmd: list, env: dict | None = None) -> tuple[float, float]:
     """Wall time [s] and CPU time [s] (user + system, its children included) of one run."""
+    if BURST:
+        time.sleep(1.0)  # the other jobs' turn
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, env=None if env is None else os.environ | env)
+    subprocess.run(
+        cmd,
+        check=True,
+        capture_output=True,
+        env=None if env is None else os.environ | env,
+        preexec_fn=_own_group if BURST else None,
+    )
     t = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return t, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -54,7 +76,10 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--all", action="store_true", help="also every shipped scenario")
     ap.add_argument("--before", metavar="SRC", help="also simulate lqr from this src folder")
+    ap.add_argument("--burst", action="store_true", help="each command alone at nice -20 (Linux, root)")
     args = ap.parse_args()
+    global BURST
+    BURST = args.burst
     exe = str(Path(sys.executable).with_name("invpend"))
     with tempfile.TemporaryDirectory() as tmp:
         cases = {
@@ -79,7 +104,8 @@ def main() -> None:
                 times[k].append(wall(cmd, env))
         base = min(t for t, _ in next(iter(times.values())))
         targets = {"invpend lqr --json": 1.5, SIMULATE: 3.5}
-        print(f"best of {args.repeat}, interleaved; ratios to the first row's best wall time")
+        how = ", each alone in a nice -20 scheduling group (--burst)" if BURST else ""
+        print(f"best of {args.repeat}, interleaved{how}; ratios to the first row's best wall time")
         print(f"load average (1, 5, 15 min) before: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}", end="")
         load = os.getloadavg()
         print(f"; after: {load[0]:.1f} {load[1]:.1f} {load[2]:.1f} ({os.cpu_count()} CPUs)")
