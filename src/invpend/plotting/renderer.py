@@ -50,7 +50,7 @@ DPI = 110
 #: the cores share the drawing to the end
 PROCESSES = 3
 #: Linux prctl option: orphaned descendants are re-parented to this process, not to init
-_PR_SET_CHILD_SUBREAPER = 36
+_PR_SET_CHILD_SUBREAPER, _PR_GET_CHILD_SUBREAPER = 36, 37
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -247,7 +247,9 @@ class Renderer:
         """
         if os.environ.get(ENV) == "0" or not hasattr(os, "fork") or threading.active_count() > 1:
             return cls()  # a forked copy of a threaded process may inherit a held lock
-        reaper = _cores() > 1 and _reap_orphans(True)
+        already = _reaping_orphans()  # a program that is a subreaper itself stays one
+        reaper = _cores() > 1 and (already or _reap_orphans(True))
+        undo = reaper and not already
         pipes = [(*os.pipe(), *os.pipe()) for _ in range(PROCESSES if reaper else 1)]  # jobs r/w, results r/w
         for _, jobs_w, _, _ in pipes:
             _widen(jobs_w)
@@ -285,11 +287,11 @@ class Renderer:
             for _, jobs_w, results_r, _ in pipes:
                 os.close(jobs_w)
                 os.close(results_r)
-            if reaper:
+            if undo:
                 _reap_orphans(False)
             return cls()
         channels = [_Channel(os.fdopen(jobs_w, "wb"), os.fdopen(results_r, "rb")) for _, jobs_w, results_r, _ in pipes]
-        return cls(pid, channels, reaper)
+        return cls(pid, channels, undo)
 
     def submit(self, make, formats: list[tuple[str, bool]], *, key=None, dpi: int = DPI) -> Job:
         """Send a figure to be drawn and saved in each format.
@@ -446,6 +448,20 @@ def _reap_orphans(on: bool) -> bool:
         import ctypes
 
         return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, int(on), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _reaping_orphans() -> bool:
+    """Whether this process already is the reaper of its orphaned descendants (Linux)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        flag = ctypes.c_int(0)
+        ok = ctypes.CDLL(None, use_errno=True).prctl(_PR_GET_CHILD_SUBREAPER, ctypes.byref(flag), 0, 0, 0) == 0
+        return ok and flag.value != 0
     except (OSError, AttributeError):
         return False
 
