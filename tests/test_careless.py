@@ -267,6 +267,15 @@ def test_estimate_titles_say_what_the_error_is_and_its_unit():
     assert [t.rsplit(" ", 1)[-1] for t in titles] == ["rad", "rad/s", "m", "m/s"]
     assert all("last 10 %" in t and "|estimate − true|" in t for t in titles)
     assert "error" not in fig.get_suptitle()
+    # every title inside the figure and clear of its neighbour (they ran off the right edge, cut to "0.035 ra")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    r = FigureCanvasAgg(fig).get_renderer()
+    fig.draw_without_rendering()
+    boxes = [ax.title.get_window_extent(r) for ax in fig.axes]
+    width = fig.get_window_extent(r).x1
+    assert all(b.x0 >= 0 and b.x1 <= width for b in boxes)
+    assert boxes[0].x1 < boxes[1].x0 and boxes[2].x1 < boxes[3].x0
 
 
 def test_animation_labels_are_clear_of_the_track_ends():

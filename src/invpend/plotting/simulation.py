@@ -226,10 +226,8 @@ def estimate_figure(traj: Trajectory, title: str) -> Figure:
     for ax, name in zip(axes, ["theta", "theta_dot", "x", "x_dot"]):
         j = names.index(f"{name}_hat")
         err = float(np.max(np.abs(traj.xc[tail, j] - traj.column(name)[tail]))) if traj.t.size else 0.0
-        ax.set_title(
-            f"largest |estimate − true| over the last 10 % (t ≥ {t0:.3g} s): {err:.2g} {UNITS[name]}", fontsize=9
-        )
-    fig.suptitle(f"{title}: true versus estimated state (measured y = [θ, x])")
+        ax.set_title(f"last 10 %: largest |estimate − true| = {err:.2g} {UNITS[name]}", fontsize=9)
+    fig.suptitle(f"{title}: true versus estimated state (measured y = [θ, x]; last 10 %: t ≥ {t0:.3g} s)")
     return fig
 
 
