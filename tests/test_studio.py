@@ -464,7 +464,10 @@ needs_browser = pytest.mark.skipif(
 )
 
 FIND_REV = """
+    window.__found = {};
     window.__findRev = (stage) => {
+      const hit = window.__found[stage];
+      if (hit && hit.isConnected) return hit;  // the pane replaces its span on each redraw: then walk again
       const walk = (root) => {
         const e = root.querySelector('#studio-rev-' + stage);
         if (e) return e;
@@ -473,24 +476,59 @@ FIND_REV = """
         }
         return null;
       };
-      return walk(document);
+      return (window.__found[stage] = walk(document));
+    };
+    // every Bokeh plot's repaint is timed: ``last`` when the last one ended, ``frame`` when the browser's frame
+    // after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
+    window.__paints = {last: 0, frame: 0};
+    window.__hookPaint = () => {
+      if (window.__hooked || !window.Bokeh) return;
+      const {PlotView} = window.Bokeh.require("models/plots/plot");
+      const repaint = PlotView.prototype.repaint;
+      PlotView.prototype.repaint = function (...args) {
+        const out = repaint.apply(this, args);
+        window.__paints.last = performance.now();
+        setTimeout(() => { window.__paints.frame = performance.now(); }, 0);
+        return out;
+      };
+      window.__hooked = true;
+    };
+    // the redraw after a marker seen at ``seen`` [ms]: the end of the frame of the last plot repaint since,
+    // once no plot has repainted for ``quiet`` ms (``seen`` itself when no plot repainted); null before that
+    window.__redrawn = (seen, quiet) => {
+      const p = window.__paints, now = performance.now();
+      if (p.last < seen) return now - seen > quiet ? seen : null;
+      return now - p.last > quiet && p.frame >= p.last ? p.frame : null;
     };
     window.__t0 = 0;
     document.addEventListener('keydown', () => { window.__t0 = performance.now(); }, true);
 """
-WAIT_REV = """([stage, prev]) => {
+QUIET_MS = 150  # no plot repainted for this long: the redraw is over
+
+#: waits for the marker of ``stage`` to pass ``prev`` and the plots to be repainted; ``__t1`` is then the time of
+#: the end of the last repaint's frame
+WAIT_REV = """([stage, prev, quiet]) => {
+    window.__hookPaint();
     const e = window.__findRev(stage);
-    if (e && +e.dataset.rev > prev) { window.__t1 = performance.now(); return true; }
-    return false;
+    if (window.__s1 == null && e && +e.dataset.rev > prev) window.__s1 = performance.now();
+    if (window.__s1 != null) window.__t1 = window.__redrawn(window.__s1, quiet);
+    return window.__t1 != null;
 }"""
+RESET_REV = "() => { window.__s1 = window.__t1 = null; }"
 
-
-WAIT_BOTH = """([lin, nl]) => {
+#: both markers: ``__sl`` / ``__sn`` when the new marker is first seen (an animation frame, before the plots of
+#: that frame are painted), ``__tl`` / ``__tn`` when the plots are repainted after it (the redraw latency)
+WAIT_BOTH = """([lin, nl, quiet]) => {
+    window.__hookPaint();
+    const seen = (stage, prev) => { const e = window.__findRev(stage); return e && +e.dataset.rev > prev; };
     const now = performance.now();
-    if (window.__tl === null && +window.__findRev('linear').dataset.rev > lin) window.__tl = now;
-    if (window.__tn === null && +window.__findRev('nonlinear').dataset.rev > nl) window.__tn = now;
+    if (window.__sl === null && seen('linear', lin)) window.__sl = now;
+    if (window.__sn === null && seen('nonlinear', nl)) window.__sn = now;
+    if (window.__sl !== null && window.__tl === null) window.__tl = window.__redrawn(window.__sl, quiet);
+    if (window.__sn !== null && window.__tn === null) window.__tn = window.__redrawn(window.__sn, quiet);
     return window.__tl !== null && window.__tn !== null;
 }"""
+RESET_BOTH = "() => { window.__sl = window.__sn = window.__tl = window.__tn = null; }"
 
 
 #: the bare Panel round trip: the same slider widget and one HTML pane counting its changes, nothing computed
@@ -503,6 +541,8 @@ pn.extension(inline=False, notifications=False)
 pn.config.design = None
 def page():
     slider = pn.widgets.FloatSlider(name="Q", start=-3, end=3, step=0.1, value=0.0, css_classes=["w-q1"])
+    if len(sys.argv) > 2:
+        slider._debounce = int(sys.argv[2])
     marker = pn.pane.HTML('<span id="studio-rev-linear" data-rev="0"></span>', width=10)
     count = [0]
     def changed(event):
@@ -529,7 +569,7 @@ def studio_server(*extra: str, bare: bool = False):
     exe = Path(sys.executable).with_name("invpend")
     cmd = [str(exe), "studio", "--host", "127.0.0.1", "--port", str(port), "--no-show", *extra]
     if bare:
-        cmd = [sys.executable, "-c", BARE_APP, str(port)]
+        cmd = [sys.executable, "-c", BARE_APP, str(port), *extra]
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
@@ -600,25 +640,31 @@ def _rev(page, key: str) -> int:
     return int(page.evaluate(f"() => +window.__findRev('{key}').dataset.rev"))
 
 
-def _change(page, action, server: list | None = None) -> tuple[float, float]:
+def _change(page, action, server: list | None = None, seen: list | None = None) -> tuple[float, float]:
     """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown
-    to the first animation frame showing the new marker.  ``server`` collects the server's own compute times."""
+    to the end of the first frame in which every plot has painted what the server sent.  ``server`` collects
+    the server's own compute times, ``seen`` the times at which the new marker was first seen (before the paint)."""
     lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
-    page.evaluate("() => { window.__tl = window.__tn = null; }")
+    page.evaluate(RESET_BOTH)
     action()
     # one animation-frame loop watches both markers, so each time is its own (not one wait after the other)
-    page.wait_for_function(WAIT_BOTH, arg=[lin, nl], polling="raf", timeout=20000)
-    t_lin, t_nl = page.evaluate("() => [window.__tl - window.__t0, window.__tn - window.__t0]")
+    page.wait_for_function(WAIT_BOTH, arg=[lin, nl, QUIET_MS], polling="raf", timeout=20000)
+    t_lin, t_nl, s_lin, s_nl = page.evaluate(
+        "() => [window.__tl, window.__tn, window.__sl, window.__sn].map((t) => t - window.__t0)"
+    )
     if server is not None:
         server.append(
             page.evaluate("() => [+window.__findRev('linear').dataset.ms, +window.__findRev('nonlinear').dataset.ms]")
         )
+    if seen is not None:
+        seen.append([s_lin, s_nl])
     return t_lin, t_nl
 
 
-def _bare_round_trip(context, n: int = 20) -> float:
-    """Median ms from the keydown on a slider to the redrawn pane of the bare Panel app (:data:`BARE_APP`)."""
-    with studio_server(bare=True) as (base, _):
+def _bare_round_trip(context, n: int = 20, *debounce: str) -> float:
+    """Median ms from the keydown on a slider to the painted pane of the bare Panel app (:data:`BARE_APP`);
+    ``debounce``: Panel's delay [ms] before it processes a change, the studio's or (none given) Panel's default."""
+    with studio_server(*debounce, bare=True) as (base, _):
         page = context.new_page()
         try:
             page.goto(base + "/")
@@ -627,8 +673,9 @@ def _bare_round_trip(context, n: int = 20) -> float:
             lat = []
             for i in range(n):
                 prev = _rev(page, "linear")
+                page.evaluate(RESET_REV)
                 handle.press("ArrowLeft" if i % 2 else "ArrowRight")
-                page.wait_for_function(WAIT_REV, arg=["linear", prev], polling="raf", timeout=20000)
+                page.wait_for_function(WAIT_REV, arg=["linear", prev, QUIET_MS], polling="raf", timeout=20000)
                 lat.append(page.evaluate("() => window.__t1 - window.__t0"))
         finally:
             page.close()
@@ -648,7 +695,7 @@ def test_studio_in_the_browser(tmp_path):
         # the force limit and the disturbance pulse come in through the URL (the URL holds the state)
         page.goto(base + "/?f_max=9&d_mag=3&d_start=1.5&d_width=0.05")
         page.wait_for_selector("#studio-design", timeout=30000)
-        page.wait_for_function(WAIT_REV, arg=["nonlinear", 0], polling="raf", timeout=30000)
+        page.wait_for_function(WAIT_REV, arg=["nonlinear", 0, QUIET_MS], polling="raf", timeout=30000)
         assert page.locator(".w-f_max input").input_value() == "9"
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
@@ -667,37 +714,53 @@ def test_studio_in_the_browser(tmp_path):
         theirs = np.sort_complex(_poles(ref["closed_loop_poles"]))
         np.testing.assert_allclose(ours, theirs, rtol=1e-9)
 
-        # redraw latency: 20 slider changes, from the keydown to the redrawn views (reported, not asserted:
-        # timings on this shared machine are noise for a pass/fail line)
+        # redraw latency: 20 slider changes, from the keydown to the end of the frame in which every plot has
+        # painted the new views (reported, not asserted: timings on this shared machine are noise for a pass/fail
+        # line); ``seen`` is when the new marker first showed, before that frame's paint (the figure quoted before)
         server: list = []
+        seen: list = []
         lat = [
-            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server) for i in range(20)
+            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server, seen)
+            for i in range(20)
         ]
         lin_ms = statistics.median(t for t, _ in lat)
         nl_ms = statistics.median(t for _, t in lat)
+        seen_ms = [statistics.median(x[i] for x in seen) for i in (0, 1)]
         srv = [statistics.median(x[i] for x in server) for i in (0, 1)]
         load = os.getloadavg()[0]
         report = {
             "median_linear_ms": lin_ms,
             "median_nonlinear_ms": nl_ms,
+            "median_marker_seen_ms": seen_ms,
             "server_median_ms": srv,
             "load_average_1min": load,
             "samples": lat,
+            "seen_samples": seen,
             "server_samples": server,
         }
-        (Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path)) / "studio_latency.json").write_text(json.dumps(report))
+        out_dir = Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path))
+        (out_dir / "studio_latency.json").write_text(json.dumps(report))
         print(
-            f"\nstudio redraw latency, median of 20 Q-slider changes: linear views {lin_ms:.0f} ms "
-            f"(server compute {srv[0]:.0f} ms), nonlinear run {nl_ms:.0f} ms (server {srv[1]:.0f} ms); "
-            f"targets 100 / 250 ms; 1-min load average {load:.1f} on {os.cpu_count()} cores"
+            f"\nstudio redraw latency, median of 20 Q-slider changes, keydown to painted plots: linear views "
+            f"{lin_ms:.0f} ms, nonlinear run {nl_ms:.0f} ms (marker seen at {seen_ms[0]:.0f} ms; server compute "
+            f"{srv[0]:.0f} / {srv[1]:.0f} ms); targets 100 / 250 ms; 1-min load average {load:.1f} on "
+            f"{os.cpu_count()} cores"
         )
-        assert len(lat) == 20 and all(0 < a and 0 < b for a, b in lat)
+        assert len(lat) == 20 and all(0 < s_ <= t for (t, _), (s_, _) in zip(lat, seen))
 
-        # the framework's own round trip for the same kind of change, in the same browser
+        # the framework's own round trip for the same kind of change, in the same browser: with Panel's default
+        # 50 ms hold on incoming changes and with the studio's
+        from invpend.studio.app import CHANGE_DELAY_MS
+
         bare = _bare_round_trip(page.context)
+        bare_studio = _bare_round_trip(page.context, 20, str(CHANGE_DELAY_MS))
         report["bare_panel_round_trip_median_ms"] = bare
-        (Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path)) / "studio_latency.json").write_text(json.dumps(report))
-        print(f"bare Panel round trip (slider -> HTML pane, nothing computed): median {bare:.0f} ms")
+        report["bare_panel_round_trip_studio_delay_median_ms"] = bare_studio
+        (out_dir / "studio_latency.json").write_text(json.dumps(report))
+        print(
+            f"bare Panel round trip (slider -> HTML pane, nothing computed): median {bare:.0f} ms with Panel's "
+            f"default hold, {bare_studio:.0f} ms with the studio's {CHANGE_DELAY_MS} ms"
+        )
 
         # the URL holds the design: a second tab on the same address shows the same K
         url = page.url
@@ -705,7 +768,7 @@ def test_studio_in_the_browser(tmp_path):
         other = page.context.new_page()
         other.goto(url)
         other.wait_for_selector("#studio-design", timeout=30000)
-        other.wait_for_function(WAIT_REV, arg=["linear", 0], polling="raf", timeout=30000)
+        other.wait_for_function(WAIT_REV, arg=["linear", 0, QUIET_MS], polling="raf", timeout=30000)
         np.testing.assert_allclose(_design(other)["K"], _design(page)["K"], rtol=1e-12)
         other.close()
 
@@ -787,7 +850,7 @@ def test_studio_bad_input_keeps_the_last_good_result():
     with server as (base, proc), browser_page(base) as (page, outside, errors):
         page.goto(base + "/")
         page.wait_for_selector("#studio-design", timeout=30000)
-        page.wait_for_function(WAIT_REV, arg=["nonlinear", 0], polling="raf", timeout=30000)
+        page.wait_for_function(WAIT_REV, arg=["nonlinear", 0, QUIET_MS], polling="raf", timeout=30000)
         assert page.locator(".w-f_max input").input_value() == "5"  # the scenario's 5 N limit
         good = _design(page)
         rev = _rev(page, "linear")

@@ -66,12 +66,20 @@ SWITCH_KEYS = {
 }
 LOG_FORMAT = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
 PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
+#: how long [ms] Panel holds a change from the browser before it processes it (Panel's default, 50 ms, coalesces
+#: bursts; here it was a third of the redraw latency, and the page coalesces by itself: the changes that arrive
+#: while a redraw is queued or running share the next one)
+CHANGE_DELAY_MS = 0
 
 
 class CartPoleAnimation(pn.reactive.ReactiveHTML):
-    """The cart and the pendulum drawn on a canvas in the browser, replaying ``frames`` ([t, x, theta]) in real time."""
+    """The cart and the pendulum drawn on a canvas in the browser, replaying ``frames`` in real time.
 
-    frames = param.List(default=[])
+    ``frames`` is JSON text of [t [s], x [m], theta [rad]] rows (a string goes to the browser as it is; a list of
+    lists cost Bokeh ~10 ms of validation per redraw); the drawing scale is worked out once per run, not per frame.
+    """
+
+    frames = param.String(default="[]")
     rod = param.Number(default=0.376)  # drawn pendulum length [m]
 
     _template = (
@@ -79,17 +87,20 @@ class CartPoleAnimation(pn.reactive.ReactiveHTML):
     )
     _scripts = {
         "render": """
-            state.i = 0;
+            state.load = () => {
+              state.f = JSON.parse(data.frames);
+              state.span = state.f.reduce((a, r) => Math.max(a, Math.abs(r[1])), 0.5) * 1.2 + data.rod;
+              state.i = 0;
+            };
+            state.load();
             state.draw = () => {
-              const f = data.frames;
+              const f = state.f;
               const ctx = canvas.getContext('2d');
               ctx.clearRect(0, 0, canvas.width, canvas.height);
               if (!f.length) return;
               const k = state.i % f.length;
               const [t, x, th] = f[k];
-              const xs = f.map(r => Math.abs(r[1]));
-              const span = Math.max(0.5, ...xs) * 1.2 + data.rod;
-              const s = canvas.width / (2 * span), y0 = canvas.height - 40, cx = canvas.width / 2 + x * s;
+              const s = canvas.width / (2 * state.span), y0 = canvas.height - 40, cx = canvas.width / 2 + x * s;
               ctx.strokeStyle = '#888'; ctx.beginPath(); ctx.moveTo(0, y0 + 12); ctx.lineTo(canvas.width, y0 + 12);
               ctx.stroke();
               ctx.fillStyle = '#4a6fa5'; ctx.fillRect(cx - 25, y0 - 12, 50, 24);
@@ -102,7 +113,8 @@ class CartPoleAnimation(pn.reactive.ReactiveHTML):
             };
             state.timer = setInterval(state.draw, 40);
         """,
-        "frames": "state.i = 0;",
+        "frames": "state.load();",
+        "rod": "state.load();",
         "remove": "clearInterval(state.timer);",
     }
 
@@ -202,6 +214,7 @@ class Studio:
         self.widgets = w
         for name, widget in w.items():
             widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
+            widget._debounce = CHANGE_DELAY_MS
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
         for key in ("controller", "observer", "pendulum", "ref_kind", "input"):
@@ -656,7 +669,9 @@ class Studio:
         step = max(1, int(round(0.04 / (tr.t[1] - tr.t[0])))) if tr.t.size > 1 else 1
         idx = np.arange(0, tr.t.size, step)
         self.animation.rod = 2 * tr.loop.params.l
-        self.animation.frames = np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]]).tolist()
+        self.animation.frames = json.dumps(
+            np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]]).tolist()
+        )
         fs = nl.summary["final_state"]
         event = "completed" if tr.event is None else f"{tr.event} at t = {tr.event_time:.3f} s"
         extra = {k: nl.summary[k] for k in ("solver", "swing_up") if k in nl.summary}
