@@ -843,6 +843,121 @@ def test_studio_in_the_browser(tmp_path):
         assert proc.poll() is None
 
 
+def _shipped_at_page_dt(name: str, tmp_path: Path, **replace: str) -> Path:
+    """The shipped scenario ``name`` as a file with the page's output step (10 ms: the final state is sampled
+    where the page samples it) and ``replace``'s text substitutions; written from the shipped text, not the page."""
+    from invpend.specs import scenarios
+
+    text = scenarios.shipped()[name].read_text()
+    assert "output_dt = 0.001" in text
+    text = text.replace("output_dt = 0.001", "output_dt = 0.01")
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}-ref.toml"
+    path.write_text(text)
+    return path
+
+
+def _simulate(path: Path, out: Path) -> dict:
+    code, text = run_cli("simulate", str(path), "--out", str(out), "--json")
+    assert code == 0
+    return json.loads(text[: text.rindex("}") + 1])
+
+
+def _page_url(base: str, name: str) -> str:
+    """The page's address for the shipped scenario ``name``: its inputs that differ from the defaults, in the
+    query (the URL holds the state)."""
+    import dataclasses
+    import urllib.parse
+
+    from invpend.specs import scenarios
+
+    data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
+    s, d = core.settings_from_scenario(data), core.Settings()
+    q = {}
+    for f in dataclasses.fields(s):
+        v = getattr(s, f.name)
+        if v != getattr(d, f.name):
+            q[f.name] = json.dumps(v) if isinstance(v, bool) else v
+    return base + "/?" + urllib.parse.urlencode(q)
+
+
+def _open(page, url: str) -> dict:
+    page.goto(url)
+    page.wait_for_selector("#studio-design", timeout=30000)
+    page.wait_for_function(WAIT_REV, arg=["nonlinear", 0, QUIET_MS], polling="raf", timeout=30000)
+    return _nonlinear(page)
+
+
+def _nonlinear(page) -> dict:
+    return json.loads(page.locator("#studio-nonlinear").get_attribute("data-json"))
+
+
+def _same_final_state(page_nl: dict, ref: dict, rel: float = 1e-12) -> None:
+    assert page_nl["event"] is None and ref["completed"]
+    for k, v in ref["final_state"].items():
+        assert page_nl["final_state"][k] == pytest.approx(v, rel=rel, abs=1e-15), k
+
+
+@pytest.mark.browser
+@needs_browser
+def test_studio_motor_noise_and_ramp_in_the_browser(tmp_path):
+    """The DC-motor (voltage) plant, seeded sensor noise and a ramp reference with integral tracking, each opened
+    in the page by its address: the gains are `invpend lqr`'s, and each nonlinear run ends where `invpend
+    simulate` of a scenario file written here (from the shipped text, not by the page) ends."""
+    with studio_server() as (base, proc), browser_page(base) as (page, outside, errors):
+        # the voltage plant: K and the poles are invpend lqr --input voltage's for the shipped motor; the run
+        # (a 6 V limit) is invpend simulate motor-lqr's
+        nl = _open(page, _page_url(base, "motor-lqr"))
+        assert page.locator(".w-motor_R input").is_visible()
+        assert page.get_by_text("voltage limit [V] (0 = none)").is_visible()
+        motor = {"R": 2.6, "Kt": 7.68e-3, "Ke": 7.68e-3, "N": 3.71, "r": 6.35e-3}  # motor-lqr.toml
+        for k, v in motor.items():
+            assert float(page.locator(f".w-motor_{k} input").input_value()) == v
+        sets = [f"--set={k}={v!r}" for k, v in motor.items()]
+        code, text = run_cli("lqr", "--input", "voltage", *sets, "--q-diag", "10,1,10,1", "--r", "0.1", "--json")
+        ref = json.loads(text)
+        d = _design(page)
+        np.testing.assert_allclose(d["K"], ref["K"][0], rtol=1e-9)
+        ours, theirs = (np.sort_complex(_poles(r["closed_loop_poles"])) for r in (d, ref))
+        np.testing.assert_allclose(ours, theirs, rtol=1e-9)
+        sim = _simulate(_shipped_at_page_dt("motor-lqr", tmp_path), tmp_path / "motor")
+        _same_final_state(nl, sim)
+        assert nl["max_abs_u"] == pytest.approx(sim["max_abs_u"], rel=1e-12) and nl["max_abs_u"] <= 6.0 + 1e-12
+        assert "V" in page.locator("#studio-nonlinear").inner_text()
+
+        # seeded sensor noise on the digital LQG: the run is invpend simulate lqg-digital's; another seed typed
+        # in changes the run, to that of the same file with that seed
+        nl = _open(page, _page_url(base, "lqg-digital"))
+        sim = _simulate(_shipped_at_page_dt("lqg-digital", tmp_path), tmp_path / "lqg1")
+        _same_final_state(nl, sim)
+        _change(page, lambda: _type(page, "noise_seed", 2))
+        nl2 = _nonlinear(page)
+        sim2 = _simulate(_shipped_at_page_dt("lqg-digital", tmp_path, **{"seed = 1": "seed = 2"}), tmp_path / "lqg2")
+        _same_final_state(nl2, sim2)
+        assert nl2["final_state"] != nl["final_state"]
+
+        # a ramp of the cart reference, 0 -> 0.2 m from t = 1 s to 3 s, with integral action: the run is that of a
+        # scenario with the ramp written as 10-ms steps here
+        steps = [[0.0, 0.0]] + [[1.0 + i * 0.01, 0.2 * (i + 1) / 200] for i in range(200)]
+        ramp = tmp_path / "ramp.toml"
+        ramp.write_text(
+            '[plant]\npreset = "problem4"\n[controller]\ntype = "lqr"\ntracking = "integral"\n'
+            f"[reference]\nsteps = {json.dumps(steps)}\n[initial]\ntheta = 0.0\n"
+            "[simulation]\nduration = 8.0\noutput_dt = 0.01\n"
+        )
+        query = "tracking=integral&ref_kind=ramp&ref_x=0.2&ref_start=1&ref_ramp=2&theta0=0&duration=8"
+        nl = _open(page, f"{base}/?{query}")
+        assert page.locator(".w-ref_ramp input").is_visible()
+        sim = _simulate(ramp, tmp_path / "ramp")
+        _same_final_state(nl, sim, rel=1e-9)  # the staircase's values here and on the page may differ in the last bit
+        page.screenshot(path=str(Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path)) / "studio-ramp.png"))
+        assert not errors, errors
+        assert not outside, outside
+        assert proc.poll() is None
+
+
 @pytest.mark.browser
 @needs_browser
 def test_studio_bad_input_keeps_the_last_good_result():
