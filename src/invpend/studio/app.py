@@ -119,6 +119,48 @@ class CartPoleAnimation(pn.reactive.ReactiveHTML):
     }
 
 
+class BokehPaintShim(pn.reactive.ReactiveHTML):
+    """Two redraw savings in BokehJS 3.9, applied once per page (a no-op where those internals are not found).
+
+    Every renderer rewrote its position style sheet on every paint, unchanged text included, and each rewrite
+    made the next CSS read recompute the page's styles; and every visual read its ``--bk-*`` CSS value through
+    ``getComputedStyle`` on every property of every paint (Bokeh issue 15286; a cache like this one is in
+    Bokeh's PR 15205, after 3.9).  Here a style sheet is written only when its text changes, and a visual's CSS
+    values are read once per synchronous paint (the cache is dropped at the next microtask, so a style change
+    between paints is seen).
+    """
+
+    _template = '<div id="shim" style="display:none"></div>'
+    _scripts = {
+        "render": """
+            if (window.__invpend_paint_shim || !window.Bokeh || !Bokeh.require) return;
+            window.__invpend_paint_shim = true;
+            let dom = null, visual = null;
+            try {
+              dom = Bokeh.require("core/dom");
+              visual = Bokeh.require("core/visuals/visual");
+            } catch (e) { return; }
+            const sheet = dom.InlineStyleSheet && dom.InlineStyleSheet.prototype;
+            if (sheet && typeof sheet._update === "function" && sheet.hasOwnProperty("_update")) {
+              const update = sheet._update;
+              sheet._update = function (css) {
+                if (this.el == null || this.el.textContent !== css) update.call(this, css);
+              };
+            }
+            const vp = visual.VisualProperties && visual.VisualProperties.prototype;
+            if (vp && typeof vp._get_css_value === "function") {
+              const read = vp._get_css_value;
+              vp._get_css_value = function (name) {
+                if (this.__css == null) { this.__css = new Map(); queueMicrotask(() => { this.__css = null; }); }
+                let v = this.__css.get(name);
+                if (v === undefined) { v = read.call(this, name); this.__css.set(name, v); }
+                return v;
+              };
+            }
+        """,
+    }
+
+
 def _float_input(name: str, value: float, label: str, **kw) -> pn.widgets.FloatInput:
     return pn.widgets.FloatInput(name=label, value=float(value), width=kw.pop("width", 150), **kw)
 
@@ -401,6 +443,7 @@ class Studio:
         self.design_info = pn.pane.HTML("", width=560)  # K, poles, margins, verdicts and step metrics
         self.nl_info = pn.pane.HTML("", width=560)
         self.marker = pn.pane.HTML(_marker_html(0, 0.0, 0, 0.0), width=10)
+        self.shim = BokehPaintShim(width=0, height=0, margin=0)
         self.downloads = pn.Row(
             pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
             pn.widgets.FileDownload(callback=self._header, filename="gains.h", label="C header", width=110),
@@ -476,7 +519,9 @@ class Studio:
             pn.Row(self.fig_pz, self.fig_rl),
             pn.Row(pn.Column(self.fig_mag, self.fig_phase), self.fig_nyq),
         )
-        header = pn.Row(pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker)
+        header = pn.Row(
+            pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker, self.shim
+        )
         self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
 
     # ------------------------------------------------------------------ updates
