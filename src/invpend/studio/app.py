@@ -37,7 +37,7 @@ PARAM_LABELS = {
     "m": "m pendulum mass [kg]",
     "b": "b cart friction [N s/m]",
     "l": "l pivot to centre of mass [m]",
-    "I": "I inertia about centre of mass [kg m^2]",
+    "I": "I c.o.m. inertia [kg m^2]",  # about the centre of mass; short enough for its 150 px box
     "g": "g gravity [m/s^2]",
     "c": "c pivot friction [N m s/rad]",
 }
