@@ -37,3 +37,35 @@ def test_a_sweep_on_local_workers_writes_its_chunks_and_prints_only_the_result(t
     assert summary["runs"] == 3000 and summary["finished"] == 3000
     parts = sorted((out / "results").glob("part-*.parquet"))
     assert parts and sum(pq.read_metadata(f).num_rows for f in parts) == 3000
+
+
+def test_ctrl_c_stops_a_sweep_on_local_workers_with_one_line_and_keeps_what_finished(tmp_path):
+    """The terminal's Ctrl-C reaches the whole process group, workers included: the sweep still
+    stops as without Dask (one line, status 130, the finished chunks kept for --resume)."""
+    import signal
+    import time
+
+    spec = tmp_path / "mc.toml"
+    spec.write_text(
+        'kind = "robustness"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 2.0 }\n'
+        "[robustness]\nsamples = 200000\nseed = 1\ntheta0 = [-0.3, 0.3]\n"
+    )
+    out = tmp_path / "out"
+    exe = Path(sys.executable).with_name("invpend")
+    cmd = [str(exe), "sweep", str(spec), "--workers", "2", "--format", "parquet", "--out", str(out), "--chunk", "500"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list((out / "results").glob("part-*.parquet")) and time.monotonic() < deadline:
+            assert p.poll() is None, p.stderr.read()
+            time.sleep(0.2)
+        os.killpg(p.pid, signal.SIGINT)  # as a terminal does: the command and its worker processes
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr and len(stderr.splitlines()) == 1, stderr
+    assert stderr.startswith("invpend: interrupted: kept the ") and "--resume runs the rest" in stderr
+    kept = sorted((out / "results").glob("part-*.parquet"))
+    assert kept and all(pq.read_metadata(f).num_rows == 500 for f in kept)

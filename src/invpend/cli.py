@@ -643,6 +643,8 @@ def cmd_sweep(ns) -> None:
                 # is "still alive after 4.0 seconds, killing", and one whose scheduler closed first logs its
                 # failed heartbeat as an ERROR with a traceback.  A chunk that fails still fails the sweep:
                 # its exception comes back through its future.
+                # The workers ignore SIGINT (sim/_dask_worker.py): the terminal's Ctrl-C reaches the whole
+                # process group, and the command alone stops the sweep (keeps what finished, exit 130).
                 cluster = LocalCluster(
                     n_workers=ns.workers,
                     threads_per_worker=1,
@@ -651,6 +653,7 @@ def cmd_sweep(ns) -> None:
                     dashboard_address=None,
                     scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                     silence_logs=logging.CRITICAL,
+                    preload=["invpend.sim._dask_worker"],
                 )
                 client = Client(cluster)
         except (OSError, ValueError, TimeoutError) as exc:
