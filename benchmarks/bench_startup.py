@@ -67,7 +67,7 @@ def wall(cmd: list, env: dict | None = None) -> tuple[float, float]:
     return t, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-SIMULATE = "invpend simulate lqr (6 files, 4 figures)"
+SIMULATE = "invpend simulate lqr (6 files: 3 figures, the diagram as PNG and SVG)"
 HERE = "  the same, figures drawn in its own process"
 
 

@@ -714,9 +714,10 @@ class Studio:
         step = max(1, int(round(0.04 / (tr.t[1] - tr.t[0])))) if tr.t.size > 1 else 1
         idx = np.arange(0, tr.t.size, step)
         self.animation.rod = 2 * tr.loop.params.l
-        self.animation.frames = json.dumps(
-            np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]]).tolist()
-        )
+        frames = np.column_stack([tr.t[idx], tr.column("x")[idx], tr.column("theta")[idx]])
+        # the browser's JSON.parse refuses NaN/Infinity (a diverged sampled run's last row): finite rows only
+        frames = frames[np.isfinite(frames).all(axis=1)]
+        self.animation.frames = json.dumps(frames.tolist(), allow_nan=False)
         fs = nl.summary["final_state"]
         event = "completed" if tr.event is None else f"{tr.event} at t = {tr.event_time:.3f} s"
         extra = {k: nl.summary[k] for k in ("solver", "swing_up") if k in nl.summary}
