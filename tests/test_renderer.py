@@ -40,7 +40,22 @@ def recorded(name, function):  # INVPEND_TEST_PIDS: each figure appends the pid 
 for owner, name in ((psim, "trajectory_figure"), (psim, "comparison_figure"), (pdia, "diagram_figure")):
     setattr(owner, name, recorded(name, getattr(owner, name)))
 from invpend.cli import main
-sys.exit(main(sys.argv[1:]))
+status = main(sys.argv[1:])
+# when the command returns, nothing of its figure processes is left: no child, running or a zombie
+# (orphans would be reaped by init before a test could see them), and the subreaper setting undone
+import ctypes
+try:
+    os.waitpid(-1, os.WNOHANG)
+    sys.stderr.write("LEFT: a child process after the command\\n")
+    status = 99
+except ChildProcessError:
+    pass
+flag = ctypes.c_int(-1)
+ctypes.CDLL(None, use_errno=True).prctl(37, ctypes.byref(flag), 0, 0, 0)  # PR_GET_CHILD_SUBREAPER
+if flag.value != 0:
+    sys.stderr.write(f"LEFT: child subreaper {flag.value}\\n")
+    status = 99
+sys.exit(status)
 """
 
 FILES = ("trajectory.csv", "summary.json", "response.png", "diagram.png", "compare.png")
