@@ -696,6 +696,8 @@ def test_studio_in_the_browser(tmp_path):
         page.goto(base + "/?f_max=9&d_mag=3&d_start=1.5&d_width=0.05")
         page.wait_for_selector("#studio-design", timeout=30000)
         page.wait_for_function(WAIT_REV, arg=["nonlinear", 0, QUIET_MS], polling="raf", timeout=30000)
+        # the BokehJS 3.9 paint shim found its version and applied itself (the latency figures assume it)
+        assert page.evaluate("[String(Bokeh.version), window.__invpend_paint_shim === true]")[1]
         assert page.locator(".w-f_max input").input_value() == "9"
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights

@@ -134,6 +134,8 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
     _scripts = {
         "render": """
             if (window.__invpend_paint_shim || !window.Bokeh || !Bokeh.require) return;
+            // only on the BokehJS it was written and measured against (3.9); other versions run as shipped
+            if (!String(Bokeh.version || "").startsWith("3.9.")) return;
             window.__invpend_paint_shim = true;
             let dom = null, visual = null;
             try {
