@@ -110,6 +110,9 @@ EVENT_NAMES = {
 }
 #: the integration stops (event "step size underflow") rather than take more steps than this
 MAX_STEPS = 50_000_000
+#: the shortest step relative to max(1, abs(t)), 16 units in the last place of t: a shorter one is the
+#: event "step size underflow"
+H_MIN_REL = 16 * 2.220446049250313e-16
 #: a state entry beyond this is divergence (before it overflows)
 DIVERGED = 1e12
 
@@ -894,7 +897,7 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
                 h_step = seg_end - t
             en = dp_step(loop_rhs, args, y, K, h_step, y_new, y_tmp, err, rtol, atol)
             n_rhs += N_STAGES
-            if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
+            if not (h_step > H_MIN_REL * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
                 # the step cannot shrink further (or there are too many): stop, do not loop
                 event = EVENT_STEP
                 event_time = t
@@ -1218,7 +1221,7 @@ def _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, theta_limit, x
     for l in range(L):
         stop = code[l] > 0.0 or abs(Y_new[0, l]) > theta_limit or abs(Y_new[2, l]) > x_limit
         t, h = T[l], H[l]
-        bad = not (h > 16 * 2.220446049250313e-16 * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS
+        bad = not (h > H_MIN_REL * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS
         c = _SCALAR if bad else (_REJECTED if EN[l] > 1.0 else (_SCALAR if stop else _ACCEPTED))
         code[l] = c if run[l] >= 0 else _IDLE
 
@@ -1330,7 +1333,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             t, h_step, en = T[l], H[l], EN[l]
             event = EVENT_STEP
             event_time = t
-            if h_step > 16 * 2.220446049250313e-16 * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:
+            if h_step > H_MIN_REL * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:
                 # accepted, and the new state stops the run
                 n_st[l] += 1
                 for q in range(n):

@@ -23,6 +23,7 @@ from ..errors import ModelError
 from ..params import PROBLEM4, Params
 from .engine import (
     _EXPONENT,
+    H_MIN_REL,
     MAX_FACTOR,
     MIN_FACTOR,
     N_STAGES,
@@ -93,7 +94,7 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
     err = np.empty(n)
     while t < dt:
         h_step = min(h, dt - t)
-        if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, dt)):
+        if not (h_step > H_MIN_REL * max(1.0, dt)):
             for i in range(n):
                 y[i] = np.nan
             return -steps - 1
@@ -256,7 +257,7 @@ def advance_lanes(P, Y, F, dt, force_input, rtol, atol, act, K, W, S):
             if live[l] <= 0.0:
                 continue
             h_step = H[l]
-            if not (h_step > 16 * 2.220446049250313e-16 * max(1.0, dt)):
+            if not (h_step > H_MIN_REL * max(1.0, dt)):
                 for i in range(n):
                     Y[i, l] = np.nan
                 live[l] = 0.0
