@@ -15,17 +15,22 @@ import pytest
 pytest.importorskip("distributed")
 
 
-def test_a_sweep_on_local_workers_writes_its_chunks_and_prints_only_the_result(tmp_path):
+def _sweep(tmp_path, samples: int, duration: float, *more) -> list[str]:
+    """The command line of a robustness sweep of ``samples`` runs on 2 local workers, into tmp_path/out."""
     spec = tmp_path / "mc.toml"
     spec.write_text(
-        'kind = "robustness"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 0.05 }\n'
-        "[robustness]\nsamples = 3000\nseed = 1\ntheta0 = [-0.3, 0.3]\n"
+        f'kind = "robustness"\n[scenario]\ncontroller = {{ type = "lqr" }}\nsimulation = {{ duration = {duration} }}\n'
+        f"[robustness]\nsamples = {samples}\nseed = 1\ntheta0 = [-0.3, 0.3]\n"
     )
+    exe = str(Path(sys.executable).with_name("invpend"))
+    return [exe, "sweep", str(spec), "--workers", "2", "--format", "parquet", "--out", str(tmp_path / "out"), *more]
+
+
+def test_a_sweep_on_local_workers_writes_its_chunks_and_prints_only_the_result(tmp_path):
     out = tmp_path / "out"
-    exe = Path(sys.executable).with_name("invpend")
     env = os.environ | {"PYTHONWARNINGS": "default"}  # a warning would show, not be swallowed by a filter
     p = subprocess.run(
-        [str(exe), "sweep", str(spec), "--workers", "2", "--format", "parquet", "--out", str(out), "--json"],
+        _sweep(tmp_path, 3000, 0.05, "--json"),
         capture_output=True,
         text=True,
         timeout=300,
@@ -45,14 +50,8 @@ def test_ctrl_c_stops_a_sweep_on_local_workers_with_one_line_and_keeps_what_fini
     import signal
     import time
 
-    spec = tmp_path / "mc.toml"
-    spec.write_text(
-        'kind = "robustness"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 2.0 }\n'
-        "[robustness]\nsamples = 200000\nseed = 1\ntheta0 = [-0.3, 0.3]\n"
-    )
     out = tmp_path / "out"
-    exe = Path(sys.executable).with_name("invpend")
-    cmd = [str(exe), "sweep", str(spec), "--workers", "2", "--format", "parquet", "--out", str(out), "--chunk", "500"]
+    cmd = _sweep(tmp_path, 200_000, 2.0, "--chunk", "500")
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
