@@ -440,17 +440,16 @@ def describe_controller(summary: dict) -> str:
     return ", ".join(parts)
 
 
-def swing_up_lines(su: dict, controller_kind: str = "", input_unit: str = "N") -> list[str]:
+def swing_up_lines(su: dict, controller_kind: str = "") -> list[str]:
     """The summary's "swing_up" report in words (``invpend simulate`` and the studio print these lines).
 
     Parameters
     ----------
     su : dict
-        The summary's ``"swing_up"`` entry (times [s], peak input, cart excursion [m], hand-over state).
+        The summary's ``"swing_up"`` entry (times [s], peak input: ``peak_force`` [N], or
+        ``peak_voltage`` [V] on the motor plant, cart excursion [m], hand-over state).
     controller_kind : str
         The loop's controller kind (``"nmpc"`` balances without a hand-over).
-    input_unit : str
-        The plant input's unit: ``"N"`` (force) or ``"V"`` (the motor plant's voltage).
 
     Returns
     -------
@@ -461,7 +460,7 @@ def swing_up_lines(su: dict, controller_kind: str = "", input_unit: str = "N") -
     up = "never" if su["swing_up_time"] is None else f"{su['swing_up_time']:.3f} s"
     peak = (
         f"peak voltage {su['peak_voltage']:.3g} V (limit {su['voltage_limit']} V), "
-        if input_unit == "V"
+        if "peak_voltage" in su
         else f"peak force {su['peak_force']:.3g} N (limit {su['force_limit']}), "
     )
     lines = [
@@ -561,7 +560,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
             f"({s['max_caught_angle'] * 57.29578:.2f} deg)"
         )
     if "swing_up" in s:
-        lines += swing_up_lines(s["swing_up"], sc.loop.controller.kind, s.get("input_unit", "N"))
+        lines += swing_up_lines(s["swing_up"], sc.loop.controller.kind)
     if "tracking_comparison" in s:
         tc = s["tracking_comparison"]
         lines.append(f"tracking a cart step to {tc['reference']:g} m:")

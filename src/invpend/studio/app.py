@@ -735,7 +735,7 @@ class Studio:
         if "solver" in extra:
             rows += solver_lines(extra["solver"])
         if "swing_up" in extra:
-            rows += swing_up_lines(extra["swing_up"], tr.loop.controller.kind, unit)
+            rows += swing_up_lines(extra["swing_up"], tr.loop.controller.kind)
         if nl.run.linear is None and not extra.get("swing_up"):
             rows.append("(no linear run dashed: the MPC runs once, on the nonlinear plant)")
         self.nl_info.object = (
