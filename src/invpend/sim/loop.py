@@ -22,13 +22,12 @@ from ..conventions import PROBLEM4, state_column, state_from_names
 from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Motor, Params
-from ..specs.scenario_spec import PULSE_WIDTH, Simulation, SwingUpController
+from ..specs import defaults  # not the spec: a loop is unpickled without pydantic (the figure processes)
 
 STATES = PROBLEM4.states
-_SWING_UP = SwingUpController(type="swing-up")
 
 #: default integration tolerances: trajectories within 1e-6 of an rtol = 1e-12 reference
-RTOL, ATOL = Simulation().rtol, Simulation().atol  # the scenario file's defaults
+RTOL, ATOL = defaults.RTOL, defaults.ATOL  # the scenario file's defaults
 #: the most output points or controller samples one run may ask for
 MAX_POINTS = 10_000_000
 
@@ -63,7 +62,7 @@ class Disturbance:
     kind: str
     start: float = 0.0
     magnitude: float = 0.0
-    width: float = PULSE_WIDTH
+    width: float = defaults.PULSE_WIDTH
     area: float = 0.0
     times: tuple[float, ...] = ()
     values: tuple[float, ...] = ()
@@ -109,13 +108,13 @@ class SwingUp:
         Hand-over angular rate [rad/s].
     """
 
-    # the defaults are the scenario file's (typed once, in its spec)
-    k: float = _SWING_UP.k
-    a_max: float = _SWING_UP.a_max
-    kx: float = _SWING_UP.kx
-    kv: float = _SWING_UP.kv
-    theta_switch: float = _SWING_UP.theta_switch
-    rate_switch: float = _SWING_UP.rate_switch
+    # the defaults are the scenario file's (typed once, in invpend.specs.defaults)
+    k: float = defaults.SWING_UP["k"]
+    a_max: float = defaults.SWING_UP["a_max"]
+    kx: float = defaults.SWING_UP["kx"]
+    kv: float = defaults.SWING_UP["kv"]
+    theta_switch: float = defaults.SWING_UP["theta_switch"]
+    rate_switch: float = defaults.SWING_UP["rate_switch"]
 
 
 @dataclasses.dataclass(frozen=True)

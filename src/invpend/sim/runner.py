@@ -181,7 +181,8 @@ class Run:
         header = ",".join(["t", *names, "u", "d"])
         cols = [tr.t, *tr.z.T, *tr.xc.T, tr.u, tr.d]
         data = np.column_stack(cols) if tr.t.size else np.zeros((0, len(cols)))
-        lines = [header] + [",".join(f"{v:.10g}" for v in row) for row in data]
+        row = ",".join(["{:.10g}"] * len(cols)).format  # Python floats: twice as fast as numpy's scalars
+        lines = [header] + [row(*values) for values in data.tolist()]
         return "\n".join(lines) + "\n"
 
 

@@ -34,6 +34,7 @@ from .base import (
     schema_of,
     variant_keys,
 )
+from .defaults import ATOL, PULSE_WIDTH, RTOL, SWING_UP
 
 Pole = Num | Vec2
 Poles = Annotated[tuple[Pole, ...], Field(min_length=4, max_length=4)]
@@ -42,8 +43,6 @@ TIME = dict(ge=0.0, le=MAX_TIME)
 FORCE = dict(ge=-MAX_FORCE, le=MAX_FORCE)
 #: output samples of one run (trajectory.csv rows)
 MAX_SAMPLES = 2e6
-#: the default width of a pulse or impulse [s]
-PULSE_WIDTH = 1e-3
 
 
 # ---- plant ---------------------------------------------------------------------
@@ -343,12 +342,18 @@ class SwingUpController(_Weights):
 
     type: Literal["swing-up"]
     design: ModelSpec | None = Field(None, description="design the catching LQR on another model than the plant")
-    k: Num = Field(8.0, gt=0.0, le=1e4, description="energy gain: cart acceleration k E sign(theta' cos theta)")
-    a_max: Num = Field(8.0, gt=0.0, le=1e3, description="largest swing-up cart acceleration [m/s^2]")
-    kx: Num = Field(2.0, ge=0.0, le=1e4, description="cart position feedback keeping it on the track [1/s^2]")
-    kv: Num = Field(2.0, ge=0.0, le=1e4, description="cart velocity feedback [1/s]")
-    theta_switch: Num = Field(0.35, gt=0.0, le=math.pi / 2, description="hand over when |theta| is below [rad]")
-    rate_switch: Num = Field(3.0, gt=0.0, le=1e3, description="and |theta'| below [rad/s]")
+    k: Num = Field(
+        SWING_UP["k"], gt=0.0, le=1e4, description="energy gain: cart acceleration k E sign(theta' cos theta)"
+    )
+    a_max: Num = Field(SWING_UP["a_max"], gt=0.0, le=1e3, description="largest swing-up cart acceleration [m/s^2]")
+    kx: Num = Field(
+        SWING_UP["kx"], ge=0.0, le=1e4, description="cart position feedback keeping it on the track [1/s^2]"
+    )
+    kv: Num = Field(SWING_UP["kv"], ge=0.0, le=1e4, description="cart velocity feedback [1/s]")
+    theta_switch: Num = Field(
+        SWING_UP["theta_switch"], gt=0.0, le=math.pi / 2, description="hand over when |theta| is below [rad]"
+    )
+    rate_switch: Num = Field(SWING_UP["rate_switch"], gt=0.0, le=1e3, description="and |theta'| below [rad/s]")
 
     def settings(self) -> dict[str, float]:
         """The swing-up law's settings (what :class:`invpend.sim.loop.SwingUp` takes)."""
@@ -619,8 +624,8 @@ class Simulation(Spec):
 
     duration: Num = Field(10.0, gt=0.0, le=MAX_TIME, description="simulated time [s]")
     output_dt: Num = Field(1e-3, gt=0.0, description="output interval [s]")
-    rtol: Num = Field(1e-10, ge=1e-14, le=1e-2, description="relative integration tolerance")
-    atol: Num = Field(1e-12, ge=1e-16, le=1.0, description="absolute integration tolerance")
+    rtol: Num = Field(RTOL, ge=1e-14, le=1e-2, description="relative integration tolerance")
+    atol: Num = Field(ATOL, ge=1e-16, le=1.0, description="absolute integration tolerance")
 
     @model_validator(mode="after")
     def _output(self):
