@@ -128,7 +128,11 @@ def text_writer(text: str) -> Writer:
 
 
 def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool = False) -> Writer:
-    """Writes the figure (``tight`` crops to the drawn content: one more draw).
+    """Writes the figure (``tight`` crops to the drawn content), in the format its file name says.
+
+    Drawn and saved as :func:`invpend.plotting.renderer.render` does it, so that a figure is the
+    same file whichever command writes it (``invpend diagram`` and ``invpend simulate``'s
+    ``diagram.png``).
 
     Parameters
     ----------
@@ -146,7 +150,10 @@ def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool
     """
 
     def write(path: Path) -> None:
-        make_figure().savefig(path, dpi=dpi, bbox_inches="tight" if tight else None)
+        from ..plotting.renderer import render
+
+        fmt = Path(path).suffix.lstrip(".").lower() or "png"
+        Path(path).write_bytes(render(make_figure, [(fmt, tight)], dpi)[0])
 
     return write
 

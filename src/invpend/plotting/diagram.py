@@ -322,5 +322,7 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
         "tvlqr": "trajectory + time-varying LQR",
     }
     head = f"Closed loop: {names[kind]}" + (" with swing-up" if loop.swing_up else "") + f", {loop.plant} plant"
-    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11, pad=14)
+    # y: where automatic placement puts it (the axes are off: no tick labels to clear), but without
+    # laying the figure out to find that out
+    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11, pad=14, y=1.0)
     return cv.fig

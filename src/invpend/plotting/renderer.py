@@ -28,6 +28,7 @@ once the first figure process has ended).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import gc
 import importlib
 import io
@@ -101,15 +102,126 @@ def render(make: Callable[[], object], formats: list[tuple[str, bool]], dpi: int
         Each file's content, in the order of ``formats``.
     """
     fig = make()
-    crop = "tight"
-    if sum(tight for _, tight in formats) > 1:  # each save would lay the figure out again to find it
-        crop = _drawn_box(fig, dpi)
+    canvas = _canvas()(fig)
+    box = None  # the crop [in], found once for every file that is cropped
     files = []
     for fmt, tight in formats:
-        buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches=crop if tight else None)
-        files.append(buf.getvalue())
+        if fmt == "png":
+            data, drawn = _png(fig, canvas, dpi, box if tight else None, crop=tight)
+            box = drawn if tight else box
+        else:
+            if tight and box is None and sum(t for _, t in formats) > 1:  # found once, not at each save
+                box = _drawn_box(fig, dpi)
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, dpi=dpi, bbox_inches=(box or "tight") if tight else None)
+            data = buf.getvalue()
+        files.append(data)
     return files
+
+
+def _cut(rgba, box, dpi: int, background):
+    """The pixels of ``box`` [in] from a figure's drawing ``rgba``, to whole pixels; where the box
+    reaches beyond the figure (its padding), the figure's background colour, as a cropped
+    drawing has it there."""
+    import numpy as np
+
+    height, width = rgba.shape[:2]
+    left, top = round(box.x0 * dpi), round(height - box.y1 * dpi)
+    w, h = int(box.width * dpi), int(box.height * dpi)
+    out = np.empty((h, w, 4), dtype=np.uint8)
+    out[...] = np.round(np.asarray(background) * 255).astype(np.uint8)
+    x0, y0, x1, y1 = max(left, 0), max(top, 0), min(left + w, width), min(top + h, height)
+    out[y0 - top : y1 - top, x0 - left : x1 - left] = rgba[y0:y1, x0:x1]
+    return out
+
+
+#: zlib level of the PNG files: 3 makes the same size as matplotlib's 6 does of RGBA (the files
+#: are RGB), in 60 % of the time
+PNG_LEVEL = 3
+
+
+def _png(fig, canvas, dpi: int, box=None, *, crop: bool = False):
+    """A figure's PNG, as ``savefig`` writes it but RGB where it is opaque, and cropped from one drawing.
+
+    ``savefig(bbox_inches="tight")`` lays the figure out to find its drawn extent and then draws it
+    again into a canvas of that size; here the figure is drawn once, its extent is read from that
+    drawing and the picture is cut to it (to whole pixels: the content lands up to half a pixel
+    from where a cropped drawing puts it).  What reaches beyond the figure's edges is drawn
+    by ``savefig`` (a cut cannot show it).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure, on ``canvas``.
+    canvas : FigureCanvasAgg
+        Its canvas.
+    dpi : int
+        Resolution [dots per inch].
+    box : matplotlib.transforms.Bbox, optional
+        The crop [in] if already known.
+    crop : bool
+        Crop to the drawn content (to ``box``, or to what is drawn).
+
+    Returns
+    -------
+    bytes, Bbox or None
+        The file's content and the crop [in] used (None: not cropped).
+    """
+    import matplotlib
+    import numpy as np
+    from PIL import Image, PngImagePlugin
+
+    dpi_before = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        canvas.draw()
+        rgba = np.asarray(canvas.buffer_rgba())
+        if crop:
+            drawn = fig.get_tightbbox(canvas.get_renderer())
+            if box is None:
+                box = drawn.padded(matplotlib.rcParams["savefig.pad_inches"])
+            if (
+                not fig.bbox_inches.containsx(drawn.x0)
+                or not fig.bbox_inches.containsx(drawn.x1)
+                or not (fig.bbox_inches.containsy(drawn.y0) and fig.bbox_inches.containsy(drawn.y1))
+            ):  # drawn beyond the edges: what the cut would lose, savefig shows
+                buf = io.BytesIO()
+                fig.savefig(buf, format="png", dpi=dpi, bbox_inches=box)
+                return buf.getvalue(), box
+            rgba = _cut(rgba, box, dpi, fig.get_facecolor())
+    finally:
+        fig.set_dpi(dpi_before)
+    opaque = bool((rgba[..., 3] == 255).all())
+    image = Image.fromarray(np.ascontiguousarray(rgba[..., :3] if opaque else rgba))
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    buf = io.BytesIO()
+    image.save(buf, format="png", pnginfo=info, dpi=(dpi, dpi), compress_level=PNG_LEVEL)
+    return buf.getvalue(), box
+
+
+@functools.cache
+def _canvas():
+    """The Agg canvas of the figures drawn here: its renderers share one math-text parser.
+
+    Agg's renderer makes a parser of its own, so every figure (and each of its sizes: a cropped
+    file is another) parsed every ``$\\theta$`` label again, about a tenth of drawing a run's
+    figure; a parse depends only on the text, the font and the resolution, which is what the
+    parser's cache is keyed by.  The figure process parses the run figures' labels before it
+    forks the copies (:func:`_load_fonts`), so they find them parsed.  The pixels are the same.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.mathtext import MathTextParser
+
+    parser = MathTextParser("path")  # what RendererAgg makes for itself
+
+    class CanvasAgg(FigureCanvasAgg):
+        def get_renderer(self):
+            renderer = super().get_renderer()
+            renderer.mathtext_parser = parser
+            return renderer
+
+    return CanvasAgg
 
 
 def _drawn_box(fig, dpi: int):
@@ -574,15 +686,15 @@ def _serve(channels: list[tuple[int, int]]) -> None:
 
 def _load_fonts() -> None:
     """Load the fonts and the math-text parser the figures' labels use (the first label drawn
-    pays for them): the labels' symbols, drawn once where nobody sees them."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    pays for them), and parse the run figures' labels: drawn once where nobody sees them."""
     from matplotlib.figure import Figure
 
-    from ..conventions import SYMBOLS
+    from .simulation import math_labels
 
     fig = Figure(figsize=(1, 1), dpi=DPI)
-    fig.text(0, 0, " ".join(SYMBOLS.values()) + " [rad/s]")
-    FigureCanvasAgg(fig).draw()
+    for label in math_labels():
+        fig.text(0, 0, label)
+    _canvas()(fig).draw()
 
 
 def _result(make, formats, dpi) -> bytes:

@@ -7,11 +7,29 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..conventions import UNITS
+from ..conventions import SYMBOLS, UNITS
 from .responses import _label
 
 if TYPE_CHECKING:  # the figure process draws trajectories without importing the engine (numba)
     from ..sim.loop import Trajectory
+
+
+#: the response figure's two state panels: (states, line styles, heading)
+STATE_PANELS = (
+    (("theta", "theta_dot"), ("b-", "r--"), "Pendulum angle and angular velocity"),
+    (("x", "x_dot"), ("g-", "m--"), "Cart position and velocity"),
+)
+
+
+def math_labels() -> list[str]:
+    """The math-text labels of a run's figures (their legends' and axes' labels).
+
+    Returns
+    -------
+    list of str
+        Each label as drawn (matplotlib math text).
+    """
+    return [_label(n) for n in SYMBOLS] + [", ".join(_label(n) for n in names) for names, _, _ in STATE_PANELS]
 
 
 def _label_room(axis) -> float:
@@ -35,6 +53,25 @@ def _stack(fig, axes, title: str, *, gap: float, right_axis=None) -> None:
     height = (h - top - bottom - (len(axes) - 1) * gap) / len(axes)
     fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, hspace=gap / height)
     fig.suptitle(title, y=1 - 0.08 / h, va="top")
+    _fix_titles([*axes, *([right_axis] if right_axis is not None else [])])
+
+
+def _fix_titles(axes) -> None:
+    """Put the panels' headings where matplotlib's automatic placement puts them: just above each panel.
+
+    The automatic placement lifts a heading over a y axis's offset text (a "1e-5" or "+1" above
+    the tick labels) and lays the tick labels out once more to find out, a tenth of drawing the
+    figure.  Without an offset text on any axis of the figure the headings stay where they are,
+    so they are placed there at once; with one, matplotlib places them.
+    """
+    for ax in axes:
+        formatter = ax.yaxis.get_major_formatter()
+        formatter.format_ticks(ax.yaxis.get_majorticklocs())  # the ticks as drawn, in the final layout
+        if formatter.get_offset():
+            return
+    for ax in axes:
+        if ax.get_title():
+            ax.set_title(ax.get_title(), y=1.0)
 
 
 def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
@@ -86,10 +123,7 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
     right = None
-    for ax, names, styles, head in (
-        (axes[0], ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity"),
-        (axes[1], ["x", "x_dot"], ["g-", "m--"], "Cart position and velocity"),
-    ):
+    for ax, (names, styles, head) in zip(axes, STATE_PANELS):
         for name, style in zip(names, styles):
             ax.plot(traj.t, traj.column(name), style, linewidth=2, label=_label(name))
         ax.set_title(head + (" (θ unwrapped: 2π is upright too)" if traj.loop.swing_up and "theta" in names else ""))

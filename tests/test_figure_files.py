@@ -1,0 +1,95 @@
+"""How figures become files (invpend.plotting.renderer.render): the same pixels as matplotlib's
+``savefig``, in less time.
+
+- an uncropped PNG has exactly ``savefig``'s pixels (written RGB where the figure is opaque);
+- a cropped PNG is cut from one drawing: the size and the picture of ``savefig(bbox_inches="tight")``,
+  the content up to half a pixel from where a cropped drawing puts it;
+- the panels' headings are placed at once where matplotlib's automatic placement puts them, and
+  left to it where a y axis shows an offset text (the heading then clears it).
+"""
+
+import dataclasses
+import io
+
+import matplotlib
+import numpy as np
+import pytest
+from PIL import Image
+
+matplotlib.use("Agg")
+
+from invpend.plotting import renderer, simulation  # noqa: E402
+from invpend.plotting.diagram import diagram_figure  # noqa: E402
+from invpend.sim.loop import simulate  # noqa: E402
+from invpend.specs import scenarios  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def lqr():
+    sc = scenarios.load("lqr")
+    return sc, simulate(sc.loop, (0.2, 0.0, 0.0, 0.0), duration=3.0)
+
+
+def _pixels(data: bytes) -> np.ndarray:
+    with Image.open(io.BytesIO(data)) as im:
+        return np.asarray(im.convert("RGB")).astype(int)
+
+
+def _savefig(fig, **kw) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=renderer.DPI, **kw)
+    return buf.getvalue()
+
+
+def test_an_uncropped_png_has_savefigs_pixels(lqr):
+    _, tr = lqr
+    (png,) = renderer.render(lambda: simulation.trajectory_figure(tr, "lqr"), [("png", False)])
+    with Image.open(io.BytesIO(png)) as im:
+        assert im.mode == "RGB" and im.info["dpi"] == pytest.approx((renderer.DPI, renderer.DPI), abs=0.01)
+        assert im.info["Software"].startswith("Matplotlib version")
+    assert np.array_equal(_pixels(png), _pixels(_savefig(simulation.trajectory_figure(tr, "lqr"))))
+
+
+def test_a_cropped_png_is_savefigs_tight_crop_to_half_a_pixel(lqr):
+    sc, _ = lqr
+    png, svg = renderer.render(lambda: diagram_figure(sc.loop, sc.name), [("png", True), ("svg", True)])
+    ours, theirs = _pixels(png), _pixels(_savefig(diagram_figure(sc.loop, sc.name), bbox_inches="tight"))
+    assert ours.shape == theirs.shape
+    differ = np.abs(ours - theirs).max(axis=2) > 0
+    assert differ.mean() < 0.1  # antialiased edges of lines and glyphs, shifted by under half a pixel
+    # the same picture: each row's and column's ink agrees with the cropped drawing's to a pixel's worth
+    ink_ours, ink_theirs = (255 - ours).sum(axis=2), (255 - theirs).sum(axis=2)
+    assert abs(ink_ours.sum() - ink_theirs.sum()) < 0.02 * ink_theirs.sum()
+    assert svg.startswith(b"<?xml")
+
+
+def test_headings_sit_where_matplotlib_puts_them(lqr):
+    _, tr = lqr
+
+    def automatic():
+        fig = simulation.trajectory_figure(tr, "lqr")
+        for ax in fig.axes:
+            ax._autotitlepos = None  # matplotlib's own placement (what _fix_titles stands in for)
+        return fig
+
+    fixed = simulation.trajectory_figure(tr, "lqr")
+    assert all(ax._autotitlepos is False for ax in fixed.axes if ax.get_title())
+    ours = renderer.render(lambda: fixed, [("png", False)])[0]
+    theirs = renderer.render(automatic, [("png", False)])[0]
+    assert np.array_equal(_pixels(ours), _pixels(theirs))
+
+
+def test_a_heading_clears_an_offset_text(lqr):
+    _, tr = lqr
+    # micro-radians: the angle panel's y axis shows its multiplier ("1e-6") above it
+    shifted = dataclasses.replace(tr, z=tr.z * [1e-6, 1e-6, 1.0, 1.0])
+    fig = simulation.trajectory_figure(shifted, "offset")
+    canvas = renderer._canvas()(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    offsets = [ax.yaxis.offsetText for ax in fig.axes if ax.yaxis.offsetText.get_text()]
+    assert offsets, "the test needs an offset text"
+    for ax in fig.axes:
+        assert ax._autotitlepos is not False  # left to matplotlib
+        for text in offsets:
+            assert not ax.title.get_window_extent(r).overlaps(text.get_window_extent(r))
