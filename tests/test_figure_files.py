@@ -84,7 +84,7 @@ def test_a_heading_clears_an_offset_text(lqr):
     # micro-radians: the angle panel's y axis shows its multiplier ("1e-6") above it
     shifted = dataclasses.replace(tr, z=tr.z * [1e-6, 1e-6, 1.0, 1.0])
     fig = simulation.trajectory_figure(shifted, "offset")
-    canvas = renderer._canvas()(fig)
+    canvas = renderer._canvas(fig)
     canvas.draw()
     r = canvas.get_renderer()
     offsets = [ax.yaxis.offsetText for ax in fig.axes if ax.yaxis.offsetText.get_text()]

@@ -28,7 +28,6 @@ once the first figure process has ended).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import gc
 import importlib
 import io
@@ -102,7 +101,7 @@ def render(make: Callable[[], object], formats: list[tuple[str, bool]], dpi: int
         Each file's content, in the order of ``formats``.
     """
     fig = make()
-    canvas = _canvas()(fig)
+    canvas = _canvas(fig)
     box = None  # the crop [in], found once for every file that is cropped
     files = []
     for fmt, tight in formats:
@@ -200,28 +199,17 @@ def _png(fig, canvas, dpi: int, box=None, *, crop: bool = False):
     return buf.getvalue(), box
 
 
-@functools.cache
-def _canvas():
-    """The Agg canvas of the figures drawn here: its renderers share one math-text parser.
+def _canvas(fig):
+    """Put the figure on an Agg canvas (its own: the figures are drawn without pyplot).
 
-    Agg's renderer makes a parser of its own, so every figure (and each of its sizes: a cropped
-    file is another) parsed every ``$\\theta$`` label again, about a tenth of drawing a run's
-    figure; a parse depends only on the text, the font and the resolution, which is what the
-    parser's cache is keyed by.  The figure process parses the run figures' labels before it
-    forks the copies (:func:`_load_fonts`), so they find them parsed.  The pixels are the same.
+    Not a math-text parser shared by the figures: its parses hold the fonts they were made with,
+    and a font opened before a fork is one open file in every copy (reading it in two processes
+    at once garbles its glyphs: "FT_Load_Glyph ... invalid outline"); matplotlib opens the fonts
+    again after a fork, but a parse made before it would still hold the old ones.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.mathtext import MathTextParser
 
-    parser = MathTextParser("path")  # what RendererAgg makes for itself
-
-    class CanvasAgg(FigureCanvasAgg):
-        def get_renderer(self):
-            renderer = super().get_renderer()
-            renderer.mathtext_parser = parser
-            return renderer
-
-    return CanvasAgg
+    return FigureCanvasAgg(fig)
 
 
 def _drawn_box(fig, dpi: int):
@@ -686,15 +674,14 @@ def _serve(channels: list[tuple[int, int]]) -> None:
 
 def _load_fonts() -> None:
     """Load the fonts and the math-text parser the figures' labels use (the first label drawn
-    pays for them), and parse the run figures' labels: drawn once where nobody sees them."""
+    pays for them): the labels' symbols, drawn once where nobody sees them."""
     from matplotlib.figure import Figure
 
-    from .simulation import math_labels
+    from ..conventions import SYMBOLS
 
     fig = Figure(figsize=(1, 1), dpi=DPI)
-    for label in math_labels():
-        fig.text(0, 0, label)
-    _canvas()(fig).draw()
+    fig.text(0, 0, " ".join(SYMBOLS.values()) + " [rad/s]")
+    _canvas(fig).draw()
 
 
 def _result(make, formats, dpi) -> bytes:

@@ -7,29 +7,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..conventions import SYMBOLS, UNITS
+from ..conventions import UNITS
 from .responses import _label
 
 if TYPE_CHECKING:  # the figure process draws trajectories without importing the engine (numba)
     from ..sim.loop import Trajectory
-
-
-#: the response figure's two state panels: (states, line styles, heading)
-STATE_PANELS = (
-    (("theta", "theta_dot"), ("b-", "r--"), "Pendulum angle and angular velocity"),
-    (("x", "x_dot"), ("g-", "m--"), "Cart position and velocity"),
-)
-
-
-def math_labels() -> list[str]:
-    """The math-text labels of a run's figures (their legends' and axes' labels).
-
-    Returns
-    -------
-    list of str
-        Each label as drawn (matplotlib math text).
-    """
-    return [_label(n) for n in SYMBOLS] + [", ".join(_label(n) for n in names) for names, _, _ in STATE_PANELS]
 
 
 def _label_room(axis) -> float:
@@ -123,7 +105,10 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     fig = Figure(figsize=(8, 8))
     axes = fig.subplots(3, 1, sharex=True)
     right = None
-    for ax, (names, styles, head) in zip(axes, STATE_PANELS):
+    for ax, names, styles, head in (
+        (axes[0], ["theta", "theta_dot"], ["b-", "r--"], "Pendulum angle and angular velocity"),
+        (axes[1], ["x", "x_dot"], ["g-", "m--"], "Cart position and velocity"),
+    ):
         for name, style in zip(names, styles):
             ax.plot(traj.t, traj.column(name), style, linewidth=2, label=_label(name))
         ax.set_title(head + (" (θ unwrapped: 2π is upright too)" if traj.loop.swing_up and "theta" in names else ""))
