@@ -76,6 +76,21 @@ nb_merge_streams = True
 nb_ipywidgets_js = {}  # no require.js / ipywidgets from a CDN
 nb_render_image_options = {"width": "100%"}
 
+# The notebooks' kernel runs on 127.0.0.1 over ZeroMQ. jupyter_client >= 8.10 can give it CurveZMQ
+# keys (`KernelManager.transport_encryption`), and ipykernel warns on every start when it has none;
+# myst-nb creates the kernel manager without a traitlets config to set it in, so the option's class
+# default is set here: every notebook's kernel is encrypted and the build prints no warning.
+try:
+    import zmq
+    from jupyter_client.manager import KernelManager
+
+    _encryption = KernelManager.class_traits().get("transport_encryption")
+    # older jupyter_client: no option (and an ipykernel without the warning); pyzmq's wheels have curve
+    if _encryption is not None and zmq.has("curve"):
+        _encryption.default_value = "required"
+except ImportError:  # pragma: no cover - the docs extra installs jupyter_client
+    pass
+
 # ---- API reference: autosummary stubs + autodoc, docstrings through numpydoc
 autosummary_generate = True
 autosummary_imported_members = False
