@@ -60,12 +60,14 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     host : str
         The address to listen on (this machine by default).
     port : int
-        The TCP port.
+        The TCP port, 0 to 65535; 0 picks a free one (the line printed on start names it).
     scenario : str, optional
         A scenario file or shipped name to open with.
     show : bool
         Open the page in a browser.
     """
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise InvpendError(f"studio port must be a whole number from 0 to 65535 (0: any free port), got {port!r}")
     # one BLAS thread: the page works on 4x4 to 8x8 matrices, where OpenBLAS's threads only contend
     # (3x slower per change on this 2-core machine under load; benchmarks/bench_studio.py)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -83,18 +85,36 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
 
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
+    import socket
     import sys
 
-    sys.stderr.write(f"invpend studio on http://{host}:{port}/ (Ctrl-C stops it)\n")
+    try:  # 0: a free port, chosen here so that the page's websocket origin can name it
+        if port == 0:
+            with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+                probe.bind((host, 0))
+                port = probe.getsockname()[1]
+    except OSError as exc:
+        raise InvpendError(f"studio cannot listen on {host}: {exc.strerror or exc}") from None
+    try:  # bind first: a taken port or an address not on this machine is one line, before any output
+        server = pn.serve(
+            {"/": lambda: page(settings)},
+            address=host,
+            port=port,
+            show=show,
+            title="invpend studio",
+            websocket_origin=[f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"],
+            print_url=False,
+            verbose=False,  # the one line below, on stderr
+            start=False,
+        )
+    except OSError as exc:
+        raise InvpendError(f"studio cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    sys.stderr.write(f"invpend studio on http://{host}:{server.port}/ (Ctrl-C stops it)\n")
     sys.stderr.flush()
-    pn.serve(
-        {"/": lambda: page(settings)},
-        address=host,
-        port=port,
-        show=show,
-        title="invpend studio",
-        websocket_origin=[f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"],
-        print_url=False,
-    )
-    # pn.serve returns only when the server stopped: Tornado swallowed the Ctrl-C; say so like every command
+    server.start()
+    try:
+        server.io_loop.start()
+    except RuntimeError:  # the loop was stopped from a signal handler
+        pass
+    # the loop returns only when the server stopped: Tornado swallowed the Ctrl-C; say so like every command
     raise KeyboardInterrupt
