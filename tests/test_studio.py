@@ -478,25 +478,32 @@ FIND_REV = """
       };
       return (window.__found[stage] = walk(document));
     };
-    // every Bokeh plot's repaint is timed: ``last`` when the last one ended, ``frame`` when the browser's frame
-    // after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
-    window.__paints = {last: 0, frame: 0};
+    // every Bokeh plot's repaint is timed, per group (the plot's tag studio-linear or studio-nonlinear; a plot
+    // without one counts in both): ``last`` when the group's last repaint ended, ``frame`` when the browser's
+    // frame after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
+    window.__paints = {linear: {last: 0, frame: 0}, nonlinear: {last: 0, frame: 0}};
     window.__hookPaint = () => {
       if (window.__hooked || !window.Bokeh) return;
       const {PlotView} = window.Bokeh.require("models/plots/plot");
       const repaint = PlotView.prototype.repaint;
       PlotView.prototype.repaint = function (...args) {
         const out = repaint.apply(this, args);
-        window.__paints.last = performance.now();
-        setTimeout(() => { window.__paints.frame = performance.now(); }, 0);
+        const now = performance.now(), tags = this.model.tags || [];
+        const mine = Object.keys(window.__paints).filter((g) => tags.includes('studio-' + g));
+        for (const g of mine.length ? mine : Object.keys(window.__paints)) {
+          const p = window.__paints[g];
+          p.last = now;
+          setTimeout(() => { p.frame = performance.now(); }, 0);
+        }
         return out;
       };
       window.__hooked = true;
     };
-    // the redraw after a marker seen at ``seen`` [ms]: the end of the frame of the last plot repaint since,
-    // once no plot has repainted for ``quiet`` ms (``seen`` itself when no plot repainted); null before that
-    window.__redrawn = (seen, quiet) => {
-      const p = window.__paints, now = performance.now();
+    // the redraw of ``group`` after its marker was seen at ``seen`` [ms]: the end of the frame of the group's last
+    // plot repaint since, once none of its plots has repainted for ``quiet`` ms (``seen`` itself when none
+    // repainted); null before that
+    window.__redrawn = (seen, quiet, group) => {
+      const p = window.__paints[group], now = performance.now();
       if (p.last < seen) return now - seen > quiet ? seen : null;
       return now - p.last > quiet && p.frame >= p.last ? p.frame : null;
     };
@@ -511,21 +518,22 @@ WAIT_REV = """([stage, prev, quiet]) => {
     window.__hookPaint();
     const e = window.__findRev(stage);
     if (window.__s1 == null && e && +e.dataset.rev > prev) window.__s1 = performance.now();
-    if (window.__s1 != null) window.__t1 = window.__redrawn(window.__s1, quiet);
+    if (window.__s1 != null) window.__t1 = window.__redrawn(window.__s1, quiet, stage);
     return window.__t1 != null;
 }"""
 RESET_REV = "() => { window.__s1 = window.__t1 = null; }"
 
 #: both markers: ``__sl`` / ``__sn`` when the new marker is first seen (an animation frame, before the plots of
-#: that frame are painted), ``__tl`` / ``__tn`` when the plots are repainted after it (the redraw latency)
+#: that frame are painted), ``__tl`` / ``__tn`` when the plots of its group (the linear views; the run) are
+#: repainted after it (the redraw latencies)
 WAIT_BOTH = """([lin, nl, quiet]) => {
     window.__hookPaint();
     const seen = (stage, prev) => { const e = window.__findRev(stage); return e && +e.dataset.rev > prev; };
     const now = performance.now();
     if (window.__sl === null && seen('linear', lin)) window.__sl = now;
     if (window.__sn === null && seen('nonlinear', nl)) window.__sn = now;
-    if (window.__sl !== null && window.__tl === null) window.__tl = window.__redrawn(window.__sl, quiet);
-    if (window.__sn !== null && window.__tn === null) window.__tn = window.__redrawn(window.__sn, quiet);
+    if (window.__sl !== null && window.__tl === null) window.__tl = window.__redrawn(window.__sl, quiet, 'linear');
+    if (window.__sn !== null && window.__tn === null) window.__tn = window.__redrawn(window.__sn, quiet, 'nonlinear');
     return window.__tl !== null && window.__tn !== null;
 }"""
 RESET_BOTH = "() => { window.__sl = window.__sn = window.__tl = window.__tn = null; }"

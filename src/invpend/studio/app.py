@@ -23,7 +23,7 @@ import traceback
 import numpy as np
 import panel as pn
 import param
-from bokeh.models import ColumnDataSource, CustomJSTickFormatter
+from bokeh.models import ColumnDataSource, CustomJSTickFormatter, Range1d
 from bokeh.plotting import figure
 
 from ..conventions import UNITS
@@ -120,14 +120,16 @@ class CartPoleAnimation(pn.reactive.ReactiveHTML):
 
 
 class BokehPaintShim(pn.reactive.ReactiveHTML):
-    """Two redraw savings in BokehJS 3.9, applied once per page (a no-op where those internals are not found).
+    """Three redraw savings in BokehJS 3.9, applied once per page (a no-op where those internals are not found).
 
     Every renderer rewrote its position style sheet on every paint, unchanged text included, and each rewrite
-    made the next CSS read recompute the page's styles; and every visual read its ``--bk-*`` CSS value through
+    made the next CSS read recompute the page's styles; every visual read its ``--bk-*`` CSS value through
     ``getComputedStyle`` on every property of every paint (Bokeh issue 15286; a cache like this one is in
-    Bokeh's PR 15205, after 3.9).  Here a style sheet is written only when its text changes, and a visual's CSS
-    values are read once per synchronous paint (the cache is dropped at the next microtask, so a style change
-    between paints is seen).
+    Bokeh's PR 15205, after 3.9); and every axis and title read the plot's font size through
+    ``getComputedStyle`` each time it measured its text (a fifth of a paint's script time, profiled).  Here a
+    style sheet is written only when its text changes, and a visual's CSS values and a plot's font size are
+    read once per synchronous paint (the cache is dropped at the next microtask, so a style change between
+    paints is seen).
     """
 
     _template = '<div id="shim" style="display:none"></div>'
@@ -137,10 +139,11 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
             // only on the BokehJS it was written and measured against (3.9); other versions run as shipped
             if (!String(Bokeh.version || "").startsWith("3.9.")) return;
             window.__invpend_paint_shim = true;
-            let dom = null, visual = null;
+            let dom = null, visual = null, plot = null;
             try {
               dom = Bokeh.require("core/dom");
               visual = Bokeh.require("core/visuals/visual");
+              plot = Bokeh.require("models/plots/plot");
             } catch (e) { return; }
             const sheet = dom.InlineStyleSheet && dom.InlineStyleSheet.prototype;
             if (sheet && typeof sheet._update === "function" && sheet.hasOwnProperty("_update")) {
@@ -158,6 +161,20 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
                 if (v === undefined) { v = read.call(this, name); this.__css.set(name, v); }
                 return v;
               };
+            }
+            const pv = plot.PlotView && plot.PlotView.prototype;
+            const font = pv && Object.getOwnPropertyDescriptor(pv, "base_font_size");
+            if (font && typeof font.get === "function") {
+              Object.defineProperty(pv, "base_font_size", {
+                configurable: true,
+                get() {
+                  if (this.__font === undefined) {
+                    this.__font = font.get.call(this);
+                    queueMicrotask(() => { this.__font = undefined; });
+                  }
+                  return this.__font;
+                },
+              });
             }
         """,
     }
@@ -188,7 +205,7 @@ class Studio:
         self.linear_ms = self.nonlinear_ms = 0.0
         self._t_event = self._t_start = None
         self._pending = False
-        self.scenario = None
+        self.scenario = self._nl_scenario = None
         self.data = None
         self._build_widgets(initial)
         self._build_figures()
@@ -363,15 +380,20 @@ class Studio:
 
     # ------------------------------------------------------------------ figures
     def _build_figures(self) -> None:
-        def fig(title, x_label, y_label, **kw):
+        def fig(title, x_label, y_label, group="linear", **kw):
+            # explicit ranges, set by the server with the data (_fit): a DataRange1d is recomputed in the browser
+            # on every paint and sends its new bounds back to the server, whose replies repainted every plot again
+            kw.setdefault("x_range", Range1d(0, 1))
             f = figure(
                 title=title,
                 height=kw.pop("height", 230),
                 width=kw.pop("width", 420),
                 x_axis_label=x_label,
                 y_axis_label=y_label,
+                y_range=Range1d(0, 1),
                 tools="pan,wheel_zoom,box_zoom,reset,save",
                 toolbar_location="right",
+                tags=[f"studio-{group}"],  # the browser test times each group's repaint
                 **kw,
             )
             f.title.text_font_size = "11pt"
@@ -381,17 +403,32 @@ class Studio:
         self.src["nl"] = ColumnDataSource({"t": [], "theta": [], "x": [], "u": [], "r": []})
         self._design_key = None
         self.fig_step = fig("linear: unit step in the cart reference r", "t [s]", "theta [rad], x [m]")
-        self.fig_imp = fig("linear: unit impulse at the plant input (1 N s)", "t [s]", "theta [rad], x [m]")
+        self.fig_imp = fig(
+            "linear: unit impulse at the plant input (1 N s)",
+            "t [s]",
+            "theta [rad], x [m]",
+            x_range=self.fig_step.x_range,
+        )
         for f, k in ((self.fig_step, "step"), (self.fig_imp, "impulse")):
             f.line("t", "theta", source=self.src[k], color=PALETTE["theta"], legend_label="theta", line_width=2)
             f.line("t", "x", source=self.src[k], color=PALETTE["x"], legend_label="x", line_width=2)
             f.legend.location = "top_right"
-        self.fig_nl = fig("nonlinear closed loop (solid) and linear (dashed)", "t [s]", "theta [rad], x [m]", width=560)
+        self.fig_nl = fig(
+            "nonlinear closed loop (solid) and linear (dashed)", "t [s]", "theta [rad], x [m]", "nonlinear", width=560
+        )
         for name in ("theta", "x"):
             self.fig_nl.line("t", name, source=self.src["nl"], color=PALETTE[name], legend_label=name, line_width=2)
             self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
         self.fig_nl.line("t", "r", source=self.src["nl"], color="#777", line_dash="dotted", legend_label="x reference")
-        self.fig_u = fig("controller output u [N] (nonlinear run)", "t [s]", "u [N]", width=560, height=170)
+        self.fig_u = fig(
+            "controller output u [N] (nonlinear run)",
+            "t [s]",
+            "u [N]",
+            "nonlinear",
+            width=560,
+            height=170,
+            x_range=self.fig_nl.x_range,
+        )
         self.fig_u.line("t", "u", source=self.src["nl"], color=PALETTE["u"], line_width=2)
         self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros", "circle")}
         self.fig_pz = fig("pole-zero map (s-plane)", "Re", "Im", width=420, height=300)
@@ -427,10 +464,17 @@ class Studio:
         self.fig_rl.scatter("re", "im", source=self.src_rl_k1, marker="square", size=8, color="#d62728")
         self.src_bode = ColumnDataSource({"w": [], "mag": [], "phase": []})
         self.fig_mag = fig(
-            "Bode of L(s), loop broken at the plant input", "omega [rad/s]", "|L| [dB]", x_axis_type="log", height=200
+            "Bode of L(s), loop broken at the plant input",
+            "omega [rad/s]",
+            "|L| [dB]",
+            x_axis_type="log",
+            height=200,
+            x_range=Range1d(core.OMEGA[0], core.OMEGA[-1]),
         )
         self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
-        self.fig_phase = fig("", "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200)
+        self.fig_phase = fig(
+            "", "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200, x_range=self.fig_mag.x_range
+        )
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
         self.src_nyq = ColumnDataSource({"re": [], "im": [], "im_m": []})
         self.fig_nyq = fig("Nyquist of L(s) (-1 marked)", "Re", "Im", width=420, height=300)
@@ -444,7 +488,10 @@ class Studio:
         self.plant_info = pn.pane.HTML("", width=330)
         self.design_info = pn.pane.HTML("", width=560)  # K, poles, margins, verdicts and step metrics
         self.nl_info = pn.pane.HTML("", width=560)
-        self.marker = pn.pane.HTML(_marker_html(0, 0.0, 0, 0.0), width=10)
+        # the redraw counts of the linear views and of the run, each with the server's time from the input event
+        # to its redraw [ms], for the browser test (each pane goes out with the redraw it counts)
+        self.marker_lin = pn.pane.HTML(_marker_html("linear", 0, 0.0), width=5, margin=0)
+        self.marker_nl = pn.pane.HTML(_marker_html("nonlinear", 0, 0.0), width=5, margin=0)
         self.shim = BokehPaintShim(width=0, height=0, margin=0)
         self.downloads = pn.Row(
             pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
@@ -522,16 +569,24 @@ class Studio:
             pn.Row(pn.Column(self.fig_mag, self.fig_phase), self.fig_nyq),
         )
         header = pn.Row(
-            pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"), self.downloads, self.marker, self.shim
+            pn.pane.HTML("<h2 style='margin:4px'>invpend studio</h2>"),
+            self.downloads,
+            self.marker_lin,
+            self.marker_nl,
+            self.shim,
         )
         self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
 
     # ------------------------------------------------------------------ updates
-    def update(self) -> None:
-        """Recompute the linear views, then the nonlinear run, and send both in one message; never raise.
+    def update(self, split: bool = True) -> None:
+        """Recompute the linear views and send them; then the nonlinear run, in a message of its own; never raise.
 
-        (Sending the linear views first and the run on the next tick lost a redraw now and then in the
-        browser test; the run costs a few ms next to the linear views, so they go out together.)"""
+        Parameters
+        ----------
+        split : bool
+            Send the linear views at once and compute the run on the next tick (the linear views reach the
+            browser without waiting for the run); False: both in one message (the page's first render).
+        """
         self._pending = False
         self._t_start, self._t_event = self._t_event or time.perf_counter(), None
         with pn.io.hold():
@@ -539,9 +594,28 @@ class Studio:
                 self._update_linear()
             except Exception as exc:  # the server never dies: any failure is shown, the last good views stay
                 self._show_error(exc)
-                return
-            self._update_nonlinear_safe()
-            self._mark()
+            else:
+                _set_text(self.marker_lin, _marker_html("linear", self.linear_rev, self.linear_ms))
+            if not split:
+                self._run_nonlinear()
+        if self.scenario is not self._nl_scenario:
+            # a later tick: the held linear patch is written before the run starts (the session's lock waits
+            # for the writes of one callback before it runs the next)
+            pn.state.execute(self._run_nonlinear_later, schedule=True)
+
+    def _run_nonlinear_later(self) -> None:
+        if self._pending:  # a newer change is queued: its update starts the run of its own scenario
+            return
+        with pn.io.hold():
+            self._run_nonlinear()
+
+    def _run_nonlinear(self) -> None:
+        """The nonlinear run of the last good scenario, if it has not run yet, and its redraw count."""
+        if self.scenario is None or self.scenario is self._nl_scenario:
+            return
+        self._nl_scenario = self.scenario
+        self._update_nonlinear_safe()
+        _set_text(self.marker_nl, _marker_html("nonlinear", self.nonlinear_rev, self.nonlinear_ms))
 
     def _show_error(self, exc: Exception) -> None:
         if isinstance(exc, core.StudioInputError):
@@ -597,11 +671,6 @@ class Studio:
                 else core.StudioInputError("nonlinear", f"{type(exc).__name__}: {exc}")
             )
 
-    def _mark(self) -> None:
-        """The redraw counts of the linear views and of the nonlinear run, with the server's time from the input
-        event to each redraw [ms], for the browser test (one pane, sent with the redraw it counts)."""
-        self.marker.object = _marker_html(self.linear_rev, self.linear_ms, self.nonlinear_rev, self.nonlinear_ms)
-
     def _draw_plant(self, p: core.PlantView) -> None:
         ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
         _set_text(
@@ -649,9 +718,11 @@ class Studio:
             f"<div id='studio-verdicts' data-json=\"{vjson}\"><ul style='margin:0'>{vv}</ul></div>"
             + _metrics_table(v.step, v.impulse),
         )
-        for key, r in (("step", v.step), ("impulse", v.impulse)):
+        for key, r, f in (("step", v.step, self.fig_step), ("impulse", v.impulse, self.fig_imp)):
             sig = r.signals
             _send(self.src[key], t=r.t, theta=sig["theta"], x=sig["x"])
+            _fit(f.y_range, sig["theta"], sig["x"])
+        _fit(self.fig_step.x_range, v.step.t, pad=0)  # the impulse's time axis is the same range
         ctrl = core.linear_controller(self.scenario)
         reads_r = ctrl.Dc[-1] != 0 or ctrl.Bc[:, -1].any()
         title = (
@@ -675,6 +746,9 @@ class Studio:
             self.fig_pz.title.text = title
         _send(self.src_pz["closed"], re=cl.real, im=cl.imag)
         _send(self.src_pz["zeros"], re=v.loop_zeros.real, im=v.loop_zeros.imag)
+        shown = [open_poles, circle, cl, v.loop_zeros]
+        _fit(self.fig_pz.x_range, *(z.real for z in shown))
+        _fit(self.fig_pz.y_range, *(z.imag for z in shown))
         if v.locus is not None:
             gains, loci = v.locus
             self.src_rl.data = {
@@ -682,16 +756,24 @@ class Studio:
                 "ys": [loci[:, j].imag for j in range(loci.shape[1])],
             }
             _send(self.src_rl_k1, re=cl.real, im=cl.imag)
+            _fit(self.fig_rl.x_range, loci.real, cl.real)
+            _fit(self.fig_rl.y_range, loci.imag, cl.imag)
         elif self.src_rl.data["xs"]:
             self.src_rl.data = {"xs": [], "ys": []}
             _send(self.src_rl_k1, re=np.zeros(0), im=np.zeros(0))
         if v.bode is not None:
             w, mag, ph = v.bode
-            _send(self.src_bode, w=w, mag=20 * np.log10(np.maximum(mag, 1e-300)), phase=np.degrees(ph))
+            db, deg = 20 * np.log10(np.maximum(mag, 1e-300)), np.degrees(ph)
+            _send(self.src_bode, w=w, mag=db, phase=deg)
+            _fit(self.fig_mag.x_range, w, pad=0, log=True)  # the phase plot's frequency axis is the same range
+            _fit(self.fig_mag.y_range, db)
+            _fit(self.fig_phase.y_range, deg)
             H = mag * np.exp(1j * ph)
             clip = np.abs(H) < 50  # keep the plot readable near -1
-            re = np.where(clip, H.real, np.nan)
-            _send(self.src_nyq, re=re, im=np.where(clip, H.imag, np.nan), im_m=np.where(clip, -H.imag, np.nan))
+            re, im = np.where(clip, H.real, np.nan), np.where(clip, H.imag, np.nan)
+            _send(self.src_nyq, re=re, im=im, im_m=-im)
+            _fit(self.fig_nyq.x_range, re, [-1.0])  # the -1 marker is always in view
+            _fit(self.fig_nyq.y_range, im, -im, [0.0])
         else:
             e = np.zeros(0)
             _send(self.src_bode, w=e, mag=e, phase=e)
@@ -708,11 +790,17 @@ class Studio:
         ref = loop_inputs(tr.loop, tr.t)[0] if tr.t.size else np.zeros(0)
         t, cols = _display(tr.t, {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u, "r": ref})
         _send(self.src["nl"], t=t, **cols)
+        _fit(self.fig_u.y_range, cols["u"])
+        shown, times = [cols["theta"], cols["x"], cols["r"]], [t]
         if lin is not None:
             t, cols = _display(lin.t, {"theta": lin.column("theta"), "x": lin.column("x")})
             _send(self.src["lin"], t=t, **cols)
+            shown += [cols["theta"], cols["x"]]
+            times.append(t)
         else:
             _send(self.src["lin"], t=np.zeros(0), theta=np.zeros(0), x=np.zeros(0))
+        _fit(self.fig_nl.y_range, *shown)
+        _fit(self.fig_nl.x_range, *times, pad=0)  # the u plot's time axis is the same range
         step = max(1, int(round(0.04 / (tr.t[1] - tr.t[0])))) if tr.t.size > 1 else 1
         idx = np.arange(0, tr.t.size, step)
         self.animation.rod = 2 * tr.loop.params.l
@@ -785,16 +873,37 @@ def _send(src: ColumnDataSource, **cols) -> None:
         src.data.update(changed)
 
 
+def _fit(rng: Range1d, *cols, pad: float = 0.05, log: bool = False) -> None:
+    """Set ``rng`` (and its reset view) to the finite span of ``cols``, widened by ``pad`` of the span on each
+    side (of its log10 on a log axis) as Bokeh's DataRange1d does; left as it is when no value is finite.
+
+    The server sets the ranges with the data, in the same message: a DataRange1d is worked out in the browser on
+    each paint and sends its new bounds back to the server, whose replies made every plot paint a second time.
+    """
+    v = np.concatenate([np.ravel(np.asarray(c, dtype=float)) for c in cols])
+    v = v[np.isfinite(v)]
+    if log:
+        v = np.log10(v[v > 0])
+    if not v.size:
+        return
+    lo, hi = float(v.min()), float(v.max())
+    d = (hi - lo) * pad
+    if hi - lo <= 1e-12 * max(1.0, abs(lo), abs(hi)):  # one value: a span around it
+        d = 0.5 if log else max(0.1 * abs(lo), 1.0)
+    lo, hi = lo - d, hi + d
+    if log:
+        lo, hi = 10.0**lo, 10.0**hi
+    if (rng.start, rng.end) != (lo, hi):
+        rng.update(start=lo, end=hi, reset_start=lo, reset_end=hi)
+
+
 def _set_text(pane: pn.pane.HTML, text: str) -> None:
     if pane.object != text:
         pane.object = text
 
 
-def _marker_html(lin_rev: int, lin_ms: float, nl_rev: int, nl_ms: float) -> str:
-    return "".join(
-        f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
-        for stage, rev, ms in (("linear", lin_rev, lin_ms), ("nonlinear", nl_rev, nl_ms))
-    )
+def _marker_html(stage: str, rev: int, ms: float) -> str:
+    return f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
 
 
 def _error_html(field: str, text: str) -> str:
@@ -834,5 +943,5 @@ def page(initial: core.Settings):
     """
     studio = Studio(initial)
     studio.sync_url()
-    studio.update()
+    studio.update(split=False)
     return studio.layout
