@@ -648,10 +648,14 @@ def _rev(page, key: str) -> int:
     return int(page.evaluate(f"() => +window.__findRev('{key}').dataset.rev"))
 
 
-def _change(page, action, server: list | None = None, seen: list | None = None) -> tuple[float, float]:
-    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown
-    to the end of the first frame in which every plot has painted what the server sent.  ``server`` collects
-    the server's own compute times, ``seen`` the times at which the new marker was first seen (before the paint)."""
+def _change(
+    page, action, server: list | None = None, seen: list | None = None, painted: list | None = None
+) -> tuple[float, float]:
+    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), each from the keydown
+    to the end of the frame of the last repaint of a plot of its group after its marker came (the linear views:
+    step, impulse, pole-zero, root locus, Bode, Nyquist; the run: the run and its u).  ``server`` collects the
+    server's own compute times, ``seen`` the times at which each new marker was first seen (before the paint),
+    ``painted`` whether each group's plots did repaint (else its time is the marker's)."""
     lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
     page.evaluate(RESET_BOTH)
     action()
@@ -666,6 +670,12 @@ def _change(page, action, server: list | None = None, seen: list | None = None) 
         )
     if seen is not None:
         seen.append([s_lin, s_nl])
+    if painted is not None:
+        painted.append(
+            page.evaluate(
+                "() => [window.__paints.linear.last >= window.__sl, window.__paints.nonlinear.last >= window.__sn]"
+            )
+        )
     return t_lin, t_nl
 
 
@@ -724,15 +734,18 @@ def test_studio_in_the_browser(tmp_path):
         theirs = np.sort_complex(_poles(ref["closed_loop_poles"]))
         np.testing.assert_allclose(ours, theirs, rtol=1e-9)
 
-        # redraw latency: 20 slider changes, from the keydown to the end of the frame in which every plot has
-        # painted the new views (reported, not asserted: timings on this shared machine are noise for a pass/fail
-        # line); ``seen`` is when the new marker first showed, before that frame's paint (the figure quoted before)
+        # redraw latency: 20 slider changes; the linear views from the keydown to the end of the frame of the last
+        # linear-view plot's repaint (they come in a message of their own), the run to the end of the frame of its
+        # plots' last repaint (reported, not asserted: timings on this shared machine are noise for a pass/fail
+        # line); ``seen`` is when each new marker first showed, before that frame's paint
         server: list = []
         seen: list = []
+        painted: list = []
         lat = [
-            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server, seen)
+            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server, seen, painted)
             for i in range(20)
         ]
+        assert all(lin and nl for lin, nl in painted), painted  # each group's plots repainted on every change
         lin_ms = statistics.median(t for t, _ in lat)
         nl_ms = statistics.median(t for _, t in lat)
         seen_ms = [statistics.median(x[i] for x in seen) for i in (0, 1)]
@@ -751,12 +764,13 @@ def test_studio_in_the_browser(tmp_path):
         out_dir = Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path))
         (out_dir / "studio_latency.json").write_text(json.dumps(report))
         print(
-            f"\nstudio redraw latency, median of 20 Q-slider changes, keydown to painted plots: linear views "
-            f"{lin_ms:.0f} ms, nonlinear run {nl_ms:.0f} ms (marker seen at {seen_ms[0]:.0f} ms; server compute "
+            f"\nstudio redraw latency, median of 20 Q-slider changes, keydown to the last plot of each repainted: "
+            f"linear views {lin_ms:.0f} ms, nonlinear run {nl_ms:.0f} ms (markers seen at {seen_ms[0]:.0f} / "
+            f"{seen_ms[1]:.0f} ms; server compute "
             f"{srv[0]:.0f} / {srv[1]:.0f} ms); targets 100 / 250 ms; 1-min load average {load:.1f} on "
             f"{os.cpu_count()} cores"
         )
-        assert len(lat) == 20 and all(0 < s_ <= t for (t, _), (s_, _) in zip(lat, seen))
+        assert len(lat) == 20 and all(0 < s_ <= t and 0 < sn <= tn for (t, tn), (s_, sn) in zip(lat, seen))
 
         # the framework's own round trip for the same kind of change, in the same browser: with Panel's default
         # 50 ms hold on incoming changes and with the studio's

@@ -23,6 +23,7 @@ import traceback
 import numpy as np
 import panel as pn
 import param
+from bokeh.core.property.validation import without_property_validation
 from bokeh.models import ColumnDataSource, CustomJSTickFormatter, Range1d
 from bokeh.plotting import figure
 
@@ -486,7 +487,7 @@ class Studio:
         # the client time, measured); few of them, each set only when its text changed (~10 ms of server
         # work per pane update under load)
         self.plant_info = pn.pane.HTML("", width=330)
-        self.design_info = pn.pane.HTML("", width=560)  # K, poles, margins, verdicts and step metrics
+        self.design_info = pn.pane.HTML("", width=840)  # K, poles, margins, verdicts and step metrics
         self.nl_info = pn.pane.HTML("", width=560)
         # the redraw counts of the linear views and of the run, each with the server's time from the input event
         # to its redraw [ms], for the browser test (each pane goes out with the redraw it counts)
@@ -578,6 +579,7 @@ class Studio:
         self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
 
     # ------------------------------------------------------------------ updates
+    @without_property_validation  # Bokeh's switch for update callbacks: the values set here are ours (~1 ms)
     def update(self, split: bool = True) -> None:
         """Recompute the linear views and send them; then the nonlinear run, in a message of its own; never raise.
 
@@ -603,6 +605,7 @@ class Studio:
             # for the writes of one callback before it runs the next)
             pn.state.execute(self._run_nonlinear_later, schedule=True)
 
+    @without_property_validation
     def _run_nonlinear_later(self) -> None:
         if self._pending:  # a newer change is queued: its update starts the run of its own scenario
             return
@@ -910,6 +913,16 @@ def _error_html(field: str, text: str) -> str:
     return f'<div id="error-{field}" style="color:#b00020;font-weight:bold;max-width:330px">{html.escape(text)}</div>'
 
 
+#: the step_info table's look: room between the columns, numbers right-aligned under a ruled header
+METRICS_STYLE = (
+    "<style>#studio-metrics{font-size:9.5pt;border-collapse:collapse;margin-top:8px}"
+    "#studio-metrics th,#studio-metrics td{padding:3px 10px;text-align:right;white-space:nowrap}"
+    "#studio-metrics th{border-bottom:1px solid #999;font-weight:600}"
+    "#studio-metrics td:nth-child(-n+2),#studio-metrics th:nth-child(-n+2){text-align:left}"
+    "#studio-metrics tr:nth-child(even) td{background:#f4f6f8}</style>"
+)
+
+
 def _metrics_table(step, impulse) -> str:
     rows = []
     for r in (step, impulse):
@@ -925,7 +938,7 @@ def _metrics_table(step, impulse) -> str:
         "<tr><th></th><th>signal</th><th>rise [s]</th><th>settling 2% [s]</th><th>overshoot [%]</th>"
         "<th>peak</th><th>peak time [s]</th><th>final</th></tr>"
     )
-    return f"<table id='studio-metrics' style='font-size:9pt;border-collapse:collapse'>{head}{''.join(rows)}</table>"
+    return f"{METRICS_STYLE}<table id='studio-metrics'>{head}{''.join(rows)}</table>"
 
 
 def page(initial: core.Settings):
