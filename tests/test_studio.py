@@ -339,6 +339,41 @@ def test_what_the_page_leaves_out_of_a_scenario_is_said():
     assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith(("analysis", "simulation"))]
 
 
+@pytest.mark.filterwarnings(
+    "ignore:Widget.name is deprecated:PendingDeprecationWarning"
+)  # Panel 1.9, the page's labels
+def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
+    """The plots' ranges are set by the server from the data (no DataRange1d in the browser): a redraw fits them,
+    a range the user panned stays where the user put it while its reset view follows the data, and after a
+    reset it follows the data again."""
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc
+
+    from invpend.studio import app
+
+    doc = Document()
+    with set_curdoc(doc):
+        st = app.Studio(core.Settings())
+        doc.add_root(st.layout.get_root(doc))
+        st.update(split=False)
+        y = st.fig_imp.y_range
+        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        lo, hi = x.min(), x.max()
+        assert (y.start, y.end) == (y.reset_start, y.reset_end) == (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+        assert (st.fig_mag.x_range.start, st.fig_mag.x_range.end) == (core.OMEGA[0], core.OMEGA[-1])
+        y.update(start=-5.0, end=5.0)  # the user pans
+        before = y.reset_start
+        st.widgets["q1"].value = 1.0
+        st.update(split=False)
+        assert (y.start, y.end) == (-5.0, 5.0) and y.reset_start != before
+        y.update(start=y.reset_start, end=y.reset_end)  # the reset tool
+        st.widgets["q1"].value = 2.0
+        st.update(split=False)
+        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        assert y.start == pytest.approx(x.min() - 0.05 * (x.max() - x.min()), rel=1e-12)
+        assert (y.start, y.end) == (y.reset_start, y.reset_end)
+
+
 @pytest.mark.parametrize("ts", [0.0, 0.02])
 def test_ramp_reference_is_a_staircase_reaching_the_target(ts):
     """A ramp from 0 at t = 1 s to 0.3 m at t = 3 s: steps every 10 ms (continuous) or every Ts (what a sampled

@@ -879,6 +879,8 @@ def _send(src: ColumnDataSource, **cols) -> None:
 def _fit(rng: Range1d, *cols, pad: float = 0.05, log: bool = False) -> None:
     """Set ``rng`` (and its reset view) to the finite span of ``cols``, widened by ``pad`` of the span on each
     side (of its log10 on a log axis) as Bokeh's DataRange1d does; left as it is when no value is finite.
+    A range the user has panned or zoomed stays where it is (only its reset view follows the data), as a
+    DataRange1d stops following the data once the user moved it.
 
     The server sets the ranges with the data, in the same message: a DataRange1d is worked out in the browser on
     each paint and sends its new bounds back to the server, whose replies made every plot paint a second time.
@@ -896,8 +898,12 @@ def _fit(rng: Range1d, *cols, pad: float = 0.05, log: bool = False) -> None:
     lo, hi = lo - d, hi + d
     if log:
         lo, hi = 10.0**lo, 10.0**hi
-    if (rng.start, rng.end) != (lo, hi):
-        rng.update(start=lo, end=hi, reset_start=lo, reset_end=hi)
+    # moved by the user: the last fit is the reset view (none before the first fit)
+    moved = rng.reset_start is not None and (rng.start, rng.end) != (rng.reset_start, rng.reset_end)
+    if (rng.reset_start, rng.reset_end) != (lo, hi):
+        rng.update(reset_start=lo, reset_end=hi)
+    if not moved and (rng.start, rng.end) != (lo, hi):
+        rng.update(start=lo, end=hi)
 
 
 def _set_text(pane: pn.pane.HTML, text: str) -> None:
