@@ -339,6 +339,41 @@ def test_what_the_page_leaves_out_of_a_scenario_is_said():
     assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith(("analysis", "simulation"))]
 
 
+@pytest.mark.filterwarnings(
+    "ignore:Widget.name is deprecated:PendingDeprecationWarning"
+)  # Panel 1.9, the page's labels
+def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
+    """The plots' ranges are set by the server from the data (no DataRange1d in the browser): a redraw fits them,
+    a range the user panned stays where the user put it while its reset view follows the data, and after a
+    reset it follows the data again."""
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc
+
+    from invpend.studio import app
+
+    doc = Document()
+    with set_curdoc(doc):
+        st = app.Studio(core.Settings())
+        doc.add_root(st.layout.get_root(doc))
+        st.update(split=False)
+        y = st.fig_imp.y_range
+        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        lo, hi = x.min(), x.max()
+        assert (y.start, y.end) == (y.reset_start, y.reset_end) == (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+        assert (st.fig_mag.x_range.start, st.fig_mag.x_range.end) == (core.OMEGA[0], core.OMEGA[-1])
+        y.update(start=-5.0, end=5.0)  # the user pans
+        before = y.reset_start
+        st.widgets["q1"].value = 1.0
+        st.update(split=False)
+        assert (y.start, y.end) == (-5.0, 5.0) and y.reset_start != before
+        y.update(start=y.reset_start, end=y.reset_end)  # the reset tool
+        st.widgets["q1"].value = 2.0
+        st.update(split=False)
+        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        assert y.start == pytest.approx(x.min() - 0.05 * (x.max() - x.min()), rel=1e-12)
+        assert (y.start, y.end) == (y.reset_start, y.reset_end)
+
+
 @pytest.mark.parametrize("ts", [0.0, 0.02])
 def test_ramp_reference_is_a_staircase_reaching_the_target(ts):
     """A ramp from 0 at t = 1 s to 0.3 m at t = 3 s: steps every 10 ms (continuous) or every Ts (what a sampled
@@ -478,25 +513,32 @@ FIND_REV = """
       };
       return (window.__found[stage] = walk(document));
     };
-    // every Bokeh plot's repaint is timed: ``last`` when the last one ended, ``frame`` when the browser's frame
-    // after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
-    window.__paints = {last: 0, frame: 0};
+    // every Bokeh plot's repaint is timed, per group (the plot's tag studio-linear or studio-nonlinear; a plot
+    // without one counts in both): ``last`` when the group's last repaint ended, ``frame`` when the browser's
+    // frame after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
+    window.__paints = {linear: {last: 0, frame: 0}, nonlinear: {last: 0, frame: 0}};
     window.__hookPaint = () => {
       if (window.__hooked || !window.Bokeh) return;
       const {PlotView} = window.Bokeh.require("models/plots/plot");
       const repaint = PlotView.prototype.repaint;
       PlotView.prototype.repaint = function (...args) {
         const out = repaint.apply(this, args);
-        window.__paints.last = performance.now();
-        setTimeout(() => { window.__paints.frame = performance.now(); }, 0);
+        const now = performance.now(), tags = this.model.tags || [];
+        const mine = Object.keys(window.__paints).filter((g) => tags.includes('studio-' + g));
+        for (const g of mine.length ? mine : Object.keys(window.__paints)) {
+          const p = window.__paints[g];
+          p.last = now;
+          setTimeout(() => { p.frame = performance.now(); }, 0);
+        }
         return out;
       };
       window.__hooked = true;
     };
-    // the redraw after a marker seen at ``seen`` [ms]: the end of the frame of the last plot repaint since,
-    // once no plot has repainted for ``quiet`` ms (``seen`` itself when no plot repainted); null before that
-    window.__redrawn = (seen, quiet) => {
-      const p = window.__paints, now = performance.now();
+    // the redraw of ``group`` after its marker was seen at ``seen`` [ms]: the end of the frame of the group's last
+    // plot repaint since, once none of its plots has repainted for ``quiet`` ms (``seen`` itself when none
+    // repainted); null before that
+    window.__redrawn = (seen, quiet, group) => {
+      const p = window.__paints[group], now = performance.now();
       if (p.last < seen) return now - seen > quiet ? seen : null;
       return now - p.last > quiet && p.frame >= p.last ? p.frame : null;
     };
@@ -511,21 +553,22 @@ WAIT_REV = """([stage, prev, quiet]) => {
     window.__hookPaint();
     const e = window.__findRev(stage);
     if (window.__s1 == null && e && +e.dataset.rev > prev) window.__s1 = performance.now();
-    if (window.__s1 != null) window.__t1 = window.__redrawn(window.__s1, quiet);
+    if (window.__s1 != null) window.__t1 = window.__redrawn(window.__s1, quiet, stage);
     return window.__t1 != null;
 }"""
 RESET_REV = "() => { window.__s1 = window.__t1 = null; }"
 
 #: both markers: ``__sl`` / ``__sn`` when the new marker is first seen (an animation frame, before the plots of
-#: that frame are painted), ``__tl`` / ``__tn`` when the plots are repainted after it (the redraw latency)
+#: that frame are painted), ``__tl`` / ``__tn`` when the plots of its group (the linear views; the run) are
+#: repainted after it (the redraw latencies)
 WAIT_BOTH = """([lin, nl, quiet]) => {
     window.__hookPaint();
     const seen = (stage, prev) => { const e = window.__findRev(stage); return e && +e.dataset.rev > prev; };
     const now = performance.now();
     if (window.__sl === null && seen('linear', lin)) window.__sl = now;
     if (window.__sn === null && seen('nonlinear', nl)) window.__sn = now;
-    if (window.__sl !== null && window.__tl === null) window.__tl = window.__redrawn(window.__sl, quiet);
-    if (window.__sn !== null && window.__tn === null) window.__tn = window.__redrawn(window.__sn, quiet);
+    if (window.__sl !== null && window.__tl === null) window.__tl = window.__redrawn(window.__sl, quiet, 'linear');
+    if (window.__sn !== null && window.__tn === null) window.__tn = window.__redrawn(window.__sn, quiet, 'nonlinear');
     return window.__tl !== null && window.__tn !== null;
 }"""
 RESET_BOTH = "() => { window.__sl = window.__sn = window.__tl = window.__tn = null; }"
@@ -640,10 +683,14 @@ def _rev(page, key: str) -> int:
     return int(page.evaluate(f"() => +window.__findRev('{key}').dataset.rev"))
 
 
-def _change(page, action, server: list | None = None, seen: list | None = None) -> tuple[float, float]:
-    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), from the keydown
-    to the end of the first frame in which every plot has painted what the server sent.  ``server`` collects
-    the server's own compute times, ``seen`` the times at which the new marker was first seen (before the paint)."""
+def _change(
+    page, action, server: list | None = None, seen: list | None = None, painted: list | None = None
+) -> tuple[float, float]:
+    """Do one input change; (ms to the redrawn linear views, ms to the redrawn nonlinear run), each from the keydown
+    to the end of the frame of the last repaint of a plot of its group after its marker came (the linear views:
+    step, impulse, pole-zero, root locus, Bode, Nyquist; the run: the run and its u).  ``server`` collects the
+    server's own compute times, ``seen`` the times at which each new marker was first seen (before the paint),
+    ``painted`` whether each group's plots did repaint (else its time is the marker's)."""
     lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
     page.evaluate(RESET_BOTH)
     action()
@@ -658,6 +705,12 @@ def _change(page, action, server: list | None = None, seen: list | None = None) 
         )
     if seen is not None:
         seen.append([s_lin, s_nl])
+    if painted is not None:
+        painted.append(
+            page.evaluate(
+                "() => [window.__paints.linear.last >= window.__sl, window.__paints.nonlinear.last >= window.__sn]"
+            )
+        )
     return t_lin, t_nl
 
 
@@ -716,15 +769,18 @@ def test_studio_in_the_browser(tmp_path):
         theirs = np.sort_complex(_poles(ref["closed_loop_poles"]))
         np.testing.assert_allclose(ours, theirs, rtol=1e-9)
 
-        # redraw latency: 20 slider changes, from the keydown to the end of the frame in which every plot has
-        # painted the new views (reported, not asserted: timings on this shared machine are noise for a pass/fail
-        # line); ``seen`` is when the new marker first showed, before that frame's paint (the figure quoted before)
+        # redraw latency: 20 slider changes; the linear views from the keydown to the end of the frame of the last
+        # linear-view plot's repaint (they come in a message of their own), the run to the end of the frame of its
+        # plots' last repaint (reported, not asserted: timings on this shared machine are noise for a pass/fail
+        # line); ``seen`` is when each new marker first showed, before that frame's paint
         server: list = []
         seen: list = []
+        painted: list = []
         lat = [
-            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server, seen)
+            _change(page, lambda i=i: handle.press("ArrowLeft" if i % 2 else "ArrowRight"), server, seen, painted)
             for i in range(20)
         ]
+        assert all(lin and nl for lin, nl in painted), painted  # each group's plots repainted on every change
         lin_ms = statistics.median(t for t, _ in lat)
         nl_ms = statistics.median(t for _, t in lat)
         seen_ms = [statistics.median(x[i] for x in seen) for i in (0, 1)]
@@ -743,12 +799,13 @@ def test_studio_in_the_browser(tmp_path):
         out_dir = Path(os.environ.get("STUDIO_LATENCY_OUT", tmp_path))
         (out_dir / "studio_latency.json").write_text(json.dumps(report))
         print(
-            f"\nstudio redraw latency, median of 20 Q-slider changes, keydown to painted plots: linear views "
-            f"{lin_ms:.0f} ms, nonlinear run {nl_ms:.0f} ms (marker seen at {seen_ms[0]:.0f} ms; server compute "
+            f"\nstudio redraw latency, median of 20 Q-slider changes, keydown to the last plot of each repainted: "
+            f"linear views {lin_ms:.0f} ms, nonlinear run {nl_ms:.0f} ms (markers seen at {seen_ms[0]:.0f} / "
+            f"{seen_ms[1]:.0f} ms; server compute "
             f"{srv[0]:.0f} / {srv[1]:.0f} ms); targets 100 / 250 ms; 1-min load average {load:.1f} on "
             f"{os.cpu_count()} cores"
         )
-        assert len(lat) == 20 and all(0 < s_ <= t for (t, _), (s_, _) in zip(lat, seen))
+        assert len(lat) == 20 and all(0 < s_ <= t and 0 < sn <= tn for (t, tn), (s_, sn) in zip(lat, seen))
 
         # the framework's own round trip for the same kind of change, in the same browser: with Panel's default
         # 50 ms hold on incoming changes and with the studio's
