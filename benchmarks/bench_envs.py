@@ -13,12 +13,11 @@ reset on termination / truncation as a training loop does):
   (numpy, the fastest thing Gymnasium offers), the bridge and exact Balance,
   each with numba's threads and on one thread;
 - a rendered rgb_array frame against a step;
-- the ceiling of exact mode: the lanes' right-hand side alone (ns per plant
-  and evaluation, one thread, :func:`invpend.sim.stepper._lanes_rhs` in a
-  compiled loop), times the evaluations one 20 ms period takes (6 per
-  Dormand-Prince step, counted, plus 2 for the first step size), on all of
-  numba's threads: the fastest exact mode could step at the engine's
-  tolerances, against Gymnasium's vector env.
+- where exact mode's step goes: the integration alone
+  (:func:`invpend.sim.dop853.advance_rows` on the environments' rows, one
+  thread, timed in this process), the share of env-steps that took more than
+  the one DOP853 step of the period (counted over random-force Balance
+  episodes), and the rest of a step (prepare, finish, the Python wrapper).
 
 Timings on a shared 2-core machine are noisy: blocks are interleaved and the
 best kept, and only ratios measured here, in this process, are printed.
@@ -130,15 +129,12 @@ def main() -> None:
     for name, r in rates.items():
         print(f"  {name:40s} {r:14,.0f}   {r / ref:6.3f}x   {med[name]:14,.0f}   {med[name] / med_ref:6.3f}x")
     print(f"  bridge vs Gymnasium's vector env over {m} steps: largest observation difference {diff:.1e}")
-    import numba
-
-    ns, evals, ceiling = exact_ceiling(vecs["CartPoleBalance-v0 exact, threads"][0], numba.get_num_threads(), 5)
-    exact = max(med["CartPoleBalance-v0 exact, threads"], med["CartPoleBalance-v0 exact, 1 thread"])
+    integ, n_more, n_rows = exact_breakdown(vecs["CartPoleBalance-v0 exact, 1 thread"][0], F, args.repeats)
+    med_exact = N / med["CartPoleBalance-v0 exact, 1 thread"]
     print(
-        f"  exact-mode ceiling: {ns:.1f} ns a lane right-hand side (1 thread) x {evals:.1f} evaluations an env-step"
-        f" -> {ceiling:,.0f} env-steps/s on {numba.get_num_threads()} threads = {ceiling / ref:.2f}x Gymnasium;"
-        f" exact mode reaches {exact / ceiling:.0%} of it (median step; one thread:"
-        f" {med['CartPoleBalance-v0 exact, 1 thread'] / (ceiling / numba.get_num_threads()):.0%} of one thread's)"
+        f"  exact mode, 1 thread: the integration alone {integ * 1e6:.1f} us a step ({integ / N * 1e9:.1f} ns an"
+        f" env-step), the rest of the median step {(med_exact - integ) * 1e6:.1f} us; {n_more} of {n_rows}"
+        f" env-steps ({n_more / n_rows:.2%}) took more than one DOP853 step"
     )
 
     print("\nrendering (rgb_array, 600 x 400) against a step of CartPoleBalance-v0:")
@@ -164,48 +160,30 @@ def main() -> None:
     print("\nload average (1, 5, 15 min) at the end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
-def exact_ceiling(vec_env, n_threads: int, repeats: int) -> tuple[float, float, float]:
-    """(ns per lane right-hand side on one thread, right-hand sides per env-step,
-    the env-steps/s they allow on n_threads) for the plants of ``vec_env``."""
-    from numba import njit
-
-    from invpend.sim import stepper
+def exact_breakdown(vec_env, forces, repeats: int) -> tuple[float, int, int]:
+    """(seconds of :func:`invpend.sim.dop853.advance_rows` for all rows of ``vec_env``, one
+    thread, best of ``repeats``; env-steps that took more than one step; env-steps counted)
+    over the force blocks ``forces`` (m, N, 1) from the environments' states."""
+    from invpend.sim import dop853
     from invpend.sim.loop import ATOL, RTOL
 
-    @njit(cache=False, error_model="numpy")
-    def rhs_loop(P, Y, reps, L):
-        _, Pl, F, _, K, _, V = stepper.lane_work(L)
-        Yl = np.zeros((4, L))
-        for l in range(L):
-            for q in range(7):
-                Pl[q, l] = P[l, q]
-            for i in range(4):
-                Yl[i, l] = Y[l, i]
-            F[l] = 1.0
-        for _ in range(reps):
-            stepper._lanes_rhs(Yl, K[1], Pl, F, True, V[0], V[1])
-            for l in range(L):
-                Yl[0, l] += 1e-12 * K[1, 1, l]  # a dependency, so that no evaluation is skipped
-        return Yl[0, 0]
-
     env = vec_env.unwrapped
-    L, reps = stepper.LANES, 20_000
-    P, Z = env.params[:L].copy(), env.state[:L].copy()
-    rhs_loop(P, Z, 10, L)
-    best = np.inf
-    for _ in range(repeats):
-        t = time.perf_counter()
-        rhs_loop(P, Z, reps, L)
-        best = min(best, time.perf_counter() - t)
-    ns = best / reps / L * 1e9
-    K, y_tmp, out = np.empty((stepper._N_STAGES + 1, 4)), np.empty(4), np.empty(4)
-    P_all, Z_all = env.params, env.state
-    steps = [
-        stepper.advance(P_all[i], Z_all[i], f, 0.02, True, RTOL, ATOL, K, y_tmp, out)
-        for i, f in zip(range(env.num_envs), np.random.default_rng(0).uniform(-10, 10, env.num_envs))
-    ]
-    evals = 6 * float(np.mean(steps)) + 2
-    return ns, evals, n_threads / (evals * ns * 1e-9)
+    N = env.num_envs
+    W = np.zeros((3, N))
+    skip = np.zeros(N, dtype=np.bool_)
+    vec_env.reset(seed=2)
+    best, more = np.inf, 0
+    for rep in range(max(repeats, 1)):
+        for f in forces:
+            PT, S0 = np.ascontiguousarray(env.params.T), np.ascontiguousarray(env.state.T)
+            u = np.clip(f[:, 0].astype(float), -env.config.max_force, env.config.max_force)
+            S = S0.copy()
+            t = time.perf_counter()
+            n = dop853.advance_rows(PT, S, u, skip, env.config.dt, RTOL, ATOL, W, 0, N)
+            best = min(best, time.perf_counter() - t)
+            more += n if rep == 0 else 0
+            vec_env.step(f)
+    return best, more, N * len(forces)
 
 
 def rates_single_step(env) -> float:

@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 gym = pytest.importorskip("gymnasium")
 
@@ -114,7 +115,10 @@ def test_bridge_vector_equals_gymnasium_vector_env(seed):
 
 def test_exact_mode_equals_the_engine():
     """A held-force sequence stepped by Balance in exact mode is the engine's
-    open loop with that force as a series disturbance (as test_stepper)."""
+    open loop with that force as a series disturbance (as test_stepper), and the
+    exact solution.  The engine runs at rtol 1e-12 here: at its default 1e-10 its
+    own error on this 2 s fall (pendulum swinging through 6 rad at up to 13 rad/s)
+    is 4.7e-9 against the reference below, exact mode's (DOP853 at 1e-10) 4.1e-11."""
     dt, n = 0.02, 100
     env = _quiet_make("invpend/CartPoleBalance-v0", theta_limit=np.inf, x_limit=np.inf, max_force=5.0)
     obs, _ = env.reset(seed=3)
@@ -133,9 +137,15 @@ def test_exact_mode_equals_the_engine():
         disturbances=(Disturbance("series", times=tuple(k * dt for k in range(n)), values=tuple(applied)),),
         theta_limit=float("inf"),
     )
-    tr = simulate(loop, z0, duration=n * dt, output_dt=dt)
+    tr = simulate(loop, z0, duration=n * dt, output_dt=dt, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(np.array(zs), tr.z, rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.array(observed), conventions.convert_state(tr.z, P4, GYM), rtol=0, atol=1e-9)
+    # the exact solution: scipy's DOP853 at rtol 1e-13, period by period from the same start
+    ref = [z0]
+    for u in applied:
+        f = lambda t, z, u=u: state_derivative(PROBLEM4, z, u)  # noqa: E731
+        ref.append(solve_ivp(f, (0, dt), ref[-1], method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1])
+    np.testing.assert_allclose(np.array(zs), np.array(ref), rtol=0, atol=2e-10)
 
 
 def test_lqr_keeps_balance_up_and_the_quadratic_reward_is_the_lqr_cost():
@@ -276,7 +286,7 @@ def test_per_environment_parameters_in_the_vector_env():
     vec.step(U)
     from invpend.sim.stepper import step
 
-    for i, p in enumerate(plants):  # (the vector form's SIMD sin and cos: see the test below)
+    for i, p in enumerate(plants):  # (DOP853 against the stepper's Dormand-Prince pair: both within 1e-13 of exact)
         np.testing.assert_allclose(vec.unwrapped.state[i], step(Z0[i], float(U[i, 0]), 0.02, p), rtol=0, atol=1e-12)
     assert np.abs(vec.unwrapped.state[0] - vec.unwrapped.state[3]).max() > 1e-4  # the plants differ
 
@@ -417,10 +427,10 @@ def test_a_bad_vector_action_changes_nothing():
 
 @pytest.mark.parametrize("env_id", ["invpend/CartPoleSwingUp-v0", "invpend/CartPoleBalance-v0"])
 def test_vector_env_steps_like_the_single_env(env_id):
-    """One lane of the vector form is the single environment, step for step
-    (the same start draw, the same step control), until its episode ends: to
-    1e-12, not bit for bit, because the vector form integrates in SIMD lanes
-    whose sin and cos are the engine's polynomial (within 1.2e-16 of numpy's)."""
+    """One row of the vector form is the single environment, step for step
+    (the same start draw, the same integrator), until its episode ends: bit for
+    bit (both run :func:`invpend.sim.dop853.advance`'s arithmetic, the vector
+    form a row's first step in a vectorised loop)."""
     single = _quiet_make(env_id, action_delay=True)
     vec = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", action_delay=True)
     o1, _ = single.reset(seed=9)
@@ -430,35 +440,37 @@ def test_vector_env_steps_like_the_single_env(env_id):
     for f in rng.uniform(-10, 10, 300):
         s1 = single.step(np.array([f], dtype=np.float32))
         s2 = vec.step(np.array([[f]], dtype=np.float32))
-        np.testing.assert_allclose(s2[0][0], s1[0], rtol=0, atol=1e-12)
-        assert s2[1][0] == pytest.approx(s1[1], rel=1e-12, abs=1e-12) and s2[2][0] == s1[2]
+        np.testing.assert_array_equal(s2[0][0], s1[0])
+        assert s2[1][0] == s1[1] and s2[2][0] == s1[2]
         if s1[2]:
             break
 
 
-def test_lockstep_lanes_equal_the_one_plant_stepper():
-    """advance_lanes (the vector environments' exact integrator: LANES plants
-    side by side, each its own step sizes) against advance, one plant at a
-    time: per-plant parameters, random states and forces, a plant count that
-    is not a multiple of LANES, angles beyond the polynomial sin's range."""
-    from invpend.sim import stepper
-    from invpend.sim.loop import ATOL, RTOL
+def test_exact_vector_step_is_the_integrator_row_by_row():
+    """The exact vector environment's step (:func:`invpend.sim.dop853.advance_rows`) at
+    N = 37 (not a multiple of the blocks), with per-environment parameters, on one thread
+    and on numba's threads: every row is :func:`invpend.sim.dop853.advance`, bit for bit."""
+    from invpend.sim import dop853
 
-    rng = np.random.default_rng(12)
-    n = 3 * stepper.LANES + 5
-    base = np.array([PROBLEM4.M, PROBLEM4.m, PROBLEM4.b, PROBLEM4.l, PROBLEM4.I, PROBLEM4.g, PROBLEM4.c])
-    P = base * rng.uniform(0.7, 1.3, (n, 7))
-    Z = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-5, 5, n), rng.uniform(-1, 1, n), rng.uniform(-2, 2, n)])
-    Z[4, 0] = 2e5  # numpy's sin and cos in that lane only
-    U = rng.uniform(-20, 20, n)
-    out = np.full_like(Z, np.nan)
-    for chunks in (1, 2):
-        stepper._step_lanes(P, Z, U, 0.02, True, RTOL, ATOL, out, stepper.LANES, chunks)
-        K, y_tmp, one = np.empty((stepper._N_STAGES + 1, 4)), np.empty(4), np.empty(4)
-        for i in range(n):
-            assert stepper.advance(P[i], Z[i], U[i], 0.02, True, RTOL, ATOL, K, y_tmp, one) > 0
-            np.testing.assert_allclose(out[i], one, rtol=1e-13, atol=1e-13)
-        assert np.abs(out - Z).min(axis=0).max() > 0  # every plant moved
+    plants = [PROBLEM4.replace(M=1.0 + 0.05 * i, l=0.15 + 0.002 * i) for i in range(37)]
+    for threads in (False, True):
+        vec = gym.make_vec(
+            "invpend/CartPoleBalance-v0",
+            num_envs=37,
+            vectorization_mode="vector_entry_point",
+            params=plants,
+            threads=threads,
+            theta_limit=np.inf,
+        )
+        vec.reset(seed=4)
+        rng = np.random.default_rng(2)
+        for _ in range(5):
+            Z0, P = vec.unwrapped.state, vec.unwrapped.params
+            U = rng.uniform(-10, 10, (37, 1)).astype(np.float32)
+            vec.step(U)
+            for i in range(37):
+                *one, _ = dop853.advance(tuple(P[i]), *Z0[i], float(U[i, 0]), 0.02, 1e-10, 1e-12)
+                np.testing.assert_array_equal(vec.unwrapped.state[i], one)
 
 
 def test_import_envs_stays_light():

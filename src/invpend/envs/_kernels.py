@@ -4,10 +4,10 @@ period with their task's reward, termination and observation, in one call.
 Integrators:
 
 ``exact``
-    the plant stepper's integrator (:func:`invpend.sim.stepper.advance`: the
-    engine's Dormand-Prince 5(4) pair at the engine's tolerances) with the
-    force held over the period, the same numbers as
-    :func:`invpend.sim.stepper.step`.
+    the force held over the period, integrated at the engine's tolerances by
+    the DOP853 pair (:mod:`invpend.sim.dop853`: one step of 12 right-hand sides
+    per period where the engine's Dormand-Prince 5(4) pair takes about 5.3 of
+    6), the same numbers in the single and the vector environments.
 ``euler``, ``semi-implicit``
     Gymnasium's ``CartPole-v1`` integrators (``kinematics_integrator`` "euler"
     and its "semi-implicit euler"), reproduced on purpose as the bridge for
@@ -26,12 +26,11 @@ from numba import njit, prange, types
 from numba.extending import overload
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from ..sim import stepper
+from ..sim import dop853
 
 # the engine's compiled accelerations_core (numba cannot compile that function as it stands: it delegates
 # to accelerations_trig_core, a plain function the engine compiles beside it)
 from ..sim.engine import SINCOS_RANGE, _accel, _accel_trig, sincos
-from ..sim.stepper import advance
 
 EXACT, EULER, SEMI_IMPLICIT = 0, 1, 2
 INTEGRATORS = {"exact": EXACT, "euler": EULER, "semi-implicit": SEMI_IMPLICIT}
@@ -42,7 +41,12 @@ ALIVE, QUADRATIC, SMOOTH_UPRIGHT, SUTTON_BARTO = 0, 1, 2, 3
 #: four comparisons (NaN does not terminate, as there), never (swing-up)
 TERM_LIMITS, TERM_GYMNASIUM, TERM_NEVER = 0, 1, 2
 
-_N_WORK = stepper._N_STAGES + 1  # rows of the Dormand-Prince work array, as step_many allocates
+#: the vector environments' columns are padded to whole blocks of this many rows, and numba's threads
+#: take whole blocks
+BLOCK = 32
+#: rows of the vector environments' work array W: forces, rewards so far, starts (4), the exact
+#: integrator's work (3)
+W_ROWS = 9
 
 # dm_control's rewards.tolerance with its default value_at_margin = 0.1 and the
 # gaussian sigmoid: exp(-0.5 (d * scale)^2), scale = sqrt(-2 ln 0.1)
@@ -216,15 +220,16 @@ ONE_P, ONE_Z, ONE_U, ONE_OBS, ONE_OUT, ONE_SIZE = 0, 7, 11, 12, 16, 18
 
 
 @njit(cache=True, error_model="numpy")
-def step_one(buf, a, work):
+def step_one(buf, a):
     """The single environment's step (no threads) on its buffer (layout
     ``ONE_*``): the state advanced, the observation, reward and termination
-    written; ``work`` (stages + 2, 4) holds the integrator's work arrays."""
+    written."""
     p = buf[ONE_P : ONE_P + 7]
     z = buf[ONE_Z : ONE_Z + 4]
     F, reward = _before(z[0], z[1], z[2], z[3], buf[ONE_U], a)
     if int(a[INTEGRATOR]) == EXACT:
-        advance(p, z, F, a[DT], True, a[RTOL], a[ATOL], work[:_N_WORK], work[_N_WORK], z)
+        pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6])
+        z[0], z[1], z[2], z[3], _ = dop853.advance(pt, z[0], z[1], z[2], z[3], F, a[DT], a[RTOL], a[ATOL])
     else:
         z[0], z[1], z[2], z[3] = _euler_step(p, z[0], z[1], z[2], z[3], F, a)
     z[1], z[2], z[3], reward, term = _after(p[1], p[3], p[4], z[0], z[1], z[2], z[3], F, reward, a)
@@ -266,8 +271,9 @@ def _force_impl(act, fmax):
 # ---------------------------------------------------------------- N environments in one call
 # The vector environments keep their states and parameters as structure of arrays: S (4, n)
 # [theta, theta_dot, x, x_dot] (problem4) and PT (7, n) [M, m, b, l, I, g, c], n the number of
-# environments rounded up to whole blocks of lanes (the columns past num_envs are never read back).
-# W (6, n) is work: each step's forces, rewards so far and the starts of the rows reset.  A step
+# environments rounded up to whole blocks (BLOCK; the columns past num_envs are never read back).
+# W (W_ROWS, n) is work: each step's forces, rewards so far, the starts of the rows reset and the
+# exact integrator's work.  A step
 # is three passes: the actions checked, the forces and the starts of the finished environments
 # prepared (before anything changes); every plant advanced; then termination, reward and
 # observation, the finished environments put at their starts.
@@ -365,27 +371,10 @@ def _vec_euler(PT, S, a, W, r0, r1):
 
 
 @njit(**_VEC)
-def _vec_exact(PT, S, a, W, prev_done, r0, r1, work):
-    """Rows r0..r1-1 (r0 a multiple of the lanes) advanced by the exact
-    integrator in SIMD lockstep, blocks of L lanes (:func:`invpend.sim.stepper.advance_lanes`),
-    the finished ones left at their starts."""
-    Y, P, F, act, K, Wk, V = work
-    N = prev_done.shape[0]
-    L = Y.shape[1]
-    for b0 in range(r0, r1, L):
-        for l in range(L):
-            r = b0 + l
-            act[l] = r < N and not prev_done[r]
-            for i in range(4):
-                Y[i, l] = S[i, r]
-            for q in range(7):
-                P[q, l] = PT[q, r]
-            F[l] = W[0, r]
-        stepper.advance_lanes(P, Y, F, a[DT], True, a[RTOL], a[ATOL], act, K, Wk, V)
-        for l in range(L):
-            if act[l]:
-                for i in range(4):
-                    S[i, b0 + l] = Y[i, l]
+def _vec_exact(PT, S, a, W, prev_done, r0, r1):
+    """Rows r0..r1-1 advanced by the exact integrator (:func:`invpend.sim.dop853.advance_rows`:
+    every row's step in one vectorised loop), the finished ones left at their starts."""
+    dop853.advance_rows(PT, S, W[0], prev_done, a[DT], a[RTOL], a[ATOL], W[6:9], r0, r1)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -456,10 +445,10 @@ def _vec_finish(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc,
 
 
 @njit(**_VEC)
-def _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1, work):
+def _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1):
     """Rows r0..r1-1 of a vector step, once prepared: advanced, then finished."""
     if int(a[INTEGRATOR]) == EXACT:
-        _vec_exact(PT, S, a, W, prev_done, r0, r1, work)
+        _vec_exact(PT, S, a, W, prev_done, r0, r1)
     else:
         _vec_euler(PT, S, a, W, r0, r1)
     return _vec_finish(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1)
@@ -477,21 +466,20 @@ def step_vec(PT, S, actions, u_prev, a, W, steps, prev_done, starts, max_steps, 
     ``actions``), or 0 / 1 for -F_max / +F_max (integer ``actions``); with
     ``u_prev`` non-empty each applies the previous step's force (one-step
     delay).  ``PT`` (7, n) and ``S`` (4, n) are the parameters and states as
-    structure of arrays, n >= N rounded up to whole blocks of ``L`` lanes;
-    ``W`` (6, n) is work.  Returns how many environments finished (to reset at
+    structure of arrays, n >= N rounded up to whole blocks of ``L`` rows;
+    ``W`` (W_ROWS, n) is work.  Returns how many environments finished (to reset at
     the next step), or -1 (nothing changed) for an invalid action.
     """
     if not _vec_prepare(S, actions, u_prev, a, prev_done, starts, W):
         return -1
-    work = stepper.lane_work(L if int(a[INTEGRATOR]) == EXACT else 0)
-    return _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, 0, actions.shape[0], work)
+    return _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, 0, actions.shape[0])
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_vec_threads(PT, S, actions, u_prev, a, W, steps, prev_done, starts, max_steps, obs, rew, term, trunc, L,
                      n_chunks):  # fmt: skip
     """:func:`step_vec` on numba's threads: the rows split into ``n_chunks``
-    contiguous chunks of whole lane blocks, one a thread."""
+    contiguous chunks of whole blocks of ``L`` rows, one a thread."""
     if not _vec_prepare(S, actions, u_prev, a, prev_done, starts, W):
         return -1
     N = actions.shape[0]
@@ -499,10 +487,9 @@ def step_vec_threads(PT, S, actions, u_prev, a, W, steps, prev_done, starts, max
     n_chunks = max(1, min(n_blocks, n_chunks))
     n_done = 0
     for c in prange(n_chunks):
-        work = stepper.lane_work(L if int(a[INTEGRATOR]) == EXACT else 0)
         r0 = c * n_blocks // n_chunks * L
         r1 = min(N, (c + 1) * n_blocks // n_chunks * L)
-        n_done += _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1, work)
+        n_done += _vec_rows(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc, r0, r1)
     return n_done
 
 

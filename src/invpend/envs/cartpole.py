@@ -23,7 +23,6 @@ from gymnasium.vector.utils import batch_space
 from .. import conventions
 from ..errors import ModelError
 from ..params import Params, with_pendulum
-from ..sim.stepper import LANES
 from . import _kernels as k
 from .config import EnvConfig, configure, obs_permutation
 from .render import Renderer, Window
@@ -58,7 +57,7 @@ _OPTIONS_DOC = """
     ``dt``
         control period [s]: the force is held over it
     ``integrator``
-        "exact" (the engine's Dormand-Prince pair, force held), Gymnasium's "euler" or "semi-implicit"
+        "exact" (the DOP853 pair at the engine's tolerances, force held), Gymnasium's "euler" or "semi-implicit"
     ``max_force``
         force limit F_max [N]
     ``x_limit``, ``theta_limit``
@@ -155,7 +154,6 @@ class _CartPoleEnv(gym.Env):
         self._U = self._buf[k.ONE_U : k.ONE_U + 1]
         self._obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].reshape(1, 4)
         self._out = self._buf[k.ONE_OUT : k.ONE_OUT + 2]  # reward, terminated
-        self._work = np.empty((k._N_WORK + 1, 4))
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
@@ -215,7 +213,7 @@ class _CartPoleEnv(gym.Env):
         if self._delay:
             u, self._u_prev = self._u_prev, u
         self._U[0] = u
-        k.step_one(self._buf, self._args, self._work)
+        k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
         reward, terminated = float(self._out[0]), bool(self._out[1])
         if self._discrete and terminated:
@@ -296,16 +294,15 @@ class _CartPoleVectorEnv(VectorEnv):
         self.single_observation_space = _obs_space(cfg, self._dtype)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._fixed_rows = rows
-        # structure of arrays, the columns rounded up to whole blocks of lanes (the kernels' layout);
-        # fewer lanes for a few environments (a block computes all its lanes while one is live)
-        self._L = min(LANES, -(-num_envs // 8) * 8)
+        # structure of arrays, the columns rounded up to whole blocks of rows (the kernels' layout)
+        self._L = min(k.BLOCK, -(-num_envs // 8) * 8)
         n = -(-num_envs // self._L) * self._L
         self._PT = np.empty((7, n))
         self._PT[:] = _row(cfg.params)[:, None]
         if rows is not None:
             self._PT[:, :num_envs] = rows.T
         self._S = np.zeros((4, n))
-        self._W = np.zeros((6, n))  # the kernels' work: forces, rewards so far, starts
+        self._W = np.zeros((k.W_ROWS, n))  # the kernels' work: forces, rewards so far, starts, integrator
         self._u_prev = np.zeros(num_envs if cfg.action_delay else 0)
         self._rdtype = np.float32 if cfg.task == "gymnasium" else np.float64
         self._n_done = 0
@@ -411,8 +408,8 @@ class CartPoleBalanceEnv(_CartPoleEnv):
         """Balance the cart-pole of seed 001's Problem 4 with a continuous force (``invpend/CartPoleBalance-v0``).
 
     The plant is Problem 4's (M = 1.42 kg, m = 0.12 kg, b = 0.1 N s/m, l = 0.188 m,
-    I = 0.0014 kg m^2), integrated exactly (the engine's Dormand-Prince pair, force held over the
-    20 ms control period).
+    I = 0.0014 kg m^2), integrated exactly (force held over the 20 ms control period; the DOP853
+    pair at the engine's tolerances, :mod:`invpend.sim.dop853`).
 
     Parameters
     ----------

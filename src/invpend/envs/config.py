@@ -92,7 +92,7 @@ class EnvConfig:
     dt : float
         Control period [s]: the force is held over it.
     integrator : str
-        ``exact`` (the engine's Dormand-Prince pair), or Gymnasium's ``euler`` or ``semi-implicit``.
+        ``exact`` (the DOP853 pair at the engine's tolerances), or Gymnasium's ``euler`` or ``semi-implicit``.
     max_force : float
         Force limit F_max [N].
     x_limit : float
@@ -226,7 +226,7 @@ def configure(
     dt : float, optional
         Control period [s]: the force is held over it.
     integrator : str
-        ``exact`` (the engine's Dormand-Prince pair), or Gymnasium's ``euler`` or ``semi-implicit``.
+        ``exact`` (the DOP853 pair at the engine's tolerances), or Gymnasium's ``euler`` or ``semi-implicit``.
     max_force : float
         Force limit F_max [N].
     x_limit : float
