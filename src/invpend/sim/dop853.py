@@ -33,10 +33,13 @@ from .engine import H_MIN_REL, MAX_FACTOR, MIN_FACTOR, SAFETY, SINCOS_RANGE, _ac
 
 # The tableau: Hairer's DOP853 coefficients, the decimal literals of scipy's
 # scipy/integrate/_ivp/dop853_coefficients.py written the same way (so the same
-# floats: tests/test_dop853.py checks them equal).  Literal rather than
+# floats: tests/test_stepper_dop853.py checks them equal).  Literal rather than
 # imported: importing scipy.integrate costs a command 0.3 s or more.
+
+#: stages of a step (its right-hand sides: the error estimators do not use f at the new point)
 N_STAGES = 12
-A = np.zeros((N_STAGES + 1, N_STAGES))  # row N_STAGES is B
+#: the Runge-Kutta matrix a_sj (rows 1..11; row N_STAGES holds the weights B)
+A = np.zeros((N_STAGES + 1, N_STAGES))
 A[1, 0] = 5.26001519587677318785587544488e-2
 
 A[2, 0] = 1.97250569845378994544595329183e-2
@@ -107,15 +110,17 @@ A[12, 9] = -1.52160949662516078556178806805e-1
 A[12, 10] = 2.01365400804030348374776537501e-1
 A[12, 11] = 4.47106157277725905176885569043e-2
 
+#: the weights of the 8th-order solution
 B = A[N_STAGES].copy()
+#: the 3rd-order error estimator's weights (B minus the 3rd-order pair's), as scipy builds them
 E3 = np.zeros(N_STAGES + 1)
 E3[:-1] = B
-E3[:-1] = B.copy()
 E3[0] -= 0.244094488188976377952755905512
 E3[8] -= 0.733846688281611857341361741547
-
-E5 = np.zeros(N_STAGES + 1)
 E3[11] -= 0.220588235294117647058823529412e-1
+
+#: the 5th-order error estimator's weights
+E5 = np.zeros(N_STAGES + 1)
 E5[0] = 0.1312004499419488073250102996e-1
 E5[5] = -0.1225156446376204440720569753e1
 E5[6] = -0.4957589496572501915214079952
