@@ -1114,9 +1114,8 @@ def _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L):
 def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
     """:func:`dp_step` for L lanes at once (SIMD lockstep), each with its own step size.
 
-    The one lane step of invpend: the batch engine's closed loops and the stepper's
-    plants under held forces (:func:`invpend.sim.stepper.advance_lanes`) both call it with
-    their right-hand side ``f(Y, OUT, args)``, which writes dY/dt of all lanes into ``OUT``
+    The batch engine's lane step: its closed loops call it with their right-hand side
+    ``f(Y, OUT, args)``, which writes dY/dt of all lanes into ``OUT``
     (compiled; numba inlines it).  Lane by lane the same sums in the same order as
     :func:`dp_step`.  ``K[0]`` must hold f(Y); fills the stages ``K[1:]``, the 5th-order
     solutions ``Y_new`` and the error norms ``EN`` (1e10 where not finite).
