@@ -148,6 +148,36 @@ def test_exact_mode_equals_the_engine():
     np.testing.assert_allclose(np.array(zs), np.array(ref), rtol=0, atol=2e-10)
 
 
+def test_exact_mode_equals_simulate_at_its_defaults_period_by_period():
+    """Issue 13's claim as a user meets it: Balance near upright under an LQR
+    policy with a random push, each control period against ``invpend simulate``
+    (the engine at its DEFAULT tolerances) from the same state with the same held
+    force, to 1e-9 (measured: 1.1e-12).  Period by period, because a replay of
+    the whole held-force sequence is open loop about the upright, which
+    amplifies any difference by e^(6.45 t): over 1 s the engine's own
+    default-tolerance error alone grows to 1.3e-9, over 2 s to 8e-7."""
+    dt = 0.02
+    K = lqr(linearize(PROBLEM4), Q=np.diag([1.0, 1.0, 10.0, 1.0])).K.ravel()
+    env = _quiet_make("invpend/CartPoleBalance-v0")
+    env.reset(seed=0)
+    push = np.random.default_rng(5).uniform(-1, 1, 100)
+    worst, tilt = 0.0, 0.0
+    for k in range(100):
+        z0 = env.unwrapped.state
+        u = float(np.float32(np.clip(-K @ z0 + push[k], -10, 10)))
+        assert not env.step(np.array([u], dtype=np.float32))[2]
+        loop = Loop(
+            params=PROBLEM4,
+            controller=none(STATES),
+            disturbances=(Disturbance("series", times=(0.0,), values=(u,)),),
+            theta_limit=float("inf"),
+        )
+        z1 = simulate(loop, z0, duration=dt, output_dt=dt).z[-1]
+        worst = max(worst, np.abs(env.unwrapped.state - z1).max())
+        tilt = max(tilt, abs(z0[0]))
+    assert worst < 1e-9 and 0.01 < tilt < 0.2  # near upright, but moving
+
+
 def test_lqr_keeps_balance_up_and_the_quadratic_reward_is_the_lqr_cost():
     env = _quiet_make("invpend/CartPoleBalance-v0", reward="quadratic", Q=[1, 1, 1, 1], R=1.0)
     p = env.unwrapped.params
@@ -423,6 +453,27 @@ def test_a_bad_vector_action_changes_nothing():
     cont.reset(seed=0)
     with pytest.raises(InvpendError, match="finite"):
         cont.step(np.array([[1.0], [np.nan]]))
+
+
+def test_a_bad_single_action_is_one_clear_error_and_changes_nothing():
+    """The single continuous environment takes one force, as its action space
+    (shape (1,)) and the vector form (one force per environment) say: an action
+    with two or no numbers, or not a number, is an InvpendError naming it (not the
+    first of two forces silently, nor numpy's TypeError), and the state stays."""
+    env = _quiet_make("invpend/CartPoleBalance-v0")
+    env.reset(seed=0)
+    before = env.unwrapped.state
+    for bad in (np.array([1.0, 2.0]), np.zeros(0), "abc", [[1.0, 2.0]], None):
+        with pytest.raises(InvpendError, match=r"(one|finite) force \[N\]"):
+            env.unwrapped.step(bad)
+        np.testing.assert_array_equal(env.unwrapped.state, before)
+    for one in (np.array([1.5], dtype=np.float32), np.array([[1.5]]), 1.5, [1.5]):  # one number, any shape
+        env.reset(seed=0)
+        env.unwrapped.step(one)
+        z1 = env.unwrapped.state
+        env.reset(seed=0)
+        env.unwrapped.step(np.array([1.5], dtype=np.float32))
+        np.testing.assert_array_equal(env.unwrapped.state, z1)
 
 
 @pytest.mark.parametrize("env_id", ["invpend/CartPoleSwingUp-v0", "invpend/CartPoleBalance-v0"])

@@ -202,10 +202,13 @@ class _CartPoleEnv(gym.Env):
                 raise ModelError(f"action must be 0 (push left) or 1 (push right), got {action!r}")
             u = self._fmax if action == 1 else -self._fmax
         else:
-            try:
-                u = float(action[0])
-            except (TypeError, IndexError):
-                u = float(action)
+            try:  # one number, in any shape (the action space's (1,), a scalar, (1, 1))
+                a = np.asarray(action, dtype=float)
+            except (TypeError, ValueError):
+                a = None
+            if a is None or a.size != 1:
+                raise ModelError(f"action must be one force [N] (shape (1,)), got {action!r}")
+            u = float(a.reshape(1)[0])
             if not math.isfinite(u):
                 raise ModelError(f"action must be a finite force [N], got {action!r}")
         if not self._reset_done:
