@@ -100,3 +100,28 @@ def test_advance_rows_is_advance_row_by_row():
         multi += steps != 1
     assert np.isnan(S[:, 7]).all() and np.isfinite(S[:, 4]).all()
     assert more == multi > 5  # the rows whose first step was rejected (the NaN row too) went on alone
+
+
+def test_a_sliver_left_of_the_period_is_stepped_not_an_underflow(monkeypatch):
+    """scipy's step control tests the step it proposes against the smallest step, not the step
+    cut to the end of the interval: a period whose last accepted step ends a few ulp short of
+    ``dt`` takes that sliver as one more step (its state finite), rather than reporting a step
+    size underflow (NaN).  The step-size control run as Python (``advance.py_func``) on a stand-in
+    ``held_step`` whose error norms steer it there: a rejected first step (h -> 0.2 dt), an
+    error-free one (h kept), then one whose factor (about 3) lands its end near ``dt``."""
+    dt = 0.02
+    nominal = (3.0 / dop853.SAFETY) ** (1 / dop853.EXPONENT)
+    slivers = 0
+    for k in range(-600, 600):
+        norms, sizes = [1e10, 0.0, nominal * (1 + k * 1e-13)], []
+
+        def stand_in(p, y, F, h, rtol, atol, norms=norms, sizes=sizes):
+            sizes.append(h)
+            return y, (norms[len(sizes) - 1] if len(sizes) <= len(norms) else 0.0)
+
+        monkeypatch.setattr(dop853, "held_step", stand_in)
+        *z, steps = dop853.advance.py_func(tuple(ROW), 0.1, 0.0, 0.0, 0.0, 0.0, dt, RTOL, ATOL)
+        assert np.isfinite(z).all() and steps > 0, (k, sizes)
+        assert sum(sizes[1:]) == pytest.approx(dt, rel=1e-13)  # the accepted steps cover the period
+        slivers += sizes[-1] <= dop853.H_MIN_REL * max(1.0, dt)  # shorter than the smallest step
+    assert slivers > 10  # the case did occur

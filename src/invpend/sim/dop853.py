@@ -486,7 +486,9 @@ def advance(p, th, thd, x, xd, F, dt, rtol, atol):
     while True:
         rest = dt - t
         h_step = min(h, rest)
-        if not (h_step > H_MIN_REL * max(1.0, dt)):
+        # the step proposed, not the one cut to the period's end (as scipy): a sliver of a few ulp left
+        # after an accepted step is stepped, not a step size underflow
+        if not (h > H_MIN_REL * max(1.0, dt)):
             return np.nan, np.nan, np.nan, np.nan, -steps - 1
         y1, en = held_step(p, y, F, h_step, rtol, atol)
         if en > 1.0:
