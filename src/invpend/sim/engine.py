@@ -51,6 +51,7 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
+from numba import config as _numba_config
 from numba import njit, prange
 
 from ..models.nonlinear import accelerations_trig_core, force_for_cart_acceleration_core
@@ -308,6 +309,45 @@ def initial_step(f, args, y, K0, rtol, atol, h0_max, h_max, y_tmp, f_tmp):
 
 
 @njit(cache=True, inline=_INLINE)
+def shrink_factor(p):
+    """The factor for the step after a rejected one, from the power ``p`` = en^(-1/5) of its error
+    norm en > 1 (:func:`shrink` and the lanes compute it with libm's ``pow``).
+
+    Parameters
+    ----------
+    p : float
+        en ** (-1/5) of the rejected step's error norm en (dimensionless).
+
+    Returns
+    -------
+    float
+        The factor, in [MIN_FACTOR, 1).
+    """
+    return max(MIN_FACTOR, SAFETY * p)
+
+
+@njit(cache=True, inline=_INLINE)
+def grow_factor(p, rejected):
+    """The factor for the step after an accepted one, from the power ``p`` = en^(-1/5) of its error
+    norm en <= 1 (inf for en = 0); not above 1 right after a rejection.
+
+    Parameters
+    ----------
+    p : float
+        en ** (-1/5) of the accepted step's error norm en (dimensionless), inf if en = 0.
+    rejected : bool
+        Whether the step before it was rejected.
+
+    Returns
+    -------
+    float
+        The factor, at most MAX_FACTOR.
+    """
+    factor = min(MAX_FACTOR, SAFETY * p)
+    return min(1.0, factor) if rejected else factor
+
+
+@njit(cache=True, inline=_INLINE)
 def shrink(en):
     """The factor for the step after a rejected one (error norm ``en`` > 1).
 
@@ -321,7 +361,7 @@ def shrink(en):
     float
         The factor, in [MIN_FACTOR, 1).
     """
-    return max(MIN_FACTOR, SAFETY * en**_EXPONENT)
+    return shrink_factor(en**_EXPONENT)
 
 
 @njit(cache=True, inline=_INLINE)
@@ -340,8 +380,7 @@ def grow(en, rejected):
     float
         The factor, at most MAX_FACTOR.
     """
-    factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**_EXPONENT)
-    return min(1.0, factor) if rejected else factor
+    return grow_factor(np.inf if en == 0.0 else en**_EXPONENT, rejected)
 
 
 @njit(cache=True, inline=_INLINE)
@@ -956,8 +995,13 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
 #: them (the stepper's finding); 64 lanes amortise each small lane loop's set-up (measured, one
 #: thread: 104 ns a lane-step against 122 with 16 and 126 with 32 lanes)
 LANES = 64
-#: runs a thread takes at a time; its lanes are refilled from them as runs finish (8 runs a lane)
+#: the fewest runs a thread takes at a time (it takes its share of the runs, at least this many); its
+#: lanes are refilled from them as runs finish.  With 512-run blocks (8 runs a lane) the lanes idled
+#: in 5 % of the lane-steps while each block's last runs finished (10,000 runs of the benchmark)
 BLOCK = 512
+#: the threads numba may start (a constant of the compiled batch_core: ``numba.get_num_threads()`` in
+#: it would keep it out of numba's cache); with fewer threads set, a thread runs several blocks
+_THREADS = max(1, _numba_config.NUMBA_NUM_THREADS)
 
 # sin and cos that vectorise: Cody-Waite reduction by pi/2 (fdlibm's three-part pi/2) and
 # fdlibm's kernel polynomials (__kernel_sin, __kernel_cos)
@@ -1111,6 +1155,23 @@ def _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L):
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_stage(s, f, args, Y, K, H, out, acc, L):
+    """Stage s (1..6; 6: the new state) of :func:`lanes_dp_step`: its state into ``out`` (the plant
+    rows, then the controller states a row at a time), then f of it into ``K[s]``."""
+    _lanes_stage_plant(s, Y, K, H, out, L)
+    for i in range(4, Y.shape[0]):  # controller states, a row at a time
+        for l in range(L):
+            acc[l] = 0.0
+        for j in range(s):
+            a = RK_A[s, j] if s < N_STAGES else RK_B[j]
+            for l in range(L):
+                acc[l] += a * K[j, i, l]
+        for l in range(L):
+            out[i, l] = Y[i, l] + H[l] * acc[l]
+    f(out, K[s], args)
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
 def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
     """:func:`dp_step` for L lanes at once (SIMD lockstep), each with its own step size.
 
@@ -1145,19 +1206,15 @@ def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
         Lanes.
     """
     n = Y.shape[0]
-    for s in range(1, N_STAGES + 1):
-        out = Y_tmp if s < N_STAGES else Y_new
-        _lanes_stage_plant(s, Y, K, H, out, L)
-        for i in range(4, n):  # controller states, a row at a time
-            for l in range(L):
-                acc[l] = 0.0
-            for j in range(s):
-                a = RK_A[s, j] if s < N_STAGES else RK_B[j]
-                for l in range(L):
-                    acc[l] += a * K[j, i, l]
-            for l in range(L):
-                out[i, l] = Y[i, l] + H[l] * acc[l]
-        f(out, K[s], args)
+    # the stages written out, each with its index a constant: with a loop over the stages the sums'
+    # trip count s was a run-time value, and LLVM left the lane loops inside them scalar (35-50 ns a
+    # lane for the six stages' plant rows, measured; 11 ns with the index a constant)
+    _lanes_stage(1, f, args, Y, K, H, Y_tmp, acc, L)
+    _lanes_stage(2, f, args, Y, K, H, Y_tmp, acc, L)
+    _lanes_stage(3, f, args, Y, K, H, Y_tmp, acc, L)
+    _lanes_stage(4, f, args, Y, K, H, Y_tmp, acc, L)
+    _lanes_stage(5, f, args, Y, K, H, Y_tmp, acc, L)
+    _lanes_stage(6, f, args, Y, K, H, Y_new, acc, L)
     _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L)
     for i in range(4, n):
         for l in range(L):
@@ -1195,7 +1252,7 @@ def _lane_work(n, k_out, L):
     nc = n - 4
     lanes = (np.zeros((n, L)), np.zeros((N_STAGES + 1, n, L)), np.zeros((n, L)), np.zeros((n, L)), np.zeros(L),
              np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L), np.zeros(L),
-             np.zeros((7, L)), np.zeros((nc + 1, nc + 5, L)))  # fmt: skip
+             np.zeros((7, L)), np.zeros((nc + 1, nc + 5, L)), np.zeros((N_STAGES + 1, L)))  # fmt: skip
     flags = (np.full(L, -1), np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.int64), np.zeros(L), np.zeros(L),
              np.zeros(L), np.zeros(L))  # fmt: skip
     one = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N_STAGES + 1, n)), np.empty((n, 4)),
@@ -1227,43 +1284,50 @@ def _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, theta_limit, x
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lane_rows(Y, U, Yl, Kl, Y_new, l, t, h, t_stop, i_out, t_out, S, u_max, r):
-    """The output rows in (t, t_stop] of lane ``l``'s accepted step [t, t + h] into one run's
-    rows ``Y``, ``U``, as :func:`emit` writes them (the same sums in the same order), read
-    straight from the lane arrays; returns the next row index."""
-    n = Yl.shape[0]
+def _lanes_due(code, i_out, t_out, T, H, t_new, TH, L):
+    """For every lane whose step was accepted and holds its next output time: TH = that time's fraction
+    of the step (vectorised; :func:`emit`'s test and fraction); returns how many lanes, and TH < 0 for
+    the others."""
     k_out = t_out.shape[0]
-    t_tol = 1e-13 * max(1.0, t_stop)
-    while i_out < k_out and t_out[i_out] <= t_stop + t_tol:
-        th = (t_out[i_out] - t) / h
-        row = Y[i_out]
-        for i in range(n):
-            if th >= 1.0:
-                row[i] = Y_new[i, l]
-            else:
-                q0 = 0.0
-                q1 = 0.0
-                q2 = 0.0
-                q3 = 0.0
-                for s in range(N_STAGES + 1):
-                    k = Kl[s, i, l]
-                    q0 += k * RK_P[s, 0]
-                    q1 += k * RK_P[s, 1]
-                    q2 += k * RK_P[s, 2]
-                    q3 += k * RK_P[s, 3]
-                row[i] = Yl[i, l] + th * (h * q0 + th * (h * q1 + th * (h * q2 + th * (h * q3))))
-        u = _lti_output(S, row, 4, row, row[0], r)
-        U[i_out] = u_max if u > u_max else (-u_max if u < -u_max else u)
-        i_out += 1
-    return i_out
+    n_due = 0
+    for l in range(L):
+        j = min(i_out[l], k_out - 1)
+        t_j, tn = t_out[j], t_new[l]
+        due = code[l] == _ACCEPTED and i_out[l] < k_out and t_j <= tn + 1e-13 * max(1.0, tn)
+        th = (t_j - T[l]) / H[l]
+        TH[l] = th if due else -1.0
+        n_due += 1 if due else 0
+    return n_due
+
+
+@njit(cache=True, inline=_INLINE, error_model="numpy")
+def _lanes_dense(Y, K, Y_new, H, TH, W, OUT, L):
+    """OUT = the dense output of every lane's step at the fraction TH of it (Y_new where TH >= 1),
+    vectorised across lanes: the stages' weights W[s] = TH (P[s, 0] + TH (P[s, 1] + ...)) once for
+    all states, then Y + H sum_s W[s] K[s] (:func:`dense`'s polynomial summed by stage, half of
+    :func:`emit`'s arithmetic: within a few units in the last place of its rows)."""
+    for s in range(N_STAGES + 1):
+        w = W[s]
+        p0, p1, p2, p3 = RK_P[s, 0], RK_P[s, 1], RK_P[s, 2], RK_P[s, 3]
+        for l in range(L):
+            th = TH[l]
+            w[l] = th * (p0 + th * (p1 + th * (p2 + th * p3)))
+    for i in range(Y.shape[0]):
+        y, yn, out = Y[i], Y_new[i], OUT[i]
+        k0, k2, k3, k4, k5, k6 = K[0, i], K[2, i], K[3, i], K[4, i], K[5, i], K[6, i]
+        w0, w2, w3, w4, w5, w6 = W[0], W[2], W[3], W[4], W[5], W[6]
+        for l in range(L):  # (stage 1 has weight 0)
+            acc = w0[l] * k0[l] + w2[l] * k2[l] + w3[l] * k3[l] + w4[l] * k4[l] + w5[l] * k5[l] + w6[l] * k6[l]
+            v = y[l] + H[l] * acc
+            out[l] = yn[l] if TH[l] >= 1.0 else v
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_t, steps, work):
     """Runs a..b-1 on the lanes of ``work`` (:func:`_lane_work`): one vectorised Dormand-Prince
     step for all lanes, then the step-size control and the state update of every lane in
-    vectorised lane loops, the output rows lane by lane straight from the lane arrays
-    (:func:`_lane_rows`); the rare lanes whose step stopped the run (an event, a step-size
+    vectorised lane loops, the output rows of all lanes at once (:func:`_lanes_due`,
+    :func:`_lanes_dense`) written lane by lane; the rare lanes whose step stopped the run (an event, a step-size
     underflow) take the single-run pieces, and a new run enters a lane whose run ended
     (compiled without reference counting, as :func:`_integrate`)."""
     n = Z0.shape[1]
@@ -1272,7 +1336,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
     k_out = t_out.shape[0]
     swing_off = SwingUpArgs(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     # the lanes: states, stages, this step H, the step-size controller's proposal h_next, ...
-    (Yl, Kl, Y_new, Y_tmp, H, h_next, T, EN, acc, u, sn, cs, P, S), flags, one = work
+    (Yl, Kl, Y_new, Y_tmp, H, h_next, T, EN, acc, u, sn, cs, P, S, W), flags, one = work
     run, i_out, n_st, rejected, last, code, t_new = flags
     L = H.shape[0]  # a run-time trip count (see LANES)
     # one lane as the single-run pieces see it
@@ -1330,7 +1394,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             if code[l] != _SCALAR:
                 continue
             i = run[l]
-            t, h_step, en = T[l], H[l], EN[l]
+            t, h_step = T[l], H[l]
             event = EVENT_STEP
             event_time = t
             if h_step > H_MIN_REL * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:
@@ -1354,22 +1418,27 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             run[l] = -1
             code[l] = _IDLE
             active -= 1
-        # the output rows inside the accepted steps, then every lane's step-size control and update
+        # the output rows inside the accepted steps (vectorised across lanes, written lane by lane:
+        # a lane holds a row in about a quarter of its steps), then every lane's step-size control
         if k_out > 0:
-            for l in range(L):
-                if code[l] == _ACCEPTED and i_out[l] < k_out:
-                    tn = t_new[l]
-                    if t_out[i_out[l]] <= tn + 1e-13 * max(1.0, tn):
-                        i = run[l]
-                        i_out[l] = _lane_rows(Y[i], U[i], Yl, Kl, Y_new, l, T[l], H[l], tn, i_out[l], t_out, S_all[i],
-                                              u_max, r)  # fmt: skip
+            TH, ROW, UR = sn, Y_tmp, u  # work arrays free after the step
+            while _lanes_due(code, i_out, t_out, T, H, t_new, TH, L) > 0:
+                _lanes_dense(Yl, Kl, Y_new, H, TH, W, ROW, L)
+                _lanes_force(ROW, S, u_max, r, UR, L)
+                for l in range(L):
+                    if TH[l] >= 0.0:
+                        i, j = run[l], i_out[l]
+                        for q in range(n):
+                            Y[i, j, q] = ROW[q, l]
+                        U[i, j] = UR[l]
+                        i_out[l] = j + 1
+        for l in range(L):  # libm's pow (a call: this loop stays scalar), in its own loop so that the next vectorises
+            acc[l] = EN[l] ** _EXPONENT
         for l in range(L):
-            en, h_step, c = EN[l], H[l], code[l]
-            p = en**_EXPONENT
-            grown = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * p)
-            grown = min(1.0, grown) if rejected[l] > 0.0 else grown
+            h_step, c, p = H[l], code[l], acc[l]
+            grown = grow_factor(p, rejected[l] > 0.0)
             h_acc = h_step * grown if last[l] == 0.0 else max(h_next[l], h_step * grown)
-            h_rej = h_step * max(MIN_FACTOR, SAFETY * p)
+            h_rej = h_step * shrink_factor(p)
             h_next[l] = h_acc if c == _ACCEPTED else (h_rej if c == _REJECTED else h_next[l])
             rejected[l] = 0.0 if c == _ACCEPTED else (1.0 if c == _REJECTED else rejected[l])
             n_st[l] += 1 if c == _ACCEPTED else 0
@@ -1432,10 +1501,12 @@ def batch_core(P, S, Z0, force_input, u_max, r, opts):
     ev = np.zeros(R, dtype=np.int64)
     ev_t = np.full(R, np.nan)
     steps = np.zeros(R, dtype=np.int64)
-    n_blocks = (R + BLOCK - 1) // BLOCK
+    # a block a thread (at least BLOCK runs): a block's lanes idle while its last runs finish
+    size = max(BLOCK, (R + _THREADS - 1) // _THREADS)
+    n_blocks = (R + size - 1) // size
     lanes = max(1, min(LANES, R))
     for blk in prange(n_blocks):
         work = _lane_work(Z0.shape[1], k, lanes)
-        _lockstep(P, S, Z0, force_input, u_max, r, opts, blk * BLOCK, min(R, (blk + 1) * BLOCK), Y, U, ev, ev_t, steps,
+        _lockstep(P, S, Z0, force_input, u_max, r, opts, blk * size, min(R, (blk + 1) * size), Y, U, ev, ev_t, steps,
                   work)  # fmt: skip
     return Y, U, ev, ev_t, steps
