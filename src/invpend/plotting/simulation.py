@@ -35,6 +35,25 @@ def _stack(fig, axes, title: str, *, gap: float, right_axis=None) -> None:
     height = (h - top - bottom - (len(axes) - 1) * gap) / len(axes)
     fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, hspace=gap / height)
     fig.suptitle(title, y=1 - 0.08 / h, va="top")
+    _fix_titles([*axes, *([right_axis] if right_axis is not None else [])])
+
+
+def _fix_titles(axes) -> None:
+    """Put the panels' headings where matplotlib's automatic placement puts them: just above each panel.
+
+    The automatic placement lifts a heading over a y axis's offset text (a "1e-5" or "+1" above
+    the tick labels) and lays the tick labels out once more to find out, a tenth of drawing the
+    figure.  Without an offset text on any axis of the figure the headings stay where they are,
+    so they are placed there at once; with one, matplotlib places them.
+    """
+    for ax in axes:
+        formatter = ax.yaxis.get_major_formatter()
+        formatter.format_ticks(ax.yaxis.get_majorticklocs())  # the ticks as drawn, in the final layout
+        if formatter.get_offset():
+            return
+    for ax in axes:
+        if ax.get_title():
+            ax.set_title(ax.get_title(), y=1.0)
 
 
 def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
