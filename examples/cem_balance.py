@@ -98,7 +98,7 @@ def main() -> None:
     ax.set(
         xlabel="generation",
         ylabel="episode return (steps upright, max 500)",
-        title=f"Cross-entropy method on {ENV_ID} ({elapsed:.0f} s)",
+        title=f"Cross-entropy method on {ENV_ID} (trained in {elapsed:.1f} s)",
     )
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.legend(loc="lower right")
