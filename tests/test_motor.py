@@ -340,3 +340,18 @@ def test_a_voltage_region_of_attraction_names_its_limit_in_volts_and_refuses_a_f
     data["roa"]["max_force"] = 10.0
     with pytest.raises(ScenarioError, match="roa.max_force is a force"):
         sweeps.plan(data, "v-roa")
+
+
+def test_a_single_run_on_the_voltage_plant_runs_in_the_batch_as_simulate_does():
+    """One run with one controller: the batch's controller matrix is scaled to volts in place, which
+    once failed on a read-only broadcast of it ("output array is read-only"; two runs worked)."""
+    from invpend.sim import batch
+    from invpend.sim.loop import simulate
+
+    base = scenarios.parse(_scenario())
+    z0 = [0.2, 0.0, 0.0, 0.0]
+    assert base.loop.u_max == 6.0  # [V]: the saturated start is part of the comparison
+    res = batch.simulate_many(base.loop.controller, [z0], params=base.loop.params, duration=2.0, n_out=21,
+                              u_max=base.loop.u_max, input="voltage", motor=Motor(**IP02))  # fmt: skip
+    tr = simulate(base.loop, z0, duration=2.0, output_dt=0.1)
+    np.testing.assert_allclose(res.z[0], tr.z, rtol=0, atol=1e-8)

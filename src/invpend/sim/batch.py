@@ -117,7 +117,10 @@ def _stack(controllers: list[Controller]) -> np.ndarray:
     first = controllers[0]
     if all(c is first for c in controllers):
         S = engine.system_matrix(first.Ac, first.Bc, first.Cc, first.Dc)
-        return np.ascontiguousarray(np.broadcast_to(S, (len(controllers), *S.shape)))
+        # a writable copy, as np.stack gives: the voltage plant scales it in place, and one array type
+        # is one compiled batch_core (a single run's broadcast is already contiguous, so
+        # ascontiguousarray kept it a read-only view)
+        return np.array(np.broadcast_to(S, (len(controllers), *S.shape)))
     return np.stack([engine.system_matrix(c.Ac, c.Bc, c.Cc, c.Dc) for c in controllers])
 
 
