@@ -243,3 +243,17 @@ def test_a_slow_dask_shutdown_does_not_fail_a_finished_sweep():
 
     with pytest.raises(KeyboardInterrupt):  # Ctrl-C still is one
         _close_dask(Interrupted(), None)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7])
+def test_the_controller_matrices_are_one_array_type_for_one_controller_or_many(n):
+    """batch_core is compiled for C-ordered writable float arrays: a shared controller's matrices
+    (a broadcast, copied) must be that type like a list's (np.stack), or the voltage plant's in-place
+    scaling fails and numba compiles another variant (F- and A-ordered copies of a broadcast did)."""
+    shared = batch._stack([LQR] * n)
+    listed = batch._stack(
+        [LQR] + [controllers.state_feedback(1.1 * K, STATES) for _ in range(n - 1)] if n > 1 else [LQR]
+    )
+    for S in (shared, listed):
+        assert S.flags.c_contiguous and S.flags.writeable and S.dtype == np.float64 and S.shape[0] == n
+    np.testing.assert_array_equal(shared[0], listed[0])

@@ -119,8 +119,9 @@ def _stack(controllers: list[Controller]) -> np.ndarray:
         S = engine.system_matrix(first.Ac, first.Bc, first.Cc, first.Dc)
         # a writable copy, as np.stack gives: the voltage plant scales it in place, and one array type
         # is one compiled batch_core (a single run's broadcast is already contiguous, so
-        # ascontiguousarray kept it a read-only view)
-        return np.array(np.broadcast_to(S, (len(controllers), *S.shape)))
+        # ascontiguousarray kept it a read-only view; order "C": a copy of a broadcast in numpy's order "K" is
+        # F-ordered, another compiled variant)
+        return np.array(np.broadcast_to(S, (len(controllers), *S.shape)), order="C")
     return np.stack([engine.system_matrix(c.Ac, c.Bc, c.Cc, c.Dc) for c in controllers])
 
 
