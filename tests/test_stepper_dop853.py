@@ -9,6 +9,7 @@ from scipy.integrate._ivp import dop853_coefficients as ref
 from invpend.models.nonlinear import accelerations_core, accelerations_trig_core
 from invpend.params import PRESETS
 from invpend.sim import dop853
+from invpend.sim.engine import SAFETY
 from invpend.sim.loop import ATOL, RTOL
 from invpend.sim.stepper import step
 
@@ -110,7 +111,7 @@ def test_a_sliver_left_of_the_period_is_stepped_not_an_underflow(monkeypatch):
     ``held_step`` whose error norms steer it there: a rejected first step (h -> 0.2 dt), an
     error-free one (h kept), then one whose factor (about 3) lands its end near ``dt``."""
     dt = 0.02
-    nominal = (3.0 / dop853.SAFETY) ** (1 / dop853.EXPONENT)
+    nominal = (3.0 / SAFETY) ** (1 / dop853.EXPONENT)
     slivers = 0
     for k in range(-600, 600):
         norms, sizes = [1e10, 0.0, nominal * (1 + k * 1e-13)], []

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .engine import H_MIN_REL, MAX_FACTOR, MIN_FACTOR, SAFETY, SINCOS_RANGE, _accel_trig, sincos
+from .engine import H_MIN_REL, SINCOS_RANGE, _accel_trig, grow_factor, shrink_factor, sincos
 
 # The tableau: Hairer's DOP853 coefficients, the decimal literals of scipy's
 # scipy/integrate/_ivp/dop853_coefficients.py written the same way (so the same
@@ -492,7 +492,7 @@ def advance(p, th, thd, x, xd, F, dt, rtol, atol):
             return np.nan, np.nan, np.nan, np.nan, -steps - 1
         y1, en = held_step(p, y, F, h_step, rtol, atol)
         if en > 1.0:
-            h = h_step * max(MIN_FACTOR, SAFETY * en**EXPONENT)
+            h = h_step * shrink_factor(en**EXPONENT)
             rejected = True
             continue
         steps += 1
@@ -500,8 +500,7 @@ def advance(p, th, thd, x, xd, F, dt, rtol, atol):
         if h_step >= rest:
             return y[0], y[1], y[2], y[3], steps
         t += h_step
-        factor = MAX_FACTOR if en == 0.0 else min(MAX_FACTOR, SAFETY * en**EXPONENT)
-        h = h_step * (min(1.0, factor) if rejected else factor)
+        h = h_step * grow_factor(np.inf if en == 0.0 else en**EXPONENT, rejected)
         rejected = False
 
 
