@@ -517,14 +517,26 @@ FIND_REV = """
     // without one counts in both): ``last`` when the group's last repaint ended, ``frame`` when the browser's
     // frame after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
     window.__paints = {linear: {last: 0, frame: 0}, nonlinear: {last: 0, frame: 0}};
+    // the marker revision each group's change waits for (``__prev``), and when a repaint of the group first found
+    // the new marker already applied (``__early``): a message applied and painted between two polls of the
+    // waiting function is seen at that repaint, not after its paint
+    window.__prev = {linear: null, nonlinear: null};
+    window.__early = {linear: null, nonlinear: null};
     window.__hookPaint = () => {
       if (window.__hooked || !window.Bokeh) return;
       const {PlotView} = window.Bokeh.require("models/plots/plot");
       const repaint = PlotView.prototype.repaint;
       PlotView.prototype.repaint = function (...args) {
-        const out = repaint.apply(this, args);
-        const now = performance.now(), tags = this.model.tags || [];
+        const start = performance.now(), tags = this.model.tags || [];
         const mine = Object.keys(window.__paints).filter((g) => tags.includes('studio-' + g));
+        for (const g of mine.length ? mine : Object.keys(window.__paints)) {
+          if (window.__prev[g] !== null && window.__early[g] === null) {
+            const e = window.__findRev(g);
+            if (e && +e.dataset.rev > window.__prev[g]) window.__early[g] = start;
+          }
+        }
+        const out = repaint.apply(this, args);
+        const now = performance.now();
         for (const g of mine.length ? mine : Object.keys(window.__paints)) {
           const p = window.__paints[g];
           p.last = now;
@@ -559,19 +571,24 @@ WAIT_REV = """([stage, prev, quiet]) => {
 RESET_REV = "() => { window.__s1 = window.__t1 = null; }"
 
 #: both markers: ``__sl`` / ``__sn`` when the new marker is first seen (an animation frame, before the plots of
-#: that frame are painted), ``__tl`` / ``__tn`` when the plots of its group (the linear views; the run) are
-#: repainted after it (the redraw latencies)
+#: that frame are painted; or, where the browser applied and painted the message between two animation frames of
+#: this function (seen under load), the start of the first repaint that found it), ``__tl`` / ``__tn`` when the
+#: plots of its group (the linear views; the run) are repainted after it (the redraw latencies)
 WAIT_BOTH = """([lin, nl, quiet]) => {
     window.__hookPaint();
     const seen = (stage, prev) => { const e = window.__findRev(stage); return e && +e.dataset.rev > prev; };
     const now = performance.now();
-    if (window.__sl === null && seen('linear', lin)) window.__sl = now;
-    if (window.__sn === null && seen('nonlinear', nl)) window.__sn = now;
+    if (window.__sl === null && seen('linear', lin)) window.__sl = window.__early.linear ?? now;
+    if (window.__sn === null && seen('nonlinear', nl)) window.__sn = window.__early.nonlinear ?? now;
     if (window.__sl !== null && window.__tl === null) window.__tl = window.__redrawn(window.__sl, quiet, 'linear');
     if (window.__sn !== null && window.__tn === null) window.__tn = window.__redrawn(window.__sn, quiet, 'nonlinear');
     return window.__tl !== null && window.__tn !== null;
 }"""
-RESET_BOTH = "() => { window.__sl = window.__sn = window.__tl = window.__tn = null; }"
+RESET_BOTH = """([lin, nl]) => {
+    window.__sl = window.__sn = window.__tl = window.__tn = null;
+    window.__prev = {linear: lin, nonlinear: nl};
+    window.__early = {linear: null, nonlinear: null};
+}"""
 
 
 #: the bare Panel round trip: the same slider widget and one HTML pane counting its changes, nothing computed
@@ -692,7 +709,7 @@ def _change(
     server's own compute times, ``seen`` the times at which each new marker was first seen (before the paint),
     ``painted`` whether each group's plots did repaint (else its time is the marker's)."""
     lin, nl = _rev(page, "linear"), _rev(page, "nonlinear")
-    page.evaluate(RESET_BOTH)
+    page.evaluate(RESET_BOTH, [lin, nl])
     action()
     # one animation-frame loop watches both markers, so each time is its own (not one wait after the other)
     page.wait_for_function(WAIT_BOTH, arg=[lin, nl, QUIET_MS], polling="raf", timeout=20000)
