@@ -11,6 +11,7 @@ the redraws in ``data-rev`` (the browser test times them).
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import html
 import io
@@ -315,11 +316,33 @@ class Studio:
         w["f_max"].name = "voltage limit [V] (0 = none)" if voltage else "force limit [N] (0 = none)"
 
     def sync_url(self) -> None:
-        """Mirror every input in the URL query (share and reopen a design)."""
-        if pn.state.location is None:
+        """Open with the inputs the URL query holds, and put every input in it (share and reopen a design).
+
+        The inputs are not left synced: Panel's sync writes the address on every change, in a message that goes
+        before the redraw (and the browser answers it).  :meth:`write_url` writes it once a change is drawn.
+        """
+        loc = pn.state.location
+        if loc is None:
             return
         for name, widget in self.widgets.items():
-            pn.state.location.sync(widget, {"value": name})
+            loc.sync(widget, {"value": name})
+        search = loc.search
+        for widget in self.widgets.values():
+            loc.unsync(widget)  # which also takes its value out of the query: put back below
+        loc.search = search
+
+    def write_url(self) -> None:
+        """Put the current inputs in the URL query, as :meth:`sync_url` does (in the message being held)."""
+        loc = pn.state.location
+        if loc is None:
+            return
+        query = {}
+        for name, widget in self.widgets.items():
+            if widget.value is None:
+                continue
+            v = widget.param["value"].serialize(widget.value)
+            query[name] = v if isinstance(v, str) else json.dumps(v)
+        loc.update_query(**query)
 
     def _values(self) -> core.Settings:
         vals = {}
@@ -377,7 +400,7 @@ class Studio:
             return
         self._pending = True
         self._t_event = time.perf_counter()  # the server's redraw times count from the first event
-        pn.state.execute(self.update, schedule=True)  # on the next tick, with this session's document current
+        _later(self.update)  # with this session's document current, once Bokeh's reply to this change is out
 
     # ------------------------------------------------------------------ figures
     def _build_figures(self) -> None:
@@ -600,10 +623,10 @@ class Studio:
                 _set_text(self.marker_lin, _marker_html("linear", self.linear_rev, self.linear_ms))
             if not split:
                 self._run_nonlinear()
-        if self.scenario is not self._nl_scenario:
-            # a later tick: the held linear patch is written before the run starts (the session's lock waits
-            # for the writes of one callback before it runs the next)
-            pn.state.execute(self._run_nonlinear_later, schedule=True)
+        if split:  # the run (if its scenario is new), then the address, once the linear patch is out
+            _later(self._run_nonlinear_later)
+        else:
+            self.write_url()
 
     @without_property_validation
     def _run_nonlinear_later(self) -> None:
@@ -611,6 +634,11 @@ class Studio:
             return
         with pn.io.hold():
             self._run_nonlinear()
+        _later(self._write_url_held)  # a message of its own, after the run's (~5 ms of Panel's query code)
+
+    def _write_url_held(self) -> None:
+        with pn.io.hold():
+            self.write_url()
 
     def _run_nonlinear(self) -> None:
         """The nonlinear run of the last good scenario, if it has not run yet, and its redraw count."""
@@ -848,6 +876,32 @@ class Studio:
 
 #: at most this many points of a nonlinear run go to the browser (a 20-s run at 1 ms has 20001)
 MAX_DISPLAY_POINTS = 1500
+
+
+def _later(callback) -> None:
+    """Run ``callback`` on a later tick of this session, once nothing is being written to its browser.
+
+    Bokeh writes a message frame by frame, one frame a tick, under the socket's write lock; its reply to the
+    change being processed is on its way when the change's callbacks run.  A patch made while the lock is
+    held is queued by Panel, which polls for the lock every 10 ms (``panel.io.document._dispatch_msgs``).
+    Waiting for the lock first (not holding the document's lock meanwhile) has the callback's patch written
+    the moment it is made.  Not served (a notebook, a test): at once.
+    """
+    doc = pn.state.curdoc
+    if doc is None or doc.session_context is None:
+        callback()
+        return
+
+    async def when_free() -> None:
+        session = getattr(doc.session_context, "_session", None)
+        for conn in list(getattr(session, "_subscribed_connections", ())):
+            lock = getattr(getattr(conn, "_socket", None), "write_lock", None)
+            if lock is not None:
+                async with lock:  # first come, first served: after every frame already waiting for it
+                    pass
+        doc.add_next_tick_callback(callback)
+
+    asyncio.ensure_future(when_free())
 
 
 def _display(t: np.ndarray, cols: dict) -> tuple[np.ndarray, dict]:
