@@ -899,9 +899,17 @@ def _later(callback) -> None:
             if lock is not None:
                 async with lock:  # first come, first served: after every frame already waiting for it
                     pass
+        if session is not None and getattr(session, "destroyed", False):
+            return  # the page was closed meanwhile
         doc.add_next_tick_callback(callback)
 
-    asyncio.ensure_future(when_free())
+    task = asyncio.ensure_future(when_free())
+    _TASKS.add(task)  # the loop keeps only a weak reference to a task
+    task.add_done_callback(_TASKS.discard)
+
+
+#: the :func:`_later` tasks under way
+_TASKS: set = set()
 
 
 def _display(t: np.ndarray, cols: dict) -> tuple[np.ndarray, dict]:
