@@ -1,9 +1,9 @@
 """The studio page: Panel widgets and Bokeh figures over :mod:`invpend.studio.core`.
 
 Every input is one :class:`~invpend.studio.core.Settings` field and one URL
-query parameter (``pn.state.location.sync``), so the address bar holds the
-design.  A change redraws the linear views and the nonlinear run in one
-message to the browser; a wrong
+query parameter (read at page load, written once a change is drawn), so the
+address bar holds the design.  A change sends the linear views to the browser
+in a message of its own, then computes the nonlinear run and sends it; a wrong
 value shows its message next to its group of inputs and leaves the last good
 plots in place.  ``#studio-rev-linear`` and ``#studio-rev-nonlinear`` count
 the redraws in ``data-rev`` (the browser test times them).
