@@ -257,6 +257,27 @@ def test_step_size_underflow_stops_instead_of_hanging():
     assert tr.event in ("diverged", "step size underflow")
 
 
+@pytest.mark.parametrize("Ts,h_max", [(None, 1 / 2143), (0.01, 0.01 / 4)])
+def test_a_sliver_left_of_a_segment_is_stepped_not_an_underflow(Ts, h_max):
+    """Steps of ``h_max`` that add up to a few ulp short of a segment's end (2143 steps of 1/2143 s
+    end 3.3e-16 s short of 1 s; four of Ts/4 from a sample, itself a rounded k Ts, often end short of
+    the next) leave a sliver shorter than the smallest step.  scipy tests the step it proposes
+    against the smallest step, not the step cut to the segment's end, and so takes the sliver as one
+    more step: the run goes on to its end (it stopped there as a step size underflow)."""
+    z0 = [0.2, 0, 0, 0]
+    tr = simulate(lqr_loop(sample_time=Ts), z0, duration=1.0, output_dt=0.01, h_max=h_max)
+    assert tr.event is None and tr.t.size == 101
+    if Ts is None:
+        ref = reference(lambda t, z, a: state_derivative(P4, z, float(-K[0] @ z)), z0, tr.t)
+    else:  # a Python loop over the samples (one an output row), solve_ivp between them with u held
+        ref = [np.array(z0, dtype=float)]
+        for k in range(100):
+            u = float(-K[0] @ ref[-1])
+            f = lambda t, y, u=u: state_derivative(P4, y, u)  # noqa: E731
+            ref.append(solve_ivp(f, (k * Ts, (k + 1) * Ts), ref[-1], method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1])
+    assert np.max(np.abs(tr.z - np.asarray(ref))) < 1e-9
+
+
 @pytest.mark.parametrize("Ts,dt,T", [(0.007, 0.003, 1.0), (0.01, 0.0015, 0.5)])
 def test_grids_that_do_not_divide_the_duration(Ts, dt, T):
     tr = simulate(lqr_loop(sample_time=Ts), [0.1, 0, 0, 0], duration=T, output_dt=dt)

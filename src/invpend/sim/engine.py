@@ -936,7 +936,9 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
                 h_step = seg_end - t
             en = dp_step(loop_rhs, args, y, K, h_step, y_new, y_tmp, err, rtol, atol)
             n_rhs += N_STAGES
-            if not (h_step > H_MIN_REL * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
+            # the step proposed (at most h_max), not the one cut to the segment's end (as scipy): steps of
+            # h_max that end a few ulp short of a sample leave a sliver, which is stepped, not an underflow
+            if not (min(h, h_max) > H_MIN_REL * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
                 # the step cannot shrink further (or there are too many): stop, do not loop
                 event = EVENT_STEP
                 event_time = t
