@@ -5,14 +5,16 @@ import importlib.util
 import control
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from invpend.cli import main
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
+from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
-from invpend.sim import batch, sweeps
-from invpend.sim.loop import STATES, Loop, largest_caught_angle, simulate, to_control
+from invpend.sim import batch, engine, sweeps
+from invpend.sim.loop import ATOL, RTOL, STATES, Loop, largest_caught_angle, simulate, to_control
 
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K
@@ -41,6 +43,29 @@ def test_batch_final_states_agree_with_python_control():
             sys, T, np.zeros((2, T.size)), X0=z0[i], solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13, method="DOP853")
         )
         assert np.max(np.abs(r.outputs[:4, -1] - res.z[i, -1])) < 1e-6
+
+
+def test_a_sliver_left_of_the_run_is_stepped_not_an_underflow():
+    """batch_core with a largest step h_max (simulate_many passes none) that binds from the first step:
+    2143 steps of 1/2143 s end 3.3e-16 s short of 1 s, a sliver shorter than the smallest step.  As
+    scipy, the step proposed is tested against the smallest step, not the step cut to the run's end:
+    the sliver is one more step (the runs stopped there as a step size underflow)."""
+    h_max, t = 1 / 2143, 0.0
+    full = 0
+    while 1.0 - t > h_max:  # the steps of h_max before the end, and what they leave
+        t += h_max
+        full += 1
+    assert full == 2143 and 1.0 - t < engine.H_MIN_REL  # the case occurs
+    z0 = np.array([[0.3, 0, 0, 0], [-0.2, 0.4, 0, 0]])
+    pars = np.array([[P4.M, P4.m, P4.b, P4.l, P4.I, P4.g, P4.c]] * 2)
+    t_out = np.linspace(0.0, 1.0, 11)
+    opts = engine.Options(1.0, t_out, float(RTOL), float(ATOL), h_max, np.pi / 2, np.inf)
+    Y, U, ev, ev_t, steps = engine.batch_core(pars, batch._stack([LQR, LQR]), z0, True, np.inf, 0.0, opts)
+    assert ev.tolist() == [0, 0] and steps.tolist() == [full + 1] * 2
+    f = lambda t, z: state_derivative(P4, z, float(-K[0] @ z))  # noqa: E731
+    for i in range(2):
+        ref = solve_ivp(f, (0, 1), z0[i], method="DOP853", rtol=1e-12, atol=1e-14, t_eval=t_out).y.T
+        assert np.max(np.abs(Y[i] - ref)) < 1e-9
 
 
 def test_falls_are_per_run():

@@ -1266,10 +1266,12 @@ _IDLE, _ACCEPTED, _REJECTED, _SCALAR = 0.0, 1.0, 2.0, 3.0
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, theta_limit, x_limit, L):
+def _lanes_control(Y_new, T, h_next, h_max, EN, n_st, run, code, theta_limit, x_limit, L):
     """Classify every lane's step into ``code`` (vectorised): idle, accepted, rejected, or for the
     scalar path (step size underflow, too many steps, or a stop event in the new state:
-    :func:`violation`'s conditions; the scalar path then names the event)."""
+    :func:`violation`'s conditions; the scalar path then names the event).  The underflow is the
+    step proposed (``h_next``, at most ``h_max``) below the smallest step, not the step cut to the
+    run's end (as scipy): a sliver left a few ulp short of the end is stepped."""
     n = Y_new.shape[0]
     for l in range(L):
         code[l] = 0.0
@@ -1278,7 +1280,7 @@ def _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, theta_limit, x
             code[l] = code[l] if abs(Y_new[i, l]) <= DIVERGED else 1.0
     for l in range(L):
         stop = code[l] > 0.0 or abs(Y_new[0, l]) > theta_limit or abs(Y_new[2, l]) > x_limit
-        t, h = T[l], H[l]
+        t, h = T[l], min(h_next[l], h_max)
         bad = not (h > H_MIN_REL * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS
         c = _SCALAR if bad else (_REJECTED if EN[l] > 1.0 else (_SCALAR if stop else _ACCEPTED))
         code[l] = c if run[l] >= 0 else _IDLE
@@ -1389,7 +1391,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             t_new[l] = t_end if is_last else T[l] + h_step
         lanes_dp_step(_lanes_loop_rhs, (P, S, force_input, u_max, r, u, sn, cs, L), Yl, Kl, H, Y_new, Y_tmp, EN, rtol,
                       atol, acc, L)  # fmt: skip
-        _lanes_control(Y_new, T, H, EN, n_st, run, last, code, t_end, limits[0], limits[1], L)
+        _lanes_control(Y_new, T, h_next, h_max, EN, n_st, run, code, limits[0], limits[1], L)
         # the rare lanes the vectorised path does not take: the single-run pieces, lane by lane
         for l in range(L):
             if code[l] != _SCALAR:
@@ -1398,7 +1400,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             t, h_step = T[l], H[l]
             event = EVENT_STEP
             event_time = t
-            if h_step > H_MIN_REL * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:
+            if min(h_next[l], h_max) > H_MIN_REL * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:  # as _lanes_control
                 # accepted, and the new state stops the run
                 n_st[l] += 1
                 for q in range(n):
