@@ -10,6 +10,7 @@ from invpend import ModelError
 from invpend.design.controllers import none
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
+from invpend.sim import engine, stepper
 from invpend.sim.loop import STATES, Disturbance, Loop, simulate
 from invpend.sim.stepper import step, step_many
 
@@ -87,3 +88,31 @@ def test_bad_arguments_are_one_line_errors():
         step_many(np.zeros((3, 4)), np.zeros(3), 0.01, np.zeros((2, 7)))
     with pytest.raises(ModelError, match="input must be"):
         step([0, 0, 0, 0], 0.0, 0.01, input="voltage")
+
+
+def test_a_sliver_left_of_the_period_is_stepped_not_an_underflow(monkeypatch):
+    """scipy's step control tests the step it proposes against the smallest step, not the step
+    cut to the end of the interval: a first step proposed 4 ulp short of ``dt`` leaves a sliver
+    below the smallest step, which is taken as one more step (the state finite), not reported as
+    a step size underflow (NaN).  The step-size control run as Python (``advance.py_func``) on
+    stand-ins: that first step size, and error-free steps of y' = 1."""
+    dt = 0.02
+    h0 = dt - 4 * np.spacing(dt)
+    sizes = []
+
+    def dp_step(f, args, y, K, h, y_new, y_tmp, err, rtol, atol):
+        sizes.append(h)
+        y_new[:] = y + h
+        return 0.0
+
+    monkeypatch.setattr(stepper, "held_input_rhs", lambda y, out, args: None)
+    monkeypatch.setattr(stepper, "initial_step", lambda *args: h0)
+    monkeypatch.setattr(stepper, "dp_step", dp_step)
+    monkeypatch.setattr(stepper, "grow", engine.grow.py_func)
+    par = np.array([P4.M, P4.m, P4.b, P4.l, P4.I, P4.g, P4.c])
+    out = np.empty(4)
+    K, y_tmp = np.zeros((stepper.N_STAGES + 1, 4)), np.empty(4)
+    steps = stepper.advance.py_func(par, np.zeros(4), 0.0, dt, True, 1e-10, 1e-12, K, y_tmp, out)
+    assert steps == 2 and sizes == [h0, dt - h0]
+    assert sizes[1] < engine.H_MIN_REL * max(1.0, dt)  # the case occurs: shorter than the smallest step
+    np.testing.assert_allclose(out, dt, rtol=1e-15)

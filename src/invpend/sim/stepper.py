@@ -86,7 +86,9 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
     err = np.empty(n)
     while t < dt:
         h_step = min(h, dt - t)
-        if not (h_step > H_MIN_REL * max(1.0, dt)):
+        # the step proposed, not the one cut to the period's end (as scipy): a sliver of a few ulp left
+        # after an accepted step is stepped, not a step size underflow
+        if not (h > H_MIN_REL * max(1.0, dt)):
             for i in range(n):
                 y[i] = np.nan
             return -steps - 1
