@@ -111,8 +111,8 @@ EVENT_NAMES = {
 }
 #: the integration stops (event "step size underflow") rather than take more steps than this
 MAX_STEPS = 50_000_000
-#: the shortest step relative to max(1, abs(t)), 16 units in the last place of t: a shorter one is the
-#: event "step size underflow"
+#: the shortest step relative to max(1, abs(t)), 16 units in the last place of t: a shorter step proposed
+#: is the event "step size underflow" (a step cut shorter, to end on a segment's end, is taken)
 H_MIN_REL = 16 * 2.220446049250313e-16
 #: a state entry beyond this is divergence (before it overflows)
 DIVERGED = 1e12
