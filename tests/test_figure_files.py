@@ -1,7 +1,8 @@
 """How figures become files (invpend.plotting.renderer.render): the same pixels as matplotlib's
 ``savefig``, in less time.
 
-- an uncropped PNG has exactly ``savefig``'s pixels (written RGB where the figure is opaque);
+- an uncropped PNG has exactly ``savefig``'s pixels (written RGB where the figure is opaque, RGBA
+  where it is not);
 - a cropped PNG is cut from one drawing: the size and the picture of ``savefig(bbox_inches="tight")``,
   the content up to half a pixel from where a cropped drawing puts it;
 - the panels' headings are placed at once where matplotlib's automatic placement puts them, and
@@ -93,3 +94,18 @@ def test_a_heading_clears_an_offset_text(lqr):
         assert ax._autotitlepos is not False  # left to matplotlib
         for text in offsets:
             assert not ax.title.get_window_extent(r).overlaps(text.get_window_extent(r))
+
+
+def test_a_transparent_figure_is_written_rgba_with_savefigs_pixels():
+    from matplotlib.figure import Figure
+
+    def make():
+        fig = Figure(figsize=(2, 1.5), facecolor=(1, 1, 1, 0))
+        fig.add_subplot().plot([0, 1], [1, 0])
+        return fig
+
+    (png,) = renderer.render(make, [("png", False)])
+    with Image.open(io.BytesIO(png)) as ours, Image.open(io.BytesIO(_savefig(make()))) as theirs:
+        assert ours.mode == "RGBA" and ours.size == theirs.size
+        assert ours.info["dpi"] == pytest.approx((renderer.DPI, renderer.DPI), abs=0.01)
+        assert np.array_equal(np.asarray(ours), np.asarray(theirs.convert("RGBA")))

@@ -134,8 +134,8 @@ def _cut(rgba, box, dpi: int, background):
     return out
 
 
-#: zlib level of the PNG files: 3 makes the same size as matplotlib's 6 does of RGBA (the files
-#: are RGB), in 60 % of the time
+#: zlib level of the PNG files (their rows unfiltered): 3 makes files 5-10 % larger than PIL's
+#: (which tries each of PNG's five filters on every row) in a third of the time
 PNG_LEVEL = 3
 
 
@@ -168,7 +168,6 @@ def _png(fig, canvas, dpi: int, box=None, *, crop: bool = False):
     """
     import matplotlib
     import numpy as np
-    from PIL import Image, PngImagePlugin
 
     dpi_before = fig.dpi
     fig.set_dpi(dpi)
@@ -190,13 +189,58 @@ def _png(fig, canvas, dpi: int, box=None, *, crop: bool = False):
             rgba = _cut(rgba, box, dpi, fig.get_facecolor())
     finally:
         fig.set_dpi(dpi_before)
+    return _png_file(rgba, dpi), box
+
+
+def _png_file(rgba, dpi: int) -> bytes:
+    """A PNG file of a drawing: RGB where it is opaque (else RGBA), with the resolution and the
+    Software text ``savefig`` writes.
+
+    Written here rather than by PIL, whose filter search (each of PNG's five filters tried on
+    every row) takes twice as long as compressing: a figure's flat background and lines compress
+    as well unfiltered.
+
+    Parameters
+    ----------
+    rgba : ndarray
+        The pixels, (height, width, 4) uint8.
+    dpi : int
+        Resolution [dots per inch].
+
+    Returns
+    -------
+    bytes
+        The file's content.
+    """
+    import struct
+    import zlib
+
+    import matplotlib
+    import numpy as np
+    from PIL import Image
+
+    height, width = rgba.shape[:2]
     opaque = bool((rgba[..., 3] == 255).all())
-    image = Image.fromarray(np.ascontiguousarray(rgba[..., :3] if opaque else rgba))
-    info = PngImagePlugin.PngInfo()
-    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
-    buf = io.BytesIO()
-    image.save(buf, format="png", pnginfo=info, dpi=(dpi, dpi), compress_level=PNG_LEVEL)
-    return buf.getvalue(), box
+    mode = "RGB" if opaque else "RGBA"
+    image = Image.frombuffer("RGBA", (width, height), np.ascontiguousarray(rgba), "raw", "RGBA", 0, 1)
+    rows = np.zeros((height, 1 + len(mode) * width), dtype=np.uint8)  # each row: filter 0 (none), its pixels
+    rows[:, 1:] = np.frombuffer(image.tobytes("raw", mode), dtype=np.uint8).reshape(height, -1)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    per_metre = round(dpi / 0.0254)
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"
+    return b"".join(
+        [
+            b"\x89PNG\r\n\x1a\n",
+            chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6, 0, 0, 0)),
+            chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),  # pixels per metre
+            chunk(b"tEXt", b"Software\0" + software.encode("latin-1")),
+            chunk(b"IDAT", zlib.compress(rows, PNG_LEVEL)),
+            chunk(b"IEND", b""),
+        ]
+    )
 
 
 def _canvas(fig):
