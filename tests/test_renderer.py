@@ -198,3 +198,31 @@ def test_a_command_that_fails_before_its_figures_leaves_no_figure_process(tmp_pa
     assert r.returncode == 2 and r.stderr.startswith("invpend: error: ") and r.stderr.count("\n") == 1, r.stderr
     assert _gone(int(pids.read_text()))
     assert not (tmp_path / "out").exists()
+
+
+def test_numpy_imported_before_the_fork_works_in_every_figure_process():
+    """The renderer imports numpy before it forks (the figure processes inherit it; its BLAS
+    threads, started at import, are not inherited): a product large enough for BLAS to split
+    among threads is exact in each figure process and in the command after the fork."""
+    code = (
+        "import os, sys\n"
+        "import invpend.plotting.renderer as renderer\n"
+        "from invpend.errors import InvpendError\n"
+        "from invpend.plotting.renderer import Plot, Renderer\n"
+        "def product(n):\n"
+        "    import numpy as np\n"
+        "    from matplotlib.figure import Figure\n"
+        "    a = np.arange(n * n, dtype=float).reshape(n, n) % 7 - 3  # small integers: exact sums\n"
+        "    if not np.array_equal(a @ a, np.einsum('ij,jk->ik', a, a)):\n"
+        "        raise InvpendError(f'a wrong product in process {os.getpid()}')\n"
+        "    return Figure(figsize=(1, 1))\n"
+        "renderer.product = product  # before the fork: the figure processes have it\n"
+        "assert 'numpy' not in sys.modules\n"
+        "with Renderer.start() as r:\n"
+        "    assert 'numpy' in sys.modules and r.pid is not None\n"
+        "    jobs = [r.submit(Plot('renderer', 'product', (400,)), [('png', False)]) for _ in range(3)]\n"
+        "    product(400)\n"
+        "    print(sum(job.remote and job.files()[0].startswith(b'\\x89PNG') for job in jobs))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (r.returncode, r.stdout, r.stderr) == (0, "3\n", "")

@@ -1,10 +1,11 @@
 """Figures drawn in other processes while the command computes.
 
 A command that writes figures (``invpend simulate``) starts a :class:`Renderer` before its
-heavy imports: on a POSIX system it forks a figure process that imports matplotlib (and loads
-its fonts) while this process imports numba and runs the loop.  That process then forks two
-copies of itself, which have paid for none of it again, so that the figures of a run (the
-block diagram, the response, the comparison) are drawn side by side on the machine's cores.
+heavy imports: on a POSIX system it imports numpy, which both sides need (the figure process
+inherits it rather than importing it again), and forks a figure process that imports matplotlib
+(and loads its fonts) while this process imports numba and runs the loop.  That process then
+forks two copies of itself, which have paid for none of it again, so that the figures of a run
+(the block diagram, the response, the comparison) are drawn side by side on the machine's cores.
 A figure goes there as a :class:`Plot` (a plotting function by name and its arguments,
 pickled), to each figure process in turn (a figure's data reach a process that waits for
 them, not one busy drawing), and comes back as the bytes of each file; this process writes
@@ -391,6 +392,12 @@ class Renderer:
         """
         if os.environ.get(ENV) == "0" or not hasattr(os, "fork") or threading.active_count() > 1:
             return cls()  # a forked copy of a threaded process may inherit a held lock
+        # imported once for both sides: the figure process's own import cost ~60 ms of CPU.  Where
+        # BLAS threads run (OpenBLAS starts them at import, unseen by threading; the command line
+        # asks for none), the library's fork handler stops them and either process starts them
+        # again when a product needs them (tests/test_renderer.py)
+        import numpy  # noqa: F401
+
         already = _reaping_orphans()  # a program that is a subreaper itself stays one
         reaper = _cores() > 1 and (already or _reap_orphans(True))
         undo = reaper and not already
