@@ -75,3 +75,19 @@ def test_port_zero_serves_on_the_port_it_names_and_ctrl_c_is_one_line():
     assert proc.returncode == 130
     assert out == ""  # Panel's own "Launching server" line is not printed
     assert err == "invpend: interrupted\n"
+
+
+@pytest.mark.parametrize(
+    "host, port, url",
+    [
+        ("127.0.0.1", 5006, "127.0.0.1:5006"),
+        ("localhost", 80, "localhost:80"),
+        ("::1", 5006, "[::1]:5006"),
+        ("fe80::1", 0, "[fe80::1]:0"),
+    ],
+)
+def test_the_printed_address_brackets_an_ipv6_host(host, port, url):
+    # RFC 3986: an IPv6 literal in a URL's authority is written in brackets (formatted only: nothing is served)
+    from invpend.studio import authority
+
+    assert authority(host, port) == url

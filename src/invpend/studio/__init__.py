@@ -52,6 +52,24 @@ def initial_settings(scenario: str | None):
     return core.settings_from_scenario(data)
 
 
+def authority(host: str, port: int) -> str:
+    """``host:port`` as a URL writes it: an IPv6 address in brackets (``[::1]:5006``).
+
+    Parameters
+    ----------
+    host : str
+        A host name or an IPv4 or IPv6 address.
+    port : int
+        The TCP port.
+
+    Returns
+    -------
+    str
+        The URL's authority part.
+    """
+    return f"[{host}]:{port}" if ":" in host and not host.startswith("[") else f"{host}:{port}"
+
+
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
     """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt).
 
@@ -102,14 +120,14 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
             port=port,
             show=show,
             title="invpend studio",
-            websocket_origin=[f"{host}:{port}", f"localhost:{port}", f"127.0.0.1:{port}"],
+            websocket_origin=[f"{authority(host, port)}", f"localhost:{port}", f"127.0.0.1:{port}"],
             print_url=False,
             verbose=False,  # the one line below, on stderr
             start=False,
         )
     except OSError as exc:
         raise InvpendError(f"studio cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    sys.stderr.write(f"invpend studio on http://{host}:{server.port}/ (Ctrl-C stops it)\n")
+    sys.stderr.write(f"invpend studio on http://{authority(host, server.port)}/ (Ctrl-C stops it)\n")
     sys.stderr.flush()
     server.start()
     try:
