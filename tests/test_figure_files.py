@@ -80,6 +80,20 @@ def test_headings_sit_where_matplotlib_puts_them(lqr):
     assert np.array_equal(_pixels(ours), _pixels(theirs))
 
 
+def test_placing_the_headings_keeps_their_font():
+    # _fix_titles re-sets each heading at y = 1 (set_title, which also resets size, weight and colour to the
+    # rc defaults): a heading drawn in another size, weight or colour keeps them
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    ax = fig.subplots()
+    ax.set_title("a heading", fontsize=15, fontweight="bold", color="tab:red")
+    simulation._fix_titles([ax])
+    assert ax._autotitlepos is False and ax.title.get_position()[1] == 1.0
+    assert ax.title.get_fontsize() == 15 and ax.title.get_fontweight() == "bold"
+    assert ax.title.get_color() == "tab:red"
+
+
 def test_a_heading_clears_an_offset_text(lqr):
     _, tr = lqr
     # micro-radians: the angle panel's y axis shows its multiplier ("1e-6") above it

@@ -53,7 +53,10 @@ def _fix_titles(axes) -> None:
             return
     for ax in axes:
         if ax.get_title():
-            ax.set_title(ax.get_title(), y=1.0)
+            t = ax.title  # set_title resets size, weight and colour to matplotlib's defaults: keep the heading's
+            ax.set_title(
+                t.get_text(), y=1.0, fontsize=t.get_fontsize(), fontweight=t.get_fontweight(), color=t.get_color()
+            )
 
 
 def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
