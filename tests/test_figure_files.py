@@ -123,3 +123,19 @@ def test_a_transparent_figure_is_written_rgba_with_savefigs_pixels():
         assert ours.mode == "RGBA" and ours.size == theirs.size
         assert ours.info["dpi"] == pytest.approx((renderer.DPI, renderer.DPI), abs=0.01)
         assert np.array_equal(np.asarray(ours), np.asarray(theirs.convert("RGBA")))
+
+
+@pytest.mark.parametrize("name", ["lqr", "double-pid-step", "lqg-digital"])
+def test_the_cropped_diagram_ends_at_its_lowest_line(name):
+    # the feedback path (and the boxes on it) is the lowest thing drawn: under it the crop keeps the axes' 0.2
+    # units (0.16 in: a unit is 0.8 in) and the crop's 0.1 in pad, 0.26 in; the 0.9 units the axes had kept
+    # under the path left 0.41-0.79 in of blank band
+    from invpend.plotting.diagram import diagram_figure, gains_shown
+
+    sc = scenarios.load(name)
+    png = renderer.render(
+        lambda: diagram_figure(sc.loop, sc.name, gains=gains_shown(sc.loop, sc.design)), [("png", True)]
+    )[0]
+    px = _pixels(png)
+    ink = np.flatnonzero((px < 200).any(axis=(1, 2)))
+    assert px.shape[0] - 1 - ink[-1] < 0.35 * renderer.DPI

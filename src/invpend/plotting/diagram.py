@@ -37,6 +37,7 @@ class _Canvas:
         self.ax.axis("off")
         self.blocks: list[str] = []
         self.top = 0.0  # the highest box's top edge
+        self.bottom = float("inf")  # the lowest box's bottom edge
 
     def box(self, x, y, w, text, *, color="#e8f0fe", h=BOX_H, fontsize=8.5):
         from matplotlib.patches import FancyBboxPatch
@@ -54,6 +55,7 @@ class _Canvas:
         )
         self.ax.text(x, y, text, ha="center", va="center", fontsize=fontsize)
         self.top = max(self.top, y + h / 2)
+        self.bottom = min(self.bottom, y - h / 2)
         self.blocks.append(text.split("\n")[0])
         return (x - w / 2, x + w / 2, y)
 
@@ -312,8 +314,10 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
             cv.arrow([(pts[-1][0], yfb - 0.45), (fb_extra[0], yfb - 0.45), fb_extra], "x", offset=(0, 0.05))
             cv.ax.plot([pts[-1][0], pts[-1][0]], [yfb, yfb - 0.45], color="k", linewidth=1.1)
     cv.ax.set_xlim(-0.3, out_x + 0.4)
-    # up to the highest box (the swing-up's sits above the forward path), which was cut off
-    cv.ax.set_ylim((yfb - 0.9) if fb_target is not None else (y - 1.4), max(height - 0.3, cv.top + 0.1))
+    # down to the feedback path and what sits on it (0.9 below the path left a blank band under it), up to
+    # the highest box (the swing-up's sits above the forward path), which was cut off
+    low = min(yfb - (0.45 if fb_extra is not None else 0.0), cv.bottom) if fb_target is not None else y - 1.4
+    cv.ax.set_ylim(low - 0.2, max(height - 0.3, cv.top + 0.1))
     names = {
         "state-feedback": "state feedback (LQR)" if gains.get("label") == "LQR" else "state feedback",
         "observer-feedback": "output feedback (observer + state feedback)",
