@@ -374,6 +374,35 @@ def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
         assert (y.start, y.end) == (y.reset_start, y.reset_end)
 
 
+@pytest.mark.filterwarnings(
+    "ignore:Widget.name is deprecated:PendingDeprecationWarning"
+)  # Panel 1.9, the page's labels
+def test_the_inputs_the_address_set_are_drawn_once(monkeypatch):
+    """The address's inputs are set before the page's first render, which draws them: the redraw their changes
+    queued (served, on a later tick) has nothing left to draw, not the linear views and the whole nonlinear run
+    again after the page opened; a change after that is drawn once."""
+    from invpend.studio import app
+
+    queued = []
+    monkeypatch.setattr(app, "_later", queued.append)  # served: each runs on a later tick
+
+    def ticks():
+        while queued:
+            queued.pop(0)()
+
+    st = app.Studio(core.Settings())
+    st.widgets["f_max"].value = 9.0  # as sync_url sets it from the address
+    st.update(split=False)  # page()'s first render
+    assert (st.linear_rev, st.nonlinear_rev) == (1, 1)
+    ticks()
+    assert (st.linear_rev, st.nonlinear_rev) == (1, 1)
+    st.widgets["d_mag"].value = 3.0
+    st.widgets["theta0"].value = 0.1  # coalesced with the one before
+    ticks()
+    assert (st.linear_rev, st.nonlinear_rev) == (2, 2)
+    assert st.settings.d_mag == 3.0 and st.settings.theta0 == 0.1
+
+
 @pytest.mark.parametrize("ts", [0.0, 0.02])
 def test_ramp_reference_is_a_staircase_reaching_the_target(ts):
     """A ramp from 0 at t = 1 s to 0.3 m at t = 3 s: steps every 10 ms (continuous) or every Ts (what a sampled

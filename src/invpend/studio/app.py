@@ -400,7 +400,12 @@ class Studio:
             return
         self._pending = True
         self._t_event = time.perf_counter()  # the server's redraw times count from the first event
-        _later(self.update)  # with this session's document current, once Bokeh's reply to this change is out
+        _later(self._update_pending)  # with this session's document current, once Bokeh's reply to it is out
+
+    def _update_pending(self) -> None:
+        # not if drawn meanwhile: the page's first render draws the inputs its address set (each queued this)
+        if self._pending:
+            self.update()
 
     # ------------------------------------------------------------------ figures
     def _build_figures(self) -> None:
