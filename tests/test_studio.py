@@ -403,6 +403,39 @@ def test_the_inputs_the_address_set_are_drawn_once(monkeypatch):
     assert st.settings.d_mag == 3.0 and st.settings.theta0 == 0.1
 
 
+def test_a_callback_for_a_page_closed_before_its_turn_is_dropped():
+    """A served page whose session ends after :func:`_later` queued a callback and before its task ran (Bokeh
+    destroys the document: its session context is gone): the callback is dropped, and the task ends without an
+    exception (which asyncio would print as 'Task exception was never retrieved')."""
+    import asyncio
+    import weakref
+
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc
+
+    from invpend.studio import app
+
+    class Context:  # a served document's session context, before its ServerSession exists
+        _session = None
+
+    class Session:  # what Bokeh's ServerSession registers on its document
+        def _document_patched(self, event):
+            pass
+
+    doc, context, session, ran = Document(), Context(), Session(), []
+    doc.on_change_dispatch_to(session)
+    doc._session_context = weakref.ref(context)
+
+    async def main():
+        with set_curdoc(doc):
+            app._later(lambda: ran.append(1))
+        tasks = list(app._TASKS)
+        doc.destroy(session)  # as ServerSession.destroy does
+        return await asyncio.gather(*tasks, return_exceptions=True)
+
+    assert asyncio.run(main()) == [None] and ran == []
+
+
 @pytest.mark.parametrize("ts", [0.0, 0.02])
 def test_ramp_reference_is_a_staircase_reaching_the_target(ts):
     """A ramp from 0 at t = 1 s to 0.3 m at t = 3 s: steps every 10 ms (continuous) or every Ts (what a sampled

@@ -904,8 +904,8 @@ def _later(callback) -> None:
             if lock is not None:
                 async with lock:  # first come, first served: after every frame already waiting for it
                     pass
-        if session is not None and getattr(session, "destroyed", False):
-            return  # the page was closed meanwhile
+        if doc.session_context is None or getattr(session, "destroyed", False):
+            return  # the page was closed meanwhile (a destroyed document has no session context)
         doc.add_next_tick_callback(callback)
 
     task = asyncio.ensure_future(when_free())
