@@ -400,7 +400,12 @@ class Studio:
             return
         self._pending = True
         self._t_event = time.perf_counter()  # the server's redraw times count from the first event
-        _later(self.update)  # with this session's document current, once Bokeh's reply to this change is out
+        _later(self._update_pending)  # with this session's document current, once Bokeh's reply to it is out
+
+    def _update_pending(self) -> None:
+        # not if drawn meanwhile: the page's first render draws the inputs its address set (each queued this)
+        if self._pending:
+            self.update()
 
     # ------------------------------------------------------------------ figures
     def _build_figures(self) -> None:
@@ -899,8 +904,8 @@ def _later(callback) -> None:
             if lock is not None:
                 async with lock:  # first come, first served: after every frame already waiting for it
                     pass
-        if session is not None and getattr(session, "destroyed", False):
-            return  # the page was closed meanwhile
+        if doc.session_context is None or getattr(session, "destroyed", False):
+            return  # the page was closed meanwhile (a destroyed document has no session context)
         doc.add_next_tick_callback(callback)
 
     task = asyncio.ensure_future(when_free())
