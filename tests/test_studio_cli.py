@@ -91,3 +91,31 @@ def test_the_printed_address_brackets_an_ipv6_host(host, port, url):
     from invpend.studio import authority
 
     assert authority(host, port) == url
+
+
+def test_a_write_to_a_closed_page_is_not_printed_and_other_errors_are(capsys):
+    # the studio's loop handler drops what a page closed mid-write leaves (Panel's unawaited writes raise
+    # WebSocketClosedError / StreamClosedError) and hands anything else to asyncio's default handler, which logs it
+    import asyncio
+    import logging
+
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    from invpend.studio import quiet_closed_sockets
+
+    loop = asyncio.new_event_loop()
+    records = []
+    handler = logging.Handler()
+    handler.emit = records.append
+    logger = logging.getLogger("asyncio")
+    logger.addHandler(handler)
+    try:
+        for exc in (WebSocketClosedError(), StreamClosedError()):
+            quiet_closed_sockets(loop, {"message": "Task exception was never retrieved", "exception": exc})
+        assert records == []
+        quiet_closed_sockets(loop, {"message": "Task exception was never retrieved", "exception": ValueError("x")})
+        assert len(records) == 1 and "never retrieved" in records[0].getMessage()
+    finally:
+        logger.removeHandler(handler)
+        loop.close()

@@ -70,6 +70,30 @@ def authority(host: str, port: int) -> str:
     return f"[{host}]:{port}" if ":" in host and not host.startswith("[") else f"{host}:{port}"
 
 
+def quiet_closed_sockets(loop, context: dict) -> None:
+    """The studio's asyncio exception handler: a write to a page closed meanwhile is not news.
+
+    Panel starts the writes of a patch and does not wait for all of them
+    (``panel.io.document.write_events``); when the page was closed mid-write (say during an MPC run),
+    asyncio printed "Task exception was never retrieved" with a ``WebSocketClosedError`` traceback
+    on the server's terminal at the session's cleanup.  Everything else goes to asyncio's default
+    handler.
+
+    Parameters
+    ----------
+    loop : asyncio.AbstractEventLoop
+        The server's loop.
+    context : dict
+        asyncio's description of the error (``"exception"``, ``"message"``, ...).
+    """
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    if isinstance(context.get("exception"), (WebSocketClosedError, StreamClosedError)):
+        return
+    loop.default_exception_handler(context)
+
+
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
     """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt).
 
@@ -130,6 +154,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     sys.stderr.write(f"invpend studio on http://{authority(host, server.port)}/ (Ctrl-C stops it)\n")
     sys.stderr.flush()
     server.start()
+    server.io_loop.asyncio_loop.set_exception_handler(quiet_closed_sockets)
     try:
         server.io_loop.start()
     except RuntimeError:  # the loop was stopped from a signal handler
