@@ -218,14 +218,12 @@ def _png_file(rgba, dpi: int) -> bytes:
 
     import matplotlib
     import numpy as np
-    from PIL import Image
 
     height, width = rgba.shape[:2]
     opaque = bool((rgba[..., 3] == 255).all())
-    mode = "RGB" if opaque else "RGBA"
-    image = Image.frombuffer("RGBA", (width, height), np.ascontiguousarray(rgba), "raw", "RGBA", 0, 1)
-    rows = np.zeros((height, 1 + len(mode) * width), dtype=np.uint8)  # each row: filter 0 (none), its pixels
-    rows[:, 1:] = np.frombuffer(image.tobytes("raw", mode), dtype=np.uint8).reshape(height, -1)
+    pixels = rgba[..., :3] if opaque else rgba
+    rows = np.zeros((height, 1 + pixels.shape[2] * width), dtype=np.uint8)  # each row: filter 0 (none), its pixels
+    rows[:, 1:] = pixels.reshape(height, -1)
 
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))

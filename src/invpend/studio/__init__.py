@@ -144,13 +144,13 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
             port=port,
             show=show,
             title="invpend studio",
-            websocket_origin=[f"{authority(host, port)}", f"localhost:{port}", f"127.0.0.1:{port}"],
+            websocket_origin=[authority(host, port), f"localhost:{port}", f"127.0.0.1:{port}"],
             print_url=False,
             verbose=False,  # the one line below, on stderr
             start=False,
         )
     except OSError as exc:
-        raise InvpendError(f"studio cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+        raise InvpendError(f"studio cannot listen on {authority(host, port)}: {exc.strerror or exc}") from None
     sys.stderr.write(f"invpend studio on http://{authority(host, server.port)}/ (Ctrl-C stops it)\n")
     sys.stderr.flush()
     server.start()
