@@ -403,6 +403,53 @@ def test_the_inputs_the_address_set_are_drawn_once(monkeypatch):
     assert st.settings.d_mag == 3.0 and st.settings.theta0 == 0.1
 
 
+@pytest.mark.filterwarnings(
+    "ignore:Widget.name is deprecated:PendingDeprecationWarning"
+)  # Panel 1.9, the page's labels
+def test_legends_draw_sources_that_never_change():
+    """Every legend entry's renderers draw a source of one undrawn point that no redraw changes (BokehJS rebuilds
+    a legend on every change of its renderers' sources; with no point it draws no swatch), styled as a renderer
+    of the same figure that draws the data, and no renderer of changing data is in a legend."""
+    from bokeh.document import Document
+    from bokeh.models import Legend
+    from panel.io.state import set_curdoc
+
+    from invpend.studio import app
+
+    doc = Document()
+    with set_curdoc(doc):
+        st = app.Studio(core.Settings())
+        doc.add_root(st.layout.get_root(doc))
+        st.update(split=False)
+        figs = [st.fig_step, st.fig_imp, st.fig_nl, st.fig_pz]
+        legends = {id(f): f.select_one({"type": Legend}) for f in figs}
+        entries = {
+            id(f): [(item.label["value"], r) for item in legends[id(f)].items for r in item.renderers] for f in figs
+        }
+        assert sorted(label for f in figs for label, _ in entries[id(f)]) == sorted(
+            ["theta", "x"] * 3 + ["x reference", "plant", "closed loop", "zeros of L"]
+        )
+        keyed = {id(r) for f in figs for _, r in entries[id(f)]}
+        before = {id(r): dict(r.data_source.data) for f in figs for _, r in entries[id(f)]}
+        for q1 in (1.0, 2.0):  # new data everywhere
+            st.widgets["q1"].value = q1
+            st.update(split=False)
+        style = ("line_color", "line_dash", "line_width", "marker", "size", "fill_color")
+        for f in figs:
+            drawn = [r for r in f.renderers if id(r) not in keyed]
+            for label, r in entries[id(f)]:
+                data = r.data_source.data
+                assert data.keys() == before[id(r)].keys() and all(
+                    len(v) == 1 and np.isnan(v[0]) and v is before[id(r)][k] for k, v in data.items()
+                ), label
+                look = {k: getattr(r.glyph, k) for k in style if hasattr(r.glyph, k)}
+                twins = [d for d in drawn if type(d.glyph) is type(r.glyph)]
+                assert any(
+                    {k: getattr(d.glyph, k) for k in look} == look and len(d.data_source.data[r.glyph.y]) > 1
+                    for d in twins
+                ), label
+
+
 def test_a_callback_for_a_page_closed_before_its_turn_is_dropped():
     """A served page whose session ends after :func:`_later` queued a callback and before its task ran (Bokeh
     destroys the document: its session context is gone): the callback is dropped, and the task ends without an
@@ -621,6 +668,24 @@ FIND_REV = """
 """
 QUIET_MS = 150  # no plot repainted for this long: the redraw is over
 
+#: each legend entry on the page: its label and how many pixels of its swatch (the glyph's sample) are painted
+SWATCHES = """() => {
+  const out = [];
+  const walk = (root) => {
+    for (const el of root.querySelectorAll('*')) {
+      if (el.tagName === 'CANVAS' && el.classList.contains('bk-glyph')) {
+        const d = el.getContext('2d').getImageData(0, 0, el.width, el.height).data;
+        let n = 0;
+        for (let i = 3; i < d.length; i += 4) if (d[i]) n++;
+        out.push([el.parentElement.textContent, n]);
+      }
+      if (el.shadowRoot) walk(el.shadowRoot);
+    }
+  };
+  walk(document);
+  return out;
+}"""
+
 #: waits for the marker of ``stage`` to pass ``prev`` and the plots to be repainted; ``__t1`` is then the time of
 #: the end of the last repaint's frame
 WAIT_REV = """([stage, prev, quiet]) => {
@@ -831,6 +896,25 @@ def test_studio_in_the_browser(tmp_path):
         # the BokehJS 3.9 paint shim found its version and applied itself (the latency figures assume it)
         assert page.evaluate("[String(Bokeh.version), window.__invpend_paint_shim === true]")[1]
         assert page.locator(".w-f_max input").input_value() == "9"
+        # every legend entry shows its glyph's sample (drawn from a source of its own: the legends')
+        swatches = page.evaluate(SWATCHES)
+        assert sorted(label for label, _ in swatches) == sorted(
+            ["theta", "x"] * 3 + ["x reference", "plant", "closed loop", "zeros of L"]
+        )
+        assert all(painted > 0 for _, painted in swatches), swatches
+        # the glyph renderers' empty elements are not displayed (the paint shim: they are not moved on each redraw)
+        shown = page.evaluate(
+            """() => {
+              const out = [];
+              const walk = (root) => {
+                for (const el of root.querySelectorAll('.bk-GlyphRenderer')) out.push(getComputedStyle(el).display);
+                for (const el of root.querySelectorAll('*')) if (el.shadowRoot) walk(el.shadowRoot);
+              };
+              walk(document);
+              return out;
+            }"""
+        )
+        assert len(shown) > 20 and set(shown) == {"none"}, shown
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
         handle = page.locator(".w-q1 .noUi-handle")  # Locator.press focuses the handle, then presses the key

@@ -66,7 +66,8 @@ SWITCH_KEYS = {
     "swing-up": {"theta0", "f_max", "x_limit", "duration", "ts", "delay", "discrete", "observer", *_WEIGHTS},
     "mpc": {"ts", "f_max", "x_limit", "mpc_x_max", "horizon", "discrete", "observer", "theta0", *_WEIGHTS},
 }
-LOG_FORMAT = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
+#: the log sliders' readout (10 to the slider's value); a Bokeh model belongs to one document: one per page
+LOG_FORMAT_JS = "return Math.pow(10, tick).toPrecision(3)"
 PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
 #: how long [ms] Panel holds a change from the browser before it processes it (Panel's default, 50 ms, coalesces
 #: bursts; here it was a third of the redraw latency, and the page coalesces by itself: the changes that arrive
@@ -122,7 +123,7 @@ class CartPoleAnimation(pn.reactive.ReactiveHTML):
 
 
 class BokehPaintShim(pn.reactive.ReactiveHTML):
-    """Three redraw savings in BokehJS 3.9, applied once per page (a no-op where those internals are not found).
+    """Four redraw savings in BokehJS 3.9, applied once per page (a no-op where those internals are not found).
 
     Every renderer rewrote its position style sheet on every paint, unchanged text included, and each rewrite
     made the next CSS read recompute the page's styles; every visual read its ``--bk-*`` CSS value through
@@ -132,6 +133,12 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
     style sheet is written only when its text changes, and a visual's CSS values and a plot's font size are
     read once per synchronous paint (the cache is dropped at the next microtask, so a style change between
     paints is seen).
+
+    And every glyph renderer has an empty element of its own placed over its glyphs' screen extent, which
+    moves whenever its data does: each plot's paint after a change rewrote those sheets, so the next plot's
+    first CSS read recomputed the styles again (six times in a linear-views redraw, a quarter of its
+    script time: the trace's style recalculations between the plots' paints).  Nothing on this page styles
+    or reads those elements, so they are not displayed and not placed.
     """
 
     _template = '<div id="shim" style="display:none"></div>'
@@ -163,6 +170,12 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
                 if (v === undefined) { v = read.call(this, name); this.__css.set(name, v); }
                 return v;
               };
+            }
+            let glyph = null;
+            try { glyph = Bokeh.require("models/renderers/glyph_renderer"); } catch (e) { glyph = null; }
+            const gv = glyph && glyph.GlyphRendererView && glyph.GlyphRendererView.prototype;
+            if (gv && typeof gv.update_position === "function") {
+              gv.update_position = function () { this.position.replace(":host { display: none; }"); };
             }
             const pv = plot.PlotView && plot.PlotView.prototype;
             const font = pv && Object.getOwnPropertyDescriptor(pv, "base_font_size");
@@ -230,11 +243,12 @@ class Studio:
         w["controller"] = pn.widgets.Select(
             name="controller", options=list(core.CONTROLLER_TYPES), value=s.controller, width=150
         )
+        log_format = CustomJSTickFormatter(code=LOG_FORMAT_JS)
         for i, state in enumerate(("theta", "theta_dot", "x", "x_dot")):
             w[f"q{i + 1}"] = pn.widgets.FloatSlider(
-                name=f"Q {state}", start=-3, end=3, step=0.1, value=getattr(s, f"q{i + 1}"), format=LOG_FORMAT
+                name=f"Q {state}", start=-3, end=3, step=0.1, value=getattr(s, f"q{i + 1}"), format=log_format
             )
-        w["log_r"] = pn.widgets.FloatSlider(name="R", start=-3, end=3, step=0.1, value=s.log_r, format=LOG_FORMAT)
+        w["log_r"] = pn.widgets.FloatSlider(name="R", start=-3, end=3, step=0.1, value=s.log_r, format=log_format)
         w["q_matrix"] = pn.widgets.TextInput(
             name="Q matrix (rows split by ';', overrides the sliders)", value=s.q_matrix, width=310
         )
@@ -439,16 +453,16 @@ class Studio:
             x_range=self.fig_step.x_range,
         )
         for f, k in ((self.fig_step, "step"), (self.fig_imp, "impulse")):
-            f.line("t", "theta", source=self.src[k], color=PALETTE["theta"], legend_label="theta", line_width=2)
-            f.line("t", "x", source=self.src[k], color=PALETTE["x"], legend_label="x", line_width=2)
+            _glyph(f, "line", "t", "theta", self.src[k], "theta", color=PALETTE["theta"], line_width=2)
+            _glyph(f, "line", "t", "x", self.src[k], "x", color=PALETTE["x"], line_width=2)
             f.legend.location = "top_right"
         self.fig_nl = fig(
             "nonlinear closed loop (solid) and linear (dashed)", "t [s]", "theta [rad], x [m]", "nonlinear", width=560
         )
         for name in ("theta", "x"):
-            self.fig_nl.line("t", name, source=self.src["nl"], color=PALETTE[name], legend_label=name, line_width=2)
+            _glyph(self.fig_nl, "line", "t", name, self.src["nl"], name, color=PALETTE[name], line_width=2)
             self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
-        self.fig_nl.line("t", "r", source=self.src["nl"], color="#777", line_dash="dotted", legend_label="x reference")
+        _glyph(self.fig_nl, "line", "t", "r", self.src["nl"], "x reference", color="#777", line_dash="dotted")
         self.fig_u = fig(
             "controller output u [N] (nonlinear run)",
             "t [s]",
@@ -462,28 +476,31 @@ class Studio:
         self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros", "circle")}
         self.fig_pz = fig("pole-zero map (s-plane)", "Re", "Im", width=420, height=300)
         self.fig_pz.line("re", "im", source=self.src_pz["circle"], color="#bbb", line_dash="dashed")
-        self.fig_pz.scatter(
-            "re", "im", source=self.src_pz["open"], marker="x", size=10, color="#999", legend_label="plant"
-        )
-        self.fig_pz.scatter(
+        pz = self.src_pz
+        _glyph(self.fig_pz, "scatter", "re", "im", pz["open"], "plant", marker="x", size=10, color="#999")
+        _glyph(
+            self.fig_pz,
+            "scatter",
             "re",
             "im",
-            source=self.src_pz["closed"],
+            pz["closed"],
+            "closed loop",
             marker="x",
             size=12,
             color="#d62728",
             line_width=2,
-            legend_label="closed loop",
         )
-        self.fig_pz.scatter(
+        _glyph(
+            self.fig_pz,
+            "scatter",
             "re",
             "im",
-            source=self.src_pz["zeros"],
+            pz["zeros"],
+            "zeros of L",
             marker="circle",
             size=9,
             fill_color=None,
             color="#1f77b4",
-            legend_label="zeros of L",
         )
         self.fig_pz.legend.location = "top_left"
         self.src_rl = ColumnDataSource({"xs": [], "ys": []})
@@ -915,6 +932,19 @@ def _later(callback) -> None:
 
 #: the :func:`_later` tasks under way
 _TASKS: set = set()
+
+
+def _glyph(f, kind: str, x: str, y: str, source: ColumnDataSource, label: str, **style) -> None:
+    """``f.line`` or ``f.scatter`` (``kind``) of ``source``'s ``x`` and ``y``, with a legend entry ``label`` drawn
+    from a glyph of the same style on a constant source of its own.
+
+    BokehJS 3.9 rebuilds a legend's items (new canvases and elements, then a forced style and layout pass in the
+    next plot's paint) on every change of a data source that its items' renderers draw; a legend whose renderers'
+    sources never change is built once.
+    """
+    getattr(f, kind)(x, y, source=source, **style)
+    # one point, not drawn (NaN): BokehJS draws no legend swatch for a glyph of no points
+    getattr(f, kind)(x, y, source=ColumnDataSource({x: [np.nan], y: [np.nan]}), legend_label=label, **style)
 
 
 def _display(t: np.ndarray, cols: dict) -> tuple[np.ndarray, dict]:
