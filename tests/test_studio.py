@@ -450,6 +450,47 @@ def test_legends_draw_sources_that_never_change():
                 ), label
 
 
+def test_patches_carry_their_arrays_in_the_json():
+    """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
+    (a message of three frames, no binary buffers), and they decode to the same numbers; without it, Bokeh sends
+    each as a buffer of its own."""
+    import base64
+    import gzip
+    import importlib
+
+    from bokeh.document import Document
+    from bokeh.models import ColumnDataSource
+    from bokeh.protocol import Protocol
+
+    from invpend import studio
+
+    module = importlib.import_module("bokeh.protocol.messages.patch_doc")
+
+    def patch(values):
+        doc = Document()
+        src = ColumnDataSource({"t": np.zeros(3)})
+        doc.add_root(src)
+        events = []
+        doc.on_change(lambda event: events.append(event))
+        src.data = {"t": values}
+        return Protocol().create("PATCH-DOC", events)
+
+    values = np.linspace(0.1, 1.0, 801)
+    assert len(patch(values).buffers) == 1  # Bokeh's own way: one buffer per array
+    original = module.Serializer
+    try:
+        assert studio.inline_patch_arrays() and studio.inline_patch_arrays()  # found; a second call changes nothing
+        msg = patch(values)
+        assert msg.buffers == []
+        (event,) = msg.content["events"]
+        ((name, rep),) = event["data"]["entries"]
+        assert name == "t" and rep["array"]["type"] == "bytes" and rep["shape"] == [801]
+        got = np.frombuffer(gzip.decompress(base64.b64decode(rep["array"]["data"])), dtype=rep["dtype"])
+        np.testing.assert_array_equal(got, values)
+    finally:
+        module.Serializer = original
+
+
 def test_a_callback_for_a_page_closed_before_its_turn_is_dropped():
     """A served page whose session ends after :func:`_later` queued a callback and before its task ran (Bokeh
     destroys the document: its session context is gone): the callback is dropped, and the task ends without an

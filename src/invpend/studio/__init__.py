@@ -94,6 +94,39 @@ def quiet_closed_sockets(loop, context: dict) -> None:
     loop.default_exception_handler(context)
 
 
+def inline_patch_arrays() -> bool:
+    """Have this process's Bokeh server send a patch's arrays inside its JSON, not as binary frames.
+
+    A Bokeh message goes out as a header, metadata and content frame, then two frames (a header and the
+    bytes) for each array.  One linear-views patch, 13 arrays, was 29 frames, which the browser took one
+    task each to receive: the last reached the page ~16 ms after the first, measured from the server's
+    writes and the page's message events.  With the arrays in the content (base64, a third larger) a patch
+    is three frames and arrives whole at once.  Only the server's document patches change; the page's first
+    document and a notebook's comms are not touched.
+
+    Returns
+    -------
+    bool
+        Whether Bokeh's patch module was found as this was written against (its ``Serializer`` taking
+        ``deferred``); if not, nothing is changed.
+    """
+    import functools
+    import importlib
+    import inspect
+
+    from bokeh.core.serialization import Serializer
+
+    # the module (``bokeh.protocol.messages.patch_doc`` as an attribute is the message class of that name)
+    patch_doc = importlib.import_module("bokeh.protocol.messages.patch_doc")
+
+    if getattr(patch_doc, "Serializer", None) is not Serializer:
+        return isinstance(getattr(patch_doc, "Serializer", None), functools.partial)  # already done, or unknown
+    if "deferred" not in inspect.signature(Serializer).parameters:
+        return False
+    patch_doc.Serializer = functools.partial(Serializer, deferred=False)
+    return True
+
+
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
     """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt).
 
@@ -127,6 +160,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
 
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
+    inline_patch_arrays()
     import socket
     import sys
 
