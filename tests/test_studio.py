@@ -450,10 +450,10 @@ def test_legends_draw_sources_that_never_change():
                 ), label
 
 
-def test_patches_carry_their_arrays_in_the_json():
+def test_patches_carry_their_arrays_in_the_json(monkeypatch):
     """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
-    (a message of three frames, no binary buffers), and they decode to the same numbers; without it, Bokeh sends
-    each as a buffer of its own."""
+    (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
+    numbers; without it, Bokeh sends each as a buffer of its own."""
     import base64
     import gzip
     import importlib
@@ -477,18 +477,19 @@ def test_patches_carry_their_arrays_in_the_json():
 
     values = np.linspace(0.1, 1.0, 801)
     assert len(patch(values).buffers) == 1  # Bokeh's own way: one buffer per array
-    original = module.Serializer
-    try:
-        assert studio.inline_patch_arrays() and studio.inline_patch_arrays()  # found; a second call changes nothing
-        msg = patch(values)
-        assert msg.buffers == []
-        (event,) = msg.content["events"]
-        ((name, rep),) = event["data"]["entries"]
-        assert name == "t" and rep["array"]["type"] == "bytes" and rep["shape"] == [801]
-        got = np.frombuffer(gzip.decompress(base64.b64decode(rep["array"]["data"])), dtype=rep["dtype"])
-        np.testing.assert_array_equal(got, values)
-    finally:
-        module.Serializer = original
+    monkeypatch.setenv("BOKEH_COMPRESSION_LEVEL", "2")  # recorded, so that the value the call sets is undone
+    monkeypatch.delenv("BOKEH_COMPRESSION_LEVEL")
+    monkeypatch.setattr(module, "Serializer", module.Serializer)  # undone after
+    assert studio.inline_patch_arrays() and studio.inline_patch_arrays()  # found; a second call changes nothing
+    msg = patch(values)
+    assert msg.buffers == []
+    (event,) = msg.content["events"]
+    ((name, rep),) = event["data"]["entries"]
+    assert name == "t" and rep["array"]["type"] == "bytes" and rep["shape"] == [801]
+    packed = base64.b64decode(rep["array"]["data"])
+    assert len(packed) > values.nbytes  # stored: gzip's header and framing around the bytes as they are
+    got = np.frombuffer(gzip.decompress(packed), dtype=rep["dtype"])
+    np.testing.assert_array_equal(got, values)
 
 
 def test_a_callback_for_a_page_closed_before_its_turn_is_dropped():

@@ -104,6 +104,10 @@ def inline_patch_arrays() -> bool:
     is three frames and arrives whole at once.  Only the server's document patches change; the page's first
     document and a notebook's comms are not touched.
 
+    Bokeh gzips each inlined array (level 2 by default); here it is stored uncompressed unless
+    ``BOKEH_COMPRESSION_LEVEL`` says otherwise: on a patch's float arrays level 2 saved 4 % of the bytes for
+    1.8 ms of the server's time (and the page's inflating) per patch, on a page served to this machine.
+
     Returns
     -------
     bool
@@ -124,6 +128,7 @@ def inline_patch_arrays() -> bool:
     if "deferred" not in inspect.signature(Serializer).parameters:
         return False
     patch_doc.Serializer = functools.partial(Serializer, deferred=False)
+    os.environ.setdefault("BOKEH_COMPRESSION_LEVEL", "0")
     return True
 
 
