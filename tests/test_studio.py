@@ -664,6 +664,13 @@ FIND_REV = """
       };
       return (window.__found[stage] = walk(document));
     };
+    // every element matching ``selector`` in the page and in its elements' shadow roots
+    window.__all = (selector, root = document) => [
+      ...root.querySelectorAll(selector),
+      ...[...root.querySelectorAll('*')]
+        .filter((el) => el.shadowRoot)
+        .flatMap((el) => window.__all(selector, el.shadowRoot)),
+    ];
     // every Bokeh plot's repaint is timed, per group (the plot's tag studio-linear or studio-nonlinear; a plot
     // without one counts in both): ``last`` when the group's last repaint ended, ``frame`` when the browser's
     // frame after it was done (a task queued from the repaint runs after the frame's style, layout and paint)
@@ -711,22 +718,12 @@ FIND_REV = """
 QUIET_MS = 150  # no plot repainted for this long: the redraw is over
 
 #: each legend entry on the page: its label and how many pixels of its swatch (the glyph's sample) are painted
-SWATCHES = """() => {
-  const out = [];
-  const walk = (root) => {
-    for (const el of root.querySelectorAll('*')) {
-      if (el.tagName === 'CANVAS' && el.classList.contains('bk-glyph')) {
-        const d = el.getContext('2d').getImageData(0, 0, el.width, el.height).data;
-        let n = 0;
-        for (let i = 3; i < d.length; i += 4) if (d[i]) n++;
-        out.push([el.parentElement.textContent, n]);
-      }
-      if (el.shadowRoot) walk(el.shadowRoot);
-    }
-  };
-  walk(document);
-  return out;
-}"""
+SWATCHES = """() => window.__all('canvas.bk-glyph').map((el) => {
+  const d = el.getContext('2d').getImageData(0, 0, el.width, el.height).data;
+  let n = 0;
+  for (let i = 3; i < d.length; i += 4) if (d[i]) n++;
+  return [el.parentElement.textContent, n];
+})"""
 
 #: waits for the marker of ``stage`` to pass ``prev`` and the plots to be repainted; ``__t1`` is then the time of
 #: the end of the last repaint's frame
@@ -945,17 +942,7 @@ def test_studio_in_the_browser(tmp_path):
         )
         assert all(painted > 0 for _, painted in swatches), swatches
         # the glyph renderers' empty elements are not displayed (the paint shim: they are not moved on each redraw)
-        shown = page.evaluate(
-            """() => {
-              const out = [];
-              const walk = (root) => {
-                for (const el of root.querySelectorAll('.bk-GlyphRenderer')) out.push(getComputedStyle(el).display);
-                for (const el of root.querySelectorAll('*')) if (el.shadowRoot) walk(el.shadowRoot);
-              };
-              walk(document);
-              return out;
-            }"""
-        )
+        shown = page.evaluate("() => window.__all('.bk-GlyphRenderer').map((el) => getComputedStyle(el).display)")
         assert len(shown) > 20 and set(shown) == {"none"}, shown
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
