@@ -492,6 +492,39 @@ def test_patches_carry_their_arrays_in_the_json(monkeypatch):
     np.testing.assert_array_equal(got, values)
 
 
+@pytest.mark.parametrize("layout", ["no patch module", "no Serializer", "no deferred"])
+def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, layout):
+    """:func:`invpend.studio.inline_patch_arrays` on a Bokeh whose modules are not where it was written against
+    (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
+    changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
+    import importlib
+
+    import bokeh.core.serialization as serialization
+
+    from invpend import studio
+
+    module = importlib.import_module("bokeh.protocol.messages.patch_doc")
+    shipped = module.Serializer
+    monkeypatch.setenv("BOKEH_COMPRESSION_LEVEL", "2")  # recorded, so that a value the call sets is undone
+    monkeypatch.delenv("BOKEH_COMPRESSION_LEVEL")
+    monkeypatch.setattr(module, "Serializer", shipped)  # undone after
+    if layout == "no patch module":
+        monkeypatch.setitem(sys.modules, "bokeh.protocol.messages.patch_doc", None)  # its import raises
+    elif layout == "no Serializer":
+        monkeypatch.delattr(serialization, "Serializer")
+    else:
+
+        class Plain:  # a Serializer of another signature
+            def __init__(self, *, references=frozenset()):
+                pass
+
+        monkeypatch.setattr(serialization, "Serializer", Plain)
+        monkeypatch.setattr(module, "Serializer", Plain)
+    before = module.Serializer
+    assert studio.inline_patch_arrays() is False
+    assert module.Serializer is before and "BOKEH_COMPRESSION_LEVEL" not in os.environ
+
+
 def test_a_callback_for_a_page_closed_before_its_turn_is_dropped():
     """A served page whose session ends after :func:`_later` queued a callback and before its task ran (Bokeh
     destroys the document: its session context is gone): the callback is dropped, and the task ends without an

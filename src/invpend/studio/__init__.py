@@ -118,10 +118,13 @@ def inline_patch_arrays() -> bool:
     import importlib
     import inspect
 
-    from bokeh.core.serialization import Serializer
+    try:  # another Bokeh's layout (moved or renamed modules): its patches go as it sends them
+        from bokeh.core.serialization import Serializer
 
-    # the module (``bokeh.protocol.messages.patch_doc`` as an attribute is the message class of that name)
-    patch_doc = importlib.import_module("bokeh.protocol.messages.patch_doc")
+        # the module (``bokeh.protocol.messages.patch_doc`` as an attribute is the message class of that name)
+        patch_doc = importlib.import_module("bokeh.protocol.messages.patch_doc")
+    except ImportError:
+        return False
 
     if getattr(patch_doc, "Serializer", None) is not Serializer:
         return isinstance(getattr(patch_doc, "Serializer", None), functools.partial)  # already done, or unknown
