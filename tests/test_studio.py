@@ -450,6 +450,33 @@ def test_legends_draw_sources_that_never_change():
                 ), label
 
 
+@pytest.mark.filterwarnings(
+    "ignore:Widget.name is deprecated:PendingDeprecationWarning"
+)  # Panel 1.9, the page's labels
+def test_two_pages_at_once_each_have_their_own_slider_readout():
+    """Two pages open at once, each built into its document as the server builds a session's (``server_doc``):
+    the log sliders' readout (10 to the slider's value, a Bokeh formatter model) of each page is a model of that
+    page's document.  One model shared by the module was taken over by each new page's document (a Bokeh model
+    belongs to one document), so the first page's sliders drew with a model of another session's document."""
+    from bokeh.document import Document
+    from bokeh.models import CustomJSTickFormatter
+    from panel.io.state import set_curdoc
+
+    from invpend.studio import app
+
+    docs, formatters = [], []
+    for q1 in (0.0, 0.5):
+        doc = Document()
+        with set_curdoc(doc):
+            app.page(core.Settings(q1=q1)).server_doc(doc)
+        docs.append(doc)
+    for doc in docs:
+        found = [m for m in doc.models if isinstance(m, CustomJSTickFormatter)]
+        assert len(found) == 1 and found[0].document is doc
+        formatters.append(found[0])
+    assert formatters[0] is not formatters[1]
+
+
 def test_patches_carry_their_arrays_in_the_json(monkeypatch):
     """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
     (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
