@@ -450,6 +450,33 @@ def test_legends_draw_sources_that_never_change():
                 ), label
 
 
+@pytest.mark.filterwarnings(
+    "ignore:Widget.name is deprecated:PendingDeprecationWarning"
+)  # Panel 1.9, the page's labels
+def test_two_pages_at_once_each_have_their_own_slider_readout():
+    """Two pages open at once, each built into its document as the server builds a session's (``server_doc``):
+    the log sliders' readout (10 to the slider's value, a Bokeh formatter model) of each page is a model of that
+    page's document.  One model shared by the module was taken over by each new page's document (a Bokeh model
+    belongs to one document), so the first page's sliders drew with a model of another session's document."""
+    from bokeh.document import Document
+    from bokeh.models import CustomJSTickFormatter
+    from panel.io.state import set_curdoc
+
+    from invpend.studio import app
+
+    docs, formatters = [], []
+    for q1 in (0.0, 0.5):
+        doc = Document()
+        with set_curdoc(doc):
+            app.page(core.Settings(q1=q1)).server_doc(doc)
+        docs.append(doc)
+    for doc in docs:
+        found = [m for m in doc.models if isinstance(m, CustomJSTickFormatter)]
+        assert len(found) == 1 and found[0].document is doc
+        formatters.append(found[0])
+    assert formatters[0] is not formatters[1]
+
+
 def test_patches_carry_their_arrays_in_the_json(monkeypatch):
     """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
     (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
@@ -490,6 +517,39 @@ def test_patches_carry_their_arrays_in_the_json(monkeypatch):
     assert len(packed) > values.nbytes  # stored: gzip's header and framing around the bytes as they are
     got = np.frombuffer(gzip.decompress(packed), dtype=rep["dtype"])
     np.testing.assert_array_equal(got, values)
+
+
+@pytest.mark.parametrize("layout", ["no patch module", "no Serializer", "no deferred"])
+def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, layout):
+    """:func:`invpend.studio.inline_patch_arrays` on a Bokeh whose modules are not where it was written against
+    (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
+    changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
+    import importlib
+
+    import bokeh.core.serialization as serialization
+
+    from invpend import studio
+
+    module = importlib.import_module("bokeh.protocol.messages.patch_doc")
+    shipped = module.Serializer
+    monkeypatch.setenv("BOKEH_COMPRESSION_LEVEL", "2")  # recorded, so that a value the call sets is undone
+    monkeypatch.delenv("BOKEH_COMPRESSION_LEVEL")
+    monkeypatch.setattr(module, "Serializer", shipped)  # undone after
+    if layout == "no patch module":
+        monkeypatch.setitem(sys.modules, "bokeh.protocol.messages.patch_doc", None)  # its import raises
+    elif layout == "no Serializer":
+        monkeypatch.delattr(serialization, "Serializer")
+    else:
+
+        class Plain:  # a Serializer of another signature
+            def __init__(self, *, references=frozenset()):
+                pass
+
+        monkeypatch.setattr(serialization, "Serializer", Plain)
+        monkeypatch.setattr(module, "Serializer", Plain)
+    before = module.Serializer
+    assert studio.inline_patch_arrays() is False
+    assert module.Serializer is before and "BOKEH_COMPRESSION_LEVEL" not in os.environ
 
 
 def test_a_callback_for_a_page_closed_before_its_turn_is_dropped():
