@@ -448,6 +448,17 @@ def test_legends_draw_sources_that_never_change():
                     {k: getattr(d.glyph, k) for k in look} == look and len(d.data_source.data[r.glyph.y]) > 1
                     for d in twins
                 ), label
+        # an entry whose glyph has nothing to draw is hidden (its swatch would say otherwise): the MPC's
+        # unconstrained dlqr loop has no zeros, the LQR's has three
+        zeros = next(item for item in legends[id(st.fig_pz)].items if item.label["value"] == "zeros of L")
+        seen = set()
+        for controller in ("lqr", "mpc"):  # the page's LQR, then the MPC (which brings its sample time)
+            st.widgets["controller"].value = controller
+            st.update(split=False)
+            n = len(st.src_pz["zeros"].data["re"])
+            assert zeros.visible == (n > 0), (controller, n)
+            seen.add(n > 0)
+        assert seen == {True, False}
 
 
 @pytest.mark.filterwarnings(

@@ -25,7 +25,7 @@ import numpy as np
 import panel as pn
 import param
 from bokeh.core.property.validation import without_property_validation
-from bokeh.models import ColumnDataSource, CustomJSTickFormatter, Range1d
+from bokeh.models import ColumnDataSource, CustomJSTickFormatter, LegendItem, Range1d
 from bokeh.plotting import figure
 
 from ..conventions import UNITS
@@ -490,7 +490,7 @@ class Studio:
             color="#d62728",
             line_width=2,
         )
-        _glyph(
+        self._zeros_entry = _glyph(
             self.fig_pz,
             "scatter",
             "re",
@@ -799,6 +799,7 @@ class Studio:
             self.fig_pz.title.text = title
         _send(self.src_pz["closed"], re=cl.real, im=cl.imag)
         _send(self.src_pz["zeros"], re=v.loop_zeros.real, im=v.loop_zeros.imag)
+        self._zeros_entry.visible = bool(v.loop_zeros.size)  # Bokeh sends it only when it flips
         shown = [open_poles, circle, cl, v.loop_zeros]
         _fit(self.fig_pz.x_range, *(z.real for z in shown))
         _fit(self.fig_pz.y_range, *(z.imag for z in shown))
@@ -934,17 +935,19 @@ def _later(callback) -> None:
 _TASKS: set = set()
 
 
-def _glyph(f, kind: str, x: str, y: str, source: ColumnDataSource, label: str, **style) -> None:
+def _glyph(f, kind: str, x: str, y: str, source: ColumnDataSource, label: str, **style) -> LegendItem:
     """``f.line`` or ``f.scatter`` (``kind``) of ``source``'s ``x`` and ``y``, with a legend entry ``label`` drawn
-    from a glyph of the same style on a constant source of its own.
+    from a glyph of the same style on a constant source of its own; returns the entry (to hide it while its
+    glyph has nothing to draw: its swatch does not say so).
 
     BokehJS 3.9 rebuilds a legend's items (new canvases and elements, then a forced style and layout pass in the
     next plot's paint) on every change of a data source that its items' renderers draw; a legend whose renderers'
-    sources never change is built once.
+    sources never change is built once (and again only when an entry is shown or hidden).
     """
     getattr(f, kind)(x, y, source=source, **style)
     # one point, not drawn (NaN): BokehJS draws no legend swatch for a glyph of no points
-    getattr(f, kind)(x, y, source=ColumnDataSource({x: [np.nan], y: [np.nan]}), legend_label=label, **style)
+    keyed = getattr(f, kind)(x, y, source=ColumnDataSource({x: [np.nan], y: [np.nan]}), legend_label=label, **style)
+    return next(item for item in f.legend.items if keyed in item.renderers)
 
 
 def _display(t: np.ndarray, cols: dict) -> tuple[np.ndarray, dict]:
