@@ -9,7 +9,7 @@ from scipy.integrate._ivp import dop853_coefficients as ref
 from invpend.models.nonlinear import accelerations_core, accelerations_trig_core
 from invpend.params import PRESETS
 from invpend.sim import dop853
-from invpend.sim.engine import SAFETY
+from invpend.sim.engine import H_MIN_REL, SAFETY
 from invpend.sim.loop import ATOL, RTOL
 from invpend.sim.stepper import step
 
@@ -124,5 +124,5 @@ def test_a_sliver_left_of_the_period_is_stepped_not_an_underflow(monkeypatch):
         *z, steps = dop853.advance.py_func(tuple(ROW), 0.1, 0.0, 0.0, 0.0, 0.0, dt, RTOL, ATOL)
         assert np.isfinite(z).all() and steps > 0, (k, sizes)
         assert sum(sizes[1:]) == pytest.approx(dt, rel=1e-13)  # the accepted steps cover the period
-        slivers += sizes[-1] <= dop853.H_MIN_REL * max(1.0, dt)  # shorter than the smallest step
+        slivers += sizes[-1] <= H_MIN_REL * max(1.0, dt)  # shorter than the smallest step
     assert slivers > 10  # the case did occur

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .engine import H_MIN_REL, SINCOS_RANGE, _accel_trig, grow_factor, shrink_factor, sincos
+from .engine import SINCOS_RANGE, _accel_trig, _step_too_small, grow_factor, shrink_factor, sincos
 
 # The tableau: Hairer's DOP853 coefficients, the decimal literals of scipy's
 # scipy/integrate/_ivp/dop853_coefficients.py written the same way (so the same
@@ -487,8 +487,9 @@ def advance(p, th, thd, x, xd, F, dt, rtol, atol):
         rest = dt - t
         h_step = min(h, rest)
         # the step proposed, not the one cut to the period's end (as scipy): a sliver of a few ulp left
-        # after an accepted step is stepped, not a step size underflow
-        if not (h > H_MIN_REL * max(1.0, dt)):
+        # after an accepted step is stepped, not a step size underflow; the smallest step is the one at
+        # the period's end dt throughout (the engine's is at the step's start t)
+        if _step_too_small(h, dt):
             return np.nan, np.nan, np.nan, np.nan, -steps - 1
         y1, en = held_step(p, y, F, h_step, rtol, atol)
         if en > 1.0:

@@ -384,6 +384,14 @@ def grow(en, rejected):
 
 
 @njit(cache=True, inline=_INLINE)
+def _step_too_small(h, t):
+    """Whether the step ``h`` proposed is not above the smallest step at time ``t``, H_MIN_REL max(1, |t|)
+    (a NaN is too small): the event "step size underflow".  The callers pass the step proposed, not
+    the one cut to a segment's or period's end (a sliver a few ulp short of the end is stepped)."""
+    return not (h > H_MIN_REL * max(1.0, abs(t)))
+
+
+@njit(cache=True, inline=_INLINE)
 def dense(y_old, K, h, theta, out):
     """The dense output at the fraction ``theta`` of the step from ``y_old``.
 
@@ -938,7 +946,7 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
             n_rhs += N_STAGES
             # the step proposed (at most h_max), not the one cut to the segment's end (as scipy): steps of
             # h_max that end a few ulp short of a sample leave a sliver, which is stepped, not an underflow
-            if not (min(h, h_max) > H_MIN_REL * max(1.0, abs(t))) or n_steps >= MAX_STEPS:
+            if _step_too_small(min(h, h_max), t) or n_steps >= MAX_STEPS:
                 # the step cannot shrink further (or there are too many): stop, do not loop
                 event = EVENT_STEP
                 event_time = t
@@ -1281,7 +1289,7 @@ def _lanes_control(Y_new, T, h_next, h_max, EN, n_st, run, code, theta_limit, x_
     for l in range(L):
         stop = code[l] > 0.0 or abs(Y_new[0, l]) > theta_limit or abs(Y_new[2, l]) > x_limit
         t, h = T[l], min(h_next[l], h_max)
-        bad = not (h > H_MIN_REL * max(1.0, abs(t))) or n_st[l] >= MAX_STEPS
+        bad = _step_too_small(h, t) or n_st[l] >= MAX_STEPS
         c = _SCALAR if bad else (_REJECTED if EN[l] > 1.0 else (_SCALAR if stop else _ACCEPTED))
         code[l] = c if run[l] >= 0 else _IDLE
 
@@ -1400,7 +1408,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             t, h_step = T[l], H[l]
             event = EVENT_STEP
             event_time = t
-            if min(h_next[l], h_max) > H_MIN_REL * max(1.0, abs(t)) and n_st[l] < MAX_STEPS:  # as _lanes_control
+            if not _step_too_small(min(h_next[l], h_max), t) and n_st[l] < MAX_STEPS:  # as _lanes_control
                 # accepted, and the new state stops the run
                 n_st[l] += 1
                 for q in range(n):

@@ -22,8 +22,8 @@ from numba import njit, prange
 from ..errors import ModelError
 from ..params import PROBLEM4, Params
 from .engine import (
-    H_MIN_REL,
     N_STAGES,
+    _step_too_small,
     dp_step,
     grow,
     held_input_rhs,
@@ -87,8 +87,9 @@ def advance(par, z, F, dt, force_input, rtol, atol, K, y_tmp, out):
     while t < dt:
         h_step = min(h, dt - t)
         # the step proposed, not the one cut to the period's end (as scipy): a sliver of a few ulp left
-        # after an accepted step is stepped, not a step size underflow
-        if not (h > H_MIN_REL * max(1.0, dt)):
+        # after an accepted step is stepped, not a step size underflow; the smallest step is the one at
+        # the period's end dt throughout (the engine's is at the step's start t)
+        if _step_too_small(h, dt):
             for i in range(n):
                 y[i] = np.nan
             return -steps - 1
