@@ -136,9 +136,9 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
 
     And every glyph renderer has an empty element of its own placed over its glyphs' screen extent, which
     moves whenever its data does: each plot's paint after a change rewrote those sheets, so the next plot's
-    first CSS read recomputed the styles again (six times in a linear-views redraw, a quarter of its
-    script time: the trace's style recalculations between the plots' paints).  Nothing on this page styles
-    or reads those elements, so they are not displayed and not placed.
+    first CSS read recomputed the styles again (six times in a linear-views redraw; profiled over 20
+    changes, with the legends' own rebuilds: 10 ms of forced recalculation a change, 3 ms after).  Nothing
+    on this page styles or reads those elements, so they are not displayed and not placed.
     """
 
     _template = '<div id="shim" style="display:none"></div>'
