@@ -488,21 +488,31 @@ def test_two_pages_at_once_each_have_their_own_slider_readout():
     assert formatters[0] is not formatters[1]
 
 
-def test_patches_carry_their_arrays_in_the_json(monkeypatch):
+@pytest.fixture
+def patch_module(monkeypatch):
+    """Bokeh's PATCH-DOC module, its ``Serializer`` and ``BOKEH_COMPRESSION_LEVEL`` (unset) restored after the test:
+    :func:`invpend.studio.inline_patch_arrays` changes both for the process."""
+    import importlib
+
+    module = importlib.import_module("bokeh.protocol.messages.patch_doc")
+    monkeypatch.setenv("BOKEH_COMPRESSION_LEVEL", "2")  # recorded, so that a value the call sets is undone
+    monkeypatch.delenv("BOKEH_COMPRESSION_LEVEL")
+    monkeypatch.setattr(module, "Serializer", module.Serializer)
+    return module
+
+
+def test_patches_carry_their_arrays_in_the_json(patch_module):
     """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
     (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
     numbers; without it, Bokeh sends each as a buffer of its own."""
     import base64
     import gzip
-    import importlib
 
     from bokeh.document import Document
     from bokeh.models import ColumnDataSource
     from bokeh.protocol import Protocol
 
     from invpend import studio
-
-    module = importlib.import_module("bokeh.protocol.messages.patch_doc")
 
     def patch(values):
         doc = Document()
@@ -515,9 +525,6 @@ def test_patches_carry_their_arrays_in_the_json(monkeypatch):
 
     values = np.linspace(0.1, 1.0, 801)
     assert len(patch(values).buffers) == 1  # Bokeh's own way: one buffer per array
-    monkeypatch.setenv("BOKEH_COMPRESSION_LEVEL", "2")  # recorded, so that the value the call sets is undone
-    monkeypatch.delenv("BOKEH_COMPRESSION_LEVEL")
-    monkeypatch.setattr(module, "Serializer", module.Serializer)  # undone after
     assert studio.inline_patch_arrays() and studio.inline_patch_arrays()  # found; a second call changes nothing
     msg = patch(values)
     assert msg.buffers == []
@@ -531,21 +538,15 @@ def test_patches_carry_their_arrays_in_the_json(monkeypatch):
 
 
 @pytest.mark.parametrize("layout", ["no patch module", "no Serializer", "no deferred"])
-def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, layout):
+def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, patch_module, layout):
     """:func:`invpend.studio.inline_patch_arrays` on a Bokeh whose modules are not where it was written against
     (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
     changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
-    import importlib
-
     import bokeh.core.serialization as serialization
 
     from invpend import studio
 
-    module = importlib.import_module("bokeh.protocol.messages.patch_doc")
-    shipped = module.Serializer
-    monkeypatch.setenv("BOKEH_COMPRESSION_LEVEL", "2")  # recorded, so that a value the call sets is undone
-    monkeypatch.delenv("BOKEH_COMPRESSION_LEVEL")
-    monkeypatch.setattr(module, "Serializer", shipped)  # undone after
+    module = patch_module
     if layout == "no patch module":
         monkeypatch.setitem(sys.modules, "bokeh.protocol.messages.patch_doc", None)  # its import raises
     elif layout == "no Serializer":
