@@ -99,8 +99,8 @@ def reference_commands(design, Z):
 
 
 def nmpc_steps(seconds: float):
+    from invpend.app import scenarios
     from invpend.sim.loop import simulate
-    from invpend.specs import scenarios
 
     sc = scenarios.load("nmpc-swing-up")
     tr = simulate(sc.loop, sc.z0, duration=seconds, output_dt=0.01)

@@ -119,7 +119,7 @@ def main() -> None:
                 f"{k:<44} {walls[0]:9.3f} {walls[len(walls) // 2]:11.3f} {walls[0] / base:6.2f} {cpu:8.3f}  {verdict}"
             )
         if args.all:
-            from invpend.specs.scenarios import shipped
+            from invpend.app.scenarios import shipped
 
             for name in shipped():
                 t = min(wall([exe, "simulate", name, "--out", tmp])[0] for _ in range(3))

@@ -30,7 +30,7 @@ def log(what):
         f.write(f"{time.time():.6f} {os.getpid()} {time.process_time():.3f} {what}\n")
 log("python main starts")
 WATCH = {"numpy", "scipy.linalg", "numba", "invpend.sim.engine", "matplotlib", "matplotlib.figure",
-         "pydantic", "invpend.specs.scenarios", "invpend.sim.runner", "control", "scipy.signal", "sympy"}
+         "pydantic", "invpend.app.scenarios", "invpend.app.runner", "control", "scipy.signal", "sympy"}
 seen = set()
 def hook(event, args):
     if event == "import" and args[0] in WATCH and args[0] not in seen and args[0] not in sys.modules:
@@ -50,7 +50,7 @@ def wrap(owner, name, label):
             log(f"{label} ends")
     setattr(owner, name, logged)
 from invpend.plotting import renderer
-from invpend.files import outputs, run_outputs
+from invpend.writers import outputs, run_outputs
 wrap(renderer.Renderer, "start", "fork")
 wrap(renderer, "_prepare", "imports and fonts")
 wrap(renderer, "_serve", "serving")

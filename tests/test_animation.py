@@ -5,10 +5,10 @@ import pytest
 from PIL import Image
 
 from invpend import InvpendError
+from invpend.app import scenarios
 from invpend.cli import main
 from invpend.plotting import animation
 from invpend.sim.loop import simulate
-from invpend.specs import scenarios
 
 
 @pytest.fixture(scope="module")

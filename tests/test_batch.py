@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from invpend.app import sweeps
 from invpend.cli import main
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
-from invpend.sim import batch, engine, sweeps
+from invpend.sim import batch, engine
 from invpend.sim.loop import ATOL, RTOL, STATES, Loop, largest_caught_angle, simulate, to_control
 
 P4 = PRESETS["problem4"]
@@ -174,7 +175,7 @@ BAD = [
 
 @pytest.mark.parametrize("data,match", BAD)
 def test_bad_specs(data, match):
-    from invpend.specs.scenarios import ScenarioError
+    from invpend.app.scenarios import ScenarioError
 
     with pytest.raises(ScenarioError, match=match):
         sweeps.plan(data)

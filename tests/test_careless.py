@@ -12,8 +12,8 @@ import warnings
 import numpy as np
 import pytest
 
+from invpend.app import scenarios
 from invpend.cli import main
-from invpend.specs import scenarios
 
 
 def strict_loads(text: str):
@@ -55,7 +55,7 @@ def test_a_late_reference_step_is_not_reached_rather_than_a_crash(capsys, tmp_pa
 
 @pytest.mark.parametrize("name", ["tracking", "double-pid-step"])
 def test_shipped_steps_cut_short_are_not_reached(name):
-    from invpend.sim import runner
+    from invpend.app import runner
 
     m = runner.run(scenarios.load(name), duration=2.0).summary()["metrics"]["x"]
     assert m["rise_time"] is None and "not reached" in m["note"]
@@ -86,7 +86,7 @@ def test_a_step_at_infinity_is_a_clear_error(capsys, tmp_path):
 
 
 def test_non_finite_numbers_become_null_with_the_reason():
-    from invpend.files.outputs import dumps
+    from invpend.writers.outputs import dumps
 
     data = strict_loads(dumps({"a": float("inf"), "b": [1.0, float("nan")], "c": np.float64(2.5), "d": None}))
     assert data["a"] is None and "infinity" in data["a_note"]
@@ -189,10 +189,10 @@ def test_sweep_prints_a_readable_summary(capsys, tmp_path):
 def test_the_angle_only_pid_catches_nothing(capsys, tmp_path):
     """The islands: from theta0 = -0.06 rad, theta_dot0 = 0.5 rad/s the PID's cart passes through rest at
     t = 10 s while accelerating at g * theta (theta is held at 1.5e-4 rad); it was counted as caught."""
+    from invpend.app import sweeps
     from invpend.design.pid import PID, angle_pid
     from invpend.models.linear import linearize
     from invpend.params import PRESETS
-    from invpend.sim import sweeps
 
     spec = tmp_path / "island.toml"
     spec.write_text(

@@ -17,9 +17,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from invpend.app import scenarios, sweeps
 from invpend.cli import main
-from invpend.sim import sweeps
-from invpend.specs import scenarios
 
 SCENARIOS = {name: tomllib.loads(path.read_text()) for name, path in scenarios.shipped().items()}
 SPECS = {name: tomllib.loads(path.read_text()) for name, path in sweeps.shipped().items()}

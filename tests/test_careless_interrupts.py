@@ -50,7 +50,7 @@ LONG_SCENARIO = (
 
 # name: (argv after "invpend" with OUT for the output, the hook, seconds to wait after the marker)
 COMMANDS = {
-    "simulate": (["simulate", "{dir}/long.toml", "--out", "OUT"], "invpend.sim.runner:simulate:before", 0.5),
+    "simulate": (["simulate", "{dir}/long.toml", "--out", "OUT"], "invpend.app.runner:simulate:before", 0.5),
     "animate-gif": (
         ["animate", "swing-up", "--out", "OUT.gif", "--quiet"],
         "invpend.plotting.animation:_Scene.draw:before",
@@ -67,8 +67,8 @@ COMMANDS = {
         "invpend.models.symbolic:derive:before",
         0.3,
     ),
-    "sweep-planning": (["sweep", "{dir}/plan.toml", "--out", "OUT"], "invpend.sim.sweeps:plan:before", 0.5),
-    "sweep-running": (["sweep", "{dir}/run.toml", "--out", "OUT", "--json"], "invpend.sim.sweeps:run_chunk:after", 0.0),
+    "sweep-planning": (["sweep", "{dir}/plan.toml", "--out", "OUT"], "invpend.app.sweeps:plan:before", 0.5),
+    "sweep-running": (["sweep", "{dir}/run.toml", "--out", "OUT", "--json"], "invpend.app.sweeps:run_chunk:after", 0.0),
 }
 
 

@@ -339,7 +339,7 @@ def test_interconnect_with_controller_states_saturation_and_reference():
 @pytest.mark.parametrize("name", ["pid-impulse", "double-pid-step", "digital-lqr"])
 def test_shipped_scenarios_are_accurate(name):
     """Default tolerances against solve_ivp at rtol 1e-12, integrated piecewise on the same breakpoints."""
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     sc = scenarios.load(name)
     loop = sc.loop

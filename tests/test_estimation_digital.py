@@ -5,13 +5,12 @@ import pytest
 from scipy.linalg import expm, solve_continuous_are
 
 from invpend import DesignError
+from invpend.app import runner, scenarios
 from invpend.design import controllers, digital, estimation, tracking
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.sim import runner
 from invpend.sim.loop import STATES, Disturbance, Loop, simulate
-from invpend.specs import scenarios
 
 P4 = PRESETS["problem4"]
 SYS = linear.linearize(P4)
@@ -247,7 +246,7 @@ def test_exported_observer_matrix_is_phi_minus_gamma_k_minus_l_c():
     # independently of invpend's controller code: ZOH by the matrix exponential, K and L from scipy's DARE
     from scipy.linalg import solve_discrete_are
 
-    data = __import__("invpend.files.export", fromlist=["gains"]).gains(scenarios.load("lqg-digital"))
+    data = __import__("invpend.writers.export", fromlist=["gains"]).gains(scenarios.load("lqg-digital"))
     Ts = data["sample_time"]
     M = np.zeros((5, 5))
     M[:4, :4], M[:4, 4:] = SYS.A, SYS.B
@@ -298,7 +297,7 @@ def test_discrete_observer_poles_are_where_placed():
     ],
 )
 def test_bad_estimation_and_swing_up_scenarios(data, match):
-    from invpend.specs.scenarios import ScenarioError, parse
+    from invpend.app.scenarios import ScenarioError, parse
 
     with pytest.raises(ScenarioError, match=match):
         parse(data)
@@ -334,7 +333,7 @@ def test_delay_compensating_digital_lqg():
     rest = sorted(eig, key=lambda e: min(abs(e - w) for w in want))[len(want) :]
     assert np.allclose(rest, 0, atol=1e-6)
     # on the nonlinear plant, where the uncompensated design falls at this Ts
-    sc = __import__("invpend.specs.scenarios", fromlist=["parse"]).parse(
+    sc = __import__("invpend.app.scenarios", fromlist=["parse"]).parse(
         {
             "controller": {"type": "lqr", "discrete": True, "observer": {"type": "kalman"}},
             "sampling": {"time": Ts, "delay": True},

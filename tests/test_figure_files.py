@@ -19,10 +19,10 @@ from PIL import Image
 
 matplotlib.use("Agg")
 
+from invpend.app import scenarios  # noqa: E402
 from invpend.plotting import renderer, simulation  # noqa: E402
 from invpend.plotting.diagram import diagram_figure  # noqa: E402
 from invpend.sim.loop import simulate  # noqa: E402
-from invpend.specs import scenarios  # noqa: E402
 
 
 @pytest.fixture(scope="module")

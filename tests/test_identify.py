@@ -359,7 +359,7 @@ def test_identify_command_writes_summary_figures_and_a_preset_every_command_read
     # and a scenario's plant reads it too
     sc = tmp_path / "s.toml"
     sc.write_text(f'[plant]\npreset_file = "{preset}"\n[controller]\ntype = "lqr"\n[simulation]\nduration = 1.0\n')
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     assert scenarios.load(str(sc)).loop.params.M == pytest.approx(p["M"])
 

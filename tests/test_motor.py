@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 from scipy import integrate
 
+from invpend.app import scenarios
 from invpend.cli import main
 from invpend.models.nonlinear import accelerations_core
 from invpend.params import Motor, Params
-from invpend.specs import scenarios
 from invpend.specs.base import ScenarioError
 
 # Quanser IP02 drive (the shipped motor-lqr scenario's): R [ohm], Kt [N m/A], Ke [V s/rad], N [-], r [m]
@@ -181,7 +181,7 @@ def test_the_voltage_loop_equals_a_simulation_with_the_armature_current_as_a_sta
 def test_the_shipped_voltage_scenario_is_listed_and_respects_its_voltage_limit(capsys):
     assert main(["simulate", "--list"]) == 0
     assert "motor-lqr" in capsys.readouterr().out
-    from invpend.sim import runner
+    from invpend.app import runner
 
     sc = scenarios.load("motor-lqr")
     assert sc.loop.input == "voltage" and sc.loop.u_max == 6.0 and sc.design.motor == Motor(**IP02)
@@ -249,7 +249,8 @@ def test_mpc_designs_on_the_voltage_model_and_keeps_the_voltage_limit():
 
 
 def test_a_robustness_sweep_runs_on_the_voltage_plant_as_simulate_does(tmp_path):
-    from invpend.sim import batch, sweeps
+    from invpend.app import sweeps
+    from invpend.sim import batch
     from invpend.sim.loop import simulate
 
     data = {
@@ -313,7 +314,7 @@ def test_the_schema_knows_the_motor():
 def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
     """The swing-up law asks the force plant (back-EMF in b) for a force, the loop turns it into
     volts and clips at 12 V; it swings up from hanging and hands over to the LQR in volts."""
-    from invpend.sim import runner
+    from invpend.app import runner
 
     data = tomllib.loads(scenarios.shipped()["swing-up"].read_text())
     data["plant"] = {"preset": "problem4", "input": "voltage", "motor": dict(IP02)}
@@ -330,7 +331,7 @@ def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
 
 
 def test_a_voltage_region_of_attraction_names_its_limit_in_volts_and_refuses_a_force_limit():
-    from invpend.sim import sweeps
+    from invpend.app import sweeps
 
     scenario = {k: v for k, v in _scenario().items() if k in ("plant", "controller", "actuator", "simulation")}
     data = {"kind": "roa", "scenario": scenario, "roa": {"theta": [-0.3, 0.3, 3], "theta_dot": [0, 0, 1],

@@ -251,7 +251,7 @@ def test_sampled_loop_hand_over_at_the_first_sample_after_the_trajectory():
 
 
 def _shipped_of_type(*kinds):
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     shipped = scenarios.shipped()
     out = []
@@ -266,8 +266,7 @@ def _shipped_of_type(*kinds):
 def test_shipped_mpc_scenarios_hold_the_limits(name):
     """On the nonlinear plant: the force never exceeds the motor limit, the cart stays on the
     track, the pendulum is caught; every sample has a solver status and a solve time."""
-    from invpend.sim import runner
-    from invpend.specs import scenarios
+    from invpend.app import runner, scenarios
 
     sc = scenarios.load(name)
     raw = []
@@ -357,8 +356,7 @@ def test_rk4_prediction_converges_to_the_plant():
 
 @pytest.mark.parametrize("name", _shipped_of_type("nmpc", "tvlqr"))
 def test_shipped_nmpc_scenarios_swing_up_within_the_limits(name):
-    from invpend.sim import runner
-    from invpend.specs import scenarios
+    from invpend.app import runner, scenarios
 
     r = runner.run(scenarios.load(name))
     tr, loop = r.trajectory, r.scenario.loop
@@ -475,8 +473,8 @@ def test_mpc_study_pieces(tmp_path):
     """The study's region-of-attraction, constraint and solve-time pieces on a tiny grid (the full
     study is `invpend mpc-study`); their figures are real images."""
     from invpend.documents import mpc_study as st
-    from invpend.files import outputs
     from invpend.plotting import mpc as pm
+    from invpend.writers import outputs
 
     roa = st.roa_comparison(theta0=[0.0, 0.3], x0=[0.0], duration=1.0)
     assert len(roa.caught) == 3
@@ -517,10 +515,9 @@ def test_report_solver_section():
     """`invpend report` on an MPC scenario: status counts, solve-time and iteration statistics, the
     real-time margin and the constraints against their limits, with the solver and constraint
     figures; the numbers are the run's own record, recomputed here from the per-sample arrays."""
+    from invpend.app import runner, scenarios
     from invpend.documents import report
-    from invpend.files import run_outputs
-    from invpend.sim import runner
-    from invpend.specs import scenarios
+    from invpend.writers import run_outputs
 
     run = runner.run(scenarios.load("mpc-constrained"), duration=1.0)
     tr, s = run.trajectory, run.summary()
@@ -611,7 +608,7 @@ def test_mpc_on_the_shipped_motor_plant_is_in_volts():
     import tomllib
     from importlib import resources
 
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     text = resources.files("invpend").joinpath("data", "scenarios", "motor-lqr.toml").read_text(encoding="utf-8")
     data = tomllib.loads(text)

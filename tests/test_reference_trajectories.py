@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from invpend.sim import runner
-from invpend.specs import scenarios
+from invpend.app import runner, scenarios
 
 REF = Path(__file__).parent / "reference" / "trajectories"
 NAMES = sorted(p.name.removesuffix(".npz") for p in REF.glob("*.npz"))

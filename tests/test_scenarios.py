@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from invpend.app import runner, scenarios
+from invpend.app.scenarios import ScenarioError, parse
 from invpend.cli import main
 from invpend.design.pid import PID, angle_pid
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.sim import runner
-from invpend.specs import scenarios
-from invpend.specs.scenarios import ScenarioError, parse
 
 SHIPPED = [
     "lqr",

@@ -13,11 +13,12 @@ import pytest
 from scipy.linalg import solve_continuous_are, solve_discrete_are
 
 from invpend import conventions
+from invpend.app import scenarios
+from invpend.app.scenarios import ScenarioError
 from invpend.cli import main
 from invpend.errors import ModelError
-from invpend.specs import reference, scenarios
+from invpend.specs import reference
 from invpend.specs.scenario_spec import ScenarioSpec, json_schema
-from invpend.specs.scenarios import ScenarioError
 
 README = Path(__file__).parents[1] / "README.md"
 
@@ -115,7 +116,7 @@ def test_the_design_record_holds_what_the_design_computed():
 
 
 def test_summary_echo_is_the_spec_and_the_record():
-    from invpend.sim import runner
+    from invpend.app import runner
 
     sc = scenarios.parse({"controller": {"type": "pid", "kp": 90}, "simulation": {"duration": 0.1}})
     s = runner.run(sc).summary()
@@ -151,8 +152,8 @@ def test_loop_checks_every_field(field, value, match):
 
 
 def test_the_files_a_run_writes_are_decided_once(tmp_path, capsys):
-    from invpend.files import run_outputs
-    from invpend.sim import runner
+    from invpend.app import runner
+    from invpend.writers import run_outputs
 
     run = runner.run(scenarios.load("lqg-digital"), duration=0.2)
     names = [o.name for o in run_outputs.outputs(run)]
@@ -181,7 +182,7 @@ def test_conventions_give_phi_minus_theta_from_their_tables():
 
 
 def test_sweep_specs_parse_into_typed_specs():
-    from invpend.sim import sweeps
+    from invpend.app import sweeps
 
     for name, path in sweeps.shipped().items():
         s = sweeps.spec(tomllib.loads(path.read_text()), name)
@@ -207,7 +208,7 @@ def test_the_diagram_from_the_record_shows_what_the_loop_runs():
 
 
 def test_the_sweep_schema_validates_every_shipped_sweep(capsys):
-    from invpend.sim import sweeps
+    from invpend.app import sweeps
     from invpend.specs.sweep_spec import json_schema as sweep_schema
 
     v = jsonschema.Draft202012Validator(sweep_schema())
@@ -219,7 +220,7 @@ def test_the_sweep_schema_validates_every_shipped_sweep(capsys):
 
 
 def test_a_sweep_designs_its_named_controllers_from_the_spec_defaults():
-    from invpend.sim import sweeps
+    from invpend.app import sweeps
 
     job = sweeps.plan({"kind": "roa", "roa": {"controllers": ["lqr", "pid", "double-pid"], "theta": [0, 0.1, 2],
                                               "theta_dot": [0, 0, 1]}})  # fmt: skip

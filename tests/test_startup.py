@@ -149,7 +149,7 @@ def test_simulate_loads_the_engine_from_the_cache(tmp_path):
     code = (
         "import sys\n"
         "from invpend.sim import engine, loop\n"
-        "from invpend.specs import scenarios\n"
+        "from invpend.app import scenarios\n"
         "sc = scenarios.load('lqr')\n"
         "tr = loop.simulate(sc.loop, sc.z0, duration=1.0)\n"
         "stats = engine.simulate_core.stats\n"

@@ -262,7 +262,7 @@ SHOWN_SCENARIOS = [
 def test_shipped_scenario_reads_into_the_page_and_back(name, tmp_path):
     """A shipped scenario -> page inputs -> TOML: the same design record (gains, weights, poles, observer,
     MPC horizon and bounds, swing-up settings) and the same loop (limits, sampling, noise, reference)."""
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
     s = core.settings_from_scenario(data)
@@ -324,7 +324,7 @@ def test_preset_file_fills_the_plant(tmp_path):
 
 
 def test_what_the_page_leaves_out_of_a_scenario_is_said():
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     data, _ = scenarios.read_toml("nmpc-swing-up", scenarios.shipped(), "scenario", "")
     assert any("nmpc" in k for k in core.not_shown(data))
@@ -1169,7 +1169,7 @@ def test_studio_in_the_browser(tmp_path):
 def _shipped_at_page_dt(name: str, tmp_path: Path, **replace: str) -> Path:
     """The shipped scenario ``name`` as a file with the page's output step (10 ms: the final state is sampled
     where the page samples it) and ``replace``'s text substitutions; written from the shipped text, not the page."""
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     text = scenarios.shipped()[name].read_text()
     assert "output_dt = 0.001" in text
@@ -1194,7 +1194,7 @@ def _page_url(base: str, name: str) -> str:
     import dataclasses
     import urllib.parse
 
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
     s, d = core.settings_from_scenario(data), core.Settings()

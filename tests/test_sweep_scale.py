@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from invpend.sim import sweeps
+from invpend.app import sweeps
 
 pq = pytest.importorskip("pyarrow.parquet")
 

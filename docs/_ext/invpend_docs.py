@@ -7,8 +7,8 @@ from the code (nothing here is typed twice):
 - ``_generated/cartpole.png``: the drawing of cart, pendulum, angle and force;
 - ``_generated/derivation.md``: ``invpend derive``'s Markdown (sympy, Newton-Euler and Lagrange);
 - ``_generated/scenario-reference.md``: :func:`invpend.specs.reference.markdown` (the README's);
-- ``_generated/gallery/``: every shipped scenario run through :func:`invpend.sim.runner.run`,
-  its figures (:func:`invpend.files.run_outputs.outputs`) and a page each.
+- ``_generated/gallery/``: every shipped scenario run through :func:`invpend.app.runner.run`,
+  its figures (:func:`invpend.writers.run_outputs.outputs`) and a page each.
 
 It also copies the pip-installed MathJax (package ``sphinx-mathjax-offline``) into
 ``_static/mathjax`` so that no page loads math from the network.
@@ -180,8 +180,8 @@ def equations_markdown(derivation: str) -> str:
 
 def gains_header(name: str) -> str:
     """``invpend export-gains NAME --format c`` for a shipped scenario."""
-    from invpend.files import export
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
+    from invpend.writers import export
 
     return export.c_header(export.gains(scenarios.load(name)))
 
@@ -224,9 +224,8 @@ def _gallery_one(name: str, path: Path, out: Path) -> tuple[str, str, float]:
     """Run the shipped scenario ``name``, write its figures and its page; its title line and time."""
     from matplotlib.figure import Figure  # noqa: F401  (matplotlib is imported Agg-safe: Figure only)
 
-    from invpend.files import run_outputs
-    from invpend.sim import runner
-    from invpend.specs import scenarios
+    from invpend.app import runner, scenarios
+    from invpend.writers import run_outputs
 
     t0 = time.perf_counter()
     sc = scenarios.load(name)
@@ -276,7 +275,7 @@ def gallery(out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     shipped = scenarios.shipped()
     t0 = time.perf_counter()
@@ -387,7 +386,7 @@ def generate(app) -> None:
     """Start the generators; the gallery's pages exist at once (as stubs) so that Sphinx finds them."""
     import shutil
 
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     src = Path(app.srcdir) / GENERATED
     shutil.rmtree(src, ignore_errors=True)  # nothing stale: every build makes every page anew

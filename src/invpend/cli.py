@@ -198,7 +198,7 @@ def _options(ns):
 
 def _model_dict(model, *, transfer_functions: bool = True) -> dict:
     from . import analysis
-    from .files import serialize
+    from .writers import serialize
 
     out = {"source": model.source}
     if model.params is not None:
@@ -215,7 +215,7 @@ def _model_dict(model, *, transfer_functions: bool = True) -> dict:
 
 def _emit(ns, data: dict, text: str) -> None:
     if ns.json:
-        from .files.outputs import dumps
+        from .writers.outputs import dumps
 
         sys.stdout.write(dumps(data))
     else:
@@ -240,8 +240,8 @@ def cmd_model(ns) -> None:
         The parsed arguments.
     """
     from . import analysis
-    from .files import serialize
     from .models.build import build
+    from .writers import serialize
 
     model = build(_options(ns))
     text = _header(model) + "\n" + serialize.format_model(model.sys, analysis.structure(model.sys))
@@ -251,8 +251,8 @@ def cmd_model(ns) -> None:
 def _q_matrix(ns, n: int):
     import numpy as np
 
+    from . import readers
     from .errors import DesignError
-    from .files import readers
 
     if ns.q_diag is not None:
         try:
@@ -281,8 +281,8 @@ def cmd_lqr(ns) -> None:
         The parsed arguments.
     """
     from .design.lqr import lqr
-    from .files import serialize
     from .models.build import build
+    from .writers import serialize
 
     model = build(_options(ns))
     design = lqr(model.lin, Q=_q_matrix(ns, model.lin.nstates), R=[[ns.r]])
@@ -322,9 +322,9 @@ def cmd_pid(ns) -> None:
         The parsed arguments.
     """
     from .design.pid import PID, angle_pid, impulse_final_value
-    from .files import serialize
     from .models import transfer
     from .models.build import build
+    from .writers import serialize
 
     model = build(_options(ns))
     given = {k: getattr(ns, k) for k in ("kp", "ki", "kd", "tau") if getattr(ns, k) is not None}
@@ -382,7 +382,7 @@ def cmd_reproduce(ns) -> None:
     matplotlib.use("Agg")
     from . import plotting
     from .documents import problem4
-    from .files import outputs
+    from .writers import outputs
 
     outputs.check_folder(Path(ns.out))
     study = problem4.reproduce()
@@ -411,9 +411,9 @@ def cmd_derive(ns) -> None:
     """
     from .documents import derivation as derivation_doc
     from .errors import ModelError
-    from .files import outputs
     from .models import symbolic
     from .params import build_params
+    from .writers import outputs
 
     opts = _options(ns)
     if opts.matrices is not None:
@@ -439,13 +439,13 @@ def cmd_simulate(ns) -> None:
         The parsed arguments.
     """
     if ns.schema:
-        from .files.outputs import dumps
         from .specs.scenario_spec import json_schema
+        from .writers.outputs import dumps
 
         sys.stdout.write(dumps(json_schema()))
         return
     if ns.list:
-        from .specs import scenarios
+        from .app import scenarios
 
         shipped = scenarios.shipped()
         for name in shipped:  # the descriptions only: no need to design every controller
@@ -456,16 +456,15 @@ def cmd_simulate(ns) -> None:
         from .errors import InputFileError
 
         raise InputFileError("simulate needs a scenario file or name (see invpend simulate --list)")
-    from .files import outputs, run_outputs
     from .plotting.renderer import Renderer
+    from .writers import outputs, run_outputs
 
     outputs.check_folder(Path(ns.out))
     # the figures are drawn in other processes, forked before anything heavy is imported here
     # (matplotlib is imported there) while this one imports numba and runs the loop; the block
     # diagram, known from the scenario, goes first
     with Renderer.start() as renderer:
-        from .sim import runner
-        from .specs import scenarios
+        from .app import runner, scenarios
 
         scenario = scenarios.load(ns.scenario)
         run_outputs.writers(run_outputs.scenario_outputs(scenario), renderer)
@@ -487,10 +486,10 @@ def cmd_diagram(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from .app import scenarios
     from .errors import InputFileError
-    from .files import outputs
     from .plotting.diagram import diagram_figure
-    from .specs import scenarios
+    from .writers import outputs
 
     out = Path(ns.out)
     if out.suffix.lower() not in (".png", ".svg"):
@@ -512,11 +511,11 @@ def cmd_animate(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from .app import scenarios
     from .errors import InputFileError
-    from .files import outputs
     from .plotting.animation import animate
     from .sim.loop import simulate
-    from .specs import scenarios
+    from .writers import outputs
 
     out = Path(ns.out)
     if out.suffix.lower() not in (".gif", ".mp4"):
@@ -543,9 +542,9 @@ def cmd_report(ns) -> None:
     ns : argparse.Namespace
         The parsed arguments.
     """
+    from .app import scenarios
     from .documents import report
-    from .files.outputs import check_folder
-    from .specs import scenarios
+    from .writers.outputs import check_folder
 
     check_folder(Path(ns.out))
     for name in ns.scenario or ():
@@ -579,12 +578,12 @@ def cmd_sweep(ns) -> None:
         The parsed arguments.
     """
     if ns.schema:
-        from .files.outputs import dumps
         from .specs.sweep_spec import json_schema
+        from .writers.outputs import dumps
 
         sys.stdout.write(dumps(json_schema()))
         return
-    from .sim import sweeps
+    from .app import sweeps
 
     if ns.list:
         for name, path in sweeps.shipped().items():
@@ -596,7 +595,7 @@ def cmd_sweep(ns) -> None:
 
         raise InputFileError("sweep needs a spec file or name (see invpend sweep --list)")
     sweeps.check_client_args(ns.workers, ns.scheduler)
-    from .files.outputs import check_folder
+    from .writers.outputs import check_folder
 
     check_folder(Path(ns.out))
     data, name = sweeps.load_spec(ns.spec)
@@ -622,8 +621,8 @@ def cmd_sweep(ns) -> None:
     matplotlib.use("Agg")
     from tqdm import tqdm
 
-    from .files import outputs
     from .plotting import sweeps as psw
+    from .writers import outputs
 
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
@@ -706,10 +705,10 @@ def cmd_mpc_study(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from .app import scenarios
     from .documents import mpc_study as st
-    from .files import outputs
     from .plotting import mpc as pm
-    from .specs import scenarios
+    from .writers import outputs
 
     swing = st.swing_up_comparison()
     roa = st.roa_comparison()
@@ -763,8 +762,8 @@ def cmd_export_gains(ns) -> None:
     ns : argparse.Namespace
         The parsed arguments.
     """
-    from .files import export, outputs
-    from .specs import scenarios
+    from .app import scenarios
+    from .writers import export, outputs
 
     data = export.gains(scenarios.load(ns.scenario))
     text = export.c_header(data) if ns.format == "c" else outputs.dumps(data)
@@ -830,8 +829,8 @@ def cmd_identify(ns) -> None:
         import matplotlib
 
         matplotlib.use("Agg")
-        from .files import outputs
         from .plotting import identification as pid
+        from .writers import outputs
 
         out = Path(ns.out)
         preset_path = str(out / "identified.toml")

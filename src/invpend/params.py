@@ -12,6 +12,7 @@ import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 
+from . import readers
 from .errors import ParameterError
 
 #: allowed range of each field, as (lower bound, bound is inclusive)
@@ -373,8 +374,6 @@ def read_preset_file(path) -> tuple[dict[str, float], dict[str, float] | None]:
         The ``[parameters]`` values (SI units) and the ``[motor]`` values, or None without a
         ``[motor]`` table.
     """
-    from .files import readers
-
     data = readers.load_mapping(path, "preset")
     where = f"preset file {str(path)!r}"
     readers.check_keys(data, {"parameters", "motor", "uncertainty", "identified"}, {"parameters"}, where)

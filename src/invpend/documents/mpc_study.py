@@ -40,7 +40,7 @@ class SwingUpComparison:
 
 def _time_to_upright(tr) -> float | None:
     """From then on within the upright band (the runner's swing-up report); None if never."""
-    from ..sim.runner import swing_up_report
+    from ..app.runner import swing_up_report
 
     return swing_up_report(tr)["swing_up_time"]
 
@@ -70,8 +70,8 @@ def swing_up_comparison(scales=MASS_SCALES) -> SwingUpComparison:
     SwingUpComparison
         The runs and the table.
     """
+    from ..app import scenarios
     from ..sim.loop import simulate
-    from ..specs import scenarios
 
     runs, table = {}, {}
     for method, name in SWING_UP.items():
@@ -134,11 +134,11 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
     ROAComparison
         The grid and the outcomes.
     """
+    from ..app import scenarios
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
     from ..sim.loop import STATES, caught, simulate
-    from ..specs import scenarios
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)
@@ -168,11 +168,11 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
 
 def constrained_runs():
     """``mpc-constrained`` and the saturated LQR (same Q, R) from the same start: the constraint trace."""
+    from ..app import scenarios
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
     from ..sim.loop import STATES, simulate
-    from ..specs import scenarios
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)

@@ -342,7 +342,7 @@ def _ms(v) -> str:
 def _solver_section(rep: Report, tr, sv: dict) -> None:
     """The solver record of a sampled (optimising) controller: status counts, solve-time and
     iteration statistics, the real-time margin and the constraints against their limits (the
-    run's solver and constraint figures follow, from :mod:`invpend.files.run_outputs`)."""
+    run's solver and constraint figures follow, from :mod:`invpend.writers.run_outputs`)."""
     n = sv["samples"]
     Ts = sv["sample_time"]
     rep.h("Solver", 4)
@@ -412,10 +412,9 @@ def build(scenario_names=None, *, progress=None) -> Report:
 
     matplotlib.use("Agg")
     from .. import analysis, plotting
-    from ..files import run_outputs
+    from ..app import runner, scenarios
     from ..models import symbolic, transfer
-    from ..sim import runner
-    from ..specs import scenarios
+    from ..writers import run_outputs
     from . import derivation as derivation_doc
     from . import problem4
 
@@ -613,7 +612,7 @@ def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
 
     from tqdm import tqdm
 
-    from ..files import outputs
+    from ..writers import outputs
 
     names = list(scenario_names or default_scenarios())
     with tqdm(

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import conventions as conv
+from .. import readers
 from ..errors import ModelError
-from ..files import readers
 from ..params import MOTOR_NAMES, Motor, Params, build_motor, build_params
 from . import linear
 

@@ -186,7 +186,7 @@ def frame_times(traj: Trajectory, fps: float, speed: float) -> np.ndarray:
 
     Parameters
     ----------
-    traj : invpend.sim.loop.Trajectory
+    traj : invpend.sim.trajectory.Trajectory
         The simulated run.
     fps : float
         Frames per second [Hz].
@@ -221,7 +221,7 @@ def animate(
 
     Parameters
     ----------
-    traj : invpend.sim.loop.Trajectory
+    traj : invpend.sim.trajectory.Trajectory
         The simulated run.
     path : str or pathlib.Path
         The file; ``.gif`` or ``.mp4`` (needs ffmpeg: extra ``video``).

@@ -1,6 +1,6 @@
 """Block diagrams drawn from the loop that is simulated (not by hand).
 
-Every block shown comes from the :class:`invpend.sim.loop.Loop`: the
+Every block shown comes from the :class:`invpend.sim.blocks.Loop`: the
 controller and its gains, the saturation if there is one, the zero-order hold
 and sampler if the controller is sampled, the disturbance and noise inputs if
 they act.  Seed 001's figures 2 and 4 (LQR) and 3 and 5 (double PID) are the
@@ -106,7 +106,7 @@ def gains_shown(loop: Loop, design=None) -> dict:
 
     Parameters
     ----------
-    loop : invpend.sim.loop.Loop
+    loop : invpend.sim.blocks.Loop
         The closed loop drawn.
     design : invpend.design.build.DesignRecord, optional
         The design record of a scenario's controller: read from it
@@ -150,7 +150,7 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
 
     Parameters
     ----------
-    loop : invpend.sim.loop.Loop
+    loop : invpend.sim.blocks.Loop
         The loop as simulated: the boxes are read from it.
     title : str
         The diagram's title.

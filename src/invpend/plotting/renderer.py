@@ -10,7 +10,7 @@ A figure goes there as a :class:`Plot` (a plotting function by name and its argu
 pickled), to each figure process in turn (a figure's data reach a process that waits for
 them, not one busy drawing), and comes back as the bytes of each file; this process writes
 them, so no figure process ever touches the result folder and the folder stays
-all-or-nothing (:func:`invpend.files.outputs.write_all`).
+all-or-nothing (:func:`invpend.writers.outputs.write_all`).
 
 What cannot be pickled (a controller holding a solver), and everything when there is no
 ``fork`` (or other threads are running, or ``INVPEND_FIGURE_PROCESS=0``), is drawn here, in
@@ -312,7 +312,7 @@ class Job:
         return self._files
 
     def writer(self, i: int) -> Callable[[Path], None]:
-        """A writer of one of the files, for :func:`invpend.files.outputs.write_all`.
+        """A writer of one of the files, for :func:`invpend.writers.outputs.write_all`.
 
         Parameters
         ----------

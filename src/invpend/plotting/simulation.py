@@ -95,7 +95,7 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
 
     Parameters
     ----------
-    traj : invpend.sim.loop.Trajectory
+    traj : invpend.sim.trajectory.Trajectory
         The simulated run.
     title : str
         The figure's title.
@@ -153,7 +153,7 @@ def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> 
 
     Parameters
     ----------
-    nonlinear, linear : invpend.sim.loop.Trajectory
+    nonlinear, linear : invpend.sim.trajectory.Trajectory
         The same loop around the nonlinear plant and around its linearisation.
     title : str
         The figure's title.
@@ -185,7 +185,7 @@ def caught_angle_figure(caught: Trajectory, lost: Trajectory, angle: float, titl
 
     Parameters
     ----------
-    caught, lost : invpend.sim.loop.Trajectory
+    caught, lost : invpend.sim.trajectory.Trajectory
         The runs from just inside and just outside the largest caught angle.
     angle : float
         The largest caught initial angle [rad].
@@ -221,7 +221,7 @@ def estimate_figure(traj: Trajectory, title: str) -> Figure:
 
     Parameters
     ----------
-    traj : invpend.sim.loop.Trajectory
+    traj : invpend.sim.trajectory.Trajectory
         The simulated run.
     title : str
         The figure's title.
@@ -258,7 +258,7 @@ def tracking_figure(study, title: str) -> Figure:
 
     Parameters
     ----------
-    study : invpend.sim.runner.TrackingStudy
+    study : invpend.app.runner.TrackingStudy
         The tracking comparison of a run: trajectories by method.
     title : str
         The figure's title.
@@ -300,7 +300,7 @@ def sample_time_figure(study, title: str) -> Figure:
 
     Parameters
     ----------
-    study : invpend.sim.runner.SampleTimeStudy
+    study : invpend.app.runner.SampleTimeStudy
         The sample-time study of a run: sample times [s] and what each gave.
     title : str
         The figure's title.

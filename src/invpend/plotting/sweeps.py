@@ -14,17 +14,17 @@ def roa_figure(result, summary: dict) -> Figure:
 
     Parameters
     ----------
-    result : invpend.sim.sweeps.SweepResult
+    result : invpend.app.sweeps.SweepResult
         A finished ``roa`` sweep.
     summary : dict
-        Its summary (:func:`invpend.sim.sweeps.summarize`).
+        Its summary (:func:`invpend.app.sweeps.summarize`).
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure (not shown, not saved).
     """
-    from ..sim.sweeps import figure_grid, limit_label
+    from ..app.sweeps import figure_grid, limit_label
 
     job = result.job
     names, forces = job.extra["controllers"], job.extra["forces"]
@@ -75,17 +75,17 @@ def robustness_figure(result, summary: dict) -> Figure:
 
     Parameters
     ----------
-    result : invpend.sim.sweeps.SweepResult
+    result : invpend.app.sweeps.SweepResult
         A finished ``robustness`` sweep.
     summary : dict
-        Its summary (:func:`invpend.sim.sweeps.summarize`).
+        Its summary (:func:`invpend.app.sweeps.summarize`).
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure (not shown, not saved).
     """
-    from ..sim.sweeps import histogram
+    from ..app.sweeps import histogram
 
     n = result.finished
     fig = Figure(figsize=(11, 3.8), layout="constrained")
@@ -115,17 +115,17 @@ def gains_figure(result, summary: dict) -> Figure:
 
     Parameters
     ----------
-    result : invpend.sim.sweeps.SweepResult
+    result : invpend.app.sweeps.SweepResult
         A finished ``gains`` sweep.
     summary : dict
-        Its summary (:func:`invpend.sim.sweeps.summarize`).
+        Its summary (:func:`invpend.app.sweeps.summarize`).
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure (not shown, not saved).
     """
-    from ..sim.sweeps import figure_grid
+    from ..app.sweeps import figure_grid
 
     job = result.job
     names = list(job.extra["axes"])

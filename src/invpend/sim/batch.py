@@ -18,7 +18,7 @@ from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Motor, Params
 from . import engine
-from .loop import ATOL, RTOL, STATES
+from .settings import ATOL, RTOL, STATES
 
 
 @dataclasses.dataclass(frozen=True)

@@ -128,7 +128,7 @@ PlantArgs = namedtuple("PlantArgs", "par force_input linear S")
 #: actuator limit u_max [N].  (One matrix, not four: numba counts references to every array a
 #: compiled piece receives, and the right-hand side is entered six times a step.)
 ControllerArgs = namedtuple("ControllerArgs", "continuous Sc Sd Ts delay u_max")
-#: energy swing-up (see :class:`invpend.sim.loop.SwingUp`); ``enabled`` False: none
+#: energy swing-up (see :class:`invpend.sim.blocks.SwingUp`); ``enabled`` False: none
 SwingUpArgs = namedtuple("SwingUpArgs", "enabled k a_max kx kv theta_switch rate_switch")
 #: breakpoints bp_t [s] with the disturbance bp_d [N] and reference bp_r [m] in force after each;
 #: measurement noise, one row per sample

@@ -50,12 +50,14 @@ import numpy as np
 
 from ..errors import ModelError
 from . import engine
-from .loop import ATOL, MAX_POINTS, RTOL, STATES, Loop, Trajectory, _initial
+from .blocks import Loop
+from .settings import ATOL, MAX_POINTS, RTOL, STATES
+from .trajectory import Trajectory, _initial
 
 
 @dataclasses.dataclass(frozen=True)
 class SampledTrajectory(Trajectory):
-    """A :class:`~invpend.sim.loop.Trajectory` of a Python-sampled loop, with the
+    """A :class:`~invpend.sim.trajectory.Trajectory` of a Python-sampled loop, with the
     solver's record per sample (the attributes below, besides the trajectory's).
 
     The attributes below come besides the trajectory's.
@@ -189,7 +191,7 @@ def _linear_stepper(params, input: str):
 
 def _plant_advance(loop: Loop, rtol: float, atol: float):
     """``advance(z, F, h)``: the plant state after ``h`` [s] with the force ``F`` [N] held (the
-    voltage-driven plant as its force plant, :meth:`~invpend.sim.loop.Loop.force_plant`)."""
+    voltage-driven plant as its force plant, :meth:`~invpend.sim.blocks.Loop.force_plant`)."""
     # the voltage input runs as the force plant (back-EMF in b) driven by force_gain * V
     plant_params, plant_input, _ = loop.force_plant()
     if loop.plant == "linear":

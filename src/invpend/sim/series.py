@@ -23,8 +23,8 @@ from numba import njit, prange
 
 from ..errors import ModelError
 from ..params import Params
-from .loop import ATOL, RTOL
-from .stepper import _N_STAGES, advance, param_rows
+from .settings import ATOL, RTOL
+from .stepper import _N_STAGES, _force_input, advance, param_rows
 
 
 @njit(cache=True)
@@ -101,12 +101,6 @@ def parallel_pays(n_jobs: int) -> bool:
     except OSError:  # no load average (some platforms): threads as numba has them
         return True
     return load < PARALLEL_MAX_LOAD * cores
-
-
-def _force_input(input: str) -> bool:
-    if input not in ("force", "acceleration"):
-        raise ModelError(f"input must be 'force' or 'acceleration', got {input!r}")
-    return input == "force"
 
 
 def _check_series(t, u) -> tuple[np.ndarray, np.ndarray]:

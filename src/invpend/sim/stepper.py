@@ -30,7 +30,7 @@ from .engine import (
     initial_step,
     shrink,
 )
-from .loop import ATOL, RTOL
+from .settings import ATOL, RTOL
 
 _N_STAGES = N_STAGES  # work arrays K are (_N_STAGES + 1, 4) (sim/series.py sizes its own)
 

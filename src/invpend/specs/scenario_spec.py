@@ -4,7 +4,7 @@
 (a union tagged by ``type``), observer, tracking, disturbances, sampling,
 noise, limits, simulation and analysis.  It is frozen and validated once;
 :func:`invpend.design.build.build` turns it into a controller and a design
-record, :func:`invpend.specs.scenarios.parse` into the loop that runs.
+record, :func:`invpend.app.scenarios.parse` into the loop that runs.
 ``invpend simulate --schema`` prints :func:`json_schema`.
 """
 
@@ -356,7 +356,7 @@ class SwingUpController(_Weights):
     rate_switch: Num = Field(SWING_UP["rate_switch"], gt=0.0, le=1e3, description="and |theta'| below [rad/s]")
 
     def settings(self) -> dict[str, float]:
-        """The swing-up law's settings (what :class:`invpend.sim.loop.SwingUp` takes)."""
+        """The swing-up law's settings (what :class:`invpend.sim.blocks.SwingUp` takes)."""
         return {k: getattr(self, k) for k in ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")}
 
 

@@ -1,6 +1,6 @@
 """The sweep file as a typed spec: a kind, a base scenario and the table of that kind.
 
-:func:`invpend.sim.sweeps.plan` lays out the runs of a validated
+:func:`invpend.app.sweeps.plan` lays out the runs of a validated
 :class:`SweepSpec`; the defaults here are the ones a sweep file leaves out.
 """
 

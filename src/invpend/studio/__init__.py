@@ -40,7 +40,7 @@ def initial_settings(scenario: str | None):
 
     if scenario is None:
         return core.Settings()
-    from ..specs import scenarios
+    from ..app import scenarios
 
     scenarios.load(scenario)  # a bad file is a one-line error before the server starts
     data, _ = scenarios.read_toml(scenario, scenarios.shipped(), "scenario", "shipped scenarios")

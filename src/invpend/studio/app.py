@@ -373,7 +373,7 @@ class Studio:
         example = {"swing-up": "swing-up", "mpc": "mpc-constrained"}.get(event.new)
         if example is None:
             return
-        from ..specs import scenarios
+        from ..app import scenarios
 
         data, _ = scenarios.read_toml(example, scenarios.shipped(), "scenario", "shipped scenarios")
         shipped = core.settings_from_scenario(data, self._values_or_default())
@@ -872,7 +872,7 @@ class Studio:
             + ", ".join(f"{k} = {v:.5g} {UNITS[k]}" for k, v in fs.items())
             + f"; max |u| = {tr.max_abs_u:.4g} {unit}, max |x| = {nl.summary['max_abs_x']:.4g} m"
         ]
-        from ..sim.runner import solver_lines, swing_up_lines
+        from ..app.runner import solver_lines, swing_up_lines
 
         if "solver" in extra:
             rows += solver_lines(extra["solver"])

@@ -2,7 +2,7 @@
 
 The page state is :class:`Settings` (flat, one field per input, each also a
 URL query parameter).  :func:`scenario_data` turns it into a scenario in the
-documented TOML format, which :func:`invpend.specs.scenarios.parse` designs
+documented TOML format, which :func:`invpend.app.scenarios.parse` designs
 exactly as ``invpend simulate`` does; every view below reads that scenario's
 controller and loop (nobody re-derives a gain here).  :func:`linear_views`
 and :func:`nonlinear_view` return plain results the page draws.
@@ -556,7 +556,7 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     act = data.get("actuator", {})
     ch["f_max"] = float(act.get("max_voltage" if ch["input"] == "voltage" else "max_force") or 0.0)
     if ch["input"] == "voltage":
-        from ..specs.scenarios import spec
+        from ..app.scenarios import spec
 
         motor = spec({"plant": plant, "controller": {"type": "none"}}).plant.motor_model()  # over a preset file
         ch |= {f"motor_{k}": float(getattr(motor, k)) for k in MOTOR_NAMES}
@@ -704,7 +704,7 @@ def to_toml(data: dict) -> str:
 
 
 def build_scenario(s: Settings):
-    """The :class:`~invpend.specs.scenarios.Scenario` the page runs (the library's own parser and designs).
+    """The :class:`~invpend.app.scenarios.Scenario` the page runs (the library's own parser and designs).
 
     Parameters
     ----------
@@ -721,7 +721,7 @@ def build_scenario(s: Settings):
     StudioInputError
         Naming the group of the input that is wrong.
     """
-    from ..specs import scenarios
+    from ..app import scenarios
 
     data = scenario_data(s)
     try:
@@ -800,7 +800,7 @@ def plant_view(scenario) -> PlantView:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -979,7 +979,7 @@ def sampled_loop_gain(scenario, ctrl=None):
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario (a sampled loop).
     ctrl : invpend.design.controllers.Controller, optional
         The controller to use instead of the loop's.
@@ -1164,7 +1164,7 @@ def linear_controller(scenario):
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -1206,7 +1206,7 @@ def linear_views(scenario) -> LinearViews:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -1357,13 +1357,13 @@ class NonlinearView:
 
     Parameters
     ----------
-    run : invpend.sim.runner.Run
+    run : invpend.app.runner.Run
         The run.
     summary : dict
         Its summary.
     """
 
-    run: object  # invpend.sim.runner.Run
+    run: object  # invpend.app.runner.Run
     summary: dict
 
 
@@ -1372,7 +1372,7 @@ def nonlinear_view(scenario) -> NonlinearView:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -1380,7 +1380,7 @@ def nonlinear_view(scenario) -> NonlinearView:
     NonlinearView
         The run and its summary.
     """
-    from ..sim import runner
+    from ..app import runner
 
     run = runner.run(scenario)
     return NonlinearView(run, run.summary())
@@ -1391,7 +1391,7 @@ def gains_text(scenario, fmt: str) -> str:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
     fmt : {"c", "json"}
         A C header or JSON.
@@ -1403,7 +1403,7 @@ def gains_text(scenario, fmt: str) -> str:
     """
     import json
 
-    from ..files import export
+    from ..writers import export
 
     data = export.gains(scenario)
     return export.c_header(data) if fmt == "c" else json.dumps(data, indent=2) + "\n"

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from invpend.sim import runner
-from invpend.specs import scenarios
+from invpend.app import runner, scenarios
 
 HERE = Path(__file__).parent
 EVERY = 10

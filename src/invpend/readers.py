@@ -6,7 +6,7 @@ import json
 import tomllib
 from pathlib import Path
 
-from ..errors import InputFileError
+from .errors import InputFileError
 
 
 def load_mapping(path: str | Path, what: str) -> dict:

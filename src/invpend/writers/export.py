@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
+from ..app.scenarios import Scenario
 from ..conventions import PROBLEM4, UNITS, relation
-from ..specs.scenarios import Scenario
 
 #: what the controller's output u is, by the loop's input
 INPUTS = {
@@ -31,7 +31,7 @@ def gains(scenario: Scenario) -> dict:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         A parsed scenario (its controller designed once).
 
     Returns

@@ -10,8 +10,8 @@ import dataclasses
 import numpy as np
 
 from ..analysis import response_metrics
-from ..specs.scenarios import Scenario
-from .loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
+from ..sim.loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
+from .scenarios import Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,7 +67,7 @@ class Run:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario that ran.
     trajectory : Trajectory
         The simulated closed loop.
@@ -194,7 +194,7 @@ def swings_up(loop) -> bool:
 
     Parameters
     ----------
-    loop : invpend.sim.loop.Loop
+    loop : invpend.sim.blocks.Loop
         The loop.
 
     Returns
@@ -256,7 +256,7 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario.
     duration : float, optional
         Simulate at most this long [s] (the tests shorten long scenarios).
@@ -338,7 +338,7 @@ def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario.
     T : float
         Simulated time of each run [s].
@@ -386,7 +386,7 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario.
     T : float
         Simulated time of each run [s].

@@ -50,7 +50,7 @@ def scenario_outputs(scenario) -> list[Output]:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario as loaded (its loop and design record).
 
     Returns
@@ -70,11 +70,11 @@ def scenario_outputs(scenario) -> list[Output]:
 
 
 def outputs(result, summary: dict | None = None) -> list[Output]:
-    """The files of a :class:`invpend.sim.runner.Run`, in the order written (``summary`` if computed).
+    """The files of a :class:`invpend.app.runner.Run`, in the order written (``summary`` if computed).
 
     Parameters
     ----------
-    result : invpend.sim.runner.Run
+    result : invpend.app.runner.Run
         The finished run.
     summary : dict, optional
         Its summary if already computed (else ``summary.json`` computes it).
@@ -165,7 +165,7 @@ def outputs(result, summary: dict | None = None) -> list[Output]:
 
 
 def writers(items: list[Output], renderer=None) -> dict:
-    """The all-or-nothing writers of :mod:`invpend.files.outputs` for these outputs.
+    """The all-or-nothing writers of :mod:`invpend.writers.outputs` for these outputs.
 
     With a :class:`invpend.plotting.renderer.Renderer` the figures are sent to it first (outputs
     sharing one ``make`` are one figure saved in each format), so that they are drawn while
@@ -181,7 +181,7 @@ def writers(items: list[Output], renderer=None) -> dict:
     Returns
     -------
     dict of str to callable
-        File name to ``write(path)``, for :func:`invpend.files.outputs.write_all`.
+        File name to ``write(path)``, for :func:`invpend.writers.outputs.write_all`.
     """
     from . import outputs as files
 

@@ -6,7 +6,7 @@ the reference, disturbances, noise, saturation, sampling, duration and output
 rate.  The file parses into a frozen :class:`~invpend.specs.scenario_spec.ScenarioSpec`
 (every key checked: an unknown key, a wrong type or an out-of-range value is a
 :class:`ScenarioError` naming the key), :func:`invpend.design.build.build`
-designs its controller once, and the :class:`~invpend.sim.loop.Loop` is
+designs its controller once, and the :class:`~invpend.sim.blocks.Loop` is
 assembled from both.  Examples ship with the package (``invpend simulate
 --list``); see ``data/scenarios/*.toml``.
 
@@ -25,13 +25,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .base import MAX_FORCE, MAX_TIME, ScenarioError, validate
-from .files import package_files, read_toml
-from .scenario_spec import CONTROLLERS, ScenarioSpec
+from ..specs.base import MAX_FORCE, MAX_TIME, ScenarioError, validate
+from ..specs.files import package_files, read_toml
+from ..specs.scenario_spec import CONTROLLERS, ScenarioSpec
 
 if TYPE_CHECKING:  # not imported at run time: they need python-control and numba, listing scenarios does not
     from ..design.build import DesignRecord
-    from ..sim.loop import Loop
+    from ..sim.blocks import Loop
 
 __all__ = [
     "CONTROLLERS",
@@ -53,7 +53,7 @@ __all__ = [
 class Scenario:
     """A validated scenario: its spec, its controller's design record, and the loop to run.
 
-    ``loop`` is the :class:`invpend.sim.loop.Loop` to run from ``z0`` for
+    ``loop`` is the :class:`invpend.sim.blocks.Loop` to run from ``z0`` for
     ``duration`` seconds; everything else is read from ``spec`` and ``design``.
 
     Parameters
@@ -62,7 +62,7 @@ class Scenario:
         The validated file.
     design : invpend.design.build.DesignRecord
         What the controller's design computed, once.
-    loop : invpend.sim.loop.Loop
+    loop : invpend.sim.blocks.Loop
         Plant, controller, schedule and options, ready to simulate.
     """
 
@@ -158,8 +158,8 @@ def spec(data: dict, *, name: str = "scenario") -> ScenarioSpec:
 
 def from_spec(s: ScenarioSpec) -> Scenario:
     """Design the controller of ``s`` and assemble its loop."""
-    from ..design.build import build
-    from ..sim.loop import Disturbance, Loop, SwingUp
+    from ..design.build import build  # python-control: paid by what designs, not by what lists
+    from ..sim.blocks import Disturbance, Loop, SwingUp
 
     ctrl, record = build(s)
     loop = Loop(

@@ -23,13 +23,13 @@ from ..design.pid import PID
 from ..errors import InvpendError
 from ..models import linear
 from ..params import PARAMETER_NAMES, Motor, Params
-from ..specs import scenarios
+from ..sim import batch
+from ..sim.loop import STATES
 from ..specs.base import validate
 from ..specs.files import package_files, read_toml
 from ..specs.scenario_spec import ModelSpec, ScenarioSpec
 from ..specs.sweep_spec import KINDS, SweepSpec
-from . import batch
-from .loop import STATES
+from . import scenarios
 
 __all__ = ["KINDS", "Job", "SweepResult", "csv", "load_spec", "plan", "run", "shipped", "spec", "summarize", "table"]
 CHUNK = 500
