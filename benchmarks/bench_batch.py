@@ -34,6 +34,7 @@ import numpy as np
 from bench_simulate import best_of, plain_rhs
 from numba import njit
 
+from invpend._compat.numba_internals import NO_REFCOUNT
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
@@ -43,7 +44,7 @@ from invpend.sim.loop import STATES, Loop, simulate, to_control
 
 
 # compiled as the engine's kernels are: without reference counting
-@njit(cache=False, error_model="numpy", _nrt=False)
+@njit(cache=False, error_model="numpy", **NO_REFCOUNT)
 def _rhs_throughput(Y, OUT, P, S, u, sn, cs, reps):
     L = Y.shape[1]  # a run-time lane count, as the engine's kernels have it
     for _ in range(reps):

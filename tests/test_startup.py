@@ -122,14 +122,14 @@ def f(x, n):
 
 
 def test_cached_code_loads_without_numbas_compiler(tmp_path):
-    """invpend.sim.jitcache.load_cached: with nothing cached it does nothing (numba compiles on
+    """invpend._compat.numba_internals.load_cached: with nothing cached it does nothing (numba compiles on
     the call); with the code cached it loads it, and the call gives the same answer."""
     (tmp_path / "jitmod.py").write_text(JIT_MODULE)
     code = (
         "import sys, numpy as np\n"
         f"sys.path.insert(0, {str(tmp_path)!r})\n"
         "import jitmod\n"
-        "from invpend.sim.jitcache import load_cached\n"
+        "from invpend._compat.numba_internals import load_cached\n"
         "x = np.arange(5.0)\n"
         "loaded = load_cached(jitmod.f, (x, 5))\n"
         "print(loaded, jitmod.f(x, 5), sum(jitmod.f.stats.cache_hits.values()), len(jitmod.f.signatures))\n"

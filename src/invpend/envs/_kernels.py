@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload
-from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from .._compat.numba_internals import NO_REFCOUNT, fixed_tuple
 from ..sim import dop853
 
 # the engine's compiled accelerations_core (numba cannot compile that function as it stands: it delegates
@@ -278,7 +278,7 @@ def _force_impl(act, fmax):
 # prepared (before anything changes); every plant advanced; then termination, reward and
 # observation, the finished environments put at their starts.
 
-_VEC = dict(cache=True, error_model="numpy", _nrt=False)
+_VEC = dict(cache=True, error_model="numpy", **NO_REFCOUNT)
 
 
 @njit(**_VEC)
@@ -289,7 +289,7 @@ def _vec_prepare(S, actions, u_prev, a, prev_done, starts, W):
     columns of ``starts``, (4, n_done) observation order, in row order) in W
     until the finishing pass.  (Loops over every row with selects, the
     branches only where a row is reset: LLVM vectorises them.)"""
-    t = to_fixed_tuple(a, TASK_SIZE)  # the task as values, not loads (a store to any array may alias it)
+    t = fixed_tuple(a, TASK_SIZE)  # the task as values, not loads (a store to any array may alias it)
     N = actions.shape[0]
     fmax = t[MAX_FORCE]
     F, R0 = W[0, :N], W[1, :N]
@@ -411,7 +411,7 @@ def _vec_finish(PT, S, a, W, steps, prev_done, max_steps, obs, rew, term, trunc,
     0, neither terminated nor truncated, step count 0); returns how many
     finished (to reset at the next step).  Simple loops, each over every row
     with selects rather than branches (LLVM vectorises them)."""
-    t = to_fixed_tuple(a, TASK_SIZE)
+    t = fixed_tuple(a, TASK_SIZE)
     n = r1 - r0
     done = prev_done[r0:r1]
     th, thd, x, xd = S[0, r0:r1], S[1, r0:r1], S[2, r0:r1], S[3, r0:r1]

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .._compat.numba_internals import NO_REFCOUNT
 from .engine import SINCOS_RANGE, _accel_trig, _step_too_small, grow_factor, shrink_factor, sincos
 
 # The tableau: Hairer's DOP853 coefficients, the decimal literals of scipy's
@@ -505,7 +506,7 @@ def advance(p, th, thd, x, xd, F, dt, rtol, atol):
         rejected = False
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **NO_REFCOUNT)
 def advance_rows(PT, S, F, skip, dt, rtol, atol, W, r0, r1):
     """:func:`advance` for the rows r0..r1-1 of structure-of-arrays states, in place.
 

@@ -54,6 +54,7 @@ import numpy as np
 from numba import config as _numba_config
 from numba import njit, prange
 
+from .._compat.numba_internals import NO_REFCOUNT
 from ..models.nonlinear import accelerations_trig_core, force_for_cart_acceleration_core
 
 #: numba inlines most pieces into their callers
@@ -870,11 +871,9 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
     return Y, U, D, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
 
 
-#: the integrating kernels are compiled without numba's reference counting (``_nrt=False``): they
-#: allocate nothing (their callers hand them every array), and counting the references to the arrays
-#: in the bundles, which every inlined piece re-binds, made the closed loop's right-hand side about
-#: 20 times slower than its arithmetic (290 ns against 14 ns, measured on this machine)
-_NO_REFCOUNT = dict(cache=True, _nrt=False)
+#: the integrating kernels are compiled without numba's reference counting where this numba allows it
+#: (:data:`invpend._compat.numba_internals.NO_REFCOUNT`, which says why)
+_NO_REFCOUNT = dict(cache=True, **NO_REFCOUNT)
 
 
 @njit(**_NO_REFCOUNT)
@@ -1333,7 +1332,7 @@ def _lanes_dense(Y, K, Y_new, H, TH, W, OUT, L):
             out[l] = yn[l] if TH[l] >= 1.0 else v
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(error_model="numpy", **_NO_REFCOUNT)
 def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_t, steps, work):
     """Runs a..b-1 on the lanes of ``work`` (:func:`_lane_work`): one vectorised Dormand-Prince
     step for all lanes, then the step-size control and the state update of every lane in

@@ -487,8 +487,8 @@ def simulate(
         raise ModelError("the controller was designed in discrete time: the loop needs its sample time")
     if loop.swing_up is not None and loop.sample_time is not None:
         raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
+    from .._compat.numba_internals import load_cached
     from . import engine  # numba: imported by what runs a loop, not by what only builds one (a diagram)
-    from .jitcache import load_cached
 
     args = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
     load_cached(engine.simulate_core, args)  # the first call: from numba's cache, without its compiler
