@@ -4,20 +4,23 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
 
-.PHONY: run test lint docs clean
+.PHONY: run test lint docs clean upgrade-check constraints
+
+# every install takes the releases CI tested (constraints.txt: how to regenerate it is in its header)
+PIP := $(BIN)/python -m pip install --quiet -c constraints.txt
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # reinstall when the project definition changes
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+$(VENV)/.installed: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP) -e .
 	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+$(VENV)/.installed-test: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP) -e '.[test]'
 	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
 	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
 	touch $@ $(VENV)/.installed
@@ -28,8 +31,8 @@ run: $(VENV)/.installed
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q
 
-$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[docs]'
+$(VENV)/.installed-docs: pyproject.toml constraints.txt | $(BIN)/python
+	$(PIP) -e '.[docs]'
 	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
 	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
 	touch $@
@@ -45,5 +48,15 @@ lint: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# the newest releases (upper bounds lifted) in .venv-upgrade, the fast suite with the patches on and off,
+# and what broke (downloads; compiles the engine twice)
+upgrade-check:
+	PYTHON=$(PYTHON) bash .ci/upgrade-check
+
+# constraints.txt from the venv that passed make test (its header kept)
+constraints: $(VENV)/.installed-test
+	{ grep '^#' constraints.txt; $(BIN)/python -m pip freeze --exclude-editable; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
+
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache docs/_build docs/_generated docs/reference/api docs/jupyter_execute
+	rm -rf $(VENV) .venv-upgrade $(OUT) .pytest_cache docs/_build docs/_generated docs/reference/api docs/jupyter_execute

@@ -12,6 +12,7 @@ import pytest
 from numba import njit
 
 from invpend._compat import numba_internals as ni
+from invpend._compat import patches_enabled
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,9 +24,10 @@ def _python(code: str, **env: str) -> str:
 
 
 def test_no_refcount_option_is_the_feature_tested_nrt():
-    """With this numba the kernels compile with ``_nrt=False``; the option is found by looking for it."""
+    """With this numba the kernels compile with ``_nrt=False`` (none with the patches off); the option
+    is found by looking for it."""
     assert ni._accepts_nrt_option()
-    assert ni.NO_REFCOUNT == {"_nrt": False}
+    assert ni.NO_REFCOUNT == ({"_nrt": False} if patches_enabled() else {})
 
 
 def test_a_numba_without_the_option_compiles_with_reference_counting(monkeypatch):
