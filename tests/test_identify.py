@@ -252,8 +252,15 @@ def test_a_free_swing_alone_cannot_tell_the_mass_scale():
     decay file alone cannot fit all five (a property of these data, found by the rank: the
     same request on chirp + decay succeeds in the test above)."""
     decay = data.read(SHIPPED / "decay.csv")
-    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns.*--fix l=VALUE"):
+    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns") as info:
         fit.identify([decay], fit=("M", "b", "l", "I", "c"), params=GUESS, fixed={"m": 0.23})
+    # the message names the one combination it cannot see, not the ones it can, and proposes a
+    # parameter that lies in it
+    text = str(info.value)
+    assert "cannot determine is the common scale of M + m, m l, I + m l^2, b and c" in text
+    assert "no experiment has an input" in text
+    fix = text.rsplit("--fix ", 1)[1].split("=")[0]
+    assert fix in ("M", "b", "l", "I", "c") and "fix one of M, b, l, I, c" in text
     t = synthetic.time_stamps(3.0, 50.0)
     still = synthetic.experiment("still", t, np.zeros_like(t), [np.pi, 0, 0, 0], TRUTH, seed=0)
     with pytest.raises(IdentifiabilityError, match="determine none of the parameters"):

@@ -377,14 +377,64 @@ def identifiability(p: _Problem, xi: np.ndarray, J: np.ndarray | None = None) ->
     names = _names(p)
     unseen = [names[c] for c in range(p.k) if c not in keep and names[c] not in to_fix]
     fix_hint = " ".join(f"--fix {n}=VALUE" for n in to_fix)
-    raise IdentifiabilityError(
+    head = (
         f"the data cannot determine all of {', '.join(p.fit)}: the Jacobian of the simulated outputs has rank "
         f"{rank} for {p.k} unknowns (singular values below {RANK_TOL:g} x the largest or below {ABS_TOL:g} "
         "count as zero); "
-        f"they determine {', '.join(told) if told else 'none of the parameters or their sums'}"
+    )
+    blind = _blind_direction(p, null, D, qnames, v) if null.shape[1] == 1 else None
+    if blind is not None:
+        words, moving = blind
+        to_fix = [n for n in to_fix if n in moving] or to_fix
+        fix_hint = " ".join(f"--fix {n}=VALUE" for n in to_fix)
+        raise IdentifiabilityError(
+            head + f"what they cannot determine is {words}; fix one of {', '.join(moving)} from a measurement, "
+            f"e.g. {fix_hint}"
+        )
+    raise IdentifiabilityError(
+        head
+        + f"they determine {', '.join(told) if told else 'none of the parameters or their sums'}"
         + (f" (and not {', '.join(unseen)})" if unseen else "")
         + (f"; fix {len(to_fix)} of them from a measurement, e.g. {fix_hint}" if to_fix else "")
     )
+
+
+def _blind_direction(p: _Problem, null: np.ndarray, D: np.ndarray, qnames, v) -> tuple[str, list[str]] | None:
+    """The one direction of the fitted parameters the data cannot see, in words, and the
+    parameters that move along it (any one of them, fixed, removes it); None when it moves
+    no parameter (an initial state only).
+
+    Along the direction xi = null (scaled unknowns: relative changes of the parameters) the
+    physical arguments q change by dq = D dp.  When dq is proportional to q the direction is
+    their common scale (the equations are homogeneous in q when the input is zero); otherwise
+    it is named by the relative changes of the parameters and the q it leaves unchanged.
+    """
+    nf = len(p.fit)
+    rel = null[:nf, 0]
+    if not np.any(np.abs(rel) > 1e-6 * np.abs(null[:, 0]).max()):
+        return None
+    rel = rel / rel[np.argmax(np.abs(rel))]
+    moving = [name for j, name in enumerate(p.fit) if abs(rel[j]) > 1e-3]
+    dq = D @ (rel * p.p_scale)
+    q = model.physical(v, p.pendulum, p.motor)
+    # relative to q: the step is O(100 %) in some parameter, the null vector good to ~1e-4 (finite differences)
+    changed = np.abs(dq) > 1e-3 * np.where(q == 0, 1.0, np.abs(q))
+    ratio = dq[changed] / np.where(q[changed] == 0, np.nan, q[changed])
+    if ratio.size and np.all(np.isfinite(ratio)) and np.allclose(ratio, ratio[0], rtol=1e-3):
+        scaled = [qnames[i] for i in np.flatnonzero(changed)]
+        still = all(not np.any(e.u) for e in p.exps)
+        why = ": no experiment has an input, so the motion depends on their ratios only" if still else ""
+        words = f"the common scale of {_and(scaled)}{why} (along it {_and(moving)} change together)"
+        return words, moving
+    kept = [qnames[i] for i in range(D.shape[0]) if np.any(D[i] != 0) and not changed[i]]
+    ratios = " : ".join(f"{rel[p.fit.index(n)]:.3g}" for n in moving)
+    relative = " : ".join(f"d{n}/{n}" for n in moving)
+    words = f"the combination {relative} = {ratios}" + (f", which leaves {_and(kept)} unchanged" if kept else "")
+    return words, moving
+
+
+def _and(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
 def identify(
