@@ -287,3 +287,17 @@ def test_derive_errors(capsys, tmp_path):
     assert code == 2 and "--matrices" in err
     code, _, err = run(capsys, "derive", "--out", str(tmp_path))
     assert code == 2 and "is a folder" in err
+
+
+def test_simulate_without_out_writes_its_own_folder_not_reproduces(capsys, tmp_path, monkeypatch):
+    """Issue 26: `invpend simulate lqr` with no --out writes out/lqr/, leaving ./out (where
+    `make run`'s reproduce writes summary.json and its figures) as it was."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "summary.json").write_text('{"from": "reproduce"}\n')
+    code, out, err = run(capsys, "simulate", "lqr")
+    assert code == 0, err
+    assert (tmp_path / "out" / "summary.json").read_text() == '{"from": "reproduce"}\n'
+    summary = json.loads((tmp_path / "out" / "lqr" / "summary.json").read_text())
+    assert summary["scenario"]["name"] == "lqr"
+    assert "out/lqr/summary.json" in out

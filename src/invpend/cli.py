@@ -90,7 +90,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios")
     p.add_argument("--schema", action="store_true", help="print the JSON Schema of a scenario file")
-    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    p.add_argument(
+        "--out", default=None, metavar="DIR", help="output folder (default ./out/SCENARIO, the scenario's name)"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
     p = sub.add_parser("diagram", help="block diagram of a scenario's closed loop (PNG or SVG)")
@@ -459,7 +461,9 @@ def cmd_simulate(ns) -> None:
     from .files import outputs, run_outputs
     from .plotting.renderer import Renderer
 
-    outputs.check_folder(Path(ns.out))
+    out = None if ns.out is None else Path(ns.out)
+    if out is not None:
+        outputs.check_folder(out)
     # the figures are drawn in other processes, forked before anything heavy is imported here
     # (matplotlib is imported there) while this one imports numba and runs the loop; the block
     # diagram, known from the scenario, goes first
@@ -468,10 +472,13 @@ def cmd_simulate(ns) -> None:
         from .specs import scenarios
 
         scenario = scenarios.load(ns.scenario)
+        if out is None:  # the scenario's own folder: not ./out, where `invpend reproduce` writes
+            out = outputs.default_folder(scenario.name)
+            outputs.check_folder(out)
         run_outputs.writers(run_outputs.scenario_outputs(scenario), renderer)
         result = runner.run(scenario)
         summary = result.summary()
-        written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary), renderer))
+        written = outputs.write_all(out, run_outputs.writers(run_outputs.outputs(result, summary), renderer))
     text = runner.format_summary(result, summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 

@@ -158,6 +158,26 @@ def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool
     return write
 
 
+def default_folder(name: str) -> Path:
+    """A command's default result folder for ``name``: ``out/<name>`` (one folder per scenario,
+    beside ``out/sweep``, ``out/report`` and what ``invpend reproduce`` writes into ``out``).
+
+    Parameters
+    ----------
+    name : str
+        A scenario's name; characters other than letters, digits, ``.``, ``_`` and ``-`` become ``-``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out/<name>``.
+    """
+    import re
+
+    safe = re.sub(r"[^\w.-]+", "-", name).strip(".-") or "scenario"
+    return Path("out") / safe
+
+
 def check_folder(out: Path) -> None:
     """Fail now, before any computing, if ``out`` cannot become a result folder.
 
