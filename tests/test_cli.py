@@ -301,3 +301,32 @@ def test_simulate_without_out_writes_its_own_folder_not_reproduces(capsys, tmp_p
     summary = json.loads((tmp_path / "out" / "lqr" / "summary.json").read_text())
     assert summary["scenario"]["name"] == "lqr"
     assert "out/lqr/summary.json" in out
+
+
+def test_reproduce_tables_name_the_magnitude_and_pids_read_as_written(capsys, tmp_path):
+    """Issue 26: the metrics' peak is python-control's step_info Peak, max |y| (the LQR step's x
+    peaks at +1.012 while it ends at -1): the column says |peak|.  The double PID's cart loop
+    (seed 001's gains kp = -10.5, ki = -3.5, kd = -13.5) reads as a person writes it."""
+    code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path / "o"))
+    assert code == 0
+    assert "overshoot[%]  |peak|" in out and "  peak  " not in out
+    assert "cart loop C(s) = -10.5 - 3.5/s - 13.5 s" in out and "+ -" not in out
+    code, out, _ = run(capsys, "pid", "--kp", "80", "--ki", "0", "--kd", "20")
+    assert "PID C(s) = 80 + 20 s" in out
+
+
+def test_simulate_tracking_says_first_move_magnitudes_and_six_digit_gains(capsys, tmp_path):
+    """Issue 26: with the seed's u = -K z + r the cart ends at -0.2 m for a +0.2 m step, but it
+    first moves towards it: the line says "first moves".  The gains print to 6 significant digits
+    (the design record's K, from summary.json), the metrics' peaks as |peak|."""
+    code, out, err = run(capsys, "simulate", "tracking", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    methods = [line for line in out.splitlines() if "final x =" in line]
+    assert len(methods) == 3 and all("cart first moves" in line for line in methods)
+    assert "towards the target, final x = -0.2 m" in methods[0]
+    metrics = [line for line in out.splitlines() if line.startswith("  theta ") or line.startswith("  x ")]
+    assert metrics and all("|peak|" in line for line in metrics)
+    K = json.loads((tmp_path / "o" / "summary.json").read_text())["design"]["K"]
+    line = next(line for line in out.splitlines() if line.startswith("controller:"))
+    shown = line.split("K=[", 1)[1].split("]", 1)[0]
+    assert shown == ", ".join(f"{k:.6g}" for k in np.ravel(K))

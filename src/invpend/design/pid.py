@@ -62,9 +62,16 @@ class PID:
             raise DesignError(f"PID derivative filter tau must be >= 0, got {self.tau!r}")
 
     def describe(self) -> str:
-        """``C(s) = Kp + Ki/s + Kd s`` with the numbers."""
-        d = f"{self.kd:g} s" + (f"/({self.tau:g} s + 1)" if self.tau else "")
-        return f"C(s) = {self.kp:g} + {self.ki:g}/s + {d}"
+        """``C(s) = Kp + Ki/s + Kd s`` with the numbers, as written by hand: a negative gain as
+        a minus sign, a zero gain left out (``-10.5 - 3.5/s - 13.5 s``, ``80 + 20 s``)."""
+        d = " s" + (f"/({self.tau:g} s + 1)" if self.tau else "")
+        terms = [(v, unit) for v, unit in ((self.kp, ""), (self.ki, "/s"), (self.kd, d)) if v != 0.0]
+        if not terms:
+            return "C(s) = 0"
+        text = f"{terms[0][0]:g}{terms[0][1]}"
+        for v, unit in terms[1:]:
+            text += f" {'-' if v < 0 else '+'} {abs(v):g}{unit}"
+        return f"C(s) = {text}"
 
     def tf(self) -> control.TransferFunction:
         """C(s) as a python-control transfer function."""

@@ -243,7 +243,7 @@ def _metrics_table(response: Response) -> list[str]:
 
     rows = [
         f"  {response.title}:",
-        "    signal      rise[s]  settle[s]  overshoot[%]  peak      t_peak[s]  final",
+        "    signal      rise[s]  settle[s]  overshoot[%]  |peak|    t_peak[s]  final",
     ]
     for name, met in response.metrics().items():
         rows.append(

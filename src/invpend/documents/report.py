@@ -276,7 +276,7 @@ def _metrics_table(rep: Report, response) -> None:
                 _fmt(m.steady_state),
             ]
         )
-    rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "peak", "peak time [s]", "final"], rows)
+    rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "|peak|", "peak time [s]", "final"], rows)
 
 
 def errata_text() -> str:

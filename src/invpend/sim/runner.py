@@ -436,9 +436,19 @@ def describe_controller(summary: dict) -> str:
         ``"type=lqr, r=0.1, ..., K=[...]"``.
     """
     c, d = summary["scenario"]["controller"], summary["design"]
-    parts = [f"type={c['type']}"] + [f"{k}={v}" for k, v in c.items() if v is not None and k not in ("type", "design")]
-    parts += [f"{k}={d[k]}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
+    parts = [f"type={c['type']}"]
+    parts += [f"{k}={_g6(v)}" for k, v in c.items() if v is not None and k not in ("type", "design")]
+    parts += [f"{k}={_g6(d[k])}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
     return ", ".join(parts)
+
+
+def _g6(v):
+    """A value as printed: numbers (in lists too) to 6 significant digits."""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_g6(x) for x in v) + "]"
+    return str(v)
 
 
 def swing_up_lines(su: dict, controller_kind: str = "") -> list[str]:
@@ -548,7 +558,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
     )
     for name, m in s["metrics"].items():
         st = "-" if m["settling_time"] is None else f"{m['settling_time']:.4g} s"
-        lines.append(f"  {name:<10} peak {m['peak']:.4g} at {m['peak_time']:.4g} s, settling (2 %) {st}")
+        lines.append(f"  {name:<10} |peak| {m['peak']:.4g} at {m['peak_time']:.4g} s, settling (2 %) {st}")
     if "linear_comparison" in s:
         lc = s["linear_comparison"]
         lines.append(
@@ -567,7 +577,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
         lines.append(f"tracking a cart step to {tc['reference']:g} m:")
         for name, row in tc["methods"].items():
             lines.append(
-                f"  {name:<36} cart moves {row['first_move']}, final x = {row['final_x']:.4g} m, "
+                f"  {name:<36} cart first moves {row['first_move']}, final x = {row['final_x']:.4g} m, "
                 f"steady-state error {row['steady_state_error']:.3g} m"
             )
     if "max_sample_time" in s:
