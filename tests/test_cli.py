@@ -330,3 +330,66 @@ def test_simulate_tracking_says_first_move_magnitudes_and_six_digit_gains(capsys
     line = next(line for line in out.splitlines() if line.startswith("controller:"))
     shown = line.split("K=[", 1)[1].split("]", 1)[0]
     assert shown == ", ".join(f"{k:.6g}" for k in np.ravel(K))
+
+
+def _independent_swing_up_handover():
+    """The energy swing-up of the shipped `swing-up` scenario, written out here from its settings
+    (Astrom and Furuta's x'' = k E sign(theta' cos theta), clipped to a_max, minus kx x + kv x', as
+    a force through the cart equation, which is affine in F) and integrated by scipy's DOP853 up to
+    the catch region (|theta| < 0.35 rad, |theta'| < 3 rad/s); the catching LQR's K from scipy's
+    Riccati solver on a finite-difference linearisation.  Returns (hand-over time, LQR force there)."""
+    from scipy.integrate import solve_ivp
+    from scipy.linalg import solve_continuous_are
+
+    from invpend.models.nonlinear import state_derivative
+    from invpend.params import PRESETS
+
+    P = PRESETS["problem4"]
+    k, a_max, kx, kv, u_max = 8.0, 8.0, 2.0, 2.0, 10.0
+
+    def f(z, u):
+        return np.asarray(state_derivative(P, z, u), float)
+
+    eps = 1e-6
+    A = np.column_stack([(f(eps * e, 0.0) - f(-eps * e, 0.0)) / (2 * eps) for e in np.eye(4)])
+    B = ((f(np.zeros(4), eps) - f(np.zeros(4), -eps)) / (2 * eps))[:, None]
+    R = np.array([[0.1]])
+    K = np.linalg.solve(R, B.T @ solve_continuous_are(A, B, np.diag([10.0, 1, 10, 1]), R))[0]
+
+    def swing_force(z):
+        th, thd, x, xd = z
+        E = 0.5 * (P.I + P.m * P.l**2) * thd**2 + P.m * P.g * P.l * (np.cos(th) - 1)
+        a = np.clip(k * E * (1.0 if thd * np.cos(th) >= 0 else -1.0), -a_max, a_max) - kx * x - kv * xd
+        f0, f1 = f(z, 0.0)[3], f(z, 1.0)[3]
+        return np.clip((a - f0) / (f1 - f0), -u_max, u_max)
+
+    def catch(t, z):
+        return max(abs(np.arctan2(np.sin(z[0]), np.cos(z[0]))) - 0.35, abs(z[1]) - 3.0)
+
+    catch.terminal = True
+    sol = solve_ivp(
+        lambda t, z: f(z, swing_force(z)), (0, 12), [np.pi, 0, 0, 0], method="DOP853", rtol=1e-10, atol=1e-12,
+        events=catch, max_step=0.01,
+    )  # fmt: skip
+    z = sol.y_events[0][0]
+    z = np.r_[np.arctan2(np.sin(z[0]), np.cos(z[0])), z[1:]]
+    return sol.t_events[0][0], float(np.clip(-K @ z, -u_max, u_max))
+
+
+def test_swing_up_peak_force_is_the_catching_lqrs_first_force_everywhere(capsys, tmp_path):
+    """Issue 26: 8.44 N (simulate, max |u| on a 1 ms grid), 8.26 N (mpc-study, on a 5 ms grid):
+    both sampled the force after its largest value, the catching LQR's first force at the
+    hand-over, between two rows.  Independently (scipy): hand-over at 6.8879 s, force -8.4506 N."""
+    from invpend.documents import mpc_study
+
+    t_switch, u_switch = _independent_swing_up_handover()
+    assert t_switch == pytest.approx(6.8879, abs=1e-4) and abs(u_switch) > 8.44
+    code, out, err = run(capsys, "simulate", "swing-up", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["swing_up"]["handover"]["time"] == pytest.approx(t_switch, abs=1e-6)
+    assert summary["swing_up"]["peak_force"] == pytest.approx(abs(u_switch), abs=1e-5)
+    assert summary["max_abs_u"] == summary["swing_up"]["peak_force"]
+    assert f"peak force {abs(u_switch):.3g} N" in out and f"max |u| = {abs(u_switch):.4g} N" in out
+    row = mpc_study._metrics(mpc_study.swing_up_run("swing-up"))  # the mpc-study table's row
+    assert row["peak_force_N"] == pytest.approx(abs(u_switch), abs=1e-5)

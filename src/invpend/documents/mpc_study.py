@@ -38,18 +38,45 @@ class SwingUpComparison:
     table: dict  # method -> metrics (nominal) and per mass scale {"caught", "time_to_upright"}
 
 
-def _time_to_upright(tr) -> float | None:
-    """From then on within the upright band (the runner's swing-up report); None if never."""
-    from ..sim.runner import swing_up_report
+def swing_up_report(tr) -> dict:
+    """The runner's swing-up report of a run (time to upright, peak force, ...)."""
+    from ..sim import runner
 
-    return swing_up_report(tr)["swing_up_time"]
+    return runner.swing_up_report(tr)
+
+
+def swing_up_run(name: str, scale: float = 1.0):
+    """A shipped swing-up scenario's run, as ``invpend simulate`` makes it, on its plant with the
+    cart and pendulum masses (and the pendulum's inertia) scaled by ``scale``.
+
+    Parameters
+    ----------
+    name : str
+        The scenario.
+    scale : float
+        Factor on M, m and I (1: the nominal plant).
+
+    Returns
+    -------
+    Trajectory
+        The run (the scenario's duration and output step).
+    """
+    from ..sim.loop import simulate
+    from ..specs import scenarios
+
+    sc = scenarios.load(name)
+    p = sc.loop.params
+    loop = sc.loop if scale == 1.0 else sc.loop.replace(params=p.replace(M=p.M * scale, m=p.m * scale, I=p.I * scale))
+    return simulate(loop, sc.z0, duration=sc.duration, output_dt=sc.output_dt)
 
 
 def _metrics(tr) -> dict:
-    up = _time_to_upright(tr)
+    """The table's row for one run: the runner's swing-up report (``invpend simulate``'s numbers)."""
+    report = swing_up_report(tr)
     return {
-        "time_to_upright_s": up,
-        "peak_force_N": float(np.max(np.abs(tr.u))),
+        "time_to_upright_s": report["swing_up_time"],
+        # the largest force, the catching LQR's first at the hand-over included (Trajectory.max_abs_u)
+        "peak_force_N": report["peak_force"],
         "cart_excursion_m": float(np.max(np.abs(tr.z[:, 2]))),
         "control_energy_N2s": float(np.trapezoid(tr.u**2, tr.t)),
         "event": tr.event,
@@ -70,21 +97,15 @@ def swing_up_comparison(scales=MASS_SCALES) -> SwingUpComparison:
     SwingUpComparison
         The runs and the table.
     """
-    from ..sim.loop import simulate
-    from ..specs import scenarios
-
     runs, table = {}, {}
     for method, name in SWING_UP.items():
-        sc = scenarios.load(name)
-        p = sc.loop.params
         row: dict = {"scenario": name}
         for s in scales:
-            loop = sc.loop.replace(params=p.replace(M=p.M * s, m=p.m * s, I=p.I * s))
-            tr = simulate(loop, sc.z0, duration=sc.duration, output_dt=0.005)
+            tr = swing_up_run(name, s)
             if s == 1.0:
                 runs[method] = tr
                 row |= _metrics(tr)
-            up = _time_to_upright(tr)
+            up = swing_up_report(tr)["swing_up_time"]
             row[f"mass x{s:g}"] = {"caught": up is not None, "time_to_upright_s": up}
         table[method] = row
     return SwingUpComparison(runs, table)

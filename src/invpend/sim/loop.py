@@ -420,8 +420,23 @@ class Trajectory:
 
     @property
     def max_abs_u(self) -> float:
-        """Largest ``|u|``, the controller force after saturation [N]."""
-        return float(np.max(np.abs(self.u))) if self.u.size else 0.0
+        """Largest ``|u|``, the controller force after saturation [N], the hand-over's included.
+
+        At a swing-up's hand-over the force jumps to the catching LQR's first (largest) output,
+        between two output rows: a row 2 ms later is 0.2 N less (issue 26).
+        """
+        peak = float(np.max(np.abs(self.u))) if self.u.size else 0.0
+        return max(peak, self._handover_force())
+
+    def _handover_force(self) -> float:
+        """|u| of the continuous catching controller at the hand-over state (0 without one)."""
+        c = self.loop.controller
+        if self.switch_state is None or self.loop.sample_time is not None or c.discrete is not None or c.n_states:
+            return 0.0
+        z = dict(zip(STATES, self.switch_state))
+        z["theta"] = float(np.arctan2(np.sin(z["theta"]), np.cos(z["theta"])))  # it acts on the wrapped angle
+        u = float(np.dot(c.Dc, [z[name] for name in c.states] + [0.0]))  # w = [z, r], r = 0
+        return min(abs(u), self.loop.u_max)
 
 
 def _initial(z0) -> np.ndarray:
