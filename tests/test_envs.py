@@ -383,7 +383,7 @@ def test_integrator_options_and_bad_options():
 def test_render_rgb_array_and_human(monkeypatch):
     env = _quiet_make("invpend/CartPoleBalance-v0", render_mode="rgb_array")
     env.reset(seed=0)
-    env.unwrapped._Z[0] = [0.5, 0.0, 0.0, 0.0]  # leaning towards +x
+    env.unwrapped._buf[_kernels.ONE_Z : _kernels.ONE_Z + 4] = [0.5, 0.0, 0.0, 0.0]  # leaning towards +x
     frame = env.render()
     assert frame.shape == (400, 600, 3) and frame.dtype == np.uint8
     pole = np.all(np.abs(frame.astype(int) - [202, 152, 101]) < 30, axis=-1)

@@ -9,6 +9,7 @@ convention; observations are in the ``gymnasium`` convention of
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -138,6 +139,12 @@ def _row(p: Params) -> np.ndarray:
     return np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
 
 
+def _own_copy(env):
+    """``copy.copy`` of an environment: a deep copy.  A shallow one would share the
+    plant's arrays and generator, so that stepping either moved both."""
+    return copy.deepcopy(env)
+
+
 class _CartPoleEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
     _task = "balance"
@@ -146,14 +153,11 @@ class _CartPoleEnv(gym.Env):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
         self.observation_space = _obs_space(cfg, self._dtype)
-        # one buffer for the compiled step (handing numba one array costs less than five), read through views
+        # one buffer for the compiled step (handing numba one array costs less than five), indexed by the
+        # ONE_* offsets and never through stored views: a copy or a pickle turns a view into an array of
+        # its own, which the compiled step would no longer write
         self._buf = np.zeros(k.ONE_SIZE)
-        self._P = self._buf[k.ONE_P : k.ONE_P + 7].reshape(1, 7)
-        self._P[0] = _row(cfg.params)
-        self._Z = self._buf[k.ONE_Z : k.ONE_Z + 4].reshape(1, 4)
-        self._U = self._buf[k.ONE_U : k.ONE_U + 1]
-        self._obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].reshape(1, 4)
-        self._out = self._buf[k.ONE_OUT : k.ONE_OUT + 2]  # reward, terminated
+        self._buf[k.ONE_P : k.ONE_P + 7] = _row(cfg.params)
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
@@ -161,24 +165,34 @@ class _CartPoleEnv(gym.Env):
         self._window: Window | None = None
         self._reset_done = False
 
+    # --- copies (copy.copy, copy.deepcopy, pickle, an env sent to a subprocess) continue exactly as the
+    # original: everything is plain data but the pygame window, which a copy opens afresh at its next frame
+    __copy__ = _own_copy
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_window"] = None
+        return state
+
     # --- what a user may read
     @property
     def state(self) -> np.ndarray:
         """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, unwrapped)."""
-        return self._Z[0].copy()
+        return self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
 
     @property
     def params(self) -> Params:
         """The plant of the current episode (randomised at each reset if asked)."""
-        return Params(*self._P[0])
+        return Params(*self._buf[k.ONE_P : k.ONE_P + 7])
 
     # --- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         low, high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
-        self._Z[0] = (_SIGN * _start_obs(self.config, self.np_random, 1, low, high)[:, 0])[_TO_STATE]
+        o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
+        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * o)[_TO_STATE]
         if self.config.randomize:
-            self._P[:] = self.config.draw_params(self.np_random, 1)
+            self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
         self._u_prev = 0.0
         self._force = 0.0
         self._steps_beyond_terminated = None
@@ -189,7 +203,7 @@ class _CartPoleEnv(gym.Env):
         return self._observe(), {}
 
     def _observe(self) -> np.ndarray:
-        obs = self._obs[0].astype(self._dtype)  # a copy: the caller may keep it
+        obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
             if self.config.task == "swingup":
@@ -215,10 +229,10 @@ class _CartPoleEnv(gym.Env):
             raise ModelError("call reset() before step()")
         if self._delay:
             u, self._u_prev = self._u_prev, u
-        self._U[0] = u
+        self._buf[k.ONE_U] = u
         k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
-        reward, terminated = float(self._out[0]), bool(self._out[1])
+        reward, terminated = float(self._buf[k.ONE_OUT]), bool(self._buf[k.ONE_OUT + 1])
         if self._discrete and terminated:
             reward = self._after_termination(reward)
         if self.render_mode == "human":
@@ -250,7 +264,7 @@ class _CartPoleEnv(gym.Env):
         if self._renderer is None:
             p = self.params
             self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
-        z = self._Z[0]
+        z = self._buf[k.ONE_Z : k.ONE_Z + 4]
         frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
         if self.render_mode == "human":
             if self._window is None:
@@ -315,6 +329,9 @@ class _CartPoleVectorEnv(VectorEnv):
         self._low, self._high = -0.05, 0.05
         self._renderers: Renderer | None = None
         self._reset_done = False
+
+    # copies continue exactly as the original (everything here is plain data)
+    __copy__ = _own_copy
 
     @staticmethod
     def _per_env_rows(params, n: int, pendulum: str | None) -> np.ndarray:
