@@ -83,9 +83,7 @@ def test_bridge_equals_gymnasium_cartpole(seed):
         r2 = ours.step(int(action))
         np.testing.assert_allclose(r2[0], r1[0], rtol=0, atol=1e-12)
         assert r2[1:4] == r1[1:4]
-        np.testing.assert_allclose(
-            conventions.convert_state(ours.unwrapped.state, P4, GYM), ref.unwrapped.state, rtol=0, atol=1e-12
-        )
+        np.testing.assert_allclose(ours.unwrapped.state, ref.unwrapped.state, rtol=0, atol=1e-12)  # Gymnasium's order
         if r1[2] or r1[3]:
             episodes += 1
             np.testing.assert_array_equal(ref.reset()[0], ours.reset()[0])

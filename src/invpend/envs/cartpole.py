@@ -130,6 +130,16 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
     return cfg
 
 
+def _sutton_barto(flag: bool | None, options: dict) -> dict:
+    """Gymnasium's keyword ``sutton_barto_reward`` as the ``reward`` option."""
+    if flag is None:
+        return options
+    want = "sutton-barto" if flag else "alive"
+    if options.get("reward", want) != want:
+        raise ModelError(f"sutton_barto_reward={flag} contradicts reward={options['reward']!r}: give one of them")
+    return {**options, "reward": want}
+
+
 def _wrap(theta):
     """theta wrapped to [-pi, pi) (SwingUp's observed angle, after sensor noise)."""
     return theta - 2 * np.pi * np.floor((theta + np.pi) / (2 * np.pi))
@@ -177,8 +187,26 @@ class _CartPoleEnv(gym.Env):
     # --- what a user may read
     @property
     def state(self) -> np.ndarray:
-        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, unwrapped)."""
-        return self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
+        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, theta unwrapped),
+        a read-only copy; assign 4 numbers to set it (``reset(options={"state": ...})`` takes the
+        observation's order)."""
+        z = self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
+        z.flags.writeable = False  # changing the copy would change nothing: raise instead
+        return z
+
+    @state.setter
+    def state(self, value) -> None:
+        self._set_state(value, "[theta, theta_dot, x, x_dot]")
+
+    def _set_state(self, value, order: str, from_obs: bool = False) -> None:
+        try:
+            z = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            z = np.zeros(0)
+        if z.shape != (4,) or not np.all(np.isfinite(z)):
+            raise ModelError(f"state must be 4 finite numbers {order}, got {value!r}")
+        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * z)[_TO_STATE] if from_obs else z
+        k.write_obs_one(self._buf, self._args)
 
     @property
     def params(self) -> Params:
@@ -195,7 +223,7 @@ class _CartPoleEnv(gym.Env):
             self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
         self._u_prev = 0.0
         self._force = 0.0
-        self._steps_beyond_terminated = None
+        self.steps_beyond_terminated = None
         k.write_obs_one(self._buf, self._args)
         self._reset_done = True
         if self.render_mode == "human":
@@ -242,16 +270,16 @@ class _CartPoleEnv(gym.Env):
     def _after_termination(self, reward: float) -> float:
         """Gymnasium's CartPole: the terminating step keeps its reward, steps
         after it (undefined behaviour, warned about) get 0 (-1 Sutton-Barto)."""
-        if self._steps_beyond_terminated is None:
-            self._steps_beyond_terminated = 0
+        if self.steps_beyond_terminated is None:
+            self.steps_beyond_terminated = 0
             return reward
-        if self._steps_beyond_terminated == 0:
+        if self.steps_beyond_terminated == 0:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned terminated = True. "
                 "You should always call 'reset()' once you receive 'terminated = True' -- any further steps are "
                 "undefined behavior."
             )
-        self._steps_beyond_terminated += 1
+        self.steps_beyond_terminated += 1
         return -1.0 if self.config.reward == "sutton-barto" else 0.0
 
     def render(self):
@@ -519,17 +547,65 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
     ----------
     render_mode : {"human", "rgb_array"}, optional
         ``"rgb_array"``: :meth:`render` returns frames; ``"human"``: it shows them in a pygame window.
+    sutton_barto_reward : bool, optional
+        Gymnasium's keyword: True is ``reward="sutton-barto"`` (0 a step, -1 at termination).
     **options : object
         The environment's options (``gymnasium.make(id, **options)``), listed below.
 
     Notes
     -----
     **Action space.** ``Discrete(2)``: 0 pushes the cart to the left (-10 N), 1 to the right.
+
+    **Gymnasium's attributes.** ``state`` is Gymnasium's [x, x_dot, theta, theta_dot] (read-only
+    copy; assign to set it, as CartPole code does); ``x_threshold``, ``theta_threshold_radians``,
+    ``force_mag``, ``tau``, ``gravity``, ``masscart``, ``masspole``, ``length`` (half the pole),
+    ``polemass_length``, ``total_mass``, ``kinematics_integrator`` and ``steps_beyond_terminated``
+    read as there (the derived ones computed from the plant; set the others as make options).
+    ``sutton_barto_reward=True`` is ``reward="sutton-barto"``.
 """
         + _OBS_DOC
         + _OPTIONS_DOC
     )
     _task = "gymnasium"
+
+    def __init__(self, render_mode: str | None = None, sutton_barto_reward: bool | None = None, **options: Any):
+        super().__init__(render_mode, **_sutton_barto(sutton_barto_reward, options))
+
+    @property
+    def state(self) -> np.ndarray:
+        """Gymnasium's state [x, x_dot, theta, theta_dot] (a read-only copy; assign 4 numbers to set it)."""
+        o = self._buf[k.ONE_Z : k.ONE_Z + 4][_PERM] * _SIGN
+        o.flags.writeable = False
+        return o
+
+    @state.setter
+    def state(self, value) -> None:
+        self._set_state(value, "[x, x_dot, theta, theta_dot]", from_obs=True)
+
+    # Gymnasium's CartPoleEnv attributes, read from the plant and the options
+    x_threshold = property(lambda self: self.config.x_limit, doc="Termination at |x| > x_threshold [m].")
+    theta_threshold_radians = property(
+        lambda self: self.config.theta_limit, doc="Termination at |theta| > theta_threshold_radians [rad]."
+    )
+    force_mag = property(lambda self: self.config.max_force, doc="The force of an action [N].")
+    tau = property(lambda self: self.config.dt, doc="Seconds between state updates [s].")
+    kinematics_integrator = property(lambda self: self.config.integrator, doc='"euler", "semi-implicit" or "exact".')
+    gravity = property(lambda self: self.params.g, doc="g [m/s^2].")
+    masscart = property(lambda self: self.params.M, doc="The cart's mass M [kg].")
+    masspole = property(lambda self: self.params.m, doc="The pole's mass m [kg].")
+    length = property(lambda self: self.params.l, doc="Half the pole's length (pivot to centre of mass) [m].")
+
+    @property
+    def total_mass(self) -> float:
+        """masscart + masspole [kg]."""
+        p = self.params
+        return p.M + p.m
+
+    @property
+    def polemass_length(self) -> float:
+        """masspole * length [kg m]."""
+        p = self.params
+        return p.m * p.l
 
 
 class CartPoleBalanceVectorEnv(_CartPoleVectorEnv):
@@ -588,8 +664,15 @@ class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
         ``"rgb_array"``: :meth:`render` returns a frame per environment.
     threads : bool, optional
         Step on numba's threads (None: one thread; threads pay only on a quiet machine).
+    sutton_barto_reward : bool, optional
+        Gymnasium's keyword: True is ``reward="sutton-barto"``.
     **options : object
         The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
     """
 
     _task = "gymnasium"
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = 500, render_mode: str | None = None,
+                 threads: bool | None = None, sutton_barto_reward: bool | None = None, **options: Any):  # fmt: skip
+        options = _sutton_barto(sutton_barto_reward, options)
+        super().__init__(num_envs, max_episode_steps, render_mode, threads, **options)
