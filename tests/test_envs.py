@@ -83,9 +83,7 @@ def test_bridge_equals_gymnasium_cartpole(seed):
         r2 = ours.step(int(action))
         np.testing.assert_allclose(r2[0], r1[0], rtol=0, atol=1e-12)
         assert r2[1:4] == r1[1:4]
-        np.testing.assert_allclose(
-            conventions.convert_state(ours.unwrapped.state, P4, GYM), ref.unwrapped.state, rtol=0, atol=1e-12
-        )
+        np.testing.assert_allclose(ours.unwrapped.state, ref.unwrapped.state, rtol=0, atol=1e-12)  # Gymnasium's order
         if r1[2] or r1[3]:
             episodes += 1
             np.testing.assert_array_equal(ref.reset()[0], ours.reset()[0])
@@ -383,7 +381,7 @@ def test_integrator_options_and_bad_options():
 def test_render_rgb_array_and_human(monkeypatch):
     env = _quiet_make("invpend/CartPoleBalance-v0", render_mode="rgb_array")
     env.reset(seed=0)
-    env.unwrapped._Z[0] = [0.5, 0.0, 0.0, 0.0]  # leaning towards +x
+    env.unwrapped._buf[_kernels.ONE_Z : _kernels.ONE_Z + 4] = [0.5, 0.0, 0.0, 0.0]  # leaning towards +x
     frame = env.render()
     assert frame.shape == (400, 600, 3) and frame.dtype == np.uint8
     pole = np.all(np.abs(frame.astype(int) - [202, 152, 101]) < 30, axis=-1)

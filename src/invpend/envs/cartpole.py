@@ -9,6 +9,7 @@ convention; observations are in the ``gymnasium`` convention of
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -129,6 +130,16 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
     return cfg
 
 
+def _sutton_barto(flag: bool | None, options: dict) -> dict:
+    """Gymnasium's keyword ``sutton_barto_reward`` as the ``reward`` option."""
+    if flag is None:
+        return options
+    want = "sutton-barto" if flag else "alive"
+    if options.get("reward", want) != want:
+        raise ModelError(f"sutton_barto_reward={flag} contradicts reward={options['reward']!r}: give one of them")
+    return {**options, "reward": want}
+
+
 def _wrap(theta):
     """theta wrapped to [-pi, pi) (SwingUp's observed angle, after sensor noise)."""
     return theta - 2 * np.pi * np.floor((theta + np.pi) / (2 * np.pi))
@@ -136,6 +147,12 @@ def _wrap(theta):
 
 def _row(p: Params) -> np.ndarray:
     return np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
+
+
+def _own_copy(env):
+    """``copy.copy`` of an environment: a deep copy.  A shallow one would share the
+    plant's arrays and generator, so that stepping either moved both."""
+    return copy.deepcopy(env)
 
 
 class _CartPoleEnv(gym.Env):
@@ -146,14 +163,11 @@ class _CartPoleEnv(gym.Env):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
         self.observation_space = _obs_space(cfg, self._dtype)
-        # one buffer for the compiled step (handing numba one array costs less than five), read through views
+        # one buffer for the compiled step (handing numba one array costs less than five), indexed by the
+        # ONE_* offsets and never through stored views: a copy or a pickle turns a view into an array of
+        # its own, which the compiled step would no longer write
         self._buf = np.zeros(k.ONE_SIZE)
-        self._P = self._buf[k.ONE_P : k.ONE_P + 7].reshape(1, 7)
-        self._P[0] = _row(cfg.params)
-        self._Z = self._buf[k.ONE_Z : k.ONE_Z + 4].reshape(1, 4)
-        self._U = self._buf[k.ONE_U : k.ONE_U + 1]
-        self._obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].reshape(1, 4)
-        self._out = self._buf[k.ONE_OUT : k.ONE_OUT + 2]  # reward, terminated
+        self._buf[k.ONE_P : k.ONE_P + 7] = _row(cfg.params)
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
@@ -161,27 +175,55 @@ class _CartPoleEnv(gym.Env):
         self._window: Window | None = None
         self._reset_done = False
 
+    # --- copies (copy.copy, copy.deepcopy, pickle, an env sent to a subprocess) continue exactly as the
+    # original: everything is plain data but the pygame window, which a copy opens afresh at its next frame
+    __copy__ = _own_copy
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_window"] = None
+        return state
+
     # --- what a user may read
     @property
     def state(self) -> np.ndarray:
-        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, unwrapped)."""
-        return self._Z[0].copy()
+        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, theta unwrapped),
+        a read-only copy; assign 4 numbers to set it (``reset(options={"state": ...})`` takes the
+        observation's order)."""
+        z = self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
+        z.flags.writeable = False  # changing the copy would change nothing: raise instead
+        return z
+
+    @state.setter
+    def state(self, value) -> None:
+        self._set_state(value, "[theta, theta_dot, x, x_dot]")
+
+    def _set_state(self, value, order: str, from_obs: bool = False) -> None:
+        try:
+            z = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            z = np.zeros(0)
+        if z.shape != (4,) or not np.all(np.isfinite(z)):
+            raise ModelError(f"state must be 4 finite numbers {order}, got {value!r}")
+        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * z)[_TO_STATE] if from_obs else z
+        k.write_obs_one(self._buf, self._args)
 
     @property
     def params(self) -> Params:
         """The plant of the current episode (randomised at each reset if asked)."""
-        return Params(*self._P[0])
+        return Params(*self._buf[k.ONE_P : k.ONE_P + 7])
 
     # --- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         low, high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
-        self._Z[0] = (_SIGN * _start_obs(self.config, self.np_random, 1, low, high)[:, 0])[_TO_STATE]
+        o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
+        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * o)[_TO_STATE]
         if self.config.randomize:
-            self._P[:] = self.config.draw_params(self.np_random, 1)
+            self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
         self._u_prev = 0.0
         self._force = 0.0
-        self._steps_beyond_terminated = None
+        self.steps_beyond_terminated = None
         k.write_obs_one(self._buf, self._args)
         self._reset_done = True
         if self.render_mode == "human":
@@ -189,7 +231,7 @@ class _CartPoleEnv(gym.Env):
         return self._observe(), {}
 
     def _observe(self) -> np.ndarray:
-        obs = self._obs[0].astype(self._dtype)  # a copy: the caller may keep it
+        obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
             if self.config.task == "swingup":
@@ -215,10 +257,10 @@ class _CartPoleEnv(gym.Env):
             raise ModelError("call reset() before step()")
         if self._delay:
             u, self._u_prev = self._u_prev, u
-        self._U[0] = u
+        self._buf[k.ONE_U] = u
         k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
-        reward, terminated = float(self._out[0]), bool(self._out[1])
+        reward, terminated = float(self._buf[k.ONE_OUT]), bool(self._buf[k.ONE_OUT + 1])
         if self._discrete and terminated:
             reward = self._after_termination(reward)
         if self.render_mode == "human":
@@ -228,16 +270,16 @@ class _CartPoleEnv(gym.Env):
     def _after_termination(self, reward: float) -> float:
         """Gymnasium's CartPole: the terminating step keeps its reward, steps
         after it (undefined behaviour, warned about) get 0 (-1 Sutton-Barto)."""
-        if self._steps_beyond_terminated is None:
-            self._steps_beyond_terminated = 0
+        if self.steps_beyond_terminated is None:
+            self.steps_beyond_terminated = 0
             return reward
-        if self._steps_beyond_terminated == 0:
+        if self.steps_beyond_terminated == 0:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned terminated = True. "
                 "You should always call 'reset()' once you receive 'terminated = True' -- any further steps are "
                 "undefined behavior."
             )
-        self._steps_beyond_terminated += 1
+        self.steps_beyond_terminated += 1
         return -1.0 if self.config.reward == "sutton-barto" else 0.0
 
     def render(self):
@@ -250,7 +292,7 @@ class _CartPoleEnv(gym.Env):
         if self._renderer is None:
             p = self.params
             self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
-        z = self._Z[0]
+        z = self._buf[k.ONE_Z : k.ONE_Z + 4]
         frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
         if self.render_mode == "human":
             if self._window is None:
@@ -315,6 +357,9 @@ class _CartPoleVectorEnv(VectorEnv):
         self._low, self._high = -0.05, 0.05
         self._renderers: Renderer | None = None
         self._reset_done = False
+
+    # copies continue exactly as the original (everything here is plain data)
+    __copy__ = _own_copy
 
     @staticmethod
     def _per_env_rows(params, n: int, pendulum: str | None) -> np.ndarray:
@@ -502,17 +547,65 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
     ----------
     render_mode : {"human", "rgb_array"}, optional
         ``"rgb_array"``: :meth:`render` returns frames; ``"human"``: it shows them in a pygame window.
+    sutton_barto_reward : bool, optional
+        Gymnasium's keyword: True is ``reward="sutton-barto"`` (0 a step, -1 at termination).
     **options : object
         The environment's options (``gymnasium.make(id, **options)``), listed below.
 
     Notes
     -----
     **Action space.** ``Discrete(2)``: 0 pushes the cart to the left (-10 N), 1 to the right.
+
+    **Gymnasium's attributes.** ``state`` is Gymnasium's [x, x_dot, theta, theta_dot] (read-only
+    copy; assign to set it, as CartPole code does); ``x_threshold``, ``theta_threshold_radians``,
+    ``force_mag``, ``tau``, ``gravity``, ``masscart``, ``masspole``, ``length`` (half the pole),
+    ``polemass_length``, ``total_mass``, ``kinematics_integrator`` and ``steps_beyond_terminated``
+    read as there (the derived ones computed from the plant; set the others as make options).
+    ``sutton_barto_reward=True`` is ``reward="sutton-barto"``.
 """
         + _OBS_DOC
         + _OPTIONS_DOC
     )
     _task = "gymnasium"
+
+    def __init__(self, render_mode: str | None = None, sutton_barto_reward: bool | None = None, **options: Any):
+        super().__init__(render_mode, **_sutton_barto(sutton_barto_reward, options))
+
+    @property
+    def state(self) -> np.ndarray:
+        """Gymnasium's state [x, x_dot, theta, theta_dot] (a read-only copy; assign 4 numbers to set it)."""
+        o = self._buf[k.ONE_Z : k.ONE_Z + 4][_PERM] * _SIGN
+        o.flags.writeable = False
+        return o
+
+    @state.setter
+    def state(self, value) -> None:
+        self._set_state(value, "[x, x_dot, theta, theta_dot]", from_obs=True)
+
+    # Gymnasium's CartPoleEnv attributes, read from the plant and the options
+    x_threshold = property(lambda self: self.config.x_limit, doc="Termination at |x| > x_threshold [m].")
+    theta_threshold_radians = property(
+        lambda self: self.config.theta_limit, doc="Termination at |theta| > theta_threshold_radians [rad]."
+    )
+    force_mag = property(lambda self: self.config.max_force, doc="The force of an action [N].")
+    tau = property(lambda self: self.config.dt, doc="Seconds between state updates [s].")
+    kinematics_integrator = property(lambda self: self.config.integrator, doc='"euler", "semi-implicit" or "exact".')
+    gravity = property(lambda self: self.params.g, doc="g [m/s^2].")
+    masscart = property(lambda self: self.params.M, doc="The cart's mass M [kg].")
+    masspole = property(lambda self: self.params.m, doc="The pole's mass m [kg].")
+    length = property(lambda self: self.params.l, doc="Half the pole's length (pivot to centre of mass) [m].")
+
+    @property
+    def total_mass(self) -> float:
+        """masscart + masspole [kg]."""
+        p = self.params
+        return p.M + p.m
+
+    @property
+    def polemass_length(self) -> float:
+        """masspole * length [kg m]."""
+        p = self.params
+        return p.m * p.l
 
 
 class CartPoleBalanceVectorEnv(_CartPoleVectorEnv):
@@ -571,8 +664,15 @@ class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
         ``"rgb_array"``: :meth:`render` returns a frame per environment.
     threads : bool, optional
         Step on numba's threads (None: one thread; threads pay only on a quiet machine).
+    sutton_barto_reward : bool, optional
+        Gymnasium's keyword: True is ``reward="sutton-barto"``.
     **options : object
         The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
     """
 
     _task = "gymnasium"
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = 500, render_mode: str | None = None,
+                 threads: bool | None = None, sutton_barto_reward: bool | None = None, **options: Any):  # fmt: skip
+        options = _sutton_barto(sutton_barto_reward, options)
+        super().__init__(num_envs, max_episode_steps, render_mode, threads, **options)
