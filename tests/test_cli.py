@@ -1,4 +1,5 @@
 import json
+import math
 import subprocess
 import sys
 
@@ -75,15 +76,28 @@ def test_lqr_q_options(capsys, tmp_path):
     assert a["R"] == [[0.5]]
 
 
+def _half_unit(value: float, digits: int) -> float:
+    """Half a unit in the last of ``digits`` significant digits of ``value``: its rounding error."""
+    return 0.5 * 10.0 ** (math.floor(math.log10(abs(value))) - digits + 1)
+
+
 def test_pid_json(capsys, seed001):
     d = run_json(capsys, "pid")
     for key in ("P_pend", "P_cart", "T1", "T2", "T1_poles", "T2_poles", "T1_stable", "T2_stable"):
         assert key in d
     assert d["T1_stable"] is True and d["T2_stable"] is False
     assert d["parameters"]["I"] == 0.014  # problem4-pid is the pid default
-    num, den = np.array(d["T1"]["num"]), np.array(d["T1"]["den"])
+    # the seed prints 4 significant digits of num and den with den[0] != 1; the CLI's are monic: the
+    # seed's quotient is good to the half-units of its two rounded factors, and so must the CLI's be
     ref = seed001["T1"]
-    np.testing.assert_allclose(num / den[0], np.array(ref["num"]) / ref["den"][0], rtol=2e-3)
+    digits = ref["printed_significant_digits"]
+    den0 = ref["den"][0]
+    for key in ("num", "den"):
+        got = np.array(d["T1"][key])
+        want = np.array(ref[key]) / den0
+        tol = [abs(w) * (_half_unit(v, digits) / abs(v) + _half_unit(den0, digits) / abs(den0)) if v else 0.0
+               for v, w in zip(ref[key], want)]  # fmt: skip
+        assert np.all(np.abs(got - want) <= np.array(tol) + 1e-15), (key, got, want, tol)
     assert "phi = -theta" in d["angle_convention"]
 
 

@@ -47,14 +47,14 @@ def reference(f, z0, t_eval, breaks=()):
 def test_continuous_lqr_matches_solve_ivp():
     tr = simulate(lqr_loop(), [0.2, 0, 0, 0], duration=10)
     ref = reference(lambda t, z, a: state_derivative(P4, z, float(-K[0] @ z)), [0.2, 0, 0, 0], tr.t)
-    assert np.max(np.abs(tr.z - ref)) < 1e-6
+    assert np.max(np.abs(tr.z - ref)) < 1e-8
 
 
 def test_saturated_lqr_matches_solve_ivp():
     loop = lqr_loop(u_max=5.0)
     tr = simulate(loop, [0.3, 0, 0, 0], duration=10)
     ref = reference(lambda t, z, a: state_derivative(P4, z, float(np.clip(-K[0] @ z, -5, 5))), [0.3, 0, 0, 0], tr.t)
-    assert np.max(np.abs(tr.z - ref)) < 1e-6
+    assert np.max(np.abs(tr.z - ref)) < 1e-8
     assert np.max(np.abs(tr.u)) == pytest.approx(5.0)
 
 
@@ -76,7 +76,7 @@ def test_pid_with_controller_state_and_pulse_matches_solve_ivp():
         return np.concatenate([state_derivative(p, z, u + d), [phi]])
 
     ref = reference(f, [0.05, 0, 0, 0, 0], tr.t, breaks=(0.5, 0.51))
-    assert np.max(np.abs(np.column_stack([tr.z, tr.xc]) - ref)) < 1e-6
+    assert np.max(np.abs(np.column_stack([tr.z, tr.xc]) - ref)) < 1e-8
 
 
 def test_sampled_loop_matches_a_sample_by_sample_reference():
@@ -187,7 +187,7 @@ def test_python_control_interconnect_gives_the_same_trajectory():
     r = control.input_output_response(
         sys, T, np.zeros((2, T.size)), X0=[0.2, 0, 0, 0], solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13, method="DOP853")
     )
-    assert np.max(np.abs(r.outputs[:4].T - tr.z)) < 1e-6
+    assert np.max(np.abs(r.outputs[:4].T - tr.z)) < 1e-8
     np.testing.assert_allclose(r.outputs[4], tr.u + tr.d, atol=1e-5)
 
 
@@ -280,9 +280,13 @@ def test_a_sliver_left_of_a_segment_is_stepped_not_an_underflow(Ts, h_max):
 
 @pytest.mark.parametrize("Ts,dt,T", [(0.007, 0.003, 1.0), (0.01, 0.0015, 0.5)])
 def test_grids_that_do_not_divide_the_duration(Ts, dt, T):
+    """Neither grid divides the duration nor the other: the output rows are compared with a
+    sample-by-sample reference where the two grids meet (every lcm(Ts, dt): 21 ms, 30 ms), and the
+    test asserts that they met there."""
     tr = simulate(lqr_loop(sample_time=Ts), [0.1, 0, 0, 0], duration=T, output_dt=dt)
     assert tr.t[-1] <= T and T - tr.t[-1] < dt
     z = np.array([0.1, 0, 0, 0])
+    met = []
     k = 0
     while (k + 1) * Ts <= tr.t[-1] + 1e-12:
         u = float(-K[0] @ z)
@@ -295,9 +299,12 @@ def test_grids_that_do_not_divide_the_duration(Ts, dt, T):
             atol=1e-14,
         ).y[:, -1]
         k += 1
-    i = int(np.argmin(np.abs(tr.t - k * Ts)))
-    if abs(tr.t[i] - k * Ts) < 1e-12:
-        np.testing.assert_allclose(tr.z[i], z, atol=1e-8)
+        i = int(np.argmin(np.abs(tr.t - k * Ts)))
+        if abs(tr.t[i] - k * Ts) < 1e-9:
+            met.append(i)
+            np.testing.assert_allclose(tr.z[i], z, atol=1e-8, err_msg=f"t = {k * Ts}")
+    lcm = round(np.lcm(round(Ts * 1e4), round(dt * 1e4)) * 1e-4, 10)
+    assert len(met) == int((tr.t[-1] + 1e-12) // lcm) >= 15
 
 
 def test_api_validation():
@@ -332,7 +339,7 @@ def test_interconnect_with_controller_states_saturation_and_reference():
         X0=[0.05, 0, 0, 0, 0, 0],
         solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13, method="DOP853"),
     )
-    assert np.max(np.abs(r.outputs[:4].T - tr.z)) < 1e-6
+    assert np.max(np.abs(r.outputs[:4].T - tr.z)) < 1e-8
     assert np.max(np.abs(tr.u)) == pytest.approx(1.5)
 
 
@@ -379,4 +386,4 @@ def test_shipped_scenarios_are_accurate(name):
             rows.append(z)
         step = int(round(Ts / 0.01))
         got, ref_traj = tr.z[::step], np.array(rows)[: len(tr.z[::step])]
-    assert np.max(np.abs(got - ref_traj)) < 1e-6
+    assert np.max(np.abs(got - ref_traj)) < 1e-8
