@@ -19,6 +19,7 @@ from invpend.design.controllers import none  # noqa: E402
 from invpend.design.lqr import lqr  # noqa: E402
 from invpend.envs import _kernels  # noqa: E402
 from invpend.errors import InvpendError  # noqa: E402
+from invpend.extras import install_command  # noqa: E402
 from invpend.models.linear import linearize  # noqa: E402
 from invpend.models.nonlinear import force_for_cart_acceleration_core, state_derivative  # noqa: E402
 from invpend.params import PROBLEM4, with_pendulum  # noqa: E402
@@ -427,7 +428,7 @@ def test_without_gymnasium_one_line_naming_the_extra():
     )
     assert out.returncode != 0
     last = out.stderr.strip().splitlines()[-1]
-    assert last == "ModuleNotFoundError: invpend.envs needs Gymnasium: pip install 'invpend[gym]'"
+    assert last == f"ModuleNotFoundError: invpend.envs needs Gymnasium: {install_command('gym')}"
 
 
 def test_cem_example_balances_and_writes_its_figure(tmp_path):

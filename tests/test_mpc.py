@@ -18,6 +18,7 @@ from scipy.optimize import lsq_linear
 
 from invpend.design import controllers, digital
 from invpend.design.mpc import LinearMPC, MissingExtraError, linear_mpc, mpc_design
+from invpend.extras import install_command
 from invpend.models.linear import linearize
 from invpend.params import PRESETS
 from invpend.sim.loop import STATES, Disturbance, Loop, simulate
@@ -100,7 +101,7 @@ def test_missing_extra_is_one_line(monkeypatch):
     with pytest.raises(MissingExtraError) as exc:
         LinearMPC(mpc_design(PLANT, TS, N=5))
     msg = str(exc.value)
-    assert "\n" not in msg and "invpend[mpc]" in msg
+    assert "\n" not in msg and msg.endswith(install_command("mpc"))
 
 
 def test_design_errors():
@@ -460,7 +461,7 @@ def test_simulate_without_the_extra_is_one_line(monkeypatch, capsys, module, nam
     monkeypatch.setitem(sys.modules, module, None)  # import now raises ImportError
     assert main(["simulate", name, "--out", "/nonexistent/never-written"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "invpend[mpc]" in err and "Traceback" not in err
+    assert "\n" not in err and err.endswith(install_command("mpc")) and "Traceback" not in err
 
 
 def test_export_gains_refuses_an_optimiser(capsys):

@@ -29,6 +29,7 @@ pytest.importorskip("panel")
 pytest.importorskip("tomli_w")
 
 from invpend import cli  # noqa: E402
+from invpend.extras import install_command  # noqa: E402
 from invpend.studio import core  # noqa: E402
 
 from .conftest import CHROMIUM_FLAGS  # noqa: E402
@@ -711,7 +712,7 @@ def test_studio_without_panel_says_what_to_install(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "panel", None)
     assert cli.main(["studio", "--no-show"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "pip install 'invpend[studio]'" in err
+    assert err.count("\n") == 1 and err.strip().endswith(install_command("studio"))
 
 
 # ----------------------------------------------------------------------------

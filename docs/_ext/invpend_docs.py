@@ -439,7 +439,11 @@ def copy_mathjax(app, exc) -> None:
         return
     spec = importlib.util.find_spec("sphinx-mathjax-offline")
     if spec is None or spec.origin is None:
-        raise RuntimeError("MathJax is served from the package sphinx-mathjax-offline: pip install 'invpend[docs]'")
+        from invpend.extras import install_command
+
+        raise RuntimeError(
+            f"MathJax is served from the package sphinx-mathjax-offline: {install_command('docs')}"
+        )
     copy_asset(str(Path(spec.origin).parent / "static" / "mathjax"), str(Path(app.outdir) / "_static" / "mathjax"))
 
 

@@ -613,7 +613,9 @@ def cmd_sweep(ns) -> None:
         try:
             import pyarrow  # noqa: F401
         except ImportError:
-            raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'") from None
+            from .extras import install_command
+
+            raise InvpendError(f"--format parquet needs pyarrow: {install_command('parquet')}") from None
         folder = Path(ns.out) / sweeps.RESULTS
         if Path(ns.out).exists() and not Path(ns.out).is_dir():
             raise InvpendError(f"--out {ns.out!r} exists and is not a folder")
@@ -632,7 +634,9 @@ def cmd_sweep(ns) -> None:
 
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise InvpendError("--workers and --scheduler need Dask: pip install 'invpend[dask]'") from None
+            from .extras import install_command
+
+            raise InvpendError(f"--workers and --scheduler need Dask: {install_command('dask')}") from None
         try:
             if ns.scheduler is not None:
                 client = Client(ns.scheduler, timeout=10)

@@ -35,11 +35,11 @@ import numpy as np
 
 from ..conventions import PROBLEM4
 from ..errors import DesignError, InvpendError
+from ..extras import install_command
 
 STATES = PROBLEM4.states
 I_THETA, I_X = STATES.index("theta"), STATES.index("x")
 
-EXTRA_HINT = "pip install 'invpend[mpc]'"
 #: the unit of each input label a linear model of the plant can carry (force, motor voltage, cart acceleration)
 INPUT_UNITS = {"F": "N", "V": "V", "a": "m/s^2"}
 
@@ -71,7 +71,9 @@ def require(module: str):
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise MissingExtraError(f"the MPC controllers need the optional package {module!r}: {EXTRA_HINT}") from None
+        raise MissingExtraError(
+            f"the MPC controllers need the optional package {module!r}: {install_command('mpc')}"
+        ) from None
 
 
 @dataclasses.dataclass(frozen=True)

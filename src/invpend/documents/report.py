@@ -549,9 +549,11 @@ def build(scenario_names=None, *, progress=None) -> Report:
     # nonlinear simulations
     rep.h("Nonlinear closed loops")
     if not scenario_names and not mpc_available():
+        from ..extras import install_command
+
         rep.p(
             f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
-            "optional extra, `pip install 'invpend[mpc]'`."
+            f"optional extra, `{install_command('mpc')}`."
         )
     for name in scenario_names or default_scenarios():
         sc = scenarios.load(name)

@@ -26,7 +26,9 @@ from __future__ import annotations
 try:
     import gymnasium
 except ImportError:  # pragma: no cover - exercised by a subprocess test without gymnasium on the path
-    raise ModuleNotFoundError("invpend.envs needs Gymnasium: pip install 'invpend[gym]'") from None
+    from ..extras import install_command
+
+    raise ModuleNotFoundError(f"invpend.envs needs Gymnasium: {install_command('gym')}") from None
 
 from .cartpole import (
     CartPoleBalanceEnv,

@@ -157,8 +157,10 @@ class Window:
         try:
             import pygame
         except ImportError:
+            from ..extras import install_command
+
             raise ModuleNotFoundError(
-                "render_mode='human' needs pygame: pip install 'invpend[gym]' (or pip install pygame)"
+                f"render_mode='human' needs pygame: {install_command('gym')} (or pip install pygame)"
             ) from None
         self._pg = pygame
         pygame.display.init()

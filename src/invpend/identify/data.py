@@ -138,7 +138,9 @@ def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     try:
         import pyarrow.parquet as pq
     except ImportError:
-        raise DataError(f"{path}: reading Parquet needs pyarrow: pip install 'invpend[parquet]'") from None
+        from ..extras import install_command
+
+        raise DataError(f"{path}: reading Parquet needs pyarrow: {install_command('parquet')}") from None
     try:
         table = pq.read_table(path)
     except OSError as exc:

@@ -11,7 +11,12 @@ import os
 
 from ..errors import InvpendError
 
-INSTALL_HINT = "the studio needs Panel and Bokeh: pip install 'invpend[studio]'"
+
+def install_hint() -> str:
+    """The one line a missing studio extra prints, with the install command that works here."""
+    from ..extras import install_command
+
+    return f"the studio needs Panel and Bokeh: {install_command('studio')}"
 
 
 def _check_installed() -> None:
@@ -20,7 +25,7 @@ def _check_installed() -> None:
         import panel  # noqa: F401
         import tomli_w  # noqa: F401
     except ImportError:
-        raise InvpendError(INSTALL_HINT) from None
+        raise InvpendError(install_hint()) from None
 
 
 def initial_settings(scenario: str | None):
