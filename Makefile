@@ -34,11 +34,12 @@ $(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
 	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
 	touch $@
 
-# the site: Sphinx, warnings as errors, every notebook executed; then its checks (links, no network, screenshots)
+# the site: Sphinx, warnings as errors, every notebook executed; then its checks (links, no network, screenshots;
+# without Chromium the screenshots are skipped with one line, a failure only with `make docs REQUIRE_BROWSER=1`)
 docs: $(VENV)/.installed-docs
 	rm -rf docs/_build/html docs/_build/screenshots
 	$(BIN)/python -m sphinx -E -W --keep-going -q -b html docs docs/_build/html
-	$(BIN)/python docs/check_site.py docs/_build/html --screenshots docs/_build/screenshots
+	$(BIN)/python docs/check_site.py docs/_build/html --screenshots docs/_build/screenshots $(if $(REQUIRE_BROWSER),--require-browser)
 	@echo "the site: docs/_build/html/index.html"
 
 lint: $(VENV)/.installed-test

@@ -1,6 +1,6 @@
 """Checks of the built docs site; ``make docs`` runs this after Sphinx and fails on any finding.
 
-    python docs/check_site.py docs/_build/html [--screenshots DIR] [--no-browser]
+    python docs/check_site.py docs/_build/html [--screenshots DIR] [--no-browser | --require-browser]
 
 0. every public module of invpend has its page in the API reference;
 1. every tutorial notebook executed: its page has cell outputs, figures among them, and no
@@ -12,7 +12,9 @@
 4. headless Chromium (Playwright, Debian's /usr/bin/chromium) opens the home page, the
    tutorials, a derivation page with math, a gallery page and a search, served on
    127.0.0.1, with every request to any other address blocked and reported, and no console
-   error; it saves screenshots of the home page and of tutorial 1.
+   error; it saves screenshots of the home page and of tutorial 1.  Without Chromium (or
+   Playwright) it says so in one line with the command that installs it and skips this check;
+   the site stays built.  Only ``--require-browser`` makes a missing browser a failure.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ LOADED = {
     "track": ("src",),
     "input": ("src",),
 }
+CHROMIUM = "/usr/bin/chromium"  # Debian's; Playwright is given it (its own browser download is not used)
 LINK_LOADS = {"stylesheet", "icon", "preload", "prefetch", "modulepreload", "manifest", "apple-touch-icon", "shortcut"}
 CSS_URL = re.compile(r"""url\(\s*['"]?\s*(https?:)?//""", re.I)
 CSS_IMPORT = re.compile(r"""@import\s+['"]\s*(https?:)?//""", re.I)
@@ -239,14 +242,27 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
         pass
 
 
-def browse(site: Path, shots: Path) -> list[str]:
+def missing_browser(chromium: str = CHROMIUM) -> str | None:
+    """Why the browser check cannot run here (one line, with what to install), or None if it can."""
+    import importlib.util
+
+    if not Path(chromium).is_file():
+        return f"the screenshot check needs Chromium at {chromium}: apt-get install chromium"
+    if importlib.util.find_spec("playwright") is None:
+        from invpend.extras import install_command
+
+        return f"the screenshot check needs Playwright: {install_command('docs')}"
+    return None
+
+
+def browse(site: Path, shots: Path, chromium: str = CHROMIUM) -> list[str]:
     """Open pages in headless Chromium from a 127.0.0.1 server; block and report any other request;
     screenshots."""
     with serve(site) as base:
-        return _browse(base, shots)
+        return _browse(base, shots, chromium)
 
 
-def _browse(base: str, shots: Path) -> list[str]:
+def _browse(base: str, shots: Path, chromium: str) -> list[str]:
     from playwright.sync_api import sync_playwright
 
     problems: list[str] = []
@@ -262,7 +278,11 @@ def _browse(base: str, shots: Path) -> list[str]:
         "search.html",
     ]
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox", "--disable-gpu"])
+        try:
+            browser = pw.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
+        except Exception as exc:  # noqa: BLE001 - Playwright's own error: said in one line, not a traceback
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            return [f"Chromium at {chromium} did not start: {first}"]
         try:
             page = browser.new_page(viewport={"width": 1280, "height": 900})
             blocked: list[str] = []
@@ -315,7 +335,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("site", type=Path)
     ap.add_argument("--screenshots", type=Path, default=None)
-    ap.add_argument("--no-browser", action="store_true")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--no-browser", action="store_true", help="skip the browser check")
+    which.add_argument(
+        "--require-browser", action="store_true", help="fail when the browser check cannot run (no Chromium)"
+    )
+    ap.add_argument("--chromium", default=CHROMIUM, help=f"the Chromium executable (default {CHROMIUM})")
     ns = ap.parse_args(argv)
     site = ns.site.resolve()
     if not (site / "index.html").exists():
@@ -327,8 +352,14 @@ def main(argv=None) -> int:
     n_pages = len(built_pages(site))
     print(f"check_site: {n_pages} pages; {len(external)} external links (not fetched)")
     if not ns.no_browser:
-        problems += browse(site, ns.screenshots or site.parent / "screenshots")
-        print(f"check_site: screenshots in {ns.screenshots or site.parent / 'screenshots'}")
+        why = missing_browser(ns.chromium)
+        if why is None:
+            problems += browse(site, ns.screenshots or site.parent / "screenshots", ns.chromium)
+            print(f"check_site: screenshots in {ns.screenshots or site.parent / 'screenshots'}")
+        elif ns.require_browser:
+            problems.append(why)
+        else:
+            print(f"check_site: skipped: {why}; the site is built", file=sys.stderr)
     for p in problems:
         print(f"check_site: {p}", file=sys.stderr)
     print(f"check_site: {len(problems)} problems")

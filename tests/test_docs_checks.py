@@ -98,3 +98,46 @@ def test_a_notebook_page_without_outputs_or_with_an_error_is_found(check, tmp_pa
     assert any(p.startswith(check.TUTORIALS[1]) and "not executed" in p for p in problems)
     assert any(p.startswith(check.TUTORIALS[2]) and "error" in p for p in problems)
     assert not any(p.startswith(check.TUTORIALS[0]) for p in problems)
+
+
+def _quiet_site(check, monkeypatch, tmp_path: Path) -> Path:
+    """A site every other check passes, so that only the browser check decides."""
+    site = _site(tmp_path / "html", {"index.html": "<h1 id='top'>home</h1>"})
+    monkeypatch.setattr(check, "check_notebooks", lambda site: [])
+    monkeypatch.setattr(check, "check_api_pages", lambda site: [])
+    return site
+
+
+def test_without_chromium_the_screenshot_check_is_one_line_and_the_site_stays(check, monkeypatch, tmp_path, capsys):
+    site = _quiet_site(check, monkeypatch, tmp_path)
+    missing = str(tmp_path / "no-chromium")
+    assert check.missing_browser(missing) == (
+        f"the screenshot check needs Chromium at {missing}: apt-get install chromium"
+    )
+    assert check.main([str(site), "--chromium", missing, "--screenshots", str(tmp_path / "shots")]) == 0
+    out, err = capsys.readouterr()
+    why = f"the screenshot check needs Chromium at {missing}: apt-get install chromium"
+    assert err == f"check_site: skipped: {why}; the site is built\n"
+    assert "Traceback" not in out + err and "check_site: 0 problems" in out
+    assert (site / "index.html").exists() and not (tmp_path / "shots").exists()
+
+
+def test_asked_for_the_screenshot_check_fails_without_chromium(check, monkeypatch, tmp_path, capsys):
+    site = _quiet_site(check, monkeypatch, tmp_path)
+    missing = str(tmp_path / "no-chromium")
+    assert check.main([str(site), "--chromium", missing, "--require-browser"]) == 1
+    out, err = capsys.readouterr()
+    assert err.splitlines() == [
+        f"check_site: the screenshot check needs Chromium at {missing}: apt-get install chromium"
+    ]
+    assert "check_site: 1 problems" in out and "Traceback" not in out + err
+
+
+def test_a_chromium_that_does_not_start_is_one_problem_not_a_traceback(check, tmp_path):
+    pytest.importorskip("playwright")
+    fake = tmp_path / "chromium"
+    fake.write_text("#!/bin/sh\nexit 1\n")
+    fake.chmod(0o755)
+    site = _site(tmp_path / "html", {"index.html": "<h1>home</h1>"})
+    problems = check.browse(site, tmp_path / "shots", str(fake))
+    assert len(problems) == 1 and problems[0].startswith(f"Chromium at {fake} did not start: ")
