@@ -17,7 +17,6 @@ import gymnasium as gym
 import numba
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.classic_control import utils as gym_utils
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -27,6 +26,7 @@ from ..params import Params, with_pendulum
 from . import _kernels as k
 from .config import EnvConfig, configure, obs_permutation
 from .render import Renderer, Window
+from .signals import Signals, finite_high, reset_options
 
 _OBS_DOC = """
     **Observation space.** An ``ndarray`` of shape ``(4,)``, the ``gymnasium`` convention of
@@ -72,22 +72,16 @@ _OPTIONS_DOC = """
 """
 
 
-def _obs_space(cfg: EnvConfig, dtype) -> spaces.Box:
-    inf = np.inf
-    if cfg.task == "gymnasium":
-        # Gymnasium's bounds: twice the termination thresholds
-        high = np.array([cfg.x_limit * 2, inf, cfg.theta_limit * 2, inf], dtype=np.float32)
-    elif cfg.task == "swingup" and not np.any(cfg.obs_noise):
-        high = np.array([cfg.x_limit, inf, math.pi, inf])
-    else:
-        high = np.full(4, inf)
-    return spaces.Box(-high.astype(dtype), high.astype(dtype), dtype=dtype)
+def _obs_space(cfg: EnvConfig) -> spaces.Box:
+    high = finite_high(cfg).astype(cfg.obs_dtype)
+    return spaces.Box(-high, high, dtype=cfg.obs_dtype)
 
 
 def _action_space(cfg: EnvConfig) -> spaces.Space:
     if cfg.task == "gymnasium":
         return spaces.Discrete(2)
-    return spaces.Box(-cfg.max_force, cfg.max_force, shape=(1,), dtype=np.float32)
+    high = 1.0 if cfg.action == "normalized" else cfg.max_force
+    return spaces.Box(-high, high, shape=(1,), dtype=np.float32)
 
 
 def _start_obs(cfg: EnvConfig, rng: np.random.Generator, n: int, low: float, high: float) -> np.ndarray:
@@ -122,11 +116,14 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
         raise ModelError(f"render_mode must be one of {', '.join(env.metadata['render_modes'])}, got {render_mode!r}")
     env.render_mode = render_mode
     env.metadata = {**env.metadata, "render_fps": 1.0 / cfg.dt}
-    env._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
+    env._dtype = np.dtype(cfg.obs_dtype).type
     env._args = cfg.task_array()
     env._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
     env._discrete = cfg.task == "gymnasium"
     env._fmax = cfg.max_force
+    env._normalized = cfg.action == "normalized"
+    # the constraint signals and the end-stop penalty, None at the defaults (a step then pays nothing for them)
+    env._signals = Signals(cfg) if cfg.constraints or cfg.end_stop_penalty else None
     return cfg
 
 
@@ -162,7 +159,7 @@ class _CartPoleEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **options: Any):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
-        self.observation_space = _obs_space(cfg, self._dtype)
+        self.observation_space = _obs_space(cfg)
         # one buffer for the compiled step (handing numba one array costs less than five), indexed by the
         # ONE_* offsets and never through stored views: a copy or a pickle turns a view into an array of
         # its own, which the compiled step would no longer write
@@ -216,8 +213,9 @@ class _CartPoleEnv(gym.Env):
     # --- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        low, high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
-        o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
+        low, high, o = reset_options(self.config, options)
+        if o is None:
+            o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
         self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * o)[_TO_STATE]
         if self.config.randomize:
             self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
@@ -253,6 +251,8 @@ class _CartPoleEnv(gym.Env):
             u = float(a.reshape(1)[0])
             if not math.isfinite(u):
                 raise ModelError(f"action must be a finite force [N], got {action!r}")
+            if self._normalized:
+                u *= self._fmax
         if not self._reset_done:
             raise ModelError("call reset() before step()")
         if self._delay:
@@ -261,11 +261,14 @@ class _CartPoleEnv(gym.Env):
         k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
         reward, terminated = float(self._buf[k.ONE_OUT]), bool(self._buf[k.ONE_OUT + 1])
+        info = {}
+        if self._signals is not None:
+            reward, terminated, info = self._signals.one(self._buf[k.ONE_Z : k.ONE_Z + 4], u, reward, terminated)
         if self._discrete and terminated:
             reward = self._after_termination(reward)
         if self.render_mode == "human":
             self.render()
-        return self._observe(), reward, terminated, False, {}
+        return self._observe(), reward, terminated, False, info
 
     def _after_termination(self, reward: float) -> float:
         """Gymnasium's CartPole: the terminating step keeps its reward, steps
@@ -336,7 +339,7 @@ class _CartPoleVectorEnv(VectorEnv):
         self.max_episode_steps = int(max_episode_steps)
         self.single_action_space = _action_space(cfg)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.single_observation_space = _obs_space(cfg, self._dtype)
+        self.single_observation_space = _obs_space(cfg)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._fixed_rows = rows
         # structure of arrays, the columns rounded up to whole blocks of rows (the kernels' layout)
@@ -380,9 +383,12 @@ class _CartPoleVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._low, self._high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
         N = self.num_envs
-        self._S[:, :N] = _starts(self.config, self.np_random, N, self._low, self._high).T
+        self._low, self._high, o = reset_options(self.config, options, N)
+        if o is None:
+            self._S[:, :N] = _starts(self.config, self.np_random, N, self._low, self._high).T
+        else:  # (the environments that finish later start from the draw with the default bounds)
+            self._S[:, :N] = conventions.convert_state(o, conventions.GYMNASIUM, conventions.PROBLEM4).T
         if self.config.randomize:
             self._PT[:, :N] = self.config.draw_params(self.np_random, N).T
         self._u_prev[:] = 0.0
@@ -408,6 +414,8 @@ class _CartPoleVectorEnv(VectorEnv):
             if a.size != self.num_envs or a.dtype.kind not in "fiu":
                 raise ModelError(f"actions must hold one force [N] per environment ({self.num_envs}), got {a.shape}")
             a = a.reshape(self.num_envs).astype(np.float64, copy=False)
+            if self._normalized:
+                a = a * self._fmax
         starts = self._no_starts
         n_done = self._n_done
         if (
@@ -421,15 +429,29 @@ class _CartPoleVectorEnv(VectorEnv):
         reward = np.empty(N, dtype=self._rdtype)
         terminated = np.empty(N, dtype=np.bool_)
         truncated = np.empty(N, dtype=np.bool_)
+        if self._signals is not None:  # what the signals need from before the step: its forces, its resets
+            force = self._u_prev.copy() if self.config.action_delay else self._forces(a)
+            reset = self.prev_done[:N].copy()
         args = (self._PT, self._S, a, self._u_prev, self._args, self._W, self.steps, self.prev_done, starts,
                 self.max_episode_steps, obs, reward, terminated, truncated, self._L)  # fmt: skip
         n = k.step_vec_threads(*args, self._chunks) if self._threads else k.step_vec(*args)
         if n < 0:
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")
+        info = {}
+        if self._signals is not None:
+            S = self._S[:, :N]
+            info, more = self._signals.vec(S, force, reset, reward, terminated, self.prev_done[:N])
+            n += more
         self._n_done = n
         if self._noise is not None:
             self._add_noise(obs)
-        return obs, reward, terminated, truncated, {}
+        return obs, reward, terminated, truncated, info
+
+    def _forces(self, a: np.ndarray) -> np.ndarray:
+        """The forces [N] of the actions (before the limit)."""
+        if self._discrete:
+            return np.where(a == 1, self._fmax, -self._fmax)
+        return a.copy()
 
     def _add_noise(self, obs: np.ndarray) -> None:
         obs += self._noise * self.np_random.standard_normal((self.num_envs, 4))

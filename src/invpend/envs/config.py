@@ -35,6 +35,7 @@ TASKS: dict[str, dict] = {
         x_limit=0.8,
         theta_limit=12 * 2 * math.pi / 360,
         reward="alive",
+        obs_dtype="float64",
     ),
     # dm_control's cartpole swingup: 10 ms control period, 10 s episodes, smooth reward
     "swingup": dict(
@@ -46,6 +47,7 @@ TASKS: dict[str, dict] = {
         x_limit=0.8,
         theta_limit=math.inf,
         reward="smooth",
+        obs_dtype="float64",
     ),
     "gymnasium": dict(
         preset="gymnasium",
@@ -56,6 +58,7 @@ TASKS: dict[str, dict] = {
         x_limit=2.4,
         theta_limit=12 * 2 * math.pi / 360,
         reward="alive",
+        obs_dtype="float32",
     ),
 }
 REWARDS = {"balance": ("alive", "quadratic"), "swingup": ("smooth",), "gymnasium": ("alive", "sutton-barto")}
@@ -111,6 +114,18 @@ class EnvConfig:
         Each step applies the previous step's action.
     randomize : tuple of (str, float, float)
         ``(name, low, high)`` per parameter drawn uniformly at each reset (SI units).
+    action : str
+        ``force``: actions are the force [N] in [-max_force, max_force]; ``normalized``: in
+        [-1, 1], times max_force (``discrete`` for the bridge's 0 / 1).
+    obs_dtype : str
+        ``float32`` or ``float64``, the observations' dtype.
+    constraints : tuple of (str, float)
+        ``(name, bound)`` of the constraints reported each step, in the order track [m],
+        angle [rad], force [N] (empty: none, and the info dict stays empty).
+    on_violation : str
+        ``cost`` (reported only) or ``terminate`` (a violation ends the episode).
+    end_stop_penalty : float
+        Subtracted from the reward at each step the cart ends at an end stop (SwingUp) [reward].
     """
 
     task: str
@@ -127,6 +142,16 @@ class EnvConfig:
     obs_noise: np.ndarray
     action_delay: bool
     randomize: tuple[tuple[str, float, float], ...]
+    action: str = "force"
+    obs_dtype: str = "float64"
+    constraints: tuple[tuple[str, float], ...] = ()
+    on_violation: str = "cost"
+    end_stop_penalty: float = 0.0
+
+    @property
+    def end_stops(self) -> bool:
+        """Whether the track ends are inelastic stops (SwingUp) rather than a termination."""
+        return self.task == "swingup"
 
     @property
     def params(self) -> Params:
@@ -148,7 +173,7 @@ class EnvConfig:
             theta_limit=self.theta_limit,
             reward=_REWARD_CODES[self.reward],
             termination=_TERMINATION[self.task],
-            end_stops=self.task == "swingup",
+            end_stops=self.end_stops,
             wrap=self.task == "swingup",
             R=self.R,
             perm=perm,
@@ -203,6 +228,11 @@ def configure(
     obs_noise=0.0,
     action_delay: bool = False,
     randomize: Mapping[str, tuple[float, float]] | None = None,
+    action: str | None = None,
+    obs_dtype=None,
+    constraints=None,
+    on_violation: str = "cost",
+    end_stop_penalty: float = 0.0,
 ) -> EnvConfig:
     """Validate the options of ``task`` ("balance", "swingup", "gymnasium").
 
@@ -245,6 +275,18 @@ def configure(
         Each step applies the previous step's action.
     randomize : mapping of str to (float, float), optional
         Parameter ranges (SI units) drawn uniformly at every reset.
+    action : {"force", "normalized"}, optional
+        The action's unit: the force [N], or [-1, 1] times max_force (the bridge: 0 / 1 only).
+    obs_dtype : {"float32", "float64"}, optional
+        The observations' dtype (the task's default when None: float32 for the bridge).
+    constraints : bool, sequence of str or mapping of str to float, optional
+        Constraints reported each step: True for all three at the env's own limits, names
+        among "track", "angle", "force", or a mapping of names to bounds [m, rad, N]
+        (None: the env's limit: x_limit, theta_limit, max_force).
+    on_violation : {"cost", "terminate"}
+        What a violated constraint does besides its cost.
+    end_stop_penalty : float
+        Reward subtracted at each step that ends at an end stop (SwingUp only), >= 0.
 
     Returns
     -------
@@ -324,9 +366,61 @@ def configure(
         obs_noise=noise,
         action_delay=bool(action_delay),
         randomize=tuple(ranges),
+        **_signal_options(task, d, action, obs_dtype, on_violation, end_stop_penalty),
     )
+    cfg = dataclasses.replace(cfg, constraints=_constraints(constraints, cfg))
     with_pendulum(base, pendulum)  # raises if the pendulum model does not apply to the base
     return cfg
+
+
+#: the constraints' names, in the order the info arrays hold them, and the limit each defaults to
+CONSTRAINTS = {"track": "x_limit", "angle": "theta_limit", "force": "max_force"}
+
+
+def _signal_options(task: str, d: dict, action, obs_dtype, on_violation, end_stop_penalty) -> dict:
+    """The options of the action's unit, the observation's dtype and the safe-RL signals, validated."""
+    default_action = "discrete" if task == "gymnasium" else "force"
+    action = default_action if action is None else action
+    allowed = (default_action,) if task == "gymnasium" else ("force", "normalized")
+    if action not in allowed:
+        raise ModelError(f"action must be {' or '.join(map(repr, allowed))} for this environment, got {action!r}")
+    dtype = d["obs_dtype"] if obs_dtype is None else obs_dtype
+    try:
+        dtype = np.dtype(dtype).name
+    except TypeError:
+        dtype = None
+    if dtype not in ("float32", "float64"):
+        raise ModelError(f"obs_dtype must be 'float32' or 'float64', got {obs_dtype!r}")
+    if on_violation not in ("cost", "terminate"):
+        raise ModelError(f"on_violation must be 'cost' or 'terminate', got {on_violation!r}")
+    penalty = float(end_stop_penalty) if isinstance(end_stop_penalty, int | float) else math.nan
+    if not (penalty >= 0 and math.isfinite(penalty)):
+        raise ModelError(f"end_stop_penalty must be a finite number >= 0, got {end_stop_penalty!r}")
+    if penalty and task != "swingup":
+        raise ModelError("end_stop_penalty applies to SwingUp only (the other tracks end the episode at their ends)")
+    return dict(action=action, obs_dtype=dtype, on_violation=on_violation, end_stop_penalty=penalty)
+
+
+def _constraints(constraints, cfg: EnvConfig) -> tuple[tuple[str, float], ...]:
+    """``(name, bound)`` pairs in CONSTRAINTS order from the ``constraints`` option."""
+    if constraints is None or constraints is False:
+        return ()
+    if constraints is True:
+        constraints = dict.fromkeys(CONSTRAINTS)
+    elif isinstance(constraints, str) or not isinstance(constraints, Mapping | list | tuple):
+        raise ModelError(f"constraints must be True, names or a mapping of names to bounds, got {constraints!r}")
+    elif not isinstance(constraints, Mapping):
+        constraints = dict.fromkeys(constraints)
+    unknown = [n for n in constraints if n not in CONSTRAINTS]
+    if unknown or not constraints:
+        raise ModelError(f"unknown constraint {unknown[0] if unknown else None!r}; known: {', '.join(CONSTRAINTS)}")
+    out = []
+    for name, limit in CONSTRAINTS.items():
+        if name in constraints:
+            bound = constraints[name]
+            bound = getattr(cfg, limit) if bound is None else _positive(f"constraints[{name!r}]", bound, allow_inf=True)
+            out.append((name, bound))
+    return tuple(out)
 
 
 def obs_permutation() -> tuple[np.ndarray, np.ndarray]:
