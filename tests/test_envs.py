@@ -380,20 +380,44 @@ def test_integrator_options_and_bad_options():
 
 def test_render_rgb_array_and_human(monkeypatch):
     env = _quiet_make("invpend/CartPoleBalance-v0", render_mode="rgb_array")
-    env.reset(seed=0)
-    env.unwrapped._buf[_kernels.ONE_Z : _kernels.ONE_Z + 4] = [0.5, 0.0, 0.0, 0.0]  # leaning towards +x
+    env.reset(seed=0, options={"state": [0.0, 0.0, 0.35, 0.0]})  # leaning towards +x
     frame = env.render()
     assert frame.shape == (400, 600, 3) and frame.dtype == np.uint8
     pole = np.all(np.abs(frame.astype(int) - [202, 152, 101]) < 30, axis=-1)
     rows, cols = np.nonzero(pole)
     top = rows.argmin()
     assert cols[top] > 300 + 20  # the pole's tip is right of the middle: drawn towards +x
+
+
+def test_render_human_shows_the_frames_in_a_window(monkeypatch):
+    """render_mode="human" (SDL's offscreen driver): after the reset and after
+    each step the window holds exactly the frame rgb_array draws of the same
+    state and force, and close() closes it."""
+    pygame = pytest.importorskip("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    start = {"state": [0.2, 0.0, 2.5, 0.0]}
     human = _quiet_make("invpend/CartPoleSwingUp-v0", render_mode="human")
     human.unwrapped.metadata["render_fps"] = 1000
-    human.reset(seed=0)
-    human.step(np.zeros(1, dtype=np.float32))
+    drawn = _quiet_make("invpend/CartPoleSwingUp-v0", render_mode="rgb_array")
+    human.reset(seed=0, options=start)
+    drawn.reset(seed=0, options=start)
+
+    def shown():
+        return pygame.surfarray.array3d(pygame.display.get_surface()).transpose(1, 0, 2)
+
+    assert pygame.display.get_surface().get_size() == (600, 400)
+    np.testing.assert_array_equal(shown(), drawn.render())
+    frames = set()
+    for f in (6.0, -8.0, 0.0):
+        a = np.array([f], dtype=np.float32)
+        human.step(a)
+        drawn.step(a)
+        expected = drawn.render()
+        np.testing.assert_array_equal(shown(), expected)
+        frames.add(expected.tobytes())
+    assert len(frames) == 3  # the window moved with the state
     human.close()
+    assert not pygame.display.get_init()
 
 
 def test_make_without_import_and_the_entry_point():
