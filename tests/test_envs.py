@@ -453,15 +453,23 @@ def test_without_gymnasium_one_line_naming_the_extra():
 
 
 def test_cem_example_balances_and_writes_its_figure(tmp_path):
+    """Run from a folder of its own: the figure goes into the output folder the
+    example names (out/cem_balance/, nothing else written), and the training
+    time is a number of milliseconds above zero with the steps it ran."""
+    import re
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "examples" / "cem_balance.py"
-    out = tmp_path / "cem.png"
-    run = subprocess.run(
-        [sys.executable, str(script), "--out", str(out)], capture_output=True, text=True, check=True, timeout=120
-    )
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=True, timeout=120,
+                         cwd=tmp_path)  # fmt: skip
     assert "balances every start: True" in run.stdout
+    out = tmp_path / "out" / "cem_balance" / "cem_balance.png"
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == [
+        "out", "out/cem_balance", "out/cem_balance/cem_balance.png"]  # fmt: skip
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+    ms, steps = re.search(r"trained in ([\d,]+) ms: .* ([\d,]+) environment steps", run.stdout).groups()
+    assert int(ms.replace(",", "")) > 0 and int(steps.replace(",", "")) >= 3 * 64 * 50
+    assert f"wrote {Path('out') / 'cem_balance' / 'cem_balance.png'}" in run.stdout
 
 
 def test_a_bad_vector_action_changes_nothing():
