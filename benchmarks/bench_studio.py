@@ -28,6 +28,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from invpend.analysis import loops  # noqa: E402
 from invpend.design import controllers  # noqa: E402
 from invpend.studio import core  # noqa: E402
 
@@ -53,7 +54,7 @@ def python_control_views(sc):
     control.impulse_response(cl[:, 1], core.T_LINEAR)
     for i in range(2):
         control.step_info(np.squeeze(step.outputs)[i], timepts=core.T_LINEAR)
-    L = core.loop_gain(plant, ctrl)
+    L = loops.loop_gain(plant, ctrl)
     if ctrl.kind in ("pid", "double-pid"):
         control.root_locus_map(L, gains=core.LOCUS_GAINS)
     L.frequency_response(core.OMEGA)

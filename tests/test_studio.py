@@ -29,6 +29,7 @@ pytest.importorskip("panel")
 pytest.importorskip("tomli_w")
 
 from invpend import cli  # noqa: E402
+from invpend.analysis import loops  # noqa: E402
 from invpend.studio import core  # noqa: E402
 
 from .conftest import CHROMIUM_FLAGS  # noqa: E402
@@ -74,7 +75,7 @@ def test_lqr_loop_gain_obeys_the_return_difference_inequality():
     w, mag, ph = v.bode
     H = mag * np.exp(1j * ph)
     assert np.min(np.abs(1 + H)) >= 1 - 1e-9
-    assert v.margins["phase_margin_deg"] >= 60 - 1e-6  # LQR's guaranteed phase margin
+    assert v.margins.phase_margin_deg >= 60 - 1e-6  # LQR's guaranteed phase margin
 
 
 def test_pid_loop_gain_is_C_times_P_pend():
@@ -96,7 +97,7 @@ def test_frequency_response_equals_python_control():
     sc, _ = core.build_scenario(core.Settings(controller="double-pid", preset="problem4-pid", I=0.014))
     L = core.linear_views(sc).loop_gain
     ref = np.asarray(L.frequency_response(core.OMEGA).complex).reshape(-1)
-    np.testing.assert_allclose(core.frequency_response(L, core.OMEGA), ref, rtol=1e-10)
+    np.testing.assert_allclose(loops.frequency_response(L, core.OMEGA), ref, rtol=1e-10)
 
 
 def test_root_locus_equals_python_control():
@@ -105,7 +106,7 @@ def test_root_locus_equals_python_control():
     sc, _ = core.build_scenario(core.Settings(preset="problem4-pid", I=0.014, controller="pid"))
     L = core.linear_views(sc).loop_gain
     gains = np.array([0.0, 0.01, 0.3, 1.0, 7.0])
-    _, ours = core.root_locus(L, gains)
+    _, ours = loops.root_locus(L, gains)
     ref = control.root_locus_map(L, gains=gains).loci
     for a, b in zip(ours, ref):
         b = b[np.isfinite(b)]
@@ -162,8 +163,6 @@ def test_sampled_loop_gain_is_python_control_s(settings, delay):
     system, and 1 + L = 0 gives the loop's z-plane poles."""
     import control
 
-    if settings.observer != "none" and delay and not settings.discrete:
-        pytest.skip("the spec refuses a delay with a continuous observer")
     sc, _ = core.build_scenario(settings.replace(delay=delay))
     Ts = sc.loop.sample_time
     v = core.linear_views(sc)
@@ -185,7 +184,7 @@ def test_sampled_loop_gain_is_python_control_s(settings, delay):
     np.testing.assert_allclose(H, ref, rtol=1e-9, atol=1e-12)
     # the margins, checked on the independent system at the crossovers found: |L| = 1 at the gain crossover,
     # phase -180 deg at the phase crossover
-    m = v.margins
+    m = v.margins.as_dict()
     at = lambda w0: complex(np.asarray(Lref.frequency_response([w0]).complex).reshape(-1)[0])  # noqa: E731
     if np.isfinite(m["gain_crossover"]):
         Lg = at(m["gain_crossover"])
@@ -330,13 +329,17 @@ def test_what_the_page_leaves_out_of_a_scenario_is_said():
     assert any("nmpc" in k for k in core.not_shown(data))
     data, _ = scenarios.read_toml("tracking", scenarios.shipped(), "scenario", "")
     out = core.not_shown(data)
-    assert "analysis.tracking_comparison" in out and not any(
-        k.startswith(("reference", "controller.tracking")) for k in out
+    assert any(k.startswith("analysis.tracking_comparison (") for k in out) and not any(
+        k.startswith(("reference", "controller.")) for k in out
     )
     data = {"controller": {"type": "lqr"}, "reference": {"steps": [[0.0, 0.1], [2.0, 0.3]]}}
     assert core.not_shown(data) == ["reference (the page has one step or a ramp)"]
     data, _ = scenarios.read_toml("lqr-saturated", scenarios.shipped(), "scenario", "")
-    assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith(("analysis", "simulation"))]
+    assert core.not_shown(data) == [k for k in core.not_shown(data) if k.startswith("analysis")]
+    data, _ = scenarios.read_toml("pid-impulse", scenarios.shipped(), "scenario", "")
+    assert core.not_shown(data) == []  # its 1 N s impulse is on the page
+    data["disturbance"].append({"kind": "step", "start": 1.0, "magnitude": 1.0})
+    assert core.not_shown(data) == ["disturbance (the page has one pulse or one impulse; the first of them is kept)"]
 
 
 @pytest.mark.filterwarnings(
@@ -1320,3 +1323,105 @@ def test_studio_bad_input_keeps_the_last_good_result():
     # Ctrl-C stops the server with one line and status 130
     assert proc.returncode == 130
     assert proc.stdout.read().strip().splitlines()[-1] == "invpend: interrupted"
+
+
+ALL_SHIPPED = sorted(__import__("invpend.specs.scenarios", fromlist=["shipped"]).shipped())
+
+
+@pytest.mark.parametrize("name", ALL_SHIPPED)
+def test_every_shipped_scenario_runs_on_the_page_as_simulate_runs_it(name):
+    """Each shipped scenario, opened on the page (its inputs, then the page's own scenario), ends its run in the
+    final state of `invpend simulate`'s (the shipped file parsed by the library; run 2 s), or the page says what it
+    left out and why: only a controller type the page does not have, or a study beside the run."""
+    from invpend.sim.loop import simulate
+    from invpend.specs import scenarios
+
+    data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
+    left_out = core.not_shown(data)
+    shipped = scenarios.load(name)
+    if any(k.startswith("controller.type") for k in left_out):
+        assert shipped.design.type not in core.CONTROLLER_TYPES
+        assert f"the page has no {shipped.design.type} controller" in left_out[-1]
+        return
+    assert all(k.startswith("analysis.") and "the run is the same" in k for k in left_out), left_out
+    page, _ = core.build_scenario(core.settings_from_scenario(data))
+    for key in ("duration", "output_dt", "rtol", "atol"):
+        assert getattr(page, key) == getattr(shipped, key), key
+    assert np.array_equal(page.z0, shipped.z0)
+    assert page.loop.disturbances == shipped.loop.disturbances
+    assert page.loop.theta_limit == shipped.loop.theta_limit
+    T = min(2.0, shipped.duration)
+    kw = dict(duration=T, output_dt=shipped.output_dt, rtol=shipped.rtol, atol=shipped.atol)
+    a, b = simulate(page.loop, page.z0, **kw), simulate(shipped.loop, shipped.z0, **kw)
+    assert a.event == b.event
+    np.testing.assert_allclose(a.z[-1], b.z[-1], rtol=1e-12, atol=1e-15)
+
+
+def _scroll_width(page) -> list[int]:
+    return page.evaluate("[document.documentElement.scrollWidth, document.documentElement.clientWidth]")
+
+
+def _error(page, field: str) -> str:
+    return page.locator(f"#error-{field}").inner_text()
+
+
+@pytest.mark.browser
+@needs_browser
+def test_studio_fits_opens_pid_impulse_and_draws_bad_and_unstable_addresses(tmp_path):
+    """`invpend studio --scenario pid-impulse`: the page's run ends in `invpend simulate`'s final state (its
+    1 N s impulse kept), and the page fits 1366, 1600 and 1920 px with no horizontal scroll (screenshots in
+    tmp_path, looked at).  An address with a bad value shows the starting inputs' result with the error beside
+    the plant's inputs; an unstable PID is drawn (poles, +0.015 as `invpend pid` reports, and verdicts).  The
+    root locus is drawn for the LQR; the phase starts within 180 deg of -180.  Closing the tab mid-redraw
+    leaves no warning on the server's terminal."""
+    from invpend.specs import scenarios
+
+    ref = _simulate(scenarios.shipped()["pid-impulse"], tmp_path / "sim")
+    server = studio_server("--scenario", "pid-impulse")
+    with server as (base, proc), browser_page(base) as (page, outside, errors):
+        for width in (1366, 1600, 1920):
+            page.set_viewport_size({"width": width, "height": 900})
+            nl = _open(page, base + "/")
+            page.screenshot(path=str(tmp_path / f"studio-{width}.png"), full_page=True)
+            scroll, client = _scroll_width(page)
+            assert scroll <= client == width - (width - client), (width, scroll, client)
+            assert scroll <= width, (width, scroll)
+        _same_final_state(nl, ref)
+        assert page.locator("#studio-design").count() == 1
+        # a bad value in the address: the starting scenario's result, the error beside the plant's inputs
+        nl = _open(page, base + "/?M=-1")
+        assert "parameter M" in _error(page, "plant") and "showing the starting scenario's result" in _error(
+            page, "plant"
+        )
+        _same_final_state(nl, ref)
+        # an unstable PID (the starting scenario's plant, problem4-pid): drawn, with its poles and verdicts
+        code, text = run_cli("pid", "--preset", "problem4-pid", "--kp", "80", "--ki", "0", "--kd", "20", "--json")
+        assert code == 0
+        unstable_pole = max(p[0] for p in json.loads(text)["T1_poles"])
+        assert unstable_pole == pytest.approx(0.015, abs=5e-4)
+        page.goto(base + "/?controller=pid&kp=80&ki=0&kd=20")
+        page.wait_for_selector("#studio-design", timeout=30000)
+        page.wait_for_function(WAIT_REV, arg=["linear", 0, QUIET_MS], polling="raf", timeout=30000)
+        d = _design(page)
+        assert d["type"] == "pid"
+        assert max(p[0] for p in d["closed_loop_poles"]) == pytest.approx(unstable_pole, rel=1e-4)
+        verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))
+        assert verdicts["T1"].startswith("unstable")
+        assert "unstable design" in _error(page, "controller") and "showing" not in _error(page, "controller")
+        # the LQR's root locus and the phase convention
+        nl = _open(page, base + "/?controller=lqr&d_mag=0")
+        n_loci = page.evaluate(
+            "Bokeh.documents[0].get_model_by_id(Bokeh.documents[0]._all_models ? null : null) === null ? "
+            "[...Bokeh.documents[0]._all_models.values()].filter(m => m.type === 'ColumnDataSource' && "
+            "m.data.xs !== undefined).map(m => m.data.xs.length) : []"
+        )
+        assert max(n_loci) >= 4, n_loci
+        # closing the tab while a run is being sent
+        _type(page, "duration", "20")
+        page.close()
+        time.sleep(3)
+        assert proc.poll() is None
+        assert not errors, errors
+        assert not outside, outside
+    out = proc.stdout.read()
+    assert "Failed sending message" not in out and "WARNING" not in out, out

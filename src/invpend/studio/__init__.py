@@ -24,7 +24,7 @@ def _check_installed() -> None:
 
 
 def initial_settings(scenario: str | None):
-    """The page's starting inputs: the defaults, or those of a scenario file or shipped name.
+    """The page's starting inputs: the defaults, or those of a scenario file or shipped name, and what it leaves out.
 
     Parameters
     ----------
@@ -35,11 +35,13 @@ def initial_settings(scenario: str | None):
     -------
     invpend.studio.core.Settings
         The inputs.
+    list of str
+        What of the scenario the page leaves out, each with why (:func:`invpend.studio.core.not_shown`).
     """
     from . import core
 
     if scenario is None:
-        return core.Settings()
+        return core.Settings(), []
     from ..specs import scenarios
 
     scenarios.load(scenario)  # a bad file is a one-line error before the server starts
@@ -48,8 +50,8 @@ def initial_settings(scenario: str | None):
     if left_out:
         import sys
 
-        sys.stderr.write(f"invpend studio: the page leaves out {', '.join(left_out)}\n")
-    return core.settings_from_scenario(data)
+        sys.stderr.write(f"invpend studio: the page leaves out {'; '.join(left_out)}\n")
+    return core.settings_from_scenario(data), left_out
 
 
 def authority(host: str, port: int) -> str:
@@ -68,6 +70,17 @@ def authority(host: str, port: int) -> str:
         The URL's authority part.
     """
     return f"[{host}]:{port}" if ":" in host and not host.startswith("[") else f"{host}:{port}"
+
+
+class ClosedTabFilter:
+    """A logging filter for Bokeh's websocket handler: a tab closed while a message was on its way is normal.
+
+    Bokeh logs "Failed sending message as connection was closed" as a warning on every tab close during a
+    redraw; everything else it logs passes.
+    """
+
+    def filter(self, record) -> bool:
+        return "connection was closed" not in record.getMessage()
 
 
 def quiet_closed_sockets(loop, context: dict) -> None:
@@ -156,7 +169,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     _check_installed()
-    settings = initial_settings(scenario)
+    settings, left_out = initial_settings(scenario)
     # Bokeh's and Panel's JS/CSS from this server, never from a CDN
     os.environ["BOKEH_RESOURCES"] = "server"
     import panel as pn
@@ -169,6 +182,9 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
     inline_patch_arrays()
+    import logging
+
+    logging.getLogger("bokeh.server.views.ws").addFilter(ClosedTabFilter())
     import socket
     import sys
 
@@ -181,7 +197,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
         raise InvpendError(f"studio cannot listen on {host}: {exc.strerror or exc}") from None
     try:  # bind first: a taken port or an address not on this machine is one line, before any output
         server = pn.serve(
-            {"/": lambda: page(settings)},
+            {"/": lambda: page(settings, left_out)},
             address=host,
             port=port,
             show=show,

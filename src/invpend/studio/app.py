@@ -214,8 +214,10 @@ class Studio:
         The inputs the page opens with.
     """
 
-    def __init__(self, initial: core.Settings):
-        self.settings = initial
+    def __init__(self, initial: core.Settings, left_out=()):
+        self.settings = self.initial = initial
+        self.left_out = list(left_out)
+        self._notes: dict[str, str] = {}  # what the errors say of the result drawn, by group
         self.linear_rev = self.nonlinear_rev = 0
         self.linear_ms = self.nonlinear_ms = 0.0
         self._t_event = self._t_start = None
@@ -284,7 +286,11 @@ class Studio:
         for k, unit in (("theta", "rad"), ("theta_dot", "rad/s"), ("x", "m"), ("x_dot", "m/s")):
             w[f"noise_{k}"] = _float_input(f"noise_{k}", getattr(s, f"noise_{k}"), f"noise std {k} [{unit}]")
         w["noise_seed"] = pn.widgets.IntInput(name="noise seed", value=int(s.noise_seed), start=0, width=150)
+        w["d_kind"] = pn.widgets.Select(name="disturbance", options=list(core.DISTURBANCES), value=s.d_kind, width=150)
         w["d_mag"] = _float_input("d_mag", s.d_mag, "disturbance pulse [N]")
+        w["theta_limit"] = _float_input("theta_limit", s.theta_limit, "fall limit |theta| [rad] (0 = pi/2)")
+        w["qi"] = _float_input("qi", s.qi, "integral weight qi")
+        w["output_dt"] = _float_input("output_dt", s.output_dt, "output step [s]")
         w["d_start"] = _float_input("d_start", s.d_start, "pulse start [s]")
         w["d_width"] = _float_input("d_width", s.d_width, "pulse width [s]")
         w["duration"] = _float_input("duration", s.duration, "duration [s]")
@@ -294,7 +300,7 @@ class Studio:
             widget._debounce = CHANGE_DELAY_MS
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
-        for key in ("controller", "observer", "pendulum", "ref_kind", "input"):
+        for key in ("controller", "observer", "pendulum", "ref_kind", "input", "tracking", "d_kind"):
             w[key].param.watch(self._show_relevant, "value")
         w["controller"].param.watch(self._on_controller, "value")
         self._show_relevant()
@@ -310,6 +316,8 @@ class Studio:
             w[k].visible = kind in ("lqr", "swing-up", "mpc")
         w["poles"].visible = kind == "place"
         w["tracking"].visible = kind in ("lqr", "place")
+        w["qi"].visible = kind == "lqr" and w["tracking"].value == "integral"
+        w["d_mag"].name = "disturbance pulse [N]" if w["d_kind"].value == "pulse" else "impulse area [N s]"
         for k in SWING_UP_LABELS:
             w[f"su_{k}"].visible = kind == "swing-up"
         for k in ("horizon", "mpc_x_max", "mpc_theta_max"):
@@ -505,7 +513,7 @@ class Studio:
         self.fig_pz.legend.location = "top_left"
         self.src_rl = ColumnDataSource({"xs": [], "ys": []})
         self.src_rl_k1 = ColumnDataSource({"re": [], "im": []})
-        self.fig_rl = fig("root locus of 1 + k L(s) (PID designs; k = 1 marked)", "Re", "Im", width=420, height=300)
+        self.fig_rl = fig(_locus_title(None), "Re", "Im", width=420, height=300)
         self.fig_rl.multi_line("xs", "ys", source=self.src_rl, color="#555")
         self.fig_rl.scatter("re", "im", source=self.src_rl_k1, marker="square", size=8, color="#d62728")
         self.src_bode = ColumnDataSource({"w": [], "mag": [], "phase": []})
@@ -519,7 +527,7 @@ class Studio:
         )
         self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
         self.fig_phase = fig(
-            "", "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200, x_range=self.fig_mag.x_range
+            PHASE_TITLE, "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200, x_range=self.fig_mag.x_range
         )
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
         self.src_nyq = ColumnDataSource({"re": [], "im": [], "im_m": []})
@@ -572,7 +580,7 @@ class Studio:
             w["log_r"],
             w["q_matrix"],
             w["poles"],
-            w["tracking"],
+            pn.Row(w["tracking"], w["qi"]),
             pn.Row(w["su_k"], w["su_a_max"]),
             pn.Row(w["su_kx"], w["su_kv"]),
             pn.Row(w["su_theta_switch"], w["su_rate_switch"]),
@@ -596,9 +604,11 @@ class Studio:
         nonlinear = pn.Column(
             "### Nonlinear run",
             pn.Row(w["theta0"], w["f_max"], w["x_limit"]),
-            pn.Row(w["duration"], w["ref_kind"]),
-            pn.Row(w["ref_x"], w["ref_start"], w["ref_ramp"]),
-            pn.Row(w["d_mag"], w["d_start"], w["d_width"]),
+            pn.Row(w["duration"], w["output_dt"], w["theta_limit"]),
+            pn.Row(w["ref_kind"], w["ref_x"], w["ref_start"]),
+            pn.Row(w["ref_ramp"]),
+            pn.Row(w["d_kind"], w["d_mag"], w["d_start"]),
+            pn.Row(w["d_width"]),
             pn.Row(w["noise_theta"], w["noise_x"], w["noise_seed"]),
             pn.Row(w["noise_theta_dot"], w["noise_x_dot"]),
             e["nonlinear"],
@@ -621,7 +631,12 @@ class Studio:
             self.marker_nl,
             self.shim,
         )
-        self.layout = pn.Column(header, pn.Row(pn.Column(plant, ctrl, width=340), linear, nonlinear))
+        # a flowing layout: the run's column goes below the design's where the window is narrower than the three
+        # (1366 px: two columns, 1920 px: three); never a horizontal scroll
+        body = pn.FlexBox(
+            pn.Column(plant, ctrl, width=340), linear, nonlinear, flex_wrap="wrap", align_items="flex-start"
+        )
+        self.layout = pn.Column(header, body, sizing_mode="stretch_width")
 
     # ------------------------------------------------------------------ updates
     @without_property_validation  # Bokeh's switch for update callbacks: the values set here are ours (~1 ms)
@@ -640,6 +655,7 @@ class Studio:
             try:
                 self._update_linear()
             except Exception as exc:  # the server never dies: any failure is shown, the last good views stay
+                self._clear_errors()
                 self._show_error(exc)
             else:
                 _set_text(self.marker_lin, _marker_html("linear", self.linear_rev, self.linear_ms))
@@ -670,23 +686,34 @@ class Studio:
         self._update_nonlinear_safe()
         _set_text(self.marker_nl, _marker_html("nonlinear", self.nonlinear_rev, self.nonlinear_ms))
 
-    def _show_error(self, exc: Exception) -> None:
+    def _show_error(self, exc: Exception, shown: str = "the last good result") -> None:
+        """Say what is wrong next to its group of inputs, and which result the plots show instead ("" : this one)."""
         if isinstance(exc, core.StudioInputError):
             field, text = exc.field, str(exc)
         else:
             log.error("studio: %s", traceback.format_exc())
             field, text = "controller", f"internal error ({type(exc).__name__}): {exc}"
-        for f, pane in self.errors.items():
-            _set_text(pane, _error_html(f, text + " (showing the last good result)" if f == field else ""))
+        _set_text(self.errors[field], _error_html(field, text + (f" (showing {shown})" if shown else "")))
 
     def _clear_errors(self) -> None:
+        """Leave only what is said of the result drawn (an unstable design; the defaults shown instead)."""
         for f, pane in self.errors.items():
-            _set_text(pane, _error_html(f, ""))
+            _set_text(pane, _error_html(f, self._notes.get(f, "")))
+
+    def _inputs(self):
+        """The page's inputs and their scenario, or, when nothing was drawn yet (an address with a bad value),
+        the defaults' with the error that kept the inputs from being used."""
+        try:
+            s = self._values()
+            return (s, *core.build_scenario(s), None)
+        except core.StudioInputError as exc:
+            if self.scenario is not None:
+                raise
+            return (self.initial, *core.build_scenario(self.initial), exc)
 
     def _update_linear(self) -> None:
         t0 = self._t_start
-        s = self._values()
-        scenario, data = core.build_scenario(s)
+        s, scenario, data, wrong = self._inputs()
         key = core.design_key(data)
         if key == self._design_key:  # only the nonlinear run's inputs changed
             self.settings, self.scenario, self.data = s, scenario, data
@@ -696,14 +723,15 @@ class Studio:
             return
         plant = core.plant_view(scenario)
         views = core.linear_views(scenario)
-        if views.unstable:
-            worst = max(views.closed_loop_poles, key=lambda p: p.real if scenario.loop.sample_time is None else abs(p))
-            raise core.StudioInputError(
-                "controller",
-                f"unstable design: closed-loop pole at {core._fmt_c(worst)}; "
-                + "; ".join(f"{k}: {v}" for k, v in views.verdicts.items()),
-            )
         self.settings, self.scenario, self.data, self._design_key = s, scenario, data, key
+        self._notes = {}
+        if wrong is not None:
+            what = "the defaults'" if self.initial == core.Settings() else "the starting scenario's"
+            self._notes[wrong.field] = f"{wrong} (showing {what} result)"
+        if views.unstable:  # drawn as it is: its responses, poles and verdicts say why
+            worst = max(views.closed_loop_poles, key=lambda p: p.real if scenario.loop.sample_time is None else abs(p))
+            note = f"unstable design: closed-loop pole at {core._fmt_c(worst)}"
+            self._notes["controller"] = "; ".join(filter(None, (self._notes.get("controller"), note)))
         self._clear_errors()
         self._draw_plant(plant)
         self._draw_linear(views, plant)
@@ -750,16 +778,10 @@ class Studio:
             ("closed-loop poles: " if key == "closed_loop_poles" else "closed-loop poles (z): ")
             + ", ".join(core._fmt_c(complex(*p)) for p in d[key])
         )
-        if v.margins:
-            m = v.margins
-            at = "no phase crossover" if math.isnan(m["phase_crossover"]) else f"at {_fmt(m['phase_crossover'])} rad/s"
-            rows.append(
-                f"gain margin {_fmt(m['gain_margin'])} ({at}), "
-                f"phase margin {_fmt(m['phase_margin_deg'])} deg (at {_fmt(m['gain_crossover'])} rad/s)"
-            )
+        rows.append(v.margins.text())
         if v.discrete_note:
             rows.append(v.discrete_note)
-        payload = html.escape(json.dumps(d | {"margins": v.margins}), quote=True)
+        payload = html.escape(json.dumps(d | {"margins": v.margins.as_dict()}), quote=True)
         vv = "".join(
             f"<li><b>{html.escape(k)}</b>: <span class='verdict'>{html.escape(t)}</span></li>"
             for k, t in v.verdicts.items()
@@ -803,6 +825,9 @@ class Studio:
         shown = [open_poles, circle, cl, v.loop_zeros]
         _fit(self.fig_pz.x_range, *(z.real for z in shown))
         _fit(self.fig_pz.y_range, *(z.imag for z in shown))
+        title = _locus_title(Ts)
+        if self.fig_rl.title.text != title:
+            self.fig_rl.title.text = title
         if v.locus is not None:
             gains, loci = v.locus
             self.src_rl.data = {
@@ -880,6 +905,8 @@ class Studio:
             rows += swing_up_lines(extra["swing_up"], tr.loop.controller.kind)
         if nl.run.linear is None and not extra.get("swing_up"):
             rows.append("(no linear run dashed: the MPC runs once, on the nonlinear plant)")
+        if self.left_out:
+            rows.append("not on this page, from the scenario it opened: " + "; ".join(self.left_out))
         self.nl_info.object = (
             f"<div id='studio-nonlinear' data-json=\"{html.escape(json.dumps(payload), quote=True)}\">"
             + "<br>".join(html.escape(r) for r in rows)
@@ -895,6 +922,15 @@ class Studio:
 
     def _json(self):
         return io.StringIO(core.gains_text(self.scenario, "json"))
+
+
+#: the phase axis says its convention: python-control's bode_plot and MATLAB's bode
+PHASE_TITLE = "phase, unwrapped from within 180 deg of -180 at low omega (as python-control, MATLAB)"
+
+
+def _locus_title(Ts) -> str:
+    z = "s" if Ts is None else "z"
+    return f"root locus of 1 + k L({z}) (k = 1 marked)"
 
 
 #: at most this many points of a nonlinear run go to the browser (a 20-s run at 1 ms has 20001)
@@ -1047,20 +1083,22 @@ def _metrics_table(step, impulse) -> str:
     return f"{METRICS_STYLE}<table id='studio-metrics'>{head}{''.join(rows)}</table>"
 
 
-def page(initial: core.Settings):
+def page(initial: core.Settings, left_out=()):
     """A new page for one browser session.
 
     Parameters
     ----------
     initial : invpend.studio.core.Settings
         The inputs the page opens with.
+    left_out : list of str
+        What of the scenario it was opened with the page leaves out, and why (said next to the run).
 
     Returns
     -------
     panel.viewable.Viewable
         The page's layout.
     """
-    studio = Studio(initial)
+    studio = Studio(initial, left_out)
     studio.sync_url()
     studio.update(split=False)
     return studio.layout

@@ -12,13 +12,31 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 
+from ..analysis.loops import (
+    discrete_frequency_response,
+    discrete_omega,
+    frequency_response,
+    loop_gain,
+    root_locus,
+    sampled_loop_gain,
+    unwrapped_phase,
+)
+from ..analysis.margins import Margins, continuous_margins, sampled_margins
 from ..errors import InvpendError
 from ..params import MOTOR_NAMES, PARAMETER_NAMES, PRESETS
-from ..specs.scenario_spec import LQR, CartPIDGains, MPCController, PIDGains, SwingUpController, Tracking
+from ..specs.defaults import PULSE_WIDTH
+from ..specs.scenario_spec import (
+    LQR,
+    CartPIDGains,
+    MPCController,
+    PIDGains,
+    Simulation,
+    SwingUpController,
+    Tracking,
+)
 
 # the defaults are the scenario file's (typed once, in its spec)
 _ANGLE, _CART = PIDGains(), CartPIDGains()
@@ -56,6 +74,8 @@ REFERENCES = ("none", "step", "ramp")
 #: reference is a step schedule
 RAMP_DT = 0.01
 OBSERVERS = ("none", "kalman", "place")
+#: the disturbance kinds the page sets (one of them, once)
+DISTURBANCES = ("pulse", "impulse")
 #: the groups of inputs an error message is shown next to
 ERROR_FIELDS = ("plant", "controller", "observer", "digital", "nonlinear")
 _SETTING_GROUPS = {
@@ -66,8 +86,11 @@ _SETTING_GROUPS = {
         "theta0",
         "f_max",
         "x_limit",
+        "d_kind",
         "d_mag",
         "d_start",
+        "theta_limit",
+        "output_dt",
         "d_width",
         "duration",
         "ref_kind",
@@ -239,14 +262,22 @@ class Settings:
         On x_dot [m/s].
     noise_seed : int
         The noise generator's seed.
+    d_kind : str
+        The disturbance: a ``pulse`` of ``d_mag`` [N] or an ``impulse`` of area ``d_mag`` [N s].
     d_mag : float
-        Disturbance pulse [N] (0: none).
+        Disturbance pulse [N] or impulse area [N s] (0: none).
     d_start : float
         When the pulse starts [s].
     d_width : float
         How long it lasts [s].
+    theta_limit : float
+        The run stops when abs(theta) exceeds it [rad] (0: the scenario format's default, pi/2).
+    qi : float
+        The LQR's weight on the integral of x - r (tracking = "integral").
     duration : float
         Simulated time [s].
+    output_dt : float
+        The run's output interval [s].
     """
 
     preset: str = "problem4"
@@ -309,10 +340,14 @@ class Settings:
     noise_x: float = 0.0
     noise_x_dot: float = 0.0
     noise_seed: int = 0
+    d_kind: str = "pulse"
     d_mag: float = 0.0
     d_start: float = 1.0
     d_width: float = 0.1
+    theta_limit: float = 0.0
+    qi: float = _default(LQR, "qi")
     duration: float = 5.0
+    output_dt: float = 0.01
 
     def replace(self, **changes) -> Settings:
         """A copy with some inputs changed.
@@ -416,6 +451,8 @@ def scenario_data(s: Settings) -> dict:
     if s.controller in ("lqr", "place"):
         if s.tracking != _default(LQR, "tracking"):
             ctrl["tracking"] = s.tracking
+        if s.controller == "lqr" and s.tracking == "integral":
+            ctrl["qi"] = float(s.qi)
         if s.discrete:
             ctrl["discrete"] = True
         if s.observer == "kalman":
@@ -433,17 +470,21 @@ def scenario_data(s: Settings) -> dict:
         "plant": plant,
         "controller": ctrl,
         "initial": {"theta": float(s.theta0)},
-        "simulation": {"duration": float(s.duration), "output_dt": 0.01},
+        "simulation": {"duration": float(s.duration), "output_dt": float(s.output_dt)},
         **data_extra,
     }
+    if s.d_kind not in DISTURBANCES:
+        raise StudioInputError("nonlinear", f"disturbance: one of {', '.join(DISTURBANCES)}, got {s.d_kind!r}")
     if s.d_mag != 0:
+        size = "magnitude" if s.d_kind == "pulse" else "area"
         data["disturbance"] = [
-            {"kind": "pulse", "start": float(s.d_start), "magnitude": float(s.d_mag), "width": float(s.d_width)}
+            {"kind": s.d_kind, "start": float(s.d_start), size: float(s.d_mag), "width": float(s.d_width)}
         ]
     if s.f_max > 0:
         data["actuator"] = {"max_voltage" if s.input == "voltage" else "max_force": float(s.f_max)}
-    if s.x_limit > 0:
-        data["limits"] = {"x": float(s.x_limit)}
+    limits = {k: float(v) for k, v in (("theta", s.theta_limit), ("x", s.x_limit)) if v > 0}
+    if limits:
+        data["limits"] = limits
     if s.ref_kind != "none":
         data["reference"] = {"steps": reference_steps(s)}
     std = {k: float(getattr(s, f"noise_{k}")) for k in ("theta", "theta_dot", "x", "x_dot")}
@@ -561,18 +602,24 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
         motor = spec({"plant": plant, "controller": {"type": "none"}}).plant.motor_model()  # over a preset file
         ch |= {f"motor_{k}": float(getattr(motor, k)) for k in MOTOR_NAMES}
     ch["x_limit"] = float(data.get("limits", {}).get("x") or 0.0)
+    ch["theta_limit"] = float(data.get("limits", {}).get("theta") or 0.0)
+    if "qi" in c:
+        ch["qi"] = float(c["qi"])
     ch |= _reference_settings(data.get("reference", {}))
     noise = data.get("noise", {})
     ch |= {f"noise_{k}": float(noise.get(k, 0.0)) for k in ("theta", "theta_dot", "x", "x_dot")}
     ch["noise_seed"] = int(noise.get("seed", 0))
-    ch["duration"] = float(data.get("simulation", {}).get("duration", s.duration))
+    sim = data.get("simulation", {})
+    ch["duration"] = float(sim.get("duration", s.duration))
+    ch["output_dt"] = float(sim.get("output_dt", _default(Simulation, "output_dt")))
     dist = data.get("disturbance", [])
     dist = [dist] if isinstance(dist, dict) else dist
-    pulses = [d for d in dist if d.get("kind") == "pulse"]
-    if pulses:
-        d = pulses[0]
-        ch |= {"d_mag": float(d.get("magnitude", 0.0)), "d_start": float(d.get("start", 0.0))}
-        ch["d_width"] = float(d.get("width", 1e-3))
+    kicks = [d for d in dist if d.get("kind") in DISTURBANCES]
+    if kicks:
+        d = kicks[0]
+        size = "magnitude" if d["kind"] == "pulse" else "area"
+        ch |= {"d_kind": d["kind"], "d_mag": float(d.get(size, 0.0)), "d_start": float(d.get("start", 0.0))}
+        ch["d_width"] = float(d.get("width", PULSE_WIDTH))
     return s.replace(**ch)
 
 
@@ -605,6 +652,7 @@ SHOWN = {
         "discrete",
         "observer",
         "tracking",
+        "qi",
         "horizon",
         "x_max",
         "theta_max",
@@ -615,14 +663,14 @@ SHOWN = {
     "sampling": None,
     "noise": None,
     "reference": None,
-    "limits": {"x"},
-    "simulation": {"duration"},
+    "limits": {"x", "theta"},
+    "simulation": {"duration", "output_dt"},
     "analysis": {"compare_linear"},
 }
 
 
 def not_shown(data: dict) -> list[str]:
-    """The keys of a scenario the page leaves out (it runs without them).
+    """The keys of a scenario the page leaves out, each with why (the page runs without them).
 
     Parameters
     ----------
@@ -632,21 +680,29 @@ def not_shown(data: dict) -> list[str]:
     Returns
     -------
     list of str
-        Dotted keys, e.g. ``"noise.theta"``.
+        Dotted keys and the reason, e.g. ``"analysis.max_sample_time (a study beside the run ...)"``.
     """
     out = []
-    for key, value in data.items():
-        if key not in SHOWN and key != "disturbance":
-            out.append(key)
-        elif isinstance(value, dict) and SHOWN.get(key) is not None:
-            out += [f"{key}.{k}" for k in value if k not in SHOWN[key]]
     ctrl = data.get("controller", {}).get("type", "lqr")
+    for key, value in data.items():
+        if key == "analysis" and isinstance(value, dict):
+            out += [
+                f"analysis.{k} (a study `invpend simulate` prints beside the run; the run is the same)"
+                for k, v in value.items()
+                if k not in SHOWN[key] and v
+            ]
+        elif key not in SHOWN and key != "disturbance":
+            out.append(f"{key} (the page has no input for it)")
+        elif isinstance(value, dict) and SHOWN.get(key) is not None:
+            if key == "controller" and ctrl not in CONTROLLER_TYPES:
+                continue  # said once below
+            out += [f"{key}.{k} (the page has no input for it)" for k in value if k not in SHOWN[key]]
     if ctrl not in CONTROLLER_TYPES:
-        out.append(f"controller.type = {ctrl!r} (the page starts with LQR)")
+        out.append(f"controller.type = {ctrl!r} (the page has no {ctrl} controller: it starts with LQR)")
     dist = data.get("disturbance", [])
     dist = [dist] if isinstance(dist, dict) else dist
-    if len(dist) > 1 or any(d.get("kind") != "pulse" for d in dist):
-        out.append("disturbance (the page has one pulse)")
+    if len(dist) > 1 or any(d.get("kind") not in DISTURBANCES for d in dist):
+        out.append("disturbance (the page has one pulse or one impulse; the first of them is kept)")
     if "reference" in data and _reference_settings(data["reference"])["ref_kind"] == "none":
         out.append("reference (the page has one step or a ramp)")
     return out
@@ -846,7 +902,7 @@ class LinearViews:
         L(s), or L(z) of a sampled loop (dt = Ts).
     bode : tuple of ndarray
         Frequencies omega [rad/s], magnitude and phase [rad] of L.
-    margins : dict or None
+    margins : invpend.analysis.margins.Margins
         Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
     locus : tuple of ndarray or None
         Gains and the closed-loop poles at each (:func:`root_locus`).
@@ -864,7 +920,7 @@ class LinearViews:
     impulse: object
     loop_gain: object
     bode: tuple[np.ndarray, np.ndarray, np.ndarray]
-    margins: dict
+    margins: Margins
     locus: tuple[np.ndarray, np.ndarray] | None
     loop_zeros: np.ndarray
     discrete_note: str = ""
@@ -874,238 +930,6 @@ def _design_plant(scenario):
     from ..models.linear import linearize
 
     return linearize(scenario.design_params, input=scenario.loop.input, motor=scenario.design.motor)
-
-
-def loop_gain(plant, ctrl):
-    """L(s) = -C(s) P(s) with the loop broken at the plant input (u in, minus the controller's u out).
-
-    ``plant`` is the design model (states the controller reads), ``ctrl`` a
-    continuous :class:`~invpend.design.controllers.Controller` with r = 0.
-
-    Parameters
-    ----------
-    plant : control.StateSpace
-        The design model.
-    ctrl : invpend.design.controllers.Controller
-        A continuous controller.
-
-    Returns
-    -------
-    control.StateSpace
-        L(s), input u [N], output minus the controller's u [N].
-    """
-    import control
-
-    A, B = np.asarray(plant.A), np.asarray(plant.B)
-    n, nc = A.shape[0], ctrl.n_states
-    AL = np.zeros((n + nc, n + nc))
-    AL[:n, :n] = A
-    AL[n:, :n] = ctrl.Bc[:, :n]
-    AL[n:, n:] = ctrl.Ac
-    BL = np.vstack([B, np.zeros((nc, 1))])
-    CL = -np.concatenate([ctrl.Dc[:n], ctrl.Cc]).reshape(1, -1)
-    return control.ss(AL, BL, CL, np.zeros((1, 1)), inputs=["u"], outputs=["-u_controller"], name="L")
-
-
-def frequency_response(L, omega) -> np.ndarray:
-    """L(j omega) = C (j omega I - A)^-1 B of a SISO state-space system, all frequencies in one batched solve
-    (python-control's ``frequency_response`` gives the same numbers, tested, at ten times the cost here).
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        A SISO system.
-    omega : ndarray
-        Frequencies [rad/s].
-
-    Returns
-    -------
-    ndarray of complex
-        L(j omega) at each frequency.
-    """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    n = A.shape[0]
-    M = 1j * omega[:, None, None] * np.eye(n)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
-    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
-
-
-def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
-    """(gains, loci): the closed-loop poles of 1 + k L(s) = 0 for each k, as eigenvalues of A - k B C.
-
-    The same map as python-control's ``root_locus_map`` (tested), which spends
-    ~60 ms here in polynomial arithmetic, too slow for a live page; loci are
-    matched from one gain to the next by nearest neighbour so the lines do not jump.
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        The loop gain.
-    gains : array_like
-        The gains k.
-
-    Returns
-    -------
-    gains : ndarray
-        The gains.
-    loci : ndarray of complex, shape (len(gains), n)
-        The closed-loop poles [1/s] at each gain.
-    """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    loci = np.empty((len(gains), A.shape[0]), dtype=complex)
-    prev = None
-    for i, k in enumerate(gains):
-        ev = np.linalg.eigvals(A - k * B @ C)
-        if prev is not None:
-            order, free = [], list(range(len(ev)))
-            for p in prev:
-                j = min(free, key=lambda j: abs(ev[j] - p))
-                order.append(j)
-                free.remove(j)
-            ev = ev[order]
-        loci[i] = prev = ev
-    return np.asarray(gains, dtype=float), loci
-
-
-def sampled_loop_gain(scenario, ctrl=None):
-    """L(z) of the sampled-data loop broken at the plant input, as a discrete python-control system (dt = Ts).
-
-    The plant is the zero-order-hold model of the design plant at Ts; the
-    controller runs as the engine runs it (its own discrete matrices, or the
-    ZOH of a continuous one); with ``sampling.delay`` the command computed at
-    sample k reaches the plant at k + 1 (one more state).  Closing u = -L u
-    gives the loop's z-plane poles.  ``ctrl`` replaces the loop's controller
-    (the unconstrained law of an MPC).
-
-    Parameters
-    ----------
-    scenario : invpend.specs.scenarios.Scenario
-        The page's scenario (a sampled loop).
-    ctrl : invpend.design.controllers.Controller, optional
-        The controller to use instead of the loop's.
-
-    Returns
-    -------
-    control.StateSpace
-        L(z), a SISO discrete system with dt = Ts [s].
-    """
-    import control
-
-    from ..design.digital import discretize
-
-    loop = scenario.loop
-    ctrl = loop.controller if ctrl is None else ctrl
-    Ts = float(loop.sample_time)
-    d = discretize(_design_plant(scenario), Ts)
-    Phi, Gam = np.asarray(d.A), np.asarray(d.B)
-    Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
-    n, nc = Phi.shape[0], Ad.shape[0]
-    Bz, Dz = Bd[:, :n], Dd[:n]  # the controller's state inputs (r = 0)
-    m = n + nc + (1 if loop.delay else 0)
-    AL = np.zeros((m, m))
-    AL[:n, :n] = Phi
-    AL[n : n + nc, :n] = Bz
-    AL[n : n + nc, n : n + nc] = Ad
-    BL = np.zeros((m, 1))
-    BL[:n, 0] = Gam[:, 0]
-    CL = np.zeros((1, m))
-    if loop.delay:  # w[k+1] = controller output v[k]; the plant gets w
-        AL[-1, :n], AL[-1, n : n + nc] = Dz, Cd
-        CL[0, -1] = -1.0
-    else:
-        CL[0, :n], CL[0, n : n + nc] = -Dz, -Cd
-    return control.ss(AL, BL, CL, np.zeros((1, 1)), dt=Ts, inputs=["u"], outputs=["-u_controller"], name="L")
-
-
-def discrete_frequency_response(L, omega) -> np.ndarray:
-    """L(e^{j omega Ts}) of a SISO discrete state-space system, all frequencies in one batched solve.
-
-    python-control's ``frequency_response`` of the same system gives the same numbers (tested).
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        A SISO discrete system (its ``dt`` is Ts [s]).
-    omega : ndarray
-        Frequencies [rad/s].
-
-    Returns
-    -------
-    ndarray of complex
-        The response at each frequency.
-    """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    n = A.shape[0]
-    z = np.exp(1j * omega * L.dt)
-    M = z[:, None, None] * np.eye(n)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
-    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
-
-
-def discrete_omega(Ts: float) -> np.ndarray:
-    """The frequency grid of a sampled loop: :data:`OMEGA` up to just below the Nyquist frequency pi/Ts.
-
-    Parameters
-    ----------
-    Ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    ndarray
-        Frequencies [rad/s].
-    """
-    w_n = math.pi / Ts
-    return np.concatenate([OMEGA[OMEGA < 0.999 * w_n], [0.999 * w_n]])
-
-
-def discrete_margins(L, omega: np.ndarray, H: np.ndarray) -> dict:
-    """Gain and phase margins of a discrete loop gain from its frequency response, each crossing refined
-    by Brent's method on the exact ``L(e^{j omega Ts})``.
-
-    python-control's ``margin`` finds the crossings as roots of polynomials in
-    z; for this loop (poles near z = 1) that arithmetic yields crossings that
-    are not there (``abs(L)`` = 3.3 at its "gain crossover", tested), so the sampled
-    loop is judged here on the response itself.  As python-control does, the
-    gain margin is the one closest to 1 (in log) and the phase margin the
-    smallest in magnitude; NaN (and inf gain margin) where there is no crossing.
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        The discrete loop gain (dt = Ts [s]).
-    omega : ndarray
-        Frequencies [rad/s] of ``H``.
-    H : ndarray of complex
-        L at those frequencies (:func:`discrete_frequency_response`).
-
-    Returns
-    -------
-    dict
-        Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
-    """
-    from scipy.optimize import brentq
-
-    def at(w):
-        return complex(discrete_frequency_response(L, np.array([w]))[0])
-
-    def roots(f, vals):
-        idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
-        return [brentq(f, omega[i], omega[i + 1], xtol=1e-14, rtol=4 * np.finfo(float).eps) for i in idx]
-
-    wgc = roots(lambda w: abs(at(w)) - 1.0, np.abs(H) - 1.0)
-    wpc = [w for w in roots(lambda w: at(w).imag, H.imag) if at(w).real < 0]
-    nan = math.nan
-    out = {"gain_margin": math.inf, "phase_margin_deg": nan, "phase_crossover": nan, "gain_crossover": nan}
-    if wpc:
-        gms = [(1.0 / abs(at(w)), w) for w in wpc]
-        gm, w = min(gms, key=lambda g: abs(math.log(g[0])))
-        out |= {"gain_margin": gm, "phase_crossover": w}
-    if wgc:
-        pms = [((math.degrees(np.angle(at(w))) % 360.0) - 180.0, w) for w in wgc]
-        pm, w = min(pms, key=lambda p: abs(p[0]))
-        out |= {"phase_margin_deg": pm, "gain_crossover": w}
-    return out
 
 
 def _verdicts(scenario, plant, poles) -> dict[str, str]:
@@ -1155,6 +979,11 @@ def _fmt_c(p) -> str:
     return f"{p.real:.4g}{p.imag:+.4g}j"
 
 
+def _sampled_loop_gain(scenario, ctrl):
+    loop = scenario.loop
+    return sampled_loop_gain(_design_plant(scenario), ctrl, float(loop.sample_time), delay=loop.delay)
+
+
 def linear_controller(scenario):
     """The LTI controller the linear views analyse: the loop's own, or for a linear MPC its unconstrained law.
 
@@ -1179,20 +1008,6 @@ def linear_controller(scenario):
 
         return discrete_state_feedback(np.asarray(scenario.design.K), PROBLEM4.states, float(scenario.loop.sample_time))
     return ctrl
-
-
-def _margins(L) -> dict:
-    import control
-
-    with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
-        warnings.simplefilter("ignore", RuntimeWarning)
-        gm, pm, wpc, wgc = control.margin(L)
-    return {
-        "gain_margin": float(gm),
-        "phase_margin_deg": float(pm),
-        "phase_crossover": float(wpc),
-        "gain_crossover": float(wgc),
-    }
 
 
 def linear_views(scenario) -> LinearViews:
@@ -1234,7 +1049,7 @@ def linear_views(scenario) -> LinearViews:
         H = frequency_response(L, OMEGA)
         omega = OMEGA
         zeros = np.asarray(L.zeros()) if ctrl.kind != "none" else np.zeros(0)
-        locus = root_locus(L, LOCUS_GAINS) if ctrl.kind in ("pid", "double-pid") else None
+        locus = root_locus(L, LOCUS_GAINS) if ctrl.kind != "none" else None
         design["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in poles]
         # the closed loop is judged on the poles r and d reach (PBH): the double PID's hidden pole at 0 is no fault
         reach = [m.pole for m in modes(cl) if m.controllable]
@@ -1243,7 +1058,7 @@ def linear_views(scenario) -> LinearViews:
             note = "swing-up: the linear views are those of the catching LQR about upright"
     else:
         Ts = float(loop.sample_time)
-        L = sampled_loop_gain(scenario, ctrl)
+        L = _sampled_loop_gain(scenario, ctrl)
         poles = np.linalg.eigvals(np.asarray(L.A) - np.asarray(L.B) @ np.asarray(L.C))
         kw = dict(duration=float(T_LINEAR[-1]), output_dt=float(T_LINEAR[1] - T_LINEAR[0]))
         lin = linearized(loop).replace(
@@ -1253,9 +1068,9 @@ def linear_views(scenario) -> LinearViews:
         step = _engine_response(simulate(lin.replace(reference=((0.0, 1.0),)), np.zeros(4), **kw), "step")
         kick = (Disturbance(kind="impulse", start=0.0, area=1.0, width=1e-3),)
         imp = _engine_response(simulate(lin.replace(disturbances=kick), np.zeros(4), **kw), "impulse")
-        omega = discrete_omega(Ts)
+        omega = discrete_omega(OMEGA, Ts)
         H = discrete_frequency_response(L, omega)
-        zeros, locus = np.zeros(0), None
+        zeros, locus = np.zeros(0), root_locus(L, LOCUS_GAINS)
         design["closed_loop_poles_z"] = [[float(p.real), float(p.imag)] for p in poles]
         unstable = float(np.max(np.abs(poles))) >= 1
         note = (
@@ -1264,8 +1079,8 @@ def linear_views(scenario) -> LinearViews:
         )
         if scenario.design.type == "mpc":
             note += "; MPC: the views of its unconstrained law, the discrete LQR with the DARE terminal cost"
-    margins = _margins(L) if loop.sample_time is None else discrete_margins(L, omega, H)
-    bode = (omega, np.abs(H), np.unwrap(np.angle(H)))
+    margins = continuous_margins(L) if loop.sample_time is None else sampled_margins(L, omega, H)
+    bode = (omega, np.abs(H), unwrapped_phase(H))
     verdicts = _verdicts(scenario, plant, poles)
     return LinearViews(design, poles, verdicts, unstable, step, imp, L, bode, margins, locus, zeros, note)
 
