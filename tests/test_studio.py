@@ -1307,16 +1307,20 @@ def test_studio_bad_input_keeps_the_last_good_result():
             assert page.locator(f"#error-{field}").inner_text() == ""
             rev = _rev(page, "linear")
             assert _design(page) == good
-        # an unstable placed design is refused next to the controller, the previous design kept
+        # an unstable placed design
         page.locator(".w-controller select").select_option("place")
         deadline = time.monotonic() + 20
         while _design(page)["type"] != "place" and time.monotonic() < deadline:
             time.sleep(0.05)
         placed = _design(page)
         assert placed["type"] == "place"
-        _type(page, "poles", "1, -2, -3, -4")
+        _change(page, lambda: _type(page, "poles", "1, -2, -3, -4"))
         page.locator("#error-controller").filter(has_text="unstable design").wait_for(timeout=10000)
-        assert _design(page) == placed
+        # an unstable design is drawn, not refused: its poles (the one placed at +1) and its verdict
+        unstable = _design(page)
+        assert unstable != placed and max(p[0] for p in unstable["closed_loop_poles"]) == pytest.approx(1.0)
+        verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))
+        assert verdicts["closed loop"].startswith("unstable")
         assert proc.poll() is None  # the server lives on
         assert not errors, errors
         assert not outside, outside
@@ -1425,3 +1429,29 @@ def test_studio_fits_opens_pid_impulse_and_draws_bad_and_unstable_addresses(tmp_
         assert not outside, outside
     out = proc.stdout.read()
     assert "Failed sending message" not in out and "WARNING" not in out, out
+
+
+def test_a_tab_closed_mid_message_is_no_warning(caplog):
+    """Bokeh's websocket handler sending to a tab closed meanwhile (its write raises WebSocketClosedError) logs
+    "Failed sending message as connection was closed" as a warning; with the studio's filter it logs nothing,
+    and its other warnings still pass."""
+    import asyncio
+    import logging
+
+    from bokeh.server.views.ws import WSHandler
+    from tornado.websocket import WebSocketClosedError
+
+    from invpend import studio
+
+    class Closed:
+        async def send(self, handler):
+            raise WebSocketClosedError()
+
+    studio.quiet_closed_tabs()
+    studio.quiet_closed_tabs()  # once only
+    ws = logging.getLogger("bokeh.server.views.ws")
+    assert sum(isinstance(f, studio.ClosedTabFilter) for f in ws.filters) == 1
+    with caplog.at_level(logging.WARNING, logger="bokeh.server.views.ws"):
+        asyncio.run(WSHandler.send_message(object.__new__(WSHandler), Closed()))
+        ws.warning("another warning")
+    assert [r.getMessage() for r in caplog.records] == ["another warning"]

@@ -83,6 +83,15 @@ class ClosedTabFilter:
         return "connection was closed" not in record.getMessage()
 
 
+def quiet_closed_tabs() -> None:
+    """Install :class:`ClosedTabFilter` on Bokeh's websocket logger (once)."""
+    import logging
+
+    logger = logging.getLogger("bokeh.server.views.ws")
+    if not any(isinstance(f, ClosedTabFilter) for f in logger.filters):
+        logger.addFilter(ClosedTabFilter())
+
+
 def quiet_closed_sockets(loop, context: dict) -> None:
     """The studio's asyncio exception handler: a write to a page closed meanwhile is not news.
 
@@ -182,9 +191,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
     inline_patch_arrays()
-    import logging
-
-    logging.getLogger("bokeh.server.views.ws").addFilter(ClosedTabFilter())
+    quiet_closed_tabs()
     import socket
     import sys
 
