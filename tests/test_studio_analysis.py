@@ -84,3 +84,12 @@ def test_phase_is_python_control_bode_plot_s(which):
     np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-9)
     if which == "lqr":
         assert -360.0 <= ours[0] <= 0.0  # within 180 deg of -180 (-270: the cart integrator adds -90)
+
+
+def test_the_sweep_prints_its_median_gain_margin_as_a_lower_one():
+    """`invpend sweep`'s linear-view line: the median of the LQR loops' gain margins (below 1) in words and dB."""
+    from invpend.sim.sweeps import _median_gain_margin
+
+    assert _median_gain_margin(0.479) == "lower gain margin median 0.479 (-6.39 dB)"
+    assert _median_gain_margin(2.0) == "gain margin median 2 (+6.02 dB)"
+    assert _median_gain_margin(None) == "gain margin median -"

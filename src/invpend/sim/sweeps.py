@@ -938,7 +938,7 @@ def format_summary(summary: dict) -> str:
         if "samples" in lv:
             lines.append(
                 f"  linear view ({lv['samples']} samples): stable {num(lv['linearly_stable_fraction'], '.1%')}, "
-                f"gain margin median {num(lv['gain_margin_median'])}, phase margin median "
+                f"{_median_gain_margin(lv['gain_margin_median'])}, phase margin median "
                 f"{num(lv['phase_margin_deg_median'], '.3g', ' deg')} "
                 f"(min {num(lv['phase_margin_deg_min'], '.3g', ' deg')})"
             )
@@ -996,6 +996,15 @@ def _sensitivity(result: SweepResult) -> dict:
     ranked = [k for k, v in sorted(out.items(), key=lambda kv: -abs(kv[1] or 0.0)) if v is not None and k != "theta0"]
     return {"spearman_rho_with_settling_time": out, "matters_most": ranked[0] if ranked else None,
             "runs_used": n}  # fmt: skip
+
+
+def _median_gain_margin(gm) -> str:
+    """The median gain margin in words and dB ("lower gain margin median 0.479 (-6.39 dB)"), or "-"."""
+    from ..analysis.margins import gain_margin_text
+
+    if gm is None or gm == float("inf"):
+        return "gain margin median -" if gm is None else "gain margin median inf (no phase crossover)"
+    return gain_margin_text(gm).replace(" margin ", " margin median ", 1)
 
 
 def _linear_view(job: Job, n: int, limit: int = 300) -> dict:
