@@ -139,3 +139,71 @@ def test_the_cropped_diagram_ends_at_its_lowest_line(name):
     px = _pixels(png)
     ink = np.flatnonzero((px < 200).any(axis=(1, 2)))
     assert px.shape[0] - 1 - ink[-1] < 0.35 * renderer.DPI
+
+
+# ---------------------------------------------------------------- where the event labels go
+def _curves_through(fig, box):
+    """The curves of ``fig`` (display coordinates, sampled densely over ``box``'s width) with a
+    point inside ``box``: which lines a label's box covers."""
+    hits = []
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            xy = line.get_transform().transform(line.get_xydata())
+            x, y = xy[:, 0], xy[:, 1]
+            ok = np.isfinite(x) & np.isfinite(y)
+            x, y = x[ok], y[ok]
+            if x.size < 2 or np.ptp(x) < 1 or np.any(np.diff(x) < 0):  # a vertical marker line
+                continue
+            xs = np.linspace(max(box.x0, x[0]), min(box.x1, x[-1]), 400)
+            if xs.size and xs[0] <= xs[-1] and np.any((np.interp(xs, x, y) > box.y0) & (np.interp(xs, x, y) < box.y1)):
+                hits.append(line.get_label())
+    return hits
+
+
+@pytest.mark.parametrize("name", ["swing-up", "open-loop"])
+def test_event_labels_lie_where_no_curve_is_drawn(name):
+    """Issue 26: the hand-over and "fell at" labels were written vertically along their line,
+    through the curves.  Every label now lies across, in a box no curve (or legend) enters."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    sc = scenarios.load(name)
+    tr = simulate(sc.loop, sc.z0, duration=sc.duration, output_dt=0.01)
+    figures = [simulation.trajectory_figure(tr, name)]
+    if name == "open-loop":  # the figures `invpend simulate` writes for it
+        lin = simulate(sc.loop.replace(plant="linear"), sc.z0, duration=sc.duration, output_dt=0.01)
+        figures.append(simulation.comparison_figure(tr, lin, name))
+    for fig in figures:
+        FigureCanvasAgg(fig).draw()
+        renderer_ = fig.canvas.get_renderer()
+        labels = [t for ax in fig.axes for t in ax.texts if " at " in t.get_text()]
+        assert len(labels) >= 3
+        for text in labels:
+            assert text.get_rotation() == 0
+            box = text.get_window_extent(renderer_)
+            assert _curves_through(fig, box) == [], text.get_text()
+            for ax in fig.axes:
+                legend = ax.get_legend()
+                if legend is not None:
+                    assert not legend.get_window_extent(renderer_).overlaps(box), text.get_text()
+
+
+def test_open_loop_figure_shows_only_where_the_linear_model_holds():
+    """Issue 26: the open-loop step figure ran the linear model to phi = 1.4e6 rad.  It now ends
+    where |phi| reaches 0.35 rad, found independently with scipy.signal on P_pend, and says so."""
+    import scipy.signal
+
+    from invpend.documents import problem4
+    from invpend.plotting import responses
+
+    study = problem4.reproduce()
+    P = study.pid.P_pend
+    t = np.linspace(0, 3, 30001)
+    _, phi = scipy.signal.step((np.ravel(P.num[0][0]), np.ravel(P.den[0][0])), T=t)
+    t_edge = t[np.argmax(np.abs(phi) > 0.35)]
+    fig = responses.open_loop_figure(study.responses["open_loop_step"])
+    for ax in fig.axes:
+        assert ax.get_xlim()[1] == pytest.approx(t_edge, abs=0.01)
+    phi_line = fig.axes[1].get_lines()[0]
+    assert np.max(np.abs(phi_line.get_ydata())) <= 0.35 + 1e-12
+    words = " ".join(t.get_text() for t in fig.texts)
+    assert "linear model only" in words and "0.35 rad" in words

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from ..conventions import SYMBOLS, UNITS
@@ -53,24 +54,81 @@ def lqr_step_figure(response: Response) -> Figure:
     return fig
 
 
-def open_loop_figure(response: Response) -> Figure:
-    """Open-loop step response of [P_cart; P_pend] (it diverges).
+#: the angle up to which the open-loop figure shows the linear model [rad]: sin(phi) is within
+#: 2 % of phi and cos(phi) within 6 % of 1; beyond it the pendulum is falling, not linear
+LINEAR_RANGE = 0.35
+
+
+def linear_range_end(response: Response, limit: float = LINEAR_RANGE) -> float:
+    """When the open-loop angle ``phi`` first leaves +-``limit`` [rad] (interpolated) [s]; the
+    response's last time if it never does.
 
     Parameters
     ----------
     response : invpend.analysis.responses.Response
-        The open-loop step response, signals ``x`` [m] and ``theta`` [rad].
+        A response with the signal ``phi`` [rad].
+    limit : float
+        The angle [rad].
+
+    Returns
+    -------
+    float
+        The time [s].
+    """
+    t, phi = response.t, np.abs(response.signals["phi"])
+    out = np.flatnonzero(phi > limit)
+    if not out.size:
+        return float(t[-1])
+    i = int(out[0])
+    if i == 0:
+        return float(t[0])
+    return float(np.interp(limit, phi[i - 1 : i + 1], t[i - 1 : i + 1]))
+
+
+def open_loop_figure(response: Response) -> Figure:
+    """Open-loop step response of [P_cart; P_pend] (it diverges), shown while the linear model
+    means something: until the angle leaves +-:data:`LINEAR_RANGE`, as the figure says.
+
+    Parameters
+    ----------
+    response : invpend.analysis.responses.Response
+        The open-loop step response, signals ``x`` [m] and ``phi`` [rad].
 
     Returns
     -------
     matplotlib.figure.Figure
         The figure (not shown, not saved).
     """
-    fig = Figure(figsize=(8, 6), layout="constrained")
-    axes = fig.subplots(2, 1)
+    t_end = linear_range_end(response)
+    keep = response.t <= t_end
+    t = np.r_[response.t[keep], t_end]
+    fig = Figure(figsize=(8, 6.4), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, name, style in zip(axes, ["x", "phi"], ["b-", "r-"]):
-        _panel(ax, response, [name], [style], f"{_label(name)}: unstable, grows without bound")
+        y = np.interp(t, response.t, response.signals[name])
+        ax.plot(t, y, style, linewidth=2, label=_label(name))
+        ax.grid(True)
+        ax.set_ylabel(_label(name))
+        ax.set_title(f"{_label(name)}: unstable, grows without bound")
+        ax.set_xlim(0, t_end)
+    edge = LINEAR_RANGE if response.signals["phi"][keep][-1] > 0 else -LINEAR_RANGE
+    axes[1].axhline(edge, color="0.5", linestyle=":", label=f"φ = {edge:g} rad: where the linear model ends")
+    for ax in axes:
+        ax.legend(loc="upper left")
+    axes[-1].set_xlabel("time [s]")
     fig.suptitle(response.title + " (unit step force)")
+    fig.text(
+        0.5,
+        0.005,
+        f"The linear model only: shown while |φ| ≤ {LINEAR_RANGE:g} rad ({np.degrees(LINEAR_RANGE):.0f}°, sin φ within "
+        f"2 % of φ), up to t = {t_end:.2f} s.\nBeyond it the pendulum has fallen and the linear model no longer "
+        f"describes it (by t = {response.t[-1]:g} s it would reach φ = {response.signals['phi'][-1]:.2g} rad).",
+        ha="center",
+        va="bottom",
+        fontsize=9,
+        color="0.3",
+    )
+    fig.get_layout_engine().set(rect=(0, 0.07, 1, 0.93))
     return fig
 
 

@@ -59,35 +59,88 @@ def _fix_titles(axes) -> None:
             )
 
 
-def _mark(ax, t: float, text: str, *, color: str, y: float, va: str, linestyle: str) -> None:
+def _occupied(ax, lo: float, hi: float) -> list[tuple[float, float]]:
+    """The heights (axes fractions) the axes' curves cover between x = lo and x = hi (axes fractions)."""
+    out = []
+    to_axes = ax.transAxes.inverted()
+    for line in ax.get_lines():
+        xy = line.get_xydata()
+        if len(xy) == 0:
+            continue
+        xy = (line.get_transform() + to_axes).transform(xy)
+        x, y = xy[:, 0], xy[:, 1]
+        ok = np.isfinite(x) & np.isfinite(y)
+        x, y = x[ok], y[ok]
+        if x.size == 0 or np.ptp(x) == 0 or np.any(np.diff(x) < 0):  # a vertical line, or not a curve in x
+            continue
+        if x[-1] < lo or x[0] > hi:
+            continue
+        inside = y[(x >= lo) & (x <= hi)]
+        ends = np.interp([max(lo, x[0]), min(hi, x[-1])], x, y)
+        ys = np.concatenate([inside, ends])
+        out.append((float(ys.min()), float(ys.max())))
+    return out
+
+
+def _largest_gap(covered, height: float) -> tuple[float, float]:
+    """The largest free stretch of [0, 1] (axes fractions) between ``covered`` intervals: (size, centre)."""
+    edges = sorted((max(a, 0.0), min(b, 1.0)) for a, b in covered if b > 0.0 and a < 1.0)
+    best, top = (0.0, 0.5), 0.02  # a margin off the frame
+    for a, b in [*edges, (0.98, 1.0)]:
+        if a - top > best[0]:
+            best = (a - top, (a + top) / 2)
+        top = max(top, b)
+    return best if best[0] > 0 else (0.0, 0.5)
+
+
+def _mark(ax, t: float, text: str, *, color: str, linestyle: str) -> None:
+    """A vertical line at t and its label written across where no curve is drawn: beside the
+    line if there is room there (right, then left), else as near to it as there is."""
+    x0, x1 = ax.get_xlim()
+    xf = (t - x0) / (x1 - x0)
+    fig_w, fig_h = ax.figure.get_size_inches()
+    box = ax.get_position()
+    width = (0.062 * len(text) + 0.1) / (fig_w * box.width)  # 8 pt characters [in], and the padding
+    height = 0.3 / (fig_h * box.height)  # 8 pt text and a clearance above and below
+    pad = 0.008
+    spots = []
+    for shift in (0.0, 0.5, 1.0, 1.5, 2.0):  # label widths away from the line
+        for side in (1, -1):
+            near = xf + side * (pad + shift * width)
+            lo, hi = (near, near + width) if side > 0 else (near - width, near)
+            if lo >= 0.0 and hi <= 1.0:
+                covered = _occupied(ax, lo, hi) + [
+                    (b[2], b[3]) for b in getattr(ax, "_invpend_labels", []) if b[0] < hi and b[1] > lo
+                ]
+                spots.append((*_largest_gap(covered, height), side, lo, hi))
+    fits = [s for s in spots if s[0] >= height]
+    if fits:
+        room, y, side, lo, hi = fits[0]
+    elif spots:
+        room, y, side, lo, hi = max(spots, key=lambda s: s[0])
+    else:  # a label wider than the panel
+        y, side, lo, hi = 0.9, 1 if xf < 0.5 else -1, xf, xf
     ax.axvline(t, color=color, linestyle=linestyle, linewidth=1)
     ax.annotate(
-        text, xy=(t, y), xycoords=("data", "axes fraction"), rotation=90, ha="right", va=va, fontsize=8, color=color
+        text,
+        xy=(lo if side > 0 else hi, y),
+        xycoords="axes fraction",
+        ha="left" if side > 0 else "right",
+        va="center",
+        fontsize=8,
+        color=color,
+        bbox={"boxstyle": "square,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.85},
     )
+    ax._invpend_labels = [*getattr(ax, "_invpend_labels", []), (lo, hi, y - height / 2, y + height / 2)]
 
 
 def _event(ax, traj: Trajectory) -> None:
-    """Mark the hand-over (swing-up) and the event that stopped the run."""
+    """Mark the hand-over (swing-up) and the event that stopped the run (after the layout: the
+    labels are placed where the curves leave room)."""
     if traj.switch_time is not None:
-        _mark(
-            ax,
-            traj.switch_time,
-            f"hand-over to LQR at {traj.switch_time:.2f} s",
-            color="tab:purple",
-            y=0.95,
-            va="top",
-            linestyle="--",
-        )
+        _mark(ax, traj.switch_time, f"hand-over to LQR at {traj.switch_time:.2f} s", color="tab:purple", linestyle="--")
     if traj.event is not None:
-        _mark(
-            ax,
-            traj.event_time,
-            f"{traj.event} at t = {traj.event_time:.3f} s",
-            color="k",
-            y=0.5,
-            va="center",
-            linestyle=":",
-        )
+        _mark(ax, traj.event_time, f"{traj.event} at t = {traj.event_time:.3f} s", color="k", linestyle=":")
 
 
 def trajectory_figure(traj: Trajectory, title: str) -> Figure:
@@ -118,7 +171,6 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
         ax.set_ylabel(", ".join(_label(n) for n in names))
         ax.grid(True)
         ax.legend(loc="best")
-        _event(ax, traj)
     ax = axes[2]
     volts = traj.loop.motor is not None  # u is the motor voltage; d stays a force
     unit = "V" if volts else "N"
@@ -143,8 +195,9 @@ def trajectory_figure(traj: Trajectory, title: str) -> Figure:
     ax.set_xlabel("time [s]")
     ax.grid(True)
     ax.legend(loc="best")
-    _event(ax, traj)
     _stack(fig, axes, title, gap=0.36, right_axis=right)
+    for ax in axes:
+        _event(ax, traj)
     return fig
 
 
@@ -171,12 +224,13 @@ def comparison_figure(nonlinear: Trajectory, linear: Trajectory, title: str) -> 
         ax.set_ylabel(_label(name) if name != "u" else "controller force u [N]")
         ax.grid(True)
         ax.legend(loc="best")
-        _event(ax, nonlinear)
     n = min(len(nonlinear.t), len(linear.t))
     gap = abs(nonlinear.column("theta")[:n] - linear.column("theta")[:n]).max() if n else float("nan")
     axes[0].set_title(f"Linear versus nonlinear: largest angle difference {gap:.3g} rad")
     axes[-1].set_xlabel("time [s]")
     _stack(fig, axes, title, gap=0.14)
+    for ax in axes:
+        _event(ax, nonlinear)
     return fig
 
 
