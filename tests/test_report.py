@@ -110,3 +110,35 @@ def test_report_cli(capsys, tmp_path):
     assert main(["report", "--scenario", "nope", "--out", str(tmp_path / "r")]) == 2
     assert "shipped scenarios" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def _sections(md: str) -> dict[str, str]:
+    """The Markdown report's level-2 sections by heading."""
+    return {part.split("\n", 1)[0]: part for part in re.split(r"^## ", md, flags=re.M)[1:]}
+
+
+def test_derivation_states_the_pivot_friction_its_equations_contain(written):
+    """Issue 26: the assumptions said "no other friction" above equations with the pivot friction c."""
+    md = (written / "report.md").read_text(encoding="utf-8")
+    derivation = _sections(md)["Derivation"]
+    assert "no other friction" not in md
+    assert "friction c at the pivot" in derivation
+    assert re.search(r"\$\$\n[^$]*\bc\b[^$]*\n\$\$", derivation)  # an equation that holds c
+    parameters = _sections(md)["Parameters and conventions"]
+    assert "| c | pivot friction [N m s/rad] | 0 | 0 |" in parameters
+
+
+def test_open_loop_under_linear_models_and_both_impulse_responses_tabled(written):
+    """Issue 26: the open-loop figure sat under "PID on the angle"; the "T1 and T2 impulse
+    responses" table had only T1's phi row (T2's x does not settle: its final value is "-")."""
+    md = (written / "report.md").read_text(encoding="utf-8")
+    sections = _sections(md)
+    assert "Open-loop step response" in sections["Linear models"]
+    assert "Open-loop" not in sections["PID on the angle"]
+    pid = sections["PID on the angle"]
+    table = pid[pid.index("*T1 and T2 impulse responses*") :]
+    rows = [line for line in table.splitlines() if line.startswith("| ")][1:]
+    assert [row.split(" | ")[0] for row in rows] == ["| phi (T1 impulse response)", "| x (T2 impulse response)"]
+    assert rows[1].endswith("| - |")  # T2 is marginally stable: no final value
+    header = next(line for line in table.splitlines() if line.startswith("| signal"))
+    assert " | \\|peak\\| | " in header  # the magnitude, escaped for Markdown

@@ -216,7 +216,7 @@ class Report:
             elif b.kind == "p":
                 out.append(b.text)
             elif b.kind == "table":
-                out.append("| " + " | ".join(b.header) + " |")
+                out.append("| " + " | ".join(h.replace("|", "\\|") for h in b.header) + " |")
                 out.append("|" + "---|" * len(b.header))
                 out.extend("| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in b.rows)
             elif b.kind == "img":
@@ -262,20 +262,22 @@ def _matrix_rows(M, names) -> list[list[str]]:
     return [[names[i] if names else str(i + 1)] + [_fmt(v) for v in row] for i, row in enumerate(M)]
 
 
-def _metrics_table(rep: Report, response) -> None:
+def _metrics_table(rep: Report, *responses) -> None:
+    """One table of the responses' metrics; with several, each row names its response."""
     rows = []
-    for name, m in response.metrics().items():
-        rows.append(
-            [
-                name,
-                _fmt(m.rise_time),
-                _fmt(m.settling_time),
-                _fmt(m.overshoot),
-                _fmt(m.peak),
-                _fmt(m.peak_time),
-                _fmt(m.steady_state),
-            ]
-        )
+    for response in responses:
+        for name, m in response.metrics().items():
+            rows.append(
+                [
+                    name if len(responses) == 1 else f"{name} ({response.title})",
+                    _fmt(m.rise_time),
+                    _fmt(m.settling_time),
+                    _fmt(m.overshoot),
+                    _fmt(m.peak),
+                    _fmt(m.peak_time),
+                    _fmt(m.steady_state),
+                ]
+            )
     rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "|peak|", "peak time [s]", "final"], rows)
 
 
@@ -441,6 +443,7 @@ def build(scenario_names=None, *, progress=None) -> Report:
                 ("l", "pivot to centre of mass [m]"),
                 ("I", "inertia about the centre of mass [kg m^2]"),
                 ("g", "gravity [m/s^2]"),
+                ("c", "pivot friction [N m s/rad]"),
             )
         ],
     )
@@ -453,8 +456,9 @@ def build(scenario_names=None, *, progress=None) -> Report:
     rep.h("Derivation")
     rep.p(
         "Assumptions: a rigid pendulum with its centre of mass at l from the pivot and inertia I about it, a cart "
-        "on a horizontal track with viscous friction b, a horizontal force F on the cart, gravity g, no other "
-        "friction. Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give "
+        "on a horizontal track with viscous friction b, viscous friction c at the pivot (a torque −c θ'; c = 0 in "
+        f"the seeds and here, c = {p.c:g}, but the equations keep it), a horizontal force F on the cart, gravity g. "
+        "Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give "
         "the same equations of motion (checked symbolically). The reaction forces H, V are too wide to show "
         "here (`invpend derive` prints them); the matrices are the tables of the next section."
     )
@@ -502,6 +506,13 @@ def build(scenario_names=None, *, progress=None) -> Report:
             for ch in transfer.channels(study.parametric)
         ],
     )
+    r = study.responses
+    rep.h("Open loop", 3)
+    rep.p(
+        "Without a controller the upright pendulum falls: the step response of [P_cart; P_pend], the plant of the "
+        f"PID section below (problem4-pid, I = {pp.I:g}), shown while the linear model holds (small angles)."
+    )
+    rep.figure(plotting.open_loop_figure(r["open_loop_step"]), "Open-loop step response of [P_cart; P_pend]")
     tick()
     # LQR
     rep.h("LQR")
@@ -515,7 +526,6 @@ def build(scenario_names=None, *, progress=None) -> Report:
     ]
     rows.append(["seed 001 prints", *(_fmt(v, 6) for v in problem4.SEED_K), "-"])
     rep.table(["model", "K θ", "K θ'", "K x", "K x'", "closed-loop poles"], rows)
-    r = study.responses
     rep.figure(plotting.lqr_step_figure(r["lqr_step"]), "LQR closed-loop step response (seed layout)")
     _metrics_table(rep, r["lqr_step"])
     tick()
@@ -532,9 +542,8 @@ def build(scenario_names=None, *, progress=None) -> Report:
             ["T2 = feedback(1, P_pend C) P_cart", transfer.format_tf(pid.T2), transfer.format_tf(pid.T2_min), v["T2"]],
         ],
     )
-    rep.figure(plotting.open_loop_figure(r["open_loop_step"]), "Open-loop step response of [P_cart; P_pend]")
     rep.figure(plotting.pid_impulse_figure(r["T1_impulse"], r["T2_impulse"], v), "T1 and T2 impulse responses")
-    _metrics_table(rep, r["T1_impulse"])
+    _metrics_table(rep, r["T1_impulse"], r["T2_impulse"])
     tick()
     rep.h("Double PID")
     g = study.double.gains
@@ -544,7 +553,7 @@ def build(scenario_names=None, *, progress=None) -> Report:
         f"{', '.join(_fmt(x) for x in study.double.reachable_poles)}: {study.double.stability}."
     )
     rep.figure(plotting.double_pid_figure(r["double_pid_impulse"], r["double_pid_step"]), "Double PID responses")
-    _metrics_table(rep, r["double_pid_step"])
+    _metrics_table(rep, r["double_pid_impulse"], r["double_pid_step"])
     tick()
     # nonlinear simulations
     rep.h("Nonlinear closed loops")
