@@ -408,10 +408,11 @@ def test_voltage_model_is_the_force_model_with_motor_damping_and_gain(capsys, tm
 
 # ---------------------------------------------------------------- the README walkthrough
 def _walkthrough() -> list[str]:
-    """The README's design-to-rig walkthrough: the shell lines of its code block, as written."""
+    """The identification guide's design-to-rig walkthrough (from the README, issue 26): the shell
+    lines of its code block, as written."""
     from pathlib import Path
 
-    text = (Path(__file__).parents[1] / "README.md").read_text()
+    text = (Path(__file__).parents[1] / "docs" / "guide" / "identification.md").read_text()
     start = text.index("**Walkthrough**")
     block = text[text.index("```\n", start) + 4 :]
     block = block[: block.index("```")]
@@ -450,7 +451,7 @@ def test_the_readme_walkthrough_runs_end_to_end_as_written(capsys, tmp_path, mon
     assert (rig / "identified.toml").exists() and (rig / "robustness.toml").exists()
     assert "INVPEND_K[4]" in (rig / "gains.h").read_text()
     # the values the README quotes after step 1 are this fit's (rounded as printed there)
-    readme = (root / "README.md").read_text()
+    readme = (root / "docs" / "guide" / "identification.md").read_text()
     i = readme.index("# 1. identify")
     step1 = readme[i : readme.index("# 2.", i)]
     quoted = {k: (v, se) for k, v, se in re.findall(r"(\b[MblIc]) = ([0-9.]+) ± ([0-9.]+) (?:kg|N|m\b)", step1)}

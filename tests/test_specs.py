@@ -69,10 +69,12 @@ def test_simulate_schema_prints_strict_json(capsys):
     assert schema == json_schema() and schema["title"] == "invpend scenario file"
 
 
-def test_the_readme_scenario_reference_is_generated_from_the_schema():
-    text = README.read_text(encoding="utf-8")
-    assert reference.replace_in(text) == text, "stale: run python -m invpend.specs.reference README.md"
+def test_the_scenario_reference_is_generated_from_the_schema():
+    # the docs site's page is generated at build time (docs/_ext); the README links to it, keeping no copy
+    text = reference.markdown()
     assert "`controller.theta_switch`" in text and "`simulation.rtol`" in text
+    assert reference.BEGIN not in README.read_text(encoding="utf-8")
+    assert "_generated/scenario-reference.md" in (README.parent / "docs/reference/scenario-file.md").read_text()
 
 
 def test_specs_are_frozen_and_round_trip():
