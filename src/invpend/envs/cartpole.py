@@ -23,6 +23,7 @@ from gymnasium.vector.utils import batch_space
 from .. import conventions
 from ..errors import ModelError
 from ..params import Params, with_pendulum
+from ..sim.compiling import ENVIRONMENTS, load_or_say
 from . import _kernels as k
 from .config import EnvConfig, configure, obs_permutation
 from .render import Renderer, Window
@@ -182,6 +183,9 @@ class _CartPoleEnv(gym.Env):
         self._u_prev = 0.0
         self._force = 0.0
         self._steps_beyond_terminated = None
+        if not self._reset_done:  # the first reset: the step's compiled code from numba's cache, or say it compiles
+            for kernel in (k.write_obs_one, k.step_one):
+                load_or_say(kernel, (self._buf, self._args), ENVIRONMENTS)
         k.write_obs_one(self._buf, self._args)
         self._reset_done = True
         if self.render_mode == "human":
@@ -315,6 +319,7 @@ class _CartPoleVectorEnv(VectorEnv):
         self._low, self._high = -0.05, 0.05
         self._renderers: Renderer | None = None
         self._reset_done = False
+        self._cold = True
 
     @staticmethod
     def _per_env_rows(params, n: int, pendulum: str | None) -> np.ndarray:
@@ -345,6 +350,8 @@ class _CartPoleVectorEnv(VectorEnv):
         self.prev_done[:] = False
         self._n_done = 0
         obs = np.empty((N, 4), dtype=self._dtype)
+        if not self._reset_done:
+            load_or_say(k.write_obs_cols, (self._S, self._args, obs), ENVIRONMENTS)
         k.write_obs_cols(self._S, self._args, obs)
         self._reset_done = True
         if self._noise is not None:
@@ -378,6 +385,10 @@ class _CartPoleVectorEnv(VectorEnv):
         truncated = np.empty(N, dtype=np.bool_)
         args = (self._PT, self._S, a, self._u_prev, self._args, self._W, self.steps, self.prev_done, starts,
                 self.max_episode_steps, obs, reward, terminated, truncated, self._L)  # fmt: skip
+        if self._cold:  # the first step: its compiled code from numba's cache, or say that it compiles
+            self._cold = False
+            first = (*args, self._chunks) if self._threads else args
+            load_or_say(k.step_vec_threads if self._threads else k.step_vec, first, ENVIRONMENTS)
         n = k.step_vec_threads(*args, self._chunks) if self._threads else k.step_vec(*args)
         if n < 0:
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")

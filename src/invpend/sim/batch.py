@@ -18,6 +18,7 @@ from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Motor, Params
 from . import engine
+from .compiling import load_or_say
 from .loop import ATOL, RTOL, STATES
 
 
@@ -215,8 +216,8 @@ def simulate_many(
     t_out = np.linspace(0.0, duration, n_out)
     limits = (float(theta_limit), float(x_limit))
     opts = engine.Options(float(duration), t_out, float(rtol), float(atol), math.inf, *limits)
-    Y, U, ev, ev_t, steps = engine.batch_core(
-        pars, S, Z0, input != "acceleration", float(gain * u_max), float(reference), opts
-    )
+    args = (pars, S, Z0, input != "acceleration", float(gain * u_max), float(reference), opts)
+    load_or_say(engine.batch_core, args)  # the first call: from numba's cache, or say that it compiles
+    Y, U, ev, ev_t, steps = engine.batch_core(*args)
     names = np.array([""] + [engine.EVENT_NAMES[k] for k in sorted(engine.EVENT_NAMES)], dtype=object)
     return BatchResult(t_out, Y[:, :, :4], U / gain if gain != 1.0 else U, names[ev], ev_t, steps)

@@ -488,10 +488,10 @@ def simulate(
     if loop.swing_up is not None and loop.sample_time is not None:
         raise ModelError("swing-up runs with a continuous controller (no sampling.time)")
     from . import engine  # numba: imported by what runs a loop, not by what only builds one (a diagram)
-    from .jitcache import load_cached
+    from .compiling import load_or_say
 
     args = _engine_args(loop, z0, duration, output_dt, rtol, atol, h_max)
-    load_cached(engine.simulate_core, args)  # the first call: from numba's cache, without its compiler
+    load_or_say(engine.simulate_core, args)  # the first call: from numba's cache, or say that it compiles
     plant, controller, swing, schedule, options, y0 = args
     res = engine.Result(*engine.simulate_core(*args))
     k = int(res.n_written)
