@@ -39,14 +39,14 @@ def test_a_numba_without_the_option_compiles_with_reference_counting(monkeypatch
 
 
 def test_patches_off_takes_every_fallback():
-    """INVPEND_NO_PATCHES=1: no ``_nrt`` option, and the cache loader does nothing."""
+    """INVPEND_NO_PATCHES=1: no ``_nrt`` option, and the cache loader does nothing (None: it cannot tell)."""
     code = (
         "from numba import njit\n"
         "from invpend._compat import numba_internals as ni\n"
         "f = njit(lambda x: x + 1)\n"
         "print(ni.NO_REFCOUNT, ni.load_cached(f, (1.0,)), f(1.0))\n"
     )
-    assert _python(code, INVPEND_NO_PATCHES="1") == "{} False 2.0"
+    assert _python(code, INVPEND_NO_PATCHES="1") == "{} None 2.0"
     assert _python(code, INVPEND_NO_PATCHES="0").startswith("{'_nrt': False}")
 
 
