@@ -226,6 +226,26 @@ def test_swing_up_from_hanging_down(runs):
     np.testing.assert_allclose(tr.u[after], np.clip(-zw @ K, -10, 10), atol=1e-9)
 
 
+def test_swing_up_force_is_the_energy_law_before_the_hand_over(runs):
+    """Before the hand-over the force is Astrom and Furuta's law, written out here from the scenario
+    file's gains: the cart acceleration clip(k E sign(theta' cos theta), +-a_max) - kx x - kv x', turned
+    into a force by the cart equation, limited to 10 N; and it brings the energy E to zero."""
+    tr = runs["swing-up"].trajectory
+    p = tr.loop.params
+    k, a_max, kx, kv = 8.0, 8.0, 2.0, 2.0
+    before = tr.t < tr.switch_time - 1e-3
+    th, thd, x, xd = tr.z[before].T
+    J = p.I + p.m * p.l**2
+    E = 0.5 * J * thd**2 + p.m * p.g * p.l * (np.cos(th) - 1.0)
+    a = np.clip(k * E * np.where(thd * np.cos(th) >= 0, 1.0, -1.0), -a_max, a_max) - kx * x - kv * xd
+    thdd = (p.m * p.g * p.l * np.sin(th) - p.c * thd - p.m * p.l * np.cos(th) * a) / J
+    F = (p.M + p.m) * a + p.m * p.l * (np.cos(th) * thdd - np.sin(th) * thd**2) + p.b * xd
+    assert before.sum() > 5000  # seconds of swinging
+    np.testing.assert_allclose(tr.u[before], np.clip(F, -10.0, 10.0), atol=1e-9)
+    assert np.count_nonzero(np.diff(np.sign(thd * np.cos(th)))) >= 6  # the law's switches are in the run
+    assert E[0] == pytest.approx(-2 * p.m * p.g * p.l) and abs(E[-1]) < 0.05 * abs(E[0])  # hanging -> upright
+
+
 def test_simulate_list(capsys):
     assert main(["simulate", "--list"]) == 0
     out = capsys.readouterr().out
@@ -242,7 +262,12 @@ def test_diagram_shows_the_loop_that_runs():
 
     plain = _texts(diagram_figure(scenarios.load("lqr").loop))
     assert "LQR gain" in plain and "saturation" not in plain and "zero-order hold" not in plain
-    assert "-36.98" in plain  # the gain that is simulated
+    # the gain that is simulated: the LQR of the scenario's model (Q = I, R = 1), from scipy's Riccati solver
+    from scipy.linalg import solve_continuous_are
+
+    sys = linear.linearize(PRESETS["problem4"])
+    K = (sys.B.T @ solve_continuous_are(sys.A, sys.B, np.eye(4), np.eye(1)))[0]
+    assert "K = [" + ", ".join(f"{k:.4g}" for k in K) + "]" in plain  # 4 significant digits
     sat = _texts(diagram_figure(scenarios.load("lqr-saturated").loop))
     assert "saturation" in sat and "±5 N" in sat
     dig = _texts(diagram_figure(scenarios.load("digital-lqr").loop))
