@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from invpend.app import sweeps
+from invpend.app import sweep_plan, sweeps
 from invpend.cli import main
 from invpend.design import controllers
 from invpend.design.lqr import lqr
@@ -140,7 +140,7 @@ class _Interrupt:
 
 
 def test_interrupted_sweeps_keep_what_finished(monkeypatch):
-    monkeypatch.setattr(sweeps, "CHUNK", 10)
+    monkeypatch.setattr(sweep_plan, "CHUNK", 10)
     job = sweeps.plan(small("robustness", {"samples": 35, "seed": 1}))
     res = sweeps.run(job, progress=_Interrupt())
     assert res.interrupted and res.finished == 10
@@ -149,7 +149,7 @@ def test_interrupted_sweeps_keep_what_finished(monkeypatch):
 
 def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
-    monkeypatch.setattr(sweeps, "CHUNK", 20)
+    monkeypatch.setattr(sweep_plan, "CHUNK", 20)
     job = sweeps.plan(small("robustness", {"samples": 60, "seed": 5}))
     local = sweeps.run(job)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:

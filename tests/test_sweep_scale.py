@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from invpend.app import sweeps
+from invpend.app import sweep_caught, sweep_summary, sweeps
 
 pq = pytest.importorskip("pyarrow.parquet")
 
@@ -25,7 +25,7 @@ def small(kind, table, duration=4.0):
 
 
 def test_percentiles_are_numpys_read_chunk_wise(monkeypatch):
-    monkeypatch.setattr(sweeps, "EXACT", 40)  # force the histogram passes on a small column
+    monkeypatch.setattr(sweep_summary, "EXACT", 40)  # force the histogram passes on a small column
     rng = np.random.default_rng(7)
     for data in (rng.normal(size=5003), np.repeat(rng.uniform(size=30), 97), np.round(rng.exponential(size=4001), 2)):
         parts = np.array_split(data, 13)
@@ -63,7 +63,7 @@ def test_stacked_motion_rates_are_the_per_run_ones():
     for job in (rob, pid):
         r = job.rows(0, job.runs)
         plants = [Params(**dict(zip(PARAMETER_NAMES, map(float, p)))) for p in r.pars]
-        A, B = sweeps._plant_matrices(r.pars)
+        A, B = sweep_caught._plant_matrices(r.pars)
         for i, p in enumerate(plants):
             m = linear.matrices(p)
             np.testing.assert_allclose(A[i], m.A, rtol=1e-13, atol=1e-13)
