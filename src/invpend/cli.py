@@ -132,12 +132,12 @@ def parser() -> argparse.ArgumentParser:
         "--format",
         default=None,
         choices=["csv", "parquet"],
-        help="results.csv, or a Parquet dataset results/ (one file per chunk, written as chunks finish; "
-        "the default above 200000 runs; needs invpend[parquet])",
+        help="results.csv, or above 200000 runs (or with --resume) a dataset results/ of one file per chunk, "
+        "written as chunks finish (Parquet by default where invpend[parquet] is installed, else CSV)",
     )
-    p.add_argument("--chunk", type=int, default=None, metavar="N", help="runs per chunk (task, Parquet file)")
+    p.add_argument("--chunk", type=int, default=None, metavar="N", help="runs per chunk (task, dataset file)")
     p.add_argument(
-        "--resume", action="store_true", help="finish a killed Parquet sweep in --out: run only the missing chunks"
+        "--resume", action="store_true", help="finish a killed sweep's dataset in --out: run only the missing chunks"
     )
 
     p = sub.add_parser(
@@ -600,22 +600,9 @@ def cmd_sweep(ns) -> None:
     check_folder(Path(ns.out))
     data, name = sweeps.load_spec(ns.spec)
     job = sweeps.plan(data, name)
-    fmt = ns.format or ("parquet" if job.runs > sweeps.CSV_MAX or ns.resume else "csv")
-    if fmt == "csv" and job.runs > sweeps.CSV_MAX:
-        raise InvpendError(f"a sweep of {job.runs} runs (over {sweeps.CSV_MAX}) writes Parquet: --format parquet")
     if ns.chunk is not None and ns.chunk < 1:
         raise InvpendError(f"--chunk must be >= 1, got {ns.chunk}")
-    if ns.resume and fmt != "parquet":
-        raise InvpendError("--resume continues a Parquet sweep: --format parquet")
-    folder = None
-    if fmt == "parquet":
-        try:
-            import pyarrow  # noqa: F401
-        except ImportError:
-            raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'") from None
-        folder = Path(ns.out) / sweeps.RESULTS
-        if Path(ns.out).exists() and not Path(ns.out).is_dir():
-            raise InvpendError(f"--out {ns.out!r} exists and is not a folder")
+    fmt, folder = sweeps.storage(job, ns.format, resume=ns.resume, out=Path(ns.out))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -666,7 +653,14 @@ def cmd_sweep(ns) -> None:
             disable=ns.quiet or not sys.stderr.isatty(),
         ) as bar:
             result = sweeps.run(
-                job, progress=bar, client=client, folder=folder, resume=ns.resume, spec_data=data, chunk=ns.chunk
+                job,
+                progress=bar,
+                client=client,
+                folder=folder,
+                resume=ns.resume,
+                spec_data=data,
+                chunk=ns.chunk,
+                fmt=fmt,
             )
         if result.interrupted and not result.finished:
             raise KeyboardInterrupt  # nothing finished: nothing to keep

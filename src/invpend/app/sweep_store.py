@@ -1,29 +1,74 @@
 """Where a sweep's results live: in memory, or a dataset folder of one file per chunk (each
-complete or absent), read back chunk by chunk (:class:`SweepResult`); the CSV writer."""
+complete or absent; Parquet, or CSV where pyarrow is not installed), read back chunk by chunk
+(:class:`SweepResult`); the CSV writer."""
 
 from __future__ import annotations
 
+import csv as _csv
 import dataclasses
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 from .sweep_plan import Job, chunks
 
-#: a sweep with more runs than this writes Parquet (a CSV of them is held in memory first)
+#: a sweep with more runs than this writes a dataset folder, one file per chunk as it finishes (a single
+#: results.csv is held in memory first)
 CSV_MAX = 200_000
-RESULTS = "results"  # the dataset folder of a Parquet sweep: one file per chunk
+RESULTS = "results"  # the dataset folder of a sweep: one file per chunk
 COLUMNS = ("caught", "settling_time", "peak_force", "event", "event_time", "steps")
+#: the dataset formats: a chunk file's suffix
+FORMATS = ("parquet", "csv")
 
 
-def _part(folder: Path, k: int) -> Path:
-    return folder / f"part-{k:06d}.parquet"
+def _part(folder: Path, k: int, fmt: str = "parquet") -> Path:
+    return folder / f"part-{k:06d}.{fmt}"
+
+
+def write_part(cols: dict, path: Path, fmt: str) -> None:
+    """One chunk's columns as ``path`` (Parquet or CSV), written beside and renamed: complete or absent.
+
+    The CSV holds every number to the last bit (the shortest repr that reads back the same float), so
+    a summary read back from CSV chunks is the one read from Parquet or from memory."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    if fmt == "parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pq.write_table(pa.table(cols), tmp)
+    else:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            _write_rows(fh, cols, exact=True, header=True)
+    os.replace(tmp, path)
+
+
+def _read_csv_part(path: Path, columns=None) -> dict:
+    """A CSV chunk file back as columns, typed as the runs made them (caught bool, steps int,
+    controller and event str, the rest float; an empty cell is NaN)."""
+    with open(path, encoding="utf-8", newline="") as fh:
+        rows = list(_csv.reader(fh))
+    names, body = rows[0], rows[1:]
+    out = {}
+    for i, name in enumerate(names):
+        if columns is not None and name not in columns:
+            continue
+        cells = [r[i] for r in body]
+        if name == "caught":
+            out[name] = np.array([c == "True" for c in cells], dtype=bool)
+        elif name == "steps":
+            out[name] = np.array([int(c) for c in cells], dtype=np.int64)
+        elif name in ("controller", "event"):
+            out[name] = np.array(cells, dtype=object)
+        else:
+            out[name] = np.array([float(c) if c else math.nan for c in cells], dtype=float)
+    return out
 
 
 @dataclasses.dataclass
 class SweepResult:
-    """The finished runs of a sweep: chunks in memory, or the chunk files of a Parquet dataset.
+    """The finished runs of a sweep: chunks in memory, or the chunk files of a dataset folder.
 
     Parameters
     ----------
@@ -36,9 +81,11 @@ class SweepResult:
     parts : list, optional
         In memory: ``(first run, columns)`` per finished chunk, in order.
     folder : pathlib.Path, optional
-        On disk: the Parquet dataset's folder.
+        On disk: the dataset's folder.
     size : int, optional
         The chunk size asked for.
+    fmt : {"parquet", "csv"}
+        The chunk files' format.
     """
 
     job: Job
@@ -47,6 +94,7 @@ class SweepResult:
     parts: list | None = None  # in memory: (a, columns) per finished chunk, in order
     folder: Path | None = None  # on disk: the dataset folder
     size: int | None = None  # the chunk size asked for
+    fmt: str = "parquet"  # the chunk files' format
 
     def chunks(self, columns=None):
         """(first run, {column: array}) of each finished chunk in run order, one chunk at a time.
@@ -65,13 +113,17 @@ class SweepResult:
             for a, cols in self.parts:
                 yield a, cols if columns is None else {k: cols[k] for k in columns}
             return
-        import pyarrow.parquet as pq
-
         for k, (a, _) in enumerate(chunks(self.job, self.size)):
-            path = _part(self.folder, k)
-            if path.exists():
-                t = pq.read_table(path, columns=None if columns is None else list(columns))
-                yield a, {n: t.column(n).to_numpy(zero_copy_only=False) for n in t.column_names}
+            path = _part(self.folder, k, self.fmt)
+            if not path.exists():
+                continue
+            if self.fmt == "csv":
+                yield a, _read_csv_part(path, None if columns is None else set(columns))
+                continue
+            import pyarrow.parquet as pq
+
+            t = pq.read_table(path, columns=None if columns is None else list(columns))
+            yield a, {n: t.column(n).to_numpy(zero_copy_only=False) for n in t.column_names}
 
     def column(self, name: str, where=None):
         """A factory of one column's finite values chunk by chunk (``where = (columns, pick)`` picks
@@ -105,17 +157,21 @@ def write_csv(result: SweepResult, path: Path) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         first = True
         for _, cols in result.chunks():
-            keys = list(cols)
-            if first:
-                fh.write(",".join(keys) + "\n")
-                first = False
-            for i in range(len(cols["caught"])):
-                fh.write(",".join(_cell(k, cols[k][i]) for k in keys) + "\n")
+            _write_rows(fh, cols, exact=False, header=first)
+            first = False
         if first:
             fh.write("\n")
 
 
-def _cell(k: str, v) -> str:
+def _write_rows(fh, cols: dict, *, exact: bool, header: bool) -> None:
+    keys = list(cols)
+    if header:
+        fh.write(",".join(keys) + "\n")
+    for i in range(len(cols["caught"])):
+        fh.write(",".join(_cell(k, cols[k][i], exact) for k in keys) + "\n")
+
+
+def _cell(k: str, v, exact: bool = False) -> str:
     if k == "caught":
         return str(bool(v))
     if k == "steps":
@@ -123,7 +179,9 @@ def _cell(k: str, v) -> str:
     if isinstance(v, str):
         return v
     v = float(v)
-    return f"{v:.10g}" if math.isfinite(v) or k not in COLUMNS else ""
+    if not (math.isfinite(v) or k not in COLUMNS):
+        return ""
+    return repr(v) if exact else f"{v:.10g}"
 
 
 def csv(result: SweepResult) -> str:

@@ -9,8 +9,8 @@ go to Dask workers (:func:`run` with ``client``).
 
 from __future__ import annotations
 
+import importlib.util
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -21,7 +21,7 @@ from ..sim import batch
 from ..specs.sweep_spec import KINDS
 from .sweep_caught import CAUGHT_MEANS, _rest_reachable, slowest_motion_rate, slowest_motion_rates
 from .sweep_plan import BATCH, CHUNK, SAMPLE_BLOCK, Job, Rows, chunks, limit_label, load_spec, plan, shipped, spec
-from .sweep_store import COLUMNS, CSV_MAX, RESULTS, SweepResult, _part, csv, write_csv
+from .sweep_store import COLUMNS, CSV_MAX, FORMATS, RESULTS, SweepResult, _part, csv, write_csv, write_part
 from .sweep_summary import figure_grid, format_summary, histogram, percentiles, summarize, table
 
 __all__ = [  # the sweep's parts (plan, caught, store, summary) are reached from here
@@ -52,6 +52,7 @@ __all__ = [  # the sweep's parts (plan, caught, store, summary) are reached from
     "slowest_motion_rate",
     "slowest_motion_rates",
     "spec",
+    "storage",
     "summarize",
     "table",
     "write_chunk",
@@ -76,35 +77,106 @@ def run_chunk(job: Job, a: int, b: int) -> dict:
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def write_chunk(job: Job, k: int, a: int, b: int, folder: str) -> int:
-    """Run chunk ``k`` and write it as ``part-k.parquet`` (written beside, then renamed: a chunk
-    file is complete or absent).  What a Dask worker runs: the rows never travel back."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    cols = run_chunk(job, a, b)
-    path = _part(Path(folder), k)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(pa.table(cols), tmp)
-    os.replace(tmp, path)
+def write_chunk(job: Job, k: int, a: int, b: int, folder: str, fmt: str = "parquet") -> int:
+    """Run chunk ``k`` and write it as ``part-k.parquet`` (or ``.csv``; written beside, then renamed:
+    a chunk file is complete or absent).  What a Dask worker runs: the rows never travel back."""
+    write_part(run_chunk(job, a, b), _part(Path(folder), k, fmt), fmt)
     return b - a
 
 
-def _manifest(job: Job, spec_data, size) -> dict:
+def _manifest(job: Job, spec_data, size, fmt: str = "parquet") -> dict:
     import hashlib
 
     digest = hashlib.sha256(json.dumps(spec_data, sort_keys=True, default=str).encode()).hexdigest()
-    return {"spec_sha256": digest, "runs": job.runs, "chunks": [list(c) for c in chunks(job, size)]}
+    out = {"spec_sha256": digest, "runs": job.runs, "chunks": [list(c) for c in chunks(job, size)]}
+    return out if fmt == "parquet" else out | {"format": fmt}  # a Parquet manifest as it always was
+
+
+def storage(job: Job, fmt: str | None, *, resume: bool, out: Path) -> tuple[str, Path | None]:
+    """Where ``invpend sweep`` keeps the runs: ``(fmt, folder)``.
+
+    A sweep of at most ``CSV_MAX`` runs is held in memory and written as one results.csv (folder
+    None), unless Parquet is asked for or a killed run is resumed; a larger one, or one resumed,
+    is a dataset folder ``out/results`` of one file per chunk, written as each chunk finishes:
+    Parquet where pyarrow is installed, else CSV (the same resume either way).
+
+    Parameters
+    ----------
+    job : Job
+        The plan.
+    fmt : {"csv", "parquet"} or None
+        The format asked for (None: the default above).
+    resume : bool
+        Whether a killed run in ``out`` is to be finished.
+    out : pathlib.Path
+        The output folder.
+
+    Returns
+    -------
+    tuple of (str, pathlib.Path or None)
+        The format and the dataset folder (None: results.csv from memory).
+    """
+    dataset = job.runs > CSV_MAX or resume
+    if fmt is None:
+        fmt = "parquet" if dataset and importlib.util.find_spec("pyarrow") is not None else "csv"
+    if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'")
+    if fmt == "csv" and not dataset:
+        return fmt, None
+    if out.exists() and not out.is_dir():
+        raise InvpendError(f"--out {str(out)!r} exists and is not a folder")
+    return fmt, out / RESULTS
+
+
+def _open_folder(job, todo, folder: Path, fmt, resume, spec_data, chunk, progress) -> list:
+    """Make (or, resuming, check) the dataset folder; the chunks still to run."""
+    manifest = _manifest(job, spec_data, chunk, fmt)
+    mpath = folder / "_sweep.json"
+    if resume:
+        old = json.loads(mpath.read_text()) if mpath.exists() else None
+        if old != manifest:
+            raise InvpendError(
+                f"--resume: {str(folder)!r} holds no run of this sweep spec with these chunks (spec, --chunk)"
+            )
+    else:
+        shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True, exist_ok=True)
+    mpath.write_text(json.dumps(manifest) + "\n")
+    done = {k for k, _ in todo if _part(folder, k, fmt).exists()}
+    if progress is not None and done:
+        progress.update(sum(b - a for k, (a, b) in todo if k in done))
+    return [(k, c) for k, c in todo if k not in done]
+
+
+def _leading(parts: list) -> tuple[list, int]:
+    """In memory, only the leading finished chunks count (a prefix of the runs): them, and their runs."""
+    parts.sort(key=lambda p: p[0])
+    keep, nxt = [], 0
+    for a, cols in parts:
+        if a != nxt:
+            break
+        keep.append((a, cols))
+        nxt = a + len(cols["caught"])
+    return keep, nxt
 
 
 def run(
-    job: Job, *, progress=None, client=None, folder=None, resume: bool = False, spec_data=None, chunk: int | None = None
+    job: Job,
+    *,
+    progress=None,
+    client=None,
+    folder=None,
+    resume: bool = False,
+    spec_data=None,
+    chunk: int | None = None,
+    fmt: str = "parquet",
 ) -> SweepResult:
     """Run every chunk (locally, or on a Dask ``client``); Ctrl-C keeps what finished.
 
-    With ``folder`` each chunk is written to ``folder/part-k.parquet`` as it finishes (by the
-    worker that ran it, under Dask) and nothing is held in memory; ``resume`` keeps the chunk
-    files a killed run of the same spec left there and runs only the missing ones.
+    With ``folder`` each chunk is written to ``folder/part-k.parquet`` (``.csv`` with
+    ``fmt="csv"``) as it finishes (by the worker that ran it, under Dask) and nothing is held in
+    memory; ``resume`` keeps the chunk files a killed run of the same spec left there and runs
+    only the missing ones.
 
     Parameters
     ----------
@@ -115,13 +187,15 @@ def run(
     client : distributed.Client, optional
         A Dask client to run the chunks on.
     folder : str or pathlib.Path, optional
-        Write the chunks there as a Parquet dataset (extra ``parquet``).
+        Write the chunks there as a dataset, one file per chunk.
     resume : bool
         Keep the chunk files a killed run of the same spec left in ``folder``.
     spec_data : dict, optional
         The spec as parsed, to recognise the same spec on resume.
     chunk : int, optional
         Runs per chunk.
+    fmt : {"parquet", "csv"}
+        The format of the chunk files in ``folder`` (Parquet needs the extra ``parquet``).
 
     Returns
     -------
@@ -131,26 +205,13 @@ def run(
     import signal
     import threading
 
+    if fmt not in FORMATS:
+        raise InvpendError(f"the format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     todo = todo_all = list(enumerate(chunks(job, chunk)))
     parts: list = []
     if folder is not None:
         folder = Path(folder)
-        manifest = _manifest(job, spec_data, chunk)
-        mpath = folder / "_sweep.json"
-        if resume:
-            old = json.loads(mpath.read_text()) if mpath.exists() else None
-            if old != manifest:
-                raise InvpendError(
-                    f"--resume: {str(folder)!r} holds no run of this sweep spec with these chunks (spec, --chunk)"
-                )
-        else:
-            shutil.rmtree(folder, ignore_errors=True)
-        folder.mkdir(parents=True, exist_ok=True)
-        mpath.write_text(json.dumps(manifest) + "\n")
-        done = [k for k, _ in todo if _part(folder, k).exists()]
-        if progress is not None and done:
-            progress.update(sum(b - a for k, (a, b) in todo if k in set(done)))
-        todo = [(k, c) for k, c in todo if k not in set(done)]
+        todo = _open_folder(job, todo, folder, fmt, resume, spec_data, chunk, progress)
     stop = {"asked": False}
     previous = None
     if threading.current_thread() is threading.main_thread():
@@ -169,11 +230,11 @@ def run(
                 if folder is None:
                     parts.append((a, run_chunk(job, a, b)))
                 else:
-                    write_chunk(job, k, a, b, str(folder))
+                    write_chunk(job, k, a, b, str(folder), fmt)
                 if progress is not None:
                     progress.update(b - a)
         else:
-            parts += _run_dask(job, todo, client, folder, progress, stop, pending)
+            parts += _run_dask(job, todo, client, folder, progress, stop, pending, fmt)
     except KeyboardInterrupt:
         stop["asked"] = True
     finally:
@@ -182,22 +243,13 @@ def run(
         if pending and stop["asked"]:
             client.cancel(pending)
     if folder is not None:
-        finished = sum(b - a for k, (a, b) in todo_all if _part(folder, k).exists())
-    else:
-        parts.sort(key=lambda p: p[0])
-        finished = sum(len(p[1]["caught"]) for p in parts)
-        # in memory, only the leading finished chunks count (as before: a prefix of the runs)
-        keep, nxt = [], 0
-        for a, cols in parts:
-            if a != nxt:
-                break
-            keep.append((a, cols))
-            nxt = a + len(cols["caught"])
-        parts, finished = keep, nxt
-    return SweepResult(job, finished, finished < job.runs, parts if folder is None else None, folder, chunk)
+        finished = sum(b - a for k, (a, b) in todo_all if _part(folder, k, fmt).exists())
+        return SweepResult(job, finished, finished < job.runs, None, folder, chunk, fmt)
+    parts, finished = _leading(parts)
+    return SweepResult(job, finished, finished < job.runs, parts, None, chunk)
 
 
-def _run_dask(job, todo, client, folder, progress, stop, pending) -> list:
+def _run_dask(job, todo, client, folder, progress, stop, pending, fmt="parquet") -> list:
     """At most a few chunks per worker in flight (the scheduler holds no list of all chunks)."""
     from dask.distributed import as_completed
 
@@ -208,7 +260,7 @@ def _run_dask(job, todo, client, folder, progress, stop, pending) -> list:
     def submit(k, a, b):
         if folder is None:
             return client.submit(run_chunk, remote, a, b, pure=False)
-        return client.submit(write_chunk, remote, k, a, b, str(folder), pure=False)
+        return client.submit(write_chunk, remote, k, a, b, str(folder), fmt, pure=False)
 
     bounds = {}
     for k, (a, b) in queue[:width]:
