@@ -123,7 +123,7 @@ def test_every_command_line_of_the_readme_parses():
 
 
 def test_the_scenario_file_example_is_a_valid_scenario(tmp_path):
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     block = _blocks(_section(README, "The command line"), "toml")[0]
     (tmp_path / "my-rig.toml").write_text(block)
@@ -132,8 +132,8 @@ def test_the_scenario_file_example_is_a_valid_scenario(tmp_path):
 
 
 def test_the_shipped_names_the_readme_uses_exist():
-    from invpend.sim import sweeps
-    from invpend.specs import scenarios
+    from invpend.app import sweeps
+    from invpend.app import scenarios
 
     names = set(scenarios.shipped())
     for line in _cli_lines():
@@ -156,8 +156,8 @@ def test_the_lqr_gain_quoted_is_the_one_on_the_printed_matrices():
 
 
 def test_the_swing_up_figures_are_the_shipped_runs():
-    from invpend.sim import runner
-    from invpend.specs import scenarios
+    from invpend.app import runner
+    from invpend.app import scenarios
 
     sc = scenarios.load("swing-up")
     s = runner.run(sc).summary()["swing_up"]
@@ -193,8 +193,8 @@ def test_the_largest_stable_sample_time_is_computed():
 
 
 def test_the_command_comments_are_what_the_commands_compute():
-    from invpend.sim import runner, sweeps
-    from invpend.specs import scenarios
+    from invpend.app import runner, sweeps
+    from invpend.app import scenarios
 
     block = " ".join(_blocks(_section(README, "The command line"))[0].split())
     sc = scenarios.load("open-loop")

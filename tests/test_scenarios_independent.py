@@ -25,7 +25,7 @@ from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 from invpend.models.linear import linearize
 from invpend.params import PRESETS
 from invpend.sim.loop import simulate
-from invpend.specs import scenarios
+from invpend.app import scenarios
 
 P4 = PRESETS["problem4"]
 DT = 0.01  # the output grid of every comparison [s]
