@@ -132,8 +132,7 @@ def test_the_scenario_file_example_is_a_valid_scenario(tmp_path):
 
 
 def test_the_shipped_names_the_readme_uses_exist():
-    from invpend.app import sweeps
-    from invpend.app import scenarios
+    from invpend.app import scenarios, sweeps
 
     names = set(scenarios.shipped())
     for line in _cli_lines():
@@ -156,8 +155,7 @@ def test_the_lqr_gain_quoted_is_the_one_on_the_printed_matrices():
 
 
 def test_the_swing_up_figures_are_the_shipped_runs():
-    from invpend.app import runner
-    from invpend.app import scenarios
+    from invpend.app import runner, scenarios
 
     sc = scenarios.load("swing-up")
     s = runner.run(sc).summary()["swing_up"]
@@ -193,8 +191,7 @@ def test_the_largest_stable_sample_time_is_computed():
 
 
 def test_the_command_comments_are_what_the_commands_compute():
-    from invpend.app import runner, sweeps
-    from invpend.app import scenarios
+    from invpend.app import runner, scenarios, sweeps
 
     block = " ".join(_blocks(_section(README, "The command line"))[0].split())
     sc = scenarios.load("open-loop")

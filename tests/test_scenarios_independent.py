@@ -22,10 +22,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
+from invpend.app import scenarios
 from invpend.models.linear import linearize
 from invpend.params import PRESETS
 from invpend.sim.loop import simulate
-from invpend.app import scenarios
 
 P4 = PRESETS["problem4"]
 DT = 0.01  # the output grid of every comparison [s]

@@ -1338,8 +1338,8 @@ def test_every_shipped_scenario_runs_on_the_page_as_simulate_runs_it(name):
     """Each shipped scenario, opened on the page (its inputs, then the page's own scenario), ends its run in the
     final state of `invpend simulate`'s (the shipped file parsed by the library; run 2 s), or the page says what it
     left out and why: only a controller type the page does not have, or a study beside the run."""
-    from invpend.sim.loop import simulate
     from invpend.app import scenarios
+    from invpend.sim.loop import simulate
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
     left_out = core.not_shown(data)

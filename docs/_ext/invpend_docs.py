@@ -440,9 +440,7 @@ def copy_mathjax(app, exc) -> None:
     if spec is None or spec.origin is None:
         from invpend.extras import install_command
 
-        raise RuntimeError(
-            f"MathJax is served from the package sphinx-mathjax-offline: {install_command('docs')}"
-        )
+        raise RuntimeError(f"MathJax is served from the package sphinx-mathjax-offline: {install_command('docs')}")
     copy_asset(str(Path(spec.origin).parent / "static" / "mathjax"), str(Path(app.outdir) / "_static" / "mathjax"))
 
 

@@ -61,8 +61,8 @@ def swing_up_run(name: str, scale: float = 1.0):
     Trajectory
         The run (the scenario's duration and output step).
     """
-    from ..sim.loop import simulate
     from ..app import scenarios
+    from ..sim.loop import simulate
 
     sc = scenarios.load(name)
     p = sc.loop.params
@@ -155,11 +155,11 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
     ROAComparison
         The grid and the outcomes.
     """
+    from ..app import scenarios
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
     from ..sim.loop import STATES, caught, simulate
-    from ..app import scenarios
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)
@@ -189,11 +189,11 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
 
 def constrained_runs():
     """``mpc-constrained`` and the saturated LQR (same Q, R) from the same start: the constraint trace."""
+    from ..app import scenarios
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
     from ..sim.loop import STATES, simulate
-    from ..app import scenarios
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)
