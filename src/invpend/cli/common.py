@@ -1,0 +1,64 @@
+"""What the command handlers share: the model options, the JSON-or-text output, the header."""
+
+from __future__ import annotations
+
+import sys
+
+COMMAND_PRESETS = {"pid": "problem4-pid"}
+
+#: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+INTERRUPTED = 130
+
+
+def options(ns):
+    """The model options of a parsed command line (``--preset``, ``--set``, ...)."""
+    from ..models.build import ModelOptions
+    from ..params import parse_assignments
+
+    return ModelOptions(
+        preset=ns.preset or COMMAND_PRESETS.get(ns.command, "problem4"),
+        overrides=parse_assignments(ns.set),
+        pendulum=ns.pendulum,
+        convention=ns.convention,
+        input=ns.input,
+        matrices=ns.matrices,
+        preset_file=ns.preset_file,
+    )
+
+
+def model_dict(model, *, transfer_functions: bool = True) -> dict:
+    """The model as JSON-ready data (source, parameters, motor, matrices, structure)."""
+    from .. import analysis
+    from ..files import serialize
+
+    out = {"source": model.source}
+    if model.params is not None:
+        out["parameters"] = model.params.as_dict()
+    if model.motor is not None:
+        out["motor"] = model.motor.as_dict() | {
+            "force_gain_N_per_V": model.motor.force_gain,
+            "damping_N_s_per_m": model.motor.damping,
+        }
+    sys = model.sys if transfer_functions else model.lin
+    out |= serialize.model_dict(sys, analysis.structure(sys), transfer_functions=transfer_functions)
+    return out
+
+
+def emit(ns, data: dict, text: str) -> None:
+    """Print ``data`` as strict JSON with ``--json``, else ``text``."""
+    if ns.json:
+        from ..files.outputs import dumps
+
+        sys.stdout.write(dumps(data))
+    else:
+        sys.stdout.write(text.rstrip() + "\n")
+
+
+def header(model) -> str:
+    """The model's source, parameters and motor, one line each."""
+    lines = [f"model: {model.source}"]
+    if model.params is not None:
+        lines.append(f"parameters: {model.params.describe()}")
+    if model.motor is not None:
+        lines.append(f"motor: {model.motor.describe()}; input V [V]")
+    return "\n".join(lines)
