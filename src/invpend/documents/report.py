@@ -413,17 +413,30 @@ def build(scenario_names=None, *, progress=None) -> Report:
     import matplotlib
 
     matplotlib.use("Agg")
-    from .. import analysis, plotting
-    from ..files import run_outputs
-    from ..models import symbolic, transfer
-    from ..sim import runner
-    from ..specs import scenarios
-    from . import derivation as derivation_doc
     from . import problem4
 
     tick = progress.update if progress is not None else (lambda n=1: None)
     rep = Report()
     study = problem4.reproduce()
+    for section in (_introduction, _derivation, _linear_models, _lqr, _pid, _double_pid):
+        section(rep, study)
+        tick()
+    rep.h("Nonlinear closed loops")
+    if not scenario_names and not mpc_available():
+        rep.p(
+            f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
+            "optional extra, `pip install 'invpend[mpc]'`."
+        )
+    for name in scenario_names or default_scenarios():
+        _scenario(rep, name)
+        tick()
+    _errata(rep)
+    tick()
+    return rep
+
+
+def _introduction(rep: Report, study) -> None:
+    """The title, what the report is, the parameters and the conventions."""
     p, pp = study.params, study.pid_params
     rep.h("invpend report: the cart-pole inverted pendulum, Problem 4", 1)
     rep.p(
@@ -451,8 +464,14 @@ def build(scenario_names=None, *, progress=None) -> Report:
         "State [θ, θ', x, x'] with θ from upright, positive towards +x; output y = [θ, x]. The PID acts on "
         "φ = −θ (seed 000's sign). problem4-pid uses I = 0.014, the value of seed 001's PID code."
     )
-    tick()
-    # derivation
+
+
+def _derivation(rep: Report, study) -> None:
+    """The assumptions and the equations of motion (from :mod:`invpend.documents.derivation`)."""
+    from ..models import symbolic
+    from . import derivation as derivation_doc
+
+    p = study.params
     rep.h("Derivation")
     rep.p(
         "Assumptions: a rigid pendulum with its centre of mass at l from the pivot and inertia I about it, a cart "
@@ -474,8 +493,14 @@ def build(scenario_names=None, *, progress=None) -> Report:
             tex = part.strip("$\n ")
             if r"\begin{bmatrix}" not in tex and len(tex) <= 420:  # mathtext has no matrices; long ones overflow
                 rep.formula(tex)
-    tick()
-    # models
+
+
+def _linear_models(rep: Report, study) -> None:
+    """The printed and parametric A, B, C, D, the structure, the transfer functions, the open loop."""
+    from .. import analysis, plotting
+    from ..models import transfer
+
+    p, pp = study.params, study.pid_params
     rep.h("Linear models")
     names = list(study.printed.state_labels)
     for title, sys in (
@@ -513,8 +538,14 @@ def build(scenario_names=None, *, progress=None) -> Report:
         f"PID section below (problem4-pid, I = {pp.I:g}), shown while the linear model holds (small angles)."
     )
     rep.figure(plotting.open_loop_figure(r["open_loop_step"]), "Open-loop step response of [P_cart; P_pend]")
-    tick()
-    # LQR
+
+
+def _lqr(rep: Report, study) -> None:
+    """The LQR gains on each model against the seed's, and the closed-loop step response."""
+    from .. import plotting
+    from . import problem4
+
+    p, r = study.params, study.responses
     rep.h("LQR")
     rows = [
         [name, *(_fmt(v, 6) for v in dd.K[0]), ", ".join(_fmt(v) for v in dd.closed_loop_poles)]
@@ -528,8 +559,14 @@ def build(scenario_names=None, *, progress=None) -> Report:
     rep.table(["model", "K θ", "K θ'", "K x", "K x'", "closed-loop poles"], rows)
     rep.figure(plotting.lqr_step_figure(r["lqr_step"]), "LQR closed-loop step response (seed layout)")
     _metrics_table(rep, r["lqr_step"])
-    tick()
-    # PID
+
+
+def _pid(rep: Report, study) -> None:
+    """Seed 001's angle PID: the transfer functions, their verdicts, the impulse responses."""
+    from .. import plotting
+    from ..models import transfer
+
+    r = study.responses
     rep.h("PID on the angle")
     pid = study.pid
     v = pid.verdicts()
@@ -544,7 +581,13 @@ def build(scenario_names=None, *, progress=None) -> Report:
     )
     rep.figure(plotting.pid_impulse_figure(r["T1_impulse"], r["T2_impulse"], v), "T1 and T2 impulse responses")
     _metrics_table(rep, r["T1_impulse"], r["T2_impulse"])
-    tick()
+
+
+def _double_pid(rep: Report, study) -> None:
+    """The angle and cart PIDs together: gains, poles, responses."""
+    from .. import plotting
+
+    r = study.responses
     rep.h("Double PID")
     g = study.double.gains
     rep.p(
@@ -554,51 +597,46 @@ def build(scenario_names=None, *, progress=None) -> Report:
     )
     rep.figure(plotting.double_pid_figure(r["double_pid_impulse"], r["double_pid_step"]), "Double PID responses")
     _metrics_table(rep, r["double_pid_impulse"], r["double_pid_step"])
-    tick()
-    # nonlinear simulations
-    rep.h("Nonlinear closed loops")
-    if not scenario_names and not mpc_available():
-        rep.p(
-            f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
-            "optional extra, `pip install 'invpend[mpc]'`."
+
+
+def _scenario(rep: Report, name: str) -> None:
+    """One shipped scenario on the nonlinear plant: its outcome table, solver section and figures."""
+    from ..files import run_outputs
+    from ..sim import runner
+    from ..specs import scenarios
+
+    sc = scenarios.load(name)
+    run = runner.run(sc)
+    s = run.summary()
+    rep.h(f"Scenario {sc.name}", 3)
+    rep.p(sc.description)
+    ev = "; ".join(f"{e['event']} at {e['time']:.3f} s" for e in s["events"]) or "completed"
+    d = sc.design  # the design record: what the design computed, once
+    rows = [["controller", d.label]]
+    if d.K is not None:
+        rows.append(["K (u = −K (z − z_ref))", ", ".join(_fmt(k) for k in d.K)])
+    rows += [
+        ["outcome", ev],
+        ["max |u| [N]", _fmt(s["max_abs_u"])],
+        ["max |θ| [rad]", _fmt(s["max_abs_theta"])],
+        ["max |x| [m]", _fmt(s["max_abs_x"])],
+    ]
+    rows += [[f"final {k}", _fmt(val)] for k, val in s["final_state"].items()]
+    if "max_caught_angle" in s:
+        rows.append(["largest caught initial angle [rad]", _fmt(s["max_caught_angle"])])
+    if "swing_up" in s and s["swing_up"]["handover"]:
+        rows.append(["hand-over to LQR [s]", _fmt(s["swing_up"]["handover"]["time"])])
+        rows.append(["upright for good from [s]", _fmt(s["swing_up"]["swing_up_time"])])
+    if "linear_comparison" in s:
+        rows.append(
+            ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
         )
-    for name in scenario_names or default_scenarios():
-        sc = scenarios.load(name)
-        run = runner.run(sc)
-        s = run.summary()
-        rep.h(f"Scenario {sc.name}", 3)
-        rep.p(sc.description)
-        ev = "; ".join(f"{e['event']} at {e['time']:.3f} s" for e in s["events"]) or "completed"
-        d = sc.design  # the design record: what the design computed, once
-        rows = [["controller", d.label]]
-        if d.K is not None:
-            rows.append(["K (u = −K (z − z_ref))", ", ".join(_fmt(k) for k in d.K)])
-        rows += [
-            ["outcome", ev],
-            ["max |u| [N]", _fmt(s["max_abs_u"])],
-            ["max |θ| [rad]", _fmt(s["max_abs_theta"])],
-            ["max |x| [m]", _fmt(s["max_abs_x"])],
-        ]
-        rows += [[f"final {k}", _fmt(val)] for k, val in s["final_state"].items()]
-        if "max_caught_angle" in s:
-            rows.append(["largest caught initial angle [rad]", _fmt(s["max_caught_angle"])])
-        if "swing_up" in s and s["swing_up"]["handover"]:
-            rows.append(["hand-over to LQR [s]", _fmt(s["swing_up"]["handover"]["time"])])
-            rows.append(["upright for good from [s]", _fmt(s["swing_up"]["swing_up_time"])])
-        if "linear_comparison" in s:
-            rows.append(
-                ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
-            )
-        rep.table(["quantity", "value"], rows)
-        if "solver" in s:
-            _solver_section(rep, run.trajectory, s["solver"])
-        for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
-            if out.in_report:
-                rep.figure(out.make(), out.caption)
-        tick()
-    _errata(rep)
-    tick()
-    return rep
+    rep.table(["quantity", "value"], rows)
+    if "solver" in s:
+        _solver_section(rep, run.trajectory, s["solver"])
+    for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
+        if out.in_report:
+            rep.figure(out.make(), out.caption)
 
 
 def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
