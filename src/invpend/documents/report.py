@@ -475,8 +475,9 @@ def _derivation(rep: Report, study) -> None:
     rep.h("Derivation")
     rep.p(
         "Assumptions: a rigid pendulum with its centre of mass at l from the pivot and inertia I about it, a cart "
-        "on a horizontal track with viscous friction b, viscous friction c at the pivot (a torque −c θ'; c = 0 in "
-        f"the seeds and here, c = {p.c:g}, but the equations keep it), a horizontal force F on the cart, gravity g. "
+        "on a horizontal track with viscous friction b, viscous friction c at the pivot (a torque −c θ' that the "
+        f"equations keep; the seeds, and the parameters here, have c = {p.c:g}), a horizontal force F on the cart, "
+        "gravity g. "
         "Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give "
         "the same equations of motion (checked symbolically). The reaction forces H, V are too wide to show "
         "here (`invpend derive` prints them); the matrices are the tables of the next section."
