@@ -374,7 +374,7 @@ def test_identify_command_writes_summary_figures_and_a_preset_every_command_read
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--fit", "M,m,b,l,I"], "determine M + m, m l, I + m l^2, b"),
+        (["--fit", "M,m,b,l,I"], "which leaves M + m, m l, I + m l^2 and b unchanged"),
         (["--fit", "M,Q"], "cannot fit 'Q'"),
         (["--fit", "b", "--fix", "b=1"], "both in --fit and --fix"),
         (["--fit", "Kt"], "motor constants need voltage data"),

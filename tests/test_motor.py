@@ -326,7 +326,10 @@ def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
     # the swing-up entry names its input as the plant's: volts, not a force
     su = s["swing_up"]
     assert "peak_force" not in su and "force_limit" not in su
-    assert su["voltage_limit"] == 12.0 and su["peak_voltage"] == np.max(np.abs(tr.u))
+    # the largest voltage: the catching LQR's first, at the hand-over (between two output rows), or a sampled one
+    z, K = tr.switch_state, np.ravel(s["design"]["K"])
+    first = abs(float(K @ np.r_[np.arctan2(np.sin(z[0]), np.cos(z[0])), z[1:]]))
+    assert su["voltage_limit"] == 12.0 and su["peak_voltage"] == pytest.approx(max(first, np.max(np.abs(tr.u))))
 
 
 def test_a_voltage_region_of_attraction_names_its_limit_in_volts_and_refuses_a_force_limit():
