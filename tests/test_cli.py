@@ -393,3 +393,12 @@ def test_swing_up_peak_force_is_the_catching_lqrs_first_force_everywhere(capsys,
     assert f"peak force {abs(u_switch):.3g} N" in out and f"max |u| = {abs(u_switch):.4g} N" in out
     row = mpc_study._metrics(mpc_study.swing_up_run("swing-up"))  # the mpc-study table's row
     assert row["peak_force_N"] == pytest.approx(abs(u_switch), abs=1e-5)
+
+
+def test_simulate_prints_nested_gains_as_numbers(capsys, tmp_path):
+    """Issue 26: gains print as numbers to 6 significant digits, also inside a double PID's loops
+    (seed 001's cart loop kp = -10.5, ki = -3.5, kd = -13.5), not as a Python dict's repr."""
+    code, out, err = run(capsys, "simulate", "double-pid-step", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    line = next(line for line in out.splitlines() if line.startswith("controller:"))
+    assert "cart={kp=-10.5, ki=-3.5, kd=-13.5, tau=0}" in line and "'kp'" not in line

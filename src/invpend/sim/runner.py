@@ -448,6 +448,8 @@ def _g6(v):
         return f"{v:.6g}"
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_g6(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}={_g6(x)}" for k, x in v.items()) + "}"
     return str(v)
 
 
