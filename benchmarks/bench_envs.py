@@ -12,6 +12,9 @@ reset on termination / truncation as a training loop does):
   vectorization_mode="vector_entry_point")``: Gymnasium's CartPoleVectorEnv
   (numpy, the fastest thing Gymnasium offers), the bridge and exact Balance,
   each with numba's threads and on one thread;
+- the same with the constraint signals on (``constraints=True``: the values,
+  violations and cost in ``info`` each step; off by default), where the
+  environment supports them (one row single, one vector);
 - a rendered rgb_array frame against a step;
 - where exact mode's step goes: the integration alone
   (:func:`invpend.sim.dop853.advance_rows` on the environments' rows, one
@@ -87,13 +90,17 @@ def main() -> None:
         "Gymnasium CartPole-v1": (gym.make("CartPole-v1"), discrete),
         "invpend/CartPoleBalance-v0 exact": (gym.make("invpend/CartPoleBalance-v0"), forces),
         "invpend/GymnasiumCartPole-v1": (gym.make("invpend/GymnasiumCartPole-v1"), discrete),
+        "invpend/CartPoleBalance-v0 exact, constraints": (
+            gym.make("invpend/CartPoleBalance-v0", constraints=True),
+            forces,
+        ),
     }
     for env, _ in envs.values():
         env.reset(seed=0)
     rates = best_rates({k: _single(e, a) for k, (e, a) in envs.items()}, n, args.repeats)
     ref = rates["Gymnasium CartPole-v1"]
     for name, r in rates.items():
-        print(f"  {name:40s} {r:12,.0f}   {r / ref:5.2f}x Gymnasium")
+        print(f"  {name:48s} {r:12,.0f}   {r / ref:5.2f}x Gymnasium")
 
     N = args.n_vec
     print(f"\nvector environment, N = {N}, vector_entry_point (env-steps/s):")
@@ -110,6 +117,10 @@ def main() -> None:
         "GymnasiumCartPole-v1, 1 thread": (vec("invpend/GymnasiumCartPole-v1", threads=False), A),
         "CartPoleBalance-v0 exact, threads": (vec("invpend/CartPoleBalance-v0", threads=True), F),
         "CartPoleBalance-v0 exact, 1 thread": (vec("invpend/CartPoleBalance-v0", threads=False), F),
+        "CartPoleBalance-v0 exact, 1 thread, constraints": (
+            vec("invpend/CartPoleBalance-v0", threads=False, constraints=True),
+            F,
+        ),
     }
     for env, _ in vecs.values():
         env.reset(seed=0)
@@ -125,9 +136,9 @@ def main() -> None:
     # ms), more often the longer it runs, so best-of-blocks favours the faster competitor
     med = {k: N / float(np.median(v)) for k, v in step_times.items()}
     med_ref = med["Gymnasium CartPoleVectorEnv"]
-    print(f"  {'':40s} {'best block':>14s}   {'ratio':>6s}    {'median step':>14s}   {'ratio':>6s}")
+    print(f"  {'':48s} {'best block':>14s}   {'ratio':>6s}    {'median step':>14s}   {'ratio':>6s}")
     for name, r in rates.items():
-        print(f"  {name:40s} {r:14,.0f}   {r / ref:6.3f}x   {med[name]:14,.0f}   {med[name] / med_ref:6.3f}x")
+        print(f"  {name:48s} {r:14,.0f}   {r / ref:6.3f}x   {med[name]:14,.0f}   {med[name] / med_ref:6.3f}x")
     print(f"  bridge vs Gymnasium's vector env over {m} steps: largest observation difference {diff:.1e}")
     integ, n_more, n_rows = exact_breakdown(vecs["CartPoleBalance-v0 exact, 1 thread"][0], F, args.repeats)
     med_exact = N / med["CartPoleBalance-v0 exact, 1 thread"]

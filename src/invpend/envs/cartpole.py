@@ -44,6 +44,12 @@ _OBS_DOC = """
     theta is measured from upright and is positive when the pole leans towards
     +x, the direction a positive force pushes the cart (as in Gymnasium's
     CartPole; seed 000's phi is -theta).  x = 0 is the middle of the track.
+    Bounds: x in +-2 x_limit and theta in +-2 theta_limit where they end the
+    episode (Gymnasium's rule: twice the thresholds, so the terminating
+    observation is still inside), x in +-x_limit and theta in [-pi, pi] on
+    SwingUp (end stops, a wrapped angle); the velocities, and x and theta under
+    ``obs_noise`` (SwingUp's wrapped angle excepted), unbounded.  dtype: the
+    ``obs_dtype`` option.
 """
 
 _OPTIONS_DOC = """
@@ -69,6 +75,29 @@ _OPTIONS_DOC = """
         True: each step applies the previous step's action (0 N after a reset)
     ``randomize``
         {name: (low, high)}: parameters drawn uniformly at every reset from the env's seeded generator
+    ``action``
+        "force" (default): the force [N] in [-max_force, max_force]; "normalized": in [-1, 1], times
+        max_force, what RL libraries expect (Stable-Baselines3's ``check_env`` and Gymnasium's checker
+        ask for it; their Gaussian policies start at unit scale and clip to the space)
+    ``obs_dtype``
+        "float64" (default; the bridge: "float32", as classic-control) or "float32"
+    ``constraints``
+        True (track, angle and force at x_limit, theta_limit, max_force), a list of those names, or
+        {name: bound [m, rad, N]}: each step's ``info`` holds ``constraint_values`` g = ``|v|`` - bound
+        (x and theta after the step, the force applied before the limit), ``constraint_violations``
+        (g >= 0), ``cost`` (how many are violated) and, on SwingUp, ``end_stop`` (the cart at a stop).
+        None (default): ``info`` stays empty
+    ``on_violation``
+        "cost" (default) or "terminate": a violated constraint ends the episode
+    ``end_stop_penalty``
+        SwingUp: subtracted from the reward at every step that ends at an end stop (default 0)
+
+    **Reset options** (``reset(options=...)``): ``"state"``, 4 numbers in the observation's order and
+    sign to start from; ``"low"``, ``"high"``, the bounds of the uniform start draw (not on SwingUp,
+    whose start is dm_control's).  Any other key is an error.
+
+    **Copies.** ``copy.copy``, ``copy.deepcopy`` and ``pickle`` give an environment of its own that
+    continues exactly as the original (a pygame window is not copied: the copy opens its own).
 """
 
 
@@ -491,7 +520,8 @@ class CartPoleBalanceEnv(_CartPoleEnv):
     Notes
     -----
     **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N]
-    (default 10 N); values outside are clipped.
+    (default 10 N); values outside are clipped.  ``action="normalized"``: ``Box(-1, 1)``, the
+    force over max_force, the form RL libraries expect (see the options).
 """
         + _OBS_DOC
         + """
@@ -530,7 +560,8 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
 
     Notes
     -----
-    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N].
+    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N];
+    ``action="normalized"``: ``Box(-1, 1)``, the form RL libraries expect (see the options).
 """
         + _OBS_DOC
         + """
@@ -547,7 +578,8 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
     0.01 N(0,1).
 
     **Episode end.** Truncation only, after 1000 steps of 10 ms (10 s, dm_control's time
-    limit).  (A non-finite state would terminate.)
+    limit).  (A non-finite state would terminate.)  The reward does not see the end stops: an
+    agent parked against one still earns upright * centered; ``end_stop_penalty`` charges it.
 """
         + _OPTIONS_DOC
     )
@@ -605,17 +637,50 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
         self._set_state(value, "[x, x_dot, theta, theta_dot]", from_obs=True)
 
     # Gymnasium's CartPoleEnv attributes, read from the plant and the options
-    x_threshold = property(lambda self: self.config.x_limit, doc="Termination at |x| > x_threshold [m].")
-    theta_threshold_radians = property(
-        lambda self: self.config.theta_limit, doc="Termination at |theta| > theta_threshold_radians [rad]."
-    )
-    force_mag = property(lambda self: self.config.max_force, doc="The force of an action [N].")
-    tau = property(lambda self: self.config.dt, doc="Seconds between state updates [s].")
-    kinematics_integrator = property(lambda self: self.config.integrator, doc='"euler", "semi-implicit" or "exact".')
-    gravity = property(lambda self: self.params.g, doc="g [m/s^2].")
-    masscart = property(lambda self: self.params.M, doc="The cart's mass M [kg].")
-    masspole = property(lambda self: self.params.m, doc="The pole's mass m [kg].")
-    length = property(lambda self: self.params.l, doc="Half the pole's length (pivot to centre of mass) [m].")
+    @property
+    def x_threshold(self) -> float:
+        """Termination at ``|x|`` > x_threshold [m] (the ``x_limit`` option)."""
+        return self.config.x_limit
+
+    @property
+    def theta_threshold_radians(self) -> float:
+        """Termination at ``|theta|`` > theta_threshold_radians [rad] (the ``theta_limit`` option)."""
+        return self.config.theta_limit
+
+    @property
+    def force_mag(self) -> float:
+        """The force of an action [N] (the ``max_force`` option)."""
+        return self.config.max_force
+
+    @property
+    def tau(self) -> float:
+        """Seconds between state updates [s] (the ``dt`` option)."""
+        return self.config.dt
+
+    @property
+    def kinematics_integrator(self) -> str:
+        """``"euler"``, ``"semi-implicit"`` or ``"exact"`` (the ``integrator`` option)."""
+        return self.config.integrator
+
+    @property
+    def gravity(self) -> float:
+        """g [m/s^2]."""
+        return self.params.g
+
+    @property
+    def masscart(self) -> float:
+        """The cart's mass M [kg]."""
+        return self.params.M
+
+    @property
+    def masspole(self) -> float:
+        """The pole's mass m [kg]."""
+        return self.params.m
+
+    @property
+    def length(self) -> float:
+        """Half the pole's length, pivot to centre of mass, l [m]."""
+        return self.params.l
 
     @property
     def total_mass(self) -> float:

@@ -4,7 +4,7 @@ safe-control-gym returns them) and what a reset may be asked (a start state,
 the bounds of the start draw).  Plain numpy after the compiled step, run only
 when the options ask for it.
 
-A constraint's value is g = |v| - bound for v the cart position x [m] after the
+A constraint's value is g = ``|v|`` - bound for v the cart position x [m] after the
 step (``track``), the pole angle theta [rad] after the step (``angle``, wrapped
 to [-pi, pi) on SwingUp) or the force the step applied before the limit
 (``force`` [N]); it is violated when g >= 0, the bound reached.  The cost is
@@ -96,8 +96,24 @@ class Signals:
         return np.abs(np.stack([x, theta, force], axis=-1))[..., self.index] - self.bounds
 
     def one(self, z, force: float, reward: float, terminated: bool):
-        """(reward, terminated, info) of a single step: ``z`` the state after it
-        (problem4 order), ``force`` the force it applied before the limit [N]."""
+        """The signals of a single step.
+
+        Parameters
+        ----------
+        z : ndarray, shape (4,)
+            The state after the step, problem4 order [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+        force : float
+            The force the step applied, before the limit [N].
+        reward : float
+            The step's reward before the end-stop penalty.
+        terminated : bool
+            Whether the task's own termination ended the episode.
+
+        Returns
+        -------
+        tuple of (float, bool, dict)
+            The reward, the termination and the info of the step.
+        """
         contact = self.end_stops and abs(z[2]) >= self.x_limit
         if contact and self.penalty:
             reward -= self.penalty
@@ -111,12 +127,29 @@ class Signals:
         return reward, terminated or (self.terminate and bool(violated.any())), info
 
     def vec(self, S, force, reset, reward, terminated, prev_done) -> tuple[dict, int]:
-        """The info of a vector step, its reward and termination changed in
-        place (``prev_done`` too: a row a violation ends resets at the next
-        step); returns (info, how many more rows finished).  ``S`` (4, N) the
-        states after the step, ``force`` (N,) the forces applied before the
-        limit, ``reset`` (N,) the rows that were put at their starts (no
-        signal: masked out, as Gymnasium's vector info marks present entries)."""
+        """The info of a vector step; its reward and termination are changed in place.
+
+        Parameters
+        ----------
+        S : ndarray, shape (4, N)
+            The states after the step, problem4 order [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
+        force : ndarray, shape (N,)
+            The forces applied, before the limit [N].
+        reset : ndarray of bool, shape (N,)
+            The rows put at their starts by this step (no signal: masked out, as Gymnasium's vector
+            info marks the entries present).
+        reward : ndarray, shape (N,)
+            The rewards, less the end-stop penalty on return.
+        terminated : ndarray of bool, shape (N,)
+            The terminations, with those by a violation on return.
+        prev_done : ndarray of bool, shape (N,)
+            The rows that reset at the next step, those a violation ended added on return.
+
+        Returns
+        -------
+        tuple of (dict, int)
+            The info, and how many more rows finished.
+        """
         live = ~reset
         contact = (np.abs(S[2]) >= self.x_limit) & live if self.end_stops else np.zeros_like(live)
         if self.penalty:
@@ -145,7 +178,18 @@ def finite_high(cfg: EnvConfig) -> np.ndarray:
     ones their negatives): twice the termination thresholds where the episode
     ends (Gymnasium's rule, so that the terminating observation is still
     inside), the track and pi on SwingUp (end stops, a wrapped angle), inf for
-    the velocities and wherever Gaussian sensor noise has no bound."""
+    the velocities and wherever Gaussian sensor noise has no bound.
+
+    Parameters
+    ----------
+    cfg : EnvConfig
+        The environment's options.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        [x [m], x_dot [m/s], theta [rad], theta_dot [rad/s]] upper bounds.
+    """
     inf = math.inf
     if cfg.task == "swingup":
         return np.array([inf if np.any(cfg.obs_noise) else cfg.x_limit, inf, math.pi, inf])
