@@ -360,16 +360,17 @@ def test_integrator_options_and_bad_options():
     for integrator in ("euler", "semi-implicit"):
         assert gap(integrator, 0.002) / gap(integrator, 0.001) == pytest.approx(2.0, rel=0.1)  # first order
     for bad, match in [
-        (dict(integrator="rk4"), "unknown integrator"),
-        (dict(reward="sparse"), "unknown reward"),
-        (dict(dt=0), "dt"),
-        (dict(max_force=-1), "max_force"),
-        (dict(randomize={"q": (0, 1)}), "unknown parameter 'q'"),
+        (dict(integrator="rk4"), "integrator must be one of exact, euler, semi-implicit, got 'rk4'"),
+        (dict(reward="sparse"), "reward must be one of alive, quadratic, got 'sparse'"),
+        (dict(dt=0), "dt must be > 0, got 0"),
+        (dict(max_force=-1), "max_force must be > 0, got -1"),
+        (dict(randomize={"q": (0, 1)}), "unknown key 'randomize.q'"),
         (dict(randomize={"M": (2, 1)}), "low <= high"),
         (dict(randomize={"M": (-1, 1)}), "parameter M"),
         (dict(params={"M": 0}), "parameter M"),
-        (dict(preset="nope"), "unknown preset"),
-        (dict(obs_noise=-1), "obs_noise"),
+        (dict(preset="nope"), "preset must be one of problem4, problem4-pid, gymnasium, got 'nope'"),
+        (dict(foo=1), "unknown key 'foo'; allowed in options: Q, R, action"),
+        (dict(obs_noise=-1), r"obs_noise\[0\] must be >= 0, got -1"),
     ]:
         with pytest.raises(InvpendError, match=match):
             gym.make("invpend/CartPoleBalance-v0", **bad)

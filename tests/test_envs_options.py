@@ -125,7 +125,7 @@ def test_a_normalized_action_is_the_force_over_its_limit(env_id):
     A = np.random.default_rng(1).uniform(-1, 1, (50, 3, 1)).astype(np.float32)
     for a in A:
         np.testing.assert_array_equal(vec.step(a)[0], ref.step(a.astype(float) * 10.0)[0])
-    with pytest.raises(InvpendError, match="action must be 'discrete'"):
+    with pytest.raises(InvpendError, match="action must be one of discrete, got 'normalized'"):
         _make(BRIDGE, action="normalized")
 
 

@@ -69,6 +69,11 @@ _OPTIONS_DOC = """
         force limit F_max [N]
     ``x_limit``, ``theta_limit``
         track half-length [m], fall angle [rad]
+    ``reward``
+        the reward, among those the environment offers (see **Rewards**)
+    ``Q``, ``R``
+        the quadratic reward's weights: Q on the observation (4 numbers, its diagonal, or 4x4; default
+        I), R on the force [1/N^2] (default 1)
     ``obs_noise``
         standard deviation of Gaussian sensor noise, one number or four (observation order)
     ``action_delay``
@@ -154,16 +159,6 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
     # the constraint signals and the end-stop penalty, None at the defaults (a step then pays nothing for them)
     env._signals = Signals(cfg) if cfg.constraints or cfg.end_stop_penalty else None
     return cfg
-
-
-def _sutton_barto(flag: bool | None, options: dict) -> dict:
-    """Gymnasium's keyword ``sutton_barto_reward`` as the ``reward`` option."""
-    if flag is None:
-        return options
-    want = "sutton-barto" if flag else "alive"
-    if options.get("reward", want) != want:
-        raise ModelError(f"sutton_barto_reward={flag} contradicts reward={options['reward']!r}: give one of them")
-    return {**options, "reward": want}
 
 
 def _wrap(theta):
@@ -623,7 +618,9 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
     _task = "gymnasium"
 
     def __init__(self, render_mode: str | None = None, sutton_barto_reward: bool | None = None, **options: Any):
-        super().__init__(render_mode, **_sutton_barto(sutton_barto_reward, options))
+        if sutton_barto_reward is not None:  # Gymnasium's keyword, an option of the spec like any other
+            options["sutton_barto_reward"] = sutton_barto_reward
+        super().__init__(render_mode, **options)
 
     @property
     def state(self) -> np.ndarray:
@@ -761,5 +758,6 @@ class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = 500, render_mode: str | None = None,
                  threads: bool | None = None, sutton_barto_reward: bool | None = None, **options: Any):  # fmt: skip
-        options = _sutton_barto(sutton_barto_reward, options)
+        if sutton_barto_reward is not None:
+            options["sutton_barto_reward"] = sutton_barto_reward
         super().__init__(num_envs, max_episode_steps, render_mode, threads, **options)

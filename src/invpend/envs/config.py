@@ -1,79 +1,25 @@
 """The options of the environments, validated once when an environment is made
-(nothing here runs per step)."""
+(nothing here runs per step): the typed specs of :mod:`invpend.specs.env_spec`
+(every option's default and bounds), resolved into what the environment and its
+compiled step read."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Mapping
 
 import numpy as np
 
 from .. import conventions
-from ..errors import ModelError, ParameterError
-from ..params import PARAMETER_NAMES, PENDULUMS, PRESETS, Params, with_pendulum
+from ..params import PARAMETER_NAMES, Params, with_pendulum
+from ..specs.env_spec import CONSTRAINTS, ENV_SPECS, GYMNASIUM_CARTPOLE, EnvSpec, validate
 from . import _kernels as k
 
-#: Gymnasium's CartPole-v1 plant (gymnasium/envs/classic_control/cartpole.py):
-#: masscart 1.0, masspole 0.1, length 0.5 ("actually half the pole's length"),
-#: gravity 9.8, no friction; its equations are those of a uniform rod
-#: (I = m (2 l)^2 / 12, J = I + m l^2 = 4/3 m l^2), so it runs with
-#: pendulum="uniform-rod".
-GYMNASIUM_CARTPOLE = Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0, g=9.8)
+__all__ = ["CONSTRAINTS", "ENV_SPECS", "GYMNASIUM_CARTPOLE", "EnvConfig", "configure", "obs_permutation"]
 
 OBS = conventions.GYMNASIUM
 
-#: defaults of each task; every one can be changed through ``gymnasium.make(id, **options)``
-TASKS: dict[str, dict] = {
-    # 10 N motor and +-0.8 m track of the shipped swing-up scenario; Gymnasium's 12 degrees and 20 ms
-    "balance": dict(
-        preset="problem4",
-        pendulum="inertia",
-        dt=0.02,
-        integrator="exact",
-        max_force=10.0,
-        x_limit=0.8,
-        theta_limit=12 * 2 * math.pi / 360,
-        reward="alive",
-        obs_dtype="float64",
-    ),
-    # dm_control's cartpole swingup: 10 ms control period, 10 s episodes, smooth reward
-    "swingup": dict(
-        preset="problem4",
-        pendulum="inertia",
-        dt=0.01,
-        integrator="exact",
-        max_force=10.0,
-        x_limit=0.8,
-        theta_limit=math.inf,
-        reward="smooth",
-        obs_dtype="float64",
-    ),
-    "gymnasium": dict(
-        preset="gymnasium",
-        pendulum="uniform-rod",
-        dt=0.02,
-        integrator="euler",
-        max_force=10.0,
-        x_limit=2.4,
-        theta_limit=12 * 2 * math.pi / 360,
-        reward="alive",
-        obs_dtype="float32",
-    ),
-}
-REWARDS = {"balance": ("alive", "quadratic"), "swingup": ("smooth",), "gymnasium": ("alive", "sutton-barto")}
 _REWARD_CODES = {"alive": k.ALIVE, "quadratic": k.QUADRATIC, "smooth": k.SMOOTH_UPRIGHT, "sutton-barto": k.SUTTON_BARTO}
 _TERMINATION = {"balance": k.TERM_LIMITS, "swingup": k.TERM_NEVER, "gymnasium": k.TERM_GYMNASIUM}
-
-
-def _positive(name: str, value, *, allow_inf: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ModelError(f"{name} must be a number, got {value!r}") from None
-    if not (v > 0 and (allow_inf or math.isfinite(v))) or math.isnan(v):
-        raise ModelError(f"{name} must be {'> 0' if allow_inf else 'finite and > 0'}, got {value!r}")
-    return v
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,11 +88,11 @@ class EnvConfig:
     obs_noise: np.ndarray
     action_delay: bool
     randomize: tuple[tuple[str, float, float], ...]
-    action: str = "force"
-    obs_dtype: str = "float64"
-    constraints: tuple[tuple[str, float], ...] = ()
-    on_violation: str = "cost"
-    end_stop_penalty: float = 0.0
+    action: str
+    obs_dtype: str
+    constraints: tuple[tuple[str, float], ...]
+    on_violation: str
+    end_stop_penalty: float
 
     @property
     def end_stops(self) -> bool:
@@ -211,216 +157,68 @@ class EnvConfig:
         return rows
 
 
-def configure(
-    task: str,
-    *,
-    preset: str | None = None,
-    params: Params | Mapping[str, float] | None = None,
-    pendulum: str | None = None,
-    dt: float | None = None,
-    integrator: str | None = None,
-    max_force: float | None = None,
-    x_limit: float | None = None,
-    theta_limit: float | None = None,
-    reward: str | None = None,
-    Q=None,
-    R: float | None = None,
-    obs_noise=0.0,
-    action_delay: bool = False,
-    randomize: Mapping[str, tuple[float, float]] | None = None,
-    action: str | None = None,
-    obs_dtype=None,
-    constraints=None,
-    on_violation: str = "cost",
-    end_stop_penalty: float = 0.0,
-) -> EnvConfig:
-    """Validate the options of ``task`` ("balance", "swingup", "gymnasium").
+def configure(task: str, **options) -> EnvConfig:
+    """Validate the options of ``task`` ("balance", "swingup", "gymnasium") and resolve them.
 
-    ``params`` is a :class:`~invpend.params.Params` or a mapping of fields
-    replacing the preset's; ``pendulum`` one of ``invpend.params.PENDULUMS``;
-    ``obs_noise`` the standard deviation of Gaussian sensor noise on each
-    observation entry (a number or 4 numbers in observation order);
-    ``randomize`` maps parameter names to (low, high) ranges drawn uniformly at
-    every reset.
+    Every option, its default and its bounds are the fields of the task's spec
+    (:data:`invpend.specs.env_spec.ENV_SPECS`; the environments' docstrings list them).
 
     Parameters
     ----------
     task : str
         ``balance``, ``swingup`` or ``gymnasium``.
-    preset : str, optional
-        Parameter preset (the task's default when None).
-    params : Params or mapping of str to float, optional
-        The plant, or fields replacing the preset's (SI units).
-    pendulum : str, optional
-        ``inertia``, ``point-mass`` or ``uniform-rod`` (:data:`invpend.params.PENDULUMS`).
-    dt : float, optional
-        Control period [s]: the force is held over it.
-    integrator : str
-        ``exact`` (the DOP853 pair at the engine's tolerances), or Gymnasium's ``euler`` or ``semi-implicit``.
-    max_force : float
-        Force limit F_max [N].
-    x_limit : float
-        Track half-length [m].
-    theta_limit : float
-        Fall angle [rad].
-    reward : str
-        The reward (``alive``, ``quadratic``, ``smooth``, ``sutton-barto``, as the task allows).
-    Q : ndarray, shape (4, 4)
-        Weight of the quadratic reward on the observation [x, x_dot, theta, theta_dot].
-    R : float
-        Weight of the quadratic reward on the force [1/N^2].
-    obs_noise : ndarray, shape (4,)
-        Standard deviations of the sensor noise, observation order [m, m/s, rad, rad/s].
-    action_delay : bool
-        Each step applies the previous step's action.
-    randomize : mapping of str to (float, float), optional
-        Parameter ranges (SI units) drawn uniformly at every reset.
-    action : {"force", "normalized"}, optional
-        The action's unit: the force [N], or [-1, 1] times max_force (the bridge: 0 / 1 only).
-    obs_dtype : {"float32", "float64"}, optional
-        The observations' dtype (the task's default when None: float32 for the bridge).
-    constraints : bool, sequence of str or mapping of str to float, optional
-        Constraints reported each step: True for all three at the env's own limits, names
-        among "track", "angle", "force", or a mapping of names to bounds [m, rad, N]
-        (None: the env's limit: x_limit, theta_limit, max_force).
-    on_violation : {"cost", "terminate"}
-        What a violated constraint does besides its cost.
-    end_stop_penalty : float
-        Reward subtracted at each step that ends at an end stop (SwingUp only), >= 0.
+    **options : object
+        The make options (``gymnasium.make(id, **options)``).
 
     Returns
     -------
     EnvConfig
-        The validated options (defaults filled in).
+        The validated options, defaults filled in, resolved.
     """
-    d = TASKS[task]
-    preset_name = d["preset"] if preset is None else preset
-    if isinstance(params, Params):
-        if preset is not None:
-            raise ModelError("give either preset or a Params object as params, not both")
-        base = params
-    else:
-        if preset_name == "gymnasium":
-            base = GYMNASIUM_CARTPOLE
-        elif preset_name in PRESETS:
-            base = PRESETS[preset_name]
-        else:
-            raise ParameterError(f"unknown preset {preset_name!r}; known: {', '.join([*PRESETS, 'gymnasium'])}")
-        if params:
-            if not isinstance(params, Mapping):
-                raise ParameterError(
-                    f"params must be Params or a mapping of parameter names to numbers, got {params!r}"
-                )
-            base = base.replace(**dict(params))
-    pendulum = d["pendulum"] if pendulum is None else pendulum
-    if pendulum not in PENDULUMS:
-        raise ParameterError(f"unknown pendulum {pendulum!r}; known: {', '.join(PENDULUMS)}")
-    integrator = d["integrator"] if integrator is None else integrator
-    if integrator not in k.INTEGRATORS:
-        raise ModelError(f"unknown integrator {integrator!r}; known: {', '.join(k.INTEGRATORS)}")
-    reward = d["reward"] if reward is None else reward
-    if reward not in REWARDS[task]:
-        raise ModelError(f"unknown reward {reward!r} for this environment; known: {', '.join(REWARDS[task])}")
-    Qm = np.eye(4) if Q is None else np.asarray(Q, dtype=float)
-    if Qm.shape == (4,):
-        Qm = np.diag(Qm)
-    if Qm.shape != (4, 4) or not np.all(np.isfinite(Qm)) or not np.allclose(Qm, Qm.T):
-        raise ModelError("Q must be 4 numbers (its diagonal) or a symmetric 4x4 matrix, in observation order")
-    R = 1.0 if R is None else float(R)
-    if not (R >= 0 and math.isfinite(R)):
-        raise ModelError(f"R must be finite and >= 0, got {R!r}")
-    noise = np.broadcast_to(np.asarray(obs_noise, dtype=float), (4,)).copy() if np.ndim(obs_noise) <= 1 else None
-    if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-        raise ModelError(f"obs_noise must be a standard deviation >= 0 or 4 of them, got {obs_noise!r}")
-    ranges = []
-    randomize = dict(randomize or {})
-    for name in randomize:
-        if name not in PARAMETER_NAMES:
-            raise ParameterError(f"unknown parameter {name!r} in randomize; known: {', '.join(PARAMETER_NAMES)}")
-    for name in (n for n in PARAMETER_NAMES if n in randomize):
-        rng = randomize[name]
-        if name == "I" and pendulum != "inertia":
-            raise ParameterError(f"pendulum {pendulum} sets I itself; randomise I only with pendulum='inertia'")
-        try:
-            lo, hi = (float(v) for v in rng)
-        except (TypeError, ValueError):
-            raise ParameterError(f"randomize[{name!r}] must be (low, high), got {rng!r}") from None
-        if not lo <= hi:
-            raise ParameterError(f"randomize[{name!r}] must have low <= high, got ({lo}, {hi})")
-        base.replace(**{name: lo}), base.replace(**{name: hi})  # both ends are valid parameters
-        ranges.append((name, lo, hi))
-    cfg = EnvConfig(
+    return from_spec(task, validate(task, options))
+
+
+def from_spec(task: str, spec: EnvSpec) -> EnvConfig:
+    """The resolved options of a validated spec.
+
+    Parameters
+    ----------
+    task : str
+        ``balance``, ``swingup`` or ``gymnasium``.
+    spec : EnvSpec
+        The validated options.
+
+    Returns
+    -------
+    EnvConfig
+        What the environment and its compiled step read.
+    """
+    return EnvConfig(
         task=task,
-        base=base,
-        pendulum=pendulum,
-        dt=_positive("dt (the control period [s])", d["dt"] if dt is None else dt),
-        integrator=integrator,
-        max_force=_positive("max_force [N]", d["max_force"] if max_force is None else max_force),
-        x_limit=_positive("x_limit [m]", d["x_limit"] if x_limit is None else x_limit, allow_inf=True),
-        theta_limit=_positive(
-            "theta_limit [rad]", d["theta_limit"] if theta_limit is None else theta_limit, allow_inf=True
-        ),
-        reward=reward,
-        Q=Qm,
-        R=R,
-        obs_noise=noise,
-        action_delay=bool(action_delay),
-        randomize=tuple(ranges),
-        **_signal_options(task, d, action, obs_dtype, on_violation, end_stop_penalty),
+        base=spec.base(),
+        pendulum=spec.pendulum,
+        dt=spec.dt,
+        integrator=spec.integrator,
+        max_force=spec.max_force,
+        x_limit=spec.x_limit,
+        theta_limit=spec.theta_limit,
+        reward=spec.reward,
+        Q=np.array(spec.Q),
+        R=spec.R,
+        obs_noise=np.array(spec.obs_noise),
+        action_delay=spec.action_delay,
+        randomize=tuple((name, *spec.randomize[name]) for name in _in_order(spec.randomize)),
+        action=spec.action,
+        obs_dtype=spec.obs_dtype,
+        constraints=spec.constraint_bounds(),
+        on_violation=spec.on_violation,
+        end_stop_penalty=spec.end_stop_penalty,
     )
-    cfg = dataclasses.replace(cfg, constraints=_constraints(constraints, cfg))
-    with_pendulum(base, pendulum)  # raises if the pendulum model does not apply to the base
-    return cfg
 
 
-#: the constraints' names, in the order the info arrays hold them, and the limit each defaults to
-CONSTRAINTS = {"track": "x_limit", "angle": "theta_limit", "force": "max_force"}
-
-
-def _signal_options(task: str, d: dict, action, obs_dtype, on_violation, end_stop_penalty) -> dict:
-    """The options of the action's unit, the observation's dtype and the safe-RL signals, validated."""
-    default_action = "discrete" if task == "gymnasium" else "force"
-    action = default_action if action is None else action
-    allowed = (default_action,) if task == "gymnasium" else ("force", "normalized")
-    if action not in allowed:
-        raise ModelError(f"action must be {' or '.join(map(repr, allowed))} for this environment, got {action!r}")
-    dtype = d["obs_dtype"] if obs_dtype is None else obs_dtype
-    try:
-        dtype = np.dtype(dtype).name
-    except TypeError:
-        dtype = None
-    if dtype not in ("float32", "float64"):
-        raise ModelError(f"obs_dtype must be 'float32' or 'float64', got {obs_dtype!r}")
-    if on_violation not in ("cost", "terminate"):
-        raise ModelError(f"on_violation must be 'cost' or 'terminate', got {on_violation!r}")
-    penalty = float(end_stop_penalty) if isinstance(end_stop_penalty, int | float) else math.nan
-    if not (penalty >= 0 and math.isfinite(penalty)):
-        raise ModelError(f"end_stop_penalty must be a finite number >= 0, got {end_stop_penalty!r}")
-    if penalty and task != "swingup":
-        raise ModelError("end_stop_penalty applies to SwingUp only (the other tracks end the episode at their ends)")
-    return dict(action=action, obs_dtype=dtype, on_violation=on_violation, end_stop_penalty=penalty)
-
-
-def _constraints(constraints, cfg: EnvConfig) -> tuple[tuple[str, float], ...]:
-    """``(name, bound)`` pairs in CONSTRAINTS order from the ``constraints`` option."""
-    if constraints is None or constraints is False:
-        return ()
-    if constraints is True:
-        constraints = dict.fromkeys(CONSTRAINTS)
-    elif isinstance(constraints, str) or not isinstance(constraints, Mapping | list | tuple):
-        raise ModelError(f"constraints must be True, names or a mapping of names to bounds, got {constraints!r}")
-    elif not isinstance(constraints, Mapping):
-        constraints = dict.fromkeys(constraints)
-    unknown = [n for n in constraints if n not in CONSTRAINTS]
-    if unknown or not constraints:
-        raise ModelError(f"unknown constraint {unknown[0] if unknown else None!r}; known: {', '.join(CONSTRAINTS)}")
-    out = []
-    for name, limit in CONSTRAINTS.items():
-        if name in constraints:
-            bound = constraints[name]
-            bound = getattr(cfg, limit) if bound is None else _positive(f"constraints[{name!r}]", bound, allow_inf=True)
-            out.append((name, bound))
-    return tuple(out)
+def _in_order(randomize: dict) -> list[str]:
+    """The randomised parameters in PARAMETER_NAMES order (the order they are drawn in)."""
+    return [name for name in PARAMETER_NAMES if name in randomize]
 
 
 def obs_permutation() -> tuple[np.ndarray, np.ndarray]:
