@@ -84,16 +84,25 @@ class Signals:
         self.names = tuple(name for name, _ in cfg.constraints)
         self.index = np.array([list(CONSTRAINTS).index(name) for name in self.names], dtype=np.int64)
         self.bounds = np.array([bound for _, bound in cfg.constraints])
+        self._pairs = tuple(zip(self.index.tolist(), self.bounds.tolist()))
         self.terminate = cfg.on_violation == "terminate"
         self.penalty = cfg.end_stop_penalty
         self.end_stops = cfg.end_stops
         self.wrap = cfg.task == "swingup"
         self.x_limit = cfg.x_limit
 
-    def _values(self, theta, x, force):
-        if self.wrap:
-            theta = theta - 2 * np.pi * np.floor((theta + np.pi) / (2 * np.pi))
-        return np.abs(np.stack([x, theta, force], axis=-1))[..., self.index] - self.bounds
+    def _values(self, theta, x, force) -> np.ndarray:
+        """(N, k) constraint values of N states, only the constraints asked computed."""
+        values = np.empty((len(x), len(self.names)))
+        for j, (i, bound) in enumerate(zip(self.index, self.bounds)):
+            if i == 0:
+                v = x
+            elif i == 1:
+                v = theta - 2 * np.pi * np.floor((theta + np.pi) / (2 * np.pi)) if self.wrap else theta
+            else:
+                v = force
+            np.subtract(np.abs(v), bound, out=values[:, j])
+        return values
 
     def one(self, z, force: float, reward: float, terminated: bool):
         """The signals of a single step.
@@ -119,9 +128,15 @@ class Signals:
             reward -= self.penalty
         if not self.names:
             return reward, terminated, {}
-        values = self._values(z[0], z[2], force)
+        # in Python floats (numpy on three numbers cost more than the step), the vector form's arithmetic
+        theta = float(z[0])
+        if self.wrap:
+            theta = theta - 2 * math.pi * math.floor((theta + math.pi) / (2 * math.pi))
+        v = (abs(float(z[2])), abs(theta), abs(force))
+        g = [v[i] - bound for i, bound in self._pairs]
+        values = np.array(g)
         violated = values >= 0
-        info = {"constraint_values": values, "constraint_violations": violated, "cost": float(violated.sum())}
+        info = {"constraint_values": values, "constraint_violations": violated, "cost": float(sum(q >= 0 for q in g))}
         if self.end_stops:
             info["end_stop"] = bool(contact)
         return reward, terminated or (self.terminate and bool(violated.any())), info
