@@ -1,4 +1,5 @@
 import json
+import math
 import subprocess
 import sys
 
@@ -75,15 +76,28 @@ def test_lqr_q_options(capsys, tmp_path):
     assert a["R"] == [[0.5]]
 
 
+def _half_unit(value: float, digits: int) -> float:
+    """Half a unit in the last of ``digits`` significant digits of ``value``: its rounding error."""
+    return 0.5 * 10.0 ** (math.floor(math.log10(abs(value))) - digits + 1)
+
+
 def test_pid_json(capsys, seed001):
     d = run_json(capsys, "pid")
     for key in ("P_pend", "P_cart", "T1", "T2", "T1_poles", "T2_poles", "T1_stable", "T2_stable"):
         assert key in d
     assert d["T1_stable"] is True and d["T2_stable"] is False
     assert d["parameters"]["I"] == 0.014  # problem4-pid is the pid default
-    num, den = np.array(d["T1"]["num"]), np.array(d["T1"]["den"])
+    # the seed prints 4 significant digits of num and den with den[0] != 1; the CLI's are monic: the
+    # seed's quotient is good to the half-units of its two rounded factors, and so must the CLI's be
     ref = seed001["T1"]
-    np.testing.assert_allclose(num / den[0], np.array(ref["num"]) / ref["den"][0], rtol=2e-3)
+    digits = ref["printed_significant_digits"]
+    den0 = ref["den"][0]
+    for key in ("num", "den"):
+        got = np.array(d["T1"][key])
+        want = np.array(ref[key]) / den0
+        tol = [abs(w) * (_half_unit(v, digits) / abs(v) + _half_unit(den0, digits) / abs(den0)) if v else 0.0
+               for v, w in zip(ref[key], want)]  # fmt: skip
+        assert np.all(np.abs(got - want) <= np.array(tol) + 1e-15), (key, got, want, tol)
     assert "phi = -theta" in d["angle_convention"]
 
 
@@ -287,3 +301,109 @@ def test_derive_errors(capsys, tmp_path):
     assert code == 2 and "--matrices" in err
     code, _, err = run(capsys, "derive", "--out", str(tmp_path))
     assert code == 2 and "is a folder" in err
+
+
+def test_simulate_without_out_writes_its_own_folder_not_reproduces(capsys, tmp_path, monkeypatch):
+    """Issue 26: `invpend simulate lqr` with no --out writes out/lqr/, leaving ./out (where
+    `make run`'s reproduce writes summary.json and its figures) as it was."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "summary.json").write_text('{"from": "reproduce"}\n')
+    code, out, err = run(capsys, "simulate", "lqr")
+    assert code == 0, err
+    assert (tmp_path / "out" / "summary.json").read_text() == '{"from": "reproduce"}\n'
+    summary = json.loads((tmp_path / "out" / "lqr" / "summary.json").read_text())
+    assert summary["scenario"]["name"] == "lqr"
+    assert "out/lqr/summary.json" in out
+
+
+def test_reproduce_tables_name_the_magnitude_and_pids_read_as_written(capsys, tmp_path):
+    """Issue 26: the metrics' peak is python-control's step_info Peak, max |y| (the LQR step's x
+    peaks at +1.012 while it ends at -1): the column says |peak|.  The double PID's cart loop
+    (seed 001's gains kp = -10.5, ki = -3.5, kd = -13.5) reads as a person writes it."""
+    code, out, _ = run(capsys, "reproduce", "--out", str(tmp_path / "o"))
+    assert code == 0
+    assert "overshoot[%]  |peak|" in out and "  peak  " not in out
+    assert "cart loop C(s) = -10.5 - 3.5/s - 13.5 s" in out and "+ -" not in out
+    code, out, _ = run(capsys, "pid", "--kp", "80", "--ki", "0", "--kd", "20")
+    assert "PID C(s) = 80 + 20 s" in out
+
+
+def test_simulate_tracking_says_first_move_magnitudes_and_six_digit_gains(capsys, tmp_path):
+    """Issue 26: with the seed's u = -K z + r the cart ends at -0.2 m for a +0.2 m step, but it
+    first moves towards it: the line says "first moves".  The gains print to 6 significant digits
+    (the design record's K, from summary.json), the metrics' peaks as |peak|."""
+    code, out, err = run(capsys, "simulate", "tracking", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    methods = [line for line in out.splitlines() if "final x =" in line]
+    assert len(methods) == 3 and all("cart first moves" in line for line in methods)
+    assert "towards the target, final x = -0.2 m" in methods[0]
+    metrics = [line for line in out.splitlines() if line.startswith("  theta ") or line.startswith("  x ")]
+    assert metrics and all("|peak|" in line for line in metrics)
+    K = json.loads((tmp_path / "o" / "summary.json").read_text())["design"]["K"]
+    line = next(line for line in out.splitlines() if line.startswith("controller:"))
+    shown = line.split("K=[", 1)[1].split("]", 1)[0]
+    assert shown == ", ".join(f"{k:.6g}" for k in np.ravel(K))
+
+
+def _independent_swing_up_handover():
+    """The energy swing-up of the shipped `swing-up` scenario, written out here from its settings
+    (Astrom and Furuta's x'' = k E sign(theta' cos theta), clipped to a_max, minus kx x + kv x', as
+    a force through the cart equation, which is affine in F) and integrated by scipy's DOP853 up to
+    the catch region (|theta| < 0.35 rad, |theta'| < 3 rad/s); the catching LQR's K from scipy's
+    Riccati solver on a finite-difference linearisation.  Returns (hand-over time, LQR force there)."""
+    from scipy.integrate import solve_ivp
+    from scipy.linalg import solve_continuous_are
+
+    from invpend.models.nonlinear import state_derivative
+    from invpend.params import PRESETS
+
+    P = PRESETS["problem4"]
+    k, a_max, kx, kv, u_max = 8.0, 8.0, 2.0, 2.0, 10.0
+
+    def f(z, u):
+        return np.asarray(state_derivative(P, z, u), float)
+
+    eps = 1e-6
+    A = np.column_stack([(f(eps * e, 0.0) - f(-eps * e, 0.0)) / (2 * eps) for e in np.eye(4)])
+    B = ((f(np.zeros(4), eps) - f(np.zeros(4), -eps)) / (2 * eps))[:, None]
+    R = np.array([[0.1]])
+    K = np.linalg.solve(R, B.T @ solve_continuous_are(A, B, np.diag([10.0, 1, 10, 1]), R))[0]
+
+    def swing_force(z):
+        th, thd, x, xd = z
+        E = 0.5 * (P.I + P.m * P.l**2) * thd**2 + P.m * P.g * P.l * (np.cos(th) - 1)
+        a = np.clip(k * E * (1.0 if thd * np.cos(th) >= 0 else -1.0), -a_max, a_max) - kx * x - kv * xd
+        f0, f1 = f(z, 0.0)[3], f(z, 1.0)[3]
+        return np.clip((a - f0) / (f1 - f0), -u_max, u_max)
+
+    def catch(t, z):
+        return max(abs(np.arctan2(np.sin(z[0]), np.cos(z[0]))) - 0.35, abs(z[1]) - 3.0)
+
+    catch.terminal = True
+    sol = solve_ivp(
+        lambda t, z: f(z, swing_force(z)), (0, 12), [np.pi, 0, 0, 0], method="DOP853", rtol=1e-10, atol=1e-12,
+        events=catch, max_step=0.01,
+    )  # fmt: skip
+    z = sol.y_events[0][0]
+    z = np.r_[np.arctan2(np.sin(z[0]), np.cos(z[0])), z[1:]]
+    return sol.t_events[0][0], float(np.clip(-K @ z, -u_max, u_max))
+
+
+def test_swing_up_peak_force_is_the_catching_lqrs_first_force_everywhere(capsys, tmp_path):
+    """Issue 26: 8.44 N (simulate, max |u| on a 1 ms grid), 8.26 N (mpc-study, on a 5 ms grid):
+    both sampled the force after its largest value, the catching LQR's first force at the
+    hand-over, between two rows.  Independently (scipy): hand-over at 6.8879 s, force -8.4506 N."""
+    from invpend.documents import mpc_study
+
+    t_switch, u_switch = _independent_swing_up_handover()
+    assert t_switch == pytest.approx(6.8879, abs=1e-4) and abs(u_switch) > 8.44
+    code, out, err = run(capsys, "simulate", "swing-up", "--out", str(tmp_path / "o"))
+    assert code == 0, err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["swing_up"]["handover"]["time"] == pytest.approx(t_switch, abs=1e-6)
+    assert summary["swing_up"]["peak_force"] == pytest.approx(abs(u_switch), abs=1e-5)
+    assert summary["max_abs_u"] == summary["swing_up"]["peak_force"]
+    assert f"peak force {abs(u_switch):.3g} N" in out and f"max |u| = {abs(u_switch):.4g} N" in out
+    row = mpc_study._metrics(mpc_study.swing_up_run("swing-up"))  # the mpc-study table's row
+    assert row["peak_force_N"] == pytest.approx(abs(u_switch), abs=1e-5)

@@ -252,8 +252,15 @@ def test_a_free_swing_alone_cannot_tell_the_mass_scale():
     decay file alone cannot fit all five (a property of these data, found by the rank: the
     same request on chirp + decay succeeds in the test above)."""
     decay = data.read(SHIPPED / "decay.csv")
-    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns.*--fix l=VALUE"):
+    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns") as info:
         fit.identify([decay], fit=("M", "b", "l", "I", "c"), params=GUESS, fixed={"m": 0.23})
+    # the message names the one combination it cannot see, not the ones it can, and proposes a
+    # parameter that lies in it
+    text = str(info.value)
+    assert "cannot determine is the common scale of M + m, m l, I + m l^2, b and c" in text
+    assert "no experiment has an input" in text
+    fix = text.rsplit("--fix ", 1)[1].split("=")[0]
+    assert fix in ("M", "b", "l", "I", "c") and "fix one of M, b, l, I, c" in text
     t = synthetic.time_stamps(3.0, 50.0)
     still = synthetic.experiment("still", t, np.zeros_like(t), [np.pi, 0, 0, 0], TRUTH, seed=0)
     with pytest.raises(IdentifiabilityError, match="determine none of the parameters"):
@@ -359,7 +366,7 @@ def test_identify_command_writes_summary_figures_and_a_preset_every_command_read
     # and a scenario's plant reads it too
     sc = tmp_path / "s.toml"
     sc.write_text(f'[plant]\npreset_file = "{preset}"\n[controller]\ntype = "lqr"\n[simulation]\nduration = 1.0\n')
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     assert scenarios.load(str(sc)).loop.params.M == pytest.approx(p["M"])
 
@@ -408,10 +415,11 @@ def test_voltage_model_is_the_force_model_with_motor_damping_and_gain(capsys, tm
 
 # ---------------------------------------------------------------- the README walkthrough
 def _walkthrough() -> list[str]:
-    """The README's design-to-rig walkthrough: the shell lines of its code block, as written."""
+    """The identification guide's design-to-rig walkthrough (from the README, issue 26): the shell
+    lines of its code block, as written."""
     from pathlib import Path
 
-    text = (Path(__file__).parents[1] / "README.md").read_text()
+    text = (Path(__file__).parents[1] / "docs" / "guide" / "identification.md").read_text()
     start = text.index("**Walkthrough**")
     block = text[text.index("```\n", start) + 4 :]
     block = block[: block.index("```")]
@@ -450,7 +458,7 @@ def test_the_readme_walkthrough_runs_end_to_end_as_written(capsys, tmp_path, mon
     assert (rig / "identified.toml").exists() and (rig / "robustness.toml").exists()
     assert "INVPEND_K[4]" in (rig / "gains.h").read_text()
     # the values the README quotes after step 1 are this fit's (rounded as printed there)
-    readme = (root / "README.md").read_text()
+    readme = (root / "docs" / "guide" / "identification.md").read_text()
     i = readme.index("# 1. identify")
     step1 = readme[i : readme.index("# 2.", i)]
     quoted = {k: (v, se) for k, v, se in re.findall(r"(\b[MblIc]) = ([0-9.]+) ± ([0-9.]+) (?:kg|N|m\b)", step1)}

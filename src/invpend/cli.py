@@ -90,7 +90,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios")
     p.add_argument("--schema", action="store_true", help="print the JSON Schema of a scenario file")
-    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
+    p.add_argument(
+        "--out", default=None, metavar="DIR", help="output folder (default ./out/SCENARIO, the scenario's name)"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
     p = sub.add_parser("diagram", help="block diagram of a scenario's closed loop (PNG or SVG)")
@@ -132,12 +134,12 @@ def parser() -> argparse.ArgumentParser:
         "--format",
         default=None,
         choices=["csv", "parquet"],
-        help="results.csv, or a Parquet dataset results/ (one file per chunk, written as chunks finish; "
-        "the default above 200000 runs; needs invpend[parquet])",
+        help="results.csv, or above 200000 runs (or with --resume) a dataset results/ of one file per chunk, "
+        "written as chunks finish (Parquet by default where invpend[parquet] is installed, else CSV)",
     )
-    p.add_argument("--chunk", type=int, default=None, metavar="N", help="runs per chunk (task, Parquet file)")
+    p.add_argument("--chunk", type=int, default=None, metavar="N", help="runs per chunk (task, dataset file)")
     p.add_argument(
-        "--resume", action="store_true", help="finish a killed Parquet sweep in --out: run only the missing chunks"
+        "--resume", action="store_true", help="finish a killed sweep's dataset in --out: run only the missing chunks"
     )
 
     p = sub.add_parser(
@@ -198,7 +200,7 @@ def _options(ns):
 
 def _model_dict(model, *, transfer_functions: bool = True) -> dict:
     from . import analysis
-    from .files import serialize
+    from .writers import serialize
 
     out = {"source": model.source}
     if model.params is not None:
@@ -215,7 +217,7 @@ def _model_dict(model, *, transfer_functions: bool = True) -> dict:
 
 def _emit(ns, data: dict, text: str) -> None:
     if ns.json:
-        from .files.outputs import dumps
+        from .writers.outputs import dumps
 
         sys.stdout.write(dumps(data))
     else:
@@ -240,8 +242,8 @@ def cmd_model(ns) -> None:
         The parsed arguments.
     """
     from . import analysis
-    from .files import serialize
     from .models.build import build
+    from .writers import serialize
 
     model = build(_options(ns))
     text = _header(model) + "\n" + serialize.format_model(model.sys, analysis.structure(model.sys))
@@ -251,8 +253,8 @@ def cmd_model(ns) -> None:
 def _q_matrix(ns, n: int):
     import numpy as np
 
+    from . import readers
     from .errors import DesignError
-    from .files import readers
 
     if ns.q_diag is not None:
         try:
@@ -281,8 +283,8 @@ def cmd_lqr(ns) -> None:
         The parsed arguments.
     """
     from .design.lqr import lqr
-    from .files import serialize
     from .models.build import build
+    from .writers import serialize
 
     model = build(_options(ns))
     design = lqr(model.lin, Q=_q_matrix(ns, model.lin.nstates), R=[[ns.r]])
@@ -322,9 +324,9 @@ def cmd_pid(ns) -> None:
         The parsed arguments.
     """
     from .design.pid import PID, angle_pid, impulse_final_value
-    from .files import serialize
     from .models import transfer
     from .models.build import build
+    from .writers import serialize
 
     model = build(_options(ns))
     given = {k: getattr(ns, k) for k in ("kp", "ki", "kd", "tau") if getattr(ns, k) is not None}
@@ -382,7 +384,7 @@ def cmd_reproduce(ns) -> None:
     matplotlib.use("Agg")
     from . import plotting
     from .documents import problem4
-    from .files import outputs
+    from .writers import outputs
 
     outputs.check_folder(Path(ns.out))
     study = problem4.reproduce()
@@ -411,9 +413,9 @@ def cmd_derive(ns) -> None:
     """
     from .documents import derivation as derivation_doc
     from .errors import ModelError
-    from .files import outputs
     from .models import symbolic
     from .params import build_params
+    from .writers import outputs
 
     opts = _options(ns)
     if opts.matrices is not None:
@@ -439,13 +441,13 @@ def cmd_simulate(ns) -> None:
         The parsed arguments.
     """
     if ns.schema:
-        from .files.outputs import dumps
         from .specs.scenario_spec import json_schema
+        from .writers.outputs import dumps
 
         sys.stdout.write(dumps(json_schema()))
         return
     if ns.list:
-        from .specs import scenarios
+        from .app import scenarios
 
         shipped = scenarios.shipped()
         for name in shipped:  # the descriptions only: no need to design every controller
@@ -456,22 +458,26 @@ def cmd_simulate(ns) -> None:
         from .errors import InputFileError
 
         raise InputFileError("simulate needs a scenario file or name (see invpend simulate --list)")
-    from .files import outputs, run_outputs
     from .plotting.renderer import Renderer
+    from .writers import outputs, run_outputs
 
-    outputs.check_folder(Path(ns.out))
+    out = None if ns.out is None else Path(ns.out)
+    if out is not None:
+        outputs.check_folder(out)
     # the figures are drawn in other processes, forked before anything heavy is imported here
     # (matplotlib is imported there) while this one imports numba and runs the loop; the block
     # diagram, known from the scenario, goes first
     with Renderer.start() as renderer:
-        from .sim import runner
-        from .specs import scenarios
+        from .app import runner, scenarios
 
         scenario = scenarios.load(ns.scenario)
+        if out is None:  # the scenario's own folder: not ./out, where `invpend reproduce` writes
+            out = outputs.default_folder(scenario.name)
+            outputs.check_folder(out)
         run_outputs.writers(run_outputs.scenario_outputs(scenario), renderer)
         result = runner.run(scenario)
         summary = result.summary()
-        written = outputs.write_all(Path(ns.out), run_outputs.writers(run_outputs.outputs(result, summary), renderer))
+        written = outputs.write_all(out, run_outputs.writers(run_outputs.outputs(result, summary), renderer))
     text = runner.format_summary(result, summary)
     _emit(ns, summary, text + "\nwritten:\n" + "\n".join(f"  {p}" for p in written))
 
@@ -487,10 +493,10 @@ def cmd_diagram(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from .app import scenarios
     from .errors import InputFileError
-    from .files import outputs
     from .plotting.diagram import diagram_figure
-    from .specs import scenarios
+    from .writers import outputs
 
     out = Path(ns.out)
     if out.suffix.lower() not in (".png", ".svg"):
@@ -512,11 +518,11 @@ def cmd_animate(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from .app import scenarios
     from .errors import InputFileError
-    from .files import outputs
     from .plotting.animation import animate
     from .sim.loop import simulate
-    from .specs import scenarios
+    from .writers import outputs
 
     out = Path(ns.out)
     if out.suffix.lower() not in (".gif", ".mp4"):
@@ -543,9 +549,9 @@ def cmd_report(ns) -> None:
     ns : argparse.Namespace
         The parsed arguments.
     """
+    from .app import scenarios
     from .documents import report
-    from .files.outputs import check_folder
-    from .specs import scenarios
+    from .writers.outputs import check_folder
 
     check_folder(Path(ns.out))
     for name in ns.scenario or ():
@@ -579,12 +585,12 @@ def cmd_sweep(ns) -> None:
         The parsed arguments.
     """
     if ns.schema:
-        from .files.outputs import dumps
         from .specs.sweep_spec import json_schema
+        from .writers.outputs import dumps
 
         sys.stdout.write(dumps(json_schema()))
         return
-    from .sim import sweeps
+    from .app import sweeps
 
     if ns.list:
         for name, path in sweeps.shipped().items():
@@ -596,34 +602,21 @@ def cmd_sweep(ns) -> None:
 
         raise InputFileError("sweep needs a spec file or name (see invpend sweep --list)")
     sweeps.check_client_args(ns.workers, ns.scheduler)
-    from .files.outputs import check_folder
+    from .writers.outputs import check_folder
 
     check_folder(Path(ns.out))
     data, name = sweeps.load_spec(ns.spec)
     job = sweeps.plan(data, name)
-    fmt = ns.format or ("parquet" if job.runs > sweeps.CSV_MAX or ns.resume else "csv")
-    if fmt == "csv" and job.runs > sweeps.CSV_MAX:
-        raise InvpendError(f"a sweep of {job.runs} runs (over {sweeps.CSV_MAX}) writes Parquet: --format parquet")
     if ns.chunk is not None and ns.chunk < 1:
         raise InvpendError(f"--chunk must be >= 1, got {ns.chunk}")
-    if ns.resume and fmt != "parquet":
-        raise InvpendError("--resume continues a Parquet sweep: --format parquet")
-    folder = None
-    if fmt == "parquet":
-        try:
-            import pyarrow  # noqa: F401
-        except ImportError:
-            raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'") from None
-        folder = Path(ns.out) / sweeps.RESULTS
-        if Path(ns.out).exists() and not Path(ns.out).is_dir():
-            raise InvpendError(f"--out {ns.out!r} exists and is not a folder")
+    fmt, folder = sweeps.storage(job, ns.format, resume=ns.resume, out=Path(ns.out))
     import matplotlib
 
     matplotlib.use("Agg")
     from tqdm import tqdm
 
-    from .files import outputs
     from .plotting import sweeps as psw
+    from .writers import outputs
 
     client = cluster = None
     if ns.workers is not None or ns.scheduler is not None:
@@ -632,7 +625,9 @@ def cmd_sweep(ns) -> None:
 
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise InvpendError("--workers and --scheduler need Dask: pip install 'invpend[dask]'") from None
+            from .extras import install_command
+
+            raise InvpendError(f"--workers and --scheduler need Dask: {install_command('dask')}") from None
         try:
             if ns.scheduler is not None:
                 client = Client(ns.scheduler, timeout=10)
@@ -667,7 +662,14 @@ def cmd_sweep(ns) -> None:
             disable=ns.quiet or not sys.stderr.isatty(),
         ) as bar:
             result = sweeps.run(
-                job, progress=bar, client=client, folder=folder, resume=ns.resume, spec_data=data, chunk=ns.chunk
+                job,
+                progress=bar,
+                client=client,
+                folder=folder,
+                resume=ns.resume,
+                spec_data=data,
+                chunk=ns.chunk,
+                fmt=fmt,
             )
         if result.interrupted and not result.finished:
             raise KeyboardInterrupt  # nothing finished: nothing to keep
@@ -706,10 +708,10 @@ def cmd_mpc_study(ns) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    from .app import scenarios
     from .documents import mpc_study as st
-    from .files import outputs
     from .plotting import mpc as pm
-    from .specs import scenarios
+    from .writers import outputs
 
     swing = st.swing_up_comparison()
     roa = st.roa_comparison()
@@ -763,8 +765,8 @@ def cmd_export_gains(ns) -> None:
     ns : argparse.Namespace
         The parsed arguments.
     """
-    from .files import export, outputs
-    from .specs import scenarios
+    from .app import scenarios
+    from .writers import export, outputs
 
     data = export.gains(scenarios.load(ns.scenario))
     text = export.c_header(data) if ns.format == "c" else outputs.dumps(data)
@@ -830,8 +832,8 @@ def cmd_identify(ns) -> None:
         import matplotlib
 
         matplotlib.use("Agg")
-        from .files import outputs
         from .plotting import identification as pid
+        from .writers import outputs
 
         out = Path(ns.out)
         preset_path = str(out / "identified.toml")
