@@ -13,12 +13,12 @@ $(BIN)/python:
 # reinstall when the project definition changes
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
-	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.sim.loop as s, invpend.sim.series as i; s.warm(); i.warm()"  # compile the engine and identify's simulator once (numba cache)
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.sim.loop as s, invpend.sim.series as i; s.warm(); i.warm()"  # compile the engine and identify's simulator once (numba cache)
 	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
 	touch $@ $(VENV)/.installed
 
@@ -30,7 +30,7 @@ test: $(VENV)/.installed-test
 
 $(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[docs]'
-	$(BIN)/python -c "import invpend.sim.loop as s; s.warm()"  # compile the engine once (numba cache)
+	$(BIN)/python -c "import invpend.sim.loop as s, invpend.sim.series as i; s.warm(); i.warm()"  # compile the engine and identify's simulator once (numba cache)
 	$(BIN)/python -c "import invpend.envs as e; e.warm()"  # and the Gymnasium environments' kernels
 	touch $@
 

@@ -23,6 +23,7 @@ from numba import njit, prange
 
 from ..errors import ModelError
 from ..params import Params
+from .compiling import load_or_say
 from .loop import ATOL, RTOL
 from .stepper import _N_STAGES, advance, param_rows
 
@@ -160,20 +161,11 @@ def simulate_series(
     if z0.shape != (4,):
         raise ModelError(f"z0 must have 4 entries [theta, theta_dot, x, x_dot], got shape {z0.shape}")
     out = np.empty((t.shape[0], 4))
-    _jobs_serial(
-        param_rows(params, 1),
-        np.array([float(gain)]),
-        z0[None, :],
-        np.zeros(1, dtype=np.int64),
-        t,
-        u,
-        np.array([0, t.shape[0]], dtype=np.int64),
-        _force_input(input),
-        rtol,
-        atol,
-        np.zeros(1, dtype=np.int64),
-        out,
-    )
+    args = (param_rows(params, 1), np.array([float(gain)]), z0[None, :], np.zeros(1, dtype=np.int64), t, u,
+            np.array([0, t.shape[0]], dtype=np.int64), _force_input(input), rtol, atol, np.zeros(1, dtype=np.int64),
+            out)  # fmt: skip
+    load_or_say(_jobs_serial, args)  # the first call: from numba's cache, or say that it compiles
+    _jobs_serial(*args)
     return out
 
 
@@ -252,5 +244,17 @@ def simulate_jobs(
     out_starts = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
     out = np.empty((int(out_starts[-1]), 4))
     kernel = _jobs if (parallel_pays(J) if parallel is None else parallel) else _jobs_serial
-    kernel(P, G, Z0, job_series, series.T, series.U, series.starts, _force_input(input), rtol, atol, out_starts, out)
+    args = (P, G, Z0, job_series, series.T, series.U, series.starts, _force_input(input), rtol, atol, out_starts, out)
+    load_or_say(kernel, args)  # the first call: from numba's cache, or say that it compiles
+    kernel(*args)
     return [out[out_starts[j] : out_starts[j + 1]] for j in range(J)]
+
+
+def warm() -> None:
+    """Compile the series kernels (``invpend identify``'s simulator) once, or load numba's cache:
+    the serial and the threaded one, on a two-sample series."""
+    t = np.array([0.0, 0.01, 0.02])
+    series = SeriesSet([(t, np.zeros(3))])
+    row = np.array([[1.0, 0.1, 0.0, 0.5, 0.0, 9.81, 0.0]])
+    for parallel in (False, True):
+        simulate_jobs(series, row, [1.0], [[0.1, 0.0, 0.0, 0.0]], [0], parallel=parallel)
