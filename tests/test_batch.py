@@ -29,8 +29,11 @@ def test_batch_runs_are_the_single_run_engine():
     res = batch.simulate_many(clist, z0, params=plist, duration=5.0, n_out=51, u_max=8.0)
     for i in range(6):
         one = simulate(Loop(params=plist[i], controller=clist[i], u_max=8.0), z0[i], duration=5.0, output_dt=0.1)
-        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-12)
+        # saturated at 8 N: a kink may flip one step decision between the lanes' sine and libm's (see
+        # test_batch_lanes_refill_...), after which the runs differ by the integrator's error, not 1e-12
+        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-7)
     assert res.z.shape == (6, 51, 4) and res.u.shape == (6, 51)
+    assert np.max(np.abs(res.u)) == pytest.approx(8.0)  # saturated runs
 
 
 def test_batch_final_states_agree_with_python_control():

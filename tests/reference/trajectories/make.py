@@ -5,8 +5,10 @@ a scenario"): ``python tests/reference/trajectories/make.py``; ``make.py NAME ..
 makes only the named scenarios' (a newly shipped one), leaving the others as they are.  Each scenario's
 trajectory (every 10th output row: t, plant states, controller states, u, d)
 goes to ``NAME.npz`` and its summary, less the scenario echo and the design record, to
-``NAME.summary.json``.  Source: the engine as of the commit that added them
-(see git log); tests/test_reference_trajectories.py compares against them.
+``NAME.summary.json``.  These are invpend's own output (a change detector, not a
+reference for correctness); SOURCES.json says per file when and from which commit it
+was made: update its entry when a file is remade.  tests/test_reference_trajectories.py
+compares against them.
 """
 
 import json
