@@ -10,6 +10,8 @@ from invpend.plotting import animation
 from invpend.sim.loop import simulate
 from invpend.specs import scenarios
 
+from .conftest import unavailable
+
 
 @pytest.fixture(scope="module")
 def short_run():
@@ -35,7 +37,7 @@ def test_speed_changes_the_frame_times(short_run):
 
 def test_mp4_with_ffmpeg(tmp_path, short_run):
     if animation.ffmpeg_path() is None:
-        pytest.skip("no ffmpeg (pip install imageio-ffmpeg): the MP4 path is not exercised")
+        unavailable("no ffmpeg (pip install imageio-ffmpeg): the MP4 path is not exercised")
     path = animation.animate(short_run, tmp_path / "a.mp4", fps=10, plots=False, quiet=True)
     data = path.read_bytes()
     assert len(data) > 1000 and data[4:8] == b"ftyp"

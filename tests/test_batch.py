@@ -1,7 +1,5 @@
 """Issue 6: the batch engine, the sweeps, interruption and Dask."""
 
-import importlib.util
-
 import control
 import numpy as np
 import pytest
@@ -15,6 +13,8 @@ from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
 from invpend.sim import batch, engine, sweeps
 from invpend.sim.loop import ATOL, RTOL, STATES, Loop, largest_caught_angle, simulate, to_control
+
+from .conftest import require
 
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K
@@ -150,7 +150,8 @@ def test_interrupted_sweeps_keep_what_finished(monkeypatch):
 
 
 def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = require("dask.distributed", "the dask extra")
+    require("pyarrow", "the parquet extra: the workers write the chunks")
     monkeypatch.setattr(sweeps, "CHUNK", 20)
     job = sweeps.plan(small("robustness", {"samples": 60, "seed": 5}))
     local = sweeps.run(job)
@@ -158,10 +159,10 @@ def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
         with distributed.Client(cl) as client:
             remote = sweeps.run(job, client=client)
             assert sweeps.table(local) == sweeps.table(remote) and remote.finished == 60
-            if importlib.util.find_spec("pyarrow") is not None:  # issue 12: the workers write the chunks
-                on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
-                assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
-                assert sweeps.table(on_disk) == sweeps.table(local)
+            # issue 12: the workers write the chunks
+            on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
+            assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
+            assert sweeps.table(on_disk) == sweeps.table(local)
 
 
 BAD = [

@@ -22,6 +22,8 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are, solve_continuous_lyapunov
 
+from .conftest import unavailable
+
 ROOT = Path(__file__).parents[1]
 ERRATA = ROOT / "src" / "invpend" / "data" / "seed-errata.md"
 # the seeds are not part of the repository; the quote check runs where they are (the project's workspace)
@@ -237,10 +239,11 @@ def _normal(text: str) -> str:
     return re.sub(r"[\s$]", "", re.sub(r"\\text\{([^}]*)\}", r"\1", text))  # \text{从输入 } -> 从输入
 
 
-@pytest.mark.skipif(not SEED_DIR.is_dir(), reason="the seed documents (shared/seeds/) are not on this machine")
 def test_quotes_are_verbatim():
     # every "quoted" Chinese text in the 'place' and 'printed' columns is the seed's, up to spaces and the $
     # of its formulas (the 'correct' column quotes corrections too, so it is not checked here)
+    if not SEED_DIR.is_dir():
+        unavailable(f"the seed documents are not beside the clone ({SEED_DIR})")
     seeds = {k: _normal((SEED_DIR / name).read_text(encoding="utf-8")) for k, name in SEEDS.items()}
     checked = 0
     for rows in _entries().values():

@@ -13,6 +13,8 @@ from invpend.sim import runner
 from invpend.sim.loop import STATES, Disturbance, Loop, simulate
 from invpend.specs import scenarios
 
+from .conftest import unavailable
+
 P4 = PRESETS["problem4"]
 SYS = linear.linearize(P4)
 K = lqr(SYS).K
@@ -212,7 +214,7 @@ def test_export_gains_json_and_c(capsys, tmp_path):
     text = header.read_text()
     assert "#define INVPEND_TS 0.01f" in text and "INVPEND_K[4]" in text and "INVPEND_L[4][2]" in text
     if shutil.which("gcc") is None:
-        pytest.skip("gcc is not installed: the header's syntax is not compiled")
+        unavailable("gcc is not installed: the header's syntax is not compiled")
     prog = tmp_path / "main.c"
     prog.write_text(
         '#include <stdio.h>\n#include "gains.h"\nint main(void) {\n'

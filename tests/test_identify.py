@@ -14,6 +14,8 @@ from invpend.models.nonlinear import state_derivative
 from invpend.params import Motor, Params
 from invpend.sim.series import SeriesSet, simulate_jobs, simulate_series
 
+from .conftest import require
+
 TRUTH = Params(M=1.05, m=0.23, b=5.4, l=0.33, I=0.0079, g=9.8, c=0.0015)
 
 
@@ -92,7 +94,7 @@ def test_too_short_and_non_numbers(tmp_path):
 
 
 def test_parquet_reads_like_csv(tmp_path):
-    pa = pytest.importorskip("pyarrow")
+    pa = require("pyarrow", "the parquet extra")
     import pyarrow.parquet as pq
 
     cols = _columns()

@@ -28,6 +28,8 @@ from invpend.params import Motor, Params
 from invpend.specs import scenarios
 from invpend.specs.base import ScenarioError
 
+from .conftest import require
+
 # Quanser IP02 drive (the shipped motor-lqr scenario's): R [ohm], Kt [N m/A], Ke [V s/rad], N [-], r [m]
 IP02 = dict(R=2.6, Kt=7.68e-3, Ke=7.68e-3, N=3.71, r=6.35e-3)
 
@@ -228,7 +230,7 @@ def test_lqr_in_volts_is_the_force_lqr_with_r_scaled():
 
 
 def test_mpc_designs_on_the_voltage_model_and_keeps_the_voltage_limit():
-    pytest.importorskip("osqp")
+    require("osqp", "the mpc extra")
     from invpend.sim.loop import simulate
 
     data = _scenario(controller={"type": "mpc", "q_diag": [10.0, 1.0, 10.0, 1.0], "r": 0.1, "horizon": 15},

@@ -11,7 +11,7 @@ from PIL import Image
 from invpend.cli import main
 from invpend.documents import report
 
-from .conftest import CHROMIUM_FLAGS
+from .conftest import CHROMIUM_FLAGS, unavailable
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +78,7 @@ FLAGS = [*CHROMIUM_FLAGS, "--hide-scrollbars"]
 def test_html_in_headless_chromium(written, tmp_path):
     exe = _chromium()
     if exe is None:
-        pytest.skip("no Chromium on this machine (Debian's chromium package): the browser check is skipped")
+        unavailable("no Chromium on this machine (Debian's chromium package): the browser check is skipped")
     html = (written / "report.html").read_text(encoding="utf-8")
     probe = tmp_path / "probe.html"
     probe.write_text(html.replace("</body>", CHECK + "</body>"), encoding="utf-8")

@@ -10,9 +10,10 @@ import sys
 from pathlib import Path
 
 import pyarrow.parquet as pq
-import pytest
 
-pytest.importorskip("distributed")
+from .conftest import require
+
+require("distributed", "the dask extra")
 
 
 def _sweep(tmp_path, samples: int, duration: float, *more) -> list[str]:

@@ -1,0 +1,16 @@
+"""tests/conftest.py's helpers: a check that cannot run skips locally and fails under CI."""
+
+import pytest
+from _pytest.outcomes import Failed, Skipped
+
+from . import conftest
+
+
+@pytest.mark.parametrize("ci, outcome", [(False, Skipped), (True, Failed)])
+def test_unavailable_skips_locally_and_fails_under_ci(monkeypatch, ci, outcome):
+    monkeypatch.setattr(conftest, "IN_CI", ci)
+    with pytest.raises(outcome, match="no such tool"):
+        conftest.unavailable("no such tool")
+    with pytest.raises(outcome, match="invpend_no_such_module is not installed"):
+        conftest.require("invpend_no_such_module")
+    assert conftest.require("json").dumps([1]) == "[1]"  # present: the module itself
