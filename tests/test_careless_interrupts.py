@@ -1,9 +1,12 @@
 """Ctrl-C on every long command: a real SIGINT to the process group of a subprocess (as a terminal
-sends it, so ffmpeg gets it too), once the command is in its long part.
+sends it, so ffmpeg gets it too), while the command is in its long part.
 
-Each command ends with one line, "invpend: interrupted", exit status 130 and nothing written; a sweep
-keeps the chunks that finished and still exits 130.  The commands run in parallel (they are mostly
-waiting for their imports), so the whole test takes about as long as the slowest.
+Deterministic by construction, not by timing: a hook on the command's work function (its n-th call,
+or after it returned) touches a marker and then holds the command there until the test's Ctrl-C has
+arrived, so no command can finish first and none is interrupted before its work began.  Each command
+ends with one line, "invpend: interrupted", exit status 130 and nothing written; a sweep keeps the
+chunks that finished and still exits 130.  The commands run in parallel (they are mostly waiting for
+their imports), so the whole test takes about as long as the slowest.
 """
 
 import json
@@ -14,22 +17,37 @@ import sys
 import time
 from pathlib import Path
 
-#: runs invpend's main() in the subprocess with one function wrapped so that a marker file appears
-#: when the command reaches its long part ("before" the call, or "after" it returned)
+from .conftest import unavailable
+
+#: runs invpend's main() in the subprocess with one function wrapped: at its n-th call ("before" the
+#: call, or "after" it returned) a marker file appears and the command waits there until the test has
+#: sent Ctrl-C and said so (the file INVPEND_TEST_SENT): a KeyboardInterrupt ends the wait, or, where the
+#: command turns SIGINT into a flag it checks between pieces of work (a sweep), the wait returns to it
 LAUNCHER = """
-import importlib, os, pathlib, sys
+import importlib, os, pathlib, sys, time
 marker = pathlib.Path(os.environ["INVPEND_TEST_MARKER"])
-module, attr, when = os.environ["INVPEND_TEST_HOOK"].split(":")
+sent = pathlib.Path(os.environ["INVPEND_TEST_SENT"])
+module, attr, when, nth = os.environ["INVPEND_TEST_HOOK"].split(":")
 owner = importlib.import_module(module)
 *path, name = attr.split(".")
 for part in path:
     owner = getattr(owner, part)
 original = getattr(owner, name)
-def hooked(*args, **kwargs):
-    if when == "before":
-        marker.touch()
-    out = original(*args, **kwargs)
+calls = [0]
+def hold():
     marker.touch()
+    deadline = time.monotonic() + 300
+    while not sent.exists():
+        if time.monotonic() > deadline:
+            sys.exit("test hook: no Ctrl-C came")
+        time.sleep(0.005)
+def hooked(*args, **kwargs):
+    calls[0] += 1
+    if when == "before" and calls[0] == int(nth):
+        hold()
+    out = original(*args, **kwargs)
+    if when == "after" and calls[0] == int(nth):
+        hold()
     return out
 setattr(owner, name, hooked)
 from invpend.cli import main
@@ -48,39 +66,35 @@ LONG_SCENARIO = (
     "analysis = { max_caught_angle = true }\n"
 )
 
-# name: (argv after "invpend" with OUT for the output, the hook, seconds to wait after the marker)
+DRAW = "invpend.plotting.animation:_Scene.draw"
+
+# name: (argv after "invpend" with OUT for the output, the hook: module:function:before|after:n-th call)
 COMMANDS = {
-    "simulate": (["simulate", "{dir}/long.toml", "--out", "OUT"], "invpend.sim.runner:simulate:before", 0.5),
-    "animate-gif": (
-        ["animate", "swing-up", "--out", "OUT.gif", "--quiet"],
-        "invpend.plotting.animation:_Scene.draw:before",
-        1.0,
-    ),
-    "animate-mp4": (
-        ["animate", "swing-up", "--out", "OUT.mp4", "--quiet"],
-        "invpend.plotting.animation:_Scene.draw:before",
-        1.0,
-    ),
-    "report": (["report", "--out", "OUT", "--quiet"], "invpend.documents.problem4:reproduce:before", 0.5),
-    "derive": (
-        ["derive", "--pendulum", "uniform-rod", "--out", "OUT.md"],
-        "invpend.models.symbolic:derive:before",
-        0.3,
-    ),
-    "sweep-planning": (["sweep", "{dir}/plan.toml", "--out", "OUT"], "invpend.sim.sweeps:plan:before", 0.5),
-    "sweep-running": (["sweep", "{dir}/run.toml", "--out", "OUT", "--json"], "invpend.sim.sweeps:run_chunk:after", 0.0),
-}
+    "simulate": (["simulate", "{dir}/long.toml", "--out", "OUT"], "invpend.sim.runner:simulate:before:1"),
+    # the third frame: two are drawn (and, for the MP4, piped to ffmpeg) when Ctrl-C comes
+    "animate-gif": (["animate", "swing-up", "--out", "OUT.gif", "--quiet"], f"{DRAW}:before:3"),
+    "animate-mp4": (["animate", "swing-up", "--out", "OUT.mp4", "--quiet"], f"{DRAW}:before:3"),
+    "report": (["report", "--out", "OUT", "--quiet"], "invpend.documents.problem4:reproduce:before:1"),
+    "derive": (["derive", "--pendulum", "uniform-rod", "--out", "OUT.md"], "invpend.models.symbolic:derive:before:1"),
+    "sweep-planning": (["sweep", "{dir}/plan.toml", "--out", "OUT"], "invpend.sim.sweeps:plan:before:1"),
+    # after the second chunk returned: two chunks are kept, whatever the machine's speed
+    "sweep-running": (["sweep", "{dir}/run.toml", "--out", "OUT", "--json"], "invpend.sim.sweeps:run_chunk:after:2"),
+}  # fmt: skip
 
 
 def _start(name, tmp_path):
-    args, hook, _ = COMMANDS[name]
+    args, hook = COMMANDS[name]
     work = tmp_path / name
     work.mkdir()
     (work / "long.toml").write_text(LONG_SCENARIO)
     (work / "plan.toml").write_text(SPEC_PLAN)
     (work / "run.toml").write_text(SPEC_RUN)
     argv = [a.replace("{dir}", str(work)).replace("OUT", str(work / "out")) for a in args]
-    env = os.environ | {"INVPEND_TEST_MARKER": str(work / "marker"), "INVPEND_TEST_HOOK": hook}
+    env = os.environ | {
+        "INVPEND_TEST_MARKER": str(work / "marker"),
+        "INVPEND_TEST_SENT": str(tmp_path / f"{name}.sent"),
+        "INVPEND_TEST_HOOK": hook,
+    }
     proc = subprocess.Popen(
         [sys.executable, "-c", LAUNCHER, *argv],
         cwd=work,
@@ -94,8 +108,8 @@ def _start(name, tmp_path):
 
 
 def _interrupt_all(started: dict, timeout: float = 240.0) -> None:
-    """SIGINT each command ``wait`` seconds after its marker appears (all watched at once)."""
-    seen: dict[str, float] = {}
+    """Ctrl-C to each command as soon as its marker says it is held inside its long part, then tell
+    its hook that the signal was sent (all watched at once; the timeout only stops a hung test)."""
     pending = set(started)
     start = time.monotonic()
     while pending:
@@ -103,10 +117,9 @@ def _interrupt_all(started: dict, timeout: float = 240.0) -> None:
         for name in sorted(pending):
             proc, work = started[name]
             assert proc.poll() is None, (name, "ended before Ctrl-C", proc.communicate())
-            if name not in seen and (work / "marker").exists():
-                seen[name] = time.monotonic()
-            if name in seen and time.monotonic() - seen[name] >= COMMANDS[name][2]:
+            if (work / "marker").exists():
                 os.killpg(proc.pid, signal.SIGINT)
+                (work.parent / f"{name}.sent").touch()
                 pending.discard(name)
         time.sleep(0.02)
 
@@ -125,6 +138,8 @@ def test_ctrl_c_on_every_long_command(tmp_path):
                 os.killpg(proc.pid, signal.SIGKILL)
     problems = [f"{name}: {why}" for name, r in results.items() if (why := _check(name, *r, started[name][1]))]
     assert not problems, "\n".join(problems)
+    if "animate-mp4" not in names:
+        unavailable("no ffmpeg (pip install imageio-ffmpeg): Ctrl-C on the MP4 animation was not tried")
 
 
 def _check(name: str, out: str, err: str, code: int, work: Path) -> str:

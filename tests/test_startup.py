@@ -145,7 +145,9 @@ def test_cached_code_loads_without_numbas_compiler(tmp_path):
 
 def test_simulate_loads_the_engine_from_the_cache(tmp_path):
     """The command's first engine call is a cache hit (not a compilation), loaded by load_cached:
-    numba's compiler (here: its numpy linear algebra, sets, typed dicts) was never set up."""
+    numba's compiler (here: its numpy linear algebra, sets, typed dicts) was never set up.  The test
+    warms the cache itself first (the same run in a fresh interpreter compiles what is missing and
+    writes it), so it does not depend on an earlier test or install having left it warm."""
     code = (
         "import sys\n"
         "from invpend.sim import engine, loop\n"
@@ -156,5 +158,6 @@ def test_simulate_loads_the_engine_from_the_cache(tmp_path):
         "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))\n"
         "print([m for m in ('numba.np.linalg', 'numba.cpython.setobj', 'numba.typed.typeddict') if m in sys.modules])\n"
     )
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)  # the warm-up
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.splitlines() == ["1 0", "[]"]

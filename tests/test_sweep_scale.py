@@ -9,11 +9,12 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from invpend.sim import sweeps
 
-pq = pytest.importorskip("pyarrow.parquet")
+from .conftest import require
+
+pq = require("pyarrow.parquet", "the parquet extra")
 
 
 def small(kind, table, duration=4.0):
@@ -94,16 +95,21 @@ def test_a_sigkilled_sweep_resumes_to_the_uninterrupted_result(tmp_path, capsys)
     )
     out = tmp_path / "out"
     args = ["sweep", str(spec), "--out", str(out), "--quiet", "--chunk", "20"]
-    cmd = [sys.executable, "-m", "invpend.cli", *args, "--format", "parquet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # the command runs until its fifth chunk file is written and then waits (a marker says so) for the
+    # SIGKILL: the kill lands mid-sweep by construction, on any machine
+    marker = tmp_path / "five-written"
+    cmd = [sys.executable, "-c", HOLD_AFTER_CHUNKS.format(n=5, marker=str(marker)), *args, "--format", "parquet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     results = out / "results"
-    deadline = time.monotonic() + 120
-    while len(list(results.glob("part-*.parquet"))) < 5 and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.005)
+    deadline = time.monotonic() + 300  # only stops a hung test
+    while not marker.exists():
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        assert time.monotonic() < deadline, "the sweep never wrote five chunks"
+        time.sleep(0.01)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in results.glob("part-*.parquet")}
-    assert 5 <= len(before) < 50, f"the kill came too late to test anything ({len(before)} of 50 chunks)"
+    assert len(before) == 5, f"{len(before)} of 50 chunks"
     assert not (out / "summary.json").exists()
     capsys.readouterr()
     assert main([*args, "--resume", "--json"]) == 0  # resumed here (a fresh process would do the same)
@@ -123,6 +129,25 @@ def test_a_sigkilled_sweep_resumes_to_the_uninterrupted_result(tmp_path, capsys)
         for k, c in whole_columns(whole).items()
     } or _same(resumed, whole)
     assert summary == json.loads((out / "summary.json").read_text()) == sweeps.summarize(whole) | {}
+
+
+#: ``invpend`` whose sweeps.write_chunk holds the process after its n-th chunk file: it touches a marker
+#: and sleeps, so a SIGKILL finds exactly n chunks written
+HOLD_AFTER_CHUNKS = """
+import pathlib, sys, time
+from invpend.sim import sweeps
+original, calls = sweeps.write_chunk, [0]
+def write_chunk(*args, **kwargs):
+    out = original(*args, **kwargs)
+    calls[0] += 1
+    if calls[0] == {n}:
+        pathlib.Path({marker!r}).touch()
+        time.sleep(600)
+    return out
+sweeps.write_chunk = write_chunk
+from invpend.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
 
 
 def whole_columns(result):
