@@ -462,8 +462,43 @@ def test_the_readme_walkthrough_runs_end_to_end_as_written(capsys, tmp_path, mon
         parts = row.split()
         if parts and parts[0] in quoted and parts[0] not in fitted:
             fitted[parts[0]] = (float(parts[1]), float(parts[2]))
+    # the fit (and so what the README quotes of it) brackets the synthetic data's stated true values
+    truth = _stated_truth(D / "README.md")
     for k, (v, se) in quoted.items():
         digits = len(v.split(".")[1])
+        assert abs(fitted[k][0] - truth[k]) <= 1.96 * fitted[k][1], (k, fitted[k], truth[k])
         assert round(fitted[k][0], digits) == float(v), (k, fitted[k], v)
         assert round(fitted[k][1], digits) == float(se), (k, fitted[k], se)
     assert "caught" in outputs[2]  # the sweep's summary
+
+
+def _stated_truth(readme) -> dict:
+    """The parameters the shipped synthetic experiments were made from, as their README's table states them."""
+    import re
+
+    rows = re.findall(r"^\| (M|m|b|l|I|c|g) \| ([0-9.]+) ", readme.read_text(encoding="utf-8"), re.M)
+    return {k: float(v) for k, v in rows}
+
+
+def test_stated_truth_is_the_one_the_experiments_were_made_from():
+    from pathlib import Path
+
+    truth = _stated_truth(Path(data.__file__).parents[1] / "data" / "experiments" / "README.md")
+    assert truth == {k: getattr(TRUTH, k) for k in ("M", "m", "b", "l", "I", "c", "g")}
+
+
+def test_identify_command_brackets_the_true_values(capsys, tmp_path, small_csvs):
+    """Through the command line: every fitted parameter's 95 % interval holds the value the synthetic
+    data were made with, and the interval is the estimate +- t(0.975, dof) standard errors (scipy's
+    Student-t quantile), narrow enough to mean something (under 20 % of the value on 4 s of data)."""
+    code, text, err = _cli(capsys, "identify", *small_csvs, "--fit", "M,b,l,I,c", "--fix", "m=0.23",
+                           "--out", tmp_path / "id", "--json")  # fmt: skip
+    assert code == 0, err
+    d = _strict(text)
+    z = stats.t.ppf(0.975, d["degrees_of_freedom"])
+    for k, (lo, hi) in d["intervals_95"].items():
+        true, est, se = getattr(TRUTH, k), d["estimates"][k], d["standard_errors"][k]
+        assert lo < true < hi, (k, lo, true, hi)
+        assert (lo, hi) == pytest.approx((est - z * se, est + z * se), rel=1e-6, abs=1e-12), k
+        assert hi - lo < 0.2 * true, k  # measured: 3 % (I) to 14 % (c)
+    assert d["fixed"] == {"m": 0.23} or d["fixed"].get("m") == 0.23
