@@ -135,11 +135,6 @@ def _cut(rgba, box, dpi: int, background):
     return out
 
 
-#: zlib level of the PNG files (their rows unfiltered): 3 makes files 5-10 % larger than PIL's
-#: (which tries each of PNG's five filters on every row) in a third of the time
-PNG_LEVEL = 3
-
-
 def _png(fig, canvas, dpi: int, box=None, *, crop: bool = False):
     """A figure's PNG, as ``savefig`` writes it but RGB where it is opaque, and cropped from one drawing.
 
@@ -194,12 +189,12 @@ def _png(fig, canvas, dpi: int, box=None, *, crop: bool = False):
 
 
 def _png_file(rgba, dpi: int) -> bytes:
-    """A PNG file of a drawing: RGB where it is opaque (else RGBA), with the resolution and the
-    Software text ``savefig`` writes.
+    """A PNG file of a drawing, written by PIL as ``savefig`` writes it, RGB where it is opaque (else
+    RGBA), with the resolution and the Software text ``savefig`` writes.
 
-    Written here rather than by PIL, whose filter search (each of PNG's five filters tried on
-    every row) takes twice as long as compressing: a figure's flat background and lines compress
-    as well unfiltered.
+    (A PNG encoder of our own, zlib on unfiltered rows, saved about 19 ms of CPU a figure against
+    PIL's filter search: 2-4 % of ``invpend simulate``'s time with figures, under the 10 % a
+    hand-written replacement must save; benchmarks/README.md, "Hand-written replacements".)
 
     Parameters
     ----------
@@ -213,33 +208,15 @@ def _png_file(rgba, dpi: int) -> bytes:
     bytes
         The file's content.
     """
-    import struct
-    import zlib
-
     import matplotlib
-    import numpy as np
+    from PIL import Image, PngImagePlugin
 
-    height, width = rgba.shape[:2]
     opaque = bool((rgba[..., 3] == 255).all())
-    pixels = rgba[..., :3] if opaque else rgba
-    rows = np.zeros((height, 1 + pixels.shape[2] * width), dtype=np.uint8)  # each row: filter 0 (none), its pixels
-    rows[:, 1:] = pixels.reshape(height, -1)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
-
-    per_metre = round(dpi / 0.0254)
-    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"
-    return b"".join(
-        [
-            b"\x89PNG\r\n\x1a\n",
-            chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6, 0, 0, 0)),
-            chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),  # pixels per metre
-            chunk(b"tEXt", b"Software\0" + software.encode("latin-1")),
-            chunk(b"IDAT", zlib.compress(rows, PNG_LEVEL)),
-            chunk(b"IEND", b""),
-        ]
-    )
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    buf = io.BytesIO()
+    Image.fromarray(rgba[..., :3] if opaque else rgba).save(buf, format="png", dpi=(dpi, dpi), pnginfo=info)
+    return buf.getvalue()
 
 
 def _canvas(fig):
