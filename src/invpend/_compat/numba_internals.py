@@ -42,7 +42,7 @@ def _accepts_nrt_option() -> bool:
 NO_REFCOUNT: dict = {"_nrt": False} if patches_enabled() and _accepts_nrt_option() else {}
 
 
-def load_cached(dispatcher, args: tuple) -> bool:
+def load_cached(dispatcher, args: tuple) -> bool | None:
     """Load ``dispatcher``'s compiled code for ``args`` from numba's cache, if it is there.
 
     The first call of any numba function, even one whose machine code is in the cache, makes
@@ -62,13 +62,15 @@ def load_cached(dispatcher, args: tuple) -> bool:
 
     Returns
     -------
-    bool
-        True if the code was loaded (or already was), False if numba will load or compile on the call.
+    bool or None
+        True if the code was loaded (or already was), False if the cache has nothing for the arguments
+        (numba compiles on the call), None if this cannot tell (patches off, or another numba): numba
+        loads or compiles on the call as usual.
     """
     if dispatcher.overloads:
         return True
     if not patches_enabled():
-        return False
+        return None
     try:
         from numba.core import entrypoints
         from numba.core.compiler_lock import global_compiler_lock
@@ -92,7 +94,7 @@ def load_cached(dispatcher, args: tuple) -> bool:
             dispatcher._cache_hits[sig] += 1
             return True
     except Exception:  # noqa: BLE001 - another numba: its own first call does the loading
-        return False
+        return None
 
 
 def fixed_tuple(array, length):
