@@ -50,8 +50,8 @@ def test_patches_off_takes_every_fallback():
     assert _python(code, INVPEND_NO_PATCHES="0").startswith("{'_nrt': False}")
 
 
-def test_load_cached_with_an_unexpected_numba_does_nothing():
-    """Anything in numba not as the loader expects (here: no cache object): False, numba compiles on the call."""
+def test_load_cached_with_nothing_cached_loads_nothing():
+    """A function numba keeps no cache for: False (nothing to load), numba compiles on the call."""
     f = njit(lambda x: 2 * x)  # no cache=True: no cache to load from
     assert ni.load_cached(f, (3.0,)) is False
     assert f(3.0) == 6.0
