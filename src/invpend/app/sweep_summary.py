@@ -264,6 +264,7 @@ def format_summary(summary: dict) -> str:
                 f"  best: {at}: settling {best['settling_time']:.3g} s, {peak} {best['peak_force']:.3g} {in_unit}"
                 + (" (at the grid edge)" if best["at_the_grid_edge"] else "")
             )
+    lines += [f"warning: {w}" for w in s.get("warnings", ())]
     return "\n".join(lines)
 
 

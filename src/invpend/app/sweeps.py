@@ -9,6 +9,7 @@ go to Dask workers (:func:`run` with ``client``).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import shutil
@@ -19,10 +20,11 @@ import numpy as np
 from ..errors import InvpendError
 from ..sim import batch
 from ..specs.sweep_spec import KINDS
+from . import sweep_summary
 from .sweep_caught import CAUGHT_MEANS, _rest_reachable, slowest_motion_rate, slowest_motion_rates
 from .sweep_plan import BATCH, CHUNK, SAMPLE_BLOCK, Job, Rows, chunks, limit_label, load_spec, plan, shipped, spec
 from .sweep_store import COLUMNS, CSV_MAX, FORMATS, RESULTS, SweepResult, _part, csv, write_csv, write_part
-from .sweep_summary import figure_grid, format_summary, histogram, percentiles, summarize, table
+from .sweep_summary import figure_grid, format_summary, histogram, percentiles, table
 
 __all__ = [  # the sweep's parts (plan, caught, store, summary) are reached from here
     "BATCH",
@@ -293,3 +295,57 @@ def check_client_args(workers: int | None, scheduler: str | None) -> None:
         raise InvpendError("give --workers or --scheduler, not both")
     if workers is not None and workers < 1:
         raise InvpendError(f"--workers must be >= 1, got {workers}")
+
+
+def summarize(result: SweepResult) -> dict:
+    """The sweep's answers (:func:`invpend.app.sweep_summary.summarize`), with ``warnings`` (one
+    line each, the key only when there is one) where an answer is an artefact of the settings.
+
+    Parameters
+    ----------
+    result : SweepResult
+        A finished (or interrupted) sweep.
+
+    Returns
+    -------
+    dict
+        The summary; strict-JSON ready.
+    """
+    out = sweep_summary.summarize(result)
+    warnings = _too_short(result, out)
+    if warnings:
+        out["warnings"] = warnings
+    return out
+
+
+def _too_short(result: SweepResult, summary: dict) -> list[str]:
+    """Region-of-attraction blocks whose largest caught angle is the run's length, not the loop's.
+
+    For each block whose loop can be caught at all (its slowest mode decays within the run), the
+    next grid angle beyond the largest caught one (at the theta_dot0 used) is run again for twice
+    the duration: caught then, the answer grew with the run, and the run was too short to settle."""
+    job = result.job
+    if job.kind != "roa":
+        return []
+    th, thd = job.extra["theta"], job.extra["theta_dot"]
+    j0 = int(np.argmin(np.abs(thd)))
+    longer = dataclasses.replace(job, duration=2 * job.duration)
+    out = []
+    for start, _, _, fmax, fixed in job.blocks:
+        key = f"{fixed['controller']}, {limit_label(job, fmax)}"
+        got = summary["region_of_attraction"].get(key)
+        tau = summary["slowest_motion_mode_time_constant_s"].get(fixed["controller"])
+        if got is None or tau is None or tau > job.duration:
+            continue  # unfinished, or a loop "caught" cannot describe (its slowest mode outlasts the run)
+        largest = got["largest_caught_abs_theta0_at_theta_dot_0"]
+        beyond = [int(i) for i in np.argsort(np.abs(th), kind="stable") if abs(th[i]) > largest + 1e-12]
+        if not beyond:
+            continue
+        k = start + beyond[0] * thd.size + j0
+        if run_chunk(longer, k, k + 1)["caught"][0]:
+            out.append(
+                f"{key}: the largest caught |theta0| ({largest:.3g} rad) is set by the run's length: "
+                f"theta0 = {th[beyond[0]]:.3g} rad is caught in {longer.duration:g} s but not in "
+                f"{job.duration:g} s (a longer [scenario] simulation.duration)"
+            )
+    return out

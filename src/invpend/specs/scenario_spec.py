@@ -289,6 +289,9 @@ class Placed(_StateFeedback):
 
     type: Literal["place"]
     poles: Poles = Field(description="4 closed-loop poles, s-plane, each a number or [re, im]")
+    allow_unstable: Bool = Field(
+        False, description="poles (or observer poles) in the right half-plane on purpose: an unstable loop to study"
+    )
 
     @field_validator("poles", mode="before")
     @classmethod
@@ -732,6 +735,33 @@ class ScenarioSpec(Spec):
                 "sampling.delay with a continuous observer is not supported (its estimator would use u[k] while the "
                 "plant gets u[k-1]): set controller.discrete = true for a delay-compensating digital design"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _not_a_slip(self):
+        """Refuse what can only be a mistake: a disturbance that starts when the run is over, poles
+        placed in the right half-plane (unless ``controller.allow_unstable``)."""
+        end = self.simulation.duration
+        for i, d in enumerate(self.disturbance, 1):
+            start = d.times[0] if d.kind == "series" else d.start
+            if start >= end:
+                raise fail(
+                    f"disturbance {i} ({d.kind}) starts at {start:g} s, when the run is over "
+                    f"(simulation.duration = {end:g} s): it would never act"
+                )
+        c = self.controller
+        if c.type == "place" and not c.allow_unstable:
+            observer = c.observer.poles if getattr(c.observer, "type", None) == "place" else ()
+            for where, poles in (("controller.poles", c.poles), ("controller.observer.poles", observer)):
+                right = [
+                    f"{p.real:g}" + (f"{p.imag:+g}j" if p.imag else "") for p in complex_poles(poles) if p.real > 0
+                ]
+                if right:
+                    raise fail(
+                        f"{where}: {', '.join(right)} in the right half-plane "
+                        "(an unstable loop); place them with a negative real part, or set "
+                        "controller.allow_unstable = true to study an unstable loop"
+                    )
         return self
 
     # ---- what the loop takes, resolved ----
