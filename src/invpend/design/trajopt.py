@@ -172,17 +172,7 @@ def collocate_swing_up(
     Z = opti.variable(4, N + 1)
     U = opti.variable(1, N + 1)
     T = opti.variable() if objective == "time" else duration
-    h = T / N
-    effort = 0
-    for k in range(N):
-        zk, zk1, uk, uk1 = Z[:, k], Z[:, k + 1], U[0, k], U[0, k + 1]
-        fk, fk1 = f(zk, uk), f(zk1, uk1)
-        uc = (uk + uk1) / 2
-        zc = (zk + zk1) / 2 + h / 8 * (fk - fk1)
-        fc = f(zc, uc)
-        opti.subject_to(zk1 - zk - h / 6 * (fk + 4 * fc + fk1) == 0)
-        opti.subject_to(opti.bounded(-x_max, zc[2], x_max))
-        effort += h / 6 * (uk**2 + 4 * uc**2 + uk1**2)
+    effort = _hermite_simpson(opti, f, Z, U, T / N, x_max)
     z0 = np.asarray(z0, dtype=float)
     opti.subject_to(Z[:, 0] == z0)
     opti.subject_to(Z[:, N] == np.zeros(4))
@@ -199,6 +189,35 @@ def collocate_swing_up(
     s = np.linspace(0, 1, N + 1)
     opti.set_initial(Z[0, :], z0[0] * (1 - s) + 0.8 * np.sin(np.pi * s))
     opti.set_initial(U, 0.5 * u_max * np.sin(2 * np.pi * s))
+    sol, status = _solve(opti, tol, max_iter)
+    Tn = float(sol.value(T)) if objective == "time" else float(duration)
+    z = np.asarray(sol.value(Z)).T
+    u = np.asarray(sol.value(U)).ravel()
+    g = np.asarray(sol.value(opti.g)).ravel()
+    lbg, ubg = np.asarray(sol.value(opti.lbg)).ravel(), np.asarray(sol.value(opti.ubg)).ravel()
+    defect = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0)))
+    dz = np.array([np.asarray(f(z[k], u[k])).ravel() for k in range(N + 1)])
+    return Collocation(np.linspace(0, Tn, N + 1), z, u, dz, status, defect, objective, params)
+
+
+def _hermite_simpson(opti, f, Z, U, h, x_max: float):
+    """The Hermite-Simpson defects of every interval as constraints (and the track bound at the
+    midpoints); the effort, the integral of u^2 by Simpson's rule."""
+    effort = 0
+    for k in range(Z.shape[1] - 1):
+        zk, zk1, uk, uk1 = Z[:, k], Z[:, k + 1], U[0, k], U[0, k + 1]
+        fk, fk1 = f(zk, uk), f(zk1, uk1)
+        uc = (uk + uk1) / 2
+        zc = (zk + zk1) / 2 + h / 8 * (fk - fk1)
+        fc = f(zc, uc)
+        opti.subject_to(zk1 - zk - h / 6 * (fk + 4 * fc + fk1) == 0)
+        opti.subject_to(opti.bounded(-x_max, zc[2], x_max))
+        effort += h / 6 * (uk**2 + 4 * uc**2 + uk1**2)
+    return effort
+
+
+def _solve(opti, tol: float, max_iter: int):
+    """IPOPT on ``opti``: the solution and its status; a one-line DesignError when it did not converge."""
     opti.solver(
         "ipopt",
         {"print_time": False, "error_on_fail": False},
@@ -214,14 +233,7 @@ def collocate_swing_up(
             f"the collocation swing-up did not converge (IPOPT: {status}); "
             "try a longer trajectory_duration, more knots or wider limits"
         )
-    Tn = float(sol.value(T)) if objective == "time" else float(duration)
-    z = np.asarray(sol.value(Z)).T
-    u = np.asarray(sol.value(U)).ravel()
-    g = np.asarray(sol.value(opti.g)).ravel()
-    lbg, ubg = np.asarray(sol.value(opti.lbg)).ravel(), np.asarray(sol.value(opti.ubg)).ravel()
-    defect = float(np.max(np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0)))
-    dz = np.array([np.asarray(f(z[k], u[k])).ravel() for k in range(N + 1)])
-    return Collocation(np.linspace(0, Tn, N + 1), z, u, dz, status, defect, objective, params)
+    return sol, status
 
 
 @dataclasses.dataclass(frozen=True)

@@ -234,8 +234,14 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
     d = derivation
     cv = conv.get(d.convention)
     doc = _Doc(fmt)
-    u = d.input_symbol
     doc.heading("Derivation of the cart-pole model", 1)
+    _assumptions(doc, d, cv)
+    _equations_of_motion(doc, d, cv)
+    _linear_model(doc, d, cv, params, fmt)
+    return doc.text(), doc.formulas
+
+
+def _assumptions(doc: _Doc, d: S.Derivation, cv) -> None:
     doc.heading("Assumptions")
     doc.bullets(
         [
@@ -258,6 +264,10 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
             + ("; the seed000 results then substitute theta = -phi." if cv.angle == "phi" else "."),
         ]
     )
+
+
+def _equations_of_motion(doc: _Doc, d: S.Derivation, cv) -> None:
+    """Newton-Euler, the nonlinear accelerations, and the same from Lagrange's equations."""
     doc.heading("Free-body equations (Newton-Euler)")
     doc.para(
         "H and V are the horizontal and vertical forces of the cart on the pendulum at the pivot: "
@@ -292,6 +302,11 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
         "Newton-Euler and Lagrange agree: the difference of their accelerations simplifies to 0: "
         + ("yes." if d.lagrange_agrees else "NO (this is a bug).")
     )
+
+
+def _linear_model(doc: _Doc, d: S.Derivation, cv, params: Params | None, fmt: str) -> None:
+    """The linearisation about upright, the state-space model and the transfer functions."""
+    angle, u = cv.angle, d.input_symbol
     doc.heading("Linearization about upright")
     doc.para(
         f"For small angles sin({angle}) = {angle}, cos({angle}) = 1 and {angle}'^2 = 0; "
@@ -327,4 +342,3 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
         doc.math(name, _Frac(_Poly(num), _Poly(den)))
         if params is not None:
             doc.math(name, _Frac(_Poly(_numeric_poly(d, num, params)), _Poly(_numeric_poly(d, den, params))))
-    return doc.text(), doc.formulas

@@ -295,11 +295,7 @@ def simulate_sampled(
         return (float(bp_d[i]), float(bp_r[i])) if i >= 0 else (0.0, 0.0)
 
     ctrl.reset()
-    prepared = None
-    if hasattr(ctrl, "prepare"):  # the solver's initialisation before the loop starts (not a sample)
-        w = time.perf_counter()
-        res = ctrl.prepare(z + noise[0], schedule_at(0.0)[1])
-        prepared = {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
+    prepared = _prepare(ctrl, z + noise[0], schedule_at(0.0)[1])
     rows = ([], [], [], [])  # output rows: t, z, u, d
     log = _SampleLog()
     u_hold = 0.0
@@ -339,6 +335,21 @@ def simulate_sampled(
                 _emit(rows, grid[gi + 1], z_new, u_hold, d_now)  # an output point at the event (right-closed)
             break
         z = z_new
+    return _trajectory(loop, rows, event, event_time, n_calls, prepared, log)
+
+
+def _prepare(ctrl, z_measured: np.ndarray, r: float) -> dict | None:
+    """The solver's initialisation before the loop starts (not a sample), for a controller that has one."""
+    if not hasattr(ctrl, "prepare"):
+        return None
+    w = time.perf_counter()
+    res = ctrl.prepare(z_measured, r)
+    return {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
+
+
+def _trajectory(loop: Loop, rows, event, event_time, n_calls: int, prepared, log) -> SampledTrajectory:
+    """The run's output rows and the controller's record as a :class:`SampledTrajectory`."""
+    ctrl = loop.controller
     T, Z, U, D = rows
     return SampledTrajectory(
         loop=loop,
