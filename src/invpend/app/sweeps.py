@@ -122,7 +122,9 @@ def storage(job: Job, fmt: str | None, *, resume: bool, out: Path) -> tuple[str,
     if fmt is None:
         fmt = "parquet" if dataset and importlib.util.find_spec("pyarrow") is not None else "csv"
     if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
-        raise InvpendError("--format parquet needs pyarrow: pip install 'invpend[parquet]'")
+        from ..extras import install_command
+
+        raise InvpendError(f"--format parquet needs pyarrow: {install_command('parquet')}")
     if fmt == "csv" and not dataset:
         return fmt, None
     if out.exists() and not out.is_dir():
