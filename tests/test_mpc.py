@@ -123,10 +123,10 @@ class _DiscreteK:
         pass
 
     def __call__(self, t, z, r):
-        from invpend.design.mpc import MPCStep
+        from invpend.design.mpc import SampledStep
 
         u = float(-self.K @ (np.asarray(z) - [0, 0, r, 0]))
-        return MPCStep(u, "ok", 0.0, 0.0, 0, math.nan)
+        return SampledStep(u, "ok", 0.0, iterations=0, wall_time=0.0)
 
 
 @pytest.mark.parametrize("plant", ["nonlinear", "linear"])

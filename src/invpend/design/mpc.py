@@ -77,42 +77,38 @@ def require(module: str):
 
 
 @dataclasses.dataclass(frozen=True)
-class MPCStep:
-    """One solve: the command, the solver's word on it and what it cost.
-
-    ``status`` is OSQP's status string ("solved", "solved inaccurate", ...) or
-    "fallback" when the QP gave no usable solution and the shifted previous
-    plan (or the discrete LQR law, clipped) was used; ``max_slack`` [m or rad]
-    is the largest soft-constraint violation the plan accepts (0 when every
-    state constraint can be met); ``solve_time`` [s] is OSQP's own solve time
-    (setup excluded), ``wall_time`` [s] the whole call; ``u_raw`` [N] is the
-    QP's first move before ``u`` clips it to the hard bound (ADMM meets the
-    box only to its tolerance; NaN for a fallback).
+class SampledStep:
+    """One sample of a sampled controller (MPC, NMPC, tracker): the command, the solver's word on
+    it and what it cost; what the sampled loop (:mod:`invpend.sim.sampled`) records per sample.
 
     Parameters
     ----------
     u : float
         The command for the next sample: force [N] (voltage [V] on the motor plant).
     status : str
-        OSQP's status, or ``"fallback (...)"``.
+        The solver's status: OSQP's ("solved", "solved inaccurate", ...), IPOPT's return status, the
+        tracker's law ("tvlqr" or "lqr"), or ``"fallback (...)"`` when the solve gave no usable
+        solution and the shifted previous plan (or the discrete LQR law, clipped) was used.
     solve_time : float
-        OSQP's solve time [s].
-    wall_time : float
-        The whole call [s].
+        The solve's time [s] (OSQP's own, setup excluded; the NMPC's and the tracker's wall time).
     iterations : int
-        ADMM iterations.
+        Solver iterations (ADMM, IPOPT); -1 where there is no iterative solve (the tracker).
     max_slack : float
-        Largest soft-constraint violation accepted [m or rad] (NaN on a fallback).
+        The largest soft-constraint violation the MPC's plan accepts [m or rad] (0 when every
+        state constraint can be met); NaN where constraints are hard or absent, and on a fallback.
+    wall_time : float
+        The whole call [s] (the MPC's; NaN where not measured apart from ``solve_time``).
     u_raw : float
-        The QP's first move before clipping to the hard bound, in ``u``'s unit (NaN on a fallback).
+        The MPC's first move before ``u`` clips it to the hard bound, in ``u``'s unit (ADMM meets
+        the box only to its tolerance); NaN on a fallback and for the others.
     """
 
     u: float
     status: str
-    solve_time: float
-    wall_time: float
-    iterations: int
-    max_slack: float
+    solve_time: float = 0.0
+    iterations: int = -1
+    max_slack: float = math.nan
+    wall_time: float = math.nan
     u_raw: float = math.nan
 
 
@@ -430,7 +426,7 @@ class LinearMPC(SampledController):
         self._prev = None
         self._prob.warm_start(x=np.zeros(self._nx + self._nu + self._ns), y=np.zeros(self._m))
 
-    def solve(self, z, r: float = 0.0) -> MPCStep:
+    def solve(self, z, r: float = 0.0) -> SampledStep:
         """The first move of the optimal plan from the measured state ``z``
         [theta, theta_dot, x, x_dot] with the cart reference ``r`` [m].
 
@@ -443,7 +439,7 @@ class LinearMPC(SampledController):
 
         Returns
         -------
-        MPCStep
+        SampledStep
             The command and the solver's report.
         """
         t0 = time.perf_counter()
@@ -472,7 +468,7 @@ class LinearMPC(SampledController):
                 u0 = float(-(d.K @ e0)[0])
             u0 = float(np.clip(u0, -d.u_max, d.u_max))
             status, slack, self._prev, u_raw = f"fallback ({status})", math.nan, None, math.nan
-        return MPCStep(
+        return SampledStep(
             u=u0,
             status=status,
             solve_time=float(res.info.solve_time),
@@ -482,7 +478,7 @@ class LinearMPC(SampledController):
             u_raw=u_raw,
         )
 
-    def __call__(self, t: float, z, r: float) -> MPCStep:
+    def __call__(self, t: float, z, r: float) -> SampledStep:
         return self.solve(z, r)
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import DesignError
 from ..params import Params
 from ..specs.scenario_spec import NMPCWeightsSpec
-from .mpc import SampledController, require
+from .mpc import SampledController, SampledStep, require
 
 # the defaults are the scenario file's (typed once, in its spec)
 _W = NMPCWeightsSpec()
@@ -116,31 +116,6 @@ def _ipopt(name: str, nlp: dict, max_iter: int, *, warm: bool):
     if warm:  # start from the shifted primal-dual solution, close to the central path
         opts |= {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3}
     return ca.nlpsol(name, "ipopt", nlp, opts)
-
-
-@dataclasses.dataclass(frozen=True)
-class NMPCStep:
-    """One NMPC step: the command, IPOPT's return status, the solve's wall time [s] and iterations.
-
-    Parameters
-    ----------
-    u : float
-        The command for the next sample [N].
-    status : str
-        IPOPT's return status.
-    solve_time : float
-        Wall time of the solve [s].
-    iterations : int
-        IPOPT iterations.
-    max_slack : float
-        Not used by the NMPC (its constraints are hard): NaN.
-    """
-
-    u: float
-    status: str
-    solve_time: float
-    iterations: int
-    max_slack: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -309,7 +284,7 @@ class NonlinearMPC(SampledController):
         Z[0] = z
         return np.concatenate([Z.ravel(), np.zeros(N)])
 
-    def prepare(self, z, r: float = 0.0) -> NMPCStep:
+    def prepare(self, z, r: float = 0.0) -> SampledStep:
         """Initialise the solver before the loop starts, as a rig does before switching on: the cold
         solve (up to 10 times ``max_iter`` iterations) at the known initial state ``z``, kept unshifted
         as the warm start of the first sample at that same state, so that every sample of the run is
@@ -325,17 +300,17 @@ class NonlinearMPC(SampledController):
 
         Returns
         -------
-        NMPCStep
+        SampledStep
             The cold solve's command, status, time [s] and iterations.
         """
         self.reset()
         return self._solve(z, r, shift=False)
 
-    def __call__(self, t: float, z, r: float) -> NMPCStep:
+    def __call__(self, t: float, z, r: float) -> SampledStep:
         """The command for the sample at ``t`` [s] from the measured state ``z`` with the cart reference ``r`` [m]."""
         return self._solve(z, r, shift=True)
 
-    def _solve(self, z, r: float, *, shift: bool) -> NMPCStep:
+    def _solve(self, z, r: float, *, shift: bool) -> SampledStep:
         z = np.asarray(z, dtype=float)
         N = self.N
         cold = self._guess is None
@@ -354,7 +329,7 @@ class NonlinearMPC(SampledController):
         if not np.all(np.isfinite(w)):
             u0 = 0.0 if self._guess is None else float(self._guess[0][self._nz + 1])
             self._guess = None
-            return NMPCStep(float(np.clip(u0, -self.u_max, self.u_max)), f"fallback ({status})", elapsed, 0)
+            return SampledStep(float(np.clip(u0, -self.u_max, self.u_max)), f"fallback ({status})", elapsed, 0)
         # shift by one sample for the next call: drop the first state and input, repeat the last
         Z = w[: self._nz].reshape(N + 1, 4)
         U = w[self._nz :]
@@ -374,4 +349,4 @@ class NonlinearMPC(SampledController):
         )
         self.last_plan = (Z, U)
         u0 = float(np.clip(U[0], -self.u_max, self.u_max))
-        return NMPCStep(u0, status, elapsed, int(stats.get("iter_count", 0)))
+        return SampledStep(u0, status, elapsed, int(stats.get("iter_count", 0)))

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import DesignError
 from ..params import Params
-from .mpc import SampledController, require
+from .mpc import SampledController, SampledStep, require
 
 
 @dataclasses.dataclass(frozen=True)
@@ -329,28 +329,6 @@ def tvlqr(traj: Collocation, *, Q=None, R: float = 0.1, S_final=None, n_out: int
     return TVLQR(ts, K, S)
 
 
-@dataclasses.dataclass(frozen=True)
-class TrackStep:
-    """One tracker sample: the command, which law gave it ("tvlqr" or "lqr"), its compute time [s].
-
-    Parameters
-    ----------
-    u : float
-        The command [N].
-    status : str
-        ``"tvlqr"`` or ``"lqr"``.
-    solve_time : float
-        Compute time [s].
-    max_slack : float
-        Not used (NaN).
-    """
-
-    u: float
-    status: str
-    solve_time: float = 0.0
-    max_slack: float = math.nan
-
-
 class TVLQRTracker(SampledController):
     """Track a collocated swing-up with TVLQR, then hold upright with the LQR
     (hand-over at the trajectory's end), as a sampled controller.
@@ -402,7 +380,7 @@ class TVLQRTracker(SampledController):
         self.handover_time = None
         self.handover_state = None
 
-    def __call__(self, t: float, z, r: float) -> TrackStep:
+    def __call__(self, t: float, z, r: float) -> SampledStep:
         t0 = time.perf_counter()
         z = np.asarray(z, dtype=float)
         if t < self.traj.duration - 1e-12:
@@ -415,7 +393,7 @@ class TVLQRTracker(SampledController):
             e = z - np.array([0.0, 0.0, r, 0.0])
             e[0] = math.atan2(math.sin(e[0]), math.cos(e[0]))
             u, law = -float(self.K_up @ e), "lqr"
-        return TrackStep(float(np.clip(u, -self.u_max, self.u_max)), law, time.perf_counter() - t0)
+        return SampledStep(float(np.clip(u, -self.u_max, self.u_max)), law, time.perf_counter() - t0)
 
 
 def trajopt_tvlqr(
