@@ -7,6 +7,7 @@ from the code (nothing here is typed twice):
 - ``_generated/cartpole.png``: the drawing of cart, pendulum, angle and force;
 - ``_generated/derivation.md``: ``invpend derive``'s Markdown (sympy, Newton-Euler and Lagrange);
 - ``_generated/scenario-reference.md``: :func:`invpend.specs.reference.markdown` (the README's);
+- ``_generated/layers.png`` and ``layers.md``: the layers, from the code's imports (``layers.py``);
 - ``_generated/gallery/``: every shipped scenario run through :func:`invpend.app.runner.run`,
   its figures (:func:`invpend.writers.run_outputs.outputs`) and a page each.
 
@@ -25,6 +26,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import layers  # docs/_ext/layers.py (conf.py puts docs/_ext on the path)
 from sphinx.errors import ExtensionError
 from sphinx.util import logging
 from sphinx.util.fileutil import copy_asset
@@ -355,6 +357,7 @@ def _generate_all(src: Path) -> None:
     _write(src / "equations.md", equations_markdown(derivation))
     _write(src / "gains-lqg-digital.h", gains_header("lqg-digital"))
     _write(src / "scenario-reference.md", scenario_reference())
+    layers.write(Path(importlib.util.find_spec("invpend").origin).parent, src)  # layers.png, layers.md: the imports
     log.info(f"[invpend] tables, drawing, derivation, scenario reference in {time.perf_counter() - t0:.1f} s")
     gallery(src / "gallery")
 
