@@ -494,7 +494,7 @@ def test_two_pages_at_once_each_have_their_own_slider_readout():
 @pytest.fixture
 def patch_module(monkeypatch):
     """Bokeh's PATCH-DOC module, its ``Serializer`` and ``BOKEH_COMPRESSION_LEVEL`` (unset) restored after the test:
-    :func:`invpend.studio.inline_patch_arrays` changes both for the process."""
+    :func:`invpend._compat.bokeh_internals.inline_patch_arrays` changes both for the process."""
     import importlib
 
     module = importlib.import_module("bokeh.protocol.messages.patch_doc")
@@ -505,8 +505,8 @@ def patch_module(monkeypatch):
 
 
 def test_patches_carry_their_arrays_in_the_json(patch_module):
-    """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
-    (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
+    """With :func:`invpend._compat.bokeh_internals.inline_patch_arrays`, a served document's patch puts its
+    arrays in the content (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
     numbers; without it, Bokeh sends each as a buffer of its own."""
     import base64
     import gzip
@@ -515,7 +515,7 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
     from bokeh.models import ColumnDataSource
     from bokeh.protocol import Protocol
 
-    from invpend import studio
+    from invpend._compat import bokeh_internals, patches_enabled
 
     def patch(values):
         doc = Document()
@@ -528,7 +528,12 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
 
     values = np.linspace(0.1, 1.0, 801)
     assert len(patch(values).buffers) == 1  # Bokeh's own way: one buffer per array
-    assert studio.inline_patch_arrays() and studio.inline_patch_arrays()  # found; a second call changes nothing
+    if not patches_enabled():  # INVPEND_NO_PATCHES=1: Bokeh's own way stays
+        assert bokeh_internals.inline_patch_arrays() is False and len(patch(values).buffers) == 1
+        return
+    assert (
+        bokeh_internals.inline_patch_arrays() and bokeh_internals.inline_patch_arrays()
+    )  # found; a second call changes nothing
     msg = patch(values)
     assert msg.buffers == []
     (event,) = msg.content["events"]
@@ -542,12 +547,12 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
 
 @pytest.mark.parametrize("layout", ["no patch module", "no Serializer", "no deferred"])
 def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, patch_module, layout):
-    """:func:`invpend.studio.inline_patch_arrays` on a Bokeh whose modules are not where it was written against
-    (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
+    """:func:`invpend._compat.bokeh_internals.inline_patch_arrays` on a Bokeh whose modules are not where it was
+    written against (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
     changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
     import bokeh.core.serialization as serialization
 
-    from invpend import studio
+    from invpend._compat import bokeh_internals
 
     module = patch_module
     if layout == "no patch module":
@@ -563,7 +568,7 @@ def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, patch_modul
         monkeypatch.setattr(serialization, "Serializer", Plain)
         monkeypatch.setattr(module, "Serializer", Plain)
     before = module.Serializer
-    assert studio.inline_patch_arrays() is False
+    assert bokeh_internals.inline_patch_arrays() is False
     assert module.Serializer is before and "BOKEH_COMPRESSION_LEVEL" not in os.environ
 
 
@@ -1007,8 +1012,12 @@ def test_studio_in_the_browser(tmp_path):
         page.goto(base + "/?f_max=9&d_mag=3&d_start=1.5&d_width=0.05")
         page.wait_for_selector("#studio-design", timeout=30000)
         page.wait_for_function(WAIT_REV, arg=["nonlinear", 0, QUIET_MS], polling="raf", timeout=30000)
-        # the BokehJS 3.9 paint shim found its version and applied itself (the latency figures assume it)
-        assert page.evaluate("[String(Bokeh.version), window.__invpend_paint_shim === true]")[1]
+        # the BokehJS 3.9 paint shim found its version and applied itself (the latency figures assume it), when
+        # the patches are on and this is the BokehJS it targets; otherwise BokehJS runs as shipped
+        from invpend._compat import bokeh_internals, patches_enabled
+
+        version, applied = page.evaluate("[String(Bokeh.version), window.__invpend_paint_shim === true]")
+        assert applied == (patches_enabled() and version.startswith(bokeh_internals.PAINT_SHIM_BOKEH))
         assert page.locator(".w-f_max input").input_value() == "9"
         # every legend entry shows its glyph's sample (drawn from a source of its own: the legends')
         swatches = page.evaluate(SWATCHES)
@@ -1441,7 +1450,7 @@ def test_a_tab_closed_mid_message_is_no_warning(caplog):
     from bokeh.server.views.ws import WSHandler
     from tornado.websocket import WebSocketClosedError
 
-    from invpend import studio
+    from invpend._compat import bokeh_internals as studio
 
     class Closed:
         async def send(self, handler):
@@ -1455,3 +1464,34 @@ def test_a_tab_closed_mid_message_is_no_warning(caplog):
         asyncio.run(WSHandler.send_message(object.__new__(WSHandler), Closed()))
         ws.warning("another warning")
     assert [r.getMessage() for r in caplog.records] == ["another warning"]
+
+
+def test_with_patches_off_every_bokeh_internal_takes_its_public_fallback(monkeypatch, patch_module):
+    """INVPEND_NO_PATCHES=1: no patch Serializer, no widget debounce, no wait on the socket locks, a paint shim
+    that patches nothing; and the page still computes and draws (its first render, and a change)."""
+    import asyncio
+
+    import panel as pn
+
+    from invpend._compat import bokeh_internals
+    from invpend.studio import app
+
+    monkeypatch.setenv("INVPEND_NO_PATCHES", "1")
+    before = patch_module.Serializer
+    assert bokeh_internals.inline_patch_arrays() is False and patch_module.Serializer is before
+    w = pn.widgets.FloatInput(value=1.0)
+    debounce = getattr(w, "_debounce", None)
+    assert bokeh_internals.set_change_delay(w, 0) is False and getattr(w, "_debounce", None) == debounce
+    assert "prototype" not in bokeh_internals.paint_shim_script()
+
+    class Doc:  # a served document whose session would hold a lock forever
+        session_context = type("Context", (), {"_session": object()})()
+
+    asyncio.run(asyncio.wait_for(bokeh_internals.wait_for_writes(Doc()), 1.0))
+    assert bokeh_internals.page_closed(Doc()) is False
+    st = app.Studio(core.Settings())
+    st.update(split=False)
+    K = st.scenario.design.K
+    st.widgets["q1"].value = 1.0  # not served: drawn at once
+    assert st.settings.q1 == 1.0 and st.linear_rev == st.nonlinear_rev >= 2
+    assert not np.allclose(st.scenario.design.K, K)

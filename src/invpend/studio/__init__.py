@@ -72,26 +72,6 @@ def authority(host: str, port: int) -> str:
     return f"[{host}]:{port}" if ":" in host and not host.startswith("[") else f"{host}:{port}"
 
 
-class ClosedTabFilter:
-    """A logging filter for Bokeh's websocket handler: a tab closed while a message was on its way is normal.
-
-    Bokeh logs "Failed sending message as connection was closed" as a warning on every tab close during a
-    redraw; everything else it logs passes.
-    """
-
-    def filter(self, record) -> bool:
-        return "connection was closed" not in record.getMessage()
-
-
-def quiet_closed_tabs() -> None:
-    """Install :class:`ClosedTabFilter` on Bokeh's websocket logger (once)."""
-    import logging
-
-    logger = logging.getLogger("bokeh.server.views.ws")
-    if not any(isinstance(f, ClosedTabFilter) for f in logger.filters):
-        logger.addFilter(ClosedTabFilter())
-
-
 def quiet_closed_sockets(loop, context: dict) -> None:
     """The studio's asyncio exception handler: a write to a page closed meanwhile is not news.
 
@@ -114,47 +94,6 @@ def quiet_closed_sockets(loop, context: dict) -> None:
     if isinstance(context.get("exception"), (WebSocketClosedError, StreamClosedError)):
         return
     loop.default_exception_handler(context)
-
-
-def inline_patch_arrays() -> bool:
-    """Have this process's Bokeh server send a patch's arrays inside its JSON, not as binary frames.
-
-    A Bokeh message goes out as a header, metadata and content frame, then two frames (a header and the
-    bytes) for each array.  One linear-views patch, 13 arrays, was 29 frames, which the browser took one
-    task each to receive: the last reached the page ~16 ms after the first, measured from the server's
-    writes and the page's message events.  With the arrays in the content (base64, a third larger) a patch
-    is three frames and arrives whole at once.  Only the server's document patches change; the page's first
-    document and a notebook's comms are not touched.
-
-    Bokeh gzips each inlined array (level 2 by default); here it is stored uncompressed unless
-    ``BOKEH_COMPRESSION_LEVEL`` says otherwise: on a patch's float arrays level 2 saved 4 % of the bytes for
-    1.8 ms of the server's time (and the page's inflating) per patch, on a page served to this machine.
-
-    Returns
-    -------
-    bool
-        Whether Bokeh's patch module was found as this was written against (its ``Serializer`` taking
-        ``deferred``); if not, nothing is changed.
-    """
-    import functools
-    import importlib
-    import inspect
-
-    try:  # another Bokeh's layout (moved or renamed modules): its patches go as it sends them
-        from bokeh.core.serialization import Serializer
-
-        # the module (``bokeh.protocol.messages.patch_doc`` as an attribute is the message class of that name)
-        patch_doc = importlib.import_module("bokeh.protocol.messages.patch_doc")
-    except ImportError:
-        return False
-
-    if getattr(patch_doc, "Serializer", None) is not Serializer:
-        return isinstance(getattr(patch_doc, "Serializer", None), functools.partial)  # already done, or unknown
-    if "deferred" not in inspect.signature(Serializer).parameters:
-        return False
-    patch_doc.Serializer = functools.partial(Serializer, deferred=False)
-    os.environ.setdefault("BOKEH_COMPRESSION_LEVEL", "0")
-    return True
 
 
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
@@ -190,8 +129,10 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
 
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
-    inline_patch_arrays()
-    quiet_closed_tabs()
+    from .._compat import bokeh_internals
+
+    bokeh_internals.inline_patch_arrays()
+    bokeh_internals.quiet_closed_tabs()
     import socket
     import sys
 

@@ -28,6 +28,7 @@ from bokeh.core.property.validation import without_property_validation
 from bokeh.models import ColumnDataSource, CustomJSTickFormatter, LegendItem, Range1d
 from bokeh.plotting import figure
 
+from .._compat import bokeh_internals
 from ..conventions import UNITS
 from ..params import PRESETS
 from . import core
@@ -142,57 +143,7 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
     """
 
     _template = '<div id="shim" style="display:none"></div>'
-    _scripts = {
-        "render": """
-            if (window.__invpend_paint_shim || !window.Bokeh || !Bokeh.require) return;
-            // only on the BokehJS it was written and measured against (3.9); other versions run as shipped
-            if (!String(Bokeh.version || "").startsWith("3.9.")) return;
-            window.__invpend_paint_shim = true;
-            let dom = null, visual = null, plot = null;
-            try {
-              dom = Bokeh.require("core/dom");
-              visual = Bokeh.require("core/visuals/visual");
-              plot = Bokeh.require("models/plots/plot");
-            } catch (e) { return; }
-            const sheet = dom.InlineStyleSheet && dom.InlineStyleSheet.prototype;
-            if (sheet && typeof sheet._update === "function" && sheet.hasOwnProperty("_update")) {
-              const update = sheet._update;
-              sheet._update = function (css) {
-                if (this.el == null || this.el.textContent !== css) update.call(this, css);
-              };
-            }
-            const vp = visual.VisualProperties && visual.VisualProperties.prototype;
-            if (vp && typeof vp._get_css_value === "function") {
-              const read = vp._get_css_value;
-              vp._get_css_value = function (name) {
-                if (this.__css == null) { this.__css = new Map(); queueMicrotask(() => { this.__css = null; }); }
-                let v = this.__css.get(name);
-                if (v === undefined) { v = read.call(this, name); this.__css.set(name, v); }
-                return v;
-              };
-            }
-            let glyph = null;
-            try { glyph = Bokeh.require("models/renderers/glyph_renderer"); } catch (e) { glyph = null; }
-            const gv = glyph && glyph.GlyphRendererView && glyph.GlyphRendererView.prototype;
-            if (gv && typeof gv.update_position === "function") {
-              gv.update_position = function () { this.position.replace(":host { display: none; }"); };
-            }
-            const pv = plot.PlotView && plot.PlotView.prototype;
-            const font = pv && Object.getOwnPropertyDescriptor(pv, "base_font_size");
-            if (font && typeof font.get === "function") {
-              Object.defineProperty(pv, "base_font_size", {
-                configurable: true,
-                get() {
-                  if (this.__font === undefined) {
-                    this.__font = font.get.call(this);
-                    queueMicrotask(() => { this.__font = undefined; });
-                  }
-                  return this.__font;
-                },
-              });
-            }
-        """,
-    }
+    _scripts = {"render": bokeh_internals.paint_shim_script()}
 
 
 def _float_input(name: str, value: float, label: str, **kw) -> pn.widgets.FloatInput:
@@ -297,7 +248,7 @@ class Studio:
         self.widgets = w
         for name, widget in w.items():
             widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
-            widget._debounce = CHANGE_DELAY_MS
+            bokeh_internals.set_change_delay(widget, CHANGE_DELAY_MS)
             widget.param.watch(self._on_change, "value")
         w["preset"].param.watch(self._on_preset, "value")
         for key in ("controller", "observer", "pendulum", "ref_kind", "input", "tracking", "d_kind"):
@@ -952,13 +903,8 @@ def _later(callback) -> None:
         return
 
     async def when_free() -> None:
-        session = getattr(doc.session_context, "_session", None)
-        for conn in list(getattr(session, "_subscribed_connections", ())):
-            lock = getattr(getattr(conn, "_socket", None), "write_lock", None)
-            if lock is not None:
-                async with lock:  # first come, first served: after every frame already waiting for it
-                    pass
-        if doc.session_context is None or getattr(session, "destroyed", False):
+        await bokeh_internals.wait_for_writes(doc)
+        if bokeh_internals.page_closed(doc):
             return  # the page was closed meanwhile (a destroyed document has no session context)
         doc.add_next_tick_callback(callback)
 
