@@ -506,8 +506,8 @@ def patch_module(monkeypatch):
 
 def test_patches_carry_their_arrays_in_the_json(patch_module):
     """With :func:`invpend._compat.bokeh_internals.inline_patch_arrays`, a served document's patch puts its
-    arrays in the content (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
-    numbers; without it, Bokeh sends each as a buffer of its own."""
+    arrays in the content (a message of three frames, no binary buffers), stored in gzip uncompressed, and they
+    decode to the same numbers; without it, Bokeh sends each as a buffer of its own."""
     import base64
     import gzip
 
@@ -548,8 +548,8 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
 @pytest.mark.parametrize("layout", ["no patch module", "no Serializer", "no deferred"])
 def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, patch_module, layout):
     """:func:`invpend._compat.bokeh_internals.inline_patch_arrays` on a Bokeh whose modules are not where it was
-    written against (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
-    changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
+    written against (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``)
+    returns False and changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
     import bokeh.core.serialization as serialization
 
     from invpend._compat import bokeh_internals
