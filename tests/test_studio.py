@@ -1209,7 +1209,7 @@ def _page_url(base: str, name: str) -> str:
     from invpend.specs import scenarios
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
-    s, d = core.settings_from_scenario(data), core.Settings()
+    s, d = core.settings_from_scenario(data), core.START
     q = {}
     for f in dataclasses.fields(s):
         v = getattr(s, f.name)

@@ -41,7 +41,7 @@ def initial_settings(scenario: str | None):
     from . import core
 
     if scenario is None:
-        return core.Settings(), []
+        return core.START, []
     from ..specs import scenarios
 
     scenarios.load(scenario)  # a bad file is a one-line error before the server starts

@@ -31,36 +31,12 @@ from bokeh.plotting import figure
 from .._compat import bokeh_internals
 from ..conventions import UNITS
 from ..params import PRESETS
-from . import core
+from . import core, fields
 
 log = logging.getLogger("invpend.studio")
 
-PARAM_LABELS = {
-    "M": "M cart mass [kg]",
-    "m": "m pendulum mass [kg]",
-    "b": "b cart friction [N s/m]",
-    "l": "l pivot to centre of mass [m]",
-    "I": "I c.o.m. inertia [kg m^2]",  # about the centre of mass; short enough for its 150 px box
-    "g": "g gravity [m/s^2]",
-    "c": "c pivot friction [N m s/rad]",
-}
 #: the unit of the controller's output u for each plant input
 INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
-MOTOR_LABELS = {
-    "R": "motor R armature [ohm]",
-    "Kt": "motor Kt torque [N m/A]",
-    "Ke": "motor Ke back-EMF [V s/rad]",
-    "N": "gear ratio N [-]",
-    "r": "pinion radius r [m]",
-}
-SWING_UP_LABELS = {
-    "k": "swing-up energy gain k",
-    "a_max": "largest cart acceleration [m/s^2]",
-    "kx": "cart position gain kx [1/s^2]",
-    "kv": "cart velocity gain kv [1/s]",
-    "theta_switch": "hand over below |theta| [rad]",
-    "rate_switch": "and |theta_dot| [rad/s]",
-}
 _WEIGHTS = {"q1", "q2", "q3", "q4", "log_r", "q_matrix"}
 #: what choosing a controller takes from its shipped example: the run it needs and the weights tuned for it
 SWITCH_KEYS = {
@@ -146,8 +122,25 @@ class BokehPaintShim(pn.reactive.ReactiveHTML):
     _scripts = {"render": bokeh_internals.paint_shim_script()}
 
 
-def _float_input(name: str, value: float, label: str, **kw) -> pn.widgets.FloatInput:
-    return pn.widgets.FloatInput(name=label, value=float(value), width=kw.pop("width", 150), **kw)
+#: the text inputs that hold a row of numbers (wider boxes)
+WIDE = {"q_matrix", "poles", "observer_poles"}
+
+
+def _widget(f: fields.PageField, value, log_format) -> pn.widgets.Widget:
+    """The widget of the page input ``f`` (:data:`invpend.studio.fields.FIELDS`) showing ``value``; a log slider
+    reads out with ``log_format`` (a Bokeh model belongs to one document: one per page)."""
+    if f.kind == "log":  # log10 of a weight, read out as the weight
+        return pn.widgets.FloatSlider(name=f.label, start=-3, end=3, step=0.1, value=value, format=log_format)
+    if f.kind == "select":
+        return pn.widgets.Select(name=f.label, options=list(f.choices), value=value, width=150)
+    if f.kind == "check":
+        return pn.widgets.Checkbox(name=f.label, value=value)
+    if f.kind == "text":
+        return pn.widgets.TextInput(name=f.label, value=value, width=310 if f.name in WIDE else 150)
+    if f.kind == "int":  # the spec's bounds (whole numbers: the box steps within them)
+        b = f.bounds
+        return pn.widgets.IntInput(name=f.label, value=int(value), start=b.get("ge"), end=b.get("le"), width=150)
+    return pn.widgets.FloatInput(name=f.label, value=float(value), width=150)
 
 
 def _fmt(v, digits: int = 4) -> str:
@@ -181,70 +174,8 @@ class Studio:
 
     # ------------------------------------------------------------------ widgets
     def _build_widgets(self, s: core.Settings) -> None:
-        w: dict[str, pn.widgets.Widget] = {}
-        w["preset"] = pn.widgets.Select(name="preset", options=list(PRESETS), value=s.preset, width=150)
-        for k, label in PARAM_LABELS.items():
-            w[k] = _float_input(k, getattr(s, k), label, width=150)
-        w["pendulum"] = pn.widgets.Select(
-            name="pendulum model", options=["inertia", "point-mass", "uniform-rod"], value=s.pendulum, width=150
-        )
-        w["input"] = pn.widgets.Select(
-            name="input", options=["force", "acceleration", "voltage"], value=s.input, width=150
-        )
-        for k, label in MOTOR_LABELS.items():
-            w[f"motor_{k}"] = _float_input(f"motor_{k}", getattr(s, f"motor_{k}"), label, width=150)
-        w["controller"] = pn.widgets.Select(
-            name="controller", options=list(core.CONTROLLER_TYPES), value=s.controller, width=150
-        )
         log_format = CustomJSTickFormatter(code=LOG_FORMAT_JS)
-        for i, state in enumerate(("theta", "theta_dot", "x", "x_dot")):
-            w[f"q{i + 1}"] = pn.widgets.FloatSlider(
-                name=f"Q {state}", start=-3, end=3, step=0.1, value=getattr(s, f"q{i + 1}"), format=log_format
-            )
-        w["log_r"] = pn.widgets.FloatSlider(name="R", start=-3, end=3, step=0.1, value=s.log_r, format=log_format)
-        w["q_matrix"] = pn.widgets.TextInput(
-            name="Q matrix (rows split by ';', overrides the sliders)", value=s.q_matrix, width=310
-        )
-        w["poles"] = pn.widgets.TextInput(name="closed-loop poles (s-plane)", value=s.poles, width=310)
-        w["tracking"] = pn.widgets.Select(
-            name="cart reference tracking", options=list(core.TRACKINGS), value=s.tracking, width=150
-        )
-        for k, label in SWING_UP_LABELS.items():
-            w[f"su_{k}"] = _float_input(f"su_{k}", getattr(s, f"su_{k}"), label, width=150)
-        w["horizon"] = pn.widgets.IntInput(name="MPC horizon N", value=int(s.horizon), start=1, end=1000, width=150)
-        w["mpc_x_max"] = _float_input("mpc_x_max", s.mpc_x_max, "MPC soft |x| bound [m] (0 = track)", width=150)
-        w["mpc_theta_max"] = _float_input("mpc_theta_max", s.mpc_theta_max, "MPC soft |theta| [rad] (0 = none)")
-        for k, label in (("kp", "Kp [N/rad]"), ("ki", "Ki [N/(rad s)]"), ("kd", "Kd [N s/rad]"), ("tau", "tau [s]")):
-            w[k] = _float_input(k, getattr(s, k), "angle " + label, width=150)
-            w[f"cart_{k}"] = _float_input(
-                f"cart_{k}", getattr(s, f"cart_{k}"), "cart " + label.replace("rad", "m"), width=150
-            )
-        w["observer"] = pn.widgets.Select(name="observer", options=list(core.OBSERVERS), value=s.observer, width=150)
-        w["observer_poles"] = pn.widgets.TextInput(name="observer poles", value=s.observer_poles, width=310)
-        w["qn_diag"] = pn.widgets.TextInput(name="Kalman Qn diagonal (4)", value=s.qn_diag, width=150)
-        w["rn_diag"] = pn.widgets.TextInput(name="Kalman Rn diagonal (theta, x)", value=s.rn_diag, width=150)
-        w["discrete"] = pn.widgets.Checkbox(name="design in discrete time (dlqr)", value=s.discrete)
-        w["ts"] = _float_input("ts", s.ts, "Ts [s] (0 = continuous)", width=150)
-        w["delay"] = pn.widgets.Checkbox(name="one sample of computation delay", value=s.delay)
-        w["theta0"] = _float_input("theta0", s.theta0, "initial theta [rad]")
-        w["f_max"] = _float_input("f_max", s.f_max, "force limit [N] (0 = none)")
-        w["x_limit"] = _float_input("x_limit", s.x_limit, "track limit |x| [m] (0 = none)")
-        w["ref_kind"] = pn.widgets.Select(name="cart reference", options=list(core.REFERENCES), value=s.ref_kind)
-        w["ref_kind"].width = 150
-        w["ref_x"] = _float_input("ref_x", s.ref_x, "reference x [m]")
-        w["ref_start"] = _float_input("ref_start", s.ref_start, "reference from t [s]")
-        w["ref_ramp"] = _float_input("ref_ramp", s.ref_ramp, "ramp duration [s]")
-        for k, unit in (("theta", "rad"), ("theta_dot", "rad/s"), ("x", "m"), ("x_dot", "m/s")):
-            w[f"noise_{k}"] = _float_input(f"noise_{k}", getattr(s, f"noise_{k}"), f"noise std {k} [{unit}]")
-        w["noise_seed"] = pn.widgets.IntInput(name="noise seed", value=int(s.noise_seed), start=0, width=150)
-        w["d_kind"] = pn.widgets.Select(name="disturbance", options=list(core.DISTURBANCES), value=s.d_kind, width=150)
-        w["d_mag"] = _float_input("d_mag", s.d_mag, "disturbance pulse [N]")
-        w["theta_limit"] = _float_input("theta_limit", s.theta_limit, "fall limit |theta| [rad] (0 = pi/2)")
-        w["qi"] = _float_input("qi", s.qi, "integral weight qi")
-        w["output_dt"] = _float_input("output_dt", s.output_dt, "output step [s]")
-        w["d_start"] = _float_input("d_start", s.d_start, "pulse start [s]")
-        w["d_width"] = _float_input("d_width", s.d_width, "pulse width [s]")
-        w["duration"] = _float_input("duration", s.duration, "duration [s]")
+        w = {f.name: _widget(f, getattr(s, f.name), log_format) for f in fields.FIELDS}
         self.widgets = w
         for name, widget in w.items():
             widget.css_classes = [*widget.css_classes, f"w-{name}"]  # a handle for tests and styles
@@ -269,7 +200,7 @@ class Studio:
         w["tracking"].visible = kind in ("lqr", "place")
         w["qi"].visible = kind == "lqr" and w["tracking"].value == "integral"
         w["d_mag"].name = "disturbance pulse [N]" if w["d_kind"].value == "pulse" else "impulse area [N s]"
-        for k in SWING_UP_LABELS:
+        for k in core.SWING_UP_KEYS:
             w[f"su_{k}"].visible = kind == "swing-up"
         for k in ("horizon", "mpc_x_max", "mpc_theta_max"):
             w[k].visible = kind == "mpc"
@@ -284,7 +215,7 @@ class Studio:
         w["qn_diag"].visible = w["rn_diag"].visible = feedback and w["observer"].value == "kalman"
         w["I"].disabled = w["pendulum"].value != "inertia"
         voltage = w["input"].value == "voltage"
-        for k in MOTOR_LABELS:
+        for k in core.MOTOR_NAMES:
             w[f"motor_{k}"].visible = voltage
         w["f_max"].name = "voltage limit [V] (0 = none)" if voltage else "force limit [N] (0 = none)"
 
@@ -677,7 +608,7 @@ class Studio:
         self.settings, self.scenario, self.data, self._design_key = s, scenario, data, key
         self._notes = {}
         if wrong is not None:
-            what = "the defaults'" if self.initial == core.Settings() else "the starting scenario's"
+            what = "the defaults'" if self.initial == core.START else "the starting scenario's"
             self._notes[wrong.field] = f"{wrong} (showing {what} result)"
         if views.unstable:  # drawn as it is: its responses, poles and verdicts say why
             worst = max(views.closed_loop_poles, key=lambda p: p.real if scenario.loop.sample_time is None else abs(p))

@@ -26,37 +26,15 @@ from ..analysis.loops import (
 )
 from ..analysis.margins import Margins, continuous_margins, sampled_margins
 from ..errors import InvpendError
-from ..params import MOTOR_NAMES, PARAMETER_NAMES, PRESETS
+from ..params import MOTOR_NAMES, PARAMETER_NAMES
 from ..specs.defaults import PULSE_WIDTH
 from ..specs.scenario_spec import (
     LQR,
-    CartPIDGains,
     MPCController,
-    PIDGains,
     Simulation,
-    SwingUpController,
     Tracking,
 )
-
-# the defaults are the scenario file's (typed once, in its spec)
-_ANGLE, _CART = PIDGains(), CartPIDGains()
-
-
-def _default(spec, name: str):
-    return spec.model_fields[name].default
-
-
-def _shipped_motor() -> dict[str, float]:
-    """The DC motor and drive of the shipped motor-lqr scenario (a Quanser IP02 cart; its sources are in that
-    file): the page's starting motor for the voltage input."""
-    import tomllib
-
-    from ..specs.files import package_files
-
-    return tomllib.loads(package_files("scenarios")["motor-lqr"].read_text())["plant"]["motor"]
-
-
-_MOTOR = _shipped_motor()
+from .fields import CONTROLLER_TYPES, DISTURBANCES, OBSERVERS, REFERENCES, START, Settings  # noqa: F401
 
 #: the energy swing-up's settings (the spec's keys)
 SWING_UP_KEYS = ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")
@@ -66,16 +44,12 @@ OMEGA = np.logspace(-2, 3, 400)
 T_LINEAR = np.linspace(0.0, 8.0, 801)
 #: gain factors k of the root locus of 1 + k L(s)
 LOCUS_GAINS = np.concatenate([[0.0], np.logspace(-2, 1, 150)])
-CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "swing-up", "mpc", "none")
 TRACKINGS = Tracking.__args__
-REFERENCES = ("none", "step", "ramp")
 #: a ramp reference is a staircase of steps this far apart [s] for a continuous controller (at a sampled
 #: controller's Ts, where the staircase is exactly the sampled ramp it reads): the scenario format's
 #: reference is a step schedule
 RAMP_DT = 0.01
-OBSERVERS = ("none", "kalman", "place")
-#: the disturbance kinds the page sets (one of them, once)
-DISTURBANCES = ("pulse", "impulse")
+
 #: the groups of inputs an error message is shown next to
 ERROR_FIELDS = ("plant", "controller", "observer", "digital", "nonlinear")
 _SETTING_GROUPS = {
@@ -136,243 +110,6 @@ class StudioInputError(InvpendError):
     def __init__(self, field: str, message: str):
         super().__init__(message)
         self.field = field
-
-
-@dataclasses.dataclass(frozen=True)
-class Settings:
-    """Every input of the page (SI units; angles [rad]).
-
-    ``q1``..``q4`` and ``log_r`` are log10 of the LQR weights (the log
-    sliders, also the MPC's stage weights and the swing-up's catching LQR);
-    ``q_matrix`` (rows separated by ``;``) overrides the diagonal when not
-    empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no force
-    limit, ``x_limit = 0`` no track limit, ``d_mag = 0`` no disturbance
-    pulse, ``ref_kind`` the cart reference (a step to ``ref_x`` [m] at
-    ``ref_start`` [s], or a ramp reaching it ``ref_ramp`` [s] later), the
-    ``noise_*`` standard deviations are the measurement noise of a sampled
-    controller, ``su_*`` the energy swing-up's settings, ``horizon``,
-    ``mpc_x_max`` and ``mpc_theta_max`` (0: none) the MPC's.  With
-    ``input = "voltage"`` the ``motor_*`` constants (R [ohm], Kt [N m/A],
-    Ke [V s/rad], N [-], r [m]) are the DC motor's and ``f_max`` is the
-    voltage limit [V].
-
-    Parameters
-    ----------
-    preset : str
-        Parameter preset.
-    M, m : float
-        Cart and pendulum masses [kg].
-    b : float
-        Cart friction [N s/m].
-    l : float
-        Pivot to the pendulum's centre of mass [m].
-    I : float
-        Pendulum inertia about its centre of mass [kg m^2].
-    g : float
-        Gravitational acceleration [m/s^2].
-    c : float
-        Pivot friction [N m s/rad].
-    pendulum : str
-        ``inertia``, ``point-mass`` or ``uniform-rod``.
-    input : str
-        ``force`` [N], ``acceleration`` [m/s^2] or ``voltage`` [V] (the DC-motor plant).
-    motor_R : float
-        The DC motor's armature resistance [ohm] (``input = "voltage"``).
-    motor_Kt : float
-        Its torque constant [N m/A].
-    motor_Ke : float
-        Its back-EMF constant [V s/rad].
-    motor_N : float
-        Gear ratio [-].
-    motor_r : float
-        Pulley (pinion) radius [m].
-    controller : str
-        The scenario's controller type (``lqr``, ``place``, ``pid``, ``double-pid``, ...).
-    q1, q2, q3, q4 : float
-        log10 of the LQR state weights.
-    log_r : float
-        log10 of the LQR input weight.
-    q_matrix : str
-        A full Q, rows separated by ``;`` (overrides the diagonal when not empty).
-    tracking : str
-        The LQR's cart-reference tracking option (the scenario's ``controller.tracking``).
-    poles : str
-        Closed-loop poles for placement [1/s], comma-separated (``-4+1j``).
-    kp, ki, kd : float
-        Angle PID gains on phi [N/rad, N/(rad s), N s/rad].
-    tau : float
-        Its derivative filter time constant [s].
-    cart_kp, cart_ki, cart_kd : float
-        Cart PID gains on r - x [N/m, N/(m s), N s/m].
-    cart_tau : float
-        Its derivative filter time constant [s].
-    observer : str
-        ``none``, ``kalman`` or ``place``.
-    observer_poles : str
-        Observer poles [1/s], comma-separated.
-    qn_diag : str
-        Diagonal of the Kalman filter's process noise intensity.
-    rn_diag : str
-        Diagonal of its measurement noise intensity, theta [rad^2 s] and x [m^2 s].
-    discrete : bool
-        Design in discrete time.
-    ts : float
-        Sample time [s] (0: continuous controller).
-    delay : bool
-        One sample of computation delay.
-    su_k : float
-        Swing-up energy gain (cart acceleration k E sign(theta' cos theta)).
-    su_a_max : float
-        Largest swing-up cart acceleration [m/s^2].
-    su_kx : float
-        Swing-up cart position feedback [1/s^2].
-    su_kv : float
-        Swing-up cart velocity feedback [1/s].
-    su_theta_switch : float
-        Hand over to the LQR when ``abs(theta)`` is below it [rad].
-    su_rate_switch : float
-        and ``abs(theta_dot)`` below it [rad/s].
-    horizon : int
-        The MPC's number of predicted moves N.
-    mpc_x_max : float
-        The MPC's soft cart bound [m] (0: none).
-    mpc_theta_max : float
-        The MPC's soft angle bound [rad] (0: none).
-    theta0 : float
-        Initial angle [rad].
-    f_max : float
-        Force limit [N], or the voltage limit [V] for the motor plant (0: none).
-    x_limit : float
-        Track limit: the run stops when the cart leaves +-x_limit [m] (0: none).
-    ref_kind : str
-        Cart reference: ``none``, ``step`` or ``ramp``.
-    ref_x : float
-        Its target position [m].
-    ref_start : float
-        When it starts [s].
-    ref_ramp : float
-        How long the ramp takes to reach ``ref_x`` [s].
-    noise_theta : float
-        Measurement noise standard deviation on theta [rad].
-    noise_theta_dot : float
-        On theta_dot [rad/s].
-    noise_x : float
-        On x [m].
-    noise_x_dot : float
-        On x_dot [m/s].
-    noise_seed : int
-        The noise generator's seed.
-    d_kind : str
-        The disturbance: a ``pulse`` of ``d_mag`` [N] or an ``impulse`` of area ``d_mag`` [N s].
-    d_mag : float
-        Disturbance pulse [N] or impulse area [N s] (0: none).
-    d_start : float
-        When the pulse starts [s].
-    d_width : float
-        How long it lasts [s].
-    theta_limit : float
-        The run stops when abs(theta) exceeds it [rad] (0: the scenario format's default, pi/2).
-    qi : float
-        The LQR's weight on the integral of x - r (tracking = "integral").
-    duration : float
-        Simulated time [s].
-    output_dt : float
-        The run's output interval [s].
-    """
-
-    preset: str = "problem4"
-    M: float = PRESETS["problem4"].M
-    m: float = PRESETS["problem4"].m
-    b: float = PRESETS["problem4"].b
-    l: float = PRESETS["problem4"].l  # noqa: E741 - the seeds' name
-    I: float = PRESETS["problem4"].I  # noqa: E741 - the seeds' name
-    g: float = PRESETS["problem4"].g
-    c: float = PRESETS["problem4"].c
-    pendulum: str = "inertia"
-    input: str = "force"
-    motor_R: float = _MOTOR["R"]
-    motor_Kt: float = _MOTOR["Kt"]
-    motor_Ke: float = _MOTOR["Ke"]
-    motor_N: float = _MOTOR["N"]
-    motor_r: float = _MOTOR["r"]
-    controller: str = "lqr"
-    q1: float = 0.0
-    q2: float = 0.0
-    q3: float = 0.0
-    q4: float = 0.0
-    log_r: float = 0.0
-    q_matrix: str = ""
-    tracking: str = _default(LQR, "tracking")
-    poles: str = "-2, -3, -4+1j, -4-1j"
-    kp: float = _ANGLE.kp
-    ki: float = _ANGLE.ki
-    kd: float = _ANGLE.kd
-    tau: float = _ANGLE.tau
-    cart_kp: float = _CART.kp
-    cart_ki: float = _CART.ki
-    cart_kd: float = _CART.kd
-    cart_tau: float = _CART.tau
-    observer: str = "none"
-    observer_poles: str = "-10, -11, -12, -13"
-    qn_diag: str = "1, 1, 1, 1"
-    rn_diag: str = "1e-4, 1e-4"
-    discrete: bool = False
-    ts: float = 0.0
-    delay: bool = False
-    su_k: float = _default(SwingUpController, "k")
-    su_a_max: float = _default(SwingUpController, "a_max")
-    su_kx: float = _default(SwingUpController, "kx")
-    su_kv: float = _default(SwingUpController, "kv")
-    su_theta_switch: float = _default(SwingUpController, "theta_switch")
-    su_rate_switch: float = _default(SwingUpController, "rate_switch")
-    horizon: int = _default(MPCController, "horizon")
-    mpc_x_max: float = 0.0
-    mpc_theta_max: float = 0.0
-    theta0: float = 0.2
-    f_max: float = 0.0
-    x_limit: float = 0.0
-    ref_kind: str = "none"
-    ref_x: float = 0.2
-    ref_start: float = 1.0
-    ref_ramp: float = 2.0
-    noise_theta: float = 0.0
-    noise_theta_dot: float = 0.0
-    noise_x: float = 0.0
-    noise_x_dot: float = 0.0
-    noise_seed: int = 0
-    d_kind: str = "pulse"
-    d_mag: float = 0.0
-    d_start: float = 1.0
-    d_width: float = 0.1
-    theta_limit: float = 0.0
-    qi: float = _default(LQR, "qi")
-    duration: float = 5.0
-    output_dt: float = 0.01
-
-    def replace(self, **changes) -> Settings:
-        """A copy with some inputs changed.
-
-        Parameters
-        ----------
-        **changes : object
-            New values by field name, in the fields' units.
-
-        Returns
-        -------
-        Settings
-            The copy.
-        """
-        return dataclasses.replace(self, **changes)
-
-    @property
-    def q_diag(self) -> list[float]:
-        """The LQR state weights, 10 to the power of ``q1``..``q4``."""
-        return [10.0**v for v in (self.q1, self.q2, self.q3, self.q4)]
-
-    @property
-    def r(self) -> float:
-        """The LQR input weight, 10 to the power of ``log_r`` [1/N^2]."""
-        return 10.0**self.log_r
 
 
 def _numbers(text: str, field: str, what: str, n: int | None = None, *, complex_ok: bool = False) -> list:
@@ -449,7 +186,7 @@ def scenario_data(s: Settings) -> dict:
         raise StudioInputError("controller", f"unknown controller {s.controller!r}")
     sampled = s.ts > 0
     if s.controller in ("lqr", "place"):
-        if s.tracking != _default(LQR, "tracking"):
+        if s.tracking != LQR.model_fields["tracking"].default:
             ctrl["tracking"] = s.tracking
         if s.controller == "lqr" and s.tracking == "integral":
             ctrl["qi"] = float(s.qi)
@@ -576,10 +313,10 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
         if k in c.get("cart", {}):
             ch[f"cart_{k}"] = float(c["cart"][k])
     ch["discrete"] = bool(c.get("discrete", False))
-    ch["tracking"] = c.get("tracking", _default(LQR, "tracking"))
+    ch["tracking"] = c.get("tracking", LQR.model_fields["tracking"].default)
     ch |= {f"su_{k}": float(c[k]) for k in SWING_UP_KEYS if k in c}
     if kind == "mpc":
-        ch["horizon"] = int(c.get("horizon", _default(MPCController, "horizon")))
+        ch["horizon"] = int(c.get("horizon", MPCController.model_fields["horizon"].default))
         ch["mpc_x_max"] = float(c.get("x_max") or 0.0)
         ch["mpc_theta_max"] = float(c.get("theta_max") or 0.0)
     obs = c.get("observer")
@@ -611,7 +348,7 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     ch["noise_seed"] = int(noise.get("seed", 0))
     sim = data.get("simulation", {})
     ch["duration"] = float(sim.get("duration", s.duration))
-    ch["output_dt"] = float(sim.get("output_dt", _default(Simulation, "output_dt")))
+    ch["output_dt"] = float(sim.get("output_dt", Simulation.model_fields["output_dt"].default))
     dist = data.get("disturbance", [])
     dist = [dist] if isinstance(dist, dict) else dist
     kicks = [d for d in dist if d.get("kind") in DISTURBANCES]
