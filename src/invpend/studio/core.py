@@ -80,6 +80,10 @@ _SETTING_GROUPS = {
 }
 
 
+#: the inputs whose 0 stands for the spec's None (no limit, no bound, a continuous controller)
+ZERO_IS_NONE = ("ts", "f_max", "x_limit", "theta_limit", "mpc_x_max", "mpc_theta_max")
+
+
 def field_of_setting(name: str) -> str:
     """The group of inputs a :class:`Settings` field belongs to.
 
@@ -184,6 +188,9 @@ def scenario_data(s: Settings) -> dict:
         ctrl["cart"] = _pid_table(s.cart_kp, s.cart_ki, s.cart_kd, s.cart_tau)
     elif s.controller != "none":
         raise StudioInputError("controller", f"unknown controller {s.controller!r}")
+    for name in ZERO_IS_NONE:  # 0 is the spec's None on the page; below it is no value the spec takes
+        if not getattr(s, name) >= 0:
+            raise StudioInputError(field_of_setting(name), f"{name} must be > 0 (0: none), got {getattr(s, name)!r}")
     sampled = s.ts > 0
     if s.controller in ("lqr", "place"):
         if s.tracking != LQR.model_fields["tracking"].default:

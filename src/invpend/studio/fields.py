@@ -262,7 +262,6 @@ Settings = dataclasses.make_dataclass(
     [(f.name, _TYPES[f.kind], dataclasses.field(default=page_default(f))) for f in FIELDS],
     frozen=True,
     namespace={"replace": _replace, "q_diag": property(_q_diag), "r": property(_r)},
-
 )
 Settings.__module__ = __name__
 Settings.__doc__ = (
