@@ -359,11 +359,11 @@ def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
         st = app.Studio(core.Settings())
         doc.add_root(st.layout.get_root(doc))
         st.update(split=False)
-        y = st.fig_imp.y_range
-        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        y = st.plots.fig_imp.y_range
+        x = np.concatenate([st.plots.src["impulse"].data["theta"], st.plots.src["impulse"].data["x"]])
         lo, hi = x.min(), x.max()
         assert (y.start, y.end) == (y.reset_start, y.reset_end) == (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-        assert (st.fig_mag.x_range.start, st.fig_mag.x_range.end) == (core.OMEGA[0], core.OMEGA[-1])
+        assert (st.plots.fig_mag.x_range.start, st.plots.fig_mag.x_range.end) == (core.OMEGA[0], core.OMEGA[-1])
         y.update(start=-5.0, end=5.0)  # the user pans
         before = y.reset_start
         st.widgets["q1"].value = 1.0
@@ -372,7 +372,7 @@ def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
         y.update(start=y.reset_start, end=y.reset_end)  # the reset tool
         st.widgets["q1"].value = 2.0
         st.update(split=False)
-        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        x = np.concatenate([st.plots.src["impulse"].data["theta"], st.plots.src["impulse"].data["x"]])
         assert y.start == pytest.approx(x.min() - 0.05 * (x.max() - x.min()), rel=1e-12)
         assert (y.start, y.end) == (y.reset_start, y.reset_end)
 
@@ -424,7 +424,7 @@ def test_legends_draw_sources_that_never_change():
         st = app.Studio(core.Settings())
         doc.add_root(st.layout.get_root(doc))
         st.update(split=False)
-        figs = [st.fig_step, st.fig_imp, st.fig_nl, st.fig_pz]
+        figs = [st.plots.fig_step, st.plots.fig_imp, st.plots.fig_nl, st.plots.fig_pz]
         legends = {id(f): f.select_one({"type": Legend}) for f in figs}
         entries = {
             id(f): [(item.label["value"], r) for item in legends[id(f)].items for r in item.renderers] for f in figs
@@ -453,12 +453,12 @@ def test_legends_draw_sources_that_never_change():
                 ), label
         # an entry whose glyph has nothing to draw is hidden (its swatch would say otherwise): the MPC's
         # unconstrained dlqr loop has no zeros, the LQR's has three
-        zeros = next(item for item in legends[id(st.fig_pz)].items if item.label["value"] == "zeros of L")
+        zeros = next(item for item in legends[id(st.plots.fig_pz)].items if item.label["value"] == "zeros of L")
         seen = set()
         for controller in ("lqr", "mpc"):  # the page's LQR, then the MPC (which brings its sample time)
             st.widgets["controller"].value = controller
             st.update(split=False)
-            n = len(st.src_pz["zeros"].data["re"])
+            n = len(st.plots.src_pz["zeros"].data["re"])
             assert zeros.visible == (n > 0), (controller, n)
             seen.add(n > 0)
         assert seen == {True, False}
