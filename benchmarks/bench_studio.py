@@ -9,7 +9,7 @@ owns, best of N, in this process, for each controller kind:
   ``plant_view``, ``linear_views`` and ``nonlinear_view``;
 - python-control: what a user of python-control would call for the same
   linear views on the same closed loop and loop gain: ``step_response``,
-  ``impulse_response``, ``step_info``, ``root_locus_map`` (PID designs),
+  ``impulse_response``, ``step_info``, ``root_locus_map``,
   ``frequency_response`` and ``margin``.
 
     .venv/bin/python benchmarks/bench_studio.py [--repeat 7]
@@ -18,6 +18,7 @@ owns, best of N, in this process, for each controller kind:
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 import warnings
@@ -55,7 +56,7 @@ def python_control_views(sc):
     for i in range(2):
         control.step_info(np.squeeze(step.outputs)[i], timepts=core.T_LINEAR)
     L = loops.loop_gain(plant, ctrl)
-    if ctrl.kind in ("pid", "double-pid"):
+    if ctrl.kind != "none":  # the page draws the locus of every controller
         control.root_locus_map(L, gains=core.LOCUS_GAINS)
     L.frequency_response(core.OMEGA)
     control.margin(L)
@@ -66,15 +67,18 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
     warnings.simplefilter("ignore", RuntimeWarning)
+    # the page's start (a 5 s run at 10 ms) with each controller
     cases = {
-        "lqr": core.Settings(),
-        "lqr + kalman": core.Settings(observer="kalman"),
-        "pid": core.Settings(preset="problem4-pid", I=0.014, controller="pid"),
-        "double-pid": core.Settings(preset="problem4-pid", I=0.014, controller="double-pid"),
-        "digital lqr": core.Settings(ts=0.01, discrete=True),
-        "motor lqr": core.Settings(input="voltage", f_max=6.0),
-        "swing-up": core.Settings(controller="swing-up", theta0=3.141592653589793, f_max=10, x_limit=0.8, duration=12),
-        "mpc": core.Settings(controller="mpc", ts=0.01, f_max=5, x_limit=0.3, mpc_x_max=0.3, q1=1, q3=1, log_r=-1),
+        "lqr": core.START,
+        "lqr + kalman": core.START.replace(observer="kalman"),
+        "pid": core.START.replace(preset="problem4-pid", I=0.014, controller="pid"),
+        "double-pid": core.START.replace(preset="problem4-pid", I=0.014, controller="double-pid"),
+        "digital lqr": core.START.replace(ts=0.01, discrete=True),
+        "motor lqr": core.START.replace(input="voltage", f_max=6.0),
+        "swing-up": core.START.replace(
+            controller="swing-up", theta0=3.141592653589793, f_max=10, x_limit=0.8, duration=12
+        ),
+        "mpc": core.START.replace(controller="mpc", ts=0.01, f_max=5, x_limit=0.3, mpc_x_max=0.3, q1=1, q3=1, log_r=-1),
     }
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {args.repeat}, ms")
     print(f"{'design':<14}{'parse+design':>13}{'plant':>8}{'linear':>8}{'nonlinear':>10}{'python-control':>16}")
