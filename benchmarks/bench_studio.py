@@ -18,7 +18,6 @@ owns, best of N, in this process, for each controller kind:
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import time
 import warnings
