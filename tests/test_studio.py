@@ -1384,9 +1384,8 @@ def test_studio_fits_opens_pid_impulse_and_draws_bad_and_unstable_addresses(tmp_
     """`invpend studio --scenario pid-impulse`: the page's run ends in `invpend simulate`'s final state (its
     1 N s impulse kept), and the page fits 1366, 1600 and 1920 px with no horizontal scroll (screenshots in
     tmp_path, looked at).  An address with a bad value shows the starting inputs' result with the error beside
-    the plant's inputs; an unstable PID is drawn (poles, +0.015 as `invpend pid` reports, and verdicts).  The
-    root locus is drawn for the LQR; the phase starts within 180 deg of -180.  Closing the tab mid-redraw
-    leaves no warning on the server's terminal."""
+    the plant's inputs; an unstable PID is drawn (poles, +0.015 as `invpend pid` reports, and verdicts).
+    Closing the tab mid-redraw leaves no warning on the server's terminal."""
     from invpend.specs import scenarios
 
     ref = _simulate(scenarios.shipped()["pid-impulse"], tmp_path / "sim")
@@ -1421,14 +1420,6 @@ def test_studio_fits_opens_pid_impulse_and_draws_bad_and_unstable_addresses(tmp_
         verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))
         assert verdicts["T1"].startswith("unstable")
         assert "unstable design" in _error(page, "controller") and "showing" not in _error(page, "controller")
-        # the LQR's root locus and the phase convention
-        nl = _open(page, base + "/?controller=lqr&d_mag=0")
-        n_loci = page.evaluate(
-            "Bokeh.documents[0].get_model_by_id(Bokeh.documents[0]._all_models ? null : null) === null ? "
-            "[...Bokeh.documents[0]._all_models.values()].filter(m => m.type === 'ColumnDataSource' && "
-            "m.data.xs !== undefined).map(m => m.data.xs.length) : []"
-        )
-        assert max(n_loci) >= 4, n_loci
         # closing the tab while a run is being sent
         _type(page, "duration", "20")
         page.close()
@@ -1495,3 +1486,24 @@ def test_with_patches_off_every_bokeh_internal_takes_its_public_fallback(monkeyp
     st.widgets["q1"].value = 1.0  # not served: drawn at once
     assert st.settings.q1 == 1.0 and st.linear_rev == st.nonlinear_rev >= 2
     assert not np.allclose(st.scenario.design.K, K)
+
+
+@pytest.mark.filterwarnings("ignore:Widget.name is deprecated:PendingDeprecationWarning")  # Panel 1.9
+@pytest.mark.parametrize("settings", [core.START, core.START.replace(ts=0.02)], ids=["lqr", "sampled-lqr"])
+def test_the_lqr_root_locus_is_drawn(settings):
+    """The LQR's root locus (k L with the loop broken at the input; z-plane for a sampled loop) is drawn, one line
+    per pole: from the open-loop poles of L at k = 0, the closed-loop poles (the roots of 1 + L) marked at k = 1;
+    and the panel says which plane."""
+    from invpend.studio import app
+
+    st = app.Studio(settings)
+    st.update(split=False)
+    xs, ys = st.plots.src_rl.data["xs"], st.plots.src_rl.data["ys"]
+    cl = np.asarray(st.plots.src_rl_k1.data["re"]) + 1j * np.asarray(st.plots.src_rl_k1.data["im"])
+    L = st.scenario and core.linear_views(st.scenario).loop_gain
+    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
+    assert len(xs) == A.shape[0] >= 4 and all(len(x) == len(core.LOCUS_GAINS) for x in xs)
+    at_0 = np.array([x[0] + 1j * y[0] for x, y in zip(xs, ys)])
+    np.testing.assert_allclose(np.sort_complex(at_0), np.sort_complex(np.linalg.eigvals(A)), atol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(np.linalg.eigvals(A - B @ C)), atol=1e-9)
+    assert ("L(z)" if settings.ts else "L(s)") in st.plots.fig_rl.title.text
