@@ -135,7 +135,7 @@ def test_a_sigkilled_sweep_resumes_to_the_uninterrupted_result(tmp_path, capsys)
 #: and sleeps, so a SIGKILL finds exactly n chunks written
 HOLD_AFTER_CHUNKS = """
 import pathlib, sys, time
-from invpend.sim import sweeps
+from invpend.app import sweeps
 original, calls = sweeps.write_chunk, [0]
 def write_chunk(*args, **kwargs):
     out = original(*args, **kwargs)
