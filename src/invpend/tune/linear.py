@@ -1,0 +1,146 @@
+"""The linear requirements of many candidates at once: closed-loop poles, gain, phase and delay
+margins of the loop broken at the plant input, on the nominal plant's model about upright.
+
+The loop is L(s) = -C(s) P(s): P from the plant input to the state, C the controller's block
+from the state to its output (its reference input left out), so that 1 + L = 0 gives the closed
+loop's poles.  Margins follow python-control's ``stability_margins`` (tests/test_tune.py compares
+them): the gain margin is the factor at the real-axis crossing nearest to 1 (below 1 for a loop
+that needs a least gain, as an unstable plant does), in dB as |20 log10|; the phase margin the
+smallest |PM| over the gain crossovers; the delay margin the least delay that rotates a gain
+crossover onto -1.  Crossings are bracketed on a frequency grid and bisected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: the frequency grid the crossings are bracketed on [rad/s]
+OMEGA = np.logspace(-3, 3.5, 650)
+BISECTIONS = 48
+
+
+def loops(ctrls, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The open loops of ``ctrls`` (one number of controller states) around the plant (A, B).
+
+    Parameters
+    ----------
+    ctrls : list of Controller
+        Continuous controllers on the problem4 state.
+    A, B : ndarray
+        The plant about upright, (4, 4) and (4, 1) (problem4 order, the input's unit).
+
+    Returns
+    -------
+    Aol : ndarray (P, n, n)
+        Plant and controller states, the loop open at the plant input.
+    Bol : ndarray (P, n)
+        The plant input.
+    K : ndarray (P, n)
+        The controller output u = K x (so that L(s) = -K (sI - Aol)^-1 Bol).
+    """
+    nc = ctrls[0].n_states
+    n = 4 + nc
+    P = len(ctrls)
+    Aol = np.zeros((P, n, n))
+    Aol[:, :4, :4] = A
+    Bol = np.zeros((P, n))
+    Bol[:, :4] = np.asarray(B, dtype=float).reshape(4)
+    K = np.zeros((P, n))
+    for i, c in enumerate(ctrls):
+        K[i, :4] = c.Dc.reshape(-1)[:4]
+        if nc:
+            Aol[i, 4:, :4] = c.Bc.reshape(nc, 5)[:, :4]
+            Aol[i, 4:, 4:] = c.Ac.reshape(nc, nc)
+            K[i, 4:] = c.Cc.reshape(nc)
+    return Aol, Bol, K
+
+
+def _L(Aol, Bol, K, w) -> np.ndarray:
+    """L(jw) for each loop (P,) at its frequencies w (P, W)."""
+    n = Aol.shape[-1]
+    M = (1j * w)[:, :, None, None] * np.eye(n) - Aol[:, None]
+    X = np.linalg.solve(M, np.broadcast_to(Bol[:, None, :, None], (*w.shape, n, 1)).astype(complex))
+    return -(K[:, None, None, :] @ X)[..., 0, 0]
+
+
+def _bisect(Aol, Bol, K, lo, hi, f) -> np.ndarray:
+    """Roots of f(L(jw)) in the brackets [lo, hi] (one per row), by bisection on the sign."""
+    flo = np.sign(f(_L(Aol, Bol, K, lo[:, None])[:, 0]))
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        fm = np.sign(f(_L(Aol, Bol, K, mid[:, None])[:, 0]))
+        left = fm == flo
+        lo, hi = np.where(left, mid, lo), np.where(left, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _crossings(Aol, Bol, K, Lw, f):
+    """(loop index, frequency [rad/s], L there) of every sign change of f(L) along OMEGA."""
+    s = np.sign(f(Lw))
+    i, j = np.nonzero(s[:, :-1] * s[:, 1:] < 0)
+    if i.size == 0:
+        return i, np.zeros(0), np.zeros(0, dtype=complex)
+    w = _bisect(Aol[i], Bol[i], K[i], OMEGA[j], OMEGA[j + 1], f)
+    return i, w, _L(Aol[i], Bol[i], K[i], w[:, None])[:, 0]
+
+
+def margins(Aol: np.ndarray, Bol: np.ndarray, K: np.ndarray) -> dict[str, np.ndarray]:
+    """Gain margin [dB], phase margin [deg], delay margin [s] and their crossover frequencies.
+
+    Parameters
+    ----------
+    Aol, Bol, K : ndarray
+        The open loops (:func:`loops`).
+
+    Returns
+    -------
+    dict of str to ndarray (P,)
+        ``gain_margin_db`` (inf: no real-axis crossing), ``gain_margin`` (the factor),
+        ``phase_margin_deg`` and ``delay_margin`` (inf: no gain crossover), ``w_pc``, ``w_gc`` [rad/s].
+    """
+    P = Aol.shape[0]
+    Lw = _L(Aol, Bol, K, np.broadcast_to(OMEGA, (P, OMEGA.size)))
+    gm_db, gm, w_pc = np.full(P, np.inf), np.full(P, np.inf), np.full(P, np.nan)
+    i, w, L = _crossings(Aol, Bol, K, Lw, np.imag)
+    # w = 0: a loop without integrators crosses the real axis there, at L(0)
+    ok = np.abs(np.linalg.det(Aol)) > 1e-12 * np.maximum(1.0, np.abs(Aol).max(axis=(1, 2)) ** Aol.shape[-1])
+    if ok.any():
+        k = np.flatnonzero(ok)
+        L0 = -(K[k, None, :] @ np.linalg.solve(-Aol[k], Bol[k, :, None]))[:, 0, 0]
+        i, w, L = np.concatenate([i, k]), np.concatenate([w, np.zeros(k.size)]), np.concatenate([L, L0 + 0j])
+    neg = L.real < 0
+    for a, ww, ll in zip(i[neg], w[neg], L[neg]):
+        g = 1.0 / abs(ll)
+        d = abs(20.0 * np.log10(g))
+        if d < gm_db[a]:
+            gm_db[a], gm[a], w_pc[a] = d, g, ww
+    pm, dm, w_gc = np.full(P, np.inf), np.full(P, np.inf), np.full(P, np.nan)
+    i, w, L = _crossings(Aol, Bol, K, Lw, lambda v: np.abs(v) - 1.0)
+    for a, ww, ll in zip(i, w, L):
+        p = np.remainder(np.angle(ll, deg=True), 360.0) - 180.0  # python-control's phase margin
+        if abs(p) < abs(pm[a]):
+            pm[a], w_gc[a] = p, ww
+        # a delay tau rotates L(jw) by -w tau: onto -1 after the phase left to -180 deg
+        dm[a] = min(dm[a], np.deg2rad(np.remainder(p, 360.0)) / ww)
+    return {"gain_margin_db": gm_db, "gain_margin": gm, "phase_margin_deg": np.abs(pm), "delay_margin": dm,
+            "w_pc": w_pc, "w_gc": w_gc}  # fmt: skip
+
+
+def poles(Aol: np.ndarray, Bol: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The closed loops' poles [1/s] (P, n), and which of them the plant's motion shows.
+
+    A pole whose mode has no component in the plant's states moves nothing: the double PID's two
+    integrators leave a line of equilibria (any split of the held force between them), a pole at 0
+    seen in no signal.  Such poles are left out of stability and damping (as the sweeps'
+    ``slowest_motion_rate`` leaves out what the motion does not show).
+    """
+    w, V = np.linalg.eig(Aol + Bol[:, :, None] * K[:, None, :])
+    seen = np.linalg.norm(V[:, :4, :], axis=1) > 1e-8 * np.linalg.norm(V, axis=1)
+    return w, seen
+
+
+def damping(p: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """The smallest damping ratio -Re(p)/|p| of each row of the poles seen (0 for a pole at the origin)."""
+    mag = np.abs(p)
+    zeta = np.where(mag > 0, -p.real / np.where(mag > 0, mag, 1.0), 0.0)
+    return np.where(seen, zeta, np.inf).min(axis=-1)
