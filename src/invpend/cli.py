@@ -178,6 +178,9 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
+    from .tune import command as tune_command
+
+    tune_command.add_parser(sub)
     return top
 
 
@@ -850,7 +853,14 @@ def cmd_identify(ns) -> None:
     _emit(ns, summary, text)
 
 
+def tune_run(ns) -> int:
+    from .tune.command import run
+
+    return run(ns)
+
+
 COMMANDS = {
+    "tune": tune_run,
     "studio": cmd_studio,
     "identify": cmd_identify,
     "sweep": cmd_sweep,

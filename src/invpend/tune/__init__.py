@@ -6,3 +6,99 @@ with ``[tune]`` and ``[requirements]``, :mod:`invpend.specs.tune_spec`) becomes 
 :class:`~invpend.tune.problem.Problem`; :func:`invpend.tune.search.search` runs scipy's
 differential evolution on it, a whole population per batch of the engine.
 """
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["load", "shipped", "tune"]
+
+
+def shipped() -> dict[str, Path]:
+    """The tune files shipped with invpend (``data/tune``), by name."""
+    from ..specs.files import package_files
+
+    return package_files("tune")
+
+
+def load(path_or_name) -> tuple[object, dict]:
+    """A tune file, or a shipped one by name: (TuneSpec, the data as parsed with its name).
+
+    Parameters
+    ----------
+    path_or_name : str or pathlib.Path
+        A TOML file or a name from :func:`shipped`.
+
+    Returns
+    -------
+    tuple of (TuneSpec, dict)
+
+    Raises
+    ------
+    invpend.specs.base.ScenarioError
+        With the file's name and the first problem.
+    """
+    from ..specs.base import ScenarioError
+    from ..specs.files import read_toml
+    from .problem import parse
+
+    data, path = read_toml(path_or_name, shipped(), "tune file", "shipped tune files")
+    try:
+        return parse(data, path.stem)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path.name}: {exc}") from None
+
+
+def tune(spec, *, seed: int | None = None, client=None, progress=None):
+    """Tune a controller to a requirement sheet on the nonlinear plant, over a family of plants.
+
+    The free entries of ``[tune].bounds`` are searched by scipy's differential evolution (seeded,
+    a whole population per batch of the engine); requirements of the linear model (margins,
+    damping) are checked first and prune a candidate before it is simulated; the time-domain ones
+    hold on every plant of ``requirements.robust`` (or its quantile), nonlinear, saturated.
+
+    Parameters
+    ----------
+    spec : str, pathlib.Path, dict or TuneSpec
+        A tune file (or a shipped one's name), its parsed data, or the validated spec.
+    seed : int, optional
+        The search's seed (default: ``tune.seed``); the same seed gives the same design.
+    client : distributed.Client, optional
+        Run the batches' chunks on Dask (the same result as locally).
+    progress : tqdm.tqdm, optional
+        Advanced by the candidates evaluated.
+
+    Returns
+    -------
+    invpend.tune.result.TuneResult
+        The tuned design (met or the closest), each requirement's verdict, the history.
+
+    Raises
+    ------
+    invpend.specs.base.ScenarioError
+        For a malformed tune file.
+    invpend.tune.problem.RequirementError
+        For a requirement that cannot be computed for its controller or scenario.
+    """
+    from ..specs.base import validate
+    from ..specs.scenario_spec import ScenarioSpec
+    from ..specs.scenarios import from_spec
+    from ..specs.tune_spec import TuneSpec
+    from . import problem as pm
+    from .evaluate import Evaluator
+    from .result import TuneResult
+    from .search import search
+
+    if isinstance(spec, TuneSpec):
+        s, data = spec, spec.model_dump(mode="json", exclude_none=True)
+    elif isinstance(spec, dict):
+        s, data = pm.parse(spec)
+    else:
+        s, data = load(spec)
+    pr = pm.problem(s, data)
+    seed = s.tune.seed if seed is None else int(seed)
+    outcome = search(pr, seed=seed, client=client, progress=progress)
+    scenario = from_spec(validate(ScenarioSpec, pr.scenario_data(outcome.y), top="the tuned scenario"))
+    ev = Evaluator(pr)
+    responses = ev.runs.simulate([scenario.loop.controller], pr.plants, pr.z0, min(ev.fine_n_out, 2001))
+    return TuneResult(pr, outcome, seed, scenario, responses)
