@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 #: the frequency grid the crossings are bracketed on [rad/s]
-OMEGA = np.logspace(-3, 3.5, 650)
-BISECTIONS = 48
+OMEGA = np.logspace(-3, 3.5, 320)
+BISECTIONS = 34
 
 
 def loops(ctrls, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -66,12 +66,12 @@ def _L(Aol, Bol, K, w) -> np.ndarray:
 def _bisect(Aol, Bol, K, lo, hi, f) -> np.ndarray:
     """Roots of f(L(jw)) in the brackets [lo, hi] (one per row), by bisection on the sign."""
     flo = np.sign(f(_L(Aol, Bol, K, lo[:, None])[:, 0]))
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
+    for _ in range(BISECTIONS):  # on log w: the grid's brackets are a constant ratio wide
+        mid = np.sqrt(lo * hi)
         fm = np.sign(f(_L(Aol, Bol, K, mid[:, None])[:, 0]))
         left = fm == flo
         lo, hi = np.where(left, mid, lo), np.where(left, hi, mid)
-    return 0.5 * (lo + hi)
+    return np.sqrt(lo * hi)
 
 
 def _crossings(Aol, Bol, K, Lw, f):

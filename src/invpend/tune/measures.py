@@ -64,8 +64,9 @@ def rise_time(t, y, target, step) -> np.ndarray:
 
 
 def effort(t, u) -> np.ndarray:
-    """The integral of u^2 over the run [N^2 s] (trapezoids on the grid)."""
-    return np.trapezoid(u**2, t, axis=1)
+    """The integral of u^2 over the run [N^2 s] (trapezoids on the uniform grid)."""
+    u2 = u * u
+    return (t[1] - t[0]) * (u2.sum(axis=1) - 0.5 * (u2[:, 0] + u2[:, -1]))
 
 
 def measures(res, names: list[str], z0, reference: float, req) -> dict[str, np.ndarray]:
@@ -89,10 +90,14 @@ def measures(res, names: list[str], z0, reference: float, req) -> dict[str, np.n
     dict of str to ndarray (R,)
         Each measure per run (inf where the run stopped), ``effort`` [N^2 s] and ``completed``.
     """
-    t, z, u = res.t, res.z, res.u
+    # a run that stopped has NaN after its event: whatever its measures come to, they are replaced by inf
+    t, zz, uu = res.t, res.z, res.u
     done = res.event == ""
-    zz = np.nan_to_num(z)
-    uu = np.nan_to_num(u)
+    with np.errstate(invalid="ignore"):
+        return _measures(t, zz, uu, done, names, z0, reference, req)
+
+
+def _measures(t, zz, uu, done, names, z0, reference, req) -> dict:
     out = {"completed": done, "effort": np.where(done, effort(t, uu), np.inf)}
     for name in names:
         if name == "max_abs":
