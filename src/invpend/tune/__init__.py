@@ -96,8 +96,13 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
     else:
         s, data = load(spec)
     pr = pm.problem(s, data)
+    from threadpoolctl import threadpool_limits
+
     seed = s.tune.seed if seed is None else int(seed)
-    outcome = search(pr, seed=seed, client=client, progress=progress)
+    # the designs' linear algebra is 4x4 to 8x8: BLAS threads only spin against the engine's threads
+    # (scipy's Riccati solve took 30 ms instead of 0.1 ms with them)
+    with threadpool_limits(limits=1, user_api="blas"):
+        outcome = search(pr, seed=seed, client=client, progress=progress)
     scenario = from_spec(validate(ScenarioSpec, pr.scenario_data(outcome.y), top="the tuned scenario"))
     ev = Evaluator(pr)
     responses = ev.runs.simulate([scenario.loop.controller], pr.plants, pr.z0, min(ev.fine_n_out, 2001))

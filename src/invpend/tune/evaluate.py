@@ -26,8 +26,10 @@ from .problem import Problem
 CHUNK_RUNS = 2048
 #: one requirement's violation counts at most this (a run that stopped is violation CAP)
 CAP = 10.0
-#: bisection steps of the largest caught angle: in the search, and for the report
-CATCH_STEPS = (6, 12)
+#: bisection steps of the largest caught angle: in the search (above the required angle, up to
+#: CATCH_SPAN times it: a lower bound, enough to rank designs), and for the report (up to the limit)
+CATCH_STEPS = (6, 14)
+CATCH_SPAN = 1.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -287,11 +289,13 @@ class Evaluator:
             return [fn(*c) for c in calls]
         return self.client.gather([self.client.submit(fn, *c, pure=False) for c in calls])
 
-    def largest_caught(self, ctrls, plants, steps: int) -> np.ndarray:
+    def largest_caught(self, ctrls, plants, final: bool) -> np.ndarray:
         """The largest initial angle each controller catches from rest on each plant (P, S) [rad], by
         bisection from the required angle (a caught set [0, theta_max) in theta0, as lqr-saturated)."""
         need = self.problem.requirements.catch
         top = min(self.runs.theta_limit, math.pi / 2) * (1.0 - 1e-3)
+        top = top if final else min(top, CATCH_SPAN * need)
+        steps = CATCH_STEPS[1 if final else 0]
         shape = (len(ctrls), plants.shape[0])
         first = np.concatenate(self._map(catch_chunk, ctrls, plants, (np.full(shape, need),)))
         lo, hi = np.where(first, need, 0.0), np.where(first, top, need)
@@ -306,7 +310,7 @@ class Evaluator:
         parts = self._map(run_chunk, ctrls, plants, extra=(self.fine_n_out if final else None,))
         m = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         if self.problem.requirements.catch is not None:
-            m["catch"] = self.largest_caught(ctrls, plants, CATCH_STEPS[1 if final else 0])
+            m["catch"] = self.largest_caught(ctrls, plants, final)
         return m
 
     def _aggregate(self, m: dict) -> dict:
