@@ -1,0 +1,351 @@
+"""invpend tune: each shipped sheet's tuned design checked by `invpend simulate` and by an
+independent solve_ivp implementation of the same controller on freshly drawn plants; margins
+against python-control; an infeasible sheet, an uncomputable requirement, determinism, Dask.
+
+The independent plant here is derived in this file (Lagrange, theta from upright towards +x):
+    (M + m) x'' + m l (theta'' cos theta - theta'^2 sin theta) = F - b x'
+    m l x'' cos theta + (I + m l^2) theta'' - m g l sin theta = -c theta'
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from invpend.cli import main
+from invpend.params import preset
+
+SHIPPED = ("tune-double-pid", "tune-lqr-track")
+
+
+def _tune(tmp: Path, spec, *more) -> tuple[int, dict, Path]:
+    out = tmp / "out"
+    status = main(["tune", str(spec), "--out", str(out), "--json", "--quiet", *more])
+    return status, json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}, out
+
+
+@pytest.fixture(scope="module", params=SHIPPED)
+def shipped(request, tmp_path_factory):
+    """A shipped sheet tuned as a user runs it: (name, exit status, summary.json, result folder)."""
+    tmp = tmp_path_factory.mktemp(request.param)
+    status, summary, out = _tune(tmp, request.param)
+    return request.param, status, summary, out
+
+
+# ---- the independent check -------------------------------------------------------------------
+
+
+def _rhs(p: dict, force):
+    M, m, b, l, I, g, c = (p[k] for k in ("M", "m", "b", "l", "I", "g", "c"))
+
+    def f(th, thd, xd, F):
+        # the mass matrix of the two equations above, solved for (x'', theta'')
+        a11, a12, a21, a22 = M + m, m * l * math.cos(th), m * l * math.cos(th), I + m * l * l
+        r1 = F - b * xd + m * l * thd * thd * math.sin(th)
+        r2 = m * g * l * math.sin(th) - c * thd
+        det = a11 * a22 - a12 * a21
+        return (a11 * r2 - a21 * r1) / det, (a22 * r1 - a12 * r2) / det  # theta'', x''
+
+    return f
+
+
+def _linear(p: dict) -> tuple[np.ndarray, np.ndarray]:
+    """A, B of the test's own plant about upright, by central differences (state theta, theta', x, x')."""
+    f = _rhs(p, None)
+    A, B = np.zeros((4, 4)), np.zeros((4, 1))
+    A[0, 1] = A[2, 3] = 1.0
+    h = 1e-6
+    for j, (th, thd, xd, F) in enumerate(((h, 0, 0, 0), (0, h, 0, 0), (0, 0, h, 0), (0, 0, 0, h))):
+        up, dn = f(th, thd, xd, F), f(-th, -thd, -xd, -F)
+        col = (A, 0) if j == 0 else (A, 1) if j == 1 else (A, 3) if j == 2 else (B, 0)
+        col[0][1, col[1]] = (up[0] - dn[0]) / (2 * h)
+        col[0][3, col[1]] = (up[1] - dn[1]) / (2 * h)
+    return A, B
+
+
+def _run_independent(p: dict, scenario: dict, duration: float):
+    """The tuned scenario's loop, written here: (t, theta, x, u, stopped) on a 1 ms grid."""
+    ctrl, act, lim = scenario["controller"], scenario.get("actuator", {}), scenario.get("limits", {})
+    u_max = act.get("max_force", math.inf)
+    x_lim = lim.get("x", math.inf)
+    r = scenario.get("reference", {}).get("x", 0.0)
+    z0 = [scenario.get("initial", {}).get(k, 0.0) for k in ("theta", "theta_dot", "x", "x_dot")]
+    f = _rhs(p, None)
+    if ctrl["type"] == "double-pid":
+        a, cart = ctrl["angle"], ctrl["cart"]
+
+        def law(y):  # u = C(s) theta + cart PID on r - x, D on -x'
+            th, thd, x, xd, i_th, i_x = y
+            return a["kp"] * th + a.get("ki", 0) * i_th + a["kd"] * thd + cart["kp"] * (r - x) \
+                + cart.get("ki", 0) * i_x - cart["kd"] * xd  # fmt: skip
+
+        extra = [0.0, 0.0]
+    else:
+        from scipy.linalg import solve_continuous_are
+
+        nominal = _params(scenario)
+        A, B = _linear(nominal)
+        Q, R = np.diag(ctrl["q_diag"]), np.array([[ctrl.get("r", 1.0)]])
+        K = (np.linalg.solve(R, B.T @ solve_continuous_are(A, B, Q, R))).ravel()
+
+        def law(y):
+            return -K @ (np.array(y[:4]) - [0.0, 0.0, r, 0.0])
+
+        extra = []
+
+    def sat(v):
+        return max(-u_max, min(u_max, v))
+
+    def rhs(t, y):
+        F = sat(law(y))
+        thdd, xdd = f(y[0], y[1], y[3], F)
+        return [y[1], thdd, y[3], xdd] + ([y[0], r - y[2]] if extra else [])
+
+    def leaves(t, y):
+        return x_lim - abs(y[2]) if math.isfinite(x_lim) else 1.0
+
+    leaves.terminal = True
+    t_eval = np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1)
+    sol = solve_ivp(rhs, (0.0, duration), z0 + extra, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t_eval,
+                    events=leaves)  # fmt: skip
+    u = np.array([sat(law(y)) for y in sol.y.T])
+    last = sol.y_events[0][0] if sol.status == 1 else sol.y[:, -1]  # the state at the track's end, if it got there
+    return sol.t, sol.y[0], sol.y[2], u, sol.status == 1, last
+
+
+def _params(scenario: dict) -> dict:
+    p = preset(scenario["plant"].get("preset", "problem4")).as_dict()
+    return p | scenario["plant"].get("set", {})
+
+
+def _draws(nominal: dict, spread: dict, n: int, seed: int) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    return [nominal | {k: nominal[k] * (1 + rng.uniform(-s, s)) for k, s in spread.items()} for _ in range(n)]
+
+
+def _check(req: dict, scenario: dict, t, th, x, u, stopped, final):
+    """Each requirement of the sheet on one run, from the samples alone: {name: (value, bound, met)}."""
+    out = {}
+    r = scenario.get("reference", {}).get("x", 0.0)
+    x0 = scenario.get("initial", {}).get("x", 0.0)
+    step = r - x0
+    if "settling_time" in req:
+        outside = np.flatnonzero(np.abs(x - r) > 0.02 * abs(step))
+        ts = t[outside[-1] + 1] if outside.size and outside[-1] + 1 < t.size else (0.0 if not outside.size else np.inf)
+        out["settling_time"] = (ts, req["settling_time"]["max"], ts <= req["settling_time"]["max"])
+    if "overshoot" in req:
+        os = max(0.0, 100 * np.max((x - r) * np.sign(step)) / abs(step))
+        out["overshoot"] = (os, req["overshoot"]["max"], os <= req["overshoot"]["max"])
+    for sig, col in (("theta", th), ("x", x), ("u", u)):
+        b = req.get("max_abs", {}).get(sig)
+        if b is not None:
+            v = float(np.max(np.abs(col)))
+            out[f"max_abs.{sig}"] = (v, b, v <= b and not stopped)
+    if "catch" in req:
+        caught = not stopped and abs(final[0]) < 1e-2 and abs(final[1]) < 1e-2 and abs(final[3]) < 0.05
+        out["catch"] = (caught, req["catch"], caught)
+    return out
+
+
+# ---- the shipped sheets ----------------------------------------------------------------------
+
+
+def test_a_shipped_sheet_is_met_and_its_folder_holds_every_file(shipped):
+    name, status, summary, out = shipped
+    assert status == 0, summary.get("binding")
+    assert summary["met"] and all(r["met"] for r in summary["requirements"])
+    for f in ("tuned.toml", "summary.json", "summary.txt", "envelope.png", "poles.png", "convergence.png"):
+        assert (out / f).stat().st_size > 0
+        if f.endswith(".png"):
+            assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert summary["search"]["evaluations"] <= summary["search"]["budget"] + 10
+    assert summary["convergence"] and summary["search"]["wall_time_s"] > 0
+
+
+def test_the_tuned_design_meets_every_requirement_in_invpend_simulate(shipped, tmp_path):
+    """tuned.toml runs in `invpend simulate`; its trajectory.csv, measured here, meets the sheet
+    (the nominal plant; catch: the run from the required angle is caught)."""
+    name, _, summary, out = shipped
+    assert main(["simulate", str(out / "tuned.toml"), "--out", str(tmp_path / "sim"), "--json"]) == 0
+    data = np.genfromtxt(tmp_path / "sim" / "trajectory.csv", delimiter=",", names=True)
+    sim = json.loads((tmp_path / "sim" / "summary.json").read_text())
+    sheet = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())
+    scenario = tomllib.loads((out / "tuned.toml").read_text())
+    final = [sim["final_state"][k] for k in ("theta", "theta_dot", "x", "x_dot")] if isinstance(
+        sim["final_state"], dict) else sim["final_state"]  # fmt: skip
+    verdict = _check(sheet["requirements"], scenario, data["t"], data["theta"], data["x"], data["u"],
+                     not sim["completed"], final)  # fmt: skip
+    assert verdict and all(met for _, _, met in verdict.values()), verdict
+
+
+def test_the_tuned_design_meets_the_sheet_on_fresh_plants_in_an_independent_solve_ivp(shipped):
+    """The controller written again here (PID sums, or K from scipy's Riccati solve of this file's
+    own linearisation), run by solve_ivp on plants drawn with another seed within the same spread."""
+    name, _, _, out = shipped
+    sheet = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())
+    scenario = tomllib.loads((out / "tuned.toml").read_text())
+    req = sheet["requirements"]
+    spread = req.get("robust", {}).get("spread", {})
+    T = scenario["simulation"]["duration"]
+    for p in _draws(_params(scenario), spread, 6, seed=20261224):
+        t, th, x, u, stopped, final = _run_independent(p, scenario, T)
+        verdict = _check(req, scenario, t, th, x, u, stopped, final)
+        assert all(met for _, _, met in verdict.values()), (p, verdict)
+
+
+def test_the_margins_agree_with_python_control(shipped):
+    import control
+
+    from invpend.specs import scenarios
+
+    name, _, summary, out = shipped
+    got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
+    if "phase_margin_deg" not in got:
+        pytest.skip(f"{name} has no margin requirement")
+    sc = scenarios.load(out / "tuned.toml")
+    c = sc.loop.controller
+    plant = control.ss(*_linear(sc.loop.params.as_dict())[:2], np.eye(4), np.zeros((4, 1)))
+    nc = c.n_states
+    C = control.ss(c.Ac.reshape(nc, nc), c.Bc.reshape(nc, 5)[:, :4], c.Cc.reshape(1, nc), c.Dc[:4].reshape(1, 4))
+    gm, pm, *_ = control.stability_margins(-C * plant)  # the loop broken at the plant input, L = -C P
+    assert got["phase_margin_deg"] == pytest.approx(abs(pm), rel=1e-4)
+    assert got["gain_margin_db"] == pytest.approx(abs(20 * math.log10(gm)), rel=1e-4)
+
+
+def test_q_equal_to_identity_misses_the_lqr_track_sheet(tmp_path):
+    """What tune-lqr-track is for: with Q = I the loop leaves the track from 0.2 rad (the seed's Q)."""
+    sheet = tomllib.loads(Path("src/invpend/data/tune/tune-lqr-track.toml").read_text())
+    scenario = {k: v for k, v in sheet.items() if k not in ("tune", "requirements")}
+    scenario["controller"] = {"type": "lqr", "q_diag": [1.0, 1.0, 1.0, 1.0], "r": 1.0}
+    t, th, x, u, stopped, final = _run_independent(_params(scenario), scenario, scenario["simulation"]["duration"])
+    assert stopped and abs(final[2]) == pytest.approx(0.3, abs=1e-9)  # solve_ivp's terminal event: |x| = 0.3
+
+
+# ---- what goes wrong ------------------------------------------------------------------------
+
+SMALL = """name = "{name}"
+[plant]
+preset = "problem4"
+[controller]
+type = "lqr"
+[actuator]
+max_force = 5.0
+[reference]
+x = 0.2
+[simulation]
+duration = 3.0
+rtol = 1e-7
+atol = 1e-9
+[tune]
+budget = {budget}
+popsize = 5
+bounds.q_diag = [[0.1, 1000.0], 1.0, [0.1, 1000.0], 1.0]
+[requirements]
+{requirements}
+"""
+
+
+def _small(tmp_path, requirements: str, budget: int = 25, name: str = "small") -> Path:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(SMALL.format(name=name, budget=budget, requirements=requirements))
+    return path
+
+
+def test_an_infeasible_sheet_exits_1_naming_the_binding_requirement(tmp_path, capsys):
+    """Settling 0.2 m within 0.2 s takes about 20 m/s^2 of cart acceleration, over 20 N: not with 5 N."""
+    path = _small(tmp_path, "settling_time = { signal = 'x', max = 0.2 }\nmax_abs = { u = 5.0 }")
+    status, summary, out = _tune(tmp_path, path)
+    assert status == 1
+    assert not summary["met"] and "settling_time" in summary["binding"]
+    miss = next(r for r in summary["requirements"] if r["requirement"] == "settling_time")
+    assert not miss["met"] and miss["slack"] < 0 and miss["worst_case"] > 0.2
+    assert (out / "tuned.toml").exists() and "misses settling_time" in (out / "tuned.toml").read_text()
+
+
+def test_a_requirement_the_controller_cannot_give_is_one_line_and_exit_2(tmp_path, capsys):
+    path = tmp_path / "nmpc.toml"
+    path.write_text(
+        'name = "nmpc"\n[controller]\ntype = "nmpc"\n[actuator]\nmax_force = 5.0\n[limits]\nx = 0.3\n'
+        "[sampling]\ntime = 0.02\n[tune]\nbounds.horizon = [10, 40]\n[requirements]\nphase_margin_deg = 45\n"
+    )
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nmpc" in err and "cannot be tuned" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        ("[tune]\nbounds.q_diag = [[1.0, 10.0], 1.0, 1.0]\n", "q_diag has 4 entries"),
+        ("[tune]\nbounds.kp = [1.0, 10.0]\n", "has no key 'kp'"),
+        ("[tune]\nbounds.r = [10.0, 1.0]\n", "low < high"),
+    ],
+)
+def test_a_bad_tune_table_is_one_line_naming_the_key(tmp_path, capsys, bad, words):
+    path = tmp_path / "bad.toml"
+    path.write_text('[controller]\ntype = "lqr"\n' + bad + "[requirements]\ndamping = 0.3\n")
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err and "tune.bounds" in err
+
+
+def test_ctrl_c_writes_nothing_and_exits_130(tmp_path, monkeypatch, capsys):
+    from invpend.tune import search
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(search, "search", interrupted)
+    path = _small(tmp_path, "damping = 0.3")
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 130
+    assert capsys.readouterr().err == "invpend: interrupted\n"
+    assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.*"))
+
+
+def test_the_same_seed_gives_the_same_tuned_toml_byte_for_byte(tmp_path):
+    path = _small(tmp_path, "settling_time = { signal = 'x', max = 2.5 }\ndamping = 0.3")
+    runs = [_tune(tmp_path / f"run{k}", path, "--seed", "7")[2] for k in range(2)]
+    a, b = ((r / "tuned.toml").read_bytes() for r in runs)
+    assert a == b
+    other = _tune(tmp_path / "other", path, "--seed", "8")[2]
+    assert (other / "tuned.toml").read_bytes() != a  # the seed does reach the search
+
+
+def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
+    jsonschema = pytest.importorskip("jsonschema")
+    from invpend.specs.tune_spec import json_schema
+
+    schema = json_schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    assert {"tune", "requirements"} <= set(schema["properties"]) and set(schema["required"]) >= {"tune"}
+    for name in SHIPPED:
+        jsonschema.validate(tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text()), schema)
+
+
+def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    import invpend.tune as tuning
+
+    data = tomllib.loads(
+        SMALL.format(
+            name="dask",
+            budget=30,
+            requirements="settling_time = { signal = 'x', max = 2.5 }\nrobust = { spread = { M = 0.2 }, samples = 5 }",
+        )  # fmt: skip
+    )
+    local = tuning.tune(data, seed=3)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None,
+                                  scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
+                                  silence_logs=50) as cluster, distributed.Client(cluster) as client:  # fmt: skip
+        remote = tuning.tune(data, seed=3, client=client)
+    assert remote.tuned_toml() == local.tuned_toml()
+    assert remote.verdicts() == local.verdicts()
+    assert remote.outcome.simulations == local.outcome.simulations
