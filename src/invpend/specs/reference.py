@@ -108,8 +108,22 @@ def markdown() -> str:
                 title, "controller.observer."
             )
             out += _section(schema, f"{title} {tag} = {json.dumps(name)}", m, prefix)
+    out += tune_sections()
     out.append(END)
     return "\n".join(out) + "\n"
+
+
+def tune_sections() -> list[str]:
+    """The two tables a tune file adds to a scenario (``invpend tune``): [tune] and [requirements]."""
+    from .tune_spec import json_schema as tune_schema
+
+    schema = tune_schema()
+    out = []
+    for key in ("tune", "requirements"):
+        out += _section(
+            schema, f"[{key}] (tune files, invpend tune)", _resolve(schema, schema["properties"][key]), f"{key}."
+        )
+    return out
 
 
 def replace_in(text: str) -> str:

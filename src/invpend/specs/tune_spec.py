@@ -82,16 +82,16 @@ class Requirements(Spec):
     model of the nominal plant about upright, the loop broken at the plant input."""
 
     settling_time: SignalBound | None = Field(
-        None, description="[s]: from then on within 2 % of the step (x) or of theta0 (theta) around the target"
+        None, description="{max [s], signal}: from then on within 2 % of the step (x) or theta0 (theta) of the target"
     )
-    rise_time: SignalBound | None = Field(None, description="[s]: 10 % to 90 % of the step (x only)")
-    overshoot: SignalBound | None = Field(None, description="[%] of the step past the target")
+    rise_time: SignalBound | None = Field(None, description="{max [s]}: 10 % to 90 % of the cart's step")
+    overshoot: SignalBound | None = Field(None, description="{max [%], signal}: past the target, in % of the step")
     steady_state_error: SignalBound | None = Field(
-        None, description="|signal - target| at the end of the run [m] or [rad]"
+        None, description="{max, signal}: |signal - target| at the end of the run [m] or [rad]"
     )
-    max_abs: MaxAbs | None = Field(None, description="largest |theta| [rad], |x| [m], |u| [N] over the run")
+    max_abs: MaxAbs | None = Field(None, description="{theta [rad], x [m], u [N]}: the largest |value| over the run")
     gain_margin_db: Num | None = Field(
-        None, gt=0.0, description="[dB]: stable for loop gains within this factor up and down"
+        None, gt=0.0, description="[dB]: |20 log10| of the loop-gain factor at the real-axis crossing nearest 1"
     )
     phase_margin_deg: Num | None = Field(None, gt=0.0, lt=180.0, description="[deg] at every gain crossover")
     delay_margin: Num | None = Field(None, gt=0.0, description="[s]: stable with this input delay")
