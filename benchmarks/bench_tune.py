@@ -68,6 +68,8 @@ def main() -> None:
     from invpend.tune.problem import problem
 
     load = os.getloadavg()[0]
+    if load > 1.5:
+        print(f"note: load average {load:.1f}: the machine is shared, wall times are inflated (CPU times less so)")
     # 1. the command as a user runs it
     with tempfile.TemporaryDirectory() as tmp:
         exe = str(Path(sys.executable).with_name("invpend"))
@@ -118,17 +120,18 @@ def main() -> None:
     rtol = runs.rtol
     while True:  # the nlsys at a tolerance as accurate as ours
         kw = dict(rtol=rtol, atol=rtol * 1e-2)
-        times, errs = [], []
+        times, cpus, errs = [], [], []
         for i in idx:
             f = plain_rhs(plants[i], gains, pr.reference)
             sys_ = control.nlsys(lambda t, x, u, params, f=f: f(t, x), None, inputs=0, states=6, outputs=6,
                                  name="double_pid_loop")  # fmt: skip
-            t_best = math.inf
+            t_best = c_best = math.inf
             for _ in range(max(1, args.rounds - 1)):
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 r = control.input_output_response(sys_, T, 0, X0=z0, solve_ivp_kwargs=kw)
-                t_best = min(t_best, time.perf_counter() - t0)
+                t_best, c_best = min(t_best, time.perf_counter() - t0), min(c_best, time.process_time() - c0)
             times.append(t_best)
+            cpus.append(c_best)
             errs.append(float(np.max(np.abs(r.states[:4].T - refs[i]))))
         if max(errs) <= ours or rtol < 1e-12:
             break
@@ -140,7 +143,10 @@ def main() -> None:
           f"(rtol {runs.rtol:g})")  # fmt: skip
     print(f"  python-control nlsys direct: {np.mean(times) * 1e3:8.1f} ms a plant (timed on {idx.size}), "
           f"{nl_one:8.2f} s an evaluation, largest error {max(errs):.1e} (rtol {rtol:g})")  # fmt: skip
-    print(f"  per evaluation: invpend is {ratio:,.0f}x; goal >= 500x: {'met' if ratio >= 500 else 'NOT met'}")
+    cpu_ratio = float(np.mean(cpus)) * plants.shape[0] / best_cpu
+    print(f"  per evaluation: invpend is {ratio:,.0f}x in wall time; goal >= 500x: {'met' if ratio >= 500 else 'NOT met'}")
+    print(f"  in CPU time (what a shared machine disturbs least; invpend's on its {os.cpu_count()} threads summed): "
+          f"{cpu_ratio:,.0f}x")  # fmt: skip
     took = summary["search"]["wall_time_s"]
     print(f"  times the {evaluations} evaluations the tuner used: {best * evaluations:.1f} s against "
           f"{nl_one * evaluations / 3600:.1f} h of nlsys; the tuner itself took {took:.1f} s "
