@@ -144,7 +144,8 @@ def main() -> None:
     print(f"  python-control nlsys direct: {np.mean(times) * 1e3:8.1f} ms a plant (timed on {idx.size}), "
           f"{nl_one:8.2f} s an evaluation, largest error {max(errs):.1e} (rtol {rtol:g})")  # fmt: skip
     cpu_ratio = float(np.mean(cpus)) * plants.shape[0] / best_cpu
-    print(f"  per evaluation: invpend is {ratio:,.0f}x in wall time; goal >= 500x: {'met' if ratio >= 500 else 'NOT met'}")
+    verdict = "met" if ratio >= 500 else "NOT met"
+    print(f"  per evaluation: invpend is {ratio:,.0f}x in wall time; goal >= 500x: {verdict}")
     print(f"  in CPU time (what a shared machine disturbs least; invpend's on its {os.cpu_count()} threads summed): "
           f"{cpu_ratio:,.0f}x")  # fmt: skip
     took = summary["search"]["wall_time_s"]
