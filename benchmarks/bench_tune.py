@@ -64,7 +64,7 @@ def main() -> None:
     from scipy.integrate import solve_ivp
 
     import invpend.tune as tuning
-    from invpend.tune.evaluate import Evaluator, run_chunk
+    from invpend.tune.evaluate import Evaluator, _run_chunk
     from invpend.tune.problem import problem
 
     load = os.getloadavg()[0]
@@ -103,7 +103,7 @@ def main() -> None:
     sc = from_spec(validate(ScenarioSpec, {**pr.data, "controller": ctrl_table}, top="tuned"))
     ctrl = sc.loop.controller
     runs, plants = ev.runs, pr.plants
-    run_chunk(runs, [ctrl], plants)  # load the compiled engine
+    _run_chunk(runs, [ctrl], plants)  # load the compiled engine
     best, best_cpu = math.inf, math.inf
     for _ in range(args.rounds):
         c0, t0 = time.process_time(), time.perf_counter()

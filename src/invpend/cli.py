@@ -854,6 +854,18 @@ def cmd_identify(ns) -> None:
 
 
 def tune_run(ns) -> int:
+    """``invpend tune`` (issue 28's command, :mod:`invpend.tune.command`).
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     from .tune.command import run
 
     return run(ns)

@@ -53,7 +53,7 @@ class SignalBound(Spec):
 
 
 class MaxAbs(Spec):
-    """Bounds on the largest |value| over the run (nonlinear plant, saturation included)."""
+    """Bounds on the largest absolute value over the run (nonlinear plant, saturation included)."""
 
     theta: Num | None = Field(None, gt=0.0, description="largest |theta| [rad]")
     x: Num | None = Field(None, gt=0.0, description="largest |x| [m]")

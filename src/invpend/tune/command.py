@@ -52,7 +52,17 @@ def _client(address: str):
 
 
 def writers(result) -> dict:
-    """The result folder's files: name -> writer (for :func:`invpend.files.outputs.write_all`)."""
+    """The result folder's files: name -> writer (for :func:`invpend.files.outputs.write_all`).
+
+    Parameters
+    ----------
+    result : invpend.tune.result.TuneResult
+        The tuning.
+
+    Returns
+    -------
+    dict of str to callable
+    """
     from ..files import outputs
     from . import figures
 

@@ -3,7 +3,7 @@ the nonlinear runs of every surviving candidate on every plant sample, as batche
 
 A population of P candidates and S plant samples is P x S runs of the batch engine
 (:func:`invpend.sim.batch.simulate_many`), cut into chunks of whole candidates; the chunks run
-here or on a Dask client (:func:`run_chunk` and :func:`catch_chunk` are what a worker runs), and
+here or on a Dask client (:func:`_run_chunk` and :func:`_catch_chunk` are what a worker runs), and
 each run's numbers are the same wherever it ran.
 """
 
@@ -57,7 +57,18 @@ class Requirement:
     unit: str
 
     def slack(self, value) -> np.ndarray:
-        """Relative slack (value - bound) / bound for a lower bound, (bound - value) / bound for an upper."""
+        """Relative slack (value - bound) / bound for a lower bound, (bound - value) / bound for an upper.
+
+        Parameters
+        ----------
+        value : array_like
+            Values of the measure, in its unit.
+
+        Returns
+        -------
+        ndarray
+            The slacks (>= 0: met).
+        """
         v = np.asarray(value, dtype=float)
         with np.errstate(invalid="ignore"):
             return (v - self.bound) / self.bound if self.at_least else (self.bound - v) / self.bound
@@ -106,8 +117,12 @@ class Runs:
         Simulated time [s].
     n_out : int
         Output samples of each run.
-    u_max, theta_limit, x_limit : float
-        Saturation (the input's unit), stop limits [rad], [m].
+    u_max : float
+        Saturation, in the input's unit ([N], or [V] for the voltage input).
+    theta_limit : float
+        The run stops beyond this angle [rad].
+    x_limit : float
+        The run stops beyond this cart position [m].
     input : str
         The plant's input.
     motor : Motor or None
@@ -139,7 +154,24 @@ class Runs:
     req: object
 
     def simulate(self, ctrls, plants, z0, n_out=None):
-        """The runs of ``ctrls`` (each on every plant row) from ``z0`` ((4,) or one row per run)."""
+        """The runs of ``ctrls``, each on every plant row.
+
+        Parameters
+        ----------
+        ctrls : list of Controller
+            Continuous controllers, one number of states.
+        plants : ndarray (S, 7)
+            Plant rows [M, m, b, l, I, g, c] (SI units).
+        z0 : array_like
+            Initial states [rad, rad/s, m, m/s]: (4,) for all, or one row per run.
+        n_out : int, optional
+            Output samples (default ``self.n_out``).
+
+        Returns
+        -------
+        invpend.sim.batch.BatchResult
+            Runs ordered controller by controller, plants inside.
+        """
         S = plants.shape[0]
         return batch.simulate_many(
             [c for c in ctrls for _ in range(S)],
@@ -158,14 +190,14 @@ class Runs:
         )
 
 
-def run_chunk(runs: Runs, ctrls: list, plants: np.ndarray, n_out: int | None = None) -> dict:
+def _run_chunk(runs: Runs, ctrls: list, plants: np.ndarray, n_out: int | None = None) -> dict:
     """The measures of ``ctrls`` on every plant row, each (len(ctrls), S); what a worker runs."""
     res = runs.simulate(ctrls, plants, runs.z0, n_out)
     m = measures(res, list(runs.names), runs.z0, runs.reference, runs.req)
     return {k: v.reshape(len(ctrls), plants.shape[0]) for k, v in m.items()}
 
 
-def catch_chunk(runs: Runs, ctrls: list, plants: np.ndarray, angles: np.ndarray) -> np.ndarray:
+def _catch_chunk(runs: Runs, ctrls: list, plants: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """Whether each (controller, plant) catches from rest at its angle (len(ctrls), S) [rad]."""
     z0 = np.zeros((angles.size, 4))
     z0[:, 0] = angles.reshape(-1)
@@ -203,7 +235,7 @@ class Evaluation:
     score: np.ndarray
 
 
-def worst(v: np.ndarray, q: float, at_least: bool) -> np.ndarray:
+def _worst(v: np.ndarray, q: float, at_least: bool) -> np.ndarray:
     """Per row, the value the share ``q`` of the plants meets (q = 1: the worst of all)."""
     k = max(0, math.ceil(q * v.shape[1]) - 1)
     return -np.sort(-v, axis=1)[:, k] if at_least else np.sort(v, axis=1)[:, k]
@@ -239,7 +271,7 @@ class Evaluator:
 
     # ---- designs and the linear checks ----
 
-    def controllers(self, Y) -> list:
+    def _controllers(self, Y) -> list:
         """The controller of each search point (None where its design fails)."""
         out = []
         for y in Y:
@@ -249,7 +281,7 @@ class Evaluator:
                 out.append(None)
         return out
 
-    def linear_values(self, ctrls) -> dict:
+    def _linear_values(self, ctrls) -> dict:
         """Closed-loop stability and the linear requirements' values of each controller (NaN: none)."""
         P = len(ctrls)
         out = {"stable": np.zeros(P, dtype=bool), "poles": [None] * P, "rate": np.full(P, np.inf)}
@@ -289,7 +321,7 @@ class Evaluator:
             return [fn(*c) for c in calls]
         return self.client.gather([self.client.submit(fn, *c, pure=False) for c in calls])
 
-    def largest_caught(self, ctrls, plants, final: bool) -> np.ndarray:
+    def _largest_caught(self, ctrls, plants, final: bool) -> np.ndarray:
         """The largest initial angle each controller catches from rest on each plant (P, S) [rad], by
         bisection from the required angle (a caught set [0, theta_max) in theta0, as lqr-saturated)."""
         need = self.problem.requirements.catch
@@ -297,27 +329,27 @@ class Evaluator:
         top = top if final else min(top, CATCH_SPAN * need)
         steps = CATCH_STEPS[1 if final else 0]
         shape = (len(ctrls), plants.shape[0])
-        first = np.concatenate(self._map(catch_chunk, ctrls, plants, (np.full(shape, need),)))
+        first = np.concatenate(self._map(_catch_chunk, ctrls, plants, (np.full(shape, need),)))
         lo, hi = np.where(first, need, 0.0), np.where(first, top, need)
         for _ in range(steps):
             mid = 0.5 * (lo + hi)
-            ok = np.concatenate(self._map(catch_chunk, ctrls, plants, (mid,)))
+            ok = np.concatenate(self._map(_catch_chunk, ctrls, plants, (mid,)))
             lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
         return lo
 
-    def per_plant(self, ctrls, plants, final: bool) -> dict:
+    def _per_plant(self, ctrls, plants, final: bool) -> dict:
         """Each time-domain measure of each controller on each plant row, (P, S), and ``completed``."""
-        parts = self._map(run_chunk, ctrls, plants, extra=(self.fine_n_out if final else None,))
+        parts = self._map(_run_chunk, ctrls, plants, extra=(self.fine_n_out if final else None,))
         m = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         if self.problem.requirements.catch is not None:
-            m["catch"] = self.largest_caught(ctrls, plants, final)
+            m["catch"] = self._largest_caught(ctrls, plants, final)
         return m
 
     def _aggregate(self, m: dict) -> dict:
         """Per controller: each requirement's value the quantile of the plants meets, effort, completed share."""
         q = self.problem.requirements.robust.quantile
-        out = {r.key: worst(m[r.key], q, r.at_least) for r in self.reqs if r.key in m}
-        out["effort"] = worst(m["effort"], q, False)
+        out = {r.key: _worst(m[r.key], q, r.at_least) for r in self.reqs if r.key in m}
+        out["effort"] = _worst(m["effort"], q, False)
         out["completed"] = m["completed"].mean(axis=1)
         return out
 
@@ -328,7 +360,7 @@ class Evaluator:
                 ok &= r.slack(agg[r.key]) >= 0
         return ok
 
-    def time_domain(self, ctrls, final: bool) -> dict:
+    def _time_domain(self, ctrls, final: bool) -> dict:
         """Aggregated time-domain values of ``ctrls`` (one number of controller states).
 
         In the search, with the quantile 1, the first plants (the nominal and the box's corners, where
@@ -337,13 +369,13 @@ class Evaluator:
         plants = self.problem.plants
         S, r = plants.shape[0], self.problem.requirements.robust
         first = S if final or r.quantile < 1.0 else min(S, self.problem.first_plants)
-        m = self.per_plant(ctrls, plants[:first], final)
+        m = self._per_plant(ctrls, plants[:first], final)
         agg = self._aggregate(m)
         if first == S:
             return agg
         go = np.flatnonzero(self._passes(agg))
         if go.size:
-            rest = self.per_plant([ctrls[i] for i in go], plants[first:], final)
+            rest = self._per_plant([ctrls[i] for i in go], plants[first:], final)
             both = self._aggregate({k: np.concatenate([m[k][go], rest[k]], axis=1) for k in rest})
             for k in agg:
                 agg[k][go] = both[k]
@@ -357,8 +389,8 @@ class Evaluator:
         Y = np.atleast_2d(Y)
         P = Y.shape[0]
         self.evaluations += P
-        ctrls = self.controllers(Y)
-        lin = self.linear_values(ctrls)
+        ctrls = self._controllers(Y)
+        lin = self._linear_values(ctrls)
         values = {r.key: np.full(P, np.nan) for r in self.reqs}
         values["effort"] = np.full(P, np.nan)
         for r in self.reqs:
@@ -375,7 +407,7 @@ class Evaluator:
         for i in np.flatnonzero(run):
             groups.setdefault(ctrls[i].n_states, []).append(i)
         for members in groups.values():
-            agg = self.time_domain([ctrls[i] for i in members], final)
+            agg = self._time_domain([ctrls[i] for i in members], final)
             completed[members] = agg.pop("completed")
             for k, v in agg.items():
                 values[k][members] = v

@@ -5,8 +5,8 @@ The loop is L(s) = -C(s) P(s): P from the plant input to the state, C the contro
 from the state to its output (its reference input left out), so that 1 + L = 0 gives the closed
 loop's poles.  Margins follow python-control's ``stability_margins`` (tests/test_tune.py compares
 them): the gain margin is the factor at the real-axis crossing nearest to 1 (below 1 for a loop
-that needs a least gain, as an unstable plant does), in dB as |20 log10|; the phase margin the
-smallest |PM| over the gain crossovers; the delay margin the least delay that rotates a gain
+that needs a least gain, as an unstable plant does), in dB as the absolute value of 20 log10 of it; the phase margin the
+smallest absolute phase margin over the gain crossovers; the delay margin the least delay that rotates a gain
 crossover onto -1.  Crossings are bracketed on a frequency grid and bisected.
 """
 
@@ -133,6 +133,18 @@ def poles(Aol: np.ndarray, Bol: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, 
     integrators leave a line of equilibria (any split of the held force between them), a pole at 0
     seen in no signal.  Such poles are left out of stability and damping (as the sweeps'
     ``slowest_motion_rate`` leaves out what the motion does not show).
+
+    Parameters
+    ----------
+    Aol, Bol, K : ndarray
+        The open loops (:func:`loops`).
+
+    Returns
+    -------
+    poles : ndarray (P, n)
+        The closed loops' eigenvalues [1/s].
+    seen : ndarray of bool (P, n)
+        Which of them the plant's states show.
     """
     w, V = np.linalg.eig(Aol + Bol[:, :, None] * K[:, None, :])
     seen = np.linalg.norm(V[:, :4, :], axis=1) > 1e-8 * np.linalg.norm(V, axis=1)
@@ -140,7 +152,21 @@ def poles(Aol: np.ndarray, Bol: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, 
 
 
 def damping(p: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """The smallest damping ratio -Re(p)/|p| of each row of the poles seen (0 for a pole at the origin)."""
+    """The smallest damping ratio of each row of the poles seen: -Re(p) over the modulus of p (0 for a
+    pole at the origin).
+
+    Parameters
+    ----------
+    p : ndarray (P, n)
+        Poles [1/s].
+    seen : ndarray of bool (P, n)
+        Which count (:func:`poles`).
+
+    Returns
+    -------
+    ndarray (P,)
+        The smallest damping ratio [-].
+    """
     mag = np.abs(p)
     zeta = np.where(mag > 0, -p.real / np.where(mag > 0, mag, 1.0), 0.0)
     return np.where(seen, zeta, np.inf).min(axis=-1)

@@ -23,7 +23,7 @@ def _signal(z: np.ndarray, signal: str, z0: np.ndarray, reference: float):
     return z[:, :, 0], 0.0, -z0[0]
 
 
-def settling_time(t, y, target, step) -> np.ndarray:
+def _settling_time(t, y, target, step) -> np.ndarray:
     """From when on |y - target| stays within 2 % of |step| [s].
 
     A run still outside the band at its end has not settled: its value is the run's length times
@@ -38,7 +38,7 @@ def settling_time(t, y, target, step) -> np.ndarray:
     return np.where(out[:, -1], t[-1] * (1.0 + e[:, -1] / band), ts)
 
 
-def overshoot(y, target, step) -> np.ndarray:
+def _overshoot(y, target, step) -> np.ndarray:
     """The largest excursion past the target, in % of |step| (0: none)."""
     past = (y - target) * np.sign(step) / abs(step)
     return np.maximum(0.0, 100.0 * past.max(axis=1))
@@ -56,14 +56,14 @@ def _first_crossing(t, f, level) -> np.ndarray:
     return np.where(hit.any(axis=1), tc, np.inf)
 
 
-def rise_time(t, y, target, step) -> np.ndarray:
+def _rise_time(t, y, target, step) -> np.ndarray:
     """From 10 % to 90 % of the step [s], crossings linearly interpolated (inf: 90 % never reached)."""
     frac = (y - (target - step)) / step
     t90 = _first_crossing(t, frac, 0.9)
     return np.where(np.isfinite(t90), t90 - _first_crossing(t, frac, 0.1), np.inf)
 
 
-def effort(t, u) -> np.ndarray:
+def _effort(t, u) -> np.ndarray:
     """The integral of u^2 over the run [N^2 s] (trapezoids on the uniform grid)."""
     u2 = u * u
     return (t[1] - t[0]) * (u2.sum(axis=1) - 0.5 * (u2[:, 0] + u2[:, -1]))
@@ -98,7 +98,7 @@ def measures(res, names: list[str], z0, reference: float, req) -> dict[str, np.n
 
 
 def _measures(t, zz, uu, done, names, z0, reference, req) -> dict:
-    out = {"completed": done, "effort": np.where(done, effort(t, uu), np.inf)}
+    out = {"completed": done, "effort": np.where(done, _effort(t, uu), np.inf)}
     for name in names:
         if name == "max_abs":
             for sig, col in (("theta", zz[:, :, 0]), ("x", zz[:, :, 2]), ("u", uu)):
@@ -110,11 +110,11 @@ def _measures(t, zz, uu, done, names, z0, reference, req) -> dict:
         r = getattr(req, name)
         y, target, step = _signal(zz, r.signal, z0, reference)
         if name == "settling_time":
-            v = settling_time(t, y, target, step)
+            v = _settling_time(t, y, target, step)
         elif name == "overshoot":
-            v = overshoot(y, target, step)
+            v = _overshoot(y, target, step)
         elif name == "rise_time":
-            v = rise_time(t, y, target, step)
+            v = _rise_time(t, y, target, step)
         else:
             v = np.abs(y[:, -1] - target)
         out[name] = np.where(done, v, np.inf)

@@ -45,7 +45,7 @@ class Free:
     low, high : float
         The search interval, in the key's unit.
     log : bool
-        Searched on log10 |value| (both ends of one sign).
+        Searched on the log10 of the absolute value (both ends of one sign).
     """
 
     name: str
@@ -60,14 +60,20 @@ class Free:
         return -1.0 if self.high < 0 else 1.0
 
     def unit_bounds(self) -> tuple[float, float]:
-        """The interval in search coordinates (log10 |value| or the value)."""
+        """The interval in search coordinates (log10 of the absolute value, or the value)."""
         if not self.log:
             return self.low, self.high
         a, b = math.log10(abs(self.low)), math.log10(abs(self.high))
         return min(a, b), max(a, b)
 
     def value(self, y: float) -> float:
-        """The key's value at search coordinate ``y``, to :data:`DIGITS` significant digits."""
+        """The key's value at search coordinate ``y``, to :data:`DIGITS` significant digits.
+
+        Parameters
+        ----------
+        y : float
+            The search coordinate.
+        """
         v = self.sign * 10.0**y if self.log else float(y)
         return float(f"{v:.{DIGITS}g}")
 
@@ -92,6 +98,8 @@ class Problem:
         Initial state [rad, rad/s, m, m/s].
     reference : float
         The constant cart reference [m].
+    first_plants : int
+        How many plants (the nominal and the box's corners) the search runs a candidate on first.
     """
 
     spec: TuneSpec
@@ -140,22 +148,45 @@ class Problem:
         return np.array(y)
 
     def values(self, y) -> dict[str, float]:
-        """The free entries' values at search point ``y``, by name."""
+        """The free entries' values at search point ``y``, by name.
+
+        Parameters
+        ----------
+        y : array_like, shape (d,)
+            A point of the search (per free entry: the log10 of the absolute value, or the value).
+        """
         return {f.name: f.value(v) for f, v in zip(self.free, y)}
 
     def controller_table(self, y) -> dict:
-        """The scenario's [controller] table with the free entries at ``y`` (as written to tuned.toml)."""
+        """The scenario's [controller] table with the free entries at ``y`` (as written to tuned.toml).
+
+        Parameters
+        ----------
+        y : array_like, shape (d,)
+            A point of the search (per free entry: the log10 of the absolute value, or the value).
+        """
         table = _deep_copy(self.data.get("controller", {}))
         for f, v in zip(self.free, y):
             _set(table, f.path, f.value(v), self.spec.controller)
         return table
 
     def scenario_data(self, y) -> dict:
-        """The scenario file's data with the free entries at ``y``."""
+        """The scenario file's data with the free entries at ``y``.
+
+        Parameters
+        ----------
+        y : array_like, shape (d,)
+            A point of the search (per free entry: the log10 of the absolute value, or the value).
+        """
         return {**self.data, "controller": self.controller_table(y)}
 
     def design(self, y):
         """(ScenarioSpec, Controller, DesignRecord) at search point ``y``.
+
+        Parameters
+        ----------
+        y : array_like, shape (d,)
+            A point of the search (per free entry: the log10 of the absolute value, or the value).
 
         Raises
         ------
@@ -274,7 +305,19 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
 
 
 def parse(data: dict, name: str = "tune") -> tuple[TuneSpec, dict]:
-    """The validated tune spec of ``data`` (the parsed TOML), and the data with its name filled in."""
+    """The validated tune spec of ``data`` (the parsed TOML), and the data with its name filled in.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML.
+    name : str
+        The name if ``data`` has none.
+
+    Returns
+    -------
+    tuple of (TuneSpec, dict)
+    """
     if isinstance(data, dict) and "name" not in data:
         data = {"name": name, **data}
     return validate(TuneSpec, data, top="the tune file"), data
