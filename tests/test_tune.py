@@ -331,7 +331,7 @@ def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
 
 def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
     distributed = pytest.importorskip("distributed")
-    import invpend.tune as tuning
+    import invpend
 
     data = tomllib.loads(
         SMALL.format(
@@ -340,12 +340,12 @@ def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
             requirements="settling_time = { signal = 'x', max = 2.5 }\nrobust = { spread = { M = 0.2 }, samples = 5 }",
         )  # fmt: skip
     )
-    local = tuning.tune(data, seed=3)
+    local = invpend.tune(data, seed=3)  # the package is callable: invpend.tune(...) is invpend.tune.tune(...)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None,
                                   scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                                   silence_logs=50) as cluster, distributed.Client(cluster) as client:  # fmt: skip
-        remote = tuning.tune(data, seed=3, client=client)
+        remote = invpend.tune.tune(data, seed=3, client=client)
     assert remote.tuned_toml() == local.tuned_toml()
     assert remote.verdicts() == local.verdicts()
     assert remote.outcome.simulations == local.outcome.simulations

@@ -4,6 +4,7 @@ The numerical core imports numpy, scipy and python-control only; plotting lives
 in :mod:`invpend.plotting`.
 """
 
+from . import tune  # callable: invpend.tune(spec) is invpend.tune.tune(spec); the package imports nothing heavy
 from .errors import DesignError, InputFileError, InvpendError, ModelError, ParameterError
 from .params import PRESETS, PROBLEM4, Params
 
@@ -19,4 +20,5 @@ __all__ = [
     "ParameterError",
     "Params",
     "__version__",
+    "tune",
 ]

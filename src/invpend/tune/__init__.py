@@ -9,6 +9,8 @@ differential evolution on it, a whole population per batch of the engine.
 
 from __future__ import annotations
 
+import sys
+import types
 from pathlib import Path
 
 __all__ = ["load", "shipped", "tune"]
@@ -107,3 +109,14 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
     ev = Evaluator(pr)
     responses = ev.runs.simulate([scenario.loop.controller], pr.plants, pr.z0, min(ev.fine_n_out, 2001))
     return TuneResult(pr, outcome, seed, scenario, responses)
+
+
+class _CallableModule(types.ModuleType):
+    """The package's module object: ``invpend.tune(...)`` calls :func:`tune` (the issue's name for
+    the entry point is the package's), while ``invpend.tune.tune`` and the submodules stay as they are."""
+
+    def __call__(self, *args, **kwargs):
+        return tune(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
