@@ -73,7 +73,7 @@ def envelope_figure(result):
     axes[0].legend(loc="lower right", fontsize=8)
     axes[-1].set_xlabel("t [s]")
     verdict = "meets every requirement" if result.met else "misses " + ", ".join(result.binding())
-    axes[0].set_title(f"{p.spec.name}: the tuned loop on {res.z.shape[0]} plants ({verdict}); shaded: forbidden")
+    axes[0].set_title(f"{p.spec.name}: {res.z.shape[0]} plants, {verdict}; shaded: forbidden", fontsize=10)
     return fig
 
 
@@ -166,7 +166,7 @@ def pole_figure(result):
     ax.set_ylabel("Im [1/s]")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"{p.spec.name}: closed-loop poles (linear model about upright); shaded: forbidden")
+    ax.set_title(f"{p.spec.name}: closed-loop poles about upright; shaded: forbidden", fontsize=10)
     return fig
 
 
@@ -200,5 +200,7 @@ def convergence_figure(result):
     bottom.set_xlabel("candidates evaluated")
     bottom.grid(alpha=0.3)
     bottom.twinx().plot(n, [g["feasible_share"] for g in h], color="0.6", linewidth=1)
-    top.set_title(f"{result.problem.spec.name}: differential evolution, {result.outcome.evaluations} candidates")
+    top.set_title(
+        f"{result.problem.spec.name}: differential evolution, {result.outcome.evaluations} candidates", fontsize=10
+    )
     return fig
