@@ -195,11 +195,17 @@ def convergence_figure(result):
     if not np.isfinite(np.array(viol, dtype=float)).any():
         top.text(0.5, 0.5, "a design met every requirement from the first generation", transform=top.transAxes,
                  ha="center", va="center")  # fmt: skip
+    name = result.problem.spec.tune.objective
+    if name == "margin":  # minimised as minus the smallest relative slack: drawn as the slack
+        obj, name = [-v for v in obj], "smallest relative slack"
     bottom.plot(n, obj, "o-", color="#1f77b4", markersize=3)
-    bottom.set_ylabel(f"best {result.problem.spec.tune.objective}\n(designs meeting all)")
+    bottom.set_ylabel(f"best {name}\n(designs meeting all)", color="#1f77b4")
     bottom.set_xlabel("candidates evaluated")
     bottom.grid(alpha=0.3)
-    bottom.twinx().plot(n, [g["feasible_share"] for g in h], color="0.6", linewidth=1)
+    share = bottom.twinx()
+    share.plot(n, [g["feasible_share"] for g in h], color="0.6", linewidth=1)
+    share.set_ylabel("share of the generation meeting all", color="0.45")
+    share.set_ylim(0, 1.05)
     top.set_title(
         f"{result.problem.spec.name}: differential evolution, {result.outcome.evaluations} candidates", fontsize=10
     )

@@ -131,9 +131,14 @@ class TuneResult:
                          f"{mark}, {d['over']}")  # fmt: skip
         lines.append("tuned: " + ", ".join(f"{k} = {v:g}" for k, v in self.tuned.items()))
         e = o.evaluation
-        lines.append(f"objective {s.tune.objective}: {_num(float(e.objective[0]))}"
-                     + (f" (effort {_num(float(e.values['effort'][0]))} N^2 s)" if s.tune.objective != "effort" else
-                        " N^2 s"))  # fmt: skip
+        effort = f"{_num(float(e.values['effort'][0]))} N^2 s"
+        if s.tune.objective == "effort":
+            lines.append(f"objective: effort (integral of u^2) {effort}")
+        elif s.tune.objective == "margin":
+            lines.append(f"objective: the smallest relative slack, maximised: {_num(-float(e.objective[0]), '+.3g')}"
+                         f" (effort {effort})")  # fmt: skip
+        else:
+            lines.append(f"objective: {s.tune.objective} {_num(float(e.objective[0]))} (effort {effort})")
         lines.append(f"search: {o.evaluations} candidates evaluated ({o.simulations} nonlinear runs) on "
                      f"{p.plants.shape[0]} plants in {o.seconds:.1f} s, seed {self.seed}; {o.message}")  # fmt: skip
         return "\n".join(lines)
