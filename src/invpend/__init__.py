@@ -14,6 +14,7 @@ The numerical core imports numpy, scipy and python-control only; plotting lives 
 first use of these names.
 """
 
+from . import tune  # callable: invpend.tune(spec) is invpend.tune.tune(spec); the package imports nothing heavy
 from .errors import DesignError, InputFileError, InvpendError, ModelError, ParameterError
 from .params import PRESETS, PROBLEM4, Params
 
@@ -33,6 +34,7 @@ __all__ = [
     "ParameterError",
     "Params",
     "__version__",
+    "tune",
 ]
 
 

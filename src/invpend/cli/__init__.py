@@ -1,7 +1,7 @@
 """invpend's command line: parse, call the library, print.
 
 ``main`` runs one command; the handlers live beside it, one module per group of commands
-(:mod:`.models`, :mod:`.scenarios`, :mod:`.sweep`, :mod:`.studies`), the parser in
+(:mod:`.models`, :mod:`.scenarios`, :mod:`.sweep`, :mod:`.studies`, :mod:`.tune`), the parser in
 :mod:`.arguments`.  User errors print one line on stderr and exit with status 2.
 """
 
@@ -16,10 +16,12 @@ from .models import cmd_derive, cmd_lqr, cmd_model, cmd_pid, cmd_reproduce
 from .scenarios import cmd_animate, cmd_diagram, cmd_export_gains, cmd_report, cmd_simulate, cmd_studio
 from .studies import cmd_identify, cmd_mpc_study
 from .sweep import _close_dask, cmd_sweep
+from .tune import run as cmd_tune
 
 __all__ = ["COMMANDS", "INTERRUPTED", "main", "parser", "_close_dask"]
 
 COMMANDS = {
+    "tune": cmd_tune,
     "studio": cmd_studio,
     "identify": cmd_identify,
     "sweep": cmd_sweep,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from .tune import add_parser as add_tune
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, status 2
@@ -155,7 +157,7 @@ def _study_commands(sub) -> None:
 
 
 def _more_commands(sub) -> None:
-    """Add export-gains, studio, identify and reproduce."""
+    """Add export-gains, studio, identify, reproduce and tune."""
     p = sub.add_parser("export-gains", help="a scenario's controller gains for firmware (C header or JSON)")
     p.add_argument("scenario", help="a scenario TOML file, or the name of a shipped one")
     p.add_argument("--format", default="json", choices=["c", "json"])
@@ -188,3 +190,4 @@ def _more_commands(sub) -> None:
     p = sub.add_parser("reproduce", help="Problem 4 end to end: summary, summary.json and figures")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default ./out)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of text")
+    add_tune(sub)
