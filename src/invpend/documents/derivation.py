@@ -231,11 +231,21 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
     """
     if fmt not in FORMATS:
         raise ModelError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
-    d = derivation
-    cv = conv.get(d.convention)
     doc = _Doc(fmt)
-    u = d.input_symbol
     doc.heading("Derivation of the cart-pole model", 1)
+    _assumptions(doc, derivation)
+    _newton_euler(doc, derivation)
+    _equations_of_motion(doc, derivation)
+    _lagrange(doc, derivation)
+    _linearization(doc, derivation)
+    _state_space(doc, derivation, params)
+    _transfer_functions(doc, derivation, params, fmt)
+    return doc.text(), doc.formulas
+
+
+def _assumptions(doc: _Doc, d: S.Derivation) -> None:
+    """The model's assumptions, the pendulum and input kinds, the convention."""
+    cv = conv.get(d.convention)
     doc.heading("Assumptions")
     doc.bullets(
         [
@@ -258,6 +268,10 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
             + ("; the seed000 results then substitute theta = -phi." if cv.angle == "phi" else "."),
         ]
     )
+
+
+def _newton_euler(doc: _Doc, d: S.Derivation) -> None:
+    """The free-body equations and the reaction forces they give."""
     doc.heading("Free-body equations (Newton-Euler)")
     doc.para(
         "H and V are the horizontal and vertical forces of the cart on the pendulum at the pivot: "
@@ -269,6 +283,11 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
     th = S.theta
     for sym, expr in d.reactions.items():
         doc.math(sym, _over(expr, _mass_determinant(d, th)) if d.input == "force" else sp.factor(expr))
+
+
+def _equations_of_motion(doc: _Doc, d: S.Derivation) -> None:
+    """The nonlinear accelerations in the convention's angle."""
+    cv = conv.get(d.convention)
     doc.heading("Nonlinear equations of motion")
     angle = cv.angle
     acc_name = f"{angle}_ddot"
@@ -280,6 +299,10 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
     else:
         doc.math(S.x_ddot, S.a)
         doc.para("The force that produces this motion follows from the cart's equation, F = M a + b x' + H.")
+
+
+def _lagrange(doc: _Doc, d: S.Derivation) -> None:
+    """The Euler-Lagrange equations, and whether they agree with Newton-Euler."""
     doc.heading("The same from Lagrange's equations")
     doc.para(
         "With T = kinetic energy of cart and pendulum, U = m g l cos(theta), L = T - U and generalized forces "
@@ -292,6 +315,13 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
         "Newton-Euler and Lagrange agree: the difference of their accelerations simplifies to 0: "
         + ("yes." if d.lagrange_agrees else "NO (this is a bug).")
     )
+
+
+def _linearization(doc: _Doc, d: S.Derivation) -> None:
+    """The linearized accelerations about upright (with Delta for the force input)."""
+    cv = conv.get(d.convention)
+    angle = cv.angle
+    u = d.input_symbol
     doc.heading("Linearization about upright")
     doc.para(
         f"For small angles sin({angle}) = {angle}, cos({angle}) = 1 and {angle}'^2 = 0; "
@@ -306,6 +336,12 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
     if d.input == "force":
         doc.para("with Delta = I(M+m) + M m l^2 (seed 000's Delta; seed 001's p and q are the same number).")
         doc.math(S.Delta, S.DELTA)
+
+
+def _state_space(doc: _Doc, d: S.Derivation, params: Params | None) -> None:
+    """A, B, C, D symbolically, and numerically for ``params``."""
+    cv = conv.get(d.convention)
+    u = d.input_symbol
     doc.heading("State-space model")
     doc.para(
         f"State z = [{', '.join(d.states)}], input {u}, output y = [{', '.join(cv.outputs)}]: "
@@ -319,6 +355,10 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
         doc.para(f"Numerically, for {params.describe()}:")
         doc.math("A", _numeric_matrix(d, d.A, params))
         doc.math("B", _numeric_matrix(d, d.B, params))
+
+
+def _transfer_functions(doc: _Doc, d: S.Derivation, params: Params | None, fmt: str) -> None:
+    """Each channel's transfer function, symbolic and for ``params``."""
     doc.heading("Transfer functions")
     doc.para("G(s) = C (sI - A)^-1 B, common factors cancelled (seed 000 eqs. 7 and 8):")
     for key, (num, den) in d.transfer_functions.items():
@@ -327,4 +367,3 @@ def render(derivation: S.Derivation, params: Params | None, fmt: str = "markdown
         doc.math(name, _Frac(_Poly(num), _Poly(den)))
         if params is not None:
             doc.math(name, _Frac(_Poly(_numeric_poly(d, num, params)), _Poly(_numeric_poly(d, den, params))))
-    return doc.text(), doc.formulas
