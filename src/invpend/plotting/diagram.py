@@ -173,67 +173,12 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
     y = 4.2  # forward path
     yfb = 1.0  # feedback path
     x = 0.4
-    fb_extra = None
     # --- controller part -------------------------------------------------
+    fb_extra = u_tap = None
     if kind in ("state-feedback", "observer-feedback"):
-        cv.ax.text(x, y + 0.15, "r", fontsize=10, style="italic")
-        ref = cv.box(x + 1.5, y, 1.9, "reference state\nz_ref = [0, 0, r, 0]")
-        cv.arrow([(x, y), (ref[0], y)])
-        s1 = cv.summer(ref[1] + 0.7, y, left="+", bottom="−")
-        cv.arrow([(ref[1], y), (s1[0], y)])
-        k = cv.box(s1[1] + 2.8, y, 3.2, f"{gains.get('label', 'K')} gain:  u = K e\nK = {_fmt_gain(gains['K'])}")
-        cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − ẑ" if kind == "observer-feedback" else "e = z_ref − z")
-        last, fb_target = k[1], (s1[0] + 0.22, s1[2] - 0.22)
-        u_tap = k[1] + 0.3
-        if gains.get("tracking") == "integral":
-            cv.ax.text(k[0] + 1.6, y - 0.75, f"− ki ∫(x − r) dt,  ki = {gains['ki']:.4g}", ha="center", fontsize=8)
-        if loop.swing_up is not None:
-            su = loop.swing_up
-            sw_box = cv.box(
-                k[0] + 1.6,
-                y + 1.5,
-                3.2,
-                f"energy swing-up (Åström-Furuta)\nk={su.k:g} a_max={su.a_max:g} kx={su.kx:g} kv={su.kv:g}",
-                color="#f5eef8",
-            )
-            sw = cv.box(
-                last + 1.3,
-                y,
-                1.9,
-                f"latched switch\n|θ| < {su.theta_switch:g}, |θ'| < {su.rate_switch:g}",
-                color="#f5eef8",
-            )
-            cv.arrow([(last, y), (sw[0], y)])
-            cv.arrow([(sw_box[1], y + 1.5), (sw[0] + 0.95, y + 1.5), (sw[0] + 0.95, y + BOX_H / 2)])
-            last = sw[1]
+        last, fb_target, u_tap = _state_feedback_part(cv, loop, gains, x, y)
     elif kind in ("pid", "double-pid"):
-        a = gains["angle"]
-        if kind == "double-pid":
-            c = gains["cart"]
-            cv.ax.text(x, y + 1.05, "r", fontsize=10, style="italic")
-            s_x = cv.summer(x + 0.8, y + 0.9, left="+", bottom="−")
-            cv.arrow([(x, y + 0.9), (s_x[0], y + 0.9)])
-            cpid = cv.box(
-                s_x[1] + 2.1,
-                y + 0.9,
-                2.8,
-                f"cart PID: P, I on r − x, D on −x'\nKp={c['kp']:g} Ki={c['ki']:g} Kd={c['kd']:g}",
-            )
-            cv.arrow([(s_x[1], y + 0.9), (cpid[0], y + 0.9)], "r − x")
-            fb_extra = (s_x[0] + 0.22, s_x[2] - 0.22)
-        s_a = cv.summer(x + 1.6, y - 0.6, left="+", bottom="−")
-        cv.ax.text(x + 1.0, y - 0.45, "0", fontsize=10)
-        cv.arrow([(x + 1.0, y - 0.6), (s_a[0], y - 0.6)])
-        apid = cv.box(
-            s_a[1] + 1.7, y - 0.6, 2.8, f"angle PID (on φ = −θ)\nKp={a['kp']:g} Ki={a['ki']:g} Kd={a['kd']:g}"
-        )
-        cv.arrow([(s_a[1], y - 0.6), (apid[0], y - 0.6)], "−φ")
-        s_u = cv.summer(apid[1] + 0.7, y, bottom="+", top="+" if kind == "double-pid" else "")
-        cv.arrow([(apid[1], y - 0.6), (s_u[0] + 0.22, y - 0.6), (s_u[0] + 0.22, y - 0.22)])
-        if kind == "double-pid":
-            cv.arrow([(cpid[1], y + 0.9), (s_u[0] + 0.22, y + 0.9), (s_u[0] + 0.22, y + 0.22)])
-        last = s_u[1]
-        fb_target = (s_a[0] + 0.22, s_a[2] - 0.22)
+        last, fb_target, fb_extra = _pid_part(cv, gains, kind, x, y)
     elif kind in OPTIMISERS:  # a sampled optimiser or schedule: one box with what it solves
         cv.ax.text(x, y + 0.15, "r", fontsize=10, style="italic")
         box = cv.box(x + 2.6, y, 4.0, ctrl.gains.get("diagram", kind), h=1.5, fontsize=8)
@@ -243,7 +188,102 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
         cv.ax.text(x + 0.2, y - 0.6, "no controller (open loop)", fontsize=9)
         last, fb_target = x + 0.6, None
         cv.arrow([(x, y), (last, y)])
-    # --- actuator, hold, disturbance, plant ------------------------------
+    out_x = _plant_part(cv, loop, last, y)
+    if fb_target is not None:
+        _feedback_part(cv, loop, gains, out_x, y, yfb, fb_target, fb_extra, u_tap)
+    cv.ax.set_xlim(-0.3, out_x + 0.4)
+    # down to the feedback path and what sits on it (0.9 below the path left a blank band under it), up to
+    # the highest box (the swing-up's sits above the forward path), which was cut off
+    low = min(yfb - (0.45 if fb_extra is not None else 0.0), cv.bottom) if fb_target is not None else y - 1.4
+    cv.ax.set_ylim(low - 0.2, max(height - 0.3, cv.top + 0.1))
+    names = {
+        "state-feedback": "state feedback (LQR)" if gains.get("label") == "LQR" else "state feedback",
+        "observer-feedback": "output feedback (observer + state feedback)",
+        "pid": "angle PID",
+        "double-pid": "double PID",
+        "none": "no controller",
+        "mpc": "linear MPC (OSQP)",
+        "nmpc": "nonlinear MPC (CasADi)",
+        "tvlqr": "trajectory + time-varying LQR",
+    }
+    head = f"Closed loop: {names[kind]}" + (" with swing-up" if loop.swing_up else "") + f", {loop.plant} plant"
+    # y: where automatic placement puts it (the axes are off: no tick labels to clear), but without
+    # laying the figure out to find that out
+    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11, pad=14, y=1.0)
+    return cv.fig
+
+
+def _state_feedback_part(cv, loop, gains: dict, x: float, y: float):
+    """The reference state, the summer and the gain (and the swing-up's switch): (last x on the
+    forward path, where the feedback enters, where the observer taps u)."""
+    kind = loop.controller.kind
+    cv.ax.text(x, y + 0.15, "r", fontsize=10, style="italic")
+    ref = cv.box(x + 1.5, y, 1.9, "reference state\nz_ref = [0, 0, r, 0]")
+    cv.arrow([(x, y), (ref[0], y)])
+    s1 = cv.summer(ref[1] + 0.7, y, left="+", bottom="−")
+    cv.arrow([(ref[1], y), (s1[0], y)])
+    k = cv.box(s1[1] + 2.8, y, 3.2, f"{gains.get('label', 'K')} gain:  u = K e\nK = {_fmt_gain(gains['K'])}")
+    cv.arrow([(s1[1], y), (k[0], y)], "e = z_ref − ẑ" if kind == "observer-feedback" else "e = z_ref − z")
+    last, fb_target = k[1], (s1[0] + 0.22, s1[2] - 0.22)
+    u_tap = k[1] + 0.3
+    if gains.get("tracking") == "integral":
+        cv.ax.text(k[0] + 1.6, y - 0.75, f"− ki ∫(x − r) dt,  ki = {gains['ki']:.4g}", ha="center", fontsize=8)
+    if loop.swing_up is not None:
+        su = loop.swing_up
+        sw_box = cv.box(
+            k[0] + 1.6,
+            y + 1.5,
+            3.2,
+            f"energy swing-up (Åström-Furuta)\nk={su.k:g} a_max={su.a_max:g} kx={su.kx:g} kv={su.kv:g}",
+            color="#f5eef8",
+        )
+        sw = cv.box(
+            last + 1.3,
+            y,
+            1.9,
+            f"latched switch\n|θ| < {su.theta_switch:g}, |θ'| < {su.rate_switch:g}",
+            color="#f5eef8",
+        )
+        cv.arrow([(last, y), (sw[0], y)])
+        cv.arrow([(sw_box[1], y + 1.5), (sw[0] + 0.95, y + 1.5), (sw[0] + 0.95, y + BOX_H / 2)])
+        last = sw[1]
+    return last, fb_target, u_tap
+
+
+def _pid_part(cv, gains: dict, kind: str, x: float, y: float):
+    """The angle PID (and the double PID's cart PID): (last x on the forward path, where the angle
+    feedback enters, where the cart position's enters or None)."""
+    fb_extra = None
+    a = gains["angle"]
+    if kind == "double-pid":
+        c = gains["cart"]
+        cv.ax.text(x, y + 1.05, "r", fontsize=10, style="italic")
+        s_x = cv.summer(x + 0.8, y + 0.9, left="+", bottom="−")
+        cv.arrow([(x, y + 0.9), (s_x[0], y + 0.9)])
+        cpid = cv.box(
+            s_x[1] + 2.1,
+            y + 0.9,
+            2.8,
+            f"cart PID: P, I on r − x, D on −x'\nKp={c['kp']:g} Ki={c['ki']:g} Kd={c['kd']:g}",
+        )
+        cv.arrow([(s_x[1], y + 0.9), (cpid[0], y + 0.9)], "r − x")
+        fb_extra = (s_x[0] + 0.22, s_x[2] - 0.22)
+    s_a = cv.summer(x + 1.6, y - 0.6, left="+", bottom="−")
+    cv.ax.text(x + 1.0, y - 0.45, "0", fontsize=10)
+    cv.arrow([(x + 1.0, y - 0.6), (s_a[0], y - 0.6)])
+    apid = cv.box(s_a[1] + 1.7, y - 0.6, 2.8, f"angle PID (on φ = −θ)\nKp={a['kp']:g} Ki={a['ki']:g} Kd={a['kd']:g}")
+    cv.arrow([(s_a[1], y - 0.6), (apid[0], y - 0.6)], "−φ")
+    s_u = cv.summer(apid[1] + 0.7, y, bottom="+", top="+" if kind == "double-pid" else "")
+    cv.arrow([(apid[1], y - 0.6), (s_u[0] + 0.22, y - 0.6), (s_u[0] + 0.22, y - 0.22)])
+    if kind == "double-pid":
+        cv.arrow([(cpid[1], y + 0.9), (s_u[0] + 0.22, y + 0.9), (s_u[0] + 0.22, y + 0.22)])
+    last = s_u[1]
+    fb_target = (s_a[0] + 0.22, s_a[2] - 0.22)
+    return last, fb_target, fb_extra
+
+
+def _plant_part(cv, loop, last: float, y: float) -> float:
+    """Saturation, hold, motor, the disturbance's summer and the plant: where the output ends."""
     xpos = last + 0.6
     if math.isfinite(loop.u_max):
         unit = "V" if loop.motor is not None else "N"
@@ -275,61 +315,45 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
     cv.arrow([(sd[1], y), (plant[0], y)], "F")
     out_x = plant[1] + 2.2
     cv.arrow([(plant[1], y), (out_x, y)], "z = [θ, θ', x, x']", offset=(0.1, 0.15))
-    # --- feedback path ------------------------------------------------------
-    if fb_target is not None:
-        fx = out_x - 0.4
+    return out_x
+
+
+def _feedback_part(cv, loop, gains: dict, out_x: float, y: float, yfb: float, fb_target, fb_extra, u_tap) -> None:
+    """The feedback path: sampler or measurement noise, the observer, back to the summers."""
+    ctrl, kind = loop.controller, loop.controller.kind
+    fx = out_x - 0.4
+    pts = [(fx, y), (fx, yfb)]
+    if loop.sample_time is not None or any(loop.noise_std):
+        label = "sampler" if loop.sample_time is not None else "measurement"
+        if any(loop.noise_std):
+            label += f"\n+ noise (seed {loop.noise_seed})"
+        centre = (fx + fb_target[0]) / 2
+        if kind == "observer-feedback":  # right of the observer box
+            centre = max(centre, fb_target[0] + 0.4 + _observer_text(ctrl, gains)[1] + 0.8 + 1.1)
+        smp = cv.box(centre, yfb, 2.2, label, color="#e8f8f5")
+        cv.arrow([(fx, y), (fx, yfb), (smp[1], yfb)])
+        pts = [(smp[0], yfb)]
+    else:
         pts = [(fx, y), (fx, yfb)]
-        if loop.sample_time is not None or any(loop.noise_std):
-            label = "sampler" if loop.sample_time is not None else "measurement"
-            if any(loop.noise_std):
-                label += f"\n+ noise (seed {loop.noise_seed})"
-            centre = (fx + fb_target[0]) / 2
-            if kind == "observer-feedback":  # right of the observer box
-                centre = max(centre, fb_target[0] + 0.4 + _observer_text(ctrl, gains)[1] + 0.8 + 1.1)
-            smp = cv.box(centre, yfb, 2.2, label, color="#e8f8f5")
-            cv.arrow([(fx, y), (fx, yfb), (smp[1], yfb)])
-            pts = [(smp[0], yfb)]
-        else:
-            pts = [(fx, y), (fx, yfb)]
-        if kind == "observer-feedback":
-            text, width = _observer_text(ctrl, gains)
-            ob = cv.box(fb_target[0] + 0.4 + width / 2, yfb, width, text, color="#eaf2f8")
-            cv.arrow(pts + [(ob[1], yfb)], "y", where=len(pts) - 1, offset=(0, 0.1))
-            # the observer predicts with the force it commands: u from the forward path
-            tap, top = u_tap, yfb + BOX_H / 2
-            cv.ax.plot([tap], [y], "o", color="k", markersize=3)
-            cv.arrow([(tap, y), (tap, top + 0.7), (ob[1] - 0.5, top + 0.7), (ob[1] - 0.5, top)], "u", where=1)
-            pts = [(ob[0], yfb)]
-        sig = {
-            "mpc": "z",
-            "nmpc": "z",
-            "tvlqr": "z",
-            "state-feedback": "z",
-            "observer-feedback": "ẑ",
-            "pid": "φ",
-            "double-pid": "φ",
-        }[kind]
-        cv.arrow(pts + [(fb_target[0], yfb), fb_target], sig, where=len(pts) - 1, offset=(0, 0.1))
-        if fb_extra is not None:
-            cv.arrow([(pts[-1][0], yfb - 0.45), (fb_extra[0], yfb - 0.45), fb_extra], "x", offset=(0, 0.05))
-            cv.ax.plot([pts[-1][0], pts[-1][0]], [yfb, yfb - 0.45], color="k", linewidth=1.1)
-    cv.ax.set_xlim(-0.3, out_x + 0.4)
-    # down to the feedback path and what sits on it (0.9 below the path left a blank band under it), up to
-    # the highest box (the swing-up's sits above the forward path), which was cut off
-    low = min(yfb - (0.45 if fb_extra is not None else 0.0), cv.bottom) if fb_target is not None else y - 1.4
-    cv.ax.set_ylim(low - 0.2, max(height - 0.3, cv.top + 0.1))
-    names = {
-        "state-feedback": "state feedback (LQR)" if gains.get("label") == "LQR" else "state feedback",
-        "observer-feedback": "output feedback (observer + state feedback)",
-        "pid": "angle PID",
-        "double-pid": "double PID",
-        "none": "no controller",
-        "mpc": "linear MPC (OSQP)",
-        "nmpc": "nonlinear MPC (CasADi)",
-        "tvlqr": "trajectory + time-varying LQR",
-    }
-    head = f"Closed loop: {names[kind]}" + (" with swing-up" if loop.swing_up else "") + f", {loop.plant} plant"
-    # y: where automatic placement puts it (the axes are off: no tick labels to clear), but without
-    # laying the figure out to find that out
-    cv.ax.set_title(head + (f" - {title}" if title else ""), fontsize=11, pad=14, y=1.0)
-    return cv.fig
+    if kind == "observer-feedback":
+        text, width = _observer_text(ctrl, gains)
+        ob = cv.box(fb_target[0] + 0.4 + width / 2, yfb, width, text, color="#eaf2f8")
+        cv.arrow(pts + [(ob[1], yfb)], "y", where=len(pts) - 1, offset=(0, 0.1))
+        # the observer predicts with the force it commands: u from the forward path
+        tap, top = u_tap, yfb + BOX_H / 2
+        cv.ax.plot([tap], [y], "o", color="k", markersize=3)
+        cv.arrow([(tap, y), (tap, top + 0.7), (ob[1] - 0.5, top + 0.7), (ob[1] - 0.5, top)], "u", where=1)
+        pts = [(ob[0], yfb)]
+    sig = {
+        "mpc": "z",
+        "nmpc": "z",
+        "tvlqr": "z",
+        "state-feedback": "z",
+        "observer-feedback": "ẑ",
+        "pid": "φ",
+        "double-pid": "φ",
+    }[kind]
+    cv.arrow(pts + [(fb_target[0], yfb), fb_target], sig, where=len(pts) - 1, offset=(0, 0.1))
+    if fb_extra is not None:
+        cv.arrow([(pts[-1][0], yfb - 0.45), (fb_extra[0], yfb - 0.45), fb_extra], "x", offset=(0, 0.05))
+        cv.ax.plot([pts[-1][0], pts[-1][0]], [yfb, yfb - 0.45], color="k", linewidth=1.1)
