@@ -96,9 +96,9 @@ def main() -> None:
     import tomllib
 
     ctrl_table = tomllib.loads(tuned)["controller"]
+    from invpend.app.scenarios import from_spec
     from invpend.specs.base import validate
     from invpend.specs.scenario_spec import ScenarioSpec
-    from invpend.app.scenarios import from_spec
 
     sc = from_spec(validate(ScenarioSpec, {**pr.data, "controller": ctrl_table}, top="tuned"))
     ctrl = sc.loop.controller

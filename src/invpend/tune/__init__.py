@@ -82,9 +82,9 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
     invpend.tune.problem.RequirementError
         For a requirement that cannot be computed for its controller or scenario.
     """
+    from ..app.scenarios import from_spec
     from ..specs.base import validate
     from ..specs.scenario_spec import ScenarioSpec
-    from ..app.scenarios import from_spec
     from ..specs.tune_spec import TuneSpec
     from . import problem as pm
     from .evaluate import Evaluator
