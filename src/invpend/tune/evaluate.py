@@ -22,6 +22,9 @@ from . import linear
 from .measures import measures
 from .problem import Problem
 
+#: the search's output grid: at least SEARCH_OUTPUTS samples a run, SEARCH_DT [s] apart or closer
+#: (never finer than the scenario's own); the finalists are checked on the scenario's grid
+SEARCH_OUTPUTS, SEARCH_DT = 301, 0.02
 #: runs per chunk (a little more than the engine's two blocks of threads)
 CHUNK_RUNS = 2048
 #: one requirement's violation counts at most this (a run that stopped is violation CAP)
@@ -258,8 +261,8 @@ class Evaluator:
         self.reqs = requirements(s.requirements)
         names = [n for n in s.requirements.names() if n not in ("catch",) and n not in _LINEAR_NAMES]
         T = s.simulation.duration
-        # the search's output grid: at least 600 samples, at most the scenario's own
-        n_out = int(min(round(T / s.simulation.output_dt) + 1, max(601, round(T / 0.01) + 1)))
+        # the search's output grid (SEARCH_OUTPUTS, SEARCH_DT), never finer than the scenario's own
+        n_out = int(min(round(T / s.simulation.output_dt) + 1, max(SEARCH_OUTPUTS, round(T / SEARCH_DT) + 1)))
         self.runs = Runs(T, n_out, s.u_max(), s.theta_limit(), s.x_limit(), s.plant.input, problem.motor,
                          s.simulation.rtol, s.simulation.atol, problem.reference, problem.z0, tuple(names),
                          s.requirements)  # fmt: skip
