@@ -349,3 +349,49 @@ def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
     assert remote.tuned_toml() == local.tuned_toml()
     assert remote.verdicts() == local.verdicts()
     assert remote.outcome.simulations == local.outcome.simulations
+
+
+def test_rise_time_steady_state_error_damping_and_delay_margin_against_independent_computations(tmp_path):
+    """The measures of one design (the file's Q = I): rise time and final error from `invpend simulate`'s
+    trajectory, damping from python-control's closed-loop poles, the delay margin by Pade delays just
+    below and above it."""
+    import control
+
+    from invpend.tune import problem as pm
+    from invpend.tune.evaluate import Evaluator
+
+    text = SMALL.format(name="measures", budget=20, requirements=(
+        "rise_time = { max = 5.0 }\nsteady_state_error = { signal = 'x', max = 0.1 }\ndamping = 0.1\n"
+        "delay_margin = 0.001"))  # fmt: skip
+    data = tomllib.loads(text.replace("duration = 3.0", "duration = 12.0"))  # Q = I is slow: 90 % after 3 s
+    data["controller"]["q_diag"] = [1.0, 1.0, 1.0, 1.0]
+    spec, data = pm.parse(data)
+    pr = pm.problem(spec, data)
+    e = Evaluator(pr)(pr.start()[None], final=True)
+    got = {k: float(v[0]) for k, v in e.values.items()}
+
+    scenario = {k: v for k, v in data.items() if k not in ("tune", "requirements")}
+    from invpend.tune.result import toml_text
+
+    (tmp_path / "q1.toml").write_text(toml_text(scenario))
+    assert main(["simulate", str(tmp_path / "q1.toml"), "--out", str(tmp_path / "sim")]) == 0
+    d = np.genfromtxt(tmp_path / "sim" / "trajectory.csv", delimiter=",", names=True)
+    frac = d["x"] / 0.2
+
+    def first(level):
+        assert (frac >= level).any()
+        j = int(np.argmax(frac >= level))
+        return d["t"][j - 1] + (level - frac[j - 1]) / (frac[j] - frac[j - 1]) * (d["t"][j] - d["t"][j - 1])
+
+    assert got["rise_time"] == pytest.approx(first(0.9) - first(0.1), abs=2e-3)
+    assert got["steady_state_error"] == pytest.approx(abs(d["x"][-1] - 0.2), abs=1e-6)
+
+    A, B = _linear(pr.nominal.as_dict())
+    K, _, poles = control.lqr(A, B, np.eye(4), 1.0)
+    assert got["damping"] == pytest.approx(float(np.min(-poles.real / np.abs(poles))), rel=1e-6)
+    tau = got["delay_margin"]
+    for factor, stable in ((0.97, True), (1.03, False)):  # u(t - tau) reaches the plant: a 10th-order Pade delay
+        d = control.tf2ss(*control.pade(factor * tau, 10))
+        Ad, Bd, Cd, Dd = (np.asarray(m) for m in (d.A, d.B, d.C, d.D))
+        Acl = np.block([[A - B @ Dd @ K, B @ Cd], [-Bd @ K, Ad]])
+        assert (np.max(np.linalg.eigvals(Acl).real) < 0) == stable, factor
