@@ -63,9 +63,9 @@ def main() -> None:
     import control
     from scipy.integrate import solve_ivp
 
-    import invpend.tune as tuning
-    from invpend.tune.evaluate import Evaluator, _run_chunk
-    from invpend.tune.problem import problem
+    import invpend.tuning as tuning
+    from invpend.tuning.evaluate import Evaluator, _run_chunk
+    from invpend.tuning.problem import problem
 
     load = os.getloadavg()[0]
     if load > 1.5:

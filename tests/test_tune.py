@@ -297,7 +297,7 @@ def test_a_bad_tune_table_is_one_line_naming_the_key(tmp_path, capsys, bad, word
 
 
 def test_ctrl_c_writes_nothing_and_exits_130(tmp_path, monkeypatch, capsys):
-    from invpend.tune import search
+    from invpend.tuning import search
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
@@ -340,12 +340,12 @@ def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
             requirements="settling_time = { signal = 'x', max = 2.5 }\nrobust = { spread = { M = 0.2 }, samples = 5 }",
         )  # fmt: skip
     )
-    local = invpend.tune(data, seed=3)  # the package is callable: invpend.tune(...) is invpend.tune.tune(...)
+    local = invpend.tune(data, seed=3)  # the top-level name: invpend.tune is invpend.tuning.tune
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None,
                                   scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                                   silence_logs=50) as cluster, distributed.Client(cluster) as client:  # fmt: skip
-        remote = invpend.tune.tune(data, seed=3, client=client)
+        remote = invpend.tuning.tune(data, seed=3, client=client)
     assert remote.tuned_toml() == local.tuned_toml()
     assert remote.verdicts() == local.verdicts()
     assert remote.outcome.simulations == local.outcome.simulations
@@ -357,8 +357,8 @@ def test_rise_time_steady_state_error_damping_and_delay_margin_against_independe
     below and above it."""
     import control
 
-    from invpend.tune import problem as pm
-    from invpend.tune.evaluate import Evaluator
+    from invpend.tuning import problem as pm
+    from invpend.tuning.evaluate import Evaluator
 
     text = SMALL.format(name="measures", budget=20, requirements=(
         "rise_time = { max = 5.0 }\nsteady_state_error = { signal = 'x', max = 0.1 }\ndamping = 0.1\n"
@@ -371,7 +371,7 @@ def test_rise_time_steady_state_error_damping_and_delay_margin_against_independe
     got = {k: float(v[0]) for k, v in e.values.items()}
 
     scenario = {k: v for k, v in data.items() if k not in ("tune", "requirements")}
-    from invpend.tune.result import toml_text
+    from invpend.tuning.result import toml_text
 
     (tmp_path / "q1.toml").write_text(toml_text(scenario))
     assert main(["simulate", str(tmp_path / "q1.toml"), "--out", str(tmp_path / "sim")]) == 0

@@ -7,14 +7,15 @@ One way in to the simulation, the rest internal:
 - :func:`simulate_many` ``(controller, z0, *, params, duration, ...)``: many runs at once
   (:func:`invpend.sim.batch.simulate_many`);
 - :func:`step` ``(z, u, dt, params=None, ...)``: the plant under a held force for one period, for code
-  that owns its loop (environments, MPC): one state (4,) or N states (N, 4).
+  that owns its loop (environments, MPC): one state (4,) or N states (N, 4);
+- :func:`tune` ``(spec, *, seed=None, ...)``: a controller's free gains or weights tuned to a requirement
+  sheet on the nonlinear plant over sampled plants (:func:`invpend.tuning.tune`).
 
 The numerical core imports numpy, scipy and python-control only; plotting lives in
 :mod:`invpend.plotting`.  Importing the package is light: the simulation (numba) is imported on
 first use of these names.
 """
 
-from . import tune  # callable: invpend.tune(spec) is invpend.tune.tune(spec); the package imports nothing heavy
 from .errors import DesignError, InputFileError, InvpendError, ModelError, ParameterError
 from .params import PRESETS, PROBLEM4, Params
 
@@ -40,7 +41,7 @@ __all__ = [
 
 #: the names imported on first use (numba and the engine are not imported with the package)
 _LAZY = {"Loop": ("invpend.sim.loop", "Loop"), "simulate": ("invpend.sim.loop", "simulate"),
-         "simulate_many": ("invpend.sim.batch", "simulate_many")}  # fmt: skip
+         "simulate_many": ("invpend.sim.batch", "simulate_many"), "tune": ("invpend.tuning", "tune")}  # fmt: skip
 
 
 def __getattr__(name: str):

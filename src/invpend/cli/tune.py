@@ -58,14 +58,14 @@ def writers(result) -> dict:
 
     Parameters
     ----------
-    result : invpend.tune.result.TuneResult
+    result : invpend.tuning.result.TuneResult
         The tuning.
 
     Returns
     -------
     dict of str to callable
     """
-    from ..tune import figures
+    from ..plotting import tuning as figures
     from ..writers import outputs
 
     return {
@@ -106,7 +106,7 @@ def run(args) -> int:
 
         sys.stdout.write(dumps(json_schema()))
         return 0
-    from ..tune import load, shipped, tune
+    from ..tuning import load, shipped, tune
 
     if args.list:
         from ..specs.files import read_toml
@@ -124,7 +124,7 @@ def run(args) -> int:
     spec, data = load(args.spec)
     out = Path(args.out) if args.out is not None else Path("out") / spec.name  # its own folder, as simulate's
     outputs.check_folder(out)
-    from ..tune.problem import problem
+    from ..tuning.problem import problem
 
     problem(spec, data)  # a requirement it cannot compute: one line now, before any work
     import matplotlib

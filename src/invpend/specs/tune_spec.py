@@ -15,7 +15,7 @@ A tune file is a scenario file (every scenario table and key) with two more tabl
     phase_margin_deg = 45.0
     robust = { spread = { M = 0.2, m = 0.2 }, samples = 200, seed = 1 }
 
-:mod:`invpend.tune` reads it; ``invpend tune --schema`` prints :func:`json_schema`.  Which
+:mod:`invpend.tuning` reads it; ``invpend tune --schema`` prints :func:`json_schema`.  Which
 controller keys can be free is checked against the controller by :func:`free_paths` (the
 controller type is only known once the scenario part is validated).
 """

@@ -3,14 +3,12 @@ requirement sheet on the nonlinear plant with its saturation, over a family of p
 
 An application layer above :mod:`invpend.design` and :mod:`invpend.sim`: a tune file (a scenario
 with ``[tune]`` and ``[requirements]``, :mod:`invpend.specs.tune_spec`) becomes a
-:class:`~invpend.tune.problem.Problem`; :func:`invpend.tune.search.search` runs scipy's
+:class:`~invpend.tuning.problem.Problem`; :func:`invpend.tuning.search.search` runs scipy's
 differential evolution on it, a whole population per batch of the engine.
 """
 
 from __future__ import annotations
 
-import sys
-import types
 from pathlib import Path
 
 __all__ = ["load", "shipped", "tune"]
@@ -72,14 +70,14 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
 
     Returns
     -------
-    invpend.tune.result.TuneResult
+    invpend.tuning.result.TuneResult
         The tuned design (met or the closest), each requirement's verdict, the history.
 
     Raises
     ------
     invpend.specs.base.ScenarioError
         For a malformed tune file.
-    invpend.tune.problem.RequirementError
+    invpend.tuning.problem.RequirementError
         For a requirement that cannot be computed for its controller or scenario.
     """
     from ..app.scenarios import from_spec
@@ -109,14 +107,3 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
     ev = Evaluator(pr)
     responses = ev.runs.simulate([scenario.loop.controller], pr.plants, pr.z0, min(ev.fine_n_out, 2001))
     return TuneResult(pr, outcome, seed, scenario, responses)
-
-
-class _CallableModule(types.ModuleType):
-    """The package's module object: ``invpend.tune(...)`` calls :func:`tune` (the issue's name for
-    the entry point is the package's), while ``invpend.tune.tune`` and the submodules stay as they are."""
-
-    def __call__(self, *args, **kwargs):
-        return tune(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -18,7 +18,7 @@ from .search import Outcome
 
 @dataclasses.dataclass(frozen=True)
 class TuneResult:
-    """The outcome of :func:`invpend.tune.tune`.
+    """The outcome of :func:`invpend.tuning.tune`.
 
     Attributes
     ----------

@@ -2,7 +2,7 @@
 a shaded forbidden region (as Control System Designer draws them), the pole map with the allowed
 damping and settling region, and the convergence of the search.
 
-Each function takes a :class:`~invpend.tune.result.TuneResult` and returns a matplotlib
+Each function takes a :class:`~invpend.tuning.result.TuneResult` and returns a matplotlib
 ``Figure`` (never shown); ``invpend tune`` writes them through the renderer.
 """
 
@@ -32,7 +32,7 @@ def envelope_figure(result):
 
     Parameters
     ----------
-    result : invpend.tune.result.TuneResult
+    result : invpend.tuning.result.TuneResult
         The tuning.
 
     Returns
@@ -112,7 +112,7 @@ def pole_figure(result):
 
     Parameters
     ----------
-    result : invpend.tune.result.TuneResult
+    result : invpend.tuning.result.TuneResult
         The tuning.
 
     Returns
@@ -121,7 +121,7 @@ def pole_figure(result):
     """
     from ..models import linear as lm
     from ..params import PARAMETER_NAMES, Params
-    from . import linear
+    from ..tuning import linear
 
     p = result.problem
     ctrl = result.scenario.loop.controller
@@ -176,7 +176,7 @@ def convergence_figure(result):
 
     Parameters
     ----------
-    result : invpend.tune.result.TuneResult
+    result : invpend.tuning.result.TuneResult
         The tuning.
 
     Returns
