@@ -255,7 +255,7 @@ def test_batch_lanes_refill_and_events_match_the_single_run_engine():
 
 def test_a_slow_dask_shutdown_does_not_fail_a_finished_sweep():
     # under load distributed's close raises TimeoutError after the results are in (seen at load 20+)
-    from invpend.cli import _close_dask
+    from invpend.cli.sweep import _close_dask
 
     closed = []
 

@@ -15,10 +15,10 @@ from .common import INTERRUPTED
 from .models import cmd_derive, cmd_lqr, cmd_model, cmd_pid, cmd_reproduce
 from .scenarios import cmd_animate, cmd_diagram, cmd_export_gains, cmd_report, cmd_simulate, cmd_studio
 from .studies import cmd_identify, cmd_mpc_study
-from .sweep import _close_dask, cmd_sweep
+from .sweep import cmd_sweep
 from .tune import run as cmd_tune
 
-__all__ = ["COMMANDS", "INTERRUPTED", "main", "parser", "_close_dask"]
+__all__ = ["COMMANDS", "INTERRUPTED", "main", "parser"]
 
 COMMANDS = {
     "tune": cmd_tune,

@@ -11,7 +11,18 @@ INTERRUPTED = 130
 
 
 def options(ns):
-    """The model options of a parsed command line (``--preset``, ``--set``, ...)."""
+    """The model options of a parsed command line (``--preset``, ``--set``, ...).
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    invpend.models.build.ModelOptions
+        The options :func:`invpend.models.build.build` takes.
+    """
     from ..models.build import ModelOptions
     from ..params import parse_assignments
 
@@ -27,7 +38,20 @@ def options(ns):
 
 
 def model_dict(model, *, transfer_functions: bool = True) -> dict:
-    """The model as JSON-ready data (source, parameters, motor, matrices, structure)."""
+    """The model as JSON-ready data (source, parameters, motor, matrices, structure).
+
+    Parameters
+    ----------
+    model : invpend.models.build.Model
+        A built model.
+    transfer_functions : bool
+        Include the transfer functions.
+
+    Returns
+    -------
+    dict
+        JSON-ready data (SI units, as the model's).
+    """
     from .. import analysis
     from ..writers import serialize
 
@@ -45,7 +69,17 @@ def model_dict(model, *, transfer_functions: bool = True) -> dict:
 
 
 def emit(ns, data: dict, text: str) -> None:
-    """Print ``data`` as strict JSON with ``--json``, else ``text``."""
+    """Print ``data`` as strict JSON with ``--json``, else ``text``.
+
+    Parameters
+    ----------
+    ns : argparse.Namespace
+        The parsed arguments (``ns.json``).
+    data : dict
+        What ``--json`` prints.
+    text : str
+        What is printed otherwise.
+    """
     if ns.json:
         from ..writers.outputs import dumps
 
@@ -55,7 +89,18 @@ def emit(ns, data: dict, text: str) -> None:
 
 
 def header(model) -> str:
-    """The model's source, parameters and motor, one line each."""
+    """The model's source, parameters and motor, one line each.
+
+    Parameters
+    ----------
+    model : invpend.models.build.Model
+        A built model.
+
+    Returns
+    -------
+    str
+        The lines.
+    """
     lines = [f"model: {model.source}"]
     if model.params is not None:
         lines.append(f"parameters: {model.params.describe()}")

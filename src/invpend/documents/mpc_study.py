@@ -39,7 +39,18 @@ class SwingUpComparison:
 
 
 def swing_up_report(tr) -> dict:
-    """The runner's swing-up report of a run (time to upright, peak force, ...)."""
+    """The runner's swing-up report of a run (time to upright [s], peak force [N], ...).
+
+    Parameters
+    ----------
+    tr : invpend.sim.trajectory.Trajectory
+        A swing-up run.
+
+    Returns
+    -------
+    dict
+        :func:`invpend.app.runner.swing_up_report`'s report.
+    """
     from ..app import runner
 
     return runner.swing_up_report(tr)
