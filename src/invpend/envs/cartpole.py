@@ -185,11 +185,11 @@ class _CartPoleEnv(gym.Env):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
         self.observation_space = _obs_space(cfg)
-        # one buffer for the compiled step (handing numba one array costs less than five), indexed by the
-        # ONE_* offsets and never through stored views: a copy or a pickle turns a view into an array of
-        # its own, which the compiled step would no longer write
+        # one buffer for the compiled step (handing numba one array costs less than five), read and
+        # written through views (an offset looked up each step cost 7 % of a Balance step)
         self._buf = np.zeros(k.ONE_SIZE)
-        self._buf[k.ONE_P : k.ONE_P + 7] = _row(cfg.params)
+        self._bind()
+        self._P[:] = _row(cfg.params)
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
@@ -201,10 +201,24 @@ class _CartPoleEnv(gym.Env):
     # original: everything is plain data but the pygame window, which a copy opens afresh at its next frame
     __copy__ = _own_copy
 
+    _VIEWS = ("_P", "_Z", "_U", "_obs", "_out")
+
+    def _bind(self) -> None:
+        """The views into the buffer: parameters, state, force, observation, [reward, terminated]."""
+        b = self._buf
+        self._P, self._Z, self._U = b[k.ONE_P : k.ONE_P + 7], b[k.ONE_Z : k.ONE_Z + 4], b[k.ONE_U : k.ONE_U + 1]
+        self._obs, self._out = b[k.ONE_OBS : k.ONE_OBS + 4], b[k.ONE_OUT : k.ONE_OUT + 2]
+
     def __getstate__(self):
-        state = self.__dict__.copy()
+        # the views are left out and made again on the copy's own buffer: copied, each would become
+        # an array of its own that the compiled step never writes (the copy then repeated one step)
+        state = {key: v for key, v in self.__dict__.items() if key not in self._VIEWS}
         state["_window"] = None
         return state
+
+    def __setstate__(self, state) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     # --- what a user may read
     @property
@@ -212,7 +226,7 @@ class _CartPoleEnv(gym.Env):
         """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, theta unwrapped),
         a read-only copy; assign 4 numbers to set it (``reset(options={"state": ...})`` takes the
         observation's order)."""
-        z = self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
+        z = self._Z.copy()
         z.flags.writeable = False  # changing the copy would change nothing: raise instead
         return z
 
@@ -227,13 +241,13 @@ class _CartPoleEnv(gym.Env):
             z = np.zeros(0)
         if z.shape != (4,) or not np.all(np.isfinite(z)):
             raise ModelError(f"state must be 4 finite numbers {order}, got {value!r}")
-        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * z)[_TO_STATE] if from_obs else z
+        self._Z[:] = (_SIGN * z)[_TO_STATE] if from_obs else z
         k.write_obs_one(self._buf, self._args)
 
     @property
     def params(self) -> Params:
         """The plant of the current episode (randomised at each reset if asked)."""
-        return Params(*self._buf[k.ONE_P : k.ONE_P + 7])
+        return Params(*self._P)
 
     # --- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -241,9 +255,9 @@ class _CartPoleEnv(gym.Env):
         low, high, o = reset_options(self.config, options)
         if o is None:
             o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
-        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * o)[_TO_STATE]
+        self._Z[:] = (_SIGN * o)[_TO_STATE]
         if self.config.randomize:
-            self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
+            self._P[:] = self.config.draw_params(self.np_random, 1)[0]
         self._u_prev = 0.0
         self._force = 0.0
         self.steps_beyond_terminated = None
@@ -257,7 +271,7 @@ class _CartPoleEnv(gym.Env):
         return self._observe(), {}
 
     def _observe(self) -> np.ndarray:
-        obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].astype(self._dtype)  # a copy: the caller may keep it
+        obs = self._obs.astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
             if self.config.task == "swingup":
@@ -285,13 +299,13 @@ class _CartPoleEnv(gym.Env):
             raise ModelError("call reset() before step()")
         if self._delay:
             u, self._u_prev = self._u_prev, u
-        self._buf[k.ONE_U] = u
+        self._U[0] = u
         k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
-        reward, terminated = float(self._buf[k.ONE_OUT]), bool(self._buf[k.ONE_OUT + 1])
+        reward, terminated = float(self._out[0]), bool(self._out[1])
         info = {}
         if self._signals is not None:
-            reward, terminated, info = self._signals.one(self._buf[k.ONE_Z : k.ONE_Z + 4], u, reward, terminated)
+            reward, terminated, info = self._signals.one(self._Z, u, reward, terminated)
         if self._discrete and terminated:
             reward = self._after_termination(reward)
         if self.render_mode == "human":
@@ -323,7 +337,7 @@ class _CartPoleEnv(gym.Env):
         if self._renderer is None:
             p = self.params
             self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
-        z = self._buf[k.ONE_Z : k.ONE_Z + 4]
+        z = self._Z
         frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
         if self.render_mode == "human":
             if self._window is None:
@@ -636,7 +650,7 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
     @property
     def state(self) -> np.ndarray:
         """Gymnasium's state [x, x_dot, theta, theta_dot] (a read-only copy; assign 4 numbers to set it)."""
-        o = self._buf[k.ONE_Z : k.ONE_Z + 4][_PERM] * _SIGN
+        o = self._Z[_PERM] * _SIGN
         o.flags.writeable = False
         return o
 
