@@ -206,12 +206,15 @@ def test_the_margins_agree_with_python_control(shipped):
 
     name, _, summary, out = shipped
     got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
-    if "phase_margin_deg" not in got:
-        pytest.skip(f"{name} has no margin requirement")
     sc = scenarios.load(out / "tuned.toml")
     c = sc.loop.controller
     plant = control.ss(*_linear(sc.loop.params.as_dict())[:2], np.eye(4), np.zeros((4, 1)))
     nc = c.n_states
+    if "phase_margin_deg" not in got:  # a sheet without margins (the LQR one): Kalman's closed-form guarantee
+        assert nc == 0, f"{name}: a dynamic controller without a margin requirement"
+        gm, pm, *_ = control.stability_margins(control.ss(plant.A, plant.B, -c.Dc[:4].reshape(1, 4), 0))
+        assert abs(pm) >= 60.0 - 1e-6  # full-state LQR: phase margin >= 60 deg at the plant input
+        return
     C = control.ss(c.Ac.reshape(nc, nc), c.Bc.reshape(nc, 5)[:, :4], c.Cc.reshape(1, nc), c.Dc[:4].reshape(1, 4))
     gm, pm, *_ = control.stability_margins(-C * plant)  # the loop broken at the plant input, L = -C P
     assert got["phase_margin_deg"] == pytest.approx(abs(pm), rel=1e-4)
