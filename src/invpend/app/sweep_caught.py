@@ -118,3 +118,6 @@ CAUGHT_MEANS = (
 def _time_constant(rate: float) -> float | None:
     """1/|rate| [s] of a decaying mode; None (not a number) if it does not decay."""
     return -1.0 / rate if rate < 0 else None
+
+
+__all__: list[str] = []  # reached through invpend.app.sweeps

@@ -318,3 +318,6 @@ def limit_label(job: Job, limit: float) -> str:
     """
     value = "none" if math.isinf(limit) else f"{limit:g} {job.input_unit}"
     return f"{'max force' if job.input == 'force' else 'input limit'} {value}"
+
+
+__all__ = ["Job", "load_spec", "plan", "shipped", "spec"]

@@ -202,3 +202,6 @@ def csv(result: SweepResult) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         write_csv(result, Path(tmp) / "r.csv")
         return (Path(tmp) / "r.csv").read_text()
+
+
+__all__ = ["SweepResult", "csv"]

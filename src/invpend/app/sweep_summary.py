@@ -393,3 +393,6 @@ def histogram(result: SweepResult, column: str, bins: int = 30):
         c, edges = np.histogram(v[np.isfinite(v)], bins=bins, range=(lo, hi))
         counts += c
     return counts, edges
+
+
+__all__ = ["summarize", "table"]

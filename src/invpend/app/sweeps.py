@@ -21,44 +21,26 @@ from ..errors import InvpendError
 from ..sim import batch
 from ..specs.sweep_spec import KINDS
 from . import sweep_summary
-from .sweep_caught import CAUGHT_MEANS, _rest_reachable, slowest_motion_rate, slowest_motion_rates
-from .sweep_plan import BATCH, CHUNK, SAMPLE_BLOCK, Job, Rows, chunks, limit_label, load_spec, plan, shipped, spec
-from .sweep_store import COLUMNS, CSV_MAX, FORMATS, RESULTS, SweepResult, _part, csv, write_csv, write_part
-from .sweep_summary import figure_grid, format_summary, histogram, percentiles, table
 
-__all__ = [  # the sweep's parts (plan, caught, store, summary) are reached from here
-    "BATCH",
-    "CAUGHT_MEANS",
-    "CHUNK",
-    "COLUMNS",
-    "CSV_MAX",
+# the parts' names, reached as sweeps.NAME by the CLI, the figures and the tests
+from .sweep_caught import CAUGHT_MEANS, _rest_reachable, slowest_motion_rate, slowest_motion_rates  # noqa: F401
+from .sweep_plan import BATCH, CHUNK, SAMPLE_BLOCK, Job, Rows, chunks, limit_label, load_spec, plan, shipped, spec  # noqa: F401
+from .sweep_store import COLUMNS, CSV_MAX, FORMATS, RESULTS, SweepResult, _part, csv, write_csv, write_part  # noqa: F401
+from .sweep_summary import figure_grid, format_summary, histogram, percentiles, table  # noqa: F401
+
+__all__ = [  # the public names (the parts' other names are reached from here too, for the CLI and the figures)
     "KINDS",
-    "RESULTS",
-    "SAMPLE_BLOCK",
     "Job",
-    "Rows",
     "SweepResult",
-    "check_client_args",
-    "chunks",
     "csv",
-    "figure_grid",
-    "format_summary",
-    "histogram",
-    "limit_label",
     "load_spec",
-    "percentiles",
     "plan",
     "run",
-    "run_chunk",
     "shipped",
-    "slowest_motion_rate",
-    "slowest_motion_rates",
     "spec",
     "storage",
     "summarize",
     "table",
-    "write_chunk",
-    "write_csv",
 ]
 
 
