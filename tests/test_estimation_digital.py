@@ -12,6 +12,8 @@ from invpend.models import linear
 from invpend.params import PRESETS
 from invpend.sim.loop import STATES, Disturbance, Loop, simulate
 
+from .conftest import unavailable
+
 P4 = PRESETS["problem4"]
 SYS = linear.linearize(P4)
 K = lqr(SYS).K
@@ -211,7 +213,7 @@ def test_export_gains_json_and_c(capsys, tmp_path):
     text = header.read_text()
     assert "#define INVPEND_TS 0.01f" in text and "INVPEND_K[4]" in text and "INVPEND_L[4][2]" in text
     if shutil.which("gcc") is None:
-        pytest.skip("gcc is not installed: the header's syntax is not compiled")
+        unavailable("gcc is not installed: the header's syntax is not compiled")
     prog = tmp_path / "main.c"
     prog.write_text(
         '#include <stdio.h>\n#include "gains.h"\nint main(void) {\n'

@@ -28,6 +28,8 @@ from invpend.models.nonlinear import accelerations_core
 from invpend.params import Motor, Params
 from invpend.specs.base import ScenarioError
 
+from .conftest import require
+
 # Quanser IP02 drive (the shipped motor-lqr scenario's): R [ohm], Kt [N m/A], Ke [V s/rad], N [-], r [m]
 IP02 = dict(R=2.6, Kt=7.68e-3, Ke=7.68e-3, N=3.71, r=6.35e-3)
 
@@ -228,7 +230,7 @@ def test_lqr_in_volts_is_the_force_lqr_with_r_scaled():
 
 
 def test_mpc_designs_on_the_voltage_model_and_keeps_the_voltage_limit():
-    pytest.importorskip("osqp")
+    require("osqp", "the mpc extra")
     from invpend.sim.loop import simulate
 
     data = _scenario(controller={"type": "mpc", "q_diag": [10.0, 1.0, 10.0, 1.0], "r": 0.1, "horizon": 15},
@@ -327,7 +329,10 @@ def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
     # the swing-up entry names its input as the plant's: volts, not a force
     su = s["swing_up"]
     assert "peak_force" not in su and "force_limit" not in su
-    assert su["voltage_limit"] == 12.0 and su["peak_voltage"] == np.max(np.abs(tr.u))
+    # the largest voltage: the catching LQR's first, at the hand-over (between two output rows), or a sampled one
+    z, K = tr.switch_state, np.ravel(s["design"]["K"])
+    first = abs(float(K @ np.r_[np.arctan2(np.sin(z[0]), np.cos(z[0])), z[1:]]))
+    assert su["voltage_limit"] == 12.0 and su["peak_voltage"] == pytest.approx(max(first, np.max(np.abs(tr.u))))
 
 
 def test_a_voltage_region_of_attraction_names_its_limit_in_volts_and_refuses_a_force_limit():
