@@ -25,6 +25,7 @@ ROLE = {
     "design": "core",
     "sim": "core",
     "app": "application",
+    "tune": "application",
     "envs": "users",
     "identify": "users",
     "plotting": "users",
