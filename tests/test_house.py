@@ -177,3 +177,22 @@ def test_the_copy_finds_what_the_tool_finds(tmp_path):
         },
     )
     assert _own_check(src) == cycles(src) != {"modules": [], "packages": []}
+
+
+def test_the_design_page_draws_the_layers_from_the_imports(tmp_path):
+    """docs/_ext/layers.py (the picture on the docs' design page) reads the same imports: every
+    package edge the cycle check sees is an edge of its graph, each part one row above all it
+    imports; the picture is a real PNG."""
+    spec = importlib.util.spec_from_file_location("layers", ROOT / "docs" / "_ext" / "layers.py")
+    layers = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layers)
+    graph = layers.write(SRC, tmp_path)
+    rows = layers.levels(graph)
+    assert all(rows[a] > rows[b] for a, bs in graph.items() for b in bs)
+    for a, bs in _graph(SRC).items():
+        for b in bs:
+            pa, pb = a.split(".")[1:2], b.split(".")[1:2]
+            if pa and pb and pa != pb and "data" not in (pa[0], pb[0]):
+                assert pb[0] in graph[pa[0]], f"{a} imports {b}"
+    assert (tmp_path / "layers.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert all(f"`{p}" in (tmp_path / "layers.md").read_text() for p in graph)
