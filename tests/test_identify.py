@@ -117,7 +117,11 @@ def test_parquet_without_pyarrow_names_the_extra(tmp_path, monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", no_pyarrow)
     (tmp_path / "a.parquet").write_bytes(b"PAR1")
-    with pytest.raises(DataError, match=r"pip install 'invpend\[parquet\]'"):
+    import re
+
+    from invpend.extras import install_command
+
+    with pytest.raises(DataError, match=re.escape(install_command("parquet"))):
         data.read(tmp_path / "a.parquet")
 
 
