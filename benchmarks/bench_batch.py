@@ -54,12 +54,16 @@ def _rhs_throughput(Y, OUT, P, S, u, sn, cs, reps):
     return OUT[1, 0]
 
 
-def rhs_ceiling(p, K) -> float:
+def rhs_ceiling(p, K, libm: bool = False) -> float:
     """Seconds per lane right-hand side of the batch engine, best of 5 (one thread, the
-    engine's lane count)."""
+    engine's lane count); ``libm``: with numpy's sin and cos in place of the vectorisable
+    ``sincos`` (one lane beyond ``SINCOS_RANGE`` makes every lane take them: the hand-written
+    replacement's benefit, benchmarks/README.md "Hand-written replacements")."""
     L = engine.LANES
     rng = np.random.default_rng(0)
     Y = np.vstack([rng.uniform(-0.5, 0.5, L), rng.uniform(-1, 1, L), rng.uniform(-0.1, 0.1, L), np.zeros(L)])
+    if libm:
+        Y[0, 0] = 2 * engine.SINCOS_RANGE
     P = np.tile(np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])[:, None], (1, L))
     S = np.zeros((1, 5, L))
     S[0, :4, :] = -K[0][:, None]
@@ -132,6 +136,7 @@ def main() -> None:
 
     steps = int(res.steps.sum())
     t_rhs = rhs_ceiling(p, K)
+    t_rhs_libm = rhs_ceiling(p, K, libm=True)
     ceiling = threads / (6 * t_rhs)  # steps per second if a step cost only its six right-hand sides
     print(f"{args.runs} runs of 10 s, LQR from random theta0 in +-0.5 rad, nonlinear plant, 101 outputs, rtol 1e-10")
     print(f"best of {args.rounds} interleaved rounds (batch and each sampled python-control run)")
@@ -156,6 +161,10 @@ def main() -> None:
         f"-> speed-up {timings[1] / wall:.2f}x on {threads} threads",
     )
     print(f"one thread: {cpu_1 * 1e9 / steps:.0f} ns of CPU time a lane-step (accepted steps; rejected ones included)")
+    print(
+        f"the lane right-hand side with numpy's sin and cos in place of sincos: {t_rhs_libm * 1e9:.1f} ns "
+        f"(+{6 * (t_rhs_libm - t_rhs) * 1e9:.0f} ns a lane-step of six)"
+    )
     print(
         f"ceiling measured here: the lanes' right-hand side alone takes {t_rhs * 1e9:.1f} ns per run "
         f"(one thread), so {threads} threads could take at most {ceiling:,.0f} steps per second; "
