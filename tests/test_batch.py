@@ -1,7 +1,5 @@
 """Issue 6: the batch engine, the sweeps, interruption and Dask."""
 
-import importlib.util
-
 import control
 import numpy as np
 import pytest
@@ -17,6 +15,8 @@ from invpend.params import PRESETS
 from invpend.sim import batch, engine
 from invpend.sim.loop import ATOL, RTOL, STATES, Loop, largest_caught_angle, simulate, to_control
 
+from .conftest import require
+
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K
 LQR = controllers.state_feedback(K, STATES)
@@ -30,8 +30,11 @@ def test_batch_runs_are_the_single_run_engine():
     res = batch.simulate_many(clist, z0, params=plist, duration=5.0, n_out=51, u_max=8.0)
     for i in range(6):
         one = simulate(Loop(params=plist[i], controller=clist[i], u_max=8.0), z0[i], duration=5.0, output_dt=0.1)
-        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-12)
+        # saturated at 8 N: a kink may flip one step decision between the lanes' sine and libm's (see
+        # test_batch_lanes_refill_...), after which the runs differ by the integrator's error, not 1e-12
+        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-7)
     assert res.z.shape == (6, 51, 4) and res.u.shape == (6, 51)
+    assert np.max(np.abs(res.u)) == pytest.approx(8.0)  # saturated runs
 
 
 def test_batch_final_states_agree_with_python_control():
@@ -148,7 +151,8 @@ def test_interrupted_sweeps_keep_what_finished(monkeypatch):
 
 
 def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = require("dask.distributed", "the dask extra")
+    require("pyarrow", "the parquet extra: the workers write the chunks")
     monkeypatch.setattr(sweep_plan, "CHUNK", 20)
     job = sweeps.plan(small("robustness", {"samples": 60, "seed": 5}))
     local = sweeps.run(job)
@@ -156,10 +160,10 @@ def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
         with distributed.Client(cl) as client:
             remote = sweeps.run(job, client=client)
             assert sweeps.table(local) == sweeps.table(remote) and remote.finished == 60
-            if importlib.util.find_spec("pyarrow") is not None:  # issue 12: the workers write the chunks
-                on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
-                assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
-                assert sweeps.table(on_disk) == sweeps.table(local)
+            # issue 12: the workers write the chunks
+            on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
+            assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
+            assert sweeps.table(on_disk) == sweeps.table(local)
 
 
 BAD = [
@@ -251,7 +255,7 @@ def test_batch_lanes_refill_and_events_match_the_single_run_engine():
 
 def test_a_slow_dask_shutdown_does_not_fail_a_finished_sweep():
     # under load distributed's close raises TimeoutError after the results are in (seen at load 20+)
-    from invpend.cli import _close_dask
+    from invpend.cli.sweep import _close_dask
 
     closed = []
 

@@ -360,11 +360,11 @@ def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
         st = app.Studio(core.Settings())
         doc.add_root(st.layout.get_root(doc))
         st.update(split=False)
-        y = st.fig_imp.y_range
-        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        y = st.plots.fig_imp.y_range
+        x = np.concatenate([st.plots.src["impulse"].data["theta"], st.plots.src["impulse"].data["x"]])
         lo, hi = x.min(), x.max()
         assert (y.start, y.end) == (y.reset_start, y.reset_end) == (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-        assert (st.fig_mag.x_range.start, st.fig_mag.x_range.end) == (core.OMEGA[0], core.OMEGA[-1])
+        assert (st.plots.fig_mag.x_range.start, st.plots.fig_mag.x_range.end) == (core.OMEGA[0], core.OMEGA[-1])
         y.update(start=-5.0, end=5.0)  # the user pans
         before = y.reset_start
         st.widgets["q1"].value = 1.0
@@ -373,7 +373,7 @@ def test_a_range_the_user_moved_stays_and_its_reset_view_follows_the_data():
         y.update(start=y.reset_start, end=y.reset_end)  # the reset tool
         st.widgets["q1"].value = 2.0
         st.update(split=False)
-        x = np.concatenate([st.src["impulse"].data["theta"], st.src["impulse"].data["x"]])
+        x = np.concatenate([st.plots.src["impulse"].data["theta"], st.plots.src["impulse"].data["x"]])
         assert y.start == pytest.approx(x.min() - 0.05 * (x.max() - x.min()), rel=1e-12)
         assert (y.start, y.end) == (y.reset_start, y.reset_end)
 
@@ -425,7 +425,7 @@ def test_legends_draw_sources_that_never_change():
         st = app.Studio(core.Settings())
         doc.add_root(st.layout.get_root(doc))
         st.update(split=False)
-        figs = [st.fig_step, st.fig_imp, st.fig_nl, st.fig_pz]
+        figs = [st.plots.fig_step, st.plots.fig_imp, st.plots.fig_nl, st.plots.fig_pz]
         legends = {id(f): f.select_one({"type": Legend}) for f in figs}
         entries = {
             id(f): [(item.label["value"], r) for item in legends[id(f)].items for r in item.renderers] for f in figs
@@ -454,12 +454,12 @@ def test_legends_draw_sources_that_never_change():
                 ), label
         # an entry whose glyph has nothing to draw is hidden (its swatch would say otherwise): the MPC's
         # unconstrained dlqr loop has no zeros, the LQR's has three
-        zeros = next(item for item in legends[id(st.fig_pz)].items if item.label["value"] == "zeros of L")
+        zeros = next(item for item in legends[id(st.plots.fig_pz)].items if item.label["value"] == "zeros of L")
         seen = set()
         for controller in ("lqr", "mpc"):  # the page's LQR, then the MPC (which brings its sample time)
             st.widgets["controller"].value = controller
             st.update(split=False)
-            n = len(st.src_pz["zeros"].data["re"])
+            n = len(st.plots.src_pz["zeros"].data["re"])
             assert zeros.visible == (n > 0), (controller, n)
             seen.add(n > 0)
         assert seen == {True, False}
@@ -495,7 +495,7 @@ def test_two_pages_at_once_each_have_their_own_slider_readout():
 @pytest.fixture
 def patch_module(monkeypatch):
     """Bokeh's PATCH-DOC module, its ``Serializer`` and ``BOKEH_COMPRESSION_LEVEL`` (unset) restored after the test:
-    :func:`invpend.studio.inline_patch_arrays` changes both for the process."""
+    :func:`invpend._compat.bokeh_internals.inline_patch_arrays` changes both for the process."""
     import importlib
 
     module = importlib.import_module("bokeh.protocol.messages.patch_doc")
@@ -506,9 +506,9 @@ def patch_module(monkeypatch):
 
 
 def test_patches_carry_their_arrays_in_the_json(patch_module):
-    """With :func:`invpend.studio.inline_patch_arrays`, a served document's patch puts its arrays in the content
-    (a message of three frames, no binary buffers), stored in gzip uncompressed, and they decode to the same
-    numbers; without it, Bokeh sends each as a buffer of its own."""
+    """With :func:`invpend._compat.bokeh_internals.inline_patch_arrays`, a served document's patch puts its
+    arrays in the content (a message of three frames, no binary buffers), stored in gzip uncompressed, and they
+    decode to the same numbers; without it, Bokeh sends each as a buffer of its own."""
     import base64
     import gzip
 
@@ -516,7 +516,7 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
     from bokeh.models import ColumnDataSource
     from bokeh.protocol import Protocol
 
-    from invpend import studio
+    from invpend._compat import bokeh_internals, patches_enabled
 
     def patch(values):
         doc = Document()
@@ -529,7 +529,12 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
 
     values = np.linspace(0.1, 1.0, 801)
     assert len(patch(values).buffers) == 1  # Bokeh's own way: one buffer per array
-    assert studio.inline_patch_arrays() and studio.inline_patch_arrays()  # found; a second call changes nothing
+    if not patches_enabled():  # INVPEND_NO_PATCHES=1: Bokeh's own way stays
+        assert bokeh_internals.inline_patch_arrays() is False and len(patch(values).buffers) == 1
+        return
+    assert (
+        bokeh_internals.inline_patch_arrays() and bokeh_internals.inline_patch_arrays()
+    )  # found; a second call changes nothing
     msg = patch(values)
     assert msg.buffers == []
     (event,) = msg.content["events"]
@@ -543,12 +548,12 @@ def test_patches_carry_their_arrays_in_the_json(patch_module):
 
 @pytest.mark.parametrize("layout", ["no patch module", "no Serializer", "no deferred"])
 def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, patch_module, layout):
-    """:func:`invpend.studio.inline_patch_arrays` on a Bokeh whose modules are not where it was written against
-    (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``) returns False and
-    changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
+    """:func:`invpend._compat.bokeh_internals.inline_patch_arrays` on a Bokeh whose modules are not where it was
+    written against (the patch module gone, ``Serializer`` moved, or a ``Serializer`` without ``deferred``)
+    returns False and changes nothing: the studio still starts, its patches sent as that Bokeh sends them."""
     import bokeh.core.serialization as serialization
 
-    from invpend import studio
+    from invpend._compat import bokeh_internals
 
     module = patch_module
     if layout == "no patch module":
@@ -564,7 +569,7 @@ def test_patches_are_left_alone_on_another_bokeh_layout(monkeypatch, patch_modul
         monkeypatch.setattr(serialization, "Serializer", Plain)
         monkeypatch.setattr(module, "Serializer", Plain)
     before = module.Serializer
-    assert studio.inline_patch_arrays() is False
+    assert bokeh_internals.inline_patch_arrays() is False
     assert module.Serializer is before and "BOKEH_COMPRESSION_LEVEL" not in os.environ
 
 
@@ -1008,8 +1013,12 @@ def test_studio_in_the_browser(tmp_path):
         page.goto(base + "/?f_max=9&d_mag=3&d_start=1.5&d_width=0.05")
         page.wait_for_selector("#studio-design", timeout=30000)
         page.wait_for_function(WAIT_REV, arg=["nonlinear", 0, QUIET_MS], polling="raf", timeout=30000)
-        # the BokehJS 3.9 paint shim found its version and applied itself (the latency figures assume it)
-        assert page.evaluate("[String(Bokeh.version), window.__invpend_paint_shim === true]")[1]
+        # the BokehJS 3.9 paint shim found its version and applied itself (the latency figures assume it), when
+        # the patches are on and this is the BokehJS it targets; otherwise BokehJS runs as shipped
+        from invpend._compat import bokeh_internals, patches_enabled
+
+        version, applied = page.evaluate("[String(Bokeh.version), window.__invpend_paint_shim === true]")
+        assert applied == (patches_enabled() and version.startswith(bokeh_internals.PAINT_SHIM_BOKEH))
         assert page.locator(".w-f_max input").input_value() == "9"
         # every legend entry shows its glyph's sample (drawn from a source of its own: the legends')
         swatches = page.evaluate(SWATCHES)
@@ -1201,7 +1210,7 @@ def _page_url(base: str, name: str) -> str:
     from invpend.app import scenarios
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
-    s, d = core.settings_from_scenario(data), core.Settings()
+    s, d = core.settings_from_scenario(data), core.START
     q = {}
     for f in dataclasses.fields(s):
         v = getattr(s, f.name)
@@ -1338,8 +1347,8 @@ def test_every_shipped_scenario_runs_on_the_page_as_simulate_runs_it(name):
     """Each shipped scenario, opened on the page (its inputs, then the page's own scenario), ends its run in the
     final state of `invpend simulate`'s (the shipped file parsed by the library; run 2 s), or the page says what it
     left out and why: only a controller type the page does not have, or a study beside the run."""
-    from invpend.sim.loop import simulate
     from invpend.app import scenarios
+    from invpend.sim.loop import simulate
 
     data, _ = scenarios.read_toml(name, scenarios.shipped(), "scenario", "")
     left_out = core.not_shown(data)
@@ -1376,9 +1385,8 @@ def test_studio_fits_opens_pid_impulse_and_draws_bad_and_unstable_addresses(tmp_
     """`invpend studio --scenario pid-impulse`: the page's run ends in `invpend simulate`'s final state (its
     1 N s impulse kept), and the page fits 1366, 1600 and 1920 px with no horizontal scroll (screenshots in
     tmp_path, looked at).  An address with a bad value shows the starting inputs' result with the error beside
-    the plant's inputs; an unstable PID is drawn (poles, +0.015 as `invpend pid` reports, and verdicts).  The
-    root locus is drawn for the LQR; the phase starts within 180 deg of -180.  Closing the tab mid-redraw
-    leaves no warning on the server's terminal."""
+    the plant's inputs; an unstable PID is drawn (poles, +0.015 as `invpend pid` reports, and verdicts).
+    Closing the tab mid-redraw leaves no warning on the server's terminal."""
     from invpend.app import scenarios
 
     ref = _simulate(scenarios.shipped()["pid-impulse"], tmp_path / "sim")
@@ -1413,14 +1421,6 @@ def test_studio_fits_opens_pid_impulse_and_draws_bad_and_unstable_addresses(tmp_
         verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))
         assert verdicts["T1"].startswith("unstable")
         assert "unstable design" in _error(page, "controller") and "showing" not in _error(page, "controller")
-        # the LQR's root locus and the phase convention
-        nl = _open(page, base + "/?controller=lqr&d_mag=0")
-        n_loci = page.evaluate(
-            "Bokeh.documents[0].get_model_by_id(Bokeh.documents[0]._all_models ? null : null) === null ? "
-            "[...Bokeh.documents[0]._all_models.values()].filter(m => m.type === 'ColumnDataSource' && "
-            "m.data.xs !== undefined).map(m => m.data.xs.length) : []"
-        )
-        assert max(n_loci) >= 4, n_loci
         # closing the tab while a run is being sent
         _type(page, "duration", "20")
         page.close()
@@ -1442,7 +1442,7 @@ def test_a_tab_closed_mid_message_is_no_warning(caplog):
     from bokeh.server.views.ws import WSHandler
     from tornado.websocket import WebSocketClosedError
 
-    from invpend import studio
+    from invpend._compat import bokeh_internals as studio
 
     class Closed:
         async def send(self, handler):
@@ -1456,3 +1456,55 @@ def test_a_tab_closed_mid_message_is_no_warning(caplog):
         asyncio.run(WSHandler.send_message(object.__new__(WSHandler), Closed()))
         ws.warning("another warning")
     assert [r.getMessage() for r in caplog.records] == ["another warning"]
+
+
+def test_with_patches_off_every_bokeh_internal_takes_its_public_fallback(monkeypatch, patch_module):
+    """INVPEND_NO_PATCHES=1: no patch Serializer, no widget debounce, no wait on the socket locks, a paint shim
+    that patches nothing; and the page still computes and draws (its first render, and a change)."""
+    import asyncio
+
+    import panel as pn
+
+    from invpend._compat import bokeh_internals
+    from invpend.studio import app
+
+    monkeypatch.setenv("INVPEND_NO_PATCHES", "1")
+    before = patch_module.Serializer
+    assert bokeh_internals.inline_patch_arrays() is False and patch_module.Serializer is before
+    w = pn.widgets.FloatInput(value=1.0)
+    debounce = getattr(w, "_debounce", None)
+    assert bokeh_internals.set_change_delay(w, 0) is False and getattr(w, "_debounce", None) == debounce
+    assert "prototype" not in bokeh_internals.paint_shim_script()
+
+    class Doc:  # a served document whose session would hold a lock forever
+        session_context = type("Context", (), {"_session": object()})()
+
+    asyncio.run(asyncio.wait_for(bokeh_internals.wait_for_writes(Doc()), 1.0))
+    assert bokeh_internals.page_closed(Doc()) is False
+    st = app.Studio(core.Settings())
+    st.update(split=False)
+    K = st.scenario.design.K
+    st.widgets["q1"].value = 1.0  # not served: drawn at once
+    assert st.settings.q1 == 1.0 and st.linear_rev == st.nonlinear_rev >= 2
+    assert not np.allclose(st.scenario.design.K, K)
+
+
+@pytest.mark.filterwarnings("ignore:Widget.name is deprecated:PendingDeprecationWarning")  # Panel 1.9
+@pytest.mark.parametrize("settings", [core.START, core.START.replace(ts=0.02)], ids=["lqr", "sampled-lqr"])
+def test_the_lqr_root_locus_is_drawn(settings):
+    """The LQR's root locus (k L with the loop broken at the input; z-plane for a sampled loop) is drawn, one line
+    per pole: from the open-loop poles of L at k = 0, the closed-loop poles (the roots of 1 + L) marked at k = 1;
+    and the panel says which plane."""
+    from invpend.studio import app
+
+    st = app.Studio(settings)
+    st.update(split=False)
+    xs, ys = st.plots.src_rl.data["xs"], st.plots.src_rl.data["ys"]
+    cl = np.asarray(st.plots.src_rl_k1.data["re"]) + 1j * np.asarray(st.plots.src_rl_k1.data["im"])
+    L = st.scenario and core.linear_views(st.scenario).loop_gain
+    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
+    assert len(xs) == A.shape[0] >= 4 and all(len(x) == len(core.LOCUS_GAINS) for x in xs)
+    at_0 = np.array([x[0] + 1j * y[0] for x, y in zip(xs, ys)])
+    np.testing.assert_allclose(np.sort_complex(at_0), np.sort_complex(np.linalg.eigvals(A)), atol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(cl), np.sort_complex(np.linalg.eigvals(A - B @ C)), atol=1e-9)
+    assert ("L(z)" if settings.ts else "L(s)") in st.plots.fig_rl.title.text

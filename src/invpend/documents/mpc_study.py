@@ -39,7 +39,18 @@ class SwingUpComparison:
 
 
 def swing_up_report(tr) -> dict:
-    """The runner's swing-up report of a run (time to upright, peak force, ...)."""
+    """The runner's swing-up report of a run (time to upright [s], peak force [N], ...).
+
+    Parameters
+    ----------
+    tr : invpend.sim.trajectory.Trajectory
+        A swing-up run.
+
+    Returns
+    -------
+    dict
+        :func:`invpend.app.runner.swing_up_report`'s report.
+    """
     from ..app import runner
 
     return runner.swing_up_report(tr)
@@ -61,8 +72,8 @@ def swing_up_run(name: str, scale: float = 1.0):
     Trajectory
         The run (the scenario's duration and output step).
     """
-    from ..sim.loop import simulate
     from ..app import scenarios
+    from ..sim.loop import simulate
 
     sc = scenarios.load(name)
     p = sc.loop.params
@@ -155,11 +166,11 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
     ROAComparison
         The grid and the outcomes.
     """
+    from ..app import scenarios
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
     from ..sim.loop import STATES, caught, simulate
-    from ..app import scenarios
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)
@@ -189,11 +200,11 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
 
 def constrained_runs():
     """``mpc-constrained`` and the saturated LQR (same Q, R) from the same start: the constraint trace."""
+    from ..app import scenarios
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
     from ..sim.loop import STATES, simulate
-    from ..app import scenarios
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)

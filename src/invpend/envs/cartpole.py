@@ -45,6 +45,12 @@ _OBS_DOC = """
     theta is measured from upright and is positive when the pole leans towards
     +x, the direction a positive force pushes the cart (as in Gymnasium's
     CartPole; seed 000's phi is -theta).  x = 0 is the middle of the track.
+    Bounds: x in +-2 x_limit and theta in +-2 theta_limit where they end the
+    episode (Gymnasium's rule: twice the thresholds, so the terminating
+    observation is still inside), x in +-x_limit and theta in [-pi, pi] on
+    SwingUp (end stops, a wrapped angle); the velocities, and x and theta under
+    ``obs_noise`` (SwingUp's wrapped angle excepted), unbounded.  dtype: the
+    ``obs_dtype`` option.
 """
 
 _OPTIONS_DOC = """
@@ -64,12 +70,40 @@ _OPTIONS_DOC = """
         force limit F_max [N]
     ``x_limit``, ``theta_limit``
         track half-length [m], fall angle [rad]
+    ``reward``
+        the reward, among those the environment offers (see **Rewards**)
+    ``Q``, ``R``
+        the quadratic reward's weights: Q on the observation (4 numbers, its diagonal, or 4x4; default
+        I), R on the force [1/N^2] (default 1)
     ``obs_noise``
         standard deviation of Gaussian sensor noise, one number or four (observation order)
     ``action_delay``
         True: each step applies the previous step's action (0 N after a reset)
     ``randomize``
         {name: (low, high)}: parameters drawn uniformly at every reset from the env's seeded generator
+    ``action``
+        "force" (default): the force [N] in [-max_force, max_force]; "normalized": in [-1, 1], times
+        max_force, what RL libraries expect (Stable-Baselines3's ``check_env`` and Gymnasium's checker
+        ask for it; their Gaussian policies start at unit scale and clip to the space)
+    ``obs_dtype``
+        "float64" (default; the bridge: "float32", as classic-control) or "float32"
+    ``constraints``
+        True (track, angle and force at x_limit, theta_limit, max_force), a list of those names, or
+        {name: bound [m, rad, N]}: each step's ``info`` holds ``constraint_values`` g = ``|v|`` - bound
+        (x and theta after the step, the force applied before the limit), ``constraint_violations``
+        (g >= 0), ``cost`` (how many are violated) and, on SwingUp, ``end_stop`` (the cart at a stop).
+        None (default): ``info`` stays empty
+    ``on_violation``
+        "cost" (default) or "terminate": a violated constraint ends the episode
+    ``end_stop_penalty``
+        SwingUp: subtracted from the reward at every step that ends at an end stop (default 0)
+
+    **Reset options** (``reset(options=...)``): ``"state"``, 4 numbers in the observation's order and
+    sign to start from; ``"low"``, ``"high"``, the bounds of the uniform start draw (not on SwingUp,
+    whose start is dm_control's).  Any other key is an error.
+
+    **Copies.** ``copy.copy``, ``copy.deepcopy`` and ``pickle`` give an environment of its own that
+    continues exactly as the original (a pygame window is not copied: the copy opens its own).
 """
 
 
@@ -128,16 +162,6 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
     return cfg
 
 
-def _sutton_barto(flag: bool | None, options: dict) -> dict:
-    """Gymnasium's keyword ``sutton_barto_reward`` as the ``reward`` option."""
-    if flag is None:
-        return options
-    want = "sutton-barto" if flag else "alive"
-    if options.get("reward", want) != want:
-        raise ModelError(f"sutton_barto_reward={flag} contradicts reward={options['reward']!r}: give one of them")
-    return {**options, "reward": want}
-
-
 def _wrap(theta):
     """theta wrapped to [-pi, pi) (SwingUp's observed angle, after sensor noise)."""
     return theta - 2 * np.pi * np.floor((theta + np.pi) / (2 * np.pi))
@@ -161,11 +185,11 @@ class _CartPoleEnv(gym.Env):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
         self.observation_space = _obs_space(cfg)
-        # one buffer for the compiled step (handing numba one array costs less than five), indexed by the
-        # ONE_* offsets and never through stored views: a copy or a pickle turns a view into an array of
-        # its own, which the compiled step would no longer write
+        # one buffer for the compiled step (handing numba one array costs less than five), read and
+        # written through views (an offset looked up each step cost 7 % of a Balance step)
         self._buf = np.zeros(k.ONE_SIZE)
-        self._buf[k.ONE_P : k.ONE_P + 7] = _row(cfg.params)
+        self._bind()
+        self._P[:] = _row(cfg.params)
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
@@ -177,10 +201,24 @@ class _CartPoleEnv(gym.Env):
     # original: everything is plain data but the pygame window, which a copy opens afresh at its next frame
     __copy__ = _own_copy
 
+    _VIEWS = ("_P", "_Z", "_U", "_obs", "_out")
+
+    def _bind(self) -> None:
+        """The views into the buffer: parameters, state, force, observation, [reward, terminated]."""
+        b = self._buf
+        self._P, self._Z, self._U = b[k.ONE_P : k.ONE_P + 7], b[k.ONE_Z : k.ONE_Z + 4], b[k.ONE_U : k.ONE_U + 1]
+        self._obs, self._out = b[k.ONE_OBS : k.ONE_OBS + 4], b[k.ONE_OUT : k.ONE_OUT + 2]
+
     def __getstate__(self):
-        state = self.__dict__.copy()
+        # the views are left out and made again on the copy's own buffer: copied, each would become
+        # an array of its own that the compiled step never writes (the copy then repeated one step)
+        state = {key: v for key, v in self.__dict__.items() if key not in self._VIEWS}
         state["_window"] = None
         return state
+
+    def __setstate__(self, state) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     # --- what a user may read
     @property
@@ -188,7 +226,7 @@ class _CartPoleEnv(gym.Env):
         """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, theta unwrapped),
         a read-only copy; assign 4 numbers to set it (``reset(options={"state": ...})`` takes the
         observation's order)."""
-        z = self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
+        z = self._Z.copy()
         z.flags.writeable = False  # changing the copy would change nothing: raise instead
         return z
 
@@ -203,13 +241,13 @@ class _CartPoleEnv(gym.Env):
             z = np.zeros(0)
         if z.shape != (4,) or not np.all(np.isfinite(z)):
             raise ModelError(f"state must be 4 finite numbers {order}, got {value!r}")
-        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * z)[_TO_STATE] if from_obs else z
+        self._Z[:] = (_SIGN * z)[_TO_STATE] if from_obs else z
         k.write_obs_one(self._buf, self._args)
 
     @property
     def params(self) -> Params:
         """The plant of the current episode (randomised at each reset if asked)."""
-        return Params(*self._buf[k.ONE_P : k.ONE_P + 7])
+        return Params(*self._P)
 
     # --- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -217,9 +255,9 @@ class _CartPoleEnv(gym.Env):
         low, high, o = reset_options(self.config, options)
         if o is None:
             o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
-        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * o)[_TO_STATE]
+        self._Z[:] = (_SIGN * o)[_TO_STATE]
         if self.config.randomize:
-            self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
+            self._P[:] = self.config.draw_params(self.np_random, 1)[0]
         self._u_prev = 0.0
         self._force = 0.0
         self.steps_beyond_terminated = None
@@ -233,7 +271,7 @@ class _CartPoleEnv(gym.Env):
         return self._observe(), {}
 
     def _observe(self) -> np.ndarray:
-        obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].astype(self._dtype)  # a copy: the caller may keep it
+        obs = self._obs.astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
             if self.config.task == "swingup":
@@ -261,13 +299,13 @@ class _CartPoleEnv(gym.Env):
             raise ModelError("call reset() before step()")
         if self._delay:
             u, self._u_prev = self._u_prev, u
-        self._buf[k.ONE_U] = u
+        self._U[0] = u
         k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
-        reward, terminated = float(self._buf[k.ONE_OUT]), bool(self._buf[k.ONE_OUT + 1])
+        reward, terminated = float(self._out[0]), bool(self._out[1])
         info = {}
         if self._signals is not None:
-            reward, terminated, info = self._signals.one(self._buf[k.ONE_Z : k.ONE_Z + 4], u, reward, terminated)
+            reward, terminated, info = self._signals.one(self._Z, u, reward, terminated)
         if self._discrete and terminated:
             reward = self._after_termination(reward)
         if self.render_mode == "human":
@@ -299,7 +337,7 @@ class _CartPoleEnv(gym.Env):
         if self._renderer is None:
             p = self.params
             self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
-        z = self._buf[k.ONE_Z : k.ONE_Z + 4]
+        z = self._Z
         frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
         if self.render_mode == "human":
             if self._window is None:
@@ -502,7 +540,8 @@ class CartPoleBalanceEnv(_CartPoleEnv):
     Notes
     -----
     **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N]
-    (default 10 N); values outside are clipped.
+    (default 10 N); values outside are clipped.  ``action="normalized"``: ``Box(-1, 1)``, the
+    force over max_force, the form RL libraries expect (see the options).
 """
         + _OBS_DOC
         + """
@@ -541,7 +580,8 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
 
     Notes
     -----
-    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N].
+    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N];
+    ``action="normalized"``: ``Box(-1, 1)``, the form RL libraries expect (see the options).
 """
         + _OBS_DOC
         + """
@@ -558,7 +598,8 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
     0.01 N(0,1).
 
     **Episode end.** Truncation only, after 1000 steps of 10 ms (10 s, dm_control's time
-    limit).  (A non-finite state would terminate.)
+    limit).  (A non-finite state would terminate.)  The reward does not see the end stops: an
+    agent parked against one still earns upright * centered; ``end_stop_penalty`` charges it.
 """
         + _OPTIONS_DOC
     )
@@ -602,12 +643,14 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
     _task = "gymnasium"
 
     def __init__(self, render_mode: str | None = None, sutton_barto_reward: bool | None = None, **options: Any):
-        super().__init__(render_mode, **_sutton_barto(sutton_barto_reward, options))
+        if sutton_barto_reward is not None:  # Gymnasium's keyword, an option of the spec like any other
+            options["sutton_barto_reward"] = sutton_barto_reward
+        super().__init__(render_mode, **options)
 
     @property
     def state(self) -> np.ndarray:
         """Gymnasium's state [x, x_dot, theta, theta_dot] (a read-only copy; assign 4 numbers to set it)."""
-        o = self._buf[k.ONE_Z : k.ONE_Z + 4][_PERM] * _SIGN
+        o = self._Z[_PERM] * _SIGN
         o.flags.writeable = False
         return o
 
@@ -616,17 +659,50 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
         self._set_state(value, "[x, x_dot, theta, theta_dot]", from_obs=True)
 
     # Gymnasium's CartPoleEnv attributes, read from the plant and the options
-    x_threshold = property(lambda self: self.config.x_limit, doc="Termination at |x| > x_threshold [m].")
-    theta_threshold_radians = property(
-        lambda self: self.config.theta_limit, doc="Termination at |theta| > theta_threshold_radians [rad]."
-    )
-    force_mag = property(lambda self: self.config.max_force, doc="The force of an action [N].")
-    tau = property(lambda self: self.config.dt, doc="Seconds between state updates [s].")
-    kinematics_integrator = property(lambda self: self.config.integrator, doc='"euler", "semi-implicit" or "exact".')
-    gravity = property(lambda self: self.params.g, doc="g [m/s^2].")
-    masscart = property(lambda self: self.params.M, doc="The cart's mass M [kg].")
-    masspole = property(lambda self: self.params.m, doc="The pole's mass m [kg].")
-    length = property(lambda self: self.params.l, doc="Half the pole's length (pivot to centre of mass) [m].")
+    @property
+    def x_threshold(self) -> float:
+        """Termination at ``|x|`` > x_threshold [m] (the ``x_limit`` option)."""
+        return self.config.x_limit
+
+    @property
+    def theta_threshold_radians(self) -> float:
+        """Termination at ``|theta|`` > theta_threshold_radians [rad] (the ``theta_limit`` option)."""
+        return self.config.theta_limit
+
+    @property
+    def force_mag(self) -> float:
+        """The force of an action [N] (the ``max_force`` option)."""
+        return self.config.max_force
+
+    @property
+    def tau(self) -> float:
+        """Seconds between state updates [s] (the ``dt`` option)."""
+        return self.config.dt
+
+    @property
+    def kinematics_integrator(self) -> str:
+        """``"euler"``, ``"semi-implicit"`` or ``"exact"`` (the ``integrator`` option)."""
+        return self.config.integrator
+
+    @property
+    def gravity(self) -> float:
+        """g [m/s^2]."""
+        return self.params.g
+
+    @property
+    def masscart(self) -> float:
+        """The cart's mass M [kg]."""
+        return self.params.M
+
+    @property
+    def masspole(self) -> float:
+        """The pole's mass m [kg]."""
+        return self.params.m
+
+    @property
+    def length(self) -> float:
+        """Half the pole's length, pivot to centre of mass, l [m]."""
+        return self.params.l
 
     @property
     def total_mass(self) -> float:
@@ -707,5 +783,6 @@ class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int = 500, render_mode: str | None = None,
                  threads: bool | None = None, sutton_barto_reward: bool | None = None, **options: Any):  # fmt: skip
-        options = _sutton_barto(sutton_barto_reward, options)
+        if sutton_barto_reward is not None:
+            options["sutton_barto_reward"] = sutton_barto_reward
         super().__init__(num_envs, max_episode_steps, render_mode, threads, **options)
