@@ -50,8 +50,9 @@ def test_patches_off_takes_every_fallback():
     assert _python(code, INVPEND_NO_PATCHES="0").startswith("{'_nrt': False}")
 
 
-def test_load_cached_with_nothing_cached_loads_nothing():
+def test_load_cached_with_nothing_cached_loads_nothing(monkeypatch):
     """A function numba keeps no cache for: False (nothing to load), numba compiles on the call."""
+    monkeypatch.delenv("INVPEND_NO_PATCHES", raising=False)  # the loader on (CI also runs this file with it off)
     f = njit(lambda x: 2 * x)  # no cache=True: no cache to load from
     assert ni.load_cached(f, (3.0,)) is False
     assert f(3.0) == 6.0
