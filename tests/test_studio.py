@@ -1027,7 +1027,7 @@ def test_studio_in_the_browser(tmp_path):
         assert all(painted > 0 for _, painted in swatches), swatches
         # the glyph renderers' empty elements are not displayed (the paint shim: they are not moved on each redraw)
         shown = page.evaluate("() => window.__all('.bk-GlyphRenderer').map((el) => getComputedStyle(el).display)")
-        assert len(shown) > 20 and set(shown) == {"none"}, shown
+        assert len(shown) > 20 and (set(shown) == {"none"}) == applied, shown
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
         handle = page.locator(".w-q1 .noUi-handle")  # Locator.press focuses the handle, then presses the key

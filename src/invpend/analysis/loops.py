@@ -111,20 +111,19 @@ def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
     loci : ndarray of complex, shape (len(gains), n)
         The closed-loop poles [1/s] at each gain.
     """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    loci = np.empty((len(gains), A.shape[0]), dtype=complex)
-    prev = None
-    for i, k in enumerate(gains):
-        ev = np.linalg.eigvals(A - k * B @ C)
-        if prev is not None:
-            order, free = [], list(range(len(ev)))
-            for p in prev:
-                j = min(free, key=lambda j: abs(ev[j] - p))
-                order.append(j)
-                free.remove(j)
-            ev = ev[order]
-        loci[i] = prev = ev
-    return np.asarray(gains, dtype=float), loci
+    A, B, C = (np.asarray(M, dtype=float) for M in (L.A, L.B, L.C))
+    gains = np.asarray(gains, dtype=float)
+    loci = np.linalg.eigvals(A[None] - gains[:, None, None] * (B @ C)[None])  # every gain in one batched call
+    n = A.shape[0]
+    for i in range(1, len(gains)):  # each pole of the last gain takes its nearest free pole of this one
+        d = np.abs(loci[i][None, :] - loci[i - 1][:, None])
+        order = np.empty(n, dtype=int)
+        for r in range(n):
+            j = int(np.argmin(d[r]))
+            order[r] = j
+            d[:, j] = np.inf
+        loci[i] = loci[i][order]
+    return gains, loci
 
 
 def sampled_loop_gain(plant, ctrl, Ts: float, *, delay: bool = False):
