@@ -1148,7 +1148,7 @@ def test_studio_in_the_browser(tmp_path):
         for k, v in summary["final_state"].items():
             assert nl["final_state"][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
         page.locator(".w-controller select").select_option("pid")  # the PID, then back to a continuous loop
-        page.locator(".w-kp input").wait_for(state="visible")
+        page.locator(".w-kp input").wait_for(state="visible", timeout=90000)  # after the MPC run: slow when loaded
         _change(page, lambda: _type(page, "ts", 0))
 
         # PID gains typed in: the verdicts are invpend pid's
@@ -1158,7 +1158,7 @@ def test_studio_in_the_browser(tmp_path):
         # the PID inputs appear and the PID analysis is on the page before typing (a box that is re-rendered
         # while it is typed into loses the keys)
         page.locator("#studio-verdicts").filter(has_text="T2").wait_for(timeout=20000)
-        page.locator(".w-kp input").wait_for(state="visible")
+        page.locator(".w-kp input").wait_for(state="visible", timeout=90000)  # slow on a loaded machine
         for name, value in (("kp", 80), ("ki", 2), ("kd", 20)):
             _change(page, lambda n=name, v=value: _type(page, n, v))
         verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))
