@@ -26,7 +26,7 @@ PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
 INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
 
 #: the phase axis says its convention: python-control's bode_plot and MATLAB's bode
-PHASE_TITLE = "phase, unwrapped from within 180 deg of -180 at low omega (as python-control, MATLAB)"
+PHASE_TITLE = "phase unwrapped from -180 +-180 deg at low omega (python-control, MATLAB)"
 
 
 def _locus_title(Ts) -> str:
@@ -233,6 +233,7 @@ class Plots:
         self.fig_phase = _figure(
             PHASE_TITLE, "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200, x_range=self.fig_mag.x_range
         )
+        self.fig_phase.title.text_font_size = "9pt"  # the convention in full, in the plot's width
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
         self.src_nyq = ColumnDataSource({"re": [], "im": [], "im_m": []})
         self.fig_nyq = _figure("Nyquist of L(s) (-1 marked)", "Re", "Im", width=420, height=300)
