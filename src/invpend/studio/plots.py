@@ -25,8 +25,8 @@ PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
 #: the unit of the controller's output u for each plant input
 INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
 
-#: the phase axis says its convention: python-control's bode_plot and MATLAB's bode
-PHASE_TITLE = "phase unwrapped from -180 +-180 deg at low omega (python-control, MATLAB)"
+#: the phase axis says its convention: python-control's bode_plot (and MATLAB's bode), on the title and the axis
+PHASE_TITLE = "phase, unwrapped from -180 +-180 deg at low omega"
 
 
 def _locus_title(Ts) -> str:
@@ -231,7 +231,12 @@ class Plots:
         )
         self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
         self.fig_phase = _figure(
-            PHASE_TITLE, "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200, x_range=self.fig_mag.x_range
+            PHASE_TITLE,
+            "omega [rad/s]",
+            "phase [deg] (python-control)",
+            x_axis_type="log",
+            height=200,
+            x_range=self.fig_mag.x_range,
         )
         self.fig_phase.title.text_font_size = "9pt"  # the convention in full, in the plot's width
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
