@@ -81,11 +81,22 @@ def gain_margin_text(gm: float, w: float = math.nan) -> str:
     return f"{words} {gm:.3g} ({20 * math.log10(gm):+.3g} dB){at}"
 
 
-def phase_margin_text(m: Margins) -> str:
-    """The phase margin in words: ``phase margin 60.1 deg at 1.2 rad/s`` (or that there is no gain crossover)."""
-    if math.isnan(m.phase_margin_deg):
+def phase_margin_text(margins: Margins) -> str:
+    """The phase margin in words: ``phase margin 60.1 deg at 1.2 rad/s`` (or that there is no gain crossover).
+
+    Parameters
+    ----------
+    margins : Margins
+        The margins (its phase margin [deg] and gain crossover [rad/s]).
+
+    Returns
+    -------
+    str
+        The words.
+    """
+    if math.isnan(margins.phase_margin_deg):
         return "no phase margin (no gain crossover)"
-    return f"phase margin {m.phase_margin_deg:.4g} deg at {m.gain_crossover:.4g} rad/s"
+    return f"phase margin {margins.phase_margin_deg:.4g} deg at {margins.gain_crossover:.4g} rad/s"
 
 
 def _pick(gms, pms) -> Margins:

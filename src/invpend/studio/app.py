@@ -73,6 +73,8 @@ class Studio:
     ----------
     initial : invpend.studio.core.Settings
         The inputs the page opens with.
+    left_out : list of str
+        What of the scenario it opened with the page leaves out, and why (said next to the run).
     """
 
     def __init__(self, initial: core.Settings, left_out=()):

@@ -243,7 +243,18 @@ _TYPES = {"float": float, "int": int, "log": float, "text": str, "select": str, 
 
 
 def _replace(self, **changes):
-    """A copy with some inputs changed (in the fields' units)."""
+    """A copy with some inputs changed.
+
+    Parameters
+    ----------
+    **changes : object
+        New values by field name, in the fields' units.
+
+    Returns
+    -------
+    Settings
+        The copy.
+    """
     return dataclasses.replace(self, **changes)
 
 
@@ -270,7 +281,13 @@ Settings.__doc__ = (
     "``f_max = 0`` no force limit, ``x_limit = 0`` no track, ``theta_limit = 0`` the format's pi/2, ``d_mag = 0`` "
     "no disturbance; ``d_kind`` makes ``d_mag`` a pulse's force [N] or an impulse's area [N s].  With ``input = "
     '"voltage"`` the ``motor_*`` constants are the DC motor\'s and ``f_max`` is the voltage limit [V].\n\n'
-    + "\n".join(f"- ``{f.name}``: {f.label} ({f.spec.__name__ + '.' + f.key if f.spec else 'page'})" for f in FIELDS)
+    "Parameters\n----------\n"
+    + "\n".join(
+        f"{f.name} : {_TYPES[f.kind].__name__}\n    ``{f.label}`` "
+        f"({f.spec.__name__ + '.' + f.key if f.spec else 'the page own'})"
+        for f in FIELDS
+    )
+    + "\n"
 )
 
 #: what the page opens with when no scenario is given: the defaults, the shipped lqr scenario's initial angle,

@@ -247,6 +247,13 @@ class Plots:
         self.fig_nyq.scatter([-1], [0], marker="cross", size=14, color="#d62728")
 
     def draw_plant(self, p: core.PlantView) -> None:
+        """The plant's open-loop poles and controllability, under the plant's inputs.
+
+        Parameters
+        ----------
+        p : invpend.studio.core.PlantView
+            The plant's view.
+        """
         ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
         set_text(
             self.plant_info,
@@ -257,6 +264,17 @@ class Plots:
         )
 
     def draw_linear(self, v: core.LinearViews, plant: core.PlantView, scenario) -> None:
+        """The design's text (K, poles, margins, verdicts, metrics) and its linear plots.
+
+        Parameters
+        ----------
+        v : invpend.studio.core.LinearViews
+            The linear views.
+        plant : invpend.studio.core.PlantView
+            The plant's view (its poles on the pole-zero map).
+        scenario : invpend.specs.scenarios.Scenario
+            The page's scenario (its input, sample time and controller).
+        """
         d = v.design
         rows = []
         if "K" in d:
@@ -353,6 +371,15 @@ class Plots:
             _send(self.src_nyq, re=e, im=e, im_m=e)
 
     def draw_nonlinear(self, nl: core.NonlinearView, left_out=()) -> None:
+        """The nonlinear run's plots, animation and summary, and what the page left out of its scenario.
+
+        Parameters
+        ----------
+        nl : invpend.studio.core.NonlinearView
+            The run.
+        left_out : list of str
+            What of the scenario the page opened with it leaves out, and why.
+        """
         tr, lin = nl.run.trajectory, nl.run.linear
         unit = INPUT_UNITS[tr.loop.input]
         if self.fig_u.yaxis.axis_label != f"u [{unit}]":
@@ -480,6 +507,15 @@ def _fit(rng: Range1d, *cols, pad: float = 0.05, log: bool = False) -> None:
 
 
 def set_text(pane: pn.pane.HTML, text: str) -> None:
+    """Set ``pane``'s HTML to ``text`` only when it changed (each update is a message to the browser).
+
+    Parameters
+    ----------
+    pane : panel.pane.HTML
+        The pane.
+    text : str
+        Its new HTML.
+    """
     if pane.object != text:
         pane.object = text
 
