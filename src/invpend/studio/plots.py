@@ -321,8 +321,12 @@ class Plots:
         title = f"linear: unit impulse at the plant input (1 {unit} s)"
         if self.fig_imp.title.text != title:
             self.fig_imp.title.text = title
+        self._draw_maps(v, plant, scenario.loop.sample_time)
+        self._draw_frequency(v)
+
+    def _draw_maps(self, v: core.LinearViews, plant: core.PlantView, Ts) -> None:
+        """The pole-zero map and the root locus, in s, or in z for a sampled loop (``Ts`` [s])."""
         cl = v.closed_loop_poles
-        Ts = scenario.loop.sample_time
         # one plane per map: a sampled loop's plant poles as z = exp(p Ts), with the unit circle
         open_poles = plant.poles if Ts is None else np.exp(plant.poles * Ts)
         _send(self.src_pz["open"], re=open_poles.real, im=open_poles.imag)
@@ -352,6 +356,9 @@ class Plots:
         elif self.src_rl.data["xs"]:
             self.src_rl.data = {"xs": [], "ys": []}
             _send(self.src_rl_k1, re=np.zeros(0), im=np.zeros(0))
+
+    def _draw_frequency(self, v: core.LinearViews) -> None:
+        """Bode (magnitude and phase) and Nyquist of the loop gain."""
         if v.bode is not None:
             w, mag, ph = v.bode
             db, deg = 20 * np.log10(np.maximum(mag, 1e-300)), np.degrees(ph)
