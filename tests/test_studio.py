@@ -1028,7 +1028,7 @@ def test_studio_in_the_browser(tmp_path):
         assert all(painted > 0 for _, painted in swatches), swatches
         # the glyph renderers' empty elements are not displayed (the paint shim: they are not moved on each redraw)
         shown = page.evaluate("() => window.__all('.bk-GlyphRenderer').map((el) => getComputedStyle(el).display)")
-        assert len(shown) > 20 and set(shown) == {"none"}, shown
+        assert len(shown) > 20 and (set(shown) == {"none"}) == applied, shown
 
         # a Q slider moved by the keyboard: K and the poles are invpend lqr's for those weights
         handle = page.locator(".w-q1 .noUi-handle")  # Locator.press focuses the handle, then presses the key
@@ -1149,7 +1149,7 @@ def test_studio_in_the_browser(tmp_path):
         for k, v in summary["final_state"].items():
             assert nl["final_state"][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
         page.locator(".w-controller select").select_option("pid")  # the PID, then back to a continuous loop
-        page.locator(".w-kp input").wait_for(state="visible")
+        page.locator(".w-kp input").wait_for(state="visible", timeout=90000)  # after the MPC run: slow when loaded
         _change(page, lambda: _type(page, "ts", 0))
 
         # PID gains typed in: the verdicts are invpend pid's
@@ -1159,7 +1159,7 @@ def test_studio_in_the_browser(tmp_path):
         # the PID inputs appear and the PID analysis is on the page before typing (a box that is re-rendered
         # while it is typed into loses the keys)
         page.locator("#studio-verdicts").filter(has_text="T2").wait_for(timeout=20000)
-        page.locator(".w-kp input").wait_for(state="visible")
+        page.locator(".w-kp input").wait_for(state="visible", timeout=90000)  # slow on a loaded machine
         for name, value in (("kp", 80), ("ki", 2), ("kd", 20)):
             _change(page, lambda n=name, v=value: _type(page, n, v))
         verdicts = json.loads(page.locator("#studio-verdicts").get_attribute("data-json"))

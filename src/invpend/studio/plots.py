@@ -25,8 +25,8 @@ PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
 #: the unit of the controller's output u for each plant input
 INPUT_UNITS = {"force": "N", "acceleration": "m/s^2", "voltage": "V"}
 
-#: the phase axis says its convention: python-control's bode_plot and MATLAB's bode
-PHASE_TITLE = "phase, unwrapped from within 180 deg of -180 at low omega (as python-control, MATLAB)"
+#: the phase axis says its convention: python-control's bode_plot (and MATLAB's bode), on the title and the axis
+PHASE_TITLE = "phase, unwrapped from -180 +-180 deg at low omega"
 
 
 def _locus_title(Ts) -> str:
@@ -231,8 +231,14 @@ class Plots:
         )
         self.fig_mag.line("w", "mag", source=self.src_bode, line_width=2)
         self.fig_phase = _figure(
-            PHASE_TITLE, "omega [rad/s]", "phase [deg]", x_axis_type="log", height=200, x_range=self.fig_mag.x_range
+            PHASE_TITLE,
+            "omega [rad/s]",
+            "phase [deg] (python-control)",
+            x_axis_type="log",
+            height=200,
+            x_range=self.fig_mag.x_range,
         )
+        self.fig_phase.title.text_font_size = "9pt"  # the convention in full, in the plot's width
         self.fig_phase.line("w", "phase", source=self.src_bode, line_width=2)
         self.src_nyq = ColumnDataSource({"re": [], "im": [], "im_m": []})
         self.fig_nyq = _figure("Nyquist of L(s) (-1 marked)", "Re", "Im", width=420, height=300)
@@ -241,6 +247,13 @@ class Plots:
         self.fig_nyq.scatter([-1], [0], marker="cross", size=14, color="#d62728")
 
     def draw_plant(self, p: core.PlantView) -> None:
+        """The plant's open-loop poles and controllability, under the plant's inputs.
+
+        Parameters
+        ----------
+        p : invpend.studio.core.PlantView
+            The plant's view.
+        """
         ctrb = "controllable" if p.controllability_rank == p.n_states else "NOT controllable"
         set_text(
             self.plant_info,
@@ -251,6 +264,17 @@ class Plots:
         )
 
     def draw_linear(self, v: core.LinearViews, plant: core.PlantView, scenario) -> None:
+        """The design's text (K, poles, margins, verdicts, metrics) and its linear plots.
+
+        Parameters
+        ----------
+        v : invpend.studio.core.LinearViews
+            The linear views.
+        plant : invpend.studio.core.PlantView
+            The plant's view (its poles on the pole-zero map).
+        scenario : invpend.specs.scenarios.Scenario
+            The page's scenario (its input, sample time and controller).
+        """
         d = v.design
         rows = []
         if "K" in d:
@@ -297,8 +321,12 @@ class Plots:
         title = f"linear: unit impulse at the plant input (1 {unit} s)"
         if self.fig_imp.title.text != title:
             self.fig_imp.title.text = title
+        self._draw_maps(v, plant, scenario.loop.sample_time)
+        self._draw_frequency(v)
+
+    def _draw_maps(self, v: core.LinearViews, plant: core.PlantView, Ts) -> None:
+        """The pole-zero map and the root locus, in s, or in z for a sampled loop (``Ts`` [s])."""
         cl = v.closed_loop_poles
-        Ts = scenario.loop.sample_time
         # one plane per map: a sampled loop's plant poles as z = exp(p Ts), with the unit circle
         open_poles = plant.poles if Ts is None else np.exp(plant.poles * Ts)
         _send(self.src_pz["open"], re=open_poles.real, im=open_poles.imag)
@@ -328,6 +356,9 @@ class Plots:
         elif self.src_rl.data["xs"]:
             self.src_rl.data = {"xs": [], "ys": []}
             _send(self.src_rl_k1, re=np.zeros(0), im=np.zeros(0))
+
+    def _draw_frequency(self, v: core.LinearViews) -> None:
+        """Bode (magnitude and phase) and Nyquist of the loop gain."""
         if v.bode is not None:
             w, mag, ph = v.bode
             db, deg = 20 * np.log10(np.maximum(mag, 1e-300)), np.degrees(ph)
@@ -347,6 +378,15 @@ class Plots:
             _send(self.src_nyq, re=e, im=e, im_m=e)
 
     def draw_nonlinear(self, nl: core.NonlinearView, left_out=()) -> None:
+        """The nonlinear run's plots, animation and summary, and what the page left out of its scenario.
+
+        Parameters
+        ----------
+        nl : invpend.studio.core.NonlinearView
+            The run.
+        left_out : list of str
+            What of the scenario the page opened with it leaves out, and why.
+        """
         tr, lin = nl.run.trajectory, nl.run.linear
         unit = INPUT_UNITS[tr.loop.input]
         if self.fig_u.yaxis.axis_label != f"u [{unit}]":
@@ -474,6 +514,15 @@ def _fit(rng: Range1d, *cols, pad: float = 0.05, log: bool = False) -> None:
 
 
 def set_text(pane: pn.pane.HTML, text: str) -> None:
+    """Set ``pane``'s HTML to ``text`` only when it changed (each update is a message to the browser).
+
+    Parameters
+    ----------
+    pane : panel.pane.HTML
+        The pane.
+    text : str
+        Its new HTML.
+    """
     if pane.object != text:
         pane.object = text
 
