@@ -39,7 +39,7 @@ from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.sim import batch, engine
+from invpend.sim import batch, engine, lanes
 from invpend.sim.loop import STATES, Loop, simulate, to_control
 
 
@@ -48,7 +48,7 @@ from invpend.sim.loop import STATES, Loop, simulate, to_control
 def _rhs_throughput(Y, OUT, P, S, u, sn, cs, reps):
     L = Y.shape[1]  # a run-time lane count, as the engine's kernels have it
     for _ in range(reps):
-        engine._lanes_rhs(Y, OUT, P, S, True, np.inf, 0.0, u, sn, cs, L)
+        lanes._lanes_rhs(Y, OUT, P, S, True, np.inf, 0.0, u, sn, cs, L)
         for lane in range(L):  # feed the result back so nothing is hoisted
             Y[0, lane] += 1e-9 * OUT[1, lane]
     return OUT[1, 0]

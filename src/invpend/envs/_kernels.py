@@ -30,7 +30,8 @@ from ..sim import dop853
 
 # the engine's compiled accelerations_core (numba cannot compile that function as it stands: it delegates
 # to accelerations_trig_core, a plain function the engine compiles beside it)
-from ..sim.engine import SINCOS_RANGE, _accel, _accel_trig, sincos
+from ..sim.closed_loop import _accel, _accel_trig
+from ..sim.engine import SINCOS_RANGE, sincos
 
 EXACT, EULER, SEMI_IMPLICIT = 0, 1, 2
 INTEGRATORS = {"exact": EXACT, "euler": EULER, "semi-implicit": SEMI_IMPLICIT}

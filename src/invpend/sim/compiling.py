@@ -22,7 +22,18 @@ _said: set[str] = set()
 
 
 def message(what: str) -> str:
-    """The line said before ``what`` is compiled."""
+    """The line said before ``what`` is compiled.
+
+    Parameters
+    ----------
+    what : str
+        :data:`ENGINE` or :data:`ENVIRONMENTS`.
+
+    Returns
+    -------
+    str
+        The line, with about how long it takes [s].
+    """
     return f"invpend: compiling {what} once, about {SECONDS[what]} s (numba caches it for later runs)"
 
 

@@ -62,15 +62,12 @@ from .closed_loop import (
     LoopRHS,
     PlantArgs,
     SwingUpArgs,
-    _accel,
-    _accel_trig,
     control_force,
     held_input_rhs,
     loop_rhs,
     system_matrix,
 )
 from .dopri5 import (
-    _EXPONENT,
     _INLINE,
     H_MIN_REL,
     MAX_STEPS,
@@ -105,7 +102,7 @@ from .events import (
     sample,
     violation,
 )
-from .lanes import LANES, _lanes_rhs, _lockstep, batch_core, lanes_dp_step
+from .lanes import LANES, batch_core, lanes_dp_step
 from .output import emit, emit_row
 from .trig import SINCOS_RANGE, sincos
 
@@ -114,7 +111,7 @@ __all__ = [
     "DIVERGED", "EVENT_DIVERGED", "EVENT_FELL", "EVENT_NAMES", "EVENT_NONE", "EVENT_STEP", "EVENT_TRACK",
     "H_MIN_REL", "LANES", "MAX_STEPS", "N_STAGES", "RK_A", "RK_B", "RK_C", "RK_E", "RK_P", "SAFETY",
     "SINCOS_RANGE", "ControllerArgs", "LoopRHS", "Options", "PlantArgs", "Result", "Schedule", "SwingUpArgs",
-    "_EXPONENT", "_accel", "_accel_trig", "_lanes_rhs", "_lockstep", "_step_too_small", "batch_core",
+    "batch_core",
     "control_force", "dense", "dp_step", "grow", "grow_factor", "held_input_rhs", "initial_step",
     "lanes_dp_step", "locate", "loop_rhs", "shrink", "shrink_factor", "simulate_core", "sincos",
     "system_matrix", "violation",

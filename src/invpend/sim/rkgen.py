@@ -86,6 +86,7 @@ def module_source() -> str:
 
 
 def main() -> None:
+    """Write the generated stage code to :data:`TARGET` (``python -m invpend.sim.rkgen``)."""
     TARGET.write_text(module_source())
     print(f"wrote {TARGET}")
 

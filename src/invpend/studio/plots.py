@@ -272,7 +272,7 @@ class Plots:
             The linear views.
         plant : invpend.studio.core.PlantView
             The plant's view (its poles on the pole-zero map).
-        scenario : invpend.specs.scenarios.Scenario
+        scenario : invpend.app.scenarios.Scenario
             The page's scenario (its input, sample time and controller).
         """
         d = v.design
