@@ -275,10 +275,8 @@ def _comment_docs(modules: dict) -> list[Entry]:
 
     out = []
     for modname, module in modules.items():
-        try:
-            docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
-        except Exception:  # pragma: no cover - a module without source
-            continue
+        # every invpend module has its source: one the analyzer cannot read is an error, not left out
+        docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
         for (owner, name), lines in docs.items():
             if name.startswith("_") or (owner and (owner.startswith("_") or not hasattr(module, owner))):
                 continue

@@ -15,7 +15,6 @@ path (engine, sampled loop, batch, linear model, export) is that plant.
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 
 import numpy as np
@@ -306,10 +305,27 @@ def test_voltage_limit_needs_the_voltage_input_and_optimisers_that_predict_force
 
 
 def test_the_schema_knows_the_motor():
+    """The JSON Schema (what an editor checks a file with) takes the shipped motor scenario and
+    refuses what the spec refuses: a voltage limit <= 0, a negative back-EMF constant."""
+    import copy
+
+    jsonschema = require("jsonschema", "the test extra")
     from invpend.specs.scenario_spec import json_schema
 
-    schema = json.dumps(json_schema())
-    assert "max_voltage" in schema and "back-EMF constant [V s/rad]" in schema and math.isfinite(6.0)
+    schema = json_schema()
+    assert "back-EMF constant [V s/rad]" in json.dumps(schema)
+    shipped = tomllib.loads(scenarios.shipped()["motor-lqr"].read_text())
+    jsonschema.validate(shipped, schema)
+    for path, value in ((("actuator", "max_voltage"), 0.0), (("plant", "motor", "Ke"), -1.0)):
+        bad = copy.deepcopy(shipped)
+        table = bad
+        for key in path[:-1]:
+            table = table[key]
+        table[path[-1]] = value
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, schema)
+        with pytest.raises(ScenarioError, match=path[-1]):
+            scenarios.parse(bad)
 
 
 def test_energy_swing_up_runs_on_the_voltage_plant_within_its_limit():
