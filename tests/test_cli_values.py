@@ -17,6 +17,7 @@ from scipy.integrate import solve_ivp
 
 from invpend.cli import main
 
+from .conftest import require
 from .test_scenarios_independent import AB, P4, lqr_gain, rhs
 
 LQR_TOML = """\
@@ -172,3 +173,41 @@ def test_report_quotes_the_gain_and_the_run(tmp_path):
         assert abs(got - want) <= _sig(got, 5) * 1.01, (name, got, want)
     with Image.open(next(out.glob("report_files/*.png"))) as im:
         assert im.size[0] > 300
+
+
+def test_studio_serves_the_gain_of_the_scenario_it_was_started_with():
+    """``invpend studio --scenario lqr`` on 127.0.0.1: the session's document (pulled over the
+    server's websocket as a browser would) carries the design record, whose K is scipy's Riccati gain."""
+    import html
+    import re
+    import subprocess
+    import sys
+
+    require("panel", "the studio extra")
+    from bokeh.client import pull_session
+
+    import invpend.studio.app  # noqa: F401 - the studio's own Bokeh models, to read its document
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "invpend", "studio", "--host", "127.0.0.1", "--port", "0", "--no-show",
+         "--scenario", "lqr"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = ""
+        while " on http://127.0.0.1:" not in line:
+            line = proc.stderr.readline()
+            assert line, proc.communicate(timeout=60)
+        url = line.split(" on ", 1)[1].split(" ", 1)[0]
+        with pull_session(url=url) as session:
+            models = session.document.models
+            texts = [m.text for m in models if type(m).__name__ == "HTML" and "studio-design" in m.text]
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=60)
+    assert len(texts) == 1
+    payload = html.unescape(html.unescape(re.search(r"data-json=(&quot;|\")(.*?)\1", texts[0]).group(2)))
+    design = json.loads(payload)
+    K = lqr_gain(*AB(), np.eye(4), np.eye(1))
+    assert design["type"] == "lqr"
+    np.testing.assert_allclose(design["K"], K, rtol=1e-9)
