@@ -1,10 +1,14 @@
 """A careless user as a property: mutate the shipped scenarios and sweep specs, run the CLI in-process.
 
 Every outcome must be one of two: exit 0 with strict JSON and every file complete, or exit 2 with one
-line on stderr and nothing written.  Durations are shortened so that a run costs little; the examples
-are derandomized so that CI sees the same ones every time.
+line on stderr and nothing written.  Durations are shortened so that a run costs little.  Under CI
+the examples are derandomized (conftest's "ci" profile: a red CI is reproducible); locally hypothesis
+draws new ones on every run, more of them, and keeps failures in its database.  Each property must
+also have reached its success path (exit 0: the files and JSON checked) on a share of its examples,
+so that it is not checked on refusals only.
 """
 
+import collections
 import contextlib
 import io
 import json
@@ -14,12 +18,14 @@ import tempfile
 import tomllib
 from pathlib import Path
 
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from invpend.cli import main
 from invpend.sim import sweeps
 from invpend.specs import scenarios
+
+from .conftest import IN_CI
 
 SCENARIOS = {name: tomllib.loads(path.read_text()) for name, path in scenarios.shipped().items()}
 SPECS = {name: tomllib.loads(path.read_text()) for name, path in sweeps.shipped().items()}
@@ -111,6 +117,31 @@ def _short(scenario: dict, duration: float) -> None:
             sim["duration"] = duration
 
 
+#: the most runs a sweep example may ask for, and the fewest seconds per output row or sample: a
+#: mutation that scales a grid count by 1e6 (a 6-million-run sweep) or a sample time by 1e-3 (30,000
+#: QP solves) is a valid, long request, not a careless one; such examples are discarded
+MAX_SWEEP_RUNS, MIN_STEP = 200, 1e-4
+
+
+def _cheap_sweep(data) -> bool:
+    runs = 1.0
+    for table in (v for v in data.values() if isinstance(v, dict)):
+        for key, v in table.items():
+            if key == "samples" and isinstance(v, int | float) and not isinstance(v, bool):
+                runs *= abs(v)
+            elif isinstance(v, list) and len(v) == 3 and all(isinstance(x, int | float) for x in v):
+                runs *= abs(v[2])  # a [min, max, count] axis
+    return runs <= MAX_SWEEP_RUNS
+
+
+def _cheap_scenario(data) -> bool:
+    for table, key in (("simulation", "output_dt"), ("sampling", "time")):
+        v = data.get(table, {}).get(key) if isinstance(data.get(table), dict) else None
+        if isinstance(v, int | float) and not isinstance(v, bool) and 0 < v < MIN_STEP:
+            return False
+    return True
+
+
 def _run(argv):
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -148,55 +179,76 @@ def _check(code, out, err, folder: Path, target: Path, expected: list[str]) -> N
     assert sorted(p.name for p in folder.iterdir()) == ["in.toml", "out"]
 
 
-FUZZ = settings(
-    max_examples=20,
-    deadline=None,
-    derandomize=True,
-    database=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
+FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+#: examples per property: CI's fixed ones, more locally
+SCENARIO_EXAMPLES, SPEC_EXAMPLES = (20, 10) if IN_CI else (30, 20)
+#: the least number of examples that must end in exit 0.  Measured shares: 43 % of the scenarios'
+#: and 30 % of the sweep specs' examples; the bounds fail a random local run with a chance under 1e-3
+#: (binomial: fewer than 4 of 30 at 0.43, none of 20 at 0.3) and hold CI's fixed examples (9 and 3)
+MIN_SCENARIO_SUCCESSES, MIN_SPEC_SUCCESSES = 4, 1
 
 
-@FUZZ
-@given(st.sampled_from(sorted(SCENARIOS)).flatmap(lambda name: mutated(SCENARIOS[name])))
-def test_mutated_scenarios_run_or_fail_cleanly(data):
-    _short(data, 0.3)
-    analysis = data.get("analysis")
-    if isinstance(analysis, dict) and analysis.get("max_caught_angle") is True:
-        _short(data, 0.1)  # the bisection runs many times
-    folder = Path(tempfile.mkdtemp(prefix="invpend-fuzz-"))
-    try:
-        (folder / "in.toml").write_text(to_toml(data))
-        target = folder / "out"
-        code, out, err = _run(["simulate", str(folder / "in.toml"), "--out", str(target), "--json"])
-        expected = ["trajectory.csv", "summary.json", "response.png", "diagram.png", "diagram.svg"]
-        _check(code, out, err, folder, target, expected)
-        if code == 0:
-            rows = (target / "trajectory.csv").read_text().splitlines()
-            s = _strict(out)
-            assert len(rows) >= 2 and s["final_time"] <= s["scenario"]["simulation"]["duration"] + 1e-9
-    finally:
-        shutil.rmtree(folder)
+def _enough_successes(outcomes: collections.Counter, least: int) -> None:
+    runs = sum(outcomes.values())
+    assert outcomes[0] >= least, f"exit 0 in {outcomes[0]} of {runs} examples: {dict(outcomes)}"
 
 
-@settings(FUZZ, max_examples=10)
-@given(
-    st.sampled_from(sorted(SPECS)).flatmap(
-        lambda name: mutated(SPECS[name] | {name: SPECS[name][name] | SPEC_SIZES[name]})
+def test_mutated_scenarios_run_or_fail_cleanly():
+    outcomes = collections.Counter()
+
+    @settings(FUZZ, max_examples=SCENARIO_EXAMPLES)
+    @given(st.sampled_from(sorted(SCENARIOS)).flatmap(lambda name: mutated(SCENARIOS[name])))
+    def prop(data):
+        assume(_cheap_scenario(data))
+        _short(data, 0.3)
+        analysis = data.get("analysis")
+        if isinstance(analysis, dict) and analysis.get("max_caught_angle") is True:
+            _short(data, 0.1)  # the bisection runs many times
+        folder = Path(tempfile.mkdtemp(prefix="invpend-fuzz-"))
+        try:
+            (folder / "in.toml").write_text(to_toml(data))
+            target = folder / "out"
+            code, out, err = _run(["simulate", str(folder / "in.toml"), "--out", str(target), "--json"])
+            expected = ["trajectory.csv", "summary.json", "response.png", "diagram.png", "diagram.svg"]
+            _check(code, out, err, folder, target, expected)
+            if code == 0:
+                rows = (target / "trajectory.csv").read_text().splitlines()
+                s = _strict(out)
+                assert len(rows) >= 2 and s["final_time"] <= s["scenario"]["simulation"]["duration"] + 1e-9
+            outcomes[code] += 1
+        finally:
+            shutil.rmtree(folder)
+
+    prop()
+    _enough_successes(outcomes, MIN_SCENARIO_SUCCESSES)
+
+
+def test_mutated_sweep_specs_run_or_fail_cleanly():
+    outcomes = collections.Counter()
+
+    @settings(FUZZ, max_examples=SPEC_EXAMPLES)
+    @given(
+        st.sampled_from(sorted(SPECS)).flatmap(
+            lambda name: mutated(SPECS[name] | {name: SPECS[name][name] | SPEC_SIZES[name]})
+        )
     )
-)
-def test_mutated_sweep_specs_run_or_fail_cleanly(data):
-    if isinstance(data.get("scenario"), dict):
-        _short(data["scenario"], 0.5)
-    folder = Path(tempfile.mkdtemp(prefix="invpend-fuzz-"))
-    try:
-        (folder / "in.toml").write_text(to_toml(data))
-        target = folder / "out"
-        code, out, err = _run(["sweep", str(folder / "in.toml"), "--out", str(target), "--json", "--quiet"])
-        _check(code, out, err, folder, target, ["results.csv", "summary.json"])
-        if code == 0:
-            s = _strict(out)
-            assert s["finished"] == s["runs"] and f"{s['kind']}.png" in {p.name for p in target.iterdir()}
-            assert len((target / "results.csv").read_text().splitlines()) == s["runs"] + 1
-    finally:
-        shutil.rmtree(folder)
+    def prop(data):
+        assume(_cheap_sweep(data))
+        if isinstance(data.get("scenario"), dict):
+            _short(data["scenario"], 0.5)
+        folder = Path(tempfile.mkdtemp(prefix="invpend-fuzz-"))
+        try:
+            (folder / "in.toml").write_text(to_toml(data))
+            target = folder / "out"
+            code, out, err = _run(["sweep", str(folder / "in.toml"), "--out", str(target), "--json", "--quiet"])
+            _check(code, out, err, folder, target, ["results.csv", "summary.json"])
+            if code == 0:
+                s = _strict(out)
+                assert s["finished"] == s["runs"] and f"{s['kind']}.png" in {p.name for p in target.iterdir()}
+                assert len((target / "results.csv").read_text().splitlines()) == s["runs"] + 1
+            outcomes[code] += 1
+        finally:
+            shutil.rmtree(folder)
+
+    prop()
+    _enough_successes(outcomes, MIN_SPEC_SUCCESSES)
