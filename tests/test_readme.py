@@ -147,6 +147,17 @@ def test_the_shipped_names_the_readme_uses_exist():
             assert words[words.index("--scenario") + 1] in names, line
 
 
+def test_the_studio_address_names_page_inputs():
+    import dataclasses
+    from urllib.parse import parse_qs
+
+    from invpend.studio import core
+
+    query = _quoted(_section(README, "The studio"), r"`/\?([^`]+)`")
+    fields = {f.name for f in dataclasses.fields(core.Settings)}
+    assert set(parse_qs(query)) <= fields, query
+
+
 # ---------------------------------------------------------------- every number it quotes
 def test_the_lqr_gain_quoted_is_the_one_on_the_printed_matrices():
     K = lqr(problem4_model(), Q=np.eye(4), R=1.0).K.ravel()
@@ -230,11 +241,13 @@ def test_the_speed_figures_are_benchmarks_readme_quiet_table():
     rows = [r for r in section.splitlines() if r.startswith("| ") and not r.startswith("| what") and "---" not in r]
     assert len(rows) >= 6
     for row in rows:
-        for figure in re.findall(r"[0-9][0-9,]*(?:\.[0-9]+)?(?: / [0-9][0-9,.]*)*(?: ?(?:×|ms|s|M)\b|×)", row):
-            if re.fullmatch(r"[0-9]+ (?:s|ms)", figure) and figure.split()[0] in ("10",):
-                continue  # the run's own length ("a 10 s LQR run"), not a figure
-            assert figure in table, f"README's speed figure {figure!r} ({row.split('|')[1].strip()}) is not in "
-            "benchmarks/README.md's quiet table: quote that table"
+        what, *figures = [c.strip() for c in row.strip("|").split("|")]
+        numbers = re.findall(r"[0-9][0-9,]*(?:\.[0-9]+)?", " ".join(figures))
+        assert numbers, row
+        for n in numbers:  # each as a whole number of the table (0.409, not the 409 of 0.4091)
+            assert re.search(rf"(?<![0-9.,]){re.escape(n)}(?![0-9]|[.,][0-9])", table), (
+                f"README's speed figure {n} ({what}) is not in benchmarks/README.md's quiet table: quote that table"
+            )
 
 
 def test_the_errata_counts_are_the_documents():
