@@ -1,20 +1,21 @@
 """Issue 6: the batch engine, the sweeps, interruption and Dask."""
 
-import importlib.util
-
 import control
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from invpend.app import sweep_plan, sweeps
 from invpend.cli import main
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
-from invpend.sim import batch, engine, sweeps
+from invpend.sim import batch, engine
 from invpend.sim.loop import ATOL, RTOL, STATES, Loop, largest_caught_angle, simulate, to_control
+
+from .conftest import require
 
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K
@@ -29,8 +30,11 @@ def test_batch_runs_are_the_single_run_engine():
     res = batch.simulate_many(clist, z0, params=plist, duration=5.0, n_out=51, u_max=8.0)
     for i in range(6):
         one = simulate(Loop(params=plist[i], controller=clist[i], u_max=8.0), z0[i], duration=5.0, output_dt=0.1)
-        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-12)
+        # saturated at 8 N: a kink may flip one step decision between the lanes' sine and libm's (see
+        # test_batch_lanes_refill_...), after which the runs differ by the integrator's error, not 1e-12
+        np.testing.assert_allclose(res.z[i], one.z, rtol=0, atol=1e-7)
     assert res.z.shape == (6, 51, 4) and res.u.shape == (6, 51)
+    assert np.max(np.abs(res.u)) == pytest.approx(8.0)  # saturated runs
 
 
 def test_batch_final_states_agree_with_python_control():
@@ -139,7 +143,7 @@ class _Interrupt:
 
 
 def test_interrupted_sweeps_keep_what_finished(monkeypatch):
-    monkeypatch.setattr(sweeps, "CHUNK", 10)
+    monkeypatch.setattr(sweep_plan, "CHUNK", 10)
     job = sweeps.plan(small("robustness", {"samples": 35, "seed": 1}))
     res = sweeps.run(job, progress=_Interrupt())
     assert res.interrupted and res.finished == 10
@@ -147,18 +151,19 @@ def test_interrupted_sweeps_keep_what_finished(monkeypatch):
 
 
 def test_dask_local_cluster_gives_the_same_results(monkeypatch, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
-    monkeypatch.setattr(sweeps, "CHUNK", 20)
+    distributed = require("dask.distributed", "the dask extra")
+    require("pyarrow", "the parquet extra: the workers write the chunks")
+    monkeypatch.setattr(sweep_plan, "CHUNK", 20)
     job = sweeps.plan(small("robustness", {"samples": 60, "seed": 5}))
     local = sweeps.run(job)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
         with distributed.Client(cl) as client:
             remote = sweeps.run(job, client=client)
             assert sweeps.table(local) == sweeps.table(remote) and remote.finished == 60
-            if importlib.util.find_spec("pyarrow") is not None:  # issue 12: the workers write the chunks
-                on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
-                assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
-                assert sweeps.table(on_disk) == sweeps.table(local)
+            # issue 12: the workers write the chunks
+            on_disk = sweeps.run(job, client=client, folder=tmp_path / "r", spec_data={"x": 1})
+            assert len(list((tmp_path / "r").glob("part-*.parquet"))) == len(sweeps.chunks(job)) == 3
+            assert sweeps.table(on_disk) == sweeps.table(local)
 
 
 BAD = [
@@ -174,7 +179,7 @@ BAD = [
 
 @pytest.mark.parametrize("data,match", BAD)
 def test_bad_specs(data, match):
-    from invpend.specs.scenarios import ScenarioError
+    from invpend.app.scenarios import ScenarioError
 
     with pytest.raises(ScenarioError, match=match):
         sweeps.plan(data)

@@ -84,9 +84,7 @@ def test_bridge_equals_gymnasium_cartpole(seed):
         r2 = ours.step(int(action))
         np.testing.assert_allclose(r2[0], r1[0], rtol=0, atol=1e-12)
         assert r2[1:4] == r1[1:4]
-        np.testing.assert_allclose(
-            conventions.convert_state(ours.unwrapped.state, P4, GYM), ref.unwrapped.state, rtol=0, atol=1e-12
-        )
+        np.testing.assert_allclose(ours.unwrapped.state, ref.unwrapped.state, rtol=0, atol=1e-12)  # Gymnasium's order
         if r1[2] or r1[3]:
             episodes += 1
             np.testing.assert_array_equal(ref.reset()[0], ours.reset()[0])
@@ -363,16 +361,17 @@ def test_integrator_options_and_bad_options():
     for integrator in ("euler", "semi-implicit"):
         assert gap(integrator, 0.002) / gap(integrator, 0.001) == pytest.approx(2.0, rel=0.1)  # first order
     for bad, match in [
-        (dict(integrator="rk4"), "unknown integrator"),
-        (dict(reward="sparse"), "unknown reward"),
-        (dict(dt=0), "dt"),
-        (dict(max_force=-1), "max_force"),
-        (dict(randomize={"q": (0, 1)}), "unknown parameter 'q'"),
+        (dict(integrator="rk4"), "integrator must be one of exact, euler, semi-implicit, got 'rk4'"),
+        (dict(reward="sparse"), "reward must be one of alive, quadratic, got 'sparse'"),
+        (dict(dt=0), "dt must be > 0, got 0"),
+        (dict(max_force=-1), "max_force must be > 0, got -1"),
+        (dict(randomize={"q": (0, 1)}), "unknown key 'randomize.q'"),
         (dict(randomize={"M": (2, 1)}), "low <= high"),
         (dict(randomize={"M": (-1, 1)}), "parameter M"),
         (dict(params={"M": 0}), "parameter M"),
-        (dict(preset="nope"), "unknown preset"),
-        (dict(obs_noise=-1), "obs_noise"),
+        (dict(preset="nope"), "preset must be one of problem4, problem4-pid, gymnasium, got 'nope'"),
+        (dict(foo=1), "unknown key 'foo'; allowed in options: Q, R, action"),
+        (dict(obs_noise=-1), r"obs_noise\[0\] must be >= 0, got -1"),
     ]:
         with pytest.raises(InvpendError, match=match):
             gym.make("invpend/CartPoleBalance-v0", **bad)
@@ -383,20 +382,44 @@ def test_integrator_options_and_bad_options():
 
 def test_render_rgb_array_and_human(monkeypatch):
     env = _quiet_make("invpend/CartPoleBalance-v0", render_mode="rgb_array")
-    env.reset(seed=0)
-    env.unwrapped._Z[0] = [0.5, 0.0, 0.0, 0.0]  # leaning towards +x
+    env.reset(seed=0, options={"state": [0.0, 0.0, 0.35, 0.0]})  # leaning towards +x
     frame = env.render()
     assert frame.shape == (400, 600, 3) and frame.dtype == np.uint8
     pole = np.all(np.abs(frame.astype(int) - [202, 152, 101]) < 30, axis=-1)
     rows, cols = np.nonzero(pole)
     top = rows.argmin()
     assert cols[top] > 300 + 20  # the pole's tip is right of the middle: drawn towards +x
+
+
+def test_render_human_shows_the_frames_in_a_window(monkeypatch):
+    """render_mode="human" (SDL's offscreen driver): after the reset and after
+    each step the window holds exactly the frame rgb_array draws of the same
+    state and force, and close() closes it."""
+    pygame = pytest.importorskip("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    start = {"state": [0.2, 0.0, 2.5, 0.0]}
     human = _quiet_make("invpend/CartPoleSwingUp-v0", render_mode="human")
     human.unwrapped.metadata["render_fps"] = 1000
-    human.reset(seed=0)
-    human.step(np.zeros(1, dtype=np.float32))
+    drawn = _quiet_make("invpend/CartPoleSwingUp-v0", render_mode="rgb_array")
+    human.reset(seed=0, options=start)
+    drawn.reset(seed=0, options=start)
+
+    def shown():
+        return pygame.surfarray.array3d(pygame.display.get_surface()).transpose(1, 0, 2)
+
+    assert pygame.display.get_surface().get_size() == (600, 400)
+    np.testing.assert_array_equal(shown(), drawn.render())
+    frames = set()
+    for f in (6.0, -8.0, 0.0):
+        a = np.array([f], dtype=np.float32)
+        human.step(a)
+        drawn.step(a)
+        expected = drawn.render()
+        np.testing.assert_array_equal(shown(), expected)
+        frames.add(expected.tobytes())
+    assert len(frames) == 3  # the window moved with the state
     human.close()
+    assert not pygame.display.get_init()
 
 
 def test_make_without_import_and_the_entry_point():
@@ -432,15 +455,23 @@ def test_without_gymnasium_one_line_naming_the_extra():
 
 
 def test_cem_example_balances_and_writes_its_figure(tmp_path):
+    """Run from a folder of its own: the figure goes into the output folder the
+    example names (out/cem_balance/, nothing else written), and the training
+    time is a number of milliseconds above zero with the steps it ran."""
+    import re
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "examples" / "cem_balance.py"
-    out = tmp_path / "cem.png"
-    run = subprocess.run(
-        [sys.executable, str(script), "--out", str(out)], capture_output=True, text=True, check=True, timeout=120
-    )
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=True, timeout=120,
+                         cwd=tmp_path)  # fmt: skip
     assert "balances every start: True" in run.stdout
+    out = tmp_path / "out" / "cem_balance" / "cem_balance.png"
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == [
+        "out", "out/cem_balance", "out/cem_balance/cem_balance.png"]  # fmt: skip
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+    ms, steps = re.search(r"trained in ([\d,]+) ms: .* ([\d,]+) environment steps", run.stdout).groups()
+    assert int(ms.replace(",", "")) > 0 and int(steps.replace(",", "")) >= 3 * 64 * 50
+    assert f"wrote {Path('out') / 'cem_balance' / 'cem_balance.png'}" in run.stdout
 
 
 def test_a_bad_vector_action_changes_nothing():

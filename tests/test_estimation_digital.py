@@ -5,13 +5,14 @@ import pytest
 from scipy.linalg import expm, solve_continuous_are
 
 from invpend import DesignError
+from invpend.app import runner, scenarios
 from invpend.design import controllers, digital, estimation, tracking
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.sim import runner
 from invpend.sim.loop import STATES, Disturbance, Loop, simulate
-from invpend.specs import scenarios
+
+from .conftest import unavailable
 
 P4 = PRESETS["problem4"]
 SYS = linear.linearize(P4)
@@ -212,7 +213,7 @@ def test_export_gains_json_and_c(capsys, tmp_path):
     text = header.read_text()
     assert "#define INVPEND_TS 0.01f" in text and "INVPEND_K[4]" in text and "INVPEND_L[4][2]" in text
     if shutil.which("gcc") is None:
-        pytest.skip("gcc is not installed: the header's syntax is not compiled")
+        unavailable("gcc is not installed: the header's syntax is not compiled")
     prog = tmp_path / "main.c"
     prog.write_text(
         '#include <stdio.h>\n#include "gains.h"\nint main(void) {\n'
@@ -247,7 +248,7 @@ def test_exported_observer_matrix_is_phi_minus_gamma_k_minus_l_c():
     # independently of invpend's controller code: ZOH by the matrix exponential, K and L from scipy's DARE
     from scipy.linalg import solve_discrete_are
 
-    data = __import__("invpend.files.export", fromlist=["gains"]).gains(scenarios.load("lqg-digital"))
+    data = __import__("invpend.writers.export", fromlist=["gains"]).gains(scenarios.load("lqg-digital"))
     Ts = data["sample_time"]
     M = np.zeros((5, 5))
     M[:4, :4], M[:4, 4:] = SYS.A, SYS.B
@@ -298,7 +299,7 @@ def test_discrete_observer_poles_are_where_placed():
     ],
 )
 def test_bad_estimation_and_swing_up_scenarios(data, match):
-    from invpend.specs.scenarios import ScenarioError, parse
+    from invpend.app.scenarios import ScenarioError, parse
 
     with pytest.raises(ScenarioError, match=match):
         parse(data)
@@ -334,7 +335,7 @@ def test_delay_compensating_digital_lqg():
     rest = sorted(eig, key=lambda e: min(abs(e - w) for w in want))[len(want) :]
     assert np.allclose(rest, 0, atol=1e-6)
     # on the nonlinear plant, where the uncompensated design falls at this Ts
-    sc = __import__("invpend.specs.scenarios", fromlist=["parse"]).parse(
+    sc = __import__("invpend.app.scenarios", fromlist=["parse"]).parse(
         {
             "controller": {"type": "lqr", "discrete": True, "observer": {"type": "kalman"}},
             "sampling": {"time": Ts, "delay": True},

@@ -57,7 +57,7 @@ def test_the_first_simulate_says_it_compiles_and_after_make_runs_warm_lines_noth
         f"assert main(['simulate', 'lqr', '--out', {str(tmp_path / 'c')!r}]) == 0\n"
         f"assert main(['identify', {str(data / 'chirp.csv')!r}, '--fit', 'b', '--json']) == 0\n"
         "from invpend.sim.batch import simulate_many\n"
-        "from invpend.specs import scenarios\n"
+        "from invpend.app import scenarios\n"
         "sc = scenarios.load('lqr')\n"
         "z0 = np.array([[0.1, 0, 0, 0], [0.2, 0, 0, 0]])\n"
         "simulate_many(sc.loop.controller, z0, params=sc.loop.params, duration=1.0)\n"

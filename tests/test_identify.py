@@ -14,6 +14,8 @@ from invpend.models.nonlinear import state_derivative
 from invpend.params import Motor, Params
 from invpend.sim.series import SeriesSet, simulate_jobs, simulate_series
 
+from .conftest import require
+
 TRUTH = Params(M=1.05, m=0.23, b=5.4, l=0.33, I=0.0079, g=9.8, c=0.0015)
 
 
@@ -92,7 +94,7 @@ def test_too_short_and_non_numbers(tmp_path):
 
 
 def test_parquet_reads_like_csv(tmp_path):
-    pa = pytest.importorskip("pyarrow")
+    pa = require("pyarrow", "the parquet extra")
     import pyarrow.parquet as pq
 
     cols = _columns()
@@ -252,8 +254,15 @@ def test_a_free_swing_alone_cannot_tell_the_mass_scale():
     decay file alone cannot fit all five (a property of these data, found by the rank: the
     same request on chirp + decay succeeds in the test above)."""
     decay = data.read(SHIPPED / "decay.csv")
-    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns.*--fix l=VALUE"):
+    with pytest.raises(IdentifiabilityError, match=r"rank 8 for 9 unknowns") as info:
         fit.identify([decay], fit=("M", "b", "l", "I", "c"), params=GUESS, fixed={"m": 0.23})
+    # the message names the one combination it cannot see, not the ones it can, and proposes a
+    # parameter that lies in it
+    text = str(info.value)
+    assert "cannot determine is the common scale of M + m, m l, I + m l^2, b and c" in text
+    assert "no experiment has an input" in text
+    fix = text.rsplit("--fix ", 1)[1].split("=")[0]
+    assert fix in ("M", "b", "l", "I", "c") and "fix one of M, b, l, I, c" in text
     t = synthetic.time_stamps(3.0, 50.0)
     still = synthetic.experiment("still", t, np.zeros_like(t), [np.pi, 0, 0, 0], TRUTH, seed=0)
     with pytest.raises(IdentifiabilityError, match="determine none of the parameters"):
@@ -359,7 +368,7 @@ def test_identify_command_writes_summary_figures_and_a_preset_every_command_read
     # and a scenario's plant reads it too
     sc = tmp_path / "s.toml"
     sc.write_text(f'[plant]\npreset_file = "{preset}"\n[controller]\ntype = "lqr"\n[simulation]\nduration = 1.0\n')
-    from invpend.specs import scenarios
+    from invpend.app import scenarios
 
     assert scenarios.load(str(sc)).loop.params.M == pytest.approx(p["M"])
 
@@ -367,7 +376,7 @@ def test_identify_command_writes_summary_figures_and_a_preset_every_command_read
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--fit", "M,m,b,l,I"], "determine M + m, m l, I + m l^2, b"),
+        (["--fit", "M,m,b,l,I"], "which leaves M + m, m l, I + m l^2 and b unchanged"),
         (["--fit", "M,Q"], "cannot fit 'Q'"),
         (["--fit", "b", "--fix", "b=1"], "both in --fit and --fix"),
         (["--fit", "Kt"], "motor constants need voltage data"),
@@ -461,8 +470,43 @@ def test_the_readme_walkthrough_runs_end_to_end_as_written(capsys, tmp_path, mon
         parts = row.split()
         if parts and parts[0] in quoted and parts[0] not in fitted:
             fitted[parts[0]] = (float(parts[1]), float(parts[2]))
+    # the fit (and so what the README quotes of it) brackets the synthetic data's stated true values
+    truth = _stated_truth(D / "README.md")
     for k, (v, se) in quoted.items():
         digits = len(v.split(".")[1])
+        assert abs(fitted[k][0] - truth[k]) <= 1.96 * fitted[k][1], (k, fitted[k], truth[k])
         assert round(fitted[k][0], digits) == float(v), (k, fitted[k], v)
         assert round(fitted[k][1], digits) == float(se), (k, fitted[k], se)
     assert "caught" in outputs[2]  # the sweep's summary
+
+
+def _stated_truth(readme) -> dict:
+    """The parameters the shipped synthetic experiments were made from, as their README's table states them."""
+    import re
+
+    rows = re.findall(r"^\| (M|m|b|l|I|c|g) \| ([0-9.]+) ", readme.read_text(encoding="utf-8"), re.M)
+    return {k: float(v) for k, v in rows}
+
+
+def test_stated_truth_is_the_one_the_experiments_were_made_from():
+    from pathlib import Path
+
+    truth = _stated_truth(Path(data.__file__).parents[1] / "data" / "experiments" / "README.md")
+    assert truth == {k: getattr(TRUTH, k) for k in ("M", "m", "b", "l", "I", "c", "g")}
+
+
+def test_identify_command_brackets_the_true_values(capsys, tmp_path, small_csvs):
+    """Through the command line: every fitted parameter's 95 % interval holds the value the synthetic
+    data were made with, and the interval is the estimate +- t(0.975, dof) standard errors (scipy's
+    Student-t quantile), narrow enough to mean something (under 20 % of the value on 4 s of data)."""
+    code, text, err = _cli(capsys, "identify", *small_csvs, "--fit", "M,b,l,I,c", "--fix", "m=0.23",
+                           "--out", tmp_path / "id", "--json")  # fmt: skip
+    assert code == 0, err
+    d = _strict(text)
+    z = stats.t.ppf(0.975, d["degrees_of_freedom"])
+    for k, (lo, hi) in d["intervals_95"].items():
+        true, est, se = getattr(TRUTH, k), d["estimates"][k], d["standard_errors"][k]
+        assert lo < true < hi, (k, lo, true, hi)
+        assert (lo, hi) == pytest.approx((est - z * se, est + z * se), rel=1e-6, abs=1e-12), k
+        assert hi - lo < 0.2 * true, k  # measured: 3 % (I) to 14 % (c)
+    assert d["fixed"] == {"m": 0.23} or d["fixed"].get("m") == 0.23

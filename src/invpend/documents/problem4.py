@@ -15,9 +15,9 @@ from .. import analysis
 from ..analysis.responses import Response, impulse, step
 from ..design.lqr import LQRDesign, lqr
 from ..design.pid import PID, AnglePID, DoublePID, DoublePIDGains, angle_pid, double_pid, impulse_final_value
-from ..files import serialize
 from ..models import linear, transfer
 from ..params import PRESETS, Params
+from ..writers import serialize
 
 #: Problem 4's LQR gain as printed in seed 001 (Q = I, R = 1, printed matrices)
 SEED_K = (-36.9690, -5.8463, -1.0000, -2.3376)
@@ -243,7 +243,7 @@ def _metrics_table(response: Response) -> list[str]:
 
     rows = [
         f"  {response.title}:",
-        "    signal      rise[s]  settle[s]  overshoot[%]  peak      t_peak[s]  final",
+        "    signal      rise[s]  settle[s]  overshoot[%]  |peak|    t_peak[s]  final",
     ]
     for name, met in response.metrics().items():
         rows.append(

@@ -216,7 +216,7 @@ class Report:
             elif b.kind == "p":
                 out.append(b.text)
             elif b.kind == "table":
-                out.append("| " + " | ".join(b.header) + " |")
+                out.append("| " + " | ".join(h.replace("|", "\\|") for h in b.header) + " |")
                 out.append("|" + "---|" * len(b.header))
                 out.extend("| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in b.rows)
             elif b.kind == "img":
@@ -262,21 +262,23 @@ def _matrix_rows(M, names) -> list[list[str]]:
     return [[names[i] if names else str(i + 1)] + [_fmt(v) for v in row] for i, row in enumerate(M)]
 
 
-def _metrics_table(rep: Report, response) -> None:
+def _metrics_table(rep: Report, *responses) -> None:
+    """One table of the responses' metrics; with several, each row names its response."""
     rows = []
-    for name, m in response.metrics().items():
-        rows.append(
-            [
-                name,
-                _fmt(m.rise_time),
-                _fmt(m.settling_time),
-                _fmt(m.overshoot),
-                _fmt(m.peak),
-                _fmt(m.peak_time),
-                _fmt(m.steady_state),
-            ]
-        )
-    rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "peak", "peak time [s]", "final"], rows)
+    for response in responses:
+        for name, m in response.metrics().items():
+            rows.append(
+                [
+                    name if len(responses) == 1 else f"{name} ({response.title})",
+                    _fmt(m.rise_time),
+                    _fmt(m.settling_time),
+                    _fmt(m.overshoot),
+                    _fmt(m.peak),
+                    _fmt(m.peak_time),
+                    _fmt(m.steady_state),
+                ]
+            )
+    rep.table(["signal", "rise [s]", "settling (2 %) [s]", "overshoot [%]", "|peak|", "peak time [s]", "final"], rows)
 
 
 def errata_text() -> str:
@@ -342,7 +344,7 @@ def _ms(v) -> str:
 def _solver_section(rep: Report, tr, sv: dict) -> None:
     """The solver record of a sampled (optimising) controller: status counts, solve-time and
     iteration statistics, the real-time margin and the constraints against their limits (the
-    run's solver and constraint figures follow, from :mod:`invpend.files.run_outputs`)."""
+    run's solver and constraint figures follow, from :mod:`invpend.writers.run_outputs`)."""
     n = sv["samples"]
     Ts = sv["sample_time"]
     rep.h("Solver", 4)
@@ -411,17 +413,32 @@ def build(scenario_names=None, *, progress=None) -> Report:
     import matplotlib
 
     matplotlib.use("Agg")
-    from .. import analysis, plotting
-    from ..files import run_outputs
-    from ..models import symbolic, transfer
-    from ..sim import runner
-    from ..specs import scenarios
-    from . import derivation as derivation_doc
     from . import problem4
 
     tick = progress.update if progress is not None else (lambda n=1: None)
     rep = Report()
     study = problem4.reproduce()
+    for section in (_introduction, _derivation, _linear_models, _lqr, _pid, _double_pid):
+        section(rep, study)
+        tick()
+    rep.h("Nonlinear closed loops")
+    if not scenario_names and not mpc_available():
+        from ..extras import install_command
+
+        rep.p(
+            f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
+            f"optional extra, `{install_command('mpc')}`."
+        )
+    for name in scenario_names or default_scenarios():
+        _scenario(rep, name)
+        tick()
+    _errata(rep)
+    tick()
+    return rep
+
+
+def _introduction(rep: Report, study) -> None:
+    """The title, what the report is, the parameters and the conventions."""
     p, pp = study.params, study.pid_params
     rep.h("invpend report: the cart-pole inverted pendulum, Problem 4", 1)
     rep.p(
@@ -441,6 +458,7 @@ def build(scenario_names=None, *, progress=None) -> Report:
                 ("l", "pivot to centre of mass [m]"),
                 ("I", "inertia about the centre of mass [kg m^2]"),
                 ("g", "gravity [m/s^2]"),
+                ("c", "pivot friction [N m s/rad]"),
             )
         ],
     )
@@ -448,13 +466,21 @@ def build(scenario_names=None, *, progress=None) -> Report:
         "State [θ, θ', x, x'] with θ from upright, positive towards +x; output y = [θ, x]. The PID acts on "
         "φ = −θ (seed 000's sign). problem4-pid uses I = 0.014, the value of seed 001's PID code."
     )
-    tick()
-    # derivation
+
+
+def _derivation(rep: Report, study) -> None:
+    """The assumptions and the equations of motion (from :mod:`invpend.documents.derivation`)."""
+    from ..models import symbolic
+    from . import derivation as derivation_doc
+
+    p = study.params
     rep.h("Derivation")
     rep.p(
         "Assumptions: a rigid pendulum with its centre of mass at l from the pivot and inertia I about it, a cart "
-        "on a horizontal track with viscous friction b, a horizontal force F on the cart, gravity g, no other "
-        "friction. Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give "
+        "on a horizontal track with viscous friction b, viscous friction c at the pivot (a torque −c θ' that the "
+        f"equations keep; the seeds, and the parameters here, have c = {p.c:g}), a horizontal force F on the cart, "
+        "gravity g. "
+        "Newton-Euler on cart and pendulum with the pivot forces H, V, and Lagrange's equations give "
         "the same equations of motion (checked symbolically). The reaction forces H, V are too wide to show "
         "here (`invpend derive` prints them); the matrices are the tables of the next section."
     )
@@ -470,8 +496,14 @@ def build(scenario_names=None, *, progress=None) -> Report:
             tex = part.strip("$\n ")
             if r"\begin{bmatrix}" not in tex and len(tex) <= 420:  # mathtext has no matrices; long ones overflow
                 rep.formula(tex)
-    tick()
-    # models
+
+
+def _linear_models(rep: Report, study) -> None:
+    """The printed and parametric A, B, C, D, the structure, the transfer functions, the open loop."""
+    from .. import analysis, plotting
+    from ..models import transfer
+
+    p, pp = study.params, study.pid_params
     rep.h("Linear models")
     names = list(study.printed.state_labels)
     for title, sys in (
@@ -502,8 +534,21 @@ def build(scenario_names=None, *, progress=None) -> Report:
             for ch in transfer.channels(study.parametric)
         ],
     )
-    tick()
-    # LQR
+    r = study.responses
+    rep.h("Open loop", 3)
+    rep.p(
+        "Without a controller the upright pendulum falls: the step response of [P_cart; P_pend], the plant of the "
+        f"PID section below (problem4-pid, I = {pp.I:g}), shown while the linear model holds (small angles)."
+    )
+    rep.figure(plotting.open_loop_figure(r["open_loop_step"]), "Open-loop step response of [P_cart; P_pend]")
+
+
+def _lqr(rep: Report, study) -> None:
+    """The LQR gains on each model against the seed's, and the closed-loop step response."""
+    from .. import plotting
+    from . import problem4
+
+    p, r = study.params, study.responses
     rep.h("LQR")
     rows = [
         [name, *(_fmt(v, 6) for v in dd.K[0]), ", ".join(_fmt(v) for v in dd.closed_loop_poles)]
@@ -515,11 +560,16 @@ def build(scenario_names=None, *, progress=None) -> Report:
     ]
     rows.append(["seed 001 prints", *(_fmt(v, 6) for v in problem4.SEED_K), "-"])
     rep.table(["model", "K θ", "K θ'", "K x", "K x'", "closed-loop poles"], rows)
-    r = study.responses
     rep.figure(plotting.lqr_step_figure(r["lqr_step"]), "LQR closed-loop step response (seed layout)")
     _metrics_table(rep, r["lqr_step"])
-    tick()
-    # PID
+
+
+def _pid(rep: Report, study) -> None:
+    """Seed 001's angle PID: the transfer functions, their verdicts, the impulse responses."""
+    from .. import plotting
+    from ..models import transfer
+
+    r = study.responses
     rep.h("PID on the angle")
     pid = study.pid
     v = pid.verdicts()
@@ -532,10 +582,15 @@ def build(scenario_names=None, *, progress=None) -> Report:
             ["T2 = feedback(1, P_pend C) P_cart", transfer.format_tf(pid.T2), transfer.format_tf(pid.T2_min), v["T2"]],
         ],
     )
-    rep.figure(plotting.open_loop_figure(r["open_loop_step"]), "Open-loop step response of [P_cart; P_pend]")
     rep.figure(plotting.pid_impulse_figure(r["T1_impulse"], r["T2_impulse"], v), "T1 and T2 impulse responses")
-    _metrics_table(rep, r["T1_impulse"])
-    tick()
+    _metrics_table(rep, r["T1_impulse"], r["T2_impulse"])
+
+
+def _double_pid(rep: Report, study) -> None:
+    """The angle and cart PIDs together: gains, poles, responses."""
+    from .. import plotting
+
+    r = study.responses
     rep.h("Double PID")
     g = study.double.gains
     rep.p(
@@ -544,54 +599,46 @@ def build(scenario_names=None, *, progress=None) -> Report:
         f"{', '.join(_fmt(x) for x in study.double.reachable_poles)}: {study.double.stability}."
     )
     rep.figure(plotting.double_pid_figure(r["double_pid_impulse"], r["double_pid_step"]), "Double PID responses")
-    _metrics_table(rep, r["double_pid_step"])
-    tick()
-    # nonlinear simulations
-    rep.h("Nonlinear closed loops")
-    if not scenario_names and not mpc_available():
-        from ..extras import install_command
+    _metrics_table(rep, r["double_pid_impulse"], r["double_pid_step"])
 
-        rep.p(
-            f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
-            f"optional extra, `{install_command('mpc')}`."
+
+def _scenario(rep: Report, name: str) -> None:
+    """One shipped scenario on the nonlinear plant: its outcome table, solver section and figures."""
+    from ..app import runner, scenarios
+    from ..writers import run_outputs
+
+    sc = scenarios.load(name)
+    run = runner.run(sc)
+    s = run.summary()
+    rep.h(f"Scenario {sc.name}", 3)
+    rep.p(sc.description)
+    ev = "; ".join(f"{e['event']} at {e['time']:.3f} s" for e in s["events"]) or "completed"
+    d = sc.design  # the design record: what the design computed, once
+    rows = [["controller", d.label]]
+    if d.K is not None:
+        rows.append(["K (u = −K (z − z_ref))", ", ".join(_fmt(k) for k in d.K)])
+    rows += [
+        ["outcome", ev],
+        ["max |u| [N]", _fmt(s["max_abs_u"])],
+        ["max |θ| [rad]", _fmt(s["max_abs_theta"])],
+        ["max |x| [m]", _fmt(s["max_abs_x"])],
+    ]
+    rows += [[f"final {k}", _fmt(val)] for k, val in s["final_state"].items()]
+    if "max_caught_angle" in s:
+        rows.append(["largest caught initial angle [rad]", _fmt(s["max_caught_angle"])])
+    if "swing_up" in s and s["swing_up"]["handover"]:
+        rows.append(["hand-over to LQR [s]", _fmt(s["swing_up"]["handover"]["time"])])
+        rows.append(["upright for good from [s]", _fmt(s["swing_up"]["swing_up_time"])])
+    if "linear_comparison" in s:
+        rows.append(
+            ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
         )
-    for name in scenario_names or default_scenarios():
-        sc = scenarios.load(name)
-        run = runner.run(sc)
-        s = run.summary()
-        rep.h(f"Scenario {sc.name}", 3)
-        rep.p(sc.description)
-        ev = "; ".join(f"{e['event']} at {e['time']:.3f} s" for e in s["events"]) or "completed"
-        d = sc.design  # the design record: what the design computed, once
-        rows = [["controller", d.label]]
-        if d.K is not None:
-            rows.append(["K (u = −K (z − z_ref))", ", ".join(_fmt(k) for k in d.K)])
-        rows += [
-            ["outcome", ev],
-            ["max |u| [N]", _fmt(s["max_abs_u"])],
-            ["max |θ| [rad]", _fmt(s["max_abs_theta"])],
-            ["max |x| [m]", _fmt(s["max_abs_x"])],
-        ]
-        rows += [[f"final {k}", _fmt(val)] for k, val in s["final_state"].items()]
-        if "max_caught_angle" in s:
-            rows.append(["largest caught initial angle [rad]", _fmt(s["max_caught_angle"])])
-        if "swing_up" in s and s["swing_up"]["handover"]:
-            rows.append(["hand-over to LQR [s]", _fmt(s["swing_up"]["handover"]["time"])])
-            rows.append(["upright for good from [s]", _fmt(s["swing_up"]["swing_up_time"])])
-        if "linear_comparison" in s:
-            rows.append(
-                ["largest |θ| gap, linear vs nonlinear [rad]", _fmt(s["linear_comparison"]["max_abs_theta_difference"])]
-            )
-        rep.table(["quantity", "value"], rows)
-        if "solver" in s:
-            _solver_section(rep, run.trajectory, s["solver"])
-        for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
-            if out.in_report:
-                rep.figure(out.make(), out.caption)
-        tick()
-    _errata(rep)
-    tick()
-    return rep
+    rep.table(["quantity", "value"], rows)
+    if "solver" in s:
+        _solver_section(rep, run.trajectory, s["solver"])
+    for out in run_outputs.outputs(run, s):  # the figures simulate writes, those meant for the report
+        if out.in_report:
+            rep.figure(out.make(), out.caption)
 
 
 def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
@@ -615,7 +662,7 @@ def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
 
     from tqdm import tqdm
 
-    from ..files import outputs
+    from ..writers import outputs
 
     names = list(scenario_names or default_scenarios())
     with tqdm(

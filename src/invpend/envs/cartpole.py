@@ -9,6 +9,7 @@ convention; observations are in the ``gymnasium`` convention of
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -16,7 +17,6 @@ import gymnasium as gym
 import numba
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.classic_control import utils as gym_utils
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -27,6 +27,7 @@ from ..sim.compiling import ENVIRONMENTS, load_or_say
 from . import _kernels as k
 from .config import EnvConfig, configure, obs_permutation
 from .render import Renderer, Window
+from .signals import Signals, finite_high, reset_options
 
 _OBS_DOC = """
     **Observation space.** An ``ndarray`` of shape ``(4,)``, the ``gymnasium`` convention of
@@ -44,6 +45,12 @@ _OBS_DOC = """
     theta is measured from upright and is positive when the pole leans towards
     +x, the direction a positive force pushes the cart (as in Gymnasium's
     CartPole; seed 000's phi is -theta).  x = 0 is the middle of the track.
+    Bounds: x in +-2 x_limit and theta in +-2 theta_limit where they end the
+    episode (Gymnasium's rule: twice the thresholds, so the terminating
+    observation is still inside), x in +-x_limit and theta in [-pi, pi] on
+    SwingUp (end stops, a wrapped angle); the velocities, and x and theta under
+    ``obs_noise`` (SwingUp's wrapped angle excepted), unbounded.  dtype: the
+    ``obs_dtype`` option.
 """
 
 _OPTIONS_DOC = """
@@ -63,31 +70,53 @@ _OPTIONS_DOC = """
         force limit F_max [N]
     ``x_limit``, ``theta_limit``
         track half-length [m], fall angle [rad]
+    ``reward``
+        the reward, among those the environment offers (see **Rewards**)
+    ``Q``, ``R``
+        the quadratic reward's weights: Q on the observation (4 numbers, its diagonal, or 4x4; default
+        I), R on the force [1/N^2] (default 1)
     ``obs_noise``
         standard deviation of Gaussian sensor noise, one number or four (observation order)
     ``action_delay``
         True: each step applies the previous step's action (0 N after a reset)
     ``randomize``
         {name: (low, high)}: parameters drawn uniformly at every reset from the env's seeded generator
+    ``action``
+        "force" (default): the force [N] in [-max_force, max_force]; "normalized": in [-1, 1], times
+        max_force, what RL libraries expect (Stable-Baselines3's ``check_env`` and Gymnasium's checker
+        ask for it; their Gaussian policies start at unit scale and clip to the space)
+    ``obs_dtype``
+        "float64" (default; the bridge: "float32", as classic-control) or "float32"
+    ``constraints``
+        True (track, angle and force at x_limit, theta_limit, max_force), a list of those names, or
+        {name: bound [m, rad, N]}: each step's ``info`` holds ``constraint_values`` g = ``|v|`` - bound
+        (x and theta after the step, the force applied before the limit), ``constraint_violations``
+        (g >= 0), ``cost`` (how many are violated) and, on SwingUp, ``end_stop`` (the cart at a stop).
+        None (default): ``info`` stays empty
+    ``on_violation``
+        "cost" (default) or "terminate": a violated constraint ends the episode
+    ``end_stop_penalty``
+        SwingUp: subtracted from the reward at every step that ends at an end stop (default 0)
+
+    **Reset options** (``reset(options=...)``): ``"state"``, 4 numbers in the observation's order and
+    sign to start from; ``"low"``, ``"high"``, the bounds of the uniform start draw (not on SwingUp,
+    whose start is dm_control's).  Any other key is an error.
+
+    **Copies.** ``copy.copy``, ``copy.deepcopy`` and ``pickle`` give an environment of its own that
+    continues exactly as the original (a pygame window is not copied: the copy opens its own).
 """
 
 
-def _obs_space(cfg: EnvConfig, dtype) -> spaces.Box:
-    inf = np.inf
-    if cfg.task == "gymnasium":
-        # Gymnasium's bounds: twice the termination thresholds
-        high = np.array([cfg.x_limit * 2, inf, cfg.theta_limit * 2, inf], dtype=np.float32)
-    elif cfg.task == "swingup" and not np.any(cfg.obs_noise):
-        high = np.array([cfg.x_limit, inf, math.pi, inf])
-    else:
-        high = np.full(4, inf)
-    return spaces.Box(-high.astype(dtype), high.astype(dtype), dtype=dtype)
+def _obs_space(cfg: EnvConfig) -> spaces.Box:
+    high = finite_high(cfg).astype(cfg.obs_dtype)
+    return spaces.Box(-high, high, dtype=cfg.obs_dtype)
 
 
 def _action_space(cfg: EnvConfig) -> spaces.Space:
     if cfg.task == "gymnasium":
         return spaces.Discrete(2)
-    return spaces.Box(-cfg.max_force, cfg.max_force, shape=(1,), dtype=np.float32)
+    high = 1.0 if cfg.action == "normalized" else cfg.max_force
+    return spaces.Box(-high, high, shape=(1,), dtype=np.float32)
 
 
 def _start_obs(cfg: EnvConfig, rng: np.random.Generator, n: int, low: float, high: float) -> np.ndarray:
@@ -122,11 +151,14 @@ def _configure(env, render_mode: str | None, options: dict) -> EnvConfig:
         raise ModelError(f"render_mode must be one of {', '.join(env.metadata['render_modes'])}, got {render_mode!r}")
     env.render_mode = render_mode
     env.metadata = {**env.metadata, "render_fps": 1.0 / cfg.dt}
-    env._dtype = np.float32 if cfg.task == "gymnasium" else np.float64
+    env._dtype = np.dtype(cfg.obs_dtype).type
     env._args = cfg.task_array()
     env._noise = cfg.obs_noise if np.any(cfg.obs_noise) else None
     env._discrete = cfg.task == "gymnasium"
     env._fmax = cfg.max_force
+    env._normalized = cfg.action == "normalized"
+    # the constraint signals and the end-stop penalty, None at the defaults (a step then pays nothing for them)
+    env._signals = Signals(cfg) if cfg.constraints or cfg.end_stop_penalty else None
     return cfg
 
 
@@ -139,6 +171,12 @@ def _row(p: Params) -> np.ndarray:
     return np.array([p.M, p.m, p.b, p.l, p.I, p.g, p.c])
 
 
+def _own_copy(env):
+    """``copy.copy`` of an environment: a deep copy.  A shallow one would share the
+    plant's arrays and generator, so that stepping either moved both."""
+    return copy.deepcopy(env)
+
+
 class _CartPoleEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
     _task = "balance"
@@ -146,15 +184,12 @@ class _CartPoleEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **options: Any):
         cfg = _configure(self, render_mode, options)
         self.action_space = _action_space(cfg)
-        self.observation_space = _obs_space(cfg, self._dtype)
-        # one buffer for the compiled step (handing numba one array costs less than five), read through views
+        self.observation_space = _obs_space(cfg)
+        # one buffer for the compiled step (handing numba one array costs less than five), indexed by the
+        # ONE_* offsets and never through stored views: a copy or a pickle turns a view into an array of
+        # its own, which the compiled step would no longer write
         self._buf = np.zeros(k.ONE_SIZE)
-        self._P = self._buf[k.ONE_P : k.ONE_P + 7].reshape(1, 7)
-        self._P[0] = _row(cfg.params)
-        self._Z = self._buf[k.ONE_Z : k.ONE_Z + 4].reshape(1, 4)
-        self._U = self._buf[k.ONE_U : k.ONE_U + 1]
-        self._obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].reshape(1, 4)
-        self._out = self._buf[k.ONE_OUT : k.ONE_OUT + 2]  # reward, terminated
+        self._buf[k.ONE_P : k.ONE_P + 7] = _row(cfg.params)
         self._delay = cfg.action_delay
         self._u_prev = 0.0
         self._force = 0.0
@@ -162,27 +197,56 @@ class _CartPoleEnv(gym.Env):
         self._window: Window | None = None
         self._reset_done = False
 
+    # --- copies (copy.copy, copy.deepcopy, pickle, an env sent to a subprocess) continue exactly as the
+    # original: everything is plain data but the pygame window, which a copy opens afresh at its next frame
+    __copy__ = _own_copy
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_window"] = None
+        return state
+
     # --- what a user may read
     @property
     def state(self) -> np.ndarray:
-        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, unwrapped)."""
-        return self._Z[0].copy()
+        """The plant state [theta, theta_dot, x, x_dot] (problem4 convention, theta unwrapped),
+        a read-only copy; assign 4 numbers to set it (``reset(options={"state": ...})`` takes the
+        observation's order)."""
+        z = self._buf[k.ONE_Z : k.ONE_Z + 4].copy()
+        z.flags.writeable = False  # changing the copy would change nothing: raise instead
+        return z
+
+    @state.setter
+    def state(self, value) -> None:
+        self._set_state(value, "[theta, theta_dot, x, x_dot]")
+
+    def _set_state(self, value, order: str, from_obs: bool = False) -> None:
+        try:
+            z = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            z = np.zeros(0)
+        if z.shape != (4,) or not np.all(np.isfinite(z)):
+            raise ModelError(f"state must be 4 finite numbers {order}, got {value!r}")
+        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * z)[_TO_STATE] if from_obs else z
+        k.write_obs_one(self._buf, self._args)
 
     @property
     def params(self) -> Params:
         """The plant of the current episode (randomised at each reset if asked)."""
-        return Params(*self._P[0])
+        return Params(*self._buf[k.ONE_P : k.ONE_P + 7])
 
     # --- Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        low, high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
-        self._Z[0] = (_SIGN * _start_obs(self.config, self.np_random, 1, low, high)[:, 0])[_TO_STATE]
+        low, high, o = reset_options(self.config, options)
+        if o is None:
+            o = _start_obs(self.config, self.np_random, 1, low, high)[:, 0]
+        self._buf[k.ONE_Z : k.ONE_Z + 4] = (_SIGN * o)[_TO_STATE]
         if self.config.randomize:
-            self._P[:] = self.config.draw_params(self.np_random, 1)
+            self._buf[k.ONE_P : k.ONE_P + 7] = self.config.draw_params(self.np_random, 1)[0]
         self._u_prev = 0.0
         self._force = 0.0
-        self._steps_beyond_terminated = None
+        self.steps_beyond_terminated = None
         if not self._reset_done:  # the first reset: the step's compiled code from numba's cache, or say it compiles
             for kernel in (k.write_obs_one, k.step_one):
                 load_or_say(kernel, (self._buf, self._args), ENVIRONMENTS)
@@ -193,7 +257,7 @@ class _CartPoleEnv(gym.Env):
         return self._observe(), {}
 
     def _observe(self) -> np.ndarray:
-        obs = self._obs[0].astype(self._dtype)  # a copy: the caller may keep it
+        obs = self._buf[k.ONE_OBS : k.ONE_OBS + 4].astype(self._dtype)  # a copy: the caller may keep it
         if self._noise is not None:
             obs += self._noise * self.np_random.standard_normal(4)
             if self.config.task == "swingup":
@@ -215,33 +279,38 @@ class _CartPoleEnv(gym.Env):
             u = float(a.reshape(1)[0])
             if not math.isfinite(u):
                 raise ModelError(f"action must be a finite force [N], got {action!r}")
+            if self._normalized:
+                u *= self._fmax
         if not self._reset_done:
             raise ModelError("call reset() before step()")
         if self._delay:
             u, self._u_prev = self._u_prev, u
-        self._U[0] = u
+        self._buf[k.ONE_U] = u
         k.step_one(self._buf, self._args)
         self._force = min(max(u, -self._fmax), self._fmax)
-        reward, terminated = float(self._out[0]), bool(self._out[1])
+        reward, terminated = float(self._buf[k.ONE_OUT]), bool(self._buf[k.ONE_OUT + 1])
+        info = {}
+        if self._signals is not None:
+            reward, terminated, info = self._signals.one(self._buf[k.ONE_Z : k.ONE_Z + 4], u, reward, terminated)
         if self._discrete and terminated:
             reward = self._after_termination(reward)
         if self.render_mode == "human":
             self.render()
-        return self._observe(), reward, terminated, False, {}
+        return self._observe(), reward, terminated, False, info
 
     def _after_termination(self, reward: float) -> float:
         """Gymnasium's CartPole: the terminating step keeps its reward, steps
         after it (undefined behaviour, warned about) get 0 (-1 Sutton-Barto)."""
-        if self._steps_beyond_terminated is None:
-            self._steps_beyond_terminated = 0
+        if self.steps_beyond_terminated is None:
+            self.steps_beyond_terminated = 0
             return reward
-        if self._steps_beyond_terminated == 0:
+        if self.steps_beyond_terminated == 0:
             gym.logger.warn(
                 "You are calling 'step()' even though this environment has already returned terminated = True. "
                 "You should always call 'reset()' once you receive 'terminated = True' -- any further steps are "
                 "undefined behavior."
             )
-        self._steps_beyond_terminated += 1
+        self.steps_beyond_terminated += 1
         return -1.0 if self.config.reward == "sutton-barto" else 0.0
 
     def render(self):
@@ -254,7 +323,7 @@ class _CartPoleEnv(gym.Env):
         if self._renderer is None:
             p = self.params
             self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
-        z = self._Z[0]
+        z = self._buf[k.ONE_Z : k.ONE_Z + 4]
         frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
         if self.render_mode == "human":
             if self._window is None:
@@ -298,7 +367,7 @@ class _CartPoleVectorEnv(VectorEnv):
         self.max_episode_steps = int(max_episode_steps)
         self.single_action_space = _action_space(cfg)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.single_observation_space = _obs_space(cfg, self._dtype)
+        self.single_observation_space = _obs_space(cfg)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._fixed_rows = rows
         # structure of arrays, the columns rounded up to whole blocks of rows (the kernels' layout)
@@ -321,6 +390,9 @@ class _CartPoleVectorEnv(VectorEnv):
         self._reset_done = False
         self._cold = True
 
+    # copies continue exactly as the original (everything here is plain data)
+    __copy__ = _own_copy
+
     @staticmethod
     def _per_env_rows(params, n: int, pendulum: str | None) -> np.ndarray:
         items = list(params) if not isinstance(params, np.ndarray) else [Params(*r) for r in np.atleast_2d(params)]
@@ -340,9 +412,12 @@ class _CartPoleVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._low, self._high = gym_utils.maybe_parse_reset_bounds(options, -0.05, 0.05)
         N = self.num_envs
-        self._S[:, :N] = _starts(self.config, self.np_random, N, self._low, self._high).T
+        self._low, self._high, o = reset_options(self.config, options, N)
+        if o is None:
+            self._S[:, :N] = _starts(self.config, self.np_random, N, self._low, self._high).T
+        else:  # (the environments that finish later start from the draw with the default bounds)
+            self._S[:, :N] = conventions.convert_state(o, conventions.GYMNASIUM, conventions.PROBLEM4).T
         if self.config.randomize:
             self._PT[:, :N] = self.config.draw_params(self.np_random, N).T
         self._u_prev[:] = 0.0
@@ -370,6 +445,8 @@ class _CartPoleVectorEnv(VectorEnv):
             if a.size != self.num_envs or a.dtype.kind not in "fiu":
                 raise ModelError(f"actions must hold one force [N] per environment ({self.num_envs}), got {a.shape}")
             a = a.reshape(self.num_envs).astype(np.float64, copy=False)
+            if self._normalized:
+                a = a * self._fmax
         starts = self._no_starts
         n_done = self._n_done
         if (
@@ -383,6 +460,9 @@ class _CartPoleVectorEnv(VectorEnv):
         reward = np.empty(N, dtype=self._rdtype)
         terminated = np.empty(N, dtype=np.bool_)
         truncated = np.empty(N, dtype=np.bool_)
+        if self._signals is not None:  # what the signals need from before the step: its forces, its resets
+            force = self._u_prev.copy() if self.config.action_delay else self._forces(a)
+            reset = self.prev_done[:N].copy()
         args = (self._PT, self._S, a, self._u_prev, self._args, self._W, self.steps, self.prev_done, starts,
                 self.max_episode_steps, obs, reward, terminated, truncated, self._L)  # fmt: skip
         if self._cold:  # the first step: its compiled code from numba's cache, or say that it compiles
@@ -392,10 +472,21 @@ class _CartPoleVectorEnv(VectorEnv):
         n = k.step_vec_threads(*args, self._chunks) if self._threads else k.step_vec(*args)
         if n < 0:
             raise ModelError("actions must be 0 or 1 (discrete) or finite forces [N]")
+        info = {}
+        if self._signals is not None:
+            S = self._S[:, :N]
+            info, more = self._signals.vec(S, force, reset, reward, terminated, self.prev_done[:N])
+            n += more
         self._n_done = n
         if self._noise is not None:
             self._add_noise(obs)
-        return obs, reward, terminated, truncated, {}
+        return obs, reward, terminated, truncated, info
+
+    def _forces(self, a: np.ndarray) -> np.ndarray:
+        """The forces [N] of the actions (before the limit)."""
+        if self._discrete:
+            return np.where(a == 1, self._fmax, -self._fmax)
+        return a.copy()
 
     def _add_noise(self, obs: np.ndarray) -> None:
         obs += self._noise * self.np_random.standard_normal((self.num_envs, 4))
@@ -435,7 +526,8 @@ class CartPoleBalanceEnv(_CartPoleEnv):
     Notes
     -----
     **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N]
-    (default 10 N); values outside are clipped.
+    (default 10 N); values outside are clipped.  ``action="normalized"``: ``Box(-1, 1)``, the
+    force over max_force, the form RL libraries expect (see the options).
 """
         + _OBS_DOC
         + """
@@ -474,7 +566,8 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
 
     Notes
     -----
-    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N].
+    **Action space.** ``Box(-max_force, max_force, (1,), float32)``: the force on the cart [N];
+    ``action="normalized"``: ``Box(-1, 1)``, the form RL libraries expect (see the options).
 """
         + _OBS_DOC
         + """
@@ -491,7 +584,8 @@ class CartPoleSwingUpEnv(_CartPoleEnv):
     0.01 N(0,1).
 
     **Episode end.** Truncation only, after 1000 steps of 10 ms (10 s, dm_control's time
-    limit).  (A non-finite state would terminate.)
+    limit).  (A non-finite state would terminate.)  The reward does not see the end stops: an
+    agent parked against one still earns upright * centered; ``end_stop_penalty`` charges it.
 """
         + _OPTIONS_DOC
     )
@@ -513,17 +607,100 @@ class GymnasiumCartPoleEnv(_CartPoleEnv):
     ----------
     render_mode : {"human", "rgb_array"}, optional
         ``"rgb_array"``: :meth:`render` returns frames; ``"human"``: it shows them in a pygame window.
+    sutton_barto_reward : bool, optional
+        Gymnasium's keyword: True is ``reward="sutton-barto"`` (0 a step, -1 at termination).
     **options : object
         The environment's options (``gymnasium.make(id, **options)``), listed below.
 
     Notes
     -----
     **Action space.** ``Discrete(2)``: 0 pushes the cart to the left (-10 N), 1 to the right.
+
+    **Gymnasium's attributes.** ``state`` is Gymnasium's [x, x_dot, theta, theta_dot] (read-only
+    copy; assign to set it, as CartPole code does); ``x_threshold``, ``theta_threshold_radians``,
+    ``force_mag``, ``tau``, ``gravity``, ``masscart``, ``masspole``, ``length`` (half the pole),
+    ``polemass_length``, ``total_mass``, ``kinematics_integrator`` and ``steps_beyond_terminated``
+    read as there (the derived ones computed from the plant; set the others as make options).
+    ``sutton_barto_reward=True`` is ``reward="sutton-barto"``.
 """
         + _OBS_DOC
         + _OPTIONS_DOC
     )
     _task = "gymnasium"
+
+    def __init__(self, render_mode: str | None = None, sutton_barto_reward: bool | None = None, **options: Any):
+        if sutton_barto_reward is not None:  # Gymnasium's keyword, an option of the spec like any other
+            options["sutton_barto_reward"] = sutton_barto_reward
+        super().__init__(render_mode, **options)
+
+    @property
+    def state(self) -> np.ndarray:
+        """Gymnasium's state [x, x_dot, theta, theta_dot] (a read-only copy; assign 4 numbers to set it)."""
+        o = self._buf[k.ONE_Z : k.ONE_Z + 4][_PERM] * _SIGN
+        o.flags.writeable = False
+        return o
+
+    @state.setter
+    def state(self, value) -> None:
+        self._set_state(value, "[x, x_dot, theta, theta_dot]", from_obs=True)
+
+    # Gymnasium's CartPoleEnv attributes, read from the plant and the options
+    @property
+    def x_threshold(self) -> float:
+        """Termination at ``|x|`` > x_threshold [m] (the ``x_limit`` option)."""
+        return self.config.x_limit
+
+    @property
+    def theta_threshold_radians(self) -> float:
+        """Termination at ``|theta|`` > theta_threshold_radians [rad] (the ``theta_limit`` option)."""
+        return self.config.theta_limit
+
+    @property
+    def force_mag(self) -> float:
+        """The force of an action [N] (the ``max_force`` option)."""
+        return self.config.max_force
+
+    @property
+    def tau(self) -> float:
+        """Seconds between state updates [s] (the ``dt`` option)."""
+        return self.config.dt
+
+    @property
+    def kinematics_integrator(self) -> str:
+        """``"euler"``, ``"semi-implicit"`` or ``"exact"`` (the ``integrator`` option)."""
+        return self.config.integrator
+
+    @property
+    def gravity(self) -> float:
+        """g [m/s^2]."""
+        return self.params.g
+
+    @property
+    def masscart(self) -> float:
+        """The cart's mass M [kg]."""
+        return self.params.M
+
+    @property
+    def masspole(self) -> float:
+        """The pole's mass m [kg]."""
+        return self.params.m
+
+    @property
+    def length(self) -> float:
+        """Half the pole's length, pivot to centre of mass, l [m]."""
+        return self.params.l
+
+    @property
+    def total_mass(self) -> float:
+        """masscart + masspole [kg]."""
+        p = self.params
+        return p.M + p.m
+
+    @property
+    def polemass_length(self) -> float:
+        """masspole * length [kg m]."""
+        p = self.params
+        return p.m * p.l
 
 
 class CartPoleBalanceVectorEnv(_CartPoleVectorEnv):
@@ -582,8 +759,16 @@ class GymnasiumCartPoleVectorEnv(_CartPoleVectorEnv):
         ``"rgb_array"``: :meth:`render` returns a frame per environment.
     threads : bool, optional
         Step on numba's threads (None: one thread; threads pay only on a quiet machine).
+    sutton_barto_reward : bool, optional
+        Gymnasium's keyword: True is ``reward="sutton-barto"``.
     **options : object
         The options of the single environment (``gymnasium.make_vec(id, num_envs, **options)``).
     """
 
     _task = "gymnasium"
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = 500, render_mode: str | None = None,
+                 threads: bool | None = None, sutton_barto_reward: bool | None = None, **options: Any):  # fmt: skip
+        if sutton_barto_reward is not None:
+            options["sutton_barto_reward"] = sutton_barto_reward
+        super().__init__(num_envs, max_episode_steps, render_mode, threads, **options)

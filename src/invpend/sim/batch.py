@@ -19,7 +19,7 @@ from ..errors import ModelError
 from ..params import Motor, Params
 from . import engine
 from .compiling import load_or_say
-from .loop import ATOL, RTOL, STATES
+from .settings import ATOL, RTOL, STATES
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,7 +3,7 @@
 The first run after an install (or an edit of the engine) compiles the compiled parts with
 numba: ``invpend simulate lqr`` was silent for 12 of its 17 s, the first Gymnasium steps for
 8 s.  Where a compiled function is first called, :func:`load_or_say` loads it from numba's
-cache (:func:`invpend.sim.jitcache.load_cached`) and, when the cache has nothing for the
+cache (:func:`invpend._compat.numba_internals.load_cached`) and, when the cache has nothing for the
 arguments, says once per process what is being compiled and about how long it takes.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from .jitcache import load_cached
+from .._compat.numba_internals import load_cached
 
 ENGINE = "the simulation engine"
 ENVIRONMENTS = "the environments' step"
@@ -41,10 +41,11 @@ def load_or_say(dispatcher, args: tuple, what: str = ENGINE) -> bool:
     Returns
     -------
     bool
-        True if the code was loaded, False if numba compiles on the call (and the line was said).
+        True if the code was loaded, False if it was not (the line was said when the cache had nothing).
     """
-    if load_cached(dispatcher, args):
-        return True
+    loaded = load_cached(dispatcher, args)
+    if loaded is not False:  # loaded, or nobody can tell (patches off): numba's call does it quietly or not
+        return bool(loaded)
     if what not in _said:
         _said.add(what)
         print(message(what), file=sys.stderr, flush=True)

@@ -50,12 +50,14 @@ import numpy as np
 
 from ..errors import ModelError
 from . import engine
-from .loop import ATOL, MAX_POINTS, RTOL, STATES, Loop, Trajectory, _initial
+from .blocks import Loop
+from .settings import ATOL, MAX_POINTS, RTOL, STATES
+from .trajectory import Trajectory, _initial
 
 
 @dataclasses.dataclass(frozen=True)
 class SampledTrajectory(Trajectory):
-    """A :class:`~invpend.sim.loop.Trajectory` of a Python-sampled loop, with the
+    """A :class:`~invpend.sim.trajectory.Trajectory` of a Python-sampled loop, with the
     solver's record per sample (the attributes below, besides the trajectory's).
 
     The attributes below come besides the trajectory's.
@@ -189,7 +191,7 @@ def _linear_stepper(params, input: str):
 
 def _plant_advance(loop: Loop, rtol: float, atol: float):
     """``advance(z, F, h)``: the plant state after ``h`` [s] with the force ``F`` [N] held (the
-    voltage-driven plant as its force plant, :meth:`~invpend.sim.loop.Loop.force_plant`)."""
+    voltage-driven plant as its force plant, :meth:`~invpend.sim.blocks.Loop.force_plant`)."""
     # the voltage input runs as the force plant (back-EMF in b) driven by force_gain * V
     plant_params, plant_input, _ = loop.force_plant()
     if loop.plant == "linear":
@@ -293,11 +295,7 @@ def simulate_sampled(
         return (float(bp_d[i]), float(bp_r[i])) if i >= 0 else (0.0, 0.0)
 
     ctrl.reset()
-    prepared = None
-    if hasattr(ctrl, "prepare"):  # the solver's initialisation before the loop starts (not a sample)
-        w = time.perf_counter()
-        res = ctrl.prepare(z + noise[0], schedule_at(0.0)[1])
-        prepared = {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
+    prepared = _prepare(ctrl, z + noise[0], schedule_at(0.0)[1])
     rows = ([], [], [], [])  # output rows: t, z, u, d
     log = _SampleLog()
     u_hold = 0.0
@@ -337,6 +335,21 @@ def simulate_sampled(
                 _emit(rows, grid[gi + 1], z_new, u_hold, d_now)  # an output point at the event (right-closed)
             break
         z = z_new
+    return _trajectory(loop, rows, event, event_time, n_calls, prepared, log)
+
+
+def _prepare(ctrl, z_measured: np.ndarray, r: float) -> dict | None:
+    """The solver's initialisation before the loop starts (not a sample), for a controller that has one."""
+    if not hasattr(ctrl, "prepare"):
+        return None
+    w = time.perf_counter()
+    res = ctrl.prepare(z_measured, r)
+    return {"status": str(res.status), "time_s": time.perf_counter() - w, "iterations": res.iterations}
+
+
+def _trajectory(loop: Loop, rows, event, event_time, n_calls: int, prepared, log) -> SampledTrajectory:
+    """The run's output rows and the controller's record as a :class:`SampledTrajectory`."""
+    ctrl = loop.controller
     T, Z, U, D = rows
     return SampledTrajectory(
         loop=loop,

@@ -4,7 +4,7 @@
 (a union tagged by ``type``), observer, tracking, disturbances, sampling,
 noise, limits, simulation and analysis.  It is frozen and validated once;
 :func:`invpend.design.build.build` turns it into a controller and a design
-record, :func:`invpend.specs.scenarios.parse` into the loop that runs.
+record, :func:`invpend.app.scenarios.parse` into the loop that runs.
 ``invpend simulate --schema`` prints :func:`json_schema`.
 """
 
@@ -289,6 +289,9 @@ class Placed(_StateFeedback):
 
     type: Literal["place"]
     poles: Poles = Field(description="4 closed-loop poles, s-plane, each a number or [re, im]")
+    allow_unstable: Bool = Field(
+        False, description="poles (or observer poles) in the right half-plane on purpose: an unstable loop to study"
+    )
 
     @field_validator("poles", mode="before")
     @classmethod
@@ -356,7 +359,7 @@ class SwingUpController(_Weights):
     rate_switch: Num = Field(SWING_UP["rate_switch"], gt=0.0, le=1e3, description="and |theta'| below [rad/s]")
 
     def settings(self) -> dict[str, float]:
-        """The swing-up law's settings (what :class:`invpend.sim.loop.SwingUp` takes)."""
+        """The swing-up law's settings (what :class:`invpend.sim.blocks.SwingUp` takes)."""
         return {k: getattr(self, k) for k in ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")}
 
 
@@ -732,6 +735,33 @@ class ScenarioSpec(Spec):
                 "sampling.delay with a continuous observer is not supported (its estimator would use u[k] while the "
                 "plant gets u[k-1]): set controller.discrete = true for a delay-compensating digital design"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _not_a_slip(self):
+        """Refuse what can only be a mistake: a disturbance that starts when the run is over, poles
+        placed in the right half-plane (unless ``controller.allow_unstable``)."""
+        end = self.simulation.duration
+        for i, d in enumerate(self.disturbance, 1):
+            start = d.times[0] if d.kind == "series" else d.start
+            if start >= end:
+                raise fail(
+                    f"disturbance {i} ({d.kind}) starts at {start:g} s, when the run is over "
+                    f"(simulation.duration = {end:g} s): it would never act"
+                )
+        c = self.controller
+        if c.type == "place" and not c.allow_unstable:
+            observer = c.observer.poles if getattr(c.observer, "type", None) == "place" else ()
+            for where, poles in (("controller.poles", c.poles), ("controller.observer.poles", observer)):
+                right = [
+                    f"{p.real:g}" + (f"{p.imag:+g}j" if p.imag else "") for p in complex_poles(poles) if p.real > 0
+                ]
+                if right:
+                    raise fail(
+                        f"{where}: {', '.join(right)} in the right half-plane "
+                        "(an unstable loop); place them with a negative real part, or set "
+                        "controller.allow_unstable = true to study an unstable loop"
+                    )
         return self
 
     # ---- what the loop takes, resolved ----

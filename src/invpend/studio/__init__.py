@@ -29,7 +29,7 @@ def _check_installed() -> None:
 
 
 def initial_settings(scenario: str | None):
-    """The page's starting inputs: the defaults, or those of a scenario file or shipped name.
+    """The page's starting inputs: the defaults, or those of a scenario file or shipped name, and what it leaves out.
 
     Parameters
     ----------
@@ -40,12 +40,14 @@ def initial_settings(scenario: str | None):
     -------
     invpend.studio.core.Settings
         The inputs.
+    list of str
+        What of the scenario the page leaves out, each with why (:func:`invpend.studio.core.not_shown`).
     """
     from . import core
 
     if scenario is None:
-        return core.Settings()
-    from ..specs import scenarios
+        return core.START, []
+    from ..app import scenarios
 
     scenarios.load(scenario)  # a bad file is a one-line error before the server starts
     data, _ = scenarios.read_toml(scenario, scenarios.shipped(), "scenario", "shipped scenarios")
@@ -53,8 +55,8 @@ def initial_settings(scenario: str | None):
     if left_out:
         import sys
 
-        sys.stderr.write(f"invpend studio: the page leaves out {', '.join(left_out)}\n")
-    return core.settings_from_scenario(data)
+        sys.stderr.write(f"invpend studio: the page leaves out {'; '.join(left_out)}\n")
+    return core.settings_from_scenario(data), left_out
 
 
 def authority(host: str, port: int) -> str:
@@ -99,47 +101,6 @@ def quiet_closed_sockets(loop, context: dict) -> None:
     loop.default_exception_handler(context)
 
 
-def inline_patch_arrays() -> bool:
-    """Have this process's Bokeh server send a patch's arrays inside its JSON, not as binary frames.
-
-    A Bokeh message goes out as a header, metadata and content frame, then two frames (a header and the
-    bytes) for each array.  One linear-views patch, 13 arrays, was 29 frames, which the browser took one
-    task each to receive: the last reached the page ~16 ms after the first, measured from the server's
-    writes and the page's message events.  With the arrays in the content (base64, a third larger) a patch
-    is three frames and arrives whole at once.  Only the server's document patches change; the page's first
-    document and a notebook's comms are not touched.
-
-    Bokeh gzips each inlined array (level 2 by default); here it is stored uncompressed unless
-    ``BOKEH_COMPRESSION_LEVEL`` says otherwise: on a patch's float arrays level 2 saved 4 % of the bytes for
-    1.8 ms of the server's time (and the page's inflating) per patch, on a page served to this machine.
-
-    Returns
-    -------
-    bool
-        Whether Bokeh's patch module was found as this was written against (its ``Serializer`` taking
-        ``deferred``); if not, nothing is changed.
-    """
-    import functools
-    import importlib
-    import inspect
-
-    try:  # another Bokeh's layout (moved or renamed modules): its patches go as it sends them
-        from bokeh.core.serialization import Serializer
-
-        # the module (``bokeh.protocol.messages.patch_doc`` as an attribute is the message class of that name)
-        patch_doc = importlib.import_module("bokeh.protocol.messages.patch_doc")
-    except ImportError:
-        return False
-
-    if getattr(patch_doc, "Serializer", None) is not Serializer:
-        return isinstance(getattr(patch_doc, "Serializer", None), functools.partial)  # already done, or unknown
-    if "deferred" not in inspect.signature(Serializer).parameters:
-        return False
-    patch_doc.Serializer = functools.partial(Serializer, deferred=False)
-    os.environ.setdefault("BOKEH_COMPRESSION_LEVEL", "0")
-    return True
-
-
 def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = None, show: bool = True) -> None:
     """Start the studio on http://HOST:PORT/ and serve until interrupted (then raise KeyboardInterrupt).
 
@@ -161,7 +122,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     _check_installed()
-    settings = initial_settings(scenario)
+    settings, left_out = initial_settings(scenario)
     # Bokeh's and Panel's JS/CSS from this server, never from a CDN
     os.environ["BOKEH_RESOURCES"] = "server"
     import panel as pn
@@ -173,7 +134,10 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
 
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
-    inline_patch_arrays()
+    from .._compat import bokeh_internals
+
+    bokeh_internals.inline_patch_arrays()
+    bokeh_internals.quiet_closed_tabs()
     import socket
     import sys
 
@@ -186,7 +150,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
         raise InvpendError(f"studio cannot listen on {host}: {exc.strerror or exc}") from None
     try:  # bind first: a taken port or an address not on this machine is one line, before any output
         server = pn.serve(
-            {"/": lambda: page(settings)},
+            {"/": lambda: page(settings, left_out)},
             address=host,
             port=port,
             show=show,

@@ -1,10 +1,10 @@
-"""What the studio page computes, without any web code.
+"""What the studio page computes, without any web code: the views of its scenario.
 
-The page state is :class:`Settings` (flat, one field per input, each also a
-URL query parameter).  :func:`scenario_data` turns it into a scenario in the
-documented TOML format, which :func:`invpend.specs.scenarios.parse` designs
-exactly as ``invpend simulate`` does; every view below reads that scenario's
-controller and loop (nobody re-derives a gain here).  :func:`linear_views`
+The page state is :class:`~invpend.studio.fields.Settings` (one field per input, each a URL query
+parameter, each mapped onto a spec field); :mod:`invpend.studio.scenario` turns it into a
+scenario in the documented TOML format, which the library parses and designs exactly as
+``invpend simulate`` does.  Every view here reads that scenario's controller and loop (nobody
+re-derives a gain here) and calls :mod:`invpend.analysis` (loops, margins): :func:`linear_views`
 and :func:`nonlinear_view` return plain results the page draws.
 """
 
@@ -12,762 +12,46 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 
-from ..errors import InvpendError
-from ..params import MOTOR_NAMES, PARAMETER_NAMES, PRESETS
-from ..specs.scenario_spec import LQR, CartPIDGains, MPCController, PIDGains, SwingUpController, Tracking
-
-# the defaults are the scenario file's (typed once, in its spec)
-_ANGLE, _CART = PIDGains(), CartPIDGains()
-
-
-def _default(spec, name: str):
-    return spec.model_fields[name].default
-
-
-def _shipped_motor() -> dict[str, float]:
-    """The DC motor and drive of the shipped motor-lqr scenario (a Quanser IP02 cart; its sources are in that
-    file): the page's starting motor for the voltage input."""
-    import tomllib
-
-    from ..specs.files import package_files
-
-    return tomllib.loads(package_files("scenarios")["motor-lqr"].read_text())["plant"]["motor"]
-
-
-_MOTOR = _shipped_motor()
-
-#: the energy swing-up's settings (the spec's keys)
-SWING_UP_KEYS = ("k", "a_max", "kx", "kv", "theta_switch", "rate_switch")
+from ..analysis.loops import (
+    discrete_frequency_response,
+    discrete_omega,
+    frequency_response,
+    loop_gain,
+    root_locus,
+    sampled_loop_gain,
+    unwrapped_phase,
+)
+from ..analysis.lti import lti_response
+from ..analysis.margins import Margins, continuous_margins, sampled_margins
+from ..params import MOTOR_NAMES, PARAMETER_NAMES  # noqa: F401 - the page's names, as core.*
+from .fields import CONTROLLER_TYPES, DISTURBANCES, OBSERVERS, REFERENCES, START, Settings  # noqa: F401
+from .scenario import (  # noqa: F401 - core is the page's one entry: the inputs' scenario, and its views
+    ERROR_FIELDS,
+    RAMP_DT,
+    SHOWN,
+    SWING_UP_KEYS,
+    TRACKINGS,
+    ZERO_IS_NONE,
+    StudioInputError,
+    build_scenario,
+    design_key,
+    field_of_setting,
+    not_shown,
+    reference_steps,
+    scenario_data,
+    settings_from_preset_file,
+    settings_from_scenario,
+    to_toml,
+)
 
 #: the loop-gain frequency grid [rad/s] and the linear response window [s]
 OMEGA = np.logspace(-2, 3, 400)
 T_LINEAR = np.linspace(0.0, 8.0, 801)
 #: gain factors k of the root locus of 1 + k L(s)
 LOCUS_GAINS = np.concatenate([[0.0], np.logspace(-2, 1, 150)])
-CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "swing-up", "mpc", "none")
-TRACKINGS = Tracking.__args__
-REFERENCES = ("none", "step", "ramp")
-#: a ramp reference is a staircase of steps this far apart [s] for a continuous controller (at a sampled
-#: controller's Ts, where the staircase is exactly the sampled ramp it reads): the scenario format's
-#: reference is a step schedule
-RAMP_DT = 0.01
-OBSERVERS = ("none", "kalman", "place")
-#: the groups of inputs an error message is shown next to
-ERROR_FIELDS = ("plant", "controller", "observer", "digital", "nonlinear")
-_SETTING_GROUPS = {
-    "plant": {"preset", "pendulum", "input", *PARAMETER_NAMES, *(f"motor_{k}" for k in MOTOR_NAMES)},
-    "observer": {"observer", "observer_poles", "qn_diag", "rn_diag"},
-    "digital": {"discrete", "ts", "delay"},
-    "nonlinear": {
-        "theta0",
-        "f_max",
-        "x_limit",
-        "d_mag",
-        "d_start",
-        "d_width",
-        "duration",
-        "ref_kind",
-        "ref_x",
-        "ref_start",
-        "ref_ramp",
-        "noise_theta",
-        "noise_theta_dot",
-        "noise_x",
-        "noise_x_dot",
-        "noise_seed",
-    },
-}
-
-
-def field_of_setting(name: str) -> str:
-    """The group of inputs a :class:`Settings` field belongs to.
-
-    Parameters
-    ----------
-    name : str
-        A field of :class:`Settings`.
-
-    Returns
-    -------
-    str
-        The group (``"plant"``, ``"controller"``, ...), where the page shows an error.
-    """
-    return next((g for g, names in _SETTING_GROUPS.items() if name in names), "controller")
-
-
-class StudioInputError(InvpendError):
-    """A value typed on the page is wrong; ``field`` names the group it belongs to.
-
-    Parameters
-    ----------
-    field : str
-        The group of inputs the value belongs to (:func:`field_of_setting`).
-    message : str
-        The one-line message.
-    """
-
-    def __init__(self, field: str, message: str):
-        super().__init__(message)
-        self.field = field
-
-
-@dataclasses.dataclass(frozen=True)
-class Settings:
-    """Every input of the page (SI units; angles [rad]).
-
-    ``q1``..``q4`` and ``log_r`` are log10 of the LQR weights (the log
-    sliders, also the MPC's stage weights and the swing-up's catching LQR);
-    ``q_matrix`` (rows separated by ``;``) overrides the diagonal when not
-    empty.  ``ts = 0`` is a continuous controller, ``f_max = 0`` no force
-    limit, ``x_limit = 0`` no track limit, ``d_mag = 0`` no disturbance
-    pulse, ``ref_kind`` the cart reference (a step to ``ref_x`` [m] at
-    ``ref_start`` [s], or a ramp reaching it ``ref_ramp`` [s] later), the
-    ``noise_*`` standard deviations are the measurement noise of a sampled
-    controller, ``su_*`` the energy swing-up's settings, ``horizon``,
-    ``mpc_x_max`` and ``mpc_theta_max`` (0: none) the MPC's.  With
-    ``input = "voltage"`` the ``motor_*`` constants (R [ohm], Kt [N m/A],
-    Ke [V s/rad], N [-], r [m]) are the DC motor's and ``f_max`` is the
-    voltage limit [V].
-
-    Parameters
-    ----------
-    preset : str
-        Parameter preset.
-    M, m : float
-        Cart and pendulum masses [kg].
-    b : float
-        Cart friction [N s/m].
-    l : float
-        Pivot to the pendulum's centre of mass [m].
-    I : float
-        Pendulum inertia about its centre of mass [kg m^2].
-    g : float
-        Gravitational acceleration [m/s^2].
-    c : float
-        Pivot friction [N m s/rad].
-    pendulum : str
-        ``inertia``, ``point-mass`` or ``uniform-rod``.
-    input : str
-        ``force`` [N], ``acceleration`` [m/s^2] or ``voltage`` [V] (the DC-motor plant).
-    motor_R : float
-        The DC motor's armature resistance [ohm] (``input = "voltage"``).
-    motor_Kt : float
-        Its torque constant [N m/A].
-    motor_Ke : float
-        Its back-EMF constant [V s/rad].
-    motor_N : float
-        Gear ratio [-].
-    motor_r : float
-        Pulley (pinion) radius [m].
-    controller : str
-        The scenario's controller type (``lqr``, ``place``, ``pid``, ``double-pid``, ...).
-    q1, q2, q3, q4 : float
-        log10 of the LQR state weights.
-    log_r : float
-        log10 of the LQR input weight.
-    q_matrix : str
-        A full Q, rows separated by ``;`` (overrides the diagonal when not empty).
-    tracking : str
-        The LQR's cart-reference tracking option (the scenario's ``controller.tracking``).
-    poles : str
-        Closed-loop poles for placement [1/s], comma-separated (``-4+1j``).
-    kp, ki, kd : float
-        Angle PID gains on phi [N/rad, N/(rad s), N s/rad].
-    tau : float
-        Its derivative filter time constant [s].
-    cart_kp, cart_ki, cart_kd : float
-        Cart PID gains on r - x [N/m, N/(m s), N s/m].
-    cart_tau : float
-        Its derivative filter time constant [s].
-    observer : str
-        ``none``, ``kalman`` or ``place``.
-    observer_poles : str
-        Observer poles [1/s], comma-separated.
-    qn_diag : str
-        Diagonal of the Kalman filter's process noise intensity.
-    rn_diag : str
-        Diagonal of its measurement noise intensity, theta [rad^2 s] and x [m^2 s].
-    discrete : bool
-        Design in discrete time.
-    ts : float
-        Sample time [s] (0: continuous controller).
-    delay : bool
-        One sample of computation delay.
-    su_k : float
-        Swing-up energy gain (cart acceleration k E sign(theta' cos theta)).
-    su_a_max : float
-        Largest swing-up cart acceleration [m/s^2].
-    su_kx : float
-        Swing-up cart position feedback [1/s^2].
-    su_kv : float
-        Swing-up cart velocity feedback [1/s].
-    su_theta_switch : float
-        Hand over to the LQR when ``abs(theta)`` is below it [rad].
-    su_rate_switch : float
-        and ``abs(theta_dot)`` below it [rad/s].
-    horizon : int
-        The MPC's number of predicted moves N.
-    mpc_x_max : float
-        The MPC's soft cart bound [m] (0: none).
-    mpc_theta_max : float
-        The MPC's soft angle bound [rad] (0: none).
-    theta0 : float
-        Initial angle [rad].
-    f_max : float
-        Force limit [N], or the voltage limit [V] for the motor plant (0: none).
-    x_limit : float
-        Track limit: the run stops when the cart leaves +-x_limit [m] (0: none).
-    ref_kind : str
-        Cart reference: ``none``, ``step`` or ``ramp``.
-    ref_x : float
-        Its target position [m].
-    ref_start : float
-        When it starts [s].
-    ref_ramp : float
-        How long the ramp takes to reach ``ref_x`` [s].
-    noise_theta : float
-        Measurement noise standard deviation on theta [rad].
-    noise_theta_dot : float
-        On theta_dot [rad/s].
-    noise_x : float
-        On x [m].
-    noise_x_dot : float
-        On x_dot [m/s].
-    noise_seed : int
-        The noise generator's seed.
-    d_mag : float
-        Disturbance pulse [N] (0: none).
-    d_start : float
-        When the pulse starts [s].
-    d_width : float
-        How long it lasts [s].
-    duration : float
-        Simulated time [s].
-    """
-
-    preset: str = "problem4"
-    M: float = PRESETS["problem4"].M
-    m: float = PRESETS["problem4"].m
-    b: float = PRESETS["problem4"].b
-    l: float = PRESETS["problem4"].l  # noqa: E741 - the seeds' name
-    I: float = PRESETS["problem4"].I  # noqa: E741 - the seeds' name
-    g: float = PRESETS["problem4"].g
-    c: float = PRESETS["problem4"].c
-    pendulum: str = "inertia"
-    input: str = "force"
-    motor_R: float = _MOTOR["R"]
-    motor_Kt: float = _MOTOR["Kt"]
-    motor_Ke: float = _MOTOR["Ke"]
-    motor_N: float = _MOTOR["N"]
-    motor_r: float = _MOTOR["r"]
-    controller: str = "lqr"
-    q1: float = 0.0
-    q2: float = 0.0
-    q3: float = 0.0
-    q4: float = 0.0
-    log_r: float = 0.0
-    q_matrix: str = ""
-    tracking: str = _default(LQR, "tracking")
-    poles: str = "-2, -3, -4+1j, -4-1j"
-    kp: float = _ANGLE.kp
-    ki: float = _ANGLE.ki
-    kd: float = _ANGLE.kd
-    tau: float = _ANGLE.tau
-    cart_kp: float = _CART.kp
-    cart_ki: float = _CART.ki
-    cart_kd: float = _CART.kd
-    cart_tau: float = _CART.tau
-    observer: str = "none"
-    observer_poles: str = "-10, -11, -12, -13"
-    qn_diag: str = "1, 1, 1, 1"
-    rn_diag: str = "1e-4, 1e-4"
-    discrete: bool = False
-    ts: float = 0.0
-    delay: bool = False
-    su_k: float = _default(SwingUpController, "k")
-    su_a_max: float = _default(SwingUpController, "a_max")
-    su_kx: float = _default(SwingUpController, "kx")
-    su_kv: float = _default(SwingUpController, "kv")
-    su_theta_switch: float = _default(SwingUpController, "theta_switch")
-    su_rate_switch: float = _default(SwingUpController, "rate_switch")
-    horizon: int = _default(MPCController, "horizon")
-    mpc_x_max: float = 0.0
-    mpc_theta_max: float = 0.0
-    theta0: float = 0.2
-    f_max: float = 0.0
-    x_limit: float = 0.0
-    ref_kind: str = "none"
-    ref_x: float = 0.2
-    ref_start: float = 1.0
-    ref_ramp: float = 2.0
-    noise_theta: float = 0.0
-    noise_theta_dot: float = 0.0
-    noise_x: float = 0.0
-    noise_x_dot: float = 0.0
-    noise_seed: int = 0
-    d_mag: float = 0.0
-    d_start: float = 1.0
-    d_width: float = 0.1
-    duration: float = 5.0
-
-    def replace(self, **changes) -> Settings:
-        """A copy with some inputs changed.
-
-        Parameters
-        ----------
-        **changes : object
-            New values by field name, in the fields' units.
-
-        Returns
-        -------
-        Settings
-            The copy.
-        """
-        return dataclasses.replace(self, **changes)
-
-    @property
-    def q_diag(self) -> list[float]:
-        """The LQR state weights, 10 to the power of ``q1``..``q4``."""
-        return [10.0**v for v in (self.q1, self.q2, self.q3, self.q4)]
-
-    @property
-    def r(self) -> float:
-        """The LQR input weight, 10 to the power of ``log_r`` [1/N^2]."""
-        return 10.0**self.log_r
-
-
-def _numbers(text: str, field: str, what: str, n: int | None = None, *, complex_ok: bool = False) -> list:
-    parts = [p.strip() for p in text.replace(";", ",").split(",") if p.strip()]
-    try:
-        vals = [complex(p.replace(" ", "")) if complex_ok else float(p) for p in parts]
-    except ValueError:
-        raise StudioInputError(field, f"{what}: comma-separated numbers, got {text!r}") from None
-    if n is not None and len(vals) != n:
-        raise StudioInputError(field, f"{what}: needs {n} values, got {len(vals)}")
-    if not all(np.isfinite(v) for v in vals):
-        raise StudioInputError(field, f"{what}: every value must be finite")
-    return vals
-
-
-def _q_matrix(text: str) -> list[list[float]]:
-    rows = [r for r in text.split(";") if r.strip()]
-    Q = [_numbers(r, "controller", "Q matrix row", 4) for r in rows]
-    if len(Q) != 4:
-        raise StudioInputError("controller", f"Q matrix: needs 4 rows separated by ';', got {len(Q)}")
-    return Q
-
-
-def _pid_table(kp, ki, kd, tau) -> dict:
-    return {"kp": float(kp), "ki": float(ki), "kd": float(kd), "tau": float(tau)}
-
-
-def scenario_data(s: Settings) -> dict:
-    """The scenario (documented TOML format, README "A scenario file") the page shows.
-
-    Parameters
-    ----------
-    s : Settings
-        The page's inputs.
-
-    Returns
-    -------
-    dict
-        The scenario's tables.
-    """
-    sets = {k: float(getattr(s, k)) for k in PARAMETER_NAMES if not (k == "I" and s.pendulum != "inertia")}
-    plant = {"preset": s.preset, "set": sets, "pendulum": s.pendulum, "input": s.input}
-    if s.input == "voltage":
-        plant["motor"] = {k: float(getattr(s, f"motor_{k}")) for k in MOTOR_NAMES}
-    ctrl: dict = {"type": s.controller}
-    data_extra: dict = {}
-    if s.controller in ("lqr", "swing-up", "mpc"):  # the LQR weights (the MPC's stage cost, the catching LQR)
-        if s.q_matrix.strip():
-            ctrl["q"] = _q_matrix(s.q_matrix)
-        else:
-            ctrl["q_diag"] = s.q_diag
-        ctrl["r"] = s.r
-    if s.controller == "swing-up":
-        ctrl |= {k: float(getattr(s, f"su_{k}")) for k in SWING_UP_KEYS}
-    elif s.controller == "mpc":
-        ctrl["horizon"] = int(s.horizon)
-        if s.mpc_x_max > 0:
-            ctrl["x_max"] = float(s.mpc_x_max)
-        if s.mpc_theta_max > 0:
-            ctrl["theta_max"] = float(s.mpc_theta_max)
-        # no second MPC run on the linearised plant: it would double the page's slowest redraw
-        data_extra = {"analysis": {"compare_linear": False}}
-    elif s.controller == "lqr":
-        pass
-    elif s.controller == "place":
-        poles = _numbers(s.poles, "controller", "closed-loop poles", 4, complex_ok=True)
-        ctrl["poles"] = [[p.real, p.imag] for p in poles]
-    elif s.controller == "pid":
-        ctrl |= _pid_table(s.kp, s.ki, s.kd, s.tau)
-    elif s.controller == "double-pid":
-        ctrl["angle"] = _pid_table(s.kp, s.ki, s.kd, s.tau)
-        ctrl["cart"] = _pid_table(s.cart_kp, s.cart_ki, s.cart_kd, s.cart_tau)
-    elif s.controller != "none":
-        raise StudioInputError("controller", f"unknown controller {s.controller!r}")
-    sampled = s.ts > 0
-    if s.controller in ("lqr", "place"):
-        if s.tracking != _default(LQR, "tracking"):
-            ctrl["tracking"] = s.tracking
-        if s.discrete:
-            ctrl["discrete"] = True
-        if s.observer == "kalman":
-            ctrl["observer"] = {
-                "type": "kalman",
-                "qn_diag": _numbers(s.qn_diag, "observer", "Kalman Qn diagonal", 4),
-                "rn_diag": _numbers(s.rn_diag, "observer", "Kalman Rn diagonal", 2),
-            }
-        elif s.observer == "place":
-            poles = _numbers(s.observer_poles, "observer", "observer poles", 4, complex_ok=True)
-            ctrl["observer"] = {"type": "place", "poles": [[p.real, p.imag] for p in poles]}
-    data: dict = {
-        "name": "studio",
-        "description": "designed in invpend studio",
-        "plant": plant,
-        "controller": ctrl,
-        "initial": {"theta": float(s.theta0)},
-        "simulation": {"duration": float(s.duration), "output_dt": 0.01},
-        **data_extra,
-    }
-    if s.d_mag != 0:
-        data["disturbance"] = [
-            {"kind": "pulse", "start": float(s.d_start), "magnitude": float(s.d_mag), "width": float(s.d_width)}
-        ]
-    if s.f_max > 0:
-        data["actuator"] = {"max_voltage" if s.input == "voltage" else "max_force": float(s.f_max)}
-    if s.x_limit > 0:
-        data["limits"] = {"x": float(s.x_limit)}
-    if s.ref_kind != "none":
-        data["reference"] = {"steps": reference_steps(s)}
-    std = {k: float(getattr(s, f"noise_{k}")) for k in ("theta", "theta_dot", "x", "x_dot")}
-    if any(std.values()):
-        data["noise"] = {"seed": int(s.noise_seed), **{k: v for k, v in std.items() if v}}
-    if sampled:
-        data["sampling"] = {"time": float(s.ts), "delay": bool(s.delay)}
-    elif s.delay or s.discrete:
-        raise StudioInputError("digital", "a discrete design or a delay needs a sample time Ts > 0")
-    return data
-
-
-def reference_steps(s: Settings) -> list[list[float]]:
-    """The cart reference as the scenario's step schedule [[time, x], ...].
-
-    One step, or a ramp as a staircase (every :data:`RAMP_DT`, or every Ts for a
-    sampled controller) from ``ref_start`` to ``ref_start + ref_ramp``.
-
-    Parameters
-    ----------
-    s : Settings
-        The page's inputs (``ref_kind``, ``ref_x`` [m], ``ref_start`` [s], ``ref_ramp`` [s], ``ts`` [s]).
-
-    Returns
-    -------
-    list of [float, float]
-        The steps: time [s] and cart position [m].
-    """
-    if s.ref_kind not in REFERENCES:
-        raise StudioInputError("nonlinear", f"reference: one of {', '.join(REFERENCES)}, got {s.ref_kind!r}")
-    if not (math.isfinite(s.ref_x) and math.isfinite(s.ref_start) and s.ref_start >= 0):
-        raise StudioInputError("nonlinear", "reference: a finite target x and a start time >= 0")
-    first = [[0.0, 0.0]] if s.ref_start > 0 else []
-    if s.ref_kind == "step" or s.ref_ramp <= 0:
-        if s.ref_kind == "ramp":
-            raise StudioInputError("nonlinear", "reference: the ramp's duration must be > 0 s")
-        return first + [[float(s.ref_start), float(s.ref_x)]]
-    dt = s.ts if s.ts > 0 else RAMP_DT
-    n = max(1, math.ceil(s.ref_ramp / dt - 1e-9))
-    if n > 10_000:
-        raise StudioInputError("nonlinear", f"reference: a ramp of {n} steps; at most 10000 (shorten it or raise Ts)")
-    steps = [[float(s.ref_start + i * dt), float(s.ref_x * min(1.0, (i + 1) / n))] for i in range(n)]
-    return first + steps
-
-
-def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings:
-    """The page inputs for a scenario file (what the page cannot show is left at its default).
-
-    Parameters
-    ----------
-    data : dict
-        A scenario as a mapping (the TOML's tables).
-    base : Settings, optional
-        The inputs to start from; the defaults when None.
-
-    Returns
-    -------
-    Settings
-        The inputs.
-    """
-    from ..params import build_params
-
-    s = base or Settings()
-    plant = data.get("plant", {})
-    pendulum = plant.get("pendulum", "inertia")
-    p = build_params(plant.get("preset", "problem4"), plant.get("set", {}), pendulum, plant.get("preset_file"))
-    ch = {k: getattr(p, k) for k in PARAMETER_NAMES} | {
-        "preset": plant.get("preset", "problem4"),
-        "pendulum": pendulum,
-        "input": plant.get("input", "force"),
-    }
-    c = data.get("controller", {})
-    kind = c.get("type", "lqr")
-    if kind in CONTROLLER_TYPES:
-        ch["controller"] = kind
-    if "q_diag" in c:
-        ch |= {f"q{i + 1}": math.log10(v) for i, v in enumerate(c["q_diag"]) if v > 0}
-    if "q" in c:
-        ch["q_matrix"] = "; ".join(", ".join(f"{v:g}" for v in row) for row in c["q"])
-    if "r" in c:
-        ch["log_r"] = math.log10(c["r"])
-    if "poles" in c:
-        ch["poles"] = ", ".join(_complex_text(p) for p in c["poles"])
-    for k in ("kp", "ki", "kd", "tau"):
-        if k in c:
-            ch[k] = float(c[k])
-        if k in c.get("angle", {}):
-            ch[k] = float(c["angle"][k])
-        if k in c.get("cart", {}):
-            ch[f"cart_{k}"] = float(c["cart"][k])
-    ch["discrete"] = bool(c.get("discrete", False))
-    ch["tracking"] = c.get("tracking", _default(LQR, "tracking"))
-    ch |= {f"su_{k}": float(c[k]) for k in SWING_UP_KEYS if k in c}
-    if kind == "mpc":
-        ch["horizon"] = int(c.get("horizon", _default(MPCController, "horizon")))
-        ch["mpc_x_max"] = float(c.get("x_max") or 0.0)
-        ch["mpc_theta_max"] = float(c.get("theta_max") or 0.0)
-    obs = c.get("observer")
-    if obs:
-        ch["observer"] = obs.get("type", "kalman")
-        if "poles" in obs:
-            ch["observer_poles"] = ", ".join(_complex_text(p) for p in obs["poles"])
-        for k in ("qn_diag", "rn_diag"):
-            if k in obs:
-                ch[k] = ", ".join(f"{v:g}" for v in obs[k])
-    samp = data.get("sampling", {})
-    ch["ts"] = float(samp.get("time", 0.0))
-    ch["delay"] = bool(samp.get("delay", False))
-    ch["theta0"] = float(data.get("initial", {}).get("theta", 0.0))
-    act = data.get("actuator", {})
-    ch["f_max"] = float(act.get("max_voltage" if ch["input"] == "voltage" else "max_force") or 0.0)
-    if ch["input"] == "voltage":
-        from ..specs.scenarios import spec
-
-        motor = spec({"plant": plant, "controller": {"type": "none"}}).plant.motor_model()  # over a preset file
-        ch |= {f"motor_{k}": float(getattr(motor, k)) for k in MOTOR_NAMES}
-    ch["x_limit"] = float(data.get("limits", {}).get("x") or 0.0)
-    ch |= _reference_settings(data.get("reference", {}))
-    noise = data.get("noise", {})
-    ch |= {f"noise_{k}": float(noise.get(k, 0.0)) for k in ("theta", "theta_dot", "x", "x_dot")}
-    ch["noise_seed"] = int(noise.get("seed", 0))
-    ch["duration"] = float(data.get("simulation", {}).get("duration", s.duration))
-    dist = data.get("disturbance", [])
-    dist = [dist] if isinstance(dist, dict) else dist
-    pulses = [d for d in dist if d.get("kind") == "pulse"]
-    if pulses:
-        d = pulses[0]
-        ch |= {"d_mag": float(d.get("magnitude", 0.0)), "d_start": float(d.get("start", 0.0))}
-        ch["d_width"] = float(d.get("width", 1e-3))
-    return s.replace(**ch)
-
-
-def _reference_settings(ref: dict) -> dict:
-    """The page's reference inputs for a scenario's [reference] (one step; several are left out, see not_shown)."""
-    steps = ref.get("steps") or ([[0.0, ref["x"]]] if ref.get("x") else [])
-    moves = [(float(t), float(x)) for t, x in steps if x != 0.0]
-    if len(moves) == 1 and all(x == 0.0 for t, x in steps if t < moves[0][0]):
-        return {"ref_kind": "step", "ref_start": moves[0][0], "ref_x": moves[0][1]}
-    return {"ref_kind": "none"}
-
-
-#: what the page can show of a scenario file: table -> keys (None: the whole table)
-SHOWN = {
-    "name": None,
-    "description": None,
-    "plant": {"preset", "preset_file", "set", "pendulum", "input", "motor"},
-    "controller": {
-        "type",
-        "q_diag",
-        "q",
-        "r",
-        "poles",
-        "kp",
-        "ki",
-        "kd",
-        "tau",
-        "angle",
-        "cart",
-        "discrete",
-        "observer",
-        "tracking",
-        "horizon",
-        "x_max",
-        "theta_max",
-        *SWING_UP_KEYS,
-    },
-    "initial": {"theta"},
-    "actuator": None,
-    "sampling": None,
-    "noise": None,
-    "reference": None,
-    "limits": {"x"},
-    "simulation": {"duration"},
-    "analysis": {"compare_linear"},
-}
-
-
-def not_shown(data: dict) -> list[str]:
-    """The keys of a scenario the page leaves out (it runs without them).
-
-    Parameters
-    ----------
-    data : dict
-        A scenario as a mapping (the TOML's tables).
-
-    Returns
-    -------
-    list of str
-        Dotted keys, e.g. ``"noise.theta"``.
-    """
-    out = []
-    for key, value in data.items():
-        if key not in SHOWN and key != "disturbance":
-            out.append(key)
-        elif isinstance(value, dict) and SHOWN.get(key) is not None:
-            out += [f"{key}.{k}" for k in value if k not in SHOWN[key]]
-    ctrl = data.get("controller", {}).get("type", "lqr")
-    if ctrl not in CONTROLLER_TYPES:
-        out.append(f"controller.type = {ctrl!r} (the page starts with LQR)")
-    dist = data.get("disturbance", [])
-    dist = [dist] if isinstance(dist, dict) else dist
-    if len(dist) > 1 or any(d.get("kind") != "pulse" for d in dist):
-        out.append("disturbance (the page has one pulse)")
-    if "reference" in data and _reference_settings(data["reference"])["ref_kind"] == "none":
-        out.append("reference (the page has one step or a ramp)")
-    return out
-
-
-def settings_from_preset_file(data: dict, base: Settings) -> Settings:
-    """The page inputs with a preset file's ``[parameters]`` (as ``invpend identify`` writes) over the plant's.
-
-    Parameters
-    ----------
-    data : dict
-        The preset file's tables.
-    base : Settings
-        The current inputs.
-
-    Returns
-    -------
-    Settings
-        The inputs with the file's parameters (SI units).
-    """
-    from ..params import Params
-
-    table = data.get("parameters")
-    if not isinstance(table, dict) or set(table) - set(PARAMETER_NAMES):
-        raise StudioInputError("plant", f"a preset file's [parameters] has only {', '.join(PARAMETER_NAMES)}")
-    current = {k: getattr(base, k) for k in PARAMETER_NAMES}
-    try:
-        p = Params(**(current | table))  # validated: a bad value is one line naming the parameter
-    except InvpendError as exc:
-        raise StudioInputError("plant", f"preset file: {exc}") from None
-    return base.replace(pendulum="inertia", **{k: getattr(p, k) for k in PARAMETER_NAMES})
-
-
-def _complex_text(p) -> str:
-    re, im = (p, 0.0) if not isinstance(p, list) else (p[0], p[1])
-    return f"{re:g}" if im == 0 else f"{re:g}{im:+g}j"
-
-
-def to_toml(data: dict) -> str:
-    """The scenario as TOML text (tomli-w: floats written exactly, so it re-reads to the same numbers).
-
-    Parameters
-    ----------
-    data : dict
-        A scenario as a mapping (the TOML's tables).
-
-    Returns
-    -------
-    str
-        The TOML.
-    """
-    import tomli_w
-
-    return tomli_w.dumps(data)
-
-
-def build_scenario(s: Settings):
-    """The :class:`~invpend.specs.scenarios.Scenario` the page runs (the library's own parser and designs).
-
-    Parameters
-    ----------
-    s : Settings
-        The page's inputs.
-
-    Returns
-    -------
-    tuple
-        The scenario and its data (:func:`scenario_data`).
-
-    Raises
-    ------
-    StudioInputError
-        Naming the group of the input that is wrong.
-    """
-    from ..specs import scenarios
-
-    data = scenario_data(s)
-    try:
-        return scenarios.parse(data, name="studio"), data
-    except InvpendError as exc:
-        raise StudioInputError(_field_of(str(exc)), str(exc)) from None
-
-
-def design_key(data: dict) -> str:
-    """What the linear views depend on: the plant, the controller and the sampling (not the nonlinear run's inputs).
-
-    Parameters
-    ----------
-    data : dict
-        A scenario as a mapping (the TOML's tables).
-
-    Returns
-    -------
-    str
-        A key: equal keys give equal linear views.
-    """
-    import json
-
-    return json.dumps({k: data.get(k) for k in ("plant", "controller", "sampling")}, sort_keys=True)
-
-
-def _field_of(message: str) -> str:
-    """Which group of inputs an error from the library is about."""
-    for key, field in (
-        ("noise", "nonlinear"),
-        ("reference", "nonlinear"),
-        ("limits", "nonlinear"),
-        ("parameter", "plant"),
-        ("plant", "plant"),
-        ("observer", "observer"),
-        ("sampling", "digital"),
-        ("discrete", "digital"),
-        ("disturbance", "nonlinear"),
-        ("actuator", "nonlinear"),
-        ("initial", "nonlinear"),
-        ("simulation", "nonlinear"),
-    ):
-        if key in message:
-            return field
-    return "controller"
-
 
 # ----------------------------------------------------------------------------
 # plant
@@ -800,7 +84,7 @@ def plant_view(scenario) -> PlantView:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -846,7 +130,7 @@ class LinearViews:
         L(s), or L(z) of a sampled loop (dt = Ts).
     bode : tuple of ndarray
         Frequencies omega [rad/s], magnitude and phase [rad] of L.
-    margins : dict or None
+    margins : invpend.analysis.margins.Margins
         Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
     locus : tuple of ndarray or None
         Gains and the closed-loop poles at each (:func:`root_locus`).
@@ -864,7 +148,7 @@ class LinearViews:
     impulse: object
     loop_gain: object
     bode: tuple[np.ndarray, np.ndarray, np.ndarray]
-    margins: dict
+    margins: Margins
     locus: tuple[np.ndarray, np.ndarray] | None
     loop_zeros: np.ndarray
     discrete_note: str = ""
@@ -874,238 +158,6 @@ def _design_plant(scenario):
     from ..models.linear import linearize
 
     return linearize(scenario.design_params, input=scenario.loop.input, motor=scenario.design.motor)
-
-
-def loop_gain(plant, ctrl):
-    """L(s) = -C(s) P(s) with the loop broken at the plant input (u in, minus the controller's u out).
-
-    ``plant`` is the design model (states the controller reads), ``ctrl`` a
-    continuous :class:`~invpend.design.controllers.Controller` with r = 0.
-
-    Parameters
-    ----------
-    plant : control.StateSpace
-        The design model.
-    ctrl : invpend.design.controllers.Controller
-        A continuous controller.
-
-    Returns
-    -------
-    control.StateSpace
-        L(s), input u [N], output minus the controller's u [N].
-    """
-    import control
-
-    A, B = np.asarray(plant.A), np.asarray(plant.B)
-    n, nc = A.shape[0], ctrl.n_states
-    AL = np.zeros((n + nc, n + nc))
-    AL[:n, :n] = A
-    AL[n:, :n] = ctrl.Bc[:, :n]
-    AL[n:, n:] = ctrl.Ac
-    BL = np.vstack([B, np.zeros((nc, 1))])
-    CL = -np.concatenate([ctrl.Dc[:n], ctrl.Cc]).reshape(1, -1)
-    return control.ss(AL, BL, CL, np.zeros((1, 1)), inputs=["u"], outputs=["-u_controller"], name="L")
-
-
-def frequency_response(L, omega) -> np.ndarray:
-    """L(j omega) = C (j omega I - A)^-1 B of a SISO state-space system, all frequencies in one batched solve
-    (python-control's ``frequency_response`` gives the same numbers, tested, at ten times the cost here).
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        A SISO system.
-    omega : ndarray
-        Frequencies [rad/s].
-
-    Returns
-    -------
-    ndarray of complex
-        L(j omega) at each frequency.
-    """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    n = A.shape[0]
-    M = 1j * omega[:, None, None] * np.eye(n)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
-    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
-
-
-def root_locus(L, gains) -> tuple[np.ndarray, np.ndarray]:
-    """(gains, loci): the closed-loop poles of 1 + k L(s) = 0 for each k, as eigenvalues of A - k B C.
-
-    The same map as python-control's ``root_locus_map`` (tested), which spends
-    ~60 ms here in polynomial arithmetic, too slow for a live page; loci are
-    matched from one gain to the next by nearest neighbour so the lines do not jump.
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        The loop gain.
-    gains : array_like
-        The gains k.
-
-    Returns
-    -------
-    gains : ndarray
-        The gains.
-    loci : ndarray of complex, shape (len(gains), n)
-        The closed-loop poles [1/s] at each gain.
-    """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    loci = np.empty((len(gains), A.shape[0]), dtype=complex)
-    prev = None
-    for i, k in enumerate(gains):
-        ev = np.linalg.eigvals(A - k * B @ C)
-        if prev is not None:
-            order, free = [], list(range(len(ev)))
-            for p in prev:
-                j = min(free, key=lambda j: abs(ev[j] - p))
-                order.append(j)
-                free.remove(j)
-            ev = ev[order]
-        loci[i] = prev = ev
-    return np.asarray(gains, dtype=float), loci
-
-
-def sampled_loop_gain(scenario, ctrl=None):
-    """L(z) of the sampled-data loop broken at the plant input, as a discrete python-control system (dt = Ts).
-
-    The plant is the zero-order-hold model of the design plant at Ts; the
-    controller runs as the engine runs it (its own discrete matrices, or the
-    ZOH of a continuous one); with ``sampling.delay`` the command computed at
-    sample k reaches the plant at k + 1 (one more state).  Closing u = -L u
-    gives the loop's z-plane poles.  ``ctrl`` replaces the loop's controller
-    (the unconstrained law of an MPC).
-
-    Parameters
-    ----------
-    scenario : invpend.specs.scenarios.Scenario
-        The page's scenario (a sampled loop).
-    ctrl : invpend.design.controllers.Controller, optional
-        The controller to use instead of the loop's.
-
-    Returns
-    -------
-    control.StateSpace
-        L(z), a SISO discrete system with dt = Ts [s].
-    """
-    import control
-
-    from ..design.digital import discretize
-
-    loop = scenario.loop
-    ctrl = loop.controller if ctrl is None else ctrl
-    Ts = float(loop.sample_time)
-    d = discretize(_design_plant(scenario), Ts)
-    Phi, Gam = np.asarray(d.A), np.asarray(d.B)
-    Ad, Bd, Cd, Dd = ctrl.discretize(Ts)
-    n, nc = Phi.shape[0], Ad.shape[0]
-    Bz, Dz = Bd[:, :n], Dd[:n]  # the controller's state inputs (r = 0)
-    m = n + nc + (1 if loop.delay else 0)
-    AL = np.zeros((m, m))
-    AL[:n, :n] = Phi
-    AL[n : n + nc, :n] = Bz
-    AL[n : n + nc, n : n + nc] = Ad
-    BL = np.zeros((m, 1))
-    BL[:n, 0] = Gam[:, 0]
-    CL = np.zeros((1, m))
-    if loop.delay:  # w[k+1] = controller output v[k]; the plant gets w
-        AL[-1, :n], AL[-1, n : n + nc] = Dz, Cd
-        CL[0, -1] = -1.0
-    else:
-        CL[0, :n], CL[0, n : n + nc] = -Dz, -Cd
-    return control.ss(AL, BL, CL, np.zeros((1, 1)), dt=Ts, inputs=["u"], outputs=["-u_controller"], name="L")
-
-
-def discrete_frequency_response(L, omega) -> np.ndarray:
-    """L(e^{j omega Ts}) of a SISO discrete state-space system, all frequencies in one batched solve.
-
-    python-control's ``frequency_response`` of the same system gives the same numbers (tested).
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        A SISO discrete system (its ``dt`` is Ts [s]).
-    omega : ndarray
-        Frequencies [rad/s].
-
-    Returns
-    -------
-    ndarray of complex
-        The response at each frequency.
-    """
-    A, B, C = (np.asarray(M) for M in (L.A, L.B, L.C))
-    n = A.shape[0]
-    z = np.exp(1j * omega * L.dt)
-    M = z[:, None, None] * np.eye(n)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(omega), n, 1)))
-    return (C @ X)[:, 0, 0] + np.asarray(L.D)[0, 0]
-
-
-def discrete_omega(Ts: float) -> np.ndarray:
-    """The frequency grid of a sampled loop: :data:`OMEGA` up to just below the Nyquist frequency pi/Ts.
-
-    Parameters
-    ----------
-    Ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    ndarray
-        Frequencies [rad/s].
-    """
-    w_n = math.pi / Ts
-    return np.concatenate([OMEGA[OMEGA < 0.999 * w_n], [0.999 * w_n]])
-
-
-def discrete_margins(L, omega: np.ndarray, H: np.ndarray) -> dict:
-    """Gain and phase margins of a discrete loop gain from its frequency response, each crossing refined
-    by Brent's method on the exact ``L(e^{j omega Ts})``.
-
-    python-control's ``margin`` finds the crossings as roots of polynomials in
-    z; for this loop (poles near z = 1) that arithmetic yields crossings that
-    are not there (``abs(L)`` = 3.3 at its "gain crossover", tested), so the sampled
-    loop is judged here on the response itself.  As python-control does, the
-    gain margin is the one closest to 1 (in log) and the phase margin the
-    smallest in magnitude; NaN (and inf gain margin) where there is no crossing.
-
-    Parameters
-    ----------
-    L : control.StateSpace
-        The discrete loop gain (dt = Ts [s]).
-    omega : ndarray
-        Frequencies [rad/s] of ``H``.
-    H : ndarray of complex
-        L at those frequencies (:func:`discrete_frequency_response`).
-
-    Returns
-    -------
-    dict
-        Gain margin, phase margin [deg] and their crossover frequencies [rad/s].
-    """
-    from scipy.optimize import brentq
-
-    def at(w):
-        return complex(discrete_frequency_response(L, np.array([w]))[0])
-
-    def roots(f, vals):
-        idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
-        return [brentq(f, omega[i], omega[i + 1], xtol=1e-14, rtol=4 * np.finfo(float).eps) for i in idx]
-
-    wgc = roots(lambda w: abs(at(w)) - 1.0, np.abs(H) - 1.0)
-    wpc = [w for w in roots(lambda w: at(w).imag, H.imag) if at(w).real < 0]
-    nan = math.nan
-    out = {"gain_margin": math.inf, "phase_margin_deg": nan, "phase_crossover": nan, "gain_crossover": nan}
-    if wpc:
-        gms = [(1.0 / abs(at(w)), w) for w in wpc]
-        gm, w = min(gms, key=lambda g: abs(math.log(g[0])))
-        out |= {"gain_margin": gm, "phase_crossover": w}
-    if wgc:
-        pms = [((math.degrees(np.angle(at(w))) % 360.0) - 180.0, w) for w in wgc]
-        pm, w = min(pms, key=lambda p: abs(p[0]))
-        out |= {"phase_margin_deg": pm, "gain_crossover": w}
-    return out
 
 
 def _verdicts(scenario, plant, poles) -> dict[str, str]:
@@ -1155,6 +207,11 @@ def _fmt_c(p) -> str:
     return f"{p.real:.4g}{p.imag:+.4g}j"
 
 
+def _sampled_loop_gain(scenario, ctrl):
+    loop = scenario.loop
+    return sampled_loop_gain(_design_plant(scenario), ctrl, float(loop.sample_time), delay=loop.delay)
+
+
 def linear_controller(scenario):
     """The LTI controller the linear views analyse: the loop's own, or for a linear MPC its unconstrained law.
 
@@ -1164,7 +221,7 @@ def linear_controller(scenario):
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -1181,20 +238,6 @@ def linear_controller(scenario):
     return ctrl
 
 
-def _margins(L) -> dict:
-    import control
-
-    with warnings.catch_warnings():  # python-control compares NaNs when a margin does not exist
-        warnings.simplefilter("ignore", RuntimeWarning)
-        gm, pm, wpc, wgc = control.margin(L)
-    return {
-        "gain_margin": float(gm),
-        "phase_margin_deg": float(pm),
-        "phase_crossover": float(wpc),
-        "gain_crossover": float(wgc),
-    }
-
-
 def linear_views(scenario) -> LinearViews:
     """Step, impulse, poles, loop gain, Bode, margins, root locus and verdicts of the scenario's design.
 
@@ -1206,7 +249,7 @@ def linear_views(scenario) -> LinearViews:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -1234,7 +277,7 @@ def linear_views(scenario) -> LinearViews:
         H = frequency_response(L, OMEGA)
         omega = OMEGA
         zeros = np.asarray(L.zeros()) if ctrl.kind != "none" else np.zeros(0)
-        locus = root_locus(L, LOCUS_GAINS) if ctrl.kind in ("pid", "double-pid") else None
+        locus = root_locus(L, LOCUS_GAINS) if ctrl.kind != "none" else None
         design["closed_loop_poles"] = [[float(p.real), float(p.imag)] for p in poles]
         # the closed loop is judged on the poles r and d reach (PBH): the double PID's hidden pole at 0 is no fault
         reach = [m.pole for m in modes(cl) if m.controllable]
@@ -1243,7 +286,7 @@ def linear_views(scenario) -> LinearViews:
             note = "swing-up: the linear views are those of the catching LQR about upright"
     else:
         Ts = float(loop.sample_time)
-        L = sampled_loop_gain(scenario, ctrl)
+        L = _sampled_loop_gain(scenario, ctrl)
         poles = np.linalg.eigvals(np.asarray(L.A) - np.asarray(L.B) @ np.asarray(L.C))
         kw = dict(duration=float(T_LINEAR[-1]), output_dt=float(T_LINEAR[1] - T_LINEAR[0]))
         lin = linearized(loop).replace(
@@ -1253,9 +296,9 @@ def linear_views(scenario) -> LinearViews:
         step = _engine_response(simulate(lin.replace(reference=((0.0, 1.0),)), np.zeros(4), **kw), "step")
         kick = (Disturbance(kind="impulse", start=0.0, area=1.0, width=1e-3),)
         imp = _engine_response(simulate(lin.replace(disturbances=kick), np.zeros(4), **kw), "impulse")
-        omega = discrete_omega(Ts)
+        omega = discrete_omega(OMEGA, Ts)
         H = discrete_frequency_response(L, omega)
-        zeros, locus = np.zeros(0), None
+        zeros, locus = np.zeros(0), root_locus(L, LOCUS_GAINS)
         design["closed_loop_poles_z"] = [[float(p.real), float(p.imag)] for p in poles]
         unstable = float(np.max(np.abs(poles))) >= 1
         note = (
@@ -1264,79 +307,10 @@ def linear_views(scenario) -> LinearViews:
         )
         if scenario.design.type == "mpc":
             note += "; MPC: the views of its unconstrained law, the discrete LQR with the DARE terminal cost"
-    margins = _margins(L) if loop.sample_time is None else discrete_margins(L, omega, H)
-    bode = (omega, np.abs(H), np.unwrap(np.angle(H)))
+    margins = continuous_margins(L) if loop.sample_time is None else sampled_margins(L, omega, H)
+    bode = (omega, np.abs(H), unwrapped_phase(H))
     verdicts = _verdicts(scenario, plant, poles)
     return LinearViews(design, poles, verdicts, unstable, step, imp, L, bode, margins, locus, zeros, note)
-
-
-def lti_response(sys, t, *, kind: str, input: int, title: str):
-    """The unit step or impulse response of one input of a continuous state-space system, on a uniform grid.
-
-    The same numbers as :func:`invpend.analysis.responses.step` / ``impulse``
-    (python-control's ``step_response`` / ``impulse_response``: the exact
-    zero-order-hold recursion x[k+1] = Phi x[k] + Gamma u[k], tested), at a
-    fraction of the cost: the powers of the augmented transition matrix are
-    applied by doubling (ten matrix products for 801 samples), and the final
-    values come from -C A^-1 B when A is Hurwitz; otherwise (a PID's drifting
-    cart, a hidden pole) from the library's minimal-realisation rule.
-
-    Parameters
-    ----------
-    sys : control.StateSpace
-        A continuous system.
-    t : ndarray
-        Uniform time grid [s], starting at 0.
-    kind : str
-        ``"step"`` or ``"impulse"``.
-    input : int
-        Which input.
-    title : str
-        The response's title.
-
-    Returns
-    -------
-    invpend.analysis.responses.Response
-        The response of every output.
-    """
-    from scipy.linalg import expm
-
-    from ..analysis.responses import Response, _final_values
-
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
-    b, d = B[:, input], D[:, input]
-    t = np.asarray(t, dtype=float)
-    n, N = A.shape[0], t.size
-    dt = t[1] - t[0]
-    if not np.allclose(np.diff(t), dt, rtol=1e-9, atol=0.0):
-        raise ValueError("lti_response needs a uniform time grid")
-    E = np.zeros((n + 1, n + 1))
-    E[:n, :n], E[:n, n] = A, b
-    F = expm(E * dt)  # [[Phi, Gamma], [0, 1]]: one step of the held unit input
-    if kind == "step":
-        P, y0 = F, np.concatenate([np.zeros(n), [1.0]])
-    else:  # impulse: x(0+) = B, then free motion
-        P, y0 = F[:n, :n], b.copy()
-    X = np.empty((N, P.shape[0]))
-    X[0] = y0
-    m = 1
-    while m < N:  # X[m:2m] = X[0:m] P^m'
-        k = min(m, N - m)
-        X[m : m + k] = X[:k] @ P.T
-        P = P @ P
-        m += k
-    Y = X[:, :n] @ C.T + (d if kind == "step" else 0.0)
-    names = list(sys.output_labels)
-    if np.all(np.linalg.eigvals(A).real < 0):
-        if kind == "step":
-            finals = list(d - C @ np.linalg.solve(A, b))
-        else:
-            finals = [0.0 if v == 0 else None for v in d]
-    else:
-        import control
-
-        finals = _final_values(control.ss(A, b.reshape(-1, 1), C, d.reshape(-1, 1)), kind, 0)
-    return Response(title, kind, t, {nm: Y[:, i] for i, nm in enumerate(names)}, dict(zip(names, finals)))
 
 
 def _engine_response(tr, kind: str):
@@ -1357,13 +331,13 @@ class NonlinearView:
 
     Parameters
     ----------
-    run : invpend.sim.runner.Run
+    run : invpend.app.runner.Run
         The run.
     summary : dict
         Its summary.
     """
 
-    run: object  # invpend.sim.runner.Run
+    run: object  # invpend.app.runner.Run
     summary: dict
 
 
@@ -1372,7 +346,7 @@ def nonlinear_view(scenario) -> NonlinearView:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
 
     Returns
@@ -1380,7 +354,7 @@ def nonlinear_view(scenario) -> NonlinearView:
     NonlinearView
         The run and its summary.
     """
-    from ..sim import runner
+    from ..app import runner
 
     run = runner.run(scenario)
     return NonlinearView(run, run.summary())
@@ -1391,7 +365,7 @@ def gains_text(scenario, fmt: str) -> str:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The page's scenario.
     fmt : {"c", "json"}
         A C header or JSON.

@@ -10,8 +10,8 @@ import dataclasses
 import numpy as np
 
 from ..analysis import response_metrics
-from ..specs.scenarios import Scenario
-from .loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
+from ..sim.loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
+from .scenarios import Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,7 +67,7 @@ class Run:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario that ran.
     trajectory : Trajectory
         The simulated closed loop.
@@ -194,7 +194,7 @@ def swings_up(loop) -> bool:
 
     Parameters
     ----------
-    loop : invpend.sim.loop.Loop
+    loop : invpend.sim.blocks.Loop
         The loop.
 
     Returns
@@ -256,7 +256,7 @@ def run(scenario: Scenario, *, duration: float | None = None) -> Run:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario.
     duration : float, optional
         Simulate at most this long [s] (the tests shorten long scenarios).
@@ -338,7 +338,7 @@ def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario.
     T : float
         Simulated time of each run [s].
@@ -386,7 +386,7 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
 
     Parameters
     ----------
-    scenario : invpend.specs.scenarios.Scenario
+    scenario : invpend.app.scenarios.Scenario
         The scenario.
     T : float
         Simulated time of each run [s].
@@ -436,9 +436,21 @@ def describe_controller(summary: dict) -> str:
         ``"type=lqr, r=0.1, ..., K=[...]"``.
     """
     c, d = summary["scenario"]["controller"], summary["design"]
-    parts = [f"type={c['type']}"] + [f"{k}={v}" for k, v in c.items() if v is not None and k not in ("type", "design")]
-    parts += [f"{k}={d[k]}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
+    parts = [f"type={c['type']}"]
+    parts += [f"{k}={_g6(v)}" for k, v in c.items() if v is not None and k not in ("type", "design")]
+    parts += [f"{k}={_g6(d[k])}" for k in ("label", "K", "nbar", "ki", "L", "Ts") if k in d]
     return ", ".join(parts)
+
+
+def _g6(v):
+    """A value as printed: numbers (in lists too) to 6 significant digits."""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_g6(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}={_g6(x)}" for k, x in v.items()) + "}"
+    return str(v)
 
 
 def swing_up_lines(su: dict, controller_kind: str = "") -> list[str]:
@@ -548,7 +560,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
     )
     for name, m in s["metrics"].items():
         st = "-" if m["settling_time"] is None else f"{m['settling_time']:.4g} s"
-        lines.append(f"  {name:<10} peak {m['peak']:.4g} at {m['peak_time']:.4g} s, settling (2 %) {st}")
+        lines.append(f"  {name:<10} |peak| {m['peak']:.4g} at {m['peak_time']:.4g} s, settling (2 %) {st}")
     if "linear_comparison" in s:
         lc = s["linear_comparison"]
         lines.append(
@@ -567,7 +579,7 @@ def format_summary(result: Run, summary: dict | None = None) -> str:
         lines.append(f"tracking a cart step to {tc['reference']:g} m:")
         for name, row in tc["methods"].items():
             lines.append(
-                f"  {name:<36} cart moves {row['first_move']}, final x = {row['final_x']:.4g} m, "
+                f"  {name:<36} cart first moves {row['first_move']}, final x = {row['final_x']:.4g} m, "
                 f"steady-state error {row['steady_state_error']:.3g} m"
             )
     if "max_sample_time" in s:
