@@ -168,18 +168,25 @@ def test_the_lqr_gain_quoted_is_the_one_on_the_printed_matrices():
 
 
 def test_the_swing_up_figures_are_the_shipped_runs():
+    """The README's intro and the design guide's swing-up paragraph, each to the digits it prints."""
     from invpend.app import runner, scenarios
 
     sc = scenarios.load("swing-up")
     s = runner.run(sc).summary()["swing_up"]
-    line = " ".join(_section(README, "invpend").split())  # the intro, as one line
-    _check("the hand-over time", _quoted(line, r"hand-over to LQR at ([0-9.]+) s"), s["handover"]["time"], ".2f")
-    _check("the time to upright", _quoted(line, r"0\.05 rad from ([0-9.]+) s"), s["swing_up_time"], ".2f")
     assert s["upright_band_rad"] == 0.05
-    _check("the peak force", _quoted(line, r"peak force ([0-9.]+) N"), s["peak_force"], ".2f")
-    _check(
-        "the peak cart excursion", _quoted(line, r"peak cart excursion ([0-9.]+) m"), s["peak_cart_excursion"], ".2f"
-    )
+    design = (ROOT / "docs" / "guide" / "design.md").read_text(encoding="utf-8")
+    for where, text in (("README", _section(README, "invpend")), ("design.md", _section(design, "Swing-up"))):
+        line = " ".join(text.split())
+        for what, pattern, value in (
+            ("the hand-over time", r"hand-over (?:to LQR )?at ([0-9.]+) s", s["handover"]["time"]),
+            ("the time to upright", r"0\.05 rad from ([0-9.]+) s", s["swing_up_time"]),
+            ("the peak force", r"peak force ([0-9.]+) N", s["peak_force"]),
+            ("the peak cart excursion", r"peak cart excursion ([0-9.]+) m", s["peak_cart_excursion"]),
+        ):
+            quoted = _quoted(line, pattern)
+            digits = len(quoted.split(".")[1]) if "." in quoted else 0
+            _check(f"{where}: {what}", quoted, value, f".{digits}f")
+    line = " ".join(_section(README, "invpend").split())
     _check("the motor", _quoted(line, r"with a ([0-9.]+) N motor"), s["force_limit"], "g")
     _check("the track", _quoted(line, r"on a ±([0-9.]+) m track"), s["track_limit"], "g")
 
@@ -191,6 +198,9 @@ def test_the_pid_cart_drift_is_the_final_value_theorems():
     p = preset("problem4-pid")  # the parameters seed 001's PID code uses
     x = -p.g / (PID().ki - p.b * p.g)  # x(inf) after a unit impulse: lim s->0 of s * X(s)
     _check("the PID's cart drift", _quoted(README, r"creeps to\s+([−\-0-9.]+) m").replace("−", "-"), x, ".0f")
+    design = (ROOT / "docs" / "guide" / "design.md").read_text(encoding="utf-8")
+    quoted = _quoted(design, r"the cart creeps to x = −g/\(Ki − b g\) = ([−\-0-9.]+) m").replace("−", "-")
+    _check("design.md: the PID's cart drift", quoted, x, ".0f")
 
 
 def test_the_largest_stable_sample_time_is_computed():
@@ -199,8 +209,13 @@ def test_the_largest_stable_sample_time_is_computed():
     from invpend.params import preset
 
     sys = linearize(preset("problem4"))
-    ts = digital.max_sample_time(sys, lqr(sys).K)
+    K = lqr(sys).K
+    ts = digital.max_sample_time(sys, K)
     _check("the largest stable Ts", _quoted(README, r"up to Ts = ([0-9.]+) ms"), 1e3 * ts, ".1f")
+    design = " ".join((ROOT / "docs" / "guide" / "design.md").read_text(encoding="utf-8").split())
+    _check("design.md: the largest Ts", _quoted(design, r"([0-9.]+) ms for Problem 4's LQR"), 1e3 * ts, ".1f")
+    delayed = 1e3 * digital.max_sample_time(sys, K, delay=True)
+    _check("design.md: with a delay", _quoted(design, r"([0-9.]+) ms with one sample of delay"), delayed, ".1f")
 
 
 def test_the_command_comments_are_what_the_commands_compute():
