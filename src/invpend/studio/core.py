@@ -377,7 +377,7 @@ def gains_text(scenario, fmt: str) -> str:
     """
     import json
 
-    from ..files import export
+    from ..writers import export
 
     data = export.gains(scenario)
     return export.c_header(data) if fmt == "c" else json.dumps(data, indent=2) + "\n"
