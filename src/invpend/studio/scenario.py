@@ -184,6 +184,9 @@ def scenario_data(s: Settings) -> dict:
         elif s.observer == "place":
             poles = _numbers(s.observer_poles, "observer", "observer poles", 4, complex_ok=True)
             ctrl["observer"] = {"type": "place", "poles": [[p.real, p.imag] for p in poles]}
+    if s.controller == "place" and any(p[0] > 0 for p in ctrl["poles"] + ctrl.get("observer", {}).get("poles", [])):
+        # the page studies an unstable design (drawn with its poles and verdict), which a file must ask for
+        ctrl["allow_unstable"] = True
     data: dict = {
         "name": "studio",
         "description": "designed in invpend studio",
