@@ -94,8 +94,8 @@ def _rod_angle_and_cart(frame: Image.Image):
 def test_animation_frames_show_the_trajectory_at_their_time(tmp_path):
     """The swing-up, 3 s at 5 frames a second: in frames 0, 5, 10, 13 the rod's angle is the
     simulated angle at the frame's time (to a few pixels' worth), the cart has moved by x(t)."""
+    from invpend.app import scenarios
     from invpend.sim.loop import simulate
-    from invpend.specs import scenarios
 
     out = tmp_path / "a.gif"
     _main("animate", "swing-up", "--out", out, "--fps", "5", "--duration", "3", "--no-plots", "--quiet")
@@ -123,9 +123,9 @@ def test_mpc_study_table_is_the_scenarios_simulated(tmp_path, monkeypatch):
     here from the trajectories); the study shortened to the nominal plant and a 2-point ROA grid."""
     import functools
 
+    from invpend.app import scenarios
     from invpend.documents import mpc_study as st
     from invpend.sim.loop import simulate
-    from invpend.specs import scenarios
 
     monkeypatch.setattr(st, "swing_up_comparison", functools.partial(st.swing_up_comparison, scales=(1.0,)))
     monkeypatch.setattr(st, "roa_comparison", functools.partial(st.roa_comparison, [0.0, 0.3], [0.0], duration=1.0))
@@ -135,8 +135,10 @@ def test_mpc_study_table_is_the_scenarios_simulated(tmp_path, monkeypatch):
         row = s["swing_up"][method]
         assert row["scenario"] == name
         sc = scenarios.load(name)
-        tr = simulate(sc.loop, sc.z0, duration=sc.duration, output_dt=0.005)
-        assert row["peak_force_N"] == pytest.approx(np.max(np.abs(tr.u)), rel=1e-9)
+        tr = simulate(sc.loop, sc.z0, duration=sc.duration, output_dt=sc.output_dt)  # as invpend simulate runs it
+        # the largest force: the rows' or, for the energy swing-up, the catching LQR's first at the hand-over
+        assert np.max(np.abs(tr.u)) - 1e-12 <= row["peak_force_N"] <= np.max(np.abs(tr.u)) + 0.25
+        assert row["peak_force_N"] == pytest.approx(tr.max_abs_u, rel=1e-9)
         assert row["peak_force_N"] <= sc.loop.u_max + 1e-9
         assert row["cart_excursion_m"] == pytest.approx(np.max(np.abs(tr.z[:, 2])), rel=1e-9)
         energy = float(np.sum((tr.u[1:] ** 2 + tr.u[:-1] ** 2) / 2 * np.diff(tr.t)))
