@@ -40,6 +40,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "ScenarioSpec",
+    "from_spec",
     "load",
     "package_files",
     "parse",
@@ -157,7 +158,18 @@ def spec(data: dict, *, name: str = "scenario") -> ScenarioSpec:
 
 
 def from_spec(s: ScenarioSpec) -> Scenario:
-    """Design the controller of ``s`` and assemble its loop."""
+    """Design the controller of ``s`` and assemble its loop.
+
+    Parameters
+    ----------
+    s : ScenarioSpec
+        A validated scenario spec.
+
+    Returns
+    -------
+    Scenario
+        The spec with its controller, design record and loop.
+    """
     from ..design.build import build  # python-control: paid by what designs, not by what lists
     from ..sim.blocks import Disturbance, Loop, SwingUp
 

@@ -3,7 +3,7 @@
 The first run after an install (or an edit of the engine) compiles the compiled parts with
 numba: ``invpend simulate lqr`` was silent for 12 of its 17 s, the first Gymnasium steps for
 8 s.  Where a compiled function is first called, :func:`load_or_say` loads it from numba's
-cache (:func:`invpend._compat.numba_internals.load_cached`) and, when the cache has nothing for the
+cache (``invpend._compat.numba_internals.load_cached``) and, when the cache has nothing for the
 arguments, says once per process what is being compiled and about how long it takes.
 """
 

@@ -1,6 +1,6 @@
 """The DOP853 tableau (Hairer, Norsett and Wanner's explicit Runge-Kutta method of order 8 with its
 5th- and 3rd-order error estimators): its coefficients, written once.  :mod:`invpend.sim.rkgen`
-writes the stage code from them (:mod:`invpend.sim._rk_stages`); :mod:`invpend.sim.dop853`
+writes the stage code from them (``invpend/sim/_rk_stages.py``); :mod:`invpend.sim.dop853`
 steps with it.
 """
 

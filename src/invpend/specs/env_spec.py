@@ -231,6 +231,7 @@ class GymnasiumEnvSpec(EnvSpec):
         return data
 
 
+#: the options' spec of each task, by its name in the environment ids
 ENV_SPECS: dict[str, type[EnvSpec]] = {"balance": BalanceEnvSpec, "swingup": SwingUpEnvSpec,
                                        "gymnasium": GymnasiumEnvSpec}  # fmt: skip
 

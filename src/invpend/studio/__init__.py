@@ -41,7 +41,7 @@ def initial_settings(scenario: str | None):
     invpend.studio.core.Settings
         The inputs.
     list of str
-        What of the scenario the page leaves out, each with why (:func:`invpend.studio.core.not_shown`).
+        What of the scenario the page leaves out, each with why (:func:`invpend.studio.scenario.not_shown`).
     """
     from . import core
 

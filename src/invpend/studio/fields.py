@@ -186,7 +186,7 @@ BY_NAME = {f.name: f for f in FIELDS}
 
 _MOTOR = _shipped_motor()
 #: the page's inputs of its own, with their defaults: a ramp's duration (the page writes a ramp as the
-#: reference's steps, :func:`invpend.studio.core.reference_steps`)
+#: reference's steps, :func:`invpend.studio.scenario.reference_steps`)
 PAGE_ONLY = {"ref_ramp": 2.0}
 #: the page's values of the fields the spec requires (no default there)
 REQUIRED_START = {
