@@ -25,7 +25,7 @@ ROLE = {
     "design": "core",
     "sim": "core",
     "app": "application",
-    "tune": "application",
+    "tuning": "application",
     "envs": "users",
     "identify": "users",
     "plotting": "users",
