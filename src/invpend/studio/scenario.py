@@ -117,6 +117,13 @@ def _pid_table(kp, ki, kd, tau) -> dict:
     return {"kp": float(kp), "ki": float(ki), "kd": float(kd), "tau": float(tau)}
 
 
+def _asks_for_unstable(ctrl: dict) -> dict:
+    """``allow_unstable = true`` where a placed pole lies in the right half-plane: the page studies an
+    unstable design (drawn with its poles and verdict), which a scenario file must ask for."""
+    poles = ctrl["poles"] + ctrl.get("observer", {}).get("poles", [])
+    return {"allow_unstable": True} if any(re > 0 for re, _ in poles) else {}
+
+
 def scenario_data(s: Settings) -> dict:
     """The scenario (documented TOML format, README "A scenario file") the page shows.
 
@@ -184,9 +191,7 @@ def scenario_data(s: Settings) -> dict:
         elif s.observer == "place":
             poles = _numbers(s.observer_poles, "observer", "observer poles", 4, complex_ok=True)
             ctrl["observer"] = {"type": "place", "poles": [[p.real, p.imag] for p in poles]}
-    if s.controller == "place" and any(p[0] > 0 for p in ctrl["poles"] + ctrl.get("observer", {}).get("poles", [])):
-        # the page studies an unstable design (drawn with its poles and verdict), which a file must ask for
-        ctrl["allow_unstable"] = True
+    ctrl |= _asks_for_unstable(ctrl) if s.controller == "place" else {}
     data: dict = {
         "name": "studio",
         "description": "designed in invpend studio",
