@@ -128,7 +128,7 @@ def pole_figure(result):
     samples = []
     for row in p.plants[1:400]:
         lin = lm.matrices(Params(**dict(zip(PARAMETER_NAMES, map(float, row)))), input=p.input, motor=p.motor)
-        samples.append(linear.loops([ctrl], np.asarray(lin.A), np.asarray(lin.B)))
+        samples.append(linear.loops([ctrl], np.asarray(lin.A), np.asarray(lin.B), p.sample_time))
     nominal = result.scenario_poles()
     fig = _figure(figsize=(7.0, 5.6))
     ax = fig.add_subplot()
@@ -136,7 +136,7 @@ def pole_figure(result):
         Aol = np.concatenate([s[0] for s in samples])
         Bol = np.concatenate([s[1] for s in samples])
         K = np.concatenate([s[2] for s in samples])
-        w, seen = linear.poles(Aol, Bol, K)
+        w, seen = linear.poles(Aol, Bol, K, p.sample_time)
         w = w[seen]
         ax.plot(w.real, w.imag, ".", color="0.55", markersize=3, label=f"{len(samples)} plant samples")
     ax.plot(nominal.real, nominal.imag, "x", color="#1f77b4", markersize=9, mew=2, label="nominal plant")

@@ -20,7 +20,7 @@ from ..params import Motor
 from ..sim import batch
 from . import linear
 from .measures import measures
-from .problem import Problem
+from .problem import Problem, RequirementError
 
 #: the search's output grid: at least SEARCH_OUTPUTS samples a run, SEARCH_DT [s] apart or closer
 #: (never finer than the scenario's own); the finalists are checked on the scenario's grid
@@ -140,6 +140,11 @@ class Runs:
         The time-domain requirements measured on the scenario's runs.
     req : invpend.specs.tune_spec.Requirements
         Their signals.
+    sample_time : float or None
+        A sampled controller's Ts [s] (the linear MPC: its runs go through the Python sampled
+        loop, :mod:`invpend.tuning.sampled`); None for the batch engine.
+    cache : dict
+        The sampled runs already made (the finalists' check on the search's own grid repeats them).
     """
 
     duration: float
@@ -155,6 +160,8 @@ class Runs:
     z0: np.ndarray
     names: tuple
     req: object
+    sample_time: float | None = None
+    cache: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     def simulate(self, ctrls, plants, z0, n_out=None):
         """The runs of ``ctrls``, each on every plant row.
@@ -175,6 +182,10 @@ class Runs:
         invpend.sim.batch.BatchResult
             Runs ordered controller by controller, plants inside.
         """
+        if self.sample_time is not None:
+            from . import sampled
+
+            return sampled.simulate(self, ctrls, plants, z0, n_out or self.n_out)
         S = plants.shape[0]
         return batch.simulate_many(
             [c for c in ctrls for _ in range(S)],
@@ -261,12 +272,20 @@ class Evaluator:
         self.reqs = requirements(s.requirements)
         names = [n for n in s.requirements.names() if n not in ("catch",) and n not in _LINEAR_NAMES]
         T = s.simulation.duration
-        # the search's output grid (SEARCH_OUTPUTS, SEARCH_DT), never finer than the scenario's own
-        n_out = int(min(round(T / s.simulation.output_dt) + 1, max(SEARCH_OUTPUTS, round(T / SEARCH_DT) + 1)))
+        self.fine_n_out = int(round(T / s.simulation.output_dt) + 1)
+        # the search's output grid (SEARCH_OUTPUTS, SEARCH_DT), never finer than the scenario's own; a
+        # sampled controller's runs pay per sub-step, not per output: they search on the scenario's own
+        n_out = int(min(self.fine_n_out, max(SEARCH_OUTPUTS, round(T / SEARCH_DT) + 1)))
+        if problem.sample_time is not None:
+            n_out = self.fine_n_out
+            if client is not None:
+                raise RequirementError(
+                    "--scheduler: the linear MPC's runs are Python sampled loops (an OSQP workspace each), run "
+                    "here, not on Dask"
+                )
         self.runs = Runs(T, n_out, s.u_max(), s.theta_limit(), s.x_limit(), s.plant.input, problem.motor,
                          s.simulation.rtol, s.simulation.atol, problem.reference, problem.z0, tuple(names),
-                         s.requirements)  # fmt: skip
-        self.fine_n_out = int(round(T / s.simulation.output_dt) + 1)
+                         s.requirements, problem.sample_time)  # fmt: skip
         lin = linear_models.matrices(problem.nominal, input=s.plant.input, motor=problem.motor)
         self.A, self.B = np.asarray(lin.A), np.asarray(lin.B)
         self.evaluations = 0
@@ -293,8 +312,9 @@ class Evaluator:
             out[k] = np.full(P, np.nan)
         for nc in sorted({c.n_states for c in ctrls if c is not None}):
             idx = [i for i, c in enumerate(ctrls) if c is not None and c.n_states == nc]
-            Aol, Bol, K = linear.loops([ctrls[i] for i in idx], self.A, self.B)
-            p, seen = linear.poles(Aol, Bol, K)
+            Ts = self.problem.sample_time
+            Aol, Bol, K = linear.loops([ctrls[i] for i in idx], self.A, self.B, Ts)
+            p, seen = linear.poles(Aol, Bol, K, Ts)
             rate = np.where(seen, p.real, -np.inf).max(axis=1)
             stable = rate < 0
             out["rate"][idx] = rate
@@ -305,7 +325,7 @@ class Evaluator:
                 out["damping"][idx] = linear.damping(p, seen)
             if {"gain_margin_db", "phase_margin_deg", "delay_margin"} & set(lin) and stable.any():
                 s = np.flatnonzero(stable)
-                m = linear.margins(Aol[s], Bol[s], K[s])
+                m = linear.margins(Aol[s], Bol[s], K[s], Ts)
                 for k in ("gain_margin_db", "phase_margin_deg", "delay_margin"):
                     if k in lin:
                         out[k][np.asarray(idx)[s]] = m[k]
@@ -368,18 +388,28 @@ class Evaluator:
 
         In the search, with the quantile 1, the first plants (the nominal and the box's corners, where
         a worst case usually is) are run first: a candidate that fails there fails on all of them
-        and is not run on the rest (its values are those of the first plants)."""
+        and is not run on the rest (its values are those of the plants it ran on).  A sampled
+        controller's runs (the MPC's, a QP a sample) go one plant at a time, each candidate stopping at
+        its first failure."""
         plants = self.problem.plants
         S, r = plants.shape[0], self.problem.requirements.robust
-        first = S if final or r.quantile < 1.0 else min(S, self.problem.first_plants)
-        m = self._per_plant(ctrls, plants[:first], final)
+        if final or r.quantile < 1.0:
+            stages = [S]
+        elif self.problem.sample_time is not None:
+            stages = list(range(1, S + 1))
+        else:
+            stages = sorted({min(S, self.problem.first_plants), S})
+        m = self._per_plant(ctrls, plants[: stages[0]], final)
         agg = self._aggregate(m)
-        if first == S:
-            return agg
-        go = np.flatnonzero(self._passes(agg))
-        if go.size:
-            rest = self._per_plant([ctrls[i] for i in go], plants[first:], final)
-            both = self._aggregate({k: np.concatenate([m[k][go], rest[k]], axis=1) for k in rest})
+        go = np.arange(len(ctrls))
+        for lo, hi in zip(stages[:-1], stages[1:]):
+            keep = self._passes({k: v[go] for k, v in agg.items()})
+            go = go[keep]
+            if not go.size:
+                break
+            rest = self._per_plant([ctrls[i] for i in go], plants[lo:hi], final)
+            m = {k: np.concatenate([m[k][keep], rest[k]], axis=1) for k in rest}
+            both = self._aggregate(m)
             for k in agg:
                 agg[k][go] = both[k]
         return agg

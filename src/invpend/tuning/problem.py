@@ -23,7 +23,10 @@ from ..specs.scenario_spec import ScenarioSpec
 from ..specs.tune_spec import TuneSpec, free_paths
 
 #: the controllers the batch engine runs (continuous LTI blocks on the full state)
-TUNABLE = ("pid", "double-pid", "lqr", "place", "gain")
+CONTINUOUS = ("pid", "double-pid", "lqr", "place", "gain")
+#: the sampled controllers the Python sampled loop runs (:mod:`invpend.tuning.sampled`)
+SAMPLED = ("mpc",)
+TUNABLE = CONTINUOUS + SAMPLED
 #: significant digits of a tuned value (what tuned.toml writes, and what is verified)
 DIGITS = 6
 
@@ -46,6 +49,8 @@ class Free:
         The search interval, in the key's unit.
     log : bool
         Searched on the log10 of the absolute value (both ends of one sign).
+    integer : bool
+        An integer key (the MPC's horizon): searched linearly on whole numbers.
     """
 
     name: str
@@ -53,6 +58,7 @@ class Free:
     low: float
     high: float
     log: bool
+    integer: bool = False
 
     @property
     def sign(self) -> float:
@@ -74,6 +80,8 @@ class Free:
         y : float
             The search coordinate.
         """
+        if self.integer:
+            return int(round(float(y)))
         v = self.sign * 10.0**y if self.log else float(y)
         return float(f"{v:.{DIGITS}g}")
 
@@ -111,6 +119,11 @@ class Problem:
     reference: float
     #: the plants run first in the search (the nominal and the box's corners)
     first_plants: int = 1
+
+    @property
+    def sample_time(self) -> float | None:
+        """The sampled controller's Ts [s] (the linear MPC), None for a continuous one."""
+        return self.spec.sampling.time if self.spec.controller.type in SAMPLED else None
 
     @property
     def requirements(self):
@@ -272,10 +285,14 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
     if kind not in TUNABLE:
         raise RequirementError(
             f"controller type {kind!r} cannot be tuned here: the batch engine runs continuous LTI controllers "
-            f"({', '.join(TUNABLE)}); its requirements (margins of an optimiser) are not computable"
+            f"({', '.join(CONTINUOUS)}) and the Python sampled loop the linear MPC ('mpc'); its requirements "
+            f"(margins of an optimiser) are not computable"
         )
-    if spec.sampling.time is not None or getattr(spec.controller, "discrete", False):
+    sampled = kind in SAMPLED
+    if not sampled and (spec.sampling.time is not None or getattr(spec.controller, "discrete", False)):
         raise RequirementError("tune runs continuous controllers on the batch engine: drop sampling.time")
+    if sampled and spec.sampling.delay:
+        raise RequirementError("tune runs the linear MPC without a computation delay: drop sampling.delay")
     if spec.disturbance or any(spec.noise.std()):
         raise RequirementError("tune runs without disturbances and noise: drop the [[disturbance]] and [noise] tables")
     if spec.plant.model != "nonlinear":
@@ -284,7 +301,16 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
     if len(steps) != 1 or steps[0][0] != 0.0:
         raise RequirementError("tune runs a constant reference: reference.x (a step at t = 0 from initial.x)")
     free = []
+    c = spec.controller.model_dump()
     for name, path, lo, hi in free_paths(spec):
+        current = c
+        for key in path:
+            current = current[key] if isinstance(current, dict) else None
+        if isinstance(current, int) and not isinstance(current, bool):  # an integer key: whole numbers
+            if lo != round(lo) or hi != round(hi):
+                raise RequirementError(f"tune.bounds.{name}: controller.{name} is an integer: give whole-number bounds")
+            free.append(Free(name, path, lo, hi, False, True))
+            continue
         log = (lo > 0 and hi > 0) or (lo < 0 and hi < 0)
         free.append(Free(name, path, lo, hi, log))
     nominal = spec.plant.params()

@@ -103,13 +103,15 @@ class TuneResult:
         }  # fmt: skip
 
     def scenario_poles(self) -> np.ndarray:
-        """The tuned loop's closed-loop poles on the nominal plant's linear model [1/s] (those the motion shows)."""
+        """The tuned loop's closed-loop poles on the nominal plant's linear model [1/s] (those the motion shows;
+        a linear MPC's unconstrained law in z, as the equivalent s-plane poles ln(z) / Ts)."""
         from ..models import linear as lm
         from . import linear
 
         lin = lm.matrices(self.problem.nominal, input=self.problem.input, motor=self.problem.motor)
-        Aol, Bol, K = linear.loops([self.scenario.loop.controller], np.asarray(lin.A), np.asarray(lin.B))
-        w, seen = linear.poles(Aol, Bol, K)
+        Ts = self.problem.sample_time
+        Aol, Bol, K = linear.loops([self.scenario.loop.controller], np.asarray(lin.A), np.asarray(lin.B), Ts)
+        w, seen = linear.poles(Aol, Bol, K, Ts)
         return w[0][seen[0]]
 
     def text(self) -> str:

@@ -122,6 +122,7 @@ def search(problem: Problem, *, seed: int | None = None, client=None, progress=N
         init="latinhypercube",
         x0=problem.start(),
         callback=generation,
+        integrality=[f.integer for f in problem.free] if any(f.integer for f in problem.free) else None,
     )
     order = np.argsort(res.population_energies, kind="stable")[:FINALISTS]
     finalists = res.population[order]
