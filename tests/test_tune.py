@@ -21,7 +21,7 @@ from scipy.integrate import solve_ivp
 from invpend.cli import main
 from invpend.params import preset
 
-SHIPPED = ("tune-double-pid", "tune-lqr-track")
+SHIPPED = ("tune-double-pid", "tune-lqr-track", "tune-mpc")
 
 
 def _tune(tmp: Path, spec, *more) -> tuple[int, dict, Path]:
@@ -134,14 +134,22 @@ def _check(req: dict, scenario: dict, t, th, x, u, stopped, final):
     out = {}
     r = scenario.get("reference", {}).get("x", 0.0)
     x0 = scenario.get("initial", {}).get("x", 0.0)
-    step = r - x0
+    th0 = scenario.get("initial", {}).get("theta", 0.0)
+    # (samples, target, step) of a signal: the cart's step to r, or the angle's return from theta0 to 0
+    signal = {"x": (x, r, r - x0), "theta": (th, 0.0, -th0)}
     if "settling_time" in req:
-        outside = np.flatnonzero(np.abs(x - r) > 0.02 * abs(step))
+        y, target, step = signal[req["settling_time"].get("signal", "x")]
+        outside = np.flatnonzero(np.abs(y - target) > 0.02 * abs(step))
         ts = t[outside[-1] + 1] if outside.size and outside[-1] + 1 < t.size else (0.0 if not outside.size else np.inf)
-        out["settling_time"] = (ts, req["settling_time"]["max"], ts <= req["settling_time"]["max"])
+        out["settling_time"] = (ts, req["settling_time"]["max"], ts <= req["settling_time"]["max"] and not stopped)
     if "overshoot" in req:
-        os = max(0.0, 100 * np.max((x - r) * np.sign(step)) / abs(step))
+        y, target, step = signal[req["overshoot"].get("signal", "x")]
+        os = max(0.0, 100 * np.max((y - target) * np.sign(step)) / abs(step))
         out["overshoot"] = (os, req["overshoot"]["max"], os <= req["overshoot"]["max"])
+    if "steady_state_error" in req:
+        y, target, _ = signal[req["steady_state_error"].get("signal", "x")]
+        e = abs(y[-1] - target)
+        out["steady_state_error"] = (e, req["steady_state_error"]["max"], e <= req["steady_state_error"]["max"])
     for sig, col in (("theta", th), ("x", x), ("u", u)):
         b = req.get("max_abs", {}).get(sig)
         if b is not None:
@@ -151,6 +159,112 @@ def _check(req: dict, scenario: dict, t, th, x, u, stopped, final):
         caught = not stopped and abs(final[0]) < 1e-2 and abs(final[1]) < 1e-2 and abs(final[3]) < 0.05
         out["catch"] = (caught, req["catch"], caught)
     return out
+
+
+# ---- the linear MPC, written again: its QP condensed and solved by OSQP here, a plain ZOH loop ----
+
+
+def _zoh(p: dict, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg import expm
+
+    A, B = _linear(p)
+    E = expm(np.block([[A, B], [np.zeros((1, 5))]]) * Ts)
+    return E[:4, :4], E[:4, 4:]
+
+
+def _mpc_gain(scenario: dict) -> np.ndarray:
+    """The MPC's unconstrained law u = -K e: the discrete LQR of this file's ZOH model (scipy's DARE)."""
+    from scipy.linalg import solve_discrete_are
+
+    c = scenario["controller"]
+    Phi, Gam = _zoh(_params(scenario), scenario["sampling"]["time"])
+    Q, R = np.diag(c["q_diag"]), np.array([[c["r"]]])
+    P = solve_discrete_are(Phi, Gam, Q, R)
+    return np.linalg.solve(R + Gam.T @ P @ Gam, Gam.T @ P @ Phi).ravel()
+
+
+def _mpc_law(scenario: dict):
+    """First move of min sum_{k<N} e'Qe + R u^2 + e_N'P e_N + sum_k (100 s_k + 100 s_k^2), |u| <= u_max,
+    |x_k| <= x_max + s_k (k = 1..N), condensed on u and s (the library builds the sparse form)."""
+    import osqp
+    import scipy.sparse as sp
+    from scipy.linalg import solve_discrete_are
+
+    c = scenario["controller"]
+    N, Ts = c["horizon"], scenario["sampling"]["time"]
+    Phi, Gam = _zoh(_params(scenario), Ts)
+    Q, R = np.diag(c["q_diag"]), c["r"]
+    P = solve_discrete_are(Phi, Gam, Q, np.array([[R]]))
+    u_max, x_max = scenario["actuator"]["max_force"], c.get("x_max", scenario["limits"]["x"])
+    F = np.array([np.linalg.matrix_power(Phi, k + 1) for k in range(N)])  # e_{k+1} = F_k e0 + G_k u
+    G = np.zeros((N, 4, N))
+    for k in range(N):
+        for j in range(k + 1):
+            G[k, :, j] = (np.linalg.matrix_power(Phi, k - j) @ Gam)[:, 0]
+    W = [Q] * (N - 1) + [P]
+    H = sum(G[k].T @ W[k] @ G[k] for k in range(N)) + R * np.eye(N)
+    Gx = G[:, 2, :]  # the predicted cart positions' rows
+    Hfull = sp.csc_matrix(np.block([[2 * H, np.zeros((N, N))], [np.zeros((N, N)), 200.0 * np.eye(N)]]))
+    I, Z = np.eye(N), np.zeros((N, N))
+    Acon = sp.csc_matrix(np.block([[I, Z], [Gx, -I], [Gx, I], [Z, I]]))
+    big = 1e20
+
+    def vectors(e0):
+        q = np.concatenate([2 * sum(G[k].T @ W[k] @ (F[k] @ e0) for k in range(N)), np.full(N, 100.0)])
+        xf = F[:, 2, :] @ e0
+        lo = np.concatenate([np.full(N, -u_max), np.full(N, -big), -x_max - xf, np.zeros(N)])
+        hi = np.concatenate([np.full(N, u_max), x_max - xf, np.full(N, big), np.full(N, big)])
+        return q, lo, hi
+
+    solver = osqp.OSQP()
+    solver.setup(sp.triu(Hfull, format="csc"), *vectors(np.zeros(4))[:1], Acon, *vectors(np.zeros(4))[1:],
+                 eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=200000, verbose=False)  # fmt: skip
+
+    def law(e0):
+        q, lo, hi = vectors(e0)
+        solver.update(q=q, l=lo, u=hi)
+        res = solver.solve(raise_error=False)
+        assert res.info.status in ("solved", "solved inaccurate"), res.info.status
+        return float(res.x[0])
+
+    return law
+
+
+def _run_mpc_independent(p: dict, scenario: dict, duration: float):
+    """The tuned MPC on plant ``p``: sample, solve, clip, hold; solve_ivp between samples (5 outputs each)."""
+    Ts, u_max = scenario["sampling"]["time"], scenario["actuator"]["max_force"]
+    x_lim, r = scenario["limits"]["x"], scenario.get("reference", {}).get("x", 0.0)
+    z = np.array([scenario.get("initial", {}).get(k, 0.0) for k in ("theta", "theta_dot", "x", "x_dot")])
+    law, f = _mpc_law(scenario), _rhs(p, None)
+
+    def leaves(t, y):
+        return x_lim - abs(y[2])
+
+    leaves.terminal = True
+    T, TH, X, U = [], [], [], []
+    stopped = False
+    for k in range(int(round(duration / Ts))):
+        u = max(-u_max, min(u_max, law(z - [0.0, 0.0, r, 0.0])))
+
+        def rhs(t, y, u=u):
+            thdd, xdd = f(y[0], y[1], y[3], u)
+            return [y[1], thdd, y[3], xdd]
+
+        t0 = k * Ts
+        sol = solve_ivp(rhs, (t0, t0 + Ts), z, method="DOP853", rtol=1e-10, atol=1e-12, events=leaves,
+                        t_eval=np.linspace(t0, t0 + Ts, 6))  # fmt: skip
+        n = min(5, sol.t.size)  # the sample's own outputs; its end is the next sample's start
+        T += list(sol.t[:n])
+        TH += list(sol.y[0, :n])
+        X += list(sol.y[2, :n])
+        U += [u] * n
+        if sol.status == 1:
+            stopped, z = True, sol.y_events[0][0]
+            break
+        z = sol.y[:, -1]
+    if not stopped:
+        T, TH, X, U = T + [duration], TH + [z[0]], X + [z[2]], U + [U[-1]]
+    return np.array(T), np.array(TH), np.array(X), np.array(U), stopped, z
 
 
 # ---- the shipped sheets ----------------------------------------------------------------------
@@ -185,16 +299,19 @@ def test_the_tuned_design_meets_every_requirement_in_invpend_simulate(shipped, t
 
 
 def test_the_tuned_design_meets_the_sheet_on_fresh_plants_in_an_independent_solve_ivp(shipped):
-    """The controller written again here (PID sums, or K from scipy's Riccati solve of this file's
-    own linearisation), run by solve_ivp on plants drawn with another seed within the same spread."""
+    """The controller written again here (PID sums, K from scipy's Riccati solve of this file's own
+    linearisation, or the MPC's QP condensed here and solved by OSQP in a ZOH loop), run by
+    solve_ivp on plants drawn with another seed within the same spread."""
     name, _, _, out = shipped
     sheet = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())
     scenario = tomllib.loads((out / "tuned.toml").read_text())
     req = sheet["requirements"]
     spread = req.get("robust", {}).get("spread", {})
     T = scenario["simulation"]["duration"]
-    for p in _draws(_params(scenario), spread, 6, seed=20261224):
-        t, th, x, u, stopped, final = _run_independent(p, scenario, T)
+    mpc = scenario["controller"]["type"] == "mpc"  # a QP a sample, solved here: fewer plants
+    for p in _draws(_params(scenario), spread, 3 if mpc else 6, seed=20261224):
+        run = _run_mpc_independent if mpc else _run_independent
+        t, th, x, u, stopped, final = run(p, scenario, T)
         verdict = _check(req, scenario, t, th, x, u, stopped, final)
         assert all(met for _, _, met in verdict.values()), (p, verdict)
 
@@ -208,6 +325,15 @@ def test_the_margins_agree_with_python_control(shipped):
     got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
     sc = scenarios.load(out / "tuned.toml")
     c = sc.loop.controller
+    if sc.design.type == "mpc":  # no margin in its sheet: the summary's poles are its unconstrained law's
+        scenario = tomllib.loads((out / "tuned.toml").read_text())
+        K = _mpc_gain(scenario)
+        Phi, Gam = _zoh(_params(scenario), scenario["sampling"]["time"])
+        z = np.linalg.eigvals(Phi - Gam @ K[None, :])
+        want = np.sort_complex(np.log(z.astype(complex)) / scenario["sampling"]["time"])
+        got = np.sort_complex(np.array([complex(*p) for p in summary["closed_loop_poles"]]))
+        np.testing.assert_allclose(got, want, rtol=1e-6)
+        return
     plant = control.ss(*_linear(sc.loop.params.as_dict())[:2], np.eye(4), np.zeros((4, 1)))
     nc = c.n_states
     if "phase_margin_deg" not in got:  # a sheet without margins (the LQR one): Kalman's closed-form guarantee
@@ -228,6 +354,67 @@ def test_q_equal_to_identity_misses_the_lqr_track_sheet(tmp_path):
     scenario["controller"] = {"type": "lqr", "q_diag": [1.0, 1.0, 1.0, 1.0], "r": 1.0}
     t, th, x, u, stopped, final = _run_independent(_params(scenario), scenario, scenario["simulation"]["duration"])
     assert stopped and abs(final[2]) == pytest.approx(0.3, abs=1e-9)  # solve_ivp's terminal event: |x| = 0.3
+
+
+def _mpc_sheet(**tune) -> dict:
+    sheet = tomllib.loads(Path("src/invpend/data/tune/tune-mpc.toml").read_text())
+    sheet["tune"] |= tune
+    return sheet
+
+
+def test_the_shipped_mpc_weights_miss_the_mpc_sheet():
+    """What tune-mpc is for: mpc-constrained's weights (its start) leave the track on the heavier cart
+    (+10 % M), in this file's own MPC and plant."""
+    sheet = _mpc_sheet()
+    scenario = {k: v for k, v in sheet.items() if k not in ("tune", "requirements")}
+    shipped = tomllib.loads(Path("src/invpend/data/scenarios/mpc-constrained.toml").read_text())["controller"]
+    assert all(scenario["controller"][k] == shipped[k] for k in ("q_diag", "r", "horizon", "x_max"))
+    heavy = _params(scenario) | {"M": 1.1 * _params(scenario)["M"]}
+    *_, stopped, final = _run_mpc_independent(heavy, scenario, scenario["simulation"]["duration"])
+    assert stopped and abs(final[2]) == pytest.approx(0.3, abs=1e-9)
+
+
+def test_the_mpc_margins_and_damping_are_its_unconstrained_law_against_python_control():
+    """Margins and damping of the MPC: its unconstrained law (the discrete LQR with the DARE terminal
+    cost, K from scipy here) on this file's ZOH model, L(z) = K (zI - Phi)^-1 Gamma, by python-control."""
+    import control
+
+    from invpend.tuning import problem as pm
+    from invpend.tuning.evaluate import Evaluator
+
+    sheet = _mpc_sheet(objective="effort")
+    sheet["requirements"] = {"gain_margin_db": 1.0, "phase_margin_deg": 10.0, "delay_margin": 1e-3,
+                             "damping": 0.05, "robust": {"samples": 1}}  # fmt: skip
+    spec, data = pm.parse(sheet)
+    pr = pm.problem(spec, data)
+    got = {k: float(v[0]) for k, v in Evaluator(pr)(pr.start()[None]).values.items()}
+    scenario = {k: v for k, v in sheet.items() if k not in ("tune", "requirements")}
+    Ts = scenario["sampling"]["time"]
+    K = _mpc_gain(scenario)
+    Phi, Gam = _zoh(_params(scenario), Ts)
+    gm, pm_, _, _, wc, _ = control.stability_margins(control.ss(Phi, Gam, K[None, :], 0, Ts))
+    assert got["phase_margin_deg"] == pytest.approx(abs(pm_), rel=1e-4)
+    assert got["gain_margin_db"] == pytest.approx(abs(20 * math.log10(gm)), rel=1e-4)
+    assert got["delay_margin"] == pytest.approx(math.radians(abs(pm_)) / wc, rel=1e-4)
+    wn, zeta, _ = control.damp(control.ss(Phi - Gam @ K[None, :], Gam, np.eye(4), 0, Ts), doprint=False)
+    assert got["damping"] == pytest.approx(float(np.min(zeta)), rel=1e-6)
+
+
+def test_the_mpc_sheet_gives_the_same_tuned_toml_for_the_same_seed():
+    """Two tunes of the MPC sheet (cut to 10 candidates on the nominal plant) with one seed: the same bytes."""
+    import invpend
+
+    sheet = _mpc_sheet(budget=10)
+    sheet["requirements"]["robust"]["samples"] = 1
+    a, b = (invpend.tune(sheet, seed=5).tuned_toml() for _ in range(2))
+    assert a == b and "horizon = " in a
+
+
+def test_the_mpc_is_not_sent_to_dask_one_line_exit_2(tmp_path, capsys):
+    assert main(["tune", "tune-mpc", "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "linear MPC" in err and "Dask" in err
+    assert not (tmp_path / "out").exists()
 
 
 # ---- what goes wrong ------------------------------------------------------------------------

@@ -124,9 +124,11 @@ def run(args) -> int:
     spec, data = load(args.spec)
     out = Path(args.out) if args.out is not None else Path("out") / spec.name  # its own folder, as simulate's
     outputs.check_folder(out)
-    from ..tuning.problem import problem
+    from ..tuning.problem import problem, require_local
 
-    problem(spec, data)  # a requirement it cannot compute: one line now, before any work
+    pr = problem(spec, data)  # a requirement it cannot compute: one line now, before any work
+    if args.scheduler is not None:
+        require_local(pr)
     import matplotlib
 
     matplotlib.use("Agg")

@@ -20,7 +20,7 @@ from ..params import Motor
 from ..sim import batch
 from . import linear
 from .measures import measures
-from .problem import Problem, RequirementError
+from .problem import Problem, require_local
 
 #: the search's output grid: at least SEARCH_OUTPUTS samples a run, SEARCH_DT [s] apart or closer
 #: (never finer than the scenario's own); the finalists are checked on the scenario's grid
@@ -279,10 +279,7 @@ class Evaluator:
         if problem.sample_time is not None:
             n_out = self.fine_n_out
             if client is not None:
-                raise RequirementError(
-                    "--scheduler: the linear MPC's runs are Python sampled loops (an OSQP workspace each), run "
-                    "here, not on Dask"
-                )
+                require_local(problem)
         self.runs = Runs(T, n_out, s.u_max(), s.theta_limit(), s.x_limit(), s.plant.input, problem.motor,
                          s.simulation.rtol, s.simulation.atol, problem.reference, problem.z0, tuple(names),
                          s.requirements, problem.sample_time)  # fmt: skip

@@ -213,6 +213,21 @@ class Problem:
         return s, ctrl, record
 
 
+def require_local(problem: Problem) -> None:
+    """A one-line error for running ``problem`` on Dask when its runs cannot go there (the linear MPC's).
+
+    Raises
+    ------
+    RequirementError
+        For a sampled controller.
+    """
+    if problem.sample_time is not None:
+        raise RequirementError(
+            "--scheduler: the linear MPC's runs are Python sampled loops (an OSQP workspace each) and run "
+            "here, not on Dask; drop --scheduler"
+        )
+
+
 def _deep_copy(v):
     if isinstance(v, dict):
         return {k: _deep_copy(x) for k, x in v.items()}
