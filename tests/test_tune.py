@@ -499,13 +499,28 @@ def test_ctrl_c_writes_nothing_and_exits_130(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.*"))
 
 
-def test_the_same_seed_gives_the_same_tuned_toml_byte_for_byte(tmp_path):
-    path = _small(tmp_path, "settling_time = { signal = 'x', max = 2.5 }\ndamping = 0.3")
-    runs = [_tune(tmp_path / f"run{k}", path, "--seed", "7")[2] for k in range(2)]
-    a, b = ((r / "tuned.toml").read_bytes() for r in runs)
-    assert a == b
-    other = _tune(tmp_path / "other", path, "--seed", "8")[2]
-    assert (other / "tuned.toml").read_bytes() != a  # the seed does reach the search
+#: the sheet the seed and Dask tests share: a damping prune, a settling time on 5 plants
+ROBUST_SMALL = ("settling_time = { signal = 'x', max = 2.5 }\ndamping = 0.3\n"
+                "robust = { spread = { M = 0.2 }, samples = 5 }")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """The small sheet's file, and its tuning with seed 3 in the API (once: the CLI run and the Dask run
+    are compared with it)."""
+    import invpend
+
+    path = _small(tmp_path_factory.mktemp("small"), ROBUST_SMALL, budget=30)
+    return path, invpend.tune(path, seed=3)  # the top-level name: invpend.tune is invpend.tuning.tune
+
+
+def test_the_same_seed_gives_the_same_tuned_toml_byte_for_byte(small, tmp_path):
+    import invpend
+
+    path, local = small
+    status, _, out = _tune(tmp_path, path, "--seed", "3")
+    assert status in (0, 1) and (out / "tuned.toml").read_bytes() == local.tuned_toml().encode()
+    assert invpend.tune(path, seed=8).tuned_toml() != local.tuned_toml()  # the seed does reach the search
 
 
 def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
@@ -519,23 +534,16 @@ def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
         jsonschema.validate(tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text()), schema)
 
 
-def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
+def test_dask_on_a_loopback_cluster_gives_the_local_result(small):
     distributed = pytest.importorskip("distributed")
     import invpend
 
-    data = tomllib.loads(
-        SMALL.format(
-            name="dask",
-            budget=30,
-            requirements="settling_time = { signal = 'x', max = 2.5 }\nrobust = { spread = { M = 0.2 }, samples = 5 }",
-        )  # fmt: skip
-    )
-    local = invpend.tune(data, seed=3)  # the top-level name: invpend.tune is invpend.tuning.tune
+    path, local = small
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None,
                                   scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                                   silence_logs=50) as cluster, distributed.Client(cluster) as client:  # fmt: skip
-        remote = invpend.tuning.tune(data, seed=3, client=client)
+        remote = invpend.tuning.tune(path, seed=3, client=client)
     assert remote.tuned_toml() == local.tuned_toml()
     assert remote.verdicts() == local.verdicts()
     assert remote.outcome.simulations == local.outcome.simulations

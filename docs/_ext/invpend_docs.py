@@ -9,7 +9,9 @@ from the code (nothing here is typed twice):
 - ``_generated/scenario-reference.md``: :func:`invpend.specs.reference.markdown` (the README's);
 - ``_generated/layers.png`` and ``layers.md``: the layers, from the code's imports (``layers.py``);
 - ``_generated/gallery/``: every shipped scenario run through :func:`invpend.app.runner.run`,
-  its figures (:func:`invpend.writers.run_outputs.outputs`) and a page each.
+  its figures (:func:`invpend.writers.run_outputs.outputs`) and a page each; and every shipped
+  tune sheet tuned by :func:`invpend.tuning.tune` with its own budget, its figures and a page each
+  (cached in ``_build/tune-cache`` under a hash of the sheet and the tuner's source, see :func:`tune_gallery`).
 
 It also copies the pip-installed MathJax (package ``sphinx-mathjax-offline``) into
 ``_static/mathjax`` so that no page loads math from the network.
@@ -291,6 +293,111 @@ def gallery(out: Path) -> None:
     log.info(f"[invpend] gallery: {len(done)} scenarios in {time.perf_counter() - t0:.1f} s (slowest: {slow})")
 
 
+#: the figures of a tune sheet's page: (file, the plotting function, caption)
+TUNE_FIGURES = (
+    ("envelope.png", "envelope_figure", "x(t), θ(t) and u(t) on every plant sample (the band and the nominal line), "
+     "each requirement a shaded forbidden region"),
+    ("poles.png", "pole_figure", "closed-loop poles about upright (nominal and each plant sample's) with the region "
+     "the damping and settling requirements forbid"),
+    ("convergence.png", "convergence_figure", "the search: the best summed violation while no design meets the "
+     "sheet, then the best objective among those that do"),
+)  # fmt: skip
+
+
+def _tune_key(path: Path) -> str:
+    """A hash of the sheet and of invpend's Python source (a change in either tunes it again)."""
+    import hashlib
+
+    root = Path(importlib.util.find_spec("invpend").origin).parent
+    h = hashlib.sha256(path.read_bytes())
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _tune_page(name: str, path: Path, result) -> str:
+    """The page of a tuned sheet: what it asks, what was found, the figures, the file."""
+    s = result.summary()
+    search = s["search"]
+    rows = ["| requirement | bound | worst case | slack | met | over |", "|---|---|---|---|---|---|"]
+    for d in s["requirements"]:
+        req = d["requirement"] + (f" ({d['signal']})" if d["signal"] else "")
+        rows.append(f"| {req} | {d['kind']} {d['bound']:.4g} {d['unit']} | {d['worst_case']:.4g} | "
+                    f"{d['slack']:+.3g} | {'yes' if d['met'] else '**no**'} | {d['over']} |")  # fmt: skip
+    tuned = ", ".join(f"`{k} = {v:g}`" for k, v in s["tuned"].items())
+    verdict = "meets every requirement" if s["met"] else "misses " + ", ".join(s["binding"])
+    lines = [
+        f"(gallery-{name})=",
+        f"# {name}",
+        "",
+        f"{result.problem.spec.description.rstrip('.')}.",
+        "",
+        f"The tuned {s['controller']} design {verdict}: {tuned}. The search evaluated {search['evaluations']} "
+        f"candidates ({search['simulations']} nonlinear runs) with seed {search['seed']} in "
+        f"{search['wall_time_s']:.1f} s of wall time on the machine that built these pages.",
+        "",
+        *rows,
+        "",
+        f"Reproduce: `invpend tune {name} --out out/{name}` (writes these figures, `tuned.toml`, `summary.json`); "
+        f"then `invpend simulate out/{name}/tuned.toml` runs the tuned loop.",
+        "",
+        "This page is tuned with the sheet's own budget at the first docs build that meets this sheet and this "
+        "source of invpend; later builds reuse that run (cached in `docs/_build/tune-cache` under a hash of "
+        "the sheet and the source).",
+        "",
+    ]
+    for fname, _, caption in TUNE_FIGURES:
+        lines += [f"```{{figure}} {name}/{fname}", f":alt: {caption}", "", caption, "```", ""]
+    lines += ["## The tune file", "", f"`src/invpend/data/tune/{path.name}`:", "", "```toml",
+              path.read_text(encoding="utf-8").rstrip(), "```", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+def _tune_one(name: str, path: Path, out: Path, cache: Path) -> tuple[str, str, float, bool]:
+    """Tune the shipped sheet ``name`` (or take its cached run), write its figures and page."""
+    import shutil
+
+    t0 = time.perf_counter()
+    hit = cache / f"{name}-{_tune_key(path)}"
+    cached = (hit / "page.md").exists()
+    if not cached:
+        from invpend.plotting import tuning as figures
+        from invpend.tuning import tune
+
+        result = tune(name)
+        work = cache / f".{name}-partial"
+        shutil.rmtree(work, ignore_errors=True)
+        work.mkdir(parents=True)
+        for fname, fn, _ in TUNE_FIGURES:
+            getattr(figures, fn)(result).savefig(work / fname, dpi=80)
+        (work / "description.txt").write_text(result.problem.spec.description, encoding="utf-8")
+        (work / "page.md").write_text(_tune_page(name, path, result), encoding="utf-8")
+        for old in cache.glob(f"{name}-*"):  # the runs of earlier sources: never met again
+            shutil.rmtree(old, ignore_errors=True)
+        work.rename(hit)  # whole or not at all: an interrupted build leaves no half entry
+    figdir = out / name
+    figdir.mkdir(parents=True, exist_ok=True)
+    for fname, _, _ in TUNE_FIGURES:
+        shutil.copyfile(hit / fname, figdir / fname)
+    _write(out / f"{name}.md", (hit / "page.md").read_text(encoding="utf-8"))
+    return name, (hit / "description.txt").read_text(encoding="utf-8"), time.perf_counter() - t0, cached
+
+
+def tune_gallery(out: Path, cache: Path) -> None:
+    """Every shipped tune sheet (``invpend tune --list``) tuned with its own budget, one page each, and the
+    index table; a sheet whose file and the source it runs through are unchanged is taken from ``cache``."""
+    from invpend.tuning import shipped
+
+    t0 = time.perf_counter()
+    done = [_tune_one(name, path, out, cache) for name, path in shipped().items()]
+    rows = ["| tune sheet | what it asks |", "|---|---|"]
+    for name, description, _, _ in done:
+        rows.append(f"| {{ref}}`{name} <gallery-{name}>` | {_md_cell(description)} |")
+    _write(out.parent / "gallery-tune-table.md", "\n".join(rows) + "\n")
+    took = ", ".join(f"{n} {t:.1f} s{' (cached)' if c else ''}" for n, _, t, c in done)
+    log.info(f"[invpend] tune gallery: {len(done)} sheets in {time.perf_counter() - t0:.1f} s ({took})")
+
+
 # --------------------------------------------------------------------------- docstrings
 # |theta|, |x'| ... in a docstring mean absolute values, not reST substitutions
 _ABS = re.compile(r"(?<![\\|`])\|(?=[^\s|])([^|`\n]*?[^\s|\\])\|(?![|_`])")
@@ -348,7 +455,7 @@ def escape_absolute_values(app, what, name, obj, options, lines) -> None:
 
 
 # --------------------------------------------------------------------------- Sphinx hooks
-def _generate_all(src: Path) -> None:
+def _generate_all(src: Path, cache: Path) -> None:
     t0 = time.perf_counter()
     _write(src / "conventions.md", conventions_table())
     cartpole_drawing(src / "cartpole.png")
@@ -360,19 +467,20 @@ def _generate_all(src: Path) -> None:
     layers.write(Path(importlib.util.find_spec("invpend").origin).parent, src)  # layers.png, layers.md: the imports
     log.info(f"[invpend] tables, drawing, derivation, scenario reference in {time.perf_counter() - t0:.1f} s")
     gallery(src / "gallery")
+    tune_gallery(src / "gallery", cache)
 
 
 class _Job:
     """The generators, run in a thread while the tutorial notebooks execute in their kernels."""
 
-    def __init__(self, src: Path):
+    def __init__(self, src: Path, cache: Path):
         self.error: BaseException | None = None
-        self.thread = threading.Thread(target=self._run, args=(src,), name="invpend-docs-generate", daemon=True)
+        self.thread = threading.Thread(target=self._run, args=(src, cache), name="invpend-docs-generate", daemon=True)
         self.thread.start()
 
-    def _run(self, src: Path) -> None:
+    def _run(self, src: Path, cache: Path) -> None:
         try:
-            _generate_all(src)
+            _generate_all(src, cache)
         except BaseException as exc:  # re-raised in the main thread by wait()
             self.error = exc
 
@@ -389,13 +497,15 @@ def generate(app) -> None:
     """Start the generators; the gallery's pages exist at once (as stubs) so that Sphinx finds them."""
     import shutil
 
+    from invpend import tuning
     from invpend.app import scenarios
 
     src = Path(app.srcdir) / GENERATED
     shutil.rmtree(src, ignore_errors=True)  # nothing stale: every build makes every page anew
-    for name in scenarios.shipped():
+    for name in (*scenarios.shipped(), *tuning.shipped()):
         _write(src / "gallery" / f"{name}.md", f"# {name}\n")
-    app.invpend_job = _Job(src)
+    # beside the html (which `make docs` removes), not in it: the tuned sheets' runs outlive a build
+    app.invpend_job = _Job(src, Path(app.outdir).parent / "tune-cache")
 
 
 def _is_notebook(app, docname: str) -> bool:

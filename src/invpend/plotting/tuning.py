@@ -166,7 +166,8 @@ def pole_figure(result):
     ax.set_ylabel("Im [1/s]")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"{p.spec.name}: closed-loop poles about upright; shaded: forbidden", fontsize=10)
+    law = "" if p.sample_time is None else "\nthe MPC's unconstrained law (its discrete LQR), s = ln(z) / Ts"
+    ax.set_title(f"{p.spec.name}: closed-loop poles about upright; shaded: forbidden{law}", fontsize=10)
     return fig
 
 
