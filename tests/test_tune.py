@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -280,6 +281,12 @@ def test_a_shipped_sheet_is_met_and_its_folder_holds_every_file(shipped):
             assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert summary["search"]["evaluations"] <= summary["search"]["budget"] + 10
     assert summary["convergence"] and summary["search"]["wall_time_s"] > 0
+    controller = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())["controller"]
+    for key, v in summary["start"].items():  # the file's own values (the search's start), as written there
+        node = controller
+        for part in re.findall(r"[^.\[\]]+", key):
+            node = node.get(part, [1.0] * 4) if isinstance(node, dict) else node[int(part)]  # q_diag: Q = I
+        assert v == node, (key, v, node)
 
 
 def test_the_tuned_design_meets_every_requirement_in_invpend_simulate(shipped, tmp_path):

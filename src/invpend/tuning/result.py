@@ -87,7 +87,7 @@ class TuneResult:
             "binding": self.binding(),
             "requirements": self.verdicts(),
             "tuned": self.tuned,
-            "start": {f.name: v for f, v in zip(p.free, p.start())} if p.start() is not None else None,
+            "start": p.values(p.start()) if p.start() is not None else None,  # values, not search coordinates
             "objective": {"name": t.objective, "value": float(e.objective[0]),
                           "effort_u2_integral": float(e.values["effort"][0])},
             "plants": {"samples": int(p.plants.shape[0]), "first_run": int(p.first_plants), "spread": dict(rb.spread),
