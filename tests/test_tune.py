@@ -323,6 +323,22 @@ def test_the_tuned_design_meets_the_sheet_on_fresh_plants_in_an_independent_solv
         assert all(met for _, _, met in verdict.values()), (p, verdict)
 
 
+def test_the_mpc_sheets_worst_cases_are_those_of_the_independent_loop_on_its_own_plants(shipped):
+    """tune-mpc's plants are the nominal and both ends of M +-10 %: on those three, this file's MPC and
+    plant give the summary's worst |x| (to the 20 ms grid's error at the peak) and final |x|."""
+    name, _, summary, out = shipped
+    scenario = tomllib.loads((out / "tuned.toml").read_text())
+    if scenario["controller"]["type"] != "mpc":
+        pytest.skip("tune-mpc's check: its three plants are known in closed form (the nominal and both ends of M)")
+    nominal = _params(scenario)
+    runs = [_run_mpc_independent(nominal | {"M": f * nominal["M"]}, scenario, scenario["simulation"]["duration"])
+            for f in (1.0, 0.9, 1.1)]  # fmt: skip
+    got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
+    assert not any(r[4] for r in runs)
+    assert got["max_abs.x"] == pytest.approx(max(np.max(np.abs(r[2])) for r in runs), abs=1e-3)
+    assert got["steady_state_error"] == pytest.approx(max(abs(r[2][-1]) for r in runs), abs=1e-4)
+
+
 def test_the_margins_agree_with_python_control(shipped):
     import control
 

@@ -50,8 +50,9 @@ def simulate(runs, ctrls, plants: np.ndarray, z0, n_out: int) -> BatchResult:
         d = ctrl.design
         for b, p in enumerate(params):
             i = a * S + b
-            # a run is fixed by the design and the plant (the rest is the problem's): the finalists'
-            # check on the search's own grid finds its runs here
+            # a run is fixed by the design and the plant (the rest is the problem's; to OSQP's adapted
+            # step size, which a controller keeps from run to run: 1e-6 m here): the finalists' check
+            # on the search's own grid finds its runs here
             key = (d.Q.tobytes(), d.R.tobytes(), d.N, plants[b].tobytes(), z0[i].tobytes(), n_out)
             if key in runs.cache:
                 z[i], u[i], event[i], event_time[i], steps[i] = runs.cache[key]
