@@ -14,7 +14,7 @@ through its unconstrained law, the discrete LQR u = -K e that its DARE terminal 
 first move whenever no constraint is active (:mod:`invpend.design.mpc`), on the zero-order-hold
 model at its Ts.  The loop is then L(z) = K (zI - Phi)^-1 Gamma, evaluated at z = exp(j w Ts) up to
 the Nyquist frequency pi / Ts; its z-plane poles are reported as the equivalent s-plane poles
-ln(z) / Ts (stable: Re < 0, as |z| < 1), whose damping ratio is the discrete loop's (MATLAB's ``damp``).
+ln(z) / Ts (stable: Re < 0, as the modulus of z < 1), whose damping ratio is the discrete loop's (MATLAB's ``damp``).
 """
 
 from __future__ import annotations
@@ -27,7 +27,20 @@ BISECTIONS = 34
 
 
 def zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """The zero-order-hold model (Phi, Gamma) of (A, B) at Ts [s] (the matrix exponential)."""
+    """The zero-order-hold model (Phi, Gamma) of (A, B) at Ts (the matrix exponential).
+
+    Parameters
+    ----------
+    A, B : ndarray
+        The continuous model, (n, n) and (n, 1) (or (n,)).
+    Ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    Phi, Gamma : ndarray
+        (n, n) and (n, 1).
+    """
     import scipy.linalg
 
     n = A.shape[0]

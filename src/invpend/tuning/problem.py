@@ -216,6 +216,11 @@ class Problem:
 def require_local(problem: Problem) -> None:
     """A one-line error for running ``problem`` on Dask when its runs cannot go there (the linear MPC's).
 
+    Parameters
+    ----------
+    problem : Problem
+        The laid-out tune file.
+
     Raises
     ------
     RequirementError
