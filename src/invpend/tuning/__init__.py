@@ -4,7 +4,8 @@ requirement sheet on the nonlinear plant with its saturation, over a family of p
 An application layer above :mod:`invpend.design` and :mod:`invpend.sim`: a tune file (a scenario
 with ``[tune]`` and ``[requirements]``, :mod:`invpend.specs.tune_spec`) becomes a
 :class:`~invpend.tuning.problem.Problem`; :func:`invpend.tuning.search.search` runs scipy's
-differential evolution on it, a whole population per batch of the engine.
+differential evolution on it, a whole population per batch of the engine (a linear MPC's
+candidates through the Python sampled loop instead, :mod:`invpend.tuning.sampled`).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
     """Tune a controller to a requirement sheet on the nonlinear plant, over a family of plants.
 
     The free entries of ``[tune].bounds`` are searched by scipy's differential evolution (seeded,
-    a whole population per batch of the engine); requirements of the linear model (margins,
+    a whole population per batch of the engine; a linear MPC's runs go through the Python sampled
+    loop, and its margins and damping are its unconstrained law's); requirements of the linear model (margins,
     damping) are checked first and prune a candidate before it is simulated; the time-domain ones
     hold on every plant of ``requirements.robust`` (or its quantile), nonlinear, saturated.
 

@@ -2,7 +2,8 @@
 runs every candidate is judged by.
 
 :func:`problem` validates what the batch engine and the requirements need of the scenario (a
-continuous controller, a constant reference, no disturbance; a step for a step measure) and
+continuous controller or the linear MPC, a constant reference, no disturbance; a step for a step
+measure) and
 lays out the plant samples once; :meth:`Problem.design` turns a point of the search into the
 scenario spec, the controller and its design record, through :func:`invpend.design.build.build`
 as every other command does.
