@@ -22,6 +22,8 @@ from scipy.integrate import solve_ivp
 from invpend.cli import main
 from invpend.params import preset
 
+from .conftest import require
+
 SHIPPED = ("tune-double-pid", "tune-lqr-track", "tune-mpc")
 
 
@@ -34,6 +36,8 @@ def _tune(tmp: Path, spec, *more) -> tuple[int, dict, Path]:
 @pytest.fixture(scope="module", params=SHIPPED)
 def shipped(request, tmp_path_factory):
     """A shipped sheet tuned as a user runs it: (name, exit status, summary.json, result folder)."""
+    if request.param == "tune-mpc":
+        require("osqp", "the mpc extra")
     tmp = tmp_path_factory.mktemp(request.param)
     status, summary, out = _tune(tmp, request.param)
     return request.param, status, summary, out
@@ -380,6 +384,7 @@ def test_q_equal_to_identity_misses_the_lqr_track_sheet(tmp_path):
 
 
 def _mpc_sheet(**tune) -> dict:
+    require("osqp", "the mpc extra")
     sheet = tomllib.loads(Path("src/invpend/data/tune/tune-mpc.toml").read_text())
     sheet["tune"] |= tune
     return sheet
@@ -433,7 +438,21 @@ def test_the_mpc_sheet_gives_the_same_tuned_toml_for_the_same_seed():
     assert a == b and "horizon = " in a
 
 
+def test_the_mpc_sheet_without_osqp_is_one_line_and_exit_2_before_any_search(tmp_path, capsys, monkeypatch):
+    import sys
+
+    from invpend.tuning import search
+
+    monkeypatch.setitem(sys.modules, "osqp", None)  # import osqp now raises ImportError
+    monkeypatch.setattr(search, "search", lambda *a, **k: pytest.fail("searched without the QP solver"))
+    assert main(["tune", "tune-mpc", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'osqp'" in err
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_mpc_is_not_sent_to_dask_one_line_exit_2(tmp_path, capsys):
+    require("osqp", "the mpc extra")
     assert main(["tune", "tune-mpc", "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "linear MPC" in err and "Dask" in err

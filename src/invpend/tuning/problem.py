@@ -314,6 +314,10 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
         raise RequirementError("tune runs continuous controllers on the batch engine: drop sampling.time")
     if sampled and spec.sampling.delay:
         raise RequirementError("tune runs the linear MPC without a computation delay: drop sampling.delay")
+    if sampled:
+        from ..design.mpc import require
+
+        require("osqp")  # the extra missing: one line now, not a search of designs that all fail
     if spec.disturbance or any(spec.noise.std()):
         raise RequirementError("tune runs without disturbances and noise: drop the [[disturbance]] and [noise] tables")
     if spec.plant.model != "nonlinear":
