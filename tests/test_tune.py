@@ -312,8 +312,9 @@ def test_the_tuned_design_meets_every_requirement_in_invpend_simulate(shipped, t
 def test_the_tuned_design_meets_the_sheet_on_fresh_plants_in_an_independent_solve_ivp(shipped):
     """The controller written again here (PID sums, K from scipy's Riccati solve of this file's own
     linearisation, or the MPC's QP condensed here and solved by OSQP in a ZOH loop), run by
-    solve_ivp on plants drawn with another seed within the same spread."""
-    name, _, _, out = shipped
+    solve_ivp on plants drawn with another seed within the same spread; for the MPC also on the
+    sheet's own three plants, against the summary's worst cases."""
+    name, _, summary, out = shipped
     sheet = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())
     scenario = tomllib.loads((out / "tuned.toml").read_text())
     req = sheet["requirements"]
@@ -325,22 +326,14 @@ def test_the_tuned_design_meets_the_sheet_on_fresh_plants_in_an_independent_solv
         t, th, x, u, stopped, final = run(p, scenario, T)
         verdict = _check(req, scenario, t, th, x, u, stopped, final)
         assert all(met for _, _, met in verdict.values()), (p, verdict)
-
-
-def test_the_mpc_sheets_worst_cases_are_those_of_the_independent_loop_on_its_own_plants(shipped):
-    """tune-mpc's plants are the nominal and both ends of M +-10 %: on those three, this file's MPC and
-    plant give the summary's worst |x| (to the 20 ms grid's error at the peak) and final |x|."""
-    name, _, summary, out = shipped
-    scenario = tomllib.loads((out / "tuned.toml").read_text())
-    if scenario["controller"]["type"] != "mpc":
-        pytest.skip("tune-mpc's check: its three plants are known in closed form (the nominal and both ends of M)")
-    nominal = _params(scenario)
-    runs = [_run_mpc_independent(nominal | {"M": f * nominal["M"]}, scenario, scenario["simulation"]["duration"])
-            for f in (1.0, 0.9, 1.1)]  # fmt: skip
-    got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
-    assert not any(r[4] for r in runs)
-    assert got["max_abs.x"] == pytest.approx(max(np.max(np.abs(r[2])) for r in runs), abs=1e-3)
-    assert got["steady_state_error"] == pytest.approx(max(abs(r[2][-1]) for r in runs), abs=1e-4)
+    if mpc:  # its plants are the nominal and both ends of M +-10 %: the summary's worst cases are theirs here
+        nominal = _params(scenario)
+        runs = [_run_mpc_independent(nominal | {"M": f * nominal["M"]}, scenario, T) for f in (1.0, 0.9, 1.1)]
+        got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
+        assert not any(r[4] for r in runs)
+        # the largest |x| to the 20 ms grid's error at the peak, the final |x| at t = T exactly
+        assert got["max_abs.x"] == pytest.approx(max(np.max(np.abs(r[2])) for r in runs), abs=1e-3)
+        assert got["steady_state_error"] == pytest.approx(max(abs(r[2][-1]) for r in runs), abs=1e-4)
 
 
 def test_the_margins_agree_with_python_control(shipped):
