@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -21,7 +22,9 @@ from scipy.integrate import solve_ivp
 from invpend.cli import main
 from invpend.params import preset
 
-SHIPPED = ("tune-double-pid", "tune-lqr-track")
+from .conftest import require
+
+SHIPPED = ("tune-double-pid", "tune-lqr-track", "tune-mpc")
 
 
 def _tune(tmp: Path, spec, *more) -> tuple[int, dict, Path]:
@@ -33,6 +36,8 @@ def _tune(tmp: Path, spec, *more) -> tuple[int, dict, Path]:
 @pytest.fixture(scope="module", params=SHIPPED)
 def shipped(request, tmp_path_factory):
     """A shipped sheet tuned as a user runs it: (name, exit status, summary.json, result folder)."""
+    if request.param == "tune-mpc":
+        require("osqp", "the mpc extra")
     tmp = tmp_path_factory.mktemp(request.param)
     status, summary, out = _tune(tmp, request.param)
     return request.param, status, summary, out
@@ -134,14 +139,22 @@ def _check(req: dict, scenario: dict, t, th, x, u, stopped, final):
     out = {}
     r = scenario.get("reference", {}).get("x", 0.0)
     x0 = scenario.get("initial", {}).get("x", 0.0)
-    step = r - x0
+    th0 = scenario.get("initial", {}).get("theta", 0.0)
+    # (samples, target, step) of a signal: the cart's step to r, or the angle's return from theta0 to 0
+    signal = {"x": (x, r, r - x0), "theta": (th, 0.0, -th0)}
     if "settling_time" in req:
-        outside = np.flatnonzero(np.abs(x - r) > 0.02 * abs(step))
+        y, target, step = signal[req["settling_time"].get("signal", "x")]
+        outside = np.flatnonzero(np.abs(y - target) > 0.02 * abs(step))
         ts = t[outside[-1] + 1] if outside.size and outside[-1] + 1 < t.size else (0.0 if not outside.size else np.inf)
-        out["settling_time"] = (ts, req["settling_time"]["max"], ts <= req["settling_time"]["max"])
+        out["settling_time"] = (ts, req["settling_time"]["max"], ts <= req["settling_time"]["max"] and not stopped)
     if "overshoot" in req:
-        os = max(0.0, 100 * np.max((x - r) * np.sign(step)) / abs(step))
+        y, target, step = signal[req["overshoot"].get("signal", "x")]
+        os = max(0.0, 100 * np.max((y - target) * np.sign(step)) / abs(step))
         out["overshoot"] = (os, req["overshoot"]["max"], os <= req["overshoot"]["max"])
+    if "steady_state_error" in req:
+        y, target, _ = signal[req["steady_state_error"].get("signal", "x")]
+        e = abs(y[-1] - target)
+        out["steady_state_error"] = (e, req["steady_state_error"]["max"], e <= req["steady_state_error"]["max"])
     for sig, col in (("theta", th), ("x", x), ("u", u)):
         b = req.get("max_abs", {}).get(sig)
         if b is not None:
@@ -151,6 +164,112 @@ def _check(req: dict, scenario: dict, t, th, x, u, stopped, final):
         caught = not stopped and abs(final[0]) < 1e-2 and abs(final[1]) < 1e-2 and abs(final[3]) < 0.05
         out["catch"] = (caught, req["catch"], caught)
     return out
+
+
+# ---- the linear MPC, written again: its QP condensed and solved by OSQP here, a plain ZOH loop ----
+
+
+def _zoh(p: dict, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg import expm
+
+    A, B = _linear(p)
+    E = expm(np.block([[A, B], [np.zeros((1, 5))]]) * Ts)
+    return E[:4, :4], E[:4, 4:]
+
+
+def _mpc_gain(scenario: dict) -> np.ndarray:
+    """The MPC's unconstrained law u = -K e: the discrete LQR of this file's ZOH model (scipy's DARE)."""
+    from scipy.linalg import solve_discrete_are
+
+    c = scenario["controller"]
+    Phi, Gam = _zoh(_params(scenario), scenario["sampling"]["time"])
+    Q, R = np.diag(c["q_diag"]), np.array([[c["r"]]])
+    P = solve_discrete_are(Phi, Gam, Q, R)
+    return np.linalg.solve(R + Gam.T @ P @ Gam, Gam.T @ P @ Phi).ravel()
+
+
+def _mpc_law(scenario: dict):
+    """First move of min sum_{k<N} e'Qe + R u^2 + e_N'P e_N + sum_k (100 s_k + 100 s_k^2), |u| <= u_max,
+    |x_k| <= x_max + s_k (k = 1..N), condensed on u and s (the library builds the sparse form)."""
+    import osqp
+    import scipy.sparse as sp
+    from scipy.linalg import solve_discrete_are
+
+    c = scenario["controller"]
+    N, Ts = c["horizon"], scenario["sampling"]["time"]
+    Phi, Gam = _zoh(_params(scenario), Ts)
+    Q, R = np.diag(c["q_diag"]), c["r"]
+    P = solve_discrete_are(Phi, Gam, Q, np.array([[R]]))
+    u_max, x_max = scenario["actuator"]["max_force"], c.get("x_max", scenario["limits"]["x"])
+    F = np.array([np.linalg.matrix_power(Phi, k + 1) for k in range(N)])  # e_{k+1} = F_k e0 + G_k u
+    G = np.zeros((N, 4, N))
+    for k in range(N):
+        for j in range(k + 1):
+            G[k, :, j] = (np.linalg.matrix_power(Phi, k - j) @ Gam)[:, 0]
+    W = [Q] * (N - 1) + [P]
+    H = sum(G[k].T @ W[k] @ G[k] for k in range(N)) + R * np.eye(N)
+    Gx = G[:, 2, :]  # the predicted cart positions' rows
+    Hfull = sp.csc_matrix(np.block([[2 * H, np.zeros((N, N))], [np.zeros((N, N)), 200.0 * np.eye(N)]]))
+    I, Z = np.eye(N), np.zeros((N, N))
+    Acon = sp.csc_matrix(np.block([[I, Z], [Gx, -I], [Gx, I], [Z, I]]))
+    big = 1e20
+
+    def vectors(e0):
+        q = np.concatenate([2 * sum(G[k].T @ W[k] @ (F[k] @ e0) for k in range(N)), np.full(N, 100.0)])
+        xf = F[:, 2, :] @ e0
+        lo = np.concatenate([np.full(N, -u_max), np.full(N, -big), -x_max - xf, np.zeros(N)])
+        hi = np.concatenate([np.full(N, u_max), x_max - xf, np.full(N, big), np.full(N, big)])
+        return q, lo, hi
+
+    solver = osqp.OSQP()
+    solver.setup(sp.triu(Hfull, format="csc"), *vectors(np.zeros(4))[:1], Acon, *vectors(np.zeros(4))[1:],
+                 eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=200000, verbose=False)  # fmt: skip
+
+    def law(e0):
+        q, lo, hi = vectors(e0)
+        solver.update(q=q, l=lo, u=hi)
+        res = solver.solve(raise_error=False)
+        assert res.info.status in ("solved", "solved inaccurate"), res.info.status
+        return float(res.x[0])
+
+    return law
+
+
+def _run_mpc_independent(p: dict, scenario: dict, duration: float):
+    """The tuned MPC on plant ``p``: sample, solve, clip, hold; solve_ivp between samples (5 outputs each)."""
+    Ts, u_max = scenario["sampling"]["time"], scenario["actuator"]["max_force"]
+    x_lim, r = scenario["limits"]["x"], scenario.get("reference", {}).get("x", 0.0)
+    z = np.array([scenario.get("initial", {}).get(k, 0.0) for k in ("theta", "theta_dot", "x", "x_dot")])
+    law, f = _mpc_law(scenario), _rhs(p, None)
+
+    def leaves(t, y):
+        return x_lim - abs(y[2])
+
+    leaves.terminal = True
+    T, TH, X, U = [], [], [], []
+    stopped = False
+    for k in range(int(round(duration / Ts))):
+        u = max(-u_max, min(u_max, law(z - [0.0, 0.0, r, 0.0])))
+
+        def rhs(t, y, u=u):
+            thdd, xdd = f(y[0], y[1], y[3], u)
+            return [y[1], thdd, y[3], xdd]
+
+        t0 = k * Ts
+        sol = solve_ivp(rhs, (t0, t0 + Ts), z, method="DOP853", rtol=1e-10, atol=1e-12, events=leaves,
+                        t_eval=np.linspace(t0, t0 + Ts, 6))  # fmt: skip
+        n = min(5, sol.t.size)  # the sample's own outputs; its end is the next sample's start
+        T += list(sol.t[:n])
+        TH += list(sol.y[0, :n])
+        X += list(sol.y[2, :n])
+        U += [u] * n
+        if sol.status == 1:
+            stopped, z = True, sol.y_events[0][0]
+            break
+        z = sol.y[:, -1]
+    if not stopped:
+        T, TH, X, U = T + [duration], TH + [z[0]], X + [z[2]], U + [U[-1]]
+    return np.array(T), np.array(TH), np.array(X), np.array(U), stopped, z
 
 
 # ---- the shipped sheets ----------------------------------------------------------------------
@@ -166,6 +285,12 @@ def test_a_shipped_sheet_is_met_and_its_folder_holds_every_file(shipped):
             assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert summary["search"]["evaluations"] <= summary["search"]["budget"] + 10
     assert summary["convergence"] and summary["search"]["wall_time_s"] > 0
+    controller = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())["controller"]
+    for key, v in summary["start"].items():  # the file's own values (the search's start), as written there
+        node = controller
+        for part in re.findall(r"[^.\[\]]+", key):
+            node = node.get(part, [1.0] * 4) if isinstance(node, dict) else node[int(part)]  # q_diag: Q = I
+        assert v == node, (key, v, node)
 
 
 def test_the_tuned_design_meets_every_requirement_in_invpend_simulate(shipped, tmp_path):
@@ -185,18 +310,30 @@ def test_the_tuned_design_meets_every_requirement_in_invpend_simulate(shipped, t
 
 
 def test_the_tuned_design_meets_the_sheet_on_fresh_plants_in_an_independent_solve_ivp(shipped):
-    """The controller written again here (PID sums, or K from scipy's Riccati solve of this file's
-    own linearisation), run by solve_ivp on plants drawn with another seed within the same spread."""
-    name, _, _, out = shipped
+    """The controller written again here (PID sums, K from scipy's Riccati solve of this file's own
+    linearisation, or the MPC's QP condensed here and solved by OSQP in a ZOH loop), run by
+    solve_ivp on plants drawn with another seed within the same spread; for the MPC also on the
+    sheet's own three plants, against the summary's worst cases."""
+    name, _, summary, out = shipped
     sheet = tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text())
     scenario = tomllib.loads((out / "tuned.toml").read_text())
     req = sheet["requirements"]
     spread = req.get("robust", {}).get("spread", {})
     T = scenario["simulation"]["duration"]
-    for p in _draws(_params(scenario), spread, 6, seed=20261224):
-        t, th, x, u, stopped, final = _run_independent(p, scenario, T)
+    mpc = scenario["controller"]["type"] == "mpc"  # a QP a sample, solved here: fewer plants
+    for p in _draws(_params(scenario), spread, 3 if mpc else 6, seed=20261224):
+        run = _run_mpc_independent if mpc else _run_independent
+        t, th, x, u, stopped, final = run(p, scenario, T)
         verdict = _check(req, scenario, t, th, x, u, stopped, final)
         assert all(met for _, _, met in verdict.values()), (p, verdict)
+    if mpc:  # its plants are the nominal and both ends of M +-10 %: the summary's worst cases are theirs here
+        nominal = _params(scenario)
+        runs = [_run_mpc_independent(nominal | {"M": f * nominal["M"]}, scenario, T) for f in (1.0, 0.9, 1.1)]
+        got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
+        assert not any(r[4] for r in runs)
+        # the largest |x| to the 20 ms grid's error at the peak, the final |x| at t = T exactly
+        assert got["max_abs.x"] == pytest.approx(max(np.max(np.abs(r[2])) for r in runs), abs=1e-3)
+        assert got["steady_state_error"] == pytest.approx(max(abs(r[2][-1]) for r in runs), abs=1e-4)
 
 
 def test_the_margins_agree_with_python_control(shipped):
@@ -208,6 +345,15 @@ def test_the_margins_agree_with_python_control(shipped):
     got = {r["requirement"]: r["worst_case"] for r in summary["requirements"]}
     sc = scenarios.load(out / "tuned.toml")
     c = sc.loop.controller
+    if sc.design.type == "mpc":  # no margin in its sheet: the summary's poles are its unconstrained law's
+        scenario = tomllib.loads((out / "tuned.toml").read_text())
+        K = _mpc_gain(scenario)
+        Phi, Gam = _zoh(_params(scenario), scenario["sampling"]["time"])
+        z = np.linalg.eigvals(Phi - Gam @ K[None, :])
+        want = np.sort_complex(np.log(z.astype(complex)) / scenario["sampling"]["time"])
+        got = np.sort_complex(np.array([complex(*p) for p in summary["closed_loop_poles"]]))
+        np.testing.assert_allclose(got, want, rtol=1e-6)
+        return
     plant = control.ss(*_linear(sc.loop.params.as_dict())[:2], np.eye(4), np.zeros((4, 1)))
     nc = c.n_states
     if "phase_margin_deg" not in got:  # a sheet without margins (the LQR one): Kalman's closed-form guarantee
@@ -228,6 +374,82 @@ def test_q_equal_to_identity_misses_the_lqr_track_sheet(tmp_path):
     scenario["controller"] = {"type": "lqr", "q_diag": [1.0, 1.0, 1.0, 1.0], "r": 1.0}
     t, th, x, u, stopped, final = _run_independent(_params(scenario), scenario, scenario["simulation"]["duration"])
     assert stopped and abs(final[2]) == pytest.approx(0.3, abs=1e-9)  # solve_ivp's terminal event: |x| = 0.3
+
+
+def _mpc_sheet(**tune) -> dict:
+    require("osqp", "the mpc extra")
+    sheet = tomllib.loads(Path("src/invpend/data/tune/tune-mpc.toml").read_text())
+    sheet["tune"] |= tune
+    return sheet
+
+
+def test_the_shipped_mpc_weights_miss_the_mpc_sheet():
+    """What tune-mpc is for: mpc-constrained's weights (its start) leave the track on the heavier cart
+    (+10 % M), in this file's own MPC and plant."""
+    sheet = _mpc_sheet()
+    scenario = {k: v for k, v in sheet.items() if k not in ("tune", "requirements")}
+    shipped = tomllib.loads(Path("src/invpend/data/scenarios/mpc-constrained.toml").read_text())["controller"]
+    assert all(scenario["controller"][k] == shipped[k] for k in ("q_diag", "r", "horizon", "x_max"))
+    heavy = _params(scenario) | {"M": 1.1 * _params(scenario)["M"]}
+    *_, stopped, final = _run_mpc_independent(heavy, scenario, scenario["simulation"]["duration"])
+    assert stopped and abs(final[2]) == pytest.approx(0.3, abs=1e-9)
+
+
+def test_the_mpc_margins_and_damping_are_its_unconstrained_law_against_python_control():
+    """Margins and damping of the MPC: its unconstrained law (the discrete LQR with the DARE terminal
+    cost, K from scipy here) on this file's ZOH model, L(z) = K (zI - Phi)^-1 Gamma, by python-control."""
+    import control
+
+    from invpend.tuning import problem as pm
+    from invpend.tuning.evaluate import Evaluator
+
+    sheet = _mpc_sheet(objective="effort")
+    sheet["requirements"] = {"gain_margin_db": 1.0, "phase_margin_deg": 10.0, "delay_margin": 1e-3,
+                             "damping": 0.05, "robust": {"samples": 1}}  # fmt: skip
+    spec, data = pm.parse(sheet)
+    pr = pm.problem(spec, data)
+    got = {k: float(v[0]) for k, v in Evaluator(pr)(pr.start()[None]).values.items()}
+    scenario = {k: v for k, v in sheet.items() if k not in ("tune", "requirements")}
+    Ts = scenario["sampling"]["time"]
+    K = _mpc_gain(scenario)
+    Phi, Gam = _zoh(_params(scenario), Ts)
+    gm, pm_, _, _, wc, _ = control.stability_margins(control.ss(Phi, Gam, K[None, :], 0, Ts))
+    assert got["phase_margin_deg"] == pytest.approx(abs(pm_), rel=1e-4)
+    assert got["gain_margin_db"] == pytest.approx(abs(20 * math.log10(gm)), rel=1e-4)
+    assert got["delay_margin"] == pytest.approx(math.radians(abs(pm_)) / wc, rel=1e-4)
+    wn, zeta, _ = control.damp(control.ss(Phi - Gam @ K[None, :], Gam, np.eye(4), 0, Ts), doprint=False)
+    assert got["damping"] == pytest.approx(float(np.min(zeta)), rel=1e-6)
+
+
+def test_the_mpc_sheet_gives_the_same_tuned_toml_for_the_same_seed():
+    """Two tunes of the MPC sheet (cut to 10 candidates on the nominal plant) with one seed: the same bytes."""
+    import invpend
+
+    sheet = _mpc_sheet(budget=10)
+    sheet["requirements"]["robust"]["samples"] = 1
+    a, b = (invpend.tune(sheet, seed=5).tuned_toml() for _ in range(2))
+    assert a == b and "horizon = " in a
+
+
+def test_the_mpc_sheet_without_osqp_is_one_line_and_exit_2_before_any_search(tmp_path, capsys, monkeypatch):
+    import sys
+
+    from invpend.tuning import search
+
+    monkeypatch.setitem(sys.modules, "osqp", None)  # import osqp now raises ImportError
+    monkeypatch.setattr(search, "search", lambda *a, **k: pytest.fail("searched without the QP solver"))
+    assert main(["tune", "tune-mpc", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'osqp'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_mpc_is_not_sent_to_dask_one_line_exit_2(tmp_path, capsys):
+    require("osqp", "the mpc extra")
+    assert main(["tune", "tune-mpc", "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "linear MPC" in err and "Dask" in err
+    assert not (tmp_path / "out").exists()
 
 
 # ---- what goes wrong ------------------------------------------------------------------------
@@ -312,13 +534,28 @@ def test_ctrl_c_writes_nothing_and_exits_130(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.*"))
 
 
-def test_the_same_seed_gives_the_same_tuned_toml_byte_for_byte(tmp_path):
-    path = _small(tmp_path, "settling_time = { signal = 'x', max = 2.5 }\ndamping = 0.3")
-    runs = [_tune(tmp_path / f"run{k}", path, "--seed", "7")[2] for k in range(2)]
-    a, b = ((r / "tuned.toml").read_bytes() for r in runs)
-    assert a == b
-    other = _tune(tmp_path / "other", path, "--seed", "8")[2]
-    assert (other / "tuned.toml").read_bytes() != a  # the seed does reach the search
+#: the sheet the seed and Dask tests share: a damping prune, a settling time on 5 plants
+ROBUST_SMALL = ("settling_time = { signal = 'x', max = 2.5 }\ndamping = 0.3\n"
+                "robust = { spread = { M = 0.2 }, samples = 5 }")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """The small sheet's file, and its tuning with seed 3 in the API (once: the CLI run and the Dask run
+    are compared with it)."""
+    import invpend
+
+    path = _small(tmp_path_factory.mktemp("small"), ROBUST_SMALL, budget=30)
+    return path, invpend.tune(path, seed=3)  # the top-level name: invpend.tune is invpend.tuning.tune
+
+
+def test_the_same_seed_gives_the_same_tuned_toml_byte_for_byte(small, tmp_path):
+    import invpend
+
+    path, local = small
+    status, _, out = _tune(tmp_path, path, "--seed", "3")
+    assert status in (0, 1) and (out / "tuned.toml").read_bytes() == local.tuned_toml().encode()
+    assert invpend.tune(path, seed=8).tuned_toml() != local.tuned_toml()  # the seed does reach the search
 
 
 def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
@@ -332,23 +569,16 @@ def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
         jsonschema.validate(tomllib.loads(Path(f"src/invpend/data/tune/{name}.toml").read_text()), schema)
 
 
-def test_dask_on_a_loopback_cluster_gives_the_local_result(tmp_path):
+def test_dask_on_a_loopback_cluster_gives_the_local_result(small):
     distributed = pytest.importorskip("distributed")
     import invpend
 
-    data = tomllib.loads(
-        SMALL.format(
-            name="dask",
-            budget=30,
-            requirements="settling_time = { signal = 'x', max = 2.5 }\nrobust = { spread = { M = 0.2 }, samples = 5 }",
-        )  # fmt: skip
-    )
-    local = invpend.tune(data, seed=3)  # the top-level name: invpend.tune is invpend.tuning.tune
+    path, local = small
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None,
                                   scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                                   silence_logs=50) as cluster, distributed.Client(cluster) as client:  # fmt: skip
-        remote = invpend.tuning.tune(data, seed=3, client=client)
+        remote = invpend.tuning.tune(path, seed=3, client=client)
     assert remote.tuned_toml() == local.tuned_toml()
     assert remote.verdicts() == local.verdicts()
     assert remote.outcome.simulations == local.outcome.simulations

@@ -2,7 +2,8 @@
 runs every candidate is judged by.
 
 :func:`problem` validates what the batch engine and the requirements need of the scenario (a
-continuous controller, a constant reference, no disturbance; a step for a step measure) and
+continuous controller or the linear MPC, a constant reference, no disturbance; a step for a step
+measure) and
 lays out the plant samples once; :meth:`Problem.design` turns a point of the search into the
 scenario spec, the controller and its design record, through :func:`invpend.design.build.build`
 as every other command does.
@@ -23,7 +24,10 @@ from ..specs.scenario_spec import ScenarioSpec
 from ..specs.tune_spec import TuneSpec, free_paths
 
 #: the controllers the batch engine runs (continuous LTI blocks on the full state)
-TUNABLE = ("pid", "double-pid", "lqr", "place", "gain")
+CONTINUOUS = ("pid", "double-pid", "lqr", "place", "gain")
+#: the sampled controllers the Python sampled loop runs (:mod:`invpend.tuning.sampled`)
+SAMPLED = ("mpc",)
+TUNABLE = CONTINUOUS + SAMPLED
 #: significant digits of a tuned value (what tuned.toml writes, and what is verified)
 DIGITS = 6
 
@@ -46,6 +50,8 @@ class Free:
         The search interval, in the key's unit.
     log : bool
         Searched on the log10 of the absolute value (both ends of one sign).
+    integer : bool
+        An integer key (the MPC's horizon): searched linearly on whole numbers.
     """
 
     name: str
@@ -53,6 +59,7 @@ class Free:
     low: float
     high: float
     log: bool
+    integer: bool = False
 
     @property
     def sign(self) -> float:
@@ -74,6 +81,8 @@ class Free:
         y : float
             The search coordinate.
         """
+        if self.integer:
+            return int(round(float(y)))
         v = self.sign * 10.0**y if self.log else float(y)
         return float(f"{v:.{DIGITS}g}")
 
@@ -111,6 +120,11 @@ class Problem:
     reference: float
     #: the plants run first in the search (the nominal and the box's corners)
     first_plants: int = 1
+
+    @property
+    def sample_time(self) -> float | None:
+        """The sampled controller's Ts [s] (the linear MPC), None for a continuous one."""
+        return self.spec.sampling.time if self.spec.controller.type in SAMPLED else None
 
     @property
     def requirements(self):
@@ -200,6 +214,26 @@ class Problem:
         return s, ctrl, record
 
 
+def require_local(problem: Problem) -> None:
+    """A one-line error for running ``problem`` on Dask when its runs cannot go there (the linear MPC's).
+
+    Parameters
+    ----------
+    problem : Problem
+        The laid-out tune file.
+
+    Raises
+    ------
+    RequirementError
+        For a sampled controller.
+    """
+    if problem.sample_time is not None:
+        raise RequirementError(
+            "--scheduler: the linear MPC's runs are Python sampled loops (an OSQP workspace each) and run "
+            "here, not on Dask; drop --scheduler"
+        )
+
+
 def _deep_copy(v):
     if isinstance(v, dict):
         return {k: _deep_copy(x) for k, x in v.items()}
@@ -272,10 +306,18 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
     if kind not in TUNABLE:
         raise RequirementError(
             f"controller type {kind!r} cannot be tuned here: the batch engine runs continuous LTI controllers "
-            f"({', '.join(TUNABLE)}); its requirements (margins of an optimiser) are not computable"
+            f"({', '.join(CONTINUOUS)}) and the Python sampled loop the linear MPC ('mpc'); its requirements "
+            f"(margins of an optimiser) are not computable"
         )
-    if spec.sampling.time is not None or getattr(spec.controller, "discrete", False):
+    sampled = kind in SAMPLED
+    if not sampled and (spec.sampling.time is not None or getattr(spec.controller, "discrete", False)):
         raise RequirementError("tune runs continuous controllers on the batch engine: drop sampling.time")
+    if sampled and spec.sampling.delay:
+        raise RequirementError("tune runs the linear MPC without a computation delay: drop sampling.delay")
+    if sampled:
+        from ..design.mpc import require
+
+        require("osqp")  # the extra missing: one line now, not a search of designs that all fail
     if spec.disturbance or any(spec.noise.std()):
         raise RequirementError("tune runs without disturbances and noise: drop the [[disturbance]] and [noise] tables")
     if spec.plant.model != "nonlinear":
@@ -284,7 +326,16 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
     if len(steps) != 1 or steps[0][0] != 0.0:
         raise RequirementError("tune runs a constant reference: reference.x (a step at t = 0 from initial.x)")
     free = []
+    c = spec.controller.model_dump()
     for name, path, lo, hi in free_paths(spec):
+        current = c
+        for key in path:
+            current = current[key] if isinstance(current, dict) else None
+        if isinstance(current, int) and not isinstance(current, bool):  # an integer key: whole numbers
+            if lo != round(lo) or hi != round(hi):
+                raise RequirementError(f"tune.bounds.{name}: controller.{name} is an integer: give whole-number bounds")
+            free.append(Free(name, path, lo, hi, False, True))
+            continue
         log = (lo > 0 and hi > 0) or (lo < 0 and hi < 0)
         free.append(Free(name, path, lo, hi, log))
     nominal = spec.plant.params()

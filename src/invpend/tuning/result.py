@@ -87,7 +87,7 @@ class TuneResult:
             "binding": self.binding(),
             "requirements": self.verdicts(),
             "tuned": self.tuned,
-            "start": {f.name: v for f, v in zip(p.free, p.start())} if p.start() is not None else None,
+            "start": p.values(p.start()) if p.start() is not None else None,  # values, not search coordinates
             "objective": {"name": t.objective, "value": float(e.objective[0]),
                           "effort_u2_integral": float(e.values["effort"][0])},
             "plants": {"samples": int(p.plants.shape[0]), "first_run": int(p.first_plants), "spread": dict(rb.spread),
@@ -103,13 +103,15 @@ class TuneResult:
         }  # fmt: skip
 
     def scenario_poles(self) -> np.ndarray:
-        """The tuned loop's closed-loop poles on the nominal plant's linear model [1/s] (those the motion shows)."""
+        """The tuned loop's closed-loop poles on the nominal plant's linear model [1/s] (those the motion shows;
+        a linear MPC's unconstrained law in z, as the equivalent s-plane poles ln(z) / Ts)."""
         from ..models import linear as lm
         from . import linear
 
         lin = lm.matrices(self.problem.nominal, input=self.problem.input, motor=self.problem.motor)
-        Aol, Bol, K = linear.loops([self.scenario.loop.controller], np.asarray(lin.A), np.asarray(lin.B))
-        w, seen = linear.poles(Aol, Bol, K)
+        Ts = self.problem.sample_time
+        Aol, Bol, K = linear.loops([self.scenario.loop.controller], np.asarray(lin.A), np.asarray(lin.B), Ts)
+        w, seen = linear.poles(Aol, Bol, K, Ts)
         return w[0][seen[0]]
 
     def text(self) -> str:
