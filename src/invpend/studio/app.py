@@ -12,6 +12,7 @@ the redraws in ``data-rev`` (the browser test times them).
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import dataclasses
 import html
 import io
@@ -25,8 +26,10 @@ from bokeh.core.property.validation import without_property_validation
 from bokeh.models import CustomJSTickFormatter
 
 from .._compat import bokeh_internals
+from ..errors import InvpendError
 from ..params import PRESETS
 from . import core, fields, plots
+from . import requirements as rq
 from .plots import set_text
 
 log = logging.getLogger("invpend.studio")
@@ -46,7 +49,35 @@ CHANGE_DELAY_MS = 0
 
 
 #: the text inputs that hold a row of numbers (wider boxes)
-WIDE = {"q_matrix", "poles", "observer_poles"}
+WIDE = {"q_matrix", "poles", "observer_poles", "tune_bounds"}
+#: how often [ms] the page reads a running tuning's progress
+TUNE_POLL_MS = 250
+#: one tuning at a time on this server (two cores: a second would only slow the first); pages queue theirs
+_TUNER = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="invpend-tune")
+
+
+class TuneProgress:
+    """What the tuner advances (tqdm's ``update``), from its thread; the page's poll reads ``n``."""
+
+    def __init__(self):
+        self.n = 0
+
+    def update(self, n: int = 1) -> None:
+        """Count ``n`` more designs evaluated.
+
+        Parameters
+        ----------
+        n : int
+            Designs.
+        """
+        self.n += n
+
+
+def _tune(data: dict, progress: TuneProgress):
+    """Run ``invpend tune``'s tuner on the page's tune file (in the tuning thread)."""
+    from ..tuning import tune
+
+    return tune(data, progress=progress)
 
 
 def _widget(f: fields.PageField, value, log_format) -> pn.widgets.Widget:
@@ -87,6 +118,8 @@ class Studio:
         self._pending = False
         self.scenario = self._nl_scenario = None
         self.data = None
+        self._job = self._poll = None  # a tuning under way: (future, progress), and its poll
+        self.tuned: dict[str, float] = {}  # the last tuning's values, as the tuner names them
         self._build_widgets(initial)
         self._build_page_parts()
         self._build_layout()
@@ -108,6 +141,19 @@ class Studio:
         self.upload = pn.widgets.FileInput(accept=".toml", name="scenario file", width=300, css_classes=["w-upload"])
         self.upload.param.watch(self._on_upload, "value")
         self.errors = {f: pn.pane.HTML(_error_html(f, ""), margin=(0, 5)) for f in core.ERROR_FIELDS}
+        self._build_sheet_widgets(log_format)
+
+    def _build_sheet_widgets(self, log_format) -> None:
+        """The requirement sheet's and the tuning's inputs, the Tune button, its progress bar and its line."""
+        self.sheet_widgets = {f.name: _widget(f, rq.sheet_default(f), log_format) for f in rq.SHEET_FIELDS}
+        for name, widget in self.sheet_widgets.items():
+            widget.css_classes = [*widget.css_classes, f"w-{name}"]
+            widget.param.watch(self._on_sheet, "value")
+        self.sheet_widgets["tune_bounds"].placeholder = "e.g. angle = { kp = [30, 600] }"
+        self.tune_button = pn.widgets.Button(name="Tune", button_type="primary", width=90, css_classes=["w-tune"])
+        self.tune_button.on_click(self._on_tune)
+        self.tune_progress = pn.indicators.Progress(value=0, max=100, width=220, visible=False, margin=(12, 5))
+        self.tune_line = pn.pane.HTML(_tune_html("", {}), width=330, margin=(0, 5))
 
     def _show_relevant(self, *_) -> None:
         """Show only the inputs the chosen controller, observer and pendulum model read."""
@@ -242,6 +288,7 @@ class Studio:
         self.shim = plots.BokehPaintShim(width=0, height=0, margin=0)
         self.downloads = pn.Row(
             pn.widgets.FileDownload(callback=self._toml, filename="studio.toml", label="scenario TOML", width=130),
+            pn.widgets.FileDownload(callback=self._tune_toml, filename="tune.toml", label="tune TOML", width=110),
             pn.widgets.FileDownload(callback=self._header, filename="gains.h", label="C header", width=110),
             pn.widgets.FileDownload(callback=self._json, filename="gains.json", label="JSON", width=90),
         )
@@ -294,6 +341,25 @@ class Studio:
             w["delay"],
             e["digital"],
         )
+        sw = self.sheet_widgets
+        sheet = pn.Column(
+            "### Requirements",
+            pn.Row(sw["req_settling_time"], sw["req_settling_signal"]),
+            pn.Row(sw["req_overshoot"], sw["req_overshoot_signal"]),
+            pn.Row(sw["req_rise_time"], sw["req_max_u"]),
+            pn.Row(sw["req_max_theta"], sw["req_max_x"]),
+            pn.Row(sw["req_gain_margin_db"], sw["req_phase_margin_deg"]),
+            pn.Row(sw["req_delay_margin"], sw["req_damping"]),
+            pn.Row(sw["rob_spread"], sw["rob_samples"]),
+            sw["rob_seed"],
+            self.plots.req_status,
+            "### Tune",
+            sw["tune_bounds"],
+            pn.Row(sw["tune_budget"], sw["tune_objective"]),
+            sw["tune_seed"],
+            pn.Row(self.tune_button, self.tune_progress),
+            self.tune_line,
+        )
         nonlinear = pn.Column(
             "### Nonlinear run",
             pn.Row(w["theta0"], w["f_max"], w["x_limit"]),
@@ -327,7 +393,7 @@ class Studio:
         # a flowing layout: the run's column goes below the design's where the window is narrower than the three
         # (1366 px: two columns, 1920 px: three); never a horizontal scroll
         body = pn.FlexBox(
-            pn.Column(plant, ctrl, width=340), linear, nonlinear, flex_wrap="wrap", align_items="flex-start"
+            pn.Column(plant, ctrl, sheet, width=340), linear, nonlinear, flex_wrap="wrap", align_items="flex-start"
         )
         self.layout = pn.Column(header, body, sizing_mode="stretch_width")
 
@@ -377,6 +443,7 @@ class Studio:
             return
         self._nl_scenario = self.scenario
         self._update_nonlinear_safe()
+        self._draw_sheet()
         set_text(self.marker_nl, _marker_html("nonlinear", self.nonlinear_rev, self.nonlinear_ms))
 
     def _show_error(self, exc: Exception, shown: str = "the last good result") -> None:
@@ -445,9 +512,105 @@ class Studio:
                 else core.StudioInputError("nonlinear", f"{type(exc).__name__}: {exc}")
             )
 
+    # ------------------------------------------------------------------ requirements and tuning
+    def _sheet(self) -> rq.Sheet:
+        vals = {}
+        for f in rq.SHEET_FIELDS:
+            v = self.sheet_widgets[f.name].value
+            if v is None:
+                raise core.StudioInputError("tune", f"{f.name}: a number is needed")
+            vals[f.name] = v
+        return rq.Sheet(**vals)
+
+    def _on_sheet(self, event) -> None:
+        _later(self._draw_sheet_held)
+
+    def _draw_sheet_held(self) -> None:
+        with pn.io.hold():
+            self._draw_sheet()
+
+    def _draw_sheet(self) -> None:
+        """The sheet's regions on the plots and each requirement's status, for the page's last good design."""
+        if self.scenario is None:
+            return
+        try:
+            sheet = self._sheet()
+            status = None
+            if rq.requirements_table(sheet):
+                try:
+                    status = rq.status(self.scenario, rq.tune_data(self.settings, sheet))
+                except InvpendError as exc:  # a sheet the tuner cannot run here: said, the regions still drawn
+                    status = rq.Status([], False, str(exc))
+            self.plots.draw_requirements(sheet, self.scenario, status)
+        except Exception as exc:  # the server never dies: said in the tuning's line
+            log.error("studio: %s", traceback.format_exc())
+            set_text(self.tune_line, _tune_html(f"internal error ({type(exc).__name__}): {exc}", self.tuned, True))
+
+    def _on_tune(self, event=None) -> None:
+        """Start the tuner on the page's tune file in the tuning thread; a file it cannot run is one line now."""
+        if self._job is not None:
+            return
+        try:
+            s, sheet = self._values(), self._sheet()
+            if not sheet.tune_bounds.strip() and rq.default_bounds(s):  # the bounds tuned within, on the page
+                sheet = sheet.replace(tune_bounds=rq.default_bounds(s))
+                self.sheet_widgets["tune_bounds"].value = sheet.tune_bounds
+            data = rq.tune_data(s, sheet)
+            from ..tuning import problem as pm
+
+            pm.problem(*pm.parse(data, "studio"))  # as `invpend tune` checks before any work
+        except InvpendError as exc:
+            set_text(self.tune_line, _tune_html(str(exc), self.tuned, True))
+            return
+        progress = TuneProgress()
+        self._job = (_TUNER.submit(_tune, data, progress), progress)
+        self.tune_progress.param.update(value=0, max=int(sheet.tune_budget), visible=True)
+        self.tune_button.disabled = True
+        set_text(self.tune_line, _tune_html(f"tuning: {sheet.tune_budget} designs at most ...", self.tuned))
+        doc = pn.state.curdoc
+        if doc is not None and doc.session_context is not None:
+            self._poll = pn.state.add_periodic_callback(self._poll_tune, period=TUNE_POLL_MS)
+
+    def _poll_tune(self) -> None:
+        """The progress of the tuning under way; once done, its values in the inputs and its verdict in one line."""
+        if self._job is None:
+            return
+        future, progress = self._job
+        self.tune_progress.value = min(progress.n, self.tune_progress.max)
+        if not future.done():
+            return
+        if self._poll is not None:
+            self._poll.stop()
+        self._job = self._poll = None
+        self.tune_button.disabled = False
+        self.tune_progress.visible = False
+        try:
+            result = future.result()
+            s = rq.settings_from_tuned(self._values_or_default(), result.tuned)
+        except InvpendError as exc:  # as the CLI says it
+            set_text(self.tune_line, _tune_html(str(exc), self.tuned, True))
+            return
+        except Exception as exc:
+            log.error("studio: %s", traceback.format_exc())
+            set_text(self.tune_line, _tune_html(f"internal error ({type(exc).__name__}): {exc}", self.tuned, True))
+            return
+        self.tuned = result.tuned
+        for f in dataclasses.fields(core.Settings):  # each change is coalesced into one redraw by _on_change
+            if self.widgets[f.name].value != getattr(s, f.name):
+                self.widgets[f.name].value = getattr(s, f.name)
+        set_text(self.tune_line, _tune_html(rq.result_line(result), self.tuned, not result.met))
+
     # ------------------------------------------------------------------ downloads
     def _toml(self):
         return io.StringIO(core.to_toml(self.data))
+
+    def _tune_toml(self):
+        """The scenario with [tune] and [requirements] (``invpend tune tune.toml`` runs the page's tuning)."""
+        try:
+            return io.StringIO(core.to_toml(rq.tune_data(self.settings, self._sheet())))
+        except InvpendError as exc:
+            set_text(self.tune_line, _tune_html(str(exc), self.tuned, True))
+            return io.StringIO(f"# no tune file: {exc}\n")
 
     def _header(self):
         return io.StringIO(core.gains_text(self.scenario, "c"))
@@ -487,6 +650,14 @@ _TASKS: set = set()
 
 def _marker_html(stage: str, rev: int, ms: float) -> str:
     return f'<span id="studio-rev-{stage}" data-rev="{rev}" data-ms="{ms:.1f}"></span>'
+
+
+def _tune_html(text: str, tuned: dict, wrong: bool = False) -> str:
+    colour = "#b00020" if wrong else "#1e4f7b"
+    payload = html.escape(json.dumps(tuned), quote=True)
+    return (
+        f'<div id="studio-tune" data-json="{payload}" style="color:{colour};max-width:330px">{html.escape(text)}</div>'
+    )
 
 
 def _error_html(field: str, text: str) -> str:

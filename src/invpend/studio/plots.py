@@ -149,6 +149,7 @@ class Plots:
         self.plant_info = pn.pane.HTML("", width=330)
         self.design_info = pn.pane.HTML("", width=840)  # K, poles, margins, verdicts and step metrics
         self.nl_info = pn.pane.HTML("", width=560)
+        self.req_status = pn.pane.HTML("", width=330)  # each requirement's value, bound and verdict
 
     def _time_figures(self) -> None:
         self.src = {k: ColumnDataSource({"t": [], "theta": [], "x": []}) for k in ("step", "impulse", "lin")}
@@ -167,6 +168,8 @@ class Plots:
         self.fig_nl = _figure(
             "nonlinear closed loop (solid) and linear (dashed)", "t [s]", "theta [rad], x [m]", "nonlinear", width=560
         )
+        self.src_req = {k: ColumnDataSource(dict.fromkeys(QUAD_COLUMNS, [])) for k in ("nl", "u")}
+        _regions(self.fig_nl, self.src_req["nl"])
         for name in ("theta", "x"):
             _glyph(self.fig_nl, "line", "t", name, self.src["nl"], name, color=PALETTE[name], line_width=2)
             self.fig_nl.line("t", name, source=self.src["lin"], color=PALETTE[name], line_dash="dashed")
@@ -180,11 +183,17 @@ class Plots:
             height=170,
             x_range=self.fig_nl.x_range,
         )
+        _regions(self.fig_u, self.src_req["u"])
         self.fig_u.line("t", "u", source=self.src["nl"], color=PALETTE["u"], line_width=2)
 
     def _map_figures(self) -> None:
         self.src_pz = {k: ColumnDataSource({"re": [], "im": []}) for k in ("open", "closed", "zeros", "circle")}
         self.fig_pz = _figure("pole-zero map (s-plane)", "Re", "Im", width=420, height=300)
+        self.src_req_pz = ColumnDataSource({"xs": [], "ys": [], "color": [], "name": []})
+        self.fig_pz.patches(
+            "xs", "ys", source=self.src_req_pz, fill_color="color", fill_alpha=REGION_ALPHA, line_color="color",
+            line_alpha=0.6, tags=["studio-requirement"],
+        )  # fmt: skip
         self.fig_pz.line("re", "im", source=self.src_pz["circle"], color="#bbb", line_dash="dashed")
         pz = self.src_pz
         _glyph(self.fig_pz, "scatter", "re", "im", pz["open"], "plant", marker="x", size=10, color="#999")
@@ -377,6 +386,50 @@ class Plots:
             _send(self.src_bode, w=e, mag=e, phase=e)
             _send(self.src_nyq, re=e, im=e, im_m=e)
 
+    def draw_requirements(self, sheet, scenario, status) -> None:
+        """The sheet's forbidden regions on the run's plots and the pole map, and each requirement's status.
+
+        Parameters
+        ----------
+        sheet : invpend.studio.requirements.Sheet
+            The requirement sheet.
+        scenario : invpend.app.scenarios.Scenario
+            The page's scenario (drawn by :meth:`draw_nonlinear` and :meth:`draw_linear` before).
+        status : invpend.studio.requirements.Status or None
+            The verdicts (None: no requirement given).
+        """
+        from . import requirements as rq
+
+        nl, lin = self.src["nl"].data, self.src["lin"].data
+        regions = rq.time_regions(sheet, scenario, np.asarray(nl["t"], float), np.asarray(nl["x"], float))
+        shown = {"nl": [nl["theta"], nl["x"], nl["r"], lin["theta"], lin["x"]], "u": [nl["u"]]}
+        for key, fig in (("nl", self.fig_nl), ("u", self.fig_u)):
+            rows = regions[key]
+            levels = [v for r in rows for v in r[2:4] if math.isfinite(v)]
+            _fit(fig.y_range, *shown[key], levels)  # the regions' edges in view
+            lo, hi = fig.y_range.reset_start or 0.0, fig.y_range.reset_end or 1.0
+            far = 10.0 * max(hi - lo, 1e-9)
+            cols = {c: [r[i] for r in rows] for i, c in enumerate(QUAD_COLUMNS[:5])}
+            cols["bottom"] = [max(v, lo - far) for v in cols["bottom"]]
+            cols["top"] = [min(v, hi + far) for v in cols["top"]]
+            cols["color"] = [PALETTE[sig] for sig in cols["signal"]]
+            if dict(self.src_req[key].data) != cols:
+                self.src_req[key].data = cols
+        polys = []
+        if scenario.loop.sample_time is None:  # the s-plane's regions (a sampled loop's map is in z)
+            pz = self.src_pz
+            re = [pz[k].data["re"] for k in ("open", "closed", "zeros")]
+            bounds = [-rq.SETTLING_SIGMA_TS / sheet.req_settling_time] if sheet.req_settling_time else []
+            _fit(self.fig_pz.x_range, *re, bounds)
+            ends = [self.fig_pz.x_range.reset_start, self.fig_pz.x_range.reset_end, self.fig_pz.y_range.reset_start,
+                    self.fig_pz.y_range.reset_end]  # fmt: skip
+            polys = rq.pole_regions(sheet, 10.0 * max(abs(v) for v in ends if v is not None))
+        cols = {"xs": [p[0] for p in polys], "ys": [p[1] for p in polys], "name": [p[2] for p in polys]}
+        cols["color"] = [POLE_REGION_COLORS[n] for n in cols["name"]]
+        if dict(self.src_req_pz.data) != cols:
+            self.src_req_pz.data = cols
+        set_text(self.req_status, _status_html(status))
+
     def draw_nonlinear(self, nl: core.NonlinearView, left_out=()) -> None:
         """The nonlinear run's plots, animation and summary, and what the page left out of its scenario.
 
@@ -440,6 +493,21 @@ class Plots:
             + "<br>".join(html.escape(r) for r in rows)
             + "</div>"
         )
+
+
+#: a forbidden region's columns: its rectangle, the signal it bounds and that signal's colour
+QUAD_COLUMNS = ("left", "right", "bottom", "top", "signal", "color")
+REGION_ALPHA = 0.14
+#: the pole map's regions' colours: damping and settling
+POLE_REGION_COLORS = {"damping": "#e6a700", "settling": "#8e44ad"}
+
+
+def _regions(f, source: ColumnDataSource) -> None:
+    """The shaded forbidden regions of the requirements (drawn under the signals)."""
+    f.quad(
+        left="left", right="right", bottom="bottom", top="top", source=source, fill_color="color",
+        fill_alpha=REGION_ALPHA, line_color="color", line_alpha=0.5, line_dash="dashed", tags=["studio-requirement"],
+    )  # fmt: skip
 
 
 def _glyph(f, kind: str, x: str, y: str, source: ColumnDataSource, label: str, **style) -> LegendItem:
@@ -553,3 +621,37 @@ def _metrics_table(step, impulse) -> str:
         "<th>peak</th><th>peak time [s]</th><th>final</th></tr>"
     )
     return f"{METRICS_STYLE}<table id='studio-metrics'>{head}{''.join(rows)}</table>"
+
+
+def _status_html(status) -> str:
+    """Each requirement's worst-case value beside its bound, met or violated (``invpend tune``'s verdicts)."""
+    if status is None:
+        return "<div id='studio-requirements' data-json='[]'><small>no requirement given</small></div>"
+
+    def finite(v):
+        return v if not isinstance(v, float) or math.isfinite(v) else None
+
+    rows = [{k: finite(v) for k, v in d.items()} for d in status.rows]
+    data = {"rows": rows, "met": status.met, "message": status.message}
+    payload = html.escape(json.dumps(data, allow_nan=False), quote=True)
+    if status.message:
+        body = f"<span style='color:#b00020'>not judged: {html.escape(status.message)}</span>"
+    else:
+        rows = []
+        for d in status.rows:
+            name = d["requirement"] + (f" ({d['signal']})" if d["signal"] else "")
+            mark = "met" if d["met"] else "violated"
+            colour = "#1e7b34" if d["met"] else "#b00020"
+            rows.append(
+                f"<tr><td>{html.escape(name)}</td><td>{d['kind']} {d['bound']:.4g} {html.escape(d['unit'].strip('-'))}</td>"
+                f"<td>{_fmt(d['worst_case'])}</td><td style='color:{colour};font-weight:bold'>{mark}</td></tr>"
+            )
+        over = next((d["over"] for d in status.rows if "linear" not in d["over"]), "")
+        body = (
+            "<table style='font-size:9.5pt;border-collapse:collapse'><tr><th align=left>requirement</th>"
+            "<th align=left>bound</th><th align=left>value</th><th></th></tr>"
+            + "".join(rows)
+            + "</table>"
+            + (f"<small>time-domain values: the worst over {html.escape(over)}, nonlinear</small>" if over else "")
+        )
+    return f"<div id='studio-requirements' data-json=\"{payload}\">{body}</div>"
