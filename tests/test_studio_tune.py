@@ -299,10 +299,13 @@ def test_tune_in_the_browser_fills_the_gains_and_draws_the_regions(tmp_path):
     if needs_browser.args[0]:
         pytest.skip(needs_browser.kwargs["reason"])
     shots = Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path))
-    with studio_server("--scenario", str(_scenario_file(tmp_path))) as (base, _), browser_page(base) as (
-        page,
-        outside,
-        errors,
+    with (
+        studio_server("--scenario", str(_scenario_file(tmp_path))) as (base, _),
+        browser_page(base) as (
+            page,
+            outside,
+            errors,
+        ),
     ):
         page.set_viewport_size({"width": 1366, "height": 768})
         _open(page, base + "/")
@@ -310,15 +313,16 @@ def test_tune_in_the_browser_fills_the_gains_and_draws_the_regions(tmp_path):
                             ("req_max_u", 10), ("req_damping", 0.2), ("tune_budget", 60)):  # fmt: skip
             _type(page, name, value)
         page.wait_for_function(
-            "() => JSON.parse(document.querySelector('#studio-requirements').dataset.json).rows.length == 5",
+            ROWS_DRAWN,
             timeout=60000,
         )
         page.locator(".w-tune button").click()
-        page.wait_for_selector(".bk-Progress, progress", timeout=20000)
         page.wait_for_function(
-            "() => document.querySelector('#studio-tune').dataset.json !== '{}'", polling=200, timeout=600000
+            "() => (window.__all('#studio-tune')[0]?.dataset.json ?? '{}') !== '{}'", polling=200, timeout=600000
         )
         tuned = json.loads(page.locator("#studio-tune").get_attribute("data-json"))
+        bar = page.locator("progress")
+        assert bar.is_visible() and bar.get_attribute("max") == "60" and bar.get_attribute("value") == "60"
         assert set(tuned) == {f"{g}.{k}" for g in ("angle", "cart") for k in ("kp", "ki", "kd")}
         names = {"angle.": "", "cart.": "cart_"}
         for key, v in tuned.items():
@@ -327,7 +331,7 @@ def test_tune_in_the_browser_fills_the_gains_and_draws_the_regions(tmp_path):
             page.wait_for_function("([el, v]) => Math.abs(+el.value - v) <= 1e-9 * Math.abs(v)",
                                    arg=[box.element_handle(), v], timeout=60000)  # fmt: skip
         page.wait_for_function(
-            "() => JSON.parse(document.querySelector('#studio-requirements').dataset.json).rows.length == 5",
+            ROWS_DRAWN,
             timeout=60000,
         )
         counts = page.evaluate(REGION_COUNTS)
@@ -339,12 +343,19 @@ def test_tune_in_the_browser_fills_the_gains_and_draws_the_regions(tmp_path):
         assert not outside and not errors, (outside, errors)
 
 
+#: each requirement's status is drawn (five of them)
+ROWS_DRAWN = """() => {
+  const el = window.__all('#studio-requirements')[0];
+  return !!el && (JSON.parse(el.dataset.json).rows || []).length == 5;
+}"""
+
 #: the requirement regions BokehJS holds: rows of the quads' and the patches' sources
 REGION_COUNTS = """() => {
   const out = {quads: 0, patches: 0};
   for (const doc of Bokeh.documents) {
     for (const m of doc.all_models) {
-      if (m.tags && m.tags.includes && m.tags.includes('studio-requirement')) {
+      const tags = [...(m.tags || []), ...((m.glyph && m.glyph.tags) || [])];
+      if (m.data_source && tags.includes('studio-requirement')) {
         const n = m.data_source.get_length() || 0;
         out[m.glyph.type == 'Patches' ? 'patches' : 'quads'] += n;
       }

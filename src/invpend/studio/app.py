@@ -293,6 +293,28 @@ class Studio:
             pn.widgets.FileDownload(callback=self._json, filename="gains.json", label="JSON", width=90),
         )
 
+    def _sheet_column(self) -> pn.Column:
+        """The requirement sheet with each requirement's status, and the tuning's inputs, button and line."""
+        sw = self.sheet_widgets
+        return pn.Column(
+            "### Requirements",
+            pn.Row(sw["req_settling_time"], sw["req_settling_signal"]),
+            pn.Row(sw["req_overshoot"], sw["req_overshoot_signal"]),
+            pn.Row(sw["req_rise_time"], sw["req_max_u"]),
+            pn.Row(sw["req_max_theta"], sw["req_max_x"]),
+            pn.Row(sw["req_gain_margin_db"], sw["req_phase_margin_deg"]),
+            pn.Row(sw["req_delay_margin"], sw["req_damping"]),
+            pn.Row(sw["rob_spread"], sw["rob_samples"]),
+            sw["rob_seed"],
+            self.plots.req_status,
+            "### Tune",
+            sw["tune_bounds"],
+            pn.Row(sw["tune_budget"], sw["tune_objective"]),
+            sw["tune_seed"],
+            pn.Row(self.tune_button, self.tune_progress),
+            self.tune_line,
+        )
+
     def _build_layout(self) -> None:
         w, e = self.widgets, self.errors
         plant = pn.Column(
@@ -341,25 +363,7 @@ class Studio:
             w["delay"],
             e["digital"],
         )
-        sw = self.sheet_widgets
-        sheet = pn.Column(
-            "### Requirements",
-            pn.Row(sw["req_settling_time"], sw["req_settling_signal"]),
-            pn.Row(sw["req_overshoot"], sw["req_overshoot_signal"]),
-            pn.Row(sw["req_rise_time"], sw["req_max_u"]),
-            pn.Row(sw["req_max_theta"], sw["req_max_x"]),
-            pn.Row(sw["req_gain_margin_db"], sw["req_phase_margin_deg"]),
-            pn.Row(sw["req_delay_margin"], sw["req_damping"]),
-            pn.Row(sw["rob_spread"], sw["rob_samples"]),
-            sw["rob_seed"],
-            self.plots.req_status,
-            "### Tune",
-            sw["tune_bounds"],
-            pn.Row(sw["tune_budget"], sw["tune_objective"]),
-            sw["tune_seed"],
-            pn.Row(self.tune_button, self.tune_progress),
-            self.tune_line,
-        )
+        sheet = self._sheet_column()
         nonlinear = pn.Column(
             "### Nonlinear run",
             pn.Row(w["theta0"], w["f_max"], w["x_limit"]),
@@ -583,7 +587,7 @@ class Studio:
             self._poll.stop()
         self._job = self._poll = None
         self.tune_button.disabled = False
-        self.tune_progress.visible = False
+        self.tune_progress.value = self.tune_progress.max  # done (the search may stop before its budget)
         try:
             result = future.result()
             s = rq.settings_from_tuned(self._values_or_default(), result.tuned)

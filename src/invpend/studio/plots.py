@@ -642,16 +642,19 @@ def _status_html(status) -> str:
             name = d["requirement"] + (f" ({d['signal']})" if d["signal"] else "")
             mark = "met" if d["met"] else "violated"
             colour = "#1e7b34" if d["met"] else "#b00020"
+            unit = html.escape(d["unit"].strip("-"))
             rows.append(
-                f"<tr><td>{html.escape(name)}</td><td>{d['kind']} {d['bound']:.4g} {html.escape(d['unit'].strip('-'))}</td>"
+                f"<tr><td>{html.escape(name)}</td><td>{d['kind']} {d['bound']:.4g} {unit}</td>"
                 f"<td>{_fmt(d['worst_case'])}</td><td style='color:{colour};font-weight:bold'>{mark}</td></tr>"
             )
         over = next((d["over"] for d in status.rows if "linear" not in d["over"]), "")
         body = (
-            "<table style='font-size:9.5pt;border-collapse:collapse'><tr><th align=left>requirement</th>"
-            "<th align=left>bound</th><th align=left>value</th><th></th></tr>"
+            "<style>#studio-requirements td,#studio-requirements th{padding:1px 6px 1px 0;text-align:left}</style>"
+            "<table style='font-size:9.5pt;border-collapse:collapse'><tr><th>requirement</th>"
+            "<th>bound</th><th>value</th><th></th></tr>"
             + "".join(rows)
             + "</table>"
-            + (f"<small>time-domain values: the worst over {html.escape(over)}, nonlinear</small>" if over else "")
+            + (f"<small>time-domain values: the worst over {html.escape(over)}, nonlinear</small><br>" if over else "")
+            + "<small>shaded on the plots: what each requirement forbids, in its signal's colour</small>"
         )
     return f"<div id='studio-requirements' data-json=\"{payload}\">{body}</div>"
