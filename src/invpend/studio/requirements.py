@@ -70,11 +70,27 @@ def sheet_default(f: PageField):
     return _PAGE_VALUES[f.name] if f.name in _PAGE_VALUES else page_default(f)
 
 
+def _replace(self, **changes):
+    """A copy with some inputs changed.
+
+    Parameters
+    ----------
+    **changes : object
+        New values by field name, in the fields' units.
+
+    Returns
+    -------
+    Sheet
+        The copy.
+    """
+    return dataclasses.replace(self, **changes)
+
+
 Sheet = dataclasses.make_dataclass(
     "Sheet",
     [(f.name, _TYPES[f.kind], dataclasses.field(default=sheet_default(f))) for f in SHEET_FIELDS],
     frozen=True,
-    namespace={"replace": lambda self, **changes: dataclasses.replace(self, **changes)},
+    namespace={"replace": _replace},
 )
 Sheet.__module__ = __name__
 Sheet.__doc__ = (
@@ -340,7 +356,24 @@ def _step(signal: str, z0, reference: float) -> tuple[float, float, float]:
 
 
 def first_crossing(t: np.ndarray, y: np.ndarray, level: float, rising: bool) -> float:
-    """When ``y`` first reaches ``level`` [s] (from below when ``rising``), interpolated; inf if it never does."""
+    """When ``y`` first reaches ``level`` [s], linearly interpolated between samples; inf if it never does.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times [s].
+    y : ndarray
+        The signal at those times (any unit).
+    level : float
+        The level, in the signal's unit.
+    rising : bool
+        Reached from below (``y >= level``), else from above (``y <= level``).
+
+    Returns
+    -------
+    float
+        The time [s].
+    """
     hit = y >= level if rising else y <= level
     if not hit.any():
         return math.inf
@@ -356,8 +389,8 @@ def time_regions(sh: Sheet, scenario, t=None, x=None) -> dict[str, list]:
 
     On the run's plot (theta [rad] and x [m]): outside the 2 % band after the settling time, above the
     overshoot ceiling, below 90 % of the cart's step after the rise time (counted from the run's 10 %
-    crossing, as the tuner measures a rise time), beyond each |theta| and |x| bound; on the u plot beyond
-    the |u| bound.  Each region is (left, right, bottom, top, signal), unbounded sides as +-inf.
+    crossing, as the tuner measures a rise time), beyond each bound on ``abs(theta)`` and ``abs(x)``; on the u
+    plot beyond the bound on ``abs(u)``.  Each region is (left, right, bottom, top, signal), unbounded sides as +-inf.
 
     Parameters
     ----------
