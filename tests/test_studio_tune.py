@@ -363,3 +363,20 @@ REGION_COUNTS = """() => {
   }
   return out;
 }"""
+
+
+def test_a_tune_file_uploaded_fills_the_sheet_and_downloads_the_same_sheet():
+    """The shipped tune-double-pid, loaded from disk on the page: its plant and gains fill the inputs, its
+    requirements and tuning the sheet; the page's tune TOML then holds the same [requirements] and [tune]."""
+    from types import SimpleNamespace
+
+    from invpend.tuning import shipped
+
+    text = shipped()["tune-double-pid"].read_text()
+    st = _studio()
+    st._on_upload(SimpleNamespace(new=text.encode()))
+    mine, _ = pm.parse(tomllib.loads(st._tune_toml().read()))
+    ref, _ = pm.parse(tomllib.loads(text))
+    assert mine.requirements == ref.requirements
+    assert mine.tune == ref.tune
+    assert mine.controller == ref.controller

@@ -249,7 +249,8 @@ class Studio:
             self.widgets[k].value = getattr(p, k)
 
     def _on_upload(self, event) -> None:
-        """A scenario (or preset) file from the user's disk: its plant, controller and run fill the inputs."""
+        """A scenario (or preset, or tune) file from the user's disk: its plant, controller and run fill the inputs
+        (and a tune file's requirements and tuning the sheet)."""
         import tomllib
 
         try:
@@ -258,11 +259,16 @@ class Studio:
                 s = core.settings_from_preset_file(data, self.settings)
             else:
                 s = core.settings_from_scenario(data, self.settings)
+            # a tune file (as the page downloads one): its requirement sheet and tuning too
+            sheet = rq.sheet_from_tune(data, self._sheet()) if "requirements" in data or "tune" in data else None
         except Exception as exc:  # a bad file is shown, never fatal
             self._show_error(core.StudioInputError("plant", f"cannot read {self.upload.filename!r}: {exc}"))
             return
         for f in dataclasses.fields(core.Settings):
             self.widgets[f.name].value = getattr(s, f.name)
+        if sheet is not None:
+            for f in rq.SHEET_FIELDS:
+                self.sheet_widgets[f.name].value = getattr(sheet, f.name)
 
     def _on_change(self, event) -> None:
         if self._pending:

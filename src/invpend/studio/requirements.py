@@ -220,6 +220,53 @@ def tune_data(s: Settings, sh: Sheet) -> dict:
     return scenario_data(s) | {"tune": tune | {"bounds": parse_bounds(text)}, "requirements": req}
 
 
+def _inline(v) -> str:
+    """A value of ``[tune].bounds`` as inline TOML (what the bounds box holds)."""
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_inline(e)}" for k, e in v.items()) + " }"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_inline(e) for e in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def sheet_from_tune(data: dict, base: Sheet | None = None) -> Sheet:
+    """The sheet of a tune file's ``[requirements]`` and ``[tune]`` (a file the page downloaded, or any): what it
+    has no input for is left at ``base`` (a spread that differs between parameters: its largest).
+
+    Parameters
+    ----------
+    data : dict
+        A tune file's tables.
+    base : Sheet, optional
+        The sheet to start from; the defaults when None.
+
+    Returns
+    -------
+    Sheet
+        The sheet.
+    """
+    req, tune = data.get("requirements", {}), data.get("tune", {})
+    linear = ("gain_margin_db", "phase_margin_deg", "delay_margin", "damping")
+    ch: dict = {f"req_{k}": 0.0 for k in ("settling_time", "overshoot", "rise_time", "max_theta", "max_x", "max_u")}
+    ch |= {f"req_{k}": 0.0 for k in linear}
+    for key in ("settling_time", "overshoot", "rise_time"):
+        if key in req:
+            ch[f"req_{key}"] = float(req[key]["max"])
+            if key != "rise_time":
+                ch[f"req_{key.split('_')[0]}_signal"] = req[key].get("signal", "x")
+    ch |= {f"req_max_{k}": float(v) for k, v in req.get("max_abs", {}).items()}
+    ch |= {
+        f"req_{k}": float(req[k]) for k in ("gain_margin_db", "phase_margin_deg", "delay_margin", "damping") if k in req
+    }
+    robust = req.get("robust", {})
+    ch["rob_spread"] = float(max(robust.get("spread", {}).values(), default=0.0))
+    ch |= {f"rob_{k}": int(robust[k]) for k in ("samples", "seed") if k in robust}
+    ch |= {f"tune_{k}": tune[k] for k in ("budget", "objective", "seed") if k in tune}
+    if "bounds" in tune:
+        ch["tune_bounds"] = _inline(tune["bounds"])[2:-2]
+    return (base or Sheet()).replace(**ch)
+
+
 @dataclasses.dataclass(frozen=True)
 class Status:
     """The page's design judged against the sheet, as ``invpend tune`` judges its tuned design.
