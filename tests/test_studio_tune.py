@@ -299,14 +299,8 @@ def test_tune_in_the_browser_fills_the_gains_and_draws_the_regions(tmp_path):
     if needs_browser.args[0]:
         pytest.skip(needs_browser.kwargs["reason"])
     shots = Path(os.environ.get("STUDIO_SCREENSHOT_DIR", tmp_path))
-    with (
-        studio_server("--scenario", str(_scenario_file(tmp_path))) as (base, _),
-        browser_page(base) as (
-            page,
-            outside,
-            errors,
-        ),
-    ):
+    server = studio_server("--scenario", str(_scenario_file(tmp_path)))
+    with server as (base, proc), browser_page(base) as (page, outside, errors):
         page.set_viewport_size({"width": 1366, "height": 768})
         _open(page, base + "/")
         for name, value in (("req_settling_time", 3), ("req_overshoot", 10), ("req_max_theta", 0.1),
@@ -341,6 +335,9 @@ def test_tune_in_the_browser_fills_the_gains_and_draws_the_regions(tmp_path):
         scroll, client = _scroll_width(page)
         assert scroll <= client == 1366 - (1366 - client), (scroll, client)
         assert not outside and not errors, (outside, errors)
+    said = proc.stdout.read()  # the server's terminal: its start line and Ctrl-C's, no warning or traceback
+    print(said)
+    assert "Warning" not in said and "Traceback" not in said and "rror" not in said, said
 
 
 #: each requirement's status is drawn (five of them)
