@@ -377,3 +377,19 @@ def test_a_tune_file_uploaded_fills_the_sheet_and_downloads_the_same_sheet():
     assert mine.requirements == ref.requirements
     assert mine.tune == ref.tune
     assert mine.controller == ref.controller
+
+
+def test_a_tuning_under_way_ends_when_the_server_stops():
+    """Ctrl-C on the server (which then waits for the tuning's thread) ends a tuning at its next batch, well before
+    its budget; a stopped tuning is said as a failure, not filled in."""
+    st = _studio(req_max_u=20.0, req_settling_time=3.0, req_settling_signal="theta", tune_budget=100_000)
+    st._on_tune()
+    try:
+        app.stop_tunings()
+        with pytest.raises(app.TuningStopped):
+            st._job[0].result(timeout=600)
+        assert st._job[1].n < 100_000
+    finally:
+        app._STOP.clear()
+    st._poll_tune()
+    assert st.tuned == {} and "internal error (TuningStopped)" in _line(st)

@@ -170,5 +170,8 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
         server.io_loop.start()
     except RuntimeError:  # the loop was stopped from a signal handler
         pass
+    from .app import stop_tunings
+
+    stop_tunings()  # a tuning under way ends now, not when its budget is spent (its thread is waited for)
     # the loop returns only when the server stopped: Tornado swallowed the Ctrl-C; say so like every command
     raise KeyboardInterrupt

@@ -18,6 +18,7 @@ import html
 import io
 import json
 import logging
+import threading
 import time
 import traceback
 
@@ -56,6 +57,19 @@ TUNE_POLL_MS = 250
 _TUNER = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="invpend-tune")
 
 
+#: set when the server stops: a tuning under way ends at its next batch (the interpreter waits for its thread)
+_STOP = threading.Event()
+
+
+class TuningStopped(Exception):
+    """The server stopped while a tuning ran."""
+
+
+def stop_tunings() -> None:
+    """End the tunings under way at their next batch of designs (the server is stopping)."""
+    _STOP.set()
+
+
 class TuneProgress:
     """What the tuner advances (tqdm's ``update``), from its thread; the page's poll reads ``n``."""
 
@@ -63,13 +77,20 @@ class TuneProgress:
         self.n = 0
 
     def update(self, n: int = 1) -> None:
-        """Count ``n`` more designs evaluated.
+        """Count ``n`` more designs evaluated; end the tuning if the server is stopping.
 
         Parameters
         ----------
         n : int
             Designs.
+
+        Raises
+        ------
+        TuningStopped
+            Once :func:`stop_tunings` was called.
         """
+        if _STOP.is_set():
+            raise TuningStopped("the studio stopped")
         self.n += n
 
 
