@@ -367,6 +367,25 @@ def test_the_margins_agree_with_python_control(shipped):
     assert got["gain_margin_db"] == pytest.approx(abs(20 * math.log10(gm)), rel=1e-4)
 
 
+def test_judge_gives_summary_json_s_verdicts_of_the_tuned_design(shipped):
+    """invpend.tuning.judge on the sheet with summary.json's tuned values (and, for the continuous controllers,
+    with tuned.toml's whole [controller] table) gives each requirement's worst case, bound, slack and verdict as
+    `invpend tune` reported them."""
+    from invpend.tuning import judge
+
+    name, _, summary, out = shipped
+    table = tomllib.loads((out / "tuned.toml").read_text())["controller"]
+    ways = [summary["tuned"]] + ([table] if table["type"] != "mpc" else [])
+    for fields in ways:
+        j = judge(name, fields)
+        assert j.met is summary["met"]
+        assert [d["requirement"] for d in j.requirements] == [d["requirement"] for d in summary["requirements"]]
+        for d, ref in zip(j.requirements, summary["requirements"]):
+            assert d["worst_case"] == pytest.approx(ref["worst_case"], rel=1e-9), (d, ref)
+            assert d["slack"] == pytest.approx(ref["slack"], rel=1e-9, abs=1e-12), (d, ref)
+            assert (d["bound"], d["met"], d["kind"], d["over"]) == (ref["bound"], ref["met"], ref["kind"], ref["over"])
+
+
 def test_q_equal_to_identity_misses_the_lqr_track_sheet(tmp_path):
     """What tune-lqr-track is for: with Q = I the loop leaves the track from 0.2 rad (the seed's Q)."""
     sheet = tomllib.loads(Path("src/invpend/data/tune/tune-lqr-track.toml").read_text())

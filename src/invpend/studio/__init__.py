@@ -29,12 +29,14 @@ def _check_installed() -> None:
 
 
 def initial_settings(scenario: str | None):
-    """The page's starting inputs: the defaults, or those of a scenario file or shipped name, and what it leaves out.
+    """The page's starting inputs: the defaults, or those of a scenario or tune file (or a shipped name), what it
+    leaves out, and a tune file's requirement sheet and tuning inputs.
 
     Parameters
     ----------
     scenario : str or None
-        A scenario TOML file or a shipped scenario's name; None for the defaults.
+        A scenario TOML file, a tune file (a scenario with ``[tune]`` and ``[requirements]``, as the page's
+        "tune TOML" downloads one), or a shipped scenario's or tune file's name; None for the defaults.
 
     Returns
     -------
@@ -42,21 +44,39 @@ def initial_settings(scenario: str | None):
         The inputs.
     list of str
         What of the scenario the page leaves out, each with why (:func:`invpend.studio.scenario.not_shown`).
+    invpend.studio.requirements.Sheet or None
+        A tune file's sheet (None for a scenario: the sheet's defaults).
+
+    Raises
+    ------
+    invpend.specs.base.ScenarioError
+        For a file that is missing, not TOML, or not a valid scenario (or tune file): one line, before the server
+        starts.
     """
     from . import core
 
     if scenario is None:
-        return core.START, []
+        return core.START, [], None
+    from .. import tuning
     from ..app import scenarios
 
-    scenarios.load(scenario)  # a bad file is a one-line error before the server starts
-    data, _ = scenarios.read_toml(scenario, scenarios.shipped(), "scenario", "shipped scenarios")
+    shipped = scenarios.shipped() | tuning.shipped()
+    data, path = scenarios.read_toml(scenario, shipped, "scenario", "shipped scenarios and tune files")
+    sheet = None
+    if "tune" in data or "requirements" in data:
+        from . import requirements as rq
+
+        tuning.load(path)  # a bad tune file is the line `invpend tune` says of it
+        sheet = rq.sheet_from_tune(data)
+        data = {k: v for k, v in data.items() if k not in ("tune", "requirements")}
+    else:
+        scenarios.load(path)
     left_out = core.not_shown(data)
     if left_out:
         import sys
 
         sys.stderr.write(f"invpend studio: the page leaves out {'; '.join(left_out)}\n")
-    return core.settings_from_scenario(data), left_out
+    return core.settings_from_scenario(data), left_out, sheet
 
 
 def authority(host: str, port: int) -> str:
@@ -111,7 +131,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     port : int
         The TCP port, 0 to 65535; 0 picks a free one (the line printed on start names it).
     scenario : str, optional
-        A scenario file or shipped name to open with.
+        A scenario or tune file, or a shipped one's name, to open with (:func:`initial_settings`).
     show : bool
         Open the page in a browser.
     """
@@ -122,7 +142,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     _check_installed()
-    settings, left_out = initial_settings(scenario)
+    settings, left_out, sheet = initial_settings(scenario)
     # Bokeh's and Panel's JS/CSS from this server, never from a CDN
     os.environ["BOKEH_RESOURCES"] = "server"
     import panel as pn
@@ -150,7 +170,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
         raise InvpendError(f"studio cannot listen on {host}: {exc.strerror or exc}") from None
     try:  # bind first: a taken port or an address not on this machine is one line, before any output
         server = pn.serve(
-            {"/": lambda: page(settings, left_out)},
+            {"/": lambda: page(settings, left_out, sheet)},
             address=host,
             port=port,
             show=show,

@@ -127,10 +127,13 @@ class Studio:
         The inputs the page opens with.
     left_out : list of str
         What of the scenario it opened with the page leaves out, and why (said next to the run).
+    sheet : invpend.studio.requirements.Sheet, optional
+        The requirement sheet and tuning inputs it opens with (a tune file's); the defaults when None.
     """
 
-    def __init__(self, initial: core.Settings, left_out=()):
+    def __init__(self, initial: core.Settings, left_out=(), sheet: rq.Sheet | None = None):
         self.settings = self.initial = initial
+        self.initial_sheet = sheet or rq.Sheet()
         self.left_out = list(left_out)
         self._notes: dict[str, str] = {}  # what the errors say of the result drawn, by group
         self.linear_rev = self.nonlinear_rev = 0
@@ -166,7 +169,8 @@ class Studio:
 
     def _build_sheet_widgets(self, log_format) -> None:
         """The requirement sheet's and the tuning's inputs, the Tune button, its progress bar and its line."""
-        self.sheet_widgets = {f.name: _widget(f, rq.sheet_default(f), log_format) for f in rq.SHEET_FIELDS}
+        sh = self.initial_sheet
+        self.sheet_widgets = {f.name: _widget(f, getattr(sh, f.name), log_format) for f in rq.SHEET_FIELDS}
         for name, widget in self.sheet_widgets.items():
             widget.css_classes = [*widget.css_classes, f"w-{name}"]
             widget.param.watch(self._on_sheet, "value")
@@ -569,7 +573,7 @@ class Studio:
             status = None
             if rq.requirements_table(sheet):
                 try:
-                    status = rq.status(self.scenario, rq.tune_data(self.settings, sheet))
+                    status = rq.status(rq.tune_data(self.settings, sheet))
                 except InvpendError as exc:  # a sheet the tuner cannot run here: said, the regions still drawn
                     status = rq.Status([], False, str(exc))
             self.plots.draw_requirements(sheet, self.scenario, status)
@@ -695,7 +699,7 @@ def _error_html(field: str, text: str) -> str:
     return f'<div id="error-{field}" style="color:#b00020;font-weight:bold;max-width:330px">{html.escape(text)}</div>'
 
 
-def page(initial: core.Settings, left_out=()):
+def page(initial: core.Settings, left_out=(), sheet=None):
     """A new page for one browser session.
 
     Parameters
@@ -704,13 +708,15 @@ def page(initial: core.Settings, left_out=()):
         The inputs the page opens with.
     left_out : list of str
         What of the scenario it was opened with the page leaves out, and why (said next to the run).
+    sheet : invpend.studio.requirements.Sheet, optional
+        The requirement sheet it opens with (a tune file's); the defaults when None.
 
     Returns
     -------
     panel.viewable.Viewable
         The page's layout.
     """
-    studio = Studio(initial, left_out)
+    studio = Studio(initial, left_out, sheet)
     studio.sync_url()
     studio.update(split=False)
     return studio.layout

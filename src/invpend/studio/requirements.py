@@ -4,8 +4,8 @@ One table, :data:`SHEET_FIELDS`, as :data:`invpend.studio.fields.FIELDS` is for 
 input names the tune spec's pydantic model and field it sets (``invpend.specs.tune_spec``), whose
 default and bounds it takes (a requirement's "none" is 0).  :class:`Sheet` is built from it.
 :func:`tune_data` writes the page's scenario with the two tables (the file ``invpend tune`` runs),
-:func:`status` judges the page's design against the sheet with the tuner's own evaluator (the same
-measures on the same runs: what the page says and what ``invpend tune`` says agree), and
+:func:`status` judges the page's design against the sheet with :func:`invpend.tuning.judge` (the tuner's own
+final check: what the page says and what ``invpend tune`` says agree), and
 :func:`settings_from_tuned` puts a tuned design back into the page's inputs.
 """
 
@@ -274,7 +274,7 @@ class Status:
     Parameters
     ----------
     rows : list of dict
-        Each requirement's verdict (:meth:`invpend.tuning.result.TuneResult.verdicts`: ``requirement``,
+        Each requirement's verdict (:func:`invpend.tuning.judge`'s, as ``summary.json`` lists them: ``requirement``,
         ``signal``, ``kind``, ``bound``, ``unit``, ``worst_case``, ``slack``, ``met``, ``over``).
     met : bool
         Every requirement met.
@@ -287,50 +287,27 @@ class Status:
     message: str = ""
 
 
-def _fixed_evaluator(problem, ctrl):
-    """The tuner's evaluator judging one given controller (the page's) instead of a search point's design.
-
-    A thin adapter over :class:`invpend.tuning.evaluate.Evaluator`: its ``_controllers`` is the one
-    place a search point becomes a controller, so replacing it gives the tuner's own verdict (the
-    same runs, measures, quantile and slacks) on the page's design, not one re-derived here."""
-    from ..tuning.evaluate import Evaluator
-
-    class Fixed(Evaluator):
-        def _controllers(self, Y):
-            return [ctrl] * len(Y)
-
-    return Fixed(problem)
-
-
-def status(scenario, data: dict) -> Status:
-    """Each requirement of a tune file's sheet on the page's design (the tuner's final check: every plant, the
-    scenario's output grid, the linear ones on the nominal plant).
+def status(data: dict) -> Status:
+    """Each requirement of a tune file's sheet on the page's design, by :func:`invpend.tuning.judge` (the tuner's
+    final check: every plant, the scenario's output grid, the linear ones on the nominal plant).
 
     Parameters
     ----------
-    scenario : invpend.app.scenarios.Scenario
-        The page's scenario (its controller is judged).
     data : dict
-        :func:`tune_data` of the page.
+        :func:`tune_data` of the page (its [controller] table is the page's design).
 
     Returns
     -------
     Status
         The verdicts, or the one line saying why the tuner cannot judge this scenario.
     """
-    from ..tuning import problem as pm
-    from ..tuning.result import TuneResult
-    from ..tuning.search import Outcome
+    from ..tuning import judge
 
     try:
-        pr = pm.problem(*pm.parse(data, "studio"))
+        j = judge(data)
     except InvpendError as exc:
         return Status([], False, str(exc))
-    ev = _fixed_evaluator(pr, scenario.loop.controller)
-    e = ev(np.zeros((1, len(pr.free))), final=True)
-    outcome = Outcome(np.zeros(len(pr.free)), e, 1, ev.simulations, [], 0.0, "")
-    rows = TuneResult(pr, outcome, 0, scenario, None).verdicts()
-    return Status(rows, bool(e.feasible[0]))
+    return Status(j.requirements, j.met)
 
 
 def settings_from_tuned(s: Settings, tuned: dict[str, float]) -> Settings:

@@ -6,13 +6,14 @@ with ``[tune]`` and ``[requirements]``, :mod:`invpend.specs.tune_spec`) becomes 
 :class:`~invpend.tuning.problem.Problem`; :func:`invpend.tuning.search.search` runs scipy's
 differential evolution on it, a whole population per batch of the engine (a linear MPC's
 candidates through the Python sampled loop instead, :mod:`invpend.tuning.sampled`).
+:func:`judge` judges one given design against a sheet as the tuner judges its tuned one.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["load", "shipped", "tune"]
+__all__ = ["judge", "load", "shipped", "tune"]
 
 
 def shipped() -> dict[str, Path]:
@@ -50,6 +51,72 @@ def load(path_or_name) -> tuple[object, dict]:
         raise ScenarioError(f"{path.name}: {exc}") from None
 
 
+def _spec(spec) -> tuple[object, dict]:
+    """(TuneSpec, data) of a tune file, a shipped name, parsed data or a TuneSpec."""
+    from ..specs.tune_spec import TuneSpec
+    from . import problem as pm
+
+    if isinstance(spec, TuneSpec):
+        return spec, spec.model_dump(mode="json", exclude_none=True)
+    if isinstance(spec, dict):
+        return pm.parse(spec)
+    return load(spec)
+
+
+def judge(spec, controller: dict | None = None):
+    """Judge one design against a tune file's requirement sheet, as ``invpend tune`` judges its tuned design.
+
+    The same evaluation as the tuner's final check (:func:`invpend.tuning.evaluate.judge_design`): the nonlinear,
+    saturated runs on every plant sample of ``requirements.robust`` on the scenario's output grid (the
+    worst case, or the stated quantile), the largest caught angle to its fine bisection, the margins and
+    damping on the nominal plant's linear model; each requirement's verdict as ``summary.json`` lists it.
+    No search is run: ``[tune]`` names the free entries ``controller`` may set by name.
+
+    Parameters
+    ----------
+    spec : str, pathlib.Path, dict or TuneSpec
+        A tune file (or a shipped one's name), its parsed data, or the validated spec; its
+        ``[controller]`` table is the design judged.
+    controller : dict, optional
+        Values to set in that table first: by the free entries' names (``{"q_diag[0]": 12.5}``,
+        ``{"angle.kp": 80.0}``: ``summary.json``'s ``tuned`` as it is), or as [controller] keys
+        (``{"q_diag": [10, 1, 100, 1]}``, ``{"angle": {"kp": 80.0}}``, merged key by key).
+
+    Returns
+    -------
+    invpend.tuning.evaluate.Judgement
+        ``requirements`` (per requirement: ``worst_case``, ``bound``, ``slack``, ``relative_slack``, ``met``,
+        ``over``, ...), ``met``, and the evaluation itself.
+
+    Raises
+    ------
+    invpend.specs.base.ScenarioError
+        For a malformed tune file or controller table (a design that fails).
+    invpend.tuning.problem.RequirementError
+        For a requirement that cannot be computed for its controller or scenario.
+
+    Examples
+    --------
+    >>> import json, invpend.tuning as tuning                                    # doctest: +SKIP
+    >>> summary = json.load(open("out/summary.json"))                          # doctest: +SKIP
+    >>> tuning.judge("tune-lqr-track", summary["tuned"]).met               # doctest: +SKIP
+    True
+    """
+    from ..app.scenarios import from_spec
+    from ..specs.base import validate
+    from ..specs.scenario_spec import ScenarioSpec
+    from . import problem as pm
+    from .evaluate import judge_design
+
+    pr = pm.problem(*_spec(spec))
+    data = {**pr.data, "controller": pr.table_with(controller or {})}
+    scenario = from_spec(validate(ScenarioSpec, data, top="the judged scenario"))
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return judge_design(pr, scenario.loop.controller)
+
+
 def tune(spec, *, seed: int | None = None, client=None, progress=None):
     """Tune a controller to a requirement sheet on the nonlinear plant, over a family of plants.
 
@@ -85,18 +152,12 @@ def tune(spec, *, seed: int | None = None, client=None, progress=None):
     from ..app.scenarios import from_spec
     from ..specs.base import validate
     from ..specs.scenario_spec import ScenarioSpec
-    from ..specs.tune_spec import TuneSpec
     from . import problem as pm
     from .evaluate import Evaluator
     from .result import TuneResult
     from .search import search
 
-    if isinstance(spec, TuneSpec):
-        s, data = spec, spec.model_dump(mode="json", exclude_none=True)
-    elif isinstance(spec, dict):
-        s, data = pm.parse(spec)
-    else:
-        s, data = load(spec)
+    s, data = _spec(spec)
     pr = pm.problem(s, data)
     from threadpoolctl import threadpool_limits
 

@@ -416,10 +416,25 @@ class Evaluator:
     def __call__(self, Y, *, final: bool = False) -> Evaluation:
         """Evaluate the search points ``Y`` (P, d); ``final``: on the scenario's own output grid,
         the largest caught angle to its fine bisection, every plant, nothing pruned by the linear checks."""
-        Y = np.atleast_2d(Y)
-        P = Y.shape[0]
+        return self.judge(self._controllers(np.atleast_2d(Y)), final=final)
+
+    def judge(self, ctrls: list, *, final: bool = False) -> Evaluation:
+        """Evaluate the controllers ``ctrls`` (None: a design that failed), as :meth:`__call__` does
+        the search points' (``final``: the tuned design's check, :func:`judge_design`).
+
+        Parameters
+        ----------
+        ctrls : list of Controller or None
+            The designs.
+        final : bool
+            On the scenario's output grid, every plant, the catch to its fine bisection, nothing pruned.
+
+        Returns
+        -------
+        Evaluation
+        """
+        P = len(ctrls)
         self.evaluations += P
-        ctrls = self._controllers(Y)
         lin = self._linear_values(ctrls)
         values = {r.key: np.full(P, np.nan) for r in self.reqs}
         values["effort"] = np.full(P, np.nan)
@@ -471,3 +486,78 @@ class Evaluator:
 
 
 _LINEAR_NAMES = ("gain_margin_db", "phase_margin_deg", "delay_margin", "damping")
+
+
+@dataclasses.dataclass(frozen=True)
+class Judgement:
+    """A design judged against the sheet: what ``summary.json`` reports of it.
+
+    Attributes
+    ----------
+    requirements : list of dict
+        Each requirement's verdict (:func:`verdicts`), as ``summary.json``'s ``requirements``.
+    met : bool
+        Every requirement met (every run completed).
+    evaluation : Evaluation
+        The one design's evaluation (its effort, completed share, objective ...).
+    """
+
+    requirements: list
+    met: bool
+    evaluation: Evaluation
+
+
+def verdicts(problem: Problem, e: Evaluation, k: int = 0) -> list[dict]:
+    """Each requirement of candidate ``k`` of ``e``: its worst-case value, bound, slack (in its unit and
+    relative), met, and what it was measured over.
+
+    Parameters
+    ----------
+    problem : Problem
+        The tune problem.
+    e : Evaluation
+        Its evaluation of some candidates (:meth:`Evaluator.judge` with ``final``).
+    k : int
+        Which candidate.
+
+    Returns
+    -------
+    list of dict
+        ``requirement``, ``signal``, ``kind``, ``bound``, ``unit``, ``worst_case``, ``slack``,
+        ``relative_slack``, ``met``, ``over``; time-domain requirements first.
+    """
+    r = problem.requirements.robust
+    over = f"{problem.plants.shape[0]} plant samples" + (f" (quantile {r.quantile:g})" if r.quantile < 1 else "")
+    out = []
+    for q in requirements(problem.requirements):
+        v = float(e.values[q.key][k])
+        slack = (v - q.bound) if q.at_least else (q.bound - v)
+        out.append({"requirement": q.key, "signal": _signal(problem, q), "kind": ">=" if q.at_least else "<=",
+                    "bound": q.bound, "unit": q.unit, "worst_case": v, "slack": slack,
+                    "relative_slack": slack / q.bound, "met": bool(slack >= 0 and math.isfinite(v)),
+                    "over": "the nominal plant's linear model" if q.linear else over})  # fmt: skip
+    return out
+
+
+def _signal(p: Problem, q: Requirement) -> str:
+    r = getattr(p.requirements, q.key, None)
+    return getattr(r, "signal", "") if r is not None and not isinstance(r, float) else ""
+
+
+def judge_design(problem: Problem, controller) -> Judgement:
+    """One design's verdict as the tuner gives its tuned design's: every plant sample, the scenario's
+    output grid, the catch to its fine bisection, the linear requirements on the nominal plant.
+
+    Parameters
+    ----------
+    problem : Problem
+        The tune problem (its sheet, plants and scenario).
+    controller : Controller
+        The design to judge (continuous, or the linear MPC of a sampled problem).
+
+    Returns
+    -------
+    Judgement
+    """
+    e = Evaluator(problem).judge([controller], final=True)
+    return Judgement(verdicts(problem, e), bool(e.feasible[0]), e)

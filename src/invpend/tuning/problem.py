@@ -194,6 +194,29 @@ class Problem:
         """
         return {**self.data, "controller": self.controller_table(y)}
 
+    def table_with(self, fields: dict) -> dict:
+        """The scenario's [controller] table with ``fields`` set in it.
+
+        Parameters
+        ----------
+        fields : dict
+            Values by the free entries' names (``kp``, ``angle.kd``, ``q_diag[2]``: the keys of
+            ``summary.json``'s ``tuned``), or [controller] keys (a table such as ``angle`` merged key by key).
+
+        Returns
+        -------
+        dict
+            The table (the file's own left as it is).
+        """
+        table = _deep_copy(self.data.get("controller", {}))
+        free = {f.name: f for f in self.free}
+        for name, v in fields.items():
+            if name in free:
+                _set(table, free[name].path, v, self.spec.controller)
+            else:
+                _merge(table, name, _deep_copy(v))
+        return table
+
     def design(self, y):
         """(ScenarioSpec, Controller, DesignRecord) at search point ``y``.
 
@@ -240,6 +263,15 @@ def _deep_copy(v):
     if isinstance(v, list):
         return [_deep_copy(x) for x in v]
     return v
+
+
+def _merge(table: dict, key: str, value) -> None:
+    """``table[key] = value``, a table merged into the one there key by key."""
+    if isinstance(value, dict) and isinstance(table.get(key), dict):
+        for k, v in value.items():
+            _merge(table[key], k, v)
+    else:
+        table[key] = value
 
 
 def _set(table: dict, path: tuple, value: float, controller) -> None:

@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 
-from .evaluate import Requirement, requirements
+from .evaluate import verdicts
 from .problem import Problem
 from .search import Outcome
 
@@ -51,19 +51,9 @@ class TuneResult:
         return self.problem.values(self.outcome.y)
 
     def verdicts(self) -> list[dict]:
-        """Each requirement: its worst-case value, bound, slack (in its unit and relative), met."""
-        e, p = self.outcome.evaluation, self.problem
-        r = p.requirements.robust
-        over = f"{p.plants.shape[0]} plant samples" + (f" (quantile {r.quantile:g})" if r.quantile < 1 else "")
-        out = []
-        for q in requirements(p.requirements):
-            v = float(e.values[q.key][0])
-            slack = (v - q.bound) if q.at_least else (q.bound - v)
-            out.append({"requirement": q.key, "signal": _signal(p, q), "kind": ">=" if q.at_least else "<=",
-                        "bound": q.bound, "unit": q.unit, "worst_case": v, "slack": slack,
-                        "relative_slack": slack / q.bound, "met": bool(slack >= 0 and math.isfinite(v)),
-                        "over": "the nominal plant's linear model" if q.linear else over})  # fmt: skip
-        return out
+        """Each requirement: its worst-case value, bound, slack (in its unit and relative), met
+        (:func:`invpend.tuning.evaluate.verdicts` of the chosen design)."""
+        return verdicts(self.problem, self.outcome.evaluation)
 
     def binding(self) -> list[str]:
         """The requirements not met (or, for a design that meets all, those within 2 % of their bound)."""
@@ -153,11 +143,6 @@ class TuneResult:
         head = [f"# tuned by invpend tune from {p.spec.name!r} (seed {self.seed}): {verdict}",
                 "# " + ", ".join(f"{k} = {v:g}" for k, v in self.tuned.items())]  # fmt: skip
         return "\n".join(head) + "\n" + toml_text(p.scenario_data(self.outcome.y))
-
-
-def _signal(p: Problem, q: Requirement) -> str:
-    r = getattr(p.requirements, q.key, None)
-    return getattr(r, "signal", "") if r is not None and not isinstance(r, float) else ""
 
 
 def _num(v, fmt: str = ".4g") -> str:
