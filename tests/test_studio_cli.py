@@ -119,3 +119,125 @@ def test_a_write_to_a_closed_page_is_not_printed_and_other_errors_are(capsys):
     finally:
         logger.removeHandler(handler)
         loop.close()
+
+
+# ---- a tune file opened from the command line ------------------------------------------------------------
+
+
+def _tables(text: str) -> tuple[dict, dict]:
+    import tomllib
+
+    data = tomllib.loads(text)
+    return data["requirements"], data["tune"]
+
+
+def test_a_shipped_tune_sheet_opens_with_its_scenario_sheet_and_tuning(tmp_path):
+    """``--scenario tune-double-pid``: the page opens with the file's controller and run, its requirement sheet and
+    its [tune] filled in; the page's tune TOML has the file's [requirements] and [tune] again, and that downloaded
+    file opens to the same page (the round trip a user makes; the page has no input for the tolerances)."""
+    import tomllib
+
+    from invpend import tuning
+    from invpend.studio import app, initial_settings
+
+    path = tuning.shipped()["tune-double-pid"]
+    file = tomllib.loads(path.read_text())
+    settings, left_out, sheet = initial_settings("tune-double-pid")
+    assert [w.split(" ")[0] for w in left_out] == ["simulation.rtol", "simulation.atol"]  # not the two tables
+    assert settings.controller == "double-pid" and settings.ref_x == 0.2
+    assert (settings.kp, settings.ki, settings.kd) == (100.0, 1.0, 30.0)
+    assert (settings.cart_kp, settings.cart_ki, settings.cart_kd) == (-10.5, -3.5, -13.5)
+    assert (sheet.req_settling_time, sheet.req_overshoot, sheet.req_max_theta, sheet.req_max_u) == (3.0, 10.0, 0.1, 10)
+    assert (sheet.req_gain_margin_db, sheet.req_phase_margin_deg, sheet.req_damping) == (6.0, 45.0, 0.0)
+    assert (sheet.rob_spread, sheet.rob_samples, sheet.rob_seed) == (0.2, 200, 1)
+    assert (sheet.tune_budget, sheet.tune_objective) == (2400, "effort")
+    st = app.Studio(settings, left_out, sheet)
+    assert {k: w.value for k, w in st.sheet_widgets.items()} == {k: getattr(sheet, k) for k in st.sheet_widgets}
+    st.update(split=False)
+    text = st._tune_toml().read()
+    req, tune = _tables(text)
+    assert req == file["requirements"]
+    assert tune["bounds"] == file["tune"]["bounds"]
+    assert (tune["budget"], tune["objective"]) == (2400, "effort")
+    (tmp_path / "tune.toml").write_text(text)
+    again = initial_settings(str(tmp_path / "tune.toml"))
+    assert again == (settings, [], sheet)
+
+
+def test_a_scenario_still_opens_with_the_default_sheet():
+    from invpend.studio import initial_settings
+    from invpend.studio import requirements as rq
+
+    settings, _, sheet = initial_settings("lqr")
+    assert settings.controller == "lqr" and sheet is None
+    from invpend.studio import app
+
+    st = app.Studio(settings, [], sheet)
+    assert {k: w.value for k, w in st.sheet_widgets.items()} == {k: getattr(rq.Sheet(), k) for k in st.sheet_widgets}
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        ('signal = "x", max = 3.0', 'signal = "y", max = 3.0', ("settling_time",)),
+        ("budget = 2400", "budget = -5", ("budget",)),
+        ("[tune]", "[tune", ("toml",)),
+    ],
+    ids=["bad-requirement", "bad-tune", "not-toml"],
+)
+def test_a_bad_tune_file_is_one_line_and_exit_2(old, new, words, tmp_path, capsys):
+    """A tune file the studio cannot open: the one line naming the file and what is wrong, exit 2, before any
+    server starts (nothing on stdout)."""
+    from invpend import tuning
+
+    text = tuning.shipped()["tune-double-pid"].read_text()
+    assert old in text
+    f = tmp_path / "bad.toml"
+    f.write_text(text.replace(old, new, 1))
+    assert cli.main(["studio", "--no-show", "--port", "0", "--scenario", str(f)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.count("\n") == 1 and err.startswith("invpend: error: ") and "bad.toml" in err, err
+    assert all(w in err.lower() for w in words), err
+
+
+def test_invpend_studio_serves_a_tune_sheet_s_page():
+    """``invpend studio --scenario tune-lqr-track`` on 127.0.0.1: the session's document (pulled over the server's
+    websocket as a browser would) holds the sheet's inputs at the file's values, the weights' free keys in the bounds
+    box, and the file's budget."""
+    from bokeh.client import pull_session
+
+    import invpend.studio.app  # noqa: F401 - the studio's own Bokeh models, to read its document
+
+    proc = subprocess.Popen(
+        [str(EXE), "studio", "--host", "127.0.0.1", "--port", "0", "--no-show", "--scenario", "tune-lqr-track"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = ""
+        while " on http://127.0.0.1:" not in line:
+            line = proc.stderr.readline()
+            assert line, proc.communicate(timeout=60)
+        url = line.split(" on ", 1)[1].split(" ", 1)[0]
+        with pull_session(url=url) as session:
+            values = {
+                c[2:]: m.value
+                for m in session.document.models
+                if "value" in m.properties()
+                for c in m.css_classes
+                if c.startswith("w-") and c != "w-upload"  # the file input holds no file
+            }
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    import tomllib
+
+    from invpend import tuning
+
+    file = tomllib.loads(tuning.shipped()["tune-lqr-track"].read_text())
+    req = file["requirements"]
+    assert values["req_max_x"] == req["max_abs"]["x"] == 0.3 and values["req_max_u"] == 0.0  # |u|: the actuator's
+    assert values["rob_spread"] == 0.1 and values["rob_samples"] == req["robust"]["samples"] == 9
+    assert values["tune_budget"] == file["tune"]["budget"]
+    assert tomllib.loads(f"b = {{ {values['tune_bounds']} }}")["b"] == file["tune"]["bounds"]
+    assert values["controller"] == "lqr"
