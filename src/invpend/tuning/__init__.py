@@ -102,7 +102,7 @@ def judge(spec, controller: dict | None = None):
     >>> tuning.judge("tune-lqr-track", summary["tuned"]).met               # doctest: +SKIP
     True
     """
-    from ..app.scenarios import from_spec
+    from ..design.build import build
     from ..specs.base import validate
     from ..specs.scenario_spec import ScenarioSpec
     from . import problem as pm
@@ -110,11 +110,8 @@ def judge(spec, controller: dict | None = None):
 
     pr = pm.problem(*_spec(spec))
     data = {**pr.data, "controller": pr.table_with(controller or {})}
-    scenario = from_spec(validate(ScenarioSpec, data, top="the judged scenario"))
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
-        return judge_design(pr, scenario.loop.controller)
+    ctrl, _ = build(validate(ScenarioSpec, data, top="the judged scenario"))  # as the search designs its points
+    return judge_design(pr, ctrl)
 
 
 def tune(spec, *, seed: int | None = None, client=None, progress=None):
