@@ -166,7 +166,9 @@ def _more_commands(sub) -> None:
     p = sub.add_parser("studio", help="design and tune the controller live in a browser (needs invpend[studio])")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=5006, help="port (default 5006)")
-    p.add_argument("--scenario", default=None, metavar="FILE|NAME", help="start from a scenario file or shipped name")
+    p.add_argument(
+        "--scenario", default=None, metavar="FILE|NAME", help="start from a scenario or tune file, or a shipped name"
+    )
     p.add_argument("--no-show", action="store_true", help="do not open a browser")
 
     p = sub.add_parser("identify", help="fit M, m, b, l, I, c (and motor constants) to measured experiments")
