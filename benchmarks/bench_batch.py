@@ -40,7 +40,9 @@ from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
 from invpend.sim import batch, engine, lanes
-from invpend.sim.loop import STATES, Loop, simulate, to_control
+from invpend.sim.blocks import Loop
+from invpend.sim.loop import simulate, to_control
+from invpend.sim.settings import STATES
 
 
 # compiled as the engine's kernels are: without reference counting

@@ -176,7 +176,7 @@ def exact_breakdown(vec_env, forces, repeats: int) -> tuple[float, int, int]:
     thread, best of ``repeats``; env-steps that took more than one step; env-steps counted)
     over the force blocks ``forces`` (m, N, 1) from the environments' states."""
     from invpend.sim import dop853
-    from invpend.sim.loop import ATOL, RTOL
+    from invpend.sim.settings import ATOL, RTOL
 
     env = vec_env.unwrapped
     N = env.num_envs

@@ -40,7 +40,10 @@ from invpend.models import linear
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
 from invpend.sim import engine
-from invpend.sim.loop import STATES, Loop, _engine_args, _initial, simulate, to_control
+from invpend.sim.blocks import Loop
+from invpend.sim.loop import _engine_args, simulate, to_control
+from invpend.sim.settings import STATES
+from invpend.sim.trajectory import _initial
 
 RTOL, ATOL = 1e-10, 1e-12
 

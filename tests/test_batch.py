@@ -13,7 +13,9 @@ from invpend.models import linear
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
 from invpend.sim import batch, engine
-from invpend.sim.loop import ATOL, RTOL, STATES, Loop, largest_caught_angle, simulate, to_control
+from invpend.sim.blocks import Loop
+from invpend.sim.loop import largest_caught_angle, simulate, to_control
+from invpend.sim.settings import ATOL, RTOL, STATES
 
 from .conftest import require
 

@@ -13,7 +13,9 @@ from invpend.design.pid import PID
 from invpend.models import linear
 from invpend.models.nonlinear import pendulum_energy, state_derivative
 from invpend.params import PRESETS
-from invpend.sim.loop import STATES, Disturbance, Loop, simulate, to_control
+from invpend.sim.blocks import Disturbance, Loop
+from invpend.sim.loop import simulate, to_control
+from invpend.sim.settings import STATES
 
 P4 = PRESETS["problem4"]
 K = lqr(linear.linearize(P4)).K

@@ -23,7 +23,9 @@ from invpend.extras import install_command  # noqa: E402
 from invpend.models.linear import linearize  # noqa: E402
 from invpend.models.nonlinear import force_for_cart_acceleration_core, state_derivative  # noqa: E402
 from invpend.params import PROBLEM4, with_pendulum  # noqa: E402
-from invpend.sim.loop import STATES, Disturbance, Loop, simulate  # noqa: E402
+from invpend.sim.blocks import Disturbance, Loop  # noqa: E402
+from invpend.sim.loop import simulate  # noqa: E402
+from invpend.sim.settings import STATES  # noqa: E402
 
 GYM = conventions.GYMNASIUM
 P4 = conventions.PROBLEM4

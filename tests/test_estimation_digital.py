@@ -10,7 +10,9 @@ from invpend.design import controllers, digital, estimation, tracking
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
-from invpend.sim.loop import STATES, Disturbance, Loop, simulate
+from invpend.sim.blocks import Disturbance, Loop
+from invpend.sim.loop import simulate
+from invpend.sim.settings import STATES
 
 from .conftest import unavailable
 

@@ -12,7 +12,7 @@ import invpend
 from invpend.design import controllers
 from invpend.design.lqr import lqr
 from invpend.models import linear
-from invpend.sim import batch, loop, stepper
+from invpend.sim import batch, blocks, loop, settings, stepper
 
 
 def test_importing_the_package_imports_no_numba():
@@ -25,7 +25,7 @@ def test_importing_the_package_imports_no_numba():
 def test_the_names_are_the_library_functions():
     assert invpend.simulate is loop.simulate
     assert invpend.simulate_many is batch.simulate_many
-    assert invpend.Loop is loop.Loop
+    assert invpend.Loop is blocks.Loop
     assert {"simulate", "simulate_many", "step", "Loop"} <= set(invpend.__all__)
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         invpend.nothing  # noqa: B018
@@ -34,7 +34,7 @@ def test_the_names_are_the_library_functions():
 def test_one_run_and_many_agree():
     """A run through invpend.simulate and the same run among invpend.simulate_many's."""
     p = invpend.PROBLEM4
-    ctrl = controllers.state_feedback(lqr(linear.linearize(p)).K, loop.STATES)
+    ctrl = controllers.state_feedback(lqr(linear.linearize(p)).K, settings.STATES)
     one = invpend.simulate(invpend.Loop(params=p, controller=ctrl), [0.2, 0, 0, 0], duration=2.0, output_dt=0.1)
     many = invpend.simulate_many(ctrl, np.array([[0.1, 0, 0, 0], [0.2, 0, 0, 0]]), params=p, duration=2.0, n_out=21)
     np.testing.assert_allclose(many.z[1], one.z, rtol=0, atol=1e-12)

@@ -196,3 +196,49 @@ def test_the_design_page_draws_the_layers_from_the_imports(tmp_path):
                 assert pb[0] in graph[pa[0]], f"{a} imports {b}"
     assert (tmp_path / "layers.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert all(f"`{p}" in (tmp_path / "layers.md").read_text() for p in graph)
+
+
+def _imports_from(module: str, roots) -> list[tuple[str, int, str]]:
+    """(file, line, name) of every ``from <module> import name`` under ``roots`` (relative imports
+    inside the package resolved)."""
+    out = []
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            inside = SRC in path.parents
+            mod = _module_name(path, SRC) if inside else ""
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if not isinstance(node, ast.ImportFrom):
+                    continue
+                target = node.module or ""
+                if node.level and inside:
+                    base = mod.split(".") if path.name == "__init__.py" else mod.split(".")[:-1]
+                    base = base[: len(base) - (node.level - 1)]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                out += [(str(path.relative_to(ROOT)), node.lineno, a.name) for a in node.names if target == module]
+    return out
+
+
+def _top_level_names(path: Path) -> set[str]:
+    """The names a module defines itself (functions, classes, assignments), not those it imports."""
+    names = set()
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            for t in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                names |= {n.id for n in ast.walk(t) if isinstance(n, ast.Name)}
+    return names
+
+
+def test_the_loop_is_no_re_export():
+    """``sim.loop`` runs a loop; the loop's parts are imported from where they are defined
+    (``sim.blocks``, ``sim.settings``, ``sim.trajectory``), by the library, the tests, the
+    benchmarks and the examples alike, and ``__all__`` lists only what it defines."""
+    loop = SRC / "sim" / "loop.py"
+    own = _top_level_names(loop)
+    roots = [ROOT / d for d in ("src", "tests", "benchmarks", "examples") if (ROOT / d).is_dir()]
+    wrong = [f"{f}:{line} {name}" for f, line, name in _imports_from("invpend.sim.loop", roots) if name not in own]
+    assert wrong == [], f"imported from invpend.sim.loop, defined elsewhere: {wrong}"
+    from invpend.sim import loop as module
+
+    assert set(module.__all__) <= own

@@ -21,8 +21,10 @@ from invpend.design.mpc import LinearMPC, MissingExtraError, linear_mpc, mpc_des
 from invpend.extras import install_command
 from invpend.models.linear import linearize
 from invpend.params import PRESETS
-from invpend.sim.loop import STATES, Disturbance, Loop, simulate
+from invpend.sim.blocks import Disturbance, Loop
+from invpend.sim.loop import simulate
 from invpend.sim.sampled import simulate_sampled
+from invpend.sim.settings import STATES
 
 P4 = PRESETS["problem4"]
 PLANT = linearize(P4)

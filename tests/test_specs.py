@@ -90,7 +90,7 @@ def test_specs_are_frozen_and_round_trip():
 
 def test_defaults_are_typed_once():
     from invpend.design.pid import PID, DoublePIDGains
-    from invpend.sim.loop import SwingUp
+    from invpend.sim.blocks import SwingUp
     from invpend.specs.scenario_spec import CartPIDGains, PIDGains, SwingUpController
 
     assert PID() == PID(**PIDGains().model_dump())

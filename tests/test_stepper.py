@@ -11,7 +11,9 @@ from invpend.design.controllers import none
 from invpend.models.nonlinear import state_derivative
 from invpend.params import PRESETS
 from invpend.sim import engine, stepper
-from invpend.sim.loop import STATES, Disturbance, Loop, simulate
+from invpend.sim.blocks import Disturbance, Loop
+from invpend.sim.loop import simulate
+from invpend.sim.settings import STATES
 from invpend.sim.stepper import step, step_many
 
 from .strategies import params as valid_params

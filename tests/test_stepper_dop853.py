@@ -10,7 +10,7 @@ from invpend.models.nonlinear import accelerations_core, accelerations_trig_core
 from invpend.params import PRESETS
 from invpend.sim import dop853
 from invpend.sim.engine import H_MIN_REL, SAFETY
-from invpend.sim.loop import ATOL, RTOL
+from invpend.sim.settings import ATOL, RTOL
 from invpend.sim.stepper import step
 
 P4 = PRESETS["problem4"]

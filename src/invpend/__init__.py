@@ -40,7 +40,7 @@ __all__ = [
 
 
 #: the names imported on first use (numba and the engine are not imported with the package)
-_LAZY = {"Loop": ("invpend.sim.loop", "Loop"), "simulate": ("invpend.sim.loop", "simulate"),
+_LAZY = {"Loop": ("invpend.sim.blocks", "Loop"), "simulate": ("invpend.sim.loop", "simulate"),
          "simulate_many": ("invpend.sim.batch", "simulate_many"), "tune": ("invpend.tuning", "tune")}  # fmt: skip
 
 

@@ -10,7 +10,9 @@ import dataclasses
 import numpy as np
 
 from ..analysis import response_metrics
-from ..sim.loop import STATES, Trajectory, largest_caught_angle, linearized, simulate
+from ..sim.loop import largest_caught_angle, linearized, simulate
+from ..sim.settings import STATES
+from ..sim.trajectory import Trajectory
 from .scenarios import Scenario
 
 

@@ -13,7 +13,7 @@ from ..design import controllers
 from ..design.pid import PID
 from ..models import linear
 from ..params import PARAMETER_NAMES, Motor
-from ..sim.loop import STATES
+from ..sim.settings import STATES
 from ..specs.base import validate
 from ..specs.files import package_files, read_toml
 from ..specs.scenario_spec import ModelSpec, ScenarioSpec

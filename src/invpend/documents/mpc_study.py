@@ -170,7 +170,8 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
-    from ..sim.loop import STATES, caught, simulate
+    from ..sim.loop import caught, simulate
+    from ..sim.settings import STATES
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)
@@ -204,7 +205,8 @@ def constrained_runs():
     from ..design import controllers
     from ..design.lqr import lqr
     from ..models.linear import linearize
-    from ..sim.loop import STATES, simulate
+    from ..sim.loop import simulate
+    from ..sim.settings import STATES
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)

@@ -106,7 +106,7 @@ class EnvConfig:
 
     def task_array(self) -> np.ndarray:
         """The task array the compiled step reads (layout in ``_kernels``)."""
-        from ..sim.loop import ATOL, RTOL
+        from ..sim.settings import ATOL, RTOL
 
         perm, sign = obs_permutation()
         return k.task_array(

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrow, Rectangle
 
 from ..errors import InvpendError
-from ..sim.loop import Trajectory
+from ..sim.trajectory import Trajectory
 
 CART_W, CART_H = 0.16, 0.08  # [m]
 #: the cart-pole drawing keeps below this fraction of the axes height; the labels sit above it

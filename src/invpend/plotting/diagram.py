@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from ..sim.loop import Loop
+    from ..sim.blocks import Loop
 
 BOX_H = 0.9
 #: controller kinds run by the Python sampled loop (:mod:`invpend.sim.sampled`)

@@ -646,7 +646,7 @@ def _prepare() -> None:
     matplotlib.use("Agg")
     from matplotlib.figure import Figure  # noqa: F401 - what every figure needs
 
-    from ..sim import loop  # noqa: F401 - what the figures' arguments are made of (unpickled here)
+    from ..sim import blocks, trajectory  # noqa: F401 - what the figures' arguments are made of (unpickled here)
     from . import diagram, simulation  # noqa: F401 - the figures of a run
 
     _load_fonts()

@@ -11,7 +11,7 @@ from ..conventions import UNITS
 from .responses import _label
 
 if TYPE_CHECKING:  # the figure process draws trajectories without importing the engine (numba)
-    from ..sim.loop import Trajectory
+    from ..sim.trajectory import Trajectory
 
 
 def _label_room(axis) -> float:

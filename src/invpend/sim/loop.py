@@ -20,7 +20,7 @@ import numpy as np
 from ..design.controllers import Controller
 from ..errors import ModelError
 from ..params import Params
-from .blocks import Disturbance, Loop, SwingUp
+from .blocks import Loop
 from .settings import ATOL, MAX_POINTS, RTOL, STATES
 from .trajectory import Trajectory, _initial
 
@@ -348,15 +348,7 @@ def warm() -> None:
     simulate_many(none(STATES), [0.1, 0.0, 0.0, 0.0], params=params, duration=0.01, n_out=2)
 
 
-__all__ = [  # the loop's parts (sim.blocks, sim.trajectory, sim.settings) are reached from here too
-    "ATOL",
-    "MAX_POINTS",
-    "RTOL",
-    "STATES",
-    "Disturbance",
-    "Loop",
-    "SwingUp",
-    "Trajectory",
+__all__ = [
     "caught",
     "largest_caught_angle",
     "linearized",

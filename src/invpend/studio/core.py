@@ -259,7 +259,8 @@ def linear_views(scenario) -> LinearViews:
     """
     from ..analysis import modes, stability
     from ..design import controllers
-    from ..sim.loop import Disturbance, linearized, simulate
+    from ..sim.blocks import Disturbance
+    from ..sim.loop import linearized, simulate
 
     loop = scenario.loop
     ctrl = linear_controller(scenario)
