@@ -242,3 +242,165 @@ def test_the_loop_is_no_re_export():
     from invpend.sim import loop as module
 
     assert set(module.__all__) <= own
+
+
+# --- imports written inside functions -------------------------------------------------------------
+# A lazy import of one of invpend's own modules stays only where it defers something: a command's
+# whole layer, or a heavy third-party library that the importing module does not load already.
+
+#: third-party libraries whose import a command that does not use them must not pay (python-control
+#: alone costs 1.3-1.7 s here; numba loads its compiler; pydantic and scipy's larger subpackages a
+#: tenth of a second each; numpy itself: the CLI parses its arguments and refuses bad ones before it
+#: loads numpy), matched on the first component of the module name, scipy by subpackage
+HEAVY = ("numpy", "matplotlib", "panel", "bokeh", "param", "casadi", "osqp", "dask", "distributed", "pyarrow",
+         "gymnasium", "pygame", "sympy", "control", "numba", "llvmlite", "pydantic", "pydantic_core", "scipy",
+         "pandas", "playwright", "PIL")  # fmt: skip
+
+#: the command layers: what one command runs and the others never load.  The CLI's handlers (and the
+#: package's top, whose ``invpend.tune`` starts a whole tool) load the layer of the command they run
+#: when it runs: ``invpend lqr`` does not import the sweep planner, the report, the studio, the
+#: writers, the tuner or the identifier.  Below the CLI a layer imports what it uses at its top.
+COMMAND_LAYERS = ("app", "documents", "studio", "writers", "tuning", "identify", "envs", "plotting", "cli")
+
+
+def _is_type_checking(node: ast.AST) -> bool:
+    return isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+
+
+def _import_nodes(tree: ast.AST, *, inside: bool):
+    """The import statements at module level (``inside`` False: run on import, ``if TYPE_CHECKING``
+    blocks left out) or inside functions (True), each with whether it is inside a function."""
+
+    def walk(node, in_fn):
+        for child in ast.iter_child_nodes(node):
+            if _is_type_checking(child):
+                continue
+            if isinstance(child, (ast.Import, ast.ImportFrom)):
+                if in_fn == inside:
+                    yield child
+            fn = isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+            yield from walk(child, in_fn or fn)
+
+    yield from walk(tree, False)
+
+
+def _targets(node, mod: str, is_pkg: bool, known: set[str]) -> list[str]:
+    """The modules an import statement loads: invpend's (``invpend.x.y``) and third-party ones."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    base = node.module or ""
+    if node.level:
+        parts = mod.split(".") if is_pkg else mod.split(".")[:-1]
+        parts = parts[: len(parts) - (node.level - 1)]
+        base = ".".join(parts + ([node.module] if node.module else []))
+    return [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names]
+
+
+class _Imports:
+    """invpend's modules: what each loads when imported (module level, transitively) and its lazy imports."""
+
+    def __init__(self, src: Path):
+        self.src, self.top = src, src.name
+        self.paths = {_module_name(p, src): p for p in sorted(src.rglob("*.py")) if "__pycache__" not in p.parts}
+        self.trees = {m: ast.parse(p.read_text(encoding="utf-8")) for m, p in self.paths.items()}
+        self._closure: dict[str, frozenset[str]] = {}
+
+    def _own(self, name: str) -> str | None:
+        while name and name not in self.paths:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    def _direct(self, mod: str, *, inside: bool) -> list[tuple[int, str]]:
+        is_pkg = self.paths[mod].name == "__init__.py"
+        known = set(self.paths)
+        return [
+            (node.lineno, t)
+            for node in _import_nodes(self.trees[mod], inside=inside)
+            for t in _targets(node, mod, is_pkg, known)
+        ]
+
+    def loads(self, name: str) -> frozenset[str]:
+        """Every module importing ``name`` runs (its packages' ``__init__`` too): invpend's and third-party."""
+        own = self._own(name) if name.split(".")[0] == self.top else None
+        if own is None:
+            return frozenset({name})
+        if own in self._closure:
+            return self._closure[own]
+        self._closure[own] = frozenset({own})  # no cycle (test_imports_point_one_way); a guard all the same
+        out = {own}
+        parent = own.rpartition(".")[0]
+        if parent:
+            out |= self.loads(parent)
+        for _, t in self._direct(own, inside=False):
+            out |= self.loads(t)
+        self._closure[own] = frozenset(out)
+        return self._closure[own]
+
+    def heavy(self, names) -> set[str]:
+        """The heavy third-party modules among ``names`` (scipy by subpackage: scipy.linalg, scipy.optimize)."""
+        out = set()
+        for n in names:
+            first = n.split(".")[0]
+            if first in HEAVY:
+                out.add(".".join(n.split(".")[:2]) if first == "scipy" else first)
+        return out
+
+    def lazy(self):
+        """(module, line, target, why) for every lazy import of an invpend module; ``why`` is None
+        where it defers nothing (it belongs at the top of the module)."""
+        for mod in self.paths:
+            for line, t in self._direct(mod, inside=True):
+                if t.split(".")[0] != self.top:
+                    continue
+                target = self._own(t)
+                new = self.heavy(self.loads(target)) - self.heavy(self.loads(mod))
+                layer = target.split(".")[1] if target.count(".") else ""
+                own_layer = mod.split(".")[1] if mod.count(".") else ""
+                if new:
+                    why = "heavy: " + ", ".join(sorted(new))
+                elif layer in COMMAND_LAYERS and own_layer in ("cli", "") and layer != own_layer:
+                    why = f"command layer: {layer}"
+                else:
+                    why = None
+                yield mod, line, target, why
+
+
+def test_lazy_imports_defer_something():
+    """Every import of an invpend module written inside a function defers a heavy library the
+    importing module does not load already, or (in the CLI's handlers and the package's top) a
+    command's layer; the rest are at the top of their module.  ``python tests/test_house.py``
+    prints the classification."""
+    idle = [f"{m}:{line} imports {t}" for m, line, t, why in _Imports(SRC).lazy() if why is None]
+    assert idle == [], "lazy imports that defer nothing (move them to the module's top):\n" + "\n".join(idle)
+
+
+def test_a_lazy_import_that_defers_nothing_is_found(tmp_path):
+    """The check can fail: a lazy import of a light module is found; one of a module that imports
+    numpy (from a module that does not), and a CLI handler's of a command layer, are not."""
+    src = _write(
+        tmp_path,
+        {
+            "__init__.py": "",
+            "errors.py": "",
+            "numeric.py": "import numpy as np\n",
+            "cli/__init__.py": "def cmd():\n    from ..writers import out\n",
+            "writers/__init__.py": "",
+            "writers/out.py": "",
+            "model.py": "def f():\n    from .errors import E\n\ndef g():\n    from . import numeric\n",
+        },
+    )
+    found = {(m, t): why for m, _, t, why in _Imports(src).lazy()}
+    assert found == {
+        ("pkg.model", "pkg.errors"): None,
+        ("pkg.model", "pkg.numeric"): "heavy: numpy",
+        ("pkg.cli", "pkg.writers.out"): "command layer: writers",
+    }
+
+
+if __name__ == "__main__":  # the classification of every lazy import of an invpend module
+    import collections
+
+    rows = list(_Imports(SRC).lazy())
+    for why, n in collections.Counter(why or "defers nothing" for *_, why in rows).most_common():
+        print(f"{n:4d}  {why}")
+    print(f"{len(rows):4d}  in all")

@@ -16,6 +16,8 @@ import warnings
 
 import numpy as np
 
+from .loops import discrete_frequency_response
+
 #: crossings below this frequency [rad/s] are not margins: a loop whose L(0) is real (a PID's integrator
 #: cancelled by P_pend's zero at s = 0) "crosses" -180 deg at omega -> 0, which polynomial root-finding
 #: reports at ~1e-9 rad/s (python-control's ``margin`` of the seed PID: 0.98 at 7.07e-10 rad/s)
@@ -160,8 +162,6 @@ def sampled_margins(L, omega: np.ndarray, H: np.ndarray) -> Margins:
         The margins.
     """
     from scipy.optimize import brentq
-
-    from .loops import discrete_frequency_response
 
     def at(w):
         return complex(discrete_frequency_response(L, np.array([w]))[0])

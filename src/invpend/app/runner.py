@@ -10,6 +10,8 @@ import dataclasses
 import numpy as np
 
 from ..analysis import response_metrics
+from ..design import digital
+from ..design.build import build
 from ..sim.loop import largest_caught_angle, linearized, simulate
 from ..sim.settings import STATES
 from ..sim.trajectory import Trajectory
@@ -350,8 +352,6 @@ def tracking_study(scenario: Scenario, T: float) -> TrackingStudy:
     TrackingStudy
         The three runs and their table.
     """
-    from ..design.build import build
-
     r_final = scenario.loop.final_reference()
     steps = [t for t, v in scenario.loop.reference if v != 0.0]
     t_step = min(steps) if steps else 0.0
@@ -400,8 +400,6 @@ def sample_time_study(scenario: Scenario, T: float, n: int = 12) -> SampleTimeSt
     SampleTimeStudy
         The critical Ts and the performance at each Ts.
     """
-    from ..design import digital
-
     d = scenario.design  # a continuous full-state LQR (the spec checks it)
     design, Q, R, K = d.plant, d.Q, d.R, d.K.reshape(1, -1)
     delay = scenario.loop.delay

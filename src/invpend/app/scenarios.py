@@ -25,6 +25,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..design.build import build
+from ..sim.blocks import Disturbance, Loop, SwingUp
 from ..specs.base import MAX_FORCE, MAX_TIME, ScenarioError, validate
 from ..specs.files import package_files, read_toml
 from ..specs.scenario_spec import CONTROLLERS, ScenarioSpec
@@ -170,9 +172,6 @@ def from_spec(s: ScenarioSpec) -> Scenario:
     Scenario
         The spec with its controller, design record and loop.
     """
-    from ..design.build import build  # python-control: paid by what designs, not by what lists
-    from ..sim.blocks import Disturbance, Loop, SwingUp
-
     ctrl, record = build(s)
     loop = Loop(
         params=s.plant.params(),

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..models import linear
+from ..models.nonlinear import accelerations_core
 from ..params import PARAMETER_NAMES, Motor, Params
 from .sweep_plan import Job, Rows
 
@@ -37,8 +38,6 @@ def _plant_matrices(pars: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A (n, 4, 4) and B (n, 4, 1) of the force-input plant about upright, one per parameter row
     [M, m, b, l, I, g, c]: the complex-step Jacobian of :func:`accelerations_core` (exact to
     rounding; tests/test_sweep_scale.py compares it with :func:`invpend.models.linear.matrices`)."""
-    from ..models.nonlinear import accelerations_core
-
     n = pars.shape[0]
     A = np.zeros((n, 4, 4))
     B = np.zeros((n, 4, 1))

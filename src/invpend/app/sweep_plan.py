@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from ..design import controllers
+from ..design.build import build
+from ..design.lqr import lqr
 from ..design.pid import PID
 from ..models import linear
 from ..params import PARAMETER_NAMES, Motor
@@ -141,8 +143,6 @@ class Job:
         g0, g1 = v0[k // v1.size], v1[k % v1.size]
         C = []
         if x["design"] == "lqr":
-            from ..design.lqr import lqr
-
             for q, r in zip(g0, g1):
                 K = lqr(x["plant"], Q=np.diag([q, 1.0, 1.0, 1.0]), R=[[r]]).K
                 C.append(controllers.state_feedback(K, STATES))
@@ -166,8 +166,6 @@ def _row(p) -> np.ndarray:
 def _named_controllers(names, base) -> dict:
     """The controllers to compare: 'scenario' (the spec's own), and 'lqr', 'pid', 'double-pid' with
     their spec defaults, designed on the scenario's design model."""
-    from ..design.build import build
-
     out = {}
     for name in names:
         if name == "scenario":

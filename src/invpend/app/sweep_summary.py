@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ..analysis.margins import gain_margin_text
 from ..models import linear
 from ..params import PARAMETER_NAMES
 from .sweep_caught import CAUGHT_MEANS, _time_constant, slowest_motion_rate
@@ -309,8 +310,6 @@ def _sensitivity(result: SweepResult) -> dict:
 
 def _median_gain_margin(gm) -> str:
     """The median gain margin in words and dB ("lower gain margin median 0.479 (-6.39 dB)"), or "-"."""
-    from ..analysis.margins import gain_margin_text
-
     if gm is None or gm == float("inf"):
         return "gain margin median -" if gm is None else "gain margin median inf (no phase crossover)"
     return gain_margin_text(gm).replace(" margin ", " margin median ", 1)

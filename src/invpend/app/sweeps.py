@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvpendError
+from ..extras import install_command
 from ..sim import batch
 from ..specs.sweep_spec import KINDS
 from . import sweep_summary
@@ -104,8 +105,6 @@ def storage(job: Job, fmt: str | None, *, resume: bool, out: Path) -> tuple[str,
     if fmt is None:
         fmt = "parquet" if dataset and importlib.util.find_spec("pyarrow") is not None else "csv"
     if fmt == "parquet" and importlib.util.find_spec("pyarrow") is None:
-        from ..extras import install_command
-
         raise InvpendError(f"--format parquet needs pyarrow: {install_command('parquet')}")
     if fmt == "csv" and not dataset:
         return fmt, None

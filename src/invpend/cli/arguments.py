@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from .. import __version__
 from .tune import add_parser as add_tune
 
 
@@ -51,8 +52,6 @@ def parser() -> argparse.ArgumentParser:
     argparse.ArgumentParser
         The parser.
     """
-    from .. import __version__
-
     top = _Parser(prog="invpend", description="Model and control the cart-pole inverted pendulum.")
     top.add_argument("--version", action="version", version=f"invpend {__version__}")
     sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from ..params import parse_assignments
+
 COMMAND_PRESETS = {"pid": "problem4-pid"}
 
 #: the exit status of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
@@ -24,7 +26,6 @@ def options(ns):
         The options :func:`invpend.models.build.build` takes.
     """
     from ..models.build import ModelOptions
-    from ..params import parse_assignments
 
     return ModelOptions(
         preset=ns.preset or COMMAND_PRESETS.get(ns.command, "problem4"),

@@ -5,6 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .. import readers
+from ..errors import DesignError, ModelError
+from ..params import build_params
 from . import common
 
 
@@ -27,9 +30,6 @@ def cmd_model(ns) -> None:
 
 def _q_matrix(ns, n: int):
     import numpy as np
-
-    from .. import readers
-    from ..errors import DesignError
 
     if ns.q_diag is not None:
         try:
@@ -187,9 +187,7 @@ def cmd_derive(ns) -> None:
         The parsed arguments.
     """
     from ..documents import derivation as derivation_doc
-    from ..errors import ModelError
     from ..models import symbolic
-    from ..params import build_params
     from ..writers import outputs
 
     opts = common.options(ns)

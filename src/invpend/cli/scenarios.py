@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..errors import InputFileError
 from . import common
 
 
@@ -31,8 +32,6 @@ def cmd_simulate(ns) -> None:
             sys.stdout.write(f"{name:<18} {data.get('description', '')}\n")
         return
     if ns.scenario is None:
-        from ..errors import InputFileError
-
         raise InputFileError("simulate needs a scenario file or name (see invpend simulate --list)")
     from ..plotting.renderer import Renderer
     from ..writers import outputs, run_outputs
@@ -70,7 +69,6 @@ def cmd_diagram(ns) -> None:
 
     matplotlib.use("Agg")
     from ..app import scenarios
-    from ..errors import InputFileError
     from ..plotting.diagram import diagram_figure
     from ..writers import outputs
 
@@ -95,7 +93,6 @@ def cmd_animate(ns) -> None:
 
     matplotlib.use("Agg")
     from ..app import scenarios
-    from ..errors import InputFileError
     from ..plotting.animation import animate
     from ..sim.loop import simulate
     from ..writers import outputs

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import ModelError
+from ..params import MOTOR_NAMES, build_motor, build_params, parse_assignments
 from . import common
 
 
@@ -79,9 +81,7 @@ def cmd_identify(ns) -> None:
     ns : argparse.Namespace
         The parsed arguments.
     """
-    from ..errors import ModelError
     from ..identify import data, fit, report
-    from ..params import MOTOR_NAMES, build_motor, parse_assignments
 
     opts = common.options(ns)
     if opts.matrices is not None or opts.input == "acceleration" or opts.convention != "problem4":
@@ -90,7 +90,6 @@ def cmd_identify(ns) -> None:
     names = tuple(n.strip() for n in ns.fit.split(",") if n.strip())
     fixed = parse_assignments(ns.fix, "--fix")
     mech = {k: v for k, v in opts.overrides.items() if k not in MOTOR_NAMES}
-    from ..params import build_params
 
     params = build_params(opts.preset, mech, opts.pendulum, opts.preset_file)
     motor = None

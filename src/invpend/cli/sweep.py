@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..errors import InvpendError
+from ..errors import InputFileError, InvpendError
+from ..extras import install_command
 from . import common
 
 
@@ -38,8 +39,6 @@ def cmd_sweep(ns) -> None:
     from ..app import sweeps
 
     if ns.spec is None:
-        from ..errors import InputFileError
-
         raise InputFileError("sweep needs a spec file or name (see invpend sweep --list)")
     sweeps.check_client_args(ns.workers, ns.scheduler)
     from ..writers.outputs import check_folder
@@ -115,8 +114,6 @@ def _dask(ns):
 
         from dask.distributed import Client, LocalCluster
     except ImportError:
-        from ..extras import install_command
-
         raise InvpendError(f"--workers and --scheduler need Dask: {install_command('dask')}") from None
     try:
         if ns.scheduler is not None:

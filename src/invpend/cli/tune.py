@@ -11,6 +11,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..errors import InputFileError, InvpendError
+from ..extras import install_command
+
 #: the exit status when the requirements cannot all be met
 NOT_MET = 1
 
@@ -39,13 +42,9 @@ def add_parser(subparsers) -> None:
 
 
 def _client(address: str):
-    from ..errors import InvpendError
-
     try:
         from dask.distributed import Client
     except ImportError:
-        from ..extras import install_command
-
         raise InvpendError(f"--scheduler needs Dask: {install_command('dask')}") from None
     try:
         return Client(address, timeout=10)
@@ -98,7 +97,6 @@ def run(args) -> int:
     KeyboardInterrupt
         Ctrl-C (the CLI prints one line, status 130); nothing is written.
     """
-    from ..errors import InputFileError, InvpendError
     from ..writers.outputs import dumps
 
     if args.schema:

@@ -15,9 +15,16 @@ import numpy as np
 
 from ..conventions import PROBLEM4
 from ..errors import InvpendError
+from ..models.linear import linearize, matrices
 from ..params import Motor, Params
 from ..specs.base import ScenarioError
 from ..specs.scenario_spec import ScenarioSpec, complex_poles
+from . import controllers, digital, estimation, tracking
+from .lqr import lqr
+from .mpc import LinearMPC, mpc_design
+from .nmpc import NMPCWeights, NonlinearMPC
+from .pid import PID, DoublePIDGains
+from .trajopt import trajopt_tvlqr
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,21 +144,15 @@ def build(spec: ScenarioSpec):
 
 
 def _build(spec: ScenarioSpec, params: Params):
-    from . import controllers
-
     c, states = spec.controller, PROBLEM4.states
     if c.type in ("lqr", "place", "gain", "swing-up"):
         return _state_feedback(spec, params)
     if c.type in ("mpc", "nmpc", "tvlqr"):
         return _optimiser(spec, params)
     if c.type == "pid":
-        from .pid import PID
-
         pid = PID(kp=c.kp, ki=c.ki, kd=c.kd, tau=c.tau)
         return controllers.angle_pid(pid, states), DesignRecord("pid", "angle PID", params, angle_pid=pid)
     if c.type == "double-pid":
-        from .pid import PID, DoublePIDGains
-
         gains = DoublePIDGains(PID(**c.angle.model_dump()), PID(**c.cart.model_dump()))
         record = DesignRecord("double-pid", "double PID", params, angle_pid=gains.angle, cart_pid=gains.cart)
         return controllers.double_pid(gains, states), record
@@ -161,10 +162,6 @@ def _build(spec: ScenarioSpec, params: Params):
 def _state_feedback(spec: ScenarioSpec, params: Params):
     """lqr, place, gain (and the LQR that catches a swing-up): the gain, its tracking,
     an optional observer, continuous or designed in discrete time."""
-    from ..models.linear import matrices
-    from . import controllers, digital, estimation, tracking
-    from .lqr import lqr
-
     c, states = spec.controller, PROBLEM4.states
     kind = "lqr" if c.type == "swing-up" else c.type
     track = getattr(c, "tracking", "reference-state")
@@ -232,14 +229,10 @@ def _state_feedback(spec: ScenarioSpec, params: Params):
 
 def _optimiser(spec: ScenarioSpec, params: Params):
     """The linear MPC, the NMPC or the trajectory + TVLQR tracker (run by the Python sampled loop)."""
-    from ..models.linear import linearize
-
     c, Ts, u_max = spec.controller, spec.sampling.time, spec.u_max()
     x_max = c.x_max if c.x_max is not None else spec.x_limit()
     base = dict(design_params=params, Ts=Ts, delay=spec.sampling.delay)
     if c.type == "mpc":
-        from .mpc import LinearMPC, mpc_design
-
         Q, R = c.Q(), c.r
         lin = linearize(params, input=spec.plant.input, motor=spec.plant.motor_model())  # V or N: generic in B
         d = mpc_design(
@@ -249,16 +242,12 @@ def _optimiser(spec: ScenarioSpec, params: Params):
         ctrl = LinearMPC(d, eps=c.eps)
         record = DesignRecord("mpc", "linear MPC", Q=Q, R=R, S=d.P, K=d.K[0], Phi=d.Phi, Gamma=d.Gamma, **base)
     elif c.type == "nmpc":
-        from .nmpc import NMPCWeights, NonlinearMPC
-
         ctrl = NonlinearMPC(
             params, Ts, N=c.horizon, u_max=u_max, x_max=x_max, weights=NMPCWeights(**c.weights.model_dump()),
             substeps=c.substeps, max_iter=c.max_iter, input=spec.plant.input,
         )  # fmt: skip
         record = DesignRecord("nmpc", "NMPC", **base)
     else:
-        from .trajopt import trajopt_tvlqr
-
         Q, R = c.Q(), c.r
         ctrl = trajopt_tvlqr(
             params, Ts, objective=c.objective, duration=c.trajectory_duration, N=c.knots, u_max=u_max, x_max=x_max,

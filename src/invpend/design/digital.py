@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import DesignError
+from .estimation import place_observer
 from .lqr import check_weight
 
 if TYPE_CHECKING:
@@ -156,8 +157,6 @@ def place_discrete_observer(plant_d: control.StateSpace, poles_z) -> tuple[np.nd
     poles : ndarray of complex
         The eigenvalues of Phi - L C obtained, sorted.
     """
-    from .estimation import place_observer
-
     ob = place_observer(plant_d, poles_z)
     return ob.L, ob.poles
 

@@ -36,6 +36,8 @@ import numpy as np
 from ..conventions import PROBLEM4
 from ..errors import DesignError, InvpendError
 from ..extras import install_command
+from .digital import discretize
+from .lqr import check_weight
 
 STATES = PROBLEM4.states
 I_THETA, I_X = STATES.index("theta"), STATES.index("x")
@@ -228,9 +230,6 @@ def mpc_design(
     MPCDesign
     """
     import scipy.linalg
-
-    from .digital import discretize
-    from .lqr import check_weight
 
     if not (isinstance(N, int) and not isinstance(N, bool) and 1 <= N <= 1000):
         raise DesignError(f"the MPC horizon must be an integer in [1, 1000], got {N!r}")

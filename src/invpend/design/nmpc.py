@@ -31,6 +31,7 @@ import warnings
 import numpy as np
 
 from ..errors import DesignError
+from ..models.nonlinear import accelerations_core
 from ..params import Params
 from ..specs.scenario_spec import NMPCWeightsSpec
 from .mpc import SampledController, SampledStep, require
@@ -57,7 +58,6 @@ def casadi_dynamics(params: Params, *, input: str = "force"):
         ``f(z, u) -> dz``, z = [theta [rad], theta_dot [rad/s], x [m], x_dot [m/s]].
     """
     ca = require("casadi")
-    from ..models.nonlinear import accelerations_core
 
     p = params
     z = ca.SX.sym("z", 4)

@@ -21,6 +21,7 @@ from ..conventions import sign_between
 from ..errors import DesignError
 from ..models import transfer
 from ..specs.scenario_spec import CartPIDGains, PIDGains
+from . import controllers
 
 # the defaults are the scenario file's (typed once, in its spec)
 _ANGLE, _CART = PIDGains(), CartPIDGains()
@@ -374,8 +375,6 @@ def double_pid(plant: control.StateSpace, gains: DoublePIDGains | None = None) -
     DoublePID
         The closed loop.
     """
-    from . import controllers
-
     gains = gains or DoublePIDGains()
     if plant.ninputs != 1:
         raise DesignError("the double PID needs a single-input plant")

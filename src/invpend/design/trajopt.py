@@ -31,7 +31,9 @@ import time
 import numpy as np
 
 from ..errors import DesignError
+from ..models.linear import linearize
 from ..params import Params
+from .lqr import check_weight, lqr
 from .mpc import SampledController, SampledStep, require
 
 
@@ -295,8 +297,6 @@ def tvlqr(traj: Collocation, *, Q=None, R: float = 0.1, S_final=None, n_out: int
     ca = require("casadi")
     from scipy.integrate import solve_ivp
 
-    from ..models.linear import linearize
-    from .lqr import check_weight, lqr
     from .nmpc import casadi_dynamics
 
     Q = np.diag([10.0, 1.0, 10.0, 1.0]) if Q is None else check_weight("Q", Q, 4, definite=False)
@@ -436,9 +436,6 @@ def trajopt_tvlqr(
     -------
     TVLQRTracker
     """
-    from ..models.linear import linearize
-    from .lqr import lqr
-
     traj = trajectory
     if traj is None:
         traj = collocate_swing_up(params, N=N, objective=objective, duration=duration, u_max=u_max, x_max=x_max)

@@ -17,6 +17,13 @@ import math
 
 import numpy as np
 
+from ..design import controllers
+from ..design.lqr import lqr
+from ..design.mpc import linear_mpc
+from ..models.linear import linearize
+from ..sim.loop import caught, simulate
+from ..sim.settings import STATES
+
 SWING_UP = {"energy + LQR": "swing-up", "NMPC": "nmpc-swing-up", "trajopt + TVLQR": "trajopt-swing-up"}
 MASS_SCALES = (0.8, 1.0, 1.2)
 
@@ -73,7 +80,6 @@ def swing_up_run(name: str, scale: float = 1.0):
         The run (the scenario's duration and output step).
     """
     from ..app import scenarios
-    from ..sim.loop import simulate
 
     sc = scenarios.load(name)
     p = sc.loop.params
@@ -167,16 +173,10 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
         The grid and the outcomes.
     """
     from ..app import scenarios
-    from ..design import controllers
-    from ..design.lqr import lqr
-    from ..models.linear import linearize
-    from ..sim.loop import caught, simulate
-    from ..sim.settings import STATES
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)
     K = lqr(linearize(sc.design_params), Q=np.asarray(c["Q"]), R=[[c["R"]]]).K
-    from ..design.mpc import linear_mpc
 
     longer = linear_mpc(
         linearize(sc.design_params), 0.02, N=30, Q=np.asarray(c["Q"]), R=[[c["R"]]], u_max=c["u_max"], x_max=c["x_max"]
@@ -202,11 +202,6 @@ def roa_comparison(theta0=None, x0=None, *, duration: float = 3.0) -> ROACompari
 def constrained_runs():
     """``mpc-constrained`` and the saturated LQR (same Q, R) from the same start: the constraint trace."""
     from ..app import scenarios
-    from ..design import controllers
-    from ..design.lqr import lqr
-    from ..models.linear import linearize
-    from ..sim.loop import simulate
-    from ..sim.settings import STATES
 
     sc = scenarios.load("mpc-constrained")
     c = _mpc_settings(sc)

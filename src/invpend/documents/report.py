@@ -18,6 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import analysis, plotting
+from ..extras import install_command
+from ..models import transfer
+from ..writers import outputs, run_outputs
+
 DEFAULT_SCENARIOS = ("lqr", "pid-impulse", "double-pid-step", "lqr-saturated", "swing-up")
 #: with the ``mpc`` extra installed the default report also runs this one (its solver section)
 MPC_SCENARIO = "mpc-constrained"
@@ -423,8 +428,6 @@ def build(scenario_names=None, *, progress=None) -> Report:
         tick()
     rep.h("Nonlinear closed loops")
     if not scenario_names and not mpc_available():
-        from ..extras import install_command
-
         rep.p(
             f"The linear MPC scenario ({MPC_SCENARIO}) and its solver section are left out: they need the "
             f"optional extra, `{install_command('mpc')}`."
@@ -500,9 +503,6 @@ def _derivation(rep: Report, study) -> None:
 
 def _linear_models(rep: Report, study) -> None:
     """The printed and parametric A, B, C, D, the structure, the transfer functions, the open loop."""
-    from .. import analysis, plotting
-    from ..models import transfer
-
     p, pp = study.params, study.pid_params
     rep.h("Linear models")
     names = list(study.printed.state_labels)
@@ -545,7 +545,6 @@ def _linear_models(rep: Report, study) -> None:
 
 def _lqr(rep: Report, study) -> None:
     """The LQR gains on each model against the seed's, and the closed-loop step response."""
-    from .. import plotting
     from . import problem4
 
     p, r = study.params, study.responses
@@ -566,9 +565,6 @@ def _lqr(rep: Report, study) -> None:
 
 def _pid(rep: Report, study) -> None:
     """Seed 001's angle PID: the transfer functions, their verdicts, the impulse responses."""
-    from .. import plotting
-    from ..models import transfer
-
     r = study.responses
     rep.h("PID on the angle")
     pid = study.pid
@@ -588,8 +584,6 @@ def _pid(rep: Report, study) -> None:
 
 def _double_pid(rep: Report, study) -> None:
     """The angle and cart PIDs together: gains, poles, responses."""
-    from .. import plotting
-
     r = study.responses
     rep.h("Double PID")
     g = study.double.gains
@@ -605,7 +599,6 @@ def _double_pid(rep: Report, study) -> None:
 def _scenario(rep: Report, name: str) -> None:
     """One shipped scenario on the nonlinear plant: its outcome table, solver section and figures."""
     from ..app import runner, scenarios
-    from ..writers import run_outputs
 
     sc = scenarios.load(name)
     run = runner.run(sc)
@@ -661,8 +654,6 @@ def write(out: Path, scenario_names=None, *, quiet: bool = False) -> list[Path]:
     import sys
 
     from tqdm import tqdm
-
-    from ..writers import outputs
 
     names = list(scenario_names or default_scenarios())
     with tqdm(

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import conventions
 from ..params import PARAMETER_NAMES, Params, with_pendulum
+from ..sim.settings import ATOL, RTOL
 from ..specs.env_spec import CONSTRAINTS, ENV_SPECS, GYMNASIUM_CARTPOLE, EnvSpec, validate
 from . import _kernels as k
 
@@ -106,8 +107,6 @@ class EnvConfig:
 
     def task_array(self) -> np.ndarray:
         """The task array the compiled step reads (layout in ``_kernels``)."""
-        from ..sim.settings import ATOL, RTOL
-
         perm, sign = obs_permutation()
         return k.task_array(
             dt=self.dt,

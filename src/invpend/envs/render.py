@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from ..extras import install_command
+
 _WHITE = np.array([255, 255, 255], dtype=np.uint8)
 _TRACK = np.array([90, 90, 90], dtype=np.float32)
 _CART = np.array([40, 40, 48], dtype=np.float32)
@@ -157,8 +159,6 @@ class Window:
         try:
             import pygame
         except ImportError:
-            from ..extras import install_command
-
             raise ModuleNotFoundError(
                 f"render_mode='human' needs pygame: {install_command('gym')} (or pip install pygame)"
             ) from None

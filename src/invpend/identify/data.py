@@ -35,6 +35,7 @@ import numpy as np
 
 from .. import conventions as conv
 from ..errors import DataError
+from ..extras import install_command
 
 #: fewest samples an experiment may have
 MIN_SAMPLES = 20
@@ -138,8 +139,6 @@ def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     try:
         import pyarrow.parquet as pq
     except ImportError:
-        from ..extras import install_command
-
         raise DataError(f"{path}: reading Parquet needs pyarrow: {install_command('parquet')}") from None
     try:
         table = pq.read_table(path)

@@ -41,6 +41,8 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
+from . import diagram  # noqa: F401 - a figure of every run (without matplotlib until it draws)
+
 #: set to "0" to draw every figure in the command's own process
 ENV = "INVPEND_FIGURE_PROCESS"
 #: resolution of the PNG files [dots per inch]
@@ -647,7 +649,7 @@ def _prepare() -> None:
     from matplotlib.figure import Figure  # noqa: F401 - what every figure needs
 
     from ..sim import blocks, trajectory  # noqa: F401 - what the figures' arguments are made of (unpickled here)
-    from . import diagram, simulation  # noqa: F401 - the figures of a run
+    from . import simulation  # noqa: F401 - the figures of a run (diagram: imported at the top)
 
     _load_fonts()
 

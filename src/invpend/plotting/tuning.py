@@ -12,6 +12,10 @@ import math
 
 import numpy as np
 
+from ..models import linear as lm
+from ..params import PARAMETER_NAMES, Params
+from ..tuning import linear
+
 FORBIDDEN = dict(color="#d62728", alpha=0.13, linewidth=0)
 LINE = "#d62728"
 
@@ -119,10 +123,6 @@ def pole_figure(result):
     -------
     matplotlib.figure.Figure
     """
-    from ..models import linear as lm
-    from ..params import PARAMETER_NAMES, Params
-    from ..tuning import linear
-
     p = result.problem
     ctrl = result.scenario.loop.controller
     samples = []

@@ -17,8 +17,10 @@ import math
 
 import numpy as np
 
-from ..design.controllers import Controller
+from ..design.controllers import Controller, none
 from ..errors import ModelError
+from ..models.linear import linearize, matrices
+from ..models.nonlinear import state_derivative
 from ..params import Params
 from .blocks import Loop
 from .settings import ATOL, MAX_POINTS, RTOL, STATES
@@ -123,8 +125,6 @@ def _engine_args(loop: Loop, z0, duration, output_dt, rtol, atol, h_max) -> tupl
     par = tuple(float(v) for v in (p.M, p.m, p.b, p.l, p.I, p.g, p.c))
     S_lin = _NO_PLANT_MATRIX
     if loop.plant == "linear":
-        from ..models.linear import matrices
-
         lin = matrices(p, input=inp)
         S_lin = np.hstack([lin.A, lin.B[:, :1]]).astype(float)
     plant = engine.PlantArgs(par, inp == "force", loop.plant == "linear", S_lin)
@@ -208,16 +208,12 @@ def to_control(loop: Loop):
     """
     import control
 
-    from ..models.nonlinear import state_derivative
-
     if loop.sample_time is not None:
         raise ModelError("python-control cannot interconnect a continuous plant with a sampled controller")
     if loop.swing_up is not None:
         raise ModelError("the swing-up switch is not an LTI block; to_control covers the LTI controllers")
     p, inp, gain = loop.force_plant()
     if loop.plant == "linear":
-        from ..models.linear import linearize
-
         lin = linearize(p, input=inp)
         plant = control.ss(
             lin.A,
@@ -336,8 +332,6 @@ def linearized(loop: Loop) -> Loop:
 
 def warm() -> None:
     """Compile the engine, the stepper and the batch engine (or load numba's cache) with short runs."""
-    from ..design.controllers import none
-
     params = Params(M=1.0, m=0.1, b=0.0, l=0.5, I=0.0)
     simulate(Loop(params=params, controller=none(STATES)), [0.1, 0, 0, 0], duration=0.01, output_dt=0.005)
     from .stepper import step

@@ -49,9 +49,11 @@ import time
 import numpy as np
 
 from ..errors import ModelError
-from . import engine
+from ..models.linear import linearize
+from . import engine, stepper
 from .blocks import Loop
 from .settings import ATOL, MAX_POINTS, RTOL, STATES
+from .stepper import _N_STAGES, _force_input, param_rows
 from .trajectory import Trajectory, _initial
 
 
@@ -169,8 +171,6 @@ def _linear_stepper(params, input: str):
     """Exact ZOH step of the linearisation, the matrix exponential cached per step length."""
     import scipy.linalg
 
-    from ..models.linear import linearize
-
     lin = linearize(params, input=input)
     A, B = np.asarray(lin.A), np.asarray(lin.B)
     cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -196,8 +196,6 @@ def _plant_advance(loop: Loop, rtol: float, atol: float):
     plant_params, plant_input, _ = loop.force_plant()
     if loop.plant == "linear":
         return _linear_stepper(plant_params, plant_input)
-    from . import stepper
-    from .stepper import _N_STAGES, _force_input, param_rows
 
     # the stepper's own compiled kernel for one plant (what step() runs for each row): step() itself
     # goes through the threaded N-plant kernel, whose thread start-up costs milliseconds per call on a

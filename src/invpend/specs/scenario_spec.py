@@ -16,6 +16,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from ..conventions import state_from_names
 from ..errors import InvpendError
 from ..params import MOTOR_NAMES, PARAMETER_NAMES, PENDULUMS, PRESETS, Motor, Params, build_motor, build_params
 from .base import (
@@ -473,8 +474,6 @@ class InitialState(Spec):
 
     def z0(self) -> np.ndarray:
         """[theta, theta_dot, x, x_dot] (problem4 convention)."""
-        from ..conventions import state_from_names
-
         return state_from_names({k: v for k, v in self if v is not None})
 
 

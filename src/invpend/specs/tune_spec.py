@@ -27,7 +27,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from .base import HERE, Int, Num, Spec, Vec2, fail, schema_of
+from .base import HERE, Int, Num, ScenarioError, Spec, Vec2, fail, schema_of
 from .scenario_spec import ScenarioSpec
 
 SpreadName = Literal["M", "m", "b", "l", "I", "c"]
@@ -206,8 +206,6 @@ def free_paths(spec: TuneSpec) -> list[tuple[str, tuple[str | int, ...], float, 
     invpend.specs.base.ScenarioError
         Naming a key the controller has not, or one that is not a number.
     """
-    from .base import ScenarioError
-
     c = spec.controller.model_dump()
     out = []
 

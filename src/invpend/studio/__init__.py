@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import os
 
+from .._compat import bokeh_internals
 from ..errors import InvpendError
+from ..extras import install_command
 
 
 def install_hint() -> str:
     """The one line a missing studio extra prints, with the install command that works here."""
-    from ..extras import install_command
-
     return f"the studio needs Panel and Bokeh: {install_command('studio')}"
 
 
@@ -134,7 +134,6 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
 
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
-    from .._compat import bokeh_internals
 
     bokeh_internals.inline_patch_arrays()
     bokeh_internals.quiet_closed_tabs()

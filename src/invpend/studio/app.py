@@ -25,6 +25,7 @@ from bokeh.core.property.validation import without_property_validation
 from bokeh.models import CustomJSTickFormatter
 
 from .._compat import bokeh_internals
+from ..app import scenarios
 from ..params import PRESETS
 from . import core, fields, plots
 from .plots import set_text
@@ -182,7 +183,6 @@ class Studio:
         example = {"swing-up": "swing-up", "mpc": "mpc-constrained"}.get(event.new)
         if example is None:
             return
-        from ..app import scenarios
 
         data, _ = scenarios.read_toml(example, scenarios.shipped(), "scenario", "shipped scenarios")
         shipped = core.settings_from_scenario(data, self._values_or_default())

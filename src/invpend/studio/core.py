@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from ..analysis import modes, stability, structure
 from ..analysis.loops import (
     discrete_frequency_response,
     discrete_omega,
@@ -26,7 +27,16 @@ from ..analysis.loops import (
 )
 from ..analysis.lti import lti_response
 from ..analysis.margins import Margins, continuous_margins, sampled_margins
+from ..app import runner
+from ..conventions import PROBLEM4
+from ..design import controllers
+from ..design.controllers import discrete_state_feedback
+from ..design.pid import DoublePIDGains, angle_pid, double_pid, impulse_final_value
+from ..models.linear import linearize
 from ..params import MOTOR_NAMES, PARAMETER_NAMES  # noqa: F401 - the page's names, as core.*
+from ..sim.blocks import Disturbance
+from ..sim.loop import linearized, simulate
+from ..writers import export
 from .fields import CONTROLLER_TYPES, DISTURBANCES, OBSERVERS, REFERENCES, START, Settings  # noqa: F401
 from .scenario import (  # noqa: F401 - core is the page's one entry: the inputs' scenario, and its views
     ERROR_FIELDS,
@@ -92,9 +102,6 @@ def plant_view(scenario) -> PlantView:
     PlantView
         Poles, verdict and rank.
     """
-    from ..analysis import structure
-    from ..models.linear import linearize
-
     st = structure(linearize(scenario.loop.params, input=scenario.loop.input, motor=scenario.loop.motor))
     return PlantView(st.poles, st.stability, st.controllability_rank, st.n_states)
 
@@ -155,15 +162,10 @@ class LinearViews:
 
 
 def _design_plant(scenario):
-    from ..models.linear import linearize
-
     return linearize(scenario.design_params, input=scenario.loop.input, motor=scenario.design.motor)
 
 
 def _verdicts(scenario, plant, poles) -> dict[str, str]:
-    from ..analysis import stability
-    from ..design.pid import DoublePIDGains, angle_pid, double_pid, impulse_final_value
-
     d = scenario.design  # the design record: what the design computed
     out: dict[str, str] = {}
     if scenario.loop.sample_time is not None:
@@ -231,9 +233,6 @@ def linear_controller(scenario):
     """
     ctrl = scenario.loop.controller
     if scenario.design.type == "mpc":
-        from ..conventions import PROBLEM4
-        from ..design.controllers import discrete_state_feedback
-
         return discrete_state_feedback(np.asarray(scenario.design.K), PROBLEM4.states, float(scenario.loop.sample_time))
     return ctrl
 
@@ -257,11 +256,6 @@ def linear_views(scenario) -> LinearViews:
     LinearViews
         The linear views.
     """
-    from ..analysis import modes, stability
-    from ..design import controllers
-    from ..sim.blocks import Disturbance
-    from ..sim.loop import linearized, simulate
-
     loop = scenario.loop
     ctrl = linear_controller(scenario)
     plant = _design_plant(scenario)
@@ -355,8 +349,6 @@ def nonlinear_view(scenario) -> NonlinearView:
     NonlinearView
         The run and its summary.
     """
-    from ..app import runner
-
     run = runner.run(scenario)
     return NonlinearView(run, run.summary())
 
@@ -377,8 +369,6 @@ def gains_text(scenario, fmt: str) -> str:
         The text.
     """
     import json
-
-    from ..writers import export
 
     data = export.gains(scenario)
     return export.c_header(data) if fmt == "c" else json.dumps(data, indent=2) + "\n"

@@ -23,6 +23,7 @@ from pydantic_core import PydanticUndefined
 
 from ..params import PRESETS
 from ..specs import scenario_spec as ss
+from ..specs.files import package_files
 
 #: the controller types, observers, references and disturbances the page sets
 CONTROLLER_TYPES = ("lqr", "place", "pid", "double-pid", "swing-up", "mpc", "none")
@@ -35,8 +36,6 @@ def _shipped_motor() -> dict[str, float]:
     """The DC motor and drive of the shipped motor-lqr scenario (a Quanser IP02 cart; its sources are in that
     file): the page's starting motor for the voltage input (the spec has no default motor)."""
     import tomllib
-
-    from ..specs.files import package_files
 
     return tomllib.loads(package_files("scenarios")["motor-lqr"].read_text())["plant"]["motor"]
 

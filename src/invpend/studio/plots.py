@@ -18,7 +18,9 @@ from bokeh.models import ColumnDataSource, LegendItem, Range1d
 from bokeh.plotting import figure
 
 from .._compat import bokeh_internals
+from ..app.runner import solver_lines, swing_up_lines
 from ..conventions import UNITS
+from ..sim.loop import loop_inputs
 from . import core
 
 PALETTE = {"theta": "#1f77b4", "x": "#d62728", "u": "#2ca02c"}
@@ -392,7 +394,6 @@ class Plots:
         if self.fig_u.yaxis.axis_label != f"u [{unit}]":
             self.fig_u.yaxis.axis_label = f"u [{unit}]"
             self.fig_u.title.text = f"controller output u [{unit}] (nonlinear run)"
-        from ..sim.loop import loop_inputs
 
         ref = loop_inputs(tr.loop, tr.t)[0] if tr.t.size else np.zeros(0)
         t, cols = _display(tr.t, {"theta": tr.column("theta"), "x": tr.column("x"), "u": tr.u, "r": ref})
@@ -425,7 +426,6 @@ class Plots:
             + ", ".join(f"{k} = {v:.5g} {UNITS[k]}" for k, v in fs.items())
             + f"; max |u| = {tr.max_abs_u:.4g} {unit}, max |x| = {nl.summary['max_abs_x']:.4g} m"
         ]
-        from ..app.runner import solver_lines, swing_up_lines
 
         if "solver" in extra:
             rows += solver_lines(extra["solver"])

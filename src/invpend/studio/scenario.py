@@ -11,8 +11,10 @@ import math
 
 import numpy as np
 
+from ..app import scenarios
+from ..app.scenarios import spec
 from ..errors import InvpendError
-from ..params import MOTOR_NAMES, PARAMETER_NAMES
+from ..params import MOTOR_NAMES, PARAMETER_NAMES, Params, build_params
 from ..specs.defaults import PULSE_WIDTH
 from ..specs.scenario_spec import LQR, MPCController, Simulation, Tracking
 from .fields import CONTROLLER_TYPES, DISTURBANCES, REFERENCES, Settings
@@ -273,8 +275,6 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     Settings
         The inputs.
     """
-    from ..params import build_params
-
     s = base or Settings()
     plant = data.get("plant", {})
     pendulum = plant.get("pendulum", "inertia")
@@ -325,8 +325,6 @@ def settings_from_scenario(data: dict, base: Settings | None = None) -> Settings
     act = data.get("actuator", {})
     ch["f_max"] = float(act.get("max_voltage" if ch["input"] == "voltage" else "max_force") or 0.0)
     if ch["input"] == "voltage":
-        from ..app.scenarios import spec
-
         motor = spec({"plant": plant, "controller": {"type": "none"}}).plant.motor_model()  # over a preset file
         ch |= {f"motor_{k}": float(getattr(motor, k)) for k in MOTOR_NAMES}
     ch["x_limit"] = float(data.get("limits", {}).get("x") or 0.0)
@@ -451,8 +449,6 @@ def settings_from_preset_file(data: dict, base: Settings) -> Settings:
     Settings
         The inputs with the file's parameters (SI units).
     """
-    from ..params import Params
-
     table = data.get("parameters")
     if not isinstance(table, dict) or set(table) - set(PARAMETER_NAMES):
         raise StudioInputError("plant", f"a preset file's [parameters] has only {', '.join(PARAMETER_NAMES)}")
@@ -505,8 +501,6 @@ def build_scenario(s: Settings):
     StudioInputError
         Naming the group of the input that is wrong.
     """
-    from ..app import scenarios
-
     data = scenario_data(s)
     try:
         return scenarios.parse(data, name="studio"), data

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from ..design.build import build
 from ..errors import InvpendError
 from ..params import PARAMETER_NAMES, Motor, Params
 from ..specs.base import validate
@@ -193,8 +194,6 @@ class Problem:
         ScenarioError
             For a point whose design fails (an LQR weight that makes Q indefinite, ...).
         """
-        from ..design.build import build
-
         s = validate(ScenarioSpec, self.scenario_data(y), top="the tuned scenario")
         ctrl, record = build(s)
         return s, ctrl, record

@@ -11,6 +11,8 @@ import re
 
 import numpy as np
 
+from ..models import linear as lm
+from . import linear
 from .evaluate import Requirement, requirements
 from .problem import Problem
 from .search import Outcome
@@ -104,9 +106,6 @@ class TuneResult:
 
     def scenario_poles(self) -> np.ndarray:
         """The tuned loop's closed-loop poles on the nominal plant's linear model [1/s] (those the motion shows)."""
-        from ..models import linear as lm
-        from . import linear
-
         lin = lm.matrices(self.problem.nominal, input=self.problem.input, motor=self.problem.motor)
         Aol, Bol, K = linear.loops([self.scenario.loop.controller], np.asarray(lin.A), np.asarray(lin.B))
         w, seen = linear.poles(Aol, Bol, K)

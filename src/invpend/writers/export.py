@@ -16,6 +16,7 @@ import numpy as np
 
 from ..app.scenarios import Scenario
 from ..conventions import PROBLEM4, UNITS, relation
+from ..errors import InvpendError
 
 #: what the controller's output u is, by the loop's input
 INPUTS = {
@@ -43,8 +44,6 @@ def gains(scenario: Scenario) -> dict:
     loop, d = scenario.loop, scenario.design
     c = loop.controller
     if d.type in ("mpc", "nmpc", "tvlqr"):
-        from ..errors import InvpendError
-
         raise InvpendError(f"controller type {d.type!r} solves an optimisation online: it has no gains to export")
     out: dict = {
         "scenario": scenario.name,

@@ -15,6 +15,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from ..errors import InvpendError
+from ..plotting.renderer import render
 
 Writer = Callable[[Path], object]
 
@@ -150,8 +151,6 @@ def figure_writer(make_figure: Callable[[], object], dpi: int = 110, tight: bool
     """
 
     def write(path: Path) -> None:
-        from ..plotting.renderer import render
-
         fmt = Path(path).suffix.lstrip(".").lower() or "png"
         Path(path).write_bytes(render(make_figure, [(fmt, tight)], dpi)[0])
 

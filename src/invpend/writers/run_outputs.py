@@ -9,7 +9,9 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
+from ..plotting.diagram import gains_shown
 from ..plotting.renderer import Plot
+from . import outputs as files
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +60,6 @@ def scenario_outputs(scenario) -> list[Output]:
     list of Output
         ``diagram.png`` and ``diagram.svg``.
     """
-    from ..plotting.diagram import gains_shown
-
     # the boxes' contents as plain values: a design record may hold python-control systems
     gains = gains_shown(scenario.loop, scenario.design)
     diagram = Plot("diagram", "diagram_figure", (scenario.loop, scenario.name), {"gains": gains})
@@ -183,8 +183,6 @@ def writers(items: list[Output], renderer=None) -> dict:
     dict of str to callable
         File name to ``write(path)``, for :func:`invpend.writers.outputs.write_all`.
     """
-    from . import outputs as files
-
     figures: dict[int, list[Output]] = {}
     for o in items:
         if o.kind == "figure":

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..analysis import Structure
+from ..models import transfer
 
 if TYPE_CHECKING:
     import control
@@ -78,8 +79,6 @@ def model_dict(sys: control.StateSpace, struct: Structure, *, transfer_functions
         "observability_rank": struct.observability_rank,
     }
     if transfer_functions:
-        from ..models import transfer
-
         chans = transfer.channels(sys)
         out["transfer_functions"] = {ch.key: transfer.coefficients(ch.minimal) for ch in chans}
         out["transfer_functions_unreduced"] = {ch.key: transfer.coefficients(ch.unreduced) for ch in chans}
@@ -166,8 +165,6 @@ def format_model(sys: control.StateSpace, struct: Structure) -> str:
     str
         The text, several lines.
     """
-    from ..models import transfer
-
     lines = [
         f"states:  {', '.join(sys.state_labels)}",
         f"inputs:  {', '.join(sys.input_labels)}",
