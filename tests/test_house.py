@@ -404,3 +404,25 @@ if __name__ == "__main__":  # the classification of every lazy import of an invp
     for why, n in collections.Counter(why or "defers nothing" for *_, why in rows).most_common():
         print(f"{n:4d}  {why}")
     print(f"{len(rows):4d}  in all")
+
+
+def _layers():
+    spec = importlib.util.spec_from_file_location("layers", ROOT / "docs" / "_ext" / "layers.py")
+    layers = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layers)
+    return layers
+
+
+def test_the_tiers_point_down():
+    """The picture's tiers hold in the code: every package imports only its own tier or tiers
+    below; the writers sit at the top with what writes through them (documents, studio) and the
+    command line; every part has a tier."""
+    layers = _layers()
+    graph = layers.package_graph(SRC)
+    assert set(graph) <= set(layers.ROLE), f"parts without a tier: {sorted(set(graph) - set(layers.ROLE))}"
+    up = [(a, b) for a, bs in graph.items() for b in bs if layers.tier(b) > layers.tier(a)]
+    assert up == [], f"imports up to a higher tier: {up}"
+    assert {p for p in graph if layers.ROLE[p] == "top"} >= {"writers", "documents", "studio", "cli"}
+    assert layers.TIERS[-1] == "top"
+    with pytest.raises(ValueError, match="plotting .users. imports writers from a higher tier"):
+        layers.levels(graph | {"plotting": graph["plotting"] | {"writers"}})

@@ -1,9 +1,11 @@
 """The layers of invpend as a picture and a table, read from the code's imports at build time.
 
 Every ``import`` of invpend's own modules counts, those written inside functions too (as
-``house_check.py`` counts them). A package (or top-level module) sits one row above the highest
-thing it imports; the arrows are the imports that no longer path already implies (the transitive
-reduction), each pointing down from the importer to what it imports.
+``house_check.py`` counts them). Each part (a package, or a module at the top) belongs to a tier
+(:data:`ROLE`, in the order of :data:`TIERS`); a part imports only parts of its own tier or of
+tiers below it (:func:`levels` refuses anything else), and within its tier it sits one row above
+the highest part of the tier it imports. The arrows are the imports that no longer path already
+implies (the transitive reduction), each pointing down from the importer to what it imports.
 """
 
 from __future__ import annotations
@@ -29,12 +31,17 @@ ROLE = {
     "envs": "users",
     "identify": "users",
     "plotting": "users",
-    "documents": "users",
-    "studio": "users",
+    # what a command delivers: result folders (writers), the report and the studies (documents,
+    # which write their folders through writers), the studio (which exports gains through
+    # writers), and the command line: one tier, the top
     "writers": "top",
+    "documents": "top",
+    "studio": "top",
     "cli": "top",
     "__main__": "top",
 }
+#: the tiers from the bottom up: an import points to its own tier or one below
+TIERS = ("ground floor", "core", "application", "users", "top")
 COLOUR = {
     "ground floor": "#eaeded",
     "core": "#d6eaf8",
@@ -78,20 +85,38 @@ def package_graph(src: Path) -> dict[str, set[str]]:
     return graph
 
 
+def tier(p: str) -> int:
+    """The tier of a part, 0 the ground floor (a part :data:`ROLE` does not name: with the users)."""
+    return TIERS.index(ROLE.get(p, "users"))
+
+
 def levels(graph: dict[str, set[str]]) -> dict[str, int]:
-    """Row of each part: 0 for a part that imports nothing of ours, else one above its highest import."""
-    out: dict[str, int] = {}
+    """Row of each part: the tiers stacked from the ground floor up, each as many rows high as it
+    needs; in its tier a part sits one row above the highest part of the tier it imports.
+
+    Raises
+    ------
+    ValueError
+        For an import cycle, or an import of a part in a higher tier.
+    """
+    for p, qs in graph.items():
+        up = sorted(q for q in qs if tier(q) > tier(p))
+        if up:
+            raise ValueError(f"{p} ({TIERS[tier(p)]}) imports {', '.join(up)} from a higher tier")
+    inner: dict[str, int] = {}
 
     def level(p, seen=()):
         if p in seen:
             raise ValueError(f"import cycle through {' -> '.join((*seen, p))}")
-        if p not in out:
-            out[p] = 1 + max((level(q, (*seen, p)) for q in graph[p]), default=-1)
-        return out[p]
+        if p not in inner:
+            same = [q for q in graph[p] if tier(q) == tier(p)]
+            inner[p] = 1 + max((level(q, (*seen, p)) for q in same), default=-1)
+        return inner[p]
 
     for p in graph:
         level(p)
-    return out
+    height = [1 + max((inner[p] for p in graph if tier(p) == k), default=-1) for k in range(len(TIERS))]
+    return {p: sum(height[: tier(p)]) + inner[p] for p in graph}
 
 
 def reduction(graph: dict[str, set[str]]) -> dict[str, set[str]]:
@@ -116,7 +141,7 @@ def table(graph: dict[str, set[str]]) -> str:
     for p in sorted(graph, key=lambda p: (-lv[p], p)):
         name = (
             f"`{p}/`"
-            if p not in ("cli", "errors", "conventions", "params", "readers", "extras", "__main__")
+            if p not in ("errors", "conventions", "params", "readers", "extras", "__main__")
             else f"`{p}.py`"
         )
         rows.append(f"| {name} | {lv[p]} | {ROLE.get(p, 'other')} | {', '.join(sorted(graph[p])) or '-'} |")
@@ -126,16 +151,17 @@ def table(graph: dict[str, set[str]]) -> str:
 def picture(graph: dict[str, set[str]], path: Path) -> None:
     """The parts in rows (the ground floor at the bottom), an arrow per import of the reduction."""
     from matplotlib.figure import Figure
-    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
+    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch, Rectangle
 
     lv, red = levels(graph), reduction(graph)
     rows: dict[int, list[str]] = {}
     for p in sorted(graph, key=lambda p: (ROLE.get(p, "other"), p)):
         rows.setdefault(lv[p], []).append(p)
+    rows = {y: rows.get(y, []) for y in range(max(rows) + 1)}
     width = max(len(r) for r in rows.values())
-    fig = Figure(figsize=(1.55 * width + 1.2, 1.05 * len(rows) + 0.8), dpi=110)
+    fig = Figure(figsize=(1.55 * width + 2.3, 1.05 * len(rows) + 0.8), dpi=110)
     ax = fig.add_axes((0, 0, 1, 1))
-    ax.set_xlim(-0.6, width + 0.2)
+    ax.set_xlim(-1.3, width + 0.2)
     ax.set_ylim(-0.6, len(rows) - 0.1)
     ax.axis("off")
     where, w, h = {}, 0.9, 0.42
@@ -157,10 +183,14 @@ def picture(graph: dict[str, set[str]], path: Path) -> None:
                              facecolor=colour, edgecolor="#34495e", linewidth=0.9)  # fmt: skip
         ax.add_patch(box)
         ax.text(x, y, p, ha="center", va="center", fontsize=9, family="monospace", zorder=3)
-    for k, (role, colour) in enumerate(c for c in COLOUR.items() if c[0] != "other"):
-        ax.add_patch(FancyBboxPatch((-0.5, len(rows) - 0.45 - 0.32 * k), 0.22, 0.2, boxstyle="round,pad=0.01",
-                                    facecolor=colour, edgecolor="#34495e", linewidth=0.6))  # fmt: skip
-        ax.text(-0.2, len(rows) - 0.35 - 0.32 * k, role, va="center", fontsize=8)
+    for role in TIERS:  # each tier a band behind its rows, named at the left
+        ys = [y for p, (_, y) in where.items() if ROLE.get(p, "users") == role]
+        if not ys:
+            continue
+        lo, hi = min(ys) - 0.45, max(ys) + 0.45
+        ax.add_patch(Rectangle((-1.28, lo), width + 1.45, hi - lo, facecolor=COLOUR[role], alpha=0.35,
+                               edgecolor="none", zorder=0))  # fmt: skip
+        ax.text(-1.22, hi - 0.08, role, va="top", fontsize=8, style="italic", color="#34495e")
     fig.savefig(path, metadata={"Software": None})
 
 
