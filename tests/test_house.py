@@ -180,9 +180,9 @@ def test_the_copy_finds_what_the_tool_finds(tmp_path):
 
 
 def test_the_design_page_draws_the_layers_from_the_imports(tmp_path):
-    """docs/_ext/layers.py (the picture on the docs' design page) reads the same imports: every
-    package edge the cycle check sees is an edge of its graph, each part one row above all it
-    imports; the picture is a real PNG."""
+    """docs/_ext/layers.py (the picture on docs/guide/architecture.md, "Design of the code") reads
+    the same imports: every package edge the cycle check sees is an edge of its graph, each part
+    one row above all it imports; the picture is a real PNG."""
     spec = importlib.util.spec_from_file_location("layers", ROOT / "docs" / "_ext" / "layers.py")
     layers = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(layers)
