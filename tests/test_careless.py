@@ -241,7 +241,8 @@ def test_digital_observer_diagram_is_discrete_has_u_and_fits_its_box():
 
     from invpend.plotting.diagram import BOX_H, diagram_figure
 
-    fig = diagram_figure(scenarios.load("lqg-digital").loop)
+    sc = scenarios.load("lqg-digital")
+    fig = diagram_figure(sc.loop, design=sc.design)
     ax = fig.axes[0]
     r = _renderer(fig)
     (text,) = [t for t in ax.texts if "observer" in t.get_text()]

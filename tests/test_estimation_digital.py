@@ -207,8 +207,8 @@ def test_export_gains_json_and_c(capsys, tmp_path):
     sc = scenarios.load("lqg-digital")
     c = sc.loop.controller
     assert data["state_order"] == ["theta", "theta_dot", "x", "x_dot"] and data["sample_time"] == 0.01
-    np.testing.assert_allclose(data["K"], c.gains["K"])
-    np.testing.assert_allclose(data["L"], c.gains["L"])
+    np.testing.assert_allclose(data["K"], sc.design.K)
+    np.testing.assert_allclose(data["L"], sc.design.L)
     np.testing.assert_allclose(data["Ad"], c.discrete[1])
     header = tmp_path / "gains.h"
     assert main(["export-gains", "lqg-digital", "--format", "c", "--out", str(header)]) == 0
@@ -346,7 +346,9 @@ def test_delay_compensating_digital_lqg():
         }
     )
     tr = simulate(sc.loop, sc.z0, duration=15.0, output_dt=0.01)
-    assert tr.event is None and abs(tr.z[-1, 0]) < 1e-3 and sc.loop.controller.gains["delay_compensated"]
+    assert (
+        tr.event is None and abs(tr.z[-1, 0]) < 1e-3 and sc.design.delay and "u_prev" in sc.loop.controller.state_names
+    )
     naive = controllers.discrete_observer_feedback(Kd, L, d, Ts)
     fell = simulate(sc.loop.replace(controller=naive), sc.z0, duration=15.0, output_dt=0.01)
     assert fell.event is not None or abs(fell.z[-1, 0]) > 0.05

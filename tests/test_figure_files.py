@@ -53,8 +53,9 @@ def test_an_uncropped_png_has_savefigs_pixels(lqr):
 
 def test_a_cropped_png_is_savefigs_tight_crop_to_half_a_pixel(lqr):
     sc, _ = lqr
-    png, svg = renderer.render(lambda: diagram_figure(sc.loop, sc.name), [("png", True), ("svg", True)])
-    ours, theirs = _pixels(png), _pixels(_savefig(diagram_figure(sc.loop, sc.name), bbox_inches="tight"))
+    draw = lambda: diagram_figure(sc.loop, sc.name, design=sc.design)  # noqa: E731
+    png, svg = renderer.render(draw, [("png", True), ("svg", True)])
+    ours, theirs = _pixels(png), _pixels(_savefig(draw(), bbox_inches="tight"))
     assert ours.shape == theirs.shape
     differ = np.abs(ours - theirs).max(axis=2) > 0
     assert differ.mean() < 0.1  # antialiased edges of lines and glyphs, shifted by under half a pixel

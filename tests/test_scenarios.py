@@ -51,7 +51,7 @@ def test_lqr_catches_from_0_2(runs):
 
     sys = linear.linearize(PRESETS["problem4"])
     S = solve_continuous_are(sys.A, sys.B, np.eye(4), np.eye(1))
-    np.testing.assert_allclose(r.trajectory.loop.controller.gains["K"], (sys.B.T @ S)[0], rtol=1e-8)
+    np.testing.assert_allclose(-r.trajectory.loop.controller.Dc[:4], (sys.B.T @ S)[0], rtol=1e-8)  # u = -K z + ...
 
 
 def test_saturated_lqr_reports_the_largest_caught_angle(runs):
@@ -219,7 +219,7 @@ def test_swing_up_from_hanging_down(runs):
     ho = s["handover"]
     assert abs(ho["theta"]) <= 0.35 + 1e-6 and abs(ho["theta_dot"]) <= 3.0 + 1e-6
     after = tr.t > ho["time"] + 1e-3
-    K = np.array(tr.loop.controller.gains["K"])
+    K = -tr.loop.controller.Dc[:4]  # u = -K (z - z_ref): the gain the loop runs
     zw = tr.z[after].copy()
     zw[:, 0] = np.arctan2(np.sin(zw[:, 0]), np.cos(zw[:, 0]))
     np.testing.assert_allclose(tr.u[after], np.clip(-zw @ K, -10, 10), atol=1e-9)
@@ -259,7 +259,8 @@ def _texts(fig):
 def test_diagram_shows_the_loop_that_runs():
     from invpend.plotting.diagram import diagram_figure
 
-    plain = _texts(diagram_figure(scenarios.load("lqr").loop))
+    sc = scenarios.load("lqr")
+    plain = _texts(diagram_figure(sc.loop, design=sc.design))
     assert "LQR gain" in plain and "saturation" not in plain and "zero-order hold" not in plain
     # the gain that is simulated: the LQR of the scenario's model (Q = I, R = 1), from scipy's Riccati solver
     from scipy.linalg import solve_continuous_are
@@ -267,11 +268,14 @@ def test_diagram_shows_the_loop_that_runs():
     sys = linear.linearize(PRESETS["problem4"])
     K = (sys.B.T @ solve_continuous_are(sys.A, sys.B, np.eye(4), np.eye(1)))[0]
     assert "K = [" + ", ".join(f"{k:.4g}" for k in K) + "]" in plain  # 4 significant digits
-    sat = _texts(diagram_figure(scenarios.load("lqr-saturated").loop))
+    sc = scenarios.load("lqr-saturated")
+    sat = _texts(diagram_figure(sc.loop, design=sc.design))
     assert "saturation" in sat and "±5 N" in sat
-    dig = _texts(diagram_figure(scenarios.load("digital-lqr").loop))
+    sc = scenarios.load("digital-lqr")
+    dig = _texts(diagram_figure(sc.loop, design=sc.design))
     assert "zero-order hold" in dig and "Ts = 10 ms" in dig and "sampler" in dig
-    dbl = _texts(diagram_figure(scenarios.load("double-pid-step").loop))
+    sc = scenarios.load("double-pid-step")
+    dbl = _texts(diagram_figure(sc.loop, design=sc.design))
     assert "cart PID" in dbl and "angle PID" in dbl and "Kp=-10.5" in dbl
 
 

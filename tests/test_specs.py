@@ -2,6 +2,7 @@
 reference, defaults typed once, the design record, Loop's self-check, the files
 a run writes, conventions."""
 
+import dataclasses
 import json
 import math
 import tomllib
@@ -195,18 +196,31 @@ def test_sweep_specs_parse_into_typed_specs():
         sweeps.spec({"kind": "robustness", "robustness": {"spread": {"g": 0.1}}})
 
 
-def test_the_diagram_from_the_record_shows_what_the_loop_runs():
+def test_the_gains_live_in_the_design_record_only():
+    """What was designed (K, L, ki, the PID gains, the design's name) is held once, in the design
+    record: the controller holds what the loop runs, the diagram's boxes read the record (a record
+    with another K shows that K), and a diagram without the record says so in one line."""
     import matplotlib
 
     matplotlib.use("Agg")
-    from invpend.plotting.diagram import diagram_figure
+    from invpend.design.controllers import Controller
+    from invpend.errors import DesignError
+    from invpend.plotting.diagram import diagram_figure, gains_shown
 
     def texts(fig):
-        return [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+        return " ".join(t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text")))
 
-    for name in ("lqg-digital", "double-pid-step", "tracking", "swing-up"):  # each kind of box
+    assert "gains" not in {f.name for f in dataclasses.fields(Controller)}
+    sc = scenarios.load("lqr")
+    other = dataclasses.replace(sc.design, K=np.array([-1.5, -2.5, -3.5, -4.5]))
+    assert "K = [-1.5, -2.5, -3.5, -4.5]" in texts(diagram_figure(sc.loop, design=other))
+    assert gains_shown(sc.loop, sc.design)["K"] == list(sc.design.K)
+    for name in ("lqg-digital", "double-pid-step", "tracking", "swing-up", "pid-impulse"):  # each kind of box
         sc = scenarios.load(name)
-        assert texts(diagram_figure(sc.loop, name, design=sc.design)) == texts(diagram_figure(sc.loop, name)), name
+        with pytest.raises(DesignError, match="shows its design record: pass design="):
+            diagram_figure(sc.loop, name)
+        assert texts(diagram_figure(sc.loop, name, design=sc.design))
+    assert gains_shown(scenarios.parse({"controller": {"type": "none"}}).loop) == {}
 
 
 def test_the_sweep_schema_validates_every_shipped_sweep(capsys):
@@ -228,4 +242,7 @@ def test_a_sweep_designs_its_named_controllers_from_the_spec_defaults():
                                               "theta_dot": [0, 0, 1]}})  # fmt: skip
     lqr, pid, dpid = (job.blocks[i][2] for i in (0, 1, 2))  # one block per controller, no force limit
     np.testing.assert_array_equal(lqr.Dc, scenarios.parse({}).loop.controller.Dc)
-    assert pid.gains["angle"] == {"kp": 100.0, "ki": 1.0, "kd": 30.0, "tau": 0.0} and dpid.kind == "double-pid"
+    spec_pid = scenarios.parse({"controller": {"type": "pid"}}).loop.controller  # kp 100, ki 1, kd 30 by default
+    for m in ("Ac", "Bc", "Cc", "Dc"):
+        np.testing.assert_array_equal(getattr(pid, m), getattr(spec_pid, m))
+    assert dpid.kind == "double-pid"

@@ -202,7 +202,7 @@ def _state_feedback(spec: ScenarioSpec, params: Params):
         if discrete:
             return controllers.discrete_state_feedback(K, states, Ts), DesignRecord(c.type, "digital LQR", **base)
         nb = tracking.nbar(plant, K) if track == "nbar" else None
-        ctrl = controllers.state_feedback(K, states, kind_label=label, tracking=track, nbar=nb)
+        ctrl = controllers.state_feedback(K, states, tracking=track, nbar=nb)
         return ctrl, DesignRecord(c.type, label, nbar=nb, **base)
     # output feedback through an observer on y = [theta, x]
     if obs.type == "kalman":

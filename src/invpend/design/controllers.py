@@ -41,8 +41,6 @@ class Controller:
         Shapes (nc, nc), (nc, n + 1), (nc,), (n + 1,).
     state_names : tuple of str
         Names of the controller's own states.
-    gains : dict
-        What a diagram or summary shows (K, PID gains).
     discrete : tuple or None
         For a controller designed in discrete time, ``(Ts, Ad, Bd, Cd, Dd)`` with Ts [s], run as
         they are; None for a continuous controller.
@@ -50,7 +48,9 @@ class Controller:
     Notes
     -----
     u is the force on the cart [N]; w = [z, r] with z in the states' units ([rad], [rad/s],
-    [m], [m/s]) and r the cart-position reference [m].
+    [m], [m/s]) and r the cart-position reference [m].  What was designed (K, L, the PID gains,
+    the design's name) is the design record's (:class:`invpend.design.build.DesignRecord`),
+    not the controller's: the controller holds what the loop runs.
     """
 
     kind: str
@@ -60,7 +60,6 @@ class Controller:
     Cc: np.ndarray
     Dc: np.ndarray
     state_names: tuple[str, ...]
-    gains: dict
     #: a controller designed in discrete time: (Ts, Ad, Bd, Cd, Dd) used as they are
     discrete: tuple | None = None
 
@@ -194,7 +193,7 @@ def _gain_vector(K, n: int) -> np.ndarray:
     return K
 
 
-def state_feedback(K, states, *, kind_label: str = "LQR", tracking: str = "reference-state", nbar=None) -> Controller:
+def state_feedback(K, states, *, tracking: str = "reference-state", nbar=None) -> Controller:
     """Full-state feedback with a cart-position reference r.
 
     tracking "reference-state": u = -K (z - z_ref), z_ref the upright state at
@@ -209,8 +208,6 @@ def state_feedback(K, states, *, kind_label: str = "LQR", tracking: str = "refer
     states : sequence of str
         The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
         ``x``, ``x_dot``).
-    kind_label : str
-        The design's name shown in summaries and diagrams.
     tracking : {"reference-state", "nbar", "none"}
         How the reference r [m] enters.
     nbar : float, optional
@@ -236,11 +233,10 @@ def state_feedback(K, states, *, kind_label: str = "LQR", tracking: str = "refer
         Dc[-1] = 1.0
     else:
         raise DesignError(f"unknown tracking {tracking!r}; known: {', '.join(TRACKING)}, integral")
-    gains = {"K": K.tolist(), "label": kind_label, "tracking": tracking, "r_gain": float(Dc[-1])}
-    return Controller("state-feedback", states, np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), Dc, (), gains)
+    return Controller("state-feedback", states, np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), Dc, ())
 
 
-def integral_state_feedback(K, ki: float, states, *, kind_label: str = "LQR + integral") -> Controller:
+def integral_state_feedback(K, ki: float, states) -> Controller:
     """u = -K (z - z_ref) - ki q with q' = x - r (integral action on the cart position).
 
     Parameters
@@ -252,8 +248,6 @@ def integral_state_feedback(K, ki: float, states, *, kind_label: str = "LQR + in
     states : sequence of str
         The plant state names, in order (any convention: ``theta`` or ``phi``, their rates,
         ``x``, ``x_dot``).
-    kind_label : str
-        The design's name shown in summaries and diagrams.
 
     Returns
     -------
@@ -267,9 +261,8 @@ def integral_state_feedback(K, ki: float, states, *, kind_label: str = "LQR + in
     r = np.zeros(n + 1)
     r[-1] = 1.0
     Dc = np.concatenate([-K, [float(K @ x_row[:-1])]])
-    gains = {"K": K.tolist(), "ki": float(ki), "label": kind_label, "tracking": "integral"}
     Bc = (x_row - r).reshape(1, -1)
-    return Controller("state-feedback", states, np.zeros((1, 1)), Bc, np.array([-float(ki)]), Dc, ("int_e_x",), gains)
+    return Controller("state-feedback", states, np.zeros((1, 1)), Bc, np.array([-float(ki)]), Dc, ("int_e_x",))
 
 
 def _estimator(F, G, C, K, L, states):
@@ -285,7 +278,7 @@ def _estimator(F, G, C, K, L, states):
     return F - G @ K - L @ C, np.hstack([L @ C, G * kx]), -K[0], Dc, K, L
 
 
-def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG") -> Controller:
+def observer_feedback(K, L, plant: control.StateSpace) -> Controller:
     """Output feedback through a full-order observer (continuous time).
 
     The controller is
@@ -303,8 +296,6 @@ def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG
         The observer gain.
     plant : control.StateSpace
         The design model (A, B, C; its state names are the controller's ``states``).
-    kind_label : str
-        The design's name shown in summaries and diagrams.
 
     Returns
     -------
@@ -315,13 +306,10 @@ def observer_feedback(K, L, plant: control.StateSpace, *, kind_label: str = "LQG
     A, B, C = np.asarray(plant.A), np.asarray(plant.B), np.asarray(plant.C)
     Ac, Bc, Cc, Dc, K, L = _estimator(A, B, C, K, L, states)
     names = tuple(f"{s}_hat" for s in states)
-    gains = {"K": K[0].tolist(), "L": L.tolist(), "label": kind_label, "measured": list(plant.output_labels)}
-    return Controller("observer-feedback", states, Ac, Bc, Cc, Dc, names, gains)
+    return Controller("observer-feedback", states, Ac, Bc, Cc, Dc, names)
 
 
-def discrete_observer_feedback(
-    Kd, Ld, plant_d: control.StateSpace, Ts: float, *, delay: bool = False, kind_label: str = "digital LQG"
-):
+def discrete_observer_feedback(Kd, Ld, plant_d: control.StateSpace, Ts: float, *, delay: bool = False):
     """Output feedback designed in discrete time (predictive estimator).
 
     The controller is
@@ -352,8 +340,6 @@ def discrete_observer_feedback(
         Sample time [s].
     delay : bool
         Compensate one sample of computation delay.
-    kind_label : str
-        The design's name shown in summaries and diagrams.
 
     Returns
     -------
@@ -373,19 +359,11 @@ def discrete_observer_feedback(
         Ad = np.vstack([np.hstack([F, Gam]), Cd])
         Bd = np.vstack([np.hstack([L @ C, np.zeros((n, 1))]), Dd])
         names = (*names, "u_prev")
-    gains = {
-        "K": K[0].tolist(),
-        "L": L.tolist(),
-        "label": kind_label,
-        "Ts": Ts,
-        "measured": list(plant_d.output_labels),
-        "delay_compensated": bool(delay),
-    }
     empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
-    return Controller("observer-feedback", states, *empty, Dd, names, gains, discrete=(Ts, Ad, Bd, Cd, Dd))
+    return Controller("observer-feedback", states, *empty, Dd, names, discrete=(Ts, Ad, Bd, Cd, Dd))
 
 
-def discrete_state_feedback(Kd, states, Ts: float, *, kind_label: str = "digital LQR") -> Controller:
+def discrete_state_feedback(Kd, states, Ts: float) -> Controller:
     """u[k] = -K (z[k] - z_ref), K designed in discrete time at Ts.
 
     Parameters
@@ -397,18 +375,16 @@ def discrete_state_feedback(Kd, states, Ts: float, *, kind_label: str = "digital
         ``x``, ``x_dot``).
     Ts : float
         Sample time [s].
-    kind_label : str
-        The design's name shown in summaries and diagrams.
 
     Returns
     -------
     Controller
         A static controller run in discrete time at Ts.
     """
-    c = state_feedback(Kd, states, kind_label=kind_label)
+    c = state_feedback(Kd, states)
     n = len(c.states)
     empty = (np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0))
-    return dataclasses.replace(c, gains=c.gains | {"Ts": Ts}, discrete=(Ts, *empty, c.Dc))
+    return dataclasses.replace(c, discrete=(Ts, *empty, c.Dc))
 
 
 def none(states) -> Controller:
@@ -426,9 +402,7 @@ def none(states) -> Controller:
         The zero controller.
     """
     n = len(tuple(states))
-    return Controller(
-        "none", tuple(states), np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), np.zeros(n + 1), (), {}
-    )
+    return Controller("none", tuple(states), np.zeros((0, 0)), np.zeros((0, n + 1)), np.zeros(0), np.zeros(n + 1), ())
 
 
 class _Builder:
@@ -462,11 +436,11 @@ class _Builder:
             self.D += sign * pid.kd / pid.tau * signal
             self.add_state(f"filt_{suffix}", signal / pid.tau, -1.0 / pid.tau, -sign * pid.kd / pid.tau)
 
-    def build(self, kind: str, states, gains) -> Controller:
+    def build(self, kind: str, states) -> Controller:
         nc = len(self.names)
         A = np.array(self.A, dtype=float).reshape(nc, nc)
         B = np.array(self.B, dtype=float).reshape(nc, self.n + 1)
-        return Controller(kind, tuple(states), A, B, np.array(self.C, dtype=float), self.D, tuple(self.names), gains)
+        return Controller(kind, tuple(states), A, B, np.array(self.C, dtype=float), self.D, tuple(self.names))
 
 
 def angle_pid(pid, states) -> Controller:
@@ -489,7 +463,7 @@ def angle_pid(pid, states) -> Controller:
     phi, phi_dot = _phi_rows(states)
     b = _Builder(len(states))
     b.pid(pid, phi, phi_dot, -1.0, "phi", phi)
-    return b.build("pid", states, {"angle": dataclasses.asdict(pid)})
+    return b.build("pid", states)
 
 
 def double_pid(gains, states) -> Controller:
@@ -525,7 +499,7 @@ def double_pid(gains, states) -> Controller:
     else:
         b.D += -cart.kd / cart.tau * x
         b.add_state("filt_x", x / cart.tau, -1.0 / cart.tau, cart.kd / cart.tau)
-    return b.build("double-pid", states, {"angle": dataclasses.asdict(gains.angle), "cart": dataclasses.asdict(cart)})
+    return b.build("double-pid", states)
 
 
 def close_loop(plant: control.StateSpace, ctrl: Controller, outputs: dict | None = None) -> control.StateSpace:

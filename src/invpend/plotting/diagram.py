@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from ..errors import DesignError
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -109,16 +111,28 @@ def gains_shown(loop: Loop, design=None) -> dict:
     loop : invpend.sim.blocks.Loop
         The closed loop drawn.
     design : invpend.design.build.DesignRecord, optional
-        The design record of a scenario's controller: read from it
-        when given, else from the controller's own description (a loop built by hand).
+        The design record of the loop's controller (a scenario's ``design``): what was designed
+        lives there only.  Needed for state feedback, an observer and the PIDs; an open loop
+        and an optimiser (whose box says what it solves) draw without it.
 
     Returns
     -------
     dict
         Label, tracking, gains K [SI units of u over z], measured outputs, PID gains and the like.
+
+    Raises
+    ------
+    DesignError
+        Without ``design`` for a controller whose boxes show its gains.
     """
     if design is None:
-        return loop.controller.gains
+        kind = loop.controller.kind
+        if kind in _NAMES and kind != "none" and kind not in OPTIMISERS:
+            raise DesignError(
+                f"the diagram of a {_NAMES[kind]} controller shows its design record: pass design= (a scenario's"
+                " .design) or gains="
+            )
+        return {}
     g = {k: getattr(design, k) for k in ("label", "tracking", "ki") if getattr(design, k) is not None}
     if design.K is not None:
         g["K"] = list(design.K)
@@ -155,7 +169,7 @@ def diagram_figure(loop: Loop, title: str = "", *, design=None, gains: dict | No
     title : str
         The diagram's title.
     design : invpend.design.build.DesignRecord, optional
-        The design record; without it the boxes show the controller's own description.
+        The design record (see :func:`gains_shown`).
     gains : dict, optional
         What the boxes show, as :func:`gains_shown` gives it (instead of ``design``: plain values
         travel to the figure process where a design record holding python-control systems cannot).
