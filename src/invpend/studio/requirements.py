@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InvpendError
 from ..specs import tune_spec as ts
+from ..tuning import problem as pm
 from .fields import PageField, Settings, page_default
 from .scenario import StudioInputError, scenario_data
 
@@ -318,7 +319,6 @@ def status(scenario, data: dict) -> Status:
     Status
         The verdicts, or the one line saying why the tuner cannot judge this scenario.
     """
-    from ..tuning import problem as pm
     from ..tuning.result import TuneResult
     from ..tuning.search import Outcome
 

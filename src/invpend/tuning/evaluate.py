@@ -18,7 +18,7 @@ from ..errors import InvpendError
 from ..models import linear as linear_models
 from ..params import Motor
 from ..sim import batch
-from . import linear
+from . import linear, sampled
 from .measures import measures
 from .problem import Problem, require_local
 
@@ -183,8 +183,6 @@ class Runs:
             Runs ordered controller by controller, plants inside.
         """
         if self.sample_time is not None:
-            from . import sampled
-
             return sampled.simulate(self, ctrls, plants, z0, n_out or self.n_out)
         S = plants.shape[0]
         return batch.simulate_many(

@@ -11,6 +11,8 @@ import re
 
 import numpy as np
 
+from ..models import linear as lm
+from . import linear
 from .evaluate import Requirement, requirements
 from .problem import Problem
 from .search import Outcome
@@ -105,9 +107,6 @@ class TuneResult:
     def scenario_poles(self) -> np.ndarray:
         """The tuned loop's closed-loop poles on the nominal plant's linear model [1/s] (those the motion shows;
         a linear MPC's unconstrained law in z, as the equivalent s-plane poles ln(z) / Ts)."""
-        from ..models import linear as lm
-        from . import linear
-
         lin = lm.matrices(self.problem.nominal, input=self.problem.input, motor=self.problem.motor)
         Ts = self.problem.sample_time
         Aol, Bol, K = linear.loops([self.scenario.loop.controller], np.asarray(lin.A), np.asarray(lin.B), Ts)

@@ -14,6 +14,8 @@ import numpy as np
 
 from ..params import PARAMETER_NAMES, Params
 from ..sim.batch import BatchResult
+from ..sim.blocks import Loop
+from ..sim.sampled import simulate_sampled
 
 
 def simulate(runs, ctrls, plants: np.ndarray, z0, n_out: int) -> BatchResult:
@@ -37,8 +39,6 @@ def simulate(runs, ctrls, plants: np.ndarray, z0, n_out: int) -> BatchResult:
     invpend.sim.batch.BatchResult
         Runs ordered controller by controller, plants inside; NaN after a run stopped.
     """
-    from ..sim.blocks import Loop
-    from ..sim.sampled import simulate_sampled
 
     S, R = plants.shape[0], len(ctrls) * plants.shape[0]
     z0 = np.broadcast_to(np.asarray(z0, dtype=float), (R, 4))
