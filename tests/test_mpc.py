@@ -621,3 +621,20 @@ def test_mpc_on_the_shipped_motor_plant_is_in_volts():
     d = sc.loop.controller.design
     assert d.input == "V" and d.input_unit == "V" and d.u_max == data["actuator"]["max_voltage"]
     assert sc.loop.controller.gains["diagram"].splitlines()[-1].startswith("|u| <= 6 V")
+
+
+def test_a_run_does_not_depend_on_the_runs_before_it_with_the_same_controller():
+    """OSQP adapts its step size rho as it solves; reset() puts it back, so a run of one controller
+    object equals the same run of a freshly built one bit for bit, whatever ran before (the tuner
+    runs one MPC on many plants; the report bisects the caught angle with it)."""
+    from invpend.app import scenarios
+
+    used = scenarios.load("mpc-constrained")
+    kw = dict(duration=used.duration, output_dt=used.output_dt, rtol=used.rtol, atol=used.atol)
+    for z0 in (used.z0, [0.0, 0.0, 0.15, 0.0]):  # runs that leave OSQP's rho elsewhere
+        simulate(used.loop, z0, **kw)
+    again = simulate(used.loop, used.z0, **kw)
+    fresh = scenarios.load("mpc-constrained")
+    first = simulate(fresh.loop, fresh.z0, **kw)
+    np.testing.assert_array_equal(again.z, first.z)
+    np.testing.assert_array_equal(again.u, first.u)

@@ -386,6 +386,7 @@ class LinearMPC(SampledController):
         else:
             self._prob = self._osqp.OSQP()
             self._prob.setup(Hu, q, A, l, u, **self._settings)
+            self._rho0 = self._prob.settings.rho  # OSQP's initial step size (adaptive rho moves it)
             self._pattern = pattern
             self.setups += 1
         self._m = A.shape[0]
@@ -421,8 +422,10 @@ class LinearMPC(SampledController):
         return np.concatenate(lo), np.concatenate(hi)
 
     def reset(self) -> None:
-        """Forget the warm start (the next solve starts cold)."""
+        """Forget the warm start and the step size OSQP adapted (the next solve starts as after setup,
+        so a run does not depend on the runs made before it with the same controller)."""
         self._prev = None
+        self._prob.update_settings(rho=self._rho0)
         self._prob.warm_start(x=np.zeros(self._nx + self._nu + self._ns), y=np.zeros(self._m))
 
     def solve(self, z, r: float = 0.0) -> SampledStep:
