@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from invpend.sim import _rk_stages, dop853_tableau, dopri5, lanes, rkgen
+from invpend.sim import _rk_stages, dop853_tableau, dopri5, dopri5_tableau, lanes, rkgen
 
 
 def test_generated_stage_code_is_current():
@@ -75,15 +75,17 @@ def _one(y, K, h, rtol, atol):
 def _lanes(Y, K, H, rtol, atol):
     n, L = Y.shape
     _decay_lanes(Y, K[0], 0.7)
-    Y_new, Y_tmp, EN, acc = np.empty((n, L)), np.empty((n, L)), np.empty(L), np.empty(L)
-    lanes.lanes_dp_step(_decay_lanes, 0.7, Y, K, H, Y_new, Y_tmp, EN, 1e-8, 1e-10, acc, L)
+    Y_new, Y_tmp, EN = np.empty((n, L)), np.empty((n, L)), np.empty(L)
+    lanes.lanes_dp_step(_decay_lanes, 0.7, Y, K, H, Y_new, Y_tmp, EN, 1e-8, 1e-10, L)
     return Y_new, EN
 
 
-def test_lanes_step_is_the_single_step_bit_for_bit():
-    """lanes_dp_step on L lanes, each with its own step size, gives each lane dp_step's numbers exactly."""
+@pytest.mark.parametrize("n", [4, 6, 7])
+def test_lanes_step_is_the_single_step_bit_for_bit(n):
+    """lanes_dp_step on L lanes, each with its own step size, gives each lane dp_step's numbers exactly
+    (the plant's four rows alone, and with controller states)."""
     rng = np.random.default_rng(4)
-    n, L = 6, 9
+    L = 9
     Y = rng.uniform(-2, 2, (n, L))
     H = rng.uniform(1e-3, 0.5, L)
     Y_new, EN = _lanes(Y, np.zeros((dopri5.N_STAGES + 1, n, L)), H, 1e-8, 1e-10)
@@ -91,3 +93,81 @@ def test_lanes_step_is_the_single_step_bit_for_bit():
         y_new, en = _one(Y[:, l].copy(), np.zeros((dopri5.N_STAGES + 1, n)), H[l], 1e-8, 1e-10)
         np.testing.assert_array_equal(Y_new[:, l], y_new)
         assert EN[l] == en
+
+
+_T = dopri5_tableau
+
+
+@njit
+def _loop_step(y, h, a):
+    """One Dormand-Prince 5(4) step written plainly from the tableau's arrays (the loops over the stages
+    and their coefficients the generated code unrolls): the stages, the solution, the error estimate."""
+    n = y.shape[0]
+    K = np.zeros((_T.N_STAGES + 1, n))
+    _decay(y, K[0], a)
+    y_tmp = np.empty(n)
+    for s in range(1, _T.N_STAGES + 1):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += (_T.RK_A[s, j] if s < _T.N_STAGES else _T.RK_B[j]) * K[j, i]
+            y_tmp[i] = y[i] + h * acc
+        if s == _T.N_STAGES:
+            y_new = y_tmp.copy()
+        _decay(y_tmp, K[s], a)
+    err = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for j in range(_T.N_STAGES + 1):
+            acc += _T.RK_E[j] * K[j, i]
+        err[i] = h * acc
+    return K, y_new, err
+
+
+@njit
+def _generated_step(y, h, a):
+    n = y.shape[0]
+    K = np.zeros((_T.N_STAGES + 1, n))
+    _decay(y, K[0], a)
+    y_new, y_tmp, err = np.empty(n), np.empty(n), np.empty(n)
+    _rk_stages.dp5_stages(_decay, a, y, K, h, y_new, y_tmp, err)
+    return K, y_new, err
+
+
+@njit
+def _generated_lanes(Y, H, a):
+    n, L = Y.shape
+    K = np.zeros((_T.N_STAGES + 1, n, L))
+    _decay_lanes(Y, K[0], a)
+    Y_new, Y_tmp = np.empty((n, L)), np.empty((n, L))
+    _rk_stages.dp5_lanes_stages(_decay_lanes, a, Y, K, H, Y_new, Y_tmp, L)
+    return K, Y_new, Y_tmp
+
+
+@pytest.mark.parametrize("n", [4, 5, 8])
+def test_generated_dp5_stages_are_the_plain_loops_bit_for_bit(n):
+    """The generated Dormand-Prince 5(4) stages, of one run and of lanes, give the plainly written loops'
+    stages, solution and error estimate exactly (the summation the engine's results were recorded with)."""
+    rng = np.random.default_rng(n)
+    L = 5
+    Y = rng.uniform(-2, 2, (n, L))
+    H = rng.uniform(1e-3, 0.5, L)
+    K_lanes, Y_new, ERR = _generated_lanes(Y, H, 0.7)
+    for l in range(L):
+        want = _loop_step(Y[:, l].copy(), H[l], 0.7)
+        for got in (_generated_step(Y[:, l].copy(), H[l], 0.7), (K_lanes[:, :, l], Y_new[:, l], ERR[:, l])):
+            for g, w in zip(got, want):
+                np.testing.assert_array_equal(g, w)
+                assert np.array_equal(np.signbit(g), np.signbit(w))
+
+
+def test_generated_dp5_sums_are_every_weight_from_zero():
+    """Each DP5 sum is 0.0 plus one term per weight of its tableau row, zeros included, in order."""
+    src = rkgen.dp5_source()
+    lines = [ln.strip() for ln in src.splitlines() if "= y[i] + h * (" in ln or "= h * (" in ln]
+    rows = [_T.RK_A[s, :s] for s in range(1, _T.N_STAGES)] + [_T.RK_B, _T.RK_E]
+    assert len(lines) == len(rows)
+    for line, w in zip(lines, rows):
+        terms = line.split("h * (", 1)[1].rsplit(")", 1)[0].split(" + ")
+        assert terms[0] == "0.0"
+        assert [float(t.split(" * ")[0]) for t in terms[1:]] == list(w)

@@ -1,9 +1,10 @@
-"""The Dormand-Prince 5(4) pair: its tableau, one step of any right-hand side, the step-size
-control and the dense output, written once (the single runs, the plant stepper and, stage by
-stage for lanes, :mod:`invpend.sim.lanes` use them).
+"""The Dormand-Prince 5(4) pair: one step of any right-hand side, the step-size control and the
+dense output, written once (the single runs, the plant stepper and, with the lanes' stages,
+:mod:`invpend.sim.lanes` use them).
 
-The Runge-Kutta coefficients are scipy's (``scipy.integrate._ivp.rk.RK45``'s, written out; a test
-checks them equal) and the step-size control follows scipy's ``solve_ivp``.
+The coefficients are :mod:`invpend.sim.dopri5_tableau`'s (scipy's ``RK45``'s, written out; a test
+checks them equal), the stage arithmetic is generated from them (:mod:`invpend.sim.rkgen`) and the
+step-size control follows scipy's ``solve_ivp``.
 """
 
 from __future__ import annotations
@@ -11,40 +12,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._rk_stages import dp5_stages
+from .dopri5_tableau import RK_P
+
 #: numba inlines most pieces into their callers
 _INLINE = "always"
-
-# Dormand-Prince 5(4) tableau (Dormand and Prince 1980) and the dense-output matrix (Shampine
-# 1986, the optimum c6), written as scipy's ``scipy.integrate._ivp.rk.RK45`` writes them (the same
-# fractions, so the same floats; tests/test_startup.py checks them equal): compile-time constants.
-# Literal rather than imported: importing scipy.integrate costs a command 0.3 s or more.
-RK_C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1], dtype=float)
-RK_A = np.array(
-    [
-        [0, 0, 0, 0, 0],
-        [1 / 5, 0, 0, 0, 0],
-        [3 / 40, 9 / 40, 0, 0, 0],
-        [44 / 45, -56 / 15, 32 / 9, 0, 0],
-        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0],
-        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
-    ],
-    dtype=float,
-)
-RK_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84], dtype=float)
-RK_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40], dtype=float)
-RK_P = np.array(
-    [
-        [1, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
-        [0, 0, 0, 0],
-        [0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
-        [0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
-        [0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
-        [0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
-        [0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
-    ],
-    dtype=float,
-)
-N_STAGES = RK_B.shape[0]  # 6; K has N_STAGES + 1 rows (the last is f at the new point: FSAL)
 
 #: the integration stops (event "step size underflow") rather than take more steps than this
 MAX_STEPS = 50_000_000
@@ -114,25 +86,7 @@ def dp_step(f, args, y, K, h, y_new, y_tmp, err, rtol, atol):
     float
         The error norm (accept the step when <= 1).
     """
-    n = y.shape[0]
-    for s in range(1, N_STAGES):
-        for i in range(n):
-            acc = 0.0
-            for j in range(s):
-                acc += RK_A[s, j] * K[j, i]
-            y_tmp[i] = y[i] + h * acc
-        f(y_tmp, K[s], args)
-    for i in range(n):
-        acc = 0.0
-        for j in range(N_STAGES):
-            acc += RK_B[j] * K[j, i]
-        y_new[i] = y[i] + h * acc
-    f(y_new, K[N_STAGES], args)
-    for i in range(n):
-        acc = 0.0
-        for j in range(N_STAGES + 1):
-            acc += RK_E[j] * K[j, i]
-        err[i] = h * acc
+    dp5_stages(f, args, y, K, h, y_new, y_tmp, err)
     en = _rms(err, y, y_new, rtol, atol)
     if not np.isfinite(en):
         en = 1e10

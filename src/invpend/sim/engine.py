@@ -71,12 +71,6 @@ from .dopri5 import (
     _INLINE,
     H_MIN_REL,
     MAX_STEPS,
-    N_STAGES,
-    RK_A,
-    RK_B,
-    RK_C,
-    RK_E,
-    RK_P,
     SAFETY,
     _step_too_small,
     copy,
@@ -89,6 +83,7 @@ from .dopri5 import (
     shrink,
     shrink_factor,
 )
+from .dopri5_tableau import N_STAGES, RK_A, RK_B, RK_C, RK_E, RK_P
 from .events import (
     DIVERGED,
     EVENT_DIVERGED,

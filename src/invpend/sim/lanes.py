@@ -14,16 +14,12 @@ from numba import config as _numba_config
 from numba import njit, prange
 
 from .._compat.numba_internals import NO_REFCOUNT
+from ._rk_stages import dp5_lanes_stages
 from .closed_loop import LoopRHS, SwingUpArgs, _accel_trig, control_force, loop_rhs
 from .dopri5 import (
     _EXPONENT,
     _INLINE,
     MAX_STEPS,
-    N_STAGES,
-    RK_A,
-    RK_B,
-    RK_E,
-    RK_P,
     _step_too_small,
     copy,
     grow_factor,
@@ -31,6 +27,7 @@ from .dopri5 import (
     locate,
     shrink_factor,
 )
+from .dopri5_tableau import N_STAGES, RK_P
 from .events import DIVERGED, EVENT_NONE, EVENT_STEP, _stopped, violation
 from .output import emit, emit_row
 from .trig import SINCOS_RANGE, sincos
@@ -121,64 +118,7 @@ def _lanes_rhs(Y, OUT, P, S, force_input, u_max, r, u, sn, cs, L):
 
 
 @njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lanes_stage_plant(s, Y, K, H, out, L):
-    """Rows 0..3 (the plant) of out = the state of Dormand-Prince stage s (1..6; 6: the new
-    state) of L lanes, Y + H sum_j a_sj K_j, the four sums of a lane in one loop, in the order
-    of :func:`dp_step` (one loop per state and coefficient cost four times the arithmetic in
-    loads and stores: the stepper's finding)."""
-    y0, y1, y2, y3 = Y[0], Y[1], Y[2], Y[3]
-    o0, o1, o2, o3 = out[0], out[1], out[2], out[3]
-    for l in range(L):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        a3 = 0.0
-        for j in range(s):
-            c = RK_A[s, j] if s < N_STAGES else RK_B[j]
-            a0 += c * K[j, 0, l]
-            a1 += c * K[j, 1, l]
-            a2 += c * K[j, 2, l]
-            a3 += c * K[j, 3, l]
-        o0[l] = y0[l] + H[l] * a0
-        o1[l] = y1[l] + H[l] * a1
-        o2[l] = y2[l] + H[l] * a2
-        o3[l] = y3[l] + H[l] * a3
-
-
-@njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L):
-    """EN = the sum over rows 0..3 (the plant) of the squared scaled embedded error of each
-    lane's step (:func:`dp_step`'s terms, scale atol + rtol max(|y|, |y_new|)), in its order."""
-    for l in range(L):
-        acc = 0.0
-        for i in range(4):
-            e = 0.0
-            for j in range(N_STAGES + 1):
-                e += RK_E[j] * K[j, i, l]
-            sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
-            acc += (H[l] * e / sc) ** 2
-        EN[l] = acc
-
-
-@njit(cache=True, inline=_INLINE, error_model="numpy")
-def _lanes_stage(s, f, args, Y, K, H, out, acc, L):
-    """Stage s (1..6; 6: the new state) of :func:`lanes_dp_step`: its state into ``out`` (the plant
-    rows, then the controller states a row at a time), then f of it into ``K[s]``."""
-    _lanes_stage_plant(s, Y, K, H, out, L)
-    for i in range(4, Y.shape[0]):  # controller states, a row at a time
-        for l in range(L):
-            acc[l] = 0.0
-        for j in range(s):
-            a = RK_A[s, j] if s < N_STAGES else RK_B[j]
-            for l in range(L):
-                acc[l] += a * K[j, i, l]
-        for l in range(L):
-            out[i, l] = Y[i, l] + H[l] * acc[l]
-    f(out, K[s], args)
-
-
-@njit(cache=True, inline=_INLINE, error_model="numpy")
-def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
+def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, L):
     """:func:`dp_step` for L lanes at once (SIMD lockstep), each with its own step size.
 
     The batch engine's lane step: its closed loops call it with their right-hand side
@@ -205,32 +145,21 @@ def lanes_dp_step(f, args, Y, K, H, Y_new, Y_tmp, EN, rtol, atol, acc, L):
         Receives the error norms (accept a lane's step when <= 1).
     rtol, atol : float
         Integration tolerances.
-    acc : ndarray, shape (L,)
-        Work array.
     L : int
         Lanes.
     """
     n = Y.shape[0]
-    # the stages written out, each with its index a constant: with a loop over the stages the sums'
-    # trip count s was a run-time value, and LLVM left the lane loops inside them scalar (35-50 ns a
-    # lane for the six stages' plant rows, measured; 11 ns with the index a constant)
-    _lanes_stage(1, f, args, Y, K, H, Y_tmp, acc, L)
-    _lanes_stage(2, f, args, Y, K, H, Y_tmp, acc, L)
-    _lanes_stage(3, f, args, Y, K, H, Y_tmp, acc, L)
-    _lanes_stage(4, f, args, Y, K, H, Y_tmp, acc, L)
-    _lanes_stage(5, f, args, Y, K, H, Y_tmp, acc, L)
-    _lanes_stage(6, f, args, Y, K, H, Y_new, acc, L)
-    _lanes_error_plant(Y, Y_new, K, H, EN, rtol, atol, L)
+    dp5_lanes_stages(f, args, Y, K, H, Y_new, Y_tmp, L)  # the error estimates into Y_tmp
+    for l in range(L):  # the plant's rows in one loop, then the controller states a row at a time
+        acc = 0.0
+        for i in range(4):
+            sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
+            acc += (Y_tmp[i, l] / sc) ** 2
+        EN[l] = acc
     for i in range(4, n):
         for l in range(L):
-            acc[l] = 0.0
-        for j in range(N_STAGES + 1):
-            e = RK_E[j]
-            for l in range(L):
-                acc[l] += e * K[j, i, l]
-        for l in range(L):
             sc = atol + rtol * max(abs(Y[i, l]), abs(Y_new[i, l]))
-            EN[l] += (H[l] * acc[l] / sc) ** 2
+            EN[l] += (Y_tmp[i, l] / sc) ** 2
     for l in range(L):
         en = np.sqrt(EN[l] / n)
         EN[l] = en if np.isfinite(en) else 1e10
@@ -460,7 +389,7 @@ def _lockstep(P_all, S_all, Z0, force_input, u_max, r, opts, a, b, Y, U, ev, ev_
             H[l] = h_step if run[l] >= 0 else 0.0
             t_new[l] = t_end if is_last else T[l] + h_step
         lanes_dp_step(_lanes_loop_rhs, (P, S, force_input, u_max, r, u, sn, cs, L), Yl, Kl, H, Y_new, Y_tmp, EN, rtol,
-                      atol, acc, L)  # fmt: skip
+                      atol, L)  # fmt: skip
         _lanes_control(Y_new, T, h_next, h_max, EN, n_st, run, code, limits[0], limits[1], L)
         # the rare lanes the vectorised path does not take: the single-run pieces, lane by lane
         for l in range(L):

@@ -7,7 +7,8 @@ from __future__ import annotations
 from numba import njit
 
 from .closed_loop import control_force
-from .dopri5 import _INLINE, RK_P, copy
+from .dopri5 import _INLINE, copy
+from .dopri5_tableau import RK_P
 
 
 @njit(cache=True, inline=_INLINE)

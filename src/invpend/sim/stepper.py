@@ -22,7 +22,8 @@ from numba import njit, prange
 from ..errors import ModelError
 from ..params import PROBLEM4, Params
 from .closed_loop import held_input_rhs
-from .dopri5 import N_STAGES, _step_too_small, dp_step, grow, initial_step, shrink
+from .dopri5 import _step_too_small, dp_step, grow, initial_step, shrink
+from .dopri5_tableau import N_STAGES
 from .settings import ATOL, RTOL
 
 _N_STAGES = N_STAGES  # work arrays K are (_N_STAGES + 1, 4) (sim/series.py sizes its own)
