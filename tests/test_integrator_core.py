@@ -88,9 +88,9 @@ def test_lanes_step_is_the_single_step_bit_for_bit(n):
     L = 9
     Y = rng.uniform(-2, 2, (n, L))
     H = rng.uniform(1e-3, 0.5, L)
-    Y_new, EN = _lanes(Y, np.zeros((dopri5.N_STAGES + 1, n, L)), H, 1e-8, 1e-10)
+    Y_new, EN = _lanes(Y, np.zeros((dopri5_tableau.N_STAGES + 1, n, L)), H, 1e-8, 1e-10)
     for l in range(L):
-        y_new, en = _one(Y[:, l].copy(), np.zeros((dopri5.N_STAGES + 1, n)), H[l], 1e-8, 1e-10)
+        y_new, en = _one(Y[:, l].copy(), np.zeros((dopri5_tableau.N_STAGES + 1, n)), H[l], 1e-8, 1e-10)
         np.testing.assert_array_equal(Y_new[:, l], y_new)
         assert EN[l] == en
 
