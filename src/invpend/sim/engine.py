@@ -118,7 +118,7 @@ Schedule = namedtuple("Schedule", "bp_t bp_d bp_r noise")
 #: end time, output times, tolerances, largest step, stop limits ``|theta|`` and ``|x|``
 Options = namedtuple("Options", "t_end t_out rtol atol h_max theta_limit x_limit")
 #: what :func:`simulate_core` returns
-Result = namedtuple("Result", "Y U D XD n_written event event_time n_steps n_rhs switch_time switch_state")
+Result = namedtuple("Result", "Y U D XD n_written event event_time n_steps n_rhs switch_time switch_state switch_force")
 
 
 @njit(cache=True)
@@ -130,7 +130,9 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
     controller's force after saturation, D the disturbance force, XD the
     sampled controller's state that the held force was computed from;
     n_rhs counts the integrator's right-hand sides and one force evaluation
-    per output row.
+    per output row.  At a swing-up's hand-over (``switch_time``, NaN without one) the
+    loop state is ``switch_state`` and the catching controller's first force, saturated,
+    ``switch_force`` (it falls between output rows).
 
     Parameters
     ----------
@@ -162,11 +164,11 @@ def simulate_core(plant, ctrl, swing, sched, opts, y0):
     switch_state = np.full(n, np.nan)
     work = (np.zeros((N_STAGES + 1, n)), np.empty((n, 4)), y0.copy(), np.empty(n), np.empty(n), np.empty(n),
             np.empty(n), np.zeros(nc_d), np.zeros(nc_d), np.zeros(nc_d), np.empty(4))  # fmt: skip
-    i_out, event, event_time, n_steps, n_rhs, switch_time = _integrate(
+    i_out, event, event_time, n_steps, n_rhs, switch_time, switch_force = _integrate(
         plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work
     )
     # a plain tuple (Result(*...) in Python): boxing a named tuple unpickles its class on every call
-    return Y, U, D, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state
+    return Y, U, D, XD, i_out, event, event_time, n_steps, n_rhs, switch_time, switch_state, switch_force
 
 
 #: the integrating kernels are compiled without numba's reference counting where this numba allows it
@@ -189,6 +191,14 @@ def _segment(sched, i_bp, t, t_end):
 
 
 @njit(cache=True, inline=_INLINE)
+def _loop_args(plant, ctrl, swing, u_hold, d, r, swinging):
+    """The closed loop's right-hand side on a segment (:class:`LoopRHS`): held force [N], disturbance
+    [N] and reference [m] in force there, swing-up on or not."""
+    return LoopRHS(plant.par, plant.force_input, plant.linear, plant.S, ctrl.continuous, ctrl.Sc, ctrl.u_max, swing,
+                   u_hold, d, r, swinging)  # fmt: skip
+
+
+@njit(cache=True, inline=_INLINE)
 def _sample_due(t, k_sample, y, noise, r, ctrl, xd, xd_used, zm, xd_new, u_hold, u_next):
     """The sampled controller at ``t`` if sample ``k_sample`` is due (:func:`sample`): returns the next
     sample's index, the held output and the delayed one (one sample late with ``ctrl.delay``)."""
@@ -208,7 +218,7 @@ def _sample_due(t, k_sample, y, noise, r, ctrl, xd, xd_used, zm, xd_new, u_hold,
 def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work):
     """:func:`simulate_core`'s integration into the output arrays it allocated, with its work arrays
     ``work`` = (K, Q, y (holding y0), y_new, y_tmp, err, f, xd, xd_new, xd_used, zm); returns
-    (rows written, event, event time, steps, right-hand sides, switch time)."""
+    (rows written, event, event time, steps, right-hand sides, switch time, switch force)."""
     K, Q, y, y_new, y_tmp, err, f, xd, xd_new, xd_used, zm = work
     t_out, t_end, rtol, atol, h_max = opts.t_out, opts.t_end, opts.rtol, opts.atol, opts.h_max
     limits = (opts.theta_limit, opts.x_limit)
@@ -220,7 +230,7 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
     event = EVENT_NONE
     event_time = np.nan
     swinging = swing.enabled
-    switch_time = np.nan
+    switch_time = switch_force = np.nan
     h = 0.0
     while t < t_end and event == EVENT_NONE:
         i_bp, d, r, seg_end = _segment(sched, i_bp, t, t_end)
@@ -230,8 +240,7 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
             t_next_sample = k_sample * ctrl.Ts
             if t_next_sample < seg_end:
                 seg_end = t_next_sample
-        args = LoopRHS(plant.par, plant.force_input, plant.linear, plant.S, ctrl.continuous, ctrl.Sc, ctrl.u_max,
-                       swing, u_hold, d, r, swinging)  # fmt: skip
+        args = _loop_args(plant, ctrl, swing, u_hold, d, r, swinging)
         # an output exactly at the segment start (on a breakpoint)
         if i_out < n_out and abs(t_out[i_out] - t) <= 1e-13 * max(1.0, t):
             emit_row(Y, U, D, XD, i_out, y, control_force(y, args), d, xd_used)
@@ -290,6 +299,7 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
                 swinging = False
                 switch_time = t_stop
                 copy(switch_state, y)
+                switch_force = control_force(y, _loop_args(plant, ctrl, swing, u_hold, d, r, False))
                 h = h_step
                 break
             factor = grow(en, rejected)
@@ -301,4 +311,4 @@ def _integrate(plant, ctrl, swing, sched, opts, Y, U, D, XD, switch_state, work)
             copy(y, y_new)
             copy(K[0], K[N_STAGES])
             t = t_new
-    return i_out, event, event_time, n_steps, n_rhs, switch_time
+    return i_out, event, event_time, n_steps, n_rhs, switch_time, switch_force

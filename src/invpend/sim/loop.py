@@ -103,6 +103,7 @@ def simulate(
         n_rhs=int(res.n_rhs),
         switch_time=float(res.switch_time) if switched else None,
         switch_state=res.switch_state[:4].copy() if switched else None,
+        switch_force=float(res.switch_force) / gain if switched else None,
     )
 
 

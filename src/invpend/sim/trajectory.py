@@ -52,6 +52,9 @@ class Trajectory:
         Swing-up hand-over time [s].
     switch_state : ndarray or None
         Plant state at the hand-over [rad, rad/s, m, m/s].
+    switch_force : float or None
+        The catching controller's first output at the hand-over, after saturation (the unit of
+        :attr:`u`); None where the run did not record one.
     """
 
     loop: Loop
@@ -67,6 +70,8 @@ class Trajectory:
     switch_time: float | None = None
     #: plant state at the hand-over (swing-up)
     switch_state: np.ndarray | None = None
+    #: the catching controller's first output at the hand-over (the engine records it)
+    switch_force: float | None = None
 
     def column(self, name: str) -> np.ndarray:
         """One signal by name, on :attr:`t`.
@@ -114,17 +119,7 @@ class Trajectory:
         between two output rows: a row 2 ms later is 0.2 N less (issue 26).
         """
         peak = float(np.max(np.abs(self.u))) if self.u.size else 0.0
-        return max(peak, self._handover_force())
-
-    def _handover_force(self) -> float:
-        """|u| of the continuous catching controller at the hand-over state (0 without one)."""
-        c = self.loop.controller
-        if self.switch_state is None or self.loop.sample_time is not None or c.discrete is not None or c.n_states:
-            return 0.0
-        z = dict(zip(STATES, self.switch_state))
-        z["theta"] = float(np.arctan2(np.sin(z["theta"]), np.cos(z["theta"])))  # it acts on the wrapped angle
-        u = float(np.dot(c.Dc, [z[name] for name in c.states] + [0.0]))  # w = [z, r], r = 0
-        return min(abs(u), self.loop.u_max)
+        return peak if self.switch_force is None else max(peak, abs(self.switch_force))
 
 
 def _initial(z0) -> np.ndarray:
