@@ -26,7 +26,7 @@ from ..params import Params, with_pendulum
 from ..sim.compiling import ENVIRONMENTS, load_or_say
 from . import _kernels as k
 from .config import EnvConfig, configure, obs_permutation
-from .render import Renderer, Window
+from .render import Renderer, Window, make_renderer
 from .signals import Signals, finite_high, reset_options
 
 _OBS_DOC = """
@@ -336,7 +336,7 @@ class _CartPoleEnv(gym.Env):
             return None
         if self._renderer is None:
             p = self.params
-            self._renderer = Renderer(x_limit=self.config.x_limit, l=p.l, hanging=self.config.task == "swingup")
+            self._renderer = make_renderer(self.config, l=p.l)
         z = self._Z
         frame = self._renderer.frame(z[2], z[0], self._force, self._fmax)
         if self.render_mode == "human":
@@ -514,11 +514,7 @@ class _CartPoleVectorEnv(VectorEnv):
             )
             return None
         if self._renderers is None:
-            self._renderers = Renderer(
-                x_limit=self.config.x_limit,
-                l=float(self._PT[3, : self.num_envs].max()),
-                hanging=self.config.task == "swingup",
-            )
+            self._renderers = make_renderer(self.config, l=float(self._PT[3, : self.num_envs].max()))
         return [self._renderers.frame(z[2], z[0]) for z in self.state]
 
 

@@ -1,6 +1,7 @@
 """Frames of the cart-pole drawn straight into a numpy raster (no matplotlib,
-no per-frame figure): a few hundred microseconds a frame
-(``benchmarks/bench_envs.py`` measures it against the step time).
+no per-frame figure, no pygame): a few hundred microseconds a frame
+(``benchmarks/bench_envs.py`` measures it against the step time and pygame's).
+In the compatibility mode (:class:`GymnasiumRenderer`) the frame is Gymnasium's picture.
 
 The frame shows the track with its ends, the cart, the pendulum drawn to its
 full length 2 l (l is pivot to centre of mass), and a bar under the track for
@@ -138,6 +139,184 @@ class Renderer:
             _PIVOT,
         )
         return img
+
+
+class GymnasiumRenderer:
+    """Gymnasium's ``CartPoleEnv`` picture (its ``render``), drawn in numpy: the environments'
+    compatibility mode renders what Gymnasium renders.
+
+    A black 50 x 30 cart whose top is 100 pixels above the frame's bottom edge, a 10-pixel-wide
+    pole 2 l long (scale: the track's +-``x_limit`` spans the width), the axle, and the track line;
+    each drawn by the rules of SDL_gfx, the library pygame's ``gfxdraw`` calls: polygon vertices
+    truncated to integers and filled by its scan lines (the fixed-point intersections and their
+    rounding), the pole's outline anti-aliased (Wu lines, blended), the axle a midpoint-circle fill.
+    ``tests/test_render_pygame.py`` compares the frames with Gymnasium's own.
+
+    Parameters
+    ----------
+    x_limit : float
+        Track half-length [m] (Gymnasium's ``x_threshold``, 2.4).
+    l : float
+        Pivot to the pendulum's centre of mass [m] (Gymnasium's ``length``, 0.5).
+    width, height : int
+        Frame size [pixels].
+    """
+
+    def __init__(self, *, x_limit: float, l: float, width: int = 600, height: int = 400):  # noqa: E741
+        self.width, self.height = width, height
+        self.scale = width / (2 * x_limit)
+        self.pole_px = self.scale * (2 * l)
+        bg = np.empty((height, width, 3), dtype=np.uint8)
+        bg[:] = _WHITE
+        self._background = bg
+
+    def frame(self, x: float, theta: float, force: float = 0.0, max_force: float = 1.0) -> np.ndarray:
+        """An (height, width, 3) uint8 RGB frame of cart position ``x`` [m] and angle ``theta``
+        [rad] from upright (positive towards +x), as Gymnasium's ``render`` draws it.
+
+        Parameters
+        ----------
+        x : float
+            Cart position [m].
+        theta : float
+            Pendulum angle [rad] (problem4 convention: Gymnasium's own angle).
+        force, max_force : float
+            Not drawn (Gymnasium draws no force); :class:`Renderer`'s arguments.
+
+        Returns
+        -------
+        ndarray, shape (height, width, 3)
+            The frame, uint8 RGB.
+        """
+        img = self._background.copy()  # drawn with y up (Gymnasium's surface), flipped at the end
+        cartx, carty, axle = x * self.scale + self.width / 2.0, 100, 30 / 4.0
+        _fill_polygon(img, [(cartx - 25.0, carty - 15.0), (cartx - 25.0, carty + 15.0), (cartx + 25.0, carty + 15.0),
+                            (cartx + 25.0, carty - 15.0)], (0, 0, 0))  # fmt: skip
+        c, s = math.cos(-theta), math.sin(-theta)
+        corners = ((-5.0, -5.0), (-5.0, self.pole_px - 5.0), (5.0, self.pole_px - 5.0), (5.0, -5.0))
+        pole = [(px * c - py * s + cartx, px * s + py * c + carty + axle) for px, py in corners]
+        _aa_outline(img, pole, _POLE)
+        _fill_polygon(img, pole, (202, 152, 101))
+        _aa_ring(img, int(cartx), int(carty + axle), 5, _PIVOT)
+        _fill_circle(img, int(cartx), int(carty + axle), 5, (129, 132, 203))
+        img[carty, :] = 0
+        return img[::-1]
+
+
+def _fill_polygon(img, points, colour) -> None:
+    """SDL_gfx's ``filledPolygon``: the vertices truncated to integers, every scan line y from the
+    lowest to the highest vertex filled between its edges' fixed-point (16.16) crossings, each
+    edge taken on [y1, y2) (and the last line on (y1, y2]), the ends rounded inwards."""
+    vx = np.array([int(px) for px, _ in points], dtype=np.int64)
+    vy = np.array([int(py) for _, py in points], dtype=np.int64)
+    y = np.arange(vy.min(), vy.max() + 1, dtype=np.int64)[:, None]
+    a, b = np.roll(np.arange(vx.size), 1), np.arange(vx.size)  # edge i: vertex i - 1 to vertex i
+    up = vy[a] < vy[b]
+    y1, y2 = np.where(up, vy[a], vy[b]), np.where(up, vy[b], vy[a])
+    x1, x2 = np.where(up, vx[a], vx[b]), np.where(up, vx[b], vx[a])
+    span = y2 - y1
+    on = (span != 0) & (((y >= y1) & (y < y2)) | ((y == vy.max()) & (y > y1) & (y <= y2)))
+    cross = (65536 * (y - y1)) // np.where(span == 0, 1, span) * (x2 - x1) + 65536 * x1
+    cross = np.sort(np.where(on, cross, np.iinfo(np.int64).max), axis=1)
+    rows = np.count_nonzero(on, axis=1) >= 2  # a convex polygon: two crossings on each line it covers
+    xa, xb = cross[:, 0] + 1, cross[:, 1] - 1
+    xa = (xa >> 16) + ((xa & 32768) >> 15)
+    xb = (xb >> 16) + ((xb & 32768) >> 15)
+    h, w = img.shape[:2]
+    inside = rows & (y[:, 0] >= 0) & (y[:, 0] < h)
+    cols = np.arange(w)
+    spans = (cols >= xa[inside, None]) & (cols <= xb[inside, None])
+    band = img[y[inside, 0]]  # the rows it covers (a copy: fancy indexing), written back filled
+    band[spans] = colour
+    img[y[inside, 0]] = band
+
+
+def _aa_outline(img, points, colour) -> None:
+    """The anti-aliased outline (Wu lines between the integer vertices): along each edge's major
+    axis, the two pixels straddling the line blended by their distance to it."""
+    h, w = img.shape[:2]
+    v = [(int(px), int(py)) for px, py in points]
+    for (x0, y0), (x1, y1) in zip(v, v[1:] + v[:1]):
+        dx, dy = x1 - x0, y1 - y0
+        n = max(abs(dx), abs(dy))
+        if n == 0:
+            continue
+        t = np.arange(n + 1)
+        major = x0 + np.sign(dx) * t if abs(dx) >= abs(dy) else y0 + np.sign(dy) * t
+        minor = (y0 + dy * t / abs(dx)) if abs(dx) >= abs(dy) else (x0 + dx * t / abs(dy))
+        base = np.floor(minor).astype(np.int64)
+        frac = (np.floor((minor - base) * 256.0).astype(np.int64)) & 255  # 8-bit weights, as SDL_gfx
+        for off, wgt in ((0, 255 - frac), (1, frac)):
+            mi = base + off
+            xs, ys = (major, mi) if abs(dx) >= abs(dy) else (mi, major)
+            keep = (wgt > 0) & (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+            xs, ys, alpha = xs[keep], ys[keep], ((255 * wgt[keep]) >> 8)[:, None]
+            px = img[ys, xs].astype(np.int64)
+            img[ys, xs] = (px + (((np.asarray(colour, dtype=np.int64) - px) * alpha) >> 8)).astype(np.uint8)
+
+
+def _aa_ring(img, x: int, y: int, r: int, colour) -> None:
+    """The anti-aliased circle of radius ``r`` around the pixel (x, y): each pixel whose centre lies
+    within half a pixel of the circle blended by its distance to it (the disk filled over it after)."""
+    h, w = img.shape[:2]
+    r0, r1, c0, c1 = max(y - r - 1, 0), min(y + r + 2, h), max(x - r - 1, 0), min(x + r + 2, w)
+    if r1 <= r0 or c1 <= c0:
+        return
+    rows, cols = np.arange(r0, r1)[:, None], np.arange(c0, c1)[None, :]
+    off = np.abs(np.hypot(cols - x, rows - y) - r)
+    wgt = np.where(off < 0.5, 1.0 - off, 0.0).astype(np.float32)[..., None]
+    patch = img[r0:r1, c0:c1].astype(np.float32)
+    img[r0:r1, c0:c1] = (patch + wgt * (colour - patch) + 0.5).astype(np.uint8)
+
+
+def _fill_circle(img, x: int, y: int, r: int, colour) -> None:
+    """SDL_gfx's ``filledCircle``: the midpoint circle's horizontal spans."""
+    h, w = img.shape[:2]
+
+    def span(xa, xb, yy):
+        if 0 <= yy < h:
+            lo, hi = max(min(xa, xb), 0), min(max(xa, xb), w - 1)
+            if hi >= lo:
+                img[yy, lo : hi + 1] = colour
+
+    cx, cy, ocx, ocy = 0, r, None, None
+    df, d_e, d_se = 1 - r, 3, 5 - 2 * r
+    while cx <= cy:
+        if ocy != cy:
+            for yy in {y + cy, y - cy}:
+                span(x - cx, x + cx, yy)
+            ocy = cy
+        if ocx != cx:
+            if cx != cy:
+                for yy in {y - cx, y + cx}:
+                    span(x - cy, x + cy, yy)
+            ocx = cx
+        if df < 0:
+            df, d_e, d_se = df + d_e, d_e + 2, d_se + 2
+        else:
+            df, d_e, d_se, cy = df + d_se, d_e + 2, d_se + 4, cy - 1
+        cx += 1
+
+
+def make_renderer(config, *, l: float) -> Renderer | GymnasiumRenderer:  # noqa: E741
+    """The renderer of an environment: Gymnasium's picture in its compatibility mode (task
+    ``gymnasium``), else :class:`Renderer`'s.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        The environment's configuration (its task and track half-length ``x_limit`` [m]).
+    l : float
+        Pivot to the pendulum's centre of mass [m].
+
+    Returns
+    -------
+    Renderer or GymnasiumRenderer
+        Its ``frame(x, theta, force, max_force)`` draws a frame.
+    """
+    if config.task == "gymnasium":
+        return GymnasiumRenderer(x_limit=config.x_limit, l=l)
+    return Renderer(x_limit=config.x_limit, l=l, hanging=config.task == "swingup")
 
 
 class Window:
