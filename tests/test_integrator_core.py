@@ -125,16 +125,6 @@ def _loop_step(y, h, a):
 
 
 @njit
-def _generated_step(y, h, a):
-    n = y.shape[0]
-    K = np.zeros((_T.N_STAGES + 1, n))
-    _decay(y, K[0], a)
-    y_new, y_tmp, err = np.empty(n), np.empty(n), np.empty(n)
-    _rk_stages.dp5_stages(_decay, a, y, K, h, y_new, y_tmp, err)
-    return K, y_new, err
-
-
-@njit
 def _generated_lanes(Y, H, a):
     n, L = Y.shape
     K = np.zeros((_T.N_STAGES + 1, n, L))
@@ -146,8 +136,8 @@ def _generated_lanes(Y, H, a):
 
 @pytest.mark.parametrize("n", [4, 5, 8])
 def test_generated_dp5_stages_are_the_plain_loops_bit_for_bit(n):
-    """The generated Dormand-Prince 5(4) stages, of one run and of lanes, give the plainly written loops'
-    stages, solution and error estimate exactly (the summation the engine's results were recorded with)."""
+    """The generated Dormand-Prince 5(4) stages of lanes give the plainly written loops' stages, solution
+    and error estimate exactly, lane by lane (the summation the engine's results were recorded with)."""
     rng = np.random.default_rng(n)
     L = 5
     Y = rng.uniform(-2, 2, (n, L))
@@ -155,19 +145,18 @@ def test_generated_dp5_stages_are_the_plain_loops_bit_for_bit(n):
     K_lanes, Y_new, ERR = _generated_lanes(Y, H, 0.7)
     for l in range(L):
         want = _loop_step(Y[:, l].copy(), H[l], 0.7)
-        for got in (_generated_step(Y[:, l].copy(), H[l], 0.7), (K_lanes[:, :, l], Y_new[:, l], ERR[:, l])):
-            for g, w in zip(got, want):
-                np.testing.assert_array_equal(g, w)
-                assert np.array_equal(np.signbit(g), np.signbit(w))
+        for g, w in zip((K_lanes[:, :, l], Y_new[:, l], ERR[:, l]), want):
+            np.testing.assert_array_equal(g, w)
+            assert np.array_equal(np.signbit(g), np.signbit(w))
 
 
 def test_generated_dp5_sums_are_every_weight_from_zero():
-    """Each DP5 sum is 0.0 plus one term per weight of its tableau row, zeros included, in order."""
-    src = rkgen.dp5_source()
-    lines = [ln.strip() for ln in src.splitlines() if "= y[i] + h * (" in ln or "= h * (" in ln]
+    """Each DP5 lane sum is 0.0 plus one term per weight of its tableau row, zeros included, in order."""
+    src = rkgen.dp5_lanes_source()
+    lines = [ln.strip() for ln in src.splitlines() if ln.strip().startswith("o0[l] = ")]
     rows = [_T.RK_A[s, :s] for s in range(1, _T.N_STAGES)] + [_T.RK_B, _T.RK_E]
     assert len(lines) == len(rows)
     for line, w in zip(lines, rows):
-        terms = line.split("h * (", 1)[1].rsplit(")", 1)[0].split(" + ")
+        terms = line.split("H[l] * (", 1)[1].rsplit(")", 1)[0].split(" + ")
         assert terms[0] == "0.0"
         assert [float(t.split(" * ")[0]) for t in terms[1:]] == list(w)

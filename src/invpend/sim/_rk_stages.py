@@ -26,39 +26,11 @@ def dop853_stages(f, args, y, h):
     return y1, e5, e3
 
 
-@njit(cache=True, inline="always")
-def dp5_stages(f, args, y, K, h, y_new, y_tmp, err):
-    """One Dormand-Prince 5(4) step of size h of y' = f(y) (``f(y, out, args)``) from the arrays y and
-    K[0] = f(y): the stages into K[1:] (K[6] = f(y_new)), the 5th-order solution into y_new and the
-    error estimate into err (the tableau of :mod:`invpend.sim.dopri5_tableau`)."""
-    n = y.shape[0]
-    for i in range(n):
-        y_tmp[i] = y[i] + h * (0.0 + 0.2 * K[0, i])
-    f(y_tmp, K[1], args)
-    for i in range(n):
-        y_tmp[i] = y[i] + h * (0.0 + 0.075 * K[0, i] + 0.225 * K[1, i])
-    f(y_tmp, K[2], args)
-    for i in range(n):
-        y_tmp[i] = y[i] + h * (0.0 + 0.9777777777777777 * K[0, i] + -3.7333333333333334 * K[1, i] + 3.5555555555555554 * K[2, i])
-    f(y_tmp, K[3], args)
-    for i in range(n):
-        y_tmp[i] = y[i] + h * (0.0 + 2.9525986892242035 * K[0, i] + -11.595793324188385 * K[1, i] + 9.822892851699436 * K[2, i] + -0.2908093278463649 * K[3, i])
-    f(y_tmp, K[4], args)
-    for i in range(n):
-        y_tmp[i] = y[i] + h * (0.0 + 2.8462752525252526 * K[0, i] + -10.757575757575758 * K[1, i] + 8.906422717743473 * K[2, i] + 0.2784090909090909 * K[3, i] + -0.2735313036020583 * K[4, i])
-    f(y_tmp, K[5], args)
-    for i in range(n):
-        y_new[i] = y[i] + h * (0.0 + 0.09114583333333333 * K[0, i] + 0.0 * K[1, i] + 0.44923629829290207 * K[2, i] + 0.6510416666666666 * K[3, i] + -0.322376179245283 * K[4, i] + 0.13095238095238096 * K[5, i])
-    f(y_new, K[6], args)
-    for i in range(n):
-        err[i] = h * (0.0 + -0.0012326388888888888 * K[0, i] + 0.0 * K[1, i] + 0.0042527702905061394 * K[2, i] + -0.03697916666666667 * K[3, i] + 0.05086379716981132 * K[4, i] + -0.0419047619047619 * K[5, i] + 0.025 * K[6, i])
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def dp5_lanes_stages(f, args, Y, K, H, Y_new, Y_tmp, L):
-    """:func:`dp5_stages` of L lanes (Y, Y_new, Y_tmp (n, L), K (7, n, L), H (L,) step sizes), lane by
-    lane the same sums; the error estimates into Y_tmp.  The stage index of each sum is a constant: with
-    a loop over the stages LLVM left the lane loops inside the sums scalar."""
+    """A Dormand-Prince 5(4) step of L lanes (Y, Y_new, Y_tmp (n, L), K (7, n, L), H (L,) step sizes), lane
+    by lane dp_step's sums in its order; the error estimates into Y_tmp.  The stage index of each sum
+    is a constant: with a loop over the stages LLVM left the lane loops inside the sums scalar."""
     n = Y.shape[0]
     y0, y1, y2, y3 = Y[0], Y[1], Y[2], Y[3]
     o0, o1, o2, o3 = Y_tmp[0], Y_tmp[1], Y_tmp[2], Y_tmp[3]

@@ -3,8 +3,8 @@ dense output, written once (the single runs, the plant stepper and, with the lan
 :mod:`invpend.sim.lanes` use them).
 
 The coefficients are :mod:`invpend.sim.dopri5_tableau`'s (scipy's ``RK45``'s, written out; a test
-checks them equal), the stage arithmetic is generated from them (:mod:`invpend.sim.rkgen`) and the
-step-size control follows scipy's ``solve_ivp``.
+checks them equal): one run's step loops over them, the lanes' unrolled stages are generated from
+them (:mod:`invpend.sim.rkgen`), and the step-size control follows scipy's ``solve_ivp``.
 """
 
 from __future__ import annotations
@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._rk_stages import dp5_stages
-from .dopri5_tableau import RK_P
+from .dopri5_tableau import N_STAGES, RK_A, RK_B, RK_E, RK_P
 
 #: numba inlines most pieces into their callers
 _INLINE = "always"
@@ -86,7 +85,27 @@ def dp_step(f, args, y, K, h, y_new, y_tmp, err, rtol, atol):
     float
         The error norm (accept the step when <= 1).
     """
-    dp5_stages(f, args, y, K, h, y_new, y_tmp, err)
+    # the generic loops over the tableau: as fast as the stages written out (which numba's inlining made
+    # 15-20 % slower a step); the lanes' unrolled stages are generated from the same tableau (rkgen)
+    n = y.shape[0]
+    for s in range(1, N_STAGES):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += RK_A[s, j] * K[j, i]
+            y_tmp[i] = y[i] + h * acc
+        f(y_tmp, K[s], args)
+    for i in range(n):
+        acc = 0.0
+        for j in range(N_STAGES):
+            acc += RK_B[j] * K[j, i]
+        y_new[i] = y[i] + h * acc
+    f(y_new, K[N_STAGES], args)
+    for i in range(n):
+        acc = 0.0
+        for j in range(N_STAGES + 1):
+            acc += RK_E[j] * K[j, i]
+        err[i] = h * acc
     en = _rms(err, y, y_new, rtol, atol)
     if not np.isfinite(en):
         en = 1e10

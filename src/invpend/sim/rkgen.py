@@ -9,13 +9,12 @@ sums ``sum_j w_j k_j[i]``, also over its non-zero weights.  The arithmetic is th
 written once; the generated module is committed (numba caches compiled code by source file) and
 ``tests/test_integrator_core.py`` checks that it is what this writes.
 
-:func:`dp5_source` and :func:`dp5_lanes_source` write the Dormand-Prince 5(4) stages of the
-engine's two kernels from one tableau (:mod:`invpend.sim.dopri5_tableau`): one run (states are arrays
-of any length ``n``, stages the rows of ``K``) and ``L`` lanes side by side (the lane index last,
-for :mod:`invpend.sim.lanes`).  Their sums are the one expression :func:`_dp5_sum` writes, the
-sums the engine's results were recorded with: from 0.0, every weight of the row in the order of
-``j``, the zero weights included (a zero times a non-finite stage is NaN, which makes such a step's
-error norm non-finite: the step is rejected, as it always was).
+:func:`dp5_lanes_source` writes the Dormand-Prince 5(4) step of ``L`` lanes side by side (the lane
+index last, for :mod:`invpend.sim.lanes`) from the tableau :mod:`invpend.sim.dopri5_tableau`, whose
+arrays one run's step (:func:`invpend.sim.dopri5.dp_step`) loops over.  Its sums are that loop's,
+in its order (:func:`_dp5_sum`): from 0.0, every weight of the row in the order of ``j``, the zero
+weights included (a zero times a non-finite stage is NaN, which makes such a step's error norm
+non-finite: the step is rejected, as it always was), so each lane's numbers are one run's.
 
 Regenerate after changing a tableau::
 
@@ -90,38 +89,17 @@ def _dp5_rows():
     return [*rows, (t.N_STAGES, "y_new", True, t.RK_B), (None, "err", False, t.RK_E)]
 
 
-def dp5_source() -> str:
-    """The source of ``dp5_stages(f, args, y, K, h, y_new, y_tmp, err)``: one Dormand-Prince 5(4)
-    step of one run (``K[0]`` given), its stages into ``K[1:]``, the 5th-order solution into
-    ``y_new`` and the error estimate ``h sum_j e_j k_j`` into ``err``."""
-    lines = [
-        '@njit(cache=True, inline="always")',
-        "def dp5_stages(f, args, y, K, h, y_new, y_tmp, err):",
-        '    """One Dormand-Prince 5(4) step of size h of y\' = f(y) (``f(y, out, args)``) from the arrays y and\n'
-        "    K[0] = f(y): the stages into K[1:] (K[6] = f(y_new)), the 5th-order solution into y_new and the\n"
-        '    error estimate into err (the tableau of :mod:`invpend.sim.dopri5_tableau`)."""',
-        "    n = y.shape[0]",
-    ]
-    for stage, target, based, w in _dp5_rows():
-        sum_ = _dp5_sum(w, lambda j: f"K[{j}, i]")
-        value = f"y[i] + h * ({sum_})" if based else f"h * ({sum_})"
-        lines += ["    for i in range(n):", f"        {target}[i] = {value}"]
-        if stage is not None:
-            lines.append(f"    f({target}, K[{stage}], args)")
-    return "\n".join(lines) + "\n"
-
-
 def dp5_lanes_source() -> str:
-    """The source of ``dp5_lanes_stages(f, args, Y, K, H, Y_new, Y_tmp, L)``: :func:`dp5_source`'s
-    step for ``L`` lanes (Y (n, L), K (7, n, L), a step size H[l] each), the error estimates into
+    """The source of ``dp5_lanes_stages(f, args, Y, K, H, Y_new, Y_tmp, L)``: one Dormand-Prince 5(4)
+    step (``K[0]`` given) for ``L`` lanes (Y (n, L), K (7, n, L), a step size H[l] each), the error estimates into
     ``Y_tmp``.  The plant's four rows are summed in one lane loop, the controller states a row at a
     time (one loop per state and coefficient cost four times the arithmetic in loads and stores)."""
     lines = [
         '@njit(cache=True, inline="always", error_model="numpy")',
         "def dp5_lanes_stages(f, args, Y, K, H, Y_new, Y_tmp, L):",
-        '    """:func:`dp5_stages` of L lanes (Y, Y_new, Y_tmp (n, L), K (7, n, L), H (L,) step sizes), lane by\n'
-        "    lane the same sums; the error estimates into Y_tmp.  The stage index of each sum is a constant: with\n"
-        '    a loop over the stages LLVM left the lane loops inside the sums scalar."""',
+        '    """A Dormand-Prince 5(4) step of L lanes (Y, Y_new, Y_tmp (n, L), K (7, n, L), H (L,) step sizes), lane\n'
+        "    by lane dp_step's sums in its order; the error estimates into Y_tmp.  The stage index of each sum\n"
+        '    is a constant: with a loop over the stages LLVM left the lane loops inside the sums scalar."""',
         "    n = Y.shape[0]",
         "    y0, y1, y2, y3 = Y[0], Y[1], Y[2], Y[3]",
     ]
@@ -144,8 +122,8 @@ def dp5_lanes_source() -> str:
 
 
 def module_source() -> str:
-    """The generated module: the stages of every tableau that needs them unrolled (DOP853's, the
-    Dormand-Prince 5(4) pair's for one run and for lanes)."""
+    """The generated module: the stages of every tableau that needs them unrolled (DOP853's, and the
+    Dormand-Prince 5(4) pair's for lanes)."""
     from . import dop853_tableau as t
 
     header = (
@@ -158,7 +136,7 @@ def module_source() -> str:
         "    5th- and 3rd-order error estimators' sums (Hairer's coefficients, :mod:`invpend.sim.dop853_tableau`)."
     )
     dop853 = stages_source("dop853_stages", t.A[: t.N_STAGES], {"y1": t.B, "e5": t.E5, "e3": t.E3}, 6, doc)
-    return header + "\n\n".join([dop853, dp5_source(), dp5_lanes_source()])
+    return header + "\n\n".join([dop853, dp5_lanes_source()])
 
 
 def main() -> None:
