@@ -31,7 +31,7 @@ segment exactly, so a 1 ms pulse is never stepped over.
 
 The pieces, each a small compiled function that numba inlines into its caller, by concern:
 
-* :mod:`invpend.sim.dopri5`: the tableau, :func:`~invpend.sim.dopri5.dp_step` (one step of any
+* :mod:`invpend.sim.dopri5`: :func:`~invpend.sim.dopri5.dp_step` (one step of any
   right-hand side ``f(y, out, args)``: the closed loop here, the plant under a held force in
   :mod:`invpend.sim.stepper`), the step-size control and the dense output
   (:func:`~invpend.sim.dopri5.locate`: one bisection on it, for the stop events and the swing-up

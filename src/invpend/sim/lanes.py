@@ -1,8 +1,9 @@
 """Many closed loops (continuous LTI controllers) in SIMD lockstep: the batch engine.
 
 Each thread integrates ``LANES`` runs side by side, structure of arrays with the lane index last
-so that LLVM vectorises every lane loop: the Dormand-Prince stages of :mod:`invpend.sim.dopri5`
-(its tableau), the step-size control and the output rows in lane loops; the rare lane whose step
+so that LLVM vectorises every lane loop: the Dormand-Prince stages (generated from
+:mod:`invpend.sim.dopri5_tableau` by :mod:`invpend.sim.rkgen`), the step-size control and the
+output rows in lane loops; the rare lane whose step
 stops its run takes the single-run pieces.  Each run is integrated as the single-run engine
 would; only the sine and cosine of the lanes' right-hand sides are :func:`~invpend.sim.trig.sincos`.
 """
