@@ -180,8 +180,10 @@ class GymnasiumRenderer:
             Cart position [m].
         theta : float
             Pendulum angle [rad] (problem4 convention: Gymnasium's own angle).
-        force, max_force : float
-            Not drawn (Gymnasium draws no force); :class:`Renderer`'s arguments.
+        force : float
+            The force applied [N]: not drawn (Gymnasium draws no force bar), :class:`Renderer`'s argument.
+        max_force : float
+            The force limit [N]: not drawn either.
 
         Returns
         -------
