@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from .conftest import require
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -134,7 +136,7 @@ def test_asked_for_the_screenshot_check_fails_without_chromium(check, monkeypatc
 
 
 def test_a_chromium_that_does_not_start_is_one_problem_not_a_traceback(check, tmp_path):
-    pytest.importorskip("playwright")
+    require("playwright")
     fake = tmp_path / "chromium"
     fake.write_text("#!/bin/sh\nexit 1\n")
     fake.chmod(0o755)

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-gym = pytest.importorskip("gymnasium")
+from .conftest import require
+
+gym = require("gymnasium")
 
 import invpend.envs  # noqa: E402
 from invpend import conventions  # noqa: E402
@@ -397,7 +399,7 @@ def test_render_human_shows_the_frames_in_a_window(monkeypatch):
     """render_mode="human" (SDL's offscreen driver): after the reset and after
     each step the window holds exactly the frame rgb_array draws of the same
     state and force, and close() closes it."""
-    pygame = pytest.importorskip("pygame")
+    pygame = require("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     start = {"state": [0.2, 0.0, 2.5, 0.0]}
     human = _quiet_make("invpend/CartPoleSwingUp-v0", render_mode="human")

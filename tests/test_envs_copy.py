@@ -13,7 +13,9 @@ import warnings
 import numpy as np
 import pytest
 
-gym = pytest.importorskip("gymnasium")
+from .conftest import require
+
+gym = require("gymnasium")
 
 import invpend.envs  # noqa: E402
 
@@ -148,7 +150,7 @@ def test_prebuilt_envs_in_a_spawned_async_vector_env_run_as_in_the_sync_one():
 def test_a_copy_drops_the_window_and_opens_its_own(monkeypatch):
     """A pygame window cannot be copied: the copy of a human-mode environment
     starts without one and opens its own at its next frame."""
-    pytest.importorskip("pygame")
+    require("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     env = _make("invpend/CartPoleBalance-v0", render_mode="human")
     env.unwrapped.metadata["render_fps"] = 1000

@@ -10,7 +10,9 @@ import warnings
 import numpy as np
 import pytest
 
-gym = pytest.importorskip("gymnasium")
+from .conftest import require
+
+gym = require("gymnasium")
 
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv  # noqa: E402
 

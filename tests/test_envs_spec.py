@@ -13,7 +13,9 @@ import warnings
 import numpy as np
 import pytest
 
-gym = pytest.importorskip("gymnasium")
+from .conftest import require
+
+gym = require("gymnasium")
 
 import invpend.envs  # noqa: E402, F401 - registers the ids
 from invpend.envs import _kernels  # noqa: E402

@@ -20,6 +20,8 @@ import pytest
 from invpend import cli
 from invpend.extras import install_command, source
 
+from .conftest import require
+
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "invpend"
 
@@ -119,7 +121,7 @@ def test_each_missing_extra_message_ends_with_the_command_that_works_here(
 
 
 def test_render_human_without_pygame_names_the_command(monkeypatch):
-    pytest.importorskip("gymnasium")
+    require("gymnasium")
     from invpend.envs import render
 
     monkeypatch.setitem(sys.modules, "pygame", None)

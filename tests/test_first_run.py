@@ -14,9 +14,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from invpend.sim import compiling
+
+from .conftest import require
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,7 +68,7 @@ def test_the_first_simulate_says_it_compiles_and_after_make_runs_warm_lines_noth
 
 
 def test_the_first_environment_steps_say_they_compile_and_the_next_do_not(tmp_path):
-    pytest.importorskip("gymnasium")
+    require("gymnasium")
     code = (
         "import gymnasium as gym, numpy as np\n"
         "import invpend.envs\n"

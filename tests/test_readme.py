@@ -22,6 +22,8 @@ from invpend import cli
 from invpend.design.lqr import lqr
 from invpend.models.linear import problem4_model
 
+from .conftest import require
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 BENCHMARKS = (ROOT / "benchmarks" / "README.md").read_text(encoding="utf-8")
@@ -92,7 +94,7 @@ def test_the_python_examples_run_and_print_what_the_readme_shows():
     blocks = _doctest_blocks()
     assert len(blocks) == 2
     if "gymnasium" in blocks[1]:
-        pytest.importorskip("gymnasium")
+        require("gymnasium")
     runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE)
     parser = doctest.DocTestParser()
     globs: dict = {}

@@ -15,8 +15,10 @@ import warnings
 import numpy as np
 import pytest
 
-pytest.importorskip("pygame")
-gym = pytest.importorskip("gymnasium")
+from .conftest import require
+
+require("pygame")
+gym = require("gymnasium")
 from gymnasium.envs.classic_control.cartpole import CartPoleEnv  # noqa: E402
 
 import invpend.envs  # noqa: E402, F401 - registers the ids

@@ -25,8 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("panel")
-pytest.importorskip("tomli_w")
+from .conftest import require
+
+require("panel")
+require("tomli_w")
 
 from invpend import cli  # noqa: E402
 from invpend.analysis import loops  # noqa: E402

@@ -10,7 +10,9 @@ import pytest
 
 from invpend.analysis import loops, margins
 
-control = pytest.importorskip("control")
+from .conftest import require
+
+control = require("control")
 
 
 def _lqr_loop():

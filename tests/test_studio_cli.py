@@ -15,8 +15,10 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("panel")
-pytest.importorskip("tomli_w")
+from .conftest import require
+
+require("panel")
+require("tomli_w")
 
 from invpend import cli  # noqa: E402
 

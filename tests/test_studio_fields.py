@@ -8,8 +8,10 @@ import re
 
 import pytest
 
-pytest.importorskip("panel")
-pytest.importorskip("tomli_w")
+from .conftest import require
+
+require("panel")
+require("tomli_w")
 
 from pydantic_core import PydanticUndefined  # noqa: E402
 

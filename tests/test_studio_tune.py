@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("panel")
-pytest.importorskip("tomli_w")
+from .conftest import require
+
+require("panel")
+require("tomli_w")
 
 from pydantic_core import PydanticUndefined  # noqa: E402
 

@@ -10,6 +10,8 @@ import pytest
 from invpend.app import sweeps
 from invpend.cli import main
 
+from .conftest import require
+
 SPEC = (
     'kind = "robustness"\n[scenario]\ncontroller = { type = "lqr" }\nsimulation = { duration = 2.0 }\n'
     "[robustness]\nsamples = 100\nseed = 3\ntheta0 = [-0.4, 0.4]\n"
@@ -89,7 +91,7 @@ def test_the_storage_decision(tmp_path, monkeypatch, no_pyarrow):
 
 
 def test_a_parquet_dataset_is_not_resumed_as_csv(tmp_path):
-    pytest.importorskip("pyarrow")
+    require("pyarrow")
     job = sweeps.plan(_data(), "s")
     folder = tmp_path / "results"
     pq = sweeps.run(job, folder=folder, spec_data=_data(), chunk=20)

@@ -559,7 +559,7 @@ def test_the_same_seed_gives_the_same_tuned_toml_byte_for_byte(small, tmp_path):
 
 
 def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
-    jsonschema = pytest.importorskip("jsonschema")
+    jsonschema = require("jsonschema")
     from invpend.specs.tune_spec import json_schema
 
     schema = json_schema()
@@ -570,7 +570,7 @@ def test_the_schema_holds_the_new_tables_and_every_shipped_sheet_validates():
 
 
 def test_dask_on_a_loopback_cluster_gives_the_local_result(small):
-    distributed = pytest.importorskip("distributed")
+    distributed = require("distributed")
     import invpend
 
     path, local = small
