@@ -36,6 +36,8 @@ import numpy as np
 from ..conventions import PROBLEM4
 from ..errors import DesignError, InvpendError
 from ..extras import install_command
+from .digital import discretize
+from .lqr import check_weight
 
 STATES = PROBLEM4.states
 I_THETA, I_X = STATES.index("theta"), STATES.index("x")
@@ -229,9 +231,6 @@ def mpc_design(
     """
     import scipy.linalg
 
-    from .digital import discretize
-    from .lqr import check_weight
-
     if not (isinstance(N, int) and not isinstance(N, bool) and 1 <= N <= 1000):
         raise DesignError(f"the MPC horizon must be an integer in [1, 1000], got {N!r}")
     for name, v in (("u_max", u_max), ("x_max", x_max), ("theta_max", theta_max)):
@@ -387,6 +386,7 @@ class LinearMPC(SampledController):
         else:
             self._prob = self._osqp.OSQP()
             self._prob.setup(Hu, q, A, l, u, **self._settings)
+            self._rho0 = self._prob.settings.rho  # OSQP's initial step size (adaptive rho moves it)
             self._pattern = pattern
             self.setups += 1
         self._m = A.shape[0]
@@ -422,8 +422,10 @@ class LinearMPC(SampledController):
         return np.concatenate(lo), np.concatenate(hi)
 
     def reset(self) -> None:
-        """Forget the warm start (the next solve starts cold)."""
+        """Forget the warm start and the step size OSQP adapted (the next solve starts as after setup,
+        so a run does not depend on the runs made before it with the same controller)."""
         self._prev = None
+        self._prob.update_settings(rho=self._rho0)
         self._prob.warm_start(x=np.zeros(self._nx + self._nu + self._ns), y=np.zeros(self._m))
 
     def solve(self, z, r: float = 0.0) -> SampledStep:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import os
 
+from .. import tuning
+from .._compat import bokeh_internals
 from ..errors import InvpendError
+from ..extras import install_command
 
 
 def install_hint() -> str:
     """The one line a missing studio extra prints, with the install command that works here."""
-    from ..extras import install_command
-
     return f"the studio needs Panel and Bokeh: {install_command('studio')}"
 
 
@@ -57,7 +58,6 @@ def initial_settings(scenario: str | None):
 
     if scenario is None:
         return core.START, [], None
-    from .. import tuning
     from ..app import scenarios
 
     shipped = scenarios.shipped() | tuning.shipped()
@@ -154,7 +154,6 @@ def serve(*, host: str = "127.0.0.1", port: int = 5006, scenario: str | None = N
 
     pn.extension(inline=False, notifications=False)
     pn.config.design = None
-    from .._compat import bokeh_internals
 
     bokeh_internals.inline_patch_arrays()
     bokeh_internals.quiet_closed_tabs()

@@ -27,8 +27,11 @@ from bokeh.core.property.validation import without_property_validation
 from bokeh.models import CustomJSTickFormatter
 
 from .._compat import bokeh_internals
+from ..app import scenarios
 from ..errors import InvpendError
 from ..params import PRESETS
+from ..tuning import problem as pm
+from ..tuning import tune
 from . import core, fields, plots
 from . import requirements as rq
 from .plots import set_text
@@ -96,7 +99,6 @@ class TuneProgress:
 
 def _tune(data: dict, progress: TuneProgress):
     """Run ``invpend tune``'s tuner on the page's tune file (in the tuning thread)."""
-    from ..tuning import tune
 
     return tune(data, progress=progress)
 
@@ -253,7 +255,6 @@ class Studio:
         example = {"swing-up": "swing-up", "mpc": "mpc-constrained"}.get(event.new)
         if example is None:
             return
-        from ..app import scenarios
 
         data, _ = scenarios.read_toml(example, scenarios.shipped(), "scenario", "shipped scenarios")
         shipped = core.settings_from_scenario(data, self._values_or_default())
@@ -591,7 +592,6 @@ class Studio:
                 sheet = sheet.replace(tune_bounds=rq.default_bounds(s))
                 self.sheet_widgets["tune_bounds"].value = sheet.tune_bounds
             data = rq.tune_data(s, sheet)
-            from ..tuning import problem as pm
 
             pm.problem(*pm.parse(data, "studio"))  # as `invpend tune` checks before any work
         except InvpendError as exc:

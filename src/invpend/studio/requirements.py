@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import InvpendError
 from ..specs import tune_spec as ts
+from ..tuning import judge
 from .fields import PageField, Settings, page_default
 from .scenario import StudioInputError, scenario_data
 
@@ -301,8 +302,6 @@ def status(data: dict) -> Status:
     Status
         The verdicts, or the one line saying why the tuner cannot judge this scenario.
     """
-    from ..tuning import judge
-
     try:
         j = judge(data)
     except InvpendError as exc:

@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from ..design.build import build
+from ..design.mpc import require
 from ..errors import InvpendError
 from ..params import PARAMETER_NAMES, Motor, Params
 from ..specs.base import validate
@@ -230,8 +232,6 @@ class Problem:
         ScenarioError
             For a point whose design fails (an LQR weight that makes Q indefinite, ...).
         """
-        from ..design.build import build
-
         s = validate(ScenarioSpec, self.scenario_data(y), top="the tuned scenario")
         ctrl, record = build(s)
         return s, ctrl, record
@@ -347,8 +347,6 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
     if sampled and spec.sampling.delay:
         raise RequirementError("tune runs the linear MPC without a computation delay: drop sampling.delay")
     if sampled:
-        from ..design.mpc import require
-
         require("osqp")  # the extra missing: one line now, not a search of designs that all fail
     if spec.disturbance or any(spec.noise.std()):
         raise RequirementError("tune runs without disturbances and noise: drop the [[disturbance]] and [noise] tables")
