@@ -14,10 +14,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from invpend._compat import patches_enabled
 from invpend.sim import compiling
 
 from .conftest import require
 
+#: with INVPEND_NO_PATCHES=1 numba's cache cannot be asked before the call (load_cached says None,
+#: "cannot tell"), so the line is left out rather than said when nothing compiles
+PATCHED = patches_enabled()
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -41,7 +45,7 @@ def test_the_first_simulate_says_it_compiles_and_after_make_runs_warm_lines_noth
     line = compiling.message(compiling.ENGINE)
     first = _run(["-m", "invpend", "simulate", "open-loop", "--out", str(tmp_path / "a")], cache, tmp_path)
     assert first.returncode == 0, first.stderr
-    assert first.stderr.splitlines() == [line]  # one line, before the work, and nothing else
+    assert first.stderr.splitlines() == ([line] if PATCHED else [])  # one line, before the work, and nothing else
     assert any(cache.rglob("*.nbi"))  # numba did compile into the fresh cache
     again = _run(["-m", "invpend", "simulate", "open-loop", "--out", str(tmp_path / "b")], cache, tmp_path)
     assert again.returncode == 0 and again.stderr == ""
@@ -85,7 +89,7 @@ def test_the_first_environment_steps_say_they_compile_and_the_next_do_not(tmp_pa
     cache = tmp_path / "numba-cache"
     first = _run(["-c", code], cache, tmp_path)
     assert first.returncode == 0, first.stderr
-    assert first.stderr.splitlines() == [compiling.message(compiling.ENVIRONMENTS)]
+    assert first.stderr.splitlines() == ([compiling.message(compiling.ENVIRONMENTS)] if PATCHED else [])
     again = _run(["-c", code], cache, tmp_path)
     assert again.returncode == 0 and again.stderr == ""
     assert again.stdout == first.stdout

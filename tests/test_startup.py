@@ -15,6 +15,7 @@ import control
 import numpy as np
 import pytest
 
+from invpend._compat import patches_enabled
 from invpend.design.lqr import lqr
 from invpend.models import linear
 from invpend.params import PRESETS
@@ -139,8 +140,10 @@ def test_cached_code_loads_without_numbas_compiler(tmp_path):
     def run():
         return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
 
-    assert run().stdout.split() == ["False", "30.0", "0", "1"]  # compiled on the call, and cached
-    assert run().stdout.split() == ["True", "30.0", "1", "1"]  # loaded from the cache
+    # with the patches off load_cached cannot tell (None) and numba's own dispatcher loads the cache on the call
+    patched = patches_enabled()
+    assert run().stdout.split() == ["False" if patched else "None", "30.0", "0", "1"]  # compiled on the call, cached
+    assert run().stdout.split() == ["True" if patched else "None", "30.0", "1", "1"]  # loaded from the cache
 
 
 def test_simulate_loads_the_engine_from_the_cache(tmp_path):
@@ -160,4 +163,7 @@ def test_simulate_loads_the_engine_from_the_cache(tmp_path):
     )
     subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)  # the warm-up
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.splitlines() == ["1 0", "[]"]
+    hits, compiler = out.splitlines()
+    assert hits == "1 0"  # a cache hit either way
+    if patches_enabled():  # (with the patches off numba's dispatcher loads it, and sets its compiler up first)
+        assert compiler == "[]"

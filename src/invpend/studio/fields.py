@@ -241,8 +241,9 @@ def page_default(f: PageField):
 _TYPES = {"float": float, "int": int, "log": float, "text": str, "select": str, "check": bool}
 
 
-def _replace(self, **changes):
-    """A copy with some inputs changed.
+def replace_inputs(self, **changes):
+    """A copy with some inputs changed (the ``replace`` method of the page's input dataclasses,
+    :class:`Settings` and the requirement sheet's ``Sheet``).
 
     Parameters
     ----------
@@ -251,7 +252,7 @@ def _replace(self, **changes):
 
     Returns
     -------
-    Settings
+    Settings or Sheet
         The copy.
     """
     return dataclasses.replace(self, **changes)
@@ -271,7 +272,7 @@ Settings = dataclasses.make_dataclass(
     "Settings",
     [(f.name, _TYPES[f.kind], dataclasses.field(default=page_default(f))) for f in FIELDS],
     frozen=True,
-    namespace={"replace": _replace, "q_diag": property(_q_diag), "r": property(_r)},
+    namespace={"replace": replace_inputs, "q_diag": property(_q_diag), "r": property(_r)},
 )
 Settings.__module__ = __name__
 Settings.__doc__ = (

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InvpendError
 from ..specs import tune_spec as ts
 from ..tuning import judge
-from .fields import PageField, Settings, page_default
+from .fields import PageField, Settings, page_default, replace_inputs
 from .scenario import StudioInputError, scenario_data
 
 #: the plant parameters a page's spread applies to (the shipped tune files' choice: not g, not the pivot friction)
@@ -71,27 +71,11 @@ def sheet_default(f: PageField):
     return _PAGE_VALUES[f.name] if f.name in _PAGE_VALUES else page_default(f)
 
 
-def _replace(self, **changes):
-    """A copy with some inputs changed.
-
-    Parameters
-    ----------
-    **changes : object
-        New values by field name, in the fields' units.
-
-    Returns
-    -------
-    Sheet
-        The copy.
-    """
-    return dataclasses.replace(self, **changes)
-
-
 Sheet = dataclasses.make_dataclass(
     "Sheet",
     [(f.name, _TYPES[f.kind], dataclasses.field(default=sheet_default(f))) for f in SHEET_FIELDS],
     frozen=True,
-    namespace={"replace": _replace},
+    namespace={"replace": replace_inputs},
 )
 Sheet.__module__ = __name__
 Sheet.__doc__ = (
