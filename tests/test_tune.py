@@ -540,11 +540,34 @@ def test_a_bad_tune_table_is_one_line_naming_the_key(tmp_path, capsys, bad, word
     assert err.count("\n") == 1 and words in err and "tune.bounds" in err
 
 
-def test_ctrl_c_writes_nothing_and_exits_130(tmp_path, monkeypatch, capsys):
-    from invpend.tuning import search
-
-    def interrupted(*a, **k):
+def _interrupt_in_compiled_threads(*a, **k):
+    """Ctrl-C as a real SIGINT during the batch engine surfaced: the KeyboardInterrupt five
+    SystemErrors deep ("returned a result with an exception set"), each raised handling the last."""
+    try:
         raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        try:
+            raise SystemError("<built-in method ...> returned a result with an exception set")
+        except SystemError:
+            try:
+                raise SystemError("CPUDispatcher(<function batch_core>) returned a result with an exception set")
+            except SystemError:
+                try:
+                    raise SystemError("returned a result with an exception set")
+                except SystemError:
+                    try:
+                        raise SystemError("returned a result with an exception set")
+                    except SystemError:
+                        raise SystemError("returned a result with an exception set") from None
+
+
+def _interrupt(*a, **k):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("interrupted", [_interrupt, _interrupt_in_compiled_threads], ids=["plain", "chained"])
+def test_ctrl_c_writes_nothing_and_exits_130(tmp_path, monkeypatch, capsys, interrupted):
+    from invpend.tuning import search
 
     monkeypatch.setattr(search, "search", interrupted)
     path = _small(tmp_path, "damping = 0.3")

@@ -11,7 +11,7 @@ import sys
 
 from ..errors import InvpendError
 from .arguments import parser
-from .common import INTERRUPTED
+from .common import INTERRUPTED, interrupted
 from .models import cmd_derive, cmd_lqr, cmd_model, cmd_pid, cmd_reproduce
 from .scenarios import cmd_animate, cmd_diagram, cmd_export_gains, cmd_report, cmd_simulate, cmd_studio
 from .studies import cmd_identify, cmd_mpc_study
@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         return INTERRUPTED
     except SystemError as exc:
         # Ctrl-C while a numba-compiled call runs: the interrupt surfaces when the call returns, and
-        # CPython reports it as "returned a result with an exception set", the KeyboardInterrupt its cause
-        if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+        # CPython reports it as "returned a result with an exception set", the KeyboardInterrupt in its chain
+        if not interrupted(exc):
             raise
         sys.stderr.write("invpend: interrupted\n")
         return INTERRUPTED

@@ -12,6 +12,32 @@ COMMAND_PRESETS = {"pid": "problem4-pid"}
 INTERRUPTED = 130
 
 
+def interrupted(exc: BaseException) -> bool:
+    """True if ``exc`` is, or was raised while handling, a KeyboardInterrupt (Ctrl-C).
+
+    Ctrl-C while numba-compiled code runs surfaces when the call returns, as a SystemError ("returned
+    a result with an exception set") whose cause is the interrupt; a compiled batch run from threads can
+    wrap it several SystemErrors deep, so the whole chain of causes and contexts is searched.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception caught.
+
+    Returns
+    -------
+    bool
+        Whether a KeyboardInterrupt is in its chain.
+    """
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def options(ns):
     """The model options of a parsed command line (``--preset``, ``--set``, ...).
 
