@@ -670,3 +670,21 @@ def test_rise_time_steady_state_error_damping_and_delay_margin_against_independe
         Ad, Bd, Cd, Dd = (np.asarray(m) for m in (d.A, d.B, d.C, d.D))
         Acl = np.block([[A - B @ Dd @ K, B @ Cd], [-Bd @ K, Ad]])
         assert (np.max(np.linalg.eigvals(Acl).real) < 0) == stable, factor
+
+
+@pytest.mark.parametrize("robust, rows", [("", 1), ("robust = { samples = 50 }", 1),
+                                          ("robust = { spread = { M = 0.2 }, samples = 50 }", 50)])  # fmt: skip
+def test_without_a_spread_the_nominal_plant_is_run_once(tmp_path, robust, rows):
+    """200 samples of no spread would be 200 copies of the nominal plant (200 times the runs)."""
+    from invpend.tuning import problem as pm
+
+    path = _small(tmp_path, "damping = 0.3\n" + robust)
+    data = tomllib.loads(path.read_text())
+    pr = pm.problem(*pm.parse(data, str(path)))
+    assert pr.plants.shape[0] == rows
+    nominal = [getattr(preset("problem4"), k) for k in pm.PARAMETER_NAMES]
+    np.testing.assert_array_equal(pr.plants[0], nominal)
+    if rows > 1:  # the draws move M, and only M, within +-20 %
+        M = pm.PARAMETER_NAMES.index("M")
+        assert np.all(np.abs(pr.plants[:, M] / nominal[M] - 1) <= 0.2 + 1e-12) and np.ptp(pr.plants[:, M]) > 0
+        assert np.all(np.delete(pr.plants, M, axis=1) == np.delete(pr.plants[:1], M, axis=1))

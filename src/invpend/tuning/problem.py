@@ -291,10 +291,13 @@ def _set(table: dict, path: tuple, value: float, controller) -> None:
 
 def _sample(nominal: Params, robust) -> tuple[np.ndarray, int]:
     """Plant rows: the nominal, the corners of the spread box (``robust.corners``), then uniform
-    draws; and how many rows come before the draws."""
+    draws; and how many rows come before the draws.  Without a spread every sample would be the
+    nominal plant: one row, not ``robust.samples`` copies of it."""
     row = np.array([getattr(nominal, k) for k in PARAMETER_NAMES], dtype=float)
     n, spread = robust.samples, dict(robust.spread)
     names = [k for k, v in spread.items() if v > 0]
+    if not names:
+        n = 1
     rows = [row]
     if robust.corners and names and 1 + 2 ** len(names) <= n:
         for signs in itertools.product((-1.0, 1.0), repeat=len(names)):
@@ -338,8 +341,7 @@ def problem(spec: TuneSpec, data: dict) -> Problem:
     if kind not in TUNABLE:
         raise RequirementError(
             f"controller type {kind!r} cannot be tuned here: the batch engine runs continuous LTI controllers "
-            f"({', '.join(CONTINUOUS)}) and the Python sampled loop the linear MPC ('mpc'); its requirements "
-            f"(margins of an optimiser) are not computable"
+            f"({', '.join(CONTINUOUS)}) and the Python sampled loop the linear MPC ('mpc')"
         )
     sampled = kind in SAMPLED
     if not sampled and (spec.sampling.time is not None or getattr(spec.controller, "discrete", False)):
