@@ -688,3 +688,21 @@ def test_without_a_spread_the_nominal_plant_is_run_once(tmp_path, robust, rows):
         M = pm.PARAMETER_NAMES.index("M")
         assert np.all(np.abs(pr.plants[:, M] / nominal[M] - 1) <= 0.2 + 1e-12) and np.ptp(pr.plants[:, M]) > 0
         assert np.all(np.delete(pr.plants, M, axis=1) == np.delete(pr.plants[:1], M, axis=1))
+
+
+def test_a_sheet_no_design_of_which_is_stable_is_one_line_and_exit_2(tmp_path, capsys):
+    """An angle PID never holds the cart (nothing feeds x back: A's x column stays 0, a pole at
+    s = 0 for any gains), so every design is pruned and nothing runs: no closest design to report."""
+    from invpend.models.linear import linearize
+
+    A = np.asarray(linearize(preset("problem4")).A)
+    assert np.all(A[:, 2] == 0)  # x enters no equation (the states are theta, theta_dot, x, x_dot)
+    path = tmp_path / "pid.toml"
+    path.write_text(
+        'name = "pid"\n[controller]\ntype = "pid"\n[initial]\ntheta = 0.1\n[tune]\nbudget = 40\n'
+        "bounds.kp = [10, 500]\n[requirements]\nsettling_time = { signal = 'theta', max = 1.0 }\n"
+    )
+    assert main(["tune", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "stable closed loop" in err and "angle PID" in err
+    assert not (tmp_path / "out").exists()

@@ -284,6 +284,7 @@ class Evaluator:
         lin = linear_models.matrices(problem.nominal, input=s.plant.input, motor=problem.motor)
         self.A, self.B = np.asarray(lin.A), np.asarray(lin.B)
         self.evaluations = 0
+        self.stable = 0  # designs whose nominal linear closed loop is stable (the others are never run)
         self.simulations = 0
 
     # ---- designs and the linear checks ----
@@ -316,6 +317,7 @@ class Evaluator:
             for j, i in enumerate(idx):
                 out["poles"][i] = p[j][seen[j]]
             out["stable"][idx] = stable
+            self.stable += int(stable.sum())
             if "damping" in lin:
                 out["damping"][idx] = linear.damping(p, seen)
             if {"gain_margin_db", "phase_margin_deg", "delay_margin"} & set(lin) and stable.any():

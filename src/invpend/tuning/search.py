@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from .evaluate import Evaluation, Evaluator
-from .problem import Problem
+from .problem import Problem, RequirementError
 
 #: how many of the final population's best are checked on the scenario's output grid
 FINALISTS = 6
@@ -124,6 +124,14 @@ def search(problem: Problem, *, seed: int | None = None, client=None, progress=N
         callback=generation,
         integrality=[f.integer for f in problem.free] if any(f.integer for f in problem.free) else None,
     )
+    if ev.stable == 0:  # nothing was ever run: there is no closest design to report
+        kind = problem.spec.controller.type
+        why = (": an angle PID leaves the cart's position a closed-loop pole at s = 0 for any gains (it drifts); "
+               "a 'double-pid' feeds the cart back too" if kind == "pid" else ": widen [tune].bounds")  # fmt: skip
+        raise RequirementError(
+            f"none of the {ev.evaluations} designs tried within [tune].bounds gives a stable closed loop on the "
+            f"nominal linear model{why}"
+        )
     order = np.argsort(res.population_energies, kind="stable")[:FINALISTS]
     finalists = res.population[order]
     fin = ev(finalists, final=True)
