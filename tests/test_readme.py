@@ -146,8 +146,9 @@ def test_the_shipped_names_the_readme_uses_exist():
             assert words[2] in sweeps.shipped(), line
         if words[1] == "tune" and len(words) > 2 and not words[2].startswith("-"):
             assert (ROOT / "src" / "invpend" / "data" / "tune" / f"{words[2]}.toml").exists(), line
-        if words[1] == "studio" and "--scenario" in words:
-            assert words[words.index("--scenario") + 1] in names, line
+        if words[1] == "studio" and "--scenario" in words:  # a scenario or a tune sheet
+            name = words[words.index("--scenario") + 1]
+            assert name in names or (ROOT / "src" / "invpend" / "data" / "tune" / f"{name}.toml").exists(), line
 
 
 def test_the_studio_address_names_page_inputs():
