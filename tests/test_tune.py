@@ -706,3 +706,27 @@ def test_a_sheet_no_design_of_which_is_stable_is_one_line_and_exit_2(tmp_path, c
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "stable closed loop" in err and "angle PID" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_run_that_never_settles_is_reported_as_not_settled(tmp_path):
+    """The settling time of a run still outside the 2 % band at its end is the search's ranking value
+    (longer than the run): the summary says "not settled" and carries a note, not a made-up time."""
+    from invpend import tuning
+
+    path = _small(tmp_path, "settling_time = { signal = 'x', max = 2.5 }")
+    slow = tuning.judge(path, {"q_diag": [0.1, 1.0, 0.1, 1.0]})  # x weighted 0.1: far too slow for 3 s
+    (row,) = slow.requirements
+    assert row["worst_case"] > 3.0 and not row["met"] and "not settled within the 3 s run" in row["note"]
+    assert row["over"] == "1 plant sample"
+    fast = tuning.judge(path, {"q_diag": [100.0, 1.0, 100.0, 1.0]})
+    (row,) = fast.requirements
+    assert row["worst_case"] <= 3.0 and "note" not in row
+    never = tuning.tune(_small(tmp_path, "settling_time = { signal = 'x', max = 0.2 }\nmax_abs = { u = 5.0 }"), seed=0)
+    rows = never.verdicts()
+    for r in rows:
+        if r["requirement"] == "settling_time":
+            assert ("note" in r) == (r["worst_case"] > 3.0)
+        else:
+            assert "note" not in r
+    line = next(ln for ln in never.text().splitlines() if ln.strip().startswith("settling_time"))
+    assert ("not settled" in line) == any("note" in r for r in rows)

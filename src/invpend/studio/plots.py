@@ -643,9 +643,10 @@ def _status_html(status) -> str:
             mark = "met" if d["met"] else "violated"
             colour = "#1e7b34" if d["met"] else "#b00020"
             unit = html.escape(d["unit"].strip("-"))
+            worst = "not settled" if "note" in d else _fmt(d["worst_case"])  # (past the run: a ranking value)
             rows.append(
                 f"<tr><td>{html.escape(name)}</td><td>{d['kind']} {d['bound']:.4g} {unit}</td>"
-                f"<td>{_fmt(d['worst_case'])}</td><td style='color:{colour};font-weight:bold'>{mark}</td></tr>"
+                f"<td>{worst}</td><td style='color:{colour};font-weight:bold'>{mark}</td></tr>"
             )
         over = next((d["over"] for d in status.rows if "linear" not in d["over"]), "")
         body = (

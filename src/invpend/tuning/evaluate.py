@@ -527,7 +527,8 @@ def verdicts(problem: Problem, e: Evaluation, k: int = 0) -> list[dict]:
         ``relative_slack``, ``met``, ``over``; time-domain requirements first.
     """
     r = problem.requirements.robust
-    over = f"{problem.plants.shape[0]} plant samples" + (f" (quantile {r.quantile:g})" if r.quantile < 1 else "")
+    n = problem.plants.shape[0]
+    over = f"{n} plant sample{'s' * (n != 1)}" + (f" (quantile {r.quantile:g})" if r.quantile < 1 else "")
     out = []
     for q in requirements(problem.requirements):
         v = float(e.values[q.key][k])
@@ -536,6 +537,9 @@ def verdicts(problem: Problem, e: Evaluation, k: int = 0) -> list[dict]:
                     "bound": q.bound, "unit": q.unit, "worst_case": v, "slack": slack,
                     "relative_slack": slack / q.bound, "met": bool(slack >= 0 and math.isfinite(v)),
                     "over": "the nominal plant's linear model" if q.linear else over})  # fmt: skip
+        T = problem.spec.simulation.duration
+        if q.key == "settling_time" and math.isfinite(v) and v > T:  # the search's ranking value, not a time
+            out[-1]["note"] = f"not settled within the {T:g} s run (the value ranks how far outside the band it ended)"
     return out
 
 

@@ -118,7 +118,8 @@ class TuneResult:
             name = d["requirement"] + (f" ({d['signal']})" if d["signal"] else "")
             bound = f"{d['kind']} {d['bound']:.4g} {d['unit']}"
             mark = "ok" if d["met"] else "MISSED"
-            lines.append(f"  {name:<26} {bound:>14} {_num(d['worst_case']):>12} {_num(d['slack'], '+.3g'):>12}  "
+            worst = "not settled" if "note" in d else _num(d["worst_case"])
+            lines.append(f"  {name:<26} {bound:>14} {worst:>12} {_num(d['slack'], '+.3g'):>12}  "
                          f"{mark}, {d['over']}")  # fmt: skip
         lines.append("tuned: " + ", ".join(f"{k} = {v:g}" for k, v in self.tuned.items()))
         e = o.evaluation
@@ -131,7 +132,8 @@ class TuneResult:
         else:
             lines.append(f"objective: {s.tune.objective} {_num(float(e.objective[0]))} (effort {effort})")
         lines.append(f"search: {o.evaluations} candidates evaluated ({o.simulations} nonlinear runs) on "
-                     f"{p.plants.shape[0]} plants in {o.seconds:.1f} s, seed {self.seed}; {o.message}")  # fmt: skip
+                     f"{p.plants.shape[0]} plants in {o.seconds:.1f} s, seed {self.seed}; "
+                     f"the optimiser: {o.message}")  # fmt: skip
         return "\n".join(lines)
 
     def tuned_toml(self) -> str:
