@@ -112,7 +112,8 @@ def _step_regions(ax, p, sig, T, far) -> None:
 
 def pole_figure(result):
     """The tuned loop's closed-loop poles (nominal plant, and each plant sample's as dots) with the
-    region the damping and settling requirements forbid shaded.
+    region the damping requirement forbids shaded and the settling time's guide hatched; on the left
+    every pole, on the right the ones near the origin (the far ones would hide them).
 
     Parameters
     ----------
@@ -130,19 +131,32 @@ def pole_figure(result):
         lin = lm.matrices(Params(**dict(zip(PARAMETER_NAMES, map(float, row)))), input=p.input, motor=p.motor)
         samples.append(linear.loops([ctrl], np.asarray(lin.A), np.asarray(lin.B), p.sample_time))
     nominal = result.scenario_poles()
-    fig = _figure(figsize=(7.0, 5.6))
-    ax = fig.add_subplot()
+    w = np.zeros(0, complex)
     if samples:
-        Aol = np.concatenate([s[0] for s in samples])
-        Bol = np.concatenate([s[1] for s in samples])
-        K = np.concatenate([s[2] for s in samples])
+        Aol, Bol, K = (np.concatenate([s[i] for s in samples]) for i in range(3))
         w, seen = linear.poles(Aol, Bol, K, p.sample_time)
         w = w[seen]
-        ax.plot(w.real, w.imag, ".", color="0.55", markersize=3, label=f"{len(samples)} plant samples")
+    allp = np.concatenate([nominal, w])
+    st = p.requirements.settling_time
+    span = max(1.0, float(np.max(np.abs(allp.real)))) * 1.15
+    near = 3.0 * 4.0 / st.max if st is not None else max(1.0, 3.0 * float(np.min(np.abs(nominal.real))))
+    fig = _figure(figsize=(10.0, 5.0))
+    axes = fig.subplots(1, 2)
+    for ax, span_x, what in ((axes[0], span, "every pole"), (axes[1], min(near, span), "near the origin")):
+        span_y = max(1.0, float(np.max(np.abs(allp.imag[np.abs(allp.real) <= span_x]), initial=0.0)), 0.5 * span_x)
+        _pole_panel(ax, p, nominal, w, len(samples), span_x, span_y * 1.15)
+        ax.set_title(what, fontsize=9)
+    guide = "; hatched: slower than t_s (a guide: the verdict is the time response)" if st is not None else ""
+    law = "" if p.sample_time is None else "\nthe MPC's unconstrained law (its discrete LQR), s = ln(z) / Ts"
+    fig.suptitle(f"{p.spec.name}: closed-loop poles about upright\nshaded: forbidden{guide}{law}", fontsize=10)
+    return fig
+
+
+def _pole_panel(ax, p, nominal, w, n_samples, span_x, span_y) -> None:
+    """One panel of :func:`pole_figure`: the poles within Re >= -span_x and the requirements' regions."""
+    if n_samples:
+        ax.plot(w.real, w.imag, ".", color="0.55", markersize=3, label=f"{n_samples} plant samples")
     ax.plot(nominal.real, nominal.imag, "x", color="#1f77b4", markersize=9, mew=2, label="nominal plant")
-    allp = np.concatenate([nominal] + ([w] if samples else []))
-    span_x = max(1.0, float(np.max(np.abs(allp.real)))) * 1.15
-    span_y = max(1.0, float(np.max(np.abs(allp.imag))), 0.5 * span_x) * 1.15
     req = p.requirements
     zeta = req.damping
     if zeta is not None:  # below the damping ratio: |Im| > Re-distance * tan(acos(zeta))
@@ -155,8 +169,11 @@ def pole_figure(result):
     ax.fill_between([0, span_x * 0.3], -span_y * 2, span_y * 2, **FORBIDDEN)
     st = req.settling_time
     if st is not None:  # 2 % settling of a dominant mode within t_s: Re(p) <= -4 / t_s
+        # a guide, hatched, not forbidden: the verdict is the nonlinear response, where a slow pole the
+        # motion barely excites (the double PID's near 0) can sit here while the signal settles in time
         sigma = -4.0 / st.max
-        ax.fill_between([sigma, 0], -span_y * 2, span_y * 2, **FORBIDDEN)
+        ax.fill_between([sigma, 0], -span_y * 2, span_y * 2, facecolor="none", hatch="//", edgecolor=LINE,
+                        linewidth=0, alpha=0.45)  # fmt: skip
         ax.axvline(sigma, color=LINE, linewidth=0.8, linestyle="--", label=f"Re = -4/t_s = {sigma:.3g} 1/s")
     ax.axvline(0, color="k", linewidth=0.6)
     ax.axhline(0, color="k", linewidth=0.6)
@@ -165,10 +182,7 @@ def pole_figure(result):
     ax.set_xlabel("Re [1/s]")
     ax.set_ylabel("Im [1/s]")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
-    law = "" if p.sample_time is None else "\nthe MPC's unconstrained law (its discrete LQR), s = ln(z) / Ts"
-    ax.set_title(f"{p.spec.name}: closed-loop poles about upright; shaded: forbidden{law}", fontsize=10)
-    return fig
+    ax.legend(loc="upper left", fontsize=7)
 
 
 def convergence_figure(result):
