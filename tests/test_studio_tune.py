@@ -395,3 +395,24 @@ def test_a_tuning_under_way_ends_when_the_server_stops():
         app._STOP.clear()
     st._poll_tune()
     assert st.tuned == {} and "internal error (TuningStopped)" in _line(st)
+
+
+def test_a_tuning_that_waits_for_another_page_s_says_so():
+    """One tuning at a time runs on a server: a page whose Tune waits behind another page's says it
+    waits (its progress bar at 0 said nothing), then tunes as usual once the other is done."""
+    import threading
+
+    other = threading.Event()
+    blocker = app._TUNER.submit(other.wait, 600)  # another page's tuning, still running
+    try:
+        st = _studio(req_max_u=20.0, req_settling_time=3.0, req_settling_signal="theta", tune_budget=20)
+        st._on_tune()
+        assert st._job is not None, st.tune_line.object
+        st._poll_tune()
+        assert _line(st) == app.QUEUED
+    finally:
+        other.set()
+    blocker.result(timeout=60)
+    st._job[0].result(timeout=600)
+    st._poll_tune()
+    assert st._job is None and app.QUEUED not in _line(st) and st.tuned

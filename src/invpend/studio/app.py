@@ -58,6 +58,8 @@ WIDE = {"q_matrix", "poles", "observer_poles", "tune_bounds"}
 TUNE_POLL_MS = 250
 #: one tuning at a time on this server (two cores: a second would only slow the first); pages queue theirs
 _TUNER = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="invpend-tune")
+#: what the page says while its tuning waits for another page's
+QUEUED = "waiting: another page's tuning runs first (one at a time on this server)"
 
 
 #: set when the server stops: a tuning under way ends at its next batch (the interpreter waits for its thread)
@@ -145,6 +147,7 @@ class Studio:
         self.scenario = self._nl_scenario = None
         self.data = None
         self._job = self._poll = None  # a tuning under way: (future, progress), and its poll
+        self._tuning_says = ""  # what the page says while its tuning runs
         self.tuned: dict[str, float] = {}  # the last tuning's values, as the tuner names them
         self._build_widgets(initial)
         self._build_page_parts()
@@ -601,7 +604,8 @@ class Studio:
         self._job = (_TUNER.submit(_tune, data, progress), progress)
         self.tune_progress.param.update(value=0, max=int(sheet.tune_budget), visible=True)
         self.tune_button.disabled = True
-        set_text(self.tune_line, _tune_html(f"tuning: {sheet.tune_budget} designs at most ...", self.tuned))
+        self._tuning_says = f"tuning: {sheet.tune_budget} designs at most ..."
+        set_text(self.tune_line, _tune_html(self._tuning_says, self.tuned))
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
             self._poll = pn.state.add_periodic_callback(self._poll_tune, period=TUNE_POLL_MS)
@@ -612,7 +616,10 @@ class Studio:
             return
         future, progress = self._job
         self.tune_progress.value = min(progress.n, self.tune_progress.max)
-        if not future.done():
+        if not future.done():  # one tuning at a time on a server: another page's may run first
+            says = self._tuning_says if future.running() else QUEUED
+            if self.tune_line.object != _tune_html(says, self.tuned):
+                set_text(self.tune_line, _tune_html(says, self.tuned))
             return
         if self._poll is not None:
             self._poll.stop()
