@@ -730,3 +730,50 @@ def test_a_run_that_never_settles_is_reported_as_not_settled(tmp_path):
             assert "note" not in r
     line = next(ln for ln in never.text().splitlines() if ln.strip().startswith("settling_time"))
     assert ("not settled" in line) == any("note" in r for r in rows)
+
+
+GIVEN = """name = "{name}"
+[controller]
+type = "gain"
+K = [-36.969, -5.8463, -1.0, -2.3376]
+[reference]
+x = 0.2
+[simulation]
+duration = 3.0
+rtol = 1e-7
+atol = 1e-9
+[tune]
+budget = 10
+bounds.K = [[-100.0, -10.0], -5.8463, -1.0, -2.3376]
+[requirements]
+max_abs = {{ x = 5.0, theta = 1.0 }}
+{robust}
+"""
+
+
+@pytest.mark.parametrize("quantile", [1.0, 0.5])
+def test_a_quantile_is_the_value_that_share_of_the_plants_meets(quantile):
+    """robust.quantile q: each time-domain requirement holds on the share q of the plants. The
+    sheet's value is the smallest that at least q of the plants' own values stay within (each plant
+    run alone, in a sheet of its own, with the same given gain: seed 001's LQR); q = 1 is the worst."""
+    from invpend import tuning
+    from invpend.tuning import problem as pm
+
+    robust = f"robust = {{ spread = {{ M = 0.3, m = 0.3 }}, samples = 9, seed = 3, quantile = {quantile} }}"
+    sheet = tomllib.loads(GIVEN.format(name="q", robust=robust))
+    plants = pm.problem(*pm.parse(sheet, "q")).plants
+    assert plants.shape[0] == 9
+    per = {}
+    for row in plants:
+        alone = tomllib.loads(GIVEN.format(name="alone", robust=""))
+        alone["plant"] = {"set": {k: float(v) for k, v in zip(pm.PARAMETER_NAMES, row, strict=True)}}
+        for r in tuning.judge(alone).requirements:
+            per.setdefault(r["requirement"], []).append(r["worst_case"])
+    rows = tuning.judge(sheet).requirements
+    assert {r["requirement"] for r in rows} == {"max_abs.x", "max_abs.theta"}
+    for r in rows:
+        values = np.sort(per[r["requirement"]])
+        assert np.ptp(values) > 1e-3 * values.max()  # the plants differ: the quantile picks among them
+        # the smallest of the plants' values that at least the share q of them stay within
+        expected = values[np.flatnonzero(np.arange(1, 10) / 9 >= quantile - 1e-12)[0]]
+        assert r["worst_case"] == pytest.approx(expected, rel=1e-12)
