@@ -96,8 +96,14 @@ def _run_independent(p: dict, scenario: dict, duration: float):
 
         nominal = _params(scenario)
         A, B = _linear(nominal)
-        Q, R = np.diag(ctrl["q_diag"]), np.array([[ctrl.get("r", 1.0)]])
-        K = (np.linalg.solve(R, B.T @ solve_continuous_are(A, B, Q, R))).ravel()
+        if ctrl["type"] == "place":  # the gain that puts the nominal loop's poles where the file says
+            from scipy.signal import place_poles
+
+            poles = [complex(*q) if isinstance(q, list) else complex(q) for q in ctrl["poles"]]
+            K = place_poles(A, B, poles).gain_matrix.ravel()
+        else:
+            Q, R = np.diag(ctrl["q_diag"]), np.array([[ctrl.get("r", 1.0)]])
+            K = (np.linalg.solve(R, B.T @ solve_continuous_are(A, B, Q, R))).ravel()
 
         def law(y):
             return -K @ (np.array(y[:4]) - [0.0, 0.0, r, 0.0])
@@ -125,8 +131,9 @@ def _run_independent(p: dict, scenario: dict, duration: float):
 
 
 def _params(scenario: dict) -> dict:
-    p = preset(scenario["plant"].get("preset", "problem4")).as_dict()
-    return p | scenario["plant"].get("set", {})
+    plant = scenario.get("plant", {})
+    p = preset(plant.get("preset", "problem4")).as_dict()
+    return p | plant.get("set", {})
 
 
 def _draws(nominal: dict, spread: dict, n: int, seed: int) -> list[dict]:
@@ -777,3 +784,30 @@ def test_a_quantile_is_the_value_that_share_of_the_plants_meets(quantile):
         # the smallest of the plants' values that at least the share q of them stay within
         expected = values[np.flatnonzero(np.arange(1, 10) / 9 >= quantile - 1e-12)[0]]
         assert r["worst_case"] == pytest.approx(expected, rel=1e-12)
+
+
+def test_placed_poles_are_tuned_and_the_tuned_loop_meets_the_sheet_in_an_independent_run(tmp_path):
+    """type = "place" with its four poles free: the tuned poles, placed again here with scipy's
+    place_poles on the test's own plant, give a loop (solve_ivp, the nonlinear plant written here)
+    that meets the sheet, and whose linear poles are the file's."""
+    path = tmp_path / "place.toml"
+    path.write_text(
+        'name = "place"\n[controller]\ntype = "place"\npoles = [-2.0, -3.0, [-4.0, 1.0], [-4.0, -1.0]]\n'
+        "[reference]\nx = 0.2\n[simulation]\nduration = 4.0\n[tune]\nbudget = 20\npopsize = 5\n"
+        "bounds.poles = [[-10.0, -1.0], [-10.0, -1.0], [-10.0, -1.0], [-10.0, -1.0]]\n"
+        "[requirements]\nsettling_time = { signal = 'x', max = 3.5 }\nmax_abs = { u = 20.0 }\n"
+    )
+    status, summary, out = _tune(tmp_path, path)
+    assert status == 0 and summary["met"], summary.get("binding")
+    scenario = tomllib.loads((out / "tuned.toml").read_text())
+    poles = scenario["controller"]["poles"]
+    assert [summary["tuned"][f"poles[{i}]"] for i in range(4)] == pytest.approx([complex(q).real for q in poles])
+    A, B = _linear(_params(scenario))
+    from scipy.signal import place_poles
+
+    K = place_poles(A, B, [complex(q) for q in poles]).gain_matrix
+    assert np.sort_complex(np.linalg.eigvals(A - B @ K)) == pytest.approx(np.sort_complex(poles), abs=1e-6)
+    t, th, x, u, stopped, final = _run_independent(_params(scenario), scenario, scenario["simulation"]["duration"])
+    req = tomllib.loads(path.read_text())["requirements"]
+    for name, (value, bound, met) in _check(req, scenario, t, th, x, u, stopped, final).items():
+        assert met, (name, value, bound)
