@@ -811,3 +811,67 @@ def test_placed_poles_are_tuned_and_the_tuned_loop_meets_the_sheet_in_an_indepen
     req = tomllib.loads(path.read_text())["requirements"]
     for name, (value, bound, met) in _check(req, scenario, t, th, x, u, stopped, final).items():
         assert met, (name, value, bound)
+
+
+OBSERVED = """name = "observed"
+[controller]
+type = "lqr"
+q_diag = [100.0, 1.0, 100.0, 1.0]
+observer = { type = "kalman" }
+[initial]
+theta = 0.05
+[simulation]
+duration = 4.0
+[tune]
+budget = 20
+popsize = 5
+bounds.observer = { rn_diag = [[1e-6, 1e-1], [1e-6, 1e-1]] }
+[requirements]
+settling_time = { signal = "theta", max = 3.0 }
+max_abs = { u = 20.0 }
+"""
+
+
+def test_kalman_noise_weights_are_tuned_and_the_tuned_loop_meets_the_sheet_in_an_independent_run(tmp_path):
+    """The Kalman observer's measurement-noise weights free: the tuned file's gain is the Kalman gain
+    computed here (scipy's Riccati solution on the test's own plant, y = [theta, x], unit process
+    noise), and the observer loop written here (estimates from zero, u = -K (xhat - z_ref)) on the
+    nonlinear plant meets the sheet."""
+    from scipy.linalg import solve_continuous_are
+
+    from invpend.design.build import build
+    from invpend.specs.base import validate
+    from invpend.specs.scenario_spec import ScenarioSpec
+
+    path = tmp_path / "observed.toml"
+    path.write_text(OBSERVED)
+    status, summary, out = _tune(tmp_path, path)
+    assert status == 0 and summary["met"], summary.get("binding")
+    scenario = tomllib.loads((out / "tuned.toml").read_text())
+    ob = scenario["controller"]["observer"]
+    assert [summary["tuned"][f"observer.rn_diag[{i}]"] for i in range(2)] == pytest.approx(ob["rn_diag"])
+    p = _params(scenario)
+    A, B = _linear(p)
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    Rn = np.diag(ob["rn_diag"])
+    L = solve_continuous_are(A.T, C.T, np.eye(4), Rn) @ C.T @ np.linalg.inv(Rn)
+    _, record = build(validate(ScenarioSpec, scenario, top="the tuned scenario"))
+    np.testing.assert_allclose(np.asarray(record.L), L, rtol=1e-6, atol=1e-9 * np.abs(L).max())
+    Q = np.diag(scenario["controller"]["q_diag"])
+    K = (B.T @ solve_continuous_are(A, B, Q, np.eye(1))).ravel()
+    f = _rhs(p, None)
+
+    def rhs(t, y):
+        z, zh = np.asarray(y[:4]), np.asarray(y[4:])
+        F = -K @ zh
+        thdd, xdd = f(z[0], z[1], z[3], F)
+        return [z[1], thdd, z[3], xdd, *(A @ zh + B[:, 0] * F + L @ (C @ z - C @ zh))]
+
+    T = scenario["simulation"]["duration"]
+    t = np.linspace(0.0, T, int(round(T / 1e-3)) + 1)
+    sol = solve_ivp(rhs, (0.0, T), [0.05, 0.0, 0.0, 0.0] + [0.0] * 4, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
+    assert sol.success
+    u = np.array([-K @ y[4:] for y in sol.y.T])
+    req = tomllib.loads(OBSERVED)["requirements"]
+    for name, (value, bound, met) in _check(req, scenario, sol.t, sol.y[0], sol.y[2], u, False, sol.y[:, -1]).items():
+        assert met, (name, value, bound)
