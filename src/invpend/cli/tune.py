@@ -13,7 +13,6 @@ from pathlib import Path
 
 from ..errors import InputFileError, InvpendError
 from ..extras import install_command
-from .common import interrupted
 
 #: the exit status when the requirements cannot all be met
 NOT_MET = 1
@@ -138,11 +137,7 @@ def run(args) -> int:
         with tqdm(total=spec.tune.budget, unit="design", desc=spec.name, file=sys.stderr,
                   disable=args.quiet or not sys.stderr.isatty()) as bar:  # fmt: skip
             result = tune(data, seed=args.seed, client=client, progress=bar)
-    except SystemError as exc:  # Ctrl-C inside a compiled batch surfaces in its chain of causes
-        if interrupted(exc):
-            raise KeyboardInterrupt from None
-        raise
-    finally:
+    finally:  # (Ctrl-C inside a compiled batch, a SystemError with the interrupt in its chain: main() says it)
         if client is not None:
             try:
                 client.close(timeout=30)
