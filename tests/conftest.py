@@ -1,6 +1,10 @@
+import contextlib
 import importlib
 import json
 import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -56,3 +60,27 @@ CHROMIUM_FLAGS = [
 def seed001():
     """Numbers printed in seed 001, with their sources."""
     return json.loads((REFERENCE / "seed001.json").read_text(encoding="utf-8"))
+
+
+@contextlib.contextmanager
+def served_studio(*args: str):
+    """``invpend studio --host 127.0.0.1 --port 0 --no-show *args`` in a process of its own, and a
+    session of its page pulled over the server's websocket as a browser would (bokeh.client); the
+    server gets Ctrl-C when the block ends."""
+    require("panel", "the studio extra")
+    from bokeh.client import pull_session
+
+    import invpend.studio.app  # noqa: F401 - the studio's own Bokeh models, to read its document
+
+    command = [sys.executable, "-m", "invpend", "studio", "--host", "127.0.0.1", "--port", "0", "--no-show", *args]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = ""
+        while " on http://127.0.0.1:" not in line:
+            line = proc.stderr.readline()
+            assert line, proc.communicate(timeout=60)
+        with pull_session(url=line.split(" on ", 1)[1].split(" ", 1)[0]) as session:
+            yield session
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from invpend.cli import main
 
-from .conftest import require
+from .conftest import served_studio
 from .test_scenarios_independent import AB, P4, lqr_gain, rhs
 
 LQR_TOML = """\
@@ -182,31 +182,10 @@ def test_studio_serves_the_gain_of_the_scenario_it_was_started_with():
     server's websocket as a browser would) carries the design record, whose K is scipy's Riccati gain."""
     import html
     import re
-    import subprocess
-    import sys
 
-    require("panel", "the studio extra")
-    from bokeh.client import pull_session
-
-    import invpend.studio.app  # noqa: F401 - the studio's own Bokeh models, to read its document
-
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "invpend", "studio", "--host", "127.0.0.1", "--port", "0", "--no-show",
-         "--scenario", "lqr"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        line = ""
-        while " on http://127.0.0.1:" not in line:
-            line = proc.stderr.readline()
-            assert line, proc.communicate(timeout=60)
-        url = line.split(" on ", 1)[1].split(" ", 1)[0]
-        with pull_session(url=url) as session:
-            models = session.document.models
-            texts = [m.text for m in models if type(m).__name__ == "HTML" and "studio-design" in m.text]
-    finally:
-        proc.terminate()
-        proc.communicate(timeout=60)
+    with served_studio("--scenario", "lqr") as session:
+        models = session.document.models
+        texts = [m.text for m in models if type(m).__name__ == "HTML" and "studio-design" in m.text]
     assert len(texts) == 1
     payload = html.unescape(html.unescape(re.search(r"data-json=(&quot;|\")(.*?)\1", texts[0]).group(2)))
     design = json.loads(payload)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import require
+from .conftest import require, served_studio
 
 require("panel")
 require("tomli_w")
@@ -207,31 +207,14 @@ def test_invpend_studio_serves_a_tune_sheet_s_page():
     """``invpend studio --scenario tune-lqr-track`` on 127.0.0.1: the session's document (pulled over the server's
     websocket as a browser would) holds the sheet's inputs at the file's values, the weights' free keys in the bounds
     box, and the file's budget."""
-    from bokeh.client import pull_session
-
-    import invpend.studio.app  # noqa: F401 - the studio's own Bokeh models, to read its document
-
-    proc = subprocess.Popen(
-        [str(EXE), "studio", "--host", "127.0.0.1", "--port", "0", "--no-show", "--scenario", "tune-lqr-track"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        line = ""
-        while " on http://127.0.0.1:" not in line:
-            line = proc.stderr.readline()
-            assert line, proc.communicate(timeout=60)
-        url = line.split(" on ", 1)[1].split(" ", 1)[0]
-        with pull_session(url=url) as session:
-            values = {
-                c[2:]: m.value
-                for m in session.document.models
-                if "value" in m.properties()
-                for c in m.css_classes
-                if c.startswith("w-") and c != "w-upload"  # the file input holds no file
-            }
-    finally:
-        proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=60)
+    with served_studio("--scenario", "tune-lqr-track") as session:
+        values = {
+            c[2:]: m.value
+            for m in session.document.models
+            if "value" in m.properties()
+            for c in m.css_classes
+            if c.startswith("w-") and c != "w-upload"  # the file input holds no file
+        }
     import tomllib
 
     from invpend import tuning
